@@ -1,0 +1,182 @@
+"""Global initialisation of a head pose without range guesses.
+
+The head is a non-central camera, so the classical P3P does not apply as is.
+For a triple of targets (i, j, k) we search the range ``t`` of target i along
+its ray: for each ``t`` the ranges of j and k follow from the two known
+distances (each a quadratic, so two branches), and the third distance must
+match. That leaves a 1-D root-finding problem on an interval that the
+discriminants fix exactly, solved for many triples at once by sampling and
+vectorised bisection. Every root gives a pose (Kabsch on the three points);
+the candidate that explains the most targets best (a trimmed cost, so bad
+targets do not vote) wins.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+_GRID = 96
+_BISECT = 12
+_MAX_TRIPLES = 24
+
+
+def choose_triples(points: np.ndarray, *, max_triples: int = _MAX_TRIPLES, seed: int = 0) -> np.ndarray:
+    """Well-shaped, varied triples of target indices, shape (m, 3)."""
+    n = len(points)
+    if n <= 8:
+        tri = np.array(list(combinations(range(n), 3)))
+    else:
+        rng = np.random.default_rng(seed)
+        tri = np.sort(np.argsort(rng.random((300, n)), axis=1)[:, :3], axis=1)
+        _, first = np.unique((tri[:, 0] * n + tri[:, 1]) * n + tri[:, 2], return_index=True)
+        tri = tri[np.sort(first)]
+    a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
+    area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    longest = np.max(np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1),
+                               np.linalg.norm(c - b, axis=1)]), axis=0)
+    shape = area / np.maximum(longest**2, 1e-300)  # 0 for collinear, 0.43 for equilateral
+    keep = shape > 0.02 * shape.max()
+    tri, shape = tri[keep], shape[keep]
+    if len(tri) > max_triples:
+        best = int(np.argmax(shape))
+        rest = [k for k in range(len(tri)) if k != best][: max_triples - 1]
+        tri = tri[[best] + rest]
+    return tri
+
+
+def _interval(a0: np.ndarray, ui: np.ndarray, sb: np.ndarray, ub: np.ndarray, D: np.ndarray):
+    """Interval of t where the point a0 + t ui lies within distance D of ray (sb, ub)."""
+    w0 = a0 - sb
+    # |w|^2 - (w.ub)^2 <= D^2 with w = w0 + t ui, a quadratic in t
+    uu = 1.0 - np.einsum("...j,...j->...", ui, ub) ** 2
+    wu = np.einsum("...j,...j->...", w0, ui) - np.einsum("...j,...j->...", w0, ub) * np.einsum("...j,...j->...", ui, ub)
+    ww = np.einsum("...j,...j->...", w0, w0) - np.einsum("...j,...j->...", w0, ub) ** 2 - D**2
+    disc = wu**2 - uu * ww
+    ok = (disc >= 0) & (uu > 1e-14)
+    root = np.sqrt(np.where(ok, disc, 0.0))
+    uu_safe = np.where(uu > 1e-14, uu, 1.0)
+    return (-wu - root) / uu_safe, (-wu + root) / uu_safe, ok
+
+
+def _third_distance(t, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
+    """f(t) on the four branches, shape t.shape + (4,), with validity mask."""
+    A = si[..., None, :] + t[..., None] * ui[..., None, :]
+    out = []
+    pts = []
+    valid = []
+    for sb, ub, D in ((sj, uj, Dij), (sk, uk, Dik)):
+        w = A - sb[..., None, :]
+        wu = np.einsum("...j,...j->...", w, ub[..., None, :])
+        disc = wu**2 - np.einsum("...j,...j->...", w, w) + D[..., None] ** 2
+        root = np.sqrt(np.maximum(disc, 0.0))
+        Ls = (wu - root, wu + root)
+        pts.append([sb[..., None, :] + L[..., None] * ub[..., None, :] for L in Ls])
+        valid.append([(disc >= -1e-9 * D[..., None] ** 2) & (L > 0) for L in Ls])
+    for bj in range(2):
+        for bk in range(2):
+            d = pts[0][bj] - pts[1][bk]
+            out.append(np.einsum("...j,...j->...", d, d) - Djk[..., None] ** 2)
+    f = np.stack(out, axis=-1)
+    ok = np.stack([valid[0][bj] & valid[1][bk] for bj in range(2) for bk in range(2)], axis=-1)
+    return f, ok, A, pts
+
+
+def _on_branch(t, sign_j, sign_k, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
+    """f(t) on one branch per root (t, signs shape (m,)), with the three head points."""
+    A = si + t[:, None] * ui
+    out = []
+    for sb, ub, D, sign in ((sj, uj, Dij, sign_j), (sk, uk, Dik, sign_k)):
+        w = A - sb
+        wu = np.einsum("ij,ij->i", w, ub)
+        disc = wu**2 - np.einsum("ij,ij->i", w, w) + D**2
+        L = wu + sign * np.sqrt(np.maximum(disc, 0.0))
+        out.append(sb + L[:, None] * ub)
+    d = out[0] - out[1]
+    return np.einsum("ij,ij->i", d, d) - Djk**2, A, out[0], out[1]
+
+
+def _batch_kabsch(head: np.ndarray, struct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mh, ms = head.mean(axis=1), struct.mean(axis=1)
+    H = np.einsum("mki,mkj->mij", head - mh[:, None], struct - ms[:, None])
+    U, _, Vt = np.linalg.svd(H)
+    det = np.linalg.det(np.einsum("mji,mkj->mik", Vt, U))
+    D = np.ones((len(head), 3))
+    D[:, 2] = np.sign(det) + (det == 0)
+    R = np.einsum("mji,mj,mkj->mik", Vt, D, U)
+    T = ms - np.einsum("mij,mj->mi", R, mh)
+    return R, T
+
+
+def candidate_poses(origins: np.ndarray, directions: np.ndarray, points: np.ndarray,
+                    triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All poses (R (m,3,3), T (m,3)) consistent with the given target triples."""
+    i, j, k = triples.T
+    si, ui, sj, uj, sk, uk = origins[i], directions[i], origins[j], directions[j], origins[k], directions[k]
+    pi, pj, pk = points[i], points[j], points[k]
+    Dij = np.linalg.norm(pi - pj, axis=1)
+    Dik = np.linalg.norm(pi - pk, axis=1)
+    Djk = np.linalg.norm(pj - pk, axis=1)
+    lo1, hi1, ok1 = _interval(si, ui, sj, uj, Dij)
+    lo2, hi2, ok2 = _interval(si, ui, sk, uk, Dik)
+    lo = np.maximum(np.maximum(lo1, lo2), 0.0)
+    hi = np.minimum(hi1, hi2)
+    good = ok1 & ok2 & (hi > lo)
+    if not good.any():
+        return np.empty((0, 3, 3)), np.empty((0, 3))
+    idx = np.nonzero(good)[0]
+    lo, hi = lo[idx], hi[idx]
+    sel = lambda a: a[idx]  # noqa: E731
+    args = tuple(map(sel, (si, ui, sj, uj, sk, uk, Dij, Dik, Djk)))
+    # cosine spacing crowds the samples near the ends, where the branches join
+    tau = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, _GRID)))
+    t = lo[:, None] + (hi - lo)[:, None] * tau[None, :]
+    f, ok, _, _ = _third_distance(t, *args)
+    change = (np.sign(f[:, :-1]) != np.sign(f[:, 1:])) & ok[:, :-1] & ok[:, 1:]
+    tr, cell, br = np.nonzero(change)
+    if len(tr) == 0:
+        return np.empty((0, 3, 3)), np.empty((0, 3))
+    a, b = t[tr, cell], t[tr, cell + 1]
+    fa = f[tr, cell, br]
+    sub = tuple(x[tr] for x in args)
+    sign_j = np.where(br // 2 == 0, -1.0, 1.0)
+    sign_k = np.where(br % 2 == 0, -1.0, 1.0)
+    for _ in range(_BISECT):
+        m = 0.5 * (a + b)
+        fm = _on_branch(m, sign_j, sign_k, *sub)[0]
+        left = np.sign(fm) == np.sign(fa)
+        a = np.where(left, m, a)
+        fa = np.where(left, fm, fa)
+        b = np.where(left, b, m)
+    fb = _on_branch(b, sign_j, sign_k, *sub)[0]
+    # one secant step on the bracket finishes what bisection started
+    denom = fb - fa
+    root = np.where(denom != 0, a - fa * (b - a) / np.where(denom != 0, denom, 1.0), 0.5 * (a + b))
+    root = np.clip(root, np.minimum(a, b), np.maximum(a, b))
+    _, A, Pj, Pk = _on_branch(root, sign_j, sign_k, *sub)
+    head = np.stack([A, Pj, Pk], axis=1)
+    struct = np.stack([pi[idx][tr], pj[idx][tr], pk[idx][tr]], axis=1)
+    return _batch_kabsch(head, struct)
+
+
+def trimmed_size(n: int) -> int:
+    """Targets that must agree with a candidate: tolerates floor((n-4)/2) bad ones."""
+    return max(4, n - (n - 4) // 2) if n >= 4 else n
+
+
+def best_candidate(scanner, points: np.ndarray, inputs: np.ndarray, weights: np.ndarray):
+    """Global initial pose (R, T) and the per-target residual norms under it."""
+    s, u = scanner._rays(inputs)
+    triples = choose_triples(points)
+    R, T = candidate_poses(s, u, points, triples)
+    if len(R) == 0:
+        return None
+    q = np.einsum("mni,mij->mnj", points[None] - T[:, None], R)
+    pred, _ = scanner._inverse(q)
+    r2 = np.sum(((pred - inputs[None]) * weights[None]) ** 2, axis=-1)
+    r2 = np.where(np.isfinite(r2), r2, np.inf)
+    h = trimmed_size(len(points))
+    score = np.sort(r2, axis=1)[:, :h].sum(axis=1)
+    best = int(np.argmin(score))
+    return R[best], T[best], r2[best]

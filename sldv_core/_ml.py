@@ -1,0 +1,222 @@
+"""Maximum-likelihood pose (and scanner calibration) in input space.
+
+The residual of target i is ``g(R^T (p_i - T)) - x_i``: the scanner's inverse
+model applied to the target seen from the head, minus the measured inputs,
+whitened by the input noise (and, optionally, the target-coordinate noise
+propagated through the inverse model: the effective-variance form of the
+errors-in-variables likelihood).
+
+Poses are perturbed on the left, ``R <- exp([w]x) R``, with ``T`` in mm, so the
+covariance is directly that of (rotation vector in the structure frame, rad;
+translation, mm).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .scanner import Scanner
+
+CALIBRATION_PARAMETERS = ("separation", "gain_x", "gain_y", "offset_x", "offset_y")
+
+
+def _get_param(sc: Scanner, name: str) -> float:
+    if name == "separation":
+        return sc.separation_mm
+    axis = 0 if name.endswith("_x") else 1
+    return sc.gain_deg_per_unit[axis] if name.startswith("gain") else sc.offset_deg[axis]
+
+
+def _with_params(sc: Scanner, names, values) -> Scanner:
+    if not names:
+        return sc
+    sep = sc.separation_mm
+    gain = list(sc.gain_deg_per_unit)
+    off = list(sc.offset_deg)
+    for n, val in zip(names, values):
+        if n == "separation":
+            sep = float(val)
+        elif n.startswith("gain"):
+            gain[0 if n.endswith("_x") else 1] = float(val)
+        else:
+            off[0 if n.endswith("_x") else 1] = float(val)
+    # bypass validation in the inner loop: values come from the solver
+    new = object.__new__(Scanner)
+    for f, val in (("preset", sc.preset), ("separation_mm", abs(sep)), ("offset_deg", tuple(off)),
+                   ("gain_deg_per_unit", tuple(gain)), ("input_limits", sc.input_limits),
+                   ("input_unit", sc.input_unit), ("name", sc.name)):
+        object.__setattr__(new, f, val)
+    return new
+
+
+@dataclass
+class Block:
+    """The targets of one head placement."""
+
+    points: np.ndarray
+    inputs: np.ndarray
+    input_sigma: np.ndarray  # (2,)
+    target_sigma: np.ndarray | None = None  # (n, 3) mm or None
+    mask: np.ndarray = field(default=None)  # targets in the fit
+
+    def __post_init__(self):
+        if self.mask is None:
+            self.mask = np.ones(len(self.points), dtype=bool)
+
+
+@dataclass
+class State:
+    R: list
+    T: list
+    calib: np.ndarray
+
+
+class Problem:
+    """Stacked, whitened residuals and Jacobian of one or more placements."""
+
+    def __init__(self, scanner: Scanner, blocks: list[Block], calibrate: tuple[str, ...] = ()):
+        self.scanner = scanner
+        self.blocks = blocks
+        self.calibrate = tuple(calibrate)
+        self.n_pose = 6 * len(blocks)
+        self.n_params = self.n_pose + len(self.calibrate)
+
+    def scanner_for(self, state: State) -> Scanner:
+        return _with_params(self.scanner, self.calibrate, state.calib)
+
+    def block_terms(self, b: Block, sc: Scanner, R: np.ndarray, T: np.ndarray, *, all_targets: bool = False):
+        """Whitened residuals (n, 2), whitened pose Jacobian (n, 2, 6), whitener (n, 2, 2) or None."""
+        p = b.points if all_targets else b.points[b.mask]
+        x = b.inputs if all_targets else b.inputs[b.mask]
+        v = p - T
+        q = v @ R
+        pred, _ = sc._inverse(q)
+        r = pred - x
+        G = sc._inverse_jacobian(q) @ R.T  # d inputs / d p, (n, 2, 3)
+        J = np.empty(G.shape[:-1] + (6,))
+        # row a of G [v]x is G_a x v
+        J[..., 0] = G[..., 1] * v[:, None, 2] - G[..., 2] * v[:, None, 1]
+        J[..., 1] = G[..., 2] * v[:, None, 0] - G[..., 0] * v[:, None, 2]
+        J[..., 2] = G[..., 0] * v[:, None, 1] - G[..., 1] * v[:, None, 0]
+        J[..., 3:] = -G
+        W = None
+        if b.target_sigma is not None:
+            ts = b.target_sigma if all_targets else b.target_sigma[b.mask]
+            C = np.einsum("nai,ni,nbi->nab", G, ts**2, G)
+            C[:, 0, 0] += b.input_sigma[0] ** 2
+            C[:, 1, 1] += b.input_sigma[1] ** 2
+            W = np.linalg.inv(np.linalg.cholesky(C))
+            r = np.einsum("nab,nb->na", W, r)
+            J = np.einsum("nab,nbk->nak", W, J)
+        else:
+            r = r / b.input_sigma
+            J = J / b.input_sigma[:, None]
+        return r, J, W, q, pred
+
+    def evaluate(self, state: State, *, jacobian: bool = True):
+        sc = self.scanner_for(state)
+        rs, Js = [], []
+        for k, b in enumerate(self.blocks):
+            r, J, W, q, _ = self.block_terms(b, sc, state.R[k], state.T[k])
+            rs.append(r.reshape(-1))
+            if jacobian:
+                full = np.zeros((r.size, self.n_params))
+                full[:, 6 * k:6 * k + 6] = J.reshape(-1, 6)
+                for c, name in enumerate(self.calibrate):
+                    full[:, self.n_pose + c] = self._calib_column(sc, name, state.calib[c], q, b, W)
+                Js.append(full)
+        r = np.concatenate(rs)
+        return (r, np.vstack(Js)) if jacobian else (r, None)
+
+    def _calib_column(self, sc, name, value, q, b, W):
+        h = 1e-4 if name == "separation" else (1e-6 * max(abs(value), 1e-3) if name.startswith("gain") else 1e-6)
+        plus = _with_params(sc, (name,), (value + h,))._inverse(q)[0]
+        minus = _with_params(sc, (name,), (value - h,))._inverse(q)[0]
+        col = (plus - minus) / (2 * h)
+        col = np.einsum("nab,nb->na", W, col) if W is not None else col / b.input_sigma
+        return col.reshape(-1)
+
+    def retract(self, state: State, step: np.ndarray) -> State:
+        Rs, Ts = [], []
+        for k in range(len(self.blocks)):
+            dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
+            Rs.append(Rotation.from_rotvec(dw).as_matrix() @ state.R[k])
+            Ts.append(state.T[k] + dt)
+        return State(Rs, Ts, state.calib + step[self.n_pose:])
+
+
+@dataclass
+class Solution:
+    state: State
+    residuals: np.ndarray
+    jacobian: np.ndarray
+    iterations: int
+    converged: bool
+    cost: float
+
+
+def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solution:
+    """Levenberg-Marquardt with Marquardt scaling; few parameters, so dense linear algebra."""
+    r, J = problem.evaluate(state)
+    cost = float(r @ r)
+    lam = 1e-4
+    converged = False
+    it = 0
+    for it in range(1, max_iterations + 1):
+        H = J.T @ J
+        g = J.T @ r
+        d = np.maximum(np.diag(H), 1e-30 * max(np.diag(H).max(), 1e-300))
+        while True:
+            try:
+                step = -np.linalg.solve(H + lam * np.diag(d), g)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            new = problem.retract(state, step)
+            r2, J2 = problem.evaluate(new)
+            cost2 = float(r2 @ r2) if np.all(np.isfinite(r2)) else np.inf
+            if cost2 <= cost:
+                break
+            lam *= 4.0
+            if lam > 1e16:
+                break
+        if lam > 1e16:
+            converged = True  # no descent direction left: at a minimum to working precision
+            break
+        small = _step_is_small(problem, step, state)
+        gain = cost - cost2
+        state, r, J, cost = new, r2, J2, cost2
+        lam = max(lam / 3.0, 1e-12)
+        if small or cost < 1e-30 or gain <= 1e-12 * cost:
+            converged = True
+            break
+    return Solution(state, r, J, it, converged, cost)
+
+
+def _step_is_small(problem: Problem, step: np.ndarray, state: State) -> bool:
+    for k in range(len(problem.blocks)):
+        dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
+        scale = 1.0 + np.linalg.norm(state.T[k])
+        if np.linalg.norm(dw) > 1e-12 or np.linalg.norm(dt) > 1e-12 * scale:
+            return False
+    c = step[problem.n_pose:]
+    ref = np.abs(state.calib) + 1.0
+    return bool(np.all(np.abs(c) <= 1e-12 * ref))
+
+
+def covariance(J: np.ndarray, scale2: float) -> tuple[np.ndarray | None, float]:
+    """Parameter covariance scale2 (J^T J)^-1 and the condition number of the column-scaled J."""
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms == 0):
+        return None, np.inf
+    Js = J / norms
+    sv = np.linalg.svd(Js, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+    if not np.isfinite(cond) or cond > 1e14:
+        return None, cond
+    inner = np.linalg.inv(Js.T @ Js)
+    cov = scale2 * inner / np.outer(norms, norms)
+    return 0.5 * (cov + cov.T), cond

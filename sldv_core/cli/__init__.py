@@ -1,0 +1,75 @@
+"""The ``sldv`` command line: one subcommand per module of this package.
+
+Each subcommand module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
+``run(args) -> int``. A module whose optional dependency is missing still shows
+in ``--help`` and says what to install when used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from ..exceptions import SLDVError
+
+__all__ = ["main", "build_parser"]
+
+# (module, name, help, extra needed when its import fails)
+_SUBCOMMANDS = [
+    ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="sldv",
+        description="Scanning laser Doppler vibrometer toolkit: poses, aiming, 3D fusion, campaigns.",
+    )
+    parser.add_argument("--version", action="version", version=f"sldv {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for module, name, help_, extra in _SUBCOMMANDS:
+        try:
+            mod = importlib.import_module(f"{__name__}.{module}")
+        except ImportError as exc:
+            p = sub.add_parser(name, help=f"{help_} (needs: pip install 'sldv[{extra}]')")
+            p.set_defaults(func=_missing(name, extra, exc))
+            continue
+        p = sub.add_parser(name, help=help_, description=getattr(mod, "__doc__", None),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        mod.add_arguments(p)
+        p.set_defaults(func=mod.run)
+    return parser
+
+
+def _missing(name, extra, exc):
+    def run(args):
+        print(f"sldv {name}: a dependency is missing ({exc}); install it with: pip install 'sldv[{extra}]'",
+              file=sys.stderr)
+        return 2
+
+    return run
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except SLDVError as exc:
+        print(f"sldv {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:
+        return 0
+    except KeyboardInterrupt:
+        print(f"sldv {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Estimate a head's pose from registration targets.
+
+TARGETS.csv has '#' comment lines and a header name,x,y,z,vx,vy[,range0]:
+coordinates in mm, vx and vy in the scanner's input unit, range0 a tape-measured
+range guess in mm (used by chen-zhu-2016 and zeng-1996 only).
+
+Examples:
+  sldv pose targets.csv --preset chen-zhu-2016 --separation 34.5
+  sldv pose targets.csv --scanner head.toml --format json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import warnings
+
+from ..exceptions import InputError, SLDVError
+from ..pose import METHODS, estimate_pose
+from ..scanner import PRESETS, Scanner
+from ..targets import read_targets
+
+
+def add_arguments(p) -> None:
+    p.add_argument("targets", metavar="TARGETS.csv", help="registration targets")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--preset", choices=sorted(PRESETS), help="scanner preset")
+    src.add_argument("--scanner", metavar="FILE.toml", help="scanner description file")
+    p.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
+    p.add_argument("--method", choices=METHODS, default="ml", help="pose method (default: ml)")
+    p.add_argument("--format", choices=("text", "json"), default="text", help="output format")
+    p.add_argument("--input-sigma", type=float, metavar="UNITS",
+                   help="input noise std in the scanner's unit (default: estimated from residuals)")
+    p.add_argument("--target-sigma", type=float, metavar="MM", help="target coordinate std, mm (ml)")
+    p.add_argument("--no-outliers", action="store_true", help="keep every target in the ml fit")
+    p.add_argument("--calibrate", default="", metavar="LIST",
+                   help="comma-separated scanner parameters to self-calibrate (ml): "
+                        "separation,gain_x,gain_y,offset_x,offset_y")
+
+
+def run(args) -> int:
+    if args.separation is not None and args.scanner:
+        raise InputError("--separation goes with --preset; a scanner file carries its own separation")
+    if args.preset:
+        scanner = Scanner.from_preset(args.preset, separation_mm=args.separation)
+    else:
+        scanner = Scanner.load(args.scanner)
+    targets = read_targets(args.targets)
+    calibrate = tuple(c.strip() for c in args.calibrate.split(",") if c.strip())
+    with warnings.catch_warnings(record=True):
+        warnings.simplefilter("always")
+        result = estimate_pose(
+            scanner, targets.points, targets.inputs, names=targets.names, method=args.method,
+            initial_ranges=targets.initial_ranges, input_sigma=args.input_sigma,
+            target_sigma_mm=args.target_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate,
+        )
+    if args.format == "json":
+        json.dump(result.to_dict(), sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"targets: {args.targets} ({len(targets)} targets)")
+        print(result.summary())
+    return 0

@@ -1,0 +1,473 @@
+"""Pose of a scanning head from registration targets.
+
+:func:`estimate_pose` is the entry point; it returns a :class:`PoseResult`
+holding the pose (``rotation`` maps head to structure, ``translation`` is the
+head-frame origin in structure coordinates, mm) and its diagnostics.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import special
+from scipy.spatial.transform import Rotation
+
+from . import _validation as v
+from ._initial import best_candidate, trimmed_size
+from ._ml import CALIBRATION_PARAMETERS, Block, Problem, State, covariance, solve
+from ._reference import reference_pose
+from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
+from .scanner import Scanner
+
+__all__ = ["estimate_pose", "PoseResult", "METHODS"]
+
+METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
+
+# Below this (input units) residuals are rounding, not noise: keeps exact data from
+# turning numerical dust into "significant" outliers.
+_SIGMA_FLOOR = 1e-7
+
+# A calibration parameter counts as determined when its standard deviation is
+# below max(relative * |value|, absolute).
+_CAL_TOLERANCE = {"separation": (0.1, 1.0), "gain": (0.01, 1e-3), "offset": (0.0, 0.05)}
+
+
+@dataclass
+class PoseResult:
+    """A head pose with its diagnostics.
+
+    Attributes
+    ----------
+    method : str
+    rotation : scipy.spatial.transform.Rotation
+        Head to structure: ``p_structure = translation + rotation.apply(p_head)``.
+    translation : ndarray, shape (3,)
+        Head-frame origin in structure coordinates, mm.
+    names : list of str
+    residual_input : ndarray, shape (n, 2)
+        Predicted minus measured inputs for every target (scanner input unit).
+    residual_mm : ndarray, shape (n,)
+        Distance from each target to its posed beam, mm.
+    point_error_mm : ndarray, shape (n,)
+        ``|p - (T + R p')|`` with ``p'`` the head-frame point the method used.
+    head_points : ndarray, shape (n, 3)
+        Those ``p'`` (mm, head frame).
+    ranges_mm : ndarray, shape (n,)
+        Range of each target along its beam.
+    outlier : ndarray of bool, shape (n,)
+        Targets excluded from the final fit.
+    outlier_sigma : ndarray, shape (n,)
+        Disagreement of each target with the fit of the others, in standard
+        deviations (Mahalanobis distance of its prediction error); NaN when not tested.
+    covariance : ndarray, shape (6, 6), or None
+        Of (rotation vector perturbation in the structure frame, rad; translation, mm):
+        ``R_true = exp([w]x) R``. None for the reference methods.
+    sigma_input : float or None
+        Input noise standard deviation used for the covariance: the given one,
+        or the one estimated from the residuals.
+    condition_number : float
+        Of the column-scaled Jacobian: large values mean a poorly determined pose.
+    scanner : Scanner
+        The scanner model used (the self-calibrated one if calibration was requested).
+    calibration : dict
+        For each self-calibrated parameter: ``{"value", "std", "determined"}``.
+    """
+
+    method: str
+    rotation: Rotation
+    translation: np.ndarray
+    names: list
+    residual_input: np.ndarray
+    residual_mm: np.ndarray
+    point_error_mm: np.ndarray
+    head_points: np.ndarray
+    ranges_mm: np.ndarray
+    outlier: np.ndarray
+    outlier_sigma: np.ndarray
+    covariance: np.ndarray | None
+    sigma_input: float | None
+    condition_number: float
+    scanner: Scanner
+    iterations: int = 0
+    dof: int = 0
+    calibration: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+    @property
+    def R(self) -> np.ndarray:
+        """Rotation matrix, head to structure."""
+        return self.rotation.as_matrix()
+
+    @property
+    def T(self) -> np.ndarray:
+        return self.translation
+
+    @property
+    def excluded(self) -> list:
+        return [n for n, o in zip(self.names, self.outlier) if o]
+
+    @property
+    def rms_residual_input(self) -> float:
+        r = self.residual_input[~self.outlier]
+        return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
+
+    @property
+    def std(self) -> np.ndarray | None:
+        """Standard deviations (rotation vector rad x3, translation mm x3)."""
+        return None if self.covariance is None else np.sqrt(np.diag(self.covariance))
+
+    def head_to_structure(self, points_head) -> np.ndarray:
+        """Map head-frame points (mm) to the structure frame."""
+        return self.translation + self.rotation.apply(v.as_points(points_head, "points_head"))
+
+    def structure_to_head(self, points) -> np.ndarray:
+        """Map structure-frame points (mm) to the head frame."""
+        return self.rotation.inv().apply(v.as_points(points) - self.translation)
+
+    def to_dict(self) -> dict:
+        """The JSON contract of ``sldv pose --format json``."""
+        cov = None if self.covariance is None else self.covariance.tolist()
+        return {
+            "method": self.method,
+            "R": self.R.tolist(),
+            "T": self.translation.tolist(),
+            "rms_residual_input": self.rms_residual_input,
+            "covariance": cov,
+            "excluded": self.excluded,
+            "targets": [
+                {
+                    "name": n,
+                    "residual_input": self.residual_input[k].tolist(),
+                    "residual_mm": float(self.residual_mm[k]),
+                    "point_error_mm": float(self.point_error_mm[k]),
+                    "outlier": bool(self.outlier[k]),
+                }
+                for k, n in enumerate(self.names)
+            ],
+        }
+
+    def summary(self) -> str:
+        """A readable table of the pose and the per-target residuals."""
+        unit = self.scanner.input_unit
+        R, T = self.R, self.translation
+        std = self.std
+        lines = [f"method: {self.method}    scanner: {self.scanner.preset}, separation "
+                 f"{self.scanner.separation_mm:.4g} mm"]
+        lines.append("T (mm):  " + "  ".join(f"{t:12.4f}" for t in T)
+                     + ("" if std is None else "   +- " + "  ".join(f"{s:.3g}" for s in std[3:])))
+        for k in range(3):
+            lines.append(("R:       " if k == 0 else "         ") + "  ".join(f"{x:12.6f}" for x in R[k]))
+        if std is not None:
+            lines.append(f"rotation std (deg): {', '.join(f'{np.degrees(s):.3g}' for s in std[:3])}")
+        lines.append(f"rms residual: {self.rms_residual_input:.4g} {unit}    condition number: "
+                     f"{self.condition_number:.3g}")
+        for name, c in self.calibration.items():
+            flag = "" if c["determined"] else "   (not determined by these data)"
+            lines.append(f"calibrated {name}: {c['value']:.6g} +- {c['std']:.3g}{flag}")
+        lines.append("")
+        lines.append(f"{'target':>10} {'res x':>11} {'res y':>11} {'res mm':>9} {'pt err mm':>10} {'sigma':>7}  flag")
+        for k, n in enumerate(self.names):
+            rx, ry = self.residual_input[k]
+            sig = "" if np.isnan(self.outlier_sigma[k]) else f"{self.outlier_sigma[k]:7.2f}"
+            lines.append(f"{n:>10} {rx:11.3e} {ry:11.3e} {self.residual_mm[k]:9.4f} "
+                         f"{self.point_error_mm[k]:10.4f} {sig:>7}  {'OUTLIER' if self.outlier[k] else ''}")
+        if self.excluded:
+            lines.append(f"excluded from the fit: {', '.join(self.excluded)}")
+        for w in self.warnings:
+            lines.append(f"warning: {w}")
+        return "\n".join(lines)
+
+
+def estimate_pose(
+    scanner: Scanner,
+    points,
+    inputs,
+    *,
+    method: str = "ml",
+    initial_ranges=None,
+    names=None,
+    input_sigma=None,
+    target_sigma_mm=None,
+    detect_outliers: bool = True,
+    outlier_alpha: float = 1e-3,
+    calibrate=(),
+    max_iterations: int = 200,
+) -> PoseResult:
+    """Estimate the pose of a head from >= 4 registration targets.
+
+    Parameters
+    ----------
+    scanner : Scanner
+    points : array_like, shape (n, 3)
+        Target coordinates in the structure frame, mm.
+    inputs : array_like, shape (n, 2)
+        Scanner inputs that aim at each target.
+    method : {"ml", "zeng-1996", "chen-zhu-2016"}
+        ``ml`` (default) needs no range guesses; the reference methods do.
+    initial_ranges : float or array_like, shape (n,), optional
+        Range guesses in mm, for the reference methods.
+    names : sequence of str, optional
+        Target names used in results and error messages.
+    input_sigma : float or (float, float), optional
+        Input noise standard deviation per axis. If omitted, equal on both
+        axes and estimated from the residuals.
+    target_sigma_mm : float or array_like (n,) or (n, 3), optional
+        Uncertainty of the target coordinates, mm (needs ``input_sigma``).
+    detect_outliers : bool
+        Find targets that disagree with the others and refit without them (ml).
+    outlier_alpha : float
+        Significance level of the outlier test (Bonferroni-corrected over targets).
+    calibrate : sequence of str
+        Scanner parameters to estimate with the pose (ml), from
+        ``separation, gain_x, gain_y, offset_x, offset_y``.
+
+    Returns
+    -------
+    PoseResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial.transform import Rotation
+    >>> sc = Scanner.from_preset("zeng-1996")
+    >>> true_R = Rotation.from_euler("zyx", [30, -10, 5], degrees=True)
+    >>> true_T = np.array([100.0, -2000.0, 300.0])
+    >>> inputs = np.array([[-8, -6], [7, -5], [6, 8], [-5, 7], [0, 1], [2, -3.0]])
+    >>> head = sc.points(inputs, [2500, 2600, 2400, 2550, 2700, 2450])
+    >>> points = true_T + true_R.apply(head)
+    >>> res = estimate_pose(sc, points, inputs)
+    >>> bool(np.allclose(res.translation, true_T, atol=1e-6)), res.excluded
+    (True, [])
+    """
+    if not isinstance(scanner, Scanner):
+        raise InputError(f"scanner must be a Scanner; got {type(scanner).__name__}")
+    v.choice(method, "pose method", METHODS)
+    P = v.as_points(points, "points")
+    X = v.as_inputs(inputs, "inputs")
+    n = v.same_length(points=P, inputs=X)
+    names = v.check_names(names, n)
+    v.check_targets(P, X, names)
+    scanner.check_limits(X, names)
+    if method != "ml":
+        if calibrate:
+            raise InputError(f"self-calibration is available with method='ml' only, not {method!r}")
+        return _reference(method, scanner, P, X, names, initial_ranges)
+    sig = _input_sigma(input_sigma)
+    tsig = _target_sigma(target_sigma_mm, n, sig)
+    calibrate = tuple(calibrate)
+    for c in calibrate:
+        v.choice(c, "calibration parameter", CALIBRATION_PARAMETERS)
+    if 2 * n - 6 - len(calibrate) < 1:
+        raise InputError(f"calibrating {len(calibrate)} parameter(s) with the pose needs at least "
+                         f"{(len(calibrate) + 7 + 1) // 2} targets; got {n}")
+    return _ml(scanner, P, X, names, sig, tsig, input_sigma is not None, detect_outliers,
+               float(outlier_alpha), calibrate, int(max_iterations))
+
+
+def _input_sigma(value) -> np.ndarray:
+    if value is None:
+        return np.ones(2)
+    s = np.broadcast_to(v.as_array(value, "input_sigma"), (2,)).astype(float)
+    if np.any(s <= 0):
+        raise InputError(f"input_sigma must be positive; got {value!r}")
+    return s
+
+
+def _target_sigma(value, n: int, sig) -> np.ndarray | None:
+    if value is None:
+        return None
+    s = v.as_array(value, "target_sigma_mm")
+    try:
+        s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (n, 3)).astype(float)
+    except ValueError:
+        raise InputError(f"target_sigma_mm must be a scalar, (n,) or (n, 3); got shape {s.shape}") from None
+    if np.any(s < 0):
+        raise InputError("target_sigma_mm must be non-negative")
+    return s
+
+
+def _ray_distance(head_points: np.ndarray, s: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest point on each ray to each head-frame point, and the distance."""
+    t = np.einsum("ij,ij->i", head_points - s, u)
+    foot = s + t[:, None] * u
+    return foot, np.linalg.norm(head_points - foot, axis=1)
+
+
+def _finish(method, scanner, P, X, names, R, T, used_head, ranges, *, outlier=None, outlier_sigma=None,
+            cov=None, sigma=None, cond=np.nan, iterations=0, dof=0, calibration=None, warns=None):
+    n = len(P)
+    q = (P - T) @ R
+    pred, _ = scanner._inverse(q)
+    s, u = scanner._rays(X)
+    foot, dist = _ray_distance(q, s, u)
+    if used_head is None:
+        used_head = foot
+    if ranges is None:
+        ranges = np.einsum("ij,ij->i", q - s, u)
+    point_err = np.linalg.norm(P - (T + used_head @ R.T), axis=1)
+    return PoseResult(
+        method=method, rotation=Rotation.from_matrix(R), translation=np.array(T, dtype=float), names=names,
+        residual_input=pred - X, residual_mm=dist, point_error_mm=point_err, head_points=used_head,
+        ranges_mm=np.asarray(ranges, dtype=float),
+        outlier=np.zeros(n, bool) if outlier is None else outlier,
+        outlier_sigma=np.full(n, np.nan) if outlier_sigma is None else outlier_sigma,
+        covariance=cov, sigma_input=sigma, condition_number=cond, scanner=scanner, iterations=iterations,
+        dof=dof, calibration=calibration or {}, warnings=warns or [],
+    )
+
+
+def _reference(method, scanner, P, X, names, initial_ranges):
+    if initial_ranges is None:
+        raise MissingRangesError(
+            f"method {method!r} needs initial_ranges (mm; a tape-measured guess per target or one number "
+            "for all); method='ml' needs none"
+        )
+    L0 = np.broadcast_to(v.as_array(initial_ranges, "initial_ranges"), (len(P),)).astype(float)
+    if np.any(L0 <= 0):
+        raise InputError("initial_ranges must be positive (mm)")
+    R, T, L, q = reference_pose(method, scanner, P, X, L0)
+    return _finish(method, scanner, P, X, names, R, T, q, L)
+
+
+def _fit(problem: Problem, state: State, max_iterations: int):
+    sol = solve(problem, state, max_iterations=max_iterations)
+    if not sol.converged or not np.isfinite(sol.cost):
+        raise ConvergenceError(f"the maximum-likelihood fit did not converge in {sol.iterations} iterations "
+                               f"(cost {sol.cost:.3g}); the targets may be inconsistent with any pose")
+    return sol
+
+
+def _scale2(sol, dof: int, known: bool) -> float:
+    if known:
+        return 1.0
+    return max(sol.cost / dof, _SIGMA_FLOOR**2) if dof > 0 else _SIGMA_FLOOR**2
+
+
+def _outlier_statistics(problem, sol, known: bool):
+    """Per target: Mahalanobis distance of its prediction error (in sigma) and its p-value.
+
+    Members of the fit get the deleted residual (as if left out, to first order,
+    through the hat matrix); the others their plain prediction error.
+    """
+    b = problem.blocks[0]
+    mask = b.mask
+    J = sol.jacobian
+    dof = 2 * int(mask.sum()) - problem.n_params
+    s2 = _scale2(sol, dof, known)
+    C0 = np.linalg.pinv(J.T @ J)
+    sc = problem.scanner_for(sol.state)
+    r_all, J_all, _, _, _ = problem.block_terms(b, sc, sol.state.R[0], sol.state.T[0], all_targets=True)
+    if problem.calibrate:
+        J_all = np.concatenate([J_all, np.zeros(J_all.shape[:-1] + (len(problem.calibrate),))], axis=-1)
+    H = np.einsum("nap,pq,nbq->nab", J_all, C0, J_all)
+    sign = np.where(mask, -1.0, 1.0)[:, None, None]
+    V = np.eye(2)[None] + sign * H
+    q = np.einsum("na,na->n", r_all, np.linalg.solve(V, r_all[..., None])[..., 0])
+    q = np.maximum(q, 0.0)
+    if known:
+        return np.sqrt(q), special.chdtrc(2, q)
+    # members: the scale without them; others: the scale of the fit
+    dof_i = np.where(mask, dof - 2, dof)
+    s2_i = np.where(mask, (sol.cost - q) / np.maximum(dof_i, 1), s2)
+    s2_i = np.maximum(s2_i, _SIGMA_FLOOR**2)
+    dist = np.sqrt(q / s2_i)
+    pval = np.where(dof_i >= 1, special.fdtrc(2, np.maximum(dof_i, 1), q / 2 / s2_i), 1.0)
+    dist = np.where(dof_i >= 1, dist, np.nan)
+    return dist, pval
+
+
+def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_iterations):
+    n = len(P)
+    init = best_candidate(scanner, P, X, 1.0 / sig)
+    if init is None:
+        raise ConvergenceError("no pose is consistent with any three of the targets: check that coordinates "
+                               "and inputs belong to the same targets and the same scanner")
+    R0, T0, r2 = init
+    mask = np.zeros(n, bool)
+    if detect and n >= 5:
+        mask[np.argsort(r2)[: trimmed_size(n)]] = True
+    else:
+        mask[:] = True
+    block = Block(P, X, sig, tsig, mask)
+    problem = Problem(scanner, [block])
+    state = State([R0], [T0], np.zeros(0))
+    seen = set()
+    threshold = alpha / n
+    dist = np.full(n, np.nan)
+    while True:
+        sol = _fit(problem, state, max_iterations)
+        state = sol.state
+        if not (detect and n >= 5):
+            break
+        key = mask.tobytes()
+        if key in seen:
+            break
+        seen.add(key)
+        dist, pval = _outlier_statistics(problem, sol, known)
+        members = np.nonzero(mask)[0]
+        worst = members[np.argmin(pval[members])]
+        if mask.sum() > 4 and pval[worst] < threshold:
+            mask[worst] = False
+            continue
+        back = (~mask) & (pval >= threshold)
+        if back.any():
+            mask[back] = True
+            continue
+        break
+    warns = []
+    calibration = {}
+    if calibrate:
+        problem, sol, calibration, warns = _calibrate(scanner, block, sol, calibrate, known, max_iterations)
+    m = int(block.mask.sum())
+    dof = 2 * m - problem.n_params
+    s2 = _scale2(sol, dof, known)
+    cov, cond = covariance(sol.jacobian, s2)
+    sc = problem.scanner_for(sol.state)
+    if problem.calibrate and cov is not None:
+        for k, name in enumerate(problem.calibrate):
+            calibration[name]["std"] = float(np.sqrt(cov[6 + k, 6 + k]))
+        cov = cov[:6, :6]
+    return _finish("ml", sc, P, X, names, sol.state.R[0], sol.state.T[0], None, None,
+                   outlier=~block.mask.copy(), outlier_sigma=dist, cov=cov, sigma=float(np.sqrt(s2) * sig[0]),
+                   cond=cond, iterations=sol.iterations, dof=dof, calibration=calibration, warns=warns)
+
+
+def _tolerance(name: str, value: float) -> float:
+    rel, ab = _CAL_TOLERANCE[name.split("_")[0]]
+    return max(rel * abs(value), ab)
+
+
+def _calibrate(scanner, block, sol, calibrate, known, max_iterations):
+    """Refit with scanner parameters free; drop those the data cannot determine."""
+    from ._ml import _get_param
+
+    free = list(calibrate)
+    warns = []
+    calibration = {}
+    while free:
+        problem = Problem(scanner, [block], tuple(free))
+        start = State(sol.state.R, sol.state.T, np.array([_get_param(scanner, c) for c in free]))
+        trial = solve(problem, start, max_iterations=max_iterations)
+        dof = 2 * int(block.mask.sum()) - problem.n_params
+        cov, _ = covariance(trial.jacobian, _scale2(trial, dof, known))
+        if cov is None:
+            std = np.full(len(free), np.inf)
+        else:
+            std = np.sqrt(np.diag(cov)[6:])
+        bad = [k for k, c in enumerate(free) if not std[k] <= _tolerance(c, trial.state.calib[k])]
+        if not bad and trial.converged:
+            for k, c in enumerate(free):
+                calibration[c] = {"value": float(trial.state.calib[k]), "std": float(std[k]), "determined": True}
+            return problem, trial, calibration, warns
+        worst = max(bad, key=lambda k: std[k] / _tolerance(free[k], trial.state.calib[k])) if bad else 0
+        c = free.pop(worst)
+        msg = (f"the registration data cannot determine the scanner's {c} (standard deviation "
+               f"{std[worst]:.3g}, needs <= {_tolerance(c, _get_param(scanner, c)):.3g}); kept its nominal "
+               f"value {_get_param(scanner, c):.6g}")
+        warns.append(msg)
+        warnings.warn(msg, CalibrationWarning, stacklevel=4)
+        calibration[c] = {"value": _get_param(scanner, c), "std": float(std[worst]), "determined": False}
+    problem = Problem(scanner, [block])
+    return problem, solve(problem, sol.state, max_iterations=max_iterations), calibration, warns
