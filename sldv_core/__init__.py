@@ -20,7 +20,8 @@ from .exceptions import (
     ShapeMismatchError,
     TooFewTargetsError,
 )
-from .pose import METHODS, PoseResult, estimate_pose
+from .mesh import TriangleMesh
+from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
 from .targets import TargetSet, read_targets
 
@@ -30,7 +31,9 @@ __all__ = [
     "Scanner",
     "PRESETS",
     "estimate_pose",
+    "Pose",
     "PoseResult",
+    "TriangleMesh",
     "METHODS",
     "TargetSet",
     "read_targets",

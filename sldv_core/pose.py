@@ -21,7 +21,7 @@ from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
 from .scanner import Scanner
 
-__all__ = ["estimate_pose", "PoseResult", "METHODS"]
+__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 
@@ -32,6 +32,62 @@ _SIGMA_FLOOR = 1e-7
 # A calibration parameter counts as determined when its standard deviation is
 # below max(relative * |value|, absolute).
 _CAL_TOLERANCE = {"separation": (0.1, 1.0), "gain": (0.01, 1e-3), "offset": (0.0, 0.05)}
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid head pose: ``p_structure = translation + rotation.apply(p_head)``.
+
+    Parameters
+    ----------
+    rotation : scipy.spatial.transform.Rotation
+        Head to structure.
+    translation : array_like, shape (3,)
+        Head-frame origin in structure coordinates, mm.
+    covariance : ndarray, shape (6, 6), optional
+        Of (rotation vector w in the structure frame, rad; translation, mm),
+        with ``R_true = exp([w]x) R``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p = Pose(Rotation.from_euler("z", 90, degrees=True), [1000.0, 0, 0])
+    >>> p.head_to_structure([[1.0, 0, 0]]).round(9).tolist()
+    [[1000.0, 1.0, 0.0]]
+    """
+
+    rotation: Rotation
+    translation: np.ndarray
+    covariance: np.ndarray | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.rotation, Rotation):
+            raise InputError(f"rotation must be a scipy Rotation; got {type(self.rotation).__name__}")
+        t = v.as_array(self.translation, "translation")
+        if t.shape != (3,):
+            raise InputError(f"translation must have shape (3,); got {t.shape}")
+        object.__setattr__(self, "translation", t)
+        if self.covariance is not None:
+            c = v.as_array(self.covariance, "covariance")
+            if c.shape != (6, 6):
+                raise InputError(f"covariance must have shape (6, 6); got {c.shape}")
+            object.__setattr__(self, "covariance", c)
+
+    @property
+    def R(self) -> np.ndarray:
+        return self.rotation.as_matrix()
+
+    @property
+    def T(self) -> np.ndarray:
+        return self.translation
+
+    def head_to_structure(self, points_head) -> np.ndarray:
+        """Map head-frame points (mm) to the structure frame."""
+        return self.translation + self.rotation.apply(v.as_points(points_head, "points_head"))
+
+    def structure_to_head(self, points) -> np.ndarray:
+        """Map structure-frame points (mm) to the head frame."""
+        return self.rotation.inv().apply(v.as_points(points) - self.translation)
 
 
 @dataclass
@@ -118,13 +174,18 @@ class PoseResult:
         """Standard deviations (rotation vector rad x3, translation mm x3)."""
         return None if self.covariance is None else np.sqrt(np.diag(self.covariance))
 
+    @property
+    def pose(self) -> Pose:
+        """The estimate as a :class:`Pose`, with its covariance."""
+        return Pose(self.rotation, self.translation, self.covariance)
+
     def head_to_structure(self, points_head) -> np.ndarray:
         """Map head-frame points (mm) to the structure frame."""
-        return self.translation + self.rotation.apply(v.as_points(points_head, "points_head"))
+        return self.pose.head_to_structure(points_head)
 
     def structure_to_head(self, points) -> np.ndarray:
         """Map structure-frame points (mm) to the head frame."""
-        return self.rotation.inv().apply(v.as_points(points) - self.translation)
+        return self.pose.structure_to_head(points)
 
     def to_dict(self) -> dict:
         """The JSON contract of ``sldv pose --format json``."""
