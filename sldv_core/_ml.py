@@ -217,6 +217,11 @@ def covariance(J: np.ndarray, scale2: float) -> tuple[np.ndarray | None, float]:
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
     if not np.isfinite(cond) or cond > 1e14:
         return None, cond
-    inner = np.linalg.inv(Js.T @ Js)
+    try:
+        inner = np.linalg.inv(Js.T @ Js)
+    except np.linalg.LinAlgError:
+        return None, np.inf
     cov = scale2 * inner / np.outer(norms, norms)
+    if np.any(np.diag(cov) <= 0):  # the inversion lost all precision
+        return None, cond
     return 0.5 * (cov + cov.T), cond

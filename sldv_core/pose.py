@@ -16,7 +16,7 @@ from scipy.spatial.transform import Rotation
 
 from . import _validation as v
 from ._initial import best_candidate, trimmed_size
-from ._ml import CALIBRATION_PARAMETERS, Block, Problem, State, covariance, solve
+from ._ml import CALIBRATION_PARAMETERS, Block, Problem, State, _get_param, covariance, solve
 from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
 from .scanner import Scanner
@@ -418,25 +418,31 @@ def _outlier_statistics(problem, sol, known: bool):
     dof = 2 * int(mask.sum()) - problem.n_params
     s2 = _scale2(sol, dof, known)
     C0 = np.linalg.pinv(J.T @ J)
-    sc = problem.scanner_for(sol.state)
-    r_all, J_all, _, _, _ = problem.block_terms(b, sc, sol.state.R[0], sol.state.T[0], all_targets=True)
-    if problem.calibrate:
-        J_all = np.concatenate([J_all, np.zeros(J_all.shape[:-1] + (len(problem.calibrate),))], axis=-1)
+    b.mask = np.ones_like(mask)
+    try:
+        r_all, J_all = problem.evaluate(sol.state)
+    finally:
+        b.mask = mask
+    r_all = r_all.reshape(-1, 2)
+    J_all = J_all.reshape(len(mask), 2, -1)
     H = np.einsum("nap,pq,nbq->nab", J_all, C0, J_all)
     sign = np.where(mask, -1.0, 1.0)[:, None, None]
     V = np.eye(2)[None] + sign * H
+    # a target of leverage 1 alone fixes some parameter: its deleted residual is undefined
+    testable = np.linalg.det(V) > 1e-9
+    V = np.where(testable[:, None, None], V, np.eye(2)[None])
     q = np.einsum("na,na->n", r_all, np.linalg.solve(V, r_all[..., None])[..., 0])
-    q = np.maximum(q, 0.0)
+    q = np.where(testable, np.maximum(q, 0.0), 0.0)
     if known:
-        return np.sqrt(q), special.chdtrc(2, q)
+        return np.where(testable, np.sqrt(q), np.nan), np.where(testable, special.chdtrc(2, q), 1.0)
     # members: the scale without them; others: the scale of the fit
     dof_i = np.where(mask, dof - 2, dof)
     s2_i = np.where(mask, (sol.cost - q) / np.maximum(dof_i, 1), s2)
     s2_i = np.maximum(s2_i, _SIGMA_FLOOR**2)
     dist = np.sqrt(q / s2_i)
     pval = np.where(dof_i >= 1, special.fdtrc(2, np.maximum(dof_i, 1), q / 2 / s2_i), 1.0)
-    dist = np.where(dof_i >= 1, dist, np.nan)
-    return dist, pval
+    ok = (dof_i >= 1) & testable
+    return np.where(ok, dist, np.nan), np.where(ok, pval, 1.0)
 
 
 def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_iterations):
@@ -452,8 +458,10 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     else:
         mask[:] = True
     block = Block(P, X, sig, tsig, mask)
-    problem = Problem(scanner, [block])
-    state = State([R0], [T0], np.zeros(0))
+    # calibration parameters are free during the outlier search, so that a scanner
+    # error is not mistaken for bad targets
+    problem = Problem(scanner, [block], calibrate)
+    state = State([R0], [T0], np.array([_get_param(scanner, c) for c in calibrate]))
     seen = set()
     threshold = alpha / n
     dist = np.full(n, np.nan)
@@ -502,14 +510,13 @@ def _tolerance(name: str, value: float) -> float:
 
 def _calibrate(scanner, block, sol, calibrate, known, max_iterations):
     """Refit with scanner parameters free; drop those the data cannot determine."""
-    from ._ml import _get_param
-
     free = list(calibrate)
     warns = []
     calibration = {}
     while free:
         problem = Problem(scanner, [block], tuple(free))
         start = State(sol.state.R, sol.state.T, np.array([_get_param(scanner, c) for c in free]))
+        start = sol.state if len(free) == len(sol.state.calib) else start
         trial = solve(problem, start, max_iterations=max_iterations)
         dof = 2 * int(block.mask.sum()) - problem.n_params
         cov, _ = covariance(trial.jacobian, _scale2(trial, dof, known))
@@ -531,4 +538,5 @@ def _calibrate(scanner, block, sol, calibrate, known, max_iterations):
         warnings.warn(msg, CalibrationWarning, stacklevel=4)
         calibration[c] = {"value": _get_param(scanner, c), "std": float(std[worst]), "determined": False}
     problem = Problem(scanner, [block])
-    return problem, solve(problem, sol.state, max_iterations=max_iterations), calibration, warns
+    plain = State(sol.state.R, sol.state.T, np.zeros(0))
+    return problem, solve(problem, plain, max_iterations=max_iterations), calibration, warns
