@@ -489,6 +489,10 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     calibration = {}
     if calibrate:
         problem, sol, calibration, warns = _calibrate(scanner, block, sol, calibrate, known, max_iterations)
+    elif detect and not block.mask.all() and 2 * n - 8 >= 4:
+        hint = _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ~block.mask)
+        if hint:
+            warns.append(hint)
     m = int(block.mask.sum())
     dof = 2 * m - problem.n_params
     s2 = _scale2(sol, dof, known)
@@ -501,6 +505,27 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     return _finish("ml", sc, P, X, names, sol.state.R[0], sol.state.T[0], None, None,
                    outlier=~block.mask.copy(), outlier_sigma=dist, cov=cov, sigma=float(np.sqrt(s2) * sig[0]),
                    cond=cond, iterations=sol.iterations, dof=dof, calibration=calibration, warns=warns)
+
+
+def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
+    """If freeing the gains makes the excluded targets agree, say so: a scale error, not bad targets."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationWarning)
+        try:
+            alt = _ml(scanner, P, X, names, sig, tsig, known, True, alpha, ("gain_x", "gain_y"), max_iterations)
+        except ConvergenceError:
+            return None
+    if alt.outlier.sum() >= excluded.sum():
+        return None
+    shifted = [(c, d) for c, d in alt.calibration.items()
+               if d["determined"] and abs(d["value"] - _get_param(scanner, c)) > 3 * d["std"]]
+    if not shifted:
+        return None
+    bad = ", ".join(n for n, e in zip(names, excluded) if e and not alt.outlier[names.index(n)])
+    what = " and ".join(f"{c} {d['value']:.5g} +- {d['std']:.2g} (nominal {_get_param(scanner, c):.5g})"
+                        for c, d in shifted)
+    return (f"targets {bad} agree with the others if the scanner's {what}: this may be a calibration error "
+            f"rather than bad targets; try calibrate={[c for c, _ in shifted]!r}")
 
 
 def _tolerance(name: str, value: float) -> float:

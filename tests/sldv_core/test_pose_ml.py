@@ -50,6 +50,13 @@ def test_chen_zhu_data_reveal_an_x_gain_error(data_dir):
     assert gx["determined"] and abs(gx["value"] - 0.990) < 0.003 and gx["std"] < 0.002
     plain = estimate_pose(sc, t.points, t.inputs, detect_outliers=False)
     assert res.rms_residual_input < 0.5 * plain.rms_residual_input
+    # without calibration the default fit sets the corners aside, and says why they may disagree
+    default = estimate_pose(sc, t.points, t.inputs, names=t.names)
+    assert default.excluded == ["1", "3"]
+    hint = [w for w in default.warnings if "targets 1, 3 agree with the others if the scanner's gain_x " in w]
+    assert len(hint) == 1
+    assert abs(float(hint[0].split("gain_x ")[1].split()[0]) - 0.990) < 0.003
+    assert "try calibrate=['gain_x']" in default.summary()
 
 
 def _scene(rng, n=12, preset="chen-zhu-2016", sigma=0.0, span=8.0, lo=1500, hi=4000):
