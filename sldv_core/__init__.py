@@ -5,29 +5,44 @@ Pure numpy/scipy; nothing here imports a GUI or VTK at load time.
 
 from __future__ import annotations
 
+from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
+from .calibration import CalibrationResult, calibrate_scanner
+from .campaign import Campaign, Measurement, Placement
 from .exceptions import (
     CalibrationWarning,
+    ControllerConnectionError,
+    ControllerError,
+    ControllerTimeout,
     ConvergenceError,
     DegenerateGeometryError,
+    DuplicateMeasurementError,
     DuplicateTargetsError,
     FileFormatError,
     InputError,
     InputOutOfRangeError,
+    MeasurementError,
+    MissingDependencyError,
     MissingRangesError,
+    ModbusExceptionError,
     NonFiniteError,
+    RegisterMapError,
     SLDVError,
     SLDVWarning,
     ShapeMismatchError,
     TooFewTargetsError,
 )
+from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
+from .sim import SimulatedRig
 from .targets import TargetSet, read_targets
+from .uff import export_uff
 
 __version__ = "0.1.0"
 
 __all__ = [
+    # scanner and pose
     "Scanner",
     "PRESETS",
     "estimate_pose",
@@ -37,6 +52,28 @@ __all__ = [
     "METHODS",
     "TargetSet",
     "read_targets",
+    "calibrate_scanner",
+    "CalibrationResult",
+    # aiming and fusion
+    "aim",
+    "AimResult",
+    "visible_from",
+    "scan_order",
+    "ScanList",
+    "make_scan_list",
+    "read_scan_list",
+    "fuse",
+    "FusionResult",
+    "line_of_sight",
+    "pose_direction_covariance",
+    "SIGN_CONVENTION",
+    # campaigns and the simulated rig
+    "Campaign",
+    "Placement",
+    "Measurement",
+    "export_uff",
+    "SimulatedRig",
+    # errors and warnings
     "SLDVError",
     "InputError",
     "TooFewTargetsError",
@@ -48,6 +85,14 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "RegisterMapError",
+    "DuplicateMeasurementError",
+    "MissingDependencyError",
+    "ControllerError",
+    "ControllerConnectionError",
+    "ControllerTimeout",
+    "ModbusExceptionError",
+    "MeasurementError",
     "SLDVWarning",
     "CalibrationWarning",
 ]

@@ -13,25 +13,32 @@ targets do not vote) wins.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from itertools import combinations
 
 import numpy as np
 
 _GRID = 96
-_BISECT = 12
-_MAX_TRIPLES = 24
+_BISECT = 8
+_MAX_TRIPLES = 16
+
+
+@lru_cache(maxsize=64)
+def _triple_pool(n: int, seed: int) -> np.ndarray:
+    """All triples for few targets, else up to 64 distinct random ones (fixed per n and seed)."""
+    if n <= 8:
+        return np.array(list(combinations(range(n), 3)))
+    rng = np.random.default_rng(seed)
+    tri = np.sort(np.argsort(rng.random((200, n)), axis=1)[:, :3], axis=1)
+    _, first = np.unique((tri[:, 0] * n + tri[:, 1]) * n + tri[:, 2], return_index=True)
+    pool = tri[np.sort(first)][:64]
+    pool.flags.writeable = False
+    return pool
 
 
 def choose_triples(points: np.ndarray, *, max_triples: int = _MAX_TRIPLES, seed: int = 0) -> np.ndarray:
     """Well-shaped, varied triples of target indices, shape (m, 3)."""
-    n = len(points)
-    if n <= 8:
-        tri = np.array(list(combinations(range(n), 3)))
-    else:
-        rng = np.random.default_rng(seed)
-        tri = np.sort(np.argsort(rng.random((300, n)), axis=1)[:, :3], axis=1)
-        _, first = np.unique((tri[:, 0] * n + tri[:, 1]) * n + tri[:, 2], return_index=True)
-        tri = tri[np.sort(first)]
+    tri = _triple_pool(len(points), seed)
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
     longest = np.max(np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1),
@@ -97,6 +104,103 @@ def _on_branch(t, sign_j, sign_k, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
     return np.einsum("ij,ij->i", d, d) - Djk**2, A, out[0], out[1]
 
 
+_REFINE = 25  # odd: the midpoint (a branch join at the ends) is always sampled
+
+
+def _near_zero_extrema(f):
+    """Interior samples where |f| has a local minimum that could dip through zero between samples."""
+    d = np.diff(f, axis=1)
+    c = f[:, 1:-1]
+    same = (np.sign(f[:, :-2]) == np.sign(c)) & (np.sign(f[:, 2:]) == np.sign(c))
+    ext = (np.sign(d[:, :-1]) != np.sign(d[:, 1:])) & same
+    ext &= np.abs(c) < np.minimum(np.abs(f[:, :-2]), np.abs(f[:, 2:]))
+    # between samples f cannot stray much further than it moves across them
+    return ext & (np.abs(c) <= 2.0 * np.maximum(np.abs(d[:, :-1]), np.abs(d[:, 1:])))
+
+
+def _refine(lo, hi, evaluate, scale, *, levels: int = 3):
+    """Brackets of the sign changes of f inside [lo, hi] per item, found by resampling.
+
+    ``evaluate(x, items)`` gives f at points x of the given items. Every sampled
+    extremum of |f| that may hide a pair of roots is zoomed into; one that touches
+    zero (|f| below 1e-9 of ``scale``) counts as a double root.
+    Returns (items, a, b, f(a)).
+    """
+    out = []
+    items = np.arange(len(lo))
+    tau = np.linspace(0.0, 1.0, _REFINE)
+    for _ in range(levels):
+        if len(items) == 0:
+            break
+        x = lo[:, None] + (hi - lo)[:, None] * tau
+        f = evaluate(x.ravel(), np.repeat(items, _REFINE)).reshape(x.shape)
+        r, c = np.nonzero(np.sign(f[:, :-1]) != np.sign(f[:, 1:]))
+        out.append((items[r], x[r, c], x[r, c + 1], f[r, c]))
+        r, c = np.nonzero(_near_zero_extrema(f))
+        c = c + 1
+        touch = np.abs(f[r, c]) <= 1e-9 * scale[items[r]]
+        out.append((items[r[touch]], x[r[touch], c[touch]], x[r[touch], c[touch]], f[r[touch], c[touch]]))
+        r, c = r[~touch], c[~touch]
+        lo, hi, items = x[r, c - 1], x[r, c + 1], items[r]
+    if not out:
+        return (np.empty(0, int),) + (np.empty(0),) * 3
+    return tuple(np.concatenate([o[k] for o in out]) for k in range(4))
+
+
+def _close_root_pairs(t, f, ok, args, ends):
+    """Brackets (triple, branch, a, b, f(a)) for pairs of roots that no sign change shows.
+
+    Inside the interval they sit around an extremum of f between samples. At an
+    end where a discriminant vanishes two branches join; in sigma = sqrt(|t - end|),
+    signed by branch, f is smooth across the join, so the same search runs there,
+    always (brackets found twice only add a duplicate candidate). All regions are
+    searched in one vectorised pass: an item maps its coordinate x to t = x
+    (inside) or t = t_end + direction * x^2 (at a join, branch by the sign of x).
+    """
+    tri, br_pos, br_neg, t_end, direc, lo, hi = [], [], [], [], [], [], []
+    ext = _near_zero_extrema(f) & ok[:, :-2] & ok[:, 1:-1] & ok[:, 2:]
+    te, ce, be = np.nonzero(ext)
+    tri.append(te), br_pos.append(be), br_neg.append(be), t_end.append(np.zeros(len(te)))
+    direc.append(np.zeros(len(te))), lo.append(t[te, ce]), hi.append(t[te, ce + 2])
+    for end, inner, ray_code in ends:
+        for a_br, b_br in ((0, 2), (1, 3), (0, 1), (2, 3)):
+            flips_j = (a_br, b_br) in ((0, 2), (1, 3))
+            k = np.nonzero((ray_code == int(flips_j)) & ok[:, end, a_br] & ok[:, inner, a_br] & ok[:, inner, b_br])[0]
+            s1 = np.sqrt(np.abs(t[k, inner] - t[k, end]))
+            tri.append(k), br_pos.append(np.full(len(k), a_br)), br_neg.append(np.full(len(k), b_br))
+            t_end.append(t[k, end]), direc.append(np.full(len(k), 1.0 if end == 0 else -1.0))
+            lo.append(-s1), hi.append(s1)
+    tri, br_pos, br_neg, t_end, direc, lo, hi = map(np.concatenate, (tri, br_pos, br_neg, t_end, direc, lo, hi))
+    if len(tri) == 0:
+        return None
+    join = direc != 0
+    sub = tuple(x[tri] for x in args)
+
+    def to_t_branch(x, rows):
+        tt = np.where(join[rows], t_end[rows] + direc[rows] * x * x, x)
+        br = np.where(join[rows] & (x < 0), br_neg[rows], br_pos[rows])
+        return tt, br
+
+    def evaluate(x, rows):
+        tt, br = to_t_branch(x, rows)
+        return _on_branch(tt, np.where(br // 2 == 0, -1.0, 1.0), np.where(br % 2 == 0, -1.0, 1.0),
+                          *(a[rows] for a in sub))[0]
+
+    r, xa, xb, fa = _refine(lo, hi, evaluate, args[8][tri] ** 2)
+    # a bracket that straddles a join is cut there, to lie on one branch
+    cross = join[r] & (xa < 0) & (xb > 0)
+    if cross.any():
+        f_join = evaluate(np.zeros(int(cross.sum())), r[cross])
+        left = np.sign(f_join) != np.sign(fa[cross])
+        xb[cross] = np.where(left, 0.0, xb[cross])
+        fa[cross] = np.where(left, fa[cross], f_join)
+        xa[cross] = np.where(left, xa[cross], 0.0)
+    ta, br = to_t_branch(xa, r)
+    tb, br_b = to_t_branch(xb, r)
+    br = np.where(xa == 0, br_b, br)  # a bracket starting at the join takes the branch of its other end
+    return tri[r], br, ta, tb, fa
+
+
 def _batch_kabsch(head: np.ndarray, struct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mh, ms = head.mean(axis=1), struct.mean(axis=1)
     H = np.einsum("mki,mkj->mij", head - mh[:, None], struct - ms[:, None])
@@ -135,10 +239,19 @@ def candidate_poses(origins: np.ndarray, directions: np.ndarray, points: np.ndar
     f, ok, _, _ = _third_distance(t, *args)
     change = (np.sign(f[:, :-1]) != np.sign(f[:, 1:])) & ok[:, :-1] & ok[:, 1:]
     tr, cell, br = np.nonzero(change)
-    if len(tr) == 0:
-        return np.empty((0, 3, 3)), np.empty((0, 3))
     a, b = t[tr, cell], t[tr, cell + 1]
     fa = f[tr, cell, br]
+    ends = []
+    for end, inner, bound_j, bound_k in ((0, 1, lo1, lo2), (-1, -2, hi1, hi2)):
+        which_j = bound_j[idx] >= bound_k[idx] if end == 0 else bound_j[idx] <= bound_k[idx]
+        joined = (lo > 0) if end == 0 else np.ones(len(idx), bool)
+        ends.append((end, inner, np.where(joined, which_j.astype(int), -1)))
+    extra = _close_root_pairs(t, f, ok, args, ends)
+    if extra is not None:
+        tr, br = np.r_[tr, extra[0]], np.r_[br, extra[1]]
+        a, b, fa = np.r_[a, extra[2]], np.r_[b, extra[3]], np.r_[fa, extra[4]]
+    if len(tr) == 0:
+        return np.empty((0, 3, 3)), np.empty((0, 3))
     sub = tuple(x[tr] for x in args)
     sign_j = np.where(br // 2 == 0, -1.0, 1.0)
     sign_k = np.where(br % 2 == 0, -1.0, 1.0)

@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .scanner import Scanner
 
@@ -143,9 +142,18 @@ class Problem:
         Rs, Ts = [], []
         for k in range(len(self.blocks)):
             dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
-            Rs.append(Rotation.from_rotvec(dw).as_matrix() @ state.R[k])
+            Rs.append(_rodrigues(dw) @ state.R[k])
             Ts.append(state.T[k] + dt)
         return State(Rs, Ts, state.calib + step[self.n_pose:])
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """exp([w]x): the same as Rotation.from_rotvec(w).as_matrix(), without its per-call overhead."""
+    theta = float(np.sqrt(w @ w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if theta < 1e-8:
+        return np.eye(3) + K + 0.5 * (K @ K)
+    return np.eye(3) + (np.sin(theta) / theta) * K + ((1.0 - np.cos(theta)) / theta**2) * (K @ K)
 
 
 @dataclass
@@ -162,13 +170,18 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
     """Levenberg-Marquardt with Marquardt scaling; few parameters, so dense linear algebra."""
     r, J = problem.evaluate(state)
     cost = float(r @ r)
-    lam = 1e-4
+    lam = 1e-8
     converged = False
     it = 0
     for it in range(1, max_iterations + 1):
         H = J.T @ J
         g = J.T @ r
-        d = np.maximum(np.diag(H), 1e-30 * max(np.diag(H).max(), 1e-300))
+        diag = np.diag(H)
+        # stationary to working precision: the gradient, scaled per parameter, vanishes
+        if cost < 1e-30 or np.all(np.abs(g) <= 1e-10 * np.sqrt(diag * cost)):
+            converged = True
+            break
+        d = np.maximum(diag, 1e-30 * max(diag.max(), 1e-300))
         while True:
             try:
                 step = -np.linalg.solve(H + lam * np.diag(d), g)
@@ -180,7 +193,7 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
             cost2 = float(r2 @ r2) if np.all(np.isfinite(r2)) else np.inf
             if cost2 <= cost:
                 break
-            lam *= 4.0
+            lam *= 10.0
             if lam > 1e16:
                 break
         if lam > 1e16:
@@ -189,10 +202,10 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
         small = _step_is_small(problem, step, state)
         gain = cost - cost2
         state, r, J, cost = new, r2, J2, cost2
-        lam = max(lam / 3.0, 1e-12)
-        if small or cost < 1e-30 or gain <= 1e-12 * cost:
+        if small or (gain <= 1e-14 * cost and lam <= 1e-10):
             converged = True
             break
+        lam = max(lam / 10.0, 1e-15)
     return Solution(state, r, J, it, converged, cost)
 
 

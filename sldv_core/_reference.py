@@ -73,7 +73,8 @@ def zeng_rotation(head_points: np.ndarray, points: np.ndarray) -> np.ndarray:
     dS = points - points.mean(axis=0)
     nL = np.linalg.norm(dL, axis=1)
     nS = np.linalg.norm(dS, axis=1)
-    keep = (nL > 0) & (nS > 0)
+    # a target at the centroid has no direction: its "unit vector" would be rounding noise
+    keep = (nL > 1e-9 * nL.max()) & (nS > 1e-9 * nS.max())
     uL, uS = dL[keep] / nL[keep, None], dS[keep] / nS[keep, None]
     # k is perpendicular to every unit(d_S) - unit(d_L): the least singular vector.
     _, _, Vt = np.linalg.svd(uS - uL)

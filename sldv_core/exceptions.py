@@ -19,9 +19,14 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "RegisterMapError",
+    "DuplicateMeasurementError",
+    "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",
     "ControllerTimeout",
+    "ModbusExceptionError",
+    "MeasurementError",
     "SLDVWarning",
     "CalibrationWarning",
 ]
@@ -71,6 +76,18 @@ class FileFormatError(SLDVError, ValueError):
     """A file is damaged, truncated, of an unknown version, or not of the expected kind."""
 
 
+class RegisterMapError(FileFormatError):
+    """A Modbus register map is malformed: the message names the entry at fault."""
+
+
+class DuplicateMeasurementError(InputError):
+    """A measurement of this (placement, point) is already in the campaign."""
+
+
+class MissingDependencyError(SLDVError, ImportError):
+    """An optional package (VTK, pyuff, pymodbus, pyvista) is needed for this and is not installed."""
+
+
 class ControllerError(SLDVError):
     """Base of the errors that come from the scanner/LDV controller link."""
 
@@ -81,6 +98,33 @@ class ControllerConnectionError(ControllerError, ConnectionError):
 
 class ControllerTimeout(ControllerError, TimeoutError):
     """The controller did not answer, settle or update in time."""
+
+
+class ModbusExceptionError(ControllerError):
+    """The controller answered a request with a Modbus exception response.
+
+    Attributes
+    ----------
+    code : int
+        Modbus exception code (1 illegal function, 2 illegal address, ...).
+    function_code : int
+    table : str
+    address : int
+        First address of the failed request (0-based).
+    count : int
+    """
+
+    def __init__(self, message: str, *, code: int, function_code: int, table: str, address: int, count: int):
+        super().__init__(message)
+        self.code = code
+        self.function_code = function_code
+        self.table = table
+        self.address = address
+        self.count = count
+
+
+class MeasurementError(ControllerError):
+    """The controller returned a measurement that cannot be used (NaN, out of range, signal lost)."""
 
 
 class SLDVWarning(UserWarning):

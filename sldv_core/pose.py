@@ -453,7 +453,9 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
                                "and inputs belong to the same targets and the same scanner")
     R0, T0, r2 = init
     mask = np.zeros(n, bool)
-    if detect and n >= 5:
+    order = np.sort(r2)
+    if detect and n >= 5 and order[-1] > 100.0 * max(order[n // 2], 1e-300):
+        # some target stands far out: start from the best-agreeing ones, add back the consistent
         mask[np.argsort(r2)[: trimmed_size(n)]] = True
     else:
         mask[:] = True

@@ -18,10 +18,15 @@ __all__ = ["main", "build_parser"]
 # (module, name, help, extra needed when its import fails)
 _SUBCOMMANDS = [
     ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
+    ("demo", "demo", "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)", None),
+    ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP server)", "modbus"),
+    ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
+    ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The ``sldv`` parser; with ``only``, just that subcommand's module is imported (fast start)."""
     from .. import __version__
 
     parser = argparse.ArgumentParser(
@@ -31,6 +36,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"sldv {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module, name, help_, extra in _SUBCOMMANDS:
+        if only is not None and name != only:
+            sub.add_parser(name, help=help_)
+            continue
         try:
             mod = importlib.import_module(f"{__name__}.{module}")
         except ImportError as exc:
@@ -54,7 +62,9 @@ def _missing(name, extra, exc):
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    names = {name for _, name, _, _ in _SUBCOMMANDS}
+    parser = build_parser(argv[0] if argv and argv[0] in names else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -48,3 +48,19 @@ def test_reference_methods_need_range_guesses(method, data_dir):
     t = read_targets(data_dir / "zeng1996_table2_simulated.csv")
     with pytest.raises(MissingRangesError, match="needs initial_ranges"):
         estimate_pose(Scanner.from_preset("zeng-1996"), t.points, t.inputs, method=method)
+
+
+def test_zeng_method_with_a_target_on_the_centroid():
+    # a 3x3 grid: the centre target has no direction from the centroid and must not vote
+    from scipy.spatial.transform import Rotation
+
+    sc = Scanner.from_preset("zeng-1996")
+    g = np.linspace(-260.0, 260.0, 3)
+    head = np.array([[x, y, 3000.0] for x in g for y in g])  # on a plane facing the head
+    R = Rotation.from_euler("xyz", [170, 20, -30], degrees=True)
+    T = np.array([200.0, -100.0, 3000.0])
+    P = T + R.apply(head)  # rounding leaves the centre target 1e-13 mm off the centroid
+    X, L = sc.inverse(head)
+    res = estimate_pose(sc, P, X, method="zeng-1996", initial_ranges=L)
+    np.testing.assert_allclose(res.translation, T, atol=1e-6)
+    np.testing.assert_allclose(res.R, R.as_matrix(), atol=1e-9)

@@ -1,0 +1,127 @@
+"""Run a simulated scanner/LDV controller: a Modbus TCP server on top of the simulated rig.
+
+The mirrors move to each command in --settle seconds, the LDV returns the
+line-of-sight velocity e . v plus noise at the current beam point, with a new
+measurement (sequence counter + 1) every --measure-period seconds once settled.
+Binds loopback by default; --port 0 picks a free port. The first line printed
+is "listening on HOST:PORT".
+
+Fault injection: --drop-after N (close each connection at its request N+1),
+--delay S [--delay-every K], --exception CODE [--exception-every K]
+[--exception-table TABLE], --freeze-counter, --force NAME=VALUE (e.g.
+--force velocity_amplitude=nan).
+
+Examples:
+  sldv controller-sim --port 5020
+  sldv controller-sim --port 0 --settle 0 --head 2 --word-order little
+  sldv controller-sim --rig mini --drop-after 50 --delay 0.5 --delay-every 7
+"""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+
+from ..exceptions import InputError
+from ..modbus.regmap import RegisterMap
+from ..modbus.server import ControllerSimulator, Faults  # needs pymodbus: `sldv --help` then says what to install
+
+NAME = "controller-sim"
+HELP = "simulated scanner/LDV controller (Modbus TCP server) on top of the simulated rig"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, loopback only)")
+    p.add_argument("--port", type=int, default=5020, help="TCP port (default: 5020; 0 = pick a free one)")
+    p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
+    p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
+    p.add_argument("--rig", choices=("default", "mini"), default="default",
+                   help="simulated rig: default = SimulatedRig.default() (3 heads), mini = flat plate, 1 head")
+    p.add_argument("--head", type=int, default=0, help="head placement of the rig to play (default: 0)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the rig and of the LDV noise")
+    p.add_argument("--settle", type=float, default=0.02, metavar="S", help="mirror settle time, s (default 0.02)")
+    p.add_argument("--measure-period", type=float, default=0.005, metavar="S",
+                   help="demodulation time per measurement, s (default 0.005; 0 = fresh on every read)")
+    p.add_argument("--ldv-range", type=float, default=100.0, metavar="MM_S_PER_V", help="LDV range, mm/s/V")
+    p.add_argument("--initial-counter", type=int, default=0, help="first sequence counter value")
+    f = p.add_argument_group("fault injection")
+    f.add_argument("--drop-after", type=int, metavar="N", help="drop each connection after N requests")
+    f.add_argument("--delay", type=float, default=0.0, metavar="S", help="delay replies by S seconds")
+    f.add_argument("--delay-every", type=int, default=1, metavar="K", help="delay only every K-th request")
+    f.add_argument("--exception", type=int, metavar="CODE", help="answer with Modbus exception CODE")
+    f.add_argument("--exception-every", type=int, default=1, metavar="K", help="... on every K-th request")
+    f.add_argument("--exception-table", choices=("holding", "input", "coil", "discrete"),
+                   help="... only for requests to this table")
+    f.add_argument("--freeze-counter", action="store_true", help="the sequence counter never advances")
+    f.add_argument("--force", action="append", default=[], metavar="NAME=VALUE",
+                   help="force a quantity to VALUE on every read (repeatable; nan/inf allowed)")
+
+
+def _parse_force(items, rmap) -> dict:
+    out = {}
+    for item in items:
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise InputError(f"--force expects NAME=VALUE; got {item!r}")
+        reg = rmap[name.strip()]
+        if reg.is_bit:
+            if val.strip().lower() not in ("0", "1", "true", "false"):
+                raise InputError(f"--force {name}: a status bit takes 0/1/true/false; got {val!r}")
+            out[reg.name] = val.strip().lower() in ("1", "true")
+        else:
+            try:
+                out[reg.name] = float(val)
+            except ValueError:
+                raise InputError(f"--force {name}: not a number: {val!r}") from None
+    return out
+
+
+def build(args):
+    """The ControllerSimulator the arguments describe (not started)."""
+    rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
+    if args.word_order:
+        rmap = rmap.with_word_order(args.word_order)
+    if args.rig == "mini":
+        from ..modbus._minirig import MiniRig
+
+        rig = MiniRig(seed=args.seed)
+    else:
+        from ..sim import SimulatedRig
+
+        rig = SimulatedRig.default(seed=args.seed)
+    faults = Faults(drop_after=args.drop_after, delay_s=args.delay, delay_every=args.delay_every,
+                    exception_code=args.exception, exception_every=args.exception_every,
+                    exception_table=args.exception_table, freeze_counter=args.freeze_counter,
+                    force=_parse_force(args.force, rmap))
+    return ControllerSimulator(rig, head=args.head, register_map=rmap, settle_time_s=args.settle,
+                               measure_period_s=args.measure_period, ldv_range=args.ldv_range,
+                               initial_counter=args.initial_counter, seed=args.seed, faults=faults)
+
+
+def run(args) -> int:
+    if not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be 0..65535; got {args.port}")
+    sim = build(args)
+
+    def ready(port):
+        print(f"listening on {args.host}:{port}", flush=True)
+        if args.host not in ("127.0.0.1", "localhost", "::1"):
+            print(f"sldv controller-sim: warning: bound to {args.host}, reachable from the network",
+                  file=sys.stderr, flush=True)
+
+    try:
+        asyncio.run(sim.serve(args.host, args.port, ready=ready))
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.controller_sim``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

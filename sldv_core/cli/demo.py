@@ -1,0 +1,236 @@
+"""Run a whole 3D SLDV campaign on the simulated rig and report against the known truth.
+
+A cantilever plate vibrates with a known 3D operational deflection shape; one
+scanning head is set up in turn at three placements. For each: registration on
+7 targets (pose by maximum likelihood with the known input noise), aiming at the
+measurement grid (with a visibility check when VTK is installed), and the scan,
+each measurement appended to the campaign file as it arrives. Then fusion of
+the three line-of-sight velocities into the 3D ODS with its uncertainty (LDV
+noise and pose covariances), a UFF export and a text report.
+
+Writes into --out: campaign.sldv (SQLite campaign file), campaign.uff
+(datasets 15, 55, 58) and report.txt.
+
+Examples:
+  sldv demo
+  sldv demo --out /tmp/run --seed 3 --points 400 --quiet
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "demo"
+HELP = "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)"
+
+PICTURE_NOTE = "ODS picture: not yet (waits for the PyVista plugin issue)"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--out", metavar="DIR", default="./sldv-demo-output",
+                   help="output folder (default: ./sldv-demo-output)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise (default: 0)")
+    p.add_argument("--points", type=int, default=150, metavar="N",
+                   help="about how many measurement points on the plate (default: 150)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr and no report on stdout")
+
+
+def run(args) -> int:
+    from ..exceptions import InputError
+
+    if args.points < 1:
+        raise InputError(f"--points must be at least 1; got {args.points}")
+    progress = None if args.quiet else _Progress(sys.stderr)
+    result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress)
+    if args.quiet:
+        print(f"sldv demo: wrote {result['report_path']}")
+    else:
+        print(result["report"], end="")
+    return 0
+
+
+class _Progress:
+    """One line per stage and a counter for the scan, on a text stream."""
+
+    def __init__(self, stream):
+        self.stream = stream
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+        self._last = -1
+
+    def stage(self, text: str) -> None:
+        print(text, file=self.stream, flush=True)
+
+    def count(self, label: str, k: int, n: int) -> None:
+        if self.tty:
+            end = "\n" if k == n else ""
+            print(f"\r  {label}: {k}/{n}", end=end, file=self.stream, flush=True)
+        else:  # a log file, not a terminal: one line at the start and at every quarter
+            q = (4 * k) // max(n, 1)
+            if q != self._last:
+                print(f"  {label}: {k}/{n}", file=self.stream, flush=True)
+            self._last = -1 if k == n else q
+
+
+def _silent():
+    class _S:
+        def stage(self, text):
+            pass
+
+        def count(self, label, k, n):
+            pass
+
+    return _S()
+
+
+def _vtk_available() -> bool:
+    try:
+        import vtkmodules.vtkCommonDataModel  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None) -> dict:
+    """The demo's pipeline; returns the report text, paths and the numbers behind the report."""
+    from .. import __version__
+    from ..aiming import aim, make_scan_list
+    from ..campaign import Campaign
+    from ..fusion import fuse, line_of_sight, pose_direction_covariance
+    from ..pose import estimate_pose
+    from ..report import fusion_summary, placement_row, pose_table
+    from ..sim import SimulatedRig
+
+    t0 = time.perf_counter()
+    prog = progress or _silent()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rig = SimulatedRig.default(seed=seed, n_points=n_points)
+    n_stages = 6
+    prog.stage(f"[1/{n_stages}] simulated rig: cantilever plate 300 x 200 x 5 mm in its clamp, "
+               f"{rig.mesh.n_faces} triangles, {len(rig.point_ids)} points, ODS at {rig.frequency_hz:g} Hz, "
+               f"{len(rig.heads)} head placements (seed {seed})")
+    camp_path = out / "campaign.sldv"
+    camp = Campaign.create(camp_path, overwrite=True, name="sldv demo: simulated cantilever plate",
+                           description=f"simulated by sldv {__version__} with seed {seed}", mesh=rig.mesh,
+                           point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
+                           meta={"reference_channel": "excitation force, N (the phase reference)",
+                                 "frequency_hz": rig.frequency_hz, "seed": seed,
+                                 "input_sigma_V": rig.input_sigma, "ldv_sigma_mm_s": rig.ldv_sigma})
+    use_vtk = _vtk_available()
+    results, aims, pids = [], [], []
+    stage = 2
+    with camp:
+        for k, true_pose in enumerate(rig.heads):
+            targets = rig.register(k)
+            res = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, method="ml",
+                                input_sigma=rig.input_sigma)
+            pid = camp.add_placement(rig.scanner, targets=targets, pose=res, true_pose=true_pose,
+                                     meta={"simulated": True})
+            ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals,
+                     mesh=rig.mesh if use_vtk else None)
+            scan = make_scan_list(ar, rig.point_ids)
+            vis = "visibility checked with VTK" if use_vtk else "visibility NOT checked (vtk is not importable)"
+            prog.stage(f"[{stage}/{n_stages}] placement {pid}: registered on {len(targets)} targets "
+                       f"(rms residual {res.rms_residual_input:.2g} V); aimed: {len(scan)} of "
+                       f"{len(rig.point_ids)} points ok, {vis}")
+            # The scan: the LDV reads at the aimed inputs; each reading is durable before the next.
+            done = camp.measured_points(pid)
+            for j, (point_id, inputs) in enumerate(zip(scan.point_ids, scan.inputs), start=1):
+                if point_id not in done:
+                    value = rig.measure_los(k, inputs[None, :])
+                    camp.append_measurement(pid, point_id, value, frequency_hz=[rig.frequency_hz],
+                                            reference=[1.0 + 0.0j], inputs=inputs)
+                prog.count(f"scan {pid}", j, len(scan))
+            results.append(res)
+            aims.append(ar)
+            pids.append(pid)
+            stage += 1
+
+    prog.stage(f"[{stage}/{n_stages}] fusion: reloading {camp_path.name} and fusing {len(pids)} placements")
+    loaded = Campaign.load(camp_path)
+    values, inputs, freq = loaded.stack()
+    n, h = values.shape[:2]
+    e = np.empty((n, h, 3))
+    e_cov = np.empty((n, h, 3, 3))
+    signs = []
+    for j, pid in enumerate(loaded.placements):
+        pl = loaded.placements[pid]
+        have = np.isfinite(inputs[:, j]).all(axis=1)
+        e[:, j] = -aims[j].directions  # used only where the point was not measured (fusion skips it)
+        if have.any():
+            e[have, j] = line_of_sight(pl.scanner, pl.pose, inputs[have, j])
+        e_cov[:, j] = pose_direction_covariance(pl.pose.covariance, e[:, j])
+        signs.append(pl.ldv_sign)
+    fusion = fuse(e, values, v_sigma=rig.ldv_sigma, e_cov=e_cov, sign=signs)
+    truth = rig.velocity(loaded.points)
+    fusion_text, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)
+    stage += 1
+
+    from ..uff import export_uff
+
+    uff_path = out / "campaign.uff"
+    try:
+        counts = export_uff(uff_path, loaded, ods=fusion.velocity, ods_frequency_hz=freq)
+        uff_line = (f"UFF export: {uff_path.name} (datasets 15: {counts[15]}, 55: {counts[55]}, "
+                    f"58: {counts[58]})")
+    except Exception as exc:  # pyuff missing (InputError) or failing: the rest of the demo still stands
+        uff_path = None
+        uff_line = f"UFF export: not written ({exc})"
+    prog.stage(f"[{stage}/{n_stages}] {uff_line}; {PICTURE_NOTE}")
+
+    rows = [placement_row(pid, res, rig.heads[k]) for k, (pid, res) in enumerate(zip(pids, results))]
+    aim_lines = []
+    for pid, ar in zip(pids, aims):
+        inc = ar.incidence_deg[ar.ok] if ar.ok.any() else np.array([np.nan])
+        why = {"hidden behind the structure": int((~ar.visible).sum()),
+               "outside the scanner limits": int((~ar.within_limits).sum()),
+               "grazing": int((ar.incidence_deg > ar.max_incidence_deg).sum())}
+        skipped = ", ".join(f"{k} {w}" for w, k in why.items() if k)
+        aim_lines.append(f"{pid}: {int(ar.ok.sum())} of {len(ar)} points ok" + (f" ({skipped})" if skipped else "")
+                         + f"; inputs within [{ar.inputs[:, 0].min():.2f}, {ar.inputs[:, 0].max():.2f}] x "
+                         f"[{ar.inputs[:, 1].min():.2f}, {ar.inputs[:, 1].max():.2f}] V; incidence "
+                         f"{np.nanmin(inc):.1f}-{np.nanmax(inc):.1f} deg")
+    wall = time.perf_counter() - t0
+    report = "\n".join([
+        "sldv demo report",
+        "================",
+        f"sldv {__version__}, seed {seed}, {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M:%S} UTC",
+        "",
+        f"structure: cantilever aluminium plate 300 x 200 x 5 mm in a clamp block; mesh of "
+        f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
+        f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
+        f"max |v| {np.abs(truth).max():.4g} mm/s",
+        f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
+        "(real and imaginary parts)",
+        "LDV sign (+1: motion toward the head reads positive): "
+        + ", ".join(f"{pid} {pl.ldv_sign:+d}" for pid, pl in loaded.placements.items()),
+        "",
+        "Head placements (pose method ml; dT, dR = error of the estimate vs the true pose;",
+        "Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)",
+        pose_table(rows),
+        "",
+        "Aiming" + ("" if use_vtk else " (vtk not importable: hidden points were NOT checked)"),
+        *aim_lines,
+        "",
+        f"Fusion ({len(pids)} placements, weighted least squares, uncertainty from LDV noise and pose covariances)",
+        fusion_text,
+        "",
+        "Files",
+        f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)",
+        uff_line,
+        PICTURE_NOTE,
+        f"wall time: {wall:.2f} s",
+    ]) + "\n"
+    report_path = out / "report.txt"
+    from .._atomic import atomic_write_text
+
+    atomic_write_text(report_path, report)
+    prog.stage(f"done in {wall:.1f} s: report {report_path}")
+    return {"report": report, "report_path": report_path, "campaign_path": camp_path, "uff_path": uff_path,
+            "fusion": fusion, "truth": truth, "fusion_stats": fusion_stats, "pose_rows": rows,
+            "wall_time_s": wall, "campaign": loaded, "rig": rig}

@@ -1,0 +1,98 @@
+"""Fill a registration-target list from the mirror feedback while you aim at each target.
+
+For each target (--target NAME X Y Z, repeatable, or --targets FILE.csv with
+name,x,y,z columns), aim the beam at it with the controller's own means
+(joystick, vendor software) and press Enter; the helper then averages
+--samples readings of the mirror feedback with the settled bit set and writes
+TARGETS.csv (name,x,y,z,vx,vy) for `sldv pose`. Prompts go to stderr. With
+--interval S it does not wait for Enter but records every S seconds.
+
+Examples:
+  sldv register-targets --targets plate_targets.csv --out head1_targets.csv --port 5020
+  sldv register-targets --target T1 0 0 0 --target T2 300 0 0 --target T3 0 200 0 --out t.csv
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import time
+from pathlib import Path
+
+from ..exceptions import FileFormatError, InputError
+from .scan import add_link_arguments, controller_from
+
+NAME = "register-targets"
+HELP = "record the mirror feedback on each registration target into a target CSV for `sldv pose`"
+
+
+def add_arguments(p) -> None:
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--target", nargs=4, action="append", metavar=("NAME", "X", "Y", "Z"),
+                     help="a target and its structure coordinates, mm (repeatable)")
+    src.add_argument("--targets", metavar="FILE.csv", help="CSV with name,x,y,z columns ('#' comments)")
+    p.add_argument("--out", required=True, metavar="TARGETS.csv", help="target file to write")
+    add_link_arguments(p)
+    p.add_argument("--samples", type=int, default=5, help="feedback readings averaged per target")
+    p.add_argument("--interval", type=float, metavar="S", help="record every S seconds instead of on Enter")
+
+
+def _read_names(path):
+    p = Path(path)
+    try:
+        lines = [s for s in p.read_text(encoding="utf-8").splitlines() if s.strip() and not s.lstrip().startswith("#")]
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    rows = list(csv.reader(lines))
+    if not rows or [c.strip() for c in rows[0][:4]] != ["name", "x", "y", "z"]:
+        raise FileFormatError(f"{p}: expected a header starting name,x,y,z")
+    out = []
+    for k, row in enumerate(rows[1:], start=2):
+        if len(row) < 4:
+            raise FileFormatError(f"{p}, row {k}: expected name,x,y,z; got {row}")
+        out.append(row[:4])
+    return out
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from .._atomic import atomic_write_text
+    from ..modbus.runner import record_targets
+
+    rows = args.target if args.target else _read_names(args.targets)
+    try:
+        names = [r[0] for r in rows]
+        points = np.array([[float(c) for c in r[1:4]] for r in rows])
+    except ValueError as exc:
+        raise InputError(f"target coordinates must be numbers (mm): {exc}") from None
+
+    def wait(name, k):
+        x, y, z = points[k]
+        if args.interval is not None:
+            print(f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm); recording in {args.interval:g} s",
+                  file=sys.stderr, flush=True)
+            time.sleep(args.interval)
+            return
+        print(f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm) and press Enter",
+              file=sys.stderr, flush=True)
+        if not sys.stdin.readline():
+            raise InputError(f"input ended before target {name!r} was recorded")
+
+    with controller_from(args) as ctl:
+        ts = record_targets(ctl, names, points, wait=wait, samples=args.samples)
+    atomic_write_text(Path(args.out), "# sldv register-targets: inputs = mirror feedback, V\n" + ts.to_csv())
+    for n, (vx, vy) in zip(ts.names, ts.inputs):
+        print(f"{n}: {vx:.5f} {vy:.5f} V")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.register_targets``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

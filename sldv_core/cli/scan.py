@@ -1,0 +1,108 @@
+"""Scan one head placement through the scanner/LDV controller (Modbus TCP).
+
+Drives aim -> settle -> measure for every point of SCANLIST.csv (as written by
+the aiming step: order,point_id,vx,vy) and appends each measurement to OUT as
+it arrives: a campaign file (sldv_core.campaign; the placement and the points
+must already be in it) or, for OUT ending in .jsonl, a JSON-lines file. Points
+already in OUT for this placement are skipped, so re-running an interrupted
+scan resumes it. Exit status: 0 all measured, 1 error (the link failed; run
+again to resume), 3 some points gave unusable readings (listed).
+
+Examples:
+  sldv scan head1.scan.csv --out test.sldv --placement P1 --port 5020
+  sldv scan head1.scan.csv --out head1.jsonl --placement P1 --host 192.168.0.10 --port 502
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from ..modbus.client import ScannerController  # needs pymodbus: `sldv --help` then says what to install
+from ..modbus.regmap import RegisterMap
+
+NAME = "scan"
+HELP = "scan one head's scan list through the Modbus controller into a campaign file (resumable)"
+
+
+def add_link_arguments(p) -> None:
+    """Options shared by the subcommands that talk to the controller."""
+    p.add_argument("--host", default="127.0.0.1", help="controller address (default: 127.0.0.1)")
+    p.add_argument("--port", type=int, default=5020, help="controller Modbus TCP port (default: 5020)")
+    p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
+    p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
+    p.add_argument("--device-id", type=int, help="Modbus device id (default: the map's)")
+    p.add_argument("--timeout", type=float, default=1.0, metavar="S", help="reply timeout per request, s")
+    p.add_argument("--retries", type=int, default=3, help="retries of a failed request (with reconnect)")
+
+
+def controller_from(args, **kwargs):
+    rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
+    if args.word_order:
+        rmap = rmap.with_word_order(args.word_order)
+    return ScannerController(args.host, args.port, register_map=rmap, device_id=args.device_id,
+                             timeout_s=args.timeout, retries=args.retries, **kwargs)
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scan_list", metavar="SCANLIST.csv", help="scan list of the head (order,point_id,vx,vy)")
+    p.add_argument("--out", required=True, metavar="FILE", help="campaign file, or FILE.jsonl")
+    p.add_argument("--placement", required=True, metavar="ID", help="placement id the measurements belong to")
+    add_link_arguments(p)
+    p.add_argument("--tolerance", type=float, default=0.01, metavar="V", help="aim tolerance of the feedback, V")
+    p.add_argument("--settle-timeout", type=float, default=5.0, metavar="S", help="longest wait to settle, s")
+    p.add_argument("--measure-timeout", type=float, default=5.0, metavar="S",
+                   help="longest wait for a new measurement, s")
+    p.add_argument("--on-bad", choices=("skip", "raise"), default="skip",
+                   help="unusable reading: skip the point (default) or stop")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def open_sink(path):
+    """A JsonLinesSink for *.jsonl, else the campaign file opened for appends."""
+    p = Path(path)
+    if p.suffix == ".jsonl":
+        from ..modbus.runner import JsonLinesSink
+
+        return JsonLinesSink(p)
+    from ..campaign import Campaign
+
+    return Campaign.open(p)
+
+
+def run(args) -> int:
+    from ..aiming import read_scan_list
+    from ..modbus.runner import run_scan
+
+    scan_list = read_scan_list(args.scan_list)
+    sink = open_sink(args.out)
+    n = len(scan_list)
+
+    def progress(k, total, pid, m):
+        if not args.quiet:
+            print(f"[{k}/{total}] {pid}: {m.amplitude_mm_s:.4g} mm/s at {m.phase_deg:.1f} deg "
+                  f"(signal {m.signal_level:.0f} %)", file=sys.stderr, flush=True)
+
+    try:
+        with controller_from(args, tolerance_v=args.tolerance, settle_timeout_s=args.settle_timeout,
+                             measure_timeout_s=args.measure_timeout) as ctl:
+            report = run_scan(ctl, scan_list, sink, args.placement, progress=progress, on_bad=args.on_bad)
+    finally:
+        close = getattr(sink, "close", None)
+        if close:
+            close()
+    print(report.summary())
+    if n and not args.quiet:
+        print(f"{report.points_per_s:.1f} points/s", file=sys.stderr)
+    return 0 if report.complete else 3
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.scan``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,389 @@
+"""Controller simulator: a Modbus TCP server that plays the scanner/LDV controller.
+
+Built on pymodbus 3.16's simulator datastore (:class:`pymodbus.simulator.SimDevice`
+with one :class:`~pymodbus.simulator.SimData` per mapped quantity, in separate
+coil / discrete / holding / input blocks, so unmapped addresses answer
+"illegal data address"). The dynamic behaviour comes from the device's
+``action`` hook, which pymodbus awaits on every access before it reads or
+writes the registers: a write of the mirror commands starts a move, a read
+fills the registers from the rig state at that instant (feedback, status bits,
+the latest demodulated measurement). Dropping a connection needs the
+connection itself, so that one fault lives in a small subclass of pymodbus's
+request handler.
+
+Rig protocol (what the simulator needs of ``rig``): ``heads`` (list of Pose),
+``frequency_hz``, and either ``scanner``, ``beam_hit(head, inputs)``,
+``velocity(points)`` and ``ldv_sigma`` (then ``e . v`` is computed once per
+command and each measurement adds fresh complex noise of ``ldv_sigma`` per
+part, like the rig's own ``measure_los``) or just ``measure_los(head, inputs,
+*, rng) -> complex (n,)`` (NaN where the beam misses), called per measurement. :class:`sldv_core.sim.SimulatedRig` and the
+internal :class:`~sldv_core.modbus._minirig.MiniRig` both fit.
+
+Timing model: after a command the mirrors move linearly to it in
+``settle_time_s`` and then report settled; the demodulator restarts on every
+command and completes one measurement every ``measure_period_s`` after
+settling (each bumps the sequence counter), so a counter that advanced after
+the settled bit was seen belongs to a measurement taken entirely at the new
+point. With ``measure_period_s = 0`` every read of the input table after
+settling yields a fresh measurement.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymodbus.constants import ExcCodes
+from pymodbus.server import ModbusTcpServer
+from pymodbus.server.requesthandler import ServerRequestHandler
+from pymodbus.simulator import DataType, SimData, SimDevice
+
+from ..exceptions import ControllerError, InputError
+from .codec import decode_value, encode_value
+from .regmap import RegisterMap
+
+__all__ = ["ControllerSimulator", "Faults"]
+
+# pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
+logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+
+_FC_TABLE = {1: "coil", 5: "coil", 15: "coil", 2: "discrete", 3: "holding", 6: "holding", 16: "holding",
+             22: "holding", 23: "holding", 4: "input"}
+
+
+@dataclass
+class Faults:
+    """Fault injection of the controller simulator (may be changed while it runs).
+
+    Attributes
+    ----------
+    drop_after : int or None
+        Close every connection, without replying, when it sends its request
+        number ``drop_after + 1``.
+    delay_s : float
+        Delay the reply to every ``delay_every``-th request by this much, seconds.
+    exception_code : int or None
+        Answer every ``exception_every``-th request (to ``exception_table`` only,
+        if given) with this Modbus exception code.
+    freeze_counter : bool
+        The sequence counter (and the measurement) stop updating.
+    force : dict
+        Quantity name -> value written over the simulated value on every read
+        (e.g. ``{"velocity_amplitude": float("nan")}``).
+    """
+
+    drop_after: int | None = None
+    delay_s: float = 0.0
+    delay_every: int = 1
+    exception_code: int | None = None
+    exception_every: int = 1
+    exception_table: str | None = None
+    freeze_counter: bool = False
+    force: dict = field(default_factory=dict)
+
+
+class _Handler(ServerRequestHandler):
+    """pymodbus's per-connection handler, plus the connection-drop fault."""
+
+    def __init__(self, owner, *args):
+        super().__init__(owner, *args)
+        self._served = 0
+
+    async def handle_request(self):
+        faults = self.server.sim.faults
+        if self.last_pdu and faults.drop_after is not None:
+            self._served += 1
+            if self._served > faults.drop_after:
+                self.server.sim.dropped += 1
+                self.close()
+                return
+        await super().handle_request()
+
+
+class _Server(ModbusTcpServer):
+    def __init__(self, sim, context, **kwargs):
+        self.sim = sim
+        super().__init__(context, **kwargs)
+
+    def callback_new_connection(self):
+        return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
+
+
+class ControllerSimulator:
+    """A simulated scanner/LDV controller on top of a simulated rig.
+
+    Parameters
+    ----------
+    rig : object, optional
+        The rig (see the module docstring); default: :class:`sldv_core.sim.SimulatedRig` ``.default()``.
+    head : int
+        Which head placement of the rig the controller drives.
+    register_map : RegisterMap, optional
+        Default: :meth:`RegisterMap.default`.
+    settle_time_s : float
+        Mirror move + settle time after each command, seconds.
+    measure_period_s : float
+        Demodulation time of one measurement, seconds (0: one per read).
+    ldv_range : float
+        LDV range reported, mm/s per V (full scale 10 V: over-range above 10 * ldv_range).
+    signal_level : float
+        Reported signal level, %, where the beam hits the structure.
+    initial_counter : int
+        First value of the sequence counter (to exercise its wrap at 2**32).
+    seed : int
+        Seeds the LDV noise.
+    faults : Faults, optional
+
+    Examples
+    --------
+    >>> from sldv_core.modbus._minirig import MiniRig
+    >>> sim = ControllerSimulator(MiniRig(), settle_time_s=0.0)
+    >>> port = sim.start()            # loopback, ephemeral port
+    >>> port > 0
+    True
+    >>> sim.stop()
+    """
+
+    def __init__(self, rig=None, *, head: int = 0, register_map: RegisterMap | None = None,
+                 settle_time_s: float = 0.02, measure_period_s: float = 0.005, ldv_range: float = 100.0,
+                 signal_level: float = 85.0, initial_counter: int = 0, seed: int = 0,
+                 faults: Faults | None = None, device_id: int | None = None):
+        if rig is None:
+            from ..sim import SimulatedRig
+
+            rig = SimulatedRig.default()
+        self.rig = rig
+        if not 0 <= int(head) < len(rig.heads):
+            raise InputError(f"head must be 0..{len(rig.heads) - 1}; got {head}")
+        self.head = int(head)
+        self.map = register_map or RegisterMap.default()
+        if settle_time_s < 0 or measure_period_s < 0:
+            raise InputError("settle_time_s and measure_period_s must be >= 0")
+        self.settle_time_s, self.measure_period_s = float(settle_time_s), float(measure_period_s)
+        self.ldv_range, self.signal_level = float(ldv_range), float(signal_level)
+        self.faults = faults or Faults()
+        self.device_id = self.map.device_id if device_id is None else int(device_id)
+        self.rng = np.random.default_rng(seed)
+        self.requests = 0  # requests that reached the datastore
+        self.dropped = 0  # connections dropped by the fault
+        self.measurements = 0
+        self._cmd = np.zeros(2)
+        self._from = np.zeros(2)
+        self._t_cmd = time.monotonic() - self.settle_time_s  # powered up at (0, 0), settled
+        self._seq = int(initial_counter) & 0xFFFFFFFF
+        self._n_done = 0
+        self._meas = {"velocity_amplitude": 0.0, "velocity_phase": 0.0, "signal_level": 0.0,
+                      "signal_ok": False, "over_range": False}
+        # rigs with scanner/heads/beam_hit/velocity/ldv_sigma get e . v computed once per command (fast);
+        # others are asked measure_los() for every measurement
+        self._exact = all(hasattr(rig, a) for a in ("scanner", "beam_hit", "velocity", "ldv_sigma"))
+        self._los_cache = None
+        self._thread = None
+        self._loop = None
+        self._stop = None
+        self._server = None
+        self.host, self.port = None, None
+
+    # -- datastore ---------------------------------------------------------
+    def device(self) -> SimDevice:
+        """The pymodbus SimDevice (four separate blocks, one SimData per quantity)."""
+        blocks = []
+        for table in ("coil", "discrete", "holding", "input"):
+            regs = self.map.in_table(table)
+            if not regs and table in ("coil", "discrete"):
+                # pymodbus wants a non-empty BITS block; one unused bit at 0
+                blocks.append([SimData(0, values=False, datatype=DataType.BITS)])
+            elif not regs:
+                blocks.append([SimData(0, datatype=DataType.INVALID)])
+            elif table in ("coil", "discrete"):
+                blocks.append([SimData(r.address, values=False, datatype=DataType.BITS) for r in regs])
+            else:
+                blocks.append([SimData(r.address, count=r.width, values=0, datatype=DataType.REGISTERS)
+                               for r in regs])
+        return SimDevice(self.device_id, simdata=tuple(blocks), action=self._action)
+
+    async def _action(self, function_code, start_address, address, count, registers, set_values):
+        self.requests += 1
+        f = self.faults
+        table = _FC_TABLE.get(function_code, "holding")
+        if f.delay_s > 0 and self.requests % max(1, f.delay_every) == 0:
+            await asyncio.sleep(f.delay_s)
+        if f.exception_code and (f.exception_table in (None, table)) \
+                and self.requests % max(1, f.exception_every) == 0:
+            return ExcCodes(int(f.exception_code))
+        now = time.monotonic()
+        if set_values is not None:
+            if table == "holding":
+                new = list(registers)
+                new[address - start_address:address - start_address + len(set_values)] = set_values
+                self._written(new, start_address, now)
+            return None
+        if table in ("input", "discrete"):
+            self._fill(table, start_address, registers, now)
+        return None
+
+    def _written(self, words, start, now) -> None:
+        cmd = []
+        for name in ("mirror_x_command", "mirror_y_command"):
+            r = self.map[name]
+            cmd.append(float(decode_value(r, words[r.address - start:r.end - start])))
+        cmd = np.array(cmd)
+        if not np.array_equal(cmd, self._cmd):
+            self._from = self._position(now)[0]
+            self._cmd, self._t_cmd, self._n_done = cmd, now, 0
+
+    def _position(self, now):
+        if self.settle_time_s <= 0 or now >= self._t_cmd + self.settle_time_s:
+            return self._cmd.copy(), True
+        frac = (now - self._t_cmd) / self.settle_time_s
+        return self._from + (self._cmd - self._from) * frac, False
+
+    def _clean_los(self) -> complex:
+        """Noise-free ``e . v`` at the current command, cached per command (one ray cast per point)."""
+        key = (self._cmd[0], self._cmd[1])
+        if self._los_cache is None or self._los_cache[0] != key:
+            rig, x = self.rig, self._cmd[None, :]
+            pts, hit = rig.beam_hit(self.head, x)
+            pose = rig.heads[self.head]
+            _, u = rig.scanner.rays(x)
+            e = -(u @ pose.R.T)[0]  # from the point toward the head (spec section 4)
+            v = complex(e @ rig.velocity(pts)[0]) if bool(hit[0]) else complex("nan")
+            self._los_cache = (key, v)
+        return self._los_cache[1]
+
+    def _measure(self) -> None:
+        if self._exact:
+            v = self._clean_los()
+            # the rig's noise model: ldv_sigma is the std of the real and of the imaginary part
+            v += self.rig.ldv_sigma * complex(self.rng.standard_normal(), self.rng.standard_normal())
+        else:
+            v = complex(self.rig.measure_los(self.head, self._cmd[None, :], rng=self.rng)[0])
+        self.measurements += 1
+        if not (math.isfinite(v.real) and math.isfinite(v.imag)):  # beam misses the structure
+            self._meas = {"velocity_amplitude": 0.0, "velocity_phase": 0.0, "signal_level": 0.0,
+                          "signal_ok": False, "over_range": False}
+            return
+        amp = abs(v)
+        self._meas = {"velocity_amplitude": amp, "velocity_phase": math.degrees(math.atan2(v.imag, v.real)),
+                      "signal_level": self.signal_level, "signal_ok": True,
+                      "over_range": amp > 10.0 * self.ldv_range}
+
+    def _update(self, now) -> tuple:
+        pos, settled = self._position(now)
+        if settled and not self.faults.freeze_counter:
+            if self.measure_period_s > 0:
+                k = int((now - (self._t_cmd + self.settle_time_s)) / self.measure_period_s)
+                if k > self._n_done:
+                    self._seq = (self._seq + k - self._n_done) & 0xFFFFFFFF
+                    self._n_done = k
+                    self._measure()
+            else:
+                self._seq = (self._seq + 1) & 0xFFFFFFFF
+                self._measure()
+        return pos, settled
+
+    def values(self, now: float | None = None) -> dict:
+        """Current engineering values of every mapped quantity (forced faults applied)."""
+        pos, settled = self._update(time.monotonic() if now is None else now)
+        vals = {"mirror_x_command": self._cmd[0], "mirror_y_command": self._cmd[1],
+                "mirror_x_feedback": pos[0], "mirror_y_feedback": pos[1], "ldv_range": self.ldv_range,
+                "reference_frequency": float(self.rig.frequency_hz), "sequence_counter": self._seq,
+                "scanner_settled": settled, "laser_on": True, **self._meas}
+        vals.update(self.faults.force)
+        return vals
+
+    def _fill(self, table, start, registers, now) -> None:
+        regs = self.map.in_table(table)
+        if table == "input":
+            vals = self.values(now)
+            for r in regs:
+                if r.name in vals:
+                    words = encode_value(r, _clip(r, vals[r.name]))
+                    registers[r.address - start:r.end - start] = words
+            return
+        # bit block: 16 bits per register, bit a at register a // 16, LSB first
+        _, settled = self._position(now)
+        vals = {"scanner_settled": settled, "laser_on": True, "signal_ok": self._meas["signal_ok"],
+                "over_range": self._meas["over_range"], **self.faults.force}
+        for r in regs:
+            if r.name in vals:
+                k, bit = r.address // 16 - start, r.address % 16
+                if vals[r.name]:
+                    registers[k] |= 1 << bit
+                else:
+                    registers[k] &= ~(1 << bit) & 0xFFFF
+
+    # -- serving -----------------------------------------------------------
+    async def serve(self, host: str = "127.0.0.1", port: int = 0, *, ready=None) -> None:
+        """Serve until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+        self._loop = asyncio.get_running_loop()
+        self._stop = asyncio.Event()
+        self._server = _Server(self, self.device(), address=(host, int(port)))
+        try:
+            await self._server.serve_forever(background=True)
+        except RuntimeError as exc:
+            raise ControllerError(f"controller simulator cannot listen on {host}:{port}: {exc}") from None
+        self.host, self.port = host, self._server.transport.sockets[0].getsockname()[1]
+        if ready:
+            ready(self.port)
+        try:
+            await self._stop.wait()
+        finally:
+            await self._server.shutdown()
+
+    def start(self, host: str = "127.0.0.1", port: int = 0, *, timeout_s: float = 5.0) -> int:
+        """Serve in a background thread; returns the port (an ephemeral one for ``port=0``)."""
+        if self._thread is not None:
+            raise ControllerError("controller simulator already running")
+        ready = threading.Event()
+        errors = []
+
+        def main():
+            try:
+                asyncio.run(self.serve(host, port, ready=lambda p: ready.set()))
+            except BaseException as exc:  # reported to the starting thread
+                errors.append(exc)
+                ready.set()
+
+        self._thread = threading.Thread(target=main, name="sldv-controller-sim", daemon=True)
+        self._thread.start()
+        if not ready.wait(timeout_s) or errors:
+            self._thread = None
+            if errors:
+                raise errors[0]
+            raise ControllerError(f"controller simulator did not start within {timeout_s} s")
+        return self.port
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop serving and close every connection (like switching the controller off)."""
+        if self._thread is None:
+            return
+        if self._loop is not None and self._stop is not None:
+            self._loop.call_soon_threadsafe(self._stop.set)
+        self._thread.join(timeout_s)
+        self._thread = None
+
+    def __enter__(self):
+        if self._thread is None:
+            self.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def _clip(reg, value):
+    """Keep simulated (not forced) values inside what the register type can hold."""
+    if reg.type == "float32" or not isinstance(value, (int, float)) or isinstance(value, bool):
+        return value
+    if isinstance(value, float) and not math.isfinite(value):
+        return 0
+    lo, hi = {"uint16": (0, 0xFFFF), "int16": (-0x8000, 0x7FFF), "uint32": (0, 0xFFFFFFFF),
+              "int32": (-0x80000000, 0x7FFFFFFF)}[reg.type]
+    return min(max(value / reg.scale, lo), hi) * reg.scale
+

@@ -1,0 +1,175 @@
+"""Export to Universal File Format: nodes (dataset 15), fused ODS (55), measured spectra (58).
+
+Uses ``pyuff`` (``pip install pyuff``), imported only when exporting, so
+``sldv_core`` itself does not need it. Units are those of the campaign: mm for
+coordinates, mm/s for velocities, Hz; UFF node labels are the point ids when
+they are all positive integers, else 1, 2, ... in the campaign's point order
+(see :func:`node_numbers`). Dataset 55 is written by pyuff with 6 significant
+digits; dataset 58 (ASCII, double precision) with 12.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import _validation as v
+from .exceptions import InputError, MissingDependencyError, ShapeMismatchError
+
+__all__ = ["export_uff", "node_numbers", "import_pyuff"]
+
+
+def import_pyuff():
+    """The pyuff module, or an InputError saying how to install it."""
+    try:
+        import pyuff
+    except ImportError:
+        raise MissingDependencyError("UFF export needs pyuff: pip install pyuff") from None
+    return pyuff
+
+
+def node_numbers(point_ids) -> np.ndarray:
+    """UFF node labels for point ids: the ids themselves if all are distinct positive integers, else 1..n.
+
+    Examples
+    --------
+    >>> node_numbers(["3", "1", "7"]).tolist(), node_numbers(["a", "b"]).tolist()
+    ([3, 1, 7], [1, 2])
+    """
+    ids = [str(p) for p in point_ids]
+    try:
+        nums = np.array([int(p) for p in ids], dtype=np.int64)
+        if len(set(nums.tolist())) == len(ids) and (nums > 0).all() and all(str(n) == p for n, p in zip(nums, ids)):
+            return nums
+    except ValueError:
+        pass
+    return np.arange(1, len(ids) + 1, dtype=np.int64)
+
+
+def _abscissa(freq: np.ndarray, what: str):
+    """(x padded to >= 2 values, even) for pyuff, which takes the spacing from x[1] - x[0]."""
+    if len(freq) == 1:
+        return np.array([freq[0], freq[0] + 1.0]), 1
+    step = np.diff(freq)
+    if np.allclose(step, step[0], rtol=1e-9, atol=0):
+        return freq, 1
+    return freq, 0
+
+
+def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool = True) -> dict:
+    """Write the campaign's nodes, a fused ODS and the measurements to one UFF file (atomically).
+
+    Parameters
+    ----------
+    path : str or PathLike
+    campaign : Campaign
+        Gives the nodes (its measurement points, dataset 15) and, with
+        ``spectra``, one dataset 58 per measurement.
+    ods : array_like, shape (n_points, 3) or (n_points, 3, n_lines), optional
+        Fused complex velocity (mm/s, structure frame) at every campaign point,
+        in the campaign's point order; NaN rows (not fused) are left out.
+        One dataset 55 per frequency line.
+    ods_frequency_hz : float or array_like, shape (n_lines,)
+        Frequency of each ODS line (needed with ``ods``).
+    spectra : bool
+        Also write the measured line-of-sight records (dataset 58).
+
+    Returns
+    -------
+    dict
+        Counts of the datasets written: ``{15: 1, 55: ..., 58: ...}``.
+    """
+    pyuff = import_pyuff()
+    nodes = node_numbers(campaign.point_ids)
+    if not len(nodes):
+        raise InputError("the campaign has no measurement points to export")
+    sets = [pyuff.prepare_15(node_nums=nodes.tolist(), def_cs=[0] * len(nodes), disp_cs=[0] * len(nodes),
+                             color=[1] * len(nodes), x=campaign.points[:, 0], y=campaign.points[:, 1],
+                             z=campaign.points[:, 2])]
+    counts = {15: 1, 55: 0, 58: 0}
+    if ods is not None:
+        z = np.asarray(ods)
+        if z.ndim == 2:
+            z = z[:, :, None]
+        if z.ndim != 3 or z.shape[:2] != (len(nodes), 3):
+            raise ShapeMismatchError(f"ods must have shape ({len(nodes)}, 3) or ({len(nodes)}, 3, n_lines); "
+                                     f"got {np.asarray(ods).shape}")
+        if ods_frequency_hz is None:
+            raise InputError("ods needs ods_frequency_hz (the frequency of each line)")
+        freq = np.atleast_1d(v.as_array(ods_frequency_hz, "ods_frequency_hz"))
+        if freq.shape != (z.shape[2],):
+            raise ShapeMismatchError(f"ods_frequency_hz has {freq.size} values for {z.shape[2]} ODS lines")
+        z = z.astype(complex)
+        for k, f in enumerate(freq):
+            good = np.isfinite(z[:, :, k]).all(axis=1)
+            if not good.any():
+                continue
+            zk = z[good, :, k]
+            sets.append(dict(type=55, id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
+                             id2=f"{campaign.name}"[:80] or "NONE", id3=f"frequency {f:.9g} Hz",
+                             id4=f"line {k + 1} of {len(freq)}", id5="NONE", model_type=1, analysis_type=5,
+                             data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1,
+                             freq_step_n=k + 1, freq=float(f), node_nums=nodes[good], r1=zk[:, 0], r2=zk[:, 1],
+                             r3=zk[:, 2]))
+            counts[55] += 1
+    if spectra:
+        node_of = dict(zip(campaign.point_ids, nodes.tolist()))
+        for m in campaign.measurements:
+            sets.append(_dataset58(m, node_of[m.point_id], campaign))
+            counts[58] += 1
+    _write_atomic(pyuff, Path(path), sets)
+    return counts
+
+
+def _dataset58(m, node: int, campaign) -> dict:
+    if m.kind == "spectrum":
+        x, even = _abscissa(np.asarray(m.frequency_hz, float), "frequency_hz")
+        data = m.value.astype(complex)
+        absc = dict(abscissa_spec_data_type=18, abscissa_axis_lab="frequency", abscissa_axis_units_lab="Hz")
+        func_type = 0  # general: a complex amplitude per line, phase relative to the reference channel
+    else:
+        x, even = np.arange(max(len(m.value), 2)) / m.sample_rate_hz, 1
+        data = m.value.astype(float)
+        absc = dict(abscissa_spec_data_type=17, abscissa_axis_lab="time", abscissa_axis_units_lab="s")
+        func_type = 1
+    pl = campaign.placements[m.placement_id]
+    inputs = "" if m.inputs is None else f" inputs ({m.inputs[0]:.6g}, {m.inputs[1]:.6g}) {pl.scanner.input_unit}"
+    return dict(type=58, binary=0, func_type=func_type, rsp_node=int(node), rsp_dir=0, ref_node=0, ref_dir=0,
+                id1=f"sldv line-of-sight velocity, placement {m.placement_id}"[:80],
+                id2=f"point {m.point_id}{inputs}"[:80], id3=f"ldv_sign {pl.ldv_sign:+d}: toward the head positive"[:80],
+                id4=(campaign.name or "NONE")[:80], id5=(m.time_utc or "NONE")[:80],
+                rsp_ent_name=m.placement_id[:10], ref_ent_name="REF", ordinate_spec_data_type=11,
+                ordinate_len_unit_exp=1, orddenom_spec_data_type=0, ordinate_axis_lab="LOS velocity", ordinate_axis_units_lab="mm/s",
+                abscissa_spacing=even, data=data, x=x, **absc)
+
+
+def _write_atomic(pyuff, path: Path, sets) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    scratch = tmp + ".one"
+    try:
+        # pyuff re-scans the whole file after every dataset it appends (quadratic in the number of
+        # datasets), so each dataset is written alone to a scratch file and the pieces concatenated.
+        with open(tmp, "wb") as out:
+            for dset in sets:
+                pyuff.UFF(scratch).write_sets([dset], mode="overwrite")
+                with open(scratch, "rb") as piece:
+                    out.write(piece.read())
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        for leftover in (tmp, scratch):
+            try:
+                os.unlink(leftover)
+            except FileNotFoundError:
+                pass
+        raise
+    try:
+        os.unlink(scratch)
+    except FileNotFoundError:
+        pass
