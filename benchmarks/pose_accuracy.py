@@ -8,7 +8,7 @@ mdeg), the Cramer-Rao bound of both (numeric Jacobian of the predicted inputs
 at the truth, CRB = sigma^2 (J^T J)^-1, RMS bound = sqrt(trace) of its T and
 rotation blocks) and their ratio. Run:
 
-    /work/main/.venv/bin/python benchmarks/pose_accuracy.py [--trials N] [--seed S]
+    .venv/bin/python benchmarks/pose_accuracy.py [--trials N] [--seed S]
 """
 
 from __future__ import annotations

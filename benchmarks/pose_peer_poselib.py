@@ -17,7 +17,7 @@ scanner model, the per-beam CameraPose objects, the camera and point lists,
 the call and the conversion back; for ml, one ``estimate_pose`` call. Run with
 the benchmark venv (see README):
 
-    /work/bench-venv/bin/python benchmarks/pose_peer_poselib.py [--trials N]
+    ../bench-venv/bin/python benchmarks/pose_peer_poselib.py [--trials N]
 """
 
 from __future__ import annotations

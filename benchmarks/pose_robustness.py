@@ -15,7 +15,7 @@ median target range. Failures are sorted by kind:
 
 Run:
 
-    /work/main/.venv/bin/python benchmarks/pose_robustness.py [--scenes N] [--seed S]
+    .venv/bin/python benchmarks/pose_robustness.py [--scenes N] [--seed S]
 """
 
 from __future__ import annotations

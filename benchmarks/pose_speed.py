@@ -7,7 +7,7 @@ exactly as a user calls it (default options: no range guesses, sigma estimated,
 outlier detection on). Two informational rows per size show the options that
 change the work done (input_sigma given; detect_outliers=False). Run:
 
-    /work/main/.venv/bin/python benchmarks/pose_speed.py [--repeats N]
+    .venv/bin/python benchmarks/pose_speed.py [--repeats N]
 """
 
 from __future__ import annotations
