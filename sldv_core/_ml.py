@@ -21,6 +21,17 @@ from .scanner import Scanner
 
 CALIBRATION_PARAMETERS = ("separation", "gain_x", "gain_y", "offset_x", "offset_y")
 
+# Below this (input units) residuals are rounding, not noise: keeps exact data from
+# turning numerical dust into "significant" outliers or a zero covariance.
+SIGMA_FLOOR = 1e-7
+
+
+def residual_scale2(cost: float, dof: int, known: bool) -> float:
+    """Squared residual scale: 1 when the input noise is given, else cost / dof (floored)."""
+    if known:
+        return 1.0
+    return max(cost / dof, SIGMA_FLOOR**2) if dof > 0 else SIGMA_FLOOR**2
+
 
 def _get_param(sc: Scanner, name: str) -> float:
     if name == "separation":

@@ -7,15 +7,15 @@ method, then everything is refined jointly.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import _validation as v
-from ._ml import CALIBRATION_PARAMETERS, Block, Problem, State, _get_param, _with_params, covariance, solve
-from .exceptions import CalibrationWarning, ConvergenceError, InputError
-from .pose import PoseResult, _input_sigma, _scale2, _tolerance, estimate_pose
+from ._ml import CALIBRATION_PARAMETERS, Block, State, _with_params
+from ._selfcal import fit_calibration
+from .exceptions import ConvergenceError, InputError
+from .pose import PoseResult, _input_sigma, estimate_pose
 from .scanner import Scanner
 
 __all__ = ["calibrate_scanner", "CalibrationResult"]
@@ -117,35 +117,12 @@ def calibrate_scanner(
     if n_res - 6 * len(blocks) - len(params) < 1:
         raise InputError(f"{len(params)} calibration parameter(s) and {len(blocks)} pose(s) need more targets "
                          f"than the {n_res // 2} available")
-    free = list(params)
-    report: dict = {}
-    msgs: list[str] = []
     state = State([r.R for r in firsts], [r.translation for r in firsts], np.zeros(0))
-    while True:
-        problem = Problem(scanner, blocks, tuple(free))
-        start = State(state.R, state.T, np.array([_get_param(scanner, c) for c in free]))
-        sol = solve(problem, start)
-        if not sol.converged:
-            raise ConvergenceError(f"joint calibration did not converge in {sol.iterations} iterations")
-        dof = n_res - problem.n_params
-        cov, _ = covariance(sol.jacobian, _scale2(sol, dof, known))
-        std = np.full(len(free), np.inf) if cov is None else np.sqrt(np.diag(cov)[problem.n_pose:])
-        bad = [k for k, c in enumerate(free) if not std[k] <= _tolerance(c, sol.state.calib[k])]
-        if not bad:
-            for k, c in enumerate(free):
-                report[c] = {"value": float(sol.state.calib[k]), "std": float(std[k]), "determined": True}
-            break
-        worst = max(bad, key=lambda k: std[k] / _tolerance(free[k], sol.state.calib[k]))
-        c = free.pop(worst)
-        msg = (f"the {len(blocks)} placement(s) cannot determine the scanner's {c} (standard deviation "
-               f"{std[worst]:.3g}, needs <= {_tolerance(c, _get_param(scanner, c)):.3g}); kept its nominal "
-               f"value {_get_param(scanner, c):.6g}")
-        msgs.append(msg)
-        warnings.warn(msg, CalibrationWarning, stacklevel=2)
-        report[c] = {"value": _get_param(scanner, c), "std": float(std[worst]), "determined": False}
-        state = sol.state
-        if not free:
-            break
+    problem, sol, report, msgs = fit_calibration(scanner, blocks, params, state, known=known,
+                                                 subject=f"the {len(blocks)} placement(s)", stacklevel=2)
+    if not sol.converged:
+        raise ConvergenceError(f"joint calibration did not converge in {sol.iterations} iterations")
+    free = problem.calibrate
     calibrated = scanner.replace(**_scanner_fields(_with_params(scanner, tuple(free), sol.state.calib if free else [])))
     poses = [
         estimate_pose(calibrated, P, X, names=names, input_sigma=input_sigma, detect_outliers=detect_outliers)

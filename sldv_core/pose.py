@@ -16,7 +16,9 @@ from scipy.spatial.transform import Rotation
 
 from . import _validation as v
 from ._initial import best_candidate, trimmed_size
-from ._ml import CALIBRATION_PARAMETERS, Block, Problem, State, _get_param, covariance, solve
+from ._ml import (CALIBRATION_PARAMETERS, SIGMA_FLOOR, Block, Problem, State, _get_param, covariance,
+                  residual_scale2, solve)
+from ._selfcal import fit_calibration
 from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
 from .scanner import Scanner
@@ -25,13 +27,6 @@ __all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 
-# Below this (input units) residuals are rounding, not noise: keeps exact data from
-# turning numerical dust into "significant" outliers.
-_SIGMA_FLOOR = 1e-7
-
-# A calibration parameter counts as determined when its standard deviation is
-# below max(relative * |value|, absolute).
-_CAL_TOLERANCE = {"separation": (0.1, 1.0), "gain": (0.01, 1e-3), "offset": (0.0, 0.05)}
 
 
 @dataclass(frozen=True)
@@ -401,9 +396,7 @@ def _fit(problem: Problem, state: State, max_iterations: int):
 
 
 def _scale2(sol, dof: int, known: bool) -> float:
-    if known:
-        return 1.0
-    return max(sol.cost / dof, _SIGMA_FLOOR**2) if dof > 0 else _SIGMA_FLOOR**2
+    return residual_scale2(sol.cost, dof, known)
 
 
 def _outlier_statistics(problem, sol, known: bool):
@@ -438,7 +431,7 @@ def _outlier_statistics(problem, sol, known: bool):
     # members: the scale without them; others: the scale of the fit
     dof_i = np.where(mask, dof - 2, dof)
     s2_i = np.where(mask, (sol.cost - q) / np.maximum(dof_i, 1), s2)
-    s2_i = np.maximum(s2_i, _SIGMA_FLOOR**2)
+    s2_i = np.maximum(s2_i, SIGMA_FLOOR**2)
     dist = np.sqrt(q / s2_i)
     pval = np.where(dof_i >= 1, special.fdtrc(2, np.maximum(dof_i, 1), q / 2 / s2_i), 1.0)
     ok = (dof_i >= 1) & testable
@@ -530,40 +523,8 @@ def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ex
             f"rather than bad targets; try calibrate={[c for c, _ in shifted]!r}")
 
 
-def _tolerance(name: str, value: float) -> float:
-    rel, ab = _CAL_TOLERANCE[name.split("_")[0]]
-    return max(rel * abs(value), ab)
-
-
 def _calibrate(scanner, block, sol, calibrate, known, max_iterations):
     """Refit with scanner parameters free; drop those the data cannot determine."""
-    free = list(calibrate)
-    warns = []
-    calibration = {}
-    while free:
-        problem = Problem(scanner, [block], tuple(free))
-        start = State(sol.state.R, sol.state.T, np.array([_get_param(scanner, c) for c in free]))
-        start = sol.state if len(free) == len(sol.state.calib) else start
-        trial = solve(problem, start, max_iterations=max_iterations)
-        dof = 2 * int(block.mask.sum()) - problem.n_params
-        cov, _ = covariance(trial.jacobian, _scale2(trial, dof, known))
-        if cov is None:
-            std = np.full(len(free), np.inf)
-        else:
-            std = np.sqrt(np.diag(cov)[6:])
-        bad = [k for k, c in enumerate(free) if not std[k] <= _tolerance(c, trial.state.calib[k])]
-        if not bad and trial.converged:
-            for k, c in enumerate(free):
-                calibration[c] = {"value": float(trial.state.calib[k]), "std": float(std[k]), "determined": True}
-            return problem, trial, calibration, warns
-        worst = max(bad, key=lambda k: std[k] / _tolerance(free[k], trial.state.calib[k])) if bad else 0
-        c = free.pop(worst)
-        msg = (f"the registration data cannot determine the scanner's {c} (standard deviation "
-               f"{std[worst]:.3g}, needs <= {_tolerance(c, _get_param(scanner, c)):.3g}); kept its nominal "
-               f"value {_get_param(scanner, c):.6g}")
-        warns.append(msg)
-        warnings.warn(msg, CalibrationWarning, stacklevel=4)
-        calibration[c] = {"value": _get_param(scanner, c), "std": float(std[worst]), "determined": False}
-    problem = Problem(scanner, [block])
-    plain = State(sol.state.R, sol.state.T, np.zeros(0))
-    return problem, solve(problem, plain, max_iterations=max_iterations), calibration, warns
+    problem, sol, report, msgs = fit_calibration(scanner, [block], calibrate, sol.state, known=known,
+                                                 max_iterations=max_iterations, stacklevel=5)
+    return problem, sol, report, msgs

@@ -19,7 +19,7 @@ __all__ = ["main", "build_parser"]
 _SUBCOMMANDS = [
     ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
     ("demo", "demo", "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)", None),
-    ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP server)", "modbus"),
+    ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
 ]

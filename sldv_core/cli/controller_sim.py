@@ -1,10 +1,15 @@
-"""Run a simulated scanner/LDV controller: a Modbus TCP server on top of the simulated rig.
+"""Run a simulated scanner/LDV controller: a Modbus TCP (or RTU serial) server on top of the simulated rig.
 
 The mirrors move to each command in --settle seconds, the LDV returns the
 line-of-sight velocity e . v plus noise at the current beam point, with a new
 measurement (sequence counter + 1) every --measure-period seconds once settled.
 Binds loopback by default; --port 0 picks a free port. The first line printed
 is "listening on HOST:PORT".
+
+--serial DEVICE [--baudrate N] serves Modbus RTU on that serial device
+instead of TCP (same map, rig and faults; not with --host/--port, and no
+--drop-after: a serial line has no connection to drop). The first line is
+then "listening on DEVICE (RTU, N baud)".
 
 Fault injection: --drop-after N (close each connection at its request N+1),
 --delay S [--delay-every K], --exception CODE [--exception-every K]
@@ -15,6 +20,7 @@ Examples:
   sldv controller-sim --port 5020
   sldv controller-sim --port 0 --settle 0 --head 2 --word-order little
   sldv controller-sim --rig mini --drop-after 50 --delay 0.5 --delay-every 7
+  sldv controller-sim --serial /dev/ttyUSB0 --baudrate 115200
 """
 
 from __future__ import annotations
@@ -27,12 +33,17 @@ from ..modbus.regmap import RegisterMap
 from ..modbus.server import ControllerSimulator, Faults  # needs pymodbus: `sldv --help` then says what to install
 
 NAME = "controller-sim"
-HELP = "simulated scanner/LDV controller (Modbus TCP server) on top of the simulated rig"
+HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
+_HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default: 127.0.0.1, loopback only)")
-    p.add_argument("--port", type=int, default=5020, help="TCP port (default: 5020; 0 = pick a free one)")
+    # defaults None, filled in by run(): an explicit --host/--port is an error with --serial
+    p.add_argument("--host", help=f"address to bind (default: {_HOST}, loopback only)")
+    p.add_argument("--port", type=int, help=f"TCP port (default: {_PORT}; 0 = pick a free one)")
+    p.add_argument("--serial", metavar="DEVICE",
+                   help="serve Modbus RTU on this serial device instead of TCP (e.g. /dev/ttyUSB0)")
+    p.add_argument("--baudrate", type=int, metavar="N", help=f"serial line speed, bits/s (default: {_BAUD})")
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
     p.add_argument("--rig", choices=("default", "mini"), default="default",
@@ -99,18 +110,38 @@ def build(args):
 
 
 def run(args) -> int:
-    if not 0 <= args.port <= 65535:
-        raise InputError(f"--port must be 0..65535; got {args.port}")
+    serial = getattr(args, "serial", None)
+    if serial:
+        if args.host is not None or args.port is not None:
+            raise InputError("--serial replaces TCP: give either --serial DEVICE or --host/--port, not both")
+        if args.drop_after is not None:
+            raise InputError("--drop-after needs a TCP connection; a serial line has none to drop "
+                             "(use --delay beyond the client's timeout for lost replies)")
+        baudrate = _BAUD if args.baudrate is None else args.baudrate
+        if baudrate <= 0:
+            raise InputError(f"--baudrate must be a positive number of bits/s; got {baudrate}")
+    elif getattr(args, "baudrate", None) is not None:
+        raise InputError("--baudrate applies to --serial DEVICE only")
+    host = _HOST if args.host is None else args.host
+    port = _PORT if args.port is None else args.port
+    if not serial and not 0 <= port <= 65535:
+        raise InputError(f"--port must be 0..65535; got {port}")
     sim = build(args)
 
     def ready(port):
-        print(f"listening on {args.host}:{port}", flush=True)
-        if args.host not in ("127.0.0.1", "localhost", "::1"):
-            print(f"sldv controller-sim: warning: bound to {args.host}, reachable from the network",
+        print(f"listening on {host}:{port}", flush=True)
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            print(f"sldv controller-sim: warning: bound to {host}, reachable from the network",
                   file=sys.stderr, flush=True)
 
+    def ready_serial(device):
+        print(f"listening on {device} (RTU, {baudrate} baud)", flush=True)
+
     try:
-        asyncio.run(sim.serve(args.host, args.port, ready=ready))
+        if serial:
+            asyncio.run(sim.serve_serial(serial, baudrate=baudrate, ready=ready_serial))
+        else:
+            asyncio.run(sim.serve(host, port, ready=ready))
     except KeyboardInterrupt:
         pass
     return 0

@@ -15,7 +15,7 @@ import json
 import sys
 import warnings
 
-from ..exceptions import InputError, SLDVError
+from ..exceptions import InputError
 from ..pose import METHODS, estimate_pose
 from ..scanner import PRESETS, Scanner
 from ..targets import read_targets

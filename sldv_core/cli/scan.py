@@ -29,6 +29,8 @@ def add_link_arguments(p) -> None:
     """Options shared by the subcommands that talk to the controller."""
     p.add_argument("--host", default="127.0.0.1", help="controller address (default: 127.0.0.1)")
     p.add_argument("--port", type=int, default=5020, help="controller Modbus TCP port (default: 5020)")
+    p.add_argument("--serial", metavar="DEVICE", help="use Modbus RTU on this serial device instead of TCP")
+    p.add_argument("--baudrate", type=int, default=19200, help="serial baud rate with --serial (default: 19200)")
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
     p.add_argument("--device-id", type=int, help="Modbus device id (default: the map's)")
@@ -41,7 +43,8 @@ def controller_from(args, **kwargs):
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
     return ScannerController(args.host, args.port, register_map=rmap, device_id=args.device_id,
-                             timeout_s=args.timeout, retries=args.retries, **kwargs)
+                             timeout_s=args.timeout, retries=args.retries, serial_port=args.serial,
+                             baudrate=args.baudrate, **kwargs)
 
 
 def add_arguments(p) -> None:

@@ -129,6 +129,11 @@ class ScannerController:
     bad_retries : int
         Unusable measurements (NaN, out of range, signal not OK) skipped
         before :meth:`measure` gives up with :class:`MeasurementError`.
+    serial_port : str, optional
+        Talk Modbus RTU on this serial device instead of TCP (``host`` and
+        ``port`` ignored); see :class:`ModbusTransport`.
+    baudrate : int
+        Serial line speed, bits/s (RTU only).
     transport : ModbusTransport, optional
         Use this request layer instead of building one.
 
@@ -146,14 +151,15 @@ class ScannerController:
     def __init__(self, host: str = "127.0.0.1", port: int = 502, *, register_map: RegisterMap | None = None,
                  device_id: int | None = None, timeout_s: float = 1.0, retries: int = 3, backoff_s: float = 0.05,
                  tolerance_v: float = 0.01, settle_timeout_s: float = 5.0, measure_timeout_s: float = 5.0,
-                 poll_interval_s: float = 0.0005, bad_retries: int = 2, transport: ModbusTransport | None = None):
+                 poll_interval_s: float = 0.0005, bad_retries: int = 2, serial_port: str | None = None,
+                 baudrate: int = 19200, transport: ModbusTransport | None = None):
         self.map = register_map or RegisterMap.default()
         if tolerance_v <= 0 or settle_timeout_s <= 0 or measure_timeout_s <= 0 or poll_interval_s < 0:
             raise InputError("tolerance_v, settle_timeout_s and measure_timeout_s must be positive, "
                              "poll_interval_s >= 0")
         self.transport = transport or ModbusTransport(
             host, port, device_id=self.map.device_id if device_id is None else device_id, timeout_s=timeout_s,
-            retries=retries, backoff_s=backoff_s)
+            retries=retries, backoff_s=backoff_s, serial_port=serial_port, baudrate=baudrate)
         self.tolerance_v = float(tolerance_v)
         self.settle_timeout_s, self.measure_timeout_s = float(settle_timeout_s), float(measure_timeout_s)
         self.poll_interval_s = float(poll_interval_s)

@@ -22,7 +22,7 @@ try:  # python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-from ..exceptions import FileFormatError, RegisterMapError
+from ..exceptions import RegisterMapError
 
 __all__ = [
     "Register",

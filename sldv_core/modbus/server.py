@@ -1,4 +1,4 @@
-"""Controller simulator: a Modbus TCP server that plays the scanner/LDV controller.
+"""Controller simulator: a Modbus TCP (or RTU serial) server that plays the scanner/LDV controller.
 
 Built on pymodbus 3.16's simulator datastore (:class:`pymodbus.simulator.SimDevice`
 with one :class:`~pymodbus.simulator.SimData` per mapped quantity, in separate
@@ -10,6 +10,12 @@ fills the registers from the rig state at that instant (feedback, status bits,
 the latest demodulated measurement). Dropping a connection needs the
 connection itself, so that one fault lives in a small subclass of pymodbus's
 request handler.
+
+The same device serves Modbus RTU on a serial line (:meth:`ControllerSimulator.serve_serial`,
+pymodbus's :class:`~pymodbus.server.ModbusSerialServer` with the RTU framer):
+same register map, same rig, same faults except the connection drop (a serial
+line has no connection to drop; a lost reply is ``delay_s`` beyond the
+client's timeout).
 
 Rig protocol (what the simulator needs of ``rig``): ``heads`` (list of Pose),
 ``frequency_hz``, and either ``scanner``, ``beam_hit(head, inputs)``,
@@ -33,13 +39,15 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from pymodbus.constants import ExcCodes
-from pymodbus.server import ModbusTcpServer
+from pymodbus.framer import FramerType
+from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
 from pymodbus.simulator import DataType, SimData, SimDevice
 
@@ -65,6 +73,7 @@ class Faults:
     drop_after : int or None
         Close every connection, without replying, when it sends its request
         number ``drop_after + 1``.
+        TCP only (a serial line has no connection to drop).
     delay_s : float
         Delay the reply to every ``delay_every``-th request by this much, seconds.
     exception_code : int or None
@@ -112,6 +121,14 @@ class _Server(ModbusTcpServer):
 
     def callback_new_connection(self):
         return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
+
+
+class _SerialServer(ModbusSerialServer):
+    """pymodbus's serial server (one "connection": the open device) with the simulator attached."""
+
+    def __init__(self, sim, context, **kwargs):
+        self.sim = sim
+        super().__init__(context, **kwargs)
 
 
 class ControllerSimulator:
@@ -188,6 +205,7 @@ class ControllerSimulator:
         self._stop = None
         self._server = None
         self.host, self.port = None, None
+        self.serial_port, self.baudrate = None, None
 
     # -- datastore ---------------------------------------------------------
     def device(self) -> SimDevice:
@@ -320,24 +338,77 @@ class ControllerSimulator:
 
     # -- serving -----------------------------------------------------------
     async def serve(self, host: str = "127.0.0.1", port: int = 0, *, ready=None) -> None:
-        """Serve until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+        """Serve Modbus TCP until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+        def opened(server):
+            self.host, self.port = host, server.transport.sockets[0].getsockname()[1]
+            return self.port
+
+        await self._serve(lambda: _Server(self, self.device(), address=(host, int(port))), f"{host}:{port}",
+                          opened, ready)
+
+    async def serve_serial(self, device: str, *, baudrate: int = 19200, ready=None) -> None:
+        """Serve Modbus RTU on the serial ``device`` until :meth:`stop`; ``ready(device)`` once it is open.
+
+        8 data bits, no parity, 1 stop bit. The connection-drop fault does not
+        apply to a serial line (an :class:`InputError` when set at start).
+        """
+        baudrate = _baudrate(baudrate)
+        if self.faults.drop_after is not None:
+            raise InputError("the drop_after fault needs a TCP connection; a serial line has none to drop "
+                             "(use delay_s beyond the client's timeout for lost replies)")
+
+        def opened(server):
+            self.serial_port, self.baudrate = str(device), baudrate
+            return self.serial_port
+
+        where = f"serial device {device} (RTU, {baudrate} baud)"
+        try:
+            await self._serve(lambda: _SerialServer(self, self.device(), framer=FramerType.RTU, port=str(device),
+                                                    baudrate=baudrate), where, opened, ready)
+        except ControllerError as exc:
+            # pymodbus only logs pyserial's reason; the most common one is cheap to tell
+            if "://" not in str(device) and not os.path.exists(device):
+                raise ControllerError(f"controller simulator cannot listen on {where}: no such device") from None
+            raise exc from None
+
+    async def _serve(self, make_server, where, opened, ready) -> None:
         self._loop = asyncio.get_running_loop()
         self._stop = asyncio.Event()
-        self._server = _Server(self, self.device(), address=(host, int(port)))
+        self._server = make_server()
         try:
             await self._server.serve_forever(background=True)
         except RuntimeError as exc:
-            raise ControllerError(f"controller simulator cannot listen on {host}:{port}: {exc}") from None
-        self.host, self.port = host, self._server.transport.sockets[0].getsockname()[1]
+            raise ControllerError(f"controller simulator cannot listen on {where}: {exc}") from None
+        address = opened(self._server)
         if ready:
-            ready(self.port)
+            ready(address)
         try:
             await self._stop.wait()
         finally:
             await self._server.shutdown()
 
     def start(self, host: str = "127.0.0.1", port: int = 0, *, timeout_s: float = 5.0) -> int:
-        """Serve in a background thread; returns the port (an ephemeral one for ``port=0``)."""
+        """Serve Modbus TCP in a background thread; returns the port (an ephemeral one for ``port=0``)."""
+        self._start_thread(lambda ready: self.serve(host, port, ready=ready), timeout_s)
+        return self.port
+
+    def start_serial(self, device: str, *, baudrate: int = 19200, timeout_s: float = 5.0) -> str:
+        """Serve Modbus RTU on the serial ``device`` in a background thread; returns the device.
+
+        Examples
+        --------
+        >>> from sldv_core.modbus._minirig import MiniRig
+        >>> sim = ControllerSimulator(MiniRig())
+        >>> try:
+        ...     sim.start_serial("/nonexistent/ttyUSB9")
+        ... except ControllerError as exc:
+        ...     print(str(exc).split(": ")[-1])
+        no such device
+        """
+        self._start_thread(lambda ready: self.serve_serial(device, baudrate=baudrate, ready=ready), timeout_s)
+        return self.serial_port
+
+    def _start_thread(self, serve, timeout_s) -> None:
         if self._thread is not None:
             raise ControllerError("controller simulator already running")
         ready = threading.Event()
@@ -345,7 +416,7 @@ class ControllerSimulator:
 
         def main():
             try:
-                asyncio.run(self.serve(host, port, ready=lambda p: ready.set()))
+                asyncio.run(serve(lambda address: ready.set()))
             except BaseException as exc:  # reported to the starting thread
                 errors.append(exc)
                 ready.set()
@@ -357,7 +428,6 @@ class ControllerSimulator:
             if errors:
                 raise errors[0]
             raise ControllerError(f"controller simulator did not start within {timeout_s} s")
-        return self.port
 
     def stop(self, timeout_s: float = 5.0) -> None:
         """Stop serving and close every connection (like switching the controller off)."""
@@ -375,6 +445,12 @@ class ControllerSimulator:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def _baudrate(value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
+        raise InputError(f"baudrate must be a positive integer (bits/s); got {value!r}")
+    return int(value)
 
 
 def _clip(reg, value):

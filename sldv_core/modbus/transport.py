@@ -11,10 +11,12 @@ with an exception code).
 from __future__ import annotations
 
 import logging
+import os
 import time
 
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
+from pymodbus.framer import FramerType
 
 from ..exceptions import ControllerConnectionError, ControllerTimeout, InputError
 from .errors import EXCEPTION_NAMES, ModbusExceptionError
@@ -34,7 +36,7 @@ _TRANSIENT_CODES = {5, 6}
 
 
 class ModbusTransport:
-    """A Modbus TCP (or RTU) connection with retries and reconnect.
+    """A Modbus TCP (or RTU serial) connection with retries and reconnect.
 
     Parameters
     ----------
@@ -54,7 +56,13 @@ class ModbusTransport:
         Delay before the first retry; doubled on each further retry, capped at
         ``max_backoff_s``.
     serial_port : str, optional
-        Use Modbus RTU on this serial device instead of TCP (``baudrate`` ...).
+        Use Modbus RTU on this serial device (e.g. ``"/dev/ttyUSB0"``, or a
+        pyserial URL) instead of TCP; ``host`` and ``port`` are then ignored.
+        8 data bits, no parity, 1 stop bit. Needs pyserial. Timeouts, retries
+        (each after closing and re-opening the device) and errors are the
+        same as over TCP.
+    baudrate : int
+        Serial line speed, bits/s (RTU only).
 
     Examples
     --------
@@ -76,14 +84,19 @@ class ModbusTransport:
         self.host, self.port, self.device_id = host, int(port), int(device_id)
         self.timeout_s, self.retries = float(timeout_s), int(retries)
         self.backoff_s, self.max_backoff_s = float(backoff_s), float(max_backoff_s)
-        self.serial_port = serial_port
+        self.serial_port, self.baudrate = (str(serial_port) if serial_port else None), None
         if serial_port:
+            if isinstance(baudrate, bool) or not isinstance(baudrate, int) or baudrate <= 0:
+                raise InputError(f"baudrate must be a positive integer (bits/s); got {baudrate!r}")
+            self.baudrate = baudrate
             try:
-                self._client = ModbusSerialClient(serial_port, baudrate=baudrate, timeout=self.timeout_s, retries=0)
+                # retries=0: this layer retries itself, after re-opening the device
+                self._client = ModbusSerialClient(self.serial_port, framer=FramerType.RTU, baudrate=baudrate,
+                                                  timeout=self.timeout_s, retries=0)
             except RuntimeError as exc:  # pymodbus: pyserial missing
                 raise ControllerConnectionError(f"Modbus RTU on {serial_port} needs pyserial "
                                                 f"(pip install pyserial): {exc}") from None
-            self.where = f"{serial_port} (RTU)"
+            self.where = f"{self.serial_port} (RTU, {baudrate} baud)"
         else:
             self._client = ModbusTcpClient(host, port=self.port, timeout=self.timeout_s, retries=0)
             self.where = f"{host}:{self.port}"
@@ -96,10 +109,19 @@ class ModbusTransport:
         """Open the connection (raises ControllerConnectionError naming the address)."""
         if self._client.connect():
             self._was_connected = True
-        else:
-            self._client.close()
-            raise ControllerConnectionError(f"cannot connect to the controller at {self.where} "
-                                            f"(timeout {self.timeout_s:g} s)")
+            return
+        self._client.close()
+        why = ""
+        if self.serial_port and "://" not in self.serial_port:
+            # pymodbus swallows pyserial's reason; the common ones are cheap to tell apart
+            if not os.path.exists(self.serial_port):
+                why = ": no such device"
+            elif not os.access(self.serial_port, os.R_OK | os.W_OK):
+                why = ": permission denied (is the user in the dialout group?)"
+            else:
+                why = ": cannot open it (in use by another program, or not a serial device?)"
+        raise ControllerConnectionError(f"cannot connect to the controller at {self.where} "
+                                        f"(timeout {self.timeout_s:g} s){why}")
 
     def close(self) -> None:
         self._client.close()
