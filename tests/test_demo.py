@@ -69,7 +69,7 @@ def test_demo_report_has_real_outcomes(demo_run):
     assert report == stdout
     for needle in ("Head placements", "P1 ", "P2 ", "P3 ", "condition number of E", "fused ODS error vs truth",
                    "95 % ellipsoid (real part)", "95 % ellipsoid (imaginary part)",
-                   "ODS picture: not yet (waits for the PyVista plugin issue)", "UFF export: campaign.uff"):
+                   "ODS picture: ", "UFF export: campaign.uff"):
         assert needle in report, needle
     rms = float(re.search(r"rms \|dv\| ([0-9.e+-]+) mm/s", report).group(1))
     rel = float(re.search(r"\(([0-9.e+-]+) % of rms \|v\|", report).group(1))

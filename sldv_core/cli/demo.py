@@ -9,11 +9,13 @@ the three line-of-sight velocities into the 3D ODS with its uncertainty (LDV
 noise and pose covariances), a UFF export and a text report.
 
 Writes into --out: campaign.sldv (SQLite campaign file), campaign.uff
-(datasets 15, 55, 58) and report.txt.
+(datasets 15, 55, 58), report.txt and, when an ODS renderer is installed
+(pip install 'sldv[pyvista]'), ods.png: the fused ODS drawn off-screen.
 
 Examples:
   sldv demo
   sldv demo --out /tmp/run --seed 3 --points 400 --quiet
+  sldv demo --no-picture
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ import numpy as np
 NAME = "demo"
 HELP = "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)"
 
-PICTURE_NOTE = "ODS picture: not yet (waits for the PyVista plugin issue)"
+PICTURE_NAME = "ods.png"
+NO_RENDERER_NOTE = "ODS picture: not rendered (no ODS renderer installed; pip install 'sldv[pyvista]')"
 
 
 def add_arguments(p) -> None:
@@ -38,6 +41,8 @@ def add_arguments(p) -> None:
     p.add_argument("--points", type=int, default=150, metavar="N",
                    help="about how many measurement points on the plate (default: 150)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr and no report on stdout")
+    p.add_argument("--no-picture", dest="picture", action="store_false",
+                   help=f"do not render {PICTURE_NAME} (the ODS picture) even when a renderer is installed")
 
 
 def run(args) -> int:
@@ -46,7 +51,8 @@ def run(args) -> int:
     if args.points < 1:
         raise InputError(f"--points must be at least 1; got {args.points}")
     progress = None if args.quiet else _Progress(sys.stderr)
-    result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress)
+    result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress,
+                      picture=getattr(args, "picture", True))
     if args.quiet:
         print(f"sldv demo: wrote {result['report_path']}")
     else:
@@ -95,8 +101,44 @@ def _vtk_available() -> bool:
     return True
 
 
-def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None) -> dict:
-    """The demo's pipeline; returns the report text, paths and the numbers behind the report."""
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, renderer: str = "pyvista"):
+    """Render the fused ODS with the installed renderer; returns (path or None, the report line).
+
+    The renderer is found through the ``sldv.renderers`` entry points (sldv_core
+    never imports the plugin). Whatever goes wrong in the renderer is reported in
+    the line, not raised: the picture is the demo's last and least vital output.
+    """
+    from .._plugins import load_renderer
+
+    try:
+        render = load_renderer(renderer)
+    except Exception as exc:  # a broken plugin: say so and carry on
+        return None, f"ODS picture: not rendered (renderer {renderer!r} failed to load: {_one_line(exc)})"
+    if render is None:
+        return None, NO_RENDERER_NOTE
+    vel = fusion.velocity if fusion.velocity.ndim == 2 else fusion.velocity[:, :, 0]
+    try:
+        written = render(path, mesh=campaign.mesh, points=campaign.points, velocity=vel,
+                         frequency_hz=frequency_hz, heads=[pl.pose for pl in campaign.placements.values()],
+                         head_labels=list(campaign.placements), phase_deg=0.0,
+                         title=f"sldv demo: fused ODS at {frequency_hz:g} Hz, real part at phase 0 deg "
+                               f"({int(fusion.fused.sum())}/{len(vel)} points)")
+    except Exception as exc:  # the renderer failed (no OpenGL, a bug...): the rest of the demo stands
+        return None, f"ODS picture: not rendered (renderer {renderer!r} failed: {_one_line(exc)})"
+    written = Path(written) if written is not None else Path(path)
+    return written, f"ODS picture: {written}"
+
+
+def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, picture: bool = True) -> dict:
+    """The demo's pipeline; returns the report text, paths and the numbers behind the report.
+
+    ``picture``: render ``ods.png`` with the installed renderer (if any).
+    """
     from .. import __version__
     from ..aiming import aim, make_scan_list
     from ..campaign import Campaign
@@ -181,7 +223,12 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None) ->
     except Exception as exc:  # pyuff missing (InputError) or failing: the rest of the demo still stands
         uff_path = None
         uff_line = f"UFF export: not written ({exc})"
-    prog.stage(f"[{stage}/{n_stages}] {uff_line}; {PICTURE_NOTE}")
+    if picture:
+        picture_path, picture_line = render_picture(out / PICTURE_NAME, campaign=loaded, fusion=fusion,
+                                                    frequency_hz=rig.frequency_hz)
+    else:
+        picture_path, picture_line = None, "ODS picture: not rendered (--no-picture)"
+    prog.stage(f"[{stage}/{n_stages}] {uff_line}; {picture_line}")
 
     rows = [placement_row(pid, res, rig.heads[k]) for k, (pid, res) in enumerate(zip(pids, results))]
     aim_lines = []
@@ -223,7 +270,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None) ->
         "Files",
         f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)",
         uff_line,
-        PICTURE_NOTE,
+        picture_line,
         f"wall time: {wall:.2f} s",
     ]) + "\n"
     report_path = out / "report.txt"
@@ -232,5 +279,5 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None) ->
     atomic_write_text(report_path, report)
     prog.stage(f"done in {wall:.1f} s: report {report_path}")
     return {"report": report, "report_path": report_path, "campaign_path": camp_path, "uff_path": uff_path,
-            "fusion": fusion, "truth": truth, "fusion_stats": fusion_stats, "pose_rows": rows,
-            "wall_time_s": wall, "campaign": loaded, "rig": rig}
+            "picture_path": picture_path, "fusion": fusion, "truth": truth, "fusion_stats": fusion_stats,
+            "pose_rows": rows, "wall_time_s": wall, "campaign": loaded, "rig": rig}

@@ -1,0 +1,21 @@
+"""setup.cfg lists its packages by hand (the plugin lives under plugin/): none may be forgotten."""
+
+import configparser
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_package_is_listed():
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    listed = set(cfg["options"]["packages"].split())
+    on_disk = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "sldv_core").rglob("__init__.py")}
+    on_disk |= {"sldv_pyvista"} if (ROOT / "plugin" / "sldv_pyvista" / "__init__.py").exists() else set()
+    assert on_disk == listed
+
+
+def test_renderer_entry_point_is_declared():
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    assert "pyvista = sldv_pyvista.render:render_ods" in cfg["options.entry_points"]["sldv.renderers"]
