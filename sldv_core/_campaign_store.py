@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._atomic import fsync_dir, fsync_file
 from .exceptions import FileFormatError
 
 FORMAT_NAME = "sldv-campaign"
@@ -182,11 +183,7 @@ def write_new_file(path: Path, fill) -> None:
                 fill(conn)
         finally:
             conn.close()
-        fd = os.open(tmp, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
+        fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException:
         for leftover in (tmp, tmp + "-journal"):
@@ -195,14 +192,7 @@ def write_new_file(path: Path, fill) -> None:
             except FileNotFoundError:
                 pass
         raise
-    try:  # make the rename itself durable
-        dfd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dfd)
-        finally:
-            os.close(dfd)
-    except OSError:
-        pass
+    fsync_dir(path.parent)
 
 
 # ---------------------------------------------------------------------------- reading

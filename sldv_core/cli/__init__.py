@@ -69,15 +69,20 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    return run_command(args.command, args.func, args)
+
+
+def run_command(name: str, func, args) -> int:
+    """Run a subcommand: SLDVErrors become one line on stderr and exit status 1, not a traceback."""
     try:
-        return int(args.func(args) or 0)
+        return int(func(args) or 0)
     except SLDVError as exc:
-        print(f"sldv {args.command}: error: {exc}", file=sys.stderr)
+        print(f"sldv {name}: error: {exc}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         return 0
     except KeyboardInterrupt:
-        print(f"sldv {args.command}: interrupted", file=sys.stderr)
+        print(f"sldv {name}: interrupted", file=sys.stderr)
         return 130
 
 

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
 
-from ..exceptions import SLDVError
+from . import run_command
 
 
 def standalone(mod, argv=None) -> int:
@@ -14,11 +13,4 @@ def standalone(mod, argv=None) -> int:
     mod.add_arguments(p)
     args = p.parse_args(argv)
     args.command = mod.NAME
-    try:
-        return int(mod.run(args) or 0)
-    except SLDVError as exc:
-        print(f"sldv {mod.NAME}: error: {exc}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"sldv {mod.NAME}: interrupted", file=sys.stderr)
-        return 130
+    return run_command(mod.NAME, mod.run, args)
