@@ -42,7 +42,8 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         try:
             mod = importlib.import_module(f"{__name__}.{module}")
         except ImportError as exc:
-            p = sub.add_parser(name, help=f"{help_} (needs: pip install 'sldv[{extra}]')")
+            p = sub.add_parser(name, help=f"{help_} (needs: pip install 'sldv[{extra}]')", add_help=False)
+            p.add_argument("rest", nargs=argparse.REMAINDER)  # say what is missing whatever the options
             p.set_defaults(func=_missing(name, extra, exc))
             continue
         p = sub.add_parser(name, help=help_, description=getattr(mod, "__doc__", None),

@@ -89,3 +89,14 @@ def test_console_entry_point_runs_as_a_module(data_dir):
                          capture_output=True, text=True, cwd=ROOT, check=True,
                          env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert json.loads(out.stdout)["method"] == "ml"
+
+
+def test_a_subcommand_whose_extra_is_missing_says_what_to_install():
+    # pymodbus is blocked in a child interpreter: `sldv scan` must name the extra, whatever its options
+    code = ("import sys; sys.modules['pymodbus'] = None\n"
+            "from sldv_core.cli import main\n"
+            "sys.exit(main(['scan', 'list.csv', '--out', 'x.sldv', '--placement', 'P1']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert out.returncode == 2
+    assert "install it with: pip install 'sldv[modbus]'" in out.stderr
