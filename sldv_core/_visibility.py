@@ -1,18 +1,23 @@
-"""Ray casting against a :class:`~sldv_core.mesh.TriangleMesh` with VTK.
+"""Ray casting against a :class:`~sldv_core.mesh.TriangleMesh`: VTK's locator, or numpy.
 
 VTK is imported inside the functions only, so that :mod:`sldv_core` imports
-where VTK is absent; the error then says how to install it.
+where VTK is absent. With ``engine="auto"`` (the default) VTK is used when it
+is installed and the plain-numpy caster of :mod:`sldv_core._raycast` otherwise:
+same answers, but the numpy one tests every ray against every triangle.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import _raycast
 from . import _validation as v
 from .exceptions import InputError, MissingDependencyError, ShapeMismatchError
 from .mesh import TriangleMesh
 
-__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh"]
+__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh", "ray_engine"]
+
+ENGINES = ("auto", "vtk", "numpy")
 
 # Parametric tolerance handed to VTK's cell intersection: tiny, because the
 # "own surface" margin is applied explicitly by shortening the segment.
@@ -33,6 +38,20 @@ def _vtk():
         vtkPoints=vtkPoints, vtkCellArray=vtkCellArray, vtkGenericCell=vtkGenericCell,
         vtkPolyData=vtkPolyData, vtkStaticCellLocator=vtkStaticCellLocator,
     )
+
+
+def ray_engine(engine: str = "auto") -> str:
+    """The ray-casting engine ``engine`` resolves to: "vtk" when VTK imports (for "auto"), else "numpy"."""
+    v.choice(engine, "ray-casting engine", ENGINES)
+    if engine != "auto":
+        if engine == "vtk":
+            _vtk()  # fails with a message saying how to install it
+        return engine
+    try:
+        _vtk()
+    except MissingDependencyError:
+        return "numpy"
+    return "vtk"
 
 
 def check_mesh(mesh) -> TriangleMesh:
@@ -69,12 +88,13 @@ def default_tolerance_mm(mesh: TriangleMesh) -> float:
     return max(1e-4 * float(np.linalg.norm(b[1] - b[0])), 1e-9)
 
 
-def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | None = None) -> np.ndarray:
+def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | None = None,
+                 engine: str = "auto") -> np.ndarray:
     """Whether each point can be seen from its beam origin (not hidden by the mesh).
 
     A point is hidden when the segment from the origin to the point crosses
     the mesh more than ``tolerance_mm`` before reaching the point. Ray
-    casting uses VTK's ``vtkStaticCellLocator``.
+    casting uses VTK's ``vtkStaticCellLocator``, or numpy where VTK is absent.
 
     Parameters
     ----------
@@ -87,6 +107,8 @@ def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | N
     tolerance_mm : float, optional
         Length cut from the end of each segment so that the surface the point
         lies on does not count; default :func:`default_tolerance_mm`.
+    engine : {"auto", "vtk", "numpy"}
+        See :func:`ray_engine`.
 
     Returns
     -------
@@ -106,14 +128,16 @@ def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | N
         o = np.broadcast_to(o, p.shape)
     elif o.shape != p.shape:
         raise ShapeMismatchError(f"origins must have shape (3,) or {p.shape} like points; got {o.shape}")
-    vtk = _vtk()
     tol = default_tolerance_mm(mesh) if tolerance_mm is None else v.non_negative(tolerance_mm, "tolerance_mm")
-    loc, _poly = _locator(mesh, vtk)
     seg = p - o
     length = np.linalg.norm(seg, axis=1)
     # Stop the segment tol before the point; a point closer than tol is trivially visible.
     scale = np.where(length > tol, (length - tol) / np.where(length > 0, length, 1.0), 0.0)
     ends = o + seg * scale[:, None]
+    if ray_engine(engine) == "numpy":
+        return ~_raycast.segments_blocked(o, ends, mesh)
+    vtk = _vtk()
+    loc, _poly = _locator(mesh, vtk)
     ref = vtk["reference"]
     t, sub, cid = ref(0.0), ref(0), ref(0)
     x, pc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
@@ -127,7 +151,7 @@ def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | N
     return visible
 
 
-def closest_face(mesh: TriangleMesh, points) -> tuple[np.ndarray, np.ndarray]:
+def closest_face(mesh: TriangleMesh, points, *, engine: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Index of the mesh triangle nearest to each point, and the distance (mm).
 
     Examples
@@ -140,6 +164,8 @@ def closest_face(mesh: TriangleMesh, points) -> tuple[np.ndarray, np.ndarray]:
     """
     check_mesh(mesh)
     p = v.as_points(points, "points")
+    if ray_engine(engine) == "numpy":
+        return _raycast.closest_faces(mesh, p)
     vtk = _vtk()
     loc, _poly = _locator(mesh, vtk)
     ref = vtk["reference"]

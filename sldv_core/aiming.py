@@ -87,7 +87,7 @@ def _pose_parts(pose) -> tuple:
 
 
 def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: float = 75.0,
-        tolerance_mm: float | None = None) -> AimResult:
+        tolerance_mm: float | None = None, engine: str = "auto") -> AimResult:
     """Inputs, beam geometry and usability of each structure point for one head.
 
     Parameters
@@ -107,6 +107,8 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
         Beyond this incidence a point is flagged as grazing.
     tolerance_mm : float, optional
         Visibility margin, see :func:`visible_from`.
+    engine : {"auto", "vtk", "numpy"}
+        Ray casting with VTK when installed ("auto"), or plain numpy.
 
     Returns
     -------
@@ -142,7 +144,7 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
             raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
         nrm = nrm / length[:, None]
     elif mesh is not None and n:
-        faces, _ = closest_face(mesh, p)
+        faces, _ = closest_face(mesh, p, engine=engine)
         nrm = mesh.face_normals()[faces]
     else:
         nrm = None
@@ -162,7 +164,7 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
     # beam angles beyond 90 deg, far outside any scanner's limits: those catch them.)
     ahead = ranges > 0
     if mesh is not None and n:
-        visible = visible_from(mesh, origins, p, tolerance_mm=tolerance_mm)
+        visible = visible_from(mesh, origins, p, tolerance_mm=tolerance_mm, engine=engine)
     else:
         visible = np.ones(n, dtype=bool)
     grazing = incidence > max_inc  # NaN compares False: no normal, no verdict

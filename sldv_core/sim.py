@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 from . import _validation as v
 from .exceptions import InputError
 from .mesh import TriangleMesh
+from ._raycast import first_hits
 from .pose import Pose
 from .scanner import Scanner
 from .targets import TargetSet
@@ -241,35 +242,6 @@ def look_at_pose(position_mm, target_mm, *, roll_deg: float = 0.0) -> Pose:
     return Pose(rot, pos)
 
 
-def _ray_mesh(origins: np.ndarray, dirs: np.ndarray, mesh: TriangleMesh, *, t_min: float = 1e-6):
-    """First hit (range along the ray, face index) of each ray with the mesh; inf/-1 when none."""
-    tri = mesh.vertices[mesh.faces]
-    a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    n, m = len(origins), len(a)
-    t_best = np.full(n, np.inf)
-    f_best = np.full(n, -1, dtype=np.int64)
-    chunk = max(1, 400_000 // max(m, 1))  # keeps the (chunk, m, 3) temporaries to ~10 MB
-    tol = 1e-10  # barycentric slack so beams aimed at an edge still hit
-    for lo in range(0, n, chunk):
-        o, d = origins[lo:lo + chunk, None, :], dirs[lo:lo + chunk, None, :]
-        p = np.cross(d, e2)
-        det = np.einsum("ij,kij->ki", e1, p)
-        ok = np.abs(det) > 1e-12
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = o - a
-        uu = np.einsum("kij,kij->ki", s, p) * inv
-        q = np.cross(s, e1)
-        vv = np.einsum("kij,kij->ki", np.broadcast_to(d, q.shape), q) * inv
-        t = np.einsum("ij,kij->ki", e2, q) * inv
-        ok &= (uu >= -tol) & (vv >= -tol) & (uu + vv <= 1 + tol) & (t > t_min)
-        t = np.where(ok, t, np.inf)
-        k = np.argmin(t, axis=1)
-        tk = t[np.arange(len(k)), k]
-        t_best[lo:lo + chunk] = tk
-        f_best[lo:lo + chunk] = np.where(np.isfinite(tk), k, -1)
-    return t_best, f_best
-
-
 @dataclass(frozen=True)
 class TargetPoints:
     """Registration targets of the simulated structure: names and structure-frame points (mm)."""
@@ -456,7 +428,7 @@ class SimulatedRig:
         hit : ndarray of bool, shape (n,)
         """
         o, d = self.beams(head, inputs)
-        t, _ = _ray_mesh(o, d, self.mesh)
+        t, _ = first_hits(o, d, self.mesh)
         hit = np.isfinite(t)
         pts = np.where(hit[:, None], o + np.where(hit, t, 0.0)[:, None] * d, np.nan)
         return pts, hit

@@ -119,9 +119,17 @@ def test_example_script_runs(tmp_path):
     assert (tmp_path / "example.sldv").exists()
 
 
-def test_demo_without_vtk_says_so(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(demo, "_vtk_available", lambda: False)
-    assert _main(["--out", str(tmp_path), "--points", "20"]) == 0
+def test_demo_without_vtk_checks_visibility_with_numpy(tmp_path, monkeypatch, capsys):
+    from sldv_core import _visibility
+    from sldv_core.exceptions import MissingDependencyError
+
+    def no_vtk():
+        raise MissingDependencyError("no VTK here")
+
+    monkeypatch.setattr(_visibility, "_vtk", no_vtk)
+    assert _main(["--out", str(tmp_path), "--no-picture"]) == 0
     captured = capsys.readouterr()
-    assert "visibility NOT checked (vtk is not importable)" in captured.err
-    assert "Aiming (vtk not importable: hidden points were NOT checked)" in captured.out
+    assert "visibility checked with numpy ray casting" in captured.err
+    assert "Aiming (visibility by numpy ray casting: vtk is not installed)" in captured.out
+    # the same points as with VTK are hidden behind the clamp
+    assert "P2: 140 of 150 points ok (10 hidden behind the structure)" in captured.out

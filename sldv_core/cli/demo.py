@@ -93,14 +93,6 @@ def _silent():
     return _S()
 
 
-def _vtk_available() -> bool:
-    try:
-        import vtkmodules.vtkCommonDataModel  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
@@ -140,6 +132,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     ``picture``: render ``ods.png`` with the installed renderer (if any).
     """
     from .. import __version__
+    from .._visibility import ray_engine
     from ..aiming import aim, make_scan_list
     from ..campaign import Campaign
     from ..fusion import fuse, line_of_sight, pose_direction_covariance
@@ -163,7 +156,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                            meta={"reference_channel": "excitation force, N (the phase reference)",
                                  "frequency_hz": rig.frequency_hz, "seed": seed,
                                  "input_sigma_V": rig.input_sigma, "ldv_sigma_mm_s": rig.ldv_sigma})
-    use_vtk = _vtk_available()
+    engine = ray_engine()
     results, aims, pids = [], [], []
     stage = 2
     with camp:
@@ -173,10 +166,11 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                                 input_sigma=rig.input_sigma)
             pid = camp.add_placement(rig.scanner, targets=targets, pose=res, true_pose=true_pose,
                                      meta={"simulated": True})
-            ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals,
-                     mesh=rig.mesh if use_vtk else None)
+            ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh,
+                     engine=engine)
             scan = make_scan_list(ar, rig.point_ids)
-            vis = "visibility checked with VTK" if use_vtk else "visibility NOT checked (vtk is not importable)"
+            vis = ("visibility checked with VTK" if engine == "vtk"
+                   else "visibility checked with numpy ray casting (pip install vtk: faster on big meshes)")
             prog.stage(f"[{stage}/{n_stages}] placement {pid}: registered on {len(targets)} targets "
                        f"(rms residual {res.rms_residual_input:.2g} V); aimed: {len(scan)} of "
                        f"{len(rig.point_ids)} points ok, {vis}")
@@ -261,7 +255,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
         "Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)",
         pose_table(rows),
         "",
-        "Aiming" + ("" if use_vtk else " (vtk not importable: hidden points were NOT checked)"),
+        "Aiming" + ("" if engine == "vtk" else " (visibility by numpy ray casting: vtk is not installed)"),
         *aim_lines,
         "",
         f"Fusion ({len(pids)} placements, weighted least squares, uncertainty from LDV noise and pose covariances)",

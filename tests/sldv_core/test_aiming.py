@@ -241,3 +241,25 @@ def test_read_scan_list_missing_file(tmp_path):
 def test_scan_list_rejects_mismatched_lengths():
     with pytest.raises(ShapeMismatchError, match="2 point ids for 1 inputs"):
         ScanList(["a", "b"], [[0.0, 0.0]])
+
+
+def test_numpy_ray_casting_needs_no_vtk():
+    from sldv_core._visibility import closest_face, visible_from
+    from sldv_core.mesh import TriangleMesh
+
+    plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    got = visible_from(plate, [0, 0, 10.0], [[0.5, 0.5, 0.0], [0.2, 0.1, -1.0], [3.0, 0.0, -1.0]], engine="numpy")
+    assert got.tolist() == [True, False, True]
+    face, dist = closest_face(plate, [[0.5, -0.2, 0.25], [3.0, 0.0, 0.0], [-2.0, -2.0, 1.0]], engine="numpy")
+    assert face[0] == 0 and dist[0] == pytest.approx(0.25)
+    assert dist[1] == pytest.approx(2.0)  # nearest to the edge x = 1
+    assert dist[2] == pytest.approx(np.sqrt(3.0))  # nearest to the corner (-1, -1, 0)
+
+
+def test_unknown_ray_engine():
+    from sldv_core._visibility import visible_from
+    from sldv_core.mesh import TriangleMesh
+
+    plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0]], [[0, 1, 2]])
+    with pytest.raises(InputError, match="unknown ray-casting engine 'embree'"):
+        visible_from(plate, [0, 0, 1.0], [[0, 0, 0.0]], engine="embree")

@@ -93,7 +93,8 @@ def test_far_side_of_a_box_is_hidden_and_aim_reports_it():
     assert sl.skipped["b0"] == "hidden behind the structure"
 
 
-def test_visibility_agrees_with_brute_force_ray_casting():
+@pytest.mark.parametrize("engine", ["vtk", "numpy"])
+def test_visibility_agrees_with_brute_force_ray_casting(engine):
     rng = np.random.default_rng(1)
     surf = grid_mesh(21, 17, height=lambda x, y: 40 * np.sin(x / 60.0) * np.cos(y / 45.0))
     n = 400
@@ -105,7 +106,7 @@ def test_visibility_agrees_with_brute_force_ray_casting():
     along = t_hit * length                                   # distance to the first crossing (inf: none)
     expect = along >= length - tol
     clear = np.abs(along - (length - tol)) > 1e-6            # leave out crossings right at the margin
-    got = visible_from(surf, origins, pts, tolerance_mm=tol)
+    got = visible_from(surf, origins, pts, tolerance_mm=tol, engine=engine)
     assert clear.sum() > 0.95 * n and (~expect).sum() > 50 and expect.sum() > 50
     assert np.array_equal(got[clear], expect[clear])
 
@@ -134,3 +135,17 @@ def test_closest_face_and_errors():
         visible_from(TriangleMesh(np.zeros((3, 3)), np.zeros((0, 3), int)), [0, 0, 1.0], [[0, 0, 0.0]])
     with pytest.raises(InputError, match="tolerance_mm must be non-negative"):
         visible_from(plate, [0, 0, 1.0], [[0, 0, 0.0]], tolerance_mm=-1)
+
+
+def test_numpy_closest_faces_agree_with_vtk():
+    rng = np.random.default_rng(3)
+    surf = grid_mesh(9, 7, height=lambda x, y: 30 * np.sin(x / 70.0) * np.cos(y / 50.0))
+    pts = np.c_[rng.uniform(-300, 300, (300, 2)), rng.uniform(-80, 80, 300)]
+    f_vtk, d_vtk = closest_face(surf, pts, engine="vtk")
+    f_np, d_np = closest_face(surf, pts, engine="numpy")
+    np.testing.assert_allclose(d_np, d_vtk, rtol=1e-9, atol=1e-9)
+    # a point nearest to a shared edge or vertex ties between faces: either choice must be that close
+    for k in np.flatnonzero(f_np != f_vtk):
+        for f in (f_np[k], f_vtk[k]):
+            one = TriangleMesh(surf.vertices, surf.faces[[f]])
+            assert closest_face(one, pts[[k]], engine="vtk")[1][0] == pytest.approx(d_vtk[k], abs=1e-9)
