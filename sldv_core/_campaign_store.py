@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._atomic import fsync_dir, fsync_file
+from ._atomic import fsync_dir, fsync_file, remove_quietly
 from .exceptions import FileFormatError
 
 FORMAT_NAME = "sldv-campaign"
@@ -186,11 +186,7 @@ def write_new_file(path: Path, fill) -> None:
         fsync_file(tmp)
         os.replace(tmp, path)
     except BaseException:
-        for leftover in (tmp, tmp + "-journal"):
-            try:
-                os.unlink(leftover)
-            except FileNotFoundError:
-                pass
+        remove_quietly(tmp, tmp + "-journal")
         raise
     fsync_dir(path.parent)
 

@@ -134,3 +134,24 @@ def libmodbus_server(libmodbus_server_exe):
         p.kill()
         p.wait(5)
         p.stdout.close()
+
+
+@pytest.fixture
+def check_aim_and_measure():
+    """``check(ctl, rig)``: aim at three points and measure; each reading is e . v at the new beam point."""
+
+    def check(ctl, rig, head=0):
+        for x, y in [(0.0, 0.0), (4.0, -3.0), (-5.0, 5.0)]:
+            snap = ctl.aim(x, y)
+            assert snap["scanner_settled"] and abs(snap["mirror_x_feedback"] - x) <= 0.01
+            m = ctl.measure()
+            assert m.ok and m.sequence != snap["sequence_counter"]
+            pts, hit = rig.beam_hit(head, [[x, y]])
+            assert hit[0]
+            truth = complex(rig.line_of_sight(head, [[x, y]])[0] @ rig.velocity(pts)[0])
+            # noise 0.001 mm/s per part; float32 and the beam position keep it under 0.01
+            assert abs(m.velocity - truth) < 0.01
+            assert m.feedback == pytest.approx((x, y), abs=1e-6)
+            assert m.frequency_hz == 120.0
+
+    return check

@@ -31,19 +31,11 @@ def test_snapshot_reads_every_quantity_in_one_request_per_table(sim):
     assert snap["laser_on"] is True
 
 
-def test_aim_and_measure_returns_e_dot_v_at_the_new_point(start_sim):
+def test_aim_and_measure_returns_e_dot_v_at_the_new_point(start_sim, check_aim_and_measure):
     rig = MiniRig(ldv_sigma=0.001)
     sim = start_sim(rig, settle_time_s=0.03, measure_period_s=0.002)
     with ScannerController("127.0.0.1", sim.port) as ctl:
-        for x, y in [(0.0, 0.0), (4.0, -3.0), (-5.0, 5.0)]:
-            snap = ctl.aim(x, y)
-            assert snap["scanner_settled"] and abs(snap["mirror_x_feedback"] - x) <= 0.01
-            m = ctl.measure()
-            assert m.ok and m.sequence != snap["sequence_counter"]
-            # noise 0.001 mm/s per part; float32 and the beam position keep it under 0.01
-            assert abs(m.velocity - _truth(rig, 0, x, y)) < 0.01
-            assert m.feedback == pytest.approx((x, y), abs=1e-6)
-            assert m.frequency_hz == 120.0
+        check_aim_and_measure(ctl, rig)
 
 
 @pytest.mark.parametrize("order", ["big", "little"])
