@@ -87,8 +87,31 @@ def _parse_force(items, rmap) -> dict:
     return out
 
 
+def _check_options(args) -> None:
+    """Range-check the numeric options, naming the option (the simulator checks them again, by parameter)."""
+    import math
+
+    from ..modbus.server import EXCEPTION_CODES
+
+    for opt, value in (("--settle", args.settle), ("--measure-period", args.measure_period),
+                       ("--delay", args.delay), ("--ldv-range", args.ldv_range)):
+        if not math.isfinite(value) or value < 0:
+            raise InputError(f"{opt} must be a finite number >= 0; got {value:g}")
+    for opt, value, low in (("--delay-every", args.delay_every, 1), ("--exception-every", args.exception_every, 1),
+                            ("--drop-after", args.drop_after, 0), ("--seed", args.seed, 0),
+                            ("--head", args.head, 0), ("--initial-counter", args.initial_counter, 0)):
+        if value is not None and value < low:
+            raise InputError(f"{opt} must be an integer >= {low}; got {value}")
+    if args.initial_counter > 0xFFFFFFFF:
+        raise InputError(f"--initial-counter must fit the uint32 counter (0..4294967295); got {args.initial_counter}")
+    if args.exception is not None and args.exception not in EXCEPTION_CODES:
+        raise InputError(f"--exception must be a Modbus exception code ({', '.join(map(str, EXCEPTION_CODES))}); "
+                         f"got {args.exception}")
+
+
 def build(args):
     """The ControllerSimulator the arguments describe (not started)."""
+    _check_options(args)
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)

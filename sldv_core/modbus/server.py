@@ -37,9 +37,12 @@ settling yields a fresh measurement.
 from __future__ import annotations
 
 import asyncio
+import errno
 import logging
 import math
 import os
+import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass, field
@@ -47,6 +50,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pymodbus.constants import ExcCodes
 from pymodbus.framer import FramerType
+from pymodbus.pdu import DecodePDU, ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
 from pymodbus.simulator import DataType, SimData, SimDevice
@@ -60,8 +64,93 @@ __all__ = ["ControllerSimulator", "Faults"]
 # pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
+# The function codes served, and the table each one addresses; any other code is "illegal function".
 _FC_TABLE = {1: "coil", 5: "coil", 15: "coil", 2: "discrete", 3: "holding", 6: "holding", 16: "holding",
              22: "holding", 23: "holding", 4: "input"}
+
+#: Exception codes the ``exception_code`` fault may inject (those the Modbus specification defines).
+EXCEPTION_CODES = tuple(int(c) for c in ExcCodes)
+
+
+def _quantity_ok(frame: bytes) -> bool:
+    """Quantity, byte count and length of a request PDU, as the Modbus application protocol v1.1b3 bounds them.
+
+    ``frame`` is the PDU: function code, then data. A request that fails here is
+    answered with exception 3 (illegal data value), before its address is looked at.
+    """
+    fc, data = frame[0], frame[1:]
+
+    def u16(k):
+        return struct.unpack(">H", data[k:k + 2])[0]
+
+    if fc in (1, 2, 3, 4):
+        return len(data) == 4 and 1 <= u16(2) <= (2000 if fc in (1, 2) else 125)
+    if fc == 5:
+        return len(data) == 4 and u16(2) in (0x0000, 0xFF00)
+    if fc == 6:
+        return len(data) == 4
+    if fc == 22:
+        return len(data) == 6
+    if fc in (15, 16):
+        if len(data) < 5:
+            return False
+        n, nbytes = u16(2), data[4]
+        want = (n + 7) // 8 if fc == 15 else 2 * n
+        return 1 <= n <= (0x7B0 if fc == 15 else 0x7B) and nbytes == want and len(data) == 5 + nbytes
+    if fc == 23:
+        if len(data) < 9:
+            return False
+        nr, nw, nbytes = u16(2), u16(6), data[8]
+        return 1 <= nr <= 0x7D and 1 <= nw <= 0x79 and nbytes == 2 * nw and len(data) == 9 + nbytes
+    return False
+
+
+class _Refused(ModbusPDU):
+    """A request refused before it reaches the datastore; answered with exception ``code``."""
+
+    def __init__(self, function_code: int, code: int):
+        super().__init__()
+        self.function_code = function_code & 0x7F
+        self.refused_code = int(code)
+
+    async def datastore_update(self, context, device_id):
+        return ExceptionResponse(self.function_code, self.refused_code)
+
+
+class _Decoder(DecodePDU):
+    """pymodbus's request decoder, with the replies the specification asks for on bad requests.
+
+    pymodbus 3.16.1 answers a request it cannot decode (an unknown function code,
+    or a quantity of 0 or above the limit, which its decoders reject) with
+    function code 0x80 and exception 1, whatever the request was. Here an unknown
+    function gets ``fc | 0x80`` with 1 and a bad quantity ``fc | 0x80`` with 3.
+    """
+
+    def decode(self, frame: bytes):
+        if not frame:
+            return None
+        fc = int(frame[0])
+        if fc not in _FC_TABLE:
+            return _Refused(fc, ExcCodes.ILLEGAL_FUNCTION)
+        if not _quantity_ok(bytes(frame)):
+            return _Refused(fc, ExcCodes.ILLEGAL_VALUE)
+        pdu = super().decode(frame)
+        return pdu if pdu is not None else _Refused(fc, ExcCodes.ILLEGAL_VALUE)
+
+
+def _span(pdu) -> list:
+    """(table, first address, count) of every range a decoded request touches."""
+    fc = pdu.function_code
+    table = _FC_TABLE[fc]
+    if fc == 23:
+        return [(table, pdu.write_address, pdu.write_count), (table, pdu.read_address, pdu.read_count)]
+    if fc in (5, 6, 22):
+        return [(table, pdu.address, 1)]
+    if fc == 15:
+        return [(table, pdu.address, len(pdu.bits))]
+    if fc == 16:
+        return [(table, pdu.address, len(pdu.registers))]
+    return [(table, pdu.address, pdu.count)]
 
 
 @dataclass
@@ -95,29 +184,83 @@ class Faults:
     freeze_counter: bool = False
     force: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        """Raise :class:`InputError` naming the first option out of its range.
+
+        Examples
+        --------
+        >>> Faults(exception_code=99)
+        Traceback (most recent call last):
+        ...
+        sldv_core.exceptions.InputError: exception_code must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99
+        """
+        def count(name, value, low):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise InputError(f"{name} must be an integer >= {low}; got {value!r}")
+
+        if self.drop_after is not None:
+            count("drop_after", self.drop_after, 0)
+        count("delay_every", self.delay_every, 1)
+        count("exception_every", self.exception_every, 1)
+        if not isinstance(self.delay_s, (int, float)) or not math.isfinite(self.delay_s) or self.delay_s < 0:
+            raise InputError(f"delay_s must be a finite number of seconds >= 0; got {self.delay_s!r}")
+        if self.exception_code is not None and (isinstance(self.exception_code, bool)
+                                                or self.exception_code not in EXCEPTION_CODES):
+            raise InputError("exception_code must be a Modbus exception code "
+                             f"({', '.join(map(str, EXCEPTION_CODES))}); got {self.exception_code!r}")
+        if self.exception_table not in (None, "coil", "discrete", "holding", "input"):
+            raise InputError("exception_table must be coil, discrete, holding or input; "
+                             f"got {self.exception_table!r}")
+
 
 class _Handler(ServerRequestHandler):
-    """pymodbus's per-connection handler, plus the connection-drop fault."""
+    """pymodbus's per-connection handler, plus unit-id and address checks and the connection-drop fault."""
 
     def __init__(self, owner, *args):
         super().__init__(owner, *args)
         self._served = 0
 
+    def _reply(self, code) -> None:
+        pdu = self.last_pdu
+        response = ExceptionResponse(pdu.function_code, code, device_id=pdu.dev_id, transaction=pdu.transaction_id)
+        self.server_send(response, self.last_addr)
+
     async def handle_request(self):
-        faults = self.server.sim.faults
-        if self.last_pdu and faults.drop_after is not None:
+        pdu = self.last_pdu
+        if not pdu:
+            return
+        sim = self.server.sim
+        if pdu.dev_id != sim.device_id:
+            # a unit id this device does not serve: on TCP the reply a gateway gives for a
+            # target that does not answer (0x0B); on a serial line silence, as an RTU
+            # slave not addressed must stay (pymodbus would answer exception 4)
+            sim.not_served += 1
+            if not self.server.serial:
+                self._reply(ExcCodes.GATEWAY_NO_RESPONSE)
+            return
+        faults = sim.faults
+        if not self.server.serial and faults.drop_after is not None:
             self._served += 1
             if self._served > faults.drop_after:
-                self.server.sim.dropped += 1
+                sim.dropped += 1
                 self.close()
                 return
+        if not isinstance(pdu, _Refused) and not all(sim.mapped(*span) for span in _span(pdu)):
+            self._reply(ExcCodes.ILLEGAL_ADDRESS)
+            return
         await super().handle_request()
 
 
 class _Server(ModbusTcpServer):
+    serial = False
+
     def __init__(self, sim, context, **kwargs):
         self.sim = sim
         super().__init__(context, **kwargs)
+        self.decoder = _Decoder(True)
 
     def callback_new_connection(self):
         return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
@@ -126,9 +269,15 @@ class _Server(ModbusTcpServer):
 class _SerialServer(ModbusSerialServer):
     """pymodbus's serial server (one "connection": the open device) with the simulator attached."""
 
+    serial = True
+
     def __init__(self, sim, context, **kwargs):
         self.sim = sim
         super().__init__(context, **kwargs)
+        self.decoder = _Decoder(True)
+
+    def callback_new_connection(self):
+        return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
 
 
 class ControllerSimulator:
@@ -179,15 +328,28 @@ class ControllerSimulator:
             raise InputError(f"head must be 0..{len(rig.heads) - 1}; got {head}")
         self.head = int(head)
         self.map = register_map or RegisterMap.default()
-        if settle_time_s < 0 or measure_period_s < 0:
-            raise InputError("settle_time_s and measure_period_s must be >= 0")
-        self.settle_time_s, self.measure_period_s = float(settle_time_s), float(measure_period_s)
-        self.ldv_range, self.signal_level = float(ldv_range), float(signal_level)
+        self.settle_time_s = _seconds(settle_time_s, "settle_time_s")
+        self.measure_period_s = _seconds(measure_period_s, "measure_period_s")
+        self.ldv_range = _finite(ldv_range, "ldv_range", 0.0, math.inf)
+        self.signal_level = _finite(signal_level, "signal_level", 0.0, 100.0)
+        if isinstance(initial_counter, bool) or not isinstance(initial_counter, (int, np.integer)) \
+                or not 0 <= initial_counter <= 0xFFFFFFFF:
+            raise InputError(f"initial_counter must be an integer 0..4294967295 (uint32); got {initial_counter!r}")
         self.faults = faults or Faults()
+        self.faults.check()
         self.device_id = self.map.device_id if device_id is None else int(device_id)
+        if not 0 <= self.device_id <= 255:
+            raise InputError(f"device_id must be 0..255; got {device_id}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise InputError(f"seed must be an integer >= 0; got {seed!r}")
         self.rng = np.random.default_rng(seed)
         self.requests = 0  # requests that reached the datastore
         self.dropped = 0  # connections dropped by the fault
+        self.not_served = 0  # requests to another unit id
+        self.refused_commands = 0  # mirror commands refused (NaN, infinite, out of limits)
+        self._addresses = {t: frozenset(a for r in self.map.in_table(t) for a in range(r.address, r.end))
+                           for t in ("coil", "discrete", "holding", "input")}
+        self._command_limits = self._limits()
         self.measurements = 0
         self._cmd = np.zeros(2)
         self._from = np.zeros(2)
@@ -206,6 +368,26 @@ class ControllerSimulator:
         self._server = None
         self.host, self.port = None, None
         self.serial_port, self.baudrate = None, None
+
+    def mapped(self, table: str, address: int, count: int) -> bool:
+        """Whether every address ``address .. address + count - 1`` of ``table`` belongs to a mapped quantity.
+
+        Bits count one address each, registers one per 16-bit word; a request that
+        touches any other address is answered with exception 2 (illegal data address).
+        """
+        have = self._addresses[table]
+        return count >= 1 and all(a in have for a in range(address, address + count))
+
+    def _limits(self) -> np.ndarray:
+        """(2, 2) allowed [min, max] of the X and Y commands: the map's range, within the rig scanner's limits."""
+        lim = np.array([[-np.inf, np.inf], [-np.inf, np.inf]])
+        scanner = getattr(self.rig, "scanner", None)
+        if scanner is not None:
+            lim = np.array(scanner.input_limits, dtype=float)
+        for k, name in enumerate(("mirror_x_command", "mirror_y_command")):
+            r = self.map[name]
+            lim[k] = max(lim[k, 0], r.min), min(lim[k, 1], r.max)
+        return lim
 
     # -- datastore ---------------------------------------------------------
     def device(self) -> SimDevice:
@@ -239,21 +421,29 @@ class ControllerSimulator:
             if table == "holding":
                 new = list(registers)
                 new[address - start_address:address - start_address + len(set_values)] = set_values
-                self._written(new, start_address, now)
+                if not self._written(new, start_address, now):
+                    # returned before pymodbus stores the words: the registers keep the old command
+                    self.refused_commands += 1
+                    return ExcCodes.ILLEGAL_VALUE
             return None
         if table in ("input", "discrete"):
             self._fill(table, start_address, registers, now)
         return None
 
-    def _written(self, words, start, now) -> None:
+    def _written(self, words, start, now) -> bool:
+        """Take the commands in the holding words after a write; False (nothing taken) if one is not valid."""
         cmd = []
         for name in ("mirror_x_command", "mirror_y_command"):
             r = self.map[name]
             cmd.append(float(decode_value(r, words[r.address - start:r.end - start])))
         cmd = np.array(cmd)
+        lim = self._command_limits
+        if not (np.all(np.isfinite(cmd)) and np.all(cmd >= lim[:, 0]) and np.all(cmd <= lim[:, 1])):
+            return False
         if not np.array_equal(cmd, self._cmd):
             self._from = self._position(now)[0]
             self._cmd, self._t_cmd, self._n_done = cmd, now, 0
+        return True
 
     def _position(self, now):
         if self.settle_time_s <= 0 or now >= self._t_cmd + self.settle_time_s:
@@ -378,7 +568,8 @@ class ControllerSimulator:
         try:
             await self._server.serve_forever(background=True)
         except RuntimeError as exc:
-            raise ControllerError(f"controller simulator cannot listen on {where}: {exc}") from None
+            reason = _bind_problem(self._server) or str(exc)
+            raise ControllerError(f"controller simulator cannot listen on {where}: {reason}") from None
         address = opened(self._server)
         if ready:
             ready(address)
@@ -445,6 +636,44 @@ class ControllerSimulator:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def _bind_problem(server) -> str | None:
+    """Why a TCP address cannot be bound (pymodbus only says "Could not start listen"), or None."""
+    if getattr(server, "serial", True):
+        return None
+    host, port = server.comm_params.source_address
+    try:
+        family = socket.AF_INET6 if ":" in str(host) else socket.AF_INET
+        with socket.socket(family, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio's create_server does
+            s.bind((host, int(port)))
+    except socket.gaierror:
+        return f"unknown host {host!r}"
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            return f"port {port} is already in use (another server listens there; pick another --port, or 0)"
+        if exc.errno == errno.EACCES:
+            return f"permission denied for port {port} (ports below 1024 need privileges)"
+        if exc.errno == errno.EADDRNOTAVAIL:
+            return f"{host} is not an address of this machine"
+        return exc.strerror or str(exc)
+    return None
+
+
+def _finite(value, name: str, low: float, high: float) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number; got {value!r}") from None
+    if not (math.isfinite(v) and low <= v <= high):
+        raise InputError(f"{name} must be finite and within {low:g}..{high:g}; got {value!r}")
+    return v
+
+
+def _seconds(value, name: str) -> float:
+    """A finite duration >= 0 (NaN would stop the timing model without an error)."""
+    return _finite(value, name, 0.0, math.inf)
 
 
 def _baudrate(value) -> int:
