@@ -280,13 +280,13 @@ def trimmed_size(n: int) -> int:
 
 def best_candidate(scanner, points: np.ndarray, inputs: np.ndarray, weights: np.ndarray):
     """Global initial pose (R, T) and the per-target residual norms under it."""
-    s, u = scanner._rays(inputs)
+    s, u = scanner.unchecked_rays(inputs)
     triples = choose_triples(points)
     R, T = candidate_poses(s, u, points, triples)
     if len(R) == 0:
         return None
     q = np.einsum("mni,mij->mnj", points[None] - T[:, None], R)
-    pred, _ = scanner._inverse(q)
+    pred, _ = scanner.unchecked_inverse(q)
     r2 = np.sum(((pred - inputs[None]) * weights[None]) ** 2, axis=-1)
     r2 = np.where(np.isfinite(r2), r2, np.inf)
     h = trimmed_size(len(points))

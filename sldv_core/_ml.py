@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .exceptions import InputError
 from .scanner import Scanner
 
 CALIBRATION_PARAMETERS = ("separation", "gain_x", "gain_y", "offset_x", "offset_y")
@@ -26,6 +27,32 @@ CALIBRATION_PARAMETERS = ("separation", "gain_x", "gain_y", "offset_x", "offset_
 SIGMA_FLOOR = 1e-7
 
 
+def calibration_names(value) -> tuple[str, ...]:
+    """The calibration parameters named by ``value``: a name (``"gain_x"``) or a sequence of names.
+
+    Raises :class:`InputError` for an unknown name or a name given twice.
+
+    Examples
+    --------
+    >>> calibration_names("gain_x")
+    ('gain_x',)
+    >>> calibration_names(["gain_x", "separation"])
+    ('gain_x', 'separation')
+    """
+    from . import _validation as v
+
+    if value is None:
+        return ()
+    names = (value,) if isinstance(value, str) else tuple(value)
+    seen = set()
+    for c in names:
+        v.choice(c, "calibration parameter", CALIBRATION_PARAMETERS)
+        if c in seen:
+            raise InputError(f"calibration parameter {c} is named twice")
+        seen.add(c)
+    return names
+
+
 def residual_scale2(cost: float, dof: int, known: bool) -> float:
     """Squared residual scale: 1 when the input noise is given, else cost / dof (floored)."""
     if known:
@@ -33,14 +60,16 @@ def residual_scale2(cost: float, dof: int, known: bool) -> float:
     return max(cost / dof, SIGMA_FLOOR**2) if dof > 0 else SIGMA_FLOOR**2
 
 
-def _get_param(sc: Scanner, name: str) -> float:
+def get_param(sc: Scanner, name: str) -> float:
+    """The current value of calibration parameter ``name`` (one of :data:`CALIBRATION_PARAMETERS`) of ``sc``."""
     if name == "separation":
         return sc.separation_mm
     axis = 0 if name.endswith("_x") else 1
     return sc.gain_deg_per_unit[axis] if name.startswith("gain") else sc.offset_deg[axis]
 
 
-def _with_params(sc: Scanner, names, values) -> Scanner:
+def with_params(sc: Scanner, names, values) -> Scanner:
+    """A copy of ``sc`` with the calibration parameters ``names`` set to ``values`` (no validation: solver values)."""
     if not names:
         return sc
     sep = sc.separation_mm
@@ -95,7 +124,7 @@ class Problem:
         self.n_params = self.n_pose + len(self.calibrate)
 
     def scanner_for(self, state: State) -> Scanner:
-        return _with_params(self.scanner, self.calibrate, state.calib)
+        return with_params(self.scanner, self.calibrate, state.calib)
 
     def block_terms(self, b: Block, sc: Scanner, R: np.ndarray, T: np.ndarray, *, all_targets: bool = False):
         """Whitened residuals (n, 2), whitened pose Jacobian (n, 2, 6), whitener (n, 2, 2) or None."""
@@ -103,9 +132,9 @@ class Problem:
         x = b.inputs if all_targets else b.inputs[b.mask]
         v = p - T
         q = v @ R
-        pred, _ = sc._inverse(q)
+        pred, _ = sc.unchecked_inverse(q)
         r = pred - x
-        G = sc._inverse_jacobian(q) @ R.T  # d inputs / d p, (n, 2, 3)
+        G = sc.unchecked_inverse_jacobian(q) @ R.T  # d inputs / d p, (n, 2, 3)
         J = np.empty(G.shape[:-1] + (6,))
         # row a of G [v]x is G_a x v
         J[..., 0] = G[..., 1] * v[:, None, 2] - G[..., 2] * v[:, None, 1]
@@ -143,8 +172,8 @@ class Problem:
 
     def _calib_column(self, sc, name, value, q, b, W):
         h = 1e-4 if name == "separation" else (1e-6 * max(abs(value), 1e-3) if name.startswith("gain") else 1e-6)
-        plus = _with_params(sc, (name,), (value + h,))._inverse(q)[0]
-        minus = _with_params(sc, (name,), (value - h,))._inverse(q)[0]
+        plus = with_params(sc, (name,), (value + h,)).unchecked_inverse(q)[0]
+        minus = with_params(sc, (name,), (value - h,)).unchecked_inverse(q)[0]
         col = (plus - minus) / (2 * h)
         col = np.einsum("nab,nb->na", W, col) if W is not None else col / b.input_sigma
         return col.reshape(-1)

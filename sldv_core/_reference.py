@@ -22,7 +22,7 @@ def ranges_from_distances(
     scanner: Scanner, points: np.ndarray, inputs: np.ndarray, initial_ranges: np.ndarray, *, positive: bool
 ) -> tuple[np.ndarray, np.ndarray]:
     """Ranges minimising the pairwise-distance mismatch; returns (ranges, head-frame points)."""
-    s, u = scanner._rays(inputs)
+    s, u = scanner.unchecked_rays(inputs)
     i, j = _pair_index(len(points))
     d_struct = np.linalg.norm(points[i] - points[j], axis=1)
 

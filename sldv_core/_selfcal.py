@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from ._ml import Problem, State, _get_param, covariance, residual_scale2, solve
+from ._ml import Problem, State, get_param, covariance, residual_scale2, solve
 from .exceptions import CalibrationWarning
 
 # A calibration parameter counts as determined when its standard deviation is
@@ -36,7 +36,7 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
     report: dict = {}
     msgs: list[str] = []
     n_res = 2 * sum(int(b.mask.sum()) for b in blocks)
-    values = {c: _get_param(scanner, c) for c in free}
+    values = {c: get_param(scanner, c) for c in free}
     while free:
         problem = Problem(scanner, blocks, tuple(free))
         sol = solve(problem, State(state.R, state.T, np.array([values[c] for c in free])),
@@ -48,9 +48,10 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
             for k, c in enumerate(free):
                 report[c] = {"value": float(sol.state.calib[k]), "std": float(std[k]), "determined": True}
             return problem, sol, report, msgs
-        worst = max(bad, key=lambda k: std[k] / tolerance(free[k], sol.state.calib[k])) if bad else 0
+        # not converged with every std within tolerance: the least well determined one goes
+        worst = max(bad or range(len(free)), key=lambda k: std[k] / tolerance(free[k], sol.state.calib[k]))
         c = free.pop(worst)
-        nominal = _get_param(scanner, c)
+        nominal = get_param(scanner, c)
         msg = (f"{subject} cannot determine the scanner's {c} (standard deviation {std[worst]:.3g}, "
                f"needs <= {tolerance(c, nominal):.3g}); kept its nominal value {nominal:.6g}")
         msgs.append(msg)

@@ -7,6 +7,9 @@ helps, the offending target.
 
 from __future__ import annotations
 
+import errno
+import os
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -14,6 +17,7 @@ import numpy as np
 from .exceptions import (
     DegenerateGeometryError,
     DuplicateTargetsError,
+    FileFormatError,
     InputError,
     NonFiniteError,
     ShapeMismatchError,
@@ -23,8 +27,96 @@ from .exceptions import (
 MIN_TARGETS = 4
 
 
+def read_text(path: str | os.PathLike, what: str, *, encoding: str = "utf-8") -> str:
+    """The text of the file ``what`` (e.g. "targets file") at ``path``, or a :class:`FileFormatError` saying why not.
+
+    Every reason a file cannot be read (missing, a folder, no permission, not
+    text) is one message naming the path, so that no caller leaks an ``OSError``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> read_text(tempfile.gettempdir(), "targets file")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.FileFormatError: ...: is a folder, not a targets file
+    """
+    p = Path(path)
+    try:
+        return p.read_text(encoding=encoding)
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such {what}") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{p}: is a folder, not a {what}") from None
+    except PermissionError:
+        raise FileFormatError(f"{p}: cannot read the {what}: permission denied") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(f"{p}: not a text file (expected a {what})") from None
+    except OSError as exc:
+        if exc.errno == errno.ENOTDIR:
+            raise FileFormatError(f"{p}: no such {what} (a part of the path is not a folder)") from None
+        raise FileFormatError(f"{p}: cannot read the {what}: {exc.strerror or exc}") from None
+
+
 def _label(names: Sequence[str] | None, i: int) -> str:
     return f"target {names[i]!r}" if names is not None else f"row {i}"
+
+
+def output_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a file that can be written, or an :class:`InputError` saying why not (checked before any work).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> output_file(tempfile.gettempdir(), "UFF file")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: ...: is a folder; give the UFF file's name
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder; give the {what}'s name")
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{p}: cannot write the {what}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK) and not p.parent.exists():
+        raise InputError(f"{p}: cannot write the {what}: permission denied in {parent}")
+    if p.exists() and not os.access(p, os.W_OK) and not os.access(p.parent, os.W_OK):
+        raise InputError(f"{p}: cannot write the {what}: permission denied")
+    return p
+
+
+def output_folder(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """Create the folder ``path`` (and its parents) or raise an :class:`InputError` saying why it cannot be.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "a-file"
+    >>> _ = f.write_text("x")
+    >>> output_folder(f)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: ...a-file: cannot be the output folder: it is an existing file
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{p}: cannot be the {what}: it is an existing file")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{p}: cannot create the {what}: a part of the path is an existing file") from None
+    except NotADirectoryError:
+        raise InputError(f"{p}: cannot create the {what}: a part of the path is not a folder") from None
+    except PermissionError:
+        raise InputError(f"{p}: cannot create the {what}: permission denied") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot create the {what}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(f"{p}: cannot write into the {what}: permission denied")
+    return p
 
 
 def as_array(value, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | None = None) -> np.ndarray:
@@ -130,6 +222,37 @@ def check_targets(
             f"the {n} registration targets are collinear (singular values {sv.round(6).tolist()} mm): "
             "the rotation about their line is not determined; add a target off that line"
         )
+
+
+def input_sigma(value) -> np.ndarray:
+    """The input noise standard deviation per axis, shape (2,), from None (ones), a number or two numbers.
+
+    Examples
+    --------
+    >>> input_sigma(0.01).tolist()
+    [0.01, 0.01]
+    >>> input_sigma([1, 2, 3])
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.ShapeMismatchError: input_sigma must be one number or one per axis (X, Y); got shape (3,)
+    """
+    if value is None:
+        return np.ones(2)
+    s = as_array(value, "input_sigma")
+    if s.shape not in ((), (1,), (2,)):
+        raise ShapeMismatchError(f"input_sigma must be one number or one per axis (X, Y); got shape {s.shape}")
+    s = np.broadcast_to(s.reshape(-1), (2,)).astype(float)
+    if np.any(s <= 0):
+        raise InputError(f"input_sigma must be positive; got {value!r}")
+    return s
+
+
+def per_target(value, name: str, n: int) -> np.ndarray:
+    """One number per target, shape (n,), from a number or an (n,) array (ShapeMismatchError otherwise)."""
+    a = as_array(value, name)
+    if a.shape not in ((), (1,), (n,)):
+        raise ShapeMismatchError(f"{name} must be one number or one per target ({n}); got shape {a.shape}")
+    return np.broadcast_to(a.reshape(-1), (n,)).astype(float)
 
 
 def positive(value, name: str) -> float:

@@ -436,12 +436,7 @@ def make_scan_list(aim_result: AimResult, point_ids=None, *, start=None, method:
 def read_scan_list(path: str | os.PathLike) -> ScanList:
     """Read a scan list CSV written by :meth:`ScanList.to_csv` (rows are taken in ``order``)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such scan list file") from None
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(f"{p}: not a text file ({exc})") from None
+    text = v.read_text(p, "scan list file")
     unit, skipped, rows, header = "V", {}, [], None
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()

@@ -12,10 +12,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validation as v
-from ._ml import CALIBRATION_PARAMETERS, Block, State, _with_params
+from ._ml import CALIBRATION_PARAMETERS, Block, State, calibration_names, with_params
 from ._selfcal import fit_calibration
 from .exceptions import ConvergenceError, InputError
-from .pose import PoseResult, _input_sigma, estimate_pose
+from .pose import PoseResult, estimate_pose
 from .scanner import Scanner
 
 __all__ = ["calibrate_scanner", "CalibrationResult"]
@@ -95,18 +95,16 @@ def calibrate_scanner(
     """
     if not isinstance(scanner, Scanner):
         raise InputError(f"scanner must be a Scanner; got {type(scanner).__name__}")
-    params = tuple(parameters)
+    params = calibration_names(parameters)
     if not params:
         raise InputError("parameters is empty: name at least one of " + ", ".join(CALIBRATION_PARAMETERS))
-    for p in params:
-        v.choice(p, "calibration parameter", CALIBRATION_PARAMETERS)
     data = []
     for k, item in enumerate(placements):
         pts, ins, names = (item.points, item.inputs, item.names) if hasattr(item, "points") else (*item, None)
         data.append((v.as_points(pts, f"placements[{k}] points"), v.as_inputs(ins, f"placements[{k}] inputs"), names))
     if not data:
         raise InputError("calibrate_scanner needs at least one placement")
-    sig = _input_sigma(input_sigma)
+    sig = v.input_sigma(input_sigma)
     known = input_sigma is not None
     firsts: list[PoseResult] = [
         estimate_pose(scanner, P, X, names=names, input_sigma=input_sigma, detect_outliers=detect_outliers)
@@ -123,7 +121,7 @@ def calibrate_scanner(
     if not sol.converged:
         raise ConvergenceError(f"joint calibration did not converge in {sol.iterations} iterations")
     free = problem.calibrate
-    calibrated = scanner.replace(**_scanner_fields(_with_params(scanner, tuple(free), sol.state.calib if free else [])))
+    calibrated = scanner.replace(**_scanner_fields(with_params(scanner, tuple(free), sol.state.calib if free else [])))
     poses = [
         estimate_pose(calibrated, P, X, names=names, input_sigma=input_sigma, detect_outliers=detect_outliers)
         for P, X, names in data

@@ -16,11 +16,11 @@ from scipy.spatial.transform import Rotation
 
 from . import _validation as v
 from ._initial import best_candidate, trimmed_size
-from ._ml import (CALIBRATION_PARAMETERS, SIGMA_FLOOR, Block, Problem, State, _get_param, covariance,
+from ._ml import (SIGMA_FLOOR, Block, Problem, State, calibration_names, covariance, get_param,
                   residual_scale2, solve)
 from ._selfcal import fit_calibration
 from ._reference import reference_pose
-from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
+from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError, ShapeMismatchError
 from .scanner import Scanner
 
 __all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
@@ -307,14 +307,12 @@ def estimate_pose(
     v.check_targets(P, X, names)
     scanner.check_limits(X, names)
     if method != "ml":
-        if calibrate:
+        if calibration_names(calibrate):
             raise InputError(f"self-calibration is available with method='ml' only, not {method!r}")
         return _reference(method, scanner, P, X, names, initial_ranges)
-    sig = _input_sigma(input_sigma)
+    sig = v.input_sigma(input_sigma)
     tsig = _target_sigma(target_sigma_mm, n, sig)
-    calibrate = tuple(calibrate)
-    for c in calibrate:
-        v.choice(c, "calibration parameter", CALIBRATION_PARAMETERS)
+    calibrate = calibration_names(calibrate)
     if 2 * n - 6 - len(calibrate) < 1:
         raise InputError(f"calibrating {len(calibrate)} parameter(s) with the pose needs at least "
                          f"{(len(calibrate) + 7 + 1) // 2} targets; got {n}")
@@ -322,23 +320,14 @@ def estimate_pose(
                float(outlier_alpha), calibrate, int(max_iterations))
 
 
-def _input_sigma(value) -> np.ndarray:
-    if value is None:
-        return np.ones(2)
-    s = np.broadcast_to(v.as_array(value, "input_sigma"), (2,)).astype(float)
-    if np.any(s <= 0):
-        raise InputError(f"input_sigma must be positive; got {value!r}")
-    return s
-
-
 def _target_sigma(value, n: int, sig) -> np.ndarray | None:
     if value is None:
         return None
     s = v.as_array(value, "target_sigma_mm")
-    try:
-        s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (n, 3)).astype(float)
-    except ValueError:
-        raise InputError(f"target_sigma_mm must be a scalar, (n,) or (n, 3); got shape {s.shape}") from None
+    if s.shape not in ((), (n,), (n, 3)):
+        raise ShapeMismatchError(f"target_sigma_mm must be a number, (n,) or (n, 3) with n = {n} targets; "
+                                 f"got shape {s.shape}")
+    s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (n, 3)).astype(float)
     if np.any(s < 0):
         raise InputError("target_sigma_mm must be non-negative")
     return s
@@ -355,8 +344,8 @@ def _finish(method, scanner, P, X, names, R, T, used_head, ranges, *, outlier=No
             cov=None, sigma=None, cond=np.nan, iterations=0, dof=0, calibration=None, warns=None):
     n = len(P)
     q = (P - T) @ R
-    pred, _ = scanner._inverse(q)
-    s, u = scanner._rays(X)
+    pred, _ = scanner.unchecked_inverse(q)
+    s, u = scanner.unchecked_rays(X)
     foot, dist = _ray_distance(q, s, u)
     if used_head is None:
         used_head = foot
@@ -380,7 +369,7 @@ def _reference(method, scanner, P, X, names, initial_ranges):
             f"method {method!r} needs initial_ranges (mm; a tape-measured guess per target or one number "
             "for all); method='ml' needs none"
         )
-    L0 = np.broadcast_to(v.as_array(initial_ranges, "initial_ranges"), (len(P),)).astype(float)
+    L0 = v.per_target(initial_ranges, "initial_ranges", len(P))
     if np.any(L0 <= 0):
         raise InputError("initial_ranges must be positive (mm)")
     R, T, L, q = reference_pose(method, scanner, P, X, L0)
@@ -455,13 +444,26 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     block = Block(P, X, sig, tsig, mask)
     # calibration parameters are free during the outlier search, so that a scanner
     # error is not mistaken for bad targets
-    problem = Problem(scanner, [block], calibrate)
-    state = State([R0], [T0], np.array([_get_param(scanner, c) for c in calibrate]))
+    search = calibrate
+    problem = Problem(scanner, [block], search)
+    state = State([R0], [T0], np.array([get_param(scanner, c) for c in search]))
     seen = set()
     threshold = alpha / n
     dist = np.full(n, np.nan)
     while True:
-        sol = _fit(problem, state, max_iterations)
+        try:
+            sol = _fit(problem, state, max_iterations)
+        except ConvergenceError:
+            if not search:
+                raise
+            # some calibration parameter is not determined by these targets, so the fit wanders along
+            # a flat direction: search the outliers with the parameters they can determine (the pose
+            # alone if that fails too); _calibrate then warns about the others and keeps them nominal
+            search = _determined(scanner, block, search, State([R0], [T0], np.zeros(0)), known, max_iterations)
+            problem = Problem(scanner, [block], search)
+            state = State(state.R, state.T, np.array([get_param(scanner, c) for c in search]))
+            seen.clear()
+            continue
         state = sol.state
         if not (detect and n >= 5):
             break
@@ -484,6 +486,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     calibration = {}
     if calibrate:
         problem, sol, calibration, warns = _calibrate(scanner, block, sol, calibrate, known, max_iterations)
+        calibration = {c: calibration[c] for c in calibrate}  # in the order asked for
     elif detect and not block.mask.all() and 2 * n - 8 >= 4:
         hint = _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ~block.mask)
         if hint:
@@ -502,6 +505,18 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
                    cond=cond, iterations=sol.iterations, dof=dof, calibration=calibration, warns=warns)
 
 
+def _determined(scanner, block, params, state, known, max_iterations) -> tuple:
+    """Those of ``params`` the targets in ``block`` determine (silently; () if the pose alone must do)."""
+    if len(params) <= 1:
+        return ()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationWarning)
+        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known,
+                                            max_iterations=max_iterations)
+    keep = tuple(c for c in params if report[c]["determined"])
+    return keep if sol.converged and len(keep) < len(params) else ()
+
+
 def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
     """If freeing the gains makes the excluded targets agree, say so: a scale error, not bad targets."""
     with warnings.catch_warnings():
@@ -513,11 +528,11 @@ def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ex
     if alt.outlier.sum() >= excluded.sum():
         return None
     shifted = [(c, d) for c, d in alt.calibration.items()
-               if d["determined"] and abs(d["value"] - _get_param(scanner, c)) > 3 * d["std"]]
+               if d["determined"] and abs(d["value"] - get_param(scanner, c)) > 3 * d["std"]]
     if not shifted:
         return None
     bad = ", ".join(n for n, e in zip(names, excluded) if e and not alt.outlier[names.index(n)])
-    what = " and ".join(f"{c} {d['value']:.5g} +- {d['std']:.2g} (nominal {_get_param(scanner, c):.5g})"
+    what = " and ".join(f"{c} {d['value']:.5g} +- {d['std']:.2g} (nominal {get_param(scanner, c):.5g})"
                         for c, d in shifted)
     return (f"targets {bad} agree with the others if the scanner's {what}: this may be a calibration error "
             f"rather than bad targets; try calibrate={[c for c, _ in shifted]!r}")

@@ -134,23 +134,32 @@ class Scanner:
         x = np.asarray(inputs, dtype=float)
         return np.asarray(self.offset_deg) + np.asarray(self.gain_deg_per_unit) * x
 
-    def rays(self, inputs) -> tuple[np.ndarray, np.ndarray]:
+    def rays(self, inputs, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins and unit directions in the head frame.
 
         Parameters
         ----------
         inputs : array_like, shape (n, 2) or (2,)
             Scanner inputs (X, Y) in ``input_unit``.
+        check : bool
+            Check the inputs (finite, shape); ``False`` is :meth:`unchecked_rays`.
 
         Returns
         -------
         origins, directions : ndarray, shape (n, 3)
             Origin (mm) and unit direction of each beam.
-        """
-        x = v.as_inputs(inputs)
-        return self._rays(x)
 
-    def _rays(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        Examples
+        --------
+        >>> sc = Scanner.from_preset("chen-zhu-2016")
+        >>> sc.rays([0.0, 0.0])[1].round(12).tolist()
+        [[-1.0, -0.0, 0.0]]
+        """
+        x = v.as_inputs(inputs) if check else np.asarray(inputs, dtype=float)
+        return self.unchecked_rays(x)
+
+    def unchecked_rays(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`rays` without the input checks, for inner loops: ``x`` is a finite float (n, 2) array."""
         ang = self.angles_deg(x) * _DEG
         d = self.separation_mm
         if self.preset == "zeng-1996":
@@ -169,7 +178,7 @@ class Scanner:
         """Head-frame points at the given ranges (mm) along the beams."""
         x = v.as_inputs(inputs)
         r = np.broadcast_to(v.as_array(ranges_mm, "ranges_mm"), (len(x),))
-        s, u = self._rays(x)
+        s, u = self.unchecked_rays(x)
         return s + r[:, None] * u
 
     def inverse(self, points_head) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +197,7 @@ class Scanner:
         ranges_mm : ndarray, shape (n,)
             Distance from the ray origin to the point along the beam.
         """
-        return self._inverse(v.as_points(points_head, "points_head"))
+        return self.unchecked_inverse(v.as_points(points_head, "points_head"))
 
     def _beam_angles(self, q: np.ndarray, separation: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         d = self.separation_mm if separation is None else separation
@@ -207,16 +216,18 @@ class Scanner:
         rng = np.hypot(h, y + d * np.tan(a2))
         return ang_deg, rng, h
 
-    def _inverse(self, q: np.ndarray, separation: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def unchecked_inverse(self, q: np.ndarray, separation: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`inverse` without the checks: ``q`` is a finite float (..., 3) array of head-frame points, mm."""
         ang_deg, rng, _ = self._beam_angles(q, separation)
         inputs = (ang_deg - np.asarray(self.offset_deg)) / np.asarray(self.gain_deg_per_unit)
         return inputs, rng
 
     def inverse_jacobian(self, points_head) -> np.ndarray:
         """Derivative of the inputs with respect to the head-frame point, shape (n, 2, 3)."""
-        return self._inverse_jacobian(v.as_points(points_head, "points_head"))
+        return self.unchecked_inverse_jacobian(v.as_points(points_head, "points_head"))
 
-    def _inverse_jacobian(self, q: np.ndarray) -> np.ndarray:
+    def unchecked_inverse_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_jacobian` without the checks: ``q`` is a finite float (..., 3) array, mm."""
         d = self.separation_mm
         x, y, z = q[..., 0], q[..., 1], q[..., 2]
         jac = np.empty(q.shape[:-1] + (2, 3))
@@ -313,11 +324,10 @@ class Scanner:
     def load(cls, path: str | os.PathLike) -> "Scanner":
         """Read a scanner TOML file."""
         p = Path(path)
+        text = v.read_text(p, "scanner file")
         try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise FileFormatError(f"{p}: no such scanner file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
             raise FileFormatError(f"{p}: not valid TOML ({exc})") from None
         return cls.from_dict(data, source=str(p))
 

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._validation import read_text
 from .exceptions import FileFormatError
 
 __all__ = ["TargetSet", "read_targets"]
@@ -86,12 +87,7 @@ def read_targets(path: str | os.PathLike) -> TargetSet:
     [[1.5, -2.0]]
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such targets file") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"{p}: not a text file") from None
+    text = read_text(p, "targets file", encoding="utf-8-sig")
     rows = []
     header = None
     for lineno, line in enumerate(text.splitlines(), start=1):

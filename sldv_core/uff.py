@@ -82,6 +82,7 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
     dict
         Counts of the datasets written: ``{15: 1, 55: ..., 58: ...}``.
     """
+    path = v.output_file(path, "UFF file")
     pyuff = import_pyuff()
     nodes = node_numbers(campaign.point_ids)
     if not len(nodes):
@@ -120,7 +121,7 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         for m in campaign.measurements:
             sets.append(_dataset58(m, node_of[m.point_id], campaign))
             counts[58] += 1
-    _write_atomic(pyuff, Path(path), sets)
+    _write_atomic(pyuff, path, sets)
     return counts
 
 

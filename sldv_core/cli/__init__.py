@@ -53,10 +53,16 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def missing_message(name: str, extra: str, exc: ImportError) -> str:
+    """The one line a subcommand whose optional dependency cannot be imported prints."""
+    package = (getattr(exc, "name", None) or str(exc)).split(".")[0]
+    return (f"sldv {name}: needs the package {package!r}, which is not installed; "
+            f"install it with: pip install 'sldv[{extra}]'")
+
+
 def _missing(name, extra, exc):
     def run(args):
-        print(f"sldv {name}: a dependency is missing ({exc}); install it with: pip install 'sldv[{extra}]'",
-              file=sys.stderr)
+        print(missing_message(name, extra, exc), file=sys.stderr)
         return 2
 
     return run
@@ -65,6 +71,15 @@ def _missing(name, extra, exc):
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     names = {name for _, name, _, _ in _SUBCOMMANDS}
+    if argv and argv[0] in names:
+        # a subcommand whose extra is missing says so before argparse sees its options
+        # (--help, --port ...): its parser, which would know them, needs that extra
+        module, name, _, extra = next(entry for entry in _SUBCOMMANDS if entry[1] == argv[0])
+        if extra is not None:
+            try:
+                importlib.import_module(f"{__name__}.{module}")
+            except ImportError as exc:
+                return _missing(name, extra, exc)(None)
     parser = build_parser(argv[0] if argv and argv[0] in names else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -82,6 +97,12 @@ def run_command(name: str, func, args) -> int:
         return 1
     except BrokenPipeError:
         return 0
+    except OSError as exc:
+        # the library turns the file problems it expects into SLDVErrors; this is the backstop
+        # for the rest (a disk that fills up, a file removed while in use), still one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"sldv {name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"sldv {name}: interrupted", file=sys.stderr)
         return 130

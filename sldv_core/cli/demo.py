@@ -50,6 +50,8 @@ def run(args) -> int:
 
     if args.points < 1:
         raise InputError(f"--points must be at least 1; got {args.points}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be an integer >= 0; got {args.seed}")
     progress = None if args.quiet else _Progress(sys.stderr)
     result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress,
                       picture=getattr(args, "picture", True))
@@ -142,8 +144,9 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
 
     t0 = time.perf_counter()
     prog = progress or _silent()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .._validation import output_folder
+
+    out = output_folder(out)
     rig = SimulatedRig.default(seed=seed, n_points=n_points)
     n_stages = 6
     prog.stage(f"[1/{n_stages}] simulated rig: cantilever plate 300 x 200 x 5 mm in its clamp, "

@@ -38,11 +38,10 @@ def add_arguments(p) -> None:
 
 
 def _read_names(path):
+    from .._validation import read_text
+
     p = Path(path)
-    try:
-        lines = [s for s in p.read_text(encoding="utf-8").splitlines() if s.strip() and not s.lstrip().startswith("#")]
-    except OSError as exc:
-        raise FileFormatError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    lines = [s for s in read_text(p, "targets file").splitlines() if s.strip() and not s.lstrip().startswith("#")]
     rows = list(csv.reader(lines))
     if not rows or [c.strip() for c in rows[0][:4]] != ["name", "x", "y", "z"]:
         raise FileFormatError(f"{p}: expected a header starting name,x,y,z")
@@ -60,7 +59,14 @@ def run(args) -> int:
     from .._atomic import atomic_write_text
     from ..modbus.runner import record_targets
 
+    from .._validation import output_file
+
     rows = args.target if args.target else _read_names(args.targets)
+    out = output_file(args.out, "targets file")  # before anyone aims at a target
+    if args.samples < 1:
+        raise InputError(f"--samples must be at least 1; got {args.samples}")
+    if args.interval is not None and not args.interval >= 0:
+        raise InputError(f"--interval must be a number of seconds >= 0; got {args.interval:g}")
     try:
         names = [r[0] for r in rows]
         points = np.array([[float(c) for c in r[1:4]] for r in rows])
@@ -81,7 +87,7 @@ def run(args) -> int:
 
     with controller_from(args) as ctl:
         ts = record_targets(ctl, names, points, wait=wait, samples=args.samples)
-    atomic_write_text(Path(args.out), "# sldv register-targets: inputs = mirror feedback, V\n" + ts.to_csv())
+    atomic_write_text(out, "# sldv register-targets: inputs = mirror feedback, V\n" + ts.to_csv())
     for n, (vx, vy) in zip(ts.names, ts.inputs):
         print(f"{n}: {vx:.5f} {vy:.5f} V")
     return 0

@@ -39,6 +39,14 @@ def add_link_arguments(p) -> None:
 
 
 def controller_from(args, **kwargs):
+    from ..exceptions import InputError
+
+    if not 1 <= args.port <= 65535:
+        raise InputError(f"--port must be 1..65535; got {args.port}")
+    if args.device_id is not None and not 0 <= args.device_id <= 255:
+        raise InputError(f"--device-id must be 0..255; got {args.device_id}")
+    if args.baudrate <= 0:
+        raise InputError(f"--baudrate must be a positive number of bits/s; got {args.baudrate}")
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
@@ -63,13 +71,18 @@ def add_arguments(p) -> None:
 
 def open_sink(path):
     """A JsonLinesSink for *.jsonl, else the campaign file opened for appends."""
+    from .._validation import output_file
+
     p = Path(path)
     if p.suffix == ".jsonl":
         from ..modbus.runner import JsonLinesSink
 
-        return JsonLinesSink(p)
+        return JsonLinesSink(output_file(p, "JSON-lines file"))
     from ..campaign import Campaign
+    from ..exceptions import FileFormatError
 
+    if p.is_dir():
+        raise FileFormatError(f"{p}: is a folder, not a campaign file")
     return Campaign.open(p)
 
 

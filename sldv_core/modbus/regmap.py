@@ -211,6 +211,8 @@ class RegisterMap:
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
+        except IsADirectoryError:
+            raise RegisterMapError(f"cannot read register map {p}: is a folder, not a register map file") from None
         except OSError as exc:
             raise RegisterMapError(f"cannot read register map {p}: {exc.strerror or exc}") from None
         except UnicodeDecodeError as exc:
