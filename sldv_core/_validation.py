@@ -25,6 +25,26 @@ from .exceptions import (
 )
 
 MIN_TARGETS = 4
+# Targets farther than this (mm) from the others are a typo or a unit mix-up, not a test rig.
+MAX_EXTENT_MM = 1e8
+
+
+def _first_close_pair(a: np.ndarray, tol: float, p: float) -> tuple[int, int] | None:
+    """The first (i, j), i < j, in row order with ``|a_i - a_j|_p <= tol``, or None; O(n log n), O(n) memory."""
+    from scipy.spatial import cKDTree
+
+    if len(a) < 2:
+        return None
+    tree = cKDTree(a)
+    d, k = tree.query(a, k=2, p=p)
+    # the self-match is one of the two nearest; a point with a twin has a neighbour other than itself within tol
+    other = np.where(k[:, 0] == np.arange(len(a)), d[:, 1], d[:, 0])
+    close = np.flatnonzero(other <= tol)
+    if close.size == 0:
+        return None
+    i = int(close[0])
+    j = min(int(m) for m in tree.query_ball_point(a[i], tol, p=p) if m != i)
+    return (i, j) if i < j else (j, i)
 
 
 def read_text(path: str | os.PathLike, what: str, *, encoding: str = "utf-8") -> str:
@@ -60,6 +80,22 @@ def read_text(path: str | os.PathLike, what: str, *, encoding: str = "utf-8") ->
 
 def _label(names: Sequence[str] | None, i: int) -> str:
     return f"target {names[i]!r}" if names is not None else f"row {i}"
+
+
+def repeated_column(header: Sequence[str]) -> str | None:
+    """The first column name that appears twice in a CSV header (compared as given), or None.
+
+    Examples
+    --------
+    >>> repeated_column(["name", "x", "y", "x"])
+    'x'
+    """
+    seen = set()
+    for c in header:
+        if c in seen:
+            return c
+        seen.add(c)
+    return None
 
 
 def output_file(path: str | os.PathLike, what: str) -> Path:
@@ -195,25 +231,33 @@ def check_targets(
         raise TooFewTargetsError(
             f"pose estimation needs at least {min_targets} registration targets; got {n}"
         )
-    scale = max(float(np.ptp(points, axis=0).max()), 1e-300)
-    dp = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
-    iu = np.triu_indices(n, 1)
-    close = dp[iu] <= 1e-9 * scale
-    if close.any():
-        k = int(np.argmax(close))
-        i, j = int(iu[0][k]), int(iu[1][k])
+    # Duplicates by nearest neighbour in a KD-tree: O(n log n) time and O(n) memory (an n x n
+    # distance matrix of 10 000 targets took 6.3 GB). The tolerance scales with the typical
+    # spread of the targets (median distance to their median), so that one far-off target
+    # does not make every other pair "the same".
+    centre = np.median(points, axis=0)
+    spread = float(np.median(np.linalg.norm(points - centre, axis=1)))
+    scale = max(spread, float(np.abs(centre).max()), 1.0)
+    pair = _first_close_pair(points, 1e-9 * scale, 2)
+    if pair is not None:
+        i, j = pair
         raise DuplicateTargetsError(
             f"{_label(names, i)} and {_label(names, j)} have the same coordinates {points[i].tolist()}"
         )
     in_scale = max(float(np.abs(inputs).max()), 1.0)
-    di = np.abs(inputs[:, None, :] - inputs[None, :, :]).max(axis=-1)
-    close = di[iu] <= 1e-12 * in_scale
-    if close.any():
-        k = int(np.argmax(close))
-        i, j = int(iu[0][k]), int(iu[1][k])
+    pair = _first_close_pair(inputs, 1e-12 * in_scale, np.inf)
+    if pair is not None:
+        i, j = pair
         raise DuplicateTargetsError(
             f"{_label(names, i)} and {_label(names, j)} have the same scanner inputs {inputs[i].tolist()}"
             " but different coordinates"
+        )
+    far = np.linalg.norm(points - centre, axis=1) > MAX_EXTENT_MM
+    if far.any():
+        i = int(np.argmax(far))
+        raise InputError(
+            f"{_label(names, i)}: coordinates {points[i].tolist()} mm are more than {MAX_EXTENT_MM / 1e6:g} km from "
+            "the other targets; check the units and the row"
         )
     centred = points - points.mean(axis=0)
     sv = np.linalg.svd(centred, compute_uv=False)

@@ -437,7 +437,7 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
     """Read a scan list CSV written by :meth:`ScanList.to_csv` (rows are taken in ``order``)."""
     p = Path(path)
     text = v.read_text(p, "scan list file")
-    unit, skipped, rows, header = "V", {}, [], None
+    unit, skipped, rows, header, orders = "V", {}, [], None, {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s:
@@ -452,6 +452,9 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
         fields = next(csv.reader([s]))
         if header is None:
             header = [f.strip() for f in fields]
+            twice = v.repeated_column(header)
+            if twice is not None:
+                raise FileFormatError(f"{p}, line {lineno}: column {twice!r} appears twice in the header")
             if tuple(header) != _HEADER:
                 raise FileFormatError(f"{p}, line {lineno}: expected header {','.join(_HEADER)}; got {s!r}")
             continue
@@ -470,6 +473,9 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
             if not np.isfinite(val):
                 raise FileFormatError(f"{p}, line {lineno}, column {col}: not finite: {f!r}")
             vals.append(val)
+        if k in orders:
+            raise FileFormatError(f"{p}, line {lineno}: order {k} appears twice (also line {orders[k]})")
+        orders[k] = lineno
         rows.append((k, fields[1].strip(), vals))
     if header is None:
         raise FileFormatError(f"{p}: empty scan list (no header line {','.join(_HEADER)})")

@@ -23,9 +23,15 @@ from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError, ShapeMismatchError
 from .scanner import Scanner
 
-__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
+__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS", "PLAUSIBLE_MISS_RAD"]
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
+
+#: A pose whose beams miss their targets by more than this rms angle (rad) is implausible. The fits of
+#: the papers' data miss by 0.1-0.4 mrad (ml; reference methods up to 4.8 mrad on Zeng's data with its
+#: inconsistent row kept), the simulated rigs by at most 0.13 mrad; real coordinates with random inputs
+#: by 165-280 mrad.
+PLAUSIBLE_MISS_RAD = 0.02
 
 
 
@@ -124,6 +130,14 @@ class PoseResult:
         The scanner model used (the self-calibrated one if calibration was requested).
     calibration : dict
         For each self-calibrated parameter: ``{"value", "std", "determined"}``.
+    warnings : list of str
+        What the fit noticed (undetermined calibration parameters, a gain error that explains outliers).
+    plausible : bool
+        False when the fit cannot be a registration of these targets: the beams miss the targets
+        kept in the fit by more than :data:`PLAUSIBLE_MISS_RAD` rms (angle of ``residual_mm`` seen
+        from the head), or more targets are set aside than kept.
+    implausible_reason : str
+        Why, in one line ("" when plausible).
     """
 
     method: str
@@ -145,6 +159,23 @@ class PoseResult:
     dof: int = 0
     calibration: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    plausible: bool = True
+    implausible_reason: str = ""
+
+    def __post_init__(self):
+        if self.plausible and not self.implausible_reason:
+            reason = _implausible(self)
+            if reason:
+                self.plausible, self.implausible_reason = False, reason
+
+    @property
+    def rms_miss_rad(self) -> float:
+        """Rms angle by which the posed beams miss the targets kept in the fit, rad (``residual_mm / range``)."""
+        m = ~self.outlier
+        if not m.any():
+            return float("nan")
+        ang = self.residual_mm[m] / np.maximum(np.abs(self.ranges_mm[m]), 1.0)
+        return float(np.sqrt(np.mean(ang**2)))
 
     @property
     def R(self) -> np.ndarray:
@@ -183,21 +214,38 @@ class PoseResult:
         return self.pose.structure_to_head(points)
 
     def to_dict(self) -> dict:
-        """The JSON contract of ``sldv pose --format json``."""
+        """The JSON contract of ``sldv pose --format json``: everything :meth:`summary` shows.
+
+        Numbers that are not finite (an untested ``outlier_sigma``, an infinite
+        condition number) are ``None``, so that the output is strict JSON.
+        """
         cov = None if self.covariance is None else self.covariance.tolist()
+        std = self.std
         return {
             "method": self.method,
+            "scanner": {"preset": self.scanner.preset, "separation_mm": float(self.scanner.separation_mm),
+                        "input_unit": self.scanner.input_unit},
             "R": self.R.tolist(),
             "T": self.translation.tolist(),
-            "rms_residual_input": self.rms_residual_input,
+            "std": None if std is None else {"rotation_rad": std[:3].tolist(), "translation_mm": std[3:].tolist()},
+            "rms_residual_input": _finite_or_none(self.rms_residual_input),
+            "rms_miss_rad": _finite_or_none(self.rms_miss_rad),
+            "condition_number": _finite_or_none(self.condition_number),
+            "sigma_input": _finite_or_none(self.sigma_input),
             "covariance": cov,
+            "calibration": {name: {"value": float(c["value"]), "std": _finite_or_none(c["std"]),
+                                   "determined": bool(c["determined"])} for name, c in self.calibration.items()},
             "excluded": self.excluded,
+            "warnings": list(self.warnings),
+            "plausible": bool(self.plausible),
+            "implausible_reason": self.implausible_reason,
             "targets": [
                 {
                     "name": n,
                     "residual_input": self.residual_input[k].tolist(),
                     "residual_mm": float(self.residual_mm[k]),
                     "point_error_mm": float(self.point_error_mm[k]),
+                    "outlier_sigma": _finite_or_none(self.outlier_sigma[k]),
                     "outlier": bool(self.outlier[k]),
                 }
                 for k, n in enumerate(self.names)
@@ -233,7 +281,26 @@ class PoseResult:
             lines.append(f"excluded from the fit: {', '.join(self.excluded)}")
         for w in self.warnings:
             lines.append(f"warning: {w}")
+        if not self.plausible:
+            lines.append(f"warning: implausible pose: {self.implausible_reason}")
         return "\n".join(lines)
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _implausible(res: PoseResult) -> str:
+    """Why a fit cannot be a registration of these targets ("" if it can); see PoseResult.plausible."""
+    n, kept = len(res.names), int((~res.outlier).sum())
+    if kept < n - kept:
+        return (f"{n - kept} of the {n} targets disagree with the fit of the others: the coordinates and inputs "
+                "may not belong to the same targets")
+    miss = res.rms_miss_rad
+    if not miss <= PLAUSIBLE_MISS_RAD:
+        return (f"the beams miss their targets by {1e3 * miss:.3g} mrad rms (a registration misses by under "
+                f"{1e3 * PLAUSIBLE_MISS_RAD:g} mrad): the inputs may not belong to these coordinates or to this scanner")
+    return ""
 
 
 def estimate_pose(

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._validation import read_text
+from ._validation import read_text, repeated_column
 from .exceptions import FileFormatError
 
 __all__ = ["TargetSet", "read_targets"]
@@ -97,6 +97,10 @@ def read_targets(path: str | os.PathLike) -> TargetSet:
         fields = [f.strip() for f in next(csv.reader([line]))]
         if header is None:
             header = [f.lower() for f in fields]
+            twice = repeated_column(header)
+            if twice is not None:
+                # a dict of the row would silently keep the last of the two
+                raise FileFormatError(f"{p}:{lineno}: column {twice!r} appears twice in the header")
             missing = [c for c in _REQUIRED if c not in header]
             if missing:
                 raise FileFormatError(

@@ -4,6 +4,10 @@ TARGETS.csv has '#' comment lines and a header name,x,y,z,vx,vy[,range0]:
 coordinates in mm, vx and vy in the scanner's input unit, range0 a tape-measured
 range guess in mm (used by chen-zhu-2016 and zeng-1996 only).
 
+Exit status: 0 a pose, 1 an error, 2 a pose that is implausible (the beams
+miss their targets by more than 20 mrad rms, or most targets disagree): the
+result is still printed, with the reason, and the reason goes to stderr.
+
 Examples:
   sldv pose targets.csv --preset chen-zhu-2016 --separation 34.5
   sldv pose targets.csv --scanner head.toml --format json
@@ -55,9 +59,12 @@ def run(args) -> int:
             target_sigma_mm=args.target_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate,
         )
     if args.format == "json":
-        json.dump(result.to_dict(), sys.stdout, indent=2)
+        json.dump(result.to_dict(), sys.stdout, indent=2, allow_nan=False)
         sys.stdout.write("\n")
     else:
         print(f"targets: {args.targets} ({len(targets)} targets)")
         print(result.summary())
+    if not result.plausible:
+        print(f"sldv pose: warning: implausible pose: {result.implausible_reason}", file=sys.stderr)
+        return 2
     return 0

@@ -38,11 +38,14 @@ def add_arguments(p) -> None:
 
 
 def _read_names(path):
-    from .._validation import read_text
+    from .._validation import read_text, repeated_column
 
     p = Path(path)
     lines = [s for s in read_text(p, "targets file").splitlines() if s.strip() and not s.lstrip().startswith("#")]
     rows = list(csv.reader(lines))
+    twice = repeated_column([c.strip() for c in rows[0]]) if rows else None
+    if twice is not None:
+        raise FileFormatError(f"{p}: column {twice!r} appears twice in the header")
     if not rows or [c.strip() for c in rows[0][:4]] != ["name", "x", "y", "z"]:
         raise FileFormatError(f"{p}: expected a header starting name,x,y,z")
     out = []

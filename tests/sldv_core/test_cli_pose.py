@@ -25,12 +25,14 @@ def test_json_contract_chen_zhu(capsys, data_dir):
                        "--separation", "34.5", "--method", "chen-zhu-2016", "--format", "json")
     assert code == 0
     d = json.loads(out)
-    assert set(d) == {"method", "R", "T", "rms_residual_input", "covariance", "excluded", "targets"}
+    assert set(d) == {"method", "scanner", "R", "T", "std", "rms_residual_input", "rms_miss_rad", "condition_number",
+                      "sigma_input", "covariance", "calibration", "excluded", "warnings", "plausible",
+                      "implausible_reason", "targets"}
     assert d["method"] == "chen-zhu-2016" and d["covariance"] is None and d["excluded"] == []
     assert np.asarray(d["R"]).shape == (3, 3) and len(d["T"]) == 3
     assert [t["name"] for t in d["targets"]] == [str(k) for k in range(1, 13)]
     for t in d["targets"]:
-        assert set(t) == {"name", "residual_input", "residual_mm", "point_error_mm", "outlier"}
+        assert set(t) == {"name", "residual_input", "residual_mm", "point_error_mm", "outlier_sigma", "outlier"}
         assert len(t["residual_input"]) == 2 and t["outlier"] is False
 
 
