@@ -199,6 +199,7 @@ def as_inputs(value, name: str = "inputs") -> np.ndarray:
 
 
 def same_length(**arrays: np.ndarray) -> int:
+    """The common length of the arrays (one row per target), or :class:`ShapeMismatchError` naming each length."""
     lengths = {k: len(v) for k, v in arrays.items()}
     if len(set(lengths.values())) > 1:
         desc = ", ".join(f"{k}: {n}" for k, n in lengths.items())
@@ -207,6 +208,7 @@ def same_length(**arrays: np.ndarray) -> int:
 
 
 def check_names(names, n: int) -> list[str]:
+    """``n`` unique target names as strings (``"0"``, ``"1"``... when None)."""
     if names is None:
         return [str(i) for i in range(n)]
     names = [str(s) for s in names]
@@ -300,6 +302,7 @@ def per_target(value, name: str, n: int) -> np.ndarray:
 
 
 def positive(value, name: str) -> float:
+    """``value`` as a finite float > 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -310,6 +313,7 @@ def positive(value, name: str) -> float:
 
 
 def non_negative(value, name: str) -> float:
+    """``value`` as a finite float >= 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -320,6 +324,7 @@ def non_negative(value, name: str) -> float:
 
 
 def choice(value, name: str, options: Sequence[str]) -> str:
+    """``value`` if it is one of ``options``, else :class:`InputError` listing them."""
     if value not in options:
         raise InputError(f"unknown {name} {value!r}; choose one of {', '.join(options)}")
     return value

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from sldv_core import _validation as v
+from sldv_core import validation as v
 from sldv_core.exceptions import InputError, ShapeMismatchError
 from sldv_core.mesh import TriangleMesh
 from sldv_core.pose import Pose

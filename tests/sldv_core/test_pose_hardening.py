@@ -286,3 +286,52 @@ def test_input_checks_of_200000_targets_stay_small():
     assert peak < 40e6, peak
     assert str(exc.value) == f"row 123 and row {n - 1} have the same coordinates {p[123].tolist()}"
     assert str(exc2.value).startswith(f"row 77 and row {n - 2} have the same scanner inputs")
+
+
+# -- public names for plugins and between modules --------------------------------------------------
+def test_public_validation_module_reexports_the_helpers():
+    import sldv_core.validation as pub
+
+    assert set(pub.__all__) >= {"as_points", "as_inputs", "as_array", "positive", "non_negative", "choice",
+                                "read_text", "output_file", "output_folder", "input_sigma"}
+    for name in pub.__all__:
+        assert getattr(pub, name) is getattr(v, name)
+    with pytest.raises(ShapeMismatchError) as exc:
+        pub.as_points(np.zeros((4, 2)), "vertices")
+    assert str(exc.value) == "vertices must have shape (n, 3); got (4, 2)"
+
+
+def test_unchecked_rays_are_rays_without_the_checks():
+    sc = sldv.Scanner.from_preset("chen-zhu-2016", separation_mm=34.5)
+    x = np.random.default_rng(3).uniform(-10, 10, (50, 2))
+    checked = sc.rays(x)
+    for got in (sc.rays(x, check=False), sc.unchecked_rays(x)):
+        np.testing.assert_array_equal(got[0], checked[0])
+        np.testing.assert_array_equal(got[1], checked[1])
+    with pytest.raises(sldv.exceptions.NonFiniteError):
+        sc.rays([[np.nan, 0.0]])
+    q = sc.points(x, np.full(50, 2000.0))
+    np.testing.assert_allclose(sc.unchecked_inverse(q)[0], x, atol=1e-9)
+    np.testing.assert_array_equal(sc.unchecked_inverse_jacobian(q), sc.inverse_jacobian(q))
+
+
+def test_no_module_imports_another_modules_underscore_names():
+    # house rule: inside sldv_core (and from the plugins) only public names cross module boundaries
+    root = Path(__file__).resolve().parents[2]
+    offenders = []
+    # the campaign modules are being reworked on another branch; they are checked once that lands
+    skip = {"campaign.py", "_campaign_records.py", "_campaign_store.py"}
+    for path in list((root / "sldv_core").rglob("*.py")) + list((root / "plugin").rglob("*.py")):
+        if path.name in skip:
+            continue
+        text = path.read_text()
+        for m in re.finditer(r"^from\s+(\.+[\w.]*|sldv_core[\w.]*)\s+import\s+\(?([\w\s,]+)\)?", text, re.M):
+            names = [n.strip().split(" as ")[0] for n in m.group(2).replace("\n", " ").split(",") if n.strip()]
+            if m.group(1).strip(".") == "" or m.group(1) == "sldv_core":
+                continue  # `from . import _module`: a private module of the package, not a private name
+            offenders += [f"{path.name}: {n} from {m.group(1)}" for n in names if n.startswith("_")
+                          and not n.startswith("__")]
+        for m in re.finditer(r"\b(scanner|sc|sc2|rig)\.(_[a-z]\w*)\(", text):
+            if path.name != "scanner.py":
+                offenders.append(f"{path.name}: {m.group(0)}")
+    assert offenders == []
