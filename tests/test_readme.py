@@ -30,7 +30,7 @@ def quick_start_lines(readme: str) -> list[str]:
     section = readme.split("## Quick start", 1)[1]
     block = section.split("```", 2)[1]
     lines = []
-    for raw in block.splitlines()[1:] if not block.startswith("\n") else block.splitlines():
+    for raw in block.splitlines():
         line = re.sub(r"\s+#.*$", "", raw).strip()
         if line:
             lines.append(line)

@@ -9,6 +9,8 @@ it these tests fail (not skip) with a message saying so.
 from __future__ import annotations
 
 import os
+import select
+import struct
 import shutil
 import subprocess
 import sys
@@ -277,3 +279,42 @@ def test_cli_scan_over_rtu(rtu_sim, tmp_path):
     assert [r["point_id"] for r in rows] == [f"q{k}" for k in range(6)]
     for r, (x, y) in zip(rows, xs):
         assert abs(r["value"] - _truth(rig, 0, x, y)) < 0.01
+
+
+def _crc16(frame: bytes) -> bytes:
+    """Modbus RTU CRC-16 (polynomial 0xA001, initial 0xFFFF), low byte first."""
+    crc = 0xFFFF
+    for b in frame:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0xA001 if crc & 1 else crc >> 1
+    return struct.pack("<H", crc)
+
+
+def _raw_rtu(device, frame: bytes, *, wait_s: float = 0.6) -> bytes:
+    """Write one RTU frame (CRC appended) on the client end; everything that comes back within ``wait_s``."""
+    fd = os.open(device, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        os.write(fd, frame + _crc16(frame))
+        out, deadline = b"", time.monotonic() + wait_s
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([fd], [], [], max(0.0, deadline - time.monotonic()))
+            if ready:
+                out += os.read(fd, 256)
+        return out
+    finally:
+        os.close(fd)
+
+
+def test_raw_rtu_unit_ids_not_served_get_no_reply_and_bad_quantities_exception_3(rtu_sim):
+    sim, client_end = rtu_sim()
+    assert _crc16(bytes.fromhex("01 03 00 00 00 0a")) == bytes.fromhex("c5 cd")  # the specification's example
+    ok = _raw_rtu(client_end, struct.pack(">BBHH", 1, 3, 0, 4))
+    assert ok[:3] == bytes([1, 3, 8]) and ok[-2:] == _crc16(ok[:-2])
+    for unit in (0, 2, 7, 247):  # a slave that is not addressed stays silent
+        assert _raw_rtu(client_end, struct.pack(">BBHH", unit, 3, 0, 4)) == b""
+    assert sim.not_served == 4
+    bad = _raw_rtu(client_end, struct.pack(">BBHH", 1, 3, 0, 0))
+    assert bad == bytes([1, 0x83, 3]) + _crc16(bytes([1, 0x83, 3]))
+    unmapped = _raw_rtu(client_end, struct.pack(">BBHH", 1, 2, 4, 1))
+    assert unmapped == bytes([1, 0x82, 2]) + _crc16(bytes([1, 0x82, 2]))
