@@ -31,6 +31,7 @@ from .exceptions import (
     ShapeMismatchError,
     TooFewTargetsError,
 )
+from .geometry import Geometry, read_geometry
 from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
@@ -73,6 +74,9 @@ __all__ = [
     "Measurement",
     "export_uff",
     "SimulatedRig",
+    # the user's structure
+    "Geometry",
+    "read_geometry",
     # errors and warnings
     "SLDVError",
     "InputError",

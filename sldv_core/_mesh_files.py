@@ -1,0 +1,110 @@
+"""Surface meshes from STL, OBJ, PLY and VTK files (legacy .vtk, .vtp, .vtu), read with VTK.
+
+VTK is imported inside :func:`read_mesh_file` only (the ``vtk`` extra). Its
+readers report trouble on VTK's own error channel rather than by raising, so
+that channel is muted here and an unreadable file shows as one with no points.
+Cells are reduced to rings, solids and chains for :mod:`sldv_core._elements`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ._elements import chain_segments, surface_triangles, unique_segments
+from .exceptions import FileFormatError, MissingDependencyError
+
+__all__ = ["read_mesh_file", "MESH_SUFFIXES"]
+
+MESH_SUFFIXES = (".stl", ".obj", ".ply", ".vtk", ".vtp", ".vtu")
+
+# VTK cell type -> how it becomes geometry
+_RING = {5: (None, 3), 7: (None, None), 9: (None, 4), 8: ((0, 1, 3, 2), 4),
+         22: ((0, 3, 1, 4, 2, 5), 3), 23: ((0, 4, 1, 5, 2, 6, 3, 7), 4), 28: ((0, 4, 1, 5, 2, 6, 3, 7), 4)}
+_SOLID = {10: ("tetra", (0, 1, 2, 3)), 24: ("tetra", (0, 1, 2, 3)),
+          12: ("hexahedron", tuple(range(8))), 25: ("hexahedron", tuple(range(8))),
+          29: ("hexahedron", tuple(range(8))), 11: ("hexahedron", (0, 1, 3, 2, 4, 5, 7, 6)),
+          13: ("wedge", tuple(range(6))), 26: ("wedge", tuple(range(6))),
+          14: ("pyramid", tuple(range(5))), 27: ("pyramid", tuple(range(5)))}
+_CHAIN = {3: None, 4: None, 21: (0, 2, 1)}
+_IGNORED = {0, 1, 2}  # empty cell, vertex, poly-vertex
+
+
+def _vtk():
+    try:
+        from vtkmodules.util.numpy_support import vtk_to_numpy
+        from vtkmodules.vtkCommonCore import vtkObject
+        from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkUnstructuredGrid
+        from vtkmodules.vtkIOGeometry import vtkOBJReader, vtkSTLReader
+        from vtkmodules.vtkIOLegacy import vtkDataSetReader
+        from vtkmodules.vtkIOPLY import vtkPLYReader
+        from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLUnstructuredGridReader
+    except ImportError:
+        raise MissingDependencyError("reading STL, OBJ, PLY and VTK files needs VTK: pip install 'sldv[vtk]'") from None
+    return dict(vtk_to_numpy=vtk_to_numpy, vtkObject=vtkObject, vtkPolyData=vtkPolyData,
+                vtkUnstructuredGrid=vtkUnstructuredGrid, readers={
+                    ".stl": vtkSTLReader, ".obj": vtkOBJReader, ".ply": vtkPLYReader, ".vtk": vtkDataSetReader,
+                    ".vtp": vtkXMLPolyDataReader, ".vtu": vtkXMLUnstructuredGridReader})
+
+
+def _cells(vtk, cell_array):
+    """Offsets and connectivity of a vtkCellArray as numpy arrays."""
+    return (vtk["vtk_to_numpy"](cell_array.GetOffsetsArray()).astype(np.int64),
+            vtk["vtk_to_numpy"](cell_array.GetConnectivityArray()).astype(np.int64))
+
+
+def read_mesh_file(path: Path) -> dict:
+    """Nodes, triangles and lines of a mesh file (coordinates as written, no units)."""
+    vtk = _vtk()
+    source = str(path)
+    reader = vtk["readers"][path.suffix.lower()]()
+    reader.SetFileName(source)
+    warn = vtk["vtkObject"].GetGlobalWarningDisplay()
+    vtk["vtkObject"].GlobalWarningDisplayOff()  # a bad file is reported below, in one line
+    try:
+        reader.Update()
+    finally:
+        vtk["vtkObject"].SetGlobalWarningDisplay(warn)
+    data = reader.GetOutput()
+    if data is None or not data.GetNumberOfPoints():
+        raise FileFormatError(f"{source}: no points could be read (damaged, empty, or not a {path.suffix} file)")
+    if not isinstance(data, (vtk["vtkPolyData"], vtk["vtkUnstructuredGrid"])):
+        raise FileFormatError(f"{source}: holds a {data.GetClassName()}; only polygonal data and unstructured "
+                              "grids are read")
+    nodes = vtk["vtk_to_numpy"](data.GetPoints().GetData()).astype(np.float64).reshape(-1, 3)
+    if not np.isfinite(nodes).all():
+        raise FileFormatError(f"{source}: point coordinates contain NaN or infinity")
+    rings, solids, pairs = [], [], []
+    if isinstance(data, vtk["vtkPolyData"]):
+        off, conn = _cells(vtk, data.GetPolys())
+        rings = [(conn[a:b], b - a) for a, b in zip(off[:-1], off[1:])]
+        off, conn = _cells(vtk, data.GetStrips())
+        for a, b in zip(off[:-1], off[1:]):
+            s = conn[a:b]
+            rings.extend(((s[k], s[k + 1], s[k + 2]) if k % 2 == 0 else (s[k + 1], s[k], s[k + 2]), 3)
+                         for k in range(len(s) - 2))
+        off, conn = _cells(vtk, data.GetLines())
+        for a, b in zip(off[:-1], off[1:]):
+            pairs.extend(chain_segments(conn[a:b]))
+    else:
+        types = vtk["vtk_to_numpy"](data.GetCellTypesArray())
+        off, conn = _cells(vtk, data.GetCells())
+        unknown = set()
+        for t, a, b in zip(types.tolist(), off[:-1], off[1:]):
+            c = conn[a:b]
+            if t in _RING:
+                order, nc = _RING[t]
+                rings.append((c if order is None else c[list(order)], nc or len(c)))
+            elif t in _SOLID:
+                kind, corners = _SOLID[t]
+                solids.append((kind, c[list(corners)]))
+            elif t in _CHAIN:
+                pairs.extend(chain_segments(c if _CHAIN[t] is None else c[list(_CHAIN[t])]))
+            elif t not in _IGNORED:
+                unknown.add(t)
+        if unknown:
+            raise FileFormatError(f"{source}: VTK cell types {sorted(unknown)} are not supported")
+    node_ids = np.arange(1, len(nodes) + 1, dtype=np.int64)
+    return dict(node_ids=node_ids, nodes=nodes, triangles=surface_triangles(rings, solids, nodes),
+                lines=unique_segments(pairs), units_label=None, file_units_per_m=None, notes=())

@@ -1,0 +1,211 @@
+"""read_geometry on the three real UFF files (Siemens Testlab, OROS Modal, an FE pre-processor), and bad UFF files.
+
+The expected counts are computed here independently of sldv_core: pyuff's own
+parse of the datasets, counted by hand (quadrilaterals make two triangles, a
+tetrahedron face is outer when no other tetrahedron has it, a node pair counts
+once), and also pinned to the numbers read off the files.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pyuff = pytest.importorskip("pyuff")
+
+from sldv_core import FileFormatError, InputError, read_geometry  # noqa: E402
+from sldv_core.cli import main  # noqa: E402
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "uff"
+BEAM = DATA / "beam_2411_2412_groups.uff"
+OROS = DATA / "oros_modal_cylinder_15_2412.uff"
+TESTLAB = DATA / "testlab_wireframe_15_82.uff"
+
+
+def _sets(path, kind):
+    uff = pyuff.UFF(str(path))
+    idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) == kind]
+    out = uff.read_sets(idx) if idx else []
+    return [out] if isinstance(out, dict) else out
+
+
+def _pyuff_nodes(path):
+    ids, xyz = [], []
+    for kind in (15, 2411):
+        for s in _sets(path, kind):
+            ids.extend(int(n) for n in s["node_nums"])
+            xyz.extend(zip(s["x"], s["y"], s["z"]))
+    return np.array(ids), np.array(xyz, float)
+
+
+def _pair(a, b):
+    return (min(a, b), max(a, b))
+
+
+def test_fe_preprocessor_beam_tets_triangles_rods(capsys):
+    ids, xyz = _pyuff_nodes(BEAM)
+    (elems,) = _sets(BEAM, 2412)
+    # skin triangles (41) and the outer faces of the tetrahedra (111), each surface once
+    tri_keys = {tuple(sorted(e["nodes_nums"])) for e in elems[41]}
+    face_count = {}
+    for e in elems[111]:
+        n = e["nodes_nums"]
+        for f in ((n[0], n[1], n[2]), (n[0], n[1], n[3]), (n[1], n[2], n[3]), (n[0], n[2], n[3])):
+            key = tuple(sorted(f))
+            face_count[key] = face_count.get(key, 0) + 1
+    outer = {k for k, c in face_count.items() if c == 1}
+    rods = {_pair(*e["nodes_nums"]) for e in elems[11]}
+    (units,) = _sets(BEAM, 164)
+
+    g = read_geometry(BEAM)
+    assert g.n_nodes == len(ids) == 74
+    assert g.n_triangles == len(tri_keys | outer) == 144
+    assert g.n_lines == len(rods) == 48
+    assert units["length"] == 1.0 and g.units == "m" and g.length_factor_to_mm == 1000.0
+    np.testing.assert_array_equal(g.node_ids, ids)
+    np.testing.assert_allclose(g.nodes, xyz * 1000.0)
+    # the mesh's triangles are exactly those surfaces, and its vertices are the nodes
+    got = {tuple(sorted(int(g.node_ids[i]) for i in t)) for t in g.mesh.faces}
+    assert got == tri_keys | outer
+    assert g.mesh.vertices is g.nodes or np.array_equal(g.mesh.vertices, g.nodes)
+    assert {_pair(*(int(g.node_ids[i]) for i in seg)) for seg in g.lines} == rods
+    assert g.summary() == {"n_nodes": 74, "n_triangles": 144, "n_lines": 48,
+                           "bounds_mm": [[0.0, 0.0, 0.0], [200000.0, 10000.0, 50000.0]], "units": "m",
+                           "node_id_range": [1, 74]}
+
+
+def test_fe_preprocessor_beam_outer_faces_point_outward():
+    g = read_geometry(BEAM)
+    # a closed surface: the signed volume from its outward triangles is positive and equals the box's
+    v = g.mesh.vertices[g.mesh.faces]
+    vol = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0
+    lo, hi = g.bounds_mm()
+    assert vol == pytest.approx(np.prod(hi - lo), rel=1e-9)
+
+
+def test_oros_cylinder_quads_no_units():
+    ids, xyz = _pyuff_nodes(OROS)
+    (elems,) = _sets(OROS, 2412)
+    assert set(k for k in elems if isinstance(k, int)) == {44}
+    assert _sets(OROS, 164) == []
+    g = read_geometry(OROS)
+    assert g.n_nodes == len(ids) == 96
+    assert g.n_triangles == 2 * len(elems[44]) == 144
+    assert g.n_lines == 0
+    assert g.units is None and g.length_factor_to_mm == 1.0
+    np.testing.assert_allclose(g.nodes, xyz)  # numbers kept as they are
+    assert "units not given" in g.describe()
+    # every quadrilateral is split along a diagonal into two triangles covering it
+    quad_area = 0.0
+    for e in elems[44]:
+        p = xyz[[list(ids).index(n) for n in e["nodes_nums"]]]
+        quad_area += 0.5 * np.linalg.norm(np.cross(p[2] - p[0], p[1] - p[0])) + \
+            0.5 * np.linalg.norm(np.cross(p[3] - p[0], p[2] - p[0]))
+    assert g.mesh.face_areas().sum() == pytest.approx(quad_area, rel=1e-12)
+
+
+def test_testlab_wireframe_traces_user_defined_units():
+    ids, xyz = _pyuff_nodes(TESTLAB)
+    pairs = set()
+    for s in _sets(TESTLAB, 82):
+        nodes = [int(n) for n in s["nodes"][: s["n_nodes"]]]
+        for a, b in zip(nodes[:-1], nodes[1:]):
+            if a and b and a != b:  # node 0 lifts the pen
+                pairs.add(_pair(a, b))
+    (units,) = _sets(TESTLAB, 164)
+    assert units["units_description"] == "USER_DEFINED" and units["length"] == 1.0
+    g = read_geometry(TESTLAB)
+    assert g.n_nodes == len(ids) == 36
+    assert g.mesh is None and g.n_triangles == 0
+    assert g.n_lines == len(pairs) == 30
+    assert {_pair(*(int(g.node_ids[i]) for i in seg)) for seg in g.lines} == pairs
+    assert g.units == "m"  # user-defined, but its length factor is 1 unit per metre: followed as written
+    np.testing.assert_allclose(g.nodes, xyz * 1000.0)
+
+
+@pytest.mark.parametrize("units,factor", [("mm", 1.0), ("m", 1000.0), ("in", 25.4)])
+def test_units_override(units, factor):
+    ids, xyz = _pyuff_nodes(TESTLAB)
+    g = read_geometry(TESTLAB, units=units)
+    assert g.units == "m"  # still what the file declared
+    assert g.length_factor_to_mm == factor
+    np.testing.assert_allclose(g.nodes, xyz * factor)
+
+
+def _write_uff(path, sets):
+    pyuff.UFF(str(path)).write_sets(sets, mode="overwrite")
+    return path
+
+
+def _nodes15(ids, xyz):
+    xyz = np.asarray(xyz, float)
+    return pyuff.prepare_15(node_nums=list(ids), def_cs=[0] * len(ids), disp_cs=[0] * len(ids),
+                            color=[1] * len(ids), x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2])
+
+
+@pytest.mark.parametrize("length,name,factor", [(1000.0, "mm", 1.0), (39.37, "in", 1000 / 39.37),
+                                                (1.0, "m", 1000.0), (100.0, "cm system", 10.0)])
+def test_dataset_164_length_factor(tmp_path, length, name, factor):
+    xyz = [[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]
+    units = dict(type=164, units_code=9 if name == "cm system" else 1, units_description=name, temp_mode=1,
+                 length=length, force=1.0, temp=1.0, temp_offset=273.15)
+    f = _write_uff(tmp_path / "u.unv", [units, _nodes15([1, 2, 3, 4], xyz)])
+    g = read_geometry(f)
+    assert g.units == name
+    np.testing.assert_allclose(g.nodes, np.array(xyz) * factor)
+
+
+def test_bad_uff_files(tmp_path):
+    with pytest.raises(FileFormatError, match=r"no nodes \(no dataset 15 or 2411\)$"):
+        read_geometry(_write_uff(tmp_path / "n.uff", [dict(type=164, units_code=1, units_description="mm",
+                                                           temp_mode=1, length=1000.0, force=1.0, temp=1.0,
+                                                           temp_offset=273.15)]))
+    text = OROS.read_text().replace("        25        49        72        48", "        25        49        72       999")
+    (tmp_path / "m.uff").write_text(text)
+    with pytest.raises(FileFormatError, match=r"m\.uff: element 2 refers to node 999, which the file does not define"):
+        read_geometry(tmp_path / "m.uff")
+    text = TESTLAB.read_text().replace("        34        33        36        35        32        31        34         0",
+                                       "        34        33        36        35        32        31        77         0")
+    (tmp_path / "t.uff").write_text(text)
+    with pytest.raises(FileFormatError, match=r"trace line 3 refers to node 77"):
+        read_geometry(tmp_path / "t.uff")
+    (tmp_path / "g.uff").write_bytes(np.random.default_rng(1).bytes(5000))
+    with pytest.raises(FileFormatError, match=r"g\.uff: "):
+        read_geometry(tmp_path / "g.uff")
+    (tmp_path / "e.unv").write_bytes(b"")
+    with pytest.raises(FileFormatError, match=r"e\.unv: the file is empty"):
+        read_geometry(tmp_path / "e.unv")
+    with pytest.raises(InputError, match="unknown units 'ft'"):
+        read_geometry(OROS, units="ft")
+
+
+def test_cli_geometry_json_and_text(capsys):
+    assert main(["geometry", str(BEAM), "--format", "json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out) == ["n_nodes", "n_triangles", "n_lines", "bounds_mm", "units", "node_id_range"]
+    assert out == read_geometry(BEAM).summary()
+    assert main(["geometry", str(OROS), "--units", "m"]) == 0
+    text = capsys.readouterr().out
+    assert "nodes: 96 (ids 1..96)" in text and "triangles: 144" in text
+    assert "units not given" in text and "x -83250..83250" in text
+
+
+@pytest.mark.parametrize("make,message", [
+    (lambda d: d / "missing.uff", "missing.uff: no such file"),
+    (lambda d: d, "is a directory"),
+    (lambda d: (d / "x.step").write_text("solid") and d / "x.step", "unknown geometry file type '.step'"),
+    (lambda d: (d / "junk.unv").write_bytes(b"\x00\xff" * 999) and d / "junk.unv", "junk.unv: "),
+])
+def test_cli_geometry_errors_one_line(tmp_path, make, message):
+    path = make(tmp_path)
+    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "geometry", str(path)], capture_output=True,
+                          text=True)
+    assert proc.returncode == 1
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sldv geometry: error: ") and message in lines[0], proc.stderr
