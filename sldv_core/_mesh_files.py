@@ -34,7 +34,7 @@ _IGNORED = {0, 1, 2}  # empty cell, vertex, poly-vertex
 def _vtk():
     try:
         from vtkmodules.util.numpy_support import vtk_to_numpy
-        from vtkmodules.vtkCommonCore import vtkObject
+        from vtkmodules.vtkCommonCore import vtkObject, vtkVersion
         from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkUnstructuredGrid
         from vtkmodules.vtkIOGeometry import vtkOBJReader, vtkSTLReader
         from vtkmodules.vtkIOLegacy import vtkDataSetReader
@@ -42,7 +42,8 @@ def _vtk():
         from vtkmodules.vtkIOXML import vtkXMLPolyDataReader, vtkXMLUnstructuredGridReader
     except ImportError:
         raise MissingDependencyError("reading STL, OBJ, PLY and VTK files needs VTK: pip install 'sldv[vtk]'") from None
-    return dict(vtk_to_numpy=vtk_to_numpy, vtkObject=vtkObject, vtkPolyData=vtkPolyData,
+    version = (vtkVersion.GetVTKMajorVersion(), vtkVersion.GetVTKMinorVersion())
+    return dict(version=version, vtk_to_numpy=vtk_to_numpy, vtkObject=vtkObject, vtkPolyData=vtkPolyData,
                 vtkUnstructuredGrid=vtkUnstructuredGrid, readers={
                     ".stl": vtkSTLReader, ".obj": vtkOBJReader, ".ply": vtkPLYReader, ".vtk": vtkDataSetReader,
                     ".vtp": vtkXMLPolyDataReader, ".vtu": vtkXMLUnstructuredGridReader})
@@ -88,7 +89,9 @@ def read_mesh_file(path: Path) -> dict:
         for a, b in zip(off[:-1], off[1:]):
             pairs.extend(chain_segments(conn[a:b]))
     else:
-        types = vtk["vtk_to_numpy"](data.GetCellTypesArray())
+        # VTK >= 9.6 returns the per-cell type array from GetCellTypes() and deprecates GetCellTypesArray()
+        arr = data.GetCellTypesArray() if vtk["version"] < (9, 6) else data.GetCellTypes()
+        types = vtk["vtk_to_numpy"](arr)
         off, conn = _cells(vtk, data.GetCells())
         unknown = set()
         for t, a, b in zip(types.tolist(), off[:-1], off[1:]):

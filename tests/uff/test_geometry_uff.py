@@ -209,3 +209,65 @@ def test_cli_geometry_errors_one_line(tmp_path, make, message):
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sldv geometry: error: ") and message in lines[0], proc.stderr
+
+
+def _unv_2411_2412(nodes, elements):
+    """A UNV file written by hand: nodes (id -> xyz) in 2411, elements (label, descriptor, nodes) in 2412."""
+    out = ["    -1", "  2411"]
+    for nid, (x, y, z) in nodes.items():
+        out.append(f"{nid:10d}{1:10d}{1:10d}{11:10d}")
+        out.append(f"{x:25.16E}{y:25.16E}{z:25.16E}")
+    out += ["    -1", "    -1", "  2412"]
+    for label, desc, nums in elements:
+        out.append(f"{label:10d}{desc:10d}{1:10d}{1:10d}{7:10d}{len(nums):10d}")
+        if desc in (11, 21, 22, 23, 24):
+            out.append(f"{0:10d}{1:10d}{1:10d}")
+        for k in range(0, len(nums), 8):
+            out.append("".join(f"{n:10d}" for n in nums[k:k + 8]))
+    out.append("    -1")
+    return "\n".join(out) + "\n"
+
+
+def test_every_element_family_hand_written(tmp_path):
+    nodes = {}
+    # a unit cube as a linear brick (115): nodes 1..8
+    cube = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]
+    nodes.update({k + 1: np.add(p, [10, 0, 0]) for k, p in enumerate(cube)})
+    # a parabolic tetrahedron (118) in I-DEAS order: corner, mid, corner, mid, corner, mid, 3 mids, corner
+    c = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
+    tet = [c[0], (c[0] + c[1]) / 2, c[1], (c[1] + c[2]) / 2, c[2], (c[2] + c[0]) / 2,
+           (c[0] + c[3]) / 2, (c[1] + c[3]) / 2, (c[2] + c[3]) / 2, c[3]]
+    nodes.update({100 + k: p for k, p in enumerate(tet)})
+    # a parabolic thin-shell triangle (92) and quadrilateral (95), nodes around the element
+    tri6 = [[0, 0, 5], [1, 0, 5], [2, 0, 5], [1, 1, 5], [0, 2, 5], [0, 1, 5]]
+    quad8 = [[5, 0, 5], [6, 0, 5], [7, 0, 5], [7, 1, 5], [7, 2, 5], [6, 2, 5], [5, 2, 5], [5, 1, 5]]
+    nodes.update({200 + k: p for k, p in enumerate(tri6)})
+    nodes.update({300 + k: p for k, p in enumerate(quad8)})
+    nodes.update({400: [0, 0, -5], 401: [3, 0, -5], 402: [6, 0, -5]})
+    elements = [(1, 115, list(range(1, 9))), (2, 118, list(range(100, 110))), (3, 92, list(range(200, 206))),
+                (4, 95, list(range(300, 308))), (5, 21, [400, 401]), (6, 24, [400, 401, 402]),
+                (7, 161, [402]), (8, 999, [400, 402]), (9, 44, [1, 2, 3, 4])]  # 9: a skin quad on the brick
+    f = tmp_path / "families.unv"
+    f.write_text(_unv_2411_2412(nodes, elements))
+    g = read_geometry(f)
+    assert g.n_nodes == len(nodes)
+    # brick 12 (its skin quad counted once) + tet10 by corners 4 + tri6 4 + quad8 6
+    assert g.n_triangles == 12 + 4 + 4 + 6
+    # beam 400-401, parabolic beam 400-401 (again) and 401-402
+    assert g.n_lines == 2
+    assert g.notes == ("1 elements of unsupported FE descriptor 999 skipped",)
+    area = g.mesh.face_areas()
+    ids = g.node_ids[g.mesh.faces]
+    assert area[np.all((ids >= 200) & (ids < 206), axis=1)].sum() == pytest.approx(2.0)
+    assert area[np.all((ids >= 300) & (ids < 308), axis=1)].sum() == pytest.approx(4.0)
+    assert area[np.all((ids >= 100) & (ids < 110), axis=1)].sum() == pytest.approx(1.5 + np.sqrt(3) / 2)
+    assert area[np.all(ids <= 8, axis=1)].sum() == pytest.approx(6.0)
+    assert "note: 1 elements of unsupported FE descriptor 999 skipped" in g.describe()
+
+
+def test_header_node_count_disagrees(tmp_path):
+    text = _unv_2411_2412({1: [0, 0, 0], 2: [1, 0, 0], 3: [0, 1, 0]}, [(1, 41, [1, 2, 3])])
+    text = text.replace(f"{41:10d}{1:10d}{1:10d}{7:10d}{3:10d}", f"{41:10d}{1:10d}{1:10d}{7:10d}{4:10d}")
+    (tmp_path / "short.unv").write_text(text)
+    with pytest.raises(FileFormatError, match=r"short\.unv: dataset 2412 is malformed near element record 1"):
+        read_geometry(tmp_path / "short.unv")
