@@ -32,6 +32,7 @@ from .exceptions import (
     TooFewTargetsError,
 )
 from .geometry import Geometry, read_geometry
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes
 from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
@@ -77,6 +78,11 @@ __all__ = [
     # the user's structure
     "Geometry",
     "read_geometry",
+    "ModeSet",
+    "read_modes",
+    "mac",
+    "correlate",
+    "CorrelationResult",
     # errors and warnings
     "SLDVError",
     "InputError",
