@@ -51,7 +51,7 @@ class Placement:
     true_pose : Pose or None
         Known true pose (simulations only).
     ldv_sign : int
-        +1 when the LDV reads motion toward the head as positive (spec section 4), else -1.
+        +1 when the LDV reads motion toward the head as positive (docs/models.md section 4), else -1.
     meta : dict
     """
 

@@ -1,4 +1,4 @@
-"""The two published pose methods, as the spec restates them (section 2).
+"""The two published pose methods, as docs/models.md restates them (section 2).
 
 They are kept faithful, not improved, so that their printed tables reproduce
 and so that the ml method can be compared against them.

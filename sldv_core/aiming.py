@@ -1,6 +1,6 @@
 """Aiming a posed head at structure points, and the scan list that results.
 
-Spec section 3: the inverse scanner model turns a structure point into the
+docs/models.md section 3: the inverse scanner model turns a structure point into the
 inputs that aim the beam at it for a given pose. :func:`aim` also reports the
 beam direction and range, the incidence angle on the surface, whether the
 point is inside the scanner's limits and whether the structure hides it (ray

@@ -1,6 +1,6 @@
 """3D velocity from line-of-sight velocities measured from three or more placements.
 
-Spec section 4: for head (placement) ``k`` aimed at a point, ``e_k = -R_k u_k``
+docs/models.md section 4: for head (placement) ``k`` aimed at a point, ``e_k = -R_k u_k``
 is the unit vector from the point toward the head (structure frame) and the
 LDV reads ``v_k = sign_k * e_k . v``; ``sign_k = +1`` (motion toward the head
 positive, as in chen-zhu-2016) unless the instrument says otherwise. With the

@@ -1,6 +1,6 @@
 """The two-mirror scanner model: inputs (volts or degrees) to rays and back.
 
-Frames and formulas follow the project's spec (``sldv-models.md`` section 1).
+Frames and formulas are those of docs/models.md, section 1.
 A :class:`Scanner` is immutable; :meth:`Scanner.replace` gives a modified copy,
 which is how self-calibration reports its result.
 """
@@ -56,7 +56,7 @@ class Scanner:
     Parameters
     ----------
     preset : {"zeng-1996", "chen-zhu-2016"}
-        Which parametrisation (frame and angle convention) of the spec to use.
+        Which parametrisation (frame and angle convention, docs/models.md section 1) to use.
     separation_mm : float
         Mirror separation (``dl`` or ``d``) in mm.
     offset_deg, gain_deg_per_unit : (float, float)

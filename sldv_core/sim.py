@@ -4,7 +4,7 @@ Everything here is synthetic truth for tests, examples and ``sldv demo``: a
 generated mesh vibrating with an analytic 3D operational deflection shape at
 one frequency, a chen-zhu-2016 head (volts) set up at known poses, registration
 that aims at targets with input noise, and an LDV that reads ``e . v`` (``e``
-the unit vector from the hit point toward the head, spec section 4) plus noise
+the unit vector from the hit point toward the head, docs/models.md section 4) plus noise
 at the point where the beam first meets the mesh. Beam/mesh intersection is
 done in numpy (Moller-Trumbore), so this module needs no VTK. Deterministic
 from a seed.

@@ -269,7 +269,7 @@ class ControllerSimulator:
             pts, hit = rig.beam_hit(self.head, x)
             pose = rig.heads[self.head]
             _, u = rig.scanner.rays(x)
-            e = -(u @ pose.R.T)[0]  # from the point toward the head (spec section 4)
+            e = -(u @ pose.R.T)[0]  # from the point toward the head (docs/models.md section 4)
             v = complex(e @ rig.velocity(pts)[0]) if bool(hit[0]) else complex("nan")
             self._los_cache = (key, v)
         return self._los_cache[1]
