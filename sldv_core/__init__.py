@@ -7,9 +7,11 @@ from __future__ import annotations
 
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
-from .campaign import Campaign, Measurement, Placement
+from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
 from .exceptions import (
     CalibrationWarning,
+    CampaignLockedError,
+    CampaignWriteError,
     ControllerConnectionError,
     ControllerError,
     ControllerTimeout,
@@ -25,6 +27,7 @@ from .exceptions import (
     MissingRangesError,
     ModbusExceptionError,
     NonFiniteError,
+    ReadOnlyCampaignError,
     RegisterMapError,
     SLDVError,
     SLDVWarning,
@@ -71,6 +74,9 @@ __all__ = [
     "Campaign",
     "Placement",
     "Measurement",
+    "StackBlock",
+    "StoredFusion",
+    "FusionWriter",
     "export_uff",
     "SimulatedRig",
     # errors and warnings
@@ -87,6 +93,9 @@ __all__ = [
     "FileFormatError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",

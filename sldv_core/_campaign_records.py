@@ -19,18 +19,17 @@ from .pose import Pose, PoseResult
 from .scanner import Scanner
 from .targets import TargetSet
 
-__all__ = ["Placement", "Measurement"]
+__all__ = ["Placement", "Measurement", "now_utc", "check_json", "split_pose"]
 
 
-def _now() -> str:
+def now_utc() -> str:
+    """The current time, ISO 8601 in UTC to the microsecond (a record's ``time_utc``)."""
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="microseconds")
 
 
-def _json_ok(obj, name: str):
-    try:
-        store.encode_json(obj)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be JSON-serialisable (str, numbers, lists, dicts): {exc}") from None
+def check_json(obj, name: str):
+    """``obj`` itself if JSON can store it, else InputError naming ``name``."""
+    store.check_json_doc(obj, name)
     return obj
 
 
@@ -150,8 +149,53 @@ class Measurement:
         """``"spectrum"`` or ``"time"``."""
         return "spectrum" if self.frequency_hz is not None else "time"
 
+    def to_doc(self) -> dict:
+        """The JSON part of the stored record (sample rate, inputs, meta, time)."""
+        return {"sample_rate_hz": self.sample_rate_hz,
+                "inputs": None if self.inputs is None else self.inputs.tolist(),
+                "meta": self.meta, "time_utc": self.time_utc}
 
-def _split_pose(pose):
+    @classmethod
+    def build(cls, pid: str, pt: str, value, frequency_hz=None, sample_rate_hz=None, reference=None, inputs=None,
+              meta=None) -> "Measurement":
+        """A checked measurement (InputError naming the problem), stamped with the current time."""
+        what = f"measurement of point {pt!r} from placement {pid!r}"
+        try:
+            val = np.atleast_1d(np.array(value))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"{what}: value must be numeric ({exc})") from None
+        if val.ndim != 1 or val.dtype.kind not in "fc" and val.dtype.kind not in "iu":
+            raise InputError(f"{what}: value must be a 1-D numeric array; got shape {val.shape}, dtype {val.dtype}")
+        val = val.astype(complex if val.dtype.kind == "c" else float)
+        if not np.all(np.isfinite(val)):
+            raise InputError(f"{what}: value contains NaN or infinity")
+        if (frequency_hz is None) == (sample_rate_hz is None):
+            raise InputError(f"{what}: give exactly one of frequency_hz (a spectrum) or sample_rate_hz (a time series)")
+        freq = None
+        if frequency_hz is not None:
+            freq = v.as_array(np.array(np.atleast_1d(frequency_hz), dtype=float), "frequency_hz")  # a copy
+            if freq.shape != val.shape:
+                raise InputError(f"{what}: frequency_hz has shape {freq.shape}, value has {val.shape}")
+        else:
+            sample_rate_hz = v.positive(sample_rate_hz, "sample_rate_hz")
+            if val.dtype.kind == "c":
+                raise InputError(f"{what}: a time series must be real; complex amplitudes need frequency_hz")
+        ref = None
+        if reference is not None:
+            ref = np.atleast_1d(np.array(reference))
+            if ref.shape != val.shape or ref.dtype.kind not in "iufc":
+                raise InputError(f"{what}: reference must be numeric with the shape of value {val.shape}")
+            ref = ref.astype(complex if ref.dtype.kind == "c" else float)
+        inp = None
+        if inputs is not None:
+            inp = v.as_array(inputs, "inputs").reshape(-1)
+            if inp.shape != (2,):
+                raise InputError(f"{what}: inputs must be two numbers (X, Y)")
+        return cls(pid, pt, val, freq, sample_rate_hz, ref, inp, check_json(dict(meta or {}), "meta"), now_utc())
+
+
+def split_pose(pose):
+    """(Pose or None, diagnostics dict) from a PoseResult, a Pose or None."""
     if pose is None:
         return None, {}
     if isinstance(pose, PoseResult):
@@ -159,48 +203,7 @@ def _split_pose(pose):
         diag.update(sigma_input=None if pose.sigma_input is None else float(pose.sigma_input),
                     condition_number=float(pose.condition_number),
                     std=None if pose.std is None else pose.std.tolist())
-        return pose.pose, _json_ok(diag, "pose diagnostics")
+        return pose.pose, check_json(diag, "pose diagnostics")
     if isinstance(pose, Pose):
         return pose, {}
     raise InputError(f"pose must be a PoseResult or a Pose; got {type(pose).__name__}")
-
-
-def _measurement_doc(m: Measurement) -> dict:
-    return {"sample_rate_hz": m.sample_rate_hz, "inputs": None if m.inputs is None else m.inputs.tolist(),
-            "meta": m.meta, "time_utc": m.time_utc}
-
-
-def _make_measurement(pid, pt, value, frequency_hz, sample_rate_hz, reference, inputs, meta) -> Measurement:
-    what = f"measurement of point {pt!r} from placement {pid!r}"
-    try:
-        val = np.atleast_1d(np.array(value))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{what}: value must be numeric ({exc})") from None
-    if val.ndim != 1 or val.dtype.kind not in "fc" and val.dtype.kind not in "iu":
-        raise InputError(f"{what}: value must be a 1-D numeric array; got shape {val.shape}, dtype {val.dtype}")
-    val = val.astype(complex if val.dtype.kind == "c" else float)
-    if not np.all(np.isfinite(val)):
-        raise InputError(f"{what}: value contains NaN or infinity")
-    if (frequency_hz is None) == (sample_rate_hz is None):
-        raise InputError(f"{what}: give exactly one of frequency_hz (a spectrum) or sample_rate_hz (a time series)")
-    freq = None
-    if frequency_hz is not None:
-        freq = v.as_array(np.array(np.atleast_1d(frequency_hz), dtype=float), "frequency_hz")  # a copy
-        if freq.shape != val.shape:
-            raise InputError(f"{what}: frequency_hz has shape {freq.shape}, value has {val.shape}")
-    else:
-        sample_rate_hz = v.positive(sample_rate_hz, "sample_rate_hz")
-        if val.dtype.kind == "c":
-            raise InputError(f"{what}: a time series must be real; complex amplitudes need frequency_hz")
-    ref = None
-    if reference is not None:
-        ref = np.atleast_1d(np.array(reference))
-        if ref.shape != val.shape or ref.dtype.kind not in "iufc":
-            raise InputError(f"{what}: reference must be numeric with the shape of value {val.shape}")
-        ref = ref.astype(complex if ref.dtype.kind == "c" else float)
-    inp = None
-    if inputs is not None:
-        inp = v.as_array(inputs, "inputs").reshape(-1)
-        if inp.shape != (2,):
-            raise InputError(f"{what}: inputs must be two numbers (X, Y)")
-    return Measurement(pid, pt, val, freq, sample_rate_hz, ref, inp, _json_ok(dict(meta or {}), "meta"), _now())

@@ -2,10 +2,15 @@
 
 Layout: ``PRAGMA application_id`` = 'SLDV', ``PRAGMA user_version`` = the
 format version; tables ``meta``, ``geometry``, ``point_batches``,
-``placements``, ``axes`` (each distinct frequency axis once) and ``measurements``. Arrays are ``.npy`` blobs (exact, dtype
-and shape included); structured data is JSON (floats round-trip exactly).
-Every row carries a CRC-32 of all its fields, because SQLite's own integrity
-check covers the B-tree structure but not the bytes of a payload.
+``placements``, ``axes`` (each distinct frequency axis once), ``measurements``
+and ``measurement_chunks`` (values cut into chunks of frequency lines, so that a
+block of lines is read without decoding whole spectra), and the stored fused
+result (``fusion_runs``, ``fusion_arrays``). Every row carries a CRC-32 of all
+its fields, because SQLite's own integrity check covers the B-tree structure
+but not the bytes of a payload.
+
+Version 1 files (whole ``.npy`` spectra in one column) are still read by
+:func:`read_v1_rows`; they are upgraded by saving them again.
 """
 
 from __future__ import annotations
@@ -15,18 +20,21 @@ import json
 import os
 import sqlite3
 import struct
-import tempfile
+import time
 import zlib
 from pathlib import Path
 
 import numpy as np
 
-from ._atomic import fsync_dir, fsync_file, remove_quietly
-from .exceptions import FileFormatError
+from ._atomic import atomic_file
+from .exceptions import CampaignLockedError, CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError
 
 FORMAT_NAME = "sldv-campaign"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 APPLICATION_ID = 0x534C4456  # "SLDV"
+CHUNK_LINES = 256  # frequency lines (or samples) per stored chunk of a measurement
+BUSY_TIMEOUT_S = 10.0  # SQLite waits this long for another writer's lock...
+WRITE_ATTEMPTS = 3  # ...this many times, before CampaignLockedError
 _MAGIC = b"SQLite format 3\x00"
 
 SCHEMA = """
@@ -37,11 +45,23 @@ CREATE TABLE point_batches (batch INTEGER PRIMARY KEY, ids TEXT NOT NULL, xyz BL
                             crc INTEGER NOT NULL);
 CREATE TABLE placements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL UNIQUE, doc TEXT NOT NULL,
                          crc INTEGER NOT NULL);
-CREATE TABLE axes (axis_id INTEGER PRIMARY KEY, data BLOB NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE axes (axis_id INTEGER PRIMARY KEY, data BLOB NOT NULL UNIQUE, crc INTEGER NOT NULL);
 CREATE TABLE measurements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL, point_id TEXT NOT NULL,
-                           value BLOB NOT NULL, axis_id INTEGER, reference BLOB, doc TEXT NOT NULL,
+                           kind TEXT NOT NULL, dtype TEXT NOT NULL, n_lines INTEGER NOT NULL, axis_id INTEGER,
+                           inputs BLOB, doc TEXT NOT NULL, head BLOB NOT NULL, reference BLOB,
                            crc INTEGER NOT NULL, UNIQUE (placement_id, point_id));
+CREATE INDEX measurements_by_point ON measurements (point_id);
+CREATE INDEX measurements_by_axis ON measurements (axis_id);
+CREATE TABLE measurement_chunks (seq INTEGER NOT NULL, chunk INTEGER NOT NULL, data BLOB NOT NULL,
+                                 crc INTEGER NOT NULL, PRIMARY KEY (seq, chunk));
+CREATE INDEX chunks_by_chunk ON measurement_chunks (chunk, seq);
+CREATE TABLE fusion_runs (gen INTEGER PRIMARY KEY, committed INTEGER NOT NULL, doc TEXT NOT NULL,
+                          frequency BLOB NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE fusion_arrays (gen INTEGER NOT NULL, name TEXT NOT NULL, line0 INTEGER NOT NULL,
+                            line1 INTEGER NOT NULL, data BLOB NOT NULL, crc INTEGER NOT NULL,
+                            PRIMARY KEY (gen, name, line0));
 """
+DTYPES = {"c16": np.dtype("<c16"), "f8": np.dtype("<f8")}
 
 
 # ---------------------------------------------------------------------------- encoding
@@ -60,6 +80,21 @@ def crc(*parts) -> int:
         c = zlib.crc32(struct.pack("<Q", len(b)), c)
         c = zlib.crc32(b, c)
     return c
+
+
+def record_crc(fields: str, *blobs) -> int:
+    """Fast CRC-32 of a row: its scalar fields already joined unambiguously, then its blobs."""
+    c = zlib.crc32(fields.encode("utf-8", "surrogatepass"))
+    for b in blobs:
+        if b is None:
+            c = zlib.crc32(b"|N", c)
+        else:
+            c = zlib.crc32(b, zlib.crc32(b"|B%d:" % len(b), c))
+    return c
+
+
+def measurement_fields(seq, pid, ptid, kind, dtype, n, axis_id, doc) -> str:
+    return f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{dtype}|{n}|{axis_id}|{len(doc)}:{doc}"
 
 
 def encode_array(a) -> bytes | None:
@@ -83,6 +118,14 @@ def encode_json(obj) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"))
 
 
+def check_json_doc(obj, what: str) -> str:
+    """``obj`` as stored JSON text, or InputError naming ``what`` if JSON cannot hold it."""
+    try:
+        return encode_json(obj)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} must be JSON-serialisable (str, numbers, lists, dicts): {exc}") from None
+
+
 def decode_json(text, what: str, source: str):
     try:
         return json.loads(text)
@@ -90,14 +133,26 @@ def decode_json(text, what: str, source: str):
         raise FileFormatError(f"{source}: damaged campaign file: {what} is not valid JSON ({exc})") from None
 
 
+def value_dtype(code: str, what: str, source: str) -> np.dtype:
+    if code not in DTYPES:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} has unknown value type {code!r}")
+    return DTYPES[code]
+
+
+def dtype_code(a: np.ndarray) -> str:
+    return "c16" if a.dtype.kind == "c" else "f8"
+
+
 # ---------------------------------------------------------------------------- connections
-def connect(path: Path) -> sqlite3.Connection:
-    """Read-write connection for appends: each transaction durable on COMMIT."""
-    conn = sqlite3.connect(str(path), isolation_level=None, timeout=10.0)
-    # Rollback journal (not WAL) keeps everything in the one file; FULL syncs the journal and the
-    # database on every commit, so a commit that returned survives a crash or power loss.
-    conn.execute("PRAGMA journal_mode=DELETE")
-    conn.execute("PRAGMA synchronous=FULL")
+def connect(path: Path, *, readonly: bool = False) -> sqlite3.Connection:
+    """A connection waiting up to BUSY_TIMEOUT_S for locks; read-write ones commit durably."""
+    uri = f"file:{Path(path).resolve().as_posix()}?mode={'ro' if readonly else 'rw'}"
+    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+    if not readonly:
+        # Rollback journal (not WAL) keeps everything in the one file; FULL syncs the journal and the
+        # database on every commit, so a commit that returned survives a crash or power loss.
+        conn.execute("PRAGMA journal_mode=DELETE")
+        conn.execute("PRAGMA synchronous=FULL")
     return conn
 
 
@@ -114,9 +169,43 @@ class transaction:
     def __exit__(self, exc_type, exc, tb):
         if exc_type is None:
             self.conn.execute("COMMIT")
-        else:
-            self.conn.execute("ROLLBACK")
+        elif self.conn.in_transaction:
+            try:
+                self.conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass  # SQLite already rolled back (e.g. after a disk-full error)
         return False
+
+
+def write_error(source: str, exc: sqlite3.Error) -> CampaignWriteError:
+    """The SLDVError for an SQLite error met while writing."""
+    text = str(exc)
+    if "readonly" in text or "read-only" in text:
+        return ReadOnlyCampaignError(f"{source}: campaign file is read-only for this user ({text})")
+    if "locked" in text or "busy" in text:
+        return CampaignLockedError(f"{source}: another process kept the campaign file locked for "
+                                   f"{WRITE_ATTEMPTS} x {BUSY_TIMEOUT_S:g} s ({text}); try again")
+    return CampaignWriteError(f"{source}: cannot write the campaign file ({text})")
+
+
+def run_write(conn: sqlite3.Connection, source: str, action):
+    """``action(conn)`` in one durable BEGIN IMMEDIATE transaction, retried while another writer holds the lock.
+
+    Every SQLite error becomes a :class:`CampaignWriteError`; the connection is
+    left usable (rolled back).
+    """
+    for attempt in range(WRITE_ATTEMPTS):
+        try:
+            with transaction(conn):
+                return action(conn)
+        except sqlite3.OperationalError as exc:
+            if ("locked" in str(exc) or "busy" in str(exc)) and attempt + 1 < WRITE_ATTEMPTS:
+                time.sleep(0.05 * (attempt + 1))
+                continue
+            raise write_error(source, exc) from None
+        except sqlite3.Error as exc:
+            raise write_error(source, exc) from None
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def init_schema(conn: sqlite3.Connection) -> None:
@@ -149,49 +238,105 @@ def put_placement(conn, seq: int, placement_id: str, doc: dict, *, replace: bool
                  (seq, placement_id, text, crc(seq, placement_id, text)))
 
 
-def put_axis(conn, axis_id: int, blob: bytes) -> None:
-    """A frequency axis (an encoded array), stored once and referred to by the measurements."""
+def axis_id_for(conn, blob: bytes) -> int:
+    """The id of this encoded frequency axis, stored now if the file does not have it (inside a transaction)."""
+    row = conn.execute("SELECT axis_id FROM axes WHERE data = ?", (blob,)).fetchone()
+    if row is not None:
+        return row[0]
+    axis_id = conn.execute("SELECT COALESCE(MAX(axis_id), 0) + 1 FROM axes").fetchone()[0]
     conn.execute("INSERT INTO axes (axis_id, data, crc) VALUES (?, ?, ?)", (axis_id, blob, crc(axis_id, blob)))
+    return axis_id
 
 
-def put_measurement(conn, seq: int, placement_id: str, point_id: str, value, axis_id, reference, doc: dict,
-                    *, replace: bool = False) -> None:
-    vb, rb, text = encode_array(value), encode_array(reference), encode_json(doc)
-    if replace:
-        conn.execute("DELETE FROM measurements WHERE placement_id = ? AND point_id = ?", (placement_id, point_id))
-    conn.execute(
-        "INSERT INTO measurements (seq, placement_id, point_id, value, axis_id, reference, doc, crc) "
-        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-        (seq, placement_id, point_id, vb, axis_id, rb, text, crc(seq, placement_id, point_id, vb, axis_id, rb, text)),
-    )
+def next_seq(conn, table: str) -> int:
+    return conn.execute(f"SELECT COALESCE(MAX(seq), 0) + 1 FROM {table}").fetchone()[0]
 
 
+def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, doc: str, raw: bytes,
+                     rb):
+    """The ``measurements`` row and the ``measurement_chunks`` rows of one measurement.
+
+    ``raw`` is its ``n`` values as little-endian bytes of type ``code``, ``ib`` its
+    inputs (two little-endian float64) or None, ``rb`` its encoded reference or None.
+    """
+    step = CHUNK_LINES * DTYPES[code].itemsize
+    head = raw[:step]
+    fields = measurement_fields(seq, pid, ptid, kind, code, n, axis_id, doc)
+    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, record_crc(fields, ib, head, rb))
+    if n <= CHUNK_LINES:
+        return row, ()
+    chunks = []
+    for k in range(1, -(-n // CHUNK_LINES)):
+        data = raw[k * step:(k + 1) * step]
+        chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    return row, chunks
+
+
+INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
+                      "doc, head, reference, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
+MEASUREMENT_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, crc"
+
+
+def delete_measurement(conn, seq: int) -> None:
+    conn.execute("DELETE FROM measurements WHERE seq = ?", (seq,))
+    conn.execute("DELETE FROM measurement_chunks WHERE seq = ?", (seq,))
+
+
+def check_measurement_row(row, source: str) -> str:
+    """Verify one ``measurements`` row's CRC; returns its description for messages."""
+    seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, c = row
+    what = f"measurement of point {ptid!r} from placement {pid!r}"
+    if c != record_crc(measurement_fields(seq, pid, ptid, kind, code, n, axis_id, doc), ib, head, rb):
+        raise bad_crc(source, what)
+    return what
+
+
+def chunk_bytes(conn, seq: int, n: int, itemsize: int, head: bytes, what: str, source: str) -> bytes:
+    """The raw bytes of a whole measurement: its head and its checked chunks."""
+    n_chunks = -(-n // CHUNK_LINES)
+    parts = [head]
+    if n_chunks > 1:
+        rows = conn.execute("SELECT chunk, data, crc FROM measurement_chunks WHERE seq = ? ORDER BY chunk", (seq,))
+        for k, (chunk, data, c) in enumerate(rows, start=1):
+            if chunk != k or c != record_crc(f"{seq}|{chunk}", data):
+                raise bad_crc(source, f"{what} (lines from {k * CHUNK_LINES})")
+            parts.append(data)
+    raw = b"".join(parts)
+    if len(parts) != n_chunks or len(raw) != n * itemsize:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is missing some of its {n} values")
+    return raw
+
+
+# ---------------------------------------------------------------------------- whole-file writes
 def write_new_file(path: Path, fill) -> None:
     """Create a complete campaign file atomically: build it under a temporary name, then rename.
 
     ``fill(conn)`` writes the rows inside one transaction.
     """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        conn = connect(Path(tmp))
+    with atomic_file(path) as tmp:
+        conn = sqlite3.connect(str(tmp), isolation_level=None)
         try:
+            conn.execute("PRAGMA journal_mode=DELETE")
             init_schema(conn)
             with transaction(conn):
+                put_meta(conn, "chunk_lines", CHUNK_LINES)
                 fill(conn)
         finally:
             conn.close()
-        fsync_file(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        remove_quietly(tmp, tmp + "-journal")
-        raise
-    fsync_dir(path.parent)
 
 
-# ---------------------------------------------------------------------------- reading
+def copy_file(conn: sqlite3.Connection, path: Path) -> None:
+    """Write a copy of an open campaign database to ``path`` atomically (SQLite's online backup)."""
+    with atomic_file(path) as tmp:
+        dest = sqlite3.connect(str(tmp), isolation_level=None)
+        try:
+            conn.backup(dest)
+        finally:
+            dest.close()
+
+
+# ---------------------------------------------------------------------------- opening
 def _check_header(path: Path, source: str) -> bytes:
     try:
         size = path.stat().st_size
@@ -201,6 +346,8 @@ def _check_header(path: Path, source: str) -> bytes:
         raise FileFormatError(f"{source}: no such campaign file") from None
     except IsADirectoryError:
         raise FileFormatError(f"{source}: is a directory, not a campaign file") from None
+    except PermissionError:
+        raise ReadOnlyCampaignError(f"{source}: this user may not read the campaign file") from None
     if size == 0:
         raise FileFormatError(f"{source}: empty file (0 bytes), not a campaign file")
     if not (head.startswith(_MAGIC) or (len(head) < 16 and _MAGIC.startswith(head))):
@@ -228,17 +375,37 @@ def _check_size(path: Path, source: str) -> None:
                               f"{n_pages} pages of {page} bytes = {n_pages * page} bytes)")
 
 
-def read_file(path) -> dict:
-    """All rows of a campaign file, checked; raises FileFormatError naming the problem."""
+def may_write(path: Path) -> bool:
+    """Whether this user may write the file and create the journal beside it."""
+    return os.access(path, os.W_OK) and os.access(path.parent if str(path.parent) else ".", os.W_OK | os.X_OK)
+
+
+def _needs_recovery(source: str, journal: Path) -> ReadOnlyCampaignError:
+    return ReadOnlyCampaignError(
+        f"{source}: an interrupted write left its journal ({journal.name}) to be rolled back; this needs recovery "
+        f"by someone who can write the file (open it once with write access); the file is not damaged")
+
+
+def open_checked(path, *, readonly: bool) -> tuple[sqlite3.Connection, int, bool]:
+    """Open a campaign file after checking what it is; returns (connection, format version, writable).
+
+    ``readonly`` opens without write access. A file this user may not write is
+    opened read-only whatever was asked (writes then raise ReadOnlyCampaignError).
+    """
     path = Path(path)
     source = str(path)
     _check_header(path, source)
-    hot_journal = Path(source + "-journal").exists()
-    # Read-only unless a crash left a hot journal: then SQLite must roll the torn transaction back.
-    uri = f"file:{path.resolve().as_posix()}?mode={'rw' if hot_journal else 'ro'}"
+    journal = Path(source + "-journal")
+    writable = may_write(path)
+    hot = journal.exists() and journal.stat().st_size > 0
+    # A crash may have left a hot journal: only a read-write connection can roll the torn transaction back.
+    ro = (readonly and not hot) or not writable
     try:
-        conn = sqlite3.connect(uri, uri=True, isolation_level=None)
+        conn = connect(path, readonly=ro) if not ro else sqlite3.connect(
+            f"file:{path.resolve().as_posix()}?mode=ro", uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
     except sqlite3.Error as exc:
+        if hot and not writable:
+            raise _needs_recovery(source, journal) from None
         raise FileFormatError(f"{source}: cannot open campaign file ({exc})") from None
     try:
         try:
@@ -246,7 +413,9 @@ def read_file(path) -> dict:
             app_id = conn.execute("PRAGMA application_id").fetchone()[0]
             version = conn.execute("PRAGMA user_version").fetchone()[0]
         except sqlite3.DatabaseError as exc:
-            raise _sqlite_error(source, exc) from None
+            if hot and not writable:
+                raise _needs_recovery(source, journal) from None
+            raise sqlite_error(source, exc) from None
         if app_id != APPLICATION_ID:
             raise FileFormatError(f"{source}: not an sldv campaign file (SQLite application_id "
                                   f"{app_id:#x}, expected {APPLICATION_ID:#x} 'SLDV')")
@@ -256,67 +425,133 @@ def read_file(path) -> dict:
         if version < 1:
             raise FileFormatError(f"{source}: damaged campaign file (format version {version} is not valid)")
         _check_size(path, source)
-        try:
-            problems = [r[0] for r in conn.execute("PRAGMA integrity_check(5)").fetchall()]
-        except sqlite3.DatabaseError as exc:
-            raise _sqlite_error(source, exc) from None
-        if problems != ["ok"]:
-            raise FileFormatError(f"{source}: damaged campaign file (SQLite integrity check: {problems[0]})")
-        try:
-            return _read_rows(conn, source)
-        except sqlite3.DatabaseError as exc:
-            raise _sqlite_error(source, exc) from None
-    finally:
+    except BaseException:
         conn.close()
+        raise
+    return conn, version, writable and not readonly
 
 
-def _sqlite_error(source: str, exc: Exception) -> FileFormatError:
+def integrity_check(conn, source: str) -> None:
+    try:
+        problems = [r[0] for r in conn.execute("PRAGMA integrity_check(5)").fetchall()]
+    except sqlite3.DatabaseError as exc:
+        raise sqlite_error(source, exc) from None
+    if problems != ["ok"]:
+        raise FileFormatError(f"{source}: damaged campaign file (SQLite integrity check: {problems[0]})")
+
+
+def sqlite_error(source: str, exc: Exception) -> FileFormatError:
     if "locked" in str(exc):
         return FileFormatError(f"{source}: campaign file is locked by another process (SQLite: {exc}); try again")
     return FileFormatError(f"{source}: damaged campaign file (SQLite: {exc})")
 
 
-def _bad_crc(source: str, what: str):
+def bad_crc(source: str, what: str):
     return FileFormatError(f"{source}: damaged campaign file: checksum mismatch in {what}")
 
 
-def _read_rows(conn, source: str) -> dict:
-    out: dict = {"meta": {}, "geometry": None, "points": [], "placements": [], "axes": {}, "measurements": []}
+def missing(source: str, what: str) -> FileFormatError:
+    return FileFormatError(f"{source}: damaged campaign file: {what}")
+
+
+# ---------------------------------------------------------------------------- reading
+def read_head(conn, source: str, *, batches_after: int = 0, placements: bool = True) -> dict:
+    """Meta, geometry, point batches (after ``batches_after``) and placements: what opening reads."""
+    out: dict = {"meta": {}, "geometry": None, "points": [], "placements": []}
     for key, text, c in conn.execute("SELECT key, value, crc FROM meta"):
         if c != crc(key, text):
-            raise _bad_crc(source, f"meta entry {key!r}")
+            raise bad_crc(source, f"meta entry {key!r}")
         out["meta"][key] = decode_json(text, f"meta entry {key!r}", source)
     if out["meta"].get("format") != FORMAT_NAME:
         raise FileFormatError(f"{source}: not an sldv campaign file (format {out['meta'].get('format')!r}, "
                               f"expected {FORMAT_NAME!r})")
     for gid, gpath, vb, fb, c in conn.execute("SELECT id, path, vertices, faces, crc FROM geometry"):
         if c != crc(gid, gpath, vb, fb):
-            raise _bad_crc(source, "the geometry")
+            raise bad_crc(source, "the geometry")
         out["geometry"] = (gpath, decode_array(vb, "mesh vertices", source), decode_array(fb, "mesh faces", source))
+    out["points"] = read_point_batches(conn, source, after=batches_after)
+    if placements:
+        out["placements"] = read_placements(conn, source)
+    return out
+
+
+def read_point_batches(conn, source: str, *, after: int = 0) -> list:
+    out = []
     for batch, ids, xb, nb, c in conn.execute("SELECT batch, ids, xyz, normals, crc FROM point_batches "
-                                              "ORDER BY batch"):
+                                              "WHERE batch > ? ORDER BY batch", (after,)):
         if c != crc(batch, ids, xb, nb):
-            raise _bad_crc(source, f"measurement points (batch {batch})")
-        out["points"].append((decode_json(ids, "point ids", source), decode_array(xb, "point coordinates", source),
-                              decode_array(nb, "point normals", source)))
+            raise bad_crc(source, f"measurement points (batch {batch})")
+        out.append((batch, decode_json(ids, "point ids", source), decode_array(xb, "point coordinates", source),
+                    decode_array(nb, "point normals", source)))
+    return out
+
+
+def read_placements(conn, source: str) -> list:
+    out = []
     for seq, pid, text, c in conn.execute("SELECT seq, placement_id, doc, crc FROM placements ORDER BY seq"):
         if c != crc(seq, pid, text):
-            raise _bad_crc(source, f"placement {pid!r}")
-        out["placements"].append((seq, pid, decode_json(text, f"placement {pid!r}", source)))
+            raise bad_crc(source, f"placement {pid!r}")
+        out.append((seq, pid, decode_json(text, f"placement {pid!r}", source)))
+    return out
+
+
+def read_axis(conn, axis_id: int, source: str) -> tuple[bytes, np.ndarray]:
+    row = conn.execute("SELECT data, crc FROM axes WHERE axis_id = ?", (axis_id,)).fetchone()
+    if row is None:
+        raise missing(source, f"frequency axis {axis_id} is missing")
+    if row[1] != crc(axis_id, row[0]):
+        raise bad_crc(source, f"frequency axis {axis_id}")
+    axis = decode_array(row[0], f"frequency axis {axis_id}", source)
+    axis.flags.writeable = False  # shared by every measurement on this axis
+    return bytes(row[0]), axis
+
+
+def check_references(conn, source: str, point_ids, placement_ids) -> None:
+    """Every reference between rows resolves: raises FileFormatError naming the first that does not.
+
+    Uses the indexes only (no measurement payload is read), so it stays fast on big files.
+    """
+    points, placements = set(point_ids), set(placement_ids)
+    for (pid,) in conn.execute("SELECT DISTINCT placement_id FROM measurements"):
+        if pid not in placements:
+            raise missing(source, f"measurements refer to placement {pid!r}, which is not in the file")
+    for (ptid,) in conn.execute("SELECT DISTINCT point_id FROM measurements"):
+        if ptid not in points:
+            raise missing(source, f"measurements refer to measurement point {ptid!r}, which is not in the file")
+    row = conn.execute("SELECT DISTINCT axis_id FROM measurements WHERE axis_id IS NOT NULL AND axis_id NOT IN "
+                       "(SELECT axis_id FROM axes) LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"measurements refer to frequency axis {row[0]}, which is not in the file")
+    row = conn.execute("SELECT seq, chunk FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements) "
+                       "LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"value chunk {row[1]} belongs to measurement {row[0]}, which is not in the file")
+    row = conn.execute("SELECT gen, name FROM fusion_arrays WHERE gen NOT IN (SELECT gen FROM fusion_runs) "
+                       "LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"fused array {row[1]!r} belongs to fused result {row[0]}, which is not in the file")
+
+
+# ---------------------------------------------------------------------------- version 1
+def read_v1_rows(conn, source: str) -> dict:
+    """All rows of a version-1 file (whole ``.npy`` spectra), checked."""
+    out = read_head(conn, source)
+    out["points"] = [(ids, xyz, nrm) for _, ids, xyz, nrm in out["points"]]
+    out["axes"], out["measurements"] = {}, []
     for axis_id, blob, c in conn.execute("SELECT axis_id, data, crc FROM axes"):
         if c != crc(axis_id, blob):
-            raise _bad_crc(source, f"frequency axis {axis_id}")
+            raise bad_crc(source, f"frequency axis {axis_id}")
         axis = decode_array(blob, f"frequency axis {axis_id}", source)
-        axis.flags.writeable = False  # shared by every measurement on this axis
+        axis.flags.writeable = False
         out["axes"][axis_id] = (bytes(blob), axis)
     rows = conn.execute("SELECT seq, placement_id, point_id, value, axis_id, reference, doc, crc "
                         "FROM measurements ORDER BY seq")
     for seq, pid, ptid, vb, axis_id, rb, text, c in rows:
         what = f"measurement of point {ptid!r} from placement {pid!r}"
         if c != crc(seq, pid, ptid, vb, axis_id, rb, text):
-            raise _bad_crc(source, what)
+            raise bad_crc(source, what)
         if axis_id is not None and axis_id not in out["axes"]:
-            raise FileFormatError(f"{source}: damaged campaign file: {what} refers to a missing frequency axis")
+            raise missing(source, f"{what} refers to a missing frequency axis")
         out["measurements"].append((seq, pid, ptid, decode_array(vb, what, source), axis_id,
                                     decode_array(rb, what, source), decode_json(text, what, source)))
     return out

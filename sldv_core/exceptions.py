@@ -21,6 +21,9 @@ __all__ = [
     "FileFormatError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",
@@ -82,6 +85,18 @@ class RegisterMapError(FileFormatError):
 
 class DuplicateMeasurementError(InputError):
     """A measurement of this (placement, point) is already in the campaign."""
+
+
+class CampaignWriteError(SLDVError, OSError):
+    """A campaign file cannot be written (read-only, locked by another writer, disk full...)."""
+
+
+class ReadOnlyCampaignError(CampaignWriteError, PermissionError):
+    """The campaign is open read-only, or the user may not write its file (or roll back its journal)."""
+
+
+class CampaignLockedError(CampaignWriteError):
+    """Another process held the campaign file's write lock for longer than the wait allows."""
 
 
 class MissingDependencyError(SLDVError, ImportError):

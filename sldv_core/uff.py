@@ -10,8 +10,6 @@ digits; dataset 58 (ASCII, double precision) with 12.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -147,29 +145,17 @@ def _dataset58(m, node: int, campaign) -> dict:
 
 
 def _write_atomic(pyuff, path: Path, sets) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    scratch = tmp + ".one"
-    try:
-        # pyuff re-scans the whole file after every dataset it appends (quadratic in the number of
-        # datasets), so each dataset is written alone to a scratch file and the pieces concatenated.
-        with open(tmp, "wb") as out:
-            for dset in sets:
-                pyuff.UFF(scratch).write_sets([dset], mode="overwrite")
-                with open(scratch, "rb") as piece:
-                    out.write(piece.read())
-            out.flush()
-            os.fsync(out.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        for leftover in (tmp, scratch):
-            try:
-                os.unlink(leftover)
-            except FileNotFoundError:
-                pass
-        raise
-    try:
-        os.unlink(scratch)
-    except FileNotFoundError:
-        pass
+    from ._atomic import atomic_file, remove_quietly
+
+    with atomic_file(path) as tmp:
+        scratch = str(tmp) + ".one"
+        try:
+            # pyuff re-scans the whole file after every dataset it appends (quadratic in the number of
+            # datasets), so each dataset is written alone to a scratch file and the pieces concatenated.
+            with open(tmp, "wb") as out:
+                for dset in sets:
+                    pyuff.UFF(scratch).write_sets([dset], mode="overwrite")
+                    with open(scratch, "rb") as piece:
+                        out.write(piece.read())
+        finally:
+            remove_quietly(scratch)

@@ -70,7 +70,13 @@ def open_sink(path):
         return JsonLinesSink(p)
     from ..campaign import Campaign
 
-    return Campaign.open(p)
+    campaign = Campaign.open(p)
+    try:
+        campaign.check_writable()  # before the mirrors move: a read-only or locked file fails now
+    except BaseException:
+        campaign.close()
+        raise
+    return campaign
 
 
 def run(args) -> int:

@@ -302,8 +302,8 @@ def test_foreign_sqlite_database(tmp_path):
 def test_newer_version(good_file):
     path, _ = good_file
     with sqlite3.connect(path) as conn:
-        conn.execute("PRAGMA user_version=2")
-    with pytest.raises(FileFormatError, match="format version 2 is newer than this sldv understands \\(1\\)"):
+        conn.execute("PRAGMA user_version=3")
+    with pytest.raises(FileFormatError, match="format version 3 is newer than this sldv understands \\(2\\)"):
         Campaign.load(path)
 
 

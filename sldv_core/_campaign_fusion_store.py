@@ -1,0 +1,325 @@
+"""The fused result stored in a campaign: written block by block, replaced atomically.
+
+:class:`FusionWriter` takes the arrays a fusion produces one block of frequency
+lines at a time (each array's last axis is the block's lines) and per-point
+arrays once; nothing it wrote is visible until :meth:`FusionWriter.commit`, which
+replaces any earlier result in one transaction. In a file, each result is a
+*generation* (``fusion_runs``) and its arrays are rows of ``fusion_arrays``; a
+crash before the commit leaves an uncommitted generation that readers ignore and
+the next commit deletes. :class:`StoredFusion` reads a committed result back.
+
+What the arrays mean is the fusion's business (:func:`sldv_core.fuse_campaign`
+names them); this layer only keeps them exactly (``.npy`` blobs, CRC-checked).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _campaign_store as store
+from .exceptions import FileFormatError, InputError
+
+__all__ = ["FusionWriter", "StoredFusion"]
+
+
+def _array(value, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} must be a numeric array ({exc})") from None
+    if arr.dtype.kind not in "biufc":
+        raise InputError(f"{what} must be a numeric (bool, integer, float or complex) array; got dtype {arr.dtype}")
+    return arr
+
+
+def _lines(lines, n_lines: int) -> slice:
+    if not isinstance(lines, slice):
+        raise InputError(f"lines must be a slice of frequency lines; got {type(lines).__name__}")
+    start, stop, step = lines.indices(n_lines)
+    if step != 1 or stop <= start:
+        raise InputError(f"lines must be a non-empty slice with step 1 within 0..{n_lines}; got {lines}")
+    return slice(start, stop)
+
+
+def _array_crc(gen: int, name: str, line0: int, line1: int, blob: bytes) -> int:
+    return store.record_crc(f"{gen}|{len(name)}:{name}|{line0}|{line1}", blob)
+
+
+@dataclass(frozen=True)
+class StoredFusion:
+    """A fused result as stored in a campaign (see :meth:`sldv_core.Campaign.fusion`).
+
+    Attributes
+    ----------
+    placement_ids : list of str
+        The placements that were fused.
+    point_ids : list of str
+        The points of the result, in the order of its arrays' first axis.
+    frequency_hz : ndarray, shape (n_lines,)
+    info : dict
+        What the fusion recorded about itself (options, diagnostics summary...).
+    point_arrays : dict of str to ndarray
+        Arrays given once for the whole result (not by frequency line).
+    names : tuple of str
+        Names of the arrays written by blocks of lines; read them with :meth:`read`.
+    """
+
+    placement_ids: list
+    point_ids: list
+    frequency_hz: np.ndarray
+    info: dict
+    point_arrays: dict
+    names: tuple
+    _fetch: object = field(repr=False, compare=False)
+
+    @property
+    def n_lines(self) -> int:
+        return len(self.frequency_hz)
+
+    def read(self, name: str, lines=slice(None)) -> np.ndarray:
+        """Array ``name`` over ``lines`` (a slice of frequency lines): the blocks concatenated on the last axis."""
+        if name not in self.names:
+            raise InputError(f"the stored fusion has no array {name!r} (arrays: {', '.join(self.names) or 'none'})")
+        want = _lines(lines, self.n_lines)
+        parts, at = [], want.start
+        for line0, line1, arr in self._fetch(name, want.start, want.stop):
+            if line0 > at:
+                break
+            parts.append(arr[..., max(at, line0) - line0:min(want.stop, line1) - line0])
+            at = min(want.stop, line1)
+        if at < want.stop:
+            raise FileFormatError(f"damaged campaign file: lines {at}..{want.stop - 1} of fused array {name!r} "
+                                  "are missing")
+        return np.concatenate(parts, axis=-1)
+
+    def summary(self) -> str:
+        f = self.frequency_hz
+        band = f"{f[0]:.6g} Hz" if len(f) == 1 else f"{f[0]:.6g}..{f[-1]:.6g} Hz"
+        return (f"stored fusion: {len(self.point_ids)} points from placements {', '.join(self.placement_ids)}, "
+                f"{len(f)} frequency lines ({band}); arrays by line: {', '.join(self.names) or 'none'}; "
+                f"point arrays: {', '.join(self.point_arrays) or 'none'}")
+
+
+class FusionWriter:
+    """Writes one fused result block by block; see :meth:`sldv_core.Campaign.fusion_writer`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sldv_core import Campaign, Scanner
+    >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1, 0, 0]])
+    >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+    >>> w = c.fusion_writer(placement_ids=[pid], point_ids=["a", "b"], frequency_hz=[10.0, 20.0, 30.0],
+    ...                     point_arrays={"n_heads": np.array([1, 1])}, info={"method": "test"})
+    >>> w.write_block(slice(0, 2), {"ods": np.zeros((2, 3, 2), complex)})
+    >>> w.write_block(slice(2, 3), {"ods": np.ones((2, 3, 1), complex)})
+    >>> w.commit()
+    >>> c.fusion().read("ods").shape, c.fusion().read("ods", slice(2, 3))[0, 0].tolist()
+    ((2, 3, 3), [(1+0j)])
+    """
+
+    def __init__(self, backend, *, placement_ids, point_ids, frequency_hz, point_arrays, info):
+        self._backend = backend
+        self.placement_ids = [str(p) for p in placement_ids]
+        self.point_ids = [str(p) for p in point_ids]
+        freq = np.array(frequency_hz, dtype=float, ndmin=1)
+        if freq.ndim != 1 or len(freq) == 0 or not np.all(np.isfinite(freq)):
+            raise InputError(f"frequency_hz must be a non-empty 1-D array of finite numbers; got shape {freq.shape}")
+        self.frequency_hz = freq
+        if not isinstance(point_arrays, dict) or not all(isinstance(k, str) for k in point_arrays):
+            raise InputError("point_arrays must be a dict of str to arrays")
+        self.point_arrays = {k: _array(a, f"point array {k!r}") for k, a in point_arrays.items()}
+        self.info = info
+        self._shapes: dict[str, tuple] = {}
+        self._covered: dict[str, list] = {}
+        self._done = False
+        self._backend.begin(self)
+
+    @property
+    def n_lines(self) -> int:
+        return len(self.frequency_hz)
+
+    def write_block(self, lines: slice, arrays: dict) -> None:
+        """Store one block: each array's last axis holds ``lines`` (a slice of frequency lines)."""
+        self._check_open()
+        sl = _lines(lines, self.n_lines)
+        if not isinstance(arrays, dict) or not arrays:
+            raise InputError("arrays must be a non-empty dict of str to arrays")
+        checked = {}
+        for name, value in arrays.items():
+            if not isinstance(name, str) or not name:
+                raise InputError(f"array names must be non-empty strings; got {name!r}")
+            arr = _array(value, f"array {name!r}")
+            if arr.ndim == 0 or arr.shape[-1] != sl.stop - sl.start:
+                raise InputError(f"array {name!r}: its last axis must hold the block's {sl.stop - sl.start} lines; "
+                                 f"got shape {arr.shape}")
+            if name in self._shapes and self._shapes[name] != (arr.shape[:-1], arr.dtype):
+                raise InputError(f"array {name!r}: shape {arr.shape[:-1]} + lines, dtype {arr.dtype} differs from "
+                                 f"its earlier blocks ({self._shapes[name][0]}, {self._shapes[name][1]})")
+            if any(a < sl.stop and sl.start < b for a, b in self._covered.get(name, [])):
+                raise InputError(f"array {name!r}: lines {sl.start}..{sl.stop - 1} overlap a block already written")
+            checked[name] = arr
+        self._backend.write(self, sl, checked)
+        for name, arr in checked.items():
+            self._shapes[name] = (arr.shape[:-1], arr.dtype)
+            self._covered.setdefault(name, []).append((sl.start, sl.stop))
+
+    def commit(self) -> None:
+        """Make this the campaign's fused result (replacing any earlier one in one transaction)."""
+        self._check_open()
+        for name, spans in self._covered.items():
+            at = 0
+            for a, b in sorted(spans):
+                if a > at:
+                    break
+                at = b
+            if at < self.n_lines:
+                raise InputError(f"array {name!r}: lines {at}..{self.n_lines - 1} were not written; "
+                                 "write every block before commit()")
+        self._backend.commit(self, tuple(self._covered))
+        self._done = True
+
+    def _check_open(self) -> None:
+        if self._done:
+            raise InputError("this fusion writer has committed; start another with Campaign.fusion_writer()")
+
+    def doc(self, names=()) -> dict:
+        return {"placement_ids": self.placement_ids, "point_ids": self.point_ids, "info": self.info,
+                "names": list(names)}
+
+
+class MemoryFusionBackend:
+    """Keeps the blocks in memory (a campaign not bound to a file); ``done(fusion)`` receives the result."""
+
+    def __init__(self, done):
+        self._done = done
+        self._blocks: dict[str, list] = {}
+
+    def begin(self, writer) -> None:
+        store.check_json_doc(writer.doc(), "fusion info")
+
+    def write(self, writer, sl: slice, arrays: dict) -> None:
+        for name, arr in arrays.items():
+            self._blocks.setdefault(name, []).append((sl.start, sl.stop, np.array(arr)))
+
+    def commit(self, writer, names) -> None:
+        blocks = {k: sorted(v, key=lambda b: b[0]) for k, v in self._blocks.items()}
+        self._done(memory_fusion(writer.placement_ids, writer.point_ids, writer.frequency_hz, writer.info,
+                                 {k: np.array(a) for k, a in writer.point_arrays.items()}, blocks))
+
+
+def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, blocks) -> StoredFusion:
+    def fetch(name, start, stop):
+        return [b for b in blocks[name] if b[1] > start and b[0] < stop]
+
+    freq = np.array(frequency_hz, dtype=float)
+    freq.flags.writeable = False
+    return StoredFusion(list(placement_ids), list(point_ids), freq, info, point_arrays, tuple(blocks), fetch)
+
+
+class FileFusionBackend:
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction."""
+
+    def __init__(self, write):
+        self._write = write
+        self.gen = None
+
+    def begin(self, writer) -> None:
+        doc = store.check_json_doc(writer.doc(), "fusion info")
+        fb = store.encode_array(writer.frequency_hz)
+
+        def action(conn):
+            gen = conn.execute("SELECT COALESCE(MAX(gen), 0) + 1 FROM fusion_runs").fetchone()[0]
+            conn.execute("INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 0, ?, ?, ?)",
+                         (gen, doc, fb, store.crc(gen, 0, doc, fb)))
+            rows = []
+            for name, arr in writer.point_arrays.items():
+                blob = store.encode_array(arr)
+                rows.append((gen, name, -1, -1, blob, _array_crc(gen, name, -1, -1, blob)))
+            conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows)
+            return gen
+
+        self.gen = self._write(action)
+
+    def write(self, writer, sl: slice, arrays: dict) -> None:
+        gen = self.gen
+        rows = []
+        for name, arr in arrays.items():
+            blob = store.encode_array(arr)
+            rows.append((gen, name, sl.start, sl.stop, blob, _array_crc(gen, name, sl.start, sl.stop, blob)))
+        self._write(lambda conn: conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows))
+
+    def commit(self, writer, names) -> None:
+        gen = self.gen
+        doc = store.check_json_doc(writer.doc(names), "fusion info")
+        fb = store.encode_array(writer.frequency_hz)
+
+        def action(conn):
+            if conn.execute("SELECT 1 FROM fusion_runs WHERE gen = ?", (gen,)).fetchone() is None:
+                raise InputError("this fusion was deleted by a later fusion committed meanwhile; run it again")
+            conn.execute("UPDATE fusion_runs SET committed = 1, doc = ?, crc = ? WHERE gen = ?",
+                         (doc, store.crc(gen, 1, doc, fb), gen))
+            conn.execute("DELETE FROM fusion_arrays WHERE gen != ?", (gen,))
+            conn.execute("DELETE FROM fusion_runs WHERE gen != ?", (gen,))
+
+        self._write(action)
+
+
+def put_memory_fusion(conn, fusion: StoredFusion, gen: int = 1) -> None:
+    """Write a whole in-memory result as committed generation ``gen`` (Campaign.save)."""
+    doc = store.encode_json({"placement_ids": fusion.placement_ids, "point_ids": fusion.point_ids,
+                             "info": fusion.info, "names": list(fusion.names)})
+    fb = store.encode_array(fusion.frequency_hz)
+    conn.execute("INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 1, ?, ?, ?)",
+                 (gen, doc, fb, store.crc(gen, 1, doc, fb)))
+    rows = []
+    for name, arr in fusion.point_arrays.items():
+        blob = store.encode_array(arr)
+        rows.append((gen, name, -1, -1, blob, _array_crc(gen, name, -1, -1, blob)))
+    for name in fusion.names:
+        for line0, line1, arr in fusion._fetch(name, 0, fusion.n_lines):
+            blob = store.encode_array(arr)
+            rows.append((gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
+    conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows)
+
+
+def read_file_fusion(conn, source: str, *, in_memory: bool = False):
+    """The committed fused result of an open file, or None; ``in_memory`` reads every block now."""
+    row = conn.execute("SELECT gen, doc, frequency, crc FROM fusion_runs WHERE committed = 1 "
+                       "ORDER BY gen DESC LIMIT 1").fetchone()
+    if row is None:
+        return None
+    gen, text, fb, c = row
+    if c != store.crc(gen, 1, text, fb):
+        raise store.bad_crc(source, "the stored fusion")
+    doc = store.decode_json(text, "the stored fusion", source)
+    freq = store.decode_array(fb, "the stored fusion's frequencies", source)
+    point_arrays = {}
+    for name, blob, c in conn.execute("SELECT name, data, crc FROM fusion_arrays WHERE gen = ? AND line0 = -1",
+                                      (gen,)):
+        if c != _array_crc(gen, name, -1, -1, blob):
+            raise store.bad_crc(source, f"fused point array {name!r}")
+        point_arrays[name] = store.decode_array(blob, f"fused point array {name!r}", source)
+
+    def fetch(name, start, stop):
+        out = []
+        rows = conn.execute("SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
+                            "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0", (gen, name, start, stop))
+        for line0, line1, blob, c in rows:
+            if c != _array_crc(gen, name, line0, line1, blob):
+                raise store.bad_crc(source, f"fused array {name!r} (lines {line0}..{line1 - 1})")
+            out.append((line0, line1, store.decode_array(blob, f"fused array {name!r}", source)))
+        return out
+
+    try:
+        names = tuple(doc["names"])
+        if in_memory:
+            blocks = {n: fetch(n, 0, len(freq)) for n in names}
+            return memory_fusion(doc["placement_ids"], doc["point_ids"], freq, doc["info"], point_arrays, blocks)
+        freq.flags.writeable = False
+        return StoredFusion(list(doc["placement_ids"]), list(doc["point_ids"]), freq, doc["info"], point_arrays,
+                            names, fetch)
+    except (KeyError, TypeError) as exc:
+        raise FileFormatError(f"{source}: damaged campaign file: the stored fusion is malformed ({exc!r})") from None
