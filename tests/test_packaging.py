@@ -11,7 +11,7 @@ def test_every_package_is_listed():
     cfg.read(ROOT / "setup.cfg")
     listed = set(cfg["options"]["packages"].split())
     on_disk = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "sldv_core").rglob("__init__.py")}
-    on_disk |= {"sldv_pyvista"} if (ROOT / "plugin" / "sldv_pyvista" / "__init__.py").exists() else set()
+    on_disk |= {".".join(p.parent.relative_to(ROOT / "plugin").parts) for p in (ROOT / "plugin").rglob("__init__.py")}
     assert on_disk == listed
 
 
