@@ -1,12 +1,19 @@
-"""sldv_pyvista: PyVista pictures for sldv (an optional plugin: ``pip install 'sldv[pyvista]'``).
+"""sldv_pyvista: the PyVista plugin of sldv (an optional part: ``pip install 'sldv[pyvista]'``).
 
-sldv_core finds :func:`render_ods` through the entry point
-``sldv.renderers: pyvista = sldv_pyvista.render:render_ods`` and never imports
-this package itself.
+Through pyvista's own plugin entry points: the accessor ``mesh.sldv``
+(:mod:`sldv_pyvista.accessor`), the plotter component ``plotter.sldv``
+(:mod:`sldv_pyvista.plotter`, with interactive registration) and ``pv.read``
+of ``.sldv`` campaigns and ``.unv``/``.uff`` geometry (:mod:`sldv_pyvista.readers`).
+sldv_core finds :func:`render_ods` through ``sldv.renderers`` and the
+``sldv view``/``register``/``render`` commands through ``sldv.commands``; it
+never imports this package itself.
 """
 
 from __future__ import annotations
 
+from .accessor import SLDVAccessor
+from .plotter import SLDVPlotter
 from .render import SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, render_ods, to_pyvista
 
-__all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME"]
+__all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME",
+           "SLDVAccessor", "SLDVPlotter"]

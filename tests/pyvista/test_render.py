@@ -233,7 +233,12 @@ def test_demo_no_picture(tmp_path, capsys):
 def test_docstring_examples():
     import doctest
 
-    import sldv_pyvista.render
+    import importlib
 
-    result = doctest.testmod(sldv_pyvista.render, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
-    assert result.attempted >= 5 and result.failed == 0
+    attempted = 0
+    for name in ("render", "scene", "plotter", "accessor", "readers"):
+        mod = importlib.import_module(f"sldv_pyvista.{name}")
+        result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+        assert result.failed == 0, name
+        attempted += result.attempted
+    assert attempted >= 12

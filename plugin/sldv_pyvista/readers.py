@@ -1,0 +1,65 @@
+"""``pv.read`` of sldv files, through pyvista's ``pyvista.readers`` entry points.
+
+- ``.sldv`` (a campaign): a ``pyvista.MultiBlock`` with the blocks
+  ``structure``, ``points`` (with the fused ODS arrays when the campaign can
+  be fused), ``heads`` and ``lines_of_sight`` (:func:`sldv_vtk.campaign_multiblock`).
+- ``.unv`` / ``.uff`` (universal files): the structure geometry from
+  ``sldv_core.read_geometry``: triangles, trace lines and the point array
+  ``node_id``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+
+from sldv_core import Campaign, InputError, SLDVError
+from sldv_vtk import campaign_fusion, campaign_multiblock
+
+__all__ = ["read_campaign", "read_universal", "geometry_polydata"]
+
+
+def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 0.0, **_ignored) -> pv.MultiBlock:
+    """Read a campaign file (``.sldv``) as a ``pyvista.MultiBlock``.
+
+    With ``fuse`` (the default) the campaign is fused and the ``points``
+    block carries :data:`sldv_vtk.ARRAY_NAMES`; a campaign that cannot be
+    fused yet (fewer than 3 registered placements, no measurements) is read
+    without them, and its field data ``fusion_note`` says why.
+    """
+    campaign = Campaign.load(path)
+    fusion, note = None, ""
+    if fuse:
+        try:
+            fusion = campaign_fusion(campaign)
+        except SLDVError as exc:
+            note = str(exc)
+    mb = pv.wrap(campaign_multiblock(campaign, fusion=fusion, line=line, phase_deg=phase_deg))
+    mb.field_data["fusion_note"] = np.array([note or "fused"])
+    return mb
+
+
+def geometry_polydata(geometry) -> pv.PolyData:
+    """A ``sldv_core.Geometry`` as ``PolyData``: its nodes, triangles and trace lines, point array ``node_id``."""
+    nodes = np.asarray(geometry.nodes, dtype=float)
+    poly = pv.PolyData(nodes)
+    mesh = getattr(geometry, "mesh", None)
+    if mesh is not None and mesh.n_faces:
+        poly.faces = np.hstack([np.full((mesh.n_faces, 1), 3), mesh.faces]).ravel()
+    lines = np.asarray(getattr(geometry, "lines", np.zeros((0, 2))), dtype=np.int64).reshape(-1, 2)
+    if len(lines):
+        poly.lines = np.hstack([np.full((len(lines), 1), 2), lines]).ravel()
+    if poly.n_cells == 0:  # nodes only: show them as vertices
+        poly.verts = np.c_[np.ones(len(nodes), dtype=np.int64), np.arange(len(nodes))].ravel()
+    poly.point_data["node_id"] = np.asarray(geometry.node_ids)
+    return poly
+
+
+def read_universal(path, *, units=None, **_ignored) -> pv.PolyData:
+    """Read the structure of a universal file (``.unv``/``.uff``) with ``sldv_core.read_geometry``."""
+    import sldv_core
+
+    reader = getattr(sldv_core, "read_geometry", None)
+    if reader is None:
+        raise InputError("this sldv_core has no read_geometry (UFF geometry): update sldv")
+    return geometry_polydata(reader(path, units=units))

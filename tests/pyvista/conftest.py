@@ -1,0 +1,25 @@
+"""Shared pieces of the PyVista plugin tests: a small fused campaign, projection of world points to pixels."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pv = pytest.importorskip("pyvista")
+
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+pv.OFF_SCREEN = True
+
+
+@pytest.fixture(scope="session")
+def demo_campaign_path(tmp_path_factory) -> Path:
+    """The demo's campaign (40 points), made once per session with the library."""
+    from sldv_core.cli.demo import run_demo
+
+    out = tmp_path_factory.mktemp("demo-campaign")
+    run_demo(out, n_points=40, picture=False)
+    return out / "campaign.sldv"
