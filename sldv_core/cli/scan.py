@@ -83,7 +83,13 @@ def open_sink(path):
 
     if p.is_dir():
         raise FileFormatError(f"{p}: is a folder, not a campaign file")
-    return Campaign.open(p)
+    campaign = Campaign.open(p)
+    try:
+        campaign.check_writable()  # before the mirrors move: a read-only or locked file fails now
+    except BaseException:
+        campaign.close()
+        raise
+    return campaign
 
 
 def run(args) -> int:
