@@ -319,16 +319,14 @@ def test_no_module_imports_another_modules_underscore_names():
     # house rule: inside sldv_core (and from the plugins) only public names cross module boundaries
     root = Path(__file__).resolve().parents[2]
     offenders = []
-    # the campaign modules are being reworked on another branch; they are checked once that lands
-    skip = {"campaign.py", "_campaign_records.py", "_campaign_store.py"}
     for path in list((root / "sldv_core").rglob("*.py")) + list((root / "plugin").rglob("*.py")):
-        if path.name in skip:
-            continue
         text = path.read_text()
         for m in re.finditer(r"^from\s+(\.+[\w.]*|sldv_core[\w.]*)\s+import\s+\(?([\w\s,]+)\)?", text, re.M):
             names = [n.strip().split(" as ")[0] for n in m.group(2).replace("\n", " ").split(",") if n.strip()]
             if m.group(1).strip(".") == "" or m.group(1) == "sldv_core":
                 continue  # `from . import _module`: a private module of the package, not a private name
+            if "plugin" in path.parts and not m.group(1).startswith("sldv_core"):
+                continue  # a plugin's own private names are its business; sldv_core's are not
             offenders += [f"{path.name}: {n} from {m.group(1)}" for n in names if n.startswith("_")
                           and not n.startswith("__")]
         for m in re.finditer(r"\b(scanner|sc|sc2|rig)\.(_[a-z]\w*)\(", text):
