@@ -29,12 +29,21 @@ MIN_TARGETS = 4
 MAX_EXTENT_MM = 1e8
 
 
+_DENSE_MAX = 128  # up to this many targets, an n x n check (at most 400 kB)
+
+
 def _first_close_pair(a: np.ndarray, tol: float, p: float) -> tuple[int, int] | None:
     """The first (i, j), i < j, in row order with ``|a_i - a_j|_p <= tol``, or None; O(n log n), O(n) memory."""
     from scipy.spatial import cKDTree
 
     if len(a) < 2:
         return None
+    if len(a) <= _DENSE_MAX:
+        # a few targets (the usual case): the dense pairwise check is faster than building a tree
+        d = np.abs(a[:, None, :] - a[None, :, :])
+        d = d.max(axis=-1) if p == np.inf else np.sqrt((d**2).sum(axis=-1))
+        i, j = np.nonzero(np.triu(d <= tol, 1))
+        return (int(i[0]), int(j[0])) if i.size else None
     tree = cKDTree(a)
     d, k = tree.query(a, k=2, p=p)
     # the self-match is one of the two nearest; a point with a twin has a neighbour other than itself within tol

@@ -333,3 +333,24 @@ def test_no_module_imports_another_modules_underscore_names():
             if path.name != "scanner.py":
                 offenders.append(f"{path.name}: {m.group(0)}")
     assert offenders == []
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(2, 300), twins=st.integers(0, 3))
+def test_tree_and_dense_duplicate_checks_agree(seed, n, twins):
+    rng = np.random.default_rng(seed)
+    p = np.round(rng.uniform(-1000, 1000, (n, 3)), 1)
+    for _ in range(twins):
+        i, j = rng.integers(0, n, 2)
+        p[j] = p[i]
+    got = []
+    for dense_max in (0, 10**9):  # the KD-tree, then the n x n check
+        old, v._DENSE_MAX = v._DENSE_MAX, dense_max
+        try:
+            got.append(v._first_close_pair(p, 1e-6, 2))
+        finally:
+            v._DENSE_MAX = old
+    assert got[0] == got[1]
+    if got[0] is not None:
+        i, j = got[0]
+        assert i < j and np.array_equal(p[i], p[j])
