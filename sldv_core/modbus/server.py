@@ -49,7 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pymodbus.constants import ExcCodes
-from pymodbus.framer import FramerType
+from pymodbus.framer import FramerRTU, FramerType
 from pymodbus.pdu import DecodePDU, ExceptionResponse, ModbusPDU
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
@@ -117,6 +117,14 @@ class _Refused(ModbusPDU):
         return ExceptionResponse(self.function_code, self.refused_code)
 
 
+class _UnknownFrame(ModbusPDU):
+    """An RTU frame of a function pymodbus does not know: the rest of the buffer, when its CRC checks out."""
+
+    @classmethod
+    def calculateRtuFrameSize(cls, data: bytes) -> int:
+        return len(data)
+
+
 class _Decoder(DecodePDU):
     """pymodbus's request decoder, with the replies the specification asks for on bad requests.
 
@@ -125,6 +133,17 @@ class _Decoder(DecodePDU):
     function code 0x80 and exception 1, whatever the request was. Here an unknown
     function gets ``fc | 0x80`` with 1 and a bad quantity ``fc | 0x80`` with 3.
     """
+
+    def lookupPduClass(self, data: bytes):
+        # The RTU framer sizes a frame by its function code, and skips a byte it cannot size;
+        # so a request of an unknown function would get no reply at all. A buffer that starts
+        # there and ends in a valid CRC is taken as that one frame (RTU frames are delimited
+        # by silence on the line), to be answered with exception 1.
+        found = super().lookupPduClass(data)
+        if found is None and len(data) >= 4 and not data[1] & 0x80 \
+                and FramerRTU.check_CRC(bytes(data[:-2]), (data[-2] << 8) | data[-1]):
+            return _UnknownFrame
+        return found
 
     def decode(self, frame: bytes):
         if not frame:

@@ -318,3 +318,12 @@ def test_raw_rtu_unit_ids_not_served_get_no_reply_and_bad_quantities_exception_3
     assert bad == bytes([1, 0x83, 3]) + _crc16(bytes([1, 0x83, 3]))
     unmapped = _raw_rtu(client_end, struct.pack(">BBHH", 1, 2, 4, 1))
     assert unmapped == bytes([1, 0x82, 2]) + _crc16(bytes([1, 0x82, 2]))
+
+
+def test_raw_rtu_unknown_function_gets_exception_1(rtu_sim):
+    sim, client_end = rtu_sim()
+    rep = _raw_rtu(client_end, bytes([1, 0x41, 0, 0]))
+    assert rep == bytes([1, 0xC1, 1]) + _crc16(bytes([1, 0xC1, 1]))
+    # and the line is still in step afterwards
+    ok = _raw_rtu(client_end, struct.pack(">BBHH", 1, 3, 0, 4))
+    assert ok[:3] == bytes([1, 3, 8])
