@@ -71,6 +71,10 @@ CASES = [
     (["demo", "--seed", "-1", "--out", "o", "--points", "5", "--quiet"],
      "sldv demo: error: --seed must be an integer >= 0; got -1"),
     (["demo", "--points", "0", "--out", "o", "--quiet"], "sldv demo: error: --points must be at least 1; got 0"),
+    # geometry
+    (["geometry", "d"], "sldv geometry: error: d: is a directory, not a geometry file"),
+    (["geometry", "nope.stl"], "sldv geometry: error: nope.stl: no such file"),
+    (["geometry", "f"], "sldv geometry: error: f: unknown geometry file type"),
 ]
 
 

@@ -103,3 +103,15 @@ def test_sldv_core_imports_and_explains_without_pyuff(tmp_path):
                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "UFF export needs pyuff: pip install pyuff"
+
+
+def test_export_to_a_folder_or_under_a_file_is_a_clear_error(tmp_path):
+    c, ods, _ = _campaign()
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(InputError) as exc:
+        export_uff(tmp_path, c, ods=ods)
+    assert str(exc.value) == f"{tmp_path}: is a folder; give the UFF file's name"
+    with pytest.raises(InputError) as exc:
+        export_uff(tmp_path / "f" / "out.uff", c, ods=ods)
+    assert str(exc.value) == f"{tmp_path / 'f' / 'out.uff'}: cannot write the UFF file: {tmp_path / 'f'} is not a folder"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no leftovers
