@@ -20,9 +20,18 @@ import time
 from pathlib import Path
 
 from ..exceptions import FileFormatError, InputError
-from .scan import add_link_arguments, controller_from
-
 NAME = "register-targets"
+
+try:
+    from .scan import add_link_arguments, controller_from
+except ImportError as _exc:  # the modbus extra is missing
+    if __name__ == "__main__":  # python -m sldv_core.cli.<module>: say what to install, as `sldv` does
+        from . import missing_message
+
+        print(missing_message(NAME, "modbus", _exc), file=sys.stderr)
+        sys.exit(2)
+    raise
+
 HELP = "record the mirror feedback on each registration target into a target CSV for `sldv pose`"
 
 

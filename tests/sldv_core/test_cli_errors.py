@@ -170,3 +170,16 @@ def test_help_lists_a_command_whose_extra_is_missing():
                        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 0
     assert "(needs: pip install 'sldv[modbus]')" in r.stdout
+
+
+@pytest.mark.parametrize("module, name", [("controller_sim", "controller-sim"), ("scan", "scan"),
+                                          ("register_targets", "register-targets")])
+def test_a_subcommand_run_alone_says_what_to_install_too(module, name):
+    # python -m sldv_core.cli.<module> --help, with pymodbus blocked
+    code = ("import sys, runpy; sys.modules['pymodbus'] = None\n"
+            f"runpy.run_module('sldv_core.cli.{module}', run_name='__main__', alter_sys=True)\n")
+    r = subprocess.run([sys.executable, "-c", code, "--help"], capture_output=True, text=True, cwd=ROOT,
+                       env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr == (f"sldv {name}: needs the package 'pymodbus', which is not installed; "
+                        "install it with: pip install 'sldv[modbus]'\n")
