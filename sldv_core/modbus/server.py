@@ -445,7 +445,9 @@ class ControllerSimulator:
                     self.refused_commands += 1
                     return ExcCodes.ILLEGAL_VALUE
             return None
-        if table in ("input", "discrete"):
+        # a status bit may be mapped to a coil too; pymodbus reads back after a coil write (5, 15),
+        # and that read must not be filled, since the reply echoes the request
+        if table in ("input", "discrete") or function_code == 1:
             self._fill(table, start_address, registers, now)
         return None
 

@@ -239,3 +239,26 @@ def test_cli_port_in_use_is_one_line(start_sim):
     assert r.returncode == 1
     assert r.stderr == (f"sldv controller-sim: error: controller simulator cannot listen on 127.0.0.1:{busy}: "
                         f"port {busy} is already in use (another server listens there; pick another --port, or 0)\n")
+
+
+def test_coils_are_checked_bit_by_bit_too(start_sim):
+    from sldv_core.modbus.regmap import RegisterMap
+
+    text = RegisterMap.default().to_toml()
+    # laser_on moves from discrete input 1 to coil 5: coils then hold exactly address 5
+    block = text[text.index('name = "laser_on"'):]
+    block = block[:block.index("[[register]]")] if "[[register]]" in block else block
+    moved = block.replace('table = "discrete"', 'table = "coil"').replace("address = 1", "address = 5")
+    sim = start_sim(register_map=RegisterMap.from_toml(text.replace(block, moved)))
+    assert raw(sim.port, read(1, 5, 1)) == struct.pack(">HHHBBBB", TID, 0, 4, 1, 1, 1, 1)  # the laser is on
+    assert raw(sim.port, read(1, 4, 2)) == exception_reply(1, 2)
+    assert raw(sim.port, read(1, 5, 2)) == exception_reply(1, 2)
+    assert raw(sim.port, struct.pack(">BHH", 5, 5, 0x0000)) == struct.pack(">HHHBBHH", TID, 0, 6, 1, 5, 5, 0)
+    assert raw(sim.port, read(1, 5, 1))[-1] == 1  # a status bit reports the state, whatever was written
+    assert raw(sim.port, struct.pack(">BHH", 5, 6, 0xFF00)) == exception_reply(5, 2)
+    assert raw(sim.port, struct.pack(">BHHBB", 15, 5, 1, 1, 0)) == struct.pack(">HHHBBHH", TID, 0, 6, 1, 15, 5, 1)
+    assert raw(sim.port, struct.pack(">BHHBB", 15, 5, 2, 1, 0)) == exception_reply(15, 2)
+    assert raw(sim.port, struct.pack(">BHHBB", 15, 5, 2, 2, 0)) == exception_reply(15, 3)  # byte count != 1
+    # and discrete input 1 is no longer served
+    assert raw(sim.port, read(2, 1, 1)) == exception_reply(2, 2)
+    assert raw(sim.port, read(2, 0, 1))[7] == 2
