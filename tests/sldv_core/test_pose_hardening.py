@@ -354,3 +354,25 @@ def test_tree_and_dense_duplicate_checks_agree(seed, n, twins):
     if got[0] is not None:
         i, j = got[0]
         assert i < j and np.array_equal(p[i], p[j])
+
+
+def test_a_whole_ml_pose_of_10000_targets_stays_small():
+    from scipy.spatial.transform import Rotation
+
+    n = 10_000
+    sc = sldv.Scanner.from_preset("chen-zhu-2016")
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-8, 8, (n, 2))
+    R = Rotation.from_euler("zyx", [20, 5, -3], degrees=True)
+    T = np.array([100.0, 200.0, 300.0])
+    p = R.apply(sc.points(x, rng.uniform(1500, 3000, n))) + T
+    x += 1e-4 * rng.standard_normal(x.shape)
+    tracemalloc.start()
+    try:
+        res = sldv.estimate_pose(sc, p, x)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 150e6, peak  # measured 33 MB; the old input checks alone took 6.3 GB
+    assert res.excluded == [] and res.plausible
+    np.testing.assert_allclose(res.translation, T, atol=0.05)
