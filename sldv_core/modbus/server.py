@@ -2,8 +2,7 @@
 
 Built on pymodbus 3.16's simulator datastore (:class:`pymodbus.simulator.SimDevice`
 with one :class:`~pymodbus.simulator.SimData` per mapped quantity, in separate
-coil / discrete / holding / input blocks, so unmapped addresses answer
-"illegal data address"). The dynamic behaviour comes from the device's
+coil / discrete / holding / input blocks). The dynamic behaviour comes from the device's
 ``action`` hook, which pymodbus awaits on every access before it reads or
 writes the registers: a write of the mirror commands starts a move, a read
 fills the registers from the rig state at that instant (feedback, status bits,
@@ -16,6 +15,13 @@ pymodbus's :class:`~pymodbus.server.ModbusSerialServer` with the RTU framer):
 same register map, same rig, same faults except the connection drop (a serial
 line has no connection to drop; a lost reply is ``delay_s`` beyond the
 client's timeout).
+
+Conformance (docs/modbus.md, "How the simulator answers"): a request decoder and
+the handler check, in the specification's order, the function code (exception
+1), the quantity and byte count (3) and every address against the map, bit by
+bit for coils and discrete inputs (2), before pymodbus's datastore; a mirror
+command that is NaN, infinite or outside the limits is refused with 3 and not
+stored; a unit id other than the device's gets 0x0B on TCP and silence on RTU.
 
 Rig protocol (what the simulator needs of ``rig``): ``heads`` (list of Pose),
 ``frequency_hz``, and either ``scanner``, ``beam_hit(head, inputs)``,
