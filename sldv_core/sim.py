@@ -393,6 +393,15 @@ class SimulatedRig:
                    shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)), frequency_hz=frequency_hz,
                    input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
 
+    @classmethod
+    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> "SimulatedRig":
+        """The rig on the user's structure (a :class:`~sldv_core.geometry.Geometry`) vibrating in FE mode
+        ``mode`` of ``modes`` or in ``ods``: heads placed around it, targets on its nodes.
+        See :func:`sldv_core.sim_geometry.rig_from_geometry` for the options."""
+        from .sim_geometry import rig_from_geometry
+
+        return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
+
     # ------------------------------------------------------------------ helpers
     def _head(self, head) -> Pose:
         if isinstance(head, Pose):

@@ -23,6 +23,7 @@ _SUBCOMMANDS = [
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
     ("geometry", "geometry", "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds", None),
+    ("correlate", "correlate", "MAC between a campaign's fused ODS and FE mode shapes (UFF 55/2414)", None),
 ]
 
 

@@ -1,0 +1,118 @@
+"""Correlate a campaign's fused ODS with FE mode shapes: the MAC against every mode, and the best match.
+
+FE.unv holds the modes (UFF datasets 55 or 2414, normal-mode analysis). The
+campaign's points are matched to the FE nodes by id when every point id is a
+node id, else by position to the nearest node of the FE file's own nodes
+(datasets 15/2411, converted to mm): --match id|position forces one,
+--tolerance MM rejects points farther than that from every node.
+
+The fused ODS is fused from the campaign's placements (poses and their
+covariances, each head's sign); --frequency picks the nearest frequency line
+(default: every line).
+
+Examples:
+  sldv correlate run.sldv model.unv
+  sldv correlate run.sldv model.unv --frequency 45.2 --format json
+  sldv correlate run.sldv modes.uff --match position --tolerance 2
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+
+from ..exceptions import InputError
+
+NAME = "correlate"
+HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (.sldv)")
+    p.add_argument("modes", metavar="FE.unv", help="UFF file with FE mode shapes (datasets 55 or 2414)")
+    p.add_argument("--frequency", type=float, metavar="HZ", help="the ODS line nearest this frequency (default: all)")
+    p.add_argument("--match", choices=("auto", "id", "position"), default="auto",
+                   help="match points to FE nodes by id or by position (default: id when all ids are node ids)")
+    p.add_argument("--tolerance", type=float, metavar="MM", help="with position matching: largest distance, mm")
+    p.add_argument("--units", choices=("mm", "m", "in"), help="units of the FE file's node coordinates "
+                                                               "(overrides its dataset 164)")
+    p.add_argument("--min-heads", type=int, default=3, metavar="N", help="heads needed to fuse a point (default 3)")
+    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
+                   help="largest condition number of a fused point (default 100)")
+    p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
+
+
+def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
+    """(velocity (n_points, 3, n_lines), frequency_hz (n_lines,)) fused from the campaign's placements.
+
+    A placement without a pose is left out; a measurement without recorded inputs cannot give its line
+    of sight and is left out too.
+    """
+    from .. import fusion as fu
+
+    placements = [pid for pid, pl in campaign.placements.items() if pl.pose is not None]
+    if len(placements) < 3:
+        raise InputError(f"fusion needs at least 3 placements with a pose; the campaign has {len(placements)}")
+    values, inputs, freq = campaign.stack(placement_ids=placements)
+    n, h = values.shape[:2]
+    e = np.tile([0.0, 0.0, 1.0], (n, h, 1))  # any unit vector where a head did not measure (fusion skips it)
+    e_cov = np.zeros((n, h, 3, 3))
+    signs = []
+    for j, pid in enumerate(placements):
+        pl = campaign.placements[pid]
+        have = np.isfinite(inputs[:, j]).all(axis=1)
+        values[~have, j] = np.nan
+        if have.any():
+            e[have, j] = fu.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
+        if pl.pose.covariance is not None:
+            e_cov[:, j] = fu.pose_direction_covariance(pl.pose.covariance, e[:, j])
+        signs.append(pl.ldv_sign)
+    result = fu.fuse(e, values, e_cov=e_cov, max_condition=max_condition, sign=signs)
+    vel = np.asarray(result.velocity)
+    if vel.ndim == 2:
+        vel = vel[:, :, None]
+    few = np.sum(np.isfinite(values).all(axis=2), axis=1) < int(min_heads)
+    vel[few] = np.nan
+    return vel, np.asarray(freq, dtype=float)
+
+
+def run(args) -> int:
+    from ..campaign import Campaign
+    from ..modes import correlate, read_modes
+
+    modes = read_modes(args.modes, units=args.units)
+    campaign = Campaign.load(args.campaign)
+    vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
+    lines = range(len(freq))
+    if args.frequency is not None:
+        lines = [int(np.argmin(np.abs(freq - args.frequency)))]
+    how = args.match
+    if how == "auto":
+        ids = set(str(int(i)) for i in modes.node_ids)
+        how = "id" if all(p in ids for p in campaign.point_ids) else "position"
+    pts = campaign.point_ids if how == "id" else campaign.points
+    results = [correlate(vel[:, :, k], pts, modes, by=how, tolerance_mm=args.tolerance, frequency_hz=freq[k])
+               for k in lines]
+    if args.format == "json":
+        json.dump({"campaign": str(args.campaign), "modes": str(args.modes),
+                   "lines": [r.to_dict() for r in results]}, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"campaign: {args.campaign} ({len(campaign.point_ids)} points, {len(campaign.placements)} placements)")
+        print(modes.summary().splitlines()[0])
+        for r in results:
+            print(r.summary())
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.correlate``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
