@@ -32,7 +32,7 @@ from .exceptions import (
     TooFewTargetsError,
 )
 from .geometry import Geometry, read_geometry
-from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
 from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
@@ -80,6 +80,7 @@ __all__ = [
     "read_geometry",
     "ModeSet",
     "read_modes",
+    "read_ods",
     "mac",
     "correlate",
     "CorrelationResult",

@@ -28,7 +28,7 @@ from . import _validation as v
 from .exceptions import FileFormatError, InputError, MissingDependencyError, ShapeMismatchError
 from .geometry import Geometry
 
-__all__ = ["ModeSet", "read_modes", "mac", "correlate", "CorrelationResult"]
+__all__ = ["ModeSet", "read_modes", "read_ods", "mac", "correlate", "CorrelationResult"]
 
 _NORMAL_MODE = 2  # UFF analysis type of a normal-mode (real eigenvector) result
 _COMPLEX_MODE = (3, 7)  # complex eigenvalue, first and second order
@@ -201,6 +201,57 @@ def read_modes(path, *, units: str | None = None) -> ModeSet:
     geometry = read_geometry(p, units=units) if any(t in (15, 2411) for t in types) else None
     return ModeSet(frequencies_hz=[m[0] for m in modes], node_ids=ids0, shapes=np.array(shapes, dtype=dtype),
                    mode_numbers=nums, source=str(p), geometry=geometry)
+
+
+def _nodal_ods(s: dict):
+    """(frequency, node ids, (n, 3) complex) of a dataset 55 or a frequency-response 2414, or None."""
+    if s["type"] == 55 and all(k in s for k in ("r1", "r2", "r3")):
+        kind = int(s.get("analysis_type", 0))
+        freq = abs(complex(s["eig"]).imag) / (2 * np.pi) if kind in _COMPLEX_MODE else float(s.get("freq", 0.0))
+        shape = np.column_stack([np.asarray(s[k], dtype=complex) for k in ("r1", "r2", "r3")])
+        return freq, np.asarray(s["node_nums"], dtype=np.int64), shape
+    if s["type"] == 2414 and int(s.get("analysis_type", 0)) == 5 and all(k in s for k in "xyz"):
+        shape = np.column_stack([np.asarray(s[k], dtype=complex) for k in "xyz"])
+        return float(s.get("frequency", 0.0)), np.asarray(s["node_nums"], dtype=np.int64), shape
+    mode = _mode_of(s)
+    return None if mode is None else (mode[0], mode[2], np.asarray(mode[3], dtype=complex))
+
+
+def read_ods(path, *, frequency_hz: float | None = None):
+    """One nodal vibration shape from a UFF file: an ODS (dataset 55, as ``export_uff`` writes the fused
+    ODS, or a frequency-response 2414) or a mode.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    frequency_hz : float, optional
+        Take the dataset nearest this frequency (default: the first).
+
+    Returns
+    -------
+    node_ids : ndarray, shape (n,), int64
+    values : ndarray, shape (n, 3), complex
+    frequency_hz : float
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: {'is a directory, not a UFF file' if p.is_dir() else 'no such file'}")
+    pyuff = _pyuff()
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            uff = pyuff.UFF(str(p))
+            idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) in (55, 2414)]
+            sets = uff.read_sets(idx) if idx else []
+    except Exception as exc:
+        raise FileFormatError(f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    shapes = [x for x in (_nodal_ods(s) for s in ([sets] if isinstance(sets, dict) else sets)) if x is not None]
+    if not shapes:
+        raise FileFormatError(f"{p}: no nodal velocity or mode shape (UFF dataset 55 or 2414)")
+    k = 0 if frequency_hz is None else int(np.argmin([abs(f - float(frequency_hz)) for f, _, _ in shapes]))
+    freq, ids, vals = shapes[k]
+    if not np.isfinite(vals).all():
+        raise FileFormatError(f"{p}: the shape at {freq:g} Hz contains NaN or infinity")
+    return ids, vals, float(freq)
 
 
 def mac(a: ArrayLike, b: ArrayLike):

@@ -11,6 +11,12 @@ instead of TCP (same map, rig and faults; not with --host/--port, and no
 --drop-after: a serial line has no connection to drop). The first line is
 then "listening on DEVICE (RTU, N baud)".
 
+--geometry FILE plays the rig on the user's structure (any file
+`sldv geometry` reads, with surfaces): heads placed around it, targets and
+measurement points on its nodes, vibrating in FE mode K of --modes FE.unv
+(--mode K) or in the nodal ODS of --ods FILE.unv (dataset 55, e.g. a fused
+ODS exported by sldv; --ods-frequency picks the line).
+
 Fault injection: --drop-after N (close each connection at its request N+1),
 --delay S [--delay-every K], --exception CODE [--exception-every K]
 [--exception-table TABLE], --freeze-counter, --force NAME=VALUE (e.g.
@@ -21,6 +27,8 @@ Examples:
   sldv controller-sim --port 0 --settle 0 --head 2 --word-order little
   sldv controller-sim --rig mini --drop-after 50 --delay 0.5 --delay-every 7
   sldv controller-sim --serial /dev/ttyUSB0 --baudrate 115200
+  sldv controller-sim --port 0 --geometry model.unv --modes model.unv --mode 3
+  sldv controller-sim --port 0 --geometry part.stl --units m --ods measured.uff --head 1
 """
 
 from __future__ import annotations
@@ -46,8 +54,15 @@ def add_arguments(p) -> None:
     p.add_argument("--baudrate", type=int, metavar="N", help=f"serial line speed, bits/s (default: {_BAUD})")
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
-    p.add_argument("--rig", choices=("default", "mini"), default="default",
+    p.add_argument("--rig", choices=("default", "mini"),
                    help="simulated rig: default = SimulatedRig.default() (3 heads), mini = flat plate, 1 head")
+    g = p.add_argument_group("the rig on the user's structure")
+    g.add_argument("--geometry", metavar="FILE", help="structure geometry (UFF/UNV, STL, OBJ, PLY, VTK)")
+    g.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
+    g.add_argument("--modes", metavar="FE.unv", help="FE mode shapes (UFF 55/2414); with --mode")
+    g.add_argument("--mode", type=int, metavar="K", help="the FE mode number to vibrate in")
+    g.add_argument("--ods", metavar="FILE.unv", help="or a nodal ODS (UFF 55) to vibrate in")
+    g.add_argument("--ods-frequency", type=float, metavar="HZ", help="the --ods line nearest this frequency")
     p.add_argument("--head", type=int, default=0, help="head placement of the rig to play (default: 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the rig and of the LDV noise")
     p.add_argument("--settle", type=float, default=0.02, metavar="S", help="mirror settle time, s (default 0.02)")
@@ -87,12 +102,49 @@ def _parse_force(items, rmap) -> dict:
     return out
 
 
+def geometry_rig(args):
+    """SimulatedRig.from_geometry for --geometry with --modes/--mode or --ods."""
+    import numpy as np
+
+    from ..geometry import read_geometry
+    from ..modes import read_modes, read_ods
+    from ..sim import SimulatedRig
+
+    if args.rig is not None:
+        raise InputError("--geometry replaces --rig: give one of them")
+    if (args.modes is None) == (args.ods is None):
+        raise InputError("--geometry needs either --modes FE.unv --mode K or --ods FILE")
+    if args.modes is not None and args.mode is None:
+        raise InputError("--modes needs --mode K (the mode number to vibrate in)")
+    if args.ods is None and args.ods_frequency is not None:
+        raise InputError("--ods-frequency goes with --ods")
+    geometry = read_geometry(args.geometry, units=args.units)
+    if geometry.mesh is None:
+        raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
+    if args.modes is not None:
+        return SimulatedRig.from_geometry(geometry, modes=read_modes(args.modes), mode=args.mode, seed=args.seed)
+    if args.mode is not None:
+        raise InputError("--mode goes with --modes, not with --ods")
+    ids, vals, freq = read_ods(args.ods, frequency_hz=args.ods_frequency)
+    at = {int(i): k for k, i in enumerate(ids)}
+    rows = np.array([at.get(int(n), -1) for n in geometry.node_ids])
+    if (rows < 0).all():
+        raise InputError(f"the ODS in {args.ods} shares no node id with the geometry {args.geometry}")
+    ods = np.zeros((geometry.n_nodes, 3), dtype=complex)  # nodes the ODS does not give stand still
+    ods[rows >= 0] = vals[rows[rows >= 0]]
+    return SimulatedRig.from_geometry(geometry, ods=ods, frequency_hz=freq if freq > 0 else None, seed=args.seed)
+
+
 def build(args):
     """The ControllerSimulator the arguments describe (not started)."""
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
-    if args.rig == "mini":
+    if getattr(args, "geometry", None):
+        rig = geometry_rig(args)
+    elif any(getattr(args, k, None) is not None for k in ("modes", "mode", "ods", "units", "ods_frequency")):
+        raise InputError("--modes, --mode, --ods, --ods-frequency and --units go with --geometry FILE")
+    elif args.rig == "mini":
         from ..modbus._minirig import MiniRig
 
         rig = MiniRig(seed=args.seed)

@@ -138,3 +138,20 @@ def test_sldv_correlate_errors(rehearsal, tmp_path):
         assert proc.returncode == 1, proc.stderr
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("sldv correlate: error: ") and message in lines[0], proc.stderr
+
+
+def test_exported_fused_ods_reads_back_as_a_nodal_ods(rehearsal, tmp_path):
+    from sldv_core import FileFormatError, export_uff, read_ods
+
+    _, rig, camp_path, _ = rehearsal
+    camp = Campaign.load(camp_path)
+    vel, freq = fused_ods(camp)
+    export_uff(tmp_path / "ods.uff", camp, ods=vel, ods_frequency_hz=freq, spectra=False)
+    ids, values, f = read_ods(tmp_path / "ods.uff")
+    assert f == pytest.approx(freq[0], rel=1e-6)
+    ok = np.isfinite(vel[:, :, 0]).all(axis=1)
+    assert sorted(ids.tolist()) == sorted(int(p) for p, good in zip(camp.point_ids, ok) if good)
+    rows = [camp.point_ids.index(str(i)) for i in ids]
+    np.testing.assert_allclose(values, vel[rows, :, 0], rtol=1e-5, atol=1e-4)  # pyuff writes 6 digits
+    with pytest.raises(FileFormatError, match=r"no nodal velocity or mode shape \(UFF dataset 55 or 2414\)"):
+        read_ods(Path(__file__).resolve().parents[1] / "data" / "uff" / "testlab_wireframe_15_82.uff")

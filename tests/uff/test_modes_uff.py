@@ -10,7 +10,7 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-from sldv_core import FileFormatError, correlate, mac, read_modes  # noqa: E402
+from sldv_core import FileFormatError, InputError, correlate, mac, read_modes  # noqa: E402
 
 # the analytic plate model of tests/sldv_core/test_modes.py (tests are not a package: load it by path)
 _spec = importlib.util.spec_from_file_location(
@@ -97,7 +97,7 @@ def test_correlate_measured_points_in_mm_against_a_model_in_metres(tmp_path):
     np.testing.assert_array_equal(res.node_ids, ids[pick])
     # the same file read as if its numbers were mm: every point is ~1000x too far from the nodes
     wrong = read_modes(tmp_path / "plate.unv", units="mm")
-    with pytest.raises(Exception, match="farther than 1 mm from every node"):
+    with pytest.raises(InputError, match="farther than 1 mm from every node"):
         correlate(ods, pts, wrong, tolerance_mm=1.0)
 
 
