@@ -6,9 +6,10 @@ node id, else by position to the nearest node of the FE file's own nodes
 (datasets 15/2411, converted to mm): --match id|position forces one,
 --tolerance MM rejects points farther than that from every node.
 
-The fused ODS is fused from the campaign's placements (poses and their
-covariances, each head's sign); --frequency picks the nearest frequency line
-(default: every line).
+The fused ODS is the one stored in the campaign (`sldv fuse`) when there is
+one, else it is fused here from the campaign's placements (poses and their
+covariances, each head's sign; --refuse always does that); --frequency picks
+the nearest frequency line (default: every line).
 
 Examples:
   sldv correlate run.sldv model.unv
@@ -41,7 +42,22 @@ def add_arguments(p) -> None:
     p.add_argument("--min-heads", type=int, default=3, metavar="N", help="heads needed to fuse a point (default 3)")
     p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
                    help="largest condition number of a fused point (default 100)")
+    p.add_argument("--refuse", action="store_true", help="fuse again even if the campaign stores a fused result")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
+
+
+def stored_ods(campaign):
+    """(point ids, velocity (n, 3, n_lines), frequency_hz) of the campaign's stored fusion, or None."""
+    fusion = campaign.fusion() if callable(getattr(campaign, "fusion", None)) else None
+    name = next((n for n in ("velocity", "ods") if fusion is not None and n in fusion.names), None)
+    if name is None:
+        return None
+    vel = np.asarray(fusion.read(name))
+    if vel.ndim == 2:
+        vel = vel[:, :, None]
+    if vel.ndim != 3 or vel.shape[:2] != (len(fusion.point_ids), 3):
+        return None
+    return list(fusion.point_ids), vel, np.asarray(fusion.frequency_hz, dtype=float)
 
 
 def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
@@ -83,24 +99,37 @@ def run(args) -> int:
     from ..modes import correlate, read_modes
 
     modes = read_modes(args.modes, units=args.units)
-    campaign = Campaign.load(args.campaign)
-    vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
+    with Campaign.open(args.campaign, readonly=True) as campaign:
+        stored = None if args.refuse else stored_ods(campaign)
+        if stored is not None:
+            point_ids, vel, freq = stored
+            source = "stored fusion"
+        else:
+            vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
+            point_ids, source = list(campaign.point_ids), "fused now"
+        all_ids, all_points = list(campaign.point_ids), np.asarray(campaign.points)
+        n_placements = len(campaign.placements)
     lines = range(len(freq))
     if args.frequency is not None:
         lines = [int(np.argmin(np.abs(freq - args.frequency)))]
     how = args.match
     if how == "auto":
         ids = set(str(int(i)) for i in modes.node_ids)
-        how = "id" if all(p in ids for p in campaign.point_ids) else "position"
-    pts = campaign.point_ids if how == "id" else campaign.points
+        how = "id" if all(str(p) in ids for p in point_ids) else "position"
+    if how == "id":
+        pts = point_ids
+    else:
+        where = {p: k for k, p in enumerate(all_ids)}
+        pts = all_points[[where[p] for p in point_ids]]
     results = [correlate(vel[:, :, k], pts, modes, by=how, tolerance_mm=args.tolerance, frequency_hz=freq[k])
                for k in lines]
     if args.format == "json":
-        json.dump({"campaign": str(args.campaign), "modes": str(args.modes),
+        json.dump({"campaign": str(args.campaign), "modes": str(args.modes), "ods": source,
                    "lines": [r.to_dict() for r in results]}, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
-        print(f"campaign: {args.campaign} ({len(campaign.point_ids)} points, {len(campaign.placements)} placements)")
+        print(f"campaign: {args.campaign} ({len(all_ids)} points, {n_placements} placements; "
+              f"ODS: {source})")
         print(modes.summary().splitlines()[0])
         for r in results:
             print(r.summary())

@@ -101,7 +101,7 @@ def test_sldv_correlate_finds_the_mode(rehearsal, capsys):
     assert main(["correlate", str(camp_path), str(d / "plate.unv"), "--format", "json"]) == 0
     out = json.loads(capsys.readouterr().out)
     (line,) = out["lines"]
-    assert line["matched_by"] == "id"
+    assert line["matched_by"] == "id" and out["ods"] == "fused now"
     assert line["best"]["mode"] == 3 and line["best"]["mac"] > 0.99
     assert [m["mode"] for m in line["modes"]] == [1, 2, 3, 4, 5]
     assert max(m["mac"] for m in line["modes"] if m["mode"] != 3) < 0.05
@@ -155,3 +155,29 @@ def test_exported_fused_ods_reads_back_as_a_nodal_ods(rehearsal, tmp_path):
     np.testing.assert_allclose(values, vel[rows, :, 0], rtol=1e-5, atol=1e-4)  # pyuff writes 6 digits
     with pytest.raises(FileFormatError, match=r"no nodal velocity or mode shape \(UFF dataset 55 or 2414\)"):
         read_ods(Path(__file__).resolve().parents[1] / "data" / "uff" / "testlab_wireframe_15_82.uff")
+
+
+def test_sldv_correlate_uses_the_stored_fusion(rehearsal, tmp_path, capsys):
+    import shutil
+
+    d, rig, camp_path, freq = rehearsal
+    path = shutil.copy(camp_path, tmp_path / "stored.sldv")
+    camp = Campaign.open(path)
+    # a stored result that is exactly FE mode 4 on every second point: correlate must read it, not re-fuse
+    ids = camp.point_ids[::2]
+    modes = read_modes(d / "plate.unv")
+    truth = modes.shapes[3, modes.node_index(ids)].astype(complex)
+    w = camp.fusion_writer(placement_ids=list(camp.placements), point_ids=ids, frequency_hz=[freq[3]],
+                           point_arrays={}, info={"by": "test"})
+    w.write_block(slice(0, 1), {"velocity": truth[:, :, None]})
+    w.commit()
+    camp.close()
+    assert main(["correlate", str(path), str(d / "plate.unv"), "--format", "json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ods"] == "stored fusion"
+    (line,) = out["lines"]
+    assert line["n_points"] == len(ids) and line["best"]["mode"] == 4
+    assert line["best"]["mac"] == pytest.approx(1.0, abs=1e-9)
+    assert main(["correlate", str(path), str(d / "plate.unv"), "--refuse", "--format", "json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ods"] == "fused now" and out["lines"][0]["best"]["mode"] == 3
