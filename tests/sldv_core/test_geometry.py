@@ -134,3 +134,25 @@ def test_importing_sldv_core_loads_no_pyuff_or_vtk():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pyuff', 'vtk', 'vtkmodules', 'meshio')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+@pytest.mark.parametrize("command", ["geometry", "correlate"])
+def test_help_has_an_example(command):
+    out = subprocess.run([sys.executable, "-m", "sldv_core.cli", command, "--help"], capture_output=True, text=True,
+                         check=True).stdout
+    assert "Examples:" in out and f"  sldv {command} " in out
+
+
+def test_missing_pyuff_or_vtk_says_what_to_install(tmp_path, data_dir):
+    (tmp_path / "box.stl").write_text("solid x\nendsolid x\n")
+    code = (
+        "import sys; sys.modules['pyuff'] = None; sys.modules['vtkmodules'] = None\n"  # as if not installed
+        "from sldv_core.cli import main\n"
+        f"sys.exit(main(['geometry', {str(data_dir / 'uff' / 'oros_modal_cylinder_15_2412.uff')!r}]) * 10 + "
+        f"main(['geometry', {str(tmp_path / 'box.stl')!r}]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 11, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "sldv geometry: error: reading UFF geometry needs pyuff: pip install 'sldv[uff]'",
+        "sldv geometry: error: reading STL, OBJ, PLY and VTK files needs VTK: pip install 'sldv[vtk]'",
+    ]
