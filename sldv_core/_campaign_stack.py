@@ -54,7 +54,9 @@ def _blocks(n: int, lines_per_block):
 
 def iter_memory_blocks(measurements, pids, pts, lines_per_block):
     """Blocks from in-memory :class:`~sldv_core.campaign.Measurement` objects."""
-    ms = [m for m in measurements if m.placement_id in pids]
+    row = {p: i for i, p in enumerate(pts)}
+    col = {p: j for j, p in enumerate(pids)}
+    ms = [m for m in measurements if m.placement_id in col and m.point_id in row]
     if not ms:
         raise InputError("no measurements to stack")
     if any(m.kind != "spectrum" for m in ms):
@@ -65,10 +67,7 @@ def iter_memory_blocks(measurements, pids, pts, lines_per_block):
                                            not np.array_equal(m.frequency_hz, freq)):
             raise InputError(f"measurements have different frequency axes (point {m.point_id!r}, "
                              f"placement {m.placement_id!r})")
-    row = {p: i for i, p in enumerate(pts)}
-    col = {p: j for j, p in enumerate(pids)}
     inputs = np.full((len(pts), len(pids), 2), np.nan)
-    ms = [m for m in ms if m.point_id in row]
     for m in ms:
         if m.inputs is not None:
             inputs[row[m.point_id], col[m.placement_id]] = m.inputs
@@ -86,21 +85,22 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis):
     row = {p: i for i, p in enumerate(pts)}
     col = {p: j for j, p in enumerate(pids)}
     where = {}  # seq -> (row, column) of the measurements in the stack
-    axis_ids, n_measured = set(), 0
+    axis_ids, n_measured = set(), 0  # of the measurements in the stack
     inputs = np.full((len(pts), len(pids), 2), np.nan)
     index = conn.execute(f"SELECT seq, placement_id, point_id, kind, axis_id, inputs FROM measurements "
                          f"WHERE placement_id IN ({marks})", pids)
     for seq, pid, ptid, kind, axis_id, ib in index:
+        if ptid not in row:
+            continue
         n_measured += 1
         if kind != "spectrum":
             raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
         axis_ids.add(axis_id)
         if len(axis_ids) > 1:
             raise InputError(f"measurements have different frequency axes (point {ptid!r}, placement {pid!r})")
-        if ptid in row:
-            ij = where[seq] = (row[ptid], col[pid])
-            if ib is not None:
-                inputs[ij] = np.frombuffer(ib, "<f8")
+        ij = where[seq] = (row[ptid], col[pid])
+        if ib is not None:
+            inputs[ij] = np.frombuffer(ib, "<f8")
     if not n_measured:
         raise InputError("no measurements to stack")
     freq = axis(axis_ids.pop())

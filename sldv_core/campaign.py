@@ -117,10 +117,8 @@ class Campaign(bulk.MeasurementAccess):
             raise InputError(f"{p}: is a directory, not a campaign file")
         if p.exists() and not overwrite:
             raise InputError(f"{p}: file exists; pass overwrite=True to replace it")
-        c = cls(**fields)
-        c.save(p)
-        c._attach(p, readonly=False)
-        return c
+        cls(**fields).save(p)
+        return cls.open(p)
 
     @classmethod
     def open(cls, path, *, readonly: bool = False) -> "Campaign":
@@ -152,6 +150,7 @@ class Campaign(bulk.MeasurementAccess):
                     f"{FORMAT_VERSION} with Campaign.load(path).save(path) to open it for appending or streaming")
             self._fill_head(conn, source)
             store.check_references(conn, source, self._point_index, self.placements)
+            self._check_fusion(fstore.read_file_fusion(conn, source), source)
         except sqlite3.DatabaseError as exc:
             conn.close()
             raise store.sqlite_error(source, exc) from None
