@@ -67,7 +67,7 @@ def test_two_processes_append_to_one_file_and_every_row_is_there(tmp_path):
     assert sorted(pids) == ["P1", "P2"]  # chosen inside the write transaction: never the same id
 
     d = Campaign.load(path)
-    assert list(d.placements) == ["P1", "P2"] or list(d.placements) == ["P2", "P1"] or set(d.placements) == {"P1", "P2"}
+    assert list(d.placements) == ["P1", "P2"]
     assert len(d.point_ids) == N + 10 and len(set(d.point_ids)) == N + 10
     assert d.n_measurements == 2 * (N + 5)
     for tag, pid in zip(tags, pids):

@@ -1,0 +1,176 @@
+"""The fused result stored in a campaign: block by block, read back exactly, replaced atomically."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sldv_core.campaign import Campaign
+from sldv_core.exceptions import InputError, ReadOnlyCampaignError
+from sldv_core.sim import SimulatedRig
+
+REPO = Path(__file__).resolve().parents[2]
+SCANNER = SimulatedRig.default(n_points=1).scanner
+N_PTS, N_LINES = 7, 50
+
+
+def _campaign(path=None) -> Campaign:
+    ids = [f"n{k}" for k in range(N_PTS)]
+    c = Campaign(point_ids=ids, points=np.zeros((N_PTS, 3))) if path is None else \
+        Campaign.create(path, point_ids=ids, points=np.zeros((N_PTS, 3)))
+    for _ in range(3):
+        c.add_placement(SCANNER)
+    return c
+
+
+def _truth(seed: int):
+    gen = np.random.default_rng(seed)
+    ods = gen.normal(size=(N_PTS, 3, N_LINES)) + 1j * gen.normal(size=(N_PTS, 3, N_LINES))
+    cond = gen.uniform(1, 50, size=(N_PTS, N_LINES))
+    return ods, cond
+
+
+def _write(c: Campaign, seed: int, cuts=(0, 13, 14, 40, N_LINES), commit=True):
+    ods, cond = _truth(seed)
+    freq = np.linspace(5.0, 55.0, N_LINES)
+    w = c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=c.point_ids[:N_PTS], frequency_hz=freq,
+                        point_arrays={"n_heads": np.full(N_PTS, 3, dtype=np.int8), "normal": np.eye(3)[[0] * N_PTS]},
+                        info={"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}})
+    spans = list(zip(cuts[:-1], cuts[1:]))
+    for a, z in reversed(spans):  # any order
+        w.write_block(slice(a, z), {"ods": ods[..., a:z], "condition": cond[:, a:z]})
+    if commit:
+        w.commit()
+    return ods, cond, freq
+
+
+def _check(f, seed: int):
+    ods, cond = _truth(seed)
+    assert f.names == ("ods", "condition")
+    assert f.placement_ids == ["P1", "P2", "P3"] and f.point_ids == [f"n{k}" for k in range(N_PTS)]
+    assert f.info == {"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}}
+    np.testing.assert_array_equal(f.frequency_hz, np.linspace(5.0, 55.0, N_LINES))
+    assert f.point_arrays["n_heads"].dtype == np.int8 and f.point_arrays["n_heads"].tolist() == [3] * N_PTS
+    got = f.read("ods")
+    assert got.dtype == ods.dtype and got.tobytes() == ods.tobytes()  # bit-exact
+    assert f.read("condition").tobytes() == cond.tobytes()
+    for sl in (slice(0, 1), slice(12, 15), slice(13, 14), slice(39, None), slice(None, 7), slice(-3, None)):
+        np.testing.assert_array_equal(f.read("ods", sl), ods[..., sl])
+    assert "7 points from placements P1, P2, P3, 50 frequency lines (5..55 Hz)" in f.summary()
+
+
+@pytest.mark.parametrize("bound", [True, False])
+def test_a_fusion_written_by_blocks_reads_back_exactly(tmp_path, bound):
+    c = _campaign(tmp_path / "c.sldv" if bound else None)
+    assert c.fusion() is None
+    _write(c, seed=1)
+    _check(c.fusion(), 1)
+    c.save(tmp_path / "copy.sldv")
+    _check(Campaign.load(tmp_path / "copy.sldv").fusion(), 1)
+    _check(Campaign.open(tmp_path / "copy.sldv", readonly=True).fusion(), 1)
+    loaded = Campaign.load(tmp_path / "copy.sldv")
+    loaded.save(tmp_path / "again.sldv")  # an in-memory result is saved with the rest
+    _check(Campaign.open(tmp_path / "again.sldv").fusion(), 1)
+
+
+def test_a_new_fusion_replaces_the_old_one_only_when_committed(tmp_path):
+    path = tmp_path / "c.sldv"
+    c = _campaign(path)
+    _write(c, seed=1)
+    other = Campaign.open(path, readonly=True)
+    ods2, _ = _truth(2)
+    w = c.fusion_writer(placement_ids=["P1", "P2"], point_ids=["n0", "n1"], frequency_hz=[1.0, 2.0],
+                        point_arrays={}, info={"seed": 2})
+    w.write_block(slice(0, 2), {"ods": ods2[:2, :, :2]})
+    _check(other.fusion(), 1)  # not committed yet: every reader still sees the first result
+    _check(c.fusion(), 1)
+    w.commit()
+    f = other.fusion()
+    assert f.info == {"seed": 2} and f.names == ("ods",) and f.point_arrays == {}
+    np.testing.assert_array_equal(f.read("ods"), ods2[:2, :, :2])
+    with sqlite3.connect(path) as conn:  # the old generation is gone from the file
+        assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
+        assert conn.execute("SELECT COUNT(DISTINCT gen) FROM fusion_arrays").fetchone()[0] == 1
+
+
+_CRASH = textwrap.dedent("""
+    import os, sys
+    import numpy as np
+    from sldv_core.campaign import Campaign
+    c = Campaign.open(sys.argv[1])
+    w = c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=[1.0, 2.0, 3.0],
+                        point_arrays={"x": np.ones(1)}, info={"crashed": True})
+    w.write_block(slice(0, 2), {"ods": np.ones((1, 3, 2))})
+    os.kill(os.getpid(), 9)  # before commit
+""")
+
+
+def test_a_crash_before_commit_leaves_the_old_result(tmp_path):
+    path = tmp_path / "c.sldv"
+    c = _campaign(path)
+    _write(c, seed=1)
+    c.close()
+    proc = subprocess.run([sys.executable, "-c", _CRASH, str(path)], env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert proc.returncode == -signal.SIGKILL
+    with sqlite3.connect(path) as conn:  # the crashed writer's rows are there, uncommitted
+        assert conn.execute("SELECT COUNT(*) FROM fusion_runs WHERE committed = 0").fetchone()[0] == 1
+    _check(Campaign.open(path).fusion(), 1)
+    _check(Campaign.load(path).fusion(), 1)
+    c = Campaign.open(path)
+    _write(c, seed=3)  # the next commit clears the leftovers
+    _check(c.fusion(), 3)
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda c, w: w.write_block(slice(0, 5), {"ods": np.zeros((2, 4))}),
+     r"array 'ods': its last axis must hold the block's 5 lines; got shape \(2, 4\)"),
+    (lambda c, w: w.write_block(slice(0, 5, 2), {"ods": np.zeros(3)}), "non-empty slice with step 1"),
+    (lambda c, w: w.write_block(slice(4, 4), {"ods": np.zeros(0)}), "non-empty slice with step 1"),
+    (lambda c, w: w.write_block([0, 1], {"ods": np.zeros(2)}), "lines must be a slice"),
+    (lambda c, w: w.write_block(slice(0, 2), {}), "non-empty dict"),
+    (lambda c, w: w.write_block(slice(0, 2), {"ods": np.array(["a", "b"])}), "must be a numeric"),
+    (lambda c, w: (w.write_block(slice(0, 2), {"ods": np.zeros((3, 2))}),
+                   w.write_block(slice(2, 4), {"ods": np.zeros((4, 2))})), r"shape \(4,\) \+ lines.*differs"),
+    (lambda c, w: (w.write_block(slice(0, 3), {"ods": np.zeros(3)}),
+                   w.write_block(slice(2, 4), {"ods": np.zeros(2)})), "lines 2..3 overlap a block already written"),
+    (lambda c, w: (w.write_block(slice(0, 3), {"ods": np.zeros(3)}), w.commit()),
+     "array 'ods': lines 3..4 were not written"),
+    (lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), w.commit()), "has committed"),
+    (lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), c.fusion().read("nope")),
+     r"no array 'nope' \(arrays: ods\)"),
+    (lambda c, w: c.fusion_writer(placement_ids=["P9"], point_ids=[], frequency_hz=[1.0], point_arrays={}, info={}),
+     "no placement 'P9'"),
+    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=["zz"], frequency_hz=[1.0], point_arrays={},
+                                  info={}), "no measurement point 'zz'"),
+    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[np.nan], point_arrays={},
+                                  info={}), "frequency_hz must be a non-empty 1-D array of finite numbers"),
+    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[1.0], point_arrays={},
+                                  info={"x": object()}), "fusion info must be JSON-serialisable"),
+    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[1.0],
+                                  point_arrays={"o": np.array([None])}, info={}), "point array 'o' must be a numeric"),
+])
+@pytest.mark.parametrize("bound", [True, False])
+def test_bad_fusion_writes_name_the_problem(tmp_path, bound, call, message):
+    c = _campaign(tmp_path / "c.sldv" if bound else None)
+    w = c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=np.arange(5.0), point_arrays={},
+                        info={})
+    with pytest.raises(InputError, match=message):
+        call(c, w)
+
+
+def test_a_read_only_campaign_refuses_a_fusion_writer(tmp_path):
+    path = tmp_path / "c.sldv"
+    _campaign(path).close()
+    c = Campaign.open(path, readonly=True)
+    with pytest.raises(ReadOnlyCampaignError, match="campaign opened read-only"):
+        c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=[1.0], point_arrays={}, info={})
