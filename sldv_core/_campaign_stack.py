@@ -79,75 +79,131 @@ def iter_memory_blocks(measurements, pids, pts, lines_per_block):
         yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, inputs)
 
 
-def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis):
-    """Blocks streamed from an open campaign file; ``axis(axis_id)`` gives a frequency axis."""
-    marks = ",".join("?" * len(pids))
-    row = {p: i for i, p in enumerate(pts)}
-    col = {p: j for j, p in enumerate(pids)}
-    where = {}  # seq -> (row, column) of the measurements in the stack
-    axis_ids, n_measured = set(), 0  # of the measurements in the stack
-    inputs = np.full((len(pts), len(pids), 2), np.nan)
-    index = conn.execute(f"SELECT seq, placement_id, point_id, kind, axis_id, inputs FROM measurements "
-                         f"WHERE placement_id IN ({marks})", pids)
-    for seq, pid, ptid, kind, axis_id, ib in index:
-        if ptid not in row:
-            continue
-        n_measured += 1
-        if kind != "spectrum":
-            raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
-        axis_ids.add(axis_id)
-        if len(axis_ids) > 1:
-            raise InputError(f"measurements have different frequency axes (point {ptid!r}, placement {pid!r})")
-        ij = where[seq] = (row[ptid], col[pid])
-        if ib is not None:
-            inputs[ij] = np.frombuffer(ib, "<f8")
-    if not n_measured:
-        raise InputError("no measurements to stack")
-    freq = axis(axis_ids.pop())
-    inputs.flags.writeable = False
-    for a, z in _blocks(len(freq), lines_per_block):
-        values = np.full((len(pts), len(pids), z - a), np.nan + 0j)
-        for k in range(a // store.CHUNK_LINES, (z - 1) // store.CHUNK_LINES + 1):
-            c0 = k * store.CHUNK_LINES
-            lo, hi = max(a, c0), min(z, c0 + store.CHUNK_LINES)
-            if k == 0:
-                rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements "
-                                    f"WHERE placement_id IN ({marks})", pids)
-            else:
-                rows = conn.execute("SELECT seq, data, crc FROM measurement_chunks WHERE chunk = ?", (k,))
-            got = 0
-            while True:
-                batch = rows.fetchmany(_FETCH_ROWS)
-                if not batch:
-                    break
-                ij, blobs = [], []
-                for r in batch:
-                    if r[0] not in where:
-                        continue  # another placement's chunk, or a row appended since the index was read
-                    if k == 0:
-                        what = store.check_measurement_row(r, source)
-                        if r[4] != "c16":
-                            raise FileFormatError(f"{source}: damaged campaign file: {what} is a spectrum of "
-                                                  f"type {r[4]!r}, not complex")
-                        blob = r[9]
-                    else:
-                        blob = r[1]
-                        if r[2] != store.record_crc(f"{r[0]}|{k}", blob):
-                            raise store.bad_crc(source, f"a value chunk of measurement {r[0]} (lines from {c0})")
-                    ij.append(where[r[0]])
-                    blobs.append(blob)
-                if not blobs:
+class _FileStack:
+    """State of one streamed pass over a file: which rows go where, and the checks on them."""
+
+    def __init__(self, conn, source: str, pids, pts, known_points):
+        self.conn, self.source = conn, source
+        self.pids, self.marks = list(pids), ",".join("?" * len(pids))
+        self.row = {p: i for i, p in enumerate(pts)}
+        self.col = {p: j for j, p in enumerate(pids)}
+        self.known_points = known_points
+        self.where: dict[int, tuple[int, int]] = {}  # seq -> (row, column), filled by the first head pass
+        self.inputs = np.full((len(pts), len(pids), 2), np.nan)
+        self.axis_id = None
+
+    def first_axis(self):
+        """(kind, axis id) of one measurement in the stack, or None when there is none."""
+        for ptid, kind, axis_id in self.conn.execute(f"SELECT point_id, kind, axis_id FROM measurements "
+                                                     f"WHERE placement_id IN ({self.marks})", self.pids):
+            if ptid in self.row:
+                return kind, axis_id
+        return None
+
+    def head_pass(self, values, a: int, lo: int, hi: int, width: int, *, first: bool) -> None:
+        """Fill ``values[..., lo-a:hi-a]`` from the rows' heads (chunk 0); the first pass also indexes and checks."""
+        rows = self.conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements "
+                                 f"WHERE placement_id IN ({self.marks})", self.pids)
+        row, col, crc = self.row, self.col, store.measurement_crc
+        while True:
+            batch = rows.fetchmany(_FETCH_ROWS)
+            if not batch:
+                return
+            ii, jj, heads, with_inputs, ibs = [], [], [], [], []
+            for seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, c in batch:
+                if c != crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb):
+                    raise store.bad_crc(self.source, f"measurement of point {ptid!r} from placement {pid!r}")
+                i = row.get(ptid)
+                if i is None:
+                    if ptid not in self.known_points:
+                        raise store.missing(self.source, f"measurements refer to measurement point {ptid!r}, "
+                                                         "which is not in the file")
                     continue
-                width = min(len(freq), c0 + store.CHUNK_LINES) - c0
-                data = b"".join(blobs)
-                if len(data) != len(blobs) * width * 16:
-                    raise FileFormatError(f"{source}: damaged campaign file: a value chunk (lines from {c0}) has "
-                                          "the wrong length")
-                chunk = np.frombuffer(data, "<c16").reshape(len(blobs), width)
-                ii, jj = np.array(ij, dtype=np.intp).reshape(-1, 2).T
-                values[ii, jj, lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
-                got += len(blobs)
-            if got != len(where):
-                raise FileFormatError(f"{source}: damaged campaign file: {len(where) - got} of the measurements "
-                                      f"lack their values for lines from {c0}")
-        yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, inputs)
+                if first:
+                    if kind != "spectrum":
+                        raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
+                    if axis_id != self.axis_id:
+                        raise InputError(f"measurements have different frequency axes (point {ptid!r}, "
+                                         f"placement {pid!r})")
+                    if code != "c16":
+                        raise FileFormatError(f"{self.source}: damaged campaign file: measurement of point "
+                                              f"{ptid!r} from placement {pid!r} is a spectrum of type {code!r}")
+                    self.where[seq] = (i, col[pid])
+                    if ib is not None:
+                        with_inputs.append(len(ii))
+                        ibs.append(ib)
+                elif seq not in self.where:
+                    continue  # appended since the first pass
+                ii.append(i)
+                jj.append(col[pid])
+                heads.append(head)
+            self._place(values, ii, jj, heads, width, a, lo, hi, 0)
+            if ibs:
+                got = np.frombuffer(b"".join(ibs), "<f8")
+                if got.size != 2 * len(ibs):
+                    raise FileFormatError(f"{self.source}: damaged campaign file: malformed scanner inputs")
+                sel = np.array(with_inputs, dtype=np.intp)
+                self.inputs[np.array(ii, dtype=np.intp)[sel], np.array(jj, dtype=np.intp)[sel]] = got.reshape(-1, 2)
+
+    def chunk_pass(self, values, k: int, a: int, lo: int, hi: int, width: int) -> int:
+        """Fill ``values[..., lo-a:hi-a]`` from stored chunk ``k``; returns how many rows it placed."""
+        rows = self.conn.execute("SELECT seq, data, crc FROM measurement_chunks WHERE chunk = ?", (k,))
+        where, placed = self.where, 0
+        while True:
+            batch = rows.fetchmany(_FETCH_ROWS)
+            if not batch:
+                return placed
+            ii, jj, blobs = [], [], []
+            for seq, data, c in batch:
+                ij = where.get(seq)
+                if ij is None:
+                    continue  # another placement's chunk, or a row appended since the first pass
+                if c != store.record_crc(f"{seq}|{k}", data):
+                    raise store.bad_crc(self.source, f"a value chunk of measurement {seq} "
+                                                     f"(lines from {k * store.CHUNK_LINES})")
+                ii.append(ij[0])
+                jj.append(ij[1])
+                blobs.append(data)
+            self._place(values, ii, jj, blobs, width, a, lo, hi, k * store.CHUNK_LINES)
+            placed += len(blobs)
+
+    def _place(self, values, ii, jj, blobs, width, a, lo, hi, c0) -> None:
+        if not blobs:
+            return
+        data = b"".join(blobs)
+        if len(data) != len(blobs) * width * 16:
+            raise FileFormatError(f"{self.source}: damaged campaign file: a value chunk (lines from {c0}) has "
+                                  "the wrong length")
+        chunk = np.frombuffer(data, "<c16").reshape(len(blobs), width)
+        values[np.array(ii, dtype=np.intp), np.array(jj, dtype=np.intp), lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
+
+
+def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_points):
+    """Blocks streamed from an open campaign file; ``axis(axis_id)`` gives a frequency axis.
+
+    The first block's pass over the rows' heads also indexes them (which row and
+    column each goes to), reads the inputs and checks every row, before anything
+    is yielded; later chunks are read by their index only.
+    """
+    st = _FileStack(conn, source, pids, pts, known_points)
+    first = st.first_axis()
+    if first is None:
+        raise InputError("no measurements to stack")
+    if first[0] != "spectrum":
+        raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
+    st.axis_id = first[1]
+    freq = axis(st.axis_id)
+    n, size = len(freq), store.CHUNK_LINES
+    for number, (a, z) in enumerate(_blocks(n, lines_per_block)):
+        values = np.full((len(pts), len(pids), z - a), np.nan + 0j)
+        for k in range(a // size, (z - 1) // size + 1):
+            c0 = k * size
+            lo, hi, width = max(a, c0), min(z, c0 + size), min(n, c0 + size) - c0
+            if k == 0:
+                st.head_pass(values, a, lo, hi, width, first=number == 0)
+            elif st.chunk_pass(values, k, a, lo, hi, width) != len(st.where):
+                raise FileFormatError(f"{source}: damaged campaign file: some of the measurements lack their "
+                                      f"values for lines from {c0}")
+        if number == 0:
+            st.inputs.flags.writeable = False
+        yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, st.inputs)

@@ -50,8 +50,6 @@ CREATE TABLE measurements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL, 
                            kind TEXT NOT NULL, dtype TEXT NOT NULL, n_lines INTEGER NOT NULL, axis_id INTEGER,
                            inputs BLOB, doc TEXT NOT NULL, head BLOB NOT NULL, reference BLOB,
                            crc INTEGER NOT NULL, UNIQUE (placement_id, point_id));
-CREATE INDEX measurements_by_point ON measurements (point_id);
-CREATE INDEX measurements_by_axis ON measurements (axis_id);
 CREATE TABLE measurement_chunks (seq INTEGER NOT NULL, chunk INTEGER NOT NULL, data BLOB NOT NULL,
                                  crc INTEGER NOT NULL, PRIMARY KEY (seq, chunk));
 CREATE INDEX chunks_by_chunk ON measurement_chunks (chunk, seq);
@@ -93,8 +91,18 @@ def record_crc(fields: str, *blobs) -> int:
     return c
 
 
-def measurement_fields(seq, pid, ptid, kind, dtype, n, axis_id, doc) -> str:
-    return f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{dtype}|{n}|{axis_id}|{len(doc)}:{doc}"
+def measurement_crc(seq, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, doc: str, ib, head, rb) -> int:
+    """CRC-32 of a ``measurements`` row: its scalar fields length-prefixed in one string, then its blobs.
+
+    One f-string and up to four ``zlib.crc32`` calls: this runs once per row streamed.
+    """
+    text = (f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|{len(doc)}:{doc}|"
+            f"{-1 if ib is None else len(ib)}|{len(head)}|{-1 if rb is None else len(rb)}")
+    c = zlib.crc32(text.encode("utf-8", "surrogatepass"))
+    if ib is not None:
+        c = zlib.crc32(ib, c)
+    c = zlib.crc32(head, c)
+    return c if rb is None else zlib.crc32(rb, c)
 
 
 def encode_array(a) -> bytes | None:
@@ -261,8 +269,8 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
     """
     step = CHUNK_LINES * DTYPES[code].itemsize
     head = raw[:step]
-    fields = measurement_fields(seq, pid, ptid, kind, code, n, axis_id, doc)
-    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, record_crc(fields, ib, head, rb))
+    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb,
+           measurement_crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb))
     if n <= CHUNK_LINES:
         return row, ()
     chunks = []
@@ -287,7 +295,7 @@ def check_measurement_row(row, source: str) -> str:
     """Verify one ``measurements`` row's CRC; returns its description for messages."""
     seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, c = row
     what = f"measurement of point {ptid!r} from placement {pid!r}"
-    if c != record_crc(measurement_fields(seq, pid, ptid, kind, code, n, axis_id, doc), ib, head, rb):
+    if c != measurement_crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb):
         raise bad_crc(source, what)
     return what
 

@@ -538,7 +538,8 @@ class Campaign(bulk.MeasurementAccess):
             return
         conn, source = self._require_conn(), str(self._path)
         try:
-            yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a))
+            yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a),
+                                        self._point_index)
         except sqlite3.DatabaseError as exc:
             raise store.sqlite_error(source, exc) from None
 

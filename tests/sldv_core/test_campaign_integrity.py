@@ -82,7 +82,7 @@ def test_a_missing_value_chunk_is_named_when_read(good):
         c.measurement("P1", "p1")  # ...reading them finds it
     blocks = c.iter_stack(lines_per_block=128)
     next(blocks), next(blocks)  # lines 0..255 are whole
-    with pytest.raises(FileFormatError, match="1 of the measurements lack their values for lines from 256"):
+    with pytest.raises(FileFormatError, match="some of the measurements lack their values for lines from 256"):
         next(blocks)
 
 
