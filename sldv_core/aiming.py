@@ -21,6 +21,7 @@ import numpy as np
 from . import _validation as v
 from ._visibility import check_mesh, closest_face, default_tolerance_mm, visible_from
 from .exceptions import FileFormatError, InputError, ShapeMismatchError
+from .pose import pose_parts
 
 __all__ = ["AimResult", "aim", "visible_from", "default_tolerance_mm", "scan_order", "path_length", "ScanList",
            "make_scan_list", "read_scan_list"]
@@ -72,20 +73,6 @@ class AimResult:
         return len(self.inputs)
 
 
-def _pose_parts(pose) -> tuple:
-    try:
-        rot, t = pose.rotation, np.asarray(pose.translation, dtype=float)
-    except AttributeError:
-        raise InputError(
-            f"pose must have .rotation and .translation (a Pose or PoseResult); got {type(pose).__name__}"
-        ) from None
-    if t.shape != (3,) or not np.all(np.isfinite(t)):
-        raise InputError(f"pose translation must be 3 finite numbers (mm); got {t.tolist()}")
-    if not hasattr(rot, "apply"):
-        raise InputError("pose rotation must be a scipy.spatial.transform.Rotation")
-    return rot, t
-
-
 def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: float = 75.0,
         tolerance_mm: float | None = None, engine: str = "auto") -> AimResult:
     """Inputs, beam geometry and usability of each structure point for one head.
@@ -130,7 +117,7 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
     'outside the scanner limits: inputs (-40.7094, 0) deg'
     """
     p = v.as_points(points, "points")
-    rot, t = _pose_parts(pose)
+    rot, t = pose_parts(pose)
     max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
     n = len(p)
     if mesh is not None:

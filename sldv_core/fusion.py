@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validation as v
-from .aiming import _pose_parts
 from .exceptions import InputError, NonFiniteError, ShapeMismatchError
+from .pose import pose_parts
 
 __all__ = ["line_of_sight", "pose_direction_covariance", "fuse", "FusionResult", "SIGN_CONVENTION"]
 
@@ -52,7 +52,7 @@ def line_of_sight(scanner, pose, inputs) -> np.ndarray:
     [[-0.0, -0.0, -1.0]]
     """
     x = v.as_inputs(inputs)
-    rot, _ = _pose_parts(pose)
+    rot, _ = pose_parts(pose)
     _, u = scanner.rays(x)
     return -rot.apply(u) if len(x) else np.zeros((0, 3))
 
@@ -225,6 +225,48 @@ def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, motion: np.ndarray, fus
     return cov
 
 
+
+# lambda_min / lambda_max below this: E is singular (the closed form resolves ~1e-16).
+_SINGULAR = 1e-13
+
+
+def _gram(rows: np.ndarray, weights: np.ndarray | None) -> tuple:
+    """``E^T W E`` from rows (h, 3, p) and weights (h, p) or None: its 6 components (00, 11, 22, 01, 02, 12)."""
+    wr = rows if weights is None else rows * weights[:, None, :]
+    return tuple((wr[:, i] * rows[:, j]).sum(axis=0) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))
+
+
+def _sym3_extreme_eigenvalues(m: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest eigenvalue of symmetric 3x3 matrices (components as from :func:`_gram`).
+
+    The trigonometric closed form (Smith 1961).
+    """
+    a00, a11, a22, a01, a02, a12 = m
+    q = (a00 + a11 + a22) / 3.0
+    off = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
+    safe = np.where(p > 0, p, 1.0)
+    det_b = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
+    r = np.clip(det_b / (2.0 * safe ** 3), -1.0, 1.0)
+    phi = np.arccos(r) / 3.0
+    hi = q + 2.0 * p * np.cos(phi)
+    lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
+    return np.maximum(lo, 0.0), hi
+
+
+def _sym3_inverse(m: tuple, keep: np.ndarray) -> tuple:
+    """Inverse of symmetric 3x3 matrices by cofactors (well conditioned where ``keep``; 0 elsewhere)."""
+    a00, a11, a22, a01, a02, a12 = m
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    scale = np.where(keep, 1.0 / np.where(keep, det, 1.0), 0.0)
+    return (c00 * scale, (a00 * a22 - a02 * a02) * scale, (a00 * a11 - a01 * a01) * scale,
+            c01 * scale, c02 * scale, (a01 * a02 - a00 * a12) * scale)
+
+
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
     arr = v.as_array(value, name)
     full = (n_points, n_heads) + tail
@@ -285,7 +327,9 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     n_points, n_heads = ee.shape[:2]
     if n_heads < MIN_HEADS:
         raise InputError(f"fusion needs at least {MIN_HEADS} heads (placements); e has {n_heads}")
-    length = np.linalg.norm(ee, axis=-1)
+    # One copy as (head, component, point): every step below is then elementwise on contiguous rows.
+    et = np.ascontiguousarray(np.moveaxis(ee, 0, -1))
+    length = np.sqrt(et[:, 0] ** 2 + et[:, 1] ** 2 + et[:, 2] ** 2).T
     bad = np.abs(length - 1.0) > 1e-6
     if bad.any():
         i, k = (int(j) for j in np.argwhere(bad)[0])
@@ -334,23 +378,30 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     if e_cov is not None:
         ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
 
-    mask = measured.astype(float)
-    rows = ee * np.asarray(sgn, dtype=float)[None, :, None] * mask[:, :, None]
     count = measured.sum(axis=1)
-    sv = np.linalg.svd(rows, compute_uv=False)
+    mask_t = np.ascontiguousarray(measured.T, dtype=float)                  # (h, p)
+    rows = et * (np.asarray(sgn, dtype=float)[:, None, None] * mask_t[:, None, :])  # (h, 3, p): rows of E
+    # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
+    # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
+    lo, hi = _sym3_extreme_eigenvalues(_gram(rows, None))
     with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(sv[:, 2] > 1e-12 * sv[:, 0], sv[:, 0] / sv[:, 2], np.inf)
+        cond = np.where(lo > _SINGULAR * hi, np.sqrt(hi / lo), np.inf)
     cond[count < MIN_HEADS] = np.inf
     fused = (count >= MIN_HEADS) & (cond <= cmax)
 
     # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
-    w = mask if sig2 is None else mask / sig2
-    ew = rows * w[:, :, None]                         # (p, h, 3) = W E
-    normal = np.einsum("phi,phj->pij", ew, rows)
-    normal[~fused] = np.eye(3)                        # keep the batch solvable; result discarded below
-    a = np.linalg.solve(normal, np.swapaxes(ew, 1, 2))  # (p, 3, h)
-    a[~fused] = 0.0
-    vel = np.matmul(a, y3)
+    w_t = mask_t if sig2 is None else mask_t / np.asarray(sig2, dtype=float).T
+    inv = _sym3_inverse(_gram(rows, w_t), fused)                             # 6 components, 0 where not fused
+    wrows = rows * w_t[:, None, :]                                           # (h, 3, p) = rows of W E
+    a_t = np.empty((3, n_heads, n_points))                                   # A as (component, head, point)
+    for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
+        a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
+    if y3.shape[2] == 1:
+        y_t = y3[:, :, 0].T
+        vel = np.stack([(a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
+    else:
+        vel = np.matmul(np.moveaxis(a_t, -1, 0), y3)
+    a = np.moveaxis(a_t, -1, 0)                                              # (p, 3, h) view
     vel[~fused] = np.nan
 
     cov = cov_im = None

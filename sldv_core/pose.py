@@ -23,10 +23,50 @@ from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
 from .scanner import Scanner
 
-__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
+__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS", "pose_parts"]
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 
+
+def pose_parts(pose) -> tuple:
+    """The rotation and translation of anything posed (a :class:`Pose` or :class:`PoseResult`), checked.
+
+    Parameters
+    ----------
+    pose : Pose or PoseResult
+        Anything with ``.rotation`` (a scipy ``Rotation``) and ``.translation`` (3 finite numbers, mm).
+
+    Returns
+    -------
+    rotation : scipy.spatial.transform.Rotation
+    translation : ndarray, shape (3,)
+
+    Raises
+    ------
+    InputError
+        When ``pose`` has no rotation/translation, or they are malformed.
+
+    Examples
+    --------
+    >>> rot, t = pose_parts(Pose(Rotation.identity(), [0, 0, -1000]))
+    >>> t.tolist()
+    [0.0, 0.0, -1000.0]
+    >>> pose_parts("P1")
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: pose must have .rotation and .translation (a Pose or PoseResult); got str
+    """
+    try:
+        rot, t = pose.rotation, np.asarray(pose.translation, dtype=float)
+    except AttributeError:
+        raise InputError(
+            f"pose must have .rotation and .translation (a Pose or PoseResult); got {type(pose).__name__}"
+        ) from None
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise InputError(f"pose translation must be 3 finite numbers (mm); got {t.tolist()}")
+    if not hasattr(rot, "apply"):
+        raise InputError("pose rotation must be a scipy.spatial.transform.Rotation")
+    return rot, t
 
 
 @dataclass(frozen=True)
