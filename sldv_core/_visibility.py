@@ -8,6 +8,8 @@ same answers, but the numpy one tests every ray against every triangle.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from . import _raycast
@@ -15,7 +17,7 @@ from . import _validation as v
 from .exceptions import InputError, MissingDependencyError, ShapeMismatchError
 from .mesh import TriangleMesh
 
-__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh", "ray_engine"]
+__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh", "ray_engine", "mesh_locator"]
 
 ENGINES = ("auto", "vtk", "numpy")
 
@@ -82,6 +84,32 @@ def _locator(mesh: TriangleMesh, vtk: dict):
     return loc, poly
 
 
+# Locators of the last few meshes, keyed by the mesh object (id + a weak reference, since a
+# TriangleMesh holds arrays and is not hashable): aim() then builds one per mesh, not one per call.
+_LOCATORS: dict = {}
+_LOCATOR_CACHE_SIZE = 4
+
+
+def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None):
+    """VTK's static cell locator of ``mesh`` (and its poly data), built once per mesh object.
+
+    The cache assumes the mesh is not changed in place (a :class:`TriangleMesh` is frozen;
+    its arrays are not copied). Returns ``(locator, polydata)``.
+    """
+    vtk = _vtk() if vtk is None else vtk
+    key = id(mesh)
+    hit = _LOCATORS.get(key)
+    if hit is not None and hit[0]() is mesh:
+        _LOCATORS[key] = _LOCATORS.pop(key)  # most recently used last
+        return hit[1], hit[2]
+    loc, poly = _locator(mesh, vtk)
+    _LOCATORS.pop(key, None)
+    while len(_LOCATORS) >= _LOCATOR_CACHE_SIZE:
+        _LOCATORS.pop(next(iter(_LOCATORS)))
+    _LOCATORS[key] = (weakref.ref(mesh), loc, poly)
+    return loc, poly
+
+
 def default_tolerance_mm(mesh: TriangleMesh) -> float:
     """Margin (mm) so that a point's own surface does not hide it: 1e-4 of the mesh diagonal."""
     b = mesh.bounds()
@@ -137,7 +165,7 @@ def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | N
     if ray_engine(engine) == "numpy":
         return ~_raycast.segments_blocked(o, ends, mesh)
     vtk = _vtk()
-    loc, _poly = _locator(mesh, vtk)
+    loc, _poly = mesh_locator(mesh, vtk)
     ref = vtk["reference"]
     t, sub, cid = ref(0.0), ref(0), ref(0)
     x, pc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
@@ -167,7 +195,7 @@ def closest_face(mesh: TriangleMesh, points, *, engine: str = "auto") -> tuple[n
     if ray_engine(engine) == "numpy":
         return _raycast.closest_faces(mesh, p)
     vtk = _vtk()
-    loc, _poly = _locator(mesh, vtk)
+    loc, _poly = mesh_locator(mesh, vtk)
     ref = vtk["reference"]
     cid, sub, d2 = ref(0), ref(0), ref(0.0)
     closest = [0.0, 0.0, 0.0]

@@ -149,3 +149,30 @@ def test_numpy_closest_faces_agree_with_vtk():
         for f in (f_np[k], f_vtk[k]):
             one = TriangleMesh(surf.vertices, surf.faces[[f]])
             assert closest_face(one, pts[[k]], engine="vtk")[1][0] == pytest.approx(d_vtk[k], abs=1e-9)
+
+
+def test_aim_builds_the_locator_once_per_mesh(monkeypatch):
+    import sldv_core._visibility as vis
+
+    built = []
+    real = vis._locator
+
+    def counting(mesh, vtk):
+        built.append(id(mesh))
+        return real(mesh, vtk)
+
+    monkeypatch.setattr(vis, "_locator", counting)
+    plate = grid_mesh(30, 20)
+    sc = Scanner.from_preset("zeng-1996")
+    pose = Pose(Rotation.identity(), [0.0, 0.0, -1000.0])
+    pts = np.c_[np.random.default_rng(1).uniform(-150, 150, (40, 2)), np.zeros(40)]
+    # Without normals aim() needs the closest faces and the visibility: both from one locator.
+    first = aim(sc, pose, pts, mesh=plate, engine="vtk")
+    again = aim(sc, pose, pts, mesh=plate, engine="vtk")
+    assert built == [id(plate)]
+    assert first.ok.all() and np.array_equal(first.visible, again.visible)
+    # A different mesh object (even with equal arrays) gets its own locator, and answers the same.
+    copy = TriangleMesh(plate.vertices.copy(), plate.faces.copy())
+    assert np.array_equal(aim(sc, pose, pts, mesh=copy, engine="vtk").visible, first.visible)
+    assert built == [id(plate), id(copy)]
+    assert vis.mesh_locator(plate)[0] is vis.mesh_locator(plate)[0]
