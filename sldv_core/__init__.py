@@ -8,6 +8,7 @@ from __future__ import annotations
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
 from .campaign import Campaign, Measurement, Placement
+from .campaign_fusion import fuse_campaign
 from .exceptions import (
     CalibrationWarning,
     ControllerConnectionError,
@@ -31,7 +32,7 @@ from .exceptions import (
     ShapeMismatchError,
     TooFewTargetsError,
 )
-from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
+from .fusion import SIGN_CONVENTION, FusionResult, LineFuser, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
@@ -64,6 +65,8 @@ __all__ = [
     "read_scan_list",
     "fuse",
     "FusionResult",
+    "LineFuser",
+    "fuse_campaign",
     "line_of_sight",
     "pose_direction_covariance",
     "SIGN_CONVENTION",

@@ -17,10 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validation as v
+from ._fusion_core import SINGULAR, gram, sym3_extreme_eigenvalues, sym3_inverse
 from .exceptions import InputError, NonFiniteError, ShapeMismatchError
 from .pose import pose_parts
 
-__all__ = ["line_of_sight", "pose_direction_covariance", "fuse", "FusionResult", "SIGN_CONVENTION"]
+__all__ = ["line_of_sight", "pose_direction_covariance", "fuse", "FusionResult", "LineFuser", "SIGN_CONVENTION",
+           "MIN_HEADS"]
 
 SIGN_CONVENTION = ("v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
                    "(structure frame); sign +1: motion toward the head reads positive")
@@ -133,6 +135,11 @@ class FusionResult:
         Sign setting of each head, see :data:`SIGN_CONVENTION`.
     convention : str
     max_condition : float
+    point_ids : list of str or None
+        The campaign's point ids, row by row (results of
+        :func:`~sldv_core.campaign_fusion.fuse_campaign`).
+    frequency_hz : ndarray, shape (n_lines,), or None
+        The frequency of each line (from a campaign).
     """
 
     velocity: np.ndarray
@@ -145,9 +152,27 @@ class FusionResult:
     sign: np.ndarray
     max_condition: float
     convention: str = SIGN_CONVENTION
+    point_ids: list | None = None
+    frequency_hz: np.ndarray | None = None
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
+
+    def summary(self, truth=None) -> str:
+        """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
+
+        Uses the first line of a multi-line result (see :func:`sldv_core.report.fusion_summary`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
+        >>> print(fuse(e, [[1.0, 2.0, 3.0]]).summary().splitlines()[0])
+        fused: 1 of 1 points (need 3 heads, condition number <= 100)
+        """
+        from .report import fusion_summary
+
+        return fusion_summary(self, truth, point_ids=self.point_ids)[0]
 
     @property
     def is_complex(self) -> bool:
@@ -159,7 +184,8 @@ class FusionResult:
             raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
         vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
         parts = [vel.real, vel.imag] if self.is_complex else [vel]
-        out = [_covariance(self._estimator, self._var_v, self._e_cov, p[:, :, None], self.fused) for p in parts]
+        out = [_covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused)
+               for p in parts]
         return out[0], (out[1] if self.is_complex else None)
 
     def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
@@ -213,58 +239,21 @@ class FusionResult:
         return sd(self.covariance), sd(self.covariance_imag)
 
 
-def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, motion: np.ndarray, fused: np.ndarray) -> np.ndarray:
-    """``A diag(var_v + v^T C_k v) A^T`` with the motion's mean square over its last axis."""
+def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fused: np.ndarray) -> np.ndarray:
+    """``A diag(var_v + tr(C_k M)) A^T``, ``M`` the motion's mean outer product (p, 3, 3)."""
     var = var_v.copy()
     if e_cov is not None:
-        m = np.einsum("pil,pjl->pij", motion, motion) / motion.shape[-1]
-        m = np.where(fused[:, None, None], m, 0.0)
+        m = np.where(fused[:, None, None], moment, 0.0)
         var = var + np.einsum("phij,pij->ph", e_cov, m)
     cov = np.einsum("pih,ph,pjh->pij", a, var, a)
     cov[~fused] = np.nan
     return cov
 
 
-
-# lambda_min / lambda_max below this: E is singular (the closed form resolves ~1e-16).
-_SINGULAR = 1e-13
-
-
-def _gram(rows: np.ndarray, weights: np.ndarray | None) -> tuple:
-    """``E^T W E`` from rows (h, 3, p) and weights (h, p) or None: its 6 components (00, 11, 22, 01, 02, 12)."""
-    wr = rows if weights is None else rows * weights[:, None, :]
-    return tuple((wr[:, i] * rows[:, j]).sum(axis=0) for i, j in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)))
-
-
-def _sym3_extreme_eigenvalues(m: tuple) -> tuple[np.ndarray, np.ndarray]:
-    """Smallest and largest eigenvalue of symmetric 3x3 matrices (components as from :func:`_gram`).
-
-    The trigonometric closed form (Smith 1961).
-    """
-    a00, a11, a22, a01, a02, a12 = m
-    q = (a00 + a11 + a22) / 3.0
-    off = a01 * a01 + a02 * a02 + a12 * a12
-    b00, b11, b22 = a00 - q, a11 - q, a22 - q
-    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
-    safe = np.where(p > 0, p, 1.0)
-    det_b = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
-    r = np.clip(det_b / (2.0 * safe ** 3), -1.0, 1.0)
-    phi = np.arccos(r) / 3.0
-    hi = q + 2.0 * p * np.cos(phi)
-    lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
-    return np.maximum(lo, 0.0), hi
-
-
-def _sym3_inverse(m: tuple, keep: np.ndarray) -> tuple:
-    """Inverse of symmetric 3x3 matrices by cofactors (well conditioned where ``keep``; 0 elsewhere)."""
-    a00, a11, a22, a01, a02, a12 = m
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    scale = np.where(keep, 1.0 / np.where(keep, det, 1.0), 0.0)
-    return (c00 * scale, (a00 * a22 - a02 * a02) * scale, (a00 * a11 - a01 * a01) * scale,
-            c01 * scale, c02 * scale, (a01 * a02 - a00 * a12) * scale)
+def _moment(motion: np.ndarray) -> np.ndarray:
+    """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
+    m = np.where(np.isfinite(motion), motion, 0.0)
+    return np.einsum("pil,pjl->pij", m, m)
 
 
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
@@ -280,7 +269,8 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
     raise ShapeMismatchError(f"{name} must have shape {' or '.join(map(str, options))}; got {arr.shape}")
 
 
-def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1) -> FusionResult:
+def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+         min_heads: int = MIN_HEADS) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
     Parameters
@@ -303,6 +293,8 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
         Points whose ``E`` has a larger condition number are not fused.
     sign : {1, -1} or array_like of those, shape (n_heads,)
         Sign setting of each head (see :data:`SIGN_CONVENTION`).
+    min_heads : int
+        Fuse only points measured by at least this many heads (3 or more).
 
     Returns
     -------
@@ -321,19 +313,9 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     >>> np.sqrt(np.diag(res.covariance[0])).round(4).tolist()
     [0.1, 0.1, 0.1458]
     """
-    ee = v.as_array(e, "e")
-    if ee.ndim != 3 or ee.shape[-1] != 3:
-        raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
-    n_points, n_heads = ee.shape[:2]
-    if n_heads < MIN_HEADS:
-        raise InputError(f"fusion needs at least {MIN_HEADS} heads (placements); e has {n_heads}")
-    # One copy as (head, component, point): every step below is then elementwise on contiguous rows.
-    et = np.ascontiguousarray(np.moveaxis(ee, 0, -1))
-    length = np.sqrt(et[:, 0] ** 2 + et[:, 1] ** 2 + et[:, 2] ** 2).T
-    bad = np.abs(length - 1.0) > 1e-6
-    if bad.any():
-        i, k = (int(j) for j in np.argwhere(bad)[0])
-        raise InputError(f"e must hold unit vectors; e[{i}, {k}] has length {length[i, k]:.6g}")
+    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign,
+                   min_heads=min_heads)
+    n_points, n_heads = fz.n_points, fz.n_heads
     try:
         y = np.asarray(v_los)
         if not (np.issubdtype(y.dtype, np.floating) or np.issubdtype(y.dtype, np.complexfloating)):
@@ -348,9 +330,7 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     y3 = y if y.ndim == 3 else y[:, :, None]
     if y3.shape[2] == 0:
         raise ShapeMismatchError("v_los has no lines (its last axis is empty)")
-    finite = np.isfinite(y3)
-    measured = finite.all(axis=-1)
-    del finite
+    measured = np.isfinite(y3).all(axis=-1)
     if not measured.all():
         # Only the readings already found non-finite need the (slower) infinity check.
         gaps = np.argwhere(~measured)
@@ -359,70 +339,159 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
             j, line = (int(k) for k in np.argwhere(inf)[0])
             where = (int(gaps[j, 0]), int(gaps[j, 1])) + ((line,) if y.ndim == 3 else ())
             raise NonFiniteError(f"v_los contains infinity (first at index {where}); use NaN for 'not measured'")
-        y3 = y3.copy()
-        y3[~measured] = 0
-    sgn = v.as_array(sign, "sign")
-    if sgn.shape not in ((), (n_heads,)):
-        raise ShapeMismatchError(f"sign must be +1/-1 or one per head, shape ({n_heads},); got shape {sgn.shape}")
-    sgn = np.broadcast_to(sgn, (n_heads,))
-    if not np.all(np.abs(sgn) == 1):
-        raise InputError(f"sign must be +1 or -1 per head; got {np.asarray(sgn).tolist()}")
-    cmax = v.positive(max_condition, "max_condition")
-    sig2 = None
-    if v_sigma is not None:
-        sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
-        if np.any(sig <= 0):
-            raise InputError("v_sigma must be positive")
-        sig2 = np.asarray(sig, dtype=float) ** 2
-    ecov = None
-    if e_cov is not None:
-        ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
+    fz.set_measured(measured)
+    vel = fz.apply(y3)
+    return fz.result(vel if y.ndim == 3 else vel[:, :, 0])
 
-    count = measured.sum(axis=1)
-    mask_t = np.ascontiguousarray(measured.T, dtype=float)                  # (h, p)
-    rows = et * (np.asarray(sgn, dtype=float)[:, None, None] * mask_t[:, None, :])  # (h, 3, p): rows of E
-    # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
-    # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
-    lo, hi = _sym3_extreme_eigenvalues(_gram(rows, None))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(lo > _SINGULAR * hi, np.sqrt(hi / lo), np.inf)
-    cond[count < MIN_HEADS] = np.inf
-    fused = (count >= MIN_HEADS) & (cond <= cmax)
 
-    # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
-    w_t = mask_t if sig2 is None else mask_t / np.asarray(sig2, dtype=float).T
-    inv = _sym3_inverse(_gram(rows, w_t), fused)                             # 6 components, 0 where not fused
-    wrows = rows * w_t[:, None, :]                                           # (h, 3, p) = rows of W E
-    a_t = np.empty((3, n_heads, n_points))                                   # A as (component, head, point)
-    for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
-        a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
-    if y3.shape[2] == 1:
-        y_t = y3[:, :, 0].T
-        vel = np.stack([(a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
-    else:
-        vel = np.matmul(np.moveaxis(a_t, -1, 0), y3)
-    a = np.moveaxis(a_t, -1, 0)                                              # (p, 3, h) view
-    vel[~fused] = np.nan
+class LineFuser:
+    """The per-point part of :func:`fuse`, applied to frequency lines block by block.
 
-    cov = cov_im = None
-    var_v = None
-    if sig2 is not None or ecov is not None:
-        var_v = np.zeros((n_points, n_heads)) if sig2 is None else np.where(measured, sig2, 0.0)
-        if np.iscomplexobj(vel):
-            cov = _covariance(a, var_v, ecov, vel.real, fused)
-            cov_im = _covariance(a, var_v, ecov, vel.imag, fused)
+    Which heads measured each point, their directions and weights fix the
+    estimator ``A = (E^T W E)^-1 E^T W`` of every point once; each block of
+    lines is then one product ``A v``. :func:`fuse` is this on all lines at
+    once; :func:`~sldv_core.campaign_fusion.fuse_campaign` streams a campaign
+    through it without holding all its readings.
+
+    Parameters
+    ----------
+    e, v_sigma, e_cov, max_condition, sign, min_heads
+        As in :func:`fuse`.
+    measured : array_like of bool, shape (n_points, n_heads), or None
+        Whether each head measured each point; None: give it later with
+        :meth:`set_measured`. A NaN reading of a measured point in some line
+        makes that line of the point's velocity NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]]])
+    >>> fz = LineFuser(e, [[True, True, True]])
+    >>> v = np.concatenate([fz.apply([[[1.0], [2.0], [2.0]]]), fz.apply([[[0.0], [0.0], [0.8]]])], axis=2)
+    >>> fz.result(v).velocity.round(9).tolist()
+    [[[1.0, 0.0], [2.0, 0.0], [1.0, 1.0]]]
+    """
+
+    def __init__(self, e, measured=None, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+                 min_heads: int = MIN_HEADS):
+        ee = v.as_array(e, "e")
+        if ee.ndim != 3 or ee.shape[-1] != 3:
+            raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
+        n_points, n_heads = ee.shape[:2]
+        if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
+            raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+        if n_heads < min_heads:
+            raise InputError(f"fusion needs at least {min_heads} heads (placements); e has {n_heads}")
+        # One copy as (head, component, point): every step below is then elementwise on contiguous rows.
+        et = np.ascontiguousarray(np.moveaxis(ee, 0, -1))
+        length = np.sqrt(et[:, 0] ** 2 + et[:, 1] ** 2 + et[:, 2] ** 2).T
+        bad = np.abs(length - 1.0) > 1e-6
+        if bad.any():
+            i, k = (int(j) for j in np.argwhere(bad)[0])
+            raise InputError(f"e must hold unit vectors; e[{i}, {k}] has length {length[i, k]:.6g}")
+        sgn = v.as_array(sign, "sign")
+        if sgn.shape not in ((), (n_heads,)):
+            raise ShapeMismatchError(f"sign must be +1/-1 or one per head, shape ({n_heads},); got shape {sgn.shape}")
+        sgn = np.broadcast_to(sgn, (n_heads,))
+        if not np.all(np.abs(sgn) == 1):
+            raise InputError(f"sign must be +1 or -1 per head; got {np.asarray(sgn).tolist()}")
+        self.n_points, self.n_heads, self.min_heads = n_points, n_heads, int(min_heads)
+        self.max_condition = v.positive(max_condition, "max_condition")
+        self.sign = np.array(sgn, dtype=float)
+        self._sig2 = None
+        if v_sigma is not None:
+            sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
+            if np.any(sig <= 0):
+                raise InputError("v_sigma must be positive")
+            self._sig2 = np.asarray(sig, dtype=float) ** 2
+        self._ecov = None
+        if e_cov is not None:
+            self._ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
+        self._et = et
+        self._lines = 0
+        self._moments: list | None = None
+        if measured is not None:
+            self.set_measured(measured)
+
+    def set_measured(self, measured) -> None:
+        """Fix which heads measured each point (bool, (n_points, n_heads)): this solves every point."""
+        meas = np.asarray(measured, dtype=bool)
+        if meas.shape != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
+        n_points, n_heads = self.n_points, self.n_heads
+        count = meas.sum(axis=1)
+        mask_t = np.ascontiguousarray(meas.T, dtype=float)                               # (h, p)
+        rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])                # (h, 3, p): rows of E
+        # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
+        # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
+        lo, hi = sym3_extreme_eigenvalues(gram(rows, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.where(lo > SINGULAR * hi, np.sqrt(hi / lo), np.inf)
+        cond[count < MIN_HEADS] = np.inf
+        fused = (count >= self.min_heads) & (cond <= self.max_condition)
+        # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
+        w_t = mask_t if self._sig2 is None else mask_t / self._sig2.T
+        inv = sym3_inverse(gram(rows, w_t), fused)                                        # 0 where not fused
+        wrows = rows * w_t[:, None, :]                                                    # (h, 3, p): W E
+        a_t = np.empty((3, n_heads, n_points))                                            # (component, head, point)
+        for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
+            a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
+        self._a_t = a_t
+        self.estimator = np.moveaxis(a_t, -1, 0)                                          # (p, 3, h)
+        self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
+        self._var_v = None
+        if self._sig2 is not None or self._ecov is not None:
+            self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
+
+    def apply(self, v_los) -> np.ndarray:
+        """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
+
+        Readings of heads that did not measure a point are ignored (any value, NaN included).
+        """
+        if not hasattr(self, "fused"):
+            raise InputError("LineFuser.apply() needs set_measured() first")
+        y = np.asarray(v_los)
+        if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); "
+                                     f"got {y.shape}")
+        if not self.measured.all():
+            y = np.where(self.measured[:, :, None], y, 0)
+        if y.shape[2] == 1:
+            y_t = y[:, :, 0].T
+            vel = np.stack([(self._a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
         else:
-            cov = _covariance(a, var_v, ecov, vel, fused)
-    reasons = [""] * n_points
-    for i in np.flatnonzero(~fused):
-        if count[i] < MIN_HEADS:
-            reasons[i] = f"seen by {int(count[i])} of {n_heads} heads (need {MIN_HEADS})"
-        elif not np.isfinite(cond[i]):
-            reasons[i] = "directions of the heads are coplanar (E is singular)"
-        else:
-            reasons[i] = f"condition number {cond[i]:.4g} > max_condition {cmax:g}"
-    return FusionResult(
-        velocity=vel if y.ndim == 3 else vel[:, :, 0], condition=cond, fused=fused, n_heads=count,
-        reason=reasons, covariance=cov, covariance_imag=cov_im, sign=np.array(sgn, dtype=float),
-        max_condition=cmax, _estimator=a, _var_v=var_v, _e_cov=ecov,
-    )
+            vel = np.matmul(self.estimator, y)
+        vel[~self.fused] = np.nan
+        if self._ecov is not None:  # the pose term of the covariance needs the mean square motion
+            parts = [vel.real, vel.imag] if np.iscomplexobj(vel) else [vel]
+            moments = [_moment(p) for p in parts]
+            self._moments = moments if self._moments is None else [a + b for a, b in zip(self._moments, moments)]
+        self._lines += y.shape[2]
+        return vel
+
+    def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
+        """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
+        fused, count, cond = self.fused, self.n_measured, self.condition
+        cov = cov_im = None
+        if self._var_v is not None:
+            n = max(self._lines, 1)
+            zero = np.zeros((self.n_points, 3, 3))
+            moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
+            cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+            if np.iscomplexobj(velocity):
+                cov_im = _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+        reasons = [""] * self.n_points
+        for i in np.flatnonzero(~fused):
+            if count[i] < self.min_heads:
+                reasons[i] = f"seen by {int(count[i])} of {self.n_heads} heads (need {self.min_heads})"
+            elif not np.isfinite(cond[i]):
+                reasons[i] = "directions of the heads are coplanar (E is singular)"
+            else:
+                reasons[i] = f"condition number {cond[i]:.4g} > max_condition {self.max_condition:g}"
+        return FusionResult(
+            velocity=velocity, condition=cond, fused=fused, n_heads=count, reason=reasons, covariance=cov,
+            covariance_imag=cov_im, sign=self.sign.copy(), max_condition=self.max_condition,
+            point_ids=None if point_ids is None else [str(p) for p in point_ids],
+            frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
+            _estimator=self.estimator, _var_v=self._var_v, _e_cov=self._ecov,
+        )

@@ -1,0 +1,227 @@
+"""Fuse a whole campaign: the stored placements and measurements to the 3D ODS, block by block.
+
+:func:`fuse_campaign` is the one implementation behind ``sldv fuse``, ``sldv
+demo`` and the examples. Everything comes from the campaign: the point ids,
+each placement's scanner, estimated pose (with its covariance) and LDV sign,
+and each measurement's scanner inputs, which give its line of sight
+(:func:`~sldv_core.fusion.line_of_sight`). The readings stream through
+:class:`~sldv_core.fusion.LineFuser` in blocks of frequency lines, so a large
+campaign is never held twice; with ``store=True`` each fused block is written
+back to the campaign file as it is made.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import InputError
+from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
+
+__all__ = ["fuse_campaign", "fusion_inputs"]
+
+
+@dataclass(frozen=True)
+class _Block:
+    lines: slice
+    frequency_hz: np.ndarray
+    values: np.ndarray
+    inputs: np.ndarray
+
+
+def _blocks(campaign, pids: list, lines_per_block: int):
+    """Blocks of the stack: the campaign's streaming reader when it has one, else slices of ``stack()``."""
+    if hasattr(campaign, "iter_stack"):
+        yield from campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
+        return
+    values, inputs, freq = campaign.stack(placement_ids=pids)
+    for start in range(0, len(freq), lines_per_block):
+        sl = slice(start, min(start + lines_per_block, len(freq)))
+        yield _Block(sl, freq, values[:, :, sl], inputs)
+
+
+def _placements(campaign, placement_ids, min_heads: int) -> list:
+    known = list(campaign.placements)
+    pids = known if placement_ids is None else [str(p) for p in placement_ids]
+    for pid in pids:
+        if pid not in campaign.placements:
+            raise InputError(f"no placement {pid!r} in this campaign (placements: {', '.join(known) or 'none'})")
+    if len(set(pids)) != len(pids):
+        raise InputError(f"placement_ids repeat a placement: {', '.join(pids)}")
+    if len(pids) < min_heads:
+        raise InputError(f"fusion needs at least {min_heads} placements; the campaign has {len(pids)}"
+                         + (f" ({', '.join(pids)})" if pids else ""))
+    for pid in pids:
+        if campaign.placements[pid].pose is None:
+            raise InputError(f"placement {pid!r} has no estimated pose; register it first")
+    return pids
+
+
+def fusion_inputs(campaign, placement_ids, inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """Lines of sight, their pose covariances, the measured mask and the signs, from stored placements.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    placement_ids : list of str
+    inputs : ndarray, shape (n_points, n_placements, 2)
+        Scanner inputs of each measurement, NaN where there is none (as ``Campaign.stack`` gives).
+
+    Returns
+    -------
+    e : ndarray, shape (n_points, n_placements, 3)
+        Unit vectors toward each head (any unit vector where not measured).
+    e_cov : ndarray, shape (n_points, n_placements, 3, 3)
+        Direction covariance from each pose's covariance (zero without one).
+    measured : ndarray of bool, shape (n_points, n_placements)
+        A measurement exists and its inputs were recorded (without them there is no line of sight).
+    signs : list of int
+        Each placement's LDV sign.
+    """
+    n, h = inputs.shape[:2]
+    e = np.zeros((n, h, 3))
+    e[:, :, 2] = 1.0
+    e_cov = np.zeros((n, h, 3, 3))
+    measured = np.isfinite(inputs).all(axis=2)
+    signs = []
+    for j, pid in enumerate(placement_ids):
+        pl = campaign.placements[pid]
+        have = measured[:, j]
+        if have.any():
+            e[have, j] = line_of_sight(pl.scanner, pl.pose, inputs[have, j])
+        if pl.pose.covariance is not None:
+            e_cov[:, j] = pose_direction_covariance(pl.pose.covariance, e[:, j])
+        signs.append(int(pl.ldv_sign))
+    return e, e_cov, measured, signs
+
+
+def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, max_condition: float = 100.0,
+                  v_sigma=None, lines_per_block: int = 256, store: bool = False, progress=None) -> FusionResult:
+    """Fuse a campaign's line-of-sight spectra into the 3D ODS of every measurement point.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        With at least ``min_heads`` registered placements and their spectra
+        (measurements with ``frequency_hz`` and scanner ``inputs``).
+    placement_ids : list of str, optional
+        Placements to fuse (default: all, in the campaign's order).
+    min_heads : int
+        Fuse a point only when at least this many placements measured it.
+    max_condition : float
+        Points whose direction matrix has a larger condition number are not fused.
+    v_sigma : float or array_like, shape (n_placements,), optional
+        LDV noise standard deviation (mm/s, each of the real and imaginary
+        parts): weights and the LDV term of the covariance. Default: the
+        campaign's ``meta["ldv_sigma_mm_s"]`` when it has one, else unweighted.
+    lines_per_block : int
+        Frequency lines read and fused at a time (bounds the memory used).
+    store : bool
+        Write the result into the campaign file, block by block (replacing an
+        earlier one); the campaign must be open for writing.
+    progress : callable, optional
+        ``progress(lines_done, n_lines)`` after each block.
+
+    Returns
+    -------
+    FusionResult
+        ``velocity`` (n_points, 3, n_lines), with ``point_ids`` and ``frequency_hz``;
+        the covariance from the LDV noise and the pose covariances.
+
+    Raises
+    ------
+    InputError
+        Fewer than ``min_heads`` placements, an unknown placement id, a
+        placement without a pose, no spectra to fuse.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from sldv_core import Campaign, SimulatedRig, aim
+    >>> rig = SimulatedRig.default(seed=1, n_points=12)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run.sldv"
+    >>> c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals)
+    >>> for k, head in enumerate(rig.heads):
+    ...     pid = c.add_placement(rig.scanner, pose=head)       # the true pose, for the example
+    ...     inputs = aim(rig.scanner, head, rig.measurement_points).inputs
+    ...     for point, x in zip(rig.point_ids, inputs):
+    ...         c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz],
+    ...                              inputs=x)
+    >>> res = fuse_campaign(c, v_sigma=rig.ldv_sigma)
+    >>> res.velocity.shape, int(res.fused.sum()), res.point_ids == rig.point_ids
+    ((12, 3, 1), 12, True)
+    >>> bool(np.abs(res.velocity[:, :, 0] - rig.velocity(rig.measurement_points)).max() < 2.0)
+    True
+    >>> c.close()
+    """
+    if isinstance(lines_per_block, bool) or not isinstance(lines_per_block, (int, np.integer)) \
+            or lines_per_block < 1:
+        raise InputError(f"lines_per_block must be a positive integer; got {lines_per_block!r}")
+    if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
+        raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+    pids = _placements(campaign, placement_ids, int(min_heads))
+    if v_sigma is None:
+        v_sigma = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
+    point_ids = list(campaign.point_ids)
+    fuser = writer = velocity = freq_all = None
+    pieces, done = [], 0
+    for block in _blocks(campaign, pids, int(lines_per_block)):
+        sl = block.lines
+        n_block = block.values.shape[2]
+        freq = np.asarray(block.frequency_hz, dtype=float)
+        if fuser is None:
+            e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
+            fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
+                              sign=signs, min_heads=int(min_heads))
+            if len(freq) != n_block:  # the whole axis: the result can be laid out at once
+                freq_all = freq
+                velocity = np.empty((len(point_ids), 3, len(freq)), dtype=complex)
+            if store:
+                writer = _writer(campaign, pids, point_ids, freq_all, fuser)
+        vel = fuser.apply(block.values)
+        if velocity is not None:
+            velocity[:, :, sl] = vel
+        else:
+            pieces.append((freq, vel))
+        if writer is not None:
+            writer.write_block(sl, {"velocity": vel})
+        done += n_block
+        if progress is not None:
+            progress(done, None if freq_all is None else len(freq_all))
+    if fuser is None:
+        raise InputError("no measurements to fuse")
+    if velocity is None:
+        freq_all = np.concatenate([f for f, _ in pieces])
+        velocity = np.concatenate([p for _, p in pieces], axis=2)
+        del pieces
+    result = fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
+    if writer is not None:
+        if result.covariance is not None:
+            writer_arrays = {"covariance": result.covariance}
+            if result.covariance_imag is not None:
+                writer_arrays["covariance_imag"] = result.covariance_imag
+            _put_point_arrays(writer, writer_arrays)
+        writer.commit()
+    return result
+
+
+def _info(fuser: LineFuser) -> dict:
+    return {"max_condition": fuser.max_condition, "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(),
+            "convention": FusionResult.__dataclass_fields__["convention"].default}
+
+
+def _writer(campaign, pids, point_ids, freq, fuser: LineFuser):
+    if not hasattr(campaign, "fusion_writer"):
+        raise InputError("this campaign cannot store a fused result (its file format predates stored fusion)")
+    if freq is None:
+        raise InputError("storing needs the campaign's whole frequency axis up front")
+    return campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq,
+                                  point_arrays={"condition": fuser.condition, "fused": fuser.fused,
+                                                "n_heads": fuser.n_measured}, info=_info(fuser))
+
+
+def _put_point_arrays(writer, arrays: dict) -> None:
+    put = getattr(writer, "put_point_arrays", None)
+    if put is not None:
+        put(arrays)

@@ -1,0 +1,124 @@
+"""fuse_campaign: a stored campaign to the 3D ODS, streamed in blocks of lines."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, fuse, fuse_campaign
+from sldv_core.campaign_fusion import fusion_inputs
+from sldv_core.exceptions import InputError
+
+N_LINES = 7
+
+
+def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None):
+    """A campaign on the simulated rig: registered poses, spectra of n_lines lines, known truth per line."""
+    rig = SimulatedRig.default(seed=seed, n_points=40)
+    rng = np.random.default_rng(seed)
+    freq = 40.0 + np.arange(n_lines)
+    scale = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)  # the ODS times a factor per line
+    truth = rig.velocity(rig.measurement_points)[:, :, None] * scale
+    c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
+                        mesh=rig.mesh, meta={"ldv_sigma_mm_s": rig.ldv_sigma})
+    for k in range(n_heads):
+        ts = rig.register(k % len(rig.heads))
+        res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
+        s = 1 if sign is None else sign[k]
+        pid = c.add_placement(rig.scanner, targets=ts, pose=res, true_pose=rig.heads[k % len(rig.heads)],
+                              ldv_sign=s)
+        ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh)
+        head = rig.heads[k % len(rig.heads)]
+        for i in np.flatnonzero(ar.ok):
+            if skip is not None and (k, i) in skip:
+                continue
+            x = ar.inputs[i]
+            o, d = rig.beams(head, x[None])
+            los = -d[0] @ truth[i]  # e . v on every line
+            noise = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)
+            c.append_measurement(pid, rig.point_ids[i], s * los + rig.ldv_sigma * noise, frequency_hz=freq,
+                                 inputs=x)
+    return c, rig, truth, freq
+
+
+def _reference(c, placement_ids=None, v_sigma=None):
+    """fuse() on the whole stack, built by hand from the stored placements."""
+    pids = list(c.placements) if placement_ids is None else placement_ids
+    values, inputs, freq = c.stack(placement_ids=pids)
+    e, e_cov, measured, signs = fusion_inputs(c, pids, inputs)
+    values = np.where(measured[:, :, None], values, np.nan)
+    return fuse(e, values, v_sigma=v_sigma, e_cov=e_cov, sign=signs), freq
+
+
+@pytest.mark.parametrize("lines_per_block", [1, 3, 256])
+def test_blocks_give_exactly_the_fusion_of_the_whole_stack(tmp_path, lines_per_block):
+    c, rig, truth, freq = _campaign(tmp_path / "run.sldv", skip={(1, 3), (2, 5)})
+    seen = []
+    res = fuse_campaign(c, lines_per_block=lines_per_block, progress=lambda k, n: seen.append((k, n)))
+    ref, _ = _reference(c, v_sigma=rig.ldv_sigma)
+    assert res.point_ids == c.point_ids and res.frequency_hz.tolist() == freq.tolist()
+    assert res.velocity.shape == (40, 3, N_LINES)
+    np.testing.assert_array_equal(res.fused, ref.fused)
+    np.testing.assert_allclose(res.velocity, ref.velocity, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(res.covariance, ref.covariance, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(res.covariance_imag, ref.covariance_imag, rtol=1e-10, atol=1e-14)
+    assert seen[-1][0] == N_LINES and len(seen) == -(-N_LINES // lines_per_block)
+    # the two points one head missed are seen by 2 of 3 heads
+    for i in (3, 5):
+        assert not res.fused[i] and res.reason[i] == "seen by 2 of 3 heads (need 3)"
+    c.close()
+
+
+def test_the_fused_ods_matches_the_truth_within_its_uncertainty(tmp_path):
+    c, rig, truth, _ = _campaign(tmp_path / "run.sldv", n_heads=3)
+    res = fuse_campaign(c)
+    ok = res.fused
+    assert ok.sum() >= 30
+    err = res.velocity[ok] - truth[ok]
+    sd = np.sqrt(np.einsum("pii->pi", res.covariance[ok]))
+    # real-part errors in units of their standard deviation: about unit spread, no gross outliers
+    z = err.real / sd[:, :, None]
+    assert 0.5 < np.sqrt(np.mean(z**2)) < 2.0 and np.abs(z).max() < 6.0
+    c.close()
+
+
+def test_ldv_signs_come_from_the_placements(tmp_path):
+    c, rig, truth, _ = _campaign(tmp_path / "run.sldv", sign=[1, -1, 1])
+    res = fuse_campaign(c, v_sigma=rig.ldv_sigma)
+    assert res.sign.tolist() == [1.0, -1.0, 1.0]
+    ok = res.fused
+    assert np.abs(res.velocity[ok] - truth[ok]).max() < 2.0  # mm/s; with a wrong sign errors are ~100
+    c.close()
+
+
+def test_a_subset_of_placements_and_min_heads(tmp_path):
+    c, rig, truth, _ = _campaign(tmp_path / "run.sldv", n_heads=4)
+    res = fuse_campaign(c, placement_ids=["P1", "P2", "P4"])
+    ref, _ = _reference(c, placement_ids=["P1", "P2", "P4"], v_sigma=rig.ldv_sigma)
+    np.testing.assert_allclose(res.velocity, ref.velocity, rtol=1e-12, atol=1e-12)
+    four = fuse_campaign(c, min_heads=4)
+    assert four.fused.sum() > 0 and np.all(four.n_heads[four.fused] == 4)
+    assert all(r == "seen by 3 of 4 heads (need 4)" for r, n in zip(four.reason, four.n_heads) if n == 3)
+    c.close()
+
+
+def test_bad_requests_say_what_is_wrong(tmp_path):
+    c, rig, _, _ = _campaign(tmp_path / "run.sldv", n_heads=2)
+    with pytest.raises(InputError, match=r"^fusion needs at least 3 placements; the campaign has 2 \(P1, P2\)$"):
+        fuse_campaign(c)
+    with pytest.raises(InputError, match=r"^no placement 'P9' in this campaign \(placements: P1, P2\)$"):
+        fuse_campaign(c, placement_ids=["P1", "P2", "P9"])
+    with pytest.raises(InputError, match=r"^lines_per_block must be a positive integer; got 0$"):
+        fuse_campaign(c, lines_per_block=0)
+    with pytest.raises(InputError, match=r"^min_heads must be an integer >= 3; got 2$"):
+        fuse_campaign(c, min_heads=2)
+    c.add_placement(rig.scanner)  # no pose
+    with pytest.raises(InputError, match=r"^placement 'P3' has no estimated pose; register it first$"):
+        fuse_campaign(c)
+    c.close()
+    empty = Campaign.create(tmp_path / "empty.sldv", point_ids=["1"], points=[[0, 0, 0]])
+    for k in range(3):
+        empty.add_placement(rig.scanner, pose=rig.heads[k])
+    with pytest.raises(InputError, match="no measurements"):
+        fuse_campaign(empty)
+    empty.close()
