@@ -17,7 +17,7 @@ import numpy as np
 
 from sldv_core.aiming import aim, make_scan_list
 from sldv_core.campaign import Campaign
-from sldv_core.fusion import fuse, line_of_sight, pose_direction_covariance
+from sldv_core.campaign_fusion import fuse_campaign
 from sldv_core.pose import estimate_pose
 from sldv_core.sim import SimulatedRig
 
@@ -48,19 +48,14 @@ for k in range(len(rig.heads)):
 campaign.close()
 
 loaded = Campaign.load(path)
-values, inputs, _ = loaded.stack()
-n_points, n_heads = values.shape[:2]
-e = np.tile([0.0, 0.0, 1.0], (n_points, n_heads, 1))  # any unit vector where a head did not measure
-e_cov = np.zeros((n_points, n_heads, 3, 3))
-for j, placement in enumerate(loaded.placements.values()):
-    have = np.isfinite(inputs[:, j]).all(axis=1)
-    e[have, j] = line_of_sight(placement.scanner, placement.pose, inputs[have, j])
-    e_cov[:, j] = pose_direction_covariance(placement.pose.covariance, e[:, j])
-result = fuse(e, values[:, :, 0], v_sigma=rig.ldv_sigma, e_cov=e_cov)
+# Point ids, LDV signs, lines of sight (from the stored inputs) and pose covariances all come from the file.
+result = fuse_campaign(loaded, v_sigma=rig.ldv_sigma)
+velocity = result.velocity[:, :, 0]  # the one frequency line
 
 truth = rig.velocity(loaded.points)
 ok = result.fused
-error = np.sqrt((np.abs(result.velocity[ok] - truth[ok]) ** 2).sum(axis=1))
+error = np.sqrt((np.abs(velocity[ok] - truth[ok]) ** 2).sum(axis=1))
+n_points = len(result.point_ids)
 print(f"fused {ok.sum()} of {n_points} points; rms error {np.sqrt((error ** 2).mean()):.3f} mm/s "
       f"(truth rms {np.sqrt((np.abs(truth) ** 2).sum(axis=1).mean()):.1f} mm/s)")
 assert ok.sum() >= 0.9 * n_points and np.sqrt((error**2).mean()) < 2.0

@@ -20,7 +20,6 @@ Examples:
 
 from __future__ import annotations
 
-import datetime as _dt
 import sys
 import time
 from pathlib import Path
@@ -129,16 +128,18 @@ def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, rendere
 def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, picture: bool = True) -> dict:
     """The demo's pipeline; returns the report text, paths and the numbers behind the report.
 
-    ``picture``: render ``ods.png`` with the installed renderer (if any).
+    The steps are the library calls of the campaign command line
+    (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign_fusion.fuse_campaign`,
+    :func:`~sldv_core.uff.export_uff`); only the scan is simulated instead of
+    driven over Modbus. ``picture``: render ``ods.png`` with the installed renderer (if any).
     """
     from .. import __version__
     from .._visibility import ray_engine
-    from ..aiming import aim, make_scan_list
     from ..campaign import Campaign
-    from ..fusion import fuse, line_of_sight, pose_direction_covariance
-    from ..pose import estimate_pose
-    from ..report import fusion_summary, placement_row, pose_table
+    from ..campaign_fusion import fuse_campaign
+    from ..report import fusion_summary
     from ..sim import SimulatedRig
+    from ..workflow import aim_lines, aim_placement, campaign_report, register_placement, stored_placement_row
 
     t0 = time.perf_counter()
     prog = progress or _silent()
@@ -157,24 +158,21 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                                  "frequency_hz": rig.frequency_hz, "seed": seed,
                                  "input_sigma_V": rig.input_sigma, "ldv_sigma_mm_s": rig.ldv_sigma})
     engine = ray_engine()
-    results, aims, pids = [], [], []
+    aims, pids = [], []
     stage = 2
     with camp:
         for k, true_pose in enumerate(rig.heads):
             targets = rig.register(k)
-            res = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, method="ml",
-                                input_sigma=rig.input_sigma)
-            pid = camp.add_placement(rig.scanner, targets=targets, pose=res, true_pose=true_pose,
-                                     meta={"simulated": True})
-            ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh,
-                     engine=engine)
-            scan = make_scan_list(ar, rig.point_ids)
+            # sldv campaign add-placement, then sldv aim
+            pid, res, _ = register_placement(camp, rig.scanner, targets, input_sigma=rig.input_sigma,
+                                             true_pose=true_pose, meta={"simulated": True})
+            ar, scan = aim_placement(camp, pid, engine=engine)
             vis = ("visibility checked with VTK" if engine == "vtk"
                    else "visibility checked with numpy ray casting (pip install vtk: faster on big meshes)")
             prog.stage(f"[{stage}/{n_stages}] placement {pid}: registered on {len(targets)} targets "
                        f"(rms residual {res.rms_residual_input:.2g} V); aimed: {len(scan)} of "
                        f"{len(rig.point_ids)} points ok, {vis}")
-            # The scan: the LDV reads at the aimed inputs; each reading is durable before the next.
+            # The scan (sldv scan, here simulated): each reading is durable before the next.
             done = camp.measured_points(pid)
             for j, (point_id, inputs) in enumerate(zip(scan.point_ids, scan.inputs), start=1):
                 if point_id not in done:
@@ -182,36 +180,22 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                     camp.append_measurement(pid, point_id, value, frequency_hz=[rig.frequency_hz],
                                             reference=[1.0 + 0.0j], inputs=inputs)
                 prog.count(f"scan {pid}", j, len(scan))
-            results.append(res)
             aims.append(ar)
             pids.append(pid)
             stage += 1
 
     prog.stage(f"[{stage}/{n_stages}] fusion: reloading {camp_path.name} and fusing {len(pids)} placements")
     loaded = Campaign.load(camp_path)
-    values, inputs, freq = loaded.stack()
-    n, h = values.shape[:2]
-    e = np.empty((n, h, 3))
-    e_cov = np.empty((n, h, 3, 3))
-    signs = []
-    for j, pid in enumerate(loaded.placements):
-        pl = loaded.placements[pid]
-        have = np.isfinite(inputs[:, j]).all(axis=1)
-        e[:, j] = -aims[j].directions  # used only where the point was not measured (fusion skips it)
-        if have.any():
-            e[have, j] = line_of_sight(pl.scanner, pl.pose, inputs[have, j])
-        e_cov[:, j] = pose_direction_covariance(pl.pose.covariance, e[:, j])
-        signs.append(pl.ldv_sign)
-    fusion = fuse(e, values, v_sigma=rig.ldv_sigma, e_cov=e_cov, sign=signs)
+    fusion = fuse_campaign(loaded)  # sldv fuse (v_sigma from the campaign's meta)
     truth = rig.velocity(loaded.points)
-    fusion_text, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)
+    _, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)
     stage += 1
 
     from ..uff import export_uff
 
     uff_path = out / "campaign.uff"
     try:
-        counts = export_uff(uff_path, loaded, ods=fusion.velocity, ods_frequency_hz=freq)
+        counts = export_uff(uff_path, loaded, ods=fusion.velocity, ods_frequency_hz=fusion.frequency_hz)
         uff_line = (f"UFF export: {uff_path.name} (datasets 15: {counts[15]}, 55: {counts[55]}, "
                     f"58: {counts[58]})")
     except Exception as exc:  # pyuff missing (InputError) or failing: the rest of the demo still stands
@@ -224,49 +208,21 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
         picture_path, picture_line = None, "ODS picture: not rendered (--no-picture)"
     prog.stage(f"[{stage}/{n_stages}] {uff_line}; {picture_line}")
 
-    rows = [placement_row(pid, res, rig.heads[k]) for k, (pid, res) in enumerate(zip(pids, results))]
-    aim_lines = []
-    for pid, ar in zip(pids, aims):
-        inc = ar.incidence_deg[ar.ok] if ar.ok.any() else np.array([np.nan])
-        why = {"hidden behind the structure": int((~ar.visible).sum()),
-               "outside the scanner limits": int((~ar.within_limits).sum()),
-               "grazing": int((ar.incidence_deg > ar.max_incidence_deg).sum())}
-        skipped = ", ".join(f"{k} {w}" for w, k in why.items() if k)
-        aim_lines.append(f"{pid}: {int(ar.ok.sum())} of {len(ar)} points ok" + (f" ({skipped})" if skipped else "")
-                         + f"; inputs within [{ar.inputs[:, 0].min():.2f}, {ar.inputs[:, 0].max():.2f}] x "
-                         f"[{ar.inputs[:, 1].min():.2f}, {ar.inputs[:, 1].max():.2f}] V; incidence "
-                         f"{np.nanmin(inc):.1f}-{np.nanmax(inc):.1f} deg")
     wall = time.perf_counter() - t0
-    report = "\n".join([
-        "sldv demo report",
-        "================",
-        f"sldv {__version__}, seed {seed}, {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M:%S} UTC",
-        "",
-        f"structure: cantilever aluminium plate 300 x 200 x 5 mm in a clamp block; mesh of "
-        f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
-        f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
-        f"max |v| {np.abs(truth).max():.4g} mm/s",
-        f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
-        "(real and imaginary parts)",
-        "LDV sign (+1: motion toward the head reads positive): "
-        + ", ".join(f"{pid} {pl.ldv_sign:+d}" for pid, pl in loaded.placements.items()),
-        "",
-        "Head placements (pose method ml; dT, dR = error of the estimate vs the true pose;",
-        "Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)",
-        pose_table(rows),
-        "",
-        "Aiming" + ("" if engine == "vtk" else " (visibility by numpy ray casting: vtk is not installed)"),
-        *aim_lines,
-        "",
-        f"Fusion ({len(pids)} placements, weighted least squares, uncertainty from LDV noise and pose covariances)",
-        fusion_text,
-        "",
-        "Files",
-        f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)",
-        uff_line,
-        picture_line,
-        f"wall time: {wall:.2f} s",
-    ]) + "\n"
+    report = campaign_report(
+        loaded, fusion, truth=truth, title="sldv demo report",
+        header=[f"seed {seed}", "",
+                f"structure: cantilever aluminium plate 300 x 200 x 5 mm in a clamp block; mesh of "
+                f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
+                f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
+                f"max |v| {np.abs(truth).max():.4g} mm/s",
+                f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
+                "(real and imaginary parts)"],
+        aim_text=["Aiming" + ("" if engine == "vtk" else " (visibility by numpy ray casting: vtk is not installed)"),
+                  *(aim_lines(pid, ar) for pid, ar in zip(pids, aims))],
+        files=[f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)", uff_line, picture_line,
+               f"wall time: {wall:.2f} s"])
+    rows = [stored_placement_row(loaded.placements[p], loaded.placements[p].true_pose) for p in pids]
     report_path = out / "report.txt"
     from .._atomic import atomic_write_text
 

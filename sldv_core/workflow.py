@@ -1,0 +1,321 @@
+"""The steps of a campaign, as the command line runs them: points, registration, aiming, report.
+
+Each ``sldv`` campaign command is a thin shell around one function here, and
+``sldv demo`` calls the same functions on the simulated rig, so the demo is an
+example of the chain, not a second implementation of it:
+
+- :func:`measurement_points` -- ``sldv campaign new``: points from a geometry
+  (its nodes, a CSV, or a grid over its surface), normals from the surface;
+- :func:`register_placement` -- ``sldv campaign add-placement``: estimate the
+  pose, refuse an implausible fit (:func:`pose_verdict`), store it;
+- :func:`aim_placement` -- ``sldv aim``: the scan list of a placement, with
+  visibility against the campaign's own mesh;
+- :func:`~sldv_core.campaign_fusion.fuse_campaign` -- ``sldv fuse``;
+- :func:`campaign_report` -- ``sldv report``: the demo's report, without the truth.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as _dt
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from . import _validation as v
+from .aiming import aim, make_scan_list
+from .exceptions import FileFormatError, InputError
+from .mesh import TriangleMesh
+from .pose import estimate_pose
+from .report import fusion_summary, pose_table
+from .scanner import Scanner
+from .targets import TargetSet
+
+__all__ = ["measurement_points", "read_points_csv", "grid_points", "pose_verdict", "register_placement",
+           "aim_placement", "aim_lines", "stored_placement_row", "campaign_report", "MAX_RESIDUAL_MM"]
+
+# Without a known input noise, a fit whose targets lie farther than this from their beams (rms) is refused.
+MAX_RESIDUAL_MM = 2.0
+# With a known input noise: the chi-square test of the residuals at this false-alarm probability.
+CHI2_ALPHA = 1e-6
+
+
+# ---------------------------------------------------------------------- points
+def read_points_csv(path) -> tuple[list, np.ndarray]:
+    """Measurement points from a CSV file with columns id,x,y,z (mm; '#' comments).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "pts.csv"
+    >>> _ = p.write_text("id,x,y,z\\n# a comment\\nA1,0,0,0\\nA2,10,0,0.5\\n")
+    >>> ids, xyz = read_points_csv(p)
+    >>> ids, xyz.tolist()
+    (['A1', 'A2'], [[0.0, 0.0, 0.0], [10.0, 0.0, 0.5]])
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise FileFormatError(f"{p}: is a directory, not a points CSV file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such points file") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(f"{p}: not a text file (expected a CSV with id,x,y,z)") from None
+    except OSError as exc:
+        raise FileFormatError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    rows = [r for r in csv.reader(s for s in text.splitlines() if s.strip() and not s.lstrip().startswith("#"))]
+    if not rows or [c.strip().lower() for c in rows[0][:4]] != ["id", "x", "y", "z"]:
+        raise FileFormatError(f"{p}: expected a header id,x,y,z")
+    ids, xyz = [], []
+    for k, row in enumerate(rows[1:], start=2):
+        if len(row) < 4:
+            raise FileFormatError(f"{p}, row {k}: expected id,x,y,z; got {','.join(row)!r}")
+        try:
+            xyz.append([float(c) for c in row[1:4]])
+        except ValueError:
+            raise FileFormatError(f"{p}, row {k}: coordinates must be numbers (mm); got {','.join(row[1:4])!r}") \
+                from None
+        ids.append(row[0].strip())
+    if not ids:
+        raise FileFormatError(f"{p}: no points (only a header)")
+    xyz = np.array(xyz)
+    if not np.isfinite(xyz).all():
+        raise FileFormatError(f"{p}: coordinates must be finite")
+    return ids, xyz
+
+
+def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Points about ``spacing_mm`` apart over a mesh's surface, with the normal of the triangle each lies on.
+
+    The surface is sampled densely (area-weighted, seeded), then one sample is
+    kept per cube of side ``spacing_mm``: the one nearest the cube's centre.
+
+    Returns
+    -------
+    points : ndarray, shape (n, 3)
+    normals : ndarray, shape (n, 3)
+
+    Examples
+    --------
+    >>> plate = TriangleMesh([[0, 0, 0], [100, 0, 0], [100, 50, 0], [0, 50, 0]], [[0, 1, 2], [0, 2, 3]])
+    >>> pts, nrm = grid_points(plate, 10.0)
+    >>> 40 <= len(pts) <= 60, np.abs(nrm[:, 2]).min()
+    (True, 1.0)
+    """
+    h = v.positive(spacing_mm, "grid spacing (mm)")
+    if mesh is None or mesh.n_faces == 0:
+        raise InputError("a grid needs a surface mesh; this geometry has none (use the nodes or a points file)")
+    area = mesh.face_areas()
+    total = float(area.sum())
+    n_samples = int(min(max(16 * total / h**2, 64), 5_000_000))
+    rng = np.random.default_rng(seed)
+    face = rng.choice(mesh.n_faces, size=n_samples, p=area / total)
+    r1, r2 = rng.random(n_samples), rng.random(n_samples)
+    flip = r1 + r2 > 1
+    r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
+    tri = mesh.vertices[mesh.faces[face]]
+    pts = tri[:, 0] + r1[:, None] * (tri[:, 1] - tri[:, 0]) + r2[:, None] * (tri[:, 2] - tri[:, 0])
+    cell = np.floor(pts / h).astype(np.int64)
+    dist = np.linalg.norm(pts - (cell + 0.5) * h, axis=1)
+    order = np.lexsort((dist, cell[:, 2], cell[:, 1], cell[:, 0]))
+    c = cell[order]
+    first = np.ones(len(c), dtype=bool)
+    first[1:] = np.any(c[1:] != c[:-1], axis=1)
+    keep = order[first]
+    return pts[keep], mesh.face_normals()[face[keep]]
+
+
+def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, grid_mm: float | None = None):
+    """The measurement points of a new campaign: ids, coordinates (mm) and normals from the surface.
+
+    Exactly one of ``points_csv`` (id,x,y,z), ``from_nodes`` (the geometry's
+    nodes, ids = node numbers) or ``grid_mm`` (a grid over the surface).
+    Normals are those of the nearest surface triangle (None for a wireframe).
+
+    Returns
+    -------
+    ids : list of str
+    points : ndarray, shape (n, 3)
+    normals : ndarray, shape (n, 3), or None
+    """
+    chosen = [points_csv is not None, bool(from_nodes), grid_mm is not None]
+    if sum(chosen) != 1:
+        raise InputError("give exactly one of: a points CSV, the geometry's nodes, or a grid spacing")
+    mesh = geometry.mesh
+    if grid_mm is not None:
+        pts, nrm = grid_points(mesh, grid_mm)
+        return [str(k) for k in range(1, len(pts) + 1)], pts, nrm
+    if from_nodes:
+        ids = [str(int(n)) for n in geometry.node_ids]
+        pts = np.asarray(geometry.nodes, dtype=float)
+        if not len(ids):
+            raise InputError(f"{geometry.source}: the geometry has no nodes")
+    else:
+        ids, pts = read_points_csv(points_csv)
+    if mesh is None or mesh.n_faces == 0:
+        return ids, pts, None
+    from ._visibility import closest_face
+
+    faces, _ = closest_face(mesh, pts)
+    return ids, pts, mesh.face_normals()[faces]
+
+
+# ---------------------------------------------------------------------- registration
+def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESIDUAL_MM) -> str:
+    """Why a pose fit is implausible, or "" when it is plausible.
+
+    The result's own verdict when it gives one (``PoseResult.plausible`` and
+    ``implausible_reason``). Otherwise: with a known input noise
+    ``input_sigma``, the chi-square test of the residuals (2 per target used,
+    6 pose parameters; false-alarm probability 1e-6); without one, the rms
+    distance of the targets from their beams against ``max_residual_mm``.
+    More than half the targets set aside as outliers is implausible too.
+    """
+    if hasattr(result, "plausible"):
+        return "" if result.plausible else str(getattr(result, "implausible_reason", "implausible fit"))
+    used = ~np.asarray(result.outlier, dtype=bool)
+    n_used = int(used.sum())
+    if n_used < len(used) / 2:
+        return (f"{len(used) - n_used} of {len(used)} targets were set aside as outliers "
+                f"({', '.join(result.excluded)})")
+    unit = result.scanner.input_unit
+    if input_sigma is not None:
+        sig = np.broadcast_to(np.asarray(input_sigma, dtype=float), (2,))
+        r = np.asarray(result.residual_input)[used] / sig
+        chi2 = float((r**2).sum())
+        dof = 2 * n_used - 6
+        if dof > 0 and stats.chi2.sf(chi2, dof) < CHI2_ALPHA:
+            return (f"residuals too large for the input noise: rms residual {result.rms_residual_input:.3g} {unit} "
+                    f"is {np.sqrt(chi2 / (2 * n_used)):.3g} times the input sigma (chi-square {chi2:.4g} "
+                    f"on {dof} dof)")
+        return ""
+    rms_mm = float(np.sqrt(np.mean(np.asarray(result.residual_mm)[used] ** 2)))
+    if rms_mm > max_residual_mm:
+        return (f"targets lie {rms_mm:.3g} mm (rms) from their beams, more than {max_residual_mm:g} mm "
+                f"(rms residual {result.rms_residual_input:.3g} {unit})")
+    return ""
+
+
+def register_placement(campaign, scanner: Scanner, targets: TargetSet, *, placement_id=None, input_sigma=None,
+                       max_residual_mm: float = MAX_RESIDUAL_MM, force: bool = False, ldv_sign: int = 1,
+                       true_pose=None, meta: dict | None = None):
+    """Estimate a placement's pose from its targets and store it; refuse an implausible fit unless ``force``.
+
+    Returns
+    -------
+    placement_id : str
+    result : PoseResult
+    verdict : str
+        "" for a plausible fit, else why it is not (stored anyway with ``force``).
+
+    Raises
+    ------
+    InputError
+        The fit is implausible (see :func:`pose_verdict`) and ``force`` is false; nothing is stored.
+    """
+    if placement_id is not None and str(placement_id) in campaign.placements:
+        raise InputError(f"placement id {str(placement_id)!r} already exists")
+    res = estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, input_sigma=input_sigma)
+    verdict = pose_verdict(res, input_sigma=input_sigma, max_residual_mm=max_residual_mm)
+    if verdict and not force:
+        raise InputError(f"implausible pose fit: {verdict}; check the targets (or store it anyway with --force)")
+    info = dict(meta or {})
+    if verdict:
+        info["forced_despite"] = verdict
+    pid = campaign.add_placement(scanner, targets=targets, pose=res, true_pose=true_pose,
+                                 placement_id=placement_id, ldv_sign=ldv_sign, meta=info)
+    return pid, res, verdict
+
+
+# ---------------------------------------------------------------------- aiming
+def aim_placement(campaign, placement_id, *, max_incidence_deg: float = 75.0, engine: str = "auto"):
+    """Aim a registered placement at every measurement point, against the campaign's own mesh.
+
+    Returns
+    -------
+    AimResult, ScanList
+    """
+    if str(placement_id) not in campaign.placements:
+        known = ", ".join(campaign.placements) or "none"
+        raise InputError(f"no placement {str(placement_id)!r} in this campaign (placements: {known})")
+    pl = campaign.placements[str(placement_id)]
+    if pl.pose is None:
+        raise InputError(f"placement {pl.placement_id!r} has no estimated pose; register it first")
+    if not len(campaign.point_ids):
+        raise InputError("the campaign has no measurement points")
+    ar = aim(pl.scanner, pl.pose, campaign.points, normals=campaign.normals, mesh=campaign.mesh,
+             max_incidence_deg=max_incidence_deg, engine=engine)
+    return ar, make_scan_list(ar, campaign.point_ids)
+
+
+def aim_lines(placement_id: str, ar) -> str:
+    """One line on an aim: how many points are usable, why the others are not, the input and incidence span."""
+    inc = ar.incidence_deg[ar.ok] if ar.ok.any() else np.array([np.nan])
+    why = {"hidden behind the structure": int((~ar.visible).sum()),
+           "outside the scanner limits": int((~ar.within_limits).sum()),
+           "grazing": int((ar.incidence_deg > ar.max_incidence_deg).sum())}
+    skipped = ", ".join(f"{k} {w}" for w, k in why.items() if k)
+    text = f"{placement_id}: {int(ar.ok.sum())} of {len(ar)} points ok" + (f" ({skipped})" if skipped else "")
+    if len(ar):
+        text += (f"; inputs within [{ar.inputs[:, 0].min():.2f}, {ar.inputs[:, 0].max():.2f}] x "
+                 f"[{ar.inputs[:, 1].min():.2f}, {ar.inputs[:, 1].max():.2f}] {ar.input_unit}")
+    if np.isfinite(inc).any():
+        text += f"; incidence {np.nanmin(inc):.1f}-{np.nanmax(inc):.1f} deg"
+    return text
+
+
+# ---------------------------------------------------------------------- report
+def stored_placement_row(placement, truth=None) -> dict:
+    """A :func:`~sldv_core.report.pose_table` row from a stored placement (its pose diagnostics)."""
+    from .report import pose_error
+
+    d = placement.diagnostics or {}
+    pose = placement.pose
+    std = np.asarray(d.get("std") or [np.nan] * 6, dtype=float)
+    targets = d.get("targets") or []
+    err = pose_error(pose, truth) if truth is not None else {"translation_mm": np.nan, "rotation_deg": np.nan,
+                                                             "mahalanobis": np.nan}
+    return {"placement": placement.placement_id, "targets": sum(1 for t in targets if not t.get("outlier")),
+            "rms": float(d.get("rms_residual_input", np.nan)), "T": np.asarray(pose.translation, dtype=float),
+            "T_std": std[3:], "rot_std_deg": float(np.degrees(np.linalg.norm(std[:3]))),
+            "dT": err["translation_mm"], "dR": err["rotation_deg"], "maha": err["mahalanobis"]}
+
+
+def campaign_report(campaign, fusion, *, truth=None, title: str = "sldv campaign report", header=(),
+                    aim_text=(), files=()) -> str:
+    """The text report of a fused campaign: placements, aiming, fusion (and the error against ``truth``).
+
+    ``header``, ``aim_text`` and ``files`` are extra lines for those sections
+    (the demo adds the simulation's details and the truth's poses).
+    """
+    from . import __version__
+
+    pls = [campaign.placements[p] for p in campaign.placements]
+    rows = [stored_placement_row(p, p.true_pose if truth is not None else None) for p in pls]
+    n_meas = getattr(campaign, "n_measurements", None)
+    if n_meas is None:
+        n_meas = len(campaign.measurements)
+    text, _ = fusion_summary(fusion, truth, point_ids=campaign.point_ids)
+    lines = [title, "=" * len(title),
+             f"sldv {__version__}, {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M:%S} UTC", *header, "",
+             f"campaign: {campaign.name or '(unnamed)'}; {len(campaign.point_ids)} measurement points, "
+             f"{len(pls)} placements, {n_meas} measurements",
+             "LDV sign (+1: motion toward the head reads positive): "
+             + ", ".join(f"{p.placement_id} {p.ldv_sign:+d}" for p in pls), "",
+             "Head placements (pose method ml" + ("; dT, dR = error of the estimate vs the true pose;"
+                                                  if truth is not None else ")"),
+             *(["Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)"]
+               if truth is not None else []),
+             pose_table(rows)]
+    if aim_text:
+        lines += ["", *aim_text]
+    freq = getattr(fusion, "frequency_hz", None)
+    at = "" if freq is None or not len(freq) else (f" at {freq[0]:g} Hz" if len(freq) == 1 else
+                                                   f", {len(freq)} lines {freq[0]:g}-{freq[-1]:g} Hz (first shown)")
+    lines += ["", f"Fusion ({len(fusion.sign)} placements{at}, weighted least squares, uncertainty from LDV noise "
+              "and pose covariances)", text]
+    if files:
+        lines += ["", "Files", *files]
+    return "\n".join(lines) + "\n"
