@@ -101,7 +101,7 @@ def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tupl
     --------
     >>> plate = TriangleMesh([[0, 0, 0], [100, 0, 0], [100, 50, 0], [0, 50, 0]], [[0, 1, 2], [0, 2, 3]])
     >>> pts, nrm = grid_points(plate, 10.0)
-    >>> 40 <= len(pts) <= 60, np.abs(nrm[:, 2]).min()
+    >>> 40 <= len(pts) <= 60, float(np.abs(nrm[:, 2]).min())
     (True, 1.0)
     """
     h = v.positive(spacing_mm, "grid spacing (mm)")
