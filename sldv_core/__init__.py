@@ -33,6 +33,8 @@ from .exceptions import (
     TooFewTargetsError,
 )
 from .fusion import SIGN_CONVENTION, FusionResult, LineFuser, fuse, line_of_sight, pose_direction_covariance
+from .geometry import Geometry, read_geometry
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
@@ -76,6 +78,14 @@ __all__ = [
     "Measurement",
     "export_uff",
     "SimulatedRig",
+    # the user's structure
+    "Geometry",
+    "read_geometry",
+    "ModeSet",
+    "read_modes",
+    "mac",
+    "correlate",
+    "CorrelationResult",
     # errors and warnings
     "SLDVError",
     "InputError",
