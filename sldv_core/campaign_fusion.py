@@ -19,7 +19,7 @@ import numpy as np
 from .exceptions import InputError
 from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
 
-__all__ = ["fuse_campaign", "fusion_inputs"]
+__all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,8 @@ def fusion_inputs(campaign, placement_ids, inputs) -> tuple[np.ndarray, np.ndarr
 
 
 def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, max_condition: float = 100.0,
-                  v_sigma=None, lines_per_block: int = 256, store: bool = False, progress=None) -> FusionResult:
+                  v_sigma=None, lines_per_block: int = 256, store: bool = False, keep_velocity: bool = True,
+                  progress=None) -> FusionResult:
     """Fuse a campaign's line-of-sight spectra into the 3D ODS of every measurement point.
 
     Parameters
@@ -118,8 +119,12 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
     lines_per_block : int
         Frequency lines read and fused at a time (bounds the memory used).
     store : bool
-        Write the result into the campaign file, block by block (replacing an
-        earlier one); the campaign must be open for writing.
+        Write the result into the campaign, block by block (it replaces an
+        earlier one when committed at the end); read it back with :func:`load_fusion`.
+    keep_velocity : bool
+        Return the velocity of every line. With ``store=True`` and
+        ``keep_velocity=False`` the result's ``velocity`` is None (it is in the
+        file), so memory stays at about one block whatever the campaign's size.
     progress : callable, optional
         ``progress(lines_done, n_lines)`` after each block.
 
@@ -160,68 +165,139 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         raise InputError(f"lines_per_block must be a positive integer; got {lines_per_block!r}")
     if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
         raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+    if not store and not keep_velocity:
+        raise InputError("keep_velocity=False needs store=True (the velocity would be lost)")
     pids = _placements(campaign, placement_ids, int(min_heads))
     if v_sigma is None:
         v_sigma = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
+    if store and hasattr(campaign, "check_writable"):
+        campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
-    fuser = writer = velocity = freq_all = None
-    pieces, done = [], 0
+    freq_all = _frequency_axis(campaign, pids)
+    fuser = writer = velocity = None
+    done = 0
     for block in _blocks(campaign, pids, int(lines_per_block)):
         sl = block.lines
-        n_block = block.values.shape[2]
-        freq = np.asarray(block.frequency_hz, dtype=float)
         if fuser is None:
             e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
             fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
                               sign=signs, min_heads=int(min_heads))
-            if len(freq) != n_block:  # the whole axis: the result can be laid out at once
-                freq_all = freq
-                velocity = np.empty((len(point_ids), 3, len(freq)), dtype=complex)
+            if keep_velocity:
+                velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
             if store:
-                writer = _writer(campaign, pids, point_ids, freq_all, fuser)
+                writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
+                                                point_arrays=fuser.parts(),
+                                                info=_info(fuser, v_sigma, lines_per_block))
         vel = fuser.apply(block.values)
         if velocity is not None:
             velocity[:, :, sl] = vel
-        else:
-            pieces.append((freq, vel))
         if writer is not None:
             writer.write_block(sl, {"velocity": vel})
-        done += n_block
+        done += block.values.shape[2]
         if progress is not None:
-            progress(done, None if freq_all is None else len(freq_all))
+            progress(done, len(freq_all))
     if fuser is None:
         raise InputError("no measurements to fuse")
-    if velocity is None:
-        freq_all = np.concatenate([f for f, _ in pieces])
-        velocity = np.concatenate([p for _, p in pieces], axis=2)
-        del pieces
-    result = fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
     if writer is not None:
-        if result.covariance is not None:
-            writer_arrays = {"covariance": result.covariance}
-            if result.covariance_imag is not None:
-                writer_arrays["covariance_imag"] = result.covariance_imag
-            _put_point_arrays(writer, writer_arrays)
         writer.commit()
-    return result
+    return fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
 
 
-def _info(fuser: LineFuser) -> dict:
-    return {"max_condition": fuser.max_condition, "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(),
-            "convention": FusionResult.__dataclass_fields__["convention"].default}
+def _frequency_axis(campaign, pids) -> np.ndarray:
+    """The campaign's frequency axis (``iter_stack`` checks that every measurement shares it)."""
+    for pid in pids:
+        measured = campaign.measured_points(pid)
+        if measured:
+            m = campaign.measurement(pid, next(iter(measured)))
+            if m.frequency_hz is None:
+                raise InputError("fusion needs spectra (measurements with frequency_hz); found time series")
+            return np.asarray(m.frequency_hz, dtype=float)
+    raise InputError("no measurements to fuse")
 
 
-def _writer(campaign, pids, point_ids, freq, fuser: LineFuser):
-    if not hasattr(campaign, "fusion_writer"):
-        raise InputError("this campaign cannot store a fused result (its file format predates stored fusion)")
-    if freq is None:
-        raise InputError("storing needs the campaign's whole frequency axis up front")
-    return campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq,
-                                  point_arrays={"condition": fuser.condition, "fused": fuser.fused,
-                                                "n_heads": fuser.n_measured}, info=_info(fuser))
+def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
+    """The fused result stored in a campaign (by ``fuse_campaign(store=True)`` or ``sldv fuse``).
+
+    Parameters
+    ----------
+    campaign : Campaign
+    lines : slice
+        Frequency lines to read (default: all). The covariance's pose term
+        uses the mean square motion over these lines.
+
+    Raises
+    ------
+    InputError
+        The campaign holds no fused result.
+    """
+    f = campaign.fusion() if hasattr(campaign, "fusion") else None
+    if f is None:
+        where = f" in {campaign.path}" if getattr(campaign, "path", None) else ""
+        raise InputError(f"no fused result{where}; run `sldv fuse` (fuse_campaign(..., store=True)) first")
+    info = f.info or {}
+    fz = LineFuser.from_parts(f.point_arrays, sign=info.get("sign", 1.0),
+                              max_condition=info.get("max_condition", 100.0),
+                              min_heads=info.get("min_heads", MIN_HEADS))
+    velocity = f.read("velocity", lines)
+    fz.observe(velocity)
+    return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
 
 
-def _put_point_arrays(writer, arrays: dict) -> None:
-    put = getattr(writer, "put_point_arrays", None)
-    if put is not None:
-        put(arrays)
+def _info(fuser: LineFuser, v_sigma, lines_per_block) -> dict:
+    sig = None if v_sigma is None else np.asarray(v_sigma, dtype=float).tolist()
+    return {"method": "sldv fuse_campaign: weighted least squares per point", "max_condition": fuser.max_condition,
+            "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(), "v_sigma_mm_s": sig,
+            "convention": FusionResult.__dataclass_fields__["convention"].default,
+            "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block)}
+
+
+ODS_CSV_HEADER = ("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,vy_im,vz_re,vz_im,"
+                  "sx_re,sy_re,sz_re,condition,n_heads,fused")
+
+
+def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
+    """The fused velocity (n_points, 3, n_lines) in the campaign's point order (NaN where not fused).
+
+    A result stored before more points were added covers fewer points: those rows are NaN.
+    """
+    if fusion.velocity is None:
+        raise InputError("the fused result's velocity is not in memory; read it with load_fusion()")
+    vel = fusion.velocity if fusion.velocity.ndim == 3 else fusion.velocity[:, :, None]
+    ids = list(campaign.point_ids)
+    if fusion.point_ids is None or list(fusion.point_ids) == ids:
+        return vel
+    row = {p: i for i, p in enumerate(fusion.point_ids)}
+    out = np.full((len(ids), 3, vel.shape[2]), np.nan + 0j)
+    for i, p in enumerate(ids):
+        if p in row:
+            out[i] = vel[row[p]]
+    return out
+
+
+def ods_csv(campaign, fusion: FusionResult) -> str:
+    """The fused ODS as CSV text: one row per point and frequency line (header :data:`ODS_CSV_HEADER`).
+
+    Velocities in mm/s (real and imaginary parts, structure frame), ``s*_re``
+    the 1-sigma uncertainty of the real parts (empty without a covariance),
+    empty velocity fields where the point was not fused.
+    """
+    vel = ods_at_campaign_points(campaign, fusion)
+    freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(vel.shape[2])
+    index = {p: i for i, p in enumerate(fusion.point_ids or campaign.point_ids)}
+    pts = np.asarray(campaign.points, dtype=float)
+    sd = None if fusion.covariance is None else np.sqrt(np.einsum("pii->pi", fusion.covariance))
+    out = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
+
+    def num(x):
+        return "" if not np.isfinite(x) else repr(float(x))
+
+    for i, p in enumerate(campaign.point_ids):
+        j = index.get(p)
+        head = f"{p},{num(pts[i, 0])},{num(pts[i, 1])},{num(pts[i, 2])}"
+        tail = ("," * 3 + ",,0" if j is None else
+                f"{','.join(num(x) for x in (sd[j] if sd is not None else [np.nan] * 3))},{num(fusion.condition[j])},"
+                f"{int(fusion.n_heads[j])},{int(bool(fusion.fused[j]))}")
+        for k, f in enumerate(freq):
+            z = vel[i, :, k]
+            out.append(f"{head},{float(f)!r},{','.join(num(c) for x in z for c in (x.real, x.imag))},{tail}")
+    return "\n".join(out) + "\n"

@@ -84,6 +84,14 @@ class DuplicateMeasurementError(InputError):
     """A measurement of this (placement, point) is already in the campaign."""
 
 
+class ImplausiblePoseError(InputError):
+    """A pose fit that the data do not support (refused unless forced); ``result`` is the PoseResult."""
+
+    def __init__(self, message: str, *, result=None):
+        super().__init__(message)
+        self.result = result
+
+
 class MissingDependencyError(SLDVError, ImportError):
     """An optional package (VTK, pyuff, pymodbus, pyvista) is needed for this and is not installed."""
 

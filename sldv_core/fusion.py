@@ -110,9 +110,11 @@ class FusionResult:
 
     Attributes
     ----------
-    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines)
+    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
         Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
-        complex like ``v_los``; NaN where the point was not fused.
+        complex like ``v_los``; NaN where the point was not fused. None when
+        ``fuse_campaign(store=True, keep_velocity=False)`` left it in the
+        campaign file (read it with ``load_fusion``).
     condition : ndarray, shape (n_points,)
         Condition number of ``E`` (rows: the directions of the heads that
         measured the point); ``inf`` when singular or fewer than 3 heads.
@@ -140,6 +142,8 @@ class FusionResult:
         :func:`~sldv_core.campaign_fusion.fuse_campaign`).
     frequency_hz : ndarray, shape (n_lines,), or None
         The frequency of each line (from a campaign).
+    min_heads : int
+        Points measured by fewer heads were not fused.
     """
 
     velocity: np.ndarray
@@ -154,6 +158,7 @@ class FusionResult:
     convention: str = SIGN_CONVENTION
     point_ids: list | None = None
     frequency_hz: np.ndarray | None = None
+    min_heads: int = MIN_HEADS
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
@@ -253,7 +258,7 @@ def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fus
 def _moment(motion: np.ndarray) -> np.ndarray:
     """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
     m = np.where(np.isfinite(motion), motion, 0.0)
-    return np.einsum("pil,pjl->pij", m, m)
+    return np.matmul(m, np.swapaxes(m, 1, 2))
 
 
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
@@ -410,6 +415,7 @@ class LineFuser:
         self._et = et
         self._lines = 0
         self._moments: list | None = None
+        self._complex = False
         if measured is not None:
             self.set_measured(measured)
 
@@ -462,12 +468,59 @@ class LineFuser:
         else:
             vel = np.matmul(self.estimator, y)
         vel[~self.fused] = np.nan
+        self.observe(vel)
+        return vel
+
+    def observe(self, velocity) -> None:
+        """Count a block of fused velocity (n_points, 3, b) into the covariance (done by :meth:`apply`).
+
+        Only needed to rebuild a result from stored velocity (:meth:`from_parts`).
+        """
+        vel = np.asarray(velocity)
+        self._complex = self._complex or np.iscomplexobj(vel)
         if self._ecov is not None:  # the pose term of the covariance needs the mean square motion
             parts = [vel.real, vel.imag] if np.iscomplexobj(vel) else [vel]
             moments = [_moment(p) for p in parts]
             self._moments = moments if self._moments is None else [a + b for a, b in zip(self._moments, moments)]
-        self._lines += y.shape[2]
-        return vel
+        self._lines += vel.shape[2]
+
+    def parts(self) -> dict:
+        """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
+        out = {"measured": self.measured, "condition": self.condition, "fused": self.fused,
+               "n_heads": self.n_measured, "estimator": np.ascontiguousarray(self.estimator)}
+        if self._var_v is not None:
+            out["var_v"] = self._var_v
+        if self._ecov is not None:
+            out["e_cov"] = np.ascontiguousarray(self._ecov)
+        return out
+
+    @classmethod
+    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> "LineFuser":
+        """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
+        try:
+            measured = np.asarray(parts["measured"], dtype=bool)
+            est = np.asarray(parts["estimator"], dtype=float)
+            cond = np.asarray(parts["condition"], dtype=float)
+            fused = np.asarray(parts["fused"], dtype=bool)
+        except KeyError as exc:
+            raise InputError(f"stored fusion lacks its {exc.args[0]!r} array") from None
+        n_points, n_heads = measured.shape
+        if est.shape != (n_points, 3, n_heads) or cond.shape != (n_points,) or fused.shape != (n_points,):
+            raise ShapeMismatchError(f"stored fusion arrays disagree in shape: measured {measured.shape}, "
+                                     f"estimator {est.shape}, condition {cond.shape}, fused {fused.shape}")
+        fz = cls.__new__(cls)
+        fz.n_points, fz.n_heads, fz.min_heads = n_points, n_heads, int(min_heads)
+        fz.max_condition = float(max_condition)
+        fz.sign = np.broadcast_to(np.asarray(sign, dtype=float), (n_heads,)).copy()
+        fz.measured, fz.n_measured, fz.condition, fz.fused = measured, measured.sum(axis=1), cond, fused
+        fz.estimator = est
+        fz._a_t = np.moveaxis(est, 0, -1)
+        fz._var_v = None if parts.get("var_v") is None else np.asarray(parts["var_v"], dtype=float)
+        fz._ecov = None if parts.get("e_cov") is None else np.asarray(parts["e_cov"], dtype=float)
+        if fz._ecov is not None and fz._var_v is None:
+            fz._var_v = np.zeros((n_points, n_heads))
+        fz._sig2, fz._et, fz._lines, fz._moments, fz._complex = None, None, 0, None, False
+        return fz
 
     def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
         """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
@@ -478,7 +531,7 @@ class LineFuser:
             zero = np.zeros((self.n_points, 3, 3))
             moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
             cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
-            if np.iscomplexobj(velocity):
+            if self._complex:
                 cov_im = _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
         reasons = [""] * self.n_points
         for i in np.flatnonzero(~fused):
@@ -491,7 +544,7 @@ class LineFuser:
         return FusionResult(
             velocity=velocity, condition=cond, fused=fused, n_heads=count, reason=reasons, covariance=cov,
             covariance_imag=cov_im, sign=self.sign.copy(), max_condition=self.max_condition,
-            point_ids=None if point_ids is None else [str(p) for p in point_ids],
+            point_ids=None if point_ids is None else [str(p) for p in point_ids], min_heads=self.min_heads,
             frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
             _estimator=self.estimator, _var_v=self._var_v, _e_cov=self._ecov,
         )

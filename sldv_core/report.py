@@ -99,12 +99,14 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
     of shape (n, 3) (complex); ``truth`` (n, 3) complex or None. Returns the text and
     the numbers. ``point_ids`` name the points in the list of those not fused.
     """
-    vel = fusion.velocity if fusion.velocity.ndim == 2 else fusion.velocity[:, :, 0]
+    vel = None if fusion.velocity is None else (fusion.velocity if fusion.velocity.ndim == 2
+                                                 else fusion.velocity[:, :, 0])
     ok = fusion.fused
-    n = len(vel)
+    n = len(ok)
     cond = fusion.condition[ok]
     stats_: dict = {"n_points": n, "n_fused": int(ok.sum())}
-    lines = [f"fused: {int(ok.sum())} of {n} points (need 3 heads, condition number <= {fusion.max_condition:g})"]
+    need = getattr(fusion, "min_heads", 3)
+    lines = [f"fused: {int(ok.sum())} of {n} points (need {need} heads, condition number <= {fusion.max_condition:g})"]
     if cond.size:
         lines.append(f"condition number of E: min {cond.min():.3g}, median {np.median(cond):.3g}, "
                      f"max {cond.max():.3g}")
@@ -119,7 +121,7 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
         sd = np.sqrt(np.einsum("pii->pi", fusion.covariance[ok]))
         lines.append("1-sigma uncertainty (real part), median over points: "
                      f"x {np.median(sd[:, 0]):.3g}, y {np.median(sd[:, 1]):.3g}, z {np.median(sd[:, 2]):.3g} mm/s")
-    if truth is not None and ok.any():
+    if truth is not None and vel is not None and ok.any():
         t = np.asarray(truth)[ok]
         d = vel[ok] - t
         err = np.sqrt((np.abs(d) ** 2).sum(axis=1))

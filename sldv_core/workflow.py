@@ -25,7 +25,7 @@ from scipy import stats
 
 from . import _validation as v
 from .aiming import aim, make_scan_list
-from .exceptions import FileFormatError, InputError
+from .exceptions import FileFormatError, ImplausiblePoseError, InputError
 from .mesh import TriangleMesh
 from .pose import estimate_pose
 from .report import fusion_summary, pose_table
@@ -132,7 +132,8 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
 
     Exactly one of ``points_csv`` (id,x,y,z), ``from_nodes`` (the geometry's
     nodes, ids = node numbers) or ``grid_mm`` (a grid over the surface).
-    Normals are those of the nearest surface triangle (None for a wireframe).
+    Normals are those of the nearest surface triangle, or at nodes the mean
+    of their triangles' (None for a wireframe).
 
     Returns
     -------
@@ -156,6 +157,8 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
         ids, pts = read_points_csv(points_csv)
     if mesh is None or mesh.n_faces == 0:
         return ids, pts, None
+    if from_nodes and len(mesh.vertices) == len(pts) and np.array_equal(mesh.vertices, pts):
+        return ids, pts, mesh.vertex_normals()  # a node's normal: the mean of its triangles'
     from ._visibility import closest_face
 
     faces, _ = closest_face(mesh, pts)
@@ -212,15 +215,17 @@ def register_placement(campaign, scanner: Scanner, targets: TargetSet, *, placem
 
     Raises
     ------
-    InputError
-        The fit is implausible (see :func:`pose_verdict`) and ``force`` is false; nothing is stored.
+    ImplausiblePoseError
+        The fit is implausible (see :func:`pose_verdict`) and ``force`` is false; nothing is
+        stored, the error's ``result`` is the fit.
     """
     if placement_id is not None and str(placement_id) in campaign.placements:
         raise InputError(f"placement id {str(placement_id)!r} already exists")
     res = estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, input_sigma=input_sigma)
     verdict = pose_verdict(res, input_sigma=input_sigma, max_residual_mm=max_residual_mm)
     if verdict and not force:
-        raise InputError(f"implausible pose fit: {verdict}; check the targets (or store it anyway with --force)")
+        raise ImplausiblePoseError(f"implausible pose fit: {verdict}; check the targets (or store it anyway with "
+                                   "--force)", result=res)
     info = dict(meta or {})
     if verdict:
         info["forced_despite"] = verdict

@@ -23,6 +23,12 @@ _SUBCOMMANDS = [
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
     ("geometry", "geometry", "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds", None),
+    ("campaign", "campaign", "create a campaign file (new) and register head placements (add-placement)", None),
+    ("aim", "aim", "write a placement's scan list: the visible measurement points, in path order", None),
+    ("fuse", "fuse", "fuse the line-of-sight spectra into the 3D ODS, stored in the campaign file", None),
+    ("export", "export", "export the stored fused ODS to UFF or CSV", "uff"),
+    ("info", "info", "print the state of a campaign file", None),
+    ("report", "report", "print the report of a fused campaign (poses, coverage, fusion diagnostics)", None),
 ]
 
 

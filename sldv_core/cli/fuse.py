@@ -1,0 +1,61 @@
+"""Fuse the campaign's line-of-sight spectra into the 3D ODS and store it in the campaign file.
+
+Every placement (or those given with --placements) must be registered and
+scanned; the lines of sight come from each measurement's scanner inputs and
+the placement's pose, the uncertainty from the LDV noise (--ldv-sigma, or
+the campaign's ldv_sigma_mm_s) and the pose covariances. The readings are
+streamed in blocks of frequency lines and the result is written block by
+block, replacing an earlier one when complete. Read it with `sldv export`
+or `sldv report`.
+
+Examples:
+  sldv fuse run.sldv
+  sldv fuse run.sldv --min-heads 4 --max-condition 50 --placements P1,P2,P3,P4
+"""
+
+from __future__ import annotations
+
+import sys
+
+NAME = "fuse"
+HELP = "fuse the line-of-sight spectra into the 3D ODS and store it in the campaign file"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
+    p.add_argument("--min-heads", type=int, default=3, metavar="N",
+                   help="fuse points measured by at least N placements (default: 3)")
+    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
+                   help="leave out points whose direction matrix has a larger condition number (default: 100)")
+    p.add_argument("--placements", metavar="P1,P2,...", help="placements to fuse (default: all)")
+    p.add_argument("--ldv-sigma", type=float, metavar="MM_S",
+                   help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)")
+    p.add_argument("--lines-per-block", type=int, default=256, metavar="N",
+                   help="frequency lines fused at a time (bounds memory; default: 256)")
+
+
+def run(args) -> int:
+    from ..campaign_fusion import fuse_campaign
+    from ._campaign_files import open_campaign
+
+    pids = None if args.placements is None else [p.strip() for p in args.placements.split(",") if p.strip()]
+    with open_campaign(args.campaign) as camp:
+        res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads, max_condition=args.max_condition,
+                            v_sigma=args.ldv_sigma, lines_per_block=args.lines_per_block, store=True,
+                            keep_velocity=False)
+    n_lines = len(res.frequency_hz)
+    print(res.summary())
+    print(f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
+          f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.fuse``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""Print the report of a fused campaign: poses, coverage of each placement, fusion diagnostics.
+
+The report `sldv demo` writes, without the comparison with a known truth
+(a real campaign has none): per placement the pose, its uncertainty and
+residuals and how many points it measured; then the fused result's
+conditioning, the points not fused and why, and the median uncertainty.
+
+Examples:
+  sldv report run.sldv
+  sldv report run.sldv --out report.txt
+"""
+
+from __future__ import annotations
+
+import sys
+
+NAME = "report"
+HELP = "print the report of a fused campaign (poses, coverage, fusion diagnostics)"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("campaign", metavar="RUN.sldv", help="campaign file (fused with `sldv fuse`)")
+    p.add_argument("--out", metavar="FILE", help="also write the report to FILE")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from .._atomic import atomic_write_text
+    from ..campaign_fusion import load_fusion
+    from ..workflow import campaign_report
+    from ._campaign_files import open_campaign
+
+    with open_campaign(args.campaign, readonly=True) as camp:
+        fusion = load_fusion(camp, lines=slice(0, 1))  # the report shows the first line
+        n_lines = len(camp.fusion().frequency_hz) if hasattr(camp, "fusion") else 1
+        coverage = ["Measurements", *(f"{pid}: {len(camp.measured_points(pid))} of {len(camp.point_ids)} points "
+                                      f"measured" for pid in camp.placements)]
+        text = campaign_report(camp, fusion, aim_text=coverage,
+                               files=[f"campaign file: {args.campaign}",
+                                      f"fused result: {n_lines} frequency line{'s' if n_lines != 1 else ''}"])
+    if args.out:
+        atomic_write_text(Path(args.out), text)
+    print(text, end="")
+    return 0
+
+
+def main(argv=None) -> int:
+    """Run this subcommand alone: ``python -m sldv_core.cli.report``."""
+    from ._standalone import standalone
+
+    return standalone(sys.modules[__name__], argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
