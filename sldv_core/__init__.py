@@ -7,10 +7,12 @@ from __future__ import annotations
 
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
-from .campaign import Campaign, Measurement, Placement
+from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
 from .campaign_fusion import fuse_campaign
 from .exceptions import (
     CalibrationWarning,
+    CampaignLockedError,
+    CampaignWriteError,
     ControllerConnectionError,
     ControllerError,
     ControllerTimeout,
@@ -27,6 +29,7 @@ from .exceptions import (
     MissingRangesError,
     ModbusExceptionError,
     NonFiniteError,
+    ReadOnlyCampaignError,
     RegisterMapError,
     SLDVError,
     SLDVWarning,
@@ -77,6 +80,9 @@ __all__ = [
     "Campaign",
     "Placement",
     "Measurement",
+    "StackBlock",
+    "StoredFusion",
+    "FusionWriter",
     "export_uff",
     "SimulatedRig",
     # the user's structure
@@ -102,6 +108,9 @@ __all__ = [
     "ImplausiblePoseError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",

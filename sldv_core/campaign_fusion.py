@@ -12,8 +12,6 @@ back to the campaign file as it is made.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from .exceptions import InputError
@@ -22,23 +20,8 @@ from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_dire
 __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
 
 
-@dataclass(frozen=True)
-class _Block:
-    lines: slice
-    frequency_hz: np.ndarray
-    values: np.ndarray
-    inputs: np.ndarray
-
-
 def _blocks(campaign, pids: list, lines_per_block: int):
-    """Blocks of the stack: the campaign's streaming reader when it has one, else slices of ``stack()``."""
-    if hasattr(campaign, "iter_stack"):
-        yield from campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
-        return
-    values, inputs, freq = campaign.stack(placement_ids=pids)
-    for start in range(0, len(freq), lines_per_block):
-        sl = slice(start, min(start + lines_per_block, len(freq)))
-        yield _Block(sl, freq, values[:, :, sl], inputs)
+    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
 
 
 def _placements(campaign, placement_ids, min_heads: int) -> list:
@@ -170,7 +153,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
     pids = _placements(campaign, placement_ids, int(min_heads))
     if v_sigma is None:
         v_sigma = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
-    if store and hasattr(campaign, "check_writable"):
+    if store:
         campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
     freq_all = _frequency_axis(campaign, pids)
@@ -230,7 +213,7 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
     InputError
         The campaign holds no fused result.
     """
-    f = campaign.fusion() if hasattr(campaign, "fusion") else None
+    f = campaign.fusion()
     if f is None:
         where = f" in {campaign.path}" if getattr(campaign, "path", None) else ""
         raise InputError(f"no fused result{where}; run `sldv fuse` (fuse_campaign(..., store=True)) first")
@@ -297,7 +280,9 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
         tail = ("," * 3 + ",,0" if j is None else
                 f"{','.join(num(x) for x in (sd[j] if sd is not None else [np.nan] * 3))},{num(fusion.condition[j])},"
                 f"{int(fusion.n_heads[j])},{int(bool(fusion.fused[j]))}")
+        fused = j is not None and bool(fusion.fused[j])
         for k, f in enumerate(freq):
             z = vel[i, :, k]
-            out.append(f"{head},{float(f)!r},{','.join(num(c) for x in z for c in (x.real, x.imag))},{tail}")
+            comps = ",".join(num(c) for x in z for c in (x.real, x.imag)) if fused else ",,,,,"
+            out.append(f"{head},{float(f)!r},{comps},{tail}")
     return "\n".join(out) + "\n"

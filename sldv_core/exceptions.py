@@ -19,8 +19,12 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "ImplausiblePoseError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",
@@ -90,6 +94,18 @@ class ImplausiblePoseError(InputError):
     def __init__(self, message: str, *, result=None):
         super().__init__(message)
         self.result = result
+
+
+class CampaignWriteError(SLDVError, OSError):
+    """A campaign file cannot be written (read-only, locked by another writer, disk full...)."""
+
+
+class ReadOnlyCampaignError(CampaignWriteError, PermissionError):
+    """The campaign is open read-only, or the user may not write its file (or roll back its journal)."""
+
+
+class CampaignLockedError(CampaignWriteError):
+    """Another process held the campaign file's write lock for longer than the wait allows."""
 
 
 class MissingDependencyError(SLDVError, ImportError):

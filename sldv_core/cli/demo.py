@@ -157,6 +157,8 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                            meta={"reference_channel": "excitation force, N (the phase reference)",
                                  "frequency_hz": rig.frequency_hz, "seed": seed,
                                  "input_sigma_V": rig.input_sigma, "ldv_sigma_mm_s": rig.ldv_sigma})
+    camp.close()  # what `sldv campaign new` leaves; the steps below open the file as the commands do
+    camp = Campaign.open(camp_path)
     engine = ray_engine()
     aims, pids = [], []
     stage = 2
@@ -185,8 +187,9 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
             stage += 1
 
     prog.stage(f"[{stage}/{n_stages}] fusion: reloading {camp_path.name} and fusing {len(pids)} placements")
+    with Campaign.open(camp_path) as stored:  # sldv fuse: v_sigma from the campaign's meta, stored in the file
+        fusion = fuse_campaign(stored, store=True)
     loaded = Campaign.load(camp_path)
-    fusion = fuse_campaign(loaded)  # sldv fuse (v_sigma from the campaign's meta)
     truth = rig.velocity(loaded.points)
     _, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)
     stage += 1

@@ -19,8 +19,9 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
     freq = 40.0 + np.arange(n_lines)
     scale = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)  # the ODS times a factor per line
     truth = rig.velocity(rig.measurement_points)[:, :, None] * scale
-    c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
-                        mesh=rig.mesh, meta={"ldv_sigma_mm_s": rig.ldv_sigma})
+    Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
+                    mesh=rig.mesh, meta={"ldv_sigma_mm_s": rig.ldv_sigma}).close()
+    c = Campaign.open(path)
     for k in range(n_heads):
         ts = rig.register(k % len(rig.heads))
         res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
@@ -116,9 +117,58 @@ def test_bad_requests_say_what_is_wrong(tmp_path):
     with pytest.raises(InputError, match=r"^placement 'P3' has no estimated pose; register it first$"):
         fuse_campaign(c)
     c.close()
-    empty = Campaign.create(tmp_path / "empty.sldv", point_ids=["1"], points=[[0, 0, 0]])
+    Campaign.create(tmp_path / "empty.sldv", point_ids=["1"], points=[[0, 0, 0]]).close()
+    empty = Campaign.open(tmp_path / "empty.sldv")
     for k in range(3):
         empty.add_placement(rig.scanner, pose=rig.heads[k])
     with pytest.raises(InputError, match="no measurements"):
         fuse_campaign(empty)
     empty.close()
+
+
+def test_stored_result_reads_back_the_same(tmp_path):
+    from sldv_core.campaign_fusion import load_fusion, ods_csv
+    from sldv_core.exceptions import ReadOnlyCampaignError
+
+    path = tmp_path / "run.sldv"
+    c, rig, truth, freq = _campaign(path, skip={(0, 7)})
+    with pytest.raises(InputError, match=r"^no fused result in .*run\.sldv; run `sldv fuse`"):
+        load_fusion(c)
+    res = fuse_campaign(c, lines_per_block=3, store=True)
+    c.close()
+    with Campaign.open(path, readonly=True) as ro:
+        back = load_fusion(ro)
+        np.testing.assert_array_equal(back.velocity, res.velocity)
+        np.testing.assert_array_equal(back.fused, res.fused)
+        np.testing.assert_allclose(back.covariance, res.covariance, rtol=1e-12)
+        np.testing.assert_allclose(back.covariance_imag, res.covariance_imag, rtol=1e-12)
+        assert back.reason == res.reason and back.sign.tolist() == res.sign.tolist()
+        assert back.point_ids == res.point_ids and back.frequency_hz.tolist() == freq.tolist()
+        one = load_fusion(ro, lines=slice(2, 3))
+        np.testing.assert_array_equal(one.velocity, res.velocity[:, :, 2:3])
+        np.testing.assert_allclose(one.covariance, res.line_covariance(2)[0], rtol=1e-12)
+        with pytest.raises(ReadOnlyCampaignError, match="read-only"):
+            fuse_campaign(ro, store=True)
+        text = ods_csv(ro, back).splitlines()
+    assert text[1].startswith("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re")
+    assert len(text) == 2 + 40 * N_LINES
+    row = text[2 + 7 * N_LINES].split(",")  # point 7 was not fused: no velocity, fused 0
+    assert row[0] == c.point_ids[7] and row[5:11] == [""] * 6 and row[-1] == "0"
+    row = text[2].split(",")
+    assert float(row[5]) == res.velocity[0, 0, 0].real and float(row[10]) == res.velocity[0, 2, 0].imag
+
+
+def test_keep_velocity_false_leaves_it_in_the_file(tmp_path):
+    from sldv_core.campaign_fusion import load_fusion
+
+    path = tmp_path / "run.sldv"
+    c, rig, truth, _ = _campaign(path)
+    lean = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=2)
+    assert lean.velocity is None and lean.summary().startswith("fused: ")
+    full = load_fusion(c)
+    ok = full.fused
+    assert np.abs(full.velocity[ok] - truth[ok]).max() < 3.0
+    np.testing.assert_allclose(lean.covariance, full.covariance, rtol=1e-12)
+    with pytest.raises(InputError, match=r"^keep_velocity=False needs store=True"):
+        fuse_campaign(c, keep_velocity=False)
+    c.close()
