@@ -210,3 +210,65 @@ def test_bad_sources_say_so_and_record_nothing(plotter, rig):
 def test_registration_needs_a_structure(plotter, rig):
     with pytest.raises(InputError, match="needs the structure drawn first"):
         plotter.sldv.register(rig.scanner, inputs=np.zeros((4, 2)))
+
+
+# ---------------------------------------------------------------------------- live controller feedback
+class _ControllerSim:
+    """``sldv controller-sim`` in a subprocess on a free loopback port; stopped by its PID."""
+
+    def __init__(self, *args):
+        import os
+        import subprocess
+
+        repo = Path(__file__).resolve().parents[2]
+        env = dict(os.environ, PYTHONPATH=str(repo))
+        self.proc = subprocess.Popen([sys.executable, "-m", "sldv_core.cli", "controller-sim", "--port", "0",
+                                      "--settle", "0", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, env=env, cwd=repo)
+        line = self.proc.stdout.readline()
+        if not line.startswith("listening on "):
+            self.proc.kill()
+            raise RuntimeError(f"controller-sim did not start: {line!r} {self.proc.stderr.read()}")
+        self.address = line.split("listening on ", 1)[1].strip()
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+
+
+@pytest.fixture()
+def controller_sim():
+    pytest.importorskip("pymodbus")
+    sim = _ControllerSim("--head", "0", "--seed", "0")
+    yield sim
+    sim.stop()
+
+
+def test_feedback_source_reads_a_live_controller_sim(plotter, rig, controller_sim):
+    from sldv_pyvista.feedback import MirrorFeedback, connect_controller
+
+    t = rig.register(0)
+    poly, ids = _named_structure(rig, t)
+    plotter.sldv.add_structure(poly, node_ids=ids)
+    _top_view(plotter, rig)
+    ctl = connect_controller(controller_sim.address)
+    try:
+        feedback = MirrorFeedback(ctl)
+        reg = plotter.sldv.register(rig.scanner, inputs=feedback, names=t.names, input_sigma=rig.input_sigma)
+        exact, _ = rig.scanner.inverse(rig.heads[0].structure_to_head(t.points))
+        for k in range(len(t)):
+            ctl.aim(*exact[k])  # the user aims the laser with the controller, then clicks the spot
+            _click(plotter, *_display(plotter, t.points[k])[:2])
+        assert feedback.reads == len(t) == len(reg)
+        np.testing.assert_allclose(reg.targets.inputs, exact, atol=1e-6)  # float32 registers
+        err = reg.result.translation - rig.heads[0].translation
+        assert (np.abs(err) < 3 * reg.result.std[3:]).all()
+    finally:
+        ctl.close()
+    # The controller gone: the next click says so and records nothing.
+    controller_sim.stop()
+    n = len(reg)
+    reg.undo()
+    _click(plotter, *_display(plotter, t.points[-1])[:2])
+    assert len(reg) == n - 1 and "the feedback source failed" in reg.status
