@@ -16,10 +16,12 @@ from __future__ import annotations
 from importlib import metadata
 from typing import Callable
 
-__all__ = ["RENDERER_GROUP", "load_renderer", "renderer_names"]
+__all__ = ["RENDERER_GROUP", "COMMAND_GROUP", "load_renderer", "renderer_names", "command_entry_points"]
 
 #: Entry-point group of the ODS renderers.
 RENDERER_GROUP = "sldv.renderers"
+#: Entry-point group of plugin subcommands: each value is a module with NAME, HELP, add_arguments, run.
+COMMAND_GROUP = "sldv.commands"
 
 
 def _entry_points(group: str) -> list:
@@ -70,3 +72,17 @@ def load_renderer(name: str = "pyvista", *, group: str = RENDERER_GROUP) -> Call
         except ImportError:
             continue
     return None
+
+
+def command_entry_points(*, group: str = COMMAND_GROUP) -> dict:
+    """``{name: entry point}`` of the plugin subcommands (the first of each name).
+
+    Examples
+    --------
+    >>> isinstance(command_entry_points(group="no.such.group"), dict)
+    True
+    """
+    out: dict = {}
+    for ep in _entry_points(group):
+        out.setdefault(ep.name, ep)
+    return out

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ from sldv_vtk import (LOS_GRAZING, LOS_HIDDEN, LOS_VISIBLE, head_polydata, lines
 from . import accessor as _accessor  # noqa: F401  (registers mesh.sldv, used for the warped surface)
 from .scene import (GRAZING_COLOR, HEAD_COLOR, HIDDEN_COLOR, LINE_COLOR, MESH_COLOR, SCALAR_NAME, TEXT_COLOR,
                     WARNING_COLOR, camera_direction, ods_arrows, plain_text_backend, pose_glyphs, screenshot,
-                    to_pyvista)
+                    temporary_beside, to_pyvista)
 
 __all__ = ["SLDVPlotter", "head_entries", "AXIS_COLORS", "ELLIPSOID_COLOR", "NOT_FUSED_COLOR"]
 
@@ -373,8 +372,7 @@ class SLDVPlotter:
         if self.ods is None:
             raise InputError("no ODS drawn: call add_ods(fusion, points) first")
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=kind, dir=path.parent)
-        os.close(fd)
+        tmp = temporary_beside(path, kind)
         start = self.ods["phase_deg"]
         report = progress if callable(progress) else (_bar if progress else None)
         try:

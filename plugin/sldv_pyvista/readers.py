@@ -16,7 +16,7 @@ import pyvista as pv
 from sldv_core import Campaign, InputError, SLDVError
 from sldv_vtk import campaign_fusion, campaign_multiblock
 
-__all__ = ["read_campaign", "read_universal", "geometry_polydata"]
+__all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structure"]
 
 
 def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 0.0, **_ignored) -> pv.MultiBlock:
@@ -63,3 +63,37 @@ def read_universal(path, *, units=None, **_ignored) -> pv.PolyData:
     if reader is None:
         raise InputError("this sldv_core has no read_geometry (UFF geometry): update sldv")
     return geometry_polydata(reader(path, units=units))
+
+
+def load_structure(path) -> tuple[pv.PolyData, np.ndarray | None]:
+    """The structure of a file as ``(PolyData, node ids or None)``: a campaign's mesh, a UFF geometry, any mesh pv reads."""
+    from pathlib import Path
+
+    from sldv_core import FileFormatError
+
+    path = Path(path)
+    if not path.exists():
+        raise FileFormatError(f"{path}: no such file")
+    if path.is_dir():
+        raise FileFormatError(f"{path}: is a directory, not a geometry file")
+    suffix = path.suffix.lower()
+    if suffix == ".sldv":
+        campaign = Campaign.load(path)
+        if campaign.mesh is None:
+            raise InputError(f"{path}: the campaign has no embedded mesh")
+        from .scene import to_pyvista
+
+        return to_pyvista(campaign.mesh), None
+    if suffix in (".unv", ".uff"):
+        poly = read_universal(path)
+        return poly, np.asarray(poly.point_data["node_id"])
+    try:
+        data = pv.read(path)
+    except Exception as exc:  # pyvista/VTK readers raise anything on a bad file: one line naming it
+        raise FileFormatError(f"{path}: cannot read it as a mesh ({type(exc).__name__}: {exc})") from None
+    if isinstance(data, pv.MultiBlock):
+        data = data.combine()
+    if not isinstance(data, pv.DataSet) or data.n_points == 0:
+        raise FileFormatError(f"{path}: holds no mesh")
+    poly = data if isinstance(data, pv.PolyData) else data.extract_surface()
+    return poly, (np.asarray(poly.point_data["node_id"]) if "node_id" in poly.point_data else None)

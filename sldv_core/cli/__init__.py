@@ -1,8 +1,11 @@
-"""The ``sldv`` command line: one subcommand per module of this package.
+"""The ``sldv`` command line: one subcommand per module of this package, plus plugin commands.
 
 Each subcommand module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
 ``run(args) -> int``. A module whose optional dependency is missing still shows
-in ``--help`` and says what to install when used.
+in ``--help`` and says what to install when used. Plugins add subcommands
+through the entry-point group ``sldv.commands`` (each value a module of the same
+shape); the plugin commands sldv knows of (:data:`_PLUGIN_COMMANDS`) show even
+when their plugin is not installed, and then say what to install.
 """
 
 from __future__ import annotations
@@ -23,6 +26,46 @@ _SUBCOMMANDS = [
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
 ]
+
+
+# Commands that plugins provide through the ``sldv.commands`` entry points: (name, help, extra).
+_PLUGIN_COMMANDS = [
+    ("view", "open the interactive viewer on a campaign or a geometry file (PyVista)", "pyvista"),
+    ("register", "register a head by clicking targets on the geometry, inputs from the controller (PyVista)",
+     "pyvista"),
+    ("render", "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)", "pyvista"),
+]
+
+
+def _plugin_commands() -> list:
+    """(name, help, extra, entry point or None): the known plugin commands, then any other installed ones."""
+    from .._plugins import command_entry_points
+
+    eps = command_entry_points()
+    known = [(name, help_, extra, eps.pop(name, None)) for name, help_, extra in _PLUGIN_COMMANDS]
+    return known + [(name, f"(plugin command from {ep.value})", None, ep) for name, ep in sorted(eps.items())]
+
+
+def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
+    if only is not None and name != only:
+        sub.add_parser(name, help=help_)
+        return
+    mod, exc = None, None
+    if ep is not None:
+        try:
+            mod = ep.load()
+        except ImportError as err:
+            exc = err
+    if mod is None:
+        install = f"pip install 'sldv[{extra}]'" if extra else "install its plugin"
+        p = sub.add_parser(name, help=f"{help_} (needs: {install})", add_help=False)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(func=_missing(name, extra, exc or "its plugin is not installed"))
+        return
+    p = sub.add_parser(name, help=getattr(mod, "HELP", help_), description=getattr(mod, "__doc__", None),
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    mod.add_arguments(p)
+    p.set_defaults(func=mod.run)
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
@@ -50,13 +93,15 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
         p.set_defaults(func=mod.run)
+    for name, help_, extra, ep in _plugin_commands():
+        _add_plugin_command(sub, name, help_, extra, ep, only)
     return parser
 
 
 def _missing(name, extra, exc):
     def run(args):
-        print(f"sldv {name}: a dependency is missing ({exc}); install it with: pip install 'sldv[{extra}]'",
-              file=sys.stderr)
+        how = f"pip install 'sldv[{extra}]'" if extra else "install the plugin that provides it"
+        print(f"sldv {name}: a dependency is missing ({exc}); install it with: {how}", file=sys.stderr)
         return 2
 
     return run
@@ -64,7 +109,7 @@ def _missing(name, extra, exc):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    names = {name for _, name, _, _ in _SUBCOMMANDS}
+    names = {name for _, name, _, _ in _SUBCOMMANDS} | {name for name, _, _ in _PLUGIN_COMMANDS}
     parser = build_parser(argv[0] if argv and argv[0] in names else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -1,0 +1,109 @@
+"""Render a campaign's fused ODS off-screen: one PNG per frequency line, optionally an animation and HTML.
+
+No display is needed (VTK uses EGL). Files are named ``ods_<F>Hz.png``
+(``.gif``/``.mp4`` with --animate, ``.html`` with --html: one self-contained
+interactive page with vtk.js, works offline) in the --out folder, each
+written atomically; their paths are printed one per line.
+
+examples:
+  sldv render run.sldv --out pictures/
+  sldv render run.sldv --out pictures/ --frequency 45 --phase 90 --animate gif --window-size 800x600
+  sldv render run.sldv --out share/ --html
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from sldv_core import InputError
+
+NAME = "render"
+HELP = "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (.sldv) with registered placements and spectra")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures (made if missing)")
+    p.add_argument("--frequency", type=float, nargs="+", metavar="F",
+                   help="frequency lines to draw, Hz (the nearest line; default: every line)")
+    p.add_argument("--phase", type=float, default=0.0, metavar="DEG", help="phase of the snapshot, degrees")
+    p.add_argument("--animate", choices=("gif", "mp4"), help="also write one ODS cycle as an animation")
+    p.add_argument("--frames", type=int, default=36, metavar="N", help="frames per animation cycle (default 36)")
+    p.add_argument("--window-size", default="1280x800", metavar="WxH", help="picture size, pixels (default 1280x800)")
+    p.add_argument("--style", choices=("arrows", "surface"), default="arrows",
+                   help="arrows at the points (default) or the warped surface coloured by |v|")
+    p.add_argument("--html", action="store_true", help="also write a self-contained interactive HTML scene")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def window_size(text: str) -> tuple[int, int]:
+    """``"WxH"`` as ``(W, H)``, at least 16 x 16."""
+    try:
+        w, h = (int(x) for x in str(text).lower().split("x"))
+    except ValueError:
+        raise InputError(f"--window-size must be WIDTHxHEIGHT in pixels, e.g. 1280x800; got {text!r}") from None
+    if w < 16 or h < 16 or w > 8192 or h > 8192:
+        raise InputError(f"--window-size must be between 16x16 and 8192x8192; got {text!r}")
+    return w, h
+
+
+def export_html(plotter, path: Path) -> Path:
+    """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
+    from .scene import temporary_beside
+
+    tmp = temporary_beside(path, ".html")
+    try:
+        plotter.trame.export_html(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def render_campaign(campaign_path, out, *, frequencies=None, phase_deg: float = 0.0, animate: str | None = None,
+                    frames: int = 36, size=(1280, 800), style: str = "arrows", html: bool = False,
+                    progress=False) -> list[Path]:
+    """What ``sldv render`` does, as a function; returns the files written."""
+    import pyvista as pv
+
+    from .campaign_scene import load_fused, select_lines, show_campaign
+    from .scene import prefer_egl_without_display
+
+    campaign, fusion, freq = load_fused(campaign_path)
+    lines = select_lines(freq, frequencies)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out must be a folder; {out} is a file")
+    out.mkdir(parents=True, exist_ok=True)
+    prefer_egl_without_display()
+    written = []
+    for k in lines:
+        stem = f"ods_{freq[k]:g}Hz"
+        plotter = pv.Plotter(off_screen=True, window_size=size)
+        try:
+            plotter.set_background("white")
+            show_campaign(plotter, campaign, fusion, line=k, phase_deg=phase_deg, style=style, frequency_hz=freq[k])
+            written.append(plotter.sldv.screenshot(out / f"{stem}.png"))
+            if animate:
+                written.append(plotter.sldv.animate_ods(out / f"{stem}.{animate}", frames=frames, progress=progress))
+            if html:
+                plotter.remove_actor("sldv title")  # vtk.js draws no 2D text
+                written.append(export_html(plotter, out / f"{stem}.html"))
+        finally:
+            plotter.close()
+    return written
+
+
+def run(args) -> int:
+    size = window_size(args.window_size)
+    if args.frames < 2:
+        raise InputError(f"--frames must be at least 2; got {args.frames}")
+    for path in render_campaign(args.campaign, args.out, frequencies=args.frequency, phase_deg=args.phase,
+                                animate=args.animate, frames=args.frames, size=size, style=args.style,
+                                html=args.html, progress=not args.quiet and sys.stderr.isatty()):
+        print(path)
+    return 0
