@@ -264,7 +264,7 @@ class SLDVPlotter:
                                               render_points_as_spheres=True, shape=None, always_visible=True,
                                               name=f"{name} {key}")
             else:
-                self.plotter.remove_actor(f"{name} {key}", render=False)
+                self.plotter.remove_actor(f"{name} {key}-labels", render=False)
         return {"n_targets": len(pts), "outliers": [pose_result.names[i] for i in np.flatnonzero(out)]}
 
     # ---------------------------------------------------------------- ODS

@@ -259,11 +259,11 @@ class Registration:
                                      text_color="blue", render_points_as_spheres=True, shape=None,
                                      always_visible=True, name="sldv picks", pickable=False)
         else:
-            plotter.remove_actor("sldv picks", render=False)
+            plotter.remove_actor("sldv picks-labels", render=False)
         for name in [n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))]:
             plotter.remove_actor(name, render=False)
         if self.result is not None:
-            plotter.remove_actor("sldv picks", render=False)  # the targets with residuals replace the picks
+            plotter.remove_actor("sldv picks-labels", render=False)  # the targets with residuals replace the picks
             comp.add_heads({"reg": self.result}, prefix="sldv head", legend=False)
             comp.add_lines_of_sight(self.result, self.targets.points, name="sldv lines reg")
             comp.add_targets(self.result, targets=self.targets)

@@ -195,7 +195,7 @@ class Viewer:
         k = int(np.argmin(d))
         if d[k] > HOVER_PIXELS:
             text = ""
-            self.plotter.remove_actor("sldv hover", render=False)
+            self.plotter.remove_actor("sldv hover-labels", render=False)
         else:
             vel = self.scene.ods["velocity"][k]
             reason = self.fusion.reason[k]

@@ -133,6 +133,7 @@ def test_six_clicks_give_the_pose_within_3_sigma_and_undo_works(plotter, rig):
     assert reg.status.startswith("6 targets: rms ") and reg.status.endswith(" mm")
     # The head is drawn with its lines of sight to the six targets.
     assert "sldv head reg" in plotter.actors and "sldv lines reg visible" in plotter.actors
+    assert "sldv picks-labels" not in plotter.actors and "sldv targets ok-labels" in plotter.actors
     _key(plotter, "u")
     assert len(reg) == 5 and reg.targets.names == t.names[:5]
     assert changes[-2:] == [6, 5]
