@@ -9,6 +9,8 @@ VTK's own extraction and comes back in point-id order.
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 from vtkmodules.util import numpy_support as nps
 from vtkmodules.vtkCommonDataModel import vtkDataSet, vtkSelection, vtkSelectionNode
@@ -50,6 +52,22 @@ def _extracted_ids(node: vtkSelectionNode, dataset: vtkDataSet) -> list:
     return [] if arr is None else nps.vtk_to_numpy(arr).astype(np.int64).tolist()
 
 
+def _picking_order(selection: vtkSelection) -> list:
+    """Node indices in the order the nodes were added.
+
+    ParaView's AppendSelections names the nodes of the selections it combines
+    ``s0node..., s1node...`` in the order they were added, but hands them over
+    sorted by name as text (``s0, s10, s11, s1, s2``): sort the numbers back as
+    numbers.
+    """
+    def key(i):
+        name = selection.GetNodeNameAtIndex(i) if hasattr(selection, "GetNodeNameAtIndex") else ""
+        m = re.match(r"s(\d+)", name or "")
+        return (int(m.group(1)), i) if m else (-1, i)
+
+    return sorted(range(selection.GetNumberOfNodes()), key=key)
+
+
 def selected_point_ids(selection: vtkSelection, dataset: vtkDataSet) -> np.ndarray:
     """Ids of the points of ``dataset`` that ``selection`` picks, in picking order, without repeats.
 
@@ -69,7 +87,7 @@ def selected_point_ids(selection: vtkSelection, dataset: vtkDataSet) -> np.ndarr
         raise InputError(f"expected a point selection (vtkSelection); got {type(selection).__name__}")
     n_points = dataset.GetNumberOfPoints()
     ids: list = []
-    for i in range(selection.GetNumberOfNodes()):
+    for i in _picking_order(selection):
         node = selection.GetNode(i)
         if node.GetFieldType() != vtkSelectionNode.POINT:
             raise InputError("the selection holds cells, not points: select points (Select Points On)")

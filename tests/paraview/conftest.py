@@ -1,0 +1,86 @@
+"""Running ParaView (pvbatch, pvpython, the GUI) on the SLDV plugin, in subprocesses.
+
+ParaView is a Debian package here (``./dev/test`` installs it as root); a test that
+needs it fails, never skips, when it is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+PLUGIN = ROOT / "plugin" / "pvplugins" / "SLDVPlugin.py"
+COMPAT = ROOT / "plugin" / "paraview_compat"
+HERE = Path(__file__).parent
+XVFB_RUN = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24"]
+
+
+def require(*tools: str) -> None:
+    missing = [t for t in tools if shutil.which(t) is None]
+    if missing:
+        pytest.fail(f"{', '.join(missing)} required (Debian packages paraview, xvfb, openmpi-bin): "
+                    "run ./dev/test as root")
+
+
+def paraview_env(**extra) -> dict:
+    """The environment a user sets for Debian's 5.11: the getargspec fix first on PYTHONPATH."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(COMPAT), str(ROOT)]), **extra)
+    env.pop("PV_PLUGIN_PATH", None)
+    return env
+
+
+def json_line(proc: subprocess.CompletedProcess) -> dict:
+    line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("SLDV-JSON ")), None)
+    assert line is not None, f"no result (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    return json.loads(line[len("SLDV-JSON "):])
+
+
+@pytest.fixture
+def run_checks():
+    """``run_checks(check, *args, tool="pvbatch")`` runs pv_plugin_checks.py; returns (json, process).
+
+    Checks that select points need a render view, hence an X display: those run under ``xvfb-run``.
+    """
+
+    def run(check: str, *args, tool: str = "pvbatch"):
+        display = "selection" in check
+        require(tool, *(["xvfb-run"] if display else []))
+        cmd = [tool, str(HERE / "pv_plugin_checks.py"), str(PLUGIN), check, *map(str, args)]
+        if display:
+            cmd = XVFB_RUN + cmd
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=paraview_env())
+        assert proc.returncode == 0, f"{tool} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+        return json_line(proc), proc
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def demo_campaign(tmp_path_factory) -> Path:
+    """A simulated campaign (``sldv demo``), made once per session."""
+    out = tmp_path_factory.mktemp("demo")
+    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "demo", "--out", str(out), "--no-picture",
+                           "--quiet"], capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert proc.returncode == 0, proc.stderr
+    return out / "campaign.sldv"
+
+
+@pytest.fixture
+def plain_csv(tmp_path, data_dir):
+    """A targets CSV without '#' comments, as ParaView's CSV reader wants it."""
+
+    def make(name: str = "chen_zhu2016_table1.csv") -> Path:
+        lines = [ln for ln in (data_dir / name).read_text().splitlines() if not ln.startswith("#")]
+        path = tmp_path / name
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+    return make

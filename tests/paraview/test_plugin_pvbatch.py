@@ -1,0 +1,189 @@
+"""The SLDV plugin's proxies inside ParaView (pvbatch, pvpython), against sldv_core's own answers."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import sldv_core
+from sldv_core import Campaign
+
+pytestmark = pytest.mark.paraview
+
+ROOT_ENV = None
+
+
+def cli_pose(csv_path) -> dict:
+    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "pose", str(csv_path), "--preset", "chen-zhu-2016",
+                           "--separation", "34.5", "--format", "json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+@pytest.mark.parametrize("tool", ["pvbatch", "pvpython"])
+def test_pose_from_csv_table_equals_sldv_pose(run_checks, plain_csv, tool):
+    csv_path = plain_csv()
+    out, _ = run_checks("pose", csv_path, tool=tool)
+    ref = cli_pose(csv_path)
+    assert out["sldv_error"] is None
+    np.testing.assert_allclose(np.reshape(out["R"], (3, 3)), ref["R"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.ravel(out["T"]), ref["T"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.reshape(out["Covariance"], (6, 6)), ref["covariance"], rtol=1e-6, atol=1e-15)
+    assert out["target_name"] == [str(k) for k in range(1, 13)]
+    flagged = [n for n, o in zip(out["target_name"], out["outlier"]) if o]
+    assert flagged == ref["excluded"]
+    # head glyph (8 box corners + 4 axis points) and one line of sight per target (head + 12 points)
+    assert out["n_points"] == 12 + 13 and out["n_cells"] == 9 + 12
+
+
+def write_mesh_with_targets(path, targets, rng):
+    """A triangulated point cloud whose points include the targets, at shuffled ids; returns the target ids."""
+    from vtkmodules.util.numpy_support import numpy_to_vtk
+    from vtkmodules.vtkCommonCore import vtkPoints
+    from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkPolyData
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+
+    extra = rng.uniform(-200, 200, size=(30, 3))
+    pts = np.vstack([targets.points, extra])
+    order = rng.permutation(len(pts))
+    shuffled = pts[order]
+    ids = [int(np.where(order == k)[0][0]) for k in range(len(targets))]
+    vp = vtkPoints()
+    vp.SetData(numpy_to_vtk(np.ascontiguousarray(shuffled), deep=True))
+    pd = vtkPolyData()
+    pd.SetPoints(vp)
+    tris = vtkCellArray()
+    for k in range(0, len(pts) - 2, 3):
+        tris.InsertNextCell(3, [k, k + 1, k + 2])
+    pd.SetPolys(tris)
+    w = vtkXMLPolyDataWriter()
+    w.SetFileName(str(path))
+    w.SetInputData(pd)
+    assert w.Write() == 1
+    return ids
+
+
+def test_pose_on_point_selection_equals_table_pose(run_checks, plain_csv, tmp_path, data_dir, rng):
+    csv_path = plain_csv()
+    targets = sldv_core.read_targets(data_dir / "chen_zhu2016_table1.csv")
+    ids = write_mesh_with_targets(tmp_path / "mesh.vtp", targets, rng)
+    # the user picks the targets in the table's order; the inputs table has only name, vx, vy
+    inputs = tmp_path / "inputs.csv"
+    inputs.write_text("name,vx,vy\n" + "".join(f"{n},{float(x)!r},{float(y)!r}\n" for n, (x, y) in zip(targets.names,
+                                                                                          targets.inputs)))
+    out, _ = run_checks("selection", tmp_path / "mesh.vtp", inputs, ",".join(map(str, ids)))
+    table, _ = run_checks("pose", csv_path)
+    assert out["sldv_error"] is None
+    np.testing.assert_allclose(out["R"], table["R"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(out["T"], table["T"], rtol=0, atol=1e-9)
+    assert out["target_name"] == targets.names
+
+
+def core_fusion(path):
+    """The campaign's fused velocity computed with sldv_core alone (stack, lines of sight, fuse)."""
+    c = Campaign.load(path)
+    values, inputs, freq = c.stack()
+    n, h = values.shape[:2]
+    e = np.tile([0.0, 0.0, 1.0], (n, h, 1))
+    for j, pl in enumerate(c.placements.values()):
+        have = np.isfinite(inputs[:, j]).all(axis=1)
+        e[have, j] = sldv_core.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
+    return c, sldv_core.fuse(e, values, sign=[pl.ldv_sign for pl in c.placements.values()]), freq
+
+
+def test_campaign_reader_and_fusion_match_the_core(run_checks, demo_campaign):
+    out, _ = run_checks("campaign", demo_campaign)
+    c, fusion, freq = core_fusion(demo_campaign)
+    np.testing.assert_allclose(out["time_steps"], freq)
+    assert out["structure"]["n_points"] == len(c.mesh.vertices)
+    pts = out["points"]
+    assert pts["sldv_error"] is None and pts["n_points"] == len(c.points)
+    assert pts["placement_id"] == list(c.placements)
+    vel = fusion.velocity[:, :, 0]
+    ok = fusion.fused
+    assert ok.sum() > 100
+    for arrays in (pts["arrays"], out["fusion"]):
+        np.testing.assert_allclose(np.array(arrays["velocity_real"])[ok], vel.real[ok], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.array(arrays["velocity_imag"])[ok], vel.imag[ok], rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(np.array(arrays["fused"], bool), ok)
+        np.testing.assert_allclose(np.array(arrays["condition"])[ok], fusion.condition[ok], rtol=1e-9)
+        np.testing.assert_allclose(np.array(arrays["ods_displacement"])[ok], vel.real[ok], rtol=1e-9, atol=1e-9)
+    # the reader fuses with the pose covariances: an uncertainty on every fused point
+    u95 = np.array(pts["arrays"]["uncertainty_95"])
+    assert np.isfinite(u95[ok]).all() and (u95[ok] > 0).all()
+    assert out["heads"]["n_blocks"] == 3
+    for t, pl in zip(out["heads"]["T"], c.placements.values()):
+        np.testing.assert_allclose(np.ravel(t), pl.pose.translation, atol=1e-9)
+    assert out["lines_of_sight"]["n_points"] == sum(len(c.measured_points(p)) + 1 for p in c.placements)
+
+
+def test_lines_of_sight_filter_matches_aim(run_checks, demo_campaign, plain_csv):
+    csv_path = plain_csv()
+    out, _ = run_checks("lines", demo_campaign, csv_path)
+    c = Campaign.load(demo_campaign)
+    t = sldv_core.read_targets(csv_path)
+    res = sldv_core.estimate_pose(sldv_core.Scanner.from_preset("chen-zhu-2016"), t.points, t.inputs)
+    aimed = sldv_core.aim(res.scanner, res, c.points, normals=c.normals, mesh=c.mesh)
+    assert out["sldv_error"] is None and out["n_lines"] == len(c.points)
+    np.testing.assert_array_equal(np.array(out["cells"]["visible"], bool), aimed.visible)
+    np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=1e-9)
+    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs, rtol=1e-9)
+
+
+# ------------------------------------------------------------------ bad input: a message, an empty output, no crash
+def assert_reported(out, proc, text):
+    assert proc.returncode == 0
+    assert out["n_points"] == 0, out
+    assert out["sldv_error"] and text in out["sldv_error"][0], out["sldv_error"]
+    assert text in proc.stderr, proc.stderr[-2000:]  # ParaView's output messages (stderr in pvbatch)
+    assert "Traceback" not in proc.stderr
+
+
+def test_table_without_input_columns(run_checks, tmp_path):
+    bad = tmp_path / "no_inputs.csv"
+    bad.write_text("name,x,y,z\n1,0,0,0\n2,1,0,0\n3,0,1,0\n4,0,0,1\n")
+    out, proc = run_checks("bad-table", bad)
+    assert_reported(out, proc, "the targets table lacks the column(s) vx, vy")
+
+
+def test_too_few_selected_points(run_checks, tmp_path, data_dir, rng):
+    targets = sldv_core.read_targets(data_dir / "chen_zhu2016_table1.csv").subset(["1", "2", "3"])
+    ids = write_mesh_with_targets(tmp_path / "mesh.vtp", targets, rng)
+    inputs = tmp_path / "inputs.csv"
+    inputs.write_text("vx,vy\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in targets.inputs))
+    out, proc = run_checks("bad-selection", tmp_path / "mesh.vtp", inputs, ",".join(map(str, ids)))
+    assert_reported(out, proc, "TooFewTargetsError")
+
+
+def test_selection_and_inputs_disagree(run_checks, tmp_path, data_dir, rng):
+    targets = sldv_core.read_targets(data_dir / "chen_zhu2016_table1.csv")
+    ids = write_mesh_with_targets(tmp_path / "mesh.vtp", targets, rng)
+    inputs = tmp_path / "inputs.csv"
+    inputs.write_text("vx,vy\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in targets.inputs))
+    out, proc = run_checks("bad-selection", tmp_path / "mesh.vtp", inputs, ",".join(map(str, ids[:5])))
+    assert_reported(out, proc, "5 points are selected but the table of inputs has 12 rows")
+
+
+@pytest.mark.parametrize("content", [b"not a campaign at all\n" * 10, b""], ids=["garbage", "empty"])
+def test_corrupt_campaign(run_checks, tmp_path, content):
+    bad = tmp_path / "broken.sldv"
+    bad.write_bytes(content)
+    out, proc = run_checks("bad-campaign", bad)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr
+    for port in ("structure", "points", "heads", "lines_of_sight"):
+        assert out[port]["n_points"] == 0
+        assert "FileFormatError" in out[port]["sldv_error"][0]
+    assert "SLDVCampaignReader: FileFormatError" in proc.stderr
+
+
+def test_truncated_campaign(run_checks, tmp_path, demo_campaign):
+    bad = tmp_path / "truncated.sldv"
+    bad.write_bytes(demo_campaign.read_bytes()[:5000])
+    out, proc = run_checks("bad-campaign", bad)
+    assert out["points"]["n_points"] == 0 and "FileFormatError" in out["points"]["sldv_error"][0]
+    assert "Traceback" not in proc.stderr
