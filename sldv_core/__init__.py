@@ -7,9 +7,11 @@ from __future__ import annotations
 
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
-from .campaign import Campaign, Measurement, Placement
+from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
 from .exceptions import (
     CalibrationWarning,
+    CampaignLockedError,
+    CampaignWriteError,
     ControllerConnectionError,
     ControllerError,
     ControllerTimeout,
@@ -25,12 +27,15 @@ from .exceptions import (
     MissingRangesError,
     ModbusExceptionError,
     NonFiniteError,
+    ReadOnlyCampaignError,
     RegisterMapError,
     SLDVError,
     SLDVWarning,
     ShapeMismatchError,
     TooFewTargetsError,
 )
+from .geometry import Geometry, read_geometry
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes
 from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
@@ -71,8 +76,19 @@ __all__ = [
     "Campaign",
     "Placement",
     "Measurement",
+    "StackBlock",
+    "StoredFusion",
+    "FusionWriter",
     "export_uff",
     "SimulatedRig",
+    # the user's structure
+    "Geometry",
+    "read_geometry",
+    "ModeSet",
+    "read_modes",
+    "mac",
+    "correlate",
+    "CorrelationResult",
     # errors and warnings
     "SLDVError",
     "InputError",
@@ -87,6 +103,9 @@ __all__ = [
     "FileFormatError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",
