@@ -399,8 +399,8 @@ class SLDVPose(_SLDVAlgorithm):
 
     def FillInputPortInformation(self, port, info):
         types = {0: ("vtkTable", "vtkDataSet"), 1: ("vtkTable",), 2: ("vtkSelection",)}[port]
-        info.Remove(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE())
-        for t in types:
+        info.Set(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), types[0])
+        for t in types[1:]:
             info.Append(vtkAlgorithm.INPUT_REQUIRED_DATA_TYPE(), t)
         if port > 0:
             info.Set(vtkAlgorithm.INPUT_IS_OPTIONAL(), 1)

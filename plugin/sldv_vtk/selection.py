@@ -13,6 +13,7 @@ import re
 
 import numpy as np
 from vtkmodules.util import numpy_support as nps
+from vtkmodules.vtkCommonCore import vtkIdTypeArray
 from vtkmodules.vtkCommonDataModel import vtkDataSet, vtkSelection, vtkSelectionNode
 
 from sldv_core import InputError
@@ -31,7 +32,9 @@ def index_selection(point_ids) -> vtkSelection:
     node = vtkSelectionNode()
     node.SetFieldType(vtkSelectionNode.POINT)
     node.SetContentType(vtkSelectionNode.INDICES)
-    arr = nps.numpy_to_vtkIdTypeArray(np.asarray(point_ids, dtype=nps.ID_TYPE_CODE), deep=True)
+    arr = vtkIdTypeArray()
+    for i in np.asarray(point_ids, dtype=np.int64).ravel():
+        arr.InsertNextValue(int(i))
     node.SetSelectionList(arr)
     sel = vtkSelection()
     sel.AddNode(node)
