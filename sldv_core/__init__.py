@@ -33,6 +33,7 @@ from .exceptions import (
 )
 from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
 from .mesh import TriangleMesh
+from .planning import HeadPlan, PlacementPlan, PlanOptions, plan_placements
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
 from .sim import SimulatedRig
@@ -67,6 +68,11 @@ __all__ = [
     "line_of_sight",
     "pose_direction_covariance",
     "SIGN_CONVENTION",
+    # placement planning
+    "plan_placements",
+    "PlacementPlan",
+    "HeadPlan",
+    "PlanOptions",
     # campaigns and the simulated rig
     "Campaign",
     "Placement",

@@ -393,6 +393,26 @@ class SimulatedRig:
                    shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)), frequency_hz=frequency_hz,
                    input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
 
+    def with_heads(self, heads) -> "SimulatedRig":
+        """The same rig with other true head poses: a list of Pose, or a plan (anything with ``.poses``).
+
+        This is how a :class:`~sldv_core.planning.PlacementPlan` is rehearsed end to end.
+
+        Examples
+        --------
+        >>> rig = SimulatedRig.default(seed=0, n_points=4)
+        >>> moved = rig.with_heads([look_at_pose([0, 0, 2000.0], [150, 100, 0])] + rig.heads[1:])
+        >>> len(moved.heads), moved.heads[0].translation.tolist(), moved.seed
+        (3, [0.0, 0.0, 2000.0], 0)
+        """
+        poses = list(getattr(heads, "poses", heads))
+        return SimulatedRig(scanner=self.scanner, heads=[Pose(p.rotation, p.translation) if isinstance(p, Pose)
+                                                         else p for p in poses],
+                            mesh=self.mesh, measurement_points=self.measurement_points, normals=self.normals,
+                            point_ids=self.point_ids, targets=self.targets, shape=self.shape,
+                            frequency_hz=self.frequency_hz, input_sigma=self.input_sigma, ldv_sigma=self.ldv_sigma,
+                            seed=self.seed)
+
     # ------------------------------------------------------------------ helpers
     def _head(self, head) -> Pose:
         if isinstance(head, Pose):
