@@ -278,14 +278,19 @@ def _eig_extremes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def evaluate(ctx: Context, mom: Moments):
-    """Per point: covered (bool), condition, covariance (3, 3), sigma (rms over the 3 components)."""
+def coverage(ctx: Context, mom: Moments):
+    """Per point: covered (>= 3 heads, condition <= max_condition) and the condition number."""
     cnt = mom.count
     lo, hi = _eig_extremes(mom.n_u)
     with np.errstate(divide="ignore", invalid="ignore"):
         cond = np.sqrt(np.where(lo > 1e-12 * hi, hi / lo, np.inf))
     cond = np.where(cnt >= 3, cond, np.inf)
-    covered = (cnt >= 3) & (cond <= ctx.max_condition)
+    return (cnt >= 3) & (cond <= ctx.max_condition), cond
+
+
+def evaluate(ctx: Context, mom: Moments):
+    """Per point: covered (bool), condition, covariance (3, 3), sigma (rms over the 3 components)."""
+    covered, cond = coverage(ctx, mom)
     nw = np.where(covered[..., None, None], mom.n_w, np.eye(3))
     inv = _inv3(nw)
     cov = inv @ mom.b @ inv
@@ -303,7 +308,7 @@ def score(ctx: Context, mom: Moments, key: str = "sigma") -> tuple[np.ndarray, n
     (no single exchange covers a point that needs two more heads).
     """
     if key == "seen":
-        covered, _, _, _ = evaluate(ctx, mom)
+        covered, _ = coverage(ctx, mom)
         return covered.sum(axis=-1), -np.minimum(mom.count, 3).sum(axis=-1).astype(float)
     covered, _, _, sigma = evaluate(ctx, mom)
     n_cov = covered.sum(axis=-1)
@@ -362,6 +367,23 @@ def candidates(centre, standoff, rooms, structure_box, *, n_directions: int, n_r
     if len(pos) > max_candidates:
         pos = pos[np.sort(rng.choice(len(pos), max_candidates, replace=False))]
     return pos
+
+
+def spread_subset(points: np.ndarray, normals, k: int, bounds: np.ndarray):
+    """Indices of ``k`` points spread by farthest-point sampling over position and normal; None if n <= k."""
+    n = len(points)
+    if k <= 0 or n <= k:
+        return None
+    diag = float(np.linalg.norm(bounds[1] - bounds[0])) or 1.0
+    feat = points if normals is None else np.hstack([points, 0.5 * diag * normals])
+    chosen = np.empty(k, np.int64)
+    chosen[0] = 0
+    d = np.linalg.norm(feat - feat[0], axis=1)
+    for i in range(1, k):
+        j = int(np.argmax(d))
+        chosen[i] = j
+        d = np.minimum(d, np.linalg.norm(feat - feat[j], axis=1))
+    return np.sort(chosen)
 
 
 # ---------------------------------------------------------------------------- search

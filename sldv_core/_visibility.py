@@ -63,7 +63,20 @@ def check_mesh(mesh) -> TriangleMesh:
     return mesh
 
 
+# The last locator built, with its mesh: planning casts rays at the same mesh many times over, and
+# building a locator for 50 000 triangles costs more than casting a few hundred rays with it.
+_LAST_LOCATOR: list = []
+
+
 def _locator(mesh: TriangleMesh, vtk: dict):
+    if _LAST_LOCATOR and _LAST_LOCATOR[0] is mesh:
+        return _LAST_LOCATOR[1], _LAST_LOCATOR[2]
+    loc, poly = _build_locator(mesh, vtk)
+    _LAST_LOCATOR[:] = [mesh, loc, poly]
+    return loc, poly
+
+
+def _build_locator(mesh: TriangleMesh, vtk: dict):
     pts = vtk["vtkPoints"]()
     pts.SetData(vtk["numpy_to_vtk"](np.ascontiguousarray(mesh.vertices, dtype=float), deep=True))
     offsets = np.arange(0, 3 * mesh.n_faces + 1, 3, dtype=np.int64)

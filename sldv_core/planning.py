@@ -14,6 +14,7 @@ uncertainty model of :func:`sldv_core.fuse`: LDV noise plus the pose term).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -53,6 +54,10 @@ class PlanOptions:
         Starts of the exchange search (one spread start, the others random).
     refine_halvings : int
         Halvings of the step of the local refinement of each new position.
+    max_search_points : int
+        With more points, the search runs on this many of them (farthest-point
+        sampling over positions and normals), then the positions are refined
+        once more on all points; the plan's figures are always for all points.
     max_condition : float
         A point with a larger condition number of ``E`` is not covered (as in :func:`~sldv_core.fuse`).
     velocity_rms_mm_s : float
@@ -71,6 +76,7 @@ class PlanOptions:
     max_candidates: int = 400
     n_starts: int = 6
     refine_halvings: int = 4
+    max_search_points: int = 400
     max_condition: float = 100.0
     velocity_rms_mm_s: float = 100.0
     on_mesh_tolerance_mm: float | None = None
@@ -461,11 +467,18 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
     _, u0 = sc.rays(np.zeros((1, 2)))
     fixed_aims = np.array([p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation)
                            for p in fixed_poses]).reshape(-1, 3)
-    fixed = ps.views_for_poses(ctx, fixed_poses, fixed_aims, [p.covariance for p in fixed_poses])
-    fixed_mom = ps.Moments.of(ctx, fixed, range(len(fixed_poses)))
-    diag = {"candidates": 0, "feasible": 0, "starts": 0, "engine": engine}
+    fixed_covs = [p.covariance for p in fixed_poses]
+    fixed = ps.views_for_poses(ctx, fixed_poses, fixed_aims, fixed_covs)
+    diag = {"candidates": 0, "feasible": 0, "starts": 0, "engine": engine, "search_points": len(pts)}
     chosen_views = []
     if n_new:
+        # The search runs on a spread subset of many points (the visibility tests dominate its time).
+        sub = ps.spread_subset(pts, nrm, int(opt.max_search_points), bounds)
+        sctx = ctx if sub is None else dataclasses.replace(ctx, points=pts[sub],
+                                                           normals=None if nrm is None else nrm[sub])
+        diag["search_points"] = len(sctx.points)
+        sfixed = fixed if sub is None else ps.views_for_poses(sctx, fixed_poses, fixed_aims, fixed_covs)
+        fixed_mom = ps.Moments.of(sctx, sfixed, range(len(fixed_poses)))
         say(f"candidates: sampling positions in {len(rooms)} room box(es), standoff {s[0]:g}-{s[1]:g} mm")
         cand = ps.candidates(centre, (float(s[0]), float(s[1])), rooms, bounds, n_directions=opt.n_directions,
                              n_radii=opt.n_radii, n_grid=opt.n_grid, max_candidates=opt.max_candidates, rng=rng)
@@ -473,14 +486,14 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         if len(cand) == 0:
             raise InputError(f"the room cannot see the points: no position in it lies {s[0]:g}-{s[1]:g} mm from the "
                              f"points' centre {centre.round(1).tolist()} (outside the structure)")
-        say(f"visibility: {len(cand)} candidate positions x {len(pts)} points ({engine})")
-        views = ps.views_at(ctx, cand, np.broadcast_to(centre, cand.shape))
-        pool = np.flatnonzero(ps.feasible(ctx, views))
+        say(f"visibility: {len(cand)} candidate positions x {len(sctx.points)} points ({engine})")
+        views = ps.views_at(sctx, cand, np.broadcast_to(centre, cand.shape))
+        pool = np.flatnonzero(ps.feasible(sctx, views))
         diag["feasible"] = len(pool)
         if len(pool) == 0:
             extra = " and at least 4 registration targets" if t_pts is not None else ""
             raise InputError(f"the room cannot see the points: none of {len(cand)} allowed positions sees any of the "
-                             f"{len(pts)} points{extra} (inside the scanner's limits, unhidden, within "
+                             f"{len(sctx.points)} points{extra} (inside the scanner's limits, unhidden, within "
                              f"{max_inc:g} deg incidence)")
         if len(pool) < n_new:
             raise InputError(f"only {len(pool)} usable positions in the room for {n_new} new heads")
@@ -492,14 +505,21 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         say(f"search: exchange over {len(pool)} usable positions from {len(starts)} starts")
         best, best_score = None, None
         for st in starts:
-            sel, _ = ps.exchange(ctx, views, fixed_mom, st, pool, key="seen")
-            sel, sc_ = ps.exchange(ctx, views, fixed_mom, sel, pool, key="sigma")
+            sel, _ = ps.exchange(sctx, views, fixed_mom, st, pool, key="seen")
+            sel, sc_ = ps.exchange(sctx, views, fixed_mom, sel, pool, key="sigma")
             if best is None or ps.better(sc_, best_score):
                 best, best_score = sel, sc_
         chosen_views = [views.take([j]) for j in best]
         say("refinement: local pattern search on each new position")
-        chosen_views = _refine(ctx, fixed_mom, chosen_views, centre, (float(s[0]), float(s[1])), rooms, bounds,
-                               opt)
+        standoff = (float(s[0]), float(s[1]))
+        step = 0.25 * (s[0] + s[1]) * math.sqrt(4 * math.pi / max(opt.n_directions, 1))
+        chosen_views = _refine(sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step,
+                               opt.refine_halvings)
+        if sub is not None:
+            say(f"refinement on all {len(pts)} points")
+            chosen_views = [ps.views_for_poses(ctx, vw.poses, vw.aims) for vw in chosen_views]
+            chosen_views = _refine(ctx, ps.Moments.of(ctx, fixed, range(len(fixed_poses))), chosen_views, centre,
+                                   standoff, rooms, bounds, step / 2 ** opt.refine_halvings, 0)
     all_views = ps.Views.concat([fixed] + chosen_views)
     mom = ps.Moments.of(ctx, all_views, range(len(all_views.poses)))
     covered, cond, cov, sigma = ps.evaluate(ctx, mom)
@@ -527,10 +547,9 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
     return plan
 
 
-def _refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, opt: PlanOptions) -> list:
+def _refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, step: float, max_halvings: int) -> list:
     """Pattern search on each new head's position (6 axis moves, step halved when none helps), then re-aim."""
     smin, smax = standoff
-    step = 0.5 * (smin + smax) / 2 * math.sqrt(4 * math.pi / max(opt.n_directions, 1))
     moves = np.vstack([np.eye(3), -np.eye(3)])
 
     def others_mom(skip):
@@ -546,7 +565,7 @@ def _refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, opt: PlanOp
 
     cur = total_score()
     halvings, passes = 0, 0
-    while halvings <= opt.refine_halvings and passes < 60:
+    while halvings <= max_halvings and passes < 60:
         passes += 1
         improved = False
         for k in range(len(chosen)):

@@ -18,6 +18,7 @@ __all__ = ["main", "build_parser"]
 # (module, name, help, extra needed when its import fails)
 _SUBCOMMANDS = [
     ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
+    ("plan", "plan", "plan head placements for a structure: coverage, conditioning and predicted uncertainty", None),
     ("demo", "demo", "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)", None),
     ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),

@@ -1,0 +1,147 @@
+"""Plan where to set the head down before the test: coverage first, then the predicted uncertainty.
+
+Reads the structure (--geometry: any format sldv reads) and the measurement
+points (a CSV of x,y,z[,nx,ny,nz] with an optional id column and header, or
+the geometry's nodes), searches the allowed room for placements at which every
+point is seen by at least 3 heads within the incidence limit and the fused
+velocity is the most precise, and prints each head's position and aim point,
+the coverage and the condition numbers, and where to put each tripod in words.
+The objective and the search are described in docs/planning.md.
+
+Examples:
+  sldv plan --geometry plate.obj --points points.csv
+  sldv plan --geometry plate.unv --points-from-nodes --room -2500 -2500 300 2800 2700 3000 --format json
+  sldv plan --geometry part.stl --units m --points grid.csv --heads 4 --standoff 1200 2500 --max-incidence 60
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+NAME = "plan"
+HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--geometry", metavar="FILE", required=True, help="structure geometry (mesh file)")
+    p.add_argument("--units", metavar="U", default=None, help="length unit of the geometry file (default: its own, "
+                                                             "else mm)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--points", metavar="CSV", help="measurement points: [id,]x,y,z[,nx,ny,nz] in mm")
+    src.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
+    p.add_argument("--targets", metavar="CSV", default=None,
+                   help="registration targets, name,x,y,z (mm): each head must see 4; gives the pose uncertainty")
+    p.add_argument("--heads", type=int, default=3, metavar="N", help="number of placements (default: 3)")
+    p.add_argument("--room", type=float, nargs=6, action="append", metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+                   help="a box (mm) where a tripod may stand; repeat for several (default: around the structure)")
+    p.add_argument("--standoff", type=float, nargs=2, default=(1000.0, 3000.0), metavar=("MIN", "MAX"),
+                   help="distance from a head to the points' centre, mm (default: 1000 3000)")
+    p.add_argument("--max-incidence", type=float, default=70.0, metavar="DEG",
+                   help="incidence limit, degrees (default: 70)")
+    p.add_argument("--scanner", metavar="TOML", default=None, help="scanner file (default: chen-zhu-2016 preset)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the search (default: 0)")
+    p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
+    p.add_argument("--verbose", action="store_true", help="progress on stderr")
+
+
+def read_points_csv(path) -> tuple[list, np.ndarray, np.ndarray | None]:
+    """Point ids, points (n, 3) and normals (n, 3) or None from ``[id,]x,y,z[,nx,ny,nz]`` rows.
+
+    A first row that is not numeric is a header; with a header the columns are
+    found by name (``id`` or ``point_id``, ``x``, ``y``, ``z``, ``nx``, ``ny``, ``nz``).
+    """
+    from ..exceptions import FileFormatError
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such points file") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{p}: is a directory, not a points file") from None
+    except (UnicodeDecodeError, PermissionError, OSError) as exc:
+        raise FileFormatError(f"{p}: cannot read the points file ({type(exc).__name__})") from None
+    rows = [r for r in csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))]
+    if not rows:
+        raise FileFormatError(f"{p}: empty points file (need rows of [id,]x,y,z[,nx,ny,nz])")
+
+    def numeric(cells):
+        try:
+            [float(c) for c in cells]
+            return True
+        except ValueError:
+            return False
+
+    header = None
+    if not numeric(rows[0]) and not numeric(rows[0][1:]):
+        header = [c.strip().lower() for c in rows[0]]
+        rows = rows[1:]
+    if header is not None:
+        missing = [c for c in ("x", "y", "z") if c not in header]
+        if missing:
+            raise FileFormatError(f"{p}: header has no column {missing[0]!r} (need x, y, z)")
+        id_col = next((header.index(c) for c in ("id", "point_id", "name") if c in header), None)
+        cols = [header.index(c) for c in ("x", "y", "z")]
+        ncols = [header.index(c) for c in ("nx", "ny", "nz")] if all(c in header for c in ("nx", "ny", "nz")) else None
+    else:
+        width = len(rows[0]) if rows else 0
+        id_col = 0 if width in (4, 7) else None
+        first = 1 if id_col == 0 else 0
+        cols = [first, first + 1, first + 2]
+        ncols = [first + 3, first + 4, first + 5] if width - first == 6 else None
+    ids, pts, nrm = [], [], []
+    for k, r in enumerate(rows, start=2 if header is not None else 1):
+        try:
+            pts.append([float(r[c]) for c in cols])
+            if ncols is not None:
+                nrm.append([float(r[c]) for c in ncols])
+        except (ValueError, IndexError):
+            raise FileFormatError(f"{p}: row {k} is not [id,]x,y,z[,nx,ny,nz] numbers: {','.join(r)}") from None
+        ids.append(r[id_col].strip() if id_col is not None else str(len(ids) + 1))
+    if not pts:
+        raise FileFormatError(f"{p}: no points after the header")
+    arr = np.array(pts, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise FileFormatError(f"{p}: points contain NaN or infinity")
+    return ids, arr, (np.array(nrm, dtype=float) if ncols is not None else None)
+
+
+def run(args) -> int:
+    from .. import read_geometry
+    from ..exceptions import InputError
+    from ..planning import plan_placements
+    from ..scanner import Scanner
+
+    if args.heads < 3:
+        raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
+    geometry = read_geometry(args.geometry, units=args.units)
+    if args.points_from_nodes:
+        points = np.asarray(geometry.nodes, dtype=float)
+        if len(points) == 0:
+            raise InputError(f"{args.geometry}: the geometry has no nodes to measure at")
+        normals = geometry.mesh.vertex_normals() if geometry.mesh is not None else None
+        if normals is not None and np.any(np.linalg.norm(normals, axis=1) == 0):
+            normals = None  # nodes on no triangle (lines only): let the planner find the nearest face
+    else:
+        _, points, normals = read_points_csv(args.points)
+    targets = None
+    if args.targets:
+        names, tpts, _ = read_points_csv(args.targets)
+        from ..sim import TargetPoints
+
+        targets = TargetPoints(names, tpts)
+    scanner = Scanner.load(args.scanner) if args.scanner else None
+    progress = (lambda text: print(f"sldv plan: {text}", file=sys.stderr, flush=True)) if args.verbose else None
+    plan = plan_placements(geometry, points, normals, n_heads=args.heads, room=args.room,
+                           standoff_mm=tuple(args.standoff), max_incidence_deg=args.max_incidence, scanner=scanner,
+                           targets=targets, seed=args.seed, progress=progress)
+    if args.format == "json":
+        print(json.dumps(plan.to_dict(), indent=2))
+    else:
+        print(plan.summary())
+    return 0
