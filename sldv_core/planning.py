@@ -23,7 +23,7 @@ import numpy as np
 
 from . import _plan_search as ps
 from . import _validation as v
-from ._visibility import check_mesh, closest_face, default_tolerance_mm, ray_engine
+from ._visibility import check_mesh, closest_face, ray_engine
 from .exceptions import InputError, InputOutOfRangeError
 from .mesh import TriangleMesh
 from .pose import Pose
