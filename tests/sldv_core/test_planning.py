@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sldv_core import (
     InputError,
@@ -231,3 +233,41 @@ def test_other_bad_input(rig):
     with pytest.raises(InputError, match=r"points is empty"):
         plan_placements(COARSE, np.zeros((0, 3)))
     assert isinstance(rig.heads[0], Pose)
+
+
+# ---------------------------------------------------------------------------- the models behind the prediction
+def test_predicted_pose_covariance_is_the_ml_covariance_at_the_planned_pose(rig, plan):
+    # Noise-free registration at the planned pose: estimate_pose's covariance (known input sigma) is then
+    # (J^T J)^-1 at the true pose, which is what the plan predicts.
+    exact = SimulatedRig.default(seed=0, input_sigma=0.0).with_heads(plan)
+    for k, h in enumerate(plan.heads):
+        ts = exact.register(k)
+        assert sorted(ts.names) == sorted(h.targets)
+        res = estimate_pose(exact.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=2e-3)
+        assert np.allclose(res.translation, h.position_mm, atol=1e-6)
+        assert np.allclose(h.pose_covariance, res.covariance, rtol=1e-6, atol=1e-18)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(3, 5), st.integers(0, 2**31 - 1))
+def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed):
+    # Heads at random places above a plate (no mesh, no pose term): the plan's per-point covariance is the
+    # one fuse() reports for the same lines of sight and LDV noise.
+    gen = np.random.default_rng(seed)
+    pts = np.c_[gen.uniform(0, 300, (8, 2)), np.zeros(8)]
+    heads = []
+    for _ in range(n_heads):
+        az, el, r = gen.uniform(0, 2 * np.pi), gen.uniform(np.radians(30), np.radians(80)), gen.uniform(1200, 2500)
+        pos = [150 + r * np.cos(el) * np.cos(az), 100 + r * np.cos(el) * np.sin(az), r * np.sin(el)]
+        heads.append(look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20)))
+    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads, max_incidence_deg=89,
+                           ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=0.0))
+    assert plan.seen.all()
+    from sldv_core import Scanner
+
+    sc = Scanner.from_preset("chen-zhu-2016")
+    e = np.stack([line_of_sight(sc, h, sc.inverse(h.structure_to_head(pts))[0]) for h in heads], axis=1)
+    ref = fuse(e, np.zeros((8, n_heads)), v_sigma=0.3)
+    assert np.array_equal(plan.covered, ref.fused)
+    assert np.allclose(plan.covariance, ref.covariance, rtol=1e-9, atol=1e-15, equal_nan=True)
+    assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
