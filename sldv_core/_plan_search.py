@@ -216,62 +216,78 @@ def feasible(ctx: Context, views: Views) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- scoring
+# Symmetric 3x3 matrices are kept as their 6 components (xx, yy, zz, xy, xz, yz) on the first axis,
+# shape (6, sets, points): contiguous planes make the batched algebra several times faster than
+# (sets, points, 3, 3) stacks through LAPACK.
+XX, YY, ZZ, XY, XZ, YZ = range(6)
+
+
+def _outer6(e: np.ndarray) -> np.ndarray:
+    """e e^T of unit vectors (..., 3) as (6, ...)."""
+    x, y, z = e[..., 0], e[..., 1], e[..., 2]
+    return np.stack([x * x, y * y, z * z, x * y, x * z, y * z])
+
+
+def full3(a6: np.ndarray) -> np.ndarray:
+    """(6, ...) components to (..., 3, 3) matrices."""
+    out = np.empty(a6.shape[1:] + (3, 3))
+    for (i, j), c in zip(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)), range(6)):
+        out[..., i, j] = out[..., j, i] = a6[c]
+    return out
+
+
 @dataclass
 class Moments:
-    """Per-point sums over a set of heads: sum ok e e^T / s^2, sum ok var e e^T / s^4, counts."""
+    """Per-point sums over a set of heads: sum ok e e^T / s^2, sum ok var e e^T / s^4, unweighted, counts.
 
-    n_w: np.ndarray   # (..., n, 3, 3)
-    b: np.ndarray     # (..., n, 3, 3)
-    n_u: np.ndarray   # (..., n, 3, 3) unweighted (condition number)
-    count: np.ndarray  # (..., n)
+    Arrays have shape (6, sets, n) (``count``: (sets, n)): one set from :meth:`of`, a batch from :meth:`plus`
+    with an index array.
+    """
+
+    n_w: np.ndarray
+    b: np.ndarray
+    n_u: np.ndarray
+    count: np.ndarray
 
     @staticmethod
     def of(ctx: Context, views: Views, idx) -> "Moments":
         n = views.ok.shape[1]
-        m = Moments(np.zeros((n, 3, 3)), np.zeros((n, 3, 3)), np.zeros((n, 3, 3)), np.zeros(n))
+        m = Moments(np.zeros((6, 1, n)), np.zeros((6, 1, n)), np.zeros((6, 1, n)), np.zeros((1, n)))
         for k in idx:
-            m = m.plus(ctx, views, k)
+            m = m.plus(ctx, views, [k])
         return m
 
     def plus(self, ctx: Context, views: Views, k) -> "Moments":
-        """Add head(s) ``k`` (an index: one set; an index array: a batch of sets, one per head)."""
-        ok = views.ok[k].astype(float)
-        ee = np.einsum("...i,...j->...ij", views.e[k], views.e[k]) * ok[..., None, None]
+        """Add the heads ``k`` (index array, one per set of the result) to this set (or these sets)."""
+        k = np.asarray(k).reshape(-1)
+        ok = views.ok[k].astype(float)                    # (P, n)
+        ee = _outer6(views.e[k]) * ok                     # (6, P, n)
         w = 1.0 / ctx.ldv_sigma**2
-        return Moments(self.n_w + w * ee, self.b + (w * w) * views.var[k][..., None, None] * ee,
-                       self.n_u + ee, self.count + ok)
+        return Moments(self.n_w + w * ee, self.b + (w * w) * views.var[k] * ee, self.n_u + ee, self.count + ok)
 
 
-def _det3(a: np.ndarray) -> np.ndarray:
-    return (a[..., 0, 0] * (a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1])
-            - a[..., 0, 1] * (a[..., 1, 0] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 0])
-            + a[..., 0, 2] * (a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]))
+def _det6(a) -> np.ndarray:
+    return (a[XX] * (a[YY] * a[ZZ] - a[YZ] ** 2) - a[XY] * (a[XY] * a[ZZ] - a[YZ] * a[XZ])
+            + a[XZ] * (a[XY] * a[YZ] - a[YY] * a[XZ]))
 
 
-def _inv3(a: np.ndarray) -> np.ndarray:
-    """Inverse of a batch of 3x3 matrices by cofactors (much faster than LAPACK per tiny matrix)."""
-    c = np.empty_like(a)
-    c[..., 0, 0] = a[..., 1, 1] * a[..., 2, 2] - a[..., 1, 2] * a[..., 2, 1]
-    c[..., 0, 1] = a[..., 0, 2] * a[..., 2, 1] - a[..., 0, 1] * a[..., 2, 2]
-    c[..., 0, 2] = a[..., 0, 1] * a[..., 1, 2] - a[..., 0, 2] * a[..., 1, 1]
-    c[..., 1, 0] = a[..., 1, 2] * a[..., 2, 0] - a[..., 1, 0] * a[..., 2, 2]
-    c[..., 1, 1] = a[..., 0, 0] * a[..., 2, 2] - a[..., 0, 2] * a[..., 2, 0]
-    c[..., 1, 2] = a[..., 0, 2] * a[..., 1, 0] - a[..., 0, 0] * a[..., 1, 2]
-    c[..., 2, 0] = a[..., 1, 0] * a[..., 2, 1] - a[..., 1, 1] * a[..., 2, 0]
-    c[..., 2, 1] = a[..., 0, 1] * a[..., 2, 0] - a[..., 0, 0] * a[..., 2, 1]
-    c[..., 2, 2] = a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
-    return c / _det3(a)[..., None, None]
+def _inv6(a) -> np.ndarray:
+    """Inverse of symmetric 3x3 matrices by cofactors, in components."""
+    inv = np.stack([a[YY] * a[ZZ] - a[YZ] ** 2, a[XX] * a[ZZ] - a[XZ] ** 2, a[XX] * a[YY] - a[XY] ** 2,
+                    a[XZ] * a[YZ] - a[XY] * a[ZZ], a[XY] * a[YZ] - a[XZ] * a[YY], a[XY] * a[XZ] - a[XX] * a[YZ]])
+    return inv / _det6(a)
 
 
-def _eig_extremes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Smallest and largest eigenvalue of symmetric 3x3 matrices (closed form, trigonometric)."""
-    q = np.trace(a, axis1=-2, axis2=-1) / 3.0
-    p1 = a[..., 0, 1] ** 2 + a[..., 0, 2] ** 2 + a[..., 1, 2] ** 2
-    p2 = (a[..., 0, 0] - q) ** 2 + (a[..., 1, 1] - q) ** 2 + (a[..., 2, 2] - q) ** 2 + 2.0 * p1
+def _eig_extremes(a) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest and largest eigenvalue of symmetric 3x3 matrices in components (closed form, trigonometric)."""
+    q = (a[XX] + a[YY] + a[ZZ]) / 3.0
+    p1 = a[XY] ** 2 + a[XZ] ** 2 + a[YZ] ** 2
+    p2 = (a[XX] - q) ** 2 + (a[YY] - q) ** 2 + (a[ZZ] - q) ** 2 + 2.0 * p1
     p = np.sqrt(p2 / 6.0)
     safe = np.where(p > 0, p, 1.0)
-    b = (a - q[..., None, None] * np.eye(3)) / safe[..., None, None]
-    r = np.clip(_det3(b) / 2.0, -1.0, 1.0)
+    b = np.stack([(a[XX] - q) / safe, (a[YY] - q) / safe, (a[ZZ] - q) / safe, a[XY] / safe, a[XZ] / safe,
+                  a[YZ] / safe])
+    r = np.clip(_det6(b) / 2.0, -1.0, 1.0)
     phi = np.arccos(r) / 3.0
     hi = np.where(p > 0, q + 2.0 * p * np.cos(phi), q)
     lo = np.where(p > 0, q + 2.0 * p * np.cos(phi + 2.0 * math.pi / 3.0), q)
@@ -279,7 +295,7 @@ def _eig_extremes(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def coverage(ctx: Context, mom: Moments):
-    """Per point: covered (>= 3 heads, condition <= max_condition) and the condition number."""
+    """Per set and point: covered (>= 3 heads, condition <= max_condition) and the condition number."""
     cnt = mom.count
     lo, hi = _eig_extremes(mom.n_u)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -288,15 +304,28 @@ def coverage(ctx: Context, mom: Moments):
     return (cnt >= 3) & (cond <= ctx.max_condition), cond
 
 
+def _sigma(mom: Moments, covered: np.ndarray):
+    """Inverse of the weighted normal matrix and the predicted sigma: sqrt(trace(N^-1 B N^-1) / 3)."""
+    eye = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0]).reshape((6,) + (1,) * covered.ndim)
+    inv = _inv6(np.where(covered, mom.n_w, eye))
+    i, b = inv, mom.b
+    # trace(I B I) = sum of (I I) o B, both symmetric
+    tr = ((i[XX] ** 2 + i[XY] ** 2 + i[XZ] ** 2) * b[XX] + (i[XY] ** 2 + i[YY] ** 2 + i[YZ] ** 2) * b[YY]
+          + (i[XZ] ** 2 + i[YZ] ** 2 + i[ZZ] ** 2) * b[ZZ]
+          + 2.0 * ((i[XX] * i[XY] + i[XY] * i[YY] + i[XZ] * i[YZ]) * b[XY]
+                   + (i[XX] * i[XZ] + i[XY] * i[YZ] + i[XZ] * i[ZZ]) * b[XZ]
+                   + (i[XY] * i[XZ] + i[YY] * i[YZ] + i[YZ] * i[ZZ]) * b[YZ]))
+    sigma = np.where(covered, np.sqrt(np.clip(tr, 0.0, None) / 3.0), np.nan)
+    return inv, sigma
+
+
 def evaluate(ctx: Context, mom: Moments):
-    """Per point: covered (bool), condition, covariance (3, 3), sigma (rms over the 3 components)."""
+    """For one set: covered (n,), condition (n,), covariance (n, 3, 3), sigma (n,)."""
     covered, cond = coverage(ctx, mom)
-    nw = np.where(covered[..., None, None], mom.n_w, np.eye(3))
-    inv = _inv3(nw)
-    cov = inv @ mom.b @ inv
-    sigma = np.sqrt(np.clip(np.trace(cov, axis1=-2, axis2=-1), 0.0, None) / 3.0)
-    sigma = np.where(covered, sigma, np.nan)
-    return covered, cond, cov, sigma
+    inv, sigma = _sigma(mom, covered)
+    i3, b3 = full3(inv[:, 0]), full3(mom.b[:, 0])
+    cov = i3 @ b3 @ i3
+    return covered[0], cond[0], cov, sigma[0]
 
 
 def score(ctx: Context, mom: Moments, key: str = "sigma") -> tuple[np.ndarray, np.ndarray]:
@@ -307,10 +336,10 @@ def score(ctx: Context, mom: Moments, key: str = "sigma") -> tuple[np.ndarray, n
     search's first phase: it climbs towards coverage where the count of covered points is flat
     (no single exchange covers a point that needs two more heads).
     """
+    covered, _ = coverage(ctx, mom)
     if key == "seen":
-        covered, _ = coverage(ctx, mom)
         return covered.sum(axis=-1), -np.minimum(mom.count, 3).sum(axis=-1).astype(float)
-    covered, _, _, sigma = evaluate(ctx, mom)
+    _, sigma = _sigma(mom, covered)
     n_cov = covered.sum(axis=-1)
     with np.errstate(invalid="ignore"):
         mean = np.where(n_cov > 0, np.nansum(sigma, axis=-1) / np.maximum(n_cov, 1), np.inf)
@@ -410,8 +439,8 @@ def exchange(ctx: Context, views: Views, fixed_mom: Moments, start: list, pool: 
              max_rounds: int = 12, key: str = "sigma") -> tuple[list, tuple]:
     """1-exchange local search over the candidate pool: each slot in turn takes the best candidate."""
     cur = list(start)
-    cur_score = score(ctx, _mom_of(ctx, views, fixed_mom, cur), key)
-    cur_score = (int(cur_score[0]), float(cur_score[1]))
+    n_cov, mean = score(ctx, _mom_of(ctx, views, fixed_mom, cur), key)
+    cur_score = (int(n_cov[0]), float(mean[0]))
     for _ in range(max_rounds):
         improved = False
         for s in range(len(cur)):
@@ -446,5 +475,5 @@ def batch_scores(ctx: Context, views: Views, base: Moments, pool: np.ndarray, ke
 def _mom_of(ctx, views, fixed_mom: Moments, idx) -> Moments:
     m = fixed_mom
     for k in idx:
-        m = m.plus(ctx, views, k)
+        m = m.plus(ctx, views, [k])
     return m

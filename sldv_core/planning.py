@@ -556,12 +556,12 @@ def _refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, step: float
         m = fixed_mom
         for j, vw in enumerate(chosen):
             if j != skip:
-                m = m.plus(ctx, vw, 0)
+                m = m.plus(ctx, vw, [0])
         return m
 
     def total_score():
         n_cov, mean = ps.score(ctx, others_mom(-1))
-        return int(n_cov), float(mean)
+        return int(n_cov[0]), float(mean[0])
 
     cur = total_score()
     halvings, passes = 0, 0
