@@ -40,6 +40,7 @@ from .fusion import SIGN_CONVENTION, FusionResult, LineFuser, fuse, line_of_sigh
 from .geometry import Geometry, read_geometry
 from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
 from .mesh import TriangleMesh
+from .planning import HeadPlan, PlacementPlan, PlanOptions, plan_placements
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
 from .sim import SimulatedRig
@@ -76,6 +77,11 @@ __all__ = [
     "line_of_sight",
     "pose_direction_covariance",
     "SIGN_CONVENTION",
+    # placement planning
+    "plan_placements",
+    "PlacementPlan",
+    "HeadPlan",
+    "PlanOptions",
     # campaigns and the simulated rig
     "Campaign",
     "Placement",
