@@ -8,6 +8,7 @@ from __future__ import annotations
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
 from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
+from .campaign_fusion import fuse_campaign
 from .exceptions import (
     CalibrationWarning,
     CampaignLockedError,
@@ -20,6 +21,7 @@ from .exceptions import (
     DuplicateMeasurementError,
     DuplicateTargetsError,
     FileFormatError,
+    ImplausiblePoseError,
     InputError,
     InputOutOfRangeError,
     MeasurementError,
@@ -34,10 +36,11 @@ from .exceptions import (
     ShapeMismatchError,
     TooFewTargetsError,
 )
+from .fusion import SIGN_CONVENTION, FusionResult, LineFuser, fuse, line_of_sight, pose_direction_covariance
 from .geometry import Geometry, read_geometry
-from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes
-from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
 from .mesh import TriangleMesh
+from .planning import HeadPlan, PlacementPlan, PlanOptions, plan_placements
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
 from .sim import SimulatedRig
@@ -69,9 +72,16 @@ __all__ = [
     "read_scan_list",
     "fuse",
     "FusionResult",
+    "LineFuser",
+    "fuse_campaign",
     "line_of_sight",
     "pose_direction_covariance",
     "SIGN_CONVENTION",
+    # placement planning
+    "plan_placements",
+    "PlacementPlan",
+    "HeadPlan",
+    "PlanOptions",
     # campaigns and the simulated rig
     "Campaign",
     "Placement",
@@ -86,6 +96,7 @@ __all__ = [
     "read_geometry",
     "ModeSet",
     "read_modes",
+    "read_ods",
     "mac",
     "correlate",
     "CorrelationResult",
@@ -101,6 +112,7 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "ImplausiblePoseError",
     "RegisterMapError",
     "DuplicateMeasurementError",
     "CampaignWriteError",

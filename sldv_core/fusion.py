@@ -17,10 +17,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validation as v
-from .aiming import _pose_parts
+from ._fusion_core import SINGULAR, gram, sym3_extreme_eigenvalues, sym3_inverse
 from .exceptions import InputError, NonFiniteError, ShapeMismatchError
+from .pose import pose_parts
 
-__all__ = ["line_of_sight", "pose_direction_covariance", "fuse", "FusionResult", "SIGN_CONVENTION"]
+__all__ = ["line_of_sight", "pose_direction_covariance", "fuse", "FusionResult", "LineFuser", "SIGN_CONVENTION",
+           "MIN_HEADS"]
 
 SIGN_CONVENTION = ("v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
                    "(structure frame); sign +1: motion toward the head reads positive")
@@ -52,7 +54,7 @@ def line_of_sight(scanner, pose, inputs) -> np.ndarray:
     [[-0.0, -0.0, -1.0]]
     """
     x = v.as_inputs(inputs)
-    rot, _ = _pose_parts(pose)
+    rot, _ = pose_parts(pose)
     _, u = scanner.rays(x)
     return -rot.apply(u) if len(x) else np.zeros((0, 3))
 
@@ -108,9 +110,11 @@ class FusionResult:
 
     Attributes
     ----------
-    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines)
+    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
         Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
-        complex like ``v_los``; NaN where the point was not fused.
+        complex like ``v_los``; NaN where the point was not fused. None when
+        ``fuse_campaign(store=True, keep_velocity=False)`` left it in the
+        campaign file (read it with ``load_fusion``).
     condition : ndarray, shape (n_points,)
         Condition number of ``E`` (rows: the directions of the heads that
         measured the point); ``inf`` when singular or fewer than 3 heads.
@@ -133,6 +137,13 @@ class FusionResult:
         Sign setting of each head, see :data:`SIGN_CONVENTION`.
     convention : str
     max_condition : float
+    point_ids : list of str or None
+        The campaign's point ids, row by row (results of
+        :func:`~sldv_core.campaign_fusion.fuse_campaign`).
+    frequency_hz : ndarray, shape (n_lines,), or None
+        The frequency of each line (from a campaign).
+    min_heads : int
+        Points measured by fewer heads were not fused.
     """
 
     velocity: np.ndarray
@@ -145,9 +156,28 @@ class FusionResult:
     sign: np.ndarray
     max_condition: float
     convention: str = SIGN_CONVENTION
+    point_ids: list | None = None
+    frequency_hz: np.ndarray | None = None
+    min_heads: int = MIN_HEADS
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
+
+    def summary(self, truth=None) -> str:
+        """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
+
+        Uses the first line of a multi-line result (see :func:`sldv_core.report.fusion_summary`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
+        >>> print(fuse(e, [[1.0, 2.0, 3.0]]).summary().splitlines()[0])
+        fused: 1 of 1 points (need 3 heads, condition number <= 100)
+        """
+        from .report import fusion_summary
+
+        return fusion_summary(self, truth, point_ids=self.point_ids)[0]
 
     @property
     def is_complex(self) -> bool:
@@ -159,7 +189,8 @@ class FusionResult:
             raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
         vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
         parts = [vel.real, vel.imag] if self.is_complex else [vel]
-        out = [_covariance(self._estimator, self._var_v, self._e_cov, p[:, :, None], self.fused) for p in parts]
+        out = [_covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused)
+               for p in parts]
         return out[0], (out[1] if self.is_complex else None)
 
     def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
@@ -213,16 +244,21 @@ class FusionResult:
         return sd(self.covariance), sd(self.covariance_imag)
 
 
-def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, motion: np.ndarray, fused: np.ndarray) -> np.ndarray:
-    """``A diag(var_v + v^T C_k v) A^T`` with the motion's mean square over its last axis."""
+def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fused: np.ndarray) -> np.ndarray:
+    """``A diag(var_v + tr(C_k M)) A^T``, ``M`` the motion's mean outer product (p, 3, 3)."""
     var = var_v.copy()
     if e_cov is not None:
-        m = np.einsum("pil,pjl->pij", motion, motion) / motion.shape[-1]
-        m = np.where(fused[:, None, None], m, 0.0)
+        m = np.where(fused[:, None, None], moment, 0.0)
         var = var + np.einsum("phij,pij->ph", e_cov, m)
     cov = np.einsum("pih,ph,pjh->pij", a, var, a)
     cov[~fused] = np.nan
     return cov
+
+
+def _moment(motion: np.ndarray) -> np.ndarray:
+    """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
+    m = np.where(np.isfinite(motion), motion, 0.0)
+    return np.matmul(m, np.swapaxes(m, 1, 2))
 
 
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
@@ -238,7 +274,8 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
     raise ShapeMismatchError(f"{name} must have shape {' or '.join(map(str, options))}; got {arr.shape}")
 
 
-def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1) -> FusionResult:
+def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+         min_heads: int = MIN_HEADS) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
     Parameters
@@ -261,6 +298,8 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
         Points whose ``E`` has a larger condition number are not fused.
     sign : {1, -1} or array_like of those, shape (n_heads,)
         Sign setting of each head (see :data:`SIGN_CONVENTION`).
+    min_heads : int
+        Fuse only points measured by at least this many heads (3 or more).
 
     Returns
     -------
@@ -279,17 +318,9 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     >>> np.sqrt(np.diag(res.covariance[0])).round(4).tolist()
     [0.1, 0.1, 0.1458]
     """
-    ee = v.as_array(e, "e")
-    if ee.ndim != 3 or ee.shape[-1] != 3:
-        raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
-    n_points, n_heads = ee.shape[:2]
-    if n_heads < MIN_HEADS:
-        raise InputError(f"fusion needs at least {MIN_HEADS} heads (placements); e has {n_heads}")
-    length = np.linalg.norm(ee, axis=-1)
-    bad = np.abs(length - 1.0) > 1e-6
-    if bad.any():
-        i, k = (int(j) for j in np.argwhere(bad)[0])
-        raise InputError(f"e must hold unit vectors; e[{i}, {k}] has length {length[i, k]:.6g}")
+    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign,
+                   min_heads=min_heads)
+    n_points, n_heads = fz.n_points, fz.n_heads
     try:
         y = np.asarray(v_los)
         if not (np.issubdtype(y.dtype, np.floating) or np.issubdtype(y.dtype, np.complexfloating)):
@@ -304,9 +335,7 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     y3 = y if y.ndim == 3 else y[:, :, None]
     if y3.shape[2] == 0:
         raise ShapeMismatchError("v_los has no lines (its last axis is empty)")
-    finite = np.isfinite(y3)
-    measured = finite.all(axis=-1)
-    del finite
+    measured = np.isfinite(y3).all(axis=-1)
     if not measured.all():
         # Only the readings already found non-finite need the (slower) infinity check.
         gaps = np.argwhere(~measured)
@@ -315,63 +344,207 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
             j, line = (int(k) for k in np.argwhere(inf)[0])
             where = (int(gaps[j, 0]), int(gaps[j, 1])) + ((line,) if y.ndim == 3 else ())
             raise NonFiniteError(f"v_los contains infinity (first at index {where}); use NaN for 'not measured'")
-        y3 = y3.copy()
-        y3[~measured] = 0
-    sgn = v.as_array(sign, "sign")
-    if sgn.shape not in ((), (n_heads,)):
-        raise ShapeMismatchError(f"sign must be +1/-1 or one per head, shape ({n_heads},); got shape {sgn.shape}")
-    sgn = np.broadcast_to(sgn, (n_heads,))
-    if not np.all(np.abs(sgn) == 1):
-        raise InputError(f"sign must be +1 or -1 per head; got {np.asarray(sgn).tolist()}")
-    cmax = v.positive(max_condition, "max_condition")
-    sig2 = None
-    if v_sigma is not None:
-        sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
-        if np.any(sig <= 0):
-            raise InputError("v_sigma must be positive")
-        sig2 = np.asarray(sig, dtype=float) ** 2
-    ecov = None
-    if e_cov is not None:
-        ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
+    fz.set_measured(measured)
+    vel = fz.apply(y3)
+    return fz.result(vel if y.ndim == 3 else vel[:, :, 0])
 
-    mask = measured.astype(float)
-    rows = ee * np.asarray(sgn, dtype=float)[None, :, None] * mask[:, :, None]
-    count = measured.sum(axis=1)
-    sv = np.linalg.svd(rows, compute_uv=False)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond = np.where(sv[:, 2] > 1e-12 * sv[:, 0], sv[:, 0] / sv[:, 2], np.inf)
-    cond[count < MIN_HEADS] = np.inf
-    fused = (count >= MIN_HEADS) & (cond <= cmax)
 
-    # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
-    w = mask if sig2 is None else mask / sig2
-    ew = rows * w[:, :, None]                         # (p, h, 3) = W E
-    normal = np.einsum("phi,phj->pij", ew, rows)
-    normal[~fused] = np.eye(3)                        # keep the batch solvable; result discarded below
-    a = np.linalg.solve(normal, np.swapaxes(ew, 1, 2))  # (p, 3, h)
-    a[~fused] = 0.0
-    vel = np.matmul(a, y3)
-    vel[~fused] = np.nan
+class LineFuser:
+    """The per-point part of :func:`fuse`, applied to frequency lines block by block.
 
-    cov = cov_im = None
-    var_v = None
-    if sig2 is not None or ecov is not None:
-        var_v = np.zeros((n_points, n_heads)) if sig2 is None else np.where(measured, sig2, 0.0)
-        if np.iscomplexobj(vel):
-            cov = _covariance(a, var_v, ecov, vel.real, fused)
-            cov_im = _covariance(a, var_v, ecov, vel.imag, fused)
+    Which heads measured each point, their directions and weights fix the
+    estimator ``A = (E^T W E)^-1 E^T W`` of every point once; each block of
+    lines is then one product ``A v``. :func:`fuse` is this on all lines at
+    once; :func:`~sldv_core.campaign_fusion.fuse_campaign` streams a campaign
+    through it without holding all its readings.
+
+    Parameters
+    ----------
+    e, v_sigma, e_cov, max_condition, sign, min_heads
+        As in :func:`fuse`.
+    measured : array_like of bool, shape (n_points, n_heads), or None
+        Whether each head measured each point; None: give it later with
+        :meth:`set_measured`. A NaN reading of a measured point in some line
+        makes that line of the point's velocity NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]]])
+    >>> fz = LineFuser(e, [[True, True, True]])
+    >>> v = np.concatenate([fz.apply([[[1.0], [2.0], [2.0]]]), fz.apply([[[0.0], [0.0], [0.8]]])], axis=2)
+    >>> fz.result(v).velocity.round(9).tolist()
+    [[[1.0, 0.0], [2.0, 0.0], [1.0, 1.0]]]
+    """
+
+    def __init__(self, e, measured=None, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+                 min_heads: int = MIN_HEADS):
+        ee = v.as_array(e, "e")
+        if ee.ndim != 3 or ee.shape[-1] != 3:
+            raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
+        n_points, n_heads = ee.shape[:2]
+        if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
+            raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+        if n_heads < min_heads:
+            raise InputError(f"fusion needs at least {min_heads} heads (placements); e has {n_heads}")
+        # One copy as (head, component, point): every step below is then elementwise on contiguous rows.
+        et = np.ascontiguousarray(np.moveaxis(ee, 0, -1))
+        length = np.sqrt(et[:, 0] ** 2 + et[:, 1] ** 2 + et[:, 2] ** 2).T
+        bad = np.abs(length - 1.0) > 1e-6
+        if bad.any():
+            i, k = (int(j) for j in np.argwhere(bad)[0])
+            raise InputError(f"e must hold unit vectors; e[{i}, {k}] has length {length[i, k]:.6g}")
+        sgn = v.as_array(sign, "sign")
+        if sgn.shape not in ((), (n_heads,)):
+            raise ShapeMismatchError(f"sign must be +1/-1 or one per head, shape ({n_heads},); got shape {sgn.shape}")
+        sgn = np.broadcast_to(sgn, (n_heads,))
+        if not np.all(np.abs(sgn) == 1):
+            raise InputError(f"sign must be +1 or -1 per head; got {np.asarray(sgn).tolist()}")
+        self.n_points, self.n_heads, self.min_heads = n_points, n_heads, int(min_heads)
+        self.max_condition = v.positive(max_condition, "max_condition")
+        self.sign = np.array(sgn, dtype=float)
+        self._sig2 = None
+        if v_sigma is not None:
+            sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
+            if np.any(sig <= 0):
+                raise InputError("v_sigma must be positive")
+            self._sig2 = np.asarray(sig, dtype=float) ** 2
+        self._ecov = None
+        if e_cov is not None:
+            self._ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
+        self._et = et
+        self._lines = 0
+        self._moments: list | None = None
+        self._complex = False
+        if measured is not None:
+            self.set_measured(measured)
+
+    def set_measured(self, measured) -> None:
+        """Fix which heads measured each point (bool, (n_points, n_heads)): this solves every point."""
+        meas = np.asarray(measured, dtype=bool)
+        if meas.shape != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
+        n_points, n_heads = self.n_points, self.n_heads
+        count = meas.sum(axis=1)
+        mask_t = np.ascontiguousarray(meas.T, dtype=float)                               # (h, p)
+        rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])                # (h, 3, p): rows of E
+        # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
+        # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
+        lo, hi = sym3_extreme_eigenvalues(gram(rows, None))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.where(lo > SINGULAR * hi, np.sqrt(hi / lo), np.inf)
+        cond[count < MIN_HEADS] = np.inf
+        fused = (count >= self.min_heads) & (cond <= self.max_condition)
+        # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
+        w_t = mask_t if self._sig2 is None else mask_t / self._sig2.T
+        inv = sym3_inverse(gram(rows, w_t), fused)                                        # 0 where not fused
+        wrows = rows * w_t[:, None, :]                                                    # (h, 3, p): W E
+        a_t = np.empty((3, n_heads, n_points))                                            # (component, head, point)
+        for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
+            a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
+        self._a_t = a_t
+        self.estimator = np.moveaxis(a_t, -1, 0)                                          # (p, 3, h)
+        self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
+        self._var_v = None
+        if self._sig2 is not None or self._ecov is not None:
+            self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
+
+    def apply(self, v_los) -> np.ndarray:
+        """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
+
+        Readings of heads that did not measure a point are ignored (any value, NaN included).
+        """
+        if not hasattr(self, "fused"):
+            raise InputError("LineFuser.apply() needs set_measured() first")
+        y = np.asarray(v_los)
+        if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); "
+                                     f"got {y.shape}")
+        if not self.measured.all():
+            y = np.where(self.measured[:, :, None], y, 0)
+        if y.shape[2] == 1:
+            y_t = y[:, :, 0].T
+            vel = np.stack([(self._a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
         else:
-            cov = _covariance(a, var_v, ecov, vel, fused)
-    reasons = [""] * n_points
-    for i in np.flatnonzero(~fused):
-        if count[i] < MIN_HEADS:
-            reasons[i] = f"seen by {int(count[i])} of {n_heads} heads (need {MIN_HEADS})"
-        elif not np.isfinite(cond[i]):
-            reasons[i] = "directions of the heads are coplanar (E is singular)"
-        else:
-            reasons[i] = f"condition number {cond[i]:.4g} > max_condition {cmax:g}"
-    return FusionResult(
-        velocity=vel if y.ndim == 3 else vel[:, :, 0], condition=cond, fused=fused, n_heads=count,
-        reason=reasons, covariance=cov, covariance_imag=cov_im, sign=np.array(sgn, dtype=float),
-        max_condition=cmax, _estimator=a, _var_v=var_v, _e_cov=ecov,
-    )
+            vel = np.matmul(self.estimator, y)
+        vel[~self.fused] = np.nan
+        self.observe(vel)
+        return vel
+
+    def observe(self, velocity) -> None:
+        """Count a block of fused velocity (n_points, 3, b) into the covariance (done by :meth:`apply`).
+
+        Only needed to rebuild a result from stored velocity (:meth:`from_parts`).
+        """
+        vel = np.asarray(velocity)
+        self._complex = self._complex or np.iscomplexobj(vel)
+        if self._ecov is not None:  # the pose term of the covariance needs the mean square motion
+            parts = [vel.real, vel.imag] if np.iscomplexobj(vel) else [vel]
+            moments = [_moment(p) for p in parts]
+            self._moments = moments if self._moments is None else [a + b for a, b in zip(self._moments, moments)]
+        self._lines += vel.shape[2]
+
+    def parts(self) -> dict:
+        """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
+        out = {"measured": self.measured, "condition": self.condition, "fused": self.fused,
+               "n_heads": self.n_measured, "estimator": np.ascontiguousarray(self.estimator)}
+        if self._var_v is not None:
+            out["var_v"] = self._var_v
+        if self._ecov is not None:
+            out["e_cov"] = np.ascontiguousarray(self._ecov)
+        return out
+
+    @classmethod
+    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> "LineFuser":
+        """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
+        try:
+            measured = np.asarray(parts["measured"], dtype=bool)
+            est = np.asarray(parts["estimator"], dtype=float)
+            cond = np.asarray(parts["condition"], dtype=float)
+            fused = np.asarray(parts["fused"], dtype=bool)
+        except KeyError as exc:
+            raise InputError(f"stored fusion lacks its {exc.args[0]!r} array") from None
+        n_points, n_heads = measured.shape
+        if est.shape != (n_points, 3, n_heads) or cond.shape != (n_points,) or fused.shape != (n_points,):
+            raise ShapeMismatchError(f"stored fusion arrays disagree in shape: measured {measured.shape}, "
+                                     f"estimator {est.shape}, condition {cond.shape}, fused {fused.shape}")
+        fz = cls.__new__(cls)
+        fz.n_points, fz.n_heads, fz.min_heads = n_points, n_heads, int(min_heads)
+        fz.max_condition = float(max_condition)
+        fz.sign = np.broadcast_to(np.asarray(sign, dtype=float), (n_heads,)).copy()
+        fz.measured, fz.n_measured, fz.condition, fz.fused = measured, measured.sum(axis=1), cond, fused
+        fz.estimator = est
+        fz._a_t = np.moveaxis(est, 0, -1)
+        fz._var_v = None if parts.get("var_v") is None else np.asarray(parts["var_v"], dtype=float)
+        fz._ecov = None if parts.get("e_cov") is None else np.asarray(parts["e_cov"], dtype=float)
+        if fz._ecov is not None and fz._var_v is None:
+            fz._var_v = np.zeros((n_points, n_heads))
+        fz._sig2, fz._et, fz._lines, fz._moments, fz._complex = None, None, 0, None, False
+        return fz
+
+    def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
+        """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
+        fused, count, cond = self.fused, self.n_measured, self.condition
+        cov = cov_im = None
+        if self._var_v is not None:
+            n = max(self._lines, 1)
+            zero = np.zeros((self.n_points, 3, 3))
+            moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
+            cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+            if self._complex:
+                cov_im = _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+        reasons = [""] * self.n_points
+        for i in np.flatnonzero(~fused):
+            if count[i] < self.min_heads:
+                reasons[i] = f"seen by {int(count[i])} of {self.n_heads} heads (need {self.min_heads})"
+            elif not np.isfinite(cond[i]):
+                reasons[i] = "directions of the heads are coplanar (E is singular)"
+            else:
+                reasons[i] = f"condition number {cond[i]:.4g} > max_condition {self.max_condition:g}"
+        return FusionResult(
+            velocity=velocity, condition=cond, fused=fused, n_heads=count, reason=reasons, covariance=cov,
+            covariance_imag=cov_im, sign=self.sign.copy(), max_condition=self.max_condition,
+            point_ids=None if point_ids is None else [str(p) for p in point_ids], min_heads=self.min_heads,
+            frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
+            _estimator=self.estimator, _var_v=self._var_v, _e_cov=self._ecov,
+        )
