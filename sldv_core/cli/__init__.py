@@ -160,6 +160,28 @@ def main(argv: list[str] | None = None) -> int:
     return run_command(args.command, args.func, args)
 
 
+def os_error_message(exc: OSError) -> str:
+    """One line for an ``OSError`` that reached the command line: the path meant, and what is wrong with it.
+
+    For a rename (an atomic write's last step) the path meant is the target, not the temporary file.
+
+    Examples
+    --------
+    >>> import errno
+    >>> os_error_message(IsADirectoryError(errno.EISDIR, "Is a directory", ".out.x1.tmp", None, "out"))
+    'out: is a folder; give a file name'
+    >>> os_error_message(FileExistsError(errno.EEXIST, "File exists", "f"))
+    'f: exists and is not a folder (a part of the path is a file)'
+    """
+    path = exc.filename2 if exc.filename2 is not None else exc.filename
+    what = {IsADirectoryError: "is a folder; give a file name",
+            FileExistsError: "exists and is not a folder (a part of the path is a file)",
+            NotADirectoryError: "a part of the path is not a folder",
+            PermissionError: "permission denied",
+            FileNotFoundError: "no such file or folder"}.get(type(exc), exc.strerror or str(exc))
+    return f"{path}: {what}" if path is not None else what
+
+
 def run_command(name: str, func, args) -> int:
     """Run a subcommand: SLDVErrors become one line on stderr and exit status 1, not a traceback."""
     try:
@@ -172,8 +194,7 @@ def run_command(name: str, func, args) -> int:
     except OSError as exc:
         # the library turns the file problems it expects into SLDVErrors; this is the backstop
         # for the rest (a disk that fills up, a file removed while in use), still one line
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"sldv {name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        print(f"sldv {name}: error: {os_error_message(exc)}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"sldv {name}: interrupted", file=sys.stderr)

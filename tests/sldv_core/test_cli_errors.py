@@ -85,6 +85,59 @@ def test_cli_error_paths_are_one_line(capsys, place, argv, message):
     assert err.startswith(message), err
 
 
+@pytest.fixture(scope="module")
+def campaign_file(tmp_path_factory):
+    """A small finished campaign (the demo's), for the commands that take one."""
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "--out", str(out), "--points", "12", "--quiet", "--no-picture"]) == 0
+    (out / "plate.obj").write_text("v 0 0 0\nv 300 0 0\nv 300 200 0\nv 0 200 0\nf 1 2 3\nf 1 3 4\n")
+    return out / "campaign.sldv"
+
+
+GEOMETRY = "{G}"  # an OBJ plate, written by campaign_file: sldv_core reads it alone (UFF needs pyuff)
+CAMPAIGN_CASES = [
+    (["info", "d"], "sldv info: error: d: is a directory, not a campaign file"),
+    (["info", "nope.sldv"], "sldv info: error: nope.sldv: no such campaign file"),
+    (["info", "f"], "sldv info: error: f: "),
+    (["report", "{C}", "--out", "d"], "sldv report: error: d: is a folder; give a file name"),
+    (["report", "{C}", "--out", "f/x.txt"],
+     "sldv report: error: f: exists and is not a folder (a part of the path is a file)"),
+    (["fuse", "d"], "sldv fuse: error: d: is a directory, not a campaign file"),
+    (["fuse", "{C}", "--min-heads", "-1"], "sldv fuse: error: min_heads must be an integer >= 3; got -1"),
+    (["fuse", "{C}", "--lines-per-block", "0"], "sldv fuse: error: lines_per_block must be a positive integer"),
+    (["fuse", "{C}", "--placements", "X"], "sldv fuse: error: no placement 'X' in this campaign"),
+    (["aim", "d", "--placement", "P1", "--out", "s.csv"], "sldv aim: error: d: is a directory, not a campaign file"),
+    (["aim", "{C}", "--placement", "P1", "--out", "d"], "sldv aim: error: d: is a folder; give a file name"),
+    (["aim", "{C}", "--placement", "nope", "--out", "s.csv"], "sldv aim: error: no placement 'nope' in this campaign"),
+    (["campaign", "new", "d", "--geometry", GEOMETRY, "--points-from-nodes"], "sldv campaign: error: d: is a directory"),
+    (["campaign", "new", "f/x.sldv", "--geometry", GEOMETRY, "--points-from-nodes"],
+     "sldv campaign: error: f: exists and is not a folder (a part of the path is a file)"),
+    (["campaign", "new", "n.sldv", "--geometry", "d", "--points-from-nodes"],
+     "sldv campaign: error: d: is a directory, not a geometry file"),
+    (["campaign", "new", "n.sldv", "--geometry", GEOMETRY, "--grid", "-5"],
+     "sldv campaign: error: grid spacing (mm) must be positive and finite; got -5.0"),
+    (["campaign", "add-placement", "{C}", "--id", "P9", "--targets", "d", "--preset", "chen-zhu-2016"],
+     "sldv campaign: error: d: is a folder, not a targets file"),
+    (["campaign", "add-placement", "{C}", "--id", "P9", "--targets", CHEN, "--scanner", "d"],
+     "sldv campaign: error: d: is a folder, not a scanner file"),
+    (["plan", "--geometry", "d", "--points-from-nodes"], "sldv plan: error: d: is a directory, not a geometry file"),
+    (["plan", "--geometry", GEOMETRY, "--points", "d"], "sldv plan: error: d: is a directory, not a points file"),
+    (["plan", "--geometry", GEOMETRY, "--points-from-nodes", "--heads", "-1"], "sldv plan: error: --heads must be"),
+]
+
+
+@pytest.mark.parametrize("argv, message", CAMPAIGN_CASES, ids=[" ".join(c[0][:3]) for c in CAMPAIGN_CASES])
+def test_campaign_command_error_paths_are_one_line(capsys, place, campaign_file, argv, message):
+    before = campaign_file.read_bytes()
+    subst = {"{C}": str(campaign_file), "{G}": str(campaign_file.parent / "plate.obj")}
+    argv = [subst.get(a, a) for a in argv]
+    code, err = one_line_error(capsys, argv, place)
+    assert code == 1
+    assert err.startswith(message), err
+    assert campaign_file.read_bytes() == before  # a refused command leaves the campaign as it was
+    assert sorted(p.name for p in place.iterdir()) == ["d", "f"] and list((place / "d").iterdir()) == []
+
+
 @pytest.fixture
 def unprivileged(tmp_path_factory):
     """``run(argv, cwd) -> CompletedProcess``: `sldv` as the user "nobody" when the tests run as root.
