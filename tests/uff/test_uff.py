@@ -115,3 +115,42 @@ def test_export_to_a_folder_or_under_a_file_is_a_clear_error(tmp_path):
         export_uff(tmp_path / "f" / "out.uff", c, ods=ods)
     assert str(exc.value) == f"{tmp_path / 'f' / 'out.uff'}: cannot write the UFF file: {tmp_path / 'f'} is not a folder"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no leftovers
+
+
+@pytest.fixture(scope="module")
+def demo_campaign(tmp_path_factory):
+    from sldv_core.cli import main
+
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "--out", str(out), "--points", "12", "--quiet", "--no-picture"]) == 0
+    return out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["export", "{C}", "--uff", "d"], "sldv export: error: d: is a directory; give the file to write"),
+    (["export", "{C}", "--csv", "f/x.csv"],
+     "sldv export: error: f: exists and is not a folder (a part of the path is a file)"),
+    (["export", "d", "--uff", "x.uff"], "sldv export: error: d: is a directory, not a campaign file"),
+    (["correlate", "{C}", "d"], "sldv correlate: error: d: is a directory, not a UFF file"),
+    (["correlate", "{C}", "f"], "sldv correlate: error: f: "),
+    (["correlate", "{C}", "{U}"], "sldv correlate: error: {U}: no normal-mode results"),
+])
+def test_uff_command_error_paths_are_one_line(capsys, tmp_path, demo_campaign, argv, message):
+    import os
+
+    from sldv_core.cli import main
+
+    (tmp_path / "d").mkdir()
+    (tmp_path / "f").write_text("x\n")
+    subst = {"{C}": str(demo_campaign / "campaign.sldv"), "{U}": str(demo_campaign / "campaign.uff")}
+    argv = [subst.get(a, a) for a in argv]
+    old = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        code = main(argv)
+    finally:
+        os.chdir(old)
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(message.replace("{U}", subst["{U}"])), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "f"]
