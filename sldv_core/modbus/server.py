@@ -43,140 +43,31 @@ settling yields a fresh measurement.
 from __future__ import annotations
 
 import asyncio
-import errno
 import logging
 import math
 import os
-import socket
-import struct
 import threading
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from pymodbus.constants import ExcCodes
-from pymodbus.framer import FramerRTU, FramerType
-from pymodbus.pdu import DecodePDU, ExceptionResponse, ModbusPDU
+from pymodbus.framer import FramerType
+from pymodbus.pdu import ExceptionResponse
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.server.requesthandler import ServerRequestHandler
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from ..exceptions import ControllerError, InputError
 from .codec import decode_value, encode_value
+from .protocol import (EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem,
+                       request_spans)
 from .regmap import RegisterMap
 
-__all__ = ["ControllerSimulator", "Faults"]
+__all__ = ["ControllerSimulator", "Faults", "EXCEPTION_CODES"]
 
 # pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
-
-# The function codes served, and the table each one addresses; any other code is "illegal function".
-_FC_TABLE = {1: "coil", 5: "coil", 15: "coil", 2: "discrete", 3: "holding", 6: "holding", 16: "holding",
-             22: "holding", 23: "holding", 4: "input"}
-
-#: Exception codes the ``exception_code`` fault may inject (those the Modbus specification defines).
-EXCEPTION_CODES = tuple(int(c) for c in ExcCodes)
-
-
-def _quantity_ok(frame: bytes) -> bool:
-    """Quantity, byte count and length of a request PDU, as the Modbus application protocol v1.1b3 bounds them.
-
-    ``frame`` is the PDU: function code, then data. A request that fails here is
-    answered with exception 3 (illegal data value), before its address is looked at.
-    """
-    fc, data = frame[0], frame[1:]
-
-    def u16(k):
-        return struct.unpack(">H", data[k:k + 2])[0]
-
-    if fc in (1, 2, 3, 4):
-        return len(data) == 4 and 1 <= u16(2) <= (2000 if fc in (1, 2) else 125)
-    if fc == 5:
-        return len(data) == 4 and u16(2) in (0x0000, 0xFF00)
-    if fc == 6:
-        return len(data) == 4
-    if fc == 22:
-        return len(data) == 6
-    if fc in (15, 16):
-        if len(data) < 5:
-            return False
-        n, nbytes = u16(2), data[4]
-        want = (n + 7) // 8 if fc == 15 else 2 * n
-        return 1 <= n <= (0x7B0 if fc == 15 else 0x7B) and nbytes == want and len(data) == 5 + nbytes
-    if fc == 23:
-        if len(data) < 9:
-            return False
-        nr, nw, nbytes = u16(2), u16(6), data[8]
-        return 1 <= nr <= 0x7D and 1 <= nw <= 0x79 and nbytes == 2 * nw and len(data) == 9 + nbytes
-    return False
-
-
-class _Refused(ModbusPDU):
-    """A request refused before it reaches the datastore; answered with exception ``code``."""
-
-    def __init__(self, function_code: int, code: int):
-        super().__init__()
-        self.function_code = function_code & 0x7F
-        self.refused_code = int(code)
-
-    async def datastore_update(self, context, device_id):
-        return ExceptionResponse(self.function_code, self.refused_code)
-
-
-class _UnknownFrame(ModbusPDU):
-    """An RTU frame of a function pymodbus does not know: the rest of the buffer, when its CRC checks out."""
-
-    @classmethod
-    def calculateRtuFrameSize(cls, data: bytes) -> int:
-        return len(data)
-
-
-class _Decoder(DecodePDU):
-    """pymodbus's request decoder, with the replies the specification asks for on bad requests.
-
-    pymodbus 3.16.1 answers a request it cannot decode (an unknown function code,
-    or a quantity of 0 or above the limit, which its decoders reject) with
-    function code 0x80 and exception 1, whatever the request was. Here an unknown
-    function gets ``fc | 0x80`` with 1 and a bad quantity ``fc | 0x80`` with 3.
-    """
-
-    def lookupPduClass(self, data: bytes):
-        # The RTU framer sizes a frame by its function code, and skips a byte it cannot size;
-        # so a request of an unknown function would get no reply at all. A buffer that starts
-        # there and ends in a valid CRC is taken as that one frame (RTU frames are delimited
-        # by silence on the line), to be answered with exception 1.
-        found = super().lookupPduClass(data)
-        if found is None and len(data) >= 4 and not data[1] & 0x80 \
-                and FramerRTU.check_CRC(bytes(data[:-2]), (data[-2] << 8) | data[-1]):
-            return _UnknownFrame
-        return found
-
-    def decode(self, frame: bytes):
-        if not frame:
-            return None
-        fc = int(frame[0])
-        if fc not in _FC_TABLE:
-            return _Refused(fc, ExcCodes.ILLEGAL_FUNCTION)
-        if not _quantity_ok(bytes(frame)):
-            return _Refused(fc, ExcCodes.ILLEGAL_VALUE)
-        pdu = super().decode(frame)
-        return pdu if pdu is not None else _Refused(fc, ExcCodes.ILLEGAL_VALUE)
-
-
-def _span(pdu) -> list:
-    """(table, first address, count) of every range a decoded request touches."""
-    fc = pdu.function_code
-    table = _FC_TABLE[fc]
-    if fc == 23:
-        return [(table, pdu.write_address, pdu.write_count), (table, pdu.read_address, pdu.read_count)]
-    if fc in (5, 6, 22):
-        return [(table, pdu.address, 1)]
-    if fc == 15:
-        return [(table, pdu.address, len(pdu.bits))]
-    if fc == 16:
-        return [(table, pdu.address, len(pdu.registers))]
-    return [(table, pdu.address, pdu.count)]
-
 
 @dataclass
 class Faults:
@@ -273,7 +164,7 @@ class _Handler(ServerRequestHandler):
                 sim.dropped += 1
                 self.close()
                 return
-        if not isinstance(pdu, _Refused) and not all(sim.mapped(*span) for span in _span(pdu)):
+        if not isinstance(pdu, RefusedRequest) and not all(sim.mapped(*span) for span in request_spans(pdu)):
             self._reply(ExcCodes.ILLEGAL_ADDRESS)
             return
         await super().handle_request()
@@ -285,7 +176,7 @@ class _Server(ModbusTcpServer):
     def __init__(self, sim, context, **kwargs):
         self.sim = sim
         super().__init__(context, **kwargs)
-        self.decoder = _Decoder(True)
+        self.decoder = RequestDecoder(True)
 
     def callback_new_connection(self):
         return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
@@ -299,7 +190,7 @@ class _SerialServer(ModbusSerialServer):
     def __init__(self, sim, context, **kwargs):
         self.sim = sim
         super().__init__(context, **kwargs)
-        self.decoder = _Decoder(True)
+        self.decoder = RequestDecoder(True)
 
     def callback_new_connection(self):
         return _Handler(self, self.trace_packet, self.trace_pdu, self.trace_connect)
@@ -435,7 +326,7 @@ class ControllerSimulator:
     async def _action(self, function_code, start_address, address, count, registers, set_values):
         self.requests += 1
         f = self.faults
-        table = _FC_TABLE.get(function_code, "holding")
+        table = FUNCTION_TABLES.get(function_code, "holding")
         if f.delay_s > 0 and self.requests % max(1, f.delay_every) == 0:
             await asyncio.sleep(f.delay_s)
         if f.exception_code and (f.exception_table in (None, table)) \
@@ -595,7 +486,7 @@ class ControllerSimulator:
         try:
             await self._server.serve_forever(background=True)
         except RuntimeError as exc:
-            reason = _bind_problem(self._server) or str(exc)
+            reason = bind_problem(self._server) or str(exc)
             raise ControllerError(f"controller simulator cannot listen on {where}: {reason}") from None
         address = opened(self._server)
         if ready:
@@ -663,29 +554,6 @@ class ControllerSimulator:
 
     def __exit__(self, *exc):
         self.stop()
-
-
-def _bind_problem(server) -> str | None:
-    """Why a TCP address cannot be bound (pymodbus only says "Could not start listen"), or None."""
-    if getattr(server, "serial", True):
-        return None
-    host, port = server.comm_params.source_address
-    try:
-        family = socket.AF_INET6 if ":" in str(host) else socket.AF_INET
-        with socket.socket(family, socket.SOCK_STREAM) as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as asyncio's create_server does
-            s.bind((host, int(port)))
-    except socket.gaierror:
-        return f"unknown host {host!r}"
-    except OSError as exc:
-        if exc.errno == errno.EADDRINUSE:
-            return f"port {port} is already in use (another server listens there; pick another --port, or 0)"
-        if exc.errno == errno.EACCES:
-            return f"permission denied for port {port} (ports below 1024 need privileges)"
-        if exc.errno == errno.EADDRNOTAVAIL:
-            return f"{host} is not an address of this machine"
-        return exc.strerror or str(exc)
-    return None
 
 
 def _finite(value, name: str, low: float, high: float) -> float:
