@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import special
 
 from .exceptions import InputError
 from .scanner import Scanner
@@ -278,3 +279,42 @@ def covariance(J: np.ndarray, scale2: float) -> tuple[np.ndarray | None, float]:
     if np.any(np.diag(cov) <= 0):  # the inversion lost all precision
         return None, cond
     return 0.5 * (cov + cov.T), cond
+
+
+def outlier_statistics(problem: Problem, sol: Solution, known: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per target: Mahalanobis distance of its prediction error (in sigma) and its p-value.
+
+    Members of the fit get the deleted residual (as if left out, to first order,
+    through the hat matrix); the others their plain prediction error.
+    """
+    b = problem.blocks[0]
+    mask = b.mask
+    J = sol.jacobian
+    dof = 2 * int(mask.sum()) - problem.n_params
+    s2 = residual_scale2(sol.cost, dof, known)
+    C0 = np.linalg.pinv(J.T @ J)
+    b.mask = np.ones_like(mask)
+    try:
+        r_all, J_all = problem.evaluate(sol.state)
+    finally:
+        b.mask = mask
+    r_all = r_all.reshape(-1, 2)
+    J_all = J_all.reshape(len(mask), 2, -1)
+    H = np.einsum("nap,pq,nbq->nab", J_all, C0, J_all)
+    sign = np.where(mask, -1.0, 1.0)[:, None, None]
+    V = np.eye(2)[None] + sign * H
+    # a target of leverage 1 alone fixes some parameter: its deleted residual is undefined
+    testable = np.linalg.det(V) > 1e-9
+    V = np.where(testable[:, None, None], V, np.eye(2)[None])
+    q = np.einsum("na,na->n", r_all, np.linalg.solve(V, r_all[..., None])[..., 0])
+    q = np.where(testable, np.maximum(q, 0.0), 0.0)
+    if known:
+        return np.where(testable, np.sqrt(q), np.nan), np.where(testable, special.chdtrc(2, q), 1.0)
+    # members: the scale without them; others: the scale of the fit
+    dof_i = np.where(mask, dof - 2, dof)
+    s2_i = np.where(mask, (sol.cost - q) / np.maximum(dof_i, 1), s2)
+    s2_i = np.maximum(s2_i, SIGMA_FLOOR**2)
+    dist = np.sqrt(q / s2_i)
+    pval = np.where(dof_i >= 1, special.fdtrc(2, np.maximum(dof_i, 1), q / 2 / s2_i), 1.0)
+    ok = (dof_i >= 1) & testable
+    return np.where(ok, dist, np.nan), np.where(ok, pval, 1.0)

@@ -63,3 +63,15 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
         state = sol.state
     problem = Problem(scanner, blocks)
     return problem, solve(problem, State(state.R, state.T, np.zeros(0)), max_iterations=max_iterations), report, msgs
+
+
+def determined_subset(scanner, block, params, state, known: bool, max_iterations: int = 200) -> tuple:
+    """Those of ``params`` the targets in ``block`` determine (silently; () if the pose alone must do)."""
+    if len(params) <= 1:
+        return ()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationWarning)
+        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known,
+                                            max_iterations=max_iterations)
+    keep = tuple(c for c in params if report[c]["determined"])
+    return keep if sol.converged and len(keep) < len(params) else ()

@@ -11,14 +11,13 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import special
 from scipy.spatial.transform import Rotation
 
 from . import _validation as v
 from ._initial import best_candidate, trimmed_size
-from ._ml import (SIGMA_FLOOR, Block, Problem, State, calibration_names, covariance, get_param,
+from ._ml import (Block, Problem, State, calibration_names, covariance, get_param, outlier_statistics,
                   residual_scale2, solve)
-from ._selfcal import fit_calibration
+from ._selfcal import determined_subset, fit_calibration
 from ._reference import reference_pose
 from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError, ShapeMismatchError
 from .scanner import Scanner
@@ -495,45 +494,6 @@ def _scale2(sol, dof: int, known: bool) -> float:
     return residual_scale2(sol.cost, dof, known)
 
 
-def _outlier_statistics(problem, sol, known: bool):
-    """Per target: Mahalanobis distance of its prediction error (in sigma) and its p-value.
-
-    Members of the fit get the deleted residual (as if left out, to first order,
-    through the hat matrix); the others their plain prediction error.
-    """
-    b = problem.blocks[0]
-    mask = b.mask
-    J = sol.jacobian
-    dof = 2 * int(mask.sum()) - problem.n_params
-    s2 = _scale2(sol, dof, known)
-    C0 = np.linalg.pinv(J.T @ J)
-    b.mask = np.ones_like(mask)
-    try:
-        r_all, J_all = problem.evaluate(sol.state)
-    finally:
-        b.mask = mask
-    r_all = r_all.reshape(-1, 2)
-    J_all = J_all.reshape(len(mask), 2, -1)
-    H = np.einsum("nap,pq,nbq->nab", J_all, C0, J_all)
-    sign = np.where(mask, -1.0, 1.0)[:, None, None]
-    V = np.eye(2)[None] + sign * H
-    # a target of leverage 1 alone fixes some parameter: its deleted residual is undefined
-    testable = np.linalg.det(V) > 1e-9
-    V = np.where(testable[:, None, None], V, np.eye(2)[None])
-    q = np.einsum("na,na->n", r_all, np.linalg.solve(V, r_all[..., None])[..., 0])
-    q = np.where(testable, np.maximum(q, 0.0), 0.0)
-    if known:
-        return np.where(testable, np.sqrt(q), np.nan), np.where(testable, special.chdtrc(2, q), 1.0)
-    # members: the scale without them; others: the scale of the fit
-    dof_i = np.where(mask, dof - 2, dof)
-    s2_i = np.where(mask, (sol.cost - q) / np.maximum(dof_i, 1), s2)
-    s2_i = np.maximum(s2_i, SIGMA_FLOOR**2)
-    dist = np.sqrt(q / s2_i)
-    pval = np.where(dof_i >= 1, special.fdtrc(2, np.maximum(dof_i, 1), q / 2 / s2_i), 1.0)
-    ok = (dof_i >= 1) & testable
-    return np.where(ok, dist, np.nan), np.where(ok, pval, 1.0)
-
-
 def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_iterations):
     n = len(P)
     init = best_candidate(scanner, P, X, 1.0 / sig)
@@ -566,7 +526,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
             # some calibration parameter is not determined by these targets, so the fit wanders along
             # a flat direction: search the outliers with the parameters they can determine (the pose
             # alone if that fails too); _calibrate then warns about the others and keeps them nominal
-            search = _determined(scanner, block, search, State([R0], [T0], np.zeros(0)), known, max_iterations)
+            search = determined_subset(scanner, block, search, State([R0], [T0], np.zeros(0)), known, max_iterations)
             problem = Problem(scanner, [block], search)
             state = State(state.R, state.T, np.array([get_param(scanner, c) for c in search]))
             seen.clear()
@@ -578,7 +538,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
         if key in seen:
             break
         seen.add(key)
-        dist, pval = _outlier_statistics(problem, sol, known)
+        dist, pval = outlier_statistics(problem, sol, known)
         members = np.nonzero(mask)[0]
         worst = members[np.argmin(pval[members])]
         if mask.sum() > 4 and pval[worst] < threshold:
@@ -610,18 +570,6 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     return _finish("ml", sc, P, X, names, sol.state.R[0], sol.state.T[0], None, None,
                    outlier=~block.mask.copy(), outlier_sigma=dist, cov=cov, sigma=float(np.sqrt(s2) * sig[0]),
                    cond=cond, iterations=sol.iterations, dof=dof, calibration=calibration, warns=warns)
-
-
-def _determined(scanner, block, params, state, known, max_iterations) -> tuple:
-    """Those of ``params`` the targets in ``block`` determine (silently; () if the pose alone must do)."""
-    if len(params) <= 1:
-        return ()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", CalibrationWarning)
-        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known,
-                                            max_iterations=max_iterations)
-    keep = tuple(c for c in params if report[c]["determined"])
-    return keep if sol.converged and len(keep) < len(params) else ()
 
 
 def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
