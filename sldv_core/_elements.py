@@ -17,16 +17,18 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SOLID_FACES", "triangulate_ring", "surface_triangles", "unique_segments", "chain_segments"]
+__all__ = ["SOLID_FACES", "N_CORNERS", "row_groups", "distinct_rows", "triangulate_ring", "surface_triangles", "unique_segments", "chain_segments"]
 
-# Corner faces of the linear solids, in corner order, oriented outward for the usual
-# (I-DEAS and VTK alike) corner numbering: the bottom face listed first, seen from below.
+# Corner faces of the linear solids (I-DEAS and VTK number the corners alike: the bottom face, then the
+# top). Only the topology matters: each outer face is turned away from its own solid's centroid when used.
 SOLID_FACES = {
     "tetra": ((0, 2, 1), (0, 1, 3), (1, 2, 3), (0, 3, 2)),
     "wedge": ((0, 2, 1), (3, 4, 5), (0, 1, 4, 3), (1, 2, 5, 4), (0, 3, 5, 2)),
     "hexahedron": ((0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (0, 4, 7, 3)),
     "pyramid": ((0, 3, 2, 1), (0, 1, 4), (1, 2, 4), (2, 3, 4), (0, 4, 3)),
 }
+
+N_CORNERS = {kind: 1 + max(max(f) for f in faces) for kind, faces in SOLID_FACES.items()}
 
 
 def triangulate_ring(ring, n_corners: int) -> list[tuple[int, int, int]]:
@@ -56,16 +58,28 @@ def triangulate_ring(ring, n_corners: int) -> list[tuple[int, int, int]]:
     return ears + [(inner[0], inner[k], inner[k + 1]) for k in range(1, len(inner) - 1)]
 
 
-def _dedupe_rings(rings: list[tuple[tuple[int, ...], int]]) -> list[tuple[tuple[int, ...], int]]:
-    seen: set[tuple[int, ...]] = set()
-    out = []
-    for ring, nc in rings:
-        key = tuple(sorted(ring))
-        if len(set(ring)) < 3 or key in seen:
-            continue
-        seen.add(key)
-        out.append((ring, nc))
-    return out
+def row_groups(keys: np.ndarray):
+    """(first, inverse, counts) of the distinct rows of an int array, like ``np.unique(axis=0)`` but by a
+    lexicographic sort of the columns, which is several times faster on many short rows."""
+    n = len(keys)
+    order = np.lexsort(keys.T[::-1])
+    srt = keys[order]
+    new = np.ones(n, dtype=bool)
+    new[1:] = (srt[1:] != srt[:-1]).any(axis=1)
+    group_sorted = np.cumsum(new) - 1
+    inverse = np.empty(n, dtype=np.int64)
+    inverse[order] = group_sorted
+    counts = np.bincount(group_sorted)
+    first = np.full(len(counts), n, dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(n))
+    return first, inverse, counts
+
+
+def distinct_rows(keys: np.ndarray) -> np.ndarray:
+    """Indices of the first occurrence of each distinct row of ``keys``, in order."""
+    if not len(keys):
+        return np.zeros(0, dtype=np.int64)
+    return np.sort(row_groups(keys)[0])
 
 
 def surface_triangles(rings, solids, points) -> np.ndarray:
@@ -73,10 +87,10 @@ def surface_triangles(rings, solids, points) -> np.ndarray:
 
     Parameters
     ----------
-    rings : list of (sequence of int, int)
-        Surface elements: boundary ring (node indices) and number of corners.
-    solids : list of (str, sequence of int)
-        Solid elements: kind (a key of :data:`SOLID_FACES`) and corner node indices.
+    rings : list of (array_like of shape (k, L), int)
+        Surface elements by groups: boundary rings (node indices, L nodes each) and their number of corners.
+    solids : list of (str, array_like of shape (k, c))
+        Solid elements by groups: kind (a key of :data:`SOLID_FACES`) and corner node indices.
     points : ndarray, shape (n, 3)
         Node coordinates, used to turn each outer face away from its solid.
 
@@ -84,32 +98,50 @@ def surface_triangles(rings, solids, points) -> np.ndarray:
     --------
     >>> import numpy as np
     >>> cube = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
-    >>> surface_triangles([], [("hexahedron", range(8))], cube).shape   # 6 faces, 12 triangles
+    >>> surface_triangles([], [("hexahedron", [range(8)])], cube).shape   # 6 faces, 12 triangles
     (12, 3)
     >>> two = np.vstack([cube, cube[4:] + [0, 0, 1]])
-    >>> surface_triangles([], [("hexahedron", range(8)), ("hexahedron", range(4, 12))], two).shape
+    >>> surface_triangles([], [("hexahedron", [range(8), range(4, 12)])], two).shape
     (20, 3)
     """
-    faces = []
+    points = np.asarray(points, dtype=float)
+    # every face of every solid, by face size, with the centroid of its own solid
+    faces: dict[int, list] = {}
     for kind, corners in solids:
-        corners = [int(c) for c in corners]
-        faces.extend((tuple(corners[k] for k in f), corners) for f in SOLID_FACES[kind])
-    counts: dict[tuple[int, ...], int] = {}
-    for face, _ in faces:
-        key = tuple(sorted(face))
-        counts[key] = counts.get(key, 0) + 1
-    outer = []
-    for face, corners in faces:
-        if counts[tuple(sorted(face))] != 1:
+        c = np.asarray(corners, dtype=np.int64).reshape(-1, N_CORNERS[kind])
+        if not len(c):
             continue
-        a, b, c = (points[face[k]] for k in range(3))
-        outward = np.dot(np.cross(b - a, c - a), points[list(face)].mean(axis=0) - points[corners].mean(axis=0))
-        outer.append((face if outward >= 0 else face[::-1], len(face)))
-    tris: list[tuple[int, int, int]] = []
-    # outer solid faces first: a shell skin on a solid then takes their outward orientation
-    for ring, nc in _dedupe_rings(outer + [(tuple(int(r) for r in ring), nc) for ring, nc in rings]):
-        tris.extend(triangulate_ring(ring, nc))
-    return np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+        centre = points[c].mean(axis=1)
+        for f in SOLID_FACES[kind]:
+            faces.setdefault(len(f), []).append((c[:, list(f)], centre))
+    groups: dict[tuple[int, int], list] = {}
+    for size, parts in faces.items():
+        f = np.concatenate([p[0] for p in parts])
+        centre = np.concatenate([p[1] for p in parts])
+        _, inverse, counts = row_groups(np.sort(f, axis=1))
+        outer = counts[inverse] == 1
+        f, centre = f[outer], centre[outer]
+        a, b, c = points[f[:, 0]], points[f[:, 1]], points[f[:, 2]]
+        inward = np.einsum("ij,ij->i", np.cross(b - a, c - a), points[f].mean(axis=1) - centre) < 0
+        f[inward] = f[inward, ::-1]
+        # outer solid faces first: a shell skin on a solid then takes their outward orientation
+        groups.setdefault((size, size), []).append(f)
+    for ring, nc in rings:
+        arr = np.asarray(ring, dtype=np.int64)
+        if arr.size:
+            arr = arr.reshape(-1, arr.shape[-1])
+            groups.setdefault((arr.shape[1], int(nc)), []).append(arr)
+    tris = []
+    for (width, nc), parts in groups.items():
+        g = np.concatenate(parts)
+        keys = np.sort(g, axis=1)
+        distinct = 1 + (np.diff(keys, axis=1) != 0).sum(axis=1)
+        g, keys = g[distinct >= 3], keys[distinct >= 3]
+        g = g[distinct_rows(keys)]
+        pattern = np.asarray(triangulate_ring(range(width), nc), dtype=np.int64)
+        if len(g) and len(pattern):
+            tris.append(g[:, pattern].reshape(-1, 3))
+    return np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
 
 
 def chain_segments(chain) -> list[tuple[int, int]]:
@@ -143,5 +175,4 @@ def unique_segments(pairs) -> np.ndarray:
     arr = arr[arr[:, 0] != arr[:, 1]]
     if not len(arr):
         return arr
-    _, first = np.unique(arr, axis=0, return_index=True)
-    return arr[np.sort(first)]
+    return arr[distinct_rows(arr)]

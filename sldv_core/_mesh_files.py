@@ -55,6 +55,15 @@ def _cells(vtk, cell_array):
             vtk["vtk_to_numpy"](cell_array.GetConnectivityArray()).astype(np.int64))
 
 
+def _by_size(off: np.ndarray, conn: np.ndarray, cells=None):
+    """(size, rows (k, size)) for the cells (all, or the given indices), grouped by their number of points."""
+    cells = np.arange(len(off) - 1) if cells is None else np.asarray(cells)
+    sizes = off[cells + 1] - off[cells]
+    for size in np.unique(sizes).tolist():
+        pick = cells[sizes == size]
+        yield int(size), conn[off[pick][:, None] + np.arange(size)]
+
+
 def read_mesh_file(path: Path) -> dict:
     """Nodes, triangles and lines of a mesh file (coordinates as written, no units)."""
     vtk = _vtk()
@@ -79,35 +88,36 @@ def read_mesh_file(path: Path) -> dict:
     rings, solids, pairs = [], [], []
     if isinstance(data, vtk["vtkPolyData"]):
         off, conn = _cells(vtk, data.GetPolys())
-        rings = [(conn[a:b], b - a) for a, b in zip(off[:-1], off[1:])]
+        for size, rows in _by_size(off, conn):
+            rings.append((rows, size))
         off, conn = _cells(vtk, data.GetStrips())
         for a, b in zip(off[:-1], off[1:]):
-            s = conn[a:b]
-            rings.extend(((s[k], s[k + 1], s[k + 2]) if k % 2 == 0 else (s[k + 1], s[k], s[k + 2]), 3)
-                         for k in range(len(s) - 2))
+            st = conn[a:b]
+            rings.extend((((st[k], st[k + 1], st[k + 2]) if k % 2 == 0 else (st[k + 1], st[k], st[k + 2]),), 3)
+                         for k in range(len(st) - 2))
         off, conn = _cells(vtk, data.GetLines())
         for a, b in zip(off[:-1], off[1:]):
             pairs.extend(chain_segments(conn[a:b]))
     else:
         # VTK >= 9.6 returns the per-cell type array from GetCellTypes() and deprecates GetCellTypesArray()
         arr = data.GetCellTypesArray() if vtk["version"] < (9, 6) else data.GetCellTypes()
-        types = vtk["vtk_to_numpy"](arr)
+        types = vtk["vtk_to_numpy"](arr).astype(np.int64)
         off, conn = _cells(vtk, data.GetCells())
-        unknown = set()
-        for t, a, b in zip(types.tolist(), off[:-1], off[1:]):
-            c = conn[a:b]
-            if t in _RING:
-                order, nc = _RING[t]
-                rings.append((c if order is None else c[list(order)], nc or len(c)))
-            elif t in _SOLID:
-                kind, corners = _SOLID[t]
-                solids.append((kind, c[list(corners)]))
-            elif t in _CHAIN:
-                pairs.extend(chain_segments(c if _CHAIN[t] is None else c[list(_CHAIN[t])]))
-            elif t not in _IGNORED:
-                unknown.add(t)
+        unknown = sorted(set(np.unique(types).tolist()) - set(_RING) - set(_SOLID) - set(_CHAIN) - _IGNORED)
         if unknown:
-            raise FileFormatError(f"{source}: VTK cell types {sorted(unknown)} are not supported")
+            raise FileFormatError(f"{source}: VTK cell types {unknown} are not supported")
+        for t in np.unique(types).tolist():
+            sel = np.flatnonzero(types == t)
+            for size, rows in _by_size(off, conn, sel):
+                if t in _RING:
+                    order, nc = _RING[t]
+                    rings.append((rows if order is None else rows[:, list(order)], nc or size))
+                elif t in _SOLID:
+                    kind, corners = _SOLID[t]
+                    solids.append((kind, rows[:, list(corners)]))
+                elif t in _CHAIN:
+                    r = rows if _CHAIN[t] is None else rows[:, list(_CHAIN[t])]
+                    pairs.extend(zip(r[:, :-1].ravel().tolist(), r[:, 1:].ravel().tolist()))
     node_ids = np.arange(1, len(nodes) + 1, dtype=np.int64)
     return dict(node_ids=node_ids, nodes=nodes, triangles=surface_triangles(rings, solids, nodes),
                 lines=unique_segments(pairs), units_label=None, file_units_per_m=None, notes=())

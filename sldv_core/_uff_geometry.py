@@ -78,28 +78,26 @@ def _blocks(text: str):
 
 
 def _parse_2412(body, source: str):
-    """[(label, descriptor, node numbers)] of one dataset 2412."""
-    toks = [ln.split() for ln in body]
-    out, i = [], 0
-    while i < len(toks):
-        rec = toks[i]
-        if not rec:
-            i += 1
-            continue
-        try:
-            label, desc, nnodes = int(rec[0]), int(rec[1]), int(rec[5])
-            i += 1
-            if desc in BEAM_DESCRIPTORS:
-                i += 1
-            nodes: list[int] = []
-            while len(nodes) < nnodes:
-                nodes.extend(int(t) for t in toks[i])
-                i += 1
-        except (ValueError, IndexError):
-            raise FileFormatError(f"{source}: dataset 2412 is malformed near element record {len(out) + 1}") from None
-        if len(nodes) != nnodes:
-            raise FileFormatError(f"{source}: element {label} lists {len(nodes)} nodes, its header says {nnodes}")
-        out.append((label, desc, nodes))
+    """[(label, descriptor, node numbers)] of one dataset 2412.
+
+    Read as one stream of integers: per element a header of six (label, FE descriptor, physical and
+    material property tables, colour, number of nodes), three more for beams (orientation node, cross
+    sections), then the node numbers, 8 to a line.
+    """
+    try:
+        tok = np.array(" ".join(body).split(), dtype=np.int64)
+    except ValueError:
+        raise FileFormatError(f"{source}: dataset 2412 holds something other than integers") from None
+    out, i, n_tok = [], 0, len(tok)
+    while i < n_tok:
+        if i + 6 > n_tok:
+            raise FileFormatError(f"{source}: dataset 2412 is malformed near element record {len(out) + 1}")
+        label, desc, nnodes = int(tok[i]), int(tok[i + 1]), int(tok[i + 5])
+        i += 9 if desc in BEAM_DESCRIPTORS else 6
+        if nnodes <= 0 or i + nnodes > n_tok:
+            raise FileFormatError(f"{source}: dataset 2412 is malformed near element record {len(out) + 1}")
+        out.append((label, desc, tok[i:i + nnodes]))
+        i += nnodes
     return out
 
 
@@ -129,11 +127,11 @@ def _to_global(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) 
         if int(cs) not in systems:
             continue  # 0, or a system the file does not define: taken as the global one
         typ, rot, origin = systems[int(cs)]
-        if np.allclose(rot, np.eye(3)) and np.allclose(origin, 0):
-            continue
-        if typ != 0:
+        if typ != 0:  # cylindrical (1) or spherical (2): the numbers are not x, y, z
             raise FileFormatError(f"{source}: nodes are defined in non-Cartesian coordinate system {int(cs)}, "
                                   "which is not supported")
+        if np.allclose(rot, np.eye(3)) and np.allclose(origin, 0):
+            continue
         sel = def_cs == cs
         xyz[sel] = origin + xyz[sel] @ rot.T
     return xyz
@@ -171,39 +169,54 @@ def read_uff_geometry(path: Path) -> dict:
         raise FileFormatError(f"{source}: node {int(uniq[counts > 1][0])} is defined more than once")
     if not np.isfinite(nodes).all():
         raise FileFormatError(f"{source}: node coordinates contain NaN or infinity")
-    index = {int(n): k for k, n in enumerate(node_ids)}
+    order = np.argsort(node_ids)
+    sorted_ids = node_ids[order]
 
     def lookup(nums, what):
-        try:
-            return [index[int(n)] for n in nums]
-        except KeyError as exc:
-            raise FileFormatError(f"{source}: {what} refers to node {exc.args[0]}, which the file does not define") from None
+        """Node indices of node numbers (any shape); the error names ``what(k)`` of the first unknown one."""
+        nums = np.asarray(nums, dtype=np.int64)
+        pos = np.clip(np.searchsorted(sorted_ids, nums), 0, len(sorted_ids) - 1)
+        bad = sorted_ids[pos] != nums
+        if bad.any():
+            k = np.argwhere(bad)[0]
+            raise FileFormatError(f"{source}: {what(int(k[0]))} refers to node {int(nums[tuple(k)])}, "
+                                  "which the file does not define")
+        return order[pos]
 
     with open(path, "r", encoding="latin-1") as fh:
         text = fh.read()
+    records = [r for kind, body in _blocks(text) if kind == 2412 for r in _parse_2412(body, source)]
+    # group the elements by (descriptor, node count): each group is mapped and reduced in one go
+    groups: dict[tuple[int, int], list] = {}
+    for label, desc, nums in records:
+        groups.setdefault((desc, len(nums)), []).append((label, nums))
     rings, solids, pairs, notes = [], [], [], []
     skipped: dict[int, int] = {}
-    for kind, body in _blocks(text):
-        if kind != 2412:
-            continue
-        for label, desc, nums in _parse_2412(body, source):
-            if desc in LINE_DESCRIPTORS:
-                pairs.extend(chain_segments(lookup(nums, f"element {label}")))
-            elif desc in SURFACE_DESCRIPTORS:
-                rings.append((lookup(nums, f"element {label}"), SURFACE_DESCRIPTORS[desc]))
-            elif desc in SOLID_DESCRIPTORS:
-                solid, corners = SOLID_DESCRIPTORS[desc]
-                if len(nums) <= max(corners):
-                    raise FileFormatError(f"{source}: element {label} (FE descriptor {desc}) has {len(nums)} nodes")
-                solids.append((solid, lookup([nums[c] for c in corners], f"element {label}")))
-            elif desc not in IGNORED_DESCRIPTORS:
-                skipped[desc] = skipped.get(desc, 0) + 1
+    for (desc, n), members in groups.items():
+        labels = [m[0] for m in members]
+        nums = np.stack([m[1] for m in members]).reshape(len(members), n)
+
+        def element(k, labels=labels):
+            return f"element {labels[k]}"
+
+        if desc in LINE_DESCRIPTORS:
+            idx = lookup(nums, element)
+            pairs.extend(zip(idx[:, :-1].ravel().tolist(), idx[:, 1:].ravel().tolist()))
+        elif desc in SURFACE_DESCRIPTORS:
+            rings.append((lookup(nums, element), SURFACE_DESCRIPTORS[desc]))
+        elif desc in SOLID_DESCRIPTORS:
+            solid, corners = SOLID_DESCRIPTORS[desc]
+            if n <= max(corners):
+                raise FileFormatError(f"{source}: element {labels[0]} (FE descriptor {desc}) has {n} nodes")
+            solids.append((solid, lookup(nums[:, list(corners)], element)))
+        elif desc not in IGNORED_DESCRIPTORS:
+            skipped[desc] = skipped.get(desc, 0) + len(members)
     for desc, n in sorted(skipped.items()):
         notes.append(f"{n} elements of unsupported FE descriptor {desc} skipped")
     for s in sets:
         if s["type"] == 82:
             nums = np.asarray(s["nodes"], dtype=float)[: int(s["n_nodes"])].astype(np.int64)
-            pen = iter(lookup(nums[nums != 0], f"trace line {s['trace_num']}"))  # node 0 lifts the pen
+            pen = iter(lookup(nums[nums != 0], lambda k, t=s["trace_num"]: f"trace line {t}").tolist())  # 0 lifts the pen
             chain = [-1 if n == 0 else next(pen) for n in nums]
             pairs.extend(chain_segments(chain))
     units = None

@@ -156,3 +156,18 @@ def test_missing_pyuff_or_vtk_says_what_to_install(tmp_path, data_dir):
         "sldv geometry: error: reading UFF geometry needs pyuff: pip install 'sldv[uff]'",
         "sldv geometry: error: reading STL, OBJ, PLY and VTK files needs VTK: pip install 'sldv[vtk]'",
     ]
+
+
+@settings(max_examples=60, deadline=None)
+@given(rows=st.lists(st.lists(st.integers(0, 6), min_size=3, max_size=3), min_size=1, max_size=40))
+def test_row_grouping_agrees_with_numpy_unique(rows):
+    from sldv_core._elements import row_groups
+
+    keys = np.array(rows, dtype=np.int64)
+    first, inverse, counts = row_groups(keys)
+    u, u_first, u_inverse, u_counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
+                                                return_counts=True)
+    # same groups (numpy numbers them in sorted order, and so does the lexicographic sort)
+    np.testing.assert_array_equal(first, u_first)
+    np.testing.assert_array_equal(inverse, u_inverse.reshape(-1))
+    np.testing.assert_array_equal(counts, u_counts)

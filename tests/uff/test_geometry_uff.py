@@ -271,3 +271,21 @@ def test_header_node_count_disagrees(tmp_path):
     (tmp_path / "short.unv").write_text(text)
     with pytest.raises(FileFormatError, match=r"short\.unv: dataset 2412 is malformed near element record 1"):
         read_geometry(tmp_path / "short.unv")
+
+
+def test_nodes_in_a_local_cartesian_system_of_dataset_18(tmp_path):
+    # system 5: origin (100, 0, 0), x along global +y, xz plane through global +z: a 90 degree turn about z
+    cs = dict(type=18, cs_num=[5, 7], cs_type=[0, 1], ref_cs_num=[0, 0], color=[1, 1], method=[1, 1],
+              cs_name=["turned", "cylindrical"], ref_o=[[100.0, 0, 0], [0, 0, 0]],
+              x_point=[[100.0, 1, 0], [1, 0, 0]], xz_point=[[100.0, 0, 1], [0, 0, 1]])
+    local = np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 3.0]])
+    nodes = pyuff.prepare_15(node_nums=[1, 2, 3], def_cs=[5, 5, 0], disp_cs=[0, 0, 0], color=[1, 1, 1],
+                             x=local[:, 0], y=local[:, 1], z=local[:, 2])
+    f = _write_uff(tmp_path / "cs.unv", [cs, nodes])
+    g = read_geometry(f)
+    # local x -> global +y, local y -> global -x; node 3 is in the global system (def_cs 0)
+    np.testing.assert_allclose(g.nodes, [[100.0, 1.0, 0.0], [98.0, 0.0, 0.0], [0.0, 0.0, 3.0]], atol=1e-9)
+    nodes["def_cs"] = [7, 0, 0]
+    f = _write_uff(tmp_path / "cyl.unv", [cs, nodes])
+    with pytest.raises(FileFormatError, match=r"cyl\.unv: nodes are defined in non-Cartesian coordinate system 7"):
+        read_geometry(f)
