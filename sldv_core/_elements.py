@@ -141,7 +141,9 @@ def surface_triangles(rings, solids, points) -> np.ndarray:
         pattern = np.asarray(triangulate_ring(range(width), nc), dtype=np.int64)
         if len(g) and len(pattern):
             tris.append(g[:, pattern].reshape(-1, 3))
-    return np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
+    out = np.concatenate(tris) if tris else np.zeros((0, 3), dtype=np.int64)
+    # a collapsed element (a triangle written as a quadrilateral with a node repeated) leaves slivers
+    return out[(out[:, 0] != out[:, 1]) & (out[:, 1] != out[:, 2]) & (out[:, 0] != out[:, 2])]
 
 
 def chain_segments(chain) -> list[tuple[int, int]]:

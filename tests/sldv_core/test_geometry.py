@@ -102,6 +102,9 @@ def test_solids_outer_faces_outward_and_shared_faces_dropped():
     assert (np.einsum("ij,ij->i", mesh.face_normals(), mesh.face_centers() - centre) > 0).all()
     # a skin triangle on a solid face is the same surface: counted once
     assert surface_triangles([((0, 1, 2), 3)], [("tetra", kuhn[0])], cube).shape == (4, 3)
+    # a triangle written as a quadrilateral with its last node repeated gives one triangle, not a sliver
+    assert surface_triangles([((0, 1, 2, 2), 4)], [], cube).tolist() == [[0, 1, 2]]
+    assert surface_triangles([((0, 1, 1, 1), 4)], [], cube).shape == (0, 3)
     # a wedge and a pyramid
     assert surface_triangles([], [("wedge", range(6))], cube[[0, 1, 3, 4, 5, 7]]).shape == (8, 3)
     apex = np.vstack([cube[:4], [[0.5, 0.5, 1]]])
