@@ -7,8 +7,8 @@ node id, else by position to the nearest node of the FE file's own nodes
 --tolerance MM rejects points farther than that from every node.
 
 The fused ODS is the one stored in the campaign (`sldv fuse`) when there is
-one, else it is fused here from the campaign's placements (poses and their
-covariances, each head's sign; --refuse always does that); --frequency picks
+one, else it is fused here by fuse_campaign (--refuse always does that, with
+--min-heads and --max-condition as `sldv fuse` takes them); --frequency picks
 the nearest frequency line (default: every line).
 
 Examples:
@@ -61,37 +61,11 @@ def stored_ods(campaign):
 
 
 def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
-    """(velocity (n_points, 3, n_lines), frequency_hz (n_lines,)) fused from the campaign's placements.
+    """(point ids, velocity (n_points, 3, n_lines), frequency_hz (n_lines,)) fused now by ``fuse_campaign``."""
+    from ..campaign_fusion import fuse_campaign
 
-    A placement without a pose is left out; a measurement without recorded inputs cannot give its line
-    of sight and is left out too.
-    """
-    from .. import fusion as fu
-
-    placements = [pid for pid, pl in campaign.placements.items() if pl.pose is not None]
-    if len(placements) < 3:
-        raise InputError(f"fusion needs at least 3 placements with a pose; the campaign has {len(placements)}")
-    values, inputs, freq = campaign.stack(placement_ids=placements)
-    n, h = values.shape[:2]
-    e = np.tile([0.0, 0.0, 1.0], (n, h, 1))  # any unit vector where a head did not measure (fusion skips it)
-    e_cov = np.zeros((n, h, 3, 3))
-    signs = []
-    for j, pid in enumerate(placements):
-        pl = campaign.placements[pid]
-        have = np.isfinite(inputs[:, j]).all(axis=1)
-        values[~have, j] = np.nan
-        if have.any():
-            e[have, j] = fu.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
-        if pl.pose.covariance is not None:
-            e_cov[:, j] = fu.pose_direction_covariance(pl.pose.covariance, e[:, j])
-        signs.append(pl.ldv_sign)
-    result = fu.fuse(e, values, e_cov=e_cov, max_condition=max_condition, sign=signs)
-    vel = np.asarray(result.velocity)
-    if vel.ndim == 2:
-        vel = vel[:, :, None]
-    few = np.sum(np.isfinite(values).all(axis=2), axis=1) < int(min_heads)
-    vel[few] = np.nan
-    return vel, np.asarray(freq, dtype=float)
+    res = fuse_campaign(campaign, min_heads=min_heads, max_condition=max_condition)
+    return list(res.point_ids), np.asarray(res.velocity), np.asarray(res.frequency_hz, dtype=float)
 
 
 def run(args) -> int:
@@ -105,8 +79,8 @@ def run(args) -> int:
             point_ids, vel, freq = stored
             source = "stored fusion"
         else:
-            vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
-            point_ids, source = list(campaign.point_ids), "fused now"
+            point_ids, vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
+            source = "fused now"
         all_ids, all_points = list(campaign.point_ids), np.asarray(campaign.points)
         n_placements = len(campaign.placements)
     lines = range(len(freq))

@@ -88,7 +88,8 @@ def test_the_rig_stands_on_the_fe_model(rehearsal):
 def test_fused_ods_matches_the_truth(rehearsal):
     _, rig, camp_path, _ = rehearsal
     camp = Campaign.load(camp_path)
-    vel, freq = fused_ods(camp)
+    ids, vel, freq = fused_ods(camp)
+    assert ids == list(camp.point_ids)
     truth = rig.velocity(camp.points)
     ok = np.isfinite(vel[:, :, 0]).all(axis=1)
     assert ok.sum() >= 0.9 * len(ok)
@@ -124,7 +125,7 @@ def test_sldv_correlate_errors(rehearsal, tmp_path):
     two.close()
     geometry_only = Path(__file__).resolve().parents[1] / "data" / "uff" / "oros_modal_cylinder_15_2412.uff"
     cases = [
-        ([str(tmp_path / "two.sldv"), str(d / "plate.unv")], "fusion needs at least 3 placements with a pose"),
+        ([str(tmp_path / "two.sldv"), str(d / "plate.unv")], "fusion needs at least 3 placements; the campaign has 2"),
         ([str(tmp_path / "none.sldv"), str(d / "plate.unv")], "none.sldv"),
         ([str(camp_path), str(geometry_only)], "no normal-mode results"),
         ([str(camp_path), str(tmp_path)], "is a directory"),
@@ -145,7 +146,7 @@ def test_exported_fused_ods_reads_back_as_a_nodal_ods(rehearsal, tmp_path):
 
     _, rig, camp_path, _ = rehearsal
     camp = Campaign.load(camp_path)
-    vel, freq = fused_ods(camp)
+    _, vel, freq = fused_ods(camp)
     export_uff(tmp_path / "ods.uff", camp, ods=vel, ods_frequency_hz=freq, spectra=False)
     ids, values, f = read_ods(tmp_path / "ods.uff")
     assert f == pytest.approx(freq[0], rel=1e-6)
