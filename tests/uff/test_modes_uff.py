@@ -118,3 +118,23 @@ def test_mode_file_errors(tmp_path):
     (tmp_path / "short.unv").write_text("    -1\n".join(text).replace(body[1], "\n".join(cut[:-2]) + "\n"))
     with pytest.raises(FileFormatError, match=r"mode 2 is given at other nodes than mode 1 \(62 nodes against 63\)"):
         read_modes(tmp_path / "short.unv")
+
+
+def test_complex_eigenvalue_modes_55(tmp_path):
+    xyz, freq, shapes = plate_modes()
+    ids = np.arange(1, len(xyz) + 1)
+    sets = []
+    for k in range(2):
+        w = 2 * np.pi * freq[k]
+        eig = complex(-0.02 * w, w * np.sqrt(1 - 0.02 ** 2))  # 2 % damping: s = -zeta w + i w_d
+        s = shapes[k] * np.exp(0.3j)
+        sets.append(pyuff.prepare_55(model_type=1, analysis_type=3, data_ch=2, spec_data_type=8, data_type=5,
+                                     n_data_per_node=3, load_case=1, mode_n=k + 1, eig=eig, modal_a=0j,
+                                     modal_b=0j, node_nums=ids, r1=s[:, 0], r2=s[:, 1], r3=s[:, 2], id1="c",
+                                     id2="NONE", id3="NONE", id4="NONE", id5="NONE"))
+    pyuff.UFF(str(tmp_path / "cplx.unv")).write_sets(sets, mode="overwrite")
+    modes = read_modes(tmp_path / "cplx.unv")
+    assert np.iscomplexobj(modes.shapes) and modes.geometry is None
+    np.testing.assert_allclose(modes.frequencies_hz, freq[:2] * np.sqrt(1 - 0.02 ** 2), rtol=1e-5)
+    assert mac(modes.shapes[0], shapes[0]) == pytest.approx(1.0, abs=1e-9)
+    assert mac(modes.shapes[0], shapes[1]) < 1e-9
