@@ -36,39 +36,13 @@ def head_size_mm(campaign: Campaign) -> float:
 
 
 def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0) -> FusionResult:
-    """The campaign's fused ODS: ``sldv_core.fuse_campaign`` when the core has it, else the same steps here.
+    """The campaign's fused ODS, by :func:`sldv_core.fuse_campaign` (the one fusion path of the core).
 
-    The local path (until the core's lands): stack the spectra, lines of
-    sight from each placement's pose and the recorded inputs, pose
-    covariances as direction uncertainty, each placement's LDV sign.
-    Raises ``InputError`` when there is nothing to fuse.
+    Raises ``InputError`` (from the core) when there is nothing to fuse.
     """
     if not isinstance(campaign, Campaign):
         raise InputError(f"expected a sldv_core.Campaign; got {type(campaign).__name__}")
-    core = getattr(sldv_core, "fuse_campaign", None)
-    if core is not None:
-        return core(campaign, max_condition=max_condition)
-    placements = [p for p in campaign.placements.values() if p.pose is not None]
-    if len(placements) < 3:
-        raise InputError(f"the campaign has {len(placements)} registered placements: fusion needs 3")
-    try:
-        values, inputs, _ = campaign.stack(placement_ids=[p.placement_id for p in placements])
-    except InputError as exc:
-        raise InputError(f"the campaign has no fused results to show: {exc}") from None
-    n, h = values.shape[:2]
-    e = np.zeros((n, h, 3))
-    e[:, :, 2] = 1.0  # placeholder direction where a placement did not measure (fusion ignores it)
-    e_cov = np.zeros((n, h, 3, 3))
-    for j, pl in enumerate(placements):
-        have = np.isfinite(inputs[:, j]).all(axis=1)
-        if have.any():
-            e[have, j] = sldv_core.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
-        values[~have, j] = np.nan  # a value without inputs has no known direction
-        if pl.pose.covariance is not None:
-            e_cov[:, j] = sldv_core.pose_direction_covariance(pl.pose.covariance, e[:, j])
-    has_cov = any(pl.pose.covariance is not None for pl in placements)
-    return sldv_core.fuse(e, values, e_cov=e_cov if has_cov else None, max_condition=max_condition,
-                          sign=[pl.ldv_sign for pl in placements])
+    return sldv_core.fuse_campaign(campaign, max_condition=max_condition)
 
 
 def _named(mb: vtkMultiBlockDataSet, index: int, name: str, block) -> None:

@@ -110,7 +110,7 @@ def test_render_campaign_with_no_fused_results(tmp_path):
         c.add_placement(Scanner.from_preset("chen-zhu-2016"))
     proc = _run("render", path, "--out", tmp_path / "out")
     assert proc.returncode == 1
-    assert proc.stderr.strip() == ("sldv render: error: the campaign has 0 registered placements: fusion needs 3")
+    assert proc.stderr.strip() == "sldv render: error: fusion needs at least 3 placements; the campaign has 1 (P1)"
 
 
 def test_render_bad_options(demo_campaign_path, tmp_path):

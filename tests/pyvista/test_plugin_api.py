@@ -48,7 +48,7 @@ def test_pv_read_of_a_campaign_that_cannot_be_fused(tmp_path):
     Campaign.create(path, point_ids=["1", "2"], points=[[0, 0, 0], [10, 0, 0]]).close()
     mb = pv.read(path)
     assert "velocity_real" not in mb["points"].point_data
-    assert "0 registered placements" in mb.field_data["fusion_note"][0]
+    assert "fusion needs at least 3 placements; the campaign has 0" in mb.field_data["fusion_note"][0]
 
 
 # ------------------------------------------------------------------ the accessor

@@ -228,7 +228,7 @@ def test_campaign_multiblock_blocks_and_arrays(demo):
 
 def test_campaign_fusion_errors():
     c = Campaign(point_ids=["a"], points=[[0, 0, 0]])
-    with pytest.raises(InputError, match="0 registered placements: fusion needs 3"):
+    with pytest.raises(InputError, match="fusion needs at least 3 placements; the campaign has 0"):
         campaign_fusion(c)
     with pytest.raises(InputError, match="expected a sldv_core.Campaign; got str"):
         campaign_multiblock("run.sldv")
