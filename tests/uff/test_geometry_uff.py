@@ -289,3 +289,10 @@ def test_nodes_in_a_local_cartesian_system_of_dataset_18(tmp_path):
     f = _write_uff(tmp_path / "cyl.unv", [cs, nodes])
     with pytest.raises(FileFormatError, match=r"cyl\.unv: nodes are defined in non-Cartesian coordinate system 7"):
         read_geometry(f)
+
+
+def test_a_node_defined_twice(tmp_path):
+    a = _nodes15([1, 2, 3], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    b = _nodes15([3, 4], [[0, 1, 0], [5, 5, 5]])
+    with pytest.raises(FileFormatError, match=r"twice\.unv: node 3 is defined more than once"):
+        read_geometry(_write_uff(tmp_path / "twice.unv", [a, b]))

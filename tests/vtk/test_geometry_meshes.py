@@ -168,3 +168,18 @@ def test_cli_geometry_on_obj(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out == {"n_nodes": 12, "n_triangles": 12, "n_lines": 0,
                    "bounds_mm": [[0.0, 0.0, 0.0], [30000.0, 20000.0, 0.0]], "units": None, "node_id_range": [1, 12]}
+
+
+def test_binary_stl(tmp_path):
+    import struct
+
+    tris = [t for q in BOX_QUADS for t in ((q[0], q[1], q[2]), (q[0], q[2], q[3]))]
+    data = bytearray(b"binary box".ljust(80, b" ") + struct.pack("<I", len(tris)))
+    for t in tris:
+        p = BOX[list(t)]
+        n = np.cross(p[1] - p[0], p[2] - p[0])
+        data += struct.pack("<12fH", *n, *p.ravel(), 0)
+    (tmp_path / "box.stl").write_bytes(bytes(data))
+    g = read_geometry(tmp_path / "box.stl")
+    assert (g.n_nodes, g.n_triangles, g.n_lines) == (8, 12, 0)
+    assert _signed_volume(g) == pytest.approx(24.0)
