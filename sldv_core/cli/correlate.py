@@ -24,7 +24,6 @@ import sys
 
 import numpy as np
 
-from ..exceptions import InputError
 
 NAME = "correlate"
 HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
