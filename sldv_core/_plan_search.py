@@ -477,3 +477,64 @@ def _mom_of(ctx, views, fixed_mom: Moments, idx) -> Moments:
     for k in idx:
         m = m.plus(ctx, views, [k])
     return m
+
+
+def refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, step: float, max_halvings: int) -> list:
+    """Pattern search on each new head's position (6 axis moves, step halved when none helps), then re-aim."""
+    smin, smax = standoff
+    moves = np.vstack([np.eye(3), -np.eye(3)])
+
+    def others_mom(skip):
+        m = fixed_mom
+        for j, vw in enumerate(chosen):
+            if j != skip:
+                m = m.plus(ctx, vw, [0])
+        return m
+
+    def total_score():
+        n_cov, mean = score(ctx, others_mom(-1))
+        return int(n_cov[0]), float(mean[0])
+
+    cur = total_score()
+    halvings, passes = 0, 0
+    while halvings <= max_halvings and passes < 60:
+        passes += 1
+        improved = False
+        for k in range(len(chosen)):
+            pos = chosen[k].poses[0].translation
+            trial = pos + step * moves
+            d = np.linalg.norm(trial - centre, axis=1)
+            keep = (d >= smin) & (d <= smax) & in_rooms(trial, rooms)
+            keep &= ~np.all((trial >= bounds[0]) & (trial <= bounds[1]), axis=1)
+            if not keep.any():
+                continue
+            trial = trial[keep]
+            vw = views_at(ctx, trial, np.broadcast_to(chosen[k].aims[0], trial.shape))
+            okh = np.flatnonzero(feasible(ctx, vw))
+            if not len(okh):
+                continue
+            n_cov, mean = batch_scores(ctx, vw, others_mom(k), okh)
+            j = best_in_batch(n_cov, mean)
+            cand = (int(n_cov[j]), float(mean[j]))
+            if better(cand, cur):
+                chosen[k] = vw.take([okh[j]])
+                cur = cand
+                improved = True
+        if not improved:
+            step /= 2
+            halvings += 1
+    # Aim each new head at the middle of what it sees: the inputs then straddle zero.
+    for k in range(len(chosen)):
+        ok = chosen[k].ok[0]
+        if not ok.any():
+            continue
+        aim = ctx.points[ok].mean(axis=0)
+        vw = views_at(ctx, chosen[k].poses[0].translation[None], aim[None])
+        if not feasible(ctx, vw)[0]:
+            continue
+        n_cov, mean = batch_scores(ctx, vw, others_mom(k), np.array([0]))
+        cand = (int(n_cov[0]), float(mean[0]))
+        if not better(cur, cand):
+            chosen[k] = vw
+            cur = cand
+    return chosen

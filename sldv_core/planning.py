@@ -287,7 +287,8 @@ def _mesh_of(geometry_or_mesh):
     if hasattr(geometry_or_mesh, "mesh") and hasattr(geometry_or_mesh, "nodes"):
         m = geometry_or_mesh.mesh
         return None if m is None else check_mesh(m)
-    raise InputError(f"geometry_or_mesh must be a TriangleMesh, a Geometry or None; got {type(geometry_or_mesh).__name__}")
+    raise InputError(f"geometry_or_mesh must be a TriangleMesh, a Geometry or None; got "
+                     f"{type(geometry_or_mesh).__name__}")
 
 
 def _rooms(room, default) -> np.ndarray:
@@ -513,13 +514,13 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         say("refinement: local pattern search on each new position")
         standoff = (float(s[0]), float(s[1]))
         step = 0.25 * (s[0] + s[1]) * math.sqrt(4 * math.pi / max(opt.n_directions, 1))
-        chosen_views = _refine(sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step,
-                               opt.refine_halvings)
+        chosen_views = ps.refine(sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step,
+                                 opt.refine_halvings)
         if sub is not None:
             say(f"refinement on all {len(pts)} points")
             chosen_views = [ps.views_for_poses(ctx, vw.poses, vw.aims) for vw in chosen_views]
-            chosen_views = _refine(ctx, ps.Moments.of(ctx, fixed, range(len(fixed_poses))), chosen_views, centre,
-                                   standoff, rooms, bounds, step / 2 ** opt.refine_halvings, 0)
+            chosen_views = ps.refine(ctx, ps.Moments.of(ctx, fixed, range(len(fixed_poses))), chosen_views,
+                                     centre, standoff, rooms, bounds, step / 2 ** opt.refine_halvings, 0)
     all_views = ps.Views.concat([fixed] + chosen_views)
     mom = ps.Moments.of(ctx, all_views, range(len(all_views.poses)))
     covered, cond, cov, sigma = ps.evaluate(ctx, mom)
@@ -538,71 +539,11 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
                               n_points_seen=int(all_views.ok[k].sum())))
     cc = cond[covered]
     diag.update(evaluated=ctx.n_evaluated, seconds=time.perf_counter() - t0)
-    plan = PlacementPlan(heads=heads, points=pts, seen=all_views.ok.T.copy(), incidence_deg=all_views.incidence.T.copy(),
-                         condition=cond, covered=covered, covariance=cov, sigma_mm_s=sigma,
-                         coverage=float(covered.mean()), condition_median=float(np.median(cc)) if len(cc) else math.nan,
+    plan = PlacementPlan(heads=heads, points=pts, seen=all_views.ok.T.copy(),
+                         incidence_deg=all_views.incidence.T.copy(), condition=cond, covered=covered,
+                         covariance=cov, sigma_mm_s=sigma, coverage=float(covered.mean()),
+                         condition_median=float(np.median(cc)) if len(cc) else math.nan,
                          condition_max=float(cc.max()) if len(cc) else math.nan, structure_bounds=bounds,
                          max_incidence_deg=max_inc, diagnostics=diag)
     say(f"done: coverage {100 * plan.coverage:.1f} %, condition median {plan.condition_median:.3f}")
     return plan
-
-
-def _refine(ctx, fixed_mom, chosen, centre, standoff, rooms, bounds, step: float, max_halvings: int) -> list:
-    """Pattern search on each new head's position (6 axis moves, step halved when none helps), then re-aim."""
-    smin, smax = standoff
-    moves = np.vstack([np.eye(3), -np.eye(3)])
-
-    def others_mom(skip):
-        m = fixed_mom
-        for j, vw in enumerate(chosen):
-            if j != skip:
-                m = m.plus(ctx, vw, [0])
-        return m
-
-    def total_score():
-        n_cov, mean = ps.score(ctx, others_mom(-1))
-        return int(n_cov[0]), float(mean[0])
-
-    cur = total_score()
-    halvings, passes = 0, 0
-    while halvings <= max_halvings and passes < 60:
-        passes += 1
-        improved = False
-        for k in range(len(chosen)):
-            pos = chosen[k].poses[0].translation
-            trial = pos + step * moves
-            d = np.linalg.norm(trial - centre, axis=1)
-            keep = (d >= smin) & (d <= smax) & ps.in_rooms(trial, rooms)
-            keep &= ~np.all((trial >= bounds[0]) & (trial <= bounds[1]), axis=1)
-            if not keep.any():
-                continue
-            trial = trial[keep]
-            vw = ps.views_at(ctx, trial, np.broadcast_to(chosen[k].aims[0], trial.shape))
-            okh = np.flatnonzero(ps.feasible(ctx, vw))
-            if not len(okh):
-                continue
-            n_cov, mean = ps.batch_scores(ctx, vw, others_mom(k), okh)
-            j = ps.best_in_batch(n_cov, mean)
-            cand = (int(n_cov[j]), float(mean[j]))
-            if ps.better(cand, cur):
-                chosen[k] = vw.take([okh[j]])
-                cur = cand
-                improved = True
-        if not improved:
-            step /= 2
-            halvings += 1
-    # Aim each new head at the middle of what it sees: the inputs then straddle zero.
-    for k in range(len(chosen)):
-        ok = chosen[k].ok[0]
-        if not ok.any():
-            continue
-        aim = ctx.points[ok].mean(axis=0)
-        vw = ps.views_at(ctx, chosen[k].poses[0].translation[None], aim[None])
-        if not ps.feasible(ctx, vw)[0]:
-            continue
-        n_cov, mean = ps.batch_scores(ctx, vw, others_mom(k), np.array([0]))
-        cand = (int(n_cov[0]), float(mean[0]))
-        if not ps.better(cur, cand):
-            chosen[k] = vw
-            cur = cand
-    return chosen

@@ -154,8 +154,11 @@ def test_existing_two_heads_get_a_third_planned_for_them(rig, plan):
 
 
 def test_plan_is_deterministic_and_rehearses_on_the_rig(rig, plan):
+    lines = []
     again = plan_placements(COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, targets=rig.targets,
-                            options=FAST)
+                            options=FAST, progress=lines.append)
+    assert lines[0].startswith("candidates: sampling positions in 1 room box(es), standoff 1000-3000 mm")
+    assert lines[-1].startswith("done: coverage 100.0 %, condition median 1.0")
     assert all(np.array_equal(a.position_mm, b.position_mm) for a, b in zip(plan.heads, again.heads))
     moved = rig.with_heads(plan)
     assert [h.translation.tolist() for h in moved.heads] == [h.position_mm.tolist() for h in plan.heads]
@@ -260,8 +263,8 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed):
         az, el, r = gen.uniform(0, 2 * np.pi), gen.uniform(np.radians(30), np.radians(80)), gen.uniform(1200, 2500)
         pos = [150 + r * np.cos(el) * np.cos(az), 100 + r * np.cos(el) * np.sin(az), r * np.sin(el)]
         heads.append(look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20)))
-    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads, max_incidence_deg=89,
-                           ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=0.0))
+    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads,
+                           max_incidence_deg=89, ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=0.0))
     assert plan.seen.all()
     from sldv_core import Scanner
 
