@@ -274,3 +274,21 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed):
     assert np.array_equal(plan.covered, ref.fused)
     assert np.allclose(plan.covariance, ref.covariance, rtol=1e-9, atol=1e-15, equal_nan=True)
     assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
+
+
+@pytest.mark.parametrize("preset", ["zeng-1996", "chen-zhu-2016"])
+def test_planned_heads_aim_their_zero_input_beam_at_the_aim_point(rig, preset):
+    from sldv_core import Scanner, aim
+
+    sc = Scanner.from_preset(preset)
+    pts = rig.measurement_points[::5]
+    plan = plan_placements(COARSE, pts, rig.normals[::5], scanner=sc, room=ROOM_ABOVE,
+                           options=PlanOptions(n_directions=120, max_candidates=100, n_starts=2))
+    assert plan.coverage == 1.0
+    _, home = sc.rays(np.zeros((1, 2)))
+    for k, h in enumerate(plan.heads):
+        to_aim = (h.aim_mm - h.position_mm) / np.linalg.norm(h.aim_mm - h.position_mm)
+        assert np.dot(h.pose.rotation.apply(home[0]), to_aim) == pytest.approx(1.0, abs=1e-12)
+        res = aim(sc, h.pose, pts, normals=rig.normals[::5], mesh=COARSE)
+        assert np.array_equal(res.ok, plan.seen[:, k])       # the plan's visibility is aim()'s
+        assert np.allclose(res.incidence_deg, plan.incidence_deg[:, k])
