@@ -83,6 +83,16 @@ class PlanOptions:
     tolerance_mm: float | None = None
     engine: str = "auto"
 
+    def __post_init__(self) -> None:
+        for name, least in (("n_directions", 1), ("n_radii", 1), ("n_grid", 0), ("max_candidates", 1),
+                            ("n_starts", 1), ("refine_halvings", 0), ("max_search_points", 3)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise InputError(f"PlanOptions.{name} must be an integer >= {least}; got {value!r}")
+        v.positive(self.max_condition, "PlanOptions.max_condition")
+        v.non_negative(self.velocity_rms_mm_s, "PlanOptions.velocity_rms_mm_s")
+        v.choice(self.engine, "ray-casting engine", ("auto", "vtk", "numpy"))
+
 
 @dataclass(frozen=True)
 class HeadPlan:

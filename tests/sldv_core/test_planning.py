@@ -233,6 +233,10 @@ def test_other_bad_input(rig):
         plan_placements("plate.obj", _pts(rig))
     with pytest.raises(InputError, match=r"max_incidence_deg must be below 90"):
         plan_placements(COARSE, _pts(rig), max_incidence_deg=90)
+    with pytest.raises(InputError, match=r"PlanOptions.max_candidates must be an integer >= 1; got 0"):
+        PlanOptions(max_candidates=0)
+    with pytest.raises(InputError, match=r"options must be a PlanOptions; got dict"):
+        plan_placements(COARSE, _pts(rig), options={"n_starts": 2})
     with pytest.raises(InputError, match=r"points is empty"):
         plan_placements(COARSE, np.zeros((0, 3)))
     assert isinstance(rig.heads[0], Pose)
