@@ -256,28 +256,39 @@ def test_predicted_pose_covariance_is_the_ml_covariance_at_the_planned_pose(rig,
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.integers(3, 5), st.integers(0, 2**31 - 1))
-def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed):
-    # Heads at random places above a plate (no mesh, no pose term): the plan's per-point covariance is the
-    # one fuse() reports for the same lines of sight and LDV noise.
+@given(st.integers(3, 5), st.integers(0, 2**31 - 1), st.sampled_from([0.0, 150.0]))
+def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
+    # Heads at random places above a plate (no mesh), each with its own pose covariance: the plan's
+    # per-point covariance is the one fuse() reports for the same lines of sight, LDV noise and pose
+    # covariances, when the motion is the planner's assumption (isotropic, rms amplitude ``rms``): three
+    # lines moving along x, y and z with amplitude ``rms`` each have mean square (rms^2 / 3) I.
     gen = np.random.default_rng(seed)
     pts = np.c_[gen.uniform(0, 300, (8, 2)), np.zeros(8)]
     heads = []
     for _ in range(n_heads):
         az, el, r = gen.uniform(0, 2 * np.pi), gen.uniform(np.radians(30), np.radians(80)), gen.uniform(1200, 2500)
         pos = [150 + r * np.cos(el) * np.cos(az), 100 + r * np.cos(el) * np.sin(az), r * np.sin(el)]
-        heads.append(look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20)))
+        a = gen.normal(size=(6, 6)) * np.r_[[2e-3] * 3, [0.5] * 3][:, None]
+        pose = look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20))
+        heads.append(Pose(pose.rotation, pose.translation, a @ a.T))
     plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads,
-                           max_incidence_deg=89, ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=0.0))
+                           max_incidence_deg=89, ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=rms))
     assert plan.seen.all()
     from sldv_core import Scanner
 
     sc = Scanner.from_preset("chen-zhu-2016")
     e = np.stack([line_of_sight(sc, h, sc.inverse(h.structure_to_head(pts))[0]) for h in heads], axis=1)
-    ref = fuse(e, np.zeros((8, n_heads)), v_sigma=0.3)
+    e_cov = np.stack([pose_direction_covariance(h.covariance, e[:, k]) for k, h in enumerate(heads)], axis=1)
+    motion = rms * np.eye(3)                                  # line l moves along axis l
+    v_los = np.einsum("phi,li->phl", e, motion)               # exact readings, (points, heads, lines)
+    ref = fuse(e, v_los, v_sigma=0.3, e_cov=e_cov if rms > 0 else None)
     assert np.array_equal(plan.covered, ref.fused)
-    assert np.allclose(plan.covariance, ref.covariance, rtol=1e-9, atol=1e-15, equal_nan=True)
+    assert np.allclose(plan.covariance, ref.covariance, rtol=1e-8, atol=1e-15, equal_nan=True)
     assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
+    if rms > 0 and ref.fused.any():  # the pose term is not negligible here
+        ldv_only = fuse(e, v_los, v_sigma=0.3)
+        assert np.all(np.trace(ref.covariance[ref.fused], axis1=1, axis2=2)
+                      > 1.05 * np.trace(ldv_only.covariance[ref.fused], axis1=1, axis2=2))
 
 
 @pytest.mark.parametrize("preset", ["zeng-1996", "chen-zhu-2016"])
