@@ -65,19 +65,6 @@ def check_mesh(mesh) -> TriangleMesh:
     return mesh
 
 
-# The last locator built, with its mesh: planning casts rays at the same mesh many times over, and
-# building a locator for 50 000 triangles costs more than casting a few hundred rays with it.
-_LAST_LOCATOR: list = []
-
-
-def _locator(mesh: TriangleMesh, vtk: dict):
-    if _LAST_LOCATOR and _LAST_LOCATOR[0] is mesh:
-        return _LAST_LOCATOR[1], _LAST_LOCATOR[2]
-    loc, poly = _build_locator(mesh, vtk)
-    _LAST_LOCATOR[:] = [mesh, loc, poly]
-    return loc, poly
-
-
 def _build_locator(mesh: TriangleMesh, vtk: dict):
     pts = vtk["vtkPoints"]()
     pts.SetData(vtk["numpy_to_vtk"](np.ascontiguousarray(mesh.vertices, dtype=float), deep=True))
@@ -98,7 +85,8 @@ def _build_locator(mesh: TriangleMesh, vtk: dict):
 
 
 # Locators of the last few meshes, keyed by the mesh object (id + a weak reference, since a
-# TriangleMesh holds arrays and is not hashable): aim() then builds one per mesh, not one per call.
+# TriangleMesh holds arrays and is not hashable): aim() and the planner, which casts rays at one mesh
+# many times over, then build one per mesh, not one per call.
 _LOCATORS: dict = {}
 _LOCATOR_CACHE_SIZE = 4
 
@@ -115,7 +103,7 @@ def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None):
     if hit is not None and hit[0]() is mesh:
         _LOCATORS[key] = _LOCATORS.pop(key)  # most recently used last
         return hit[1], hit[2]
-    loc, poly = _locator(mesh, vtk)
+    loc, poly = _build_locator(mesh, vtk)
     _LOCATORS.pop(key, None)
     while len(_LOCATORS) >= _LOCATOR_CACHE_SIZE:
         _LOCATORS.pop(next(iter(_LOCATORS)))
