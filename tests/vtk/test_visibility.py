@@ -155,13 +155,13 @@ def test_aim_builds_the_locator_once_per_mesh(monkeypatch):
     import sldv_core._visibility as vis
 
     built = []
-    real = vis._locator
+    real = vis._build_locator
 
     def counting(mesh, vtk):
         built.append(id(mesh))
         return real(mesh, vtk)
 
-    monkeypatch.setattr(vis, "_locator", counting)
+    monkeypatch.setattr(vis, "_build_locator", counting)
     plate = grid_mesh(30, 20)
     sc = Scanner.from_preset("zeng-1996")
     pose = Pose(Rotation.identity(), [0.0, 0.0, -1000.0])
