@@ -40,15 +40,18 @@ from sldv_core.scanner import Scanner  # noqa: E402
 SCANNER = Scanner.from_preset("chen-zhu-2016")
 
 
-def _row(label: str, seconds: float, bound: float | None = None, note: str = "") -> None:
-    extra = "" if bound is None else f"   lower bound {bound:7.3f} s  (x{seconds / bound:.1f})"
-    print(f"  {label:<58s} {seconds:7.3f} s{extra}  {note}")
+def _row(label: str, seconds, bound=None, note: str = "") -> None:
+    """``seconds`` and ``bound`` are (wall, cpu) pairs: on a shared machine the CPU time is the steadier one."""
+    text = f"{seconds[0]:7.3f} s (cpu {seconds[1]:6.3f})" if isinstance(seconds, tuple) else f"{seconds:7.3f} s"
+    if bound is not None:
+        text += f"   bound {bound[0]:7.3f} s (cpu {bound[1]:6.3f}; x{seconds[1] / max(bound[1], 1e-9):.1f} cpu)"
+    print(f"  {label:<56s} {text}  {note}")
 
 
 def _timed(fn):
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn()
-    return time.perf_counter() - t0, out
+    return (time.perf_counter() - t0, time.process_time() - c0), out
 
 
 def bench_points(folder: Path, n: int = 100_000) -> None:
@@ -60,7 +63,7 @@ def bench_points(folder: Path, n: int = 100_000) -> None:
     t_open, c = _timed(lambda: Campaign.open(folder / "points.sldv"))
     c.close()
     _row(f"create {n} points (ids, xyz, normals)", t)
-    _row(f"open it", t_open)
+    _row("open it", t_open)
 
 
 def _raw_insert_bound(folder: Path, rows, chunk_rows) -> float:
@@ -72,13 +75,14 @@ def _raw_insert_bound(folder: Path, rows, chunk_rows) -> float:
     conn.execute("PRAGMA journal_mode=DELETE")
     conn.execute("PRAGMA synchronous=FULL")
     conn.executescript(store.SCHEMA)
-    t0 = time.perf_counter()
-    conn.execute("BEGIN IMMEDIATE")
-    conn.executemany(store.INSERT_MEASUREMENT, rows)
-    if chunk_rows:
-        conn.executemany(store.INSERT_CHUNK, chunk_rows)
-    conn.execute("COMMIT")
-    t = time.perf_counter() - t0
+    def insert():
+        conn.execute("BEGIN IMMEDIATE")
+        conn.executemany(store.INSERT_MEASUREMENT, rows)
+        if chunk_rows:
+            conn.executemany(store.INSERT_CHUNK, chunk_rows)
+        conn.execute("COMMIT")
+
+    t, _ = _timed(insert)
     conn.close()
     path.unlink()
     return t
@@ -111,8 +115,7 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     _row("open it", t_open)
     t_stack, _ = _timed(lambda: [b.values.shape for b in c.iter_stack()])
     conn = sqlite3.connect(path)
-    t_raw, _ = _timed(lambda: conn.execute("SELECT seq, placement_id, point_id, inputs, head FROM measurements")
-                      .fetchall())
+    t_raw, _ = _timed(lambda: conn.execute(f"SELECT {store.STREAM_COLUMNS} FROM measurements").fetchall())
     conn.close()
     _row("stream iter_stack over it (checks every row's CRC)", t_stack, t_raw, "(bound: raw SELECT)")
     t_load, _ = _timed(lambda: Campaign.load(path))
@@ -143,27 +146,31 @@ _STREAM = """
 import resource, sys, time
 import numpy as np
 from sldv_core.campaign import Campaign
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 c = Campaign.open(sys.argv[1], readonly=True)
-t_open = time.perf_counter() - t0
+t_open, c_open = time.perf_counter() - t0, time.process_time() - c0
 before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 total = 0.0
 for b in c.iter_stack(lines_per_block=int(sys.argv[2])):
     total += float(np.nansum(np.abs(b.values)))
-t_stream = time.perf_counter() - t0
+t_stream, c_stream = time.perf_counter() - t0, time.process_time() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-print(t_open, t_stream, before / 1024, peak / 1024, total)
+# Linux keeps ru_maxrss across fork + exec (it would report the parent's peak if larger); VmHWM starts afresh.
+hwm = next(int(line.split()[1]) for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print(t_open, c_open, t_stream, c_stream, before / 1024, peak / 1024, hwm / 1024, total)
 """
 
 
-def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
+def bench_big(folder: Path, n: int = 10_000, lines: int = 1600, *, reuse: bool = False) -> None:
     path = folder / "big.sldv"
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines)],
-                                              check=True, env=env))
-    size = path.stat().st_size / 2**20
-    _row(f"{n} points x 3 x {lines} lines: create (30 bulk appends)", t_make, note=f"file {size:.0f} MB")
+    if not (reuse and path.exists()):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines)], check=True, env=env)
+        t_make = time.perf_counter() - t0
+        _row(f"{n} points x 3 x {lines} lines: create (30 bulk appends)", t_make,
+             note=f"file {path.stat().st_size / 2**20:.0f} MB")
     conn = sqlite3.connect(path)
     t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
                                                                   "SELECT data FROM measurement_chunks")))
@@ -171,27 +178,31 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
     for block in (256, 128):
         out = subprocess.run([sys.executable, "-c", _STREAM, str(path), str(block)], check=True, env=env,
                              capture_output=True, text=True).stdout.split()
-        t_open, t_stream, before, peak = (float(x) for x in out[:4])
-        _row(f"open it (fresh process)", t_open)
-        _row(f"stream iter_stack, {block} lines per block", t_stream, t_raw, "(bound: raw SELECT of the bytes)")
-        print(f"  {'peak RSS of that process (target < 500 MB)':<58s} {peak:7.0f} MB   "
-              f"(after open: {before:.0f} MB; one block of values: {n * 3 * block * 16 / 2**20:.0f} MB)")
+        t_open, c_open, t_stream, c_stream, before, peak, hwm = (float(x) for x in out[:7])
+        _row("open it (fresh process)", (t_open, c_open))
+        _row(f"stream iter_stack, {block} lines per block", (t_stream, c_stream), t_raw, "(bound: raw SELECT)")
+        print(f"  {'peak RSS of that process (target < 500 MB)':<56s} {hwm:7.0f} MB   (VmHWM; getrusage "
+              f"ru_maxrss {peak:.0f} MB, {before:.0f} MB after open; one block of values: "
+              f"{n * 3 * block * 16 / 2**20:.0f} MB)")
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--dir", type=Path, help="keep the files in this folder")
     ap.add_argument("--skip-big", action="store_true", help="skip the 10 000 x 3 x 1600 file (800 MB)")
+    ap.add_argument("--only-big", action="store_true", help="only the 10 000 x 3 x 1600 file")
+    ap.add_argument("--reuse", action="store_true", help="with --dir: reuse a big file made by an earlier run")
     args = ap.parse_args(argv)
     folder = args.dir or Path(tempfile.mkdtemp(prefix="sldv-bench-"))
     folder.mkdir(parents=True, exist_ok=True)
     try:
         print(f"campaign store (format {store.FORMAT_VERSION}, {store.CHUNK_LINES} lines per chunk), "
               f"files in {folder}")
-        bench_points(folder)
-        bench_one_line(folder)
+        if not args.only_big:
+            bench_points(folder)
+            bench_one_line(folder)
         if not args.skip_big:
-            bench_big(folder)
+            bench_big(folder, reuse=args.reuse)
         print(f"  (this process's peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB)")
     finally:
         if args.dir is None:

@@ -293,7 +293,7 @@ class MeasurementAccess:
             yield self._row_measurement(conn, row, source)
 
     def _row_measurement(self, conn, row, source: str) -> Measurement:
-        seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _ = row
+        seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _, _ = row
         what = store.check_measurement_row(row, source)
         dt = store.value_dtype(code, what, source)
         raw = store.chunk_bytes(conn, seq, n, dt.itemsize, head, what, source)

@@ -102,16 +102,17 @@ class _FileStack:
 
     def head_pass(self, values, a: int, lo: int, hi: int, width: int, *, first: bool) -> None:
         """Fill ``values[..., lo-a:hi-a]`` from the rows' heads (chunk 0); the first pass also indexes and checks."""
-        rows = self.conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements "
+        rows = self.conn.execute(f"SELECT {store.STREAM_COLUMNS} FROM measurements "
                                  f"WHERE placement_id IN ({self.marks})", self.pids)
-        row, col, crc = self.row, self.col, store.measurement_crc
+        row, col, crc = self.row, self.col, store.value_crc
+        placed = 0
         while True:
             batch = rows.fetchmany(_FETCH_ROWS)
             if not batch:
-                return
+                return placed
             ii, jj, heads, with_inputs, ibs = [], [], [], [], []
-            for seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, c in batch:
-                if c != crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb):
+            for seq, pid, ptid, kind, code, n, axis_id, ib, head, c in batch:
+                if c != crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
                     raise store.bad_crc(self.source, f"measurement of point {ptid!r} from placement {pid!r}")
                 i = row.get(ptid)
                 if i is None:
@@ -138,6 +139,7 @@ class _FileStack:
                 jj.append(col[pid])
                 heads.append(head)
             self._place(values, ii, jj, heads, width, a, lo, hi, 0)
+            placed += len(heads)
             if ibs:
                 got = np.frombuffer(b"".join(ibs), "<f8")
                 if got.size != 2 * len(ibs):
@@ -167,6 +169,22 @@ class _FileStack:
             self._place(values, ii, jj, blobs, width, a, lo, hi, k * store.CHUNK_LINES)
             placed += len(blobs)
 
+    def check_placed(self, placed: int, c0: int) -> None:
+        """Every indexed measurement gave its values for the chunk at line ``c0``, else say why not."""
+        if placed == len(self.where):
+            return
+        seqs = list(self.where)
+        present = 0
+        for a in range(0, len(seqs), 500):
+            part = seqs[a:a + 500]
+            present += self.conn.execute(f"SELECT COUNT(*) FROM measurements WHERE seq IN ({','.join('?' * len(part))})",
+                                         part).fetchone()[0]
+        if present < len(seqs):
+            raise InputError(f"{self.source}: measurements were replaced while the campaign was streamed; "
+                             "stream it again")
+        raise FileFormatError(f"{self.source}: damaged campaign file: some of the measurements lack their values "
+                              f"for lines from {c0}")
+
     def _place(self, values, ii, jj, blobs, width, a, lo, hi, c0) -> None:
         if not blobs:
             return
@@ -194,16 +212,24 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
     st.axis_id = first[1]
     freq = axis(st.axis_id)
     n, size = len(freq), store.CHUNK_LINES
+    missing = None
     for number, (a, z) in enumerate(_blocks(n, lines_per_block)):
-        values = np.full((len(pts), len(pids), z - a), np.nan + 0j)
+        # Not np.full: every present value is written once below, and only the missing ones get NaN.
+        values = np.empty((len(pts), len(pids), z - a), complex)
         for k in range(a // size, (z - 1) // size + 1):
             c0 = k * size
             lo, hi, width = max(a, c0), min(z, c0 + size), min(n, c0 + size) - c0
             if k == 0:
-                st.head_pass(values, a, lo, hi, width, first=number == 0)
-            elif st.chunk_pass(values, k, a, lo, hi, width) != len(st.where):
-                raise FileFormatError(f"{source}: damaged campaign file: some of the measurements lack their "
-                                      f"values for lines from {c0}")
-        if number == 0:
+                placed = st.head_pass(values, a, lo, hi, width, first=number == 0)
+            else:
+                placed = st.chunk_pass(values, k, a, lo, hi, width)
+            st.check_placed(placed, c0)
+        if missing is None:
+            present = np.zeros((len(pts), len(pids)), bool)
+            if st.where:
+                ij = np.array(list(st.where.values()), dtype=np.intp)
+                present[ij[:, 0], ij[:, 1]] = True
+            missing = np.nonzero(~present)
             st.inputs.flags.writeable = False
+        values[missing] = np.nan
         yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, st.inputs)

@@ -49,7 +49,7 @@ CREATE TABLE axes (axis_id INTEGER PRIMARY KEY, data BLOB NOT NULL UNIQUE, crc I
 CREATE TABLE measurements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL, point_id TEXT NOT NULL,
                            kind TEXT NOT NULL, dtype TEXT NOT NULL, n_lines INTEGER NOT NULL, axis_id INTEGER,
                            inputs BLOB, doc TEXT NOT NULL, head BLOB NOT NULL, reference BLOB,
-                           crc INTEGER NOT NULL, UNIQUE (placement_id, point_id));
+                           value_crc INTEGER NOT NULL, crc INTEGER NOT NULL, UNIQUE (placement_id, point_id));
 CREATE TABLE measurement_chunks (seq INTEGER NOT NULL, chunk INTEGER NOT NULL, data BLOB NOT NULL,
                                  crc INTEGER NOT NULL, PRIMARY KEY (seq, chunk));
 CREATE INDEX chunks_by_chunk ON measurement_chunks (chunk, seq);
@@ -91,17 +91,23 @@ def record_crc(fields: str, *blobs) -> int:
     return c
 
 
-def measurement_crc(seq, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, doc: str, ib, head, rb) -> int:
-    """CRC-32 of a ``measurements`` row: its scalar fields length-prefixed in one string, then its blobs.
+def value_crc(seq, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, head) -> int:
+    """CRC-32 of what streaming reads of a ``measurements`` row: ids, kind, axis, inputs and the first chunk.
 
-    One f-string and up to four ``zlib.crc32`` calls: this runs once per row streamed.
+    Kept apart from the rest of the row (:func:`row_crc`) so that ``iter_stack``
+    checks every byte it uses without fetching the JSON and the reference.
     """
-    text = (f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|{len(doc)}:{doc}|"
-            f"{-1 if ib is None else len(ib)}|{len(head)}|{-1 if rb is None else len(rb)}")
+    text = (f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|"
+            f"{-1 if ib is None else len(ib)}|{len(head)}")
     c = zlib.crc32(text.encode("utf-8", "surrogatepass"))
     if ib is not None:
         c = zlib.crc32(ib, c)
-    c = zlib.crc32(head, c)
+    return zlib.crc32(head, c)
+
+
+def row_crc(seq, vcrc: int, doc: str, rb) -> int:
+    """CRC-32 of the rest of a ``measurements`` row (its JSON and reference), chained to its value CRC."""
+    c = zlib.crc32(f"{seq}|{vcrc}|{len(doc)}:{doc}|{-1 if rb is None else len(rb)}".encode("utf-8", "surrogatepass"))
     return c if rb is None else zlib.crc32(rb, c)
 
 
@@ -269,8 +275,8 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
     """
     step = CHUNK_LINES * DTYPES[code].itemsize
     head = raw[:step]
-    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb,
-           measurement_crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb))
+    vc = value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head)
+    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, vc, row_crc(seq, vc, doc, rb))
     if n <= CHUNK_LINES:
         return row, ()
     chunks = []
@@ -281,9 +287,11 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
 
 
 INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
-                      "doc, head, reference, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+                      "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
 INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
-MEASUREMENT_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, crc"
+MEASUREMENT_COLUMNS = ("seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, "
+                       "value_crc, crc")
+STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
 
 
 def delete_measurement(conn, seq: int) -> None:
@@ -293,9 +301,9 @@ def delete_measurement(conn, seq: int) -> None:
 
 def check_measurement_row(row, source: str) -> str:
     """Verify one ``measurements`` row's CRC; returns its description for messages."""
-    seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, c = row
+    seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, vc, c = row
     what = f"measurement of point {ptid!r} from placement {pid!r}"
-    if c != measurement_crc(seq, pid, ptid, kind, code, n, axis_id, doc, ib, head, rb):
+    if vc != value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head) or c != row_crc(seq, vc, doc, rb):
         raise bad_crc(source, what)
     return what
 
