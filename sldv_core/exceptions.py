@@ -19,6 +19,7 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "ImplausiblePoseError",
     "RegisterMapError",
     "DuplicateMeasurementError",
     "CampaignWriteError",
@@ -85,6 +86,14 @@ class RegisterMapError(FileFormatError):
 
 class DuplicateMeasurementError(InputError):
     """A measurement of this (placement, point) is already in the campaign."""
+
+
+class ImplausiblePoseError(InputError):
+    """A pose fit that the data do not support (refused unless forced); ``result`` is the PoseResult."""
+
+    def __init__(self, message: str, *, result=None):
+        super().__init__(message)
+        self.result = result
 
 
 class CampaignWriteError(SLDVError, OSError):

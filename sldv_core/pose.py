@@ -16,17 +16,63 @@ from scipy.spatial.transform import Rotation
 
 from . import _validation as v
 from ._initial import best_candidate, trimmed_size
-from ._ml import (CALIBRATION_PARAMETERS, SIGMA_FLOOR, Block, Problem, State, _get_param, covariance,
+from ._ml import (SIGMA_FLOOR, Block, Problem, State, calibration_names, covariance, get_param,
                   residual_scale2, solve)
 from ._selfcal import fit_calibration
 from ._reference import reference_pose
-from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError
+from .exceptions import CalibrationWarning, ConvergenceError, InputError, MissingRangesError, ShapeMismatchError
 from .scanner import Scanner
 
-__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS"]
+__all__ = ["estimate_pose", "Pose", "PoseResult", "METHODS", "pose_parts", "PLAUSIBLE_MISS_RAD"]
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 
+#: A pose whose beams miss their targets by more than this rms angle (rad) is implausible. The fits of
+#: the papers' data miss by 0.1-0.4 mrad (ml; reference methods up to 4.8 mrad on Zeng's data with its
+#: inconsistent row kept), the simulated rigs by at most 0.13 mrad; real coordinates with random inputs
+#: by 165-280 mrad.
+PLAUSIBLE_MISS_RAD = 0.02
+
+
+def pose_parts(pose) -> tuple:
+    """The rotation and translation of anything posed (a :class:`Pose` or :class:`PoseResult`), checked.
+
+    Parameters
+    ----------
+    pose : Pose or PoseResult
+        Anything with ``.rotation`` (a scipy ``Rotation``) and ``.translation`` (3 finite numbers, mm).
+
+    Returns
+    -------
+    rotation : scipy.spatial.transform.Rotation
+    translation : ndarray, shape (3,)
+
+    Raises
+    ------
+    InputError
+        When ``pose`` has no rotation/translation, or they are malformed.
+
+    Examples
+    --------
+    >>> rot, t = pose_parts(Pose(Rotation.identity(), [0, 0, -1000]))
+    >>> t.tolist()
+    [0.0, 0.0, -1000.0]
+    >>> pose_parts("P1")
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: pose must have .rotation and .translation (a Pose or PoseResult); got str
+    """
+    try:
+        rot, t = pose.rotation, np.asarray(pose.translation, dtype=float)
+    except AttributeError:
+        raise InputError(
+            f"pose must have .rotation and .translation (a Pose or PoseResult); got {type(pose).__name__}"
+        ) from None
+    if t.shape != (3,) or not np.all(np.isfinite(t)):
+        raise InputError(f"pose translation must be 3 finite numbers (mm); got {t.tolist()}")
+    if not hasattr(rot, "apply"):
+        raise InputError("pose rotation must be a scipy.spatial.transform.Rotation")
+    return rot, t
 
 
 @dataclass(frozen=True)
@@ -124,6 +170,14 @@ class PoseResult:
         The scanner model used (the self-calibrated one if calibration was requested).
     calibration : dict
         For each self-calibrated parameter: ``{"value", "std", "determined"}``.
+    warnings : list of str
+        What the fit noticed (undetermined calibration parameters, a gain error that explains outliers).
+    plausible : bool
+        False when the fit cannot be a registration of these targets: the beams miss the targets
+        kept in the fit by more than :data:`PLAUSIBLE_MISS_RAD` rms (angle of ``residual_mm`` seen
+        from the head), or more targets are set aside than kept.
+    implausible_reason : str
+        Why, in one line ("" when plausible).
     """
 
     method: str
@@ -145,6 +199,23 @@ class PoseResult:
     dof: int = 0
     calibration: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
+    plausible: bool = True
+    implausible_reason: str = ""
+
+    def __post_init__(self):
+        if self.plausible and not self.implausible_reason:
+            reason = _implausible(self)
+            if reason:
+                self.plausible, self.implausible_reason = False, reason
+
+    @property
+    def rms_miss_rad(self) -> float:
+        """Rms angle by which the posed beams miss the targets kept in the fit, rad (``residual_mm / range``)."""
+        m = ~self.outlier
+        if not m.any():
+            return float("nan")
+        ang = self.residual_mm[m] / np.maximum(np.abs(self.ranges_mm[m]), 1.0)
+        return float(np.sqrt(np.mean(ang**2)))
 
     @property
     def R(self) -> np.ndarray:
@@ -183,21 +254,38 @@ class PoseResult:
         return self.pose.structure_to_head(points)
 
     def to_dict(self) -> dict:
-        """The JSON contract of ``sldv pose --format json``."""
+        """The JSON contract of ``sldv pose --format json``: everything :meth:`summary` shows.
+
+        Numbers that are not finite (an untested ``outlier_sigma``, an infinite
+        condition number) are ``None``, so that the output is strict JSON.
+        """
         cov = None if self.covariance is None else self.covariance.tolist()
+        std = self.std
         return {
             "method": self.method,
+            "scanner": {"preset": self.scanner.preset, "separation_mm": float(self.scanner.separation_mm),
+                        "input_unit": self.scanner.input_unit},
             "R": self.R.tolist(),
             "T": self.translation.tolist(),
-            "rms_residual_input": self.rms_residual_input,
+            "std": None if std is None else {"rotation_rad": std[:3].tolist(), "translation_mm": std[3:].tolist()},
+            "rms_residual_input": _finite_or_none(self.rms_residual_input),
+            "rms_miss_rad": _finite_or_none(self.rms_miss_rad),
+            "condition_number": _finite_or_none(self.condition_number),
+            "sigma_input": _finite_or_none(self.sigma_input),
             "covariance": cov,
+            "calibration": {name: {"value": float(c["value"]), "std": _finite_or_none(c["std"]),
+                                   "determined": bool(c["determined"])} for name, c in self.calibration.items()},
             "excluded": self.excluded,
+            "warnings": list(self.warnings),
+            "plausible": bool(self.plausible),
+            "implausible_reason": self.implausible_reason,
             "targets": [
                 {
                     "name": n,
                     "residual_input": self.residual_input[k].tolist(),
                     "residual_mm": float(self.residual_mm[k]),
                     "point_error_mm": float(self.point_error_mm[k]),
+                    "outlier_sigma": _finite_or_none(self.outlier_sigma[k]),
                     "outlier": bool(self.outlier[k]),
                 }
                 for k, n in enumerate(self.names)
@@ -233,7 +321,26 @@ class PoseResult:
             lines.append(f"excluded from the fit: {', '.join(self.excluded)}")
         for w in self.warnings:
             lines.append(f"warning: {w}")
+        if not self.plausible:
+            lines.append(f"warning: implausible pose: {self.implausible_reason}")
         return "\n".join(lines)
+
+
+def _finite_or_none(x):
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def _implausible(res: PoseResult) -> str:
+    """Why a fit cannot be a registration of these targets ("" if it can); see PoseResult.plausible."""
+    n, kept = len(res.names), int((~res.outlier).sum())
+    if kept < n - kept:
+        return (f"{n - kept} of the {n} targets disagree with the fit of the others: the coordinates and inputs "
+                "may not belong to the same targets")
+    miss = res.rms_miss_rad
+    if not miss <= PLAUSIBLE_MISS_RAD:
+        return (f"the beams miss their targets by {1e3 * miss:.3g} mrad rms (a registration misses by under "
+                f"{1e3 * PLAUSIBLE_MISS_RAD:g} mrad): the inputs may not belong to these coordinates or to this scanner")
+    return ""
 
 
 def estimate_pose(
@@ -307,14 +414,12 @@ def estimate_pose(
     v.check_targets(P, X, names)
     scanner.check_limits(X, names)
     if method != "ml":
-        if calibrate:
+        if calibration_names(calibrate):
             raise InputError(f"self-calibration is available with method='ml' only, not {method!r}")
         return _reference(method, scanner, P, X, names, initial_ranges)
-    sig = _input_sigma(input_sigma)
+    sig = v.input_sigma(input_sigma)
     tsig = _target_sigma(target_sigma_mm, n, sig)
-    calibrate = tuple(calibrate)
-    for c in calibrate:
-        v.choice(c, "calibration parameter", CALIBRATION_PARAMETERS)
+    calibrate = calibration_names(calibrate)
     if 2 * n - 6 - len(calibrate) < 1:
         raise InputError(f"calibrating {len(calibrate)} parameter(s) with the pose needs at least "
                          f"{(len(calibrate) + 7 + 1) // 2} targets; got {n}")
@@ -322,23 +427,14 @@ def estimate_pose(
                float(outlier_alpha), calibrate, int(max_iterations))
 
 
-def _input_sigma(value) -> np.ndarray:
-    if value is None:
-        return np.ones(2)
-    s = np.broadcast_to(v.as_array(value, "input_sigma"), (2,)).astype(float)
-    if np.any(s <= 0):
-        raise InputError(f"input_sigma must be positive; got {value!r}")
-    return s
-
-
 def _target_sigma(value, n: int, sig) -> np.ndarray | None:
     if value is None:
         return None
     s = v.as_array(value, "target_sigma_mm")
-    try:
-        s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (n, 3)).astype(float)
-    except ValueError:
-        raise InputError(f"target_sigma_mm must be a scalar, (n,) or (n, 3); got shape {s.shape}") from None
+    if s.shape not in ((), (n,), (n, 3)):
+        raise ShapeMismatchError(f"target_sigma_mm must be a number, (n,) or (n, 3) with n = {n} targets; "
+                                 f"got shape {s.shape}")
+    s = np.broadcast_to(s[:, None] if s.ndim == 1 else s, (n, 3)).astype(float)
     if np.any(s < 0):
         raise InputError("target_sigma_mm must be non-negative")
     return s
@@ -355,8 +451,8 @@ def _finish(method, scanner, P, X, names, R, T, used_head, ranges, *, outlier=No
             cov=None, sigma=None, cond=np.nan, iterations=0, dof=0, calibration=None, warns=None):
     n = len(P)
     q = (P - T) @ R
-    pred, _ = scanner._inverse(q)
-    s, u = scanner._rays(X)
+    pred, _ = scanner.unchecked_inverse(q)
+    s, u = scanner.unchecked_rays(X)
     foot, dist = _ray_distance(q, s, u)
     if used_head is None:
         used_head = foot
@@ -380,7 +476,7 @@ def _reference(method, scanner, P, X, names, initial_ranges):
             f"method {method!r} needs initial_ranges (mm; a tape-measured guess per target or one number "
             "for all); method='ml' needs none"
         )
-    L0 = np.broadcast_to(v.as_array(initial_ranges, "initial_ranges"), (len(P),)).astype(float)
+    L0 = v.per_target(initial_ranges, "initial_ranges", len(P))
     if np.any(L0 <= 0):
         raise InputError("initial_ranges must be positive (mm)")
     R, T, L, q = reference_pose(method, scanner, P, X, L0)
@@ -455,13 +551,26 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     block = Block(P, X, sig, tsig, mask)
     # calibration parameters are free during the outlier search, so that a scanner
     # error is not mistaken for bad targets
-    problem = Problem(scanner, [block], calibrate)
-    state = State([R0], [T0], np.array([_get_param(scanner, c) for c in calibrate]))
+    search = calibrate
+    problem = Problem(scanner, [block], search)
+    state = State([R0], [T0], np.array([get_param(scanner, c) for c in search]))
     seen = set()
     threshold = alpha / n
     dist = np.full(n, np.nan)
     while True:
-        sol = _fit(problem, state, max_iterations)
+        try:
+            sol = _fit(problem, state, max_iterations)
+        except ConvergenceError:
+            if not search:
+                raise
+            # some calibration parameter is not determined by these targets, so the fit wanders along
+            # a flat direction: search the outliers with the parameters they can determine (the pose
+            # alone if that fails too); _calibrate then warns about the others and keeps them nominal
+            search = _determined(scanner, block, search, State([R0], [T0], np.zeros(0)), known, max_iterations)
+            problem = Problem(scanner, [block], search)
+            state = State(state.R, state.T, np.array([get_param(scanner, c) for c in search]))
+            seen.clear()
+            continue
         state = sol.state
         if not (detect and n >= 5):
             break
@@ -484,6 +593,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     calibration = {}
     if calibrate:
         problem, sol, calibration, warns = _calibrate(scanner, block, sol, calibrate, known, max_iterations)
+        calibration = {c: calibration[c] for c in calibrate}  # in the order asked for
     elif detect and not block.mask.all() and 2 * n - 8 >= 4:
         hint = _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ~block.mask)
         if hint:
@@ -502,6 +612,18 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
                    cond=cond, iterations=sol.iterations, dof=dof, calibration=calibration, warns=warns)
 
 
+def _determined(scanner, block, params, state, known, max_iterations) -> tuple:
+    """Those of ``params`` the targets in ``block`` determine (silently; () if the pose alone must do)."""
+    if len(params) <= 1:
+        return ()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", CalibrationWarning)
+        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known,
+                                            max_iterations=max_iterations)
+    keep = tuple(c for c in params if report[c]["determined"])
+    return keep if sol.converged and len(keep) < len(params) else ()
+
+
 def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
     """If freeing the gains makes the excluded targets agree, say so: a scale error, not bad targets."""
     with warnings.catch_warnings():
@@ -513,11 +635,11 @@ def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ex
     if alt.outlier.sum() >= excluded.sum():
         return None
     shifted = [(c, d) for c, d in alt.calibration.items()
-               if d["determined"] and abs(d["value"] - _get_param(scanner, c)) > 3 * d["std"]]
+               if d["determined"] and abs(d["value"] - get_param(scanner, c)) > 3 * d["std"]]
     if not shifted:
         return None
     bad = ", ".join(n for n, e in zip(names, excluded) if e and not alt.outlier[names.index(n)])
-    what = " and ".join(f"{c} {d['value']:.5g} +- {d['std']:.2g} (nominal {_get_param(scanner, c):.5g})"
+    what = " and ".join(f"{c} {d['value']:.5g} +- {d['std']:.2g} (nominal {get_param(scanner, c):.5g})"
                         for c, d in shifted)
     return (f"targets {bad} agree with the others if the scanner's {what}: this may be a calibration error "
             f"rather than bad targets; try calibrate={[c for c, _ in shifted]!r}")
