@@ -16,12 +16,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import sqlite3
+
 import numpy as np
 
 from . import _campaign_store as store
-from .exceptions import FileFormatError, InputError
+from .exceptions import FileFormatError, InputError, ReadOnlyCampaignError
 
-__all__ = ["FusionWriter", "StoredFusion"]
+__all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
 
 
 def _array(value, what: str) -> np.ndarray:
@@ -323,3 +325,59 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
                             names, fetch)
     except (KeyError, TypeError) as exc:
         raise FileFormatError(f"{source}: damaged campaign file: the stored fusion is malformed ({exc!r})") from None
+
+
+class FusionAccess:
+    """The stored fused result (mixed into :class:`~sldv_core.campaign.Campaign`)."""
+
+    def fusion_writer(self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict,
+                      info: dict) -> FusionWriter:
+        """Start storing a fused result block by block (see :class:`FusionWriter`).
+
+        Parameters
+        ----------
+        placement_ids, point_ids : list of str
+            What was fused (each must be in the campaign).
+        frequency_hz : array_like, shape (n_lines,)
+        point_arrays : dict of str to ndarray
+            Arrays stored once (e.g. per point).
+        info : dict
+            JSON-serialisable description of the fusion.
+
+        Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
+        earlier result atomically; a crash before it leaves the earlier one.
+        """
+        pids = [self._placement(p).placement_id for p in placement_ids]
+        pts = [self._check_point(p) for p in point_ids]
+        if self._path is None:
+            backend = MemoryFusionBackend(lambda f: setattr(self, "_fusion", f))
+        else:
+            if self._readonly is not None:
+                raise ReadOnlyCampaignError(self._readonly)
+            backend = FileFusionBackend(self._write)
+        return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
+                            point_arrays=point_arrays, info=info)
+
+    def fusion(self) -> StoredFusion | None:
+        """The stored fused result (read lazily from a bound campaign's file), or None."""
+        if self._path is None:
+            return self._fusion
+        conn, source = self._require_conn(), str(self._path)
+        self.refresh()
+        try:
+            f = read_file_fusion(conn, source)
+        except sqlite3.DatabaseError as exc:
+            raise store.sqlite_error(source, exc) from None
+        self._check_fusion(f, source)
+        return f
+
+    def _check_fusion(self, f, source: str) -> None:
+        if f is None:
+            return
+        for pid in f.placement_ids:
+            if pid not in self.placements:
+                raise store.missing(source, f"the stored fusion refers to placement {pid!r}, which is not in the file")
+        for pt in f.point_ids:
+            if pt not in self._point_index:
+                raise store.missing(source, f"the stored fusion refers to measurement point {pt!r}, which is not "
+                                            "in the file")

@@ -27,8 +27,8 @@ from . import _campaign_store as store
 from . import _validation as v
 from ._campaign_fusion_store import FusionWriter, StoredFusion
 from ._campaign_records import Measurement, Placement, check_json, now_utc, split_pose
-from ._campaign_stack import StackBlock, iter_file_blocks, iter_memory_blocks
-from .exceptions import DuplicateMeasurementError, FileFormatError, InputError, ReadOnlyCampaignError
+from ._campaign_stack import StackAccess, StackBlock
+from .exceptions import FileFormatError, InputError, ReadOnlyCampaignError
 from .mesh import TriangleMesh
 from .pose import Pose
 from .scanner import Scanner
@@ -39,7 +39,7 @@ __all__ = ["Campaign", "Placement", "Measurement", "StackBlock", "StoredFusion",
 FORMAT_VERSION = store.FORMAT_VERSION
 
 
-class Campaign(bulk.MeasurementAccess):
+class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
     """Everything about one test: geometry, measurement points, placements, measurements.
 
     Parameters
@@ -494,121 +494,6 @@ class Campaign(bulk.MeasurementAccess):
         if pt not in self._point_index:
             raise InputError(f"no measurement point {pt!r} in this campaign; add it with add_points() first")
         return pt
-
-    # ------------------------------------------------------------------ stacks and the stored fusion
-    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256):
-        """Spectra arranged for fusion, one :class:`StackBlock` of frequency lines at a time.
-
-        A bound campaign streams from its file: peak memory is about one block
-        (``n_points * n_placements * lines_per_block`` complex values), whatever the
-        campaign's size.
-
-        Parameters
-        ----------
-        placement_ids : list of str, optional
-            Columns of the stack (default: every placement, in order).
-        point_ids : list of str, optional
-            Rows (default: every point, in order).
-        lines_per_block : int
-
-        Yields
-        ------
-        StackBlock
-            ``values`` (n_points, n_placements, b) complex, NaN where missing;
-            ``inputs`` (n_points, n_placements, 2); ``frequency_hz`` (b,); ``lines``.
-
-        Raises
-        ------
-        InputError
-            No measurements, time series, or measurements on different frequency axes.
-
-        Examples
-        --------
-        >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1, 0, 0]])
-        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
-        >>> c.append_measurement(pid, "a", [1j, 2j, 3j], frequency_hz=[10.0, 20.0, 30.0])
-        >>> [(b.lines, b.values.shape) for b in c.iter_stack(lines_per_block=2)]
-        [(slice(0, 2, None), (2, 1, 2)), (slice(2, 3, None), (2, 1, 1))]
-        """
-        pids = list(self.placements) if placement_ids is None else [self._placement(p).placement_id
-                                                                    for p in placement_ids]
-        pts = self.point_ids if point_ids is None else [self._check_point(p) for p in point_ids]
-        if self._path is None:
-            yield from iter_memory_blocks(self._measurements.values(), pids, pts, lines_per_block)
-            return
-        conn, source = self._require_conn(), str(self._path)
-        try:
-            yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a),
-                                        self._point_index)
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-
-    def stack(self, *, placement_ids=None, point_ids=None):
-        """All spectra arranged for fusion at once (see :meth:`iter_stack` to stream them).
-
-        Returns
-        -------
-        values : complex ndarray, shape (n_points, n_placements, n_lines)
-            NaN where a placement did not measure a point.
-        inputs : ndarray, shape (n_points, n_placements, 2)
-            Scanner inputs of each measurement (NaN where missing or not recorded).
-        frequency_hz : ndarray, shape (n_lines,)
-        """
-        blocks = list(self.iter_stack(placement_ids=placement_ids, point_ids=point_ids, lines_per_block=None))
-        b = blocks[0]
-        return b.values, np.array(b.inputs), b.frequency_hz
-
-    def fusion_writer(self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict,
-                      info: dict) -> FusionWriter:
-        """Start storing a fused result block by block (see :class:`FusionWriter`).
-
-        Parameters
-        ----------
-        placement_ids, point_ids : list of str
-            What was fused (each must be in the campaign).
-        frequency_hz : array_like, shape (n_lines,)
-        point_arrays : dict of str to ndarray
-            Arrays stored once (e.g. per point).
-        info : dict
-            JSON-serialisable description of the fusion.
-
-        Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
-        earlier result atomically; a crash before it leaves the earlier one.
-        """
-        pids = [self._placement(p).placement_id for p in placement_ids]
-        pts = [self._check_point(p) for p in point_ids]
-        if self._path is None:
-            backend = fstore.MemoryFusionBackend(lambda f: setattr(self, "_fusion", f))
-        else:
-            if self._readonly is not None:
-                raise ReadOnlyCampaignError(self._readonly)
-            backend = fstore.FileFusionBackend(self._write)
-        return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
-                            point_arrays=point_arrays, info=info)
-
-    def fusion(self) -> StoredFusion | None:
-        """The stored fused result (read lazily from a bound campaign's file), or None."""
-        if self._path is None:
-            return self._fusion
-        conn, source = self._require_conn(), str(self._path)
-        self.refresh()
-        try:
-            f = fstore.read_file_fusion(conn, source)
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-        self._check_fusion(f, source)
-        return f
-
-    def _check_fusion(self, f, source: str) -> None:
-        if f is None:
-            return
-        for pid in f.placement_ids:
-            if pid not in self.placements:
-                raise store.missing(source, f"the stored fusion refers to placement {pid!r}, which is not in the file")
-        for pt in f.point_ids:
-            if pt not in self._point_index:
-                raise store.missing(source, f"the stored fusion refers to measurement point {pt!r}, which is not "
-                                            "in the file")
 
     def __repr__(self) -> str:
         where = f" file={str(self._path)!r}" if self._path else ""
