@@ -9,8 +9,6 @@ memory stays small at any size.
 
 from __future__ import annotations
 
-import sqlite3
-
 import numpy as np
 
 from . import _campaign_store as store
@@ -312,12 +310,8 @@ class MeasurementAccess:
                            d.get("time_utc", ""))
 
     def _query(self, where: str, params) -> list:
-        source = str(self._path)
-        try:
-            with self._reading() as conn:
-                return list(self._read_measurements(conn, source, where, params))
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
+        with self._reading() as conn:
+            return list(self._read_measurements(conn, str(self._path), where, params))
 
     def measured_points(self, placement_id) -> set:
         """Ids of the points this placement has measured (for resuming a scan)."""

@@ -313,18 +313,23 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
     @contextlib.contextmanager
     def _reading(self):
         """The connection to read from; a closed campaign reads through a short-lived read-only one."""
+        source = str(self._path)
         if self._conn is not None:
-            yield self._conn
-            return
-        try:
-            conn = sqlite3.connect(f"file:{self._path.resolve().as_posix()}?mode=ro", uri=True,
-                                   isolation_level=None, timeout=store.BUSY_TIMEOUT_S)
-        except sqlite3.Error as exc:
-            raise FileFormatError(f"{self._path}: cannot open campaign file ({exc})") from None
+            conn, temporary = self._conn, False
+        else:
+            try:
+                conn = sqlite3.connect(f"file:{self._path.resolve().as_posix()}?mode=ro", uri=True,
+                                       isolation_level=None, timeout=store.BUSY_TIMEOUT_S)
+            except sqlite3.Error as exc:
+                raise FileFormatError(f"{source}: cannot open campaign file ({exc})") from None
+            temporary = True
         try:
             yield conn
+        except sqlite3.DatabaseError as exc:  # never a raw sqlite3 error out of a read
+            raise store.sqlite_error(source, exc) from None
         finally:
-            conn.close()
+            if temporary:
+                conn.close()
 
     def check_writable(self) -> None:
         """Raise :class:`~sldv_core.exceptions.ReadOnlyCampaignError` now if writes would fail.
