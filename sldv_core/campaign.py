@@ -28,7 +28,7 @@ from . import _validation as v
 from ._campaign_fusion_store import FusionWriter, StoredFusion
 from ._campaign_records import Measurement, Placement, check_json, now_utc, split_pose
 from ._campaign_stack import StackAccess, StackBlock
-from .exceptions import FileFormatError, InputError, ReadOnlyCampaignError
+from .exceptions import CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError, SLDVError
 from .mesh import TriangleMesh
 from .pose import Pose
 from .scanner import Scanner
@@ -264,6 +264,15 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         p = Path(path)
         if p.is_dir():
             raise InputError(f"{p}: is a directory, not a campaign file")
+        try:
+            self._save(p)
+        except (SLDVError, MemoryError):
+            raise
+        except (OSError, sqlite3.Error) as exc:
+            raise CampaignWriteError(f"{p}: cannot write the campaign file "
+                                     f"({getattr(exc, 'strerror', None) or exc})") from None
+
+    def _save(self, p: Path) -> None:
         if self._path is not None:
             if p.exists() and p.resolve() == self._path.resolve():
                 return

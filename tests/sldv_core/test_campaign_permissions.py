@@ -23,6 +23,7 @@ import pytest
 from sldv_core import _atomic
 from sldv_core.aiming import ScanList
 from sldv_core.campaign import Campaign
+from sldv_core.exceptions import CampaignWriteError, InputError
 from sldv_core.sim import SimulatedRig
 
 REPO = Path(__file__).resolve().parents[2]
@@ -222,3 +223,16 @@ def test_a_hot_journal_a_reader_cannot_roll_back_asks_for_recovery_not_damage(sh
     # The owner opens it: SQLite rolls the torn transaction back and the data is whole again.
     d = Campaign.load(path)
     assert d.measurement("P1", "1").value.tolist() == [1j, 2j] and not journal.exists()
+
+
+def test_a_campaign_that_cannot_be_written_there_says_so(tmp_path):
+    (tmp_path / "file").write_text("x")
+    for target in (tmp_path / "file" / "c.sldv", tmp_path / "file" / "deeper" / "c.sldv"):
+        with pytest.raises(CampaignWriteError, match=rf"{target}: cannot write the campaign file \((File exists|Not a "
+                                                     "directory)"):
+            Campaign(name="x").save(target)
+        with pytest.raises(CampaignWriteError, match="cannot write the campaign file"):
+            Campaign.create(target)
+    with pytest.raises(InputError, match="is a directory, not a campaign file"):
+        Campaign.create(tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
