@@ -9,6 +9,8 @@ memory stays small at any size.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from . import _campaign_store as store
@@ -287,15 +289,22 @@ class MeasurementAccess:
     # ------------------------------------------------------------------ reading
     def _read_measurements(self, conn, source: str, where: str, params):
         rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements {where} ORDER BY seq", params)
+        docs: dict = {}  # a bulk append gives many rows the same JSON: decode it once
         for row in rows:
-            yield self._row_measurement(conn, row, source)
+            yield self._row_measurement(conn, row, source, docs)
 
-    def _row_measurement(self, conn, row, source: str) -> Measurement:
+    def _row_measurement(self, conn, row, source: str, docs: dict) -> Measurement:
         seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _, _ = row
         what = store.check_measurement_row(row, source)
         dt = store.value_dtype(code, what, source)
         raw = store.chunk_bytes(conn, seq, n, dt.itemsize, head, what, source)
-        d = store.decode_json(doc, what, source)
+        d = docs.get(doc)
+        if d is None:
+            if len(docs) > 4096:
+                docs.clear()
+            d = docs[doc] = store.decode_json(doc, what, source)
+            if not isinstance(d, dict) or not isinstance(d.get("meta", {}), dict):
+                raise FileFormatError(f"{source}: damaged campaign file: {what} has a malformed record")
         if kind == "spectrum" and axis_id is not None:
             freq = self._axis(conn, axis_id)
         elif kind == "time" and axis_id is None and code == "f8":
@@ -306,8 +315,8 @@ class MeasurementAccess:
             raise FileFormatError(f"{source}: damaged campaign file: {what} has malformed scanner inputs")
         return Measurement(pid, ptid, np.frombuffer(raw, dt).astype(complex if code == "c16" else float), freq,
                            d.get("sample_rate_hz"), store.decode_array(rb, what, source),
-                           None if ib is None else np.frombuffer(ib, "<f8").astype(float), d.get("meta", {}),
-                           d.get("time_utc", ""))
+                           None if ib is None else np.frombuffer(ib, "<f8").astype(float),
+                           copy.deepcopy(d["meta"]) if d.get("meta") else {}, d.get("time_utc", ""))
 
     def _query(self, where: str, params) -> list:
         with self._reading() as conn:

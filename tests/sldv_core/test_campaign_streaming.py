@@ -74,6 +74,9 @@ def test_bulk_append_equals_single_appends_and_replaces_in_one_go(tmp_path):
     for m, n in zip(a.measurements, b.measurements):
         assert (m.point_id, m.value.tobytes(), m.reference.tobytes(), m.inputs.tolist(), m.meta, m.kind) == \
             (n.point_id, n.value.tobytes(), n.reference.tobytes(), n.inputs.tolist(), n.meta, n.kind)
+    ms = a.measurements
+    ms[0].meta["changed"] = True  # one JSON record read for many rows: each measurement has its own meta
+    assert ms[1].meta == {"src": "import"} and a.measurement("P1", "0").meta == {"src": "import"}
     with pytest.raises(DuplicateMeasurementError, match=r"already has a measurement of point '3' \(and 1 more\)"):
         a.append_measurements("P1", ["3", "4"], np.zeros((2, 2)), frequency_hz=[1.0, 2.0])
     assert a.measurement("P1", "4").value.tolist() == vals[4].tolist()  # nothing of the refused call stored
