@@ -307,8 +307,14 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
 
     def fetch(name, start, stop):
         out = []
-        rows = conn.execute("SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
-                            "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0", (gen, name, start, stop))
+        try:
+            rows = conn.execute("SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
+                                "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0",
+                                (gen, name, start, stop)).fetchall()
+        except sqlite3.ProgrammingError:
+            raise InputError(f"{source}: the campaign was closed; open it again to read its stored fusion") from None
+        except sqlite3.DatabaseError as exc:
+            raise store.sqlite_error(source, exc) from None
         for line0, line1, blob, c in rows:
             if c != _array_crc(gen, name, line0, line1, blob):
                 raise store.bad_crc(source, f"fused array {name!r} (lines {line0}..{line1 - 1})")

@@ -174,3 +174,13 @@ def test_a_read_only_campaign_refuses_a_fusion_writer(tmp_path):
     c = Campaign.open(path, readonly=True)
     with pytest.raises(ReadOnlyCampaignError, match="campaign opened read-only"):
         c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=[1.0], point_arrays={}, info={})
+
+
+def test_reading_the_stored_fusion_of_a_closed_campaign_says_so(tmp_path):
+    c = _campaign(tmp_path / "c.sldv")
+    _write(c, seed=1)
+    f = c.fusion()
+    c.close()
+    with pytest.raises(InputError, match="the campaign was closed; open it again to read its stored fusion"):
+        f.read("ods")
+    assert f.point_arrays["n_heads"].tolist() == [3] * N_PTS  # read when it was opened
