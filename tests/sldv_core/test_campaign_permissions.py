@@ -120,6 +120,8 @@ def _as_reader(folder: Path, script: str) -> subprocess.CompletedProcess:
                                    "HOME": str(folder)})
     finally:
         os.chmod(folder, 0o755)
+        for p in folder.glob("*.sldv*"):
+            os.chmod(p, 0o644)  # the owner writes again (root ignores modes anyway)
 
 
 def _small_campaign(path: Path) -> None:
