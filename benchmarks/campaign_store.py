@@ -153,7 +153,7 @@ before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 t0, c0 = time.perf_counter(), time.process_time()
 total = 0.0
 for b in c.iter_stack(lines_per_block=int(sys.argv[2])):
-    total += float(np.nansum(np.abs(b.values)))
+    total += float(b.values[::97, :, ::31].real.sum())  # touch the block lightly: the figures are iter_stack's
 t_stream, c_stream = time.perf_counter() - t0, time.process_time() - c0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 # Linux keeps ru_maxrss across fork + exec (it would report the parent's peak if larger); VmHWM starts afresh.
