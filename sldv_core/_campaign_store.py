@@ -413,7 +413,10 @@ def open_checked(path, *, readonly: bool) -> tuple[sqlite3.Connection, int, bool
     _check_header(path, source)
     journal = Path(source + "-journal")
     writable = may_write(path)
-    hot = journal.exists() and journal.stat().st_size > 0
+    try:
+        hot = journal.stat().st_size > 0
+    except OSError:  # no journal (or it went away just now)
+        hot = False
     # A crash may have left a hot journal: only a read-write connection can roll the torn transaction back.
     ro = (readonly and not hot) or not writable
     try:
