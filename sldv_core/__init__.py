@@ -7,9 +7,12 @@ from __future__ import annotations
 
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
-from .campaign import Campaign, Measurement, Placement
+from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
+from .campaign_fusion import fuse_campaign
 from .exceptions import (
     CalibrationWarning,
+    CampaignLockedError,
+    CampaignWriteError,
     ControllerConnectionError,
     ControllerError,
     ControllerTimeout,
@@ -18,6 +21,7 @@ from .exceptions import (
     DuplicateMeasurementError,
     DuplicateTargetsError,
     FileFormatError,
+    ImplausiblePoseError,
     InputError,
     InputOutOfRangeError,
     MeasurementError,
@@ -25,13 +29,16 @@ from .exceptions import (
     MissingRangesError,
     ModbusExceptionError,
     NonFiniteError,
+    ReadOnlyCampaignError,
     RegisterMapError,
     SLDVError,
     SLDVWarning,
     ShapeMismatchError,
     TooFewTargetsError,
 )
-from .fusion import SIGN_CONVENTION, FusionResult, fuse, line_of_sight, pose_direction_covariance
+from .fusion import SIGN_CONVENTION, FusionResult, LineFuser, fuse, line_of_sight, pose_direction_covariance
+from .geometry import Geometry, read_geometry
+from .modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
 from .mesh import TriangleMesh
 from .pose import METHODS, Pose, PoseResult, estimate_pose
 from .scanner import PRESETS, Scanner
@@ -64,6 +71,8 @@ __all__ = [
     "read_scan_list",
     "fuse",
     "FusionResult",
+    "LineFuser",
+    "fuse_campaign",
     "line_of_sight",
     "pose_direction_covariance",
     "SIGN_CONVENTION",
@@ -71,8 +80,20 @@ __all__ = [
     "Campaign",
     "Placement",
     "Measurement",
+    "StackBlock",
+    "StoredFusion",
+    "FusionWriter",
     "export_uff",
     "SimulatedRig",
+    # the user's structure
+    "Geometry",
+    "read_geometry",
+    "ModeSet",
+    "read_modes",
+    "read_ods",
+    "mac",
+    "correlate",
+    "CorrelationResult",
     # errors and warnings
     "SLDVError",
     "InputError",
@@ -85,8 +106,12 @@ __all__ = [
     "MissingRangesError",
     "ConvergenceError",
     "FileFormatError",
+    "ImplausiblePoseError",
     "RegisterMapError",
     "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
     "MissingDependencyError",
     "ControllerError",
     "ControllerConnectionError",

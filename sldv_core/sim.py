@@ -4,7 +4,7 @@ Everything here is synthetic truth for tests, examples and ``sldv demo``: a
 generated mesh vibrating with an analytic 3D operational deflection shape at
 one frequency, a chen-zhu-2016 head (volts) set up at known poses, registration
 that aims at targets with input noise, and an LDV that reads ``e . v`` (``e``
-the unit vector from the hit point toward the head, spec section 4) plus noise
+the unit vector from the hit point toward the head, docs/models.md section 4) plus noise
 at the point where the beam first meets the mesh. Beam/mesh intersection is
 done in numpy (Moller-Trumbore), so this module needs no VTK. Deterministic
 from a seed.
@@ -392,6 +392,15 @@ class SimulatedRig:
                    targets=TargetPoints([f"C{k + 1}" for k in range(len(corners))], corners),
                    shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)), frequency_hz=frequency_hz,
                    input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
+
+    @classmethod
+    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> "SimulatedRig":
+        """The rig on the user's structure (a :class:`~sldv_core.geometry.Geometry`) vibrating in FE mode
+        ``mode`` of ``modes`` or in ``ods``: heads placed around it, targets on its nodes.
+        See :func:`sldv_core.sim_geometry.rig_from_geometry` for the options."""
+        from .sim_geometry import rig_from_geometry
+
+        return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
 
     # ------------------------------------------------------------------ helpers
     def _head(self, head) -> Pose:

@@ -25,6 +25,14 @@ _SUBCOMMANDS = [
     ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
+    ("geometry", "geometry", "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds", None),
+    ("correlate", "correlate", "MAC between a campaign's fused ODS and FE mode shapes (UFF 55/2414)", None),
+    ("campaign", "campaign", "create a campaign file (new) and register head placements (add-placement)", None),
+    ("aim", "aim", "write a placement's scan list: the visible measurement points, in path order", None),
+    ("fuse", "fuse", "fuse the line-of-sight spectra into the 3D ODS, stored in the campaign file", None),
+    ("export", "export", "export the stored fused ODS to UFF or CSV", "uff"),
+    ("info", "info", "print the state of a campaign file", None),
+    ("report", "report", "print the report of a fused campaign (poses, coverage, fusion diagnostics)", None),
 ]
 
 
@@ -60,7 +68,7 @@ def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
         install = f"pip install 'sldv[{extra}]'" if extra else "install its plugin"
         p = sub.add_parser(name, help=f"{help_} (needs: {install})", add_help=False)
         p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=_missing(name, extra, exc or "its plugin is not installed"))
+        p.set_defaults(func=_missing(name, extra, exc or f"the {extra or name} plugin is not installed"))
         return
     p = sub.add_parser(name, help=getattr(mod, "HELP", help_), description=getattr(mod, "__doc__", None),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -98,10 +106,21 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def missing_message(name: str, extra: str, exc: ImportError) -> str:
+    """The one line a subcommand whose optional dependency cannot be imported prints."""
+    package = (getattr(exc, "name", None) or str(exc)).split(".")[0]
+    return (f"sldv {name}: needs the package {package!r}, which is not installed; "
+            f"install it with: pip install 'sldv[{extra}]'")
+
+
 def _missing(name, extra, exc):
     def run(args):
-        how = f"pip install 'sldv[{extra}]'" if extra else "install the plugin that provides it"
-        print(f"sldv {name}: a dependency is missing ({exc}); install it with: {how}", file=sys.stderr)
+        if extra is None:  # a plugin command sldv does not know of, whose module failed to import
+            print(f"sldv {name}: its plugin cannot be imported ({exc})", file=sys.stderr)
+        elif isinstance(exc, ImportError):
+            print(missing_message(name, extra, exc), file=sys.stderr)
+        else:  # a known plugin command whose plugin is not installed
+            print(f"sldv {name}: {exc}; install it with: pip install 'sldv[{extra}]'", file=sys.stderr)
         return 2
 
     return run
@@ -109,7 +128,17 @@ def _missing(name, extra, exc):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    names = {name for _, name, _, _ in _SUBCOMMANDS} | {name for name, _, _ in _PLUGIN_COMMANDS}
+    core = {name for _, name, _, _ in _SUBCOMMANDS}
+    names = core | {name for name, _, _ in _PLUGIN_COMMANDS}
+    if argv and argv[0] in core:
+        # a subcommand whose extra is missing says so before argparse sees its options
+        # (--help, --port ...): its parser, which would know them, needs that extra
+        module, name, _, extra = next(entry for entry in _SUBCOMMANDS if entry[1] == argv[0])
+        if extra is not None:
+            try:
+                importlib.import_module(f"{__name__}.{module}")
+            except ImportError as exc:
+                return _missing(name, extra, exc)(None)
     parser = build_parser(argv[0] if argv and argv[0] in names else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -127,6 +156,12 @@ def run_command(name: str, func, args) -> int:
         return 1
     except BrokenPipeError:
         return 0
+    except OSError as exc:
+        # the library turns the file problems it expects into SLDVErrors; this is the backstop
+        # for the rest (a disk that fills up, a file removed while in use), still one line
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"sldv {name}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"sldv {name}: interrupted", file=sys.stderr)
         return 130

@@ -1,0 +1,288 @@
+"""Fuse a whole campaign: the stored placements and measurements to the 3D ODS, block by block.
+
+:func:`fuse_campaign` is the one implementation behind ``sldv fuse``, ``sldv
+demo`` and the examples. Everything comes from the campaign: the point ids,
+each placement's scanner, estimated pose (with its covariance) and LDV sign,
+and each measurement's scanner inputs, which give its line of sight
+(:func:`~sldv_core.fusion.line_of_sight`). The readings stream through
+:class:`~sldv_core.fusion.LineFuser` in blocks of frequency lines, so a large
+campaign is never held twice; with ``store=True`` each fused block is written
+back to the campaign file as it is made.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .exceptions import InputError
+from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
+
+__all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
+
+
+def _blocks(campaign, pids: list, lines_per_block: int):
+    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
+
+
+def _placements(campaign, placement_ids, min_heads: int) -> list:
+    known = list(campaign.placements)
+    pids = known if placement_ids is None else [str(p) for p in placement_ids]
+    for pid in pids:
+        if pid not in campaign.placements:
+            raise InputError(f"no placement {pid!r} in this campaign (placements: {', '.join(known) or 'none'})")
+    if len(set(pids)) != len(pids):
+        raise InputError(f"placement_ids repeat a placement: {', '.join(pids)}")
+    if len(pids) < min_heads:
+        raise InputError(f"fusion needs at least {min_heads} placements; the campaign has {len(pids)}"
+                         + (f" ({', '.join(pids)})" if pids else ""))
+    for pid in pids:
+        if campaign.placements[pid].pose is None:
+            raise InputError(f"placement {pid!r} has no estimated pose; register it first")
+    return pids
+
+
+def fusion_inputs(campaign, placement_ids, inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """Lines of sight, their pose covariances, the measured mask and the signs, from stored placements.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    placement_ids : list of str
+    inputs : ndarray, shape (n_points, n_placements, 2)
+        Scanner inputs of each measurement, NaN where there is none (as ``Campaign.stack`` gives).
+
+    Returns
+    -------
+    e : ndarray, shape (n_points, n_placements, 3)
+        Unit vectors toward each head (any unit vector where not measured).
+    e_cov : ndarray, shape (n_points, n_placements, 3, 3)
+        Direction covariance from each pose's covariance (zero without one).
+    measured : ndarray of bool, shape (n_points, n_placements)
+        A measurement exists and its inputs were recorded (without them there is no line of sight).
+    signs : list of int
+        Each placement's LDV sign.
+    """
+    n, h = inputs.shape[:2]
+    e = np.zeros((n, h, 3))
+    e[:, :, 2] = 1.0
+    e_cov = np.zeros((n, h, 3, 3))
+    measured = np.isfinite(inputs).all(axis=2)
+    signs = []
+    for j, pid in enumerate(placement_ids):
+        pl = campaign.placements[pid]
+        have = measured[:, j]
+        if have.any():
+            e[have, j] = line_of_sight(pl.scanner, pl.pose, inputs[have, j])
+        if pl.pose.covariance is not None:
+            e_cov[:, j] = pose_direction_covariance(pl.pose.covariance, e[:, j])
+        signs.append(int(pl.ldv_sign))
+    return e, e_cov, measured, signs
+
+
+def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, max_condition: float = 100.0,
+                  v_sigma=None, lines_per_block: int = 256, store: bool = False, keep_velocity: bool = True,
+                  progress=None) -> FusionResult:
+    """Fuse a campaign's line-of-sight spectra into the 3D ODS of every measurement point.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        With at least ``min_heads`` registered placements and their spectra
+        (measurements with ``frequency_hz`` and scanner ``inputs``).
+    placement_ids : list of str, optional
+        Placements to fuse (default: all, in the campaign's order).
+    min_heads : int
+        Fuse a point only when at least this many placements measured it.
+    max_condition : float
+        Points whose direction matrix has a larger condition number are not fused.
+    v_sigma : float or array_like, shape (n_placements,), optional
+        LDV noise standard deviation (mm/s, each of the real and imaginary
+        parts): weights and the LDV term of the covariance. Default: the
+        campaign's ``meta["ldv_sigma_mm_s"]`` when it has one, else unweighted.
+    lines_per_block : int
+        Frequency lines read and fused at a time (bounds the memory used).
+    store : bool
+        Write the result into the campaign, block by block (it replaces an
+        earlier one when committed at the end); read it back with :func:`load_fusion`.
+    keep_velocity : bool
+        Return the velocity of every line. With ``store=True`` and
+        ``keep_velocity=False`` the result's ``velocity`` is None (it is in the
+        file), so memory stays at about one block whatever the campaign's size.
+    progress : callable, optional
+        ``progress(lines_done, n_lines)`` after each block.
+
+    Returns
+    -------
+    FusionResult
+        ``velocity`` (n_points, 3, n_lines), with ``point_ids`` and ``frequency_hz``;
+        the covariance from the LDV noise and the pose covariances.
+
+    Raises
+    ------
+    InputError
+        Fewer than ``min_heads`` placements, an unknown placement id, a
+        placement without a pose, no spectra to fuse.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from sldv_core import Campaign, SimulatedRig, aim
+    >>> rig = SimulatedRig.default(seed=1, n_points=12)
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "run.sldv"
+    >>> c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals)
+    >>> for k, head in enumerate(rig.heads):
+    ...     pid = c.add_placement(rig.scanner, pose=head)       # the true pose, for the example
+    ...     inputs = aim(rig.scanner, head, rig.measurement_points).inputs
+    ...     for point, x in zip(rig.point_ids, inputs):
+    ...         c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz],
+    ...                              inputs=x)
+    >>> res = fuse_campaign(c, v_sigma=rig.ldv_sigma)
+    >>> res.velocity.shape, int(res.fused.sum()), res.point_ids == rig.point_ids
+    ((12, 3, 1), 12, True)
+    >>> bool(np.abs(res.velocity[:, :, 0] - rig.velocity(rig.measurement_points)).max() < 2.0)
+    True
+    >>> c.close()
+    """
+    if isinstance(lines_per_block, bool) or not isinstance(lines_per_block, (int, np.integer)) \
+            or lines_per_block < 1:
+        raise InputError(f"lines_per_block must be a positive integer; got {lines_per_block!r}")
+    if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
+        raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+    if not store and not keep_velocity:
+        raise InputError("keep_velocity=False needs store=True (the velocity would be lost)")
+    pids = _placements(campaign, placement_ids, int(min_heads))
+    if v_sigma is None:
+        v_sigma = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
+    if store:
+        campaign.check_writable()  # before the work, not after it
+    point_ids = list(campaign.point_ids)
+    freq_all = _frequency_axis(campaign, pids)
+    fuser = writer = velocity = None
+    done = 0
+    for block in _blocks(campaign, pids, int(lines_per_block)):
+        sl = block.lines
+        if fuser is None:
+            e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
+            fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
+                              sign=signs, min_heads=int(min_heads))
+            if keep_velocity:
+                velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
+            if store:
+                writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
+                                                point_arrays=fuser.parts(),
+                                                info=_info(fuser, v_sigma, lines_per_block))
+        vel = fuser.apply(block.values)
+        if velocity is not None:
+            velocity[:, :, sl] = vel
+        if writer is not None:
+            writer.write_block(sl, {"velocity": vel})
+        done += block.values.shape[2]
+        if progress is not None:
+            progress(done, len(freq_all))
+    if fuser is None:
+        raise InputError("no measurements to fuse")
+    if writer is not None:
+        writer.commit()
+    return fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
+
+
+def _frequency_axis(campaign, pids) -> np.ndarray:
+    """The campaign's frequency axis (``iter_stack`` checks that every measurement shares it)."""
+    for pid in pids:
+        measured = campaign.measured_points(pid)
+        if measured:
+            m = campaign.measurement(pid, next(iter(measured)))
+            if m.frequency_hz is None:
+                raise InputError("fusion needs spectra (measurements with frequency_hz); found time series")
+            return np.asarray(m.frequency_hz, dtype=float)
+    raise InputError("no measurements to fuse")
+
+
+def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
+    """The fused result stored in a campaign (by ``fuse_campaign(store=True)`` or ``sldv fuse``).
+
+    Parameters
+    ----------
+    campaign : Campaign
+    lines : slice
+        Frequency lines to read (default: all). The covariance's pose term
+        uses the mean square motion over these lines.
+
+    Raises
+    ------
+    InputError
+        The campaign holds no fused result.
+    """
+    f = campaign.fusion()
+    if f is None:
+        where = f" in {campaign.path}" if getattr(campaign, "path", None) else ""
+        raise InputError(f"no fused result{where}; run `sldv fuse` (fuse_campaign(..., store=True)) first")
+    info = f.info or {}
+    fz = LineFuser.from_parts(f.point_arrays, sign=info.get("sign", 1.0),
+                              max_condition=info.get("max_condition", 100.0),
+                              min_heads=info.get("min_heads", MIN_HEADS))
+    velocity = f.read("velocity", lines)
+    fz.observe(velocity)
+    return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
+
+
+def _info(fuser: LineFuser, v_sigma, lines_per_block) -> dict:
+    sig = None if v_sigma is None else np.asarray(v_sigma, dtype=float).tolist()
+    return {"method": "sldv fuse_campaign: weighted least squares per point", "max_condition": fuser.max_condition,
+            "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(), "v_sigma_mm_s": sig,
+            "convention": FusionResult.__dataclass_fields__["convention"].default,
+            "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block)}
+
+
+ODS_CSV_HEADER = ("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,vy_im,vz_re,vz_im,"
+                  "sx_re,sy_re,sz_re,condition,n_heads,fused")
+
+
+def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
+    """The fused velocity (n_points, 3, n_lines) in the campaign's point order (NaN where not fused).
+
+    A result stored before more points were added covers fewer points: those rows are NaN.
+    """
+    if fusion.velocity is None:
+        raise InputError("the fused result's velocity is not in memory; read it with load_fusion()")
+    vel = fusion.velocity if fusion.velocity.ndim == 3 else fusion.velocity[:, :, None]
+    ids = list(campaign.point_ids)
+    if fusion.point_ids is None or list(fusion.point_ids) == ids:
+        return vel
+    row = {p: i for i, p in enumerate(fusion.point_ids)}
+    out = np.full((len(ids), 3, vel.shape[2]), np.nan + 0j)
+    for i, p in enumerate(ids):
+        if p in row:
+            out[i] = vel[row[p]]
+    return out
+
+
+def ods_csv(campaign, fusion: FusionResult) -> str:
+    """The fused ODS as CSV text: one row per point and frequency line (header :data:`ODS_CSV_HEADER`).
+
+    Velocities in mm/s (real and imaginary parts, structure frame), ``s*_re``
+    the 1-sigma uncertainty of the real parts (empty without a covariance),
+    empty velocity fields where the point was not fused.
+    """
+    vel = ods_at_campaign_points(campaign, fusion)
+    freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(vel.shape[2])
+    index = {p: i for i, p in enumerate(fusion.point_ids or campaign.point_ids)}
+    pts = np.asarray(campaign.points, dtype=float)
+    sd = None if fusion.covariance is None else np.sqrt(np.einsum("pii->pi", fusion.covariance))
+    out = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
+
+    def num(x):
+        return "" if not np.isfinite(x) else repr(float(x))
+
+    for i, p in enumerate(campaign.point_ids):
+        j = index.get(p)
+        head = f"{p},{num(pts[i, 0])},{num(pts[i, 1])},{num(pts[i, 2])}"
+        tail = ("," * 3 + ",,0" if j is None else
+                f"{','.join(num(x) for x in (sd[j] if sd is not None else [np.nan] * 3))},{num(fusion.condition[j])},"
+                f"{int(fusion.n_heads[j])},{int(bool(fusion.fused[j]))}")
+        fused = j is not None and bool(fusion.fused[j])
+        for k, f in enumerate(freq):
+            z = vel[i, :, k]
+            comps = ",".join(num(c) for x in z for c in (x.real, x.imag)) if fused else ",,,,,"
+            out.append(f"{head},{float(f)!r},{comps},{tail}")
+    return "\n".join(out) + "\n"
