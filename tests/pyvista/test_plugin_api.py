@@ -221,3 +221,27 @@ def test_warped_surface_style(plotter, demo_campaign_path):
     assert not np.allclose(moved, moved90)
     plotter.sldv.view_isometric(camp)
     assert coloured(rgb(plotter)).sum() > 2000
+
+
+# ------------------------------------------------------------------ UFF geometry through pv.read
+UFF = Path(__file__).resolve().parents[1] / "data" / "uff"
+
+
+@pytest.mark.parametrize("name", ["oros_modal_cylinder_15_2412.uff", "beam_2411_2412_groups.uff",
+                                  "testlab_wireframe_15_82.uff"])
+def test_pv_read_of_uff_gives_the_core_geometry(name):
+    pytest.importorskip("pyuff")
+    from sldv_core import read_geometry
+
+    g = read_geometry(UFF / name)
+    poly = pv.read(UFF / name)
+    assert isinstance(poly, pv.PolyData)
+    np.testing.assert_array_equal(poly.points, g.nodes)
+    np.testing.assert_array_equal(poly.point_data["node_id"], g.node_ids)
+    assert poly.n_faces == g.n_triangles and poly.n_lines == g.n_lines
+    if g.n_triangles:
+        np.testing.assert_array_equal(poly.regular_faces, g.mesh.faces)
+        assert poly.sldv.to_core().n_faces == g.n_triangles
+    else:  # a wireframe: no faces to make a structure of
+        with pytest.raises(InputError, match="no faces"):
+            poly.sldv.to_core()

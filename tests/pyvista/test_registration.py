@@ -273,3 +273,22 @@ def test_feedback_source_reads_a_live_controller_sim(plotter, rig, controller_si
     reg.undo()
     _click(plotter, *_display(plotter, t.points[-1])[:2])
     assert len(reg) == n - 1 and "the feedback source failed" in reg.status
+
+
+def test_clicks_snap_to_named_uff_nodes(plotter, rig):
+    pytest.importorskip("pyuff")
+    from sldv_core import read_geometry
+
+    g = read_geometry(Path(__file__).resolve().parents[1] / "data" / "uff" / "oros_modal_cylinder_15_2412.uff")
+    plotter.sldv.add_structure(g)  # the Geometry itself: its node ids come along
+    assert plotter.sldv.node_ids is not None
+    plotter.sldv.view_isometric(None)
+    plotter.render()
+    reg = plotter.sldv.register(rig.scanner, inputs=np.zeros((10, 2)))
+    # A node facing the camera: the one nearest the camera position.
+    cam = np.asarray(plotter.camera.position)
+    k = int(np.argmin(np.linalg.norm(g.nodes - cam, axis=1)))
+    x, y = _display(plotter, g.nodes[k])[:2]
+    _click(plotter, x + 1, y - 1)  # a pixel off: still that node
+    assert reg.targets.names == [str(g.node_ids[k])]
+    np.testing.assert_array_equal(reg.targets.points[0], g.nodes[k])
