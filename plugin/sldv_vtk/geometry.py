@@ -303,7 +303,7 @@ def position_ellipsoid_polydata(pose, *, confidence: float = 0.95, exaggeration:
     >>> round(pd.GetBounds()[5], 2)  # the pole: sqrt(7.815) * 3 mm
     8.39
     """
-    from scipy.stats import chi2
+    from scipy.special import chdtri  # chi-square quantile; lighter to import than scipy.stats
     from vtkmodules.vtkFiltersSources import vtkSphereSource
 
     cov = getattr(pose, "covariance", None)
@@ -313,7 +313,7 @@ def position_ellipsoid_polydata(pose, *, confidence: float = 0.95, exaggeration:
     c = np.asarray(cov, dtype=float)[3:, 3:]
     if not (0 < confidence < 1):
         raise InputError(f"confidence must be in (0, 1); got {confidence!r}")
-    k = float(np.sqrt(chi2.ppf(confidence, 3))) * float(exaggeration)
+    k = float(np.sqrt(chdtri(3, 1.0 - confidence))) * float(exaggeration)
     w, vecs = np.linalg.eigh(0.5 * (c + c.T))
     a = vecs * (k * np.sqrt(np.clip(w, 0.0, None)))  # columns: semi-axes
     sphere = vtkSphereSource()
