@@ -71,6 +71,9 @@ class Registration:
             raise InputError(f"scanner must be a sldv_core.Scanner; got {type(scanner).__name__}")
         if component.structure is None or component.structure.n_cells == 0:
             raise InputError("registration needs the structure drawn first: plotter.sldv.add_structure(mesh)")
+        if component.structure.n_faces == 0:  # points or a wireframe: nothing to click on
+            raise InputError(f"the structure has no faces to click on ({component.structure.n_points} points, "
+                             f"{component.structure.n_lines} lines): registration needs a surface mesh")
         self.component = component
         self.plotter = component.plotter
         self.scanner = scanner
@@ -260,9 +263,10 @@ class Registration:
                                      always_visible=True, name="sldv picks", pickable=False)
         else:
             plotter.remove_actor("sldv picks-labels", render=False)
-        for name in [n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))]:
-            plotter.remove_actor(name, render=False)
-        if self.result is not None:
+        if self.result is None:  # (with a pose, the calls below replace their actors by name)
+            for name in [n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))]:
+                plotter.remove_actor(name, render=False)
+        else:
             plotter.remove_actor("sldv picks-labels", render=False)  # the targets with residuals replace the picks
             comp.add_heads({"reg": self.result}, prefix="sldv head", legend=False)
             comp.add_lines_of_sight(self.result, self.targets.points, name="sldv lines reg")

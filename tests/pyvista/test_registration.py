@@ -208,8 +208,12 @@ def test_bad_sources_say_so_and_record_nothing(plotter, rig):
         plotter.sldv.register("head.toml")
 
 
-def test_registration_needs_a_structure(plotter, rig):
+def test_registration_needs_a_structure_with_faces(plotter, rig):
     with pytest.raises(InputError, match="needs the structure drawn first"):
+        plotter.sldv.register(rig.scanner, inputs=np.zeros((4, 2)))
+    cloud = pv.PolyData(np.random.default_rng(0).normal(size=(20, 3)))
+    plotter.sldv.add_structure(cloud)
+    with pytest.raises(InputError, match="the structure has no faces to click on \\(20 points, 0 lines\\)"):
         plotter.sldv.register(rig.scanner, inputs=np.zeros((4, 2)))
 
 
