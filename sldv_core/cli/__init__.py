@@ -21,6 +21,7 @@ __all__ = ["main", "build_parser"]
 # (module, name, help, extra needed when its import fails)
 _SUBCOMMANDS = [
     ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
+    ("plan", "plan", "plan head placements for a structure: coverage, conditioning and predicted uncertainty", None),
     ("demo", "demo", "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)", None),
     ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
@@ -68,7 +69,7 @@ def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
         install = f"pip install 'sldv[{extra}]'" if extra else "install its plugin"
         p = sub.add_parser(name, help=f"{help_} (needs: {install})", add_help=False)
         p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=_missing(name, extra, exc or f"the {extra or name} plugin is not installed"))
+        p.set_defaults(func=_missing(name, extra, exc or "its plugin is not installed"))
         return
     p = sub.add_parser(name, help=getattr(mod, "HELP", help_), description=getattr(mod, "__doc__", None),
                        formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -106,39 +107,51 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def missing_message(name: str, extra: str, exc: ImportError) -> str:
-    """The one line a subcommand whose optional dependency cannot be imported prints."""
-    package = (getattr(exc, "name", None) or str(exc)).split(".")[0]
-    return (f"sldv {name}: needs the package {package!r}, which is not installed; "
-            f"install it with: pip install 'sldv[{extra}]'")
+def missing_message(name: str, extra: str | None, exc) -> str:
+    """The one line a subcommand prints when its optional dependency (or its plugin) is not installed."""
+    how = f"pip install 'sldv[{extra}]'" if extra else "install the plugin that provides it"
+    if isinstance(exc, ImportError):
+        package = (getattr(exc, "name", None) or str(exc)).split(".")[0]
+        return f"sldv {name}: needs the package {package!r}, which is not installed; install it with: {how}"
+    return f"sldv {name}: {exc}; install it with: {how}"
 
 
 def _missing(name, extra, exc):
     def run(args):
-        if extra is None:  # a plugin command sldv does not know of, whose module failed to import
-            print(f"sldv {name}: its plugin cannot be imported ({exc})", file=sys.stderr)
-        elif isinstance(exc, ImportError):
-            print(missing_message(name, extra, exc), file=sys.stderr)
-        else:  # a known plugin command whose plugin is not installed
-            print(f"sldv {name}: {exc}; install it with: pip install 'sldv[{extra}]'", file=sys.stderr)
+        print(missing_message(name, extra, exc), file=sys.stderr)
         return 2
 
     return run
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    core = {name for _, name, _, _ in _SUBCOMMANDS}
-    names = core | {name for name, _, _ in _PLUGIN_COMMANDS}
-    if argv and argv[0] in core:
-        # a subcommand whose extra is missing says so before argparse sees its options
-        # (--help, --port ...): its parser, which would know them, needs that extra
-        module, name, _, extra = next(entry for entry in _SUBCOMMANDS if entry[1] == argv[0])
-        if extra is not None:
+def _missing_dependency(name: str):
+    """The "what to install" runner of subcommand ``name`` when it cannot be imported, else None."""
+    for module, sub_name, _, extra in _SUBCOMMANDS:
+        if sub_name == name and extra is not None:
             try:
                 importlib.import_module(f"{__name__}.{module}")
             except ImportError as exc:
-                return _missing(name, extra, exc)(None)
+                return _missing(name, extra, exc)
+    for sub_name, _, extra, ep in _plugin_commands():
+        if sub_name == name:
+            try:
+                ep_ok = ep is not None and ep.load() is not None
+            except ImportError as exc:
+                return _missing(name, extra, exc)
+            if not ep_ok:
+                return _missing(name, extra, "its plugin is not installed")
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    names = {name for _, name, _, _ in _SUBCOMMANDS} | {name for name, _, _ in _PLUGIN_COMMANDS}
+    if argv and argv[0] in names:
+        # a subcommand whose extra (or plugin) is missing says so before argparse sees its options
+        # (--help, --port ...): its parser, which would know them, needs that extra
+        missing = _missing_dependency(argv[0])
+        if missing is not None:
+            return missing(None)
     parser = build_parser(argv[0] if argv and argv[0] in names else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
