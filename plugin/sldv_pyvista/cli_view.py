@@ -62,7 +62,7 @@ class LiveBeam:
                     if len(hits):
                         end = np.asarray(hits, float).reshape(3)
                 self.plotter.add_lines(np.array([start, end]), color="red", width=2, name="sldv beam")
-        self.plotter.add_text(text, position="lower_right", font_size=9, color="black", name="sldv controller")
+        self.plotter.add_text(text, position="upper_left", font_size=9, color="black", name="sldv controller")
         self.plotter.render()
 
 

@@ -141,3 +141,28 @@ def test_view_of_a_mesh_file_and_a_missing_one(tmp_path):
     assert ((img.mean(axis=-1) < 240) & (img.mean(axis=-1) > 60)).sum() > 3000  # the plate, grey with edges
     proc = _run("view", tmp_path / "none.unv")
     assert proc.returncode == 1 and proc.stderr.strip() == f"sldv view: error: {tmp_path / 'none.unv'}: no such file"
+
+
+def test_view_shows_the_live_beam_from_a_controller_sim(demo_campaign_path, tmp_path):
+    pytest.importorskip("pymodbus")
+    repo = Path(__file__).resolve().parents[2]
+    sim = subprocess.Popen([*SLDV, "controller-sim", "--port", "0", "--settle", "0"], stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, cwd=repo)
+    try:
+        line = sim.stdout.readline()
+        assert line.startswith("listening on "), sim.stderr.read()
+        address = line.split("listening on ", 1)[1].strip()
+        shot = tmp_path / "live.png"
+        proc = _run("view", demo_campaign_path, "--off-screen", "--controller", address, "--placement", "P1",
+                    "--screenshot", shot, "--window-size", "640x480")
+        assert proc.returncode == 0, proc.stderr
+        img = _rgb(shot)
+        red = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] < 60)
+        assert red.sum() > 100  # the beam from P1 at the mirrors' feedback
+        proc = _run("view", demo_campaign_path, "--off-screen", "--controller", address, "--placement", "P9")
+        assert proc.returncode == 1 and "no registered placement 'P9'" in proc.stderr
+    finally:
+        sim.kill()
+        sim.wait(10)
+    proc = _run("view", demo_campaign_path, "--off-screen", "--controller", address)  # nobody answers now
+    assert proc.returncode == 1 and proc.stderr.startswith("sldv view: error: ") and "Traceback" not in proc.stderr
