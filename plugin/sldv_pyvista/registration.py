@@ -268,7 +268,7 @@ class Registration:
                 plotter.remove_actor(name, render=False)
         else:
             plotter.remove_actor("sldv picks-labels", render=False)  # the targets with residuals replace the picks
-            comp.add_heads({"reg": self.result}, prefix="sldv head", legend=False)
+            comp.add_heads({"reg": self.result}, prefix="sldv head", legend=False, labels=False)  # speed: no label
             comp.add_lines_of_sight(self.result, self.targets.points, name="sldv lines reg")
             comp.add_targets(self.result, targets=self.targets)
         self.status = self._status_text()
