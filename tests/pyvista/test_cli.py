@@ -166,3 +166,13 @@ def test_view_shows_the_live_beam_from_a_controller_sim(demo_campaign_path, tmp_
         sim.wait(10)
     proc = _run("view", demo_campaign_path, "--off-screen", "--controller", address)  # nobody answers now
     assert proc.returncode == 1 and proc.stderr.startswith("sldv view: error: ") and "Traceback" not in proc.stderr
+
+
+def test_render_warped_surface_style(demo_campaign_path, tmp_path):
+    proc = _run("render", demo_campaign_path, "--out", tmp_path, "--style", "surface", "--window-size", "400x300")
+    assert proc.returncode == 0, proc.stderr
+    img = _rgb(proc.stdout.strip())
+    # The plate coloured by |v| from purple (clamped edge) to yellow (free edge).
+    yellow = (img[..., 0] > 180) & (img[..., 1] > 170) & (img[..., 2] < 110)
+    purple = (img[..., 0] > 50) & (img[..., 2] > 80) & (img[..., 1] < 60)
+    assert yellow.sum() > 200 and purple.sum() > 100

@@ -245,3 +245,27 @@ def test_pv_read_of_uff_gives_the_core_geometry(name):
     else:  # a wireframe: no faces to make a structure of
         with pytest.raises(InputError, match="no faces"):
             poly.sldv.to_core()
+
+
+def test_animation_mp4_through_imageio_ffmpeg(plotter, tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    import imageio.v3 as iio
+
+    plotter.sldv.add_structure(_plate())
+    pts = np.array([[50.0, 50.0, 2.0], [150.0, 50.0, 2.0]])
+    plotter.sldv.add_ods(np.array([[0, 0, 10.0], [0, 0, 10j]]), pts)
+    plotter.sldv.view_isometric()
+    out = plotter.sldv.animate_ods(tmp_path / "ods.mp4", frames=10, fps=10, progress=False)
+    frames = iio.imread(out, index=None, plugin="pyav") if _has_pyav() else iio.imread(out, index=None)
+    assert frames.shape[0] == 10
+    assert np.abs(frames[0].astype(int) - frames[5].astype(int)).sum() > 0
+    with pytest.raises(InputError, match="animate_ods writes .gif or .mp4; got ods.avi"):
+        plotter.sldv.animate_ods(tmp_path / "ods.avi")
+
+
+def _has_pyav() -> bool:
+    try:
+        import av  # noqa: F401
+    except ImportError:
+        return False
+    return True
