@@ -35,27 +35,13 @@ def head_size_mm(campaign: Campaign) -> float:
     return max(10.0, 0.08 * float(np.linalg.norm(box[1] - box[0])))
 
 
-def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0, stored: bool = True) -> FusionResult:
-    """The campaign's fused ODS: the stored result (``sldv fuse``) when there is one, else ``sldv_core.fuse_campaign``.
+def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0) -> FusionResult:
+    """The campaign's fused ODS, by :func:`sldv_core.fuse_campaign` (the one fusion path of the core).
 
-    Raises ``InputError`` when there is nothing to fuse (fewer than 3
-    registered placements, no measurements).
-
-    Examples
-    --------
-    >>> campaign_fusion(Campaign(point_ids=["a"], points=[[0, 0, 0]]))
-    Traceback (most recent call last):
-    ...
-    sldv_core.exceptions.InputError: fusion needs at least 3 placements; the campaign has 0
+    Raises ``InputError`` (from the core) when there is nothing to fuse.
     """
     if not isinstance(campaign, Campaign):
         raise InputError(f"expected a sldv_core.Campaign; got {type(campaign).__name__}")
-    if stored and campaign.fusion() is not None:
-        from sldv_core.campaign_fusion import load_fusion
-
-        result = load_fusion(campaign)
-        if result.point_ids is None or list(result.point_ids) == list(campaign.point_ids):
-            return result
     return sldv_core.fuse_campaign(campaign, max_condition=max_condition)
 
 
