@@ -374,7 +374,7 @@ class SLDVPlotter:
             self.plotter.add_mesh(state["mesh"], scalars=SCALAR_NAME, cmap="viridis", clim=state["clim"],
                                   show_scalar_bar=scalar_bar, scalar_bar_args=bar, name=f"{name} surface",
                                   smooth_shading=False, pickable=False)
-            if f"sldv structure" in self.plotter.actors:
+            if "sldv structure" in self.plotter.actors:
                 self.plotter.actors["sldv structure"].prop.opacity = 0.15  # the undeformed shape as a ghost
         if show_not_fused and (~finite).any():
             self.plotter.add_points(pts[~finite], color=NOT_FUSED_COLOR, point_size=9, render_points_as_spheres=True,
