@@ -45,6 +45,8 @@ def run(args) -> int:
                             keep_velocity=False)
     n_lines = len(res.frequency_hz)
     print(res.summary())
+    if args.ldv_sigma is None and not (camp.meta or {}).get("ldv_sigma_mm_s"):
+        print("note: LDV noise not given (--ldv-sigma): equal weights, and the uncertainty holds the pose term only")
     print(f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
           f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements")
     return 0
