@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._validation import read_text, repeated_column
 from .exceptions import FileFormatError
 
 __all__ = ["TargetSet", "read_targets"]
@@ -86,12 +87,7 @@ def read_targets(path: str | os.PathLike) -> TargetSet:
     [[1.5, -2.0]]
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such targets file") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"{p}: not a text file") from None
+    text = read_text(p, "targets file", encoding="utf-8-sig")
     rows = []
     header = None
     for lineno, line in enumerate(text.splitlines(), start=1):
@@ -101,6 +97,10 @@ def read_targets(path: str | os.PathLike) -> TargetSet:
         fields = [f.strip() for f in next(csv.reader([line]))]
         if header is None:
             header = [f.lower() for f in fields]
+            twice = repeated_column(header)
+            if twice is not None:
+                # a dict of the row would silently keep the last of the two
+                raise FileFormatError(f"{p}:{lineno}: column {twice!r} appears twice in the header")
             missing = [c for c in _REQUIRED if c not in header]
             if missing:
                 raise FileFormatError(
