@@ -250,15 +250,30 @@ def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fus
     if e_cov is not None:
         m = np.where(fused[:, None, None], moment, 0.0)
         var = var + np.einsum("phij,pij->ph", e_cov, m)
-    cov = np.einsum("pih,ph,pjh->pij", a, var, a)
+    cov = np.matmul(a * var[:, None, :], np.swapaxes(a, 1, 2))  # A diag(var) A^T; matmul beats einsum here
     cov[~fused] = np.nan
     return cov
 
 
+def _from_components(m: tuple, fused: np.ndarray) -> np.ndarray:
+    """(p, 3, 3) symmetric matrices from their 6 components; NaN where not fused."""
+    out = np.empty((len(fused), 3, 3))
+    for k, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+        out[:, i, j] = m[k]
+        out[:, j, i] = m[k]
+    out[~fused] = np.nan
+    return out
+
+
 def _moment(motion: np.ndarray) -> np.ndarray:
     """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
-    m = np.where(np.isfinite(motion), motion, 0.0)
-    return np.matmul(m, np.swapaxes(m, 1, 2))
+    out = np.einsum("pil,pjl->pij", motion, motion)
+    bad = ~np.isfinite(out).all(axis=(1, 2))
+    if bad.any():  # rows with NaN lines (or not fused at all): count only their finite lines
+        m = motion[bad]
+        m = np.where(np.isfinite(m), m, 0.0)
+        out[bad] = np.einsum("pil,pjl->pij", m, m)
+    return out
 
 
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
@@ -426,19 +441,32 @@ class LineFuser:
             raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
         n_points, n_heads = self.n_points, self.n_heads
         count = meas.sum(axis=1)
-        mask_t = np.ascontiguousarray(meas.T, dtype=float)                               # (h, p)
-        rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])                # (h, 3, p): rows of E
+        all_measured = bool(meas.all())
+        mask_t = None if all_measured else np.ascontiguousarray(meas.T, dtype=float)     # (h, p)
+        if all_measured:
+            rows = self._et if np.all(self.sign == 1) else self._et * self.sign[:, None, None]
+        else:
+            rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])            # (h, 3, p): rows of E
         # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
         # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
-        lo, hi = sym3_extreme_eigenvalues(gram(rows, None))
+        g = gram(rows, None)
+        lo, hi = sym3_extreme_eigenvalues(g)
         with np.errstate(divide="ignore", invalid="ignore"):
             cond = np.where(lo > SINGULAR * hi, np.sqrt(hi / lo), np.inf)
         cond[count < MIN_HEADS] = np.inf
         fused = (count >= self.min_heads) & (cond <= self.max_condition)
         # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
-        w_t = mask_t if self._sig2 is None else mask_t / self._sig2.T
-        inv = sym3_inverse(gram(rows, w_t), fused)                                        # 0 where not fused
-        wrows = rows * w_t[:, None, :]                                                    # (h, 3, p): W E
+        if self._sig2 is None or self._sig2.min() == self._sig2.max():
+            # Equal weights give the same estimator as none (the rows are masked already).
+            inv, wrows = sym3_inverse(g, fused), rows                                     # 0 where not fused
+            scale = 1.0 if self._sig2 is None else float(self._sig2.flat[0])
+        else:
+            w_t = (1.0 if mask_t is None else mask_t) / self._sig2.T
+            inv = sym3_inverse(gram(rows, w_t), fused)
+            wrows = rows * w_t[:, None, :]                                                # (h, 3, p): W E
+            scale = 1.0
+        # With weights 1/sigma^2, A diag(sigma^2) A^T = (E^T W E)^-1: the LDV term of the covariance.
+        self._ldv_cov = None if self._sig2 is None else tuple(c * scale for c in inv)
         a_t = np.empty((3, n_heads, n_points))                                            # (component, head, point)
         for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
             a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
@@ -520,6 +548,7 @@ class LineFuser:
         if fz._ecov is not None and fz._var_v is None:
             fz._var_v = np.zeros((n_points, n_heads))
         fz._sig2, fz._et, fz._lines, fz._moments, fz._complex = None, None, 0, None, False
+        fz._ldv_cov = None
         return fz
 
     def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
@@ -530,9 +559,13 @@ class LineFuser:
             n = max(self._lines, 1)
             zero = np.zeros((self.n_points, 3, 3))
             moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
-            cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
-            if self._complex:
-                cov_im = _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+            if self._ecov is None and self._ldv_cov is not None:
+                cov = _from_components(self._ldv_cov, fused)
+            else:
+                cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+            if self._complex:  # without the pose term both parts have the LDV noise only
+                cov_im = (cov.copy() if self._ecov is None else
+                          _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused))
         reasons = [""] * self.n_points
         for i in np.flatnonzero(~fused):
             if count[i] < self.min_heads:
