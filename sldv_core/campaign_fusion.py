@@ -262,27 +262,38 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
 
     Velocities in mm/s (real and imaginary parts, structure frame), ``s*_re``
     the 1-sigma uncertainty of the real parts (empty without a covariance),
-    empty velocity fields where the point was not fused.
+    empty velocity fields where the point was not fused. Numbers are written
+    with 17 significant digits (they read back exactly).
     """
+    import io
+
     vel = ods_at_campaign_points(campaign, fusion)
-    freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(vel.shape[2])
-    index = {p: i for i, p in enumerate(fusion.point_ids or campaign.point_ids)}
-    pts = np.asarray(campaign.points, dtype=float)
-    sd = None if fusion.covariance is None else np.sqrt(np.einsum("pii->pi", fusion.covariance))
-    out = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
-
-    def num(x):
-        return "" if not np.isfinite(x) else repr(float(x))
-
-    for i, p in enumerate(campaign.point_ids):
-        j = index.get(p)
-        head = f"{p},{num(pts[i, 0])},{num(pts[i, 1])},{num(pts[i, 2])}"
-        tail = ("," * 3 + ",,0" if j is None else
-                f"{','.join(num(x) for x in (sd[j] if sd is not None else [np.nan] * 3))},{num(fusion.condition[j])},"
-                f"{int(fusion.n_heads[j])},{int(bool(fusion.fused[j]))}")
-        fused = j is not None and bool(fusion.fused[j])
-        for k, f in enumerate(freq):
-            z = vel[i, :, k]
-            comps = ",".join(num(c) for x in z for c in (x.real, x.imag)) if fused else ",,,,,"
-            out.append(f"{head},{float(f)!r},{comps},{tail}")
-    return "\n".join(out) + "\n"
+    n, _, n_lines = vel.shape
+    freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(n_lines, dtype=float)
+    ids = list(campaign.point_ids)
+    index = {p: i for i, p in enumerate(fusion.point_ids or ids)}
+    rows = np.array([index.get(p, -1) for p in ids])
+    have = rows >= 0
+    per_point = np.full((n, 6), np.nan)  # sx, sy, sz, condition, n_heads, fused
+    per_point[:, 4:] = 0
+    if fusion.covariance is not None:
+        per_point[have, :3] = np.sqrt(np.einsum("pii->pi", fusion.covariance[rows[have]]))
+    per_point[have, 3] = fusion.condition[rows[have]]
+    per_point[have, 4] = fusion.n_heads[rows[have]]
+    per_point[have, 5] = fusion.fused[rows[have]]
+    fused = per_point[:, 5] == 1
+    comps = np.full((n, n_lines, 6), np.nan)
+    v = np.moveaxis(vel, 2, 1)  # (n, lines, 3)
+    comps[fused, :, 0::2] = v[fused].real
+    comps[fused, :, 1::2] = v[fused].imag
+    table = np.concatenate([np.repeat(np.asarray(campaign.points, dtype=float), n_lines, axis=0),
+                            np.tile(freq, n)[:, None], comps.reshape(n * n_lines, 6),
+                            np.repeat(per_point, n_lines, axis=0)], axis=1)
+    buf = io.StringIO()
+    np.savetxt(buf, table, fmt=["%.17g"] * 14 + ["%d", "%d"], delimiter=",")
+    # A NaN means "no value": an empty field (numbers never contain "nan").
+    body = buf.getvalue().replace("nan", "").splitlines()
+    lines = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
+    names = [p for p in ids for _ in range(n_lines)]
+    lines += [f"{p},{row}" for p, row in zip(names, body)]
+    return "\n".join(lines) + "\n"

@@ -169,15 +169,16 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
 def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESIDUAL_MM) -> str:
     """Why a pose fit is implausible, or "" when it is plausible.
 
-    The result's own verdict when it gives one (``PoseResult.plausible`` and
-    ``implausible_reason``). Otherwise: with a known input noise
+    First the result's own verdict (``PoseResult.plausible`` and
+    ``implausible_reason``: a gross mismatch of coordinates and inputs). Then,
+    finer: with a known input noise
     ``input_sigma``, the chi-square test of the residuals (2 per target used,
     6 pose parameters; false-alarm probability 1e-6); without one, the rms
     distance of the targets from their beams against ``max_residual_mm``.
     More than half the targets set aside as outliers is implausible too.
     """
-    if hasattr(result, "plausible"):
-        return "" if result.plausible else str(getattr(result, "implausible_reason", "implausible fit"))
+    if not getattr(result, "plausible", True):
+        return str(getattr(result, "implausible_reason", "") or "implausible fit")
     used = ~np.asarray(result.outlier, dtype=bool)
     n_used = int(used.sum())
     if n_used < len(used) / 2:

@@ -109,19 +109,20 @@ def test_an_implausible_fit_is_refused_unless_forced(plate, capsys):
     assert code == 0 and "stored placement P2" in out and "warning: implausible fit stored because of --force" in err
     with Campaign.open(path, readonly=True) as c:
         assert list(c.placements) == ["P1", "P2"] and "forced_despite" in c.placements["P2"].meta
-    # Without a stated noise: the targets' distance from their beams. Every target's coordinates
-    # wrong by tens of mm: no pose puts them near their beams.
-    bad = path.parent / "bad.csv"
+    # Without a stated noise: the targets' distance from their beams. Every target's coordinates wrong by
+    # several mm: no pose puts them near their beams; by tens of mm: the beams miss them altogether.
     lines = t.read_text().splitlines()
-    rows = [r.split(",") for r in lines[1:]]
-    jolt = np.random.default_rng(0).normal(0.0, 30.0, (len(rows), 3))  # mm: a wrong survey of every target
-    for r, d in zip(rows, jolt):
-        r[1:4] = [repr(float(x) + float(dx)) for x, dx in zip(r[1:4], d)]
-    bad.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
-    msg = error_of(capsys, "campaign", "add-placement", path, "--id", "P3", "--targets", bad,
-                   "--scanner", path.parent / "head.toml")
-    assert re.match(r"sldv campaign: error: implausible pose fit: (targets lie \S+ mm \(rms\) from their beams, more "
-                    r"than 2 mm|\d+ of \d+ targets were set aside as outliers)", msg), msg
+    for spread, expected in ((8.0, r"targets lie \S+ mm \(rms\) from their beams, more than 2 mm \(rms residual "),
+                             (60.0, r"the beams miss their targets by \S+ mrad rms")):
+        rows = [r.split(",") for r in lines[1:]]
+        jolt = np.random.default_rng(0).normal(0.0, spread, (len(rows), 3))  # mm: a wrong survey of every target
+        for r, d in zip(rows, jolt):
+            r[1:4] = [repr(float(x) + float(dx)) for x, dx in zip(r[1:4], d)]
+        bad = path.parent / "bad.csv"
+        bad.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
+        msg = error_of(capsys, "campaign", "add-placement", path, "--id", "P3", "--targets", bad,
+                       "--scanner", path.parent / "head.toml")
+        assert re.match(r"sldv campaign: error: implausible pose fit: " + expected, msg), msg
 
 
 def test_bad_inputs_give_one_line_errors(plate, capsys, tmp_path):
