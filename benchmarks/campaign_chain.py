@@ -6,7 +6,7 @@
    same 3x3 systems, and writing the same CSV bytes.
 2. 10 000 points x 3 placements x 1600 lines: ``fuse_campaign(store=True, keep_velocity=False)``
    (what ``sldv fuse`` runs) in a fresh process (target < 5 s, peak RSS < 500 MB, from
-   ``resource.getrusage``), beside a process that only streams ``iter_stack`` over the same file
+   ``VmHWM``), beside a process that only streams ``iter_stack`` over the same file
    and a raw SELECT of the stored bytes.
 3. ``aim`` against a 1 000 000-triangle mesh at 1 000 points: the first call (builds the VTK
    locator), the second (the cached locator), and the locator build alone.
@@ -170,12 +170,21 @@ c.close()
 """
 
 _FUSE = """
-import resource, sys, time
+import sys, time
 import numpy as np
 from sldv_core import fuse_campaign
 from sldv_core.campaign import Campaign
+
+
+def hwm_mb():
+    # VmHWM: this process's peak RSS (reset by exec, unlike ru_maxrss, which a child inherits)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+
+
 mode, path, block = sys.argv[1], sys.argv[2], int(sys.argv[3])
-before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+before = hwm_mb()
 t0 = time.perf_counter()
 with Campaign.open(path) as c:
     if mode == "fuse":
@@ -186,20 +195,38 @@ with Campaign.open(path) as c:
         for b in c.iter_stack(lines_per_block=block):
             n += int(np.isfinite(b.values).sum())
 t = time.perf_counter() - t0
-print(t, before / 1024, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, n)
+print(t, before, hwm_mb(), n)
 """
 
 
 def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
     path = folder / "big.sldv"
     print(f"big fusion: {n} points x 3 placements x {lines} lines (targets: < 5 s, peak RSS < 500 MB)", flush=True)
-    t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
-                                               str(REPO)], check=True, env=ENV))
-    _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
+    if not path.exists():
+        t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
+                                                   str(REPO)], check=True, env=ENV))
+        _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
     conn = sqlite3.connect(path)
     t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
                                                                   "SELECT data FROM measurement_chunks")))
     conn.close()
+    # Storing the result is part of the job: SQLite inserting the same number of bytes (the fused
+    # velocity, complex128) in one transaction.
+    blob = np.random.default_rng(5).standard_normal(n * 3 * 256 * 2).tobytes()
+    n_blobs = -(-lines // 256)
+
+    def raw_insert():
+        raw = folder / "raw_result.sqlite"
+        conn = sqlite3.connect(raw, isolation_level=None)
+        conn.execute("PRAGMA synchronous=FULL")
+        conn.execute("CREATE TABLE t (k INTEGER PRIMARY KEY, data BLOB)")
+        conn.execute("BEGIN IMMEDIATE")
+        conn.executemany("INSERT INTO t VALUES (?, ?)", [(k, blob) for k in range(n_blobs)])
+        conn.execute("COMMIT")
+        conn.close()
+        raw.unlink()
+
+    t_insert, _ = _timed(raw_insert)
     for block in (256, 128):
         out = {}
         for mode in ("stream", "fuse"):
@@ -208,8 +235,9 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
             out[mode] = [float(x) for x in p.stdout.split()]
         t_s, _, rss_s, _ = out["stream"]
         t_f, base, rss_f, n_fused = out["fuse"]
-        _row(f"sldv fuse's fuse_campaign, {block} lines per block", t_f, t_s,
-             f"(bound: streaming iter_stack alone; raw SELECT {t_raw:.3f} s)")
+        _row(f"sldv fuse's fuse_campaign, {block} lines per block", t_f, t_s + t_insert,
+             f"(bound: iter_stack alone {t_s:.3f} s + inserting the result's bytes {t_insert:.3f} s; "
+             f"raw SELECT of the input {t_raw:.3f} s)")
         print(f"  {'  its peak RSS (target < 500 MB)':<58s} {rss_f:7.0f} MB   lower bound {rss_s:5.0f} MB "
               f"(streaming alone; {base:.0f} MB after imports); {int(n_fused)} points fused", flush=True)
 
@@ -259,11 +287,13 @@ def main(argv=None) -> None:
     ap.add_argument("--dir", type=Path, help="keep the files in this folder")
     ap.add_argument("--skip-big", action="store_true", help="skip the 10 000 x 3 x 1600 campaign (800 MB)")
     ap.add_argument("--skip-aim", action="store_true", help="skip the 1 000 000-triangle aim")
+    ap.add_argument("--skip-one-line", action="store_true", help="skip the 100 000-point chain")
     args = ap.parse_args(argv)
     folder = args.dir or Path(tempfile.mkdtemp(prefix="sldv-chain-bench-"))
     folder.mkdir(parents=True, exist_ok=True)
     try:
-        bench_one_line(folder)
+        if not args.skip_one_line:
+            bench_one_line(folder)
         if not args.skip_big:
             bench_big(folder)
         if not args.skip_aim:

@@ -19,6 +19,9 @@ from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_dire
 
 __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
 
+# Lines of fused velocity handed to the store per write (bounds the store's encoded copy).
+_WRITE_LINES = 64
+
 
 def _blocks(campaign, pids: list, lines_per_block: int):
     return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
@@ -172,11 +175,17 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
                                                 point_arrays=fuser.parts(),
                                                 info=_info(fuser, v_sigma, lines_per_block))
         vel = fuser.apply(block.values)
+        n_block = block.values.shape[2]
+        del block  # before the next block is read: one block of readings alive at a time
         if velocity is not None:
             velocity[:, :, sl] = vel
         if writer is not None:
-            writer.write_block(sl, {"velocity": vel})
-        done += block.values.shape[2]
+            # In pieces: the encoded copy the store makes of each piece stays small.
+            for a in range(0, n_block, _WRITE_LINES):
+                b = min(a + _WRITE_LINES, n_block)
+                writer.write_block(slice(sl.start + a, sl.start + b), {"velocity": vel[:, :, a:b]})
+        del vel
+        done += n_block
         if progress is not None:
             progress(done, len(freq_all))
     if fuser is None:

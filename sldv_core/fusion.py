@@ -471,7 +471,7 @@ class LineFuser:
         for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
             a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
         self._a_t = a_t
-        self.estimator = np.moveaxis(a_t, -1, 0)                                          # (p, 3, h)
+        self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))                    # (p, 3, h)
         self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
         self._var_v = None
         if self._sig2 is not None or self._ecov is not None:
@@ -493,6 +493,11 @@ class LineFuser:
         if y.shape[2] == 1:
             y_t = y[:, :, 0].T
             vel = np.stack([(self._a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
+        elif np.iscomplexobj(y) and y.dtype == np.complex128:
+            # A real estimator on complex readings: one real product over (re, im) pairs, no complex upcast.
+            y = np.ascontiguousarray(y)
+            pairs = y.view(np.float64).reshape(y.shape[0], y.shape[1], 2 * y.shape[2])
+            vel = np.matmul(self.estimator, pairs).view(np.complex128)
         else:
             vel = np.matmul(self.estimator, y)
         vel[~self.fused] = np.nan
