@@ -16,7 +16,4 @@ def open_campaign(path, *, readonly: bool = False):
     p = Path(path)
     if not p.exists():
         raise FileFormatError(f"{p}: no such campaign file (create one with `sldv campaign new`)")
-    try:
-        return Campaign.open(p, readonly=readonly)
-    except TypeError:  # a Campaign without read-only opening
-        return Campaign.open(p)
+    return Campaign.open(p, readonly=readonly)
