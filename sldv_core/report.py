@@ -70,15 +70,20 @@ def ellipsoid_inside(estimate, truth, covariance, *, level: float = 0.95) -> np.
 
 
 def pose_table(rows) -> str:
-    """Text table of per-placement poses; ``rows`` are dicts from :func:`placement_row`."""
+    """Text table of per-placement poses; ``rows`` are dicts from :func:`placement_row`.
+
+    The error columns (|dT|, dR, Mahal.) are shown only when some row has a true pose to compare with.
+    """
+    truth = any(np.isfinite(r["dT"]) for r in rows)
     head = (f"{'placement':<9} {'targets':>7} {'rms res V':>9}  {'T x':>9} {'T y':>9} {'T z':>9}  "
-            f"{'T std (x,y,z) mm':>18}  {'R std deg':>9}  {'|dT| mm':>7} {'dR deg':>7} {'Mahal.':>6}")
+            f"{'T std (x,y,z) mm':>18}  {'R std deg':>9}"
+            + (f"  {'|dT| mm':>7} {'dR deg':>7} {'Mahal.':>6}" if truth else ""))
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
             f"{r['placement']:<9} {r['targets']:>7d} {r['rms']:9.2e}  {r['T'][0]:9.2f} {r['T'][1]:9.2f} "
             f"{r['T'][2]:9.2f}  {r['T_std'][0]:5.2f},{r['T_std'][1]:5.2f},{r['T_std'][2]:5.2f}  "
-            f"{r['rot_std_deg']:9.4f}  {r['dT']:7.3f} {r['dR']:7.4f} {r['maha']:6.2f}")
+            f"{r['rot_std_deg']:9.4f}" + (f"  {r['dT']:7.3f} {r['dR']:7.4f} {r['maha']:6.2f}" if truth else ""))
     return "\n".join(lines)
 
 
