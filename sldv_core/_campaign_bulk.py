@@ -9,7 +9,7 @@ memory stays small at any size.
 
 from __future__ import annotations
 
-import sqlite3
+import copy
 
 import numpy as np
 
@@ -289,15 +289,22 @@ class MeasurementAccess:
     # ------------------------------------------------------------------ reading
     def _read_measurements(self, conn, source: str, where: str, params):
         rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements {where} ORDER BY seq", params)
+        docs: dict = {}  # a bulk append gives many rows the same JSON: decode it once
         for row in rows:
-            yield self._row_measurement(conn, row, source)
+            yield self._row_measurement(conn, row, source, docs)
 
-    def _row_measurement(self, conn, row, source: str) -> Measurement:
-        seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _ = row
+    def _row_measurement(self, conn, row, source: str, docs: dict) -> Measurement:
+        seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _, _ = row
         what = store.check_measurement_row(row, source)
         dt = store.value_dtype(code, what, source)
         raw = store.chunk_bytes(conn, seq, n, dt.itemsize, head, what, source)
-        d = store.decode_json(doc, what, source)
+        d = docs.get(doc)
+        if d is None:
+            if len(docs) > 4096:
+                docs.clear()
+            d = docs[doc] = store.decode_json(doc, what, source)
+            if not isinstance(d, dict) or not isinstance(d.get("meta", {}), dict):
+                raise FileFormatError(f"{source}: damaged campaign file: {what} has a malformed record")
         if kind == "spectrum" and axis_id is not None:
             freq = self._axis(conn, axis_id)
         elif kind == "time" and axis_id is None and code == "f8":
@@ -308,16 +315,12 @@ class MeasurementAccess:
             raise FileFormatError(f"{source}: damaged campaign file: {what} has malformed scanner inputs")
         return Measurement(pid, ptid, np.frombuffer(raw, dt).astype(complex if code == "c16" else float), freq,
                            d.get("sample_rate_hz"), store.decode_array(rb, what, source),
-                           None if ib is None else np.frombuffer(ib, "<f8").astype(float), d.get("meta", {}),
-                           d.get("time_utc", ""))
+                           None if ib is None else np.frombuffer(ib, "<f8").astype(float),
+                           copy.deepcopy(d["meta"]) if d.get("meta") else {}, d.get("time_utc", ""))
 
     def _query(self, where: str, params) -> list:
-        source = str(self._path)
-        try:
-            with self._reading() as conn:
-                return list(self._read_measurements(conn, source, where, params))
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
+        with self._reading() as conn:
+            return list(self._read_measurements(conn, str(self._path), where, params))
 
     def measured_points(self, placement_id) -> set:
         """Ids of the points this placement has measured (for resuming a scan)."""

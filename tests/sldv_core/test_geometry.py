@@ -102,6 +102,9 @@ def test_solids_outer_faces_outward_and_shared_faces_dropped():
     assert (np.einsum("ij,ij->i", mesh.face_normals(), mesh.face_centers() - centre) > 0).all()
     # a skin triangle on a solid face is the same surface: counted once
     assert surface_triangles([((0, 1, 2), 3)], [("tetra", kuhn[0])], cube).shape == (4, 3)
+    # a triangle written as a quadrilateral with its last node repeated gives one triangle, not a sliver
+    assert surface_triangles([((0, 1, 2, 2), 4)], [], cube).tolist() == [[0, 1, 2]]
+    assert surface_triangles([((0, 1, 1, 1), 4)], [], cube).shape == (0, 3)
     # a wedge and a pyramid
     assert surface_triangles([], [("wedge", range(6))], cube[[0, 1, 3, 4, 5, 7]]).shape == (8, 3)
     apex = np.vstack([cube[:4], [[0.5, 0.5, 1]]])
@@ -156,3 +159,18 @@ def test_missing_pyuff_or_vtk_says_what_to_install(tmp_path, data_dir):
         "sldv geometry: error: reading UFF geometry needs pyuff: pip install 'sldv[uff]'",
         "sldv geometry: error: reading STL, OBJ, PLY and VTK files needs VTK: pip install 'sldv[vtk]'",
     ]
+
+
+@settings(max_examples=60, deadline=None)
+@given(rows=st.lists(st.lists(st.integers(0, 6), min_size=3, max_size=3), min_size=1, max_size=40))
+def test_row_grouping_agrees_with_numpy_unique(rows):
+    from sldv_core._elements import row_groups
+
+    keys = np.array(rows, dtype=np.int64)
+    first, inverse, counts = row_groups(keys)
+    u, u_first, u_inverse, u_counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
+                                                return_counts=True)
+    # same groups (numpy numbers them in sorted order, and so does the lexicographic sort)
+    np.testing.assert_array_equal(first, u_first)
+    np.testing.assert_array_equal(inverse, u_inverse.reshape(-1))
+    np.testing.assert_array_equal(counts, u_counts)

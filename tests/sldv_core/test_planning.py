@@ -154,8 +154,11 @@ def test_existing_two_heads_get_a_third_planned_for_them(rig, plan):
 
 
 def test_plan_is_deterministic_and_rehearses_on_the_rig(rig, plan):
+    lines = []
     again = plan_placements(COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, targets=rig.targets,
-                            options=FAST)
+                            options=FAST, progress=lines.append)
+    assert lines[0].startswith("candidates: sampling positions in 1 room box(es), standoff 1000-3000 mm")
+    assert lines[-1].startswith("done: coverage 100.0 %, condition median 1.0")
     assert all(np.array_equal(a.position_mm, b.position_mm) for a, b in zip(plan.heads, again.heads))
     moved = rig.with_heads(plan)
     assert [h.translation.tolist() for h in moved.heads] == [h.position_mm.tolist() for h in plan.heads]
@@ -230,6 +233,10 @@ def test_other_bad_input(rig):
         plan_placements("plate.obj", _pts(rig))
     with pytest.raises(InputError, match=r"max_incidence_deg must be below 90"):
         plan_placements(COARSE, _pts(rig), max_incidence_deg=90)
+    with pytest.raises(InputError, match=r"PlanOptions.max_candidates must be an integer >= 1; got 0"):
+        PlanOptions(max_candidates=0)
+    with pytest.raises(InputError, match=r"options must be a PlanOptions; got dict"):
+        plan_placements(COARSE, _pts(rig), options={"n_starts": 2})
     with pytest.raises(InputError, match=r"points is empty"):
         plan_placements(COARSE, np.zeros((0, 3)))
     assert isinstance(rig.heads[0], Pose)
@@ -249,25 +256,54 @@ def test_predicted_pose_covariance_is_the_ml_covariance_at_the_planned_pose(rig,
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.integers(3, 5), st.integers(0, 2**31 - 1))
-def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed):
-    # Heads at random places above a plate (no mesh, no pose term): the plan's per-point covariance is the
-    # one fuse() reports for the same lines of sight and LDV noise.
+@given(st.integers(3, 5), st.integers(0, 2**31 - 1), st.sampled_from([0.0, 150.0]))
+def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
+    # Heads at random places above a plate (no mesh), each with its own pose covariance: the plan's
+    # per-point covariance is the one fuse() reports for the same lines of sight, LDV noise and pose
+    # covariances, when the motion is the planner's assumption (isotropic, rms amplitude ``rms``): three
+    # lines moving along x, y and z with amplitude ``rms`` each have mean square (rms^2 / 3) I.
     gen = np.random.default_rng(seed)
     pts = np.c_[gen.uniform(0, 300, (8, 2)), np.zeros(8)]
     heads = []
     for _ in range(n_heads):
         az, el, r = gen.uniform(0, 2 * np.pi), gen.uniform(np.radians(30), np.radians(80)), gen.uniform(1200, 2500)
         pos = [150 + r * np.cos(el) * np.cos(az), 100 + r * np.cos(el) * np.sin(az), r * np.sin(el)]
-        heads.append(look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20)))
-    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads, max_incidence_deg=89,
-                           ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=0.0))
+        a = gen.normal(size=(6, 6)) * np.r_[[2e-3] * 3, [0.5] * 3][:, None]
+        pose = look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20))
+        heads.append(Pose(pose.rotation, pose.translation, a @ a.T))
+    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads,
+                           max_incidence_deg=89, ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=rms))
     assert plan.seen.all()
     from sldv_core import Scanner
 
     sc = Scanner.from_preset("chen-zhu-2016")
     e = np.stack([line_of_sight(sc, h, sc.inverse(h.structure_to_head(pts))[0]) for h in heads], axis=1)
-    ref = fuse(e, np.zeros((8, n_heads)), v_sigma=0.3)
+    e_cov = np.stack([pose_direction_covariance(h.covariance, e[:, k]) for k, h in enumerate(heads)], axis=1)
+    motion = rms * np.eye(3)                                  # line l moves along axis l
+    v_los = np.einsum("phi,li->phl", e, motion)               # exact readings, (points, heads, lines)
+    ref = fuse(e, v_los, v_sigma=0.3, e_cov=e_cov if rms > 0 else None)
     assert np.array_equal(plan.covered, ref.fused)
-    assert np.allclose(plan.covariance, ref.covariance, rtol=1e-9, atol=1e-15, equal_nan=True)
+    assert np.allclose(plan.covariance, ref.covariance, rtol=1e-8, atol=1e-15, equal_nan=True)
     assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
+    if rms > 0 and ref.fused.any():  # the pose term is not negligible here
+        ldv_only = fuse(e, v_los, v_sigma=0.3)
+        assert np.all(np.trace(ref.covariance[ref.fused], axis1=1, axis2=2)
+                      > 1.05 * np.trace(ldv_only.covariance[ref.fused], axis1=1, axis2=2))
+
+
+@pytest.mark.parametrize("preset", ["zeng-1996", "chen-zhu-2016"])
+def test_planned_heads_aim_their_zero_input_beam_at_the_aim_point(rig, preset):
+    from sldv_core import Scanner, aim
+
+    sc = Scanner.from_preset(preset)
+    pts = rig.measurement_points[::5]
+    plan = plan_placements(COARSE, pts, rig.normals[::5], scanner=sc, room=ROOM_ABOVE,
+                           options=PlanOptions(n_directions=120, max_candidates=100, n_starts=2))
+    assert plan.coverage == 1.0
+    _, home = sc.rays(np.zeros((1, 2)))
+    for k, h in enumerate(plan.heads):
+        to_aim = (h.aim_mm - h.position_mm) / np.linalg.norm(h.aim_mm - h.position_mm)
+        assert np.dot(h.pose.rotation.apply(home[0]), to_aim) == pytest.approx(1.0, abs=1e-12)
+        res = aim(sc, h.pose, pts, normals=rig.normals[::5], mesh=COARSE)
+        assert np.array_equal(res.ok, plan.seen[:, k])       # the plan's visibility is aim()'s
+        assert np.allclose(res.incidence_deg, plan.incidence_deg[:, k])
