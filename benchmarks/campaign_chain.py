@@ -268,13 +268,13 @@ def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:
     t_first, r1 = _timed(lambda: aim(sc, pose, pts, mesh=mesh, engine="vtk"))
     t_second, r2 = _timed(lambda: aim(sc, pose, pts, mesh=mesh, engine="vtk"))
     built = []
-    real = vis._locator
-    vis._locator = lambda m, v: built.append(1) or real(m, v)  # count the builds of a third call, new mesh object
+    real = vis._build_locator
+    vis._build_locator = lambda m, v: built.append(1) or real(m, v)  # count the builds of a third call
     try:
         fresh = TriangleMesh(mesh.vertices, mesh.faces)
         t_third, r3 = _timed(lambda: aim(sc, pose, pts, mesh=fresh, engine="vtk"))
     finally:
-        vis._locator = real
+        vis._build_locator = real
     assert np.array_equal(r1.visible, r2.visible) and np.array_equal(r1.visible, r3.visible)
     _row("aim, first call (normals from the mesh + visibility)", t_first)
     _row("aim, second call on the same mesh (cached locator)", t_second)
