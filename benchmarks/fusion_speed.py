@@ -89,8 +89,9 @@ def main() -> None:
     e_cov = np.stack([pose_direction_covariance(cov6, e[:, k]) for k in range(N_HEADS)], axis=1)
     print(f"fusion benchmark: {N_POINTS} points x {N_HEADS} placements x {N_LINES} lines "
           f"(v_los {v_los.nbytes / 1e6:.0f} MB complex128)")
-    a = fuse(e, v_los[:, :, :1])._estimator
-    bound = _best(lambda: np.matmul(a, v_los), repeat=3)
+    a = np.ascontiguousarray(fuse(e, v_los[:, :, :1])._estimator)
+    pairs = v_los.view(np.float64).reshape(N_POINTS, N_HEADS, 2 * N_LINES)  # the fastest A v: real (re, im) pairs
+    bound = _best(lambda: np.matmul(a, pairs), repeat=3)
     t = _best(lambda: fuse(e, v_los), repeat=3)
     print(f"  complex, no covariance          : {t:.3f} s (target < 1 s; bound: A v alone {bound:.3f} s)")
     t = _best(lambda: fuse(e, v_los, v_sigma=0.1, e_cov=e_cov), repeat=3)
