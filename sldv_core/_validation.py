@@ -332,6 +332,19 @@ def non_negative(value, name: str) -> float:
     return v
 
 
+def seed(value, name: str = "seed") -> int:
+    """``value`` as a non-negative int seed for ``numpy.random.default_rng``, or :class:`InputError`.
+
+    >>> seed(3)
+    3
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise InputError(f"{name} must be a non-negative integer; got {value!r}")
+    if value < 0:  # int() so that numpy 1.x and 2.x word it alike
+        raise InputError(f"{name} must be a non-negative integer; got {int(value)!r}")
+    return int(value)
+
+
 def choice(value, name: str, options: Sequence[str]) -> str:
     """``value`` if it is one of ``options``, else :class:`InputError` listing them."""
     if value not in options:

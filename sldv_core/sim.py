@@ -312,7 +312,7 @@ class SimulatedRig:
         self.frequency_hz = v.positive(frequency_hz, "frequency_hz")
         self.input_sigma = v.non_negative(input_sigma, "input_sigma")
         self.ldv_sigma = v.non_negative(ldv_sigma, "ldv_sigma")
-        self.seed = int(seed)
+        self.seed = v.seed(seed)
         self.rng = np.random.default_rng(self.seed)
 
     # ------------------------------------------------------------------ construction

@@ -1,0 +1,24 @@
+"""Hostile inputs at the library's edges: each one is an SLDVError whose message names the problem."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sldv_core import InputError, SimulatedRig
+
+
+@pytest.mark.parametrize("seed, shown", [(-1, "-1"), (1.5, "1.5"), ("3", "'3'"), (None, "None"), (True, "True"),
+                                         (np.int64(-7), "-7")])
+def test_simulated_rig_refuses_a_bad_seed_by_name(seed, shown):
+    with pytest.raises(InputError) as err:
+        SimulatedRig.default(seed=seed, n_points=4)
+    assert str(err.value).startswith("seed must be a non-negative integer; got ")
+    assert str(err.value).endswith(shown)
+
+
+def test_simulated_rig_takes_numpy_integer_seeds():
+    a = SimulatedRig.default(seed=np.int64(5), n_points=4, ldv_sigma=1.0)
+    b = SimulatedRig.default(seed=5, n_points=4, ldv_sigma=1.0)
+    assert a.seed == 5
+    np.testing.assert_array_equal(a.rng.normal(size=3), b.rng.normal(size=3))
