@@ -102,6 +102,21 @@ class Faults:
 
     def __post_init__(self):
         self.check()
+        object.__setattr__(self, "_checked", True)
+
+    def __setattr__(self, name, value):
+        # validated at assignment, while the simulator runs: a bad value is refused here,
+        # with its name, instead of turning every later request into a Modbus exception 4
+        if not self.__dict__.get("_checked"):
+            object.__setattr__(self, name, value)
+            return
+        old = self.__dict__.get(name)
+        object.__setattr__(self, name, value)
+        try:
+            self.check()
+        except InputError:
+            object.__setattr__(self, name, old)
+            raise
 
     def check(self) -> None:
         """Raise :class:`InputError` naming the first option out of its range.
