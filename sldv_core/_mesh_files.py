@@ -8,6 +8,9 @@ Cells are reduced to rings, solids and chains for :mod:`sldv_core._elements`.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +52,31 @@ def _vtk():
                     ".vtp": vtkXMLPolyDataReader, ".vtu": vtkXMLUnstructuredGridReader})
 
 
+@contextlib.contextmanager
+def _native_stderr_silenced():
+    """File descriptor 2 to /dev/null for a while: VTK's logger writes a bad file's errors there itself.
+
+    GlobalWarningDisplayOff does not stop vtkLogger (a legacy .vtk of garbage logs three
+    ERR/WARN lines), and the one-line FileFormatError below says what is wrong anyway.
+    """
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2 (embedded interpreters): nothing to silence
+        yield
+        return
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 2)
+        finally:
+            os.close(null)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def _cells(vtk, cell_array):
     """Offsets and connectivity of a vtkCellArray as numpy arrays."""
     return (vtk["vtk_to_numpy"](cell_array.GetOffsetsArray()).astype(np.int64),
@@ -73,10 +101,11 @@ def read_mesh_file(path: Path) -> dict:
     warn = vtk["vtkObject"].GetGlobalWarningDisplay()
     vtk["vtkObject"].GlobalWarningDisplayOff()  # a bad file is reported below, in one line
     try:
-        reader.Update()
+        with _native_stderr_silenced():
+            reader.Update()
+            data = reader.GetOutput()  # a legacy reader's output type is decided (and logged) here
     finally:
         vtk["vtkObject"].SetGlobalWarningDisplay(warn)
-    data = reader.GetOutput()
     if data is None or not data.GetNumberOfPoints():
         raise FileFormatError(f"{source}: no points could be read (damaged, empty, or not a {path.suffix} file)")
     if not isinstance(data, (vtk["vtkPolyData"], vtk["vtkUnstructuredGrid"])):

@@ -53,7 +53,7 @@ def select_lines(freq, wanted=None) -> list[int]:
     out = []
     for f in wanted:
         k = int(np.argmin(np.abs(freq - float(f))))
-        if abs(freq[k] - float(f)) > tol:
+        if not abs(freq[k] - float(f)) <= tol:  # so that NaN is no line either
             shown = ", ".join(f"{x:g}" for x in freq[:8]) + (" ..." if len(freq) > 8 else "")
             raise InputError(f"no frequency line at {float(f):g} Hz (lines: {shown} Hz)")
         out.append(k)

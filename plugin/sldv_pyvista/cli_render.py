@@ -13,6 +13,7 @@ examples:
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from pathlib import Path
@@ -100,6 +101,8 @@ def render_campaign(campaign_path, out, *, frequencies=None, phase_deg: float = 
 
 def run(args) -> int:
     size = window_size(args.window_size)
+    if not math.isfinite(args.phase):
+        raise InputError(f"--phase must be a finite angle in degrees; got {args.phase:g}")
     if args.frames < 2:
         raise InputError(f"--frames must be at least 2; got {args.frames}")
     for path in render_campaign(args.campaign, args.out, frequencies=args.frequency, phase_deg=args.phase,

@@ -89,14 +89,16 @@ def run(args) -> int:
     viewer = open_file(plotter, path)
     controller, beam = None, None
     try:
+        placement = None
+        if args.placement:  # checked with or without --controller: a wrong id is never ignored
+            if viewer is None:
+                raise InputError("--placement needs a campaign file")
+            placement = viewer.campaign.placements.get(args.placement)
+            if placement is None or placement.pose is None:
+                raise InputError(f"no registered placement {args.placement!r} in {path.name}")
+            if not args.controller:
+                raise InputError("--placement draws the live beam; it needs --controller HOST:PORT")
         if args.controller:
-            placement = None
-            if args.placement:
-                if viewer is None:
-                    raise InputError("--placement needs a campaign file")
-                placement = viewer.campaign.placements.get(args.placement)
-                if placement is None or placement.pose is None:
-                    raise InputError(f"no registered placement {args.placement!r} in {path.name}")
             controller = connect_controller(args.controller)
             beam = LiveBeam(plotter, controller, placement=placement)
             beam.update()
