@@ -1,4 +1,12 @@
-"""The README's Quick start works as written, right after the README's first command, in a fresh clone.
+"""The README's commands work as written, right after the README's first command, in a fresh clone.
+
+Every fenced block is tagged: ``sh`` blocks are run, in order, in ONE bash session
+(``set -e``; a fixed port such as 5020 is replaced by a free one the test picks; a
+background ``&`` job is stopped by the block's own ``kill %N``), ``python`` blocks are
+run by the clone's venv with the clone as working folder, and ``text`` / ``python
+interactive`` blocks are shown only. A block that looks like shell commands and is not
+tagged fails the test. The first block (``./dev/main``, ``./dev/test``) is what this test
+itself runs first (``./dev/test`` is the suite this test is part of).
 
 The repository (its committed HEAD) is cloned into a temporary folder, `./dev/main`
 makes the venv there (pip's cache is reused), then each line of the Quick start
@@ -11,6 +19,7 @@ stops that process by its PID.
 from __future__ import annotations
 
 import json
+import textwrap
 import os
 import re
 import shlex
@@ -28,13 +37,67 @@ ROOT = Path(__file__).resolve().parents[1]
 def quick_start_lines(readme: str) -> list[str]:
     """The command lines of the first code block after '## Quick start' (comments stripped)."""
     section = readme.split("## Quick start", 1)[1]
-    block = section.split("```", 2)[1]
+    block = fenced_blocks(section)[0][1]
     lines = []
     for raw in block.splitlines():
         line = re.sub(r"\s+#.*$", "", raw).strip()
         if line:
             lines.append(line)
     return lines
+
+
+FENCE = re.compile(r"^```([^\n`]*)\n(.*?)^```[ \t]*$", re.M | re.S)
+SHELL_WORDS = ("sldv ", "pip ", "./dev/", "source ", "kill ", "python ", "git ", "cd ", "export ", ".venv/")
+
+
+def fenced_blocks(readme: str) -> list[tuple[str, str]]:
+    """(info string, body) of every fenced code block, in order."""
+    return [(m.group(1).strip(), m.group(2)) for m in FENCE.finditer(readme)]
+
+
+def untagged_shell_blocks(readme: str) -> list[str]:
+    """Bodies of the blocks after the first that look like shell commands but are tagged neither sh nor text."""
+    bad = []
+    for info, body in fenced_blocks(readme)[1:]:
+        if info.split(" ")[0] in ("sh", "text", "python"):
+            continue
+        first = next((ln.strip() for ln in body.splitlines() if ln.strip()), "")
+        if not info or first.startswith(SHELL_WORDS):
+            bad.append(body)
+    return bad
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def shell_script(readme: str, port: int) -> str:
+    """The ``sh`` blocks as one bash script, fixed 4-5 digit ports replaced by ``port``."""
+    body = "\n".join(b for info, b in fenced_blocks(readme) if info == "sh")
+    body = re.sub(r"(--port\s+|127\.0\.0\.1:)(?!0\b)\d{4,5}\b", lambda m: f"{m.group(1)}{port}", body)
+    return ("set -euo pipefail\n"
+            "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n" + body
+            + "\nleft=$(jobs -rp)\n[ -z \"$left\" ] || { echo \"background jobs left running: $left\" >&2; exit 3; }\n")
+
+
+def python_blocks(readme: str) -> list[str]:
+    return [textwrap.dedent(b) for info, b in fenced_blocks(readme) if info == "python"]
+
+
+def test_every_block_is_tagged_and_the_sh_blocks_hold_the_quick_start():
+    readme = (ROOT / "README.md").read_text()
+    assert untagged_shell_blocks(readme) == []
+    script = shell_script(readme, 40123)
+    assert "sldv controller-sim --port 40123 &" in script and "5020" not in script
+    assert "kill %1" in script
+    assert python_blocks(readme), "the README's python example is run"
+
+
+def test_untagged_shell_blocks_are_found():
+    readme = "```\n./dev/main\n```\n\n```\nsldv info run.sldv\n```\n\n```text\nsldv x\n```\n```console\npip install .\n```\n"
+    assert untagged_shell_blocks(readme) == ["sldv info run.sldv\n", "pip install .\n"]
 
 
 def test_the_quick_start_block_is_found():
@@ -50,18 +113,42 @@ def _modbus_read_input(port: int) -> bytes:
         return s.recv(260)
 
 
-@pytest.mark.slow
-def test_quick_start_runs_as_written_after_dev_main(tmp_path):
-    clone = tmp_path / "sldv"
-    subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True, timeout=120)
+def _clean_env() -> dict:
     env = {k: val for k, val in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "PYTHONHOME")}
     env["PATH"] = "/usr/local/bin:/usr/bin:/bin"  # nothing of this checkout's venv
     env.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    main = subprocess.run(["./dev/main", "--points", "30", "--quiet"], cwd=clone, env=env, capture_output=True,
-                          text=True, timeout=1800)
+    return env
+
+
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory) -> Path:
+    """A fresh clone of this repository's HEAD, right after its ``./dev/main`` (made once for this module)."""
+    clone = tmp_path_factory.mktemp("readme") / "sldv"
+    subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True, timeout=120)
+    main = subprocess.run(["./dev/main", "--points", "30", "--quiet"], cwd=clone, env=_clean_env(),
+                          capture_output=True, text=True, timeout=1800)
     assert main.returncode == 0, main.stderr[-3000:]
     assert (clone / "sldv-demo-output" / "report.txt").is_file()
+    return clone
 
+
+@pytest.mark.slow
+def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clone):
+    readme = (clone / "README.md").read_text()
+    r = subprocess.run(["bash", "-c", shell_script(readme, free_port())], cwd=clone, env=_clean_env(),
+                       capture_output=True, text=True, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "usage: sldv scan" in r.stdout  # the last command before the kill ran
+    assert (clone / "out" / "campaign.sldv").is_file()
+    for k, code in enumerate(python_blocks(readme)):
+        p = subprocess.run([str(clone / ".venv" / "bin" / "python"), "-c", code], cwd=clone, env=_clean_env(),
+                           capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, (k, code, p.stderr[-3000:])
+
+
+@pytest.mark.slow
+def test_quick_start_runs_as_written_after_dev_main(clone):
+    env = _clean_env()
     lines = quick_start_lines((clone / "README.md").read_text())
     background = []
     try:
