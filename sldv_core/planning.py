@@ -474,7 +474,7 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
                      input_sigma=isig, ldv_sigma=ldv, velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s,
                                                                                       "velocity_rms_mm_s"),
                      tolerance_mm=opt.tolerance_mm, engine=engine if mesh is not None else "auto")
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(v.seed(seed))
     _, u0 = sc.rays(np.zeros((1, 2)))
     fixed_aims = np.array([p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation)
                            for p in fixed_poses]).reshape(-1, 3)
