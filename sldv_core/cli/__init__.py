@@ -182,19 +182,30 @@ def os_error_message(exc: OSError) -> str:
     return f"{path}: {what}" if path is not None else what
 
 
+def one_line(text: str) -> str:
+    """``text`` on one line: a line break inside it (a file name can hold one) is shown escaped.
+
+    Examples
+    --------
+    >>> one_line("a\\nb.csv: no such targets file")
+    'a\\\\nb.csv: no such targets file'
+    """
+    return str(text).replace("\r", "\\r").replace("\n", "\\n")
+
+
 def run_command(name: str, func, args) -> int:
     """Run a subcommand: SLDVErrors become one line on stderr and exit status 1, not a traceback."""
     try:
         return int(func(args) or 0)
     except SLDVError as exc:
-        print(f"sldv {name}: error: {exc}", file=sys.stderr)
+        print(f"sldv {name}: error: {one_line(exc)}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         return 0
     except OSError as exc:
         # the library turns the file problems it expects into SLDVErrors; this is the backstop
         # for the rest (a disk that fills up, a file removed while in use), still one line
-        print(f"sldv {name}: error: {os_error_message(exc)}", file=sys.stderr)
+        print(f"sldv {name}: error: {one_line(os_error_message(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print(f"sldv {name}: interrupted", file=sys.stderr)

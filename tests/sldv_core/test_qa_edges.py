@@ -32,3 +32,16 @@ def test_plan_placements_refuses_a_bad_seed_by_name(seed, shown):
     with pytest.raises(InputError) as err:
         plan_placements(rig.mesh, rig.measurement_points, rig.normals, seed=seed)
     assert str(err.value) == f"seed must be a non-negative integer; got {shown}"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["pose", "a\nb.csv", "--preset", "zeng-1996"], "sldv pose: error: a\\nb.csv: no such targets file\n"),
+    (["info", "x\r\ny.sldv"],
+     "sldv info: error: x\\r\\ny.sldv: no such campaign file (create one with `sldv campaign new`)\n"),
+])
+def test_an_error_naming_a_file_with_a_line_break_stays_one_line(tmp_path, monkeypatch, capsys, argv, message):
+    from sldv_core.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 1
+    assert capsys.readouterr().err == message
