@@ -79,7 +79,9 @@ def shell_script(readme: str, port: int) -> str:
     body = re.sub(r"(--port\s+|127\.0\.0\.1:)(?!0\b)\d{4,5}\b", lambda m: f"{m.group(1)}{port}", body)
     return ("set -euo pipefail\n"
             "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n" + body
-            + "\nleft=$(jobs -rp)\n[ -z \"$left\" ] || { echo \"background jobs left running: $left\" >&2; exit 3; }\n")
+            # a job the block killed has until 10 s to end; one the block left running fails the run
+            + "\nfor _ in $(seq 100); do [ -z \"$(jobs -rp)\" ] && break; sleep 0.1; done\n"
+            "left=$(jobs -rp)\n[ -z \"$left\" ] || { echo \"background jobs left running: $left\" >&2; exit 3; }\n")
 
 
 def python_blocks(readme: str) -> list[str]:
