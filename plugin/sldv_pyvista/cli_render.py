@@ -13,8 +13,11 @@ examples:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 from sldv_core import InputError
@@ -49,13 +52,35 @@ def window_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+@contextlib.contextmanager
+def _offline_trame():
+    """Keep trame's VTK-wasm module (installed with trame-pyvista) off the network.
+
+    The exported page embeds vtk.js and needs no wasm, but trame_vtklocal starts downloading its wasm files
+    when its module loads, and offline that ends in an asyncio traceback at exit. Pointing it at an empty
+    local folder (its documented override) makes it copy nothing instead; its note about it is dropped.
+    """
+    with tempfile.TemporaryDirectory(prefix="sldv-no-wasm-") as empty:
+        old = os.environ.get("VTK_WASM_DIR_OVERRIDE")
+        os.environ["VTK_WASM_DIR_OVERRIDE"] = empty
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                yield
+        finally:
+            if old is None:
+                os.environ.pop("VTK_WASM_DIR_OVERRIDE", None)
+            else:
+                os.environ["VTK_WASM_DIR_OVERRIDE"] = old
+
+
 def export_html(plotter, path: Path) -> Path:
     """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
     from .scene import temporary_beside
 
     tmp = temporary_beside(path, ".html")
     try:
-        plotter.trame.export_html(tmp)
+        with _offline_trame():
+            plotter.trame.export_html(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -45,6 +45,8 @@ def rendered(demo_campaign_path, tmp_path_factory):
 def test_render_writes_png_gif_and_html(rendered):
     out, proc = rendered
     assert proc.returncode == 0, proc.stderr
+    # Offline, trame's wasm module used to end the run in an asyncio traceback on stderr.
+    assert "Traceback" not in proc.stderr and "never retrieved" not in proc.stderr, proc.stderr
     written = [Path(line) for line in proc.stdout.split()]
     names = sorted(p.name for p in written)
     assert len(names) == 3 and names[0].startswith("ods_45.") and names[0].endswith("Hz.gif")
@@ -176,3 +178,18 @@ def test_render_warped_surface_style(demo_campaign_path, tmp_path):
     yellow = (img[..., 0] > 180) & (img[..., 1] > 170) & (img[..., 2] < 110)
     purple = (img[..., 0] > 50) & (img[..., 2] > 80) & (img[..., 1] < 60)
     assert yellow.sum() > 200 and purple.sum() > 100
+
+
+def test_html_export_starts_no_wasm_download(tmp_path):
+    # trame_vtklocal (installed with trame-pyvista) starts downloading VTK wasm files when its module loads;
+    # offline that ends in an asyncio traceback at exit. The exported page embeds vtk.js and needs none.
+    import pyvista as pv
+    from trame_vtklocal.module import wasm
+
+    from sldv_pyvista.cli_render import export_html
+
+    p = pv.Plotter(off_screen=True, window_size=(64, 48))
+    p.add_mesh(pv.Sphere())
+    out = export_html(p, tmp_path / "scene.html")
+    p.close()
+    assert out.stat().st_size > 10_000 and not wasm.WASM_DOWNLOADING
