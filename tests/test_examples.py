@@ -1,6 +1,7 @@
 """Every script in examples/ runs to completion."""
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -11,10 +12,21 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
 
 
+# examples/paraview_*.py are ParaView batch scripts: they run in pvbatch (under xvfb-run: Debian's build
+# renders through X), with the getargspec fix that Debian's ParaView 5.11 needs first on PYTHONPATH.
+PVBATCH = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", "pvbatch"]
+
+
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_example_runs(script, tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    proc = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=600, env=env)
+    cmd = [sys.executable, str(script)]
+    if script.name.startswith("paraview_"):
+        missing = [t for t in ("pvbatch", "xvfb-run") if shutil.which(t) is None]
+        if missing:
+            pytest.fail(f"{script.name} needs {', '.join(missing)} (Debian packages paraview, xvfb)")
+        env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "plugin" / "paraview_compat"), str(ROOT)])
+        cmd = PVBATCH + [str(script)]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, f"{script.name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     assert proc.stdout.strip(), f"{script.name} printed nothing"

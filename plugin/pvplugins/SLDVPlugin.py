@@ -104,6 +104,41 @@ def _point_array(ds: vtkDataSet, name: str):
     return None if arr is None else nps.vtk_to_numpy(arr)
 
 
+def empty_like(data):
+    """``data`` with no points or cells but all its point, cell and field arrays (zero tuples each).
+
+    Under MPI the ranks that hold no data must still offer the same arrays:
+    ParaView's filters reduce over array ranges on every rank and would wait
+    forever for a rank that lacks the array.
+    """
+    if isinstance(data, vtkMultiBlockDataSet):
+        out = vtkMultiBlockDataSet()
+        out.SetNumberOfBlocks(data.GetNumberOfBlocks())
+        for k in range(data.GetNumberOfBlocks()):
+            block = data.GetBlock(k)
+            if block is not None:
+                out.SetBlock(k, empty_like(block))
+            if data.HasMetaData(k):
+                out.GetMetaData(k).Copy(data.GetMetaData(k))
+        return out
+    out = data.NewInstance()
+    for src, dst in ((data.GetFieldData(), out.GetFieldData()),) + (
+            ((data.GetPointData(), out.GetPointData()), (data.GetCellData(), out.GetCellData()))
+            if isinstance(data, vtkDataSet) else ()):
+        for k in range(src.GetNumberOfArrays()):
+            arr = src.GetAbstractArray(k)
+            empty = arr.NewInstance()
+            empty.SetName(arr.GetName())
+            empty.SetNumberOfComponents(arr.GetNumberOfComponents())
+            empty.SetNumberOfTuples(0)
+            dst.AddArray(empty)
+    if isinstance(out, vtkPolyData):
+        from vtkmodules.vtkCommonCore import vtkPoints
+
+        out.SetPoints(vtkPoints())
+    return out
+
+
 class _SLDVAlgorithm(VTKPythonAlgorithmBase):
     """RequestData that reports errors instead of raising them; ``last_error`` keeps the last message."""
 
@@ -254,8 +289,6 @@ class SLDVCampaignReader(_SLDVAlgorithm):
 
     def execute(self, in_info, out_info):
         outputs = [vtkDataObject.GetData(out_info, port) for port in range(4)]
-        if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign
-            return
         campaign, fusion, freq = self._load()
         line = _line_for_time(out_info, freq)
         fused = not isinstance(fusion, str)
@@ -274,6 +307,9 @@ class SLDVCampaignReader(_SLDVAlgorithm):
                                                      "frequency_hz": np.array([freq[line]]),
                                                      "line": np.array([line], dtype=np.int32)})
         points.GetFieldData().AddArray(_string_array("campaign", [campaign.name]))
+        if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
+            for out in outputs:
+                out.ShallowCopy(empty_like(out))
 
 
 # ---------------------------------------------------------------------------------------- UFF reader
@@ -608,6 +644,12 @@ class SLDVFusion(_SLDVAlgorithm):
         inp = vtkPolyData.GetData(in_info[0], 0)
         out = vtkPolyData.GetData(out_info)
         if _piece(out_info) > 0 and inp.GetNumberOfPoints() == 0:
+            # an empty piece under MPI: the same arrays as rank 0, with no rows
+            one = sldv_core.fuse(np.eye(3)[None], np.zeros((1, 3)) + 0j)
+            arrays = {k: v[:0] for k, v in sldv_vtk.fusion_point_arrays(one).items()}
+            arrays["ods_displacement"] = np.zeros((0, 3))
+            out.ShallowCopy(inp)
+            _add_point_arrays(out, arrays)
             return
         ids_arr = inp.GetFieldData().GetAbstractArray("placement_id")
         if ids_arr is None:

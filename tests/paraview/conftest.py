@@ -84,3 +84,44 @@ def plain_csv(tmp_path, data_dir):
         return path
 
     return make
+
+
+class _Tools:
+    """Helpers for the test modules (importable conftest modules are not available with importlib mode)."""
+
+    root = ROOT
+    plugin = PLUGIN
+    xvfb_run = XVFB_RUN
+    require = staticmethod(require)
+    env = staticmethod(paraview_env)
+    json_line = staticmethod(json_line)
+
+
+@pytest.fixture
+def pv_tools():
+    return _Tools
+
+
+@pytest.fixture
+def xvfb_display():
+    """An Xvfb server of our own on a free display number (Xvfb picks it: -displayfd); yields ':N'."""
+    require("Xvfb")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+                            pass_fds=[write_fd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    number = b""
+    with os.fdopen(read_fd, "rb") as pipe:
+        while not number.endswith(b"\n"):
+            chunk = pipe.read(1)
+            if not chunk:
+                break
+            number += chunk
+    if not number.strip():
+        proc.kill()
+        pytest.fail("Xvfb did not start")
+    try:
+        yield f":{int(number)}"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)

@@ -15,9 +15,6 @@ from sldv_core import Campaign
 
 pytestmark = pytest.mark.paraview
 
-ROOT_ENV = None
-
-
 def cli_pose(csv_path) -> dict:
     proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "pose", str(csv_path), "--preset", "chen-zhu-2016",
                            "--separation", "34.5", "--format", "json"], capture_output=True, text=True, timeout=120)
@@ -186,4 +183,41 @@ def test_truncated_campaign(run_checks, tmp_path, demo_campaign):
     bad.write_bytes(demo_campaign.read_bytes()[:5000])
     out, proc = run_checks("bad-campaign", bad)
     assert out["points"]["n_points"] == 0 and "FileFormatError" in out["points"]["sldv_error"][0]
+    assert "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------------ the UFF reader in ParaView's Python
+def pyuff_only_path(tmp_path):
+    """A folder holding only pyuff (pure Python): pyuff installed for ParaView's Python, as the docs say."""
+    import pyuff
+
+    folder = tmp_path / "pyuff-for-paraview"
+    folder.mkdir()
+    (folder / "pyuff").symlink_to(__import__("pathlib").Path(pyuff.__file__).parent)
+    return folder
+
+
+@pytest.mark.parametrize("name", ["oros_modal_cylinder_15_2412.uff", "testlab_wireframe_15_82.uff"])
+def test_uff_reader_in_pvbatch_matches_read_geometry(pv_tools, tmp_path, data_dir, name):
+    pv_tools.require("pvbatch")
+    path = data_dir / "uff" / name
+    env = pv_tools.env()
+    env["PYTHONPATH"] = os.pathsep.join([env["PYTHONPATH"], str(pyuff_only_path(tmp_path))])
+    proc = subprocess.run(["pvbatch", str(pv_tools.root / "tests" / "paraview" / "pv_plugin_checks.py"),
+                           str(pv_tools.plugin), "uff", str(path)], capture_output=True, text=True, timeout=300,
+                          env=env)
+    out = pv_tools.json_line(proc)
+    g = sldv_core.read_geometry(path)
+    assert out["sldv_error"] is None, out["sldv_error"]
+    assert out["n_points"] == g.n_nodes
+    assert out["arrays"]["node_id"] == g.node_ids.tolist()
+    # triangles, or a wireframe: one vertex per node and its trace lines
+    assert out["n_cells"] == (g.mesh.n_faces if g.mesh is not None else g.n_nodes + g.n_lines)
+
+
+def test_uff_reader_without_pyuff_says_what_to_install(run_checks, data_dir):
+    out, proc = run_checks("uff", data_dir / "uff" / "testlab_wireframe_15_82.uff")
+    assert out["n_points"] == 0
+    assert "SLDVUFFReader: MissingDependencyError" in out["sldv_error"][0]
+    assert "pyuff" in out["sldv_error"][0]
     assert "Traceback" not in proc.stderr
