@@ -82,7 +82,8 @@ def selected_point_ids(selection: vtkSelection, dataset: vtkDataSet) -> np.ndarr
     Examples
     --------
     >>> from vtkmodules.vtkFiltersSources import vtkPlaneSource
-    >>> plane = vtkPlaneSource(); plane.Update()
+    >>> plane = vtkPlaneSource()
+    >>> _ = plane.Update()
     >>> selected_point_ids(index_selection([3, 0, 3]), plane.GetOutput()).tolist()
     [3, 0]
     """

@@ -144,8 +144,9 @@ def targets_table(targets: TargetSet) -> vtkTable:
         raise InputError(f"expected a sldv_core.TargetSet; got {type(targets).__name__}")
     table = vtkTable()
     table.AddColumn(_string_array("name", targets.names))
-    data = {"x": targets.points[:, 0], "y": targets.points[:, 1], "z": targets.points[:, 2],
-            "vx": targets.inputs[:, 0], "vy": targets.inputs[:, 1]}
+    pts = np.asarray(targets.points, dtype=float).reshape(-1, 3)
+    inputs = np.asarray(targets.inputs, dtype=float).reshape(-1, 2)
+    data = {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2], "vx": inputs[:, 0], "vy": inputs[:, 1]}
     if targets.initial_ranges is not None:
         data["range0"] = targets.initial_ranges
     for name, values in data.items():

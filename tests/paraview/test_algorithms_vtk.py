@@ -372,3 +372,14 @@ def test_sitecustomize_adds_getargspec_and_runs_the_one_it_hides(tmp_path):
                           env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(compat), str(other)])))
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split("\n")[0] == "['self', 'a', 'b'] rest (2,) yes"
+
+
+def test_docstring_examples_of_the_new_sldv_vtk_modules():
+    import doctest
+
+    import sldv_vtk.selection
+    import sldv_vtk.tables
+
+    for mod in (sldv_vtk.tables, sldv_vtk.selection):
+        result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
+        assert result.attempted > 0 and result.failed == 0, mod.__name__

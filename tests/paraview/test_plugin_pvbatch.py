@@ -221,3 +221,33 @@ def test_uff_reader_without_pyuff_says_what_to_install(run_checks, data_dir):
     assert "SLDVUFFReader: MissingDependencyError" in out["sldv_error"][0]
     assert "pyuff" in out["sldv_error"][0]
     assert "Traceback" not in proc.stderr
+
+
+# ------------------------------------------------------------------ the getargspec fix, in ParaView itself
+LOAD_ONLY = ("from paraview.simple import *\n"
+             "import sys\n"
+             "LoadPlugin(sys.argv[1], ns=globals())\n"
+             "print('SLDV-JSON ' + __import__('json').dumps({'proxies': sorted(k for k in globals() "
+             "if k.startswith('SLDV'))}))\n")
+
+
+@pytest.mark.parametrize("tool", ["pvpython", "pvbatch"])
+def test_plugin_loads_with_the_fix_and_not_without_it_on_debian_5_11(pv_tools, tmp_path, tool):
+    pv_tools.require(tool)
+    script = tmp_path / "load.py"
+    script.write_text(LOAD_ONLY)
+    with_fix = subprocess.run([tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True,
+                              timeout=300, env=pv_tools.env())
+    assert pv_tools.json_line(with_fix)["proxies"] == ["SLDVCampaignReader", "SLDVFusion", "SLDVLinesOfSight",
+                                                       "SLDVPose", "SLDVUFFReader"]
+    version = subprocess.run([tool, "--version"], capture_output=True, text=True, timeout=60).stdout
+    env = pv_tools.env()
+    env["PYTHONPATH"] = str(pv_tools.root)
+    without = subprocess.run([tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True,
+                             timeout=300, env=env)
+    if "5.11" in version and sys.version_info >= (3, 11):
+        # the failure the fix is for: ParaView's own module, before the plugin runs
+        assert "cannot import name 'getargspec' from 'inspect'" in without.stderr
+        assert without.returncode != 0
+    else:  # 5.12+ needs no fix: the plugin loads either way
+        assert pv_tools.json_line(without)["proxies"]
