@@ -7,6 +7,9 @@ helps, the offending target.
 
 from __future__ import annotations
 
+import errno
+import os
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -14,6 +17,7 @@ import numpy as np
 from .exceptions import (
     DegenerateGeometryError,
     DuplicateTargetsError,
+    FileFormatError,
     InputError,
     NonFiniteError,
     ShapeMismatchError,
@@ -21,10 +25,134 @@ from .exceptions import (
 )
 
 MIN_TARGETS = 4
+# Targets farther than this (mm) from the others are a typo or a unit mix-up, not a test rig.
+MAX_EXTENT_MM = 1e8
+
+
+def _first_close_pair(a: np.ndarray, tol: float, p: float) -> tuple[int, int] | None:
+    """The first (i, j), i < j, in row order with ``|a_i - a_j|_p <= tol``, or None; O(n log n), O(n) memory."""
+    from scipy.spatial import cKDTree
+
+    if len(a) < 2:
+        return None
+    tree = cKDTree(a)
+    d, k = tree.query(a, k=2, p=p)
+    # the self-match is one of the two nearest; a point with a twin has a neighbour other than itself within tol
+    other = np.where(k[:, 0] == np.arange(len(a)), d[:, 1], d[:, 0])
+    close = np.flatnonzero(other <= tol)
+    if close.size == 0:
+        return None
+    i = int(close[0])
+    j = min(int(m) for m in tree.query_ball_point(a[i], tol, p=p) if m != i)
+    return (i, j) if i < j else (j, i)
+
+
+def read_text(path: str | os.PathLike, what: str, *, encoding: str = "utf-8") -> str:
+    """The text of the file ``what`` (e.g. "targets file") at ``path``, or a :class:`FileFormatError` saying why not.
+
+    Every reason a file cannot be read (missing, a folder, no permission, not
+    text) is one message naming the path, so that no caller leaks an ``OSError``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> read_text(tempfile.gettempdir(), "targets file")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.FileFormatError: ...: is a folder, not a targets file
+    """
+    p = Path(path)
+    try:
+        return p.read_text(encoding=encoding)
+    except FileNotFoundError:
+        raise FileFormatError(f"{p}: no such {what}") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{p}: is a folder, not a {what}") from None
+    except PermissionError:
+        raise FileFormatError(f"{p}: cannot read the {what}: permission denied") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(f"{p}: not a text file (expected a {what})") from None
+    except OSError as exc:
+        if exc.errno == errno.ENOTDIR:
+            raise FileFormatError(f"{p}: no such {what} (a part of the path is not a folder)") from None
+        raise FileFormatError(f"{p}: cannot read the {what}: {exc.strerror or exc}") from None
 
 
 def _label(names: Sequence[str] | None, i: int) -> str:
     return f"target {names[i]!r}" if names is not None else f"row {i}"
+
+
+def repeated_column(header: Sequence[str]) -> str | None:
+    """The first column name that appears twice in a CSV header (compared as given), or None.
+
+    Examples
+    --------
+    >>> repeated_column(["name", "x", "y", "x"])
+    'x'
+    """
+    seen = set()
+    for c in header:
+        if c in seen:
+            return c
+        seen.add(c)
+    return None
+
+
+def output_file(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a file that can be written, or an :class:`InputError` saying why not (checked before any work).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> output_file(tempfile.gettempdir(), "UFF file")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: ...: is a folder; give the UFF file's name
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder; give the {what}'s name")
+    parent = p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{p}: cannot write the {what}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK) and not p.parent.exists():
+        raise InputError(f"{p}: cannot write the {what}: permission denied in {parent}")
+    if p.exists() and not os.access(p, os.W_OK) and not os.access(p.parent, os.W_OK):
+        raise InputError(f"{p}: cannot write the {what}: permission denied")
+    return p
+
+
+def output_folder(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """Create the folder ``path`` (and its parents) or raise an :class:`InputError` saying why it cannot be.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> f = pathlib.Path(tempfile.mkdtemp()) / "a-file"
+    >>> _ = f.write_text("x")
+    >>> output_folder(f)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: ...a-file: cannot be the output folder: it is an existing file
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{p}: cannot be the {what}: it is an existing file")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{p}: cannot create the {what}: a part of the path is an existing file") from None
+    except NotADirectoryError:
+        raise InputError(f"{p}: cannot create the {what}: a part of the path is not a folder") from None
+    except PermissionError:
+        raise InputError(f"{p}: cannot create the {what}: permission denied") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot create the {what}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(f"{p}: cannot write into the {what}: permission denied")
+    return p
 
 
 def as_array(value, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | None = None) -> np.ndarray:
@@ -71,6 +199,7 @@ def as_inputs(value, name: str = "inputs") -> np.ndarray:
 
 
 def same_length(**arrays: np.ndarray) -> int:
+    """The common length of the arrays (one row per target), or :class:`ShapeMismatchError` naming each length."""
     lengths = {k: len(v) for k, v in arrays.items()}
     if len(set(lengths.values())) > 1:
         desc = ", ".join(f"{k}: {n}" for k, n in lengths.items())
@@ -79,6 +208,7 @@ def same_length(**arrays: np.ndarray) -> int:
 
 
 def check_names(names, n: int) -> list[str]:
+    """``n`` unique target names as strings (``"0"``, ``"1"``... when None)."""
     if names is None:
         return [str(i) for i in range(n)]
     names = [str(s) for s in names]
@@ -103,25 +233,33 @@ def check_targets(
         raise TooFewTargetsError(
             f"pose estimation needs at least {min_targets} registration targets; got {n}"
         )
-    scale = max(float(np.ptp(points, axis=0).max()), 1e-300)
-    dp = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
-    iu = np.triu_indices(n, 1)
-    close = dp[iu] <= 1e-9 * scale
-    if close.any():
-        k = int(np.argmax(close))
-        i, j = int(iu[0][k]), int(iu[1][k])
+    # Duplicates by nearest neighbour in a KD-tree: O(n log n) time and O(n) memory (an n x n
+    # distance matrix of 10 000 targets took 6.3 GB). The tolerance scales with the typical
+    # spread of the targets (median distance to their median), so that one far-off target
+    # does not make every other pair "the same".
+    centre = np.median(points, axis=0)
+    spread = float(np.median(np.linalg.norm(points - centre, axis=1)))
+    scale = max(spread, float(np.abs(centre).max()), 1.0)
+    pair = _first_close_pair(points, 1e-9 * scale, 2)
+    if pair is not None:
+        i, j = pair
         raise DuplicateTargetsError(
             f"{_label(names, i)} and {_label(names, j)} have the same coordinates {points[i].tolist()}"
         )
     in_scale = max(float(np.abs(inputs).max()), 1.0)
-    di = np.abs(inputs[:, None, :] - inputs[None, :, :]).max(axis=-1)
-    close = di[iu] <= 1e-12 * in_scale
-    if close.any():
-        k = int(np.argmax(close))
-        i, j = int(iu[0][k]), int(iu[1][k])
+    pair = _first_close_pair(inputs, 1e-12 * in_scale, np.inf)
+    if pair is not None:
+        i, j = pair
         raise DuplicateTargetsError(
             f"{_label(names, i)} and {_label(names, j)} have the same scanner inputs {inputs[i].tolist()}"
             " but different coordinates"
+        )
+    far = np.linalg.norm(points - centre, axis=1) > MAX_EXTENT_MM
+    if far.any():
+        i = int(np.argmax(far))
+        raise InputError(
+            f"{_label(names, i)}: coordinates {points[i].tolist()} mm are more than {MAX_EXTENT_MM / 1e6:g} km from "
+            "the other targets; check the units and the row"
         )
     centred = points - points.mean(axis=0)
     sv = np.linalg.svd(centred, compute_uv=False)
@@ -132,7 +270,39 @@ def check_targets(
         )
 
 
+def input_sigma(value) -> np.ndarray:
+    """The input noise standard deviation per axis, shape (2,), from None (ones), a number or two numbers.
+
+    Examples
+    --------
+    >>> input_sigma(0.01).tolist()
+    [0.01, 0.01]
+    >>> input_sigma([1, 2, 3])
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.ShapeMismatchError: input_sigma must be one number or one per axis (X, Y); got shape (3,)
+    """
+    if value is None:
+        return np.ones(2)
+    s = as_array(value, "input_sigma")
+    if s.shape not in ((), (1,), (2,)):
+        raise ShapeMismatchError(f"input_sigma must be one number or one per axis (X, Y); got shape {s.shape}")
+    s = np.broadcast_to(s.reshape(-1), (2,)).astype(float)
+    if np.any(s <= 0):
+        raise InputError(f"input_sigma must be positive; got {value!r}")
+    return s
+
+
+def per_target(value, name: str, n: int) -> np.ndarray:
+    """One number per target, shape (n,), from a number or an (n,) array (ShapeMismatchError otherwise)."""
+    a = as_array(value, name)
+    if a.shape not in ((), (1,), (n,)):
+        raise ShapeMismatchError(f"{name} must be one number or one per target ({n}); got shape {a.shape}")
+    return np.broadcast_to(a.reshape(-1), (n,)).astype(float)
+
+
 def positive(value, name: str) -> float:
+    """``value`` as a finite float > 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -143,6 +313,7 @@ def positive(value, name: str) -> float:
 
 
 def non_negative(value, name: str) -> float:
+    """``value`` as a finite float >= 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -153,6 +324,7 @@ def non_negative(value, name: str) -> float:
 
 
 def choice(value, name: str, options: Sequence[str]) -> str:
+    """``value`` if it is one of ``options``, else :class:`InputError` listing them."""
     if value not in options:
         raise InputError(f"unknown {name} {value!r}; choose one of {', '.join(options)}")
     return value

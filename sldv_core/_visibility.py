@@ -8,6 +8,8 @@ same answers, but the numpy one tests every ray against every triangle.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from . import _raycast
@@ -15,7 +17,7 @@ from . import _validation as v
 from .exceptions import InputError, MissingDependencyError, ShapeMismatchError
 from .mesh import TriangleMesh
 
-__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh", "ray_engine"]
+__all__ = ["visible_from", "closest_face", "default_tolerance_mm", "check_mesh", "ray_engine", "mesh_locator"]
 
 ENGINES = ("auto", "vtk", "numpy")
 
@@ -63,7 +65,20 @@ def check_mesh(mesh) -> TriangleMesh:
     return mesh
 
 
+# The last locator built, with its mesh: planning casts rays at the same mesh many times over, and
+# building a locator for 50 000 triangles costs more than casting a few hundred rays with it.
+_LAST_LOCATOR: list = []
+
+
 def _locator(mesh: TriangleMesh, vtk: dict):
+    if _LAST_LOCATOR and _LAST_LOCATOR[0] is mesh:
+        return _LAST_LOCATOR[1], _LAST_LOCATOR[2]
+    loc, poly = _build_locator(mesh, vtk)
+    _LAST_LOCATOR[:] = [mesh, loc, poly]
+    return loc, poly
+
+
+def _build_locator(mesh: TriangleMesh, vtk: dict):
     pts = vtk["vtkPoints"]()
     pts.SetData(vtk["numpy_to_vtk"](np.ascontiguousarray(mesh.vertices, dtype=float), deep=True))
     offsets = np.arange(0, 3 * mesh.n_faces + 1, 3, dtype=np.int64)
@@ -79,6 +94,32 @@ def _locator(mesh: TriangleMesh, vtk: dict):
     loc.SetDataSet(poly)
     loc.BuildLocator()
     # The locator keeps a pointer to the data set only: return both to keep it alive.
+    return loc, poly
+
+
+# Locators of the last few meshes, keyed by the mesh object (id + a weak reference, since a
+# TriangleMesh holds arrays and is not hashable): aim() then builds one per mesh, not one per call.
+_LOCATORS: dict = {}
+_LOCATOR_CACHE_SIZE = 4
+
+
+def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None):
+    """VTK's static cell locator of ``mesh`` (and its poly data), built once per mesh object.
+
+    The cache assumes the mesh is not changed in place (a :class:`TriangleMesh` is frozen;
+    its arrays are not copied). Returns ``(locator, polydata)``.
+    """
+    vtk = _vtk() if vtk is None else vtk
+    key = id(mesh)
+    hit = _LOCATORS.get(key)
+    if hit is not None and hit[0]() is mesh:
+        _LOCATORS[key] = _LOCATORS.pop(key)  # most recently used last
+        return hit[1], hit[2]
+    loc, poly = _locator(mesh, vtk)
+    _LOCATORS.pop(key, None)
+    while len(_LOCATORS) >= _LOCATOR_CACHE_SIZE:
+        _LOCATORS.pop(next(iter(_LOCATORS)))
+    _LOCATORS[key] = (weakref.ref(mesh), loc, poly)
     return loc, poly
 
 
@@ -137,7 +178,7 @@ def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | N
     if ray_engine(engine) == "numpy":
         return ~_raycast.segments_blocked(o, ends, mesh)
     vtk = _vtk()
-    loc, _poly = _locator(mesh, vtk)
+    loc, _poly = mesh_locator(mesh, vtk)
     ref = vtk["reference"]
     t, sub, cid = ref(0.0), ref(0), ref(0)
     x, pc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
@@ -167,7 +208,7 @@ def closest_face(mesh: TriangleMesh, points, *, engine: str = "auto") -> tuple[n
     if ray_engine(engine) == "numpy":
         return _raycast.closest_faces(mesh, p)
     vtk = _vtk()
-    loc, _poly = _locator(mesh, vtk)
+    loc, _poly = mesh_locator(mesh, vtk)
     ref = vtk["reference"]
     cid, sub, d2 = ref(0), ref(0), ref(0.0)
     closest = [0.0, 0.0, 0.0]

@@ -21,6 +21,7 @@ import numpy as np
 from . import _validation as v
 from ._visibility import check_mesh, closest_face, default_tolerance_mm, visible_from
 from .exceptions import FileFormatError, InputError, ShapeMismatchError
+from .pose import pose_parts
 
 __all__ = ["AimResult", "aim", "visible_from", "default_tolerance_mm", "scan_order", "path_length", "ScanList",
            "make_scan_list", "read_scan_list"]
@@ -72,20 +73,6 @@ class AimResult:
         return len(self.inputs)
 
 
-def _pose_parts(pose) -> tuple:
-    try:
-        rot, t = pose.rotation, np.asarray(pose.translation, dtype=float)
-    except AttributeError:
-        raise InputError(
-            f"pose must have .rotation and .translation (a Pose or PoseResult); got {type(pose).__name__}"
-        ) from None
-    if t.shape != (3,) or not np.all(np.isfinite(t)):
-        raise InputError(f"pose translation must be 3 finite numbers (mm); got {t.tolist()}")
-    if not hasattr(rot, "apply"):
-        raise InputError("pose rotation must be a scipy.spatial.transform.Rotation")
-    return rot, t
-
-
 def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: float = 75.0,
         tolerance_mm: float | None = None, engine: str = "auto") -> AimResult:
     """Inputs, beam geometry and usability of each structure point for one head.
@@ -130,7 +117,7 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
     'outside the scanner limits: inputs (-40.7094, 0) deg'
     """
     p = v.as_points(points, "points")
-    rot, t = _pose_parts(pose)
+    rot, t = pose_parts(pose)
     max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
     n = len(p)
     if mesh is not None:
@@ -436,13 +423,8 @@ def make_scan_list(aim_result: AimResult, point_ids=None, *, start=None, method:
 def read_scan_list(path: str | os.PathLike) -> ScanList:
     """Read a scan list CSV written by :meth:`ScanList.to_csv` (rows are taken in ``order``)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such scan list file") from None
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(f"{p}: not a text file ({exc})") from None
-    unit, skipped, rows, header = "V", {}, [], None
+    text = v.read_text(p, "scan list file")
+    unit, skipped, rows, header, orders = "V", {}, [], None, {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s:
@@ -457,6 +439,9 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
         fields = next(csv.reader([s]))
         if header is None:
             header = [f.strip() for f in fields]
+            twice = v.repeated_column(header)
+            if twice is not None:
+                raise FileFormatError(f"{p}, line {lineno}: column {twice!r} appears twice in the header")
             if tuple(header) != _HEADER:
                 raise FileFormatError(f"{p}, line {lineno}: expected header {','.join(_HEADER)}; got {s!r}")
             continue
@@ -475,6 +460,9 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
             if not np.isfinite(val):
                 raise FileFormatError(f"{p}, line {lineno}, column {col}: not finite: {f!r}")
             vals.append(val)
+        if k in orders:
+            raise FileFormatError(f"{p}, line {lineno}: order {k} appears twice (also line {orders[k]})")
+        orders[k] = lineno
         rows.append((k, fields[1].strip(), vals))
     if header is None:
         raise FileFormatError(f"{p}: empty scan list (no header line {','.join(_HEADER)})")
