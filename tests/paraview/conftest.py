@@ -6,6 +6,7 @@ needs it fails, never skips, when it is missing.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -46,16 +47,17 @@ def json_line(proc: subprocess.CompletedProcess) -> dict:
 def run_checks():
     """``run_checks(check, *args, tool="pvbatch")`` runs pv_plugin_checks.py; returns (json, process).
 
-    Checks that select points need a render view, hence an X display: those run under ``xvfb-run``.
+    Checks that select points need a render view, hence an X display: they get an Xvfb of their own.
     """
 
     def run(check: str, *args, tool: str = "pvbatch"):
-        display = "selection" in check
-        require(tool, *(["xvfb-run"] if display else []))
+        require(tool)
         cmd = [tool, str(HERE / "pv_plugin_checks.py"), str(PLUGIN), check, *map(str, args)]
-        if display:
-            cmd = XVFB_RUN + cmd
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=paraview_env())
+        with contextlib.ExitStack() as stack:
+            env = paraview_env()
+            if "selection" in check:
+                env["DISPLAY"] = stack.enter_context(own_xvfb())
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
         assert proc.returncode == 0, f"{tool} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
         return json_line(proc), proc
 
@@ -102,9 +104,13 @@ def pv_tools():
     return _Tools
 
 
-@pytest.fixture
-def xvfb_display():
-    """An Xvfb server of our own on a free display number (Xvfb picks it: -displayfd); yields ':N'."""
+@contextlib.contextmanager
+def own_xvfb():
+    """An Xvfb server of our own on a free display number (Xvfb picks it: -displayfd); yields ':N'.
+
+    Safer than ``xvfb-run -a`` when other test runs start X servers at the same time: two of those can
+    pick the same free number, and the loser's ParaView aborts.
+    """
     require("Xvfb")
     read_fd, write_fd = os.pipe()
     proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
@@ -117,11 +123,16 @@ def xvfb_display():
             if not chunk:
                 break
             number += chunk
-    if not number.strip():
-        proc.kill()
-        pytest.fail("Xvfb did not start")
     try:
+        if not number.strip():
+            pytest.fail("Xvfb did not start")
         yield f":{int(number)}"
     finally:
         proc.terminate()
         proc.wait(timeout=30)
+
+
+@pytest.fixture
+def xvfb_display():
+    with own_xvfb() as display:
+        yield display
