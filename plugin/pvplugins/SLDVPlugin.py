@@ -56,6 +56,7 @@ except ImportError:  # plain VTK: the decorators only describe the proxies to Pa
 import sldv_core  # noqa: E402
 import sldv_vtk  # noqa: E402
 from sldv_core import Campaign, InputError, SLDVError  # noqa: E402
+from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
 from sldv_vtk.selection import selected_point_ids  # noqa: E402
 from sldv_vtk.tables import (add_field_arrays, pose_field_arrays, pose_from_field_data,  # noqa: E402
                              scanner_from_field_data, table_inputs, table_to_targets)
@@ -104,41 +105,6 @@ def _point_array(ds: vtkDataSet, name: str):
     return None if arr is None else nps.vtk_to_numpy(arr)
 
 
-def empty_like(data):
-    """``data`` with no points or cells but all its point, cell and field arrays (zero tuples each).
-
-    Under MPI the ranks that hold no data must still offer the same arrays:
-    ParaView's filters reduce over array ranges on every rank and would wait
-    forever for a rank that lacks the array.
-    """
-    if isinstance(data, vtkMultiBlockDataSet):
-        out = vtkMultiBlockDataSet()
-        out.SetNumberOfBlocks(data.GetNumberOfBlocks())
-        for k in range(data.GetNumberOfBlocks()):
-            block = data.GetBlock(k)
-            if block is not None:
-                out.SetBlock(k, empty_like(block))
-            if data.HasMetaData(k):
-                out.GetMetaData(k).Copy(data.GetMetaData(k))
-        return out
-    out = data.NewInstance()
-    for src, dst in ((data.GetFieldData(), out.GetFieldData()),) + (
-            ((data.GetPointData(), out.GetPointData()), (data.GetCellData(), out.GetCellData()))
-            if isinstance(data, vtkDataSet) else ()):
-        for k in range(src.GetNumberOfArrays()):
-            arr = src.GetAbstractArray(k)
-            empty = arr.NewInstance()
-            empty.SetName(arr.GetName())
-            empty.SetNumberOfComponents(arr.GetNumberOfComponents())
-            empty.SetNumberOfTuples(0)
-            dst.AddArray(empty)
-    if isinstance(out, vtkPolyData):
-        from vtkmodules.vtkCommonCore import vtkPoints
-
-        out.SetPoints(vtkPoints())
-    return out
-
-
 class _SLDVAlgorithm(VTKPythonAlgorithmBase):
     """RequestData that reports errors instead of raising them; ``last_error`` keeps the last message."""
 
@@ -184,29 +150,6 @@ def _set_time_steps(out_info, times) -> None:
 
 
 # ---------------------------------------------------------------------------------------- campaign reader
-def head_point_arrays(campaign: Campaign, line: int) -> tuple[dict, list, list]:
-    """Per-placement arrays on the measurement points, for ``SLDVFusion``.
-
-    Returns ``(arrays, placement_ids, ldv_signs)``; arrays ``los_real_<id>``,
-    ``los_imag_<id>`` (the reading, mm/s, NaN where not measured) and
-    ``los_dir_<id>`` (unit vector from the point toward the head) of each
-    registered placement.
-    """
-    placements = [p for p in campaign.placements.values() if p.pose is not None]
-    values, inputs, _ = campaign.stack(placement_ids=[p.placement_id for p in placements])
-    arrays = {}
-    for j, pl in enumerate(placements):
-        have = np.isfinite(inputs[:, j]).all(axis=1) & np.isfinite(values[:, j, line])
-        e = np.tile([0.0, 0.0, 1.0], (len(values), 1))  # placeholder where not measured (fusion skips it)
-        if have.any():
-            e[have] = sldv_core.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
-        v = np.where(have, values[:, j, line], np.nan)
-        arrays[f"los_real_{pl.placement_id}"] = v.real
-        arrays[f"los_imag_{pl.placement_id}"] = v.imag
-        arrays[f"los_dir_{pl.placement_id}"] = e
-    return arrays, [p.placement_id for p in placements], [p.ldv_sign for p in placements]
-
-
 @smproxy.reader(name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv",
                 file_description="SLDV campaign files")
 @smproperty.xml('<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
@@ -218,7 +161,7 @@ class SLDVCampaignReader(_SLDVAlgorithm):
     the line, which is how Animate Modes steps through them. The points carry
     ``sldv_vtk.fusion_point_arrays`` of that line, ``ods_displacement`` at
     ``Phase`` (for Warp By Vector) and the per-placement readings of
-    :func:`head_point_arrays`; field data ``frequency_hz`` and ``line``.
+    ``sldv_vtk.readings.placement_readings``; field data ``frequency_hz`` and ``line``.
     """
 
     name = "SLDVCampaignReader"
@@ -300,7 +243,7 @@ class SLDVCampaignReader(_SLDVAlgorithm):
         if not fused:
             report_error(self.name, InputError(f"{self._filename}: showing geometry only: {fusion}"))
         elif points.GetNumberOfPoints():
-            arrays, pids, signs = head_point_arrays(campaign, line)
+            arrays, pids, signs = placement_readings(campaign, line)
             _add_point_arrays(points, arrays)
             points.GetFieldData().AddArray(_string_array("placement_id", pids))
             add_field_arrays(points.GetFieldData(), {"ldv_sign": np.array(signs, dtype=np.int32),
@@ -607,7 +550,7 @@ class SLDVFusion(_SLDVAlgorithm):
     Input: points carrying, per placement ``<id>``, ``los_real_<id>``,
     ``los_imag_<id>`` (mm/s, NaN where not measured) and ``los_dir_<id>`` (unit
     vector toward the head), with the field arrays ``placement_id`` and
-    ``ldv_sign``, as the Points output of ``SLDVCampaignReader`` has them.
+    ``ldv_sign``: ``sldv_vtk.readings``, as the campaign reader's Points have them.
     Output: the points with ``sldv_vtk.fusion_point_arrays`` (velocity,
     magnitude, condition, ``uncertainty_95`` when ``LDVSigma`` > 0...) and
     ``ods_displacement`` at ``Phase``.
@@ -644,28 +587,11 @@ class SLDVFusion(_SLDVAlgorithm):
         inp = vtkPolyData.GetData(in_info[0], 0)
         out = vtkPolyData.GetData(out_info)
         if _piece(out_info) > 0 and inp.GetNumberOfPoints() == 0:
-            # an empty piece under MPI: the same arrays as rank 0, with no rows
-            one = sldv_core.fuse(np.eye(3)[None], np.zeros((1, 3)) + 0j)
-            arrays = {k: v[:0] for k, v in sldv_vtk.fusion_point_arrays(one).items()}
-            arrays["ods_displacement"] = np.zeros((0, 3))
-            out.ShallowCopy(inp)
-            _add_point_arrays(out, arrays)
+            out.ShallowCopy(inp)  # an empty piece under MPI: the same arrays as rank 0, with no rows
+            _add_point_arrays(out, empty_fusion_arrays())
             return
-        ids_arr = inp.GetFieldData().GetAbstractArray("placement_id")
-        if ids_arr is None:
-            raise InputError("the input has no field array 'placement_id': give it the Points output of "
-                             "SLDVCampaignReader")
-        pids = [ids_arr.GetValue(i) for i in range(ids_arr.GetNumberOfValues())]
-        sign_arr = inp.GetFieldData().GetArray("ldv_sign")
-        signs = [1] * len(pids) if sign_arr is None else nps.vtk_to_numpy(sign_arr).astype(int).tolist()
-        e, v = [], []
-        for pid in pids:
-            re_, im_, d = (_point_array(inp, f"los_{k}_{pid}") for k in ("real", "imag", "dir"))
-            if re_ is None or im_ is None or d is None:
-                raise InputError(f"the input lacks los_real_{pid}, los_imag_{pid} or los_dir_{pid}")
-            e.append(d)
-            v.append(re_ + 1j * im_)
-        fusion = sldv_core.fuse(np.stack(e, axis=1), np.stack(v, axis=1),
+        e, v, signs = readings_from_points(inp)
+        fusion = sldv_core.fuse(e, v,
                                 v_sigma=self._ldv_sigma if self._ldv_sigma > 0 else None,
                                 max_condition=self._max_condition, sign=signs)
         out.ShallowCopy(inp)

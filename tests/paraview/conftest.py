@@ -53,11 +53,16 @@ def run_checks():
     def run(check: str, *args, tool: str = "pvbatch"):
         require(tool)
         cmd = [tool, str(HERE / "pv_plugin_checks.py"), str(PLUGIN), check, *map(str, args)]
-        with contextlib.ExitStack() as stack:
-            env = paraview_env()
-            if "selection" in check:
-                env["DISPLAY"] = stack.enter_context(own_xvfb())
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+        for attempt in range(3):
+            with contextlib.ExitStack() as stack:
+                env = paraview_env()
+                if "selection" in check:
+                    env["DISPLAY"] = stack.enter_context(own_xvfb())
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+            # On this shared machine an X connection now and then fails as the window is made (ParaView
+            # aborts in vtkXOpenGLRenderWindow::CreateAWindow): that is the X server, not the plugin.
+            if not (proc.returncode == -6 and "CreateAWindow" in proc.stderr):
+                break
         assert proc.returncode == 0, f"{tool} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
         return json_line(proc), proc
 

@@ -377,9 +377,10 @@ def test_sitecustomize_adds_getargspec_and_runs_the_one_it_hides(tmp_path):
 def test_docstring_examples_of_the_new_sldv_vtk_modules():
     import doctest
 
+    import sldv_vtk.readings
     import sldv_vtk.selection
     import sldv_vtk.tables
 
-    for mod in (sldv_vtk.tables, sldv_vtk.selection):
+    for mod in (sldv_vtk.tables, sldv_vtk.selection, sldv_vtk.readings):
         result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.attempted > 0 and result.failed == 0, mod.__name__
