@@ -36,7 +36,12 @@ def run_example(pv_tools, name, cwd, campaign, *, mpi_display=None):
         pv_tools.require("pvbatch", "mpirun")
         env = pv_tools.env(DISPLAY=mpi_display, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
         cmd = ["mpirun", "-np", "2", "-x", "DISPLAY", "-x", "PYTHONPATH", "pvbatch", str(script), str(campaign)]
-    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=900, env=env)
+    for attempt in range(3):
+        proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=900, env=env)
+        # xvfb-run -a can pick the display number another run is taking, and an X connection now and then
+        # fails as the window is made: both are the shared machine's X servers, not the plugin; run again.
+        if proc.returncode == 0 or not ("CreateAWindow" in proc.stderr or "xvfb-run: error" in proc.stderr):
+            break
     assert proc.returncode == 0, f"{name} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return proc
 
