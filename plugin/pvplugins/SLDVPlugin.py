@@ -40,8 +40,7 @@ import numpy as np  # noqa: E402
 from vtkmodules.util import numpy_support as nps  # noqa: E402
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase  # noqa: E402
 from vtkmodules.vtkCommonCore import vtkOutputWindow, vtkStringArray  # noqa: E402
-from vtkmodules.vtkCommonDataModel import (vtkDataObject, vtkDataSet, vtkMultiBlockDataSet,  # noqa: E402
-                                           vtkPolyData, vtkSelection, vtkTable)
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkPolyData, vtkSelection, vtkTable  # noqa: E402
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline  # noqa: E402
 
 try:

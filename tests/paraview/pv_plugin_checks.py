@@ -14,7 +14,6 @@ Usage: pvbatch pv_plugin_checks.py PLUGIN CHECK ARGS...
 import json
 import sys
 
-import numpy as np
 from paraview import servermanager as sm
 from paraview.simple import (CSVReader, LoadPlugin, OutputPort, SelectIDs, Show, XMLPolyDataReader,
                              GetActiveViewOrCreate)
