@@ -5,6 +5,7 @@ Pure numpy/scipy; nothing here imports a GUI or VTK at load time.
 
 from __future__ import annotations
 
+from ._atomic import atomic_file
 from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, scan_order, visible_from
 from .calibration import CalibrationResult, calibrate_scanner
 from .campaign import Campaign, FusionWriter, Measurement, Placement, StackBlock, StoredFusion
@@ -50,6 +51,8 @@ from .uff import export_uff
 __version__ = "0.1.0"
 
 __all__ = [
+    # files written whole: a temporary file beside, then a rename (mode of the file replaced, else the umask)
+    "atomic_file",
     # scanner and pose
     "Scanner",
     "PRESETS",

@@ -68,8 +68,11 @@ def new_file_mode(path) -> int:
 
 
 @contextlib.contextmanager
-def atomic_file(path):
+def atomic_file(path, *, suffix: str = ".tmp"):
     """``with atomic_file(path) as tmp:`` write the file ``tmp``; on success it replaces ``path``.
+
+    ``suffix`` ends the temporary file's name, for writers that pick the format by
+    extension (a ``.png`` screenshot, a ``.gif`` movie).
 
     The temporary file is in the same folder (so the rename is atomic), gets the
     mode of :func:`new_file_mode`, is fsynced, renamed over ``path`` and the
@@ -88,7 +91,7 @@ def atomic_file(path):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mode = new_file_mode(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -29,6 +29,7 @@ def quick_start_lines(readme: str) -> list[str]:
     """The command lines of the first code block after '## Quick start' (comments stripped)."""
     section = readme.split("## Quick start", 1)[1]
     block = section.split("```", 2)[1]
+    block = block.split("\n", 1)[1] if not block.startswith("\n") else block  # drop the info string (sh)
     lines = []
     for raw in block.splitlines():
         line = re.sub(r"\s+#.*$", "", raw).strip()

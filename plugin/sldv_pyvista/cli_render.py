@@ -20,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from sldv_core import InputError
+from sldv_core import InputError, atomic_file
 
 NAME = "render"
 HELP = "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)"
@@ -75,17 +75,8 @@ def _offline_trame():
 
 def export_html(plotter, path: Path) -> Path:
     """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
-    from .scene import temporary_beside
-
-    tmp = temporary_beside(path, ".html")
-    try:
-        with _offline_trame():
-            plotter.trame.export_html(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path, suffix=".html") as tmp, _offline_trame():
+        plotter.trame.export_html(str(tmp))
     return path
 
 

@@ -9,21 +9,21 @@ PyVista (``sldv demo``, ``sldv render``, ``sldv view``) goes through here.
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 import pyvista as pv
 
-from sldv_core import Campaign, FusionResult, InputError, Placement, Pose, PoseResult, TargetSet, TriangleMesh, aim
+from sldv_core import (Campaign, FusionResult, InputError, Placement, Pose, PoseResult, TargetSet, TriangleMesh, aim,
+                       atomic_file)
 from sldv_vtk import (LOS_GRAZING, LOS_HIDDEN, LOS_VISIBLE, head_polydata, lines_of_sight_polydata,
                       position_ellipsoid_polydata, velocity_line)
 
 from . import accessor as _accessor  # noqa: F401  (registers mesh.sldv, used for the warped surface)
 from .scene import (GRAZING_COLOR, HEAD_COLOR, HIDDEN_COLOR, LINE_COLOR, MESH_COLOR, SCALAR_NAME, TEXT_COLOR,
                     WARNING_COLOR, camera_direction, ods_arrows, plain_text_backend, pose_glyphs, screenshot,
-                    temporary_beside, to_pyvista)
+                    to_pyvista)
 
 __all__ = ["SLDVPlotter", "head_entries", "AXIS_COLORS", "ELLIPSOID_COLOR", "NOT_FUSED_COLOR"]
 
@@ -412,27 +412,23 @@ class SLDVPlotter:
             raise InputError(f"frames must be at least 2; got {frames!r}")
         if self.ods is None:
             raise InputError("no ODS drawn: call add_ods(fusion, points) first")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = temporary_beside(path, kind)
         start = self.ods["phase_deg"]
         report = progress if callable(progress) else (_bar if progress else None)
         try:
-            if kind == ".gif":
-                self.plotter.open_gif(tmp, fps=int(fps), loop=0)
-            else:
-                self.plotter.open_movie(tmp, framerate=int(fps), quality=7)
-            for k in range(n):
-                self.set_phase(start + 360.0 * k / n)
-                self.plotter.write_frame()
-                if report is not None:
-                    report(k + 1, n)
-            self.plotter.mwriter.close()
-            self.plotter.mwriter = None
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+            with atomic_file(path, suffix=kind) as tmp:
+                if kind == ".gif":
+                    self.plotter.open_gif(str(tmp), fps=int(fps), loop=0)
+                else:
+                    self.plotter.open_movie(str(tmp), framerate=int(fps), quality=7)
+                try:
+                    for k in range(n):
+                        self.set_phase(start + 360.0 * k / n)
+                        self.plotter.write_frame()
+                        if report is not None:
+                            report(k + 1, n)
+                finally:  # the movie is complete (or abandoned) before the file is renamed or removed
+                    self.plotter.mwriter.close()
+                    self.plotter.mwriter = None
         finally:
             self.set_phase(start)
         return path

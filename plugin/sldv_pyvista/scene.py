@@ -9,16 +9,15 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pyvista as pv
 
-from sldv_core import InputError, NonFiniteError, Pose, ShapeMismatchError, TriangleMesh
+from sldv_core import InputError, NonFiniteError, Pose, ShapeMismatchError, TriangleMesh, atomic_file  # noqa: F401 (Pose: doctests)
 
 __all__ = ["to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "screenshot", "prefer_egl_without_display",
-           "plain_text_backend", "temporary_beside", "write_text_atomic", "SCALAR_NAME", "MESH_COLOR", "HEAD_COLOR", "LINE_COLOR", "TEXT_COLOR",
+           "plain_text_backend", "write_text_atomic", "SCALAR_NAME", "MESH_COLOR", "HEAD_COLOR", "LINE_COLOR", "TEXT_COLOR",
            "WARNING_COLOR", "HIDDEN_COLOR", "GRAZING_COLOR", "ISO_ELEVATION_DEG"]
 
 #: Name of the arrow colour array, shown as the scalar bar's title.
@@ -256,46 +255,21 @@ def plain_text_backend():
     return lambda: renderer.SetDefaultBackend(before)
 
 
-def temporary_beside(path: Path, suffix: str) -> str:
-    """A new empty file beside ``path`` for an atomic write, with the permissions a plain ``open`` would give."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600: the picture would be private
-    return tmp
-
-
 def screenshot(plotter, path, *, suffix: str = ".png") -> Path:
-    """Write the plotter's picture to ``path`` atomically (a temporary file beside it, then a rename)."""
+    """Write the plotter's picture to ``path`` atomically (:func:`sldv_core.atomic_file`)."""
     path = Path(path)
     if path.suffix.lower() != suffix:
         raise InputError(f"the picture is written as {suffix[1:].upper()}; the path must end in {suffix}: {path}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temporary_beside(path, suffix)
-    try:
-        plotter.screenshot(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path, suffix=suffix) as tmp:
+        plotter.screenshot(str(tmp))
     return path
 
 
 def write_text_atomic(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file beside it and a rename."""
+    """Write ``text`` to ``path`` atomically (:func:`sldv_core.atomic_file`)."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path} is a directory; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = temporary_beside(path, ".tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     return path
