@@ -39,7 +39,7 @@ _make_importable()
 import numpy as np  # noqa: E402
 from vtkmodules.util import numpy_support as nps  # noqa: E402
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase  # noqa: E402
-from vtkmodules.vtkCommonCore import vtkOutputWindow, vtkStringArray  # noqa: E402
+from vtkmodules.vtkCommonCore import vtkOutputWindow  # noqa: E402
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkPolyData, vtkSelection, vtkTable  # noqa: E402
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline  # noqa: E402
 
@@ -56,6 +56,7 @@ import sldv_core  # noqa: E402
 import sldv_vtk  # noqa: E402
 from sldv_core import Campaign, InputError, SLDVError  # noqa: E402
 from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
+from sldv_vtk.geometry import string_array  # noqa: E402
 from sldv_vtk.selection import selected_point_ids  # noqa: E402
 from sldv_vtk.tables import (add_field_arrays, pose_field_arrays, pose_from_field_data,  # noqa: E402
                              scanner_from_field_data, table_inputs, table_to_targets)
@@ -81,14 +82,6 @@ def report_error(algorithm: str, exc: BaseException) -> str:
 def _piece(out_info) -> int:
     info = out_info.GetInformationObject(0)
     return int(info.Get(SDDP.UPDATE_PIECE_NUMBER())) if info.Has(SDDP.UPDATE_PIECE_NUMBER()) else 0
-
-
-def _string_array(name: str, values) -> vtkStringArray:
-    arr = vtkStringArray()
-    arr.SetName(name)
-    for s in values:
-        arr.InsertNextValue(str(s))
-    return arr
 
 
 def _add_point_arrays(ds: vtkDataSet, arrays: dict) -> None:
@@ -123,7 +116,7 @@ class _SLDVAlgorithm(VTKPythonAlgorithmBase):
                 out = vtkDataObject.GetData(out_info, port)
                 if out is not None:
                     out.Initialize()
-                    out.GetFieldData().AddArray(_string_array("sldv_error", [self.last_error]))
+                    out.GetFieldData().AddArray(string_array("sldv_error", [self.last_error]))
         return 1
 
     def execute(self, in_info, out_info) -> None:
@@ -244,11 +237,11 @@ class SLDVCampaignReader(_SLDVAlgorithm):
         elif points.GetNumberOfPoints():
             arrays, pids, signs = placement_readings(campaign, line)
             _add_point_arrays(points, arrays)
-            points.GetFieldData().AddArray(_string_array("placement_id", pids))
+            points.GetFieldData().AddArray(string_array("placement_id", pids))
             add_field_arrays(points.GetFieldData(), {"ldv_sign": np.array(signs, dtype=np.int32),
                                                      "frequency_hz": np.array([freq[line]]),
                                                      "line": np.array([line], dtype=np.int32)})
-        points.GetFieldData().AddArray(_string_array("campaign", [campaign.name]))
+        points.GetFieldData().AddArray(string_array("campaign", [campaign.name]))
         if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
             for out in outputs:
                 out.ShallowCopy(empty_like(out))

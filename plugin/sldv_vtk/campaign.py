@@ -9,13 +9,12 @@ Blocks, by name: ``structure`` (the mesh, or an empty poly data), ``points``
 from __future__ import annotations
 
 import numpy as np
-from vtkmodules.vtkCommonCore import vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkCompositeDataSet, vtkMultiBlockDataSet, vtkPolyData
 
 import sldv_core
 from sldv_core import Campaign, FusionResult, InputError
 
-from .geometry import head_polydata, lines_of_sight_polydata, mesh_to_polydata, points_polydata
+from .geometry import head_polydata, lines_of_sight_polydata, mesh_to_polydata, points_polydata, string_array
 from .results import fusion_point_arrays, ods_displacement
 
 __all__ = ["campaign_multiblock", "campaign_fusion", "head_size_mm", "BLOCK_NAMES"]
@@ -48,14 +47,6 @@ def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0) -> Fusi
 def _named(mb: vtkMultiBlockDataSet, index: int, name: str, block) -> None:
     mb.SetBlock(index, block)
     mb.GetMetaData(index).Set(vtkCompositeDataSet.NAME(), name)
-
-
-def _string_array(name: str, values) -> vtkStringArray:
-    arr = vtkStringArray()
-    arr.SetName(name)
-    for s in values:
-        arr.InsertNextValue(str(s))
-    return arr
 
 
 def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = None, line: int = 0,
@@ -104,7 +95,7 @@ def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = Non
         arrays["ods_displacement"] = ods_displacement(fusion, line=line, phase_deg=phase_deg)
     if len(campaign.points):
         points = points_polydata(campaign.points, arrays)
-        points.GetPointData().AddArray(_string_array("point_id", campaign.point_ids))
+        points.GetPointData().AddArray(string_array("point_id", campaign.point_ids))
     else:
         points = vtkPolyData()
     _named(mb, 1, BLOCK_NAMES[1], points)
@@ -124,5 +115,5 @@ def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = Non
         k += 1
     _named(mb, 2, BLOCK_NAMES[2], heads)
     _named(mb, 3, BLOCK_NAMES[3], lines)
-    mb.GetFieldData().AddArray(_string_array("name", [campaign.name]))
+    mb.GetFieldData().AddArray(string_array("name", [campaign.name]))
     return mb

@@ -10,14 +10,16 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 from vtkmodules.util import numpy_support as nps
-from vtkmodules.vtkCommonCore import vtkPoints
+from vtkmodules.vtkCommonCore import vtkPoints, vtkStringArray
 from vtkmodules.vtkCommonDataModel import vtkCellArray, vtkDataSet, vtkPolyData
 from vtkmodules.vtkFiltersCore import vtkTriangleFilter
 from vtkmodules.vtkFiltersGeometry import vtkGeometryFilter
 
 from sldv_core import InputError, ShapeMismatchError, TriangleMesh
+from sldv_core.pose import pose_parts
 
 __all__ = [
+    "string_array",
     "mesh_to_polydata",
     "polydata_to_mesh",
     "points_polydata",
@@ -225,13 +227,25 @@ def lines_of_sight_polydata(head_position: ArrayLike, points: ArrayLike, *, visi
     return out
 
 
-def _pose_parts(pose):
-    try:
-        R = np.asarray(pose.rotation.as_matrix(), dtype=float)
-        T = np.asarray(pose.translation, dtype=float).reshape(3)
-    except (AttributeError, ValueError):
-        raise InputError(f"pose must be a sldv_core.Pose or PoseResult; got {type(pose).__name__}") from None
-    return R, T
+def string_array(name: str, values) -> vtkStringArray:
+    """A named VTK string array of ``values`` (each converted with ``str``), for point or field data.
+
+    Examples
+    --------
+    >>> arr = string_array("point_id", [1, "a"])
+    >>> arr.GetName(), arr.GetNumberOfValues(), arr.GetValue(0)
+    ('point_id', 2, '1')
+    """
+    arr = vtkStringArray()
+    arr.SetName(name)
+    for s in values:
+        arr.InsertNextValue(str(s))
+    return arr
+
+
+def _matrix_and_translation(pose):
+    rot, T = pose_parts(pose)  # the core's one check of anything posed
+    return np.asarray(rot.as_matrix(), dtype=float), T
 
 
 def head_polydata(pose, *, size_mm: float) -> vtkPolyData:
@@ -260,7 +274,7 @@ def head_polydata(pose, *, size_mm: float) -> vtkPolyData:
     >>> pd.GetNumberOfPolys(), pd.GetNumberOfLines(), pd.GetBounds()[5]
     (6, 3, 1050.0)
     """
-    R, T = _pose_parts(pose)
+    R, T = _matrix_and_translation(pose)
     size = float(size_mm)
     if not (np.isfinite(size) and size > 0):
         raise InputError(f"size_mm must be a positive number; got {size_mm!r}")
@@ -309,7 +323,7 @@ def position_ellipsoid_polydata(pose, *, confidence: float = 0.95, exaggeration:
     cov = getattr(pose, "covariance", None)
     if cov is None:
         return None
-    _, T = _pose_parts(pose)
+    _, T = pose_parts(pose)
     c = np.asarray(cov, dtype=float)[3:, 3:]
     if not (0 < confidence < 1):
         raise InputError(f"confidence must be in (0, 1); got {confidence!r}")

@@ -15,10 +15,12 @@ import json
 
 import numpy as np
 from vtkmodules.util import numpy_support as nps
-from vtkmodules.vtkCommonCore import vtkAbstractArray, vtkDataArray, vtkStringArray
+from vtkmodules.vtkCommonCore import vtkAbstractArray, vtkDataArray
 from vtkmodules.vtkCommonDataModel import vtkFieldData, vtkTable
 
 from sldv_core import InputError, Pose, PoseResult, Scanner, TargetSet
+
+from .geometry import string_array
 
 __all__ = ["table_columns", "table_to_targets", "table_inputs", "targets_table", "pose_field_arrays",
            "add_field_arrays", "pose_from_field_data", "scanner_from_field_data", "TARGET_COLUMNS"]
@@ -130,20 +132,12 @@ def table_inputs(table: vtkTable) -> tuple[list | None, np.ndarray]:
     return names, inputs
 
 
-def _string_array(name: str, values) -> vtkStringArray:
-    arr = vtkStringArray()
-    arr.SetName(name)
-    for s in values:
-        arr.InsertNextValue(str(s))
-    return arr
-
-
 def targets_table(targets: TargetSet) -> vtkTable:
     """A :class:`sldv_core.TargetSet` as the ``vtkTable`` ParaView's CSV reader would give for its file."""
     if not isinstance(targets, TargetSet):
         raise InputError(f"expected a sldv_core.TargetSet; got {type(targets).__name__}")
     table = vtkTable()
-    table.AddColumn(_string_array("name", targets.names))
+    table.AddColumn(string_array("name", targets.names))
     pts = np.asarray(targets.points, dtype=float).reshape(-1, 3)
     inputs = np.asarray(targets.inputs, dtype=float).reshape(-1, 2)
     data = {"x": pts[:, 0], "y": pts[:, 1], "z": pts[:, 2], "vx": inputs[:, 0], "vy": inputs[:, 1]}
@@ -193,7 +187,7 @@ def add_field_arrays(field_data: vtkFieldData, arrays: dict) -> None:
     """Add numeric arrays ((n,) or (n, k)) and lists of strings to a ``vtkFieldData``."""
     for name, values in arrays.items():
         if isinstance(values, list):
-            field_data.AddArray(_string_array(name, values))
+            field_data.AddArray(string_array(name, values))
             continue
         arr = np.ascontiguousarray(values)
         vtk_arr = nps.numpy_to_vtk(arr, deep=True)
