@@ -75,10 +75,15 @@ def free_port() -> int:
 
 def shell_script(readme: str, port: int) -> str:
     """The ``sh`` blocks as one bash script, fixed 4-5 digit ports replaced by ``port``."""
-    body = "\n".join(b for info, b in fenced_blocks(readme) if info == "sh")
+    blocks = fenced_blocks(readme)
+    if blocks and "./dev/main" in blocks[0][1]:
+        blocks = blocks[1:]  # the setup block: the fixture ran ./dev/main, and ./dev/test is this suite
+    body = "\n".join(b for info, b in blocks if info == "sh")
     body = re.sub(r"(--port\s+|127\.0\.0\.1:)(?!0\b)\d{4,5}\b", lambda m: f"{m.group(1)}{port}", body)
     return ("set -euo pipefail\n"
-            "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n" + body
+            "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n"
+            "source .venv/bin/activate\n"  # the Install block says it runs in the activated venv
+            + body
             # a job the block killed has until 10 s to end; one the block left running fails the run
             + "\nfor _ in $(seq 100); do [ -z \"$(jobs -rp)\" ] && break; sleep 0.1; done\n"
             "left=$(jobs -rp)\n[ -z \"$left\" ] || { echo \"background jobs left running: $left\" >&2; exit 3; }\n")
@@ -94,6 +99,7 @@ def test_every_block_is_tagged_and_the_sh_blocks_hold_the_quick_start():
     script = shell_script(readme, 40123)
     assert "sldv controller-sim --port 40123 &" in script and "5020" not in script
     assert "kill %1" in script
+    assert not [ln for ln in script.splitlines() if ln.startswith(("./dev/test", "./dev/main"))]
     assert python_blocks(readme), "the README's python example is run"
 
 

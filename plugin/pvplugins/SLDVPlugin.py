@@ -39,9 +39,8 @@ _make_importable()
 import numpy as np  # noqa: E402
 from vtkmodules.util import numpy_support as nps  # noqa: E402
 from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase  # noqa: E402
-from vtkmodules.vtkCommonCore import vtkOutputWindow, vtkStringArray  # noqa: E402
-from vtkmodules.vtkCommonDataModel import (vtkDataObject, vtkDataSet, vtkMultiBlockDataSet,  # noqa: E402
-                                           vtkPolyData, vtkSelection, vtkTable)
+from vtkmodules.vtkCommonCore import vtkOutputWindow  # noqa: E402
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkPolyData, vtkSelection, vtkTable  # noqa: E402
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline  # noqa: E402
 
 try:
@@ -56,6 +55,8 @@ except ImportError:  # plain VTK: the decorators only describe the proxies to Pa
 import sldv_core  # noqa: E402
 import sldv_vtk  # noqa: E402
 from sldv_core import Campaign, InputError, SLDVError  # noqa: E402
+from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
+from sldv_vtk.geometry import string_array  # noqa: E402
 from sldv_vtk.selection import selected_point_ids  # noqa: E402
 from sldv_vtk.tables import (add_field_arrays, pose_field_arrays, pose_from_field_data,  # noqa: E402
                              scanner_from_field_data, table_inputs, table_to_targets)
@@ -81,14 +82,6 @@ def report_error(algorithm: str, exc: BaseException) -> str:
 def _piece(out_info) -> int:
     info = out_info.GetInformationObject(0)
     return int(info.Get(SDDP.UPDATE_PIECE_NUMBER())) if info.Has(SDDP.UPDATE_PIECE_NUMBER()) else 0
-
-
-def _string_array(name: str, values) -> vtkStringArray:
-    arr = vtkStringArray()
-    arr.SetName(name)
-    for s in values:
-        arr.InsertNextValue(str(s))
-    return arr
 
 
 def _add_point_arrays(ds: vtkDataSet, arrays: dict) -> None:
@@ -123,7 +116,7 @@ class _SLDVAlgorithm(VTKPythonAlgorithmBase):
                 out = vtkDataObject.GetData(out_info, port)
                 if out is not None:
                     out.Initialize()
-                    out.GetFieldData().AddArray(_string_array("sldv_error", [self.last_error]))
+                    out.GetFieldData().AddArray(string_array("sldv_error", [self.last_error]))
         return 1
 
     def execute(self, in_info, out_info) -> None:
@@ -149,29 +142,6 @@ def _set_time_steps(out_info, times) -> None:
 
 
 # ---------------------------------------------------------------------------------------- campaign reader
-def head_point_arrays(campaign: Campaign, line: int) -> tuple[dict, list, list]:
-    """Per-placement arrays on the measurement points, for ``SLDVFusion``.
-
-    Returns ``(arrays, placement_ids, ldv_signs)``; arrays ``los_real_<id>``,
-    ``los_imag_<id>`` (the reading, mm/s, NaN where not measured) and
-    ``los_dir_<id>`` (unit vector from the point toward the head) of each
-    registered placement.
-    """
-    placements = [p for p in campaign.placements.values() if p.pose is not None]
-    values, inputs, _ = campaign.stack(placement_ids=[p.placement_id for p in placements])
-    arrays = {}
-    for j, pl in enumerate(placements):
-        have = np.isfinite(inputs[:, j]).all(axis=1) & np.isfinite(values[:, j, line])
-        e = np.tile([0.0, 0.0, 1.0], (len(values), 1))  # placeholder where not measured (fusion skips it)
-        if have.any():
-            e[have] = sldv_core.line_of_sight(pl.scanner, pl.pose, inputs[have, j])
-        v = np.where(have, values[:, j, line], np.nan)
-        arrays[f"los_real_{pl.placement_id}"] = v.real
-        arrays[f"los_imag_{pl.placement_id}"] = v.imag
-        arrays[f"los_dir_{pl.placement_id}"] = e
-    return arrays, [p.placement_id for p in placements], [p.ldv_sign for p in placements]
-
-
 @smproxy.reader(name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv",
                 file_description="SLDV campaign files")
 @smproperty.xml('<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
@@ -183,7 +153,7 @@ class SLDVCampaignReader(_SLDVAlgorithm):
     the line, which is how Animate Modes steps through them. The points carry
     ``sldv_vtk.fusion_point_arrays`` of that line, ``ods_displacement`` at
     ``Phase`` (for Warp By Vector) and the per-placement readings of
-    :func:`head_point_arrays`; field data ``frequency_hz`` and ``line``.
+    ``sldv_vtk.readings.placement_readings``; field data ``frequency_hz`` and ``line``.
     """
 
     name = "SLDVCampaignReader"
@@ -254,8 +224,6 @@ class SLDVCampaignReader(_SLDVAlgorithm):
 
     def execute(self, in_info, out_info):
         outputs = [vtkDataObject.GetData(out_info, port) for port in range(4)]
-        if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign
-            return
         campaign, fusion, freq = self._load()
         line = _line_for_time(out_info, freq)
         fused = not isinstance(fusion, str)
@@ -267,13 +235,16 @@ class SLDVCampaignReader(_SLDVAlgorithm):
         if not fused:
             report_error(self.name, InputError(f"{self._filename}: showing geometry only: {fusion}"))
         elif points.GetNumberOfPoints():
-            arrays, pids, signs = head_point_arrays(campaign, line)
+            arrays, pids, signs = placement_readings(campaign, line)
             _add_point_arrays(points, arrays)
-            points.GetFieldData().AddArray(_string_array("placement_id", pids))
+            points.GetFieldData().AddArray(string_array("placement_id", pids))
             add_field_arrays(points.GetFieldData(), {"ldv_sign": np.array(signs, dtype=np.int32),
                                                      "frequency_hz": np.array([freq[line]]),
                                                      "line": np.array([line], dtype=np.int32)})
-        points.GetFieldData().AddArray(_string_array("campaign", [campaign.name]))
+        points.GetFieldData().AddArray(string_array("campaign", [campaign.name]))
+        if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
+            for out in outputs:
+                out.ShallowCopy(empty_like(out))
 
 
 # ---------------------------------------------------------------------------------------- UFF reader
@@ -571,7 +542,7 @@ class SLDVFusion(_SLDVAlgorithm):
     Input: points carrying, per placement ``<id>``, ``los_real_<id>``,
     ``los_imag_<id>`` (mm/s, NaN where not measured) and ``los_dir_<id>`` (unit
     vector toward the head), with the field arrays ``placement_id`` and
-    ``ldv_sign``, as the Points output of ``SLDVCampaignReader`` has them.
+    ``ldv_sign``: ``sldv_vtk.readings``, as the campaign reader's Points have them.
     Output: the points with ``sldv_vtk.fusion_point_arrays`` (velocity,
     magnitude, condition, ``uncertainty_95`` when ``LDVSigma`` > 0...) and
     ``ods_displacement`` at ``Phase``.
@@ -608,22 +579,11 @@ class SLDVFusion(_SLDVAlgorithm):
         inp = vtkPolyData.GetData(in_info[0], 0)
         out = vtkPolyData.GetData(out_info)
         if _piece(out_info) > 0 and inp.GetNumberOfPoints() == 0:
+            out.ShallowCopy(inp)  # an empty piece under MPI: the same arrays as rank 0, with no rows
+            _add_point_arrays(out, empty_fusion_arrays())
             return
-        ids_arr = inp.GetFieldData().GetAbstractArray("placement_id")
-        if ids_arr is None:
-            raise InputError("the input has no field array 'placement_id': give it the Points output of "
-                             "SLDVCampaignReader")
-        pids = [ids_arr.GetValue(i) for i in range(ids_arr.GetNumberOfValues())]
-        sign_arr = inp.GetFieldData().GetArray("ldv_sign")
-        signs = [1] * len(pids) if sign_arr is None else nps.vtk_to_numpy(sign_arr).astype(int).tolist()
-        e, v = [], []
-        for pid in pids:
-            re_, im_, d = (_point_array(inp, f"los_{k}_{pid}") for k in ("real", "imag", "dir"))
-            if re_ is None or im_ is None or d is None:
-                raise InputError(f"the input lacks los_real_{pid}, los_imag_{pid} or los_dir_{pid}")
-            e.append(d)
-            v.append(re_ + 1j * im_)
-        fusion = sldv_core.fuse(np.stack(e, axis=1), np.stack(v, axis=1),
+        e, v, signs = readings_from_points(inp)
+        fusion = sldv_core.fuse(e, v,
                                 v_sigma=self._ldv_sigma if self._ldv_sigma > 0 else None,
                                 max_condition=self._max_condition, sign=signs)
         out.ShallowCopy(inp)

@@ -13,12 +13,15 @@ examples:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
-from sldv_core import InputError
+from sldv_core import InputError, atomic_file
 
 NAME = "render"
 HELP = "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)"
@@ -50,18 +53,31 @@ def window_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+@contextlib.contextmanager
+def _offline_trame():
+    """Keep trame's VTK-wasm module (installed with trame-pyvista) off the network.
+
+    The exported page embeds vtk.js and needs no wasm, but trame_vtklocal starts downloading its wasm files
+    when its module loads, and offline that ends in an asyncio traceback at exit. Pointing it at an empty
+    local folder (its documented override) makes it copy nothing instead; its note about it is dropped.
+    """
+    with tempfile.TemporaryDirectory(prefix="sldv-no-wasm-") as empty:
+        old = os.environ.get("VTK_WASM_DIR_OVERRIDE")
+        os.environ["VTK_WASM_DIR_OVERRIDE"] = empty
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):
+                yield
+        finally:
+            if old is None:
+                os.environ.pop("VTK_WASM_DIR_OVERRIDE", None)
+            else:
+                os.environ["VTK_WASM_DIR_OVERRIDE"] = old
+
+
 def export_html(plotter, path: Path) -> Path:
     """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
-    from .scene import temporary_beside
-
-    tmp = temporary_beside(path, ".html")
-    try:
-        plotter.trame.export_html(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_file(path, suffix=".html") as tmp, _offline_trame():
+        plotter.trame.export_html(str(tmp))
     return path
 
 
