@@ -39,6 +39,10 @@ def run(args) -> int:
     from ._campaign_files import open_campaign
 
     pids = None if args.placements is None else [p.strip() for p in args.placements.split(",") if p.strip()]
+    if pids == []:  # else the store would say "the campaign has 0", which it has not
+        from ..exceptions import InputError
+
+        raise InputError(f"--placements names no placement; got {args.placements!r} (give e.g. P1,P2,P3)")
     with open_campaign(args.campaign) as camp:
         res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads, max_condition=args.max_condition,
                             v_sigma=args.ldv_sigma, lines_per_block=args.lines_per_block, store=True,

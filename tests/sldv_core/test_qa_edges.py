@@ -45,3 +45,16 @@ def test_an_error_naming_a_file_with_a_line_break_stays_one_line(tmp_path, monke
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 1
     assert capsys.readouterr().err == message
+
+
+@pytest.mark.parametrize("value", ["", ",", " , ,"])
+def test_fuse_with_an_empty_placement_list_says_so(tmp_path, monkeypatch, capsys, value):
+    from sldv_core.cli import main
+    from sldv_core.cli.demo import run_demo
+
+    run_demo(tmp_path, n_points=6, picture=False)
+    before = (tmp_path / "campaign.sldv").read_bytes()
+    assert main(["fuse", str(tmp_path / "campaign.sldv"), "--placements", value]) == 1
+    assert capsys.readouterr().err == (
+        f"sldv fuse: error: --placements names no placement; got {value!r} (give e.g. P1,P2,P3)\n")
+    assert (tmp_path / "campaign.sldv").read_bytes() == before
