@@ -249,7 +249,7 @@ class FileFusionBackend:
         gen = self.gen
         rows = []
         for name, arr in arrays.items():
-            blob = store.encode_array(arr)
+            blob = store.encode_array_buffer(arr)
             rows.append((gen, name, sl.start, sl.stop, blob, _array_crc(gen, name, sl.start, sl.stop, blob)))
         self._write(lambda conn: conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows))
 

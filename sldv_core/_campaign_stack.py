@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import sqlite3
+import zlib
 
 import numpy as np
 
@@ -104,17 +105,20 @@ class _FileStack:
 
     def head_pass(self, values, a: int, lo: int, hi: int, width: int, *, first: bool) -> None:
         """Fill ``values[..., lo-a:hi-a]`` from the rows' heads (chunk 0); the first pass also indexes and checks."""
-        rows = self.conn.execute(f"SELECT {store.STREAM_COLUMNS} FROM measurements "
+        rows = self.conn.execute(f"SELECT {store.STREAM_COLUMNS}, {store.STREAM_CRC_TEXT} FROM measurements "
                                  f"WHERE placement_id IN ({self.marks})", self.pids)
-        row, col, crc = self.row, self.col, store.value_crc
+        row, col, crc32, where = self.row, self.col, zlib.crc32, self.where
         placed = 0
         while True:
             batch = rows.fetchmany(_FETCH_ROWS)
             if not batch:
                 return placed
             ii, jj, heads, with_inputs, ibs = [], [], [], [], []
-            for seq, pid, ptid, kind, code, n, axis_id, ib, head, c in batch:
-                if c != crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
+            for seq, pid, ptid, kind, code, n, axis_id, ib, head, c, text in batch:
+                # The row's value CRC (store.value_crc) from the text SQLite formatted: every field is checked.
+                h = crc32(text.encode("utf-8", "surrogatepass"))
+                if c != crc32(head, h if ib is None else crc32(ib, h)) and \
+                        c != store.value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
                     raise store.bad_crc(self.source, f"measurement of point {ptid!r} from placement {pid!r}")
                 i = row.get(ptid)
                 if i is None:
@@ -131,11 +135,11 @@ class _FileStack:
                     if code != "c16":
                         raise FileFormatError(f"{self.source}: damaged campaign file: measurement of point "
                                               f"{ptid!r} from placement {pid!r} is a spectrum of type {code!r}")
-                    self.where[seq] = (i, col[pid])
+                    where[seq] = (i, col[pid])
                     if ib is not None:
                         with_inputs.append(len(ii))
                         ibs.append(ib)
-                elif seq not in self.where:
+                elif seq not in where:
                     continue  # appended since the first pass
                 ii.append(i)
                 jj.append(col[pid])
@@ -151,18 +155,20 @@ class _FileStack:
 
     def chunk_pass(self, values, k: int, a: int, lo: int, hi: int, width: int) -> int:
         """Fill ``values[..., lo-a:hi-a]`` from stored chunk ``k``; returns how many rows it placed."""
-        rows = self.conn.execute("SELECT seq, data, crc FROM measurement_chunks WHERE chunk = ?", (k,))
-        where, placed = self.where, 0
+        rows = self.conn.execute(f"SELECT seq, data, crc, {store.CHUNK_CRC_TEXT} FROM measurement_chunks "
+                                 "WHERE chunk = ?", (k,))
+        where, placed, crc32 = self.where, 0, zlib.crc32
         while True:
             batch = rows.fetchmany(_FETCH_ROWS)
             if not batch:
                 return placed
             ii, jj, blobs = [], [], []
-            for seq, data, c in batch:
+            for seq, data, c, text in batch:
                 ij = where.get(seq)
                 if ij is None:
                     continue  # another placement's chunk, or a row appended since the first pass
-                if c != store.record_crc(f"{seq}|{k}", data):
+                # store.record_crc(f"{seq}|{k}", data), its prefix formatted by SQLite
+                if c != crc32(data, crc32(text.encode())) and c != store.record_crc(f"{seq}|{k}", data):
                     raise store.bad_crc(self.source, f"a value chunk of measurement {seq} "
                                                      f"(lines from {k * store.CHUNK_LINES})")
                 ii.append(ij[0])

@@ -111,12 +111,52 @@ def row_crc(seq, vcrc: int, doc: str, rb) -> int:
     return c if rb is None else zlib.crc32(rb, c)
 
 
+_NPY_HEADERS: dict = {}  # (dtype, shape) -> the .npy header np.save would write for it
+
+
+def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
+    key = (dtype.str, shape)
+    head = _NPY_HEADERS.get(key)
+    if head is None:
+        if len(_NPY_HEADERS) > 256:
+            _NPY_HEADERS.clear()
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(dtype),
+                                                   "fortran_order": False, "shape": shape})
+        head = _NPY_HEADERS[key] = buf.getvalue()
+    return head
+
+
 def encode_array(a) -> bytes | None:
+    """The ``.npy`` bytes of an array, exactly what ``np.save`` writes for a C-ordered one (hashable)."""
     if a is None:
         return None
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(a), allow_pickle=False)
-    return buf.getvalue()
+    arr = np.asarray(a)
+    if not _plain(arr):
+        buf = io.BytesIO()
+        np.save(buf, arr, allow_pickle=False)
+        return buf.getvalue()
+    return _npy_header(arr.dtype, arr.shape) + np.ascontiguousarray(arr).tobytes()
+
+
+def encode_array_buffer(a) -> bytearray | bytes:
+    """:func:`encode_array` for big arrays: the values are copied once, straight into the blob.
+
+    np.save would copy them two or three times (768 MB of fused velocity per
+    ``sldv fuse`` of 10 000 x 3 x 1600 lines); the blob is the same ``.npy``.
+    """
+    arr = np.asarray(a)
+    if not _plain(arr):
+        return encode_array(arr)
+    head = _npy_header(arr.dtype, arr.shape)
+    out = bytearray(len(head) + arr.nbytes)
+    out[:len(head)] = head
+    np.frombuffer(out, arr.dtype, count=arr.size, offset=len(head)).reshape(arr.shape)[...] = arr
+    return out
+
+
+def _plain(arr: np.ndarray) -> bool:
+    return arr.dtype.kind in "biufc" and arr.dtype.fields is None and arr.dtype.subdtype is None
 
 
 def decode_array(blob, what: str, source: str):
@@ -292,6 +332,14 @@ INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?
 MEASUREMENT_COLUMNS = ("seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, "
                        "value_crc, crc")
 STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
+# What :func:`value_crc` and :func:`record_crc` hash before the blobs, formatted by SQLite (in C) from the
+# stored fields, so that a streamed pass hashes each row with two or three zlib calls and no Python
+# formatting. SQLite's length() stops at a NUL character, so a mismatch is re-checked with the Python
+# definition before the row is called damaged (ids with a NUL stay readable).
+STREAM_CRC_TEXT = ("printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
+                   "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
+                   "ifnull(length(inputs), -1), length(head))")
+CHUNK_CRC_TEXT = "printf('%d|%d|B%d:', seq, chunk, length(data))"
 
 
 def delete_measurement(conn, seq: int) -> None:

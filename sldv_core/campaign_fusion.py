@@ -274,8 +274,6 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     empty velocity fields where the point was not fused. Numbers are written
     with 17 significant digits (they read back exactly).
     """
-    import io
-
     vel = ods_at_campaign_points(campaign, fusion)
     n, _, n_lines = vel.shape
     freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(n_lines, dtype=float)
@@ -298,10 +296,12 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     table = np.concatenate([np.repeat(np.asarray(campaign.points, dtype=float), n_lines, axis=0),
                             np.tile(freq, n)[:, None], comps.reshape(n * n_lines, 6),
                             np.repeat(per_point, n_lines, axis=0)], axis=1)
-    buf = io.StringIO()
-    np.savetxt(buf, table, fmt=["%.17g"] * 14 + ["%d", "%d"], delimiter=",")
+    # One %-format over all the rows at once (in C), not np.savetxt's Python loop over rows.
+    row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
+    # (n_heads and fused, the last two, are whole numbers and never NaN: "%d" takes them as floats.)
+    text = "\n".join([row_fmt] * len(table)) % tuple(table.ravel().tolist())
     # A NaN means "no value": an empty field (numbers never contain "nan").
-    body = buf.getvalue().replace("nan", "").splitlines()
+    body = text.replace("nan", "").splitlines()
     lines = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
     names = [p for p in ids for _ in range(n_lines)]
     lines += [f"{p},{row}" for p, row in zip(names, body)]
