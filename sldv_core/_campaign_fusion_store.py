@@ -25,6 +25,8 @@ from .exceptions import FileFormatError, InputError, ReadOnlyCampaignError
 
 __all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
 
+PIECE_BYTES = 8 << 20  # a stored row of a fused array holds at most this many bytes (whole lines)
+
 
 def _array(value, what: str) -> np.ndarray:
     try:
@@ -246,12 +248,23 @@ class FileFusionBackend:
         self.gen = self._write(action)
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
+        """One transaction per block (a durable commit is an fsync), stored as rows of at most
+        PIECE_BYTES each, encoded one at a time: the transient copy stays small whatever the block."""
         gen = self.gen
-        rows = []
-        for name, arr in arrays.items():
-            blob = store.encode_array_buffer(arr)
-            rows.append((gen, name, sl.start, sl.stop, blob, _array_crc(gen, name, sl.start, sl.stop, blob)))
-        self._write(lambda conn: conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows))
+
+        def action(conn):
+            for name, arr in arrays.items():
+                per_line = max(1, arr.nbytes // max(1, arr.shape[-1]))
+                step = max(1, PIECE_BYTES // per_line)
+                for a in range(0, arr.shape[-1], step):
+                    b = min(a + step, arr.shape[-1])
+                    line0, line1 = sl.start + a, sl.start + b
+                    blob = store.encode_array_buffer(arr[..., a:b])
+                    conn.execute("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)",
+                                 (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
+                    del blob
+
+        self._write(action)
 
     def commit(self, writer, names) -> None:
         gen = self.gen

@@ -21,7 +21,7 @@ from .exceptions import FileFormatError, InputError
 
 __all__ = ["StackBlock", "StackAccess"]
 
-_FETCH_ROWS = 4096  # rows decoded together: bounds the transient bytes to a few MB per chunk
+_FETCH_ROWS = 1024  # rows decoded together: bounds the transient bytes to a few MB per chunk
 
 
 @dataclass(frozen=True)
@@ -240,7 +240,11 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
             missing = np.nonzero(~present)
             st.inputs.flags.writeable = False
         values[missing] = np.nan
-        yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, st.inputs)
+        block, values = StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, st.inputs), None
+        # Hold no reference while suspended: once the caller drops the block, its values are freed
+        # before the next block is allocated (one block alive, not two).
+        yield block
+        del block
 
 
 class StackAccess:

@@ -36,6 +36,7 @@ CHUNK_LINES = 256  # frequency lines (or samples) per stored chunk of a measurem
 BUSY_TIMEOUT_S = 10.0  # SQLite waits this long for another writer's lock...
 WRITE_ATTEMPTS = 3  # ...this many times, before CampaignLockedError
 _MAGIC = b"SQLite format 3\x00"
+PAGE_SIZE = 65536  # bytes per SQLite page of a new file (see init_schema)
 
 SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL, crc INTEGER NOT NULL);
@@ -263,6 +264,11 @@ def run_write(conn: sqlite3.Connection, source: str, action):
 
 
 def init_schema(conn: sqlite3.Connection) -> None:
+    # 64 KiB pages (the largest SQLite has): a stored chunk (256 complex lines, 4 KiB) then fits in a page
+    # with others instead of spilling into an overflow page, and a big fused block is a chain of 16x fewer
+    # pages, so streaming, writing and deleting the old result touch 16x fewer pages. Set before the first
+    # table; any SQLite reads any page size, so the format is unchanged.
+    conn.execute(f"PRAGMA page_size={PAGE_SIZE}")
     conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
     conn.execute(f"PRAGMA user_version={FORMAT_VERSION}")
     conn.executescript(SCHEMA)

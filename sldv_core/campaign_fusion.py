@@ -19,8 +19,6 @@ from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_dire
 
 __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
 
-# Lines of fused velocity handed to the store per write (bounds the store's encoded copy).
-_WRITE_LINES = 64
 
 
 def _blocks(campaign, pids: list, lines_per_block: int):
@@ -180,10 +178,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         if velocity is not None:
             velocity[:, :, sl] = vel
         if writer is not None:
-            # In pieces: the encoded copy the store makes of each piece stays small.
-            for a in range(0, n_block, _WRITE_LINES):
-                b = min(a + _WRITE_LINES, n_block)
-                writer.write_block(slice(sl.start + a, sl.start + b), {"velocity": vel[:, :, a:b]})
+            writer.write_block(slice(sl.start, sl.start + n_block), {"velocity": vel})  # stored in small pieces
         del vel
         done += n_block
         if progress is not None:
