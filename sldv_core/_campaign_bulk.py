@@ -200,15 +200,10 @@ class MeasurementAccess:
             axis_id = None if blob is None else self._axis_id(conn, blob)
             seq0 = store.next_seq(conn, "measurements")
             for a in range(0, len(pts), _ROWS_PER_INSERT):
-                rows, chunks = [], []
-                for i in range(a, min(a + _ROWS_PER_INSERT, len(pts))):
-                    row, ch = store.measurement_rows(
-                        seq0 + i, pid, pts[i], kind, code, n_lines, axis_id,
-                        None if ib is None else ib[16 * i:16 * i + 16], doc, raw[width * i:width * (i + 1)],
-                        None if ref is None else store.encode_array(ref[i]))
-                    rows.append(row)
-                    chunks.extend(ch)
-                _insert(conn, rows, chunks)
+                b = min(a + _ROWS_PER_INSERT, len(pts))
+                refs = None if ref is None else [store.encode_array(ref[i]) for i in range(a, b)]
+                _insert(conn, *store.bulk_measurement_rows(seq0, pid, pts, kind, code, n_lines, axis_id, ib, doc,
+                                                           raw, refs, a, b))
             return axis_id
 
         axis_id = self._write(action)

@@ -332,6 +332,47 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
     return row, chunks
 
 
+def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int, axis_id, ib, doc: str,
+                          raw: bytes, refs, start: int, stop: int):
+    """:func:`measurement_rows` of points ``pts[start:stop]`` of one bulk append, with the same CRCs.
+
+    ``ib`` holds every point's inputs (16 bytes each) or is None, ``raw`` every
+    point's values, ``refs`` the encoded references of ``start..stop-1`` or None. The fields
+    shared by all the rows are formatted (and their CRC text encoded) once,
+    not once per row: a bulk append of 100 000 single-line spectra is
+    dominated by this loop.
+    """
+    width = n * DTYPES[code].itemsize
+    step = CHUNK_LINES * DTYPES[code].itemsize
+    hlen = min(width, step)
+    # value_crc's text is f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|{ilen}|{hlen}"
+    mid = f"|{len(pid)}:{pid}|"
+    tail = f"|{kind}|{code}|{n}|{axis_id}|{-1 if ib is None else 16}|{hlen}"
+    doc_crc_text = f"|{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
+    crc32 = zlib.crc32
+    rows, chunks = [], []
+    for i in range(start, stop):
+        seq, ptid = seq0 + i, pts[i]
+        at = width * i
+        head = raw[at:at + hlen]
+        c = crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
+        b_in = None
+        if ib is not None:
+            b_in = ib[16 * i:16 * i + 16]
+            c = crc32(b_in, c)
+        vc = crc32(head, c)
+        rb = None if refs is None else refs[i - start]
+        # row_crc(seq, vc, doc, rb), its shared middle encoded once
+        rc = crc32(b"-1" if rb is None else str(len(rb)).encode(), crc32(doc_crc_text, crc32(f"{seq}|{vc}".encode())))
+        if rb is not None:
+            rc = crc32(rb, rc)
+        rows.append((seq, pid, ptid, kind, code, n, axis_id, b_in, doc, head, rb, vc, rc))
+        for k in range(1, -(-n // CHUNK_LINES)):
+            data = raw[at + k * step:at + min(width, (k + 1) * step)]
+            chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    return rows, chunks
+
+
 INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
                       "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
 INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
