@@ -6,6 +6,7 @@ needs it fails, never skips, when it is missing.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -46,16 +47,22 @@ def json_line(proc: subprocess.CompletedProcess) -> dict:
 def run_checks():
     """``run_checks(check, *args, tool="pvbatch")`` runs pv_plugin_checks.py; returns (json, process).
 
-    Checks that select points need a render view, hence an X display: those run under ``xvfb-run``.
+    Checks that select points need a render view, hence an X display: they get an Xvfb of their own.
     """
 
     def run(check: str, *args, tool: str = "pvbatch"):
-        display = "selection" in check
-        require(tool, *(["xvfb-run"] if display else []))
+        require(tool)
         cmd = [tool, str(HERE / "pv_plugin_checks.py"), str(PLUGIN), check, *map(str, args)]
-        if display:
-            cmd = XVFB_RUN + cmd
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=paraview_env())
+        for attempt in range(3):
+            with contextlib.ExitStack() as stack:
+                env = paraview_env()
+                if "selection" in check:
+                    env["DISPLAY"] = stack.enter_context(own_xvfb())
+                proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+            # On this shared machine an X connection now and then fails as the window is made (ParaView
+            # aborts in vtkXOpenGLRenderWindow::CreateAWindow): that is the X server, not the plugin.
+            if not (proc.returncode == -6 and "CreateAWindow" in proc.stderr):
+                break
         assert proc.returncode == 0, f"{tool} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
         return json_line(proc), proc
 
@@ -84,3 +91,53 @@ def plain_csv(tmp_path, data_dir):
         return path
 
     return make
+
+
+class _Tools:
+    """Helpers for the test modules (importable conftest modules are not available with importlib mode)."""
+
+    root = ROOT
+    plugin = PLUGIN
+    xvfb_run = XVFB_RUN
+    require = staticmethod(require)
+    env = staticmethod(paraview_env)
+    json_line = staticmethod(json_line)
+
+
+@pytest.fixture
+def pv_tools():
+    return _Tools
+
+
+@contextlib.contextmanager
+def own_xvfb():
+    """An Xvfb server of our own on a free display number (Xvfb picks it: -displayfd); yields ':N'.
+
+    Safer than ``xvfb-run -a`` when other test runs start X servers at the same time: two of those can
+    pick the same free number, and the loser's ParaView aborts.
+    """
+    require("Xvfb")
+    read_fd, write_fd = os.pipe()
+    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+                            pass_fds=[write_fd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    os.close(write_fd)
+    number = b""
+    with os.fdopen(read_fd, "rb") as pipe:
+        while not number.endswith(b"\n"):
+            chunk = pipe.read(1)
+            if not chunk:
+                break
+            number += chunk
+    try:
+        if not number.strip():
+            pytest.fail("Xvfb did not start")
+        yield f":{int(number)}"
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+
+
+@pytest.fixture
+def xvfb_display():
+    with own_xvfb() as display:
+        yield display
