@@ -201,7 +201,10 @@ class _FileStack:
             raise FileFormatError(f"{self.source}: damaged campaign file: a value chunk (lines from {c0}) has "
                                   "the wrong length")
         chunk = np.frombuffer(data, "<c16").reshape(len(blobs), width)
-        values[np.array(ii, dtype=np.intp), np.array(jj, dtype=np.intp), lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
+        # One flat row index (point * n_placements + placement): numpy's fastest advanced assignment.
+        flat = values.reshape(-1, values.shape[2])
+        rows = np.array(ii, dtype=np.intp) * values.shape[1] + np.array(jj, dtype=np.intp)
+        flat[rows, lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
 
 
 def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_points):

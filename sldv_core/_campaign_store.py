@@ -370,6 +370,10 @@ def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int
         for k in range(1, -(-n // CHUNK_LINES)):
             data = raw[at + k * step:at + min(width, (k + 1) * step)]
             chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    # Inserted chunk by chunk (all the rows' chunk 1, then chunk 2...): SQLite lays rows out in insertion
+    # order, so a streamed pass, which reads one chunk number of every measurement, reads adjacent pages
+    # instead of every page of the file once per chunk number.
+    chunks.sort(key=lambda ch: ch[1])
     return rows, chunks
 
 

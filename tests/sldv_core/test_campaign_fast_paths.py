@@ -46,7 +46,7 @@ def test_bulk_rows_are_the_single_rows_with_the_same_crcs(pid, pts, n, code, wit
     got_rows, got_chunks = store.bulk_measurement_rows(seq0, pid, pts, "spectrum", code, n, axis_id, ib, doc, raw,
                                                        None if refs is None else refs[start:], start, len(pts))
     assert got_rows == want_rows[start:]
-    assert got_chunks == [c for c in want_chunks if c[0] >= seq0 + start]
+    assert got_chunks == sorted([c for c in want_chunks if c[0] >= seq0 + start], key=lambda c: c[1])
     for r in got_rows:  # and they pass the checks the readers make
         assert store.check_measurement_row(r, "f")
 
