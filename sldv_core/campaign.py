@@ -148,9 +148,16 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
                 raise FileFormatError(
                     f"{source}: campaign file format version 1 can only be loaded; upgrade it to version "
                     f"{FORMAT_VERSION} with Campaign.load(path).save(path) to open it for appending or streaming")
-            self._fill_head(conn, source)
-            store.check_references(conn, source, self._point_index, self.placements)
-            self._check_fusion(fstore.read_file_fusion(conn, source), source)
+            # One read transaction: the head and the references are checked on the same snapshot, not
+            # across a commit another process makes in between (a placement read as absent, then its rows).
+            conn.execute("BEGIN")
+            try:
+                self._fill_head(conn, source)
+                store.check_references(conn, source, self._point_index, self.placements)
+                self._check_fusion(fstore.read_file_fusion(conn, source), source)
+            finally:
+                if conn.in_transaction:
+                    conn.execute("COMMIT")
         except sqlite3.DatabaseError as exc:
             conn.close()
             raise store.sqlite_error(source, exc) from None
@@ -163,12 +170,15 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
                               f"{source}: read-only: this user may not write the campaign file (or its folder)")
 
     def _fill_head(self, conn, source: str) -> None:
-        conn.execute("BEGIN")  # one consistent snapshot of what opening reads
+        own = not conn.in_transaction  # opening holds one read transaction over this and its checks
+        if own:
+            conn.execute("BEGIN")  # one consistent snapshot of what opening reads
         try:
             self._data_version = conn.execute("PRAGMA data_version").fetchone()[0]
             raw = store.read_head(conn, source)
         finally:
-            conn.execute("COMMIT")
+            if own:
+                conn.execute("COMMIT")
         try:
             m = raw["meta"]
             self.name, self.description = m.get("name", ""), m.get("description", "")
