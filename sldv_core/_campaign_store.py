@@ -36,6 +36,7 @@ CHUNK_LINES = 256  # frequency lines (or samples) per stored chunk of a measurem
 BUSY_TIMEOUT_S = 10.0  # SQLite waits this long for another writer's lock...
 WRITE_ATTEMPTS = 3  # ...this many times, before CampaignLockedError
 _MAGIC = b"SQLite format 3\x00"
+PAGE_SIZE = 65536  # bytes per SQLite page of a new file (see init_schema)
 
 SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL, crc INTEGER NOT NULL);
@@ -111,12 +112,52 @@ def row_crc(seq, vcrc: int, doc: str, rb) -> int:
     return c if rb is None else zlib.crc32(rb, c)
 
 
+_NPY_HEADERS: dict = {}  # (dtype, shape) -> the .npy header np.save would write for it
+
+
+def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
+    key = (dtype.str, shape)
+    head = _NPY_HEADERS.get(key)
+    if head is None:
+        if len(_NPY_HEADERS) > 256:
+            _NPY_HEADERS.clear()
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(dtype),
+                                                   "fortran_order": False, "shape": shape})
+        head = _NPY_HEADERS[key] = buf.getvalue()
+    return head
+
+
 def encode_array(a) -> bytes | None:
+    """The ``.npy`` bytes of an array, exactly what ``np.save`` writes for a C-ordered one (hashable)."""
     if a is None:
         return None
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(a), allow_pickle=False)
-    return buf.getvalue()
+    arr = np.asarray(a)
+    if not _plain(arr):
+        buf = io.BytesIO()
+        np.save(buf, arr, allow_pickle=False)
+        return buf.getvalue()
+    return _npy_header(arr.dtype, arr.shape) + np.ascontiguousarray(arr).tobytes()
+
+
+def encode_array_buffer(a) -> bytearray | bytes:
+    """:func:`encode_array` for big arrays: the values are copied once, straight into the blob.
+
+    np.save would copy them two or three times (768 MB of fused velocity per
+    ``sldv fuse`` of 10 000 x 3 x 1600 lines); the blob is the same ``.npy``.
+    """
+    arr = np.asarray(a)
+    if not _plain(arr):
+        return encode_array(arr)
+    head = _npy_header(arr.dtype, arr.shape)
+    out = bytearray(len(head) + arr.nbytes)
+    out[:len(head)] = head
+    np.frombuffer(out, arr.dtype, count=arr.size, offset=len(head)).reshape(arr.shape)[...] = arr
+    return out
+
+
+def _plain(arr: np.ndarray) -> bool:
+    return arr.dtype.kind in "biufc" and arr.dtype.fields is None and arr.dtype.subdtype is None
 
 
 def decode_array(blob, what: str, source: str):
@@ -223,6 +264,11 @@ def run_write(conn: sqlite3.Connection, source: str, action):
 
 
 def init_schema(conn: sqlite3.Connection) -> None:
+    # 64 KiB pages (the largest SQLite has): a stored chunk (256 complex lines, 4 KiB) then fits in a page
+    # with others instead of spilling into an overflow page, and a big fused block is a chain of 16x fewer
+    # pages, so streaming, writing and deleting the old result touch 16x fewer pages. Set before the first
+    # table; any SQLite reads any page size, so the format is unchanged.
+    conn.execute(f"PRAGMA page_size={PAGE_SIZE}")
     conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
     conn.execute(f"PRAGMA user_version={FORMAT_VERSION}")
     conn.executescript(SCHEMA)
@@ -286,12 +332,65 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
     return row, chunks
 
 
+def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int, axis_id, ib, doc: str,
+                          raw: bytes, refs, start: int, stop: int):
+    """:func:`measurement_rows` of points ``pts[start:stop]`` of one bulk append, with the same CRCs.
+
+    ``ib`` holds every point's inputs (16 bytes each) or is None, ``raw`` every
+    point's values, ``refs`` the encoded references of ``start..stop-1`` or None. The fields
+    shared by all the rows are formatted (and their CRC text encoded) once,
+    not once per row: a bulk append of 100 000 single-line spectra is
+    dominated by this loop.
+    """
+    width = n * DTYPES[code].itemsize
+    step = CHUNK_LINES * DTYPES[code].itemsize
+    hlen = min(width, step)
+    # value_crc's text is f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|{ilen}|{hlen}"
+    mid = f"|{len(pid)}:{pid}|"
+    tail = f"|{kind}|{code}|{n}|{axis_id}|{-1 if ib is None else 16}|{hlen}"
+    doc_crc_text = f"|{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
+    crc32 = zlib.crc32
+    rows, chunks = [], []
+    for i in range(start, stop):
+        seq, ptid = seq0 + i, pts[i]
+        at = width * i
+        head = raw[at:at + hlen]
+        c = crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
+        b_in = None
+        if ib is not None:
+            b_in = ib[16 * i:16 * i + 16]
+            c = crc32(b_in, c)
+        vc = crc32(head, c)
+        rb = None if refs is None else refs[i - start]
+        # row_crc(seq, vc, doc, rb), its shared middle encoded once
+        rc = crc32(b"-1" if rb is None else str(len(rb)).encode(), crc32(doc_crc_text, crc32(f"{seq}|{vc}".encode())))
+        if rb is not None:
+            rc = crc32(rb, rc)
+        rows.append((seq, pid, ptid, kind, code, n, axis_id, b_in, doc, head, rb, vc, rc))
+        for k in range(1, -(-n // CHUNK_LINES)):
+            data = raw[at + k * step:at + min(width, (k + 1) * step)]
+            chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    # Inserted chunk by chunk (all the rows' chunk 1, then chunk 2...): SQLite lays rows out in insertion
+    # order, so a streamed pass, which reads one chunk number of every measurement, reads adjacent pages
+    # instead of every page of the file once per chunk number.
+    chunks.sort(key=lambda ch: ch[1])
+    return rows, chunks
+
+
 INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
                       "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
 INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
 MEASUREMENT_COLUMNS = ("seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, "
                        "value_crc, crc")
 STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
+# What :func:`value_crc` and :func:`record_crc` hash before the blobs, formatted by SQLite (in C) from the
+# stored fields, so that a streamed pass hashes each row with two or three zlib calls and no Python
+# formatting. SQLite's length() stops at a NUL character, so a mismatch is re-checked with the Python
+# definition before the row is called damaged (ids with a NUL stay readable).
+STREAM_CRC_TEXT = ("printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
+                   "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
+                   "ifnull(length(inputs), -1), length(head))")
+CHUNK_CRC_TEXT = "printf('%d|%d|B%d:', seq, chunk, length(data))"
 
 
 def delete_measurement(conn, seq: int) -> None:

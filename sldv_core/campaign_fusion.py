@@ -19,8 +19,6 @@ from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_dire
 
 __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
 
-# Lines of fused velocity handed to the store per write (bounds the store's encoded copy).
-_WRITE_LINES = 64
 
 
 def _blocks(campaign, pids: list, lines_per_block: int):
@@ -180,10 +178,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         if velocity is not None:
             velocity[:, :, sl] = vel
         if writer is not None:
-            # In pieces: the encoded copy the store makes of each piece stays small.
-            for a in range(0, n_block, _WRITE_LINES):
-                b = min(a + _WRITE_LINES, n_block)
-                writer.write_block(slice(sl.start + a, sl.start + b), {"velocity": vel[:, :, a:b]})
+            writer.write_block(slice(sl.start, sl.start + n_block), {"velocity": vel})  # stored in small pieces
         del vel
         done += n_block
         if progress is not None:
@@ -274,8 +269,6 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     empty velocity fields where the point was not fused. Numbers are written
     with 17 significant digits (they read back exactly).
     """
-    import io
-
     vel = ods_at_campaign_points(campaign, fusion)
     n, _, n_lines = vel.shape
     freq = np.atleast_1d(fusion.frequency_hz) if fusion.frequency_hz is not None else np.arange(n_lines, dtype=float)
@@ -298,10 +291,12 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     table = np.concatenate([np.repeat(np.asarray(campaign.points, dtype=float), n_lines, axis=0),
                             np.tile(freq, n)[:, None], comps.reshape(n * n_lines, 6),
                             np.repeat(per_point, n_lines, axis=0)], axis=1)
-    buf = io.StringIO()
-    np.savetxt(buf, table, fmt=["%.17g"] * 14 + ["%d", "%d"], delimiter=",")
+    # One %-format over all the rows at once (in C), not np.savetxt's Python loop over rows.
+    row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
+    # (n_heads and fused, the last two, are whole numbers and never NaN: "%d" takes them as floats.)
+    text = "\n".join([row_fmt] * len(table)) % tuple(table.ravel().tolist())
     # A NaN means "no value": an empty field (numbers never contain "nan").
-    body = buf.getvalue().replace("nan", "").splitlines()
+    body = text.replace("nan", "").splitlines()
     lines = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
     names = [p for p in ids for _ in range(n_lines)]
     lines += [f"{p},{row}" for p, row in zip(names, body)]
