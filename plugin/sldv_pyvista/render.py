@@ -21,9 +21,10 @@ import pyvista as pv
 
 from sldv_core import InputError, ShapeMismatchError, TriangleMesh
 from sldv_core.pose import Pose  # noqa: F401  (docstring examples)
+from sldv_core.validation import as_points
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
-from .scene import (SCALAR_NAME, _as_points, camera_direction, ods_arrows, pose_glyphs, prefer_egl_without_display,
+from .scene import (SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, prefer_egl_without_display,
                     to_pyvista)
 
 __all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME"]
@@ -83,7 +84,7 @@ def render_ods(path, *, mesh, points, velocity, frequency_hz=None, heads=None, p
     path = Path(path)
     if path.suffix.lower() != ".png":
         raise InputError(f"render_ods writes PNG; the path must end in .png: {path}")
-    pts = _as_points(points, "points")
+    pts = as_points(points, "points")
     try:
         width, height = (int(x) for x in window_size)
     except (TypeError, ValueError):

@@ -15,6 +15,7 @@ import numpy as np
 import pyvista as pv
 
 from sldv_core import InputError, NonFiniteError, Pose, ShapeMismatchError, TriangleMesh, atomic_file  # noqa: F401 (Pose: doctests)
+from sldv_core.validation import as_points
 
 __all__ = ["to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "screenshot", "prefer_egl_without_display",
            "plain_text_backend", "write_text_atomic", "SCALAR_NAME", "MESH_COLOR", "HEAD_COLOR", "LINE_COLOR", "TEXT_COLOR",
@@ -32,21 +33,6 @@ HIDDEN_COLOR = (0.90, 0.10, 0.10)
 GRAZING_COLOR = (1.00, 0.55, 0.00)
 # Elevation of a true isometric view: atan(1 / sqrt(2)).
 ISO_ELEVATION_DEG = math.degrees(math.atan(1.0 / math.sqrt(2.0)))
-
-
-def _as_points(value, name: str) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{name} must be numeric: {exc}") from None
-    if arr.ndim == 1 and arr.shape == (3,):
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ShapeMismatchError(f"{name} must have shape (n, 3); got {arr.shape}")
-    if not np.isfinite(arr).all():
-        where = np.argwhere(~np.isfinite(arr))[0]
-        raise NonFiniteError(f"{name} contains NaN or infinity (first at index {tuple(int(i) for i in where)})")
-    return arr
 
 
 def _as_vector(value, name: str) -> np.ndarray:
@@ -136,7 +122,7 @@ def ods_arrows(points, velocity, *, phase_deg: float = 0.0, scale: float | None 
     >>> n, round(s, 6), round(float(arrows[SCALAR_NAME].max()), 6)
     (1, 2.0, 1.0)
     """
-    pts = _as_points(points, "points")
+    pts = as_points(points, "points")
     vel = _velocity(velocity, len(pts))
     snap = (vel * np.exp(1j * math.radians(float(phase_deg)))).real
     ok = np.isfinite(snap).all(axis=1)
