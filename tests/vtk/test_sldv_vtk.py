@@ -130,7 +130,7 @@ def test_head_glyph_axes_follow_the_pose(yaw, pitch, roll, t):
 
 
 def test_head_glyph_errors():
-    with pytest.raises(InputError, match="pose must have .rotation and .translation \(a Pose or PoseResult\); got tuple"):
+    with pytest.raises(InputError, match=r"pose must have .rotation and .translation \(a Pose or PoseResult\); got tuple"):
         head_polydata((np.eye(3), np.zeros(3)), size_mm=10)
     with pytest.raises(InputError, match="size_mm must be a positive number"):
         head_polydata(Pose(Rotation.identity(), [0, 0, 0]), size_mm=0)
