@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pyvista as pv
 
-from sldv_core import Campaign, FileFormatError, FusionResult, InputError
+from sldv_core import Campaign, FusionResult, InputError, read_geometry
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
 
@@ -251,12 +251,6 @@ def open_file(plotter, path) -> Viewer | None:
         return Viewer(plotter, Campaign.load(path))
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give a campaign or geometry file")
-    try:
-        mesh = pv.read(path)
-    except (ValueError, RuntimeError) as exc:  # pyvista's word for a file no reader takes: several lines, naming no reason
-        raise FileFormatError(f"{path}: not a campaign or geometry file pyvista can read "
-                              f"({' '.join(str(exc).split())[:120]})") from None
-    if mesh.n_points == 0:
-        raise FileFormatError(f"{path}: no points could be read (damaged, empty, or not a {path.suffix} file)")
-    show_geometry(plotter, mesh)
+    # The core's geometry reader: UFF/UNV and the mesh formats, VTK's own logging silenced, one-line errors.
+    show_geometry(plotter, read_geometry(path))
     return None

@@ -28,18 +28,15 @@ def files(tmp_path):
 
 
 @pytest.mark.parametrize("name, message", [
-    ("garbage.vtk", "sldv view: error: garbage.vtk: not a campaign or geometry file pyvista can read ("),
-    ("empty.stl", "sldv view: error: empty.stl: no points could be read (damaged, empty, or not a .stl file)"),
+    ("garbage.vtk", "sldv view: error: garbage.vtk: no points could be read (damaged, empty, or not a .vtk file)"),
+    ("empty.stl", "sldv view: error: empty.stl: the file is empty"),
     ("folder", "sldv view: error: folder: is a folder; give a campaign or geometry file"),
 ])
 def test_view_of_a_file_no_reader_takes_is_one_line(files, name, message):
     r = _run("view", name, "--off-screen", cwd=files)
     assert r.returncode == 1
-    last = r.stderr.splitlines()[-1]  # pyvista's VTK reader may log its own lines before it
-    assert last.startswith(message), r.stderr
-    if name == "folder":  # pyvista logs its VTK readers' complaints itself (reported, not fixed here)
-        assert len(r.stderr.splitlines()) == 1, r.stderr
-    assert "Traceback" not in r.stderr
+    # One line: geometry goes through the core's reader, which keeps VTK's own logging off stderr.
+    assert r.stderr.splitlines() == [message], r.stderr
 
 
 def test_view_of_an_unknown_placement_is_refused_even_without_a_controller(demo_campaign_path, tmp_path):
