@@ -6,8 +6,10 @@
    same 3x3 systems, and writing the same CSV bytes.
 2. 10 000 points x 3 placements x 1600 lines: ``fuse_campaign(store=True, keep_velocity=False)``
    (what ``sldv fuse`` runs) in a fresh process (target < 5 s, peak RSS < 500 MB, from
-   ``VmHWM``), beside a process that only streams ``iter_stack`` over the same file
-   and a raw SELECT of the stored bytes.
+   ``VmHWM``; the median of 3 runs, the first of which writes the file's first result and the
+   others replace it), beside the sum of its bounds measured in the same run: a raw SELECT of
+   the stored input, a batched solve of the same size and SQLite inserting the result's bytes
+   in one transaction. A process that only streams ``iter_stack`` is shown too.
 3. ``aim`` against a 1 000 000-triangle mesh at 1 000 points: the first call (builds the VTK
    locator), the second (the cached locator), and the locator build alone.
 
@@ -190,56 +192,93 @@ with Campaign.open(path) as c:
     if mode == "fuse":
         res = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=block)
         n = int(res.fused.sum())
-    else:  # the bound: stream the same blocks and touch every value, nothing else
+    else:  # streaming alone: the same blocks as fuse_campaign reads them, every value touched
         n = 0
-        for b in c.iter_stack(lines_per_block=block):
+        for b in c.iter_stack(lines_per_block=block, reuse=True):
             n += int(np.isfinite(b.values).sum())
 t = time.perf_counter() - t0
 print(t, before, hwm_mb(), n)
 """
 
+REPEATS = 3  # each timed step runs this many times (fresh processes); the median is printed
 
-def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
-    path = folder / "big.sldv"
-    print(f"big fusion: {n} points x 3 placements x {lines} lines (targets: < 5 s, peak RSS < 500 MB)", flush=True)
-    if not path.exists():
-        t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
-                                                   str(REPO)], check=True, env=ENV))
-        _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
+
+def _median(values) -> float:
+    return float(np.median(values))
+
+
+def _settled() -> None:
+    # Flush what earlier steps left dirty, so that a step is not charged for their writeback.
+    os.sync()
+
+
+def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float, float]:
+    """Lower bounds of one fusion, same run: a raw SELECT of the input, a batched solve, SQLite inserting the result."""
     conn = sqlite3.connect(path)
     t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
                                                                   "SELECT data FROM measurement_chunks")))
     conn.close()
-    # Storing the result is part of the job: SQLite inserting the same number of bytes (the fused
-    # velocity, complex128) in one transaction.
-    blob = np.random.default_rng(5).standard_normal(n * 3 * 256 * 2).tobytes()
-    n_blobs = -(-lines // 256)
+    rng = np.random.default_rng(5)
+    est, y = rng.standard_normal((n, 3, 3)), rng.standard_normal((n, 3, 2 * 256))
+    out = np.empty((n, 3, 2 * 256))
+    n_blocks = -(-lines // 256)
+    t_solve = min(_timed(lambda: [np.matmul(est, y, out=out) for _ in range(n_blocks)])[0] for _ in range(3))
+    # The result's bytes (the fused velocity, complex128), inserted in one transaction into a file
+    # with the campaign's page size, as 8 MB rows.
+    piece = rng.standard_normal((8 << 20) // 8).tobytes()
+    n_rows = -(-n * 3 * lines * 16 // len(piece))
 
     def raw_insert():
         raw = folder / "raw_result.sqlite"
-        conn = sqlite3.connect(raw, isolation_level=None)
-        conn.execute("PRAGMA synchronous=FULL")
-        conn.execute("CREATE TABLE t (k INTEGER PRIMARY KEY, data BLOB)")
-        conn.execute("BEGIN IMMEDIATE")
-        conn.executemany("INSERT INTO t VALUES (?, ?)", [(k, blob) for k in range(n_blobs)])
-        conn.execute("COMMIT")
-        conn.close()
+        c = sqlite3.connect(raw, isolation_level=None)
+        c.execute(f"PRAGMA page_size={store.PAGE_SIZE}")
+        c.execute("PRAGMA synchronous=FULL")
+        c.execute("CREATE TABLE t (k INTEGER PRIMARY KEY, data BLOB)")
+        _settled()
+        t0 = time.perf_counter()
+        c.execute("BEGIN IMMEDIATE")
+        c.executemany("INSERT INTO t VALUES (?, ?)", [(k, piece) for k in range(n_rows)])
+        c.execute("COMMIT")
+        t = time.perf_counter() - t0
+        c.close()
         raw.unlink()
+        return t
 
-    t_insert, _ = _timed(raw_insert)
+    t_insert = _median([raw_insert() for _ in range(REPEATS)])
+    return t_raw, t_solve, t_insert
+
+
+def _run(mode: str, path: Path, block: int) -> list:
+    _settled()
+    p = subprocess.run([sys.executable, "-c", _FUSE, mode, str(path), str(block)], check=True, env=ENV,
+                       capture_output=True, text=True)
+    return [float(x) for x in p.stdout.split()]
+
+
+def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
+    path = folder / "big.sldv"
+    print(f"big fusion: {n} points x 3 placements x {lines} lines (targets: < 5 s, peak RSS < 500 MB); "
+          f"median of {REPEATS} fresh processes each", flush=True)
+    if not path.exists():
+        t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
+                                                   str(REPO)], check=True, env=ENV))
+        _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
+    t_raw, t_solve, t_insert = _bounds(folder, path, n, lines)
+    bound = t_raw + t_solve + t_insert
+    print(f"  lower bound {bound:.3f} s = raw SELECT of the input {t_raw:.3f} s + batched solve {t_solve:.3f} s "
+          f"+ SQLite inserting the result's {n * 3 * lines * 16 / 1e6:.0f} MB in one transaction {t_insert:.3f} s",
+          flush=True)
     for block in (256, 128):
-        out = {}
-        for mode in ("stream", "fuse"):
-            p = subprocess.run([sys.executable, "-c", _FUSE, mode, str(path), str(block)], check=True, env=ENV,
-                               capture_output=True, text=True)
-            out[mode] = [float(x) for x in p.stdout.split()]
-        t_s, _, rss_s, _ = out["stream"]
-        t_f, base, rss_f, n_fused = out["fuse"]
-        _row(f"sldv fuse's fuse_campaign, {block} lines per block", t_f, t_s + t_insert,
-             f"(bound: iter_stack alone {t_s:.3f} s + inserting the result's bytes {t_insert:.3f} s; "
-             f"raw SELECT of the input {t_raw:.3f} s)")
+        streams = [_run("stream", path, block) for _ in range(REPEATS)]
+        # The first fusion of a file writes into new pages; each later one replaces the stored result
+        # (the old one is deleted at the commit and its pages reused by the next).
+        fuses = [_run("fuse", path, block) for _ in range(REPEATS)]
+        t_s, rss_s = _median([r[0] for r in streams]), _median([r[2] for r in streams])
+        t_f, rss_f = _median([r[0] for r in fuses]), max(r[2] for r in fuses)
+        _row(f"sldv fuse's fuse_campaign, {block} lines per block", t_f, bound,
+             f"(runs {', '.join(f'{r[0]:.2f}' for r in fuses)} s; streaming alone {t_s:.3f} s)")
         print(f"  {'  its peak RSS (target < 500 MB)':<58s} {rss_f:7.0f} MB   lower bound {rss_s:5.0f} MB "
-              f"(streaming alone; {base:.0f} MB after imports); {int(n_fused)} points fused", flush=True)
+              f"(streaming alone; {fuses[0][1]:.0f} MB after imports); {int(fuses[0][3])} points fused", flush=True)
 
 
 def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:

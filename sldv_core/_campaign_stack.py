@@ -55,7 +55,14 @@ def _blocks(n: int, lines_per_block):
     return [(a, min(a + step, n)) for a in range(0, n, step)]
 
 
-def iter_memory_blocks(measurements, pids, pts, lines_per_block):
+def _values_buffer(previous, shape) -> np.ndarray:
+    """The previous block's values array when ``reuse`` and it has this shape, else a new one."""
+    if previous is not None and previous.shape == shape:
+        return previous
+    return np.empty(shape, complex)
+
+
+def iter_memory_blocks(measurements, pids, pts, lines_per_block, reuse=False):
     """Blocks from in-memory :class:`~sldv_core.campaign.Measurement` objects."""
     row = {p: i for i, p in enumerate(pts)}
     col = {p: j for j, p in enumerate(pids)}
@@ -75,8 +82,10 @@ def iter_memory_blocks(measurements, pids, pts, lines_per_block):
         if m.inputs is not None:
             inputs[row[m.point_id], col[m.placement_id]] = m.inputs
     inputs.flags.writeable = False
+    values = None
     for a, z in _blocks(len(freq), lines_per_block):
-        values = np.full((len(pts), len(pids), z - a), np.nan + 0j)
+        values = _values_buffer(values if reuse else None, (len(pts), len(pids), z - a))
+        values[...] = np.nan
         for m in ms:
             values[row[m.point_id], col[m.placement_id]] = m.value[a:z]
         yield StackBlock(slice(a, z), np.array(freq[a:z], dtype=float), values, inputs)
@@ -207,12 +216,13 @@ class _FileStack:
         flat[rows, lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
 
 
-def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_points):
+def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_points, reuse=False):
     """Blocks streamed from an open campaign file; ``axis(axis_id)`` gives a frequency axis.
 
     The first block's pass over the rows' heads also indexes them (which row and
     column each goes to), reads the inputs and checks every row, before anything
-    is yielded; later chunks are read by their index only.
+    is yielded; later chunks are read by their index only. With ``reuse``, every
+    block of the same width is read into the same array.
     """
     st = _FileStack(conn, source, pids, pts, known_points)
     first = st.first_axis()
@@ -223,10 +233,14 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
     st.axis_id = first[1]
     freq = axis(st.axis_id)
     n, size = len(freq), store.CHUNK_LINES
-    missing = None
+    missing = buffer = None
     for number, (a, z) in enumerate(_blocks(n, lines_per_block)):
         # Not np.full: every present value is written once below, and only the missing ones get NaN.
-        values = np.empty((len(pts), len(pids), z - a), complex)
+        # A reused buffer also saves the kernel's page faults on a fresh array (about a third of a
+        # streamed pass at 10 000 x 3 x 256 lines).
+        values = _values_buffer(buffer, (len(pts), len(pids), z - a))
+        if reuse:
+            buffer = values
         for k in range(a // size, (z - 1) // size + 1):
             c0 = k * size
             lo, hi, width = max(a, c0), min(z, c0 + size), min(n, c0 + size) - c0
@@ -253,7 +267,7 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
 class StackAccess:
     """Spectra arranged for fusion (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
-    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256):
+    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256, reuse: bool = False):
         """Spectra arranged for fusion, one :class:`StackBlock` of frequency lines at a time.
 
         A bound campaign streams from its file: peak memory is about one block
@@ -267,6 +281,10 @@ class StackAccess:
         point_ids : list of str, optional
             Rows (default: every point, in order).
         lines_per_block : int
+        reuse : bool
+            Read every block of the same width into the same ``values`` array:
+            each block overwrites the previous one's values, so copy what you keep.
+            It saves allocating (and the kernel zero-filling) a block per block.
 
         Yields
         ------
@@ -292,12 +310,12 @@ class StackAccess:
                                                                     for p in placement_ids]
         pts = self.point_ids if point_ids is None else [self._check_point(p) for p in point_ids]
         if self._path is None:
-            yield from iter_memory_blocks(self._measurements.values(), pids, pts, lines_per_block)
+            yield from iter_memory_blocks(self._measurements.values(), pids, pts, lines_per_block, reuse)
             return
         conn, source = self._require_conn(), str(self._path)
         try:
             yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a),
-                                        self._point_index)
+                                        self._point_index, reuse)
         except sqlite3.DatabaseError as exc:
             raise store.sqlite_error(source, exc) from None
 

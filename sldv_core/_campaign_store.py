@@ -208,6 +208,10 @@ def connect(path: Path, *, readonly: bool = False) -> sqlite3.Connection:
         # database on every commit, so a commit that returned survives a crash or power loss.
         conn.execute("PRAGMA journal_mode=DELETE")
         conn.execute("PRAGMA synchronous=FULL")
+        # Debian builds SQLite with SECURE_DELETE on: freeing a page then journals and zeroes it, so
+        # replacing a 768 MB fused result cost 2.2 s of writes (0.1 s with FAST, which zeroes only
+        # what costs no extra I/O). Nothing in a campaign is secret; everything deleted is replaced.
+        conn.execute("PRAGMA secure_delete=FAST")
     return conn
 
 

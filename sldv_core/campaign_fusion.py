@@ -22,7 +22,8 @@ __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_poi
 
 
 def _blocks(campaign, pids: list, lines_per_block: int):
-    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block)
+    # Each block is consumed before the next is read: one reused array (no page faults per block).
+    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block, reuse=True)
 
 
 def _placements(campaign, placement_ids, min_heads: int) -> list:
@@ -158,7 +159,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
     freq_all = _frequency_axis(campaign, pids)
-    fuser = writer = velocity = None
+    fuser = writer = velocity = out = None
     done = 0
     for block in _blocks(campaign, pids, int(lines_per_block)):
         sl = block.lines
@@ -172,8 +173,13 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
                 writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
                                                 point_arrays=fuser.parts(),
                                                 info=_info(fuser, v_sigma, lines_per_block))
-        vel = fuser.apply(block.values)
         n_block = block.values.shape[2]
+        if keep_velocity:
+            vel = fuser.apply(block.values)
+        else:  # only written to the file: one reused result array for every block of the same width
+            if out is None or out.shape[2] != n_block:
+                out = np.empty((len(point_ids), 3, n_block), dtype=complex)
+            vel = fuser.apply(block.values, out=out)
         del block  # before the next block is read: one block of readings alive at a time
         if velocity is not None:
             velocity[:, :, sl] = vel

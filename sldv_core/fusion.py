@@ -477,10 +477,12 @@ class LineFuser:
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
 
-    def apply(self, v_los) -> np.ndarray:
+    def apply(self, v_los, *, out: np.ndarray | None = None) -> np.ndarray:
         """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
 
         Readings of heads that did not measure a point are ignored (any value, NaN included).
+        ``out``, a C-contiguous complex128 array of shape (n_points, 3, b), receives complex
+        readings' velocity when given (a stream of blocks then allocates no result per block).
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
@@ -497,7 +499,13 @@ class LineFuser:
             # A real estimator on complex readings: one real product over (re, im) pairs, no complex upcast.
             y = np.ascontiguousarray(y)
             pairs = y.view(np.float64).reshape(y.shape[0], y.shape[1], 2 * y.shape[2])
-            vel = np.matmul(self.estimator, pairs).view(np.complex128)
+            shape = (y.shape[0], 3, y.shape[2])
+            if out is not None and (out.shape != shape or out.dtype != np.complex128 or not out.flags.c_contiguous
+                                    or not out.flags.writeable):
+                raise ShapeMismatchError(f"out must be a writeable C-contiguous complex128 array of shape {shape}; "
+                                         f"got {out.dtype} {out.shape}")
+            dest = None if out is None else out.view(np.float64)
+            vel = np.matmul(self.estimator, pairs, out=dest).view(np.complex128)
         else:
             vel = np.matmul(self.estimator, y)
         vel[~self.fused] = np.nan

@@ -172,3 +172,20 @@ def test_keep_velocity_false_leaves_it_in_the_file(tmp_path):
     with pytest.raises(InputError, match=r"^keep_velocity=False needs store=True"):
         fuse_campaign(c, keep_velocity=False)
     c.close()
+
+
+@pytest.mark.parametrize("bound", [True, False])
+def test_a_stored_lean_fusion_is_bit_exact_block_by_block(tmp_path, bound):
+    # keep_velocity=False fuses every block into one reused array before storing it: each stored
+    # block must still be its own lines (none overwritten by a later block).
+    from sldv_core.campaign_fusion import load_fusion
+
+    c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11)
+    if not bound:
+        c = Campaign.load(tmp_path / "run.sldv")
+    full = fuse_campaign(c, lines_per_block=4)
+    fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=4)
+    back = load_fusion(c)
+    assert back.velocity.tobytes() == full.velocity.tobytes()
+    assert len(set(back.velocity[0, 0].tolist())) == 11  # every line its own number
+    c.close()

@@ -184,3 +184,37 @@ def test_reading_the_stored_fusion_of_a_closed_campaign_says_so(tmp_path):
     with pytest.raises(InputError, match="the campaign was closed; open it again to read its stored fusion"):
         f.read("ods")
     assert f.point_arrays["n_heads"].tolist() == [3] * N_PTS  # read when it was opened
+
+
+def _written_bytes() -> int:
+    # Bytes this process has passed to write()/pwrite() so far (Linux), page cache included.
+    for line in Path("/proc/self/io").read_text().splitlines():
+        if line.startswith("wchar:"):
+            return int(line.split()[1])
+    raise AssertionError("no wchar in /proc/self/io")
+
+
+def test_replacing_a_stored_fusion_does_not_rewrite_the_old_one(tmp_path):
+    # Debian's SQLite zeroes freed pages (SECURE_DELETE): deleting the old result would journal and
+    # rewrite all its pages, three times the result's bytes in all. The campaign's connection turns
+    # that off, so replacing a result writes about the new result once.
+    n_pts, n_lines = 400, 512
+    ids = [str(k) for k in range(n_pts)]
+    c = Campaign.create(tmp_path / "big.sldv", point_ids=ids, points=np.zeros((n_pts, 3)))
+    for _ in range(3):
+        c.add_placement(SCANNER)
+    ods = np.random.default_rng(3).normal(size=(n_pts, 3, 2 * n_lines)).view(complex)
+
+    def fuse_once():
+        w = c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=ids, frequency_hz=np.arange(1.0, n_lines + 1),
+                            point_arrays={}, info={})
+        w.write_block(slice(0, n_lines), {"ods": ods})
+        w.commit()
+
+    fuse_once()
+    before = _written_bytes()
+    fuse_once()  # replaces the first: its pages are freed at the commit
+    written = _written_bytes() - before
+    assert ods.nbytes <= written < 1.5 * ods.nbytes, (written, ods.nbytes)
+    assert c.fusion().read("ods").tobytes() == ods.tobytes()
+    c.close()

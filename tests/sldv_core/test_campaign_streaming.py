@@ -53,6 +53,14 @@ def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_
         np.testing.assert_array_equal(blocks[0].inputs, np.where(have[..., None], inputs, np.nan))
         v, i, f = camp.stack()
         assert v.tobytes() == expected.tobytes() and f.tobytes() == freq.tobytes()
+        # reuse=True: the same numbers, each block of one width read into one array.
+        arrays, copies = [], []
+        for b in camp.iter_stack(lines_per_block=block, reuse=True):
+            arrays.append(b.values)
+            copies.append(b.values.copy())
+        assert np.concatenate(copies, axis=-1).tobytes() == expected.tobytes()
+        assert all(x is arrays[0] for x in arrays[:-1]) and (len(arrays) == 1 or arrays[-1] is arrays[0]) == \
+            (arrays[-1].shape == arrays[0].shape)
     # A subset, in another order.
     sub = c.stack(placement_ids=[f"P{n_pl}"], point_ids=ids[::-1])[0]
     assert sub.tobytes() == expected[::-1, n_pl - 1:].tobytes()

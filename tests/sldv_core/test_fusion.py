@@ -411,3 +411,23 @@ def test_coverage_with_pose_covariances_from_estimate_pose():
     frac_im = _inside(err.imag, res.covariance_imag).mean()
     assert 0.93 <= frac_re <= 0.97, frac_re
     assert 0.93 <= frac_im <= 0.97, frac_im
+
+
+def test_line_fuser_writes_into_a_given_array():
+    from sldv_core.fusion import LineFuser
+
+    gen = np.random.default_rng(11)
+    e = gen.normal(size=(20, 3, 3))
+    e /= np.linalg.norm(e, axis=2, keepdims=True)
+    y = gen.normal(size=(20, 3, 5)) + 1j * gen.normal(size=(20, 3, 5))
+    e_cov = np.tile(np.eye(3) * 1e-6, (20, 3, 1, 1))
+    a, b = (LineFuser(e, np.ones((20, 3), bool), v_sigma=0.2, e_cov=e_cov) for _ in range(2))
+    want = a.apply(y)
+    out = np.full((20, 3, 5), 7.0 + 7j)
+    got = b.apply(y, out=out)
+    assert np.shares_memory(got, out) and got.tobytes() == want.tobytes()
+    np.testing.assert_array_equal(b.result(got).covariance, a.result(want).covariance)
+    for bad in (np.empty((20, 3, 4), complex), np.empty((20, 3, 5)), np.empty((20, 5, 3), complex).transpose(0, 2, 1)):
+        with pytest.raises(ShapeMismatchError, match=r"^out must be a writeable C-contiguous complex128 array of "
+                                                      r"shape \(20, 3, 5\); got "):
+            b.apply(y, out=bad)
