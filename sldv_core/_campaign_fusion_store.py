@@ -224,10 +224,16 @@ def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, bl
 
 
 class FileFusionBackend:
-    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction."""
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
 
-    def __init__(self, write):
+    ``write_rows(action)`` runs the transaction of one block's rows (default: ``write``). The
+    rows depend on nothing the campaign holds in memory, so it need not catch up with other
+    writers first, and it may run on a worker thread sharing the connection.
+    """
+
+    def __init__(self, write, write_rows=None):
         self._write = write
+        self._write_rows = write if write_rows is None else write_rows
         self.gen = None
 
     def begin(self, writer) -> None:
@@ -264,7 +270,7 @@ class FileFusionBackend:
                                  (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
                     del blob
 
-        self._write(action)
+        self._write_rows(action)
 
     def commit(self, writer, names) -> None:
         gen = self.gen
@@ -373,7 +379,8 @@ class FusionAccess:
         else:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
-            backend = FileFusionBackend(self._write)
+            conn, source = self._require_conn(), str(self._path)
+            backend = FileFusionBackend(self._write, lambda action: store.run_write(conn, source, action))
         return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
                             point_arrays=point_arrays, info=info)
 

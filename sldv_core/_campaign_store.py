@@ -202,7 +202,10 @@ def dtype_code(a: np.ndarray) -> str:
 def connect(path: Path, *, readonly: bool = False) -> sqlite3.Connection:
     """A connection waiting up to BUSY_TIMEOUT_S for locks; read-write ones commit durably."""
     uri = f"file:{Path(path).resolve().as_posix()}?mode={'ro' if readonly else 'rw'}"
-    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+    # check_same_thread=False: fuse_campaign stores a block from a worker thread while the main thread
+    # reads the next one; SQLite itself serialises the connection (it is only shared where
+    # sqlite3.threadsafety is 3, "serialized").
+    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S, check_same_thread=False)
     if not readonly:
         # Rollback journal (not WAL) keeps everything in the one file; FULL syncs the journal and the
         # database on every commit, so a commit that returned survives a crash or power loss.
@@ -565,6 +568,8 @@ def integrity_check(conn, source: str) -> None:
 def sqlite_error(source: str, exc: Exception) -> FileFormatError:
     if "locked" in str(exc):
         return FileFormatError(f"{source}: campaign file is locked by another process (SQLite: {exc}); try again")
+    if "disk I/O error" in str(exc):  # the disk failed, or a write on the same connection did: not damage
+        return FileFormatError(f"{source}: cannot read the campaign file (SQLite: {exc})")
     return FileFormatError(f"{source}: damaged campaign file (SQLite: {exc})")
 
 

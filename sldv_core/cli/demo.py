@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._progress import Progress
+
 NAME = "demo"
 HELP = "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)"
 
@@ -51,7 +53,7 @@ def run(args) -> int:
         raise InputError(f"--points must be at least 1; got {args.points}")
     if args.seed < 0:
         raise InputError(f"--seed must be an integer >= 0; got {args.seed}")
-    progress = None if args.quiet else _Progress(sys.stderr)
+    progress = None if args.quiet else Progress(sys.stderr)
     result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress,
                       picture=getattr(args, "picture", True))
     if args.quiet:
@@ -59,39 +61,6 @@ def run(args) -> int:
     else:
         print(result["report"], end="")
     return 0
-
-
-class _Progress:
-    """One line per stage and a counter for the scan, on a text stream."""
-
-    def __init__(self, stream):
-        self.stream = stream
-        self.tty = bool(getattr(stream, "isatty", lambda: False)())
-        self._last = -1
-
-    def stage(self, text: str) -> None:
-        print(text, file=self.stream, flush=True)
-
-    def count(self, label: str, k: int, n: int) -> None:
-        if self.tty:
-            end = "\n" if k == n else ""
-            print(f"\r  {label}: {k}/{n}", end=end, file=self.stream, flush=True)
-        else:  # a log file, not a terminal: one line at the start and at every quarter
-            q = (4 * k) // max(n, 1)
-            if q != self._last:
-                print(f"  {label}: {k}/{n}", file=self.stream, flush=True)
-            self._last = -1 if k == n else q
-
-
-def _silent():
-    class _S:
-        def stage(self, text):
-            pass
-
-        def count(self, label, k, n):
-            pass
-
-    return _S()
 
 
 def _one_line(exc: BaseException) -> str:
@@ -144,7 +113,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     from ..workflow import aim_lines, aim_placement, campaign_report, register_placement, stored_placement_row
 
     t0 = time.perf_counter()
-    prog = progress or _silent()
+    prog = progress or Progress(None)
     from .._validation import output_folder
 
     out = output_folder(out)

@@ -11,6 +11,9 @@ or `sldv report`.
 Examples:
   sldv fuse run.sldv
   sldv fuse run.sldv --min-heads 4 --max-condition 50 --placements P1,P2,P3,P4
+
+Progress goes to stderr (--quiet: none). Interrupted (Ctrl-C) or failed, it
+leaves the campaign as it was: the earlier fused result, if any, stays.
 """
 
 from __future__ import annotations
@@ -32,21 +35,24 @@ def add_arguments(p) -> None:
                    help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)")
     p.add_argument("--lines-per-block", type=int, default=256, metavar="N",
                    help="frequency lines fused at a time (bounds memory; default: 256)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args) -> int:
     from ..campaign_fusion import fuse_campaign
     from ._campaign_files import open_campaign
+    from ._progress import Progress
 
     pids = None if args.placements is None else [p.strip() for p in args.placements.split(",") if p.strip()]
     if pids == []:  # else the store would say "the campaign has 0", which it has not
         from ..exceptions import InputError
 
         raise InputError(f"--placements names no placement; got {args.placements!r} (give e.g. P1,P2,P3)")
+    shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
         res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads, max_condition=args.max_condition,
                             v_sigma=args.ldv_sigma, lines_per_block=args.lines_per_block, store=True,
-                            keep_velocity=False)
+                            keep_velocity=False, progress=lambda k, n: shown.count("fused lines", k, n))
     n_lines = len(res.frequency_hz)
     print(res.summary())
     if args.ldv_sigma is None and not (camp.meta or {}).get("ldv_sigma_mm_s"):
