@@ -19,13 +19,10 @@ Run: ``python benchmarks/campaign_chain.py [--dir FOLDER] [--skip-big] [--skip-a
 
 from __future__ import annotations
 
-import argparse
 import os
-import shutil
 import sqlite3
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -33,7 +30,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
+from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
 from sldv_core import _campaign_store as store  # noqa: E402
 from sldv_core.campaign import Campaign  # noqa: E402
 from sldv_core.sim import SimulatedRig  # noqa: E402
@@ -59,24 +58,6 @@ def _scene(n: int, seed: int):
     pts = np.c_[rng.uniform(-140, 140, n), rng.uniform(-90, 90, n), np.full(n, 2.5)]
     inputs = [rig.scanner.inverse(h.structure_to_head(pts))[0] for h in rig.heads]
     return rig, pts, inputs
-
-
-def _raw_insert_bound(folder: Path, rows) -> float:
-    path = folder / "raw.sqlite"
-    if path.exists():
-        path.unlink()
-    conn = sqlite3.connect(path, isolation_level=None)
-    conn.execute("PRAGMA journal_mode=DELETE")
-    conn.execute("PRAGMA synchronous=FULL")
-    conn.executescript(store.SCHEMA)
-    t0 = time.perf_counter()
-    conn.execute("BEGIN IMMEDIATE")
-    conn.executemany(store.INSERT_MEASUREMENT, rows)
-    conn.execute("COMMIT")
-    t = time.perf_counter() - t0
-    conn.close()
-    path.unlink()
-    return t
 
 
 def bench_one_line(folder: Path, n: int = 100_000) -> None:
@@ -127,7 +108,7 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     conn = sqlite3.connect(path)
     rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements").fetchall()
     conn.close()
-    b_insert = _raw_insert_bound(folder, rows)
+    b_insert = raw_insert_bound(folder, rows)
     b_solve = min(_timed(lambda: np.linalg.solve(e, values[:, :, None]))[0] for _ in range(3))
     with Campaign.open(path, readonly=True) as c:
         b_stream, _ = _timed(lambda: [b.values.shape for b in c.iter_stack()])
@@ -322,24 +303,18 @@ def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dir", type=Path, help="keep the files in this folder")
+    ap = parser(__doc__)
     ap.add_argument("--skip-big", action="store_true", help="skip the 10 000 x 3 x 1600 campaign (800 MB)")
     ap.add_argument("--skip-aim", action="store_true", help="skip the 1 000 000-triangle aim")
     ap.add_argument("--skip-one-line", action="store_true", help="skip the 100 000-point chain")
     args = ap.parse_args(argv)
-    folder = args.dir or Path(tempfile.mkdtemp(prefix="sldv-chain-bench-"))
-    folder.mkdir(parents=True, exist_ok=True)
-    try:
+    with bench_folder(args.dir, "sldv-chain-bench-") as folder:
         if not args.skip_one_line:
             bench_one_line(folder)
         if not args.skip_big:
             bench_big(folder)
         if not args.skip_aim:
             bench_aim()
-    finally:
-        if args.dir is None:
-            shutil.rmtree(folder)
 
 
 if __name__ == "__main__":

@@ -17,14 +17,11 @@ Run: ``python benchmarks/campaign_store.py [--dir FOLDER] [--skip-big]``. The fi
 
 from __future__ import annotations
 
-import argparse
 import os
 import resource
-import shutil
 import sqlite3
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +29,9 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
+from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
 from sldv_core import _campaign_store as store  # noqa: E402
 from sldv_core.campaign import Campaign  # noqa: E402
 from sldv_core.scanner import Scanner  # noqa: E402
@@ -66,28 +65,6 @@ def bench_points(folder: Path, n: int = 100_000) -> None:
     _row("open it", t_open)
 
 
-def _raw_insert_bound(folder: Path, rows, chunk_rows) -> float:
-    """SQLite alone: the same measurement rows, already encoded, inserted in one transaction."""
-    path = folder / "raw.sqlite"
-    if path.exists():
-        path.unlink()
-    conn = sqlite3.connect(path, isolation_level=None)
-    conn.execute("PRAGMA journal_mode=DELETE")
-    conn.execute("PRAGMA synchronous=FULL")
-    conn.executescript(store.SCHEMA)
-    def insert():
-        conn.execute("BEGIN IMMEDIATE")
-        conn.executemany(store.INSERT_MEASUREMENT, rows)
-        if chunk_rows:
-            conn.executemany(store.INSERT_CHUNK, chunk_rows)
-        conn.execute("COMMIT")
-
-    t, _ = _timed(insert)
-    conn.close()
-    path.unlink()
-    return t
-
-
 def bench_one_line(folder: Path, n: int = 100_000) -> None:
     rng = np.random.default_rng(1)
     ids = [str(k) for k in range(n)]
@@ -109,7 +86,7 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     conn = sqlite3.connect(path)
     rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements").fetchall()
     conn.close()
-    bound = _raw_insert_bound(folder, rows, [])
+    bound = raw_insert_bound(folder, rows)
     _row(f"{n} points x 3 x 1 line: create + 3 bulk appends", t_build, bound, "(bound: insert only)")
     t_open, c = _timed(lambda: Campaign.open(path, readonly=True))
     _row("open it", t_open)
@@ -187,15 +164,12 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600, *, reuse: bool =
 
 
 def main(argv=None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--dir", type=Path, help="keep the files in this folder")
+    ap = parser(__doc__)
     ap.add_argument("--skip-big", action="store_true", help="skip the 10 000 x 3 x 1600 file (800 MB)")
     ap.add_argument("--only-big", action="store_true", help="only the 10 000 x 3 x 1600 file")
     ap.add_argument("--reuse", action="store_true", help="with --dir: reuse a big file made by an earlier run")
     args = ap.parse_args(argv)
-    folder = args.dir or Path(tempfile.mkdtemp(prefix="sldv-bench-"))
-    folder.mkdir(parents=True, exist_ok=True)
-    try:
+    with bench_folder(args.dir, "sldv-bench-") as folder:
         print(f"campaign store (format {store.FORMAT_VERSION}, {store.CHUNK_LINES} lines per chunk), "
               f"files in {folder}")
         if not args.only_big:
@@ -204,9 +178,6 @@ def main(argv=None) -> None:
         if not args.skip_big:
             bench_big(folder, reuse=args.reuse)
         print(f"  (this process's peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB)")
-    finally:
-        if args.dir is None:
-            shutil.rmtree(folder)
 
 
 if __name__ == "__main__":

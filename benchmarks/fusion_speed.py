@@ -16,7 +16,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from sldv_core.fusion import fuse, pose_direction_covariance
 

@@ -47,6 +47,12 @@ def _lines(lines, n_lines: int) -> slice:
     return slice(start, stop)
 
 
+def _check_alive(conn, gen: int) -> None:
+    """Generation ``gen`` still has its run row (a later fusion's commit deletes every other one)."""
+    if conn.execute("SELECT 1 FROM fusion_runs WHERE gen = ?", (gen,)).fetchone() is None:
+        raise InputError("this fusion was deleted by a later fusion committed meanwhile; run it again")
+
+
 def _array_crc(gen: int, name: str, line0: int, line1: int, blob: bytes) -> int:
     return store.record_crc(f"{gen}|{len(name)}:{name}|{line0}|{line1}", blob)
 
@@ -241,7 +247,10 @@ class FileFusionBackend:
         fb = store.encode_array(writer.frequency_hz)
 
         def action(conn):
-            gen = conn.execute("SELECT COALESCE(MAX(gen), 0) + 1 FROM fusion_runs").fetchone()[0]
+            # Past every generation with rows, committed or not: a fusion still writing whose run a
+            # later commit deleted keeps its number to itself.
+            gen = conn.execute("SELECT COALESCE(MAX(g), 0) + 1 FROM (SELECT MAX(gen) AS g FROM fusion_runs "
+                               "UNION ALL SELECT MAX(gen) FROM fusion_arrays)").fetchone()[0]
             conn.execute("INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 0, ?, ?, ?)",
                          (gen, doc, fb, store.crc(gen, 0, doc, fb)))
             rows = []
@@ -259,6 +268,7 @@ class FileFusionBackend:
         gen = self.gen
 
         def action(conn):
+            _check_alive(conn, gen)  # else its rows would outlive the run a later commit deleted
             for name, arr in arrays.items():
                 per_line = max(1, arr.nbytes // max(1, arr.shape[-1]))
                 step = max(1, PIECE_BYTES // per_line)
@@ -278,8 +288,7 @@ class FileFusionBackend:
         fb = store.encode_array(writer.frequency_hz)
 
         def action(conn):
-            if conn.execute("SELECT 1 FROM fusion_runs WHERE gen = ?", (gen,)).fetchone() is None:
-                raise InputError("this fusion was deleted by a later fusion committed meanwhile; run it again")
+            _check_alive(conn, gen)
             conn.execute("UPDATE fusion_runs SET committed = 1, doc = ?, crc = ? WHERE gen = ?",
                          (doc, store.crc(gen, 1, doc, fb), gen))
             conn.execute("DELETE FROM fusion_arrays WHERE gen != ?", (gen,))
@@ -380,7 +389,8 @@ class FusionAccess:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
             conn, source = self._require_conn(), str(self._path)
-            backend = FileFusionBackend(self._write, lambda action: store.run_write(conn, source, action))
+            backend = FileFusionBackend(self._write,
+                                        lambda action: store.run_write(conn, source, action, shared=True))
         return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
                             point_arrays=point_arrays, info=info)
 

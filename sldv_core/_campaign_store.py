@@ -250,24 +250,36 @@ def write_error(source: str, exc: sqlite3.Error) -> CampaignWriteError:
     return CampaignWriteError(f"{source}: cannot write the campaign file ({text})")
 
 
-def run_write(conn: sqlite3.Connection, source: str, action):
+def run_write(conn: sqlite3.Connection, source: str, action, *, shared: bool = False):
     """``action(conn)`` in one durable BEGIN IMMEDIATE transaction, retried while another writer holds the lock.
+
+    ``shared``: another thread may be reading on this connection. SQLite then
+    answers "busy" at once, without waiting, when another process is about to
+    commit (waiting could deadlock: that commit waits for our read to end), so
+    the write is retried every few milliseconds for as long as the usual
+    ``WRITE_ATTEMPTS x BUSY_TIMEOUT_S``.
 
     Every SQLite error becomes a :class:`CampaignWriteError`; the connection is
     left usable (rolled back).
     """
-    for attempt in range(WRITE_ATTEMPTS):
+    deadline = time.monotonic() + WRITE_ATTEMPTS * BUSY_TIMEOUT_S
+    attempt = 0
+    while True:
         try:
             with transaction(conn):
                 return action(conn)
         except sqlite3.OperationalError as exc:
-            if ("locked" in str(exc) or "busy" in str(exc)) and attempt + 1 < WRITE_ATTEMPTS:
-                time.sleep(0.05 * (attempt + 1))
+            busy = "locked" in str(exc) or "busy" in str(exc)
+            attempt += 1
+            if busy and shared and time.monotonic() < deadline:
+                time.sleep(min(0.2, 0.005 * attempt))
+                continue
+            if busy and not shared and attempt < WRITE_ATTEMPTS:
+                time.sleep(0.05 * attempt)
                 continue
             raise write_error(source, exc) from None
         except sqlite3.Error as exc:
             raise write_error(source, exc) from None
-    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def init_schema(conn: sqlite3.Connection) -> None:

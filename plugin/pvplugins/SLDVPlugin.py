@@ -141,12 +141,27 @@ def _set_time_steps(out_info, times) -> None:
             info.Set(SDDP.TIME_RANGE(), [float(min(times)), float(max(times))], 2)
 
 
+class _FrequencySteps(_SLDVAlgorithm):
+    """A reader whose frequencies (``_frequencies()``, Hz) are ParaView's time steps.
+
+    Each reader still declares its own ``TimestepValues`` property: ParaView builds a proxy
+    from the decorated methods of the class itself (its ``__dict__``), not from its bases.
+    """
+
+    def _frequencies(self) -> np.ndarray:
+        raise NotImplementedError
+
+    def RequestInformation(self, request, in_info, out_info):
+        _set_time_steps(out_info, self._frequencies())
+        return 1
+
+
 # ---------------------------------------------------------------------------------------- campaign reader
 @smproxy.reader(name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv",
                 file_description="SLDV campaign files")
 @smproperty.xml('<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
                 '<OutputPort name="Heads" index="2"/><OutputPort name="LinesOfSight" index="3"/>')
-class SLDVCampaignReader(_SLDVAlgorithm):
+class SLDVCampaignReader(_FrequencySteps):
     """A campaign file: structure, points with the fused ODS, heads and lines of sight (4 output ports).
 
     Time steps are the frequency lines' frequencies (Hz): ParaView's time picks
@@ -218,10 +233,6 @@ class SLDVCampaignReader(_SLDVAlgorithm):
         """The frequency lines (Hz), which ParaView offers as time steps."""
         return self._frequencies().tolist() or None
 
-    def RequestInformation(self, request, in_info, out_info):
-        _set_time_steps(out_info, self._frequencies())
-        return 1
-
     def execute(self, in_info, out_info):
         outputs = [vtkDataObject.GetData(out_info, port) for port in range(4)]
         campaign, fusion, freq = self._load()
@@ -250,7 +261,7 @@ class SLDVCampaignReader(_SLDVAlgorithm):
 # ---------------------------------------------------------------------------------------- UFF reader
 @smproxy.reader(name="SLDVUFFReader", label="SLDVUFFReader", extensions=["uff", "unv"],
                 file_description="Universal File Format (UFF/UNV) geometry and mode shapes")
-class SLDVUFFReader(_SLDVAlgorithm):
+class SLDVUFFReader(_FrequencySteps):
     """Nodes, elements and mode shapes of a UFF/UNV file (``sldv_core.read_geometry``/``read_modes``).
 
     Output: poly data of the nodes with triangles (or lines) and point arrays
@@ -300,10 +311,6 @@ class SLDVUFFReader(_SLDVAlgorithm):
     def GetTimestepValues(self):
         """The modes' frequencies (Hz), which ParaView offers as time steps."""
         return self._frequencies().tolist() or None
-
-    def RequestInformation(self, request, in_info, out_info):
-        _set_time_steps(out_info, self._frequencies())
-        return 1
 
     def execute(self, in_info, out_info):
         out = vtkPolyData.GetData(out_info)

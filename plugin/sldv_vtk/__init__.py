@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from .campaign import BLOCK_NAMES, campaign_fusion, campaign_multiblock, head_size_mm
 from .geometry import (GRAZING_DEG, HEAD_PART_BODY, HEAD_PART_X, HEAD_PART_Y, HEAD_PART_Z, LOS_GRAZING, LOS_HIDDEN,
-                       LOS_VISIBLE, as_points, head_polydata, lines_of_sight_polydata, mesh_to_polydata,
+                       LOS_VISIBLE, head_polydata, lines_of_sight_polydata, mesh_to_polydata,
                        points_polydata, polydata_to_mesh, position_ellipsoid_polydata)
 from .results import ARRAY_NAMES, REASON_CODES, fusion_point_arrays, ods_displacement, reason_code, velocity_line
 
@@ -28,7 +28,6 @@ __all__ = [
     "campaign_multiblock",
     "campaign_fusion",
     "head_size_mm",
-    "as_points",
     "ARRAY_NAMES",
     "REASON_CODES",
     "BLOCK_NAMES",

@@ -17,6 +17,7 @@ from vtkmodules.vtkFiltersGeometry import vtkGeometryFilter
 
 from sldv_core import InputError, ShapeMismatchError, TriangleMesh
 from sldv_core.pose import pose_parts
+from sldv_core.validation import as_points
 
 __all__ = [
     "string_array",
@@ -26,7 +27,6 @@ __all__ = [
     "lines_of_sight_polydata",
     "head_polydata",
     "position_ellipsoid_polydata",
-    "as_points",
     "HEAD_PART_BODY",
     "HEAD_PART_X",
     "HEAD_PART_Y",
@@ -42,27 +42,6 @@ HEAD_PART_BODY, HEAD_PART_X, HEAD_PART_Y, HEAD_PART_Z = 0, 1, 2, 3
 LOS_VISIBLE, LOS_HIDDEN, LOS_GRAZING = 0, 1, 2
 #: Incidence (degrees from the surface normal) above which a line of sight counts as grazing.
 GRAZING_DEG = 75.0
-
-
-def as_points(points: ArrayLike, name: str = "points") -> np.ndarray:
-    """``points`` as a finite float (n, 3) array, or an ``InputError`` naming ``name``.
-
-    Examples
-    --------
-    >>> as_points([[0, 1, 2]]).tolist()
-    [[0.0, 1.0, 2.0]]
-    """
-    try:
-        arr = np.asarray(points, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be numeric with shape (n, 3)") from None
-    if arr.ndim == 1 and arr.size == 3:
-        arr = arr[None, :]
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ShapeMismatchError(f"{name} must have shape (n, 3); got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise InputError(f"{name} must be finite (row {int(np.argmin(np.isfinite(arr).all(axis=1)))} is not)")
-    return arr
 
 
 def _vtk_points(pts: np.ndarray) -> vtkPoints:

@@ -43,12 +43,9 @@ try:
     from ..modbus.regmap import RegisterMap
     from ..modbus.server import ControllerSimulator, Faults  # needs pymodbus: `sldv --help` then says what to install
 except ImportError as _exc:  # the modbus extra is missing
-    if __name__ == "__main__":  # python -m sldv_core.cli.<module>: say what to install, as `sldv` does
-        from . import missing_message
+    from ._standalone import missing_extra
 
-        print(missing_message(NAME, "modbus", _exc), file=sys.stderr)
-        sys.exit(2)
-    raise
+    missing_extra(NAME, "modbus", _exc, __name__)
 
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
 _HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200

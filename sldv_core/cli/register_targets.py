@@ -25,12 +25,9 @@ NAME = "register-targets"
 try:
     from .scan import add_link_arguments, controller_from
 except ImportError as _exc:  # the modbus extra is missing
-    if __name__ == "__main__":  # python -m sldv_core.cli.<module>: say what to install, as `sldv` does
-        from . import missing_message
+    from ._standalone import missing_extra
 
-        print(missing_message(NAME, "modbus", _exc), file=sys.stderr)
-        sys.exit(2)
-    raise
+    missing_extra(NAME, "modbus", _exc, __name__)
 
 HELP = "record the mirror feedback on each registration target into a target CSV for `sldv pose`"
 

@@ -24,12 +24,9 @@ try:
     from ..modbus.client import ScannerController  # needs pymodbus: `sldv --help` then says what to install
     from ..modbus.regmap import RegisterMap
 except ImportError as _exc:  # the modbus extra is missing
-    if __name__ == "__main__":  # python -m sldv_core.cli.<module>: say what to install, as `sldv` does
-        from . import missing_message
+    from ._standalone import missing_extra
 
-        print(missing_message(NAME, "modbus", _exc), file=sys.stderr)
-        sys.exit(2)
-    raise
+    missing_extra(NAME, "modbus", _exc, __name__)
 
 HELP = "scan one head's scan list through the Modbus controller into a campaign file (resumable)"
 

@@ -142,3 +142,65 @@ def test_a_reader_sees_what_another_process_committed(tmp_path):
     assert values.shape == (5, 1, 1) and values[4, 0, 0] == 2j and inputs[4, 0].tolist() == [0.5, 0.25]
     writer.close()
     reader.close()
+
+
+# Takes the write lock, changes nothing (one row rewritten as it was), then commits when told: the
+# commit waits for every reader of the file.
+_SLOW_COMMIT = textwrap.dedent("""
+    import sqlite3, sys
+    conn = sqlite3.connect(sys.argv[1], isolation_level=None, timeout=30)
+    conn.execute("BEGIN IMMEDIATE")
+    conn.execute("UPDATE meta SET value = value WHERE key = 'name'")
+    print("reserved", flush=True)
+    sys.stdin.readline()
+    conn.execute("COMMIT")
+    print("committed", flush=True)
+""")
+
+
+def test_a_write_beside_a_read_on_its_connection_waits_for_another_process_commit(tmp_path):
+    # fuse_campaign stores a block from a worker thread while its main thread reads on the same
+    # connection. When another process is committing, SQLite answers that write "busy" at once
+    # (waiting could deadlock: the commit waits for our read). run_write(shared=True) keeps trying.
+    import threading
+    import time
+
+    path = tmp_path / "shared.sldv"
+    _new(path, 3)
+    conn = store.connect(path)
+    rewrite = lambda c: c.execute("UPDATE meta SET value = value WHERE key = 'name'")  # noqa: E731
+    other = subprocess.Popen([sys.executable, "-c", _SLOW_COMMIT, str(path)], stdin=subprocess.PIPE,
+                             stdout=subprocess.PIPE, text=True)
+    try:
+        reading = conn.execute("SELECT key FROM meta")
+        assert reading.fetchone() is not None  # a read in progress on our connection
+        assert other.stdout.readline() == "reserved\n"
+        other.stdin.write("go\n")
+        other.stdin.flush()
+        time.sleep(0.5)  # the other process now waits, to commit, for our read to end
+        t0 = time.monotonic()
+        with pytest.raises(CampaignLockedError):  # what a plain write gets, without waiting
+            store.run_write(conn, str(path), rewrite)
+        assert time.monotonic() - t0 < 5.0
+        outcome = []
+
+        def write():
+            try:
+                outcome.append(store.run_write(conn, str(path), rewrite, shared=True))
+            except Exception as exc:  # handed to the assertion below
+                outcome.append(exc)
+
+        worker = threading.Thread(target=write)
+        worker.start()
+        time.sleep(0.5)
+        assert not outcome  # still trying
+        reading.close()  # the read ends: the other process commits, then our write goes through
+        worker.join(timeout=30)
+        assert outcome and not isinstance(outcome[0], Exception), outcome
+        assert other.stdout.readline() == "committed\n"
+    finally:
+        other.kill()
+        other.wait()
+        conn.close()
+    with Campaign.open(path, readonly=True) as c:
+        assert c.point_ids == [str(k) for k in range(3)]

@@ -99,3 +99,58 @@ def test_a_write_failure_mid_fusion_is_one_line_and_keeps_the_earlier_result(cam
     assert _stored(path) == before
     p = _sldv("fuse", path, "--quiet")  # with room again, it fuses
     assert p.wait(timeout=300) == 0 and _stored(path) == before
+
+
+def test_two_fusions_of_one_file_at_once(campaign):
+    # Each writes its own uncommitted result; commits are serialised. The later commit wins, and an
+    # earlier fusion whose result a later commit deleted says so in one line.
+    before = _stored(campaign)
+    procs = [_sldv("fuse", campaign, "--quiet", "--lines-per-block", 128) for _ in range(2)]
+    results = [p.communicate(timeout=300) + (p.returncode,) for p in procs]
+    codes = sorted(r[2] for r in results)
+    assert codes in ([0, 0], [0, 1]), results
+    for out, err, code in results:
+        if code == 1:
+            assert err == (f"sldv fuse: error: this fusion was deleted by a later fusion committed meanwhile; "
+                           "run it again\n"), err
+        else:
+            assert err == "" and "stored the fused ODS" in out
+    assert _stored(campaign) == before
+    with sqlite3.connect(f"file:{campaign}?mode=ro", uri=True) as conn:  # one result, no rows of another
+        assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
+        assert conn.execute("SELECT COUNT(DISTINCT gen) FROM fusion_arrays").fetchone()[0] == 1
+
+
+_APPENDER = """
+import sys
+import numpy as np
+from sldv_core import Campaign, SimulatedRig
+path, n = sys.argv[1], int(sys.argv[2])
+rig = SimulatedRig.default(seed=4, n_points=16)
+with Campaign.open(path) as c:
+    pid = c.add_placement(rig.scanner, pose=rig.heads[0], placement_id="P4")
+    print("started", flush=True)
+    freq = np.linspace(1.0, 800.0, 1024)
+    for k in range(n):  # what `sldv scan` does: one durable commit per point
+        c.append_measurement(pid, str(k), np.full(1024, 1.0 + k), frequency_hz=freq, inputs=[0.0, 0.0])
+print("appended", n, flush=True)
+"""
+
+
+def test_a_fusion_while_another_process_appends(campaign, tmp_path):
+    before = _stored(campaign)
+    path = tmp_path / "busy.sldv"
+    with sqlite3.connect(campaign) as conn:
+        conn.execute("VACUUM INTO ?", (str(path),))
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    appender = subprocess.Popen([sys.executable, "-c", _APPENDER, str(path), "400"], env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert appender.stdout.readline() == "started\n"
+    fuse = _sldv("fuse", path, "--quiet", "--placements", "P1,P2,P3", "--lines-per-block", 64)
+    f_out, f_err = fuse.communicate(timeout=300)
+    a_out, a_err = appender.communicate(timeout=300)
+    assert fuse.returncode == 0 and f_err == "", f_err
+    assert appender.returncode == 0 and a_out == "appended 400\n", a_err
+    assert _stored(path) == before
+    with Campaign.open(path, readonly=True) as c:
+        assert len(c.measured_points("P4")) == 400

@@ -94,7 +94,7 @@ def test_points_polydata_arrays_and_errors():
         points_polydata(pts, {"x": [1, 2, 3]})
     with pytest.raises(ShapeMismatchError, match="points must have shape \\(n, 3\\); got \\(2, 2\\)"):
         points_polydata([[0, 0], [1, 1]])
-    with pytest.raises(InputError, match="points must be finite \\(row 1 is not\\)"):
+    with pytest.raises(InputError, match=r"^points contains NaN or infinity \(first at index \(1, 0\)\)$"):
         points_polydata([[0, 0, 0], [np.nan, 0, 0]])
     with pytest.raises(InputError, match="complex"):
         points_polydata(pts, {"v": pts * 1j})
