@@ -91,7 +91,12 @@ def atomic_file(path, *, suffix: str = ".tmp"):
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     mode = new_file_mode(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except PermissionError as exc:
+        # Name the file meant and the folder that refused, not the temporary file's made-up name.
+        raise PermissionError(exc.errno, "permission denied: this user may not create files in "
+                              f"{os.path.abspath(path.parent)}", str(path)) from None
     os.close(fd)
     try:
         yield Path(tmp)

@@ -107,8 +107,12 @@ def repeated_column(header: Sequence[str]) -> str | None:
     return None
 
 
-def output_file(path: str | os.PathLike, what: str) -> Path:
+def output_file(path: str | os.PathLike, what: str, *, atomic: bool = True) -> Path:
     """``path`` as a file that can be written, or an :class:`InputError` saying why not (checked before any work).
+
+    ``atomic``: the file is written whole beside itself and renamed (:func:`sldv_core.atomic_file`),
+    so its folder must be writable even when the file exists; otherwise (a file appended in
+    place) a writable existing file is enough.
 
     Examples
     --------
@@ -126,9 +130,11 @@ def output_file(path: str | os.PathLike, what: str) -> Path:
         parent = parent.parent
     if not parent.is_dir():
         raise InputError(f"{p}: cannot write the {what}: {parent} is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK) and not p.parent.exists():
-        raise InputError(f"{p}: cannot write the {what}: permission denied in {parent}")
-    if p.exists() and not os.access(p, os.W_OK) and not os.access(p.parent, os.W_OK):
+    folder_ok = os.access(parent, os.W_OK | os.X_OK)
+    if not folder_ok and (atomic or not p.parent.exists() or not p.exists()):
+        raise InputError(f"{p}: cannot write the {what}: this user may not create files in "
+                         f"{os.path.abspath(parent)}")
+    if p.exists() and not os.access(p, os.W_OK) and not folder_ok:
         raise InputError(f"{p}: cannot write the {what}: permission denied")
     return p
 

@@ -85,9 +85,15 @@ def build(plotter, args, scanner):
 def run(args) -> int:
     import pyvista as pv
 
+    from sldv_core.validation import output_file
+
     from .cli_render import window_size
     from .scene import write_text_atomic
 
+    # Before the window opens: the clicks of a session must not be lost to a folder that refuses the file.
+    output_file(args.out, "targets file")
+    if args.screenshot:
+        output_file(args.screenshot, "screenshot")
     size = window_size(args.window_size)
     scanner = scanner_from(args)
     plotter = pv.Plotter(window_size=size, title="sldv register")

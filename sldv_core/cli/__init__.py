@@ -172,6 +172,8 @@ def os_error_message(exc: OSError) -> str:
     'out: is a folder; give a file name'
     >>> os_error_message(FileExistsError(errno.EEXIST, "File exists", "f"))
     'f: exists and is not a folder (a part of the path is a file)'
+    >>> os_error_message(PermissionError(errno.EACCES, "permission denied: this user may not create files in d", "d/f"))
+    'd/f: permission denied: this user may not create files in d'
     """
     path = exc.filename2 if exc.filename2 is not None else exc.filename
     what = {IsADirectoryError: "is a folder; give a file name",
@@ -179,6 +181,8 @@ def os_error_message(exc: OSError) -> str:
             NotADirectoryError: "a part of the path is not a folder",
             PermissionError: "permission denied",
             FileNotFoundError: "no such file or folder"}.get(type(exc), exc.strerror or str(exc))
+    if isinstance(exc, PermissionError) and str(exc.strerror or "").startswith("permission denied: "):
+        what = exc.strerror  # the library said which folder refused (sldv_core.atomic_file)
     return f"{path}: {what}" if path is not None else what
 
 

@@ -29,9 +29,11 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
+    from ..validation import output_file
     from ..workflow import aim_lines, aim_placement
     from ._campaign_files import open_campaign
 
+    output_file(args.out, "scan list")  # before the work
     with open_campaign(args.campaign, readonly=True) as camp:
         ar, scan = aim_placement(camp, args.placement, max_incidence_deg=args.max_incidence, engine=args.engine)
         visibility = "no mesh: visibility not checked" if camp.mesh is None else "visibility against the campaign mesh"

@@ -114,7 +114,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
 
     t0 = time.perf_counter()
     prog = progress or Progress(None)
-    from .._validation import output_folder
+    from ..validation import output_folder
 
     out = output_folder(out)
     rig = SimulatedRig.default(seed=seed, n_points=n_points)

@@ -16,7 +16,6 @@ Examples:
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 NAME = "export"
 HELP = "export the stored fused ODS to UFF (datasets 15, 55, 58) or CSV"
@@ -34,12 +33,10 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from .._atomic import atomic_write_text
     from ..campaign_fusion import load_fusion, ods_at_campaign_points, ods_csv
-    from ..exceptions import InputError
+    from ..validation import output_file
     from ._campaign_files import open_campaign
 
-    target = Path(args.uff or args.csv)
-    if target.is_dir():
-        raise InputError(f"{target}: is a directory; give the file to write")
+    target = output_file(args.uff or args.csv, "UFF file" if args.uff else "CSV file")  # before the work
     with open_campaign(args.campaign, readonly=True) as camp:
         fusion = load_fusion(camp)
         if args.csv:

@@ -44,6 +44,11 @@ def add_arguments(p) -> None:
     p.add_argument("--max-incidence", type=float, default=70.0, metavar="DEG",
                    help="incidence limit, degrees (default: 70)")
     p.add_argument("--scanner", metavar="TOML", default=None, help="scanner file (default: chen-zhu-2016 preset)")
+    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
+                   help="a point counts as covered only with a condition number <= C (as `sldv fuse` "
+                        "fuses it; default: 100); a smaller C asks for better-spread lines of sight")
+    p.add_argument("--no-more-heads", dest="more_heads", action="store_false",
+                   help="when some points stay uncovered, do not try plans with up to 3 more heads")
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default: 0)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
     p.add_argument("--verbose", action="store_true", help="progress on stderr")
@@ -114,11 +119,13 @@ def read_points_csv(path) -> tuple[list, np.ndarray, np.ndarray | None]:
 def run(args) -> int:
     from .. import read_geometry
     from ..exceptions import InputError
-    from ..planning import plan_placements
+    from ..planning import PlanOptions, plan_placements
     from ..scanner import Scanner
 
     if args.heads < 3:
         raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
+    if not (args.max_condition >= 1.0):  # NaN too; a condition number is never below 1
+        raise InputError(f"--max-condition must be a number >= 1; got {args.max_condition}")
     geometry = read_geometry(args.geometry, units=args.units)
     if args.points_from_nodes:
         points = np.asarray(geometry.nodes, dtype=float)
@@ -137,11 +144,46 @@ def run(args) -> int:
         targets = TargetPoints(names, tpts)
     scanner = Scanner.load(args.scanner) if args.scanner else None
     progress = (lambda text: print(f"sldv plan: {text}", file=sys.stderr, flush=True)) if args.verbose else None
-    plan = plan_placements(geometry, points, normals, n_heads=args.heads, room=args.room,
-                           standoff_mm=tuple(args.standoff), max_incidence_deg=args.max_incidence, scanner=scanner,
-                           targets=targets, seed=args.seed, progress=progress)
+
+    def plan_with(n_heads: int):
+        return plan_placements(geometry, points, normals, n_heads=n_heads, room=args.room,
+                               standoff_mm=tuple(args.standoff), max_incidence_deg=args.max_incidence,
+                               scanner=scanner, targets=targets, seed=args.seed, progress=progress,
+                               options=PlanOptions(max_condition=args.max_condition))
+
+    plan = plan_with(args.heads)
+    more = more_heads(plan, plan_with, args.heads) if args.more_heads else None
     if args.format == "json":
-        print(json.dumps(plan.to_dict(), indent=2))
+        out = plan.to_dict()
+        out["more_heads"] = None if more is None else {"heads": len(more.heads), "coverage": float(more.coverage),
+                                                       "points_covered": int(more.covered.sum()),
+                                                       "condition_median": float(more.condition_median)}
+        print(json.dumps(out, indent=2))
     else:
         print(plan.summary())
+        if more is not None:
+            print(more_heads_line(plan, more))
     return 0
+
+
+def more_heads(plan, plan_with, n_heads: int, *, at_most: int = 3):
+    """When ``plan`` leaves points uncovered (a closed structure seen from 3 heads does), the plan
+    with up to ``at_most`` more heads that covers the most (the first that covers every point), or
+    None when none covers more."""
+    if plan.covered.all():
+        return None
+    best = plan
+    for extra in range(1, at_most + 1):
+        trial = plan_with(n_heads + extra)
+        if trial.covered.sum() > best.covered.sum():
+            best = trial
+        if trial.covered.all():
+            break
+    return None if best is plan else best
+
+
+def more_heads_line(plan, more) -> str:
+    n = len(more.heads)
+    return (f"more heads: {len(plan.heads)} heads leave {int((~plan.covered).sum())} points uncovered; {n} heads "
+            f"cover {int(more.covered.sum())}/{len(more.points)} (condition median {more.condition_median:.3f}): "
+            f"rerun with --heads {n}")

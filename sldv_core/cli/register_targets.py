@@ -44,7 +44,7 @@ def add_arguments(p) -> None:
 
 
 def _read_names(path):
-    from .._validation import read_text, repeated_column
+    from ..validation import read_text, repeated_column
 
     p = Path(path)
     lines = [s for s in read_text(p, "targets file").splitlines() if s.strip() and not s.lstrip().startswith("#")]
@@ -68,7 +68,7 @@ def run(args) -> int:
     from .._atomic import atomic_write_text
     from ..modbus.runner import record_targets
 
-    from .._validation import output_file
+    from ..validation import output_file
 
     rows = args.target if args.target else _read_names(args.targets)
     out = output_file(args.out, "targets file")  # before anyone aims at a target

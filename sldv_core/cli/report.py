@@ -29,8 +29,11 @@ def run(args) -> int:
     from .._atomic import atomic_write_text
     from ..campaign_fusion import load_fusion
     from ..workflow import campaign_report
+    from ..validation import output_file
     from ._campaign_files import open_campaign
 
+    if args.out:
+        output_file(args.out, "report")  # before the work
     with open_campaign(args.campaign, readonly=True) as camp:
         fusion = load_fusion(camp, lines=slice(0, 1))  # the report shows the first line
         n_lines = len(camp.fusion().frequency_hz) if hasattr(camp, "fusion") else 1

@@ -77,13 +77,13 @@ def add_arguments(p) -> None:
 
 def open_sink(path):
     """A JsonLinesSink for *.jsonl, else the campaign file opened for appends."""
-    from .._validation import output_file
+    from ..validation import output_file
 
     p = Path(path)
     if p.suffix == ".jsonl":
         from ..modbus.runner import JsonLinesSink
 
-        return JsonLinesSink(output_file(p, "JSON-lines file"))
+        return JsonLinesSink(output_file(p, "JSON-lines file", atomic=False))  # appended in place
     from ..campaign import Campaign
     from ..exceptions import FileFormatError
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -89,3 +90,33 @@ def test_three_heads_fused_match_the_truth_within_uncertainty(rig, start_sim, tm
     chi2 = np.array(chi2)
     # 3 degrees of freedom each: mean 3; the largest of 80 stays well under 20
     assert 2.0 < chi2.mean() < 4.2 and chi2.max() < 20
+
+
+def test_ctrl_c_mid_scan_keeps_every_measurement_and_the_next_run_resumes(rig, start_sim, tmp_path):
+    # 5 ms per point in the simulator: the scan is still running when the signal comes.
+    head = 0
+    sim = start_sim(rig, head=head, seed=12, measure_period_s=0.005)
+    sl = _scan_list(rig, head)
+    sl.save(tmp_path / "head.scan.csv")
+    path = tmp_path / "run.sldv"
+    with Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals) as c:
+        c.add_placement(rig.scanner, pose=rig.heads[head], placement_id="P1")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "head.scan.csv"), "--out", str(path),
+           "--placement", "P1", "--port", str(sim.port)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    for _ in range(10):  # ten points stored (each with its durable commit), then Ctrl-C
+        assert proc.stderr.readline().startswith("[")
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.splitlines()[-1] == "sldv scan: interrupted", err
+    assert "Traceback" not in err
+    with Campaign.open(path, readonly=True) as c:
+        done = c.measured_points("P1")
+    assert 10 <= len(done) < len(sl)  # every point it said it took, and it did stop
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert f"{len(sl) - len(done)} measured, {len(done)} already in the file, 0 failed" in proc.stdout
+    with Campaign.open(path, readonly=True) as c:
+        assert sorted(c.measured_points("P1")) == sorted(sl.point_ids)
+        assert c.n_measurements == len(sl)  # none twice

@@ -238,3 +238,52 @@ def test_a_campaign_that_cannot_be_written_there_says_so(tmp_path):
     with pytest.raises(InputError, match="is a directory, not a campaign file"):
         Campaign.create(tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+_WRITER_OF_OUTPUTS = textwrap.dedent("""
+    import contextlib, io, os
+    from sldv_core.cli import main
+    from sldv_core import atomic_file
+    assert not os.access(".", os.W_OK)  # really no permission here
+    for argv in (["export", "c.sldv", "--csv", "out.csv"], ["aim", "c.sldv", "--placement", "P1", "--out", "P1.csv"],
+                 ["report", "c.sldv", "--out", "r.txt"], ["fuse", "c.sldv"]):
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(argv)
+        print(code, err.getvalue(), end="")
+    try:
+        with atomic_file("x.txt") as tmp:
+            tmp.write_text("x")
+    except PermissionError as exc:
+        print("library", exc.filename, exc.strerror)
+""")
+
+
+def test_outputs_into_a_folder_the_user_may_not_write_fail_up_front_in_one_line(shared_dir):
+    _fused_campaign(shared_dir / "c.sldv")
+    here = str(shared_dir)
+    proc = _as_reader(shared_dir, _WRITER_OF_OUTPUTS)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines() == [
+        f"1 sldv export: error: out.csv: cannot write the CSV file: this user may not create files in {here}",
+        f"1 sldv aim: error: P1.csv: cannot write the scan list: this user may not create files in {here}",
+        f"1 sldv report: error: r.txt: cannot write the report: this user may not create files in {here}",
+        "1 sldv fuse: error: c.sldv: read-only: this user may not write the campaign file (or its folder)",
+        f"library x.txt permission denied: this user may not create files in {here}"]
+    assert sorted(p.name for p in shared_dir.iterdir()) == ["c.sldv", "sldv_core"]  # nothing left behind
+
+
+def _fused_campaign(path: Path) -> None:
+    from sldv_core import aim, fuse_campaign
+
+    rig = SimulatedRig.default(seed=1, n_points=12)
+    c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
+                        mesh=rig.mesh)
+    for k, head in enumerate(rig.heads):
+        pid = c.add_placement(rig.scanner, pose=head)
+        inputs = aim(rig.scanner, head, rig.measurement_points).inputs
+        for point, x in zip(rig.point_ids, inputs):
+            c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz], inputs=x)
+    fuse_campaign(c, store=True)
+    c.close()
+    os.chmod(path, 0o644)

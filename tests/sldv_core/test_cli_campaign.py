@@ -153,7 +153,7 @@ def test_bad_inputs_give_one_line_errors(plate, capsys, tmp_path):
         f"sldv export: error: no fused result in {path}; run `sldv fuse` (fuse_campaign(..., store=True)) first"
     assert error_of(capsys, "report", path).startswith(f"sldv report: error: no fused result in {path}")
     assert error_of(capsys, "export", path, "--csv", tmp_path) == \
-        f"sldv export: error: {tmp_path}: is a directory; give the file to write"
+        f"sldv export: error: {tmp_path}: is a folder; give the CSV file's name"
     assert error_of(capsys, "campaign", "add-placement", path, "--id", "P1", "--targets",
                     path.parent / "P1_targets.csv", "--scanner", path.parent / "head.toml") == \
         "sldv campaign: error: placement id 'P1' already exists"
