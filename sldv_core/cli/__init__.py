@@ -211,6 +211,10 @@ def run_command(name: str, func, args) -> int:
         # for the rest (a disk that fills up, a file removed while in use), still one line
         print(f"sldv {name}: error: {one_line(os_error_message(exc))}", file=sys.stderr)
         return 1
+    except MemoryError as exc:  # a campaign bigger than the machine: still one line
+        detail = str(exc) or "no more memory could be allocated"
+        print(f"sldv {name}: error: {one_line(f'out of memory: {detail}')}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"sldv {name}: interrupted", file=sys.stderr)
         return 130

@@ -50,9 +50,13 @@ def run(args) -> int:
         raise InputError(f"--placements names no placement; got {args.placements!r} (give e.g. P1,P2,P3)")
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
-        res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads, max_condition=args.max_condition,
-                            v_sigma=args.ldv_sigma, lines_per_block=args.lines_per_block, store=True,
-                            keep_velocity=False, progress=lambda k, n: shown.count("fused lines", k, n))
+        try:
+            res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads,
+                                max_condition=args.max_condition, v_sigma=args.ldv_sigma,
+                                lines_per_block=args.lines_per_block, store=True, keep_velocity=False,
+                                progress=lambda k, n: shown.count("fused lines", k, n))
+        except MemoryError as exc:
+            raise MemoryError(f"{exc}; a smaller --lines-per-block (now {args.lines_per_block}) needs less") from None
     n_lines = len(res.frequency_hz)
     print(res.summary())
     if args.ldv_sigma is None and not (camp.meta or {}).get("ldv_sigma_mm_s"):

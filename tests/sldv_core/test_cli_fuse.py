@@ -20,8 +20,8 @@ REPO = Path(__file__).resolve().parents[2]
 N_POINTS, N_LINES, BLOCK = 3000, 1024, 32  # 147 MB of readings, 32 blocks
 
 
-def _sldv(*args, preexec=None) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+def _sldv(*args, preexec=None, **env_vars) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(REPO), **env_vars)
     return subprocess.Popen([sys.executable, "-m", "sldv_core.cli", *map(str, args)], env=env, cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
 
@@ -42,9 +42,19 @@ def campaign(tmp_path_factory) -> Path:
             vals = rng.normal(size=(N_POINTS, N_LINES)) + 1j * rng.normal(size=(N_POINTS, N_LINES))
             c.append_measurements(pid, ids, vals, frequency_hz=freq, inputs=inputs)
     p = _sldv("fuse", path, "--lines-per-block", 256)
-    out, err = p.communicate(timeout=300)
+    out, err = _finish(p)
     assert p.returncode == 0 and f"{N_POINTS} of {N_POINTS} points" in out, (out, err)
     return path
+
+
+def _finish(p: subprocess.Popen, timeout: float = 300) -> tuple[str, str]:
+    """Its stdout and stderr once it ends; killed (never left running) if it does not end in time."""
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.communicate()
+        raise
 
 
 def _stored(path: Path) -> bytes:
@@ -54,12 +64,12 @@ def _stored(path: Path) -> bytes:
 
 def test_progress_goes_to_stderr_and_quiet_silences_it(campaign):
     p = _sldv("fuse", campaign, "--lines-per-block", 256)
-    out, err = p.communicate(timeout=300)
+    out, err = _finish(p)
     assert p.returncode == 0
     # Not a terminal: a line at the first block and at every quarter.
     assert err.splitlines() == [f"  fused lines: {k}/{N_LINES}" for k in (256, 512, 768, 1024)]
     p = _sldv("fuse", campaign, "--quiet")
-    out, err = p.communicate(timeout=300)
+    out, err = _finish(p)
     assert p.returncode == 0 and err == "" and "stored the fused ODS" in out
 
 
@@ -69,12 +79,12 @@ def test_ctrl_c_during_a_fusion_keeps_the_earlier_result(campaign):
     first = p.stderr.readline()  # the first block is fused and being stored: interrupt now
     assert first == f"  fused lines: {BLOCK}/{N_LINES}\n"
     p.send_signal(signal.SIGINT)
-    out, err = p.communicate(timeout=300)
+    out, err = _finish(p)
     assert p.returncode == 130, (out, first + err)
     assert err.splitlines()[-1] == "sldv fuse: interrupted" and "Traceback" not in err
     assert _stored(campaign) == before  # the old result, whole; the new one's rows are never seen
     p = _sldv("fuse", campaign, "--quiet")  # and the file takes the next fusion
-    assert p.wait(timeout=300) == 0
+    assert _finish(p) and p.returncode == 0
     assert _stored(campaign) == before  # same readings, same result
 
 
@@ -92,13 +102,13 @@ def test_a_write_failure_mid_fusion_is_one_line_and_keeps_the_earlier_result(cam
         resource.setrlimit(resource.RLIMIT_FSIZE, (size + (4 << 20), resource.RLIM_INFINITY))
 
     p = _sldv("fuse", path, "--quiet", preexec=small_disk)
-    out, err = p.communicate(timeout=300)
+    out, err = _finish(p)
     assert p.returncode == 1 and out == "", (out, err)
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"sldv fuse: error: {path}: cannot write the campaign file ("), err
     assert _stored(path) == before
     p = _sldv("fuse", path, "--quiet")  # with room again, it fuses
-    assert p.wait(timeout=300) == 0 and _stored(path) == before
+    assert _finish(p) and p.returncode == 0 and _stored(path) == before
 
 
 def test_two_fusions_of_one_file_at_once(campaign):
@@ -106,7 +116,7 @@ def test_two_fusions_of_one_file_at_once(campaign):
     # earlier fusion whose result a later commit deleted says so in one line.
     before = _stored(campaign)
     procs = [_sldv("fuse", campaign, "--quiet", "--lines-per-block", 128) for _ in range(2)]
-    results = [p.communicate(timeout=300) + (p.returncode,) for p in procs]
+    results = [_finish(p) + (p.returncode,) for p in procs]
     codes = sorted(r[2] for r in results)
     assert codes in ([0, 0], [0, 1]), results
     for out, err, code in results:
@@ -147,10 +157,34 @@ def test_a_fusion_while_another_process_appends(campaign, tmp_path):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert appender.stdout.readline() == "started\n"
     fuse = _sldv("fuse", path, "--quiet", "--placements", "P1,P2,P3", "--lines-per-block", 64)
-    f_out, f_err = fuse.communicate(timeout=300)
-    a_out, a_err = appender.communicate(timeout=300)
+    f_out, f_err = _finish(fuse)
+    a_out, a_err = _finish(appender)
     assert fuse.returncode == 0 and f_err == "", f_err
     assert appender.returncode == 0 and a_out == "appended 400\n", a_err
     assert _stored(path) == before
     with Campaign.open(path, readonly=True) as c:
         assert len(c.measured_points("P4")) == 400
+
+
+def test_out_of_memory_is_one_line_that_says_what_to_lower(campaign):
+    # The address space this process needs after its imports, plus 100 MB: a block of 1024 lines
+    # (147 MB of readings) does not fit. (Fusing under such a limit is not tried: Debian's OpenBLAS
+    # then hangs in its batched products instead of failing.)
+    # One BLAS thread: each OpenBLAS thread reserves address space of its own.
+    env = dict(os.environ, PYTHONPATH=str(REPO), OPENBLAS_NUM_THREADS="1")
+    probe = subprocess.run([sys.executable, "-c", "import sldv_core.cli.fuse, sldv_core.campaign_fusion, numpy\n"
+                            "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
+                            "if l.startswith('VmSize:')))"], env=env, capture_output=True, text=True, check=True)
+    limit = (int(probe.stdout) << 10) + (100 << 20)
+
+    def small_memory():
+        resource.setrlimit(resource.RLIMIT_AS, (limit, resource.RLIM_INFINITY))
+
+    before = _stored(campaign)
+    p = _sldv("fuse", campaign, "--quiet", "--lines-per-block", N_LINES, preexec=small_memory,
+              OPENBLAS_NUM_THREADS="1")
+    out, err = _finish(p)
+    assert p.returncode == 1 and "Traceback" not in err and err.count("\n") == 1, err
+    assert err.startswith("sldv fuse: error: out of memory: ") and err.endswith(
+        f"; a smaller --lines-per-block (now {N_LINES}) needs less\n"), err
+    assert _stored(campaign) == before

@@ -10,6 +10,7 @@ import pytest
 from sldv_core.cli import main
 
 CYLINDER = Path(__file__).resolve().parents[1] / "data" / "uff" / "oros_modal_cylinder_15_2412.uff"
+pytest.importorskip("pyuff", reason="reading the UFF cylinder needs the uff extra")
 
 
 def _plan(capsys, *args):

@@ -127,9 +127,9 @@ def demo_campaign(tmp_path_factory):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["export", "{C}", "--uff", "d"], "sldv export: error: d: is a directory; give the file to write"),
+    (["export", "{C}", "--uff", "d"], "sldv export: error: d: is a folder; give the UFF file's name"),
     (["export", "{C}", "--csv", "f/x.csv"],
-     "sldv export: error: f: exists and is not a folder (a part of the path is a file)"),
+     "sldv export: error: f/x.csv: cannot write the CSV file: f is not a folder"),
     (["export", "d", "--uff", "x.uff"], "sldv export: error: d: is a directory, not a campaign file"),
     (["correlate", "{C}", "d"], "sldv correlate: error: d: is a directory, not a UFF file"),
     (["correlate", "{C}", "f"], "sldv correlate: error: f: "),
