@@ -6,7 +6,7 @@
    same 3x3 systems, and writing the same CSV bytes.
 2. 10 000 points x 3 placements x 1600 lines: ``fuse_campaign(store=True, keep_velocity=False)``
    (what ``sldv fuse`` runs) in a fresh process (target < 5 s, peak RSS < 500 MB, from
-   ``VmHWM``; the median of 3 runs, the first of which writes the file's first result and the
+   ``VmHWM``; the median of 5 runs, the first of which writes the file's first result and the
    others replace it), beside the sum of its bounds measured in the same run: a raw SELECT of
    the stored input, a batched solve of the same size and SQLite inserting the result's bytes
    in one transaction. A process that only streams ``iter_stack`` is shown too.
@@ -181,7 +181,7 @@ t = time.perf_counter() - t0
 print(t, before, hwm_mb(), n)
 """
 
-REPEATS = 3  # each timed step runs this many times (fresh processes); the median is printed
+REPEATS = 5  # each timed step runs this many times (fresh processes); the median is printed
 
 
 def _median(values) -> float:
