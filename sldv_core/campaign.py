@@ -23,6 +23,7 @@ import numpy as np
 
 from . import _campaign_bulk as bulk
 from . import _campaign_fusion_store as fstore
+from . import _campaign_open as opening
 from . import _campaign_store as store
 from . import _validation as v
 from ._campaign_fusion_store import FusionWriter, StoredFusion
@@ -141,7 +142,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         return c
 
     def _attach(self, path: Path, *, readonly: bool) -> None:
-        conn, version, writable = store.open_checked(path, readonly=readonly)
+        conn, version, writable = opening.open_checked(path, readonly=readonly)
         source = str(path)
         try:
             if version == 1:
@@ -220,9 +221,9 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             references do not resolve; the message says which.
         """
         source = str(path)
-        conn, version, _ = store.open_checked(path, readonly=True)
+        conn, version, _ = opening.open_checked(path, readonly=True)
         try:
-            store.integrity_check(conn, source)
+            opening.integrity_check(conn, source)
             if version == 1:
                 return cls._from_v1(store.read_v1_rows(conn, source), source)
             c = cls()
@@ -362,7 +363,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         conn = self._require_conn()
         if self._readonly is not None:
             raise ReadOnlyCampaignError(self._readonly)
-        if not store.may_write(self._path):
+        if not opening.may_write(self._path):
             raise ReadOnlyCampaignError(f"{self._path}: read-only: this user may not write the campaign file "
                                         "(or its folder)")
         store.run_write(conn, str(self._path), lambda c: None)
