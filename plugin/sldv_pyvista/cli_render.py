@@ -86,16 +86,16 @@ def render_campaign(campaign_path, out, *, frequencies=None, phase_deg: float = 
                     progress=False) -> list[Path]:
     """What ``sldv render`` does, as a function; returns the files written."""
     import pyvista as pv
+    from sldv_core.validation import output_folder
 
     from .campaign_scene import load_fused, select_lines, show_campaign
     from .scene import prefer_egl_without_display
 
+    if Path(out).exists() and not Path(out).is_dir():
+        raise InputError(f"--out must be a folder; {out} is a file")
     campaign, fusion, freq = load_fused(campaign_path)
     lines = select_lines(freq, frequencies)
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out must be a folder; {out} is a file")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(out, "pictures folder")  # made, and checked writable, before any rendering
     prefer_egl_without_display()
     written = []
     for k in lines:
