@@ -57,14 +57,7 @@ def read_points_csv(path) -> tuple[list, np.ndarray]:
     p = Path(path)
     if p.is_dir():
         raise FileFormatError(f"{p}: is a directory, not a points CSV file")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such points file") from None
-    except UnicodeDecodeError:
-        raise FileFormatError(f"{p}: not a text file (expected a CSV with id,x,y,z)") from None
-    except OSError as exc:
-        raise FileFormatError(f"{p}: cannot read: {exc.strerror or exc}") from None
+    text = v.read_text(p, "points file")
     rows = [r for r in csv.reader(s for s in text.splitlines() if s.strip() and not s.lstrip().startswith("#"))]
     if not rows or [c.strip().lower() for c in rows[0][:4]] != ["id", "x", "y", "z"]:
         raise FileFormatError(f"{p}: expected a header id,x,y,z")

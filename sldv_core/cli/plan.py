@@ -61,16 +61,12 @@ def read_points_csv(path) -> tuple[list, np.ndarray, np.ndarray | None]:
     found by name (``id`` or ``point_id``, ``x``, ``y``, ``z``, ``nx``, ``ny``, ``nz``).
     """
     from ..exceptions import FileFormatError
+    from ..validation import read_text
 
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileFormatError(f"{p}: no such points file") from None
-    except IsADirectoryError:
-        raise FileFormatError(f"{p}: is a directory, not a points file") from None
-    except (UnicodeDecodeError, PermissionError, OSError) as exc:
-        raise FileFormatError(f"{p}: cannot read the points file ({type(exc).__name__})") from None
+    if p.is_dir():
+        raise FileFormatError(f"{p}: is a directory, not a points file")
+    text = read_text(p, "points file")
     rows = [r for r in csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))]
     if not rows:
         raise FileFormatError(f"{p}: empty points file (need rows of [id,]x,y,z[,nx,ny,nz])")
