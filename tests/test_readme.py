@@ -128,9 +128,8 @@ def _clean_env() -> dict:
     return env
 
 
-@pytest.fixture(scope="module")
-def clone(tmp_path_factory) -> Path:
-    """A fresh clone of this repository's HEAD, right after its ``./dev/main`` (made once for this module)."""
+def _fresh_clone(tmp_path_factory) -> Path:
+    """A fresh clone of this repository's HEAD, right after its ``./dev/main``."""
     clone = tmp_path_factory.mktemp("readme") / "sldv"
     subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True, timeout=120)
     main = subprocess.run(["./dev/main", "--points", "30", "--quiet"], cwd=clone, env=_clean_env(),
@@ -140,11 +139,23 @@ def clone(tmp_path_factory) -> Path:
     return clone
 
 
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory) -> Path:
+    """A fresh clone after ``./dev/main``, made once for this module."""
+    return _fresh_clone(tmp_path_factory)
+
+
 @pytest.mark.slow
-def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clone):
+def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clone, tmp_path_factory):
     readme = (clone / "README.md").read_text()
-    r = subprocess.run(["bash", "-c", shell_script(readme, free_port())], cwd=clone, env=_clean_env(),
-                       capture_output=True, text=True, timeout=1800)
+    for attempt in range(3):
+        r = subprocess.run(["bash", "-c", shell_script(readme, free_port())], cwd=clone, env=_clean_env(),
+                           capture_output=True, text=True, timeout=1800)
+        # ParaView now and then aborts as Xvfb makes its window (as tests/paraview retries): the X
+        # server, not the README. The script changes its folder, so a retry starts from a new clone.
+        if not (r.returncode != 0 and "CreateAWindow" in r.stderr) or attempt == 2:
+            break
+        clone = _fresh_clone(tmp_path_factory)
     assert r.returncode == 0, r.stderr[-3000:]
     assert "usage: sldv scan" in r.stdout  # the last command before the kill ran
     assert (clone / "out" / "campaign.sldv").is_file()
