@@ -230,16 +230,10 @@ def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, bl
 
 
 class FileFusionBackend:
-    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction."""
 
-    ``write_rows(action)`` runs the transaction of one block's rows (default: ``write``). The
-    rows depend on nothing the campaign holds in memory, so it need not catch up with other
-    writers first, and it may run on a worker thread sharing the connection.
-    """
-
-    def __init__(self, write, write_rows=None):
+    def __init__(self, write):
         self._write = write
-        self._write_rows = write if write_rows is None else write_rows
         self.gen = None
 
     def begin(self, writer) -> None:
@@ -280,7 +274,7 @@ class FileFusionBackend:
                                  (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
                     del blob
 
-        self._write_rows(action)
+        self._write(action)
 
     def commit(self, writer, names) -> None:
         gen = self.gen
@@ -388,9 +382,7 @@ class FusionAccess:
         else:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
-            conn, source = self._require_conn(), str(self._path)
-            backend = FileFusionBackend(self._write,
-                                        lambda action: store.run_write(conn, source, action, shared=True))
+            backend = FileFusionBackend(self._write)
         return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
                             point_arrays=point_arrays, info=info)
 

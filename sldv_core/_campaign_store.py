@@ -200,10 +200,7 @@ def dtype_code(a: np.ndarray) -> str:
 def connect(path: Path, *, readonly: bool = False) -> sqlite3.Connection:
     """A connection waiting up to BUSY_TIMEOUT_S for locks; read-write ones commit durably."""
     uri = f"file:{Path(path).resolve().as_posix()}?mode={'ro' if readonly else 'rw'}"
-    # check_same_thread=False: fuse_campaign stores a block from a worker thread while the main thread
-    # reads the next one; SQLite itself serialises the connection (it is only shared where
-    # sqlite3.threadsafety is 3, "serialized").
-    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S, check_same_thread=False)
+    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
     if not readonly:
         # Rollback journal (not WAL) keeps everything in the one file; FULL syncs the journal and the
         # database on every commit, so a commit that returned survives a crash or power loss.
@@ -248,36 +245,24 @@ def write_error(source: str, exc: sqlite3.Error) -> CampaignWriteError:
     return CampaignWriteError(f"{source}: cannot write the campaign file ({text})")
 
 
-def run_write(conn: sqlite3.Connection, source: str, action, *, shared: bool = False):
+def run_write(conn: sqlite3.Connection, source: str, action):
     """``action(conn)`` in one durable BEGIN IMMEDIATE transaction, retried while another writer holds the lock.
-
-    ``shared``: another thread may be reading on this connection. SQLite then
-    answers "busy" at once, without waiting, when another process is about to
-    commit (waiting could deadlock: that commit waits for our read to end), so
-    the write is retried every few milliseconds for as long as the usual
-    ``WRITE_ATTEMPTS x BUSY_TIMEOUT_S``.
 
     Every SQLite error becomes a :class:`CampaignWriteError`; the connection is
     left usable (rolled back).
     """
-    deadline = time.monotonic() + WRITE_ATTEMPTS * BUSY_TIMEOUT_S
-    attempt = 0
-    while True:
+    for attempt in range(WRITE_ATTEMPTS):
         try:
             with transaction(conn):
                 return action(conn)
         except sqlite3.OperationalError as exc:
-            busy = "locked" in str(exc) or "busy" in str(exc)
-            attempt += 1
-            if busy and shared and time.monotonic() < deadline:
-                time.sleep(min(0.2, 0.005 * attempt))
-                continue
-            if busy and not shared and attempt < WRITE_ATTEMPTS:
-                time.sleep(0.05 * attempt)
+            if ("locked" in str(exc) or "busy" in str(exc)) and attempt + 1 < WRITE_ATTEMPTS:
+                time.sleep(0.05 * (attempt + 1))
                 continue
             raise write_error(source, exc) from None
         except sqlite3.Error as exc:
             raise write_error(source, exc) from None
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def init_schema(conn: sqlite3.Connection) -> None:

@@ -12,9 +12,6 @@ back to the campaign file as it is made.
 
 from __future__ import annotations
 
-import sqlite3
-import threading
-
 import numpy as np
 
 from .exceptions import InputError
@@ -27,54 +24,6 @@ __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_poi
 def _blocks(campaign, pids: list, lines_per_block: int):
     # Each block is consumed before the next is read: one reused array (no page faults per block).
     return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block, reuse=True)
-
-
-class _BackgroundWrite:
-    """One block at a time stored by a worker thread while the main thread reads and fuses the next.
-
-    SQLite and zlib release the GIL while they copy, hash and sync, so storing block k overlaps
-    reading block k+1: about a quarter of a 10 000 x 3 x 1600-line ``sldv fuse``. The campaign's
-    connection is shared, which SQLite serialises when built "serialized" (``sqlite3.threadsafety``
-    3); with any other build the writes run inline. An error in the worker is raised by the next
-    :meth:`start` or :meth:`wait`.
-    """
-
-    def __init__(self):
-        self._thread: threading.Thread | None = None
-        self._error: BaseException | None = None
-
-    def start(self, fn, *args) -> None:
-        self.wait()
-        if sqlite3.threadsafety != 3:
-            fn(*args)
-            return
-
-        def run():
-            try:
-                fn(*args)
-            except BaseException as exc:  # handed to the main thread by wait()
-                self._error = exc
-
-        self._thread = threading.Thread(target=run, name="sldv-fusion-writer", daemon=True)
-        self._thread.start()
-
-    def wait(self) -> None:
-        """Until the block being stored is stored (its arrays may then be reused); its error, if any."""
-        if self._thread is not None:
-            self._thread.join()
-            self._thread = None
-        if self._error is not None:
-            error, self._error = self._error, None
-            raise error
-
-    def finish(self) -> None:
-        """Join the worker even through Ctrl-C (the campaign may be closed next), keeping its error unraised."""
-        while self._thread is not None:
-            try:
-                self._thread.join()
-                self._thread = None
-            except KeyboardInterrupt:
-                continue
 
 
 def _placements(campaign, placement_ids, min_heads: int) -> list:
@@ -212,51 +161,39 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
     freq_all = _frequency_axis(campaign, pids)
     fuser = writer = velocity = out = None
     done = 0
-    storing = _BackgroundWrite()
-    try:
-        for block in _blocks(campaign, pids, int(lines_per_block)):
-            sl = block.lines
-            if fuser is None:
-                e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
-                fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
-                                  sign=signs, min_heads=int(min_heads))
-                if keep_velocity:
-                    velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
-                if store:
-                    writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
-                                                    point_arrays=fuser.parts(),
-                                                    info=_info(fuser, v_sigma, lines_per_block))
-            n_block = block.values.shape[2]
-            if keep_velocity:
-                vel = fuser.apply(block.values)
-            else:  # only written to the file: one reused result array for every block of the same width
-                storing.wait()  # the previous block is stored: its array may be overwritten
-                if out is None or out.shape[2] != n_block:
-                    out = np.empty((len(point_ids), 3, n_block), dtype=complex)
-                vel = fuser.apply(block.values, out=out)
-            del block  # before the next block is read: one block of readings alive at a time
-            if velocity is not None:
-                velocity[:, :, sl] = vel
-            if writer is not None:  # stored in small pieces, while the next block is read
-                storing.start(writer.write_block, slice(sl.start, sl.start + n_block), {"velocity": vel})
-            del vel
-            done += n_block
-            if progress is not None:
-                progress(done, len(freq_all))
+    for block in _blocks(campaign, pids, int(lines_per_block)):
+        sl = block.lines
         if fuser is None:
-            raise InputError("no measurements to fuse")
-        storing.wait()
+            e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
+            fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
+                              sign=signs, min_heads=int(min_heads))
+            if keep_velocity:
+                velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
+            if store:
+                writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
+                                                point_arrays=fuser.parts(),
+                                                info=_info(fuser, v_sigma, lines_per_block))
+        n_block = block.values.shape[2]
+        if keep_velocity:
+            vel = fuser.apply(block.values)
+        else:  # only written to the file: one reused result array for every block of the same width
+            if out is None or out.shape[2] != n_block:
+                out = np.empty((len(point_ids), 3, n_block), dtype=complex)
+            vel = fuser.apply(block.values, out=out)
+        del block  # before the next block is read: one block of readings alive at a time
+        if velocity is not None:
+            velocity[:, :, sl] = vel
         if writer is not None:
-            writer.commit()
-        return fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
-    except Exception:
-        # A failed write can fail the reads after it on the shared connection: the write's error
-        # is the one that explains both.
-        storing.finish()
-        storing.wait()
-        raise
-    finally:
-        storing.finish()  # never leave the worker running past the call (Ctrl-C, errors)
+            writer.write_block(slice(sl.start, sl.start + n_block), {"velocity": vel})  # stored in small pieces
+        del vel
+        done += n_block
+        if progress is not None:
+            progress(done, len(freq_all))
+    if fuser is None:
+        raise InputError("no measurements to fuse")
+    if writer is not None:
+        writer.commit()
+    return fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
 
 
 def _frequency_axis(campaign, pids) -> np.ndarray:
