@@ -14,6 +14,8 @@ names them); this layer only keeps them exactly (``.npy`` blobs, CRC-checked).
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import sqlite3
@@ -21,7 +23,7 @@ import sqlite3
 import numpy as np
 
 from . import _campaign_store as store
-from .exceptions import FileFormatError, InputError, ReadOnlyCampaignError
+from .exceptions import CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError
 
 __all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
 
@@ -128,6 +130,12 @@ class FusionWriter:
     >>> w.commit()
     >>> c.fusion().read("ods").shape, c.fusion().read("ods", slice(2, 3))[0, 0].tolist()
     ((2, 3, 3), [(1+0j)])
+
+    A writer made with ``background=True`` stores each block on its own thread
+    (and connection) while the caller computes the next one: ``write_block``
+    returns once the block is handed over, and the arrays it was given must not
+    change until :meth:`flush` (or the next ``write_block``, or :meth:`commit`)
+    returns. An error of a background write is raised by that next call.
     """
 
     def __init__(self, backend, *, placement_ids, point_ids, frequency_hz, point_arrays, info):
@@ -191,9 +199,24 @@ class FusionWriter:
         self._backend.commit(self, tuple(self._covered))
         self._done = True
 
+    def flush(self) -> None:
+        """Return once every block given to :meth:`write_block` is stored (a background write's error is raised)."""
+        self._check_open()
+        self._backend.flush()
+
+    def abort(self) -> None:
+        """Stop without committing: any earlier result stays; what this writer stored is deleted by the next commit.
+
+        Waits for a background write in progress (its error, if any, is dropped: nothing of it will be used).
+        """
+        if not self._done:
+            self._done = True
+            self._backend.abort()
+
     def _check_open(self) -> None:
         if self._done:
-            raise InputError("this fusion writer has committed; start another with Campaign.fusion_writer()")
+            raise InputError("this fusion writer has committed or aborted; start another with "
+                             "Campaign.fusion_writer()")
 
     def doc(self, names=()) -> dict:
         return {"placement_ids": self.placement_ids, "point_ids": self.point_ids, "info": self.info,
@@ -214,6 +237,12 @@ class MemoryFusionBackend:
         for name, arr in arrays.items():
             self._blocks.setdefault(name, []).append((sl.start, sl.stop, np.array(arr)))
 
+    def flush(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        self._blocks.clear()
+
     def commit(self, writer, names) -> None:
         blocks = {k: sorted(v, key=lambda b: b[0]) for k, v in self._blocks.items()}
         self._done(memory_fusion(writer.placement_ids, writer.point_ids, writer.frequency_hz, writer.info,
@@ -229,11 +258,80 @@ def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, bl
     return StoredFusion(list(placement_ids), list(point_ids), freq, info, point_arrays, tuple(blocks), fetch)
 
 
-class FileFusionBackend:
-    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction."""
+def _identity(path) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
 
-    def __init__(self, write):
+
+class _BlockWorker:
+    """One thread, with its own connection to ``path``, storing a fusion's blocks one transaction at a time.
+
+    Its own connection, not the caller's: SQLite keeps one error code per connection, so two
+    threads sharing one could each read the other's (a busy seen as "another row available" and
+    not retried), and a connection serialises its calls, so the caller could not read the next
+    block meanwhile. The connection lives and dies on the worker thread (sqlite3's rule).
+    """
+
+    def __init__(self, path, source: str, file: tuple | None):
+        self._path, self._source = path, source
+        self._file = file  # (device, inode) of the file, when the caller's connection began the run
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-writer")
+        self._conn = None
+        self._pending = None
+
+    def _run(self, action):
+        if self._conn is None:
+            try:
+                self._conn = store.connect(self._path)
+            except sqlite3.Error as exc:
+                raise store.write_error(self._source, exc) from None
+            if _identity(self._path) != self._file:  # opened by name: it must still be the same file
+                raise CampaignWriteError(f"{self._source}: the campaign file was moved or replaced during the "
+                                         "fusion; run it again")
+        return store.run_write(self._conn, self._source, action)
+
+    def _close_conn(self) -> None:
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+
+    def submit(self, action) -> None:
+        """Run ``action(conn)`` in one durable transaction on the worker, after the previous one ended."""
+        self.wait()
+        self._pending = self._pool.submit(self._run, action)
+
+    def wait(self) -> None:
+        """Wait for the transaction in progress; raise its error."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def close(self, *, quiet: bool = False) -> None:
+        """Wait for the transaction in progress (its error raised unless ``quiet``) and stop the thread."""
+        try:
+            self.wait()
+        except Exception:
+            if not quiet:
+                raise
+        finally:
+            self._pool.submit(self._close_conn).result()
+            self._pool.shutdown()
+
+
+class FileFusionBackend:
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
+
+    With ``background=(path, source)`` the blocks are stored by a :class:`_BlockWorker`.
+    """
+
+    def __init__(self, write, *, background=None):
         self._write = write
+        self._background = background
+        self._worker = None
+        self._file = None
         self.gen = None
 
     def begin(self, writer) -> None:
@@ -255,6 +353,8 @@ class FileFusionBackend:
             return gen
 
         self.gen = self._write(action)
+        if self._background is not None:
+            self._file = _identity(self._background[0])
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
@@ -274,9 +374,26 @@ class FileFusionBackend:
                                  (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
                     del blob
 
-        self._write(action)
+        if self._background is None:
+            self._write(action)
+            return
+        if self._worker is None:
+            self._worker = _BlockWorker(*self._background, self._file)
+        self._worker.submit(action)
+
+    def flush(self) -> None:
+        if self._worker is not None:
+            self._worker.wait()
+
+    def abort(self) -> None:
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.close(quiet=True)
 
     def commit(self, writer, names) -> None:
+        worker, self._worker = self._worker, None
+        if worker is not None:
+            worker.close()  # every block stored (or its error raised) before the run is marked committed
         gen = self.gen
         doc = store.check_json_doc(writer.doc(names), "fusion info")
         fb = store.encode_array(writer.frequency_hz)
@@ -359,7 +476,7 @@ class FusionAccess:
     """The stored fused result (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
     def fusion_writer(self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict,
-                      info: dict) -> FusionWriter:
+                      info: dict, background: bool = False) -> FusionWriter:
         """Start storing a fused result block by block (see :class:`FusionWriter`).
 
         Parameters
@@ -371,6 +488,10 @@ class FusionAccess:
             Arrays stored once (e.g. per point).
         info : dict
             JSON-serialisable description of the fusion.
+        background : bool
+            Store the blocks of a file-bound campaign on a thread of their own
+            (see :class:`FusionWriter`); the caller then must not change a block's
+            arrays until :meth:`FusionWriter.flush` returns.
 
         Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
         earlier result atomically; a crash before it leaves the earlier one.
@@ -382,7 +503,7 @@ class FusionAccess:
         else:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
-            backend = FileFusionBackend(self._write)
+            backend = FileFusionBackend(self._write, background=(self._path, str(self._path)) if background else None)
         return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
                             point_arrays=point_arrays, info=info)
 

@@ -55,11 +55,28 @@ def _blocks(n: int, lines_per_block):
     return [(a, min(a + step, n)) for a in range(0, n, step)]
 
 
-def _values_buffer(previous, shape) -> np.ndarray:
-    """The previous block's values array when ``reuse`` and it has this shape, else a new one."""
-    if previous is not None and previous.shape == shape:
-        return previous
-    return np.empty(shape, complex)
+def _n_buffers(reuse) -> int:
+    """How many arrays the blocks go into in turn (0: a new one each block)."""
+    if isinstance(reuse, (bool, np.bool_)):
+        return int(reuse)
+    if not isinstance(reuse, (int, np.integer)) or reuse < 1:
+        raise InputError(f"reuse must be True, False or a positive number of arrays; got {reuse!r}")
+    return int(reuse)
+
+
+class _Buffers:
+    """The values arrays of ``reuse``: ``n`` of them used in turn (a new array each block with 0)."""
+
+    def __init__(self, reuse):
+        self.n = _n_buffers(reuse)
+        self.pool: list = []
+
+    def get(self, shape) -> np.ndarray:
+        self.pool = [b for b in self.pool if b.shape == shape]
+        arr = self.pool.pop(0) if self.n and len(self.pool) == self.n else np.empty(shape, complex)
+        if self.n:
+            self.pool.append(arr)
+        return arr
 
 
 def iter_memory_blocks(measurements, pids, pts, lines_per_block, reuse=False):
@@ -82,9 +99,9 @@ def iter_memory_blocks(measurements, pids, pts, lines_per_block, reuse=False):
         if m.inputs is not None:
             inputs[row[m.point_id], col[m.placement_id]] = m.inputs
     inputs.flags.writeable = False
-    values = None
+    buffers = _Buffers(reuse)
     for a, z in _blocks(len(freq), lines_per_block):
-        values = _values_buffer(values if reuse else None, (len(pts), len(pids), z - a))
+        values = buffers.get((len(pts), len(pids), z - a))
         values[...] = np.nan
         for m in ms:
             values[row[m.point_id], col[m.placement_id]] = m.value[a:z]
@@ -233,14 +250,13 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
     st.axis_id = first[1]
     freq = axis(st.axis_id)
     n, size = len(freq), store.CHUNK_LINES
-    missing = buffer = None
+    missing = None
+    buffers = _Buffers(reuse)
     for number, (a, z) in enumerate(_blocks(n, lines_per_block)):
         # Not np.full: every present value is written once below, and only the missing ones get NaN.
         # A reused buffer also saves the kernel's page faults on a fresh array (about a third of a
         # streamed pass at 10 000 x 3 x 256 lines).
-        values = _values_buffer(buffer, (len(pts), len(pids), z - a))
-        if reuse:
-            buffer = values
+        values = buffers.get((len(pts), len(pids), z - a))
         for k in range(a // size, (z - 1) // size + 1):
             c0 = k * size
             lo, hi, width = max(a, c0), min(z, c0 + size), min(n, c0 + size) - c0
@@ -267,7 +283,8 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
 class StackAccess:
     """Spectra arranged for fusion (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
-    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256, reuse: bool = False):
+    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256,
+                   reuse: bool | int = False):
         """Spectra arranged for fusion, one :class:`StackBlock` of frequency lines at a time.
 
         A bound campaign streams from its file: peak memory is about one block
@@ -281,10 +298,12 @@ class StackAccess:
         point_ids : list of str, optional
             Rows (default: every point, in order).
         lines_per_block : int
-        reuse : bool
+        reuse : bool or int
             Read every block of the same width into the same ``values`` array:
             each block overwrites the previous one's values, so copy what you keep.
             It saves allocating (and the kernel zero-filling) a block per block.
+            An int ``n`` uses ``n`` arrays in turn: a block's values then stay
+            intact while the next ``n - 1`` blocks are read.
 
         Yields
         ------

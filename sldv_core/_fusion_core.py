@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SINGULAR", "gram", "sym3_extreme_eigenvalues", "sym3_inverse"]
+__all__ = ["SINGULAR", "gram", "sym3_extreme_eigenvalues", "sym3_inverse", "apply_in_place"]
 
 # lambda_min / lambda_max below this: E is singular (the closed form resolves ~1e-16).
 SINGULAR = 1e-13
@@ -51,3 +51,28 @@ def sym3_inverse(m: tuple, keep: np.ndarray) -> tuple:
     scale = np.where(keep, 1.0 / np.where(keep, det, 1.0), 0.0)
     return (c00 * scale, (a00 * a22 - a02 * a02) * scale, (a00 * a11 - a01 * a01) * scale,
             c01 * scale, c02 * scale, (a01 * a02 - a00 * a12) * scale)
+
+
+IN_PLACE_CHUNK_BYTES = 4 << 20  # readings copied at a time by apply_in_place
+
+
+def apply_in_place(estimator: np.ndarray, measured: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``estimator @ y`` per point, written over the readings' first 3 heads; returns that view (p, 3, b).
+
+    ``estimator`` (p, 3, h) real, ``measured`` (p, h) bool (readings of unmeasured heads count as 0),
+    ``y`` (p, h, b) writeable complex128 with h >= 3 and a contiguous last axis. The points go a
+    few MB at a time through one small copy, so no second block-sized array is made: a streamed
+    fusion keeps one array per block, whose result a background write can read while the next
+    block goes into another.
+    """
+    p, h, b = y.shape
+    pairs_all = y.view(np.float64)  # (p, h, 2b): a real product over (re, im) pairs, no complex upcast
+    step = max(1, IN_PLACE_CHUNK_BYTES // max(1, h * b * 16))
+    all_measured = bool(measured.all())
+    for a in range(0, p, step):
+        z = min(a + step, p)
+        tmp = np.array(y[a:z])
+        if not all_measured:
+            tmp[~measured[a:z]] = 0
+        np.matmul(estimator[a:z], tmp.view(np.float64), out=pairs_all[a:z, :3])
+    return y[:, :3]

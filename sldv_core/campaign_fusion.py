@@ -21,9 +21,10 @@ __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_poi
 
 
 
-def _blocks(campaign, pids: list, lines_per_block: int):
-    # Each block is consumed before the next is read: one reused array (no page faults per block).
-    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block, reuse=True)
+def _blocks(campaign, pids: list, lines_per_block: int, buffers: int):
+    # Reused arrays (no page faults per block): one when each block is consumed before the next is
+    # read; two when a background write still reads a block (fused in place) while the next is read.
+    return campaign.iter_stack(placement_ids=pids, lines_per_block=lines_per_block, reuse=buffers)
 
 
 def _placements(campaign, placement_ids, min_heads: int) -> list:
@@ -159,40 +160,43 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
     freq_all = _frequency_axis(campaign, pids)
-    fuser = writer = velocity = out = None
+    fuser = writer = velocity = None
+    in_place = store and not keep_velocity  # fused over its readings, written from there in the background
     done = 0
-    for block in _blocks(campaign, pids, int(lines_per_block)):
-        sl = block.lines
+    try:
+        for block in _blocks(campaign, pids, int(lines_per_block), 2 if in_place else 1):
+            sl = block.lines
+            if fuser is None:
+                e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
+                fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
+                                  sign=signs, min_heads=int(min_heads))
+                if keep_velocity:
+                    velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
+                if store:
+                    # Blocks are stored on a thread of their own while the next is read and fused.
+                    writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
+                                                    point_arrays=fuser.parts(),
+                                                    info=_info(fuser, v_sigma, lines_per_block), background=True)
+            n_block = block.values.shape[2]
+            # In place, the block's array holds the result until its background write is done:
+            # write_block waits for the previous write, so the array read next is free again.
+            vel = fuser.apply(block.values, in_place=in_place)
+            del block  # before the next block is read: one block of readings alive at a time
+            if velocity is not None:
+                velocity[:, :, sl] = vel
+            if writer is not None:
+                writer.write_block(slice(sl.start, sl.start + n_block), {"velocity": vel})  # stored in small pieces
+            del vel
+            done += n_block
+            if progress is not None:
+                progress(done, len(freq_all))
         if fuser is None:
-            e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
-            fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
-                              sign=signs, min_heads=int(min_heads))
-            if keep_velocity:
-                velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
-            if store:
-                writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
-                                                point_arrays=fuser.parts(),
-                                                info=_info(fuser, v_sigma, lines_per_block))
-        n_block = block.values.shape[2]
-        if keep_velocity:
-            vel = fuser.apply(block.values)
-        else:  # only written to the file: one reused result array for every block of the same width
-            if out is None or out.shape[2] != n_block:
-                out = np.empty((len(point_ids), 3, n_block), dtype=complex)
-            vel = fuser.apply(block.values, out=out)
-        del block  # before the next block is read: one block of readings alive at a time
-        if velocity is not None:
-            velocity[:, :, sl] = vel
+            raise InputError("no measurements to fuse")
         if writer is not None:
-            writer.write_block(slice(sl.start, sl.start + n_block), {"velocity": vel})  # stored in small pieces
-        del vel
-        done += n_block
-        if progress is not None:
-            progress(done, len(freq_all))
-    if fuser is None:
-        raise InputError("no measurements to fuse")
-    if writer is not None:
-        writer.commit()
+            writer.commit()
+    finally:
+        if writer is not None:
+            writer.abort()  # after an error or Ctrl-C: stops the background write (no-op once committed)
     return fuser.result(velocity, point_ids=point_ids, frequency_hz=freq_all)
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _validation as v
-from ._fusion_core import SINGULAR, gram, sym3_extreme_eigenvalues, sym3_inverse
+from ._fusion_core import SINGULAR, apply_in_place, gram, sym3_extreme_eigenvalues, sym3_inverse
 from .exceptions import InputError, NonFiniteError, ShapeMismatchError
 from .pose import pose_parts
 
@@ -477,12 +477,14 @@ class LineFuser:
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
 
-    def apply(self, v_los, *, out: np.ndarray | None = None) -> np.ndarray:
+    def apply(self, v_los, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
         """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
 
         Readings of heads that did not measure a point are ignored (any value, NaN included).
         ``out``, a C-contiguous complex128 array of shape (n_points, 3, b), receives complex
         readings' velocity when given (a stream of blocks then allocates no result per block).
+        ``in_place=True`` writes the velocity over the readings of the first 3 heads instead and
+        returns that view of ``v_los``, which must be a writeable C-contiguous complex128 array.
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
@@ -490,6 +492,18 @@ class LineFuser:
         if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
             raise ShapeMismatchError(f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); "
                                      f"got {y.shape}")
+        if in_place:
+            if out is not None or y is not v_los or y.dtype != np.complex128 or not y.flags.c_contiguous \
+                    or not y.flags.writeable or self.n_heads < 3:
+                raise ShapeMismatchError("in_place needs a writeable C-contiguous complex128 array of readings "
+                                         f"from at least 3 heads and no out; got {y.dtype} {y.shape}")
+            if y.shape[2] == 1:  # the one-line formula below, for the same bits; a line is small
+                y[:, :3] = self.apply(y)
+                return y[:, :3]
+            vel = apply_in_place(self.estimator, self.measured, y)
+            vel[~self.fused] = np.nan
+            self.observe(vel)
+            return vel
         if not self.measured.all():
             y = np.where(self.measured[:, :, None], y, 0)
         if y.shape[2] == 1:

@@ -189,3 +189,30 @@ def test_a_stored_lean_fusion_is_bit_exact_block_by_block(tmp_path, bound):
     assert back.velocity.tobytes() == full.velocity.tobytes()
     assert len(set(back.velocity[0, 0].tolist())) == 11  # every line its own number
     c.close()
+
+
+def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, monkeypatch):
+    # The lean fusion fuses each block over its readings and stores it on a background thread while
+    # the next block is read into a second array. Slowed down, the writer still lags behind the reader:
+    # a block whose array were reused too early would be stored with a later block's numbers.
+    import time
+
+    from sldv_core import _campaign_store
+    from sldv_core.campaign_fusion import load_fusion
+
+    c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11, skip={(1, 3), (2, 5)})
+    full = fuse_campaign(c, lines_per_block=2)
+    encode = _campaign_store.encode_array_buffer
+
+    def slow(a):
+        time.sleep(0.05)
+        return encode(a)
+
+    monkeypatch.setattr(_campaign_store, "encode_array_buffer", slow)
+    seen = []
+    lean = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=2, progress=lambda k, n: seen.append(k))
+    assert seen == [2, 4, 6, 8, 10, 11] and lean.velocity is None
+    back = load_fusion(c)
+    assert back.velocity.tobytes() == full.velocity.tobytes()
+    np.testing.assert_array_equal(lean.covariance, full.covariance)
+    c.close()

@@ -8,13 +8,14 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sldv_core.campaign import Campaign
-from sldv_core.exceptions import InputError, ReadOnlyCampaignError
+from sldv_core.exceptions import CampaignWriteError, InputError, ReadOnlyCampaignError
 from sldv_core.sim import SimulatedRig
 
 REPO = Path(__file__).resolve().parents[2]
@@ -38,12 +39,17 @@ def _truth(seed: int):
     return ods, cond
 
 
-def _write(c: Campaign, seed: int, cuts=(0, 13, 14, 40, N_LINES), commit=True):
+def _writer(c: Campaign, seed: int, *, background=False):
+    return c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=c.point_ids[:N_PTS],
+                           frequency_hz=np.linspace(5.0, 55.0, N_LINES),
+                           point_arrays={"n_heads": np.full(N_PTS, 3, dtype=np.int8), "normal": np.eye(3)[[0] * N_PTS]},
+                           info={"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}}, background=background)
+
+
+def _write(c: Campaign, seed: int, cuts=(0, 13, 14, 40, N_LINES), commit=True, background=False):
     ods, cond = _truth(seed)
     freq = np.linspace(5.0, 55.0, N_LINES)
-    w = c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=c.point_ids[:N_PTS], frequency_hz=freq,
-                        point_arrays={"n_heads": np.full(N_PTS, 3, dtype=np.int8), "normal": np.eye(3)[[0] * N_PTS]},
-                        info={"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}})
+    w = _writer(c, seed, background=background)
     spans = list(zip(cuts[:-1], cuts[1:]))
     for a, z in reversed(spans):  # any order
         w.write_block(slice(a, z), {"ods": ods[..., a:z], "condition": cond[:, a:z]})
@@ -218,3 +224,75 @@ def test_replacing_a_stored_fusion_does_not_rewrite_the_old_one(tmp_path):
     assert ods.nbytes <= written < 1.5 * ods.nbytes, (written, ods.nbytes)
     assert c.fusion().read("ods").tobytes() == ods.tobytes()
     c.close()
+
+
+@pytest.mark.parametrize("bound", [True, False])
+def test_a_background_writer_stores_the_same(tmp_path, bound):
+    before = threading.active_count()
+    c = _campaign(tmp_path / "bg.sldv" if bound else None)
+    _write(c, seed=4, background=True)  # blocks handed over in any order, each kept exactly
+    _check(c.fusion(), 4)
+    assert threading.active_count() == before  # the commit ended the writer's thread
+    if bound:
+        c.close()
+        _check(Campaign.open(tmp_path / "bg.sldv").fusion(), 4)
+
+
+def _background_writer(tmp_path):
+    """A campaign file with result 1, the thread count before, and a background writer of result 2."""
+    path = tmp_path / "bg.sldv"
+    c = _campaign(path)
+    _write(c, seed=1)
+    return path, c, threading.active_count(), _writer(c, 2, background=True)
+
+
+def _lines(seed: int, a: int, b: int) -> dict:
+    ods, cond = _truth(seed)
+    return {"ods": ods[..., a:b], "condition": cond[:, a:b]}
+
+
+def test_a_background_write_s_error_is_raised_by_the_next_call(tmp_path):
+    path, c, before, w = _background_writer(tmp_path)
+    w.write_block(slice(0, 10), _lines(2, 0, 10))
+    w.flush()  # stored
+    other = Campaign.open(path)
+    _write(other, seed=3)  # another fusion commits meanwhile: its commit deletes w's run
+    other.close()
+    w.write_block(slice(10, N_LINES), _lines(2, 10, N_LINES))  # handed over; fails there
+    with pytest.raises(InputError, match=r"^this fusion was deleted by a later fusion committed meanwhile; "
+                                         r"run it again$"):
+        w.commit()
+    assert threading.active_count() == before
+    _check(c.fusion(), 3)
+    _write(c, seed=5)  # the campaign goes on: the next fusion commits and clears what w left
+    _check(Campaign.open(path).fusion(), 5)
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("SELECT COUNT(DISTINCT gen) FROM fusion_arrays").fetchone()[0] == 1
+
+
+def test_an_aborted_background_writer_leaves_the_earlier_result(tmp_path):
+    path, c, before, w = _background_writer(tmp_path)
+    w.write_block(slice(0, 20), _lines(2, 0, 20))
+    w.abort()  # waits for that write, then stops the thread
+    w.abort()  # twice is harmless
+    assert threading.active_count() == before
+    with pytest.raises(InputError, match=r"^this fusion writer has committed or aborted; start another"):
+        w.write_block(slice(20, N_LINES), _lines(2, 20, N_LINES))
+    _check(c.fusion(), 1)
+    _check(Campaign.open(path).fusion(), 1)
+    _write(c, seed=6, background=True)
+    _check(c.fusion(), 6)
+    with sqlite3.connect(path) as conn:
+        assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
+
+
+def test_a_background_writer_whose_file_was_replaced_says_so(tmp_path):
+    path, c, _, w = _background_writer(tmp_path)
+    other = tmp_path / "other.sldv"
+    _campaign(other).close()
+    os.replace(other, path)  # the name now points at another file: the worker opens by name
+    w.write_block(slice(0, N_LINES), _lines(2, 0, N_LINES))
+    with pytest.raises(CampaignWriteError, match=r"bg.sldv: the campaign file was moved or replaced during the "
+                                                 r"fusion; run it again$"):
+        w.commit()
+    assert Campaign.open(path).fusion() is None  # nothing went into the file that took its name

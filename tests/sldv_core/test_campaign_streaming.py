@@ -61,6 +61,16 @@ def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_
         assert np.concatenate(copies, axis=-1).tobytes() == expected.tobytes()
         assert all(x is arrays[0] for x in arrays[:-1]) and (len(arrays) == 1 or arrays[-1] is arrays[0]) == \
             (arrays[-1].shape == arrays[0].shape)
+        # reuse=2: two arrays in turn, so a block stays intact while the next one is read.
+        arrays, copies = [], []
+        for b in camp.iter_stack(lines_per_block=block, reuse=2):
+            if arrays:
+                assert arrays[-1].tobytes() == copies[-1].tobytes()  # the previous block untouched
+            arrays.append(b.values)
+            copies.append(b.values.copy())
+        assert np.concatenate(copies, axis=-1).tobytes() == expected.tobytes()
+        same = [b for b in arrays if b.shape == arrays[0].shape]
+        assert all(x is same[k % 2] for k, x in enumerate(same)) and (len(same) < 2 or same[0] is not same[1])
     # A subset, in another order.
     sub = c.stack(placement_ids=[f"P{n_pl}"], point_ids=ids[::-1])[0]
     assert sub.tobytes() == expected[::-1, n_pl - 1:].tobytes()
@@ -137,3 +147,16 @@ def test_add_points_checks_duplicates_in_linear_time_and_names_them(tmp_path):
     c.add_points(["last"], [[1.0, 2.0, 3.0]])
     d = Campaign.open(tmp_path / "c.sldv")
     assert len(d.point_ids) == n + 1 and d.point_ids[-1] == "last" and d.points[-1].tolist() == [1, 2, 3]
+
+
+@pytest.mark.parametrize("reuse", [0, -1, 1.5, "2", None])
+def test_a_bad_reuse_says_what_it_takes(tmp_path, reuse):
+    ids = ["a", "b"]
+    file = Campaign.create(tmp_path / "r.sldv", point_ids=ids, points=np.zeros((2, 3)))
+    memory = Campaign(point_ids=ids, points=np.zeros((2, 3)))
+    for c in (file, memory):
+        pid = c.add_placement(SimulatedRig.default(n_points=1).scanner)
+        c.append_measurement(pid, "a", [1j, 2j], frequency_hz=[1.0, 2.0])
+        with pytest.raises(InputError, match=r"^reuse must be True, False or a positive number of arrays; got "):
+            next(c.iter_stack(reuse=reuse))
+    file.close()

@@ -431,3 +431,52 @@ def test_line_fuser_writes_into_a_given_array():
         with pytest.raises(ShapeMismatchError, match=r"^out must be a writeable C-contiguous complex128 array of "
                                                       r"shape \(20, 3, 5\); got "):
             b.apply(y, out=bad)
+
+
+@settings(max_examples=25, deadline=None)
+@given(n_heads=st.integers(3, 5), n_lines=st.integers(1, 6), seed=st.integers(0, 2**31 - 1),
+       chunk_rows=st.integers(1, 40))
+def test_line_fuser_in_place_is_the_same_fusion_over_the_readings(n_heads, n_lines, seed, chunk_rows):
+    """In place (a few points at a time, over the first 3 heads' readings) = the ordinary product, bit for bit."""
+    from sldv_core import _fusion_core
+    from sldv_core.fusion import LineFuser
+
+    gen = np.random.default_rng(seed)
+    n = 30
+    e = gen.normal(size=(n, n_heads, 3))
+    e /= np.linalg.norm(e, axis=2, keepdims=True)
+    measured = gen.random((n, n_heads)) < 0.85
+    y = gen.normal(size=(n, n_heads, n_lines)) + 1j * gen.normal(size=(n, n_heads, n_lines))
+    y[~measured] = np.nan  # what a stack holds where a head did not measure
+    e_cov = np.tile(np.eye(3) * 1e-6, (n, n_heads, 1, 1))
+    a, b = (LineFuser(e, measured, v_sigma=0.2, e_cov=e_cov) for _ in range(2))
+    want = a.apply(y)
+    readings = y.copy()
+    old = _fusion_core.IN_PLACE_CHUNK_BYTES
+    _fusion_core.IN_PLACE_CHUNK_BYTES = chunk_rows * n_heads * n_lines * 16  # chunks of chunk_rows points
+    try:
+        got = b.apply(readings, in_place=True)
+    finally:
+        _fusion_core.IN_PLACE_CHUNK_BYTES = old
+    assert got.shape == (n, 3, n_lines) and np.shares_memory(got, readings)
+    assert np.ascontiguousarray(got).tobytes() == want.tobytes()
+    if n_heads > 3:  # the other heads' readings are left as they were
+        assert readings[:, 3:].tobytes() == y[:, 3:].tobytes()
+    ra, rb = a.result(want), b.result(got)
+    np.testing.assert_array_equal(rb.covariance, ra.covariance)
+    np.testing.assert_array_equal(rb.covariance_imag, ra.covariance_imag)
+
+
+def test_line_fuser_in_place_refuses_what_it_cannot_overwrite():
+    from sldv_core.fusion import LineFuser
+
+    e = np.tile(np.eye(3), (4, 1, 1))
+    fz = LineFuser(e, np.ones((4, 3), bool))
+    y = np.ones((4, 3, 5), complex)
+    ro = y.copy()
+    ro.flags.writeable = False
+    for bad in (y.tolist(), y.real.copy(), y[:, :, ::2], ro, np.ones((4, 3, 10), complex)[:, :, :5]):
+        with pytest.raises(ShapeMismatchError, match=r"^in_place needs a writeable C-contiguous complex128 array"):
+            fz.apply(bad, in_place=True)
+    with pytest.raises(ShapeMismatchError, match=r"^in_place needs .* and no out"):
+        fz.apply(y, in_place=True, out=np.empty((4, 3, 5), complex))
