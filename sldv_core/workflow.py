@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +33,7 @@ from .report import fusion_summary, pose_table
 from .scanner import Scanner
 from .targets import TargetSet
 
-__all__ = ["measurement_points", "read_points_csv", "grid_points", "pose_verdict", "register_placement",
+__all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points", "pose_verdict", "register_placement",
            "aim_placement", "aim_lines", "stored_placement_row", "campaign_report", "MAX_RESIDUAL_MM"]
 
 # Without a known input noise, a fit whose targets lie farther than this from their beams (rms) is refused.
@@ -42,8 +43,110 @@ CHI2_ALPHA = 1e-6
 
 
 # ---------------------------------------------------------------------- points
+@dataclass(frozen=True)
+class PointsTable:
+    """Points read from a CSV file (:func:`read_points_table`).
+
+    Attributes
+    ----------
+    ids : list of str
+        The file's ids, or ``"1"``, ``"2"``... when it has none.
+    xyz : ndarray, shape (n, 3)
+        Coordinates (mm).
+    normals : ndarray, shape (n, 3), or None
+        Unit normals, when the file gives nx, ny, nz.
+    """
+
+    ids: list
+    xyz: np.ndarray
+    normals: np.ndarray | None
+
+
+_ROW = "[id,]x,y,z[,nx,ny,nz]"
+
+
+def _numeric(cells) -> bool:
+    try:
+        [float(c) for c in cells]
+        return True
+    except ValueError:
+        return False
+
+
+def _columns(rows: list, p: Path):
+    """(rows without the header, id column or None, x/y/z columns, nx/ny/nz columns or None)."""
+    if not _numeric(rows[0]) and not _numeric(rows[0][1:]):  # a header: the columns by name
+        header = [c.strip().lower() for c in rows[0]]
+        missing = [c for c in ("x", "y", "z") if c not in header]
+        if missing:
+            raise FileFormatError(f"{p}: the header has no column {missing[0]!r} (need x, y, z; "
+                                  "id and nx, ny, nz are optional)")
+        id_col = next((header.index(c) for c in ("id", "point_id", "name") if c in header), None)
+        ncols = [header.index(c) for c in ("nx", "ny", "nz")] if all(c in header for c in ("nx", "ny", "nz")) \
+            else None
+        return rows[1:], 2, id_col, [header.index(c) for c in ("x", "y", "z")], ncols
+    width = len(rows[0])
+    if width not in (3, 4, 6, 7):
+        raise FileFormatError(f"{p}, row 1: expected {_ROW}; got {len(rows[0])} columns")
+    first = 1 if width in (4, 7) else 0
+    return rows, 1, (0 if first else None), [first, first + 1, first + 2], \
+        ([first + 3, first + 4, first + 5] if width - first == 6 else None)
+
+
+def read_points_table(path) -> PointsTable:
+    """Points from a CSV file of ``[id,]x,y,z[,nx,ny,nz]`` rows (mm; blank lines and '#' comments skipped).
+
+    A first row that is not numbers is a header, and the columns are then found
+    by name: ``x``, ``y``, ``z``, and optionally ``id`` (or ``point_id``,
+    ``name``) and ``nx``, ``ny``, ``nz``. Without a header, 3 or 6 columns have
+    no id, 4 or 7 start with one.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "pts.csv"
+    >>> _ = p.write_text("id,x,y,z,nx,ny,nz\\n# a comment\\nA1,0,0,0,0,0,2\\nA2,10,0,0.5,0,0,1\\n")
+    >>> t = read_points_table(p)
+    >>> t.ids, t.xyz.tolist(), t.normals.tolist()
+    (['A1', 'A2'], [[0.0, 0.0, 0.0], [10.0, 0.0, 0.5]], [[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    >>> _ = p.write_text("1,2,3\\n4,5,6\\n")
+    >>> read_points_table(p).ids
+    ['1', '2']
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise FileFormatError(f"{p}: is a directory, not a points file")
+    text = v.read_text(p, "points file")
+    rows = list(csv.reader(s for s in text.splitlines() if s.strip() and not s.lstrip().startswith("#")))
+    if not rows:
+        raise FileFormatError(f"{p}: empty points file (need rows of {_ROW})")
+    rows, row0, id_col, cols, ncols = _columns(rows, p)
+    ids, xyz, nrm = [], [], []
+    for k, r in enumerate(rows, start=row0):
+        try:
+            xyz.append([float(r[c]) for c in cols])
+            if ncols is not None:
+                nrm.append([float(r[c]) for c in ncols])
+        except (ValueError, IndexError):
+            raise FileFormatError(f"{p}, row {k}: expected {_ROW} numbers (mm); got {','.join(r)!r}") from None
+        ids.append(r[id_col].strip() if id_col is not None else str(len(ids) + 1))
+    if not xyz:
+        raise FileFormatError(f"{p}: no points after the header")
+    xyz = np.array(xyz, dtype=float)
+    normals = None if ncols is None else np.array(nrm, dtype=float)
+    if not np.isfinite(xyz).all() or (normals is not None and not np.isfinite(normals).all()):
+        raise FileFormatError(f"{p}: the points contain NaN or infinity")
+    if normals is not None:
+        length = np.linalg.norm(normals, axis=1)
+        if (length == 0).any():
+            k = int(np.flatnonzero(length == 0)[0])
+            raise FileFormatError(f"{p}: point {ids[k]!r} has a zero normal")
+        normals = normals / length[:, None]
+    return PointsTable(ids, xyz, normals)
+
+
 def read_points_csv(path) -> tuple[list, np.ndarray]:
-    """Measurement points from a CSV file with columns id,x,y,z (mm; '#' comments).
+    """Point ids and coordinates (n, 3) of a points CSV file (see :func:`read_points_table`).
 
     Examples
     --------
@@ -54,29 +157,8 @@ def read_points_csv(path) -> tuple[list, np.ndarray]:
     >>> ids, xyz.tolist()
     (['A1', 'A2'], [[0.0, 0.0, 0.0], [10.0, 0.0, 0.5]])
     """
-    p = Path(path)
-    if p.is_dir():
-        raise FileFormatError(f"{p}: is a directory, not a points CSV file")
-    text = v.read_text(p, "points file")
-    rows = [r for r in csv.reader(s for s in text.splitlines() if s.strip() and not s.lstrip().startswith("#"))]
-    if not rows or [c.strip().lower() for c in rows[0][:4]] != ["id", "x", "y", "z"]:
-        raise FileFormatError(f"{p}: expected a header id,x,y,z")
-    ids, xyz = [], []
-    for k, row in enumerate(rows[1:], start=2):
-        if len(row) < 4:
-            raise FileFormatError(f"{p}, row {k}: expected id,x,y,z; got {','.join(row)!r}")
-        try:
-            xyz.append([float(c) for c in row[1:4]])
-        except ValueError:
-            raise FileFormatError(f"{p}, row {k}: coordinates must be numbers (mm); got {','.join(row[1:4])!r}") \
-                from None
-        ids.append(row[0].strip())
-    if not ids:
-        raise FileFormatError(f"{p}: no points (only a header)")
-    xyz = np.array(xyz)
-    if not np.isfinite(xyz).all():
-        raise FileFormatError(f"{p}: coordinates must be finite")
-    return ids, xyz
+    t = read_points_table(path)
+    return t.ids, t.xyz
 
 
 def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -123,10 +205,11 @@ def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tupl
 def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, grid_mm: float | None = None):
     """The measurement points of a new campaign: ids, coordinates (mm) and normals from the surface.
 
-    Exactly one of ``points_csv`` (id,x,y,z), ``from_nodes`` (the geometry's
-    nodes, ids = node numbers) or ``grid_mm`` (a grid over the surface).
-    Normals are those of the nearest surface triangle, or at nodes the mean
-    of their triangles' (None for a wireframe).
+    Exactly one of ``points_csv`` (``[id,]x,y,z[,nx,ny,nz]``, see
+    :func:`read_points_table`), ``from_nodes`` (the geometry's nodes, ids =
+    node numbers) or ``grid_mm`` (a grid over the surface). Normals are the
+    file's when it gives them, else those of the nearest surface triangle, or
+    at nodes the mean of their triangles' (None for a wireframe).
 
     Returns
     -------
@@ -147,7 +230,10 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
         if not len(ids):
             raise InputError(f"{geometry.source}: the geometry has no nodes")
     else:
-        ids, pts = read_points_csv(points_csv)
+        table = read_points_table(points_csv)
+        ids, pts = table.ids, table.xyz
+        if table.normals is not None:  # the user's own normals win over the surface's
+            return ids, pts, table.normals
     if mesh is None or mesh.n_faces == 0:
         return ids, pts, None
     if from_nodes and len(mesh.vertices) == len(pts) and np.array_equal(mesh.vertices, pts):

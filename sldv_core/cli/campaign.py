@@ -2,9 +2,10 @@
 
   sldv campaign new RUN.sldv --geometry FILE [--units U] (--points CSV | --points-from-nodes | --grid MM)
 creates RUN.sldv with the structure's surface mesh and the measurement points:
-from a CSV (id,x,y,z in mm), the geometry's own nodes (ids = node numbers),
-or a grid over the surface about MM apart. Each point's normal is that of the
-nearest surface triangle (none for a wireframe geometry).
+from a CSV ([id,]x,y,z[,nx,ny,nz] rows in mm, an optional header naming the
+columns), the geometry's own nodes (ids = node numbers), or a grid over the
+surface about MM apart. Each point's normal is the CSV's when it gives one,
+else that of the nearest surface triangle (none for a wireframe geometry).
 
   sldv campaign add-placement RUN.sldv --id P1 --targets P1_targets.csv (--scanner head.toml | --preset NAME)
 estimates the head's pose from its registration targets (name,x,y,z,vx,vy,
@@ -42,7 +43,8 @@ def add_arguments(p) -> None:
                      help="structure geometry (.uff/.unv, .stl, .obj, .ply, .vtk, .vtp, .vtu)")
     new.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     pts = new.add_mutually_exclusive_group(required=True)
-    pts.add_argument("--points", metavar="CSV", help="measurement points: id,x,y,z (mm)")
+    pts.add_argument("--points", metavar="CSV", help="measurement points: [id,]x,y,z[,nx,ny,nz] (mm; "
+                                                     "normals from the file if given, else from the surface)")
     pts.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
     pts.add_argument("--grid", type=float, metavar="SPACING_MM", help="a grid of points over the surface")
     new.add_argument("--name", default="", help="campaign name (default: the file's stem)")

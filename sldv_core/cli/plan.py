@@ -16,10 +16,8 @@ Examples:
 
 from __future__ import annotations
 
-import csv
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -54,69 +52,12 @@ def add_arguments(p) -> None:
     p.add_argument("--verbose", action="store_true", help="progress on stderr")
 
 
-def read_points_csv(path) -> tuple[list, np.ndarray, np.ndarray | None]:
-    """Point ids, points (n, 3) and normals (n, 3) or None from ``[id,]x,y,z[,nx,ny,nz]`` rows.
-
-    A first row that is not numeric is a header; with a header the columns are
-    found by name (``id`` or ``point_id``, ``x``, ``y``, ``z``, ``nx``, ``ny``, ``nz``).
-    """
-    from ..exceptions import FileFormatError
-    from ..validation import read_text
-
-    p = Path(path)
-    if p.is_dir():
-        raise FileFormatError(f"{p}: is a directory, not a points file")
-    text = read_text(p, "points file")
-    rows = [r for r in csv.reader(line for line in text.splitlines() if line.strip() and not line.startswith("#"))]
-    if not rows:
-        raise FileFormatError(f"{p}: empty points file (need rows of [id,]x,y,z[,nx,ny,nz])")
-
-    def numeric(cells):
-        try:
-            [float(c) for c in cells]
-            return True
-        except ValueError:
-            return False
-
-    header = None
-    if not numeric(rows[0]) and not numeric(rows[0][1:]):
-        header = [c.strip().lower() for c in rows[0]]
-        rows = rows[1:]
-    if header is not None:
-        missing = [c for c in ("x", "y", "z") if c not in header]
-        if missing:
-            raise FileFormatError(f"{p}: header has no column {missing[0]!r} (need x, y, z)")
-        id_col = next((header.index(c) for c in ("id", "point_id", "name") if c in header), None)
-        cols = [header.index(c) for c in ("x", "y", "z")]
-        ncols = [header.index(c) for c in ("nx", "ny", "nz")] if all(c in header for c in ("nx", "ny", "nz")) else None
-    else:
-        width = len(rows[0]) if rows else 0
-        id_col = 0 if width in (4, 7) else None
-        first = 1 if id_col == 0 else 0
-        cols = [first, first + 1, first + 2]
-        ncols = [first + 3, first + 4, first + 5] if width - first == 6 else None
-    ids, pts, nrm = [], [], []
-    for k, r in enumerate(rows, start=2 if header is not None else 1):
-        try:
-            pts.append([float(r[c]) for c in cols])
-            if ncols is not None:
-                nrm.append([float(r[c]) for c in ncols])
-        except (ValueError, IndexError):
-            raise FileFormatError(f"{p}: row {k} is not [id,]x,y,z[,nx,ny,nz] numbers: {','.join(r)}") from None
-        ids.append(r[id_col].strip() if id_col is not None else str(len(ids) + 1))
-    if not pts:
-        raise FileFormatError(f"{p}: no points after the header")
-    arr = np.array(pts, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise FileFormatError(f"{p}: points contain NaN or infinity")
-    return ids, arr, (np.array(nrm, dtype=float) if ncols is not None else None)
-
-
 def run(args) -> int:
     from .. import read_geometry
     from ..exceptions import InputError
     from ..planning import PlanOptions, plan_placements
     from ..scanner import Scanner
+    from ..workflow import read_points_table
 
     if args.heads < 3:
         raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
@@ -131,10 +72,12 @@ def run(args) -> int:
         if normals is not None and np.any(np.linalg.norm(normals, axis=1) == 0):
             normals = None  # nodes on no triangle (lines only): let the planner find the nearest face
     else:
-        _, points, normals = read_points_csv(args.points)
+        table = read_points_table(args.points)
+        points, normals = table.xyz, table.normals
     targets = None
     if args.targets:
-        names, tpts, _ = read_points_csv(args.targets)
+        table = read_points_table(args.targets)
+        names, tpts = table.ids, table.xyz
         from ..sim import TargetPoints
 
         targets = TargetPoints(names, tpts)

@@ -82,10 +82,12 @@ def test_points_files_and_wrong_geometry_files(tmp_path, capsys):
         np.testing.assert_allclose(c.normals, mesh.face_normals()[[0, 77]], atol=1e-12)
     pts.write_text("name,x,y\nA,1,2\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", CYLINDER, "--points", pts)
-    assert code == 1 and err == f"sldv campaign: error: {pts}: expected a header id,x,y,z\n"
+    assert code == 1 and err == (f"sldv campaign: error: {pts}: the header has no column 'z' (need x, y, z; "
+                                 "id and nx, ny, nz are optional)\n")
     pts.write_text("id,x,y,z\nA,1,two,3\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", CYLINDER, "--points", pts)
-    assert code == 1 and err == f"sldv campaign: error: {pts}, row 2: coordinates must be numbers (mm); got '1,two,3'\n"
+    assert code == 1 and err == (f"sldv campaign: error: {pts}, row 2: expected [id,]x,y,z[,nx,ny,nz] numbers "
+                                 "(mm); got 'A,1,two,3'\n")
     notes = tmp_path / "notes.uff"
     notes.write_text("this is not a universal file\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", notes, "--points-from-nodes")

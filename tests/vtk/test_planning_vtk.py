@@ -93,7 +93,7 @@ def test_cli_errors_are_one_line(capsys, files, tmp_path):
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y,z\n1,2,3\n4,five,6\n", encoding="utf-8")
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", bad)
-    assert code == 1 and "bad.csv: row 3 is not [id,]x,y,z[,nx,ny,nz] numbers: 4,five,6" in err
+    assert code == 1 and "bad.csv, row 3: expected [id,]x,y,z[,nx,ny,nz] numbers (mm); got '4,five,6'" in err
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--standoff", "100", "200")
     assert code == 1 and "is outside the scanner's range" in err and len(err.strip().splitlines()) == 1
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"],
