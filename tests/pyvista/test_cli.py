@@ -193,3 +193,27 @@ def test_html_export_starts_no_wasm_download(tmp_path):
     out = export_html(p, tmp_path / "scene.html")
     p.close()
     assert out.stat().st_size > 10_000 and not wasm.WASM_DOWNLOADING
+
+
+def test_render_into_a_folder_it_may_not_write_says_so_before_drawing(demo_campaign_path, tmp_path):
+    # Really unwritable: root ignores modes, so the folder is made immutable with chattr +i.
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    if os.geteuid() == 0:
+        chattr = shutil.which("chattr")
+        assert chattr, "chattr (e2fsprogs) is needed to make a folder unwritable for root"
+        subprocess.run([chattr, "+i", str(locked)], check=True)
+    else:
+        locked.chmod(0o555)
+    try:
+        for out, what in ((locked / "pics", "cannot create the pictures folder"),
+                          (locked, "cannot write into the pictures folder")):
+            proc = _run("render", demo_campaign_path, "--out", out)
+            assert proc.returncode == 1
+            assert proc.stderr.splitlines() == [f"sldv render: error: {out}: {what}: permission denied"]
+        assert list(locked.iterdir()) == []
+    finally:
+        if os.geteuid() == 0:
+            subprocess.run([chattr, "-i", str(locked)], check=True)
+        else:
+            locked.chmod(0o755)
