@@ -193,7 +193,7 @@ def _settled() -> None:
     os.sync()
 
 
-def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float, float]:
+def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float, float, float]:
     """Lower bounds of one fusion, same run: a raw SELECT of the input, a batched solve, SQLite inserting the result."""
     conn = sqlite3.connect(path)
     t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
@@ -225,8 +225,10 @@ def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float,
         raw.unlink()
         return t
 
-    t_insert = _median([raw_insert() for _ in range(REPEATS)])
-    return t_raw, t_solve, t_insert
+    inserts = [raw_insert() for _ in range(REPEATS)]
+    # The first insert grows a file with pages this process has not used yet; the later ones reuse
+    # the pages the previous one freed (on this virtual machine new pages cost much more).
+    return t_raw, t_solve, _median(inserts), inserts[0]
 
 
 def _run(mode: str, path: Path, block: int) -> list:
@@ -244,10 +246,11 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
         t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
                                                    str(REPO)], check=True, env=ENV))
         _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
-    t_raw, t_solve, t_insert = _bounds(folder, path, n, lines)
+    t_raw, t_solve, t_insert, t_first = _bounds(folder, path, n, lines)
     bound = t_raw + t_solve + t_insert
     print(f"  lower bound {bound:.3f} s = raw SELECT of the input {t_raw:.3f} s + batched solve {t_solve:.3f} s "
-          f"+ SQLite inserting the result's {n * 3 * lines * 16 / 1e6:.0f} MB in one transaction {t_insert:.3f} s",
+          f"+ SQLite inserting the result's {n * 3 * lines * 16 / 1e6:.0f} MB in one transaction {t_insert:.3f} s "
+          f"(median of {REPEATS}; the first, into pages not used before, {t_first:.3f} s)",
           flush=True)
     for block in (256, 128):
         streams = [_run("stream", path, block) for _ in range(REPEATS)]
