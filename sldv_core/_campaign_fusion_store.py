@@ -275,9 +275,9 @@ class _BlockWorker:
     block meanwhile. The connection lives and dies on the worker thread (sqlite3's rule).
     """
 
-    def __init__(self, path, source: str, file: tuple | None):
-        self._path, self._source = path, source
-        self._file = file  # (device, inode) of the file, when the caller's connection began the run
+    def __init__(self, path):
+        self._path, self._source = path, str(path)
+        self._file = _identity(path)  # (device, inode): made just after the caller's connection began the run
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-writer")
         self._conn = None
         self._pending = None
@@ -324,14 +324,14 @@ class _BlockWorker:
 class FileFusionBackend:
     """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
 
-    With ``background=(path, source)`` the blocks are stored by a :class:`_BlockWorker`.
+    With ``background=path`` the blocks are stored by a :class:`_BlockWorker` (its thread starts
+    with the first block).
     """
 
     def __init__(self, write, *, background=None):
         self._write = write
         self._background = background
         self._worker = None
-        self._file = None
         self.gen = None
 
     def begin(self, writer) -> None:
@@ -354,7 +354,7 @@ class FileFusionBackend:
 
         self.gen = self._write(action)
         if self._background is not None:
-            self._file = _identity(self._background[0])
+            self._worker = _BlockWorker(self._background)
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
@@ -374,12 +374,10 @@ class FileFusionBackend:
                                  (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
                     del blob
 
-        if self._background is None:
-            self._write(action)
-            return
         if self._worker is None:
-            self._worker = _BlockWorker(*self._background, self._file)
-        self._worker.submit(action)
+            self._write(action)
+        else:
+            self._worker.submit(action)
 
     def flush(self) -> None:
         if self._worker is not None:
@@ -503,7 +501,7 @@ class FusionAccess:
         else:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
-            backend = FileFusionBackend(self._write, background=(self._path, str(self._path)) if background else None)
+            backend = FileFusionBackend(self._write, background=self._path if background else None)
         return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
                             point_arrays=point_arrays, info=info)
 

@@ -33,8 +33,8 @@ from .report import fusion_summary, pose_table
 from .scanner import Scanner
 from .targets import TargetSet
 
-__all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points", "pose_verdict", "register_placement",
-           "aim_placement", "aim_lines", "stored_placement_row", "campaign_report", "MAX_RESIDUAL_MM"]
+__all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points",
+           "pose_verdict", "register_placement", "aim_placement", "aim_lines", "stored_placement_row", "campaign_report", "MAX_RESIDUAL_MM"]
 
 # Without a known input noise, a fit whose targets lie farther than this from their beams (rms) is refused.
 MAX_RESIDUAL_MM = 2.0
@@ -74,7 +74,7 @@ def _numeric(cells) -> bool:
 
 
 def _columns(rows: list, p: Path):
-    """(rows without the header, id column or None, x/y/z columns, nx/ny/nz columns or None)."""
+    """(data rows, number of the first, id column or None, x/y/z columns, nx/ny/nz columns or None)."""
     if not _numeric(rows[0]) and not _numeric(rows[0][1:]):  # a header: the columns by name
         header = [c.strip().lower() for c in rows[0]]
         missing = [c for c in ("x", "y", "z") if c not in header]
