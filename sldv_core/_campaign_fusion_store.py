@@ -14,6 +14,7 @@ names them); this layer only keeps them exactly (``.npy`` blobs, CRC-checked).
 
 from __future__ import annotations
 
+import contextlib
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -258,6 +259,21 @@ def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, bl
     return StoredFusion(list(placement_ids), list(point_ids), freq, info, point_arrays, tuple(blocks), fetch)
 
 
+def _rows(gen: int, sl: slice, arrays: dict):
+    """The ``fusion_arrays`` rows of one block, each encoded (and its CRC taken) when asked for."""
+    for name, arr in arrays.items():
+        per_line = max(1, arr.nbytes // max(1, arr.shape[-1]))
+        step = max(1, PIECE_BYTES // per_line)
+        for a in range(0, arr.shape[-1], step):
+            line0, line1 = sl.start + a, sl.start + min(a + step, arr.shape[-1])
+            blob = store.encode_array_buffer(arr[..., a:line1 - sl.start])
+            yield gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)
+            del blob
+
+
+_END = object()
+
+
 def _identity(path) -> tuple | None:
     try:
         st = os.stat(path)
@@ -279,6 +295,9 @@ class _BlockWorker:
         self._path, self._source = path, str(path)
         self._file = _identity(path)  # (device, inode): made just after the caller's connection began the run
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-writer")
+        # Encodes the next row while the writer inserts this one: copying a block into its rows and
+        # taking their CRCs was a tenth of the writer's time, spent holding the file's write lock.
+        self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-encoder")
         self._conn = None
         self._pending = None
 
@@ -297,6 +316,27 @@ class _BlockWorker:
         if self._conn is not None:
             self._conn.close()
             self._conn = None
+
+    def ahead(self, items):
+        """Iterate ``items`` (an iterator) with its next item computed on the encoder thread meanwhile.
+
+        At most two items are alive at once; closing the iteration waits for the one in progress.
+        """
+        nxt = self._encoder.submit(next, items, _END)
+        try:
+            while True:
+                item = nxt.result()
+                if item is _END:
+                    return
+                nxt = self._encoder.submit(next, items, _END)
+                yield item
+                del item
+        finally:
+            if not nxt.cancel():
+                try:
+                    nxt.result()
+                except Exception:  # the iteration already stopped for a reason of its own
+                    pass
 
     def submit(self, action) -> None:
         """Run ``action(conn)`` in one durable transaction on the worker, after the previous one ended."""
@@ -319,6 +359,7 @@ class _BlockWorker:
         finally:
             self._pool.submit(self._close_conn).result()
             self._pool.shutdown()
+            self._encoder.shutdown()
 
 
 class FileFusionBackend:
@@ -358,26 +399,22 @@ class FileFusionBackend:
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
-        PIECE_BYTES each, encoded one at a time: the transient copy stays small whatever the block."""
-        gen = self.gen
+        PIECE_BYTES each, encoded one at a time (in the background, one row ahead of the inserts):
+        the transient copies stay small whatever the block."""
+        gen, worker = self.gen, self._worker
 
         def action(conn):
             _check_alive(conn, gen)  # else its rows would outlive the run a later commit deleted
-            for name, arr in arrays.items():
-                per_line = max(1, arr.nbytes // max(1, arr.shape[-1]))
-                step = max(1, PIECE_BYTES // per_line)
-                for a in range(0, arr.shape[-1], step):
-                    b = min(a + step, arr.shape[-1])
-                    line0, line1 = sl.start + a, sl.start + b
-                    blob = store.encode_array_buffer(arr[..., a:b])
-                    conn.execute("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)",
-                                 (gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)))
-                    del blob
+            rows = _rows(gen, sl, arrays)
+            with contextlib.closing(rows if worker is None else worker.ahead(rows)) as rows:
+                for row in rows:
+                    conn.execute("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", row)
+                    del row
 
-        if self._worker is None:
+        if worker is None:
             self._write(action)
         else:
-            self._worker.submit(action)
+            worker.submit(action)
 
     def flush(self) -> None:
         if self._worker is not None:

@@ -286,6 +286,51 @@ def test_an_aborted_background_writer_leaves_the_earlier_result(tmp_path):
         assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
 
 
+def _encoded_on(monkeypatch, fail_at=None) -> list:
+    """Small rows (several a block); each encoding records its thread and lines; ``fail_at`` raises there."""
+    from sldv_core import _campaign_fusion_store, _campaign_store
+
+    monkeypatch.setattr(_campaign_fusion_store, "PIECE_BYTES", N_PTS * 3 * 16 * 4)  # 4 lines of "ods" a row
+    encode, seen = _campaign_store.encode_array_buffer, []
+
+    def recording(a):
+        seen.append((threading.current_thread().name, a.shape))
+        if len(seen) == fail_at:
+            raise MemoryError("no memory for this row")
+        return encode(a)
+
+    monkeypatch.setattr(_campaign_store, "encode_array_buffer", recording)
+    return seen
+
+
+def test_a_background_writer_encodes_its_rows_on_a_thread_of_their_own(tmp_path, monkeypatch):
+    # The writer inserts one row while the next is encoded: the rows still arrive whole and in order.
+    path, c, before, _ = _background_writer(tmp_path)
+    c.close()
+    c = Campaign.open(path)
+    seen = _encoded_on(monkeypatch)
+    _write(c, seed=7, background=True)
+    _check(c.fusion(), 7)
+    assert threading.active_count() == before
+    assert all(name.startswith("sldv-fusion-encoder") for name, _ in seen)
+    ods_rows = [shape[-1] for _, shape in seen if len(shape) == 3]  # blocks of 10, 26, 1 and 13 lines
+    assert sorted(ods_rows) == [1, 1, 2, 2] + [4] * 11 and len(seen) == 20  # "condition": 5 rows
+
+
+def test_an_error_encoding_a_row_is_raised_and_the_earlier_result_stays(tmp_path, monkeypatch):
+    path, c, before, w = _background_writer(tmp_path)
+    _encoded_on(monkeypatch, fail_at=2)
+    w.write_block(slice(0, N_LINES), _lines(2, 0, N_LINES))
+    with pytest.raises(MemoryError, match="^no memory for this row$"):
+        w.commit()
+    assert threading.active_count() == before  # both threads stopped
+    _check(c.fusion(), 1)
+    with sqlite3.connect(path) as conn:  # the failed block's transaction was rolled back whole
+        assert conn.execute("SELECT COUNT(*) FROM fusion_arrays WHERE gen = 2 AND line0 >= 0").fetchone()[0] == 0
+    _write(c, seed=8, background=True)
+    _check(Campaign.open(path).fusion(), 8)
+
+
 def test_a_background_writer_whose_file_was_replaced_says_so(tmp_path):
     path, c, _, w = _background_writer(tmp_path)
     other = tmp_path / "other.sldv"
