@@ -344,6 +344,42 @@ class MeasurementAccess:
             return list(self._measurements.values())
         return self._query("", ())
 
+    def iter_measurements(self, *, batch: int = 256):
+        """All measurements, in the order they were appended, read ``batch`` at a time.
+
+        For a long pass over a big campaign (an export): memory stays at one batch,
+        and each batch is a short read of its own, so a scan appending meanwhile is
+        never kept waiting for the file (measurements it appends are included).
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b", "c"], points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurements(pid, ["a", "b", "c"], [[1j], [2j], [3j]], frequency_hz=[10.0])
+        >>> [m.point_id for m in c.iter_measurements(batch=2)]
+        ['a', 'b', 'c']
+        """
+        if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
+            raise InputError(f"batch must be a positive whole number; got {batch!r}")
+        if self._path is None:
+            return iter(list(self._measurements.values()))
+        return self._batches(int(batch))
+
+    def _batches(self, size: int):
+        last, docs, source = -1, {}, str(self._path)
+        while True:
+            with self._reading() as conn:  # the read ends before anything is handed out
+                rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? "
+                                    "ORDER BY seq LIMIT ?", (last, size)).fetchall()
+                found = [self._row_measurement(conn, row, source, docs) for row in rows]
+            if not rows:
+                return
+            last = rows[-1][0]
+            del rows
+            yield from found
+            del found
+
     @property
     def n_measurements(self) -> int:
         """How many measurements the campaign holds (without reading them)."""

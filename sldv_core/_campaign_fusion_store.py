@@ -96,16 +96,27 @@ class StoredFusion:
         if name not in self.names:
             raise InputError(f"the stored fusion has no array {name!r} (arrays: {', '.join(self.names) or 'none'})")
         want = _lines(lines, self.n_lines)
-        parts, at = [], want.start
-        for line0, line1, arr in self._fetch(name, want.start, want.stop):
-            if line0 > at:
-                break
-            parts.append(arr[..., max(at, line0) - line0:min(want.stop, line1) - line0])
-            at = min(want.stop, line1)
+        out, at = None, want.start
+        # Row by row into one array: a list of pieces joined at the end held the result twice (and
+        # joining 100 pieces on their last axis took longer than reading them).
+        with contextlib.closing(self._fetch(name, want.start, want.stop)) as rows:
+            for line0, line1, arr in rows:
+                if line0 > at:
+                    break
+                if out is None:
+                    out = np.empty(arr.shape[:-1] + (want.stop - want.start,), arr.dtype)
+                elif arr.shape[:-1] != out.shape[:-1] or arr.dtype != out.dtype:
+                    raise FileFormatError(f"damaged campaign file: the rows of fused array {name!r} differ in "
+                                          f"shape or type ({arr.shape[:-1]}, {arr.dtype} after "
+                                          f"{out.shape[:-1]}, {out.dtype})")
+                stop = min(want.stop, line1)
+                out[..., at - want.start:stop - want.start] = arr[..., at - line0:stop - line0]
+                at = stop
+                del arr
         if at < want.stop:
             raise FileFormatError(f"damaged campaign file: lines {at}..{want.stop - 1} of fused array {name!r} "
                                   "are missing")
-        return np.concatenate(parts, axis=-1)
+        return out
 
     def summary(self) -> str:
         f = self.frequency_hz
@@ -251,8 +262,8 @@ class MemoryFusionBackend:
 
 
 def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, blocks) -> StoredFusion:
-    def fetch(name, start, stop):
-        return [b for b in blocks[name] if b[1] > start and b[0] < stop]
+    def fetch(name, start, stop):  # a generator, as a file's: StoredFusion.read closes it
+        return (b for b in blocks[name] if b[1] > start and b[0] < stop)
 
     freq = np.array(frequency_hz, dtype=float)
     freq.flags.writeable = False
@@ -480,25 +491,29 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
         point_arrays[name] = store.decode_array(blob, f"fused point array {name!r}", source)
 
     def fetch(name, start, stop):
-        out = []
+        """The rows over lines start..stop, one at a time (each a read-only view of its blob)."""
         try:
             rows = conn.execute("SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
                                 "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0",
-                                (gen, name, start, stop)).fetchall()
+                                (gen, name, start, stop))
+            while True:
+                row = rows.fetchone()
+                if row is None:
+                    return
+                line0, line1, blob, c = row
+                if c != _array_crc(gen, name, line0, line1, blob):
+                    raise store.bad_crc(source, f"fused array {name!r} (lines {line0}..{line1 - 1})")
+                yield line0, line1, store.decode_array_view(blob, f"fused array {name!r}", source)
+                del row, blob
         except sqlite3.ProgrammingError:
             raise InputError(f"{source}: the campaign was closed; open it again to read its stored fusion") from None
         except sqlite3.DatabaseError as exc:
             raise store.sqlite_error(source, exc) from None
-        for line0, line1, blob, c in rows:
-            if c != _array_crc(gen, name, line0, line1, blob):
-                raise store.bad_crc(source, f"fused array {name!r} (lines {line0}..{line1 - 1})")
-            out.append((line0, line1, store.decode_array(blob, f"fused array {name!r}", source)))
-        return out
 
     try:
         names = tuple(doc["names"])
         if in_memory:
-            blocks = {n: fetch(n, 0, len(freq)) for n in names}
+            blocks = {n: list(fetch(n, 0, len(freq))) for n in names}
             return memory_fusion(doc["placement_ids"], doc["point_ids"], freq, doc["info"], point_arrays, blocks)
         freq.flags.writeable = False
         return StoredFusion(list(doc["placement_ids"]), list(doc["point_ids"]), freq, doc["info"], point_arrays,

@@ -155,7 +155,11 @@ def encode_array_buffer(a) -> bytearray | bytes:
 
 
 def _plain(arr: np.ndarray) -> bool:
-    return arr.dtype.kind in "biufc" and arr.dtype.fields is None and arr.dtype.subdtype is None
+    return _plain_dtype(arr.dtype)
+
+
+def _plain_dtype(dtype: np.dtype) -> bool:
+    return dtype.kind in "biufc" and dtype.fields is None and dtype.subdtype is None
 
 
 def decode_array(blob, what: str, source: str):
@@ -165,6 +169,30 @@ def decode_array(blob, what: str, source: str):
         return np.load(io.BytesIO(blob), allow_pickle=False)
     except Exception as exc:  # numpy raises ValueError, OSError, EOFError... on bad bytes
         raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array ({exc})") from None
+
+
+def decode_array_view(blob, what: str, source: str) -> np.ndarray:
+    """:func:`decode_array` without the copy: a read-only array over ``blob``'s bytes (C-ordered numbers).
+
+    Anything else a ``.npy`` may hold is decoded by :func:`decode_array`.
+    """
+    try:
+        buf = io.BytesIO(memoryview(blob)[:4096])  # a header np.save writes is far shorter
+        major, _ = np.lib.format.read_magic(buf)
+        read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+        shape, fortran, dtype = read(buf)
+        offset = buf.tell()
+    except Exception:  # not a header numpy reads this way: let np.load say what is wrong
+        return decode_array(blob, what, source)
+    if fortran or not _plain_dtype(dtype):
+        return decode_array(blob, what, source)
+    count = int(np.prod(shape, dtype=np.int64))
+    if len(blob) - offset != count * dtype.itemsize:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array (it holds "
+                              f"{len(blob) - offset} bytes of data for shape {shape} of {dtype})")
+    view = np.frombuffer(blob, dtype, count=count, offset=offset).reshape(shape)
+    view.flags.writeable = False  # (a bytearray's view would be writable, and the stored row is not)
+    return view
 
 
 def encode_json(obj) -> str:

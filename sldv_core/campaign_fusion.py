@@ -17,7 +17,8 @@ import numpy as np
 from .exceptions import InputError
 from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
 
-__all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "ODS_CSV_HEADER"]
+__all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "iter_ods_csv",
+           "ODS_CSV_HEADER"]
 
 
 
@@ -277,7 +278,33 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     Velocities in mm/s (real and imaginary parts, structure frame), ``s*_re``
     the 1-sigma uncertainty of the real parts (empty without a covariance),
     empty velocity fields where the point was not fused. Numbers are written
-    with 17 significant digits (they read back exactly).
+    with 17 significant digits (they read back exactly). A big result is better
+    written piece by piece: :func:`iter_ods_csv`.
+    """
+    return "".join(iter_ods_csv(campaign, fusion))
+
+
+def iter_ods_csv(campaign, fusion: FusionResult, *, rows_per_piece: int = 100_000, progress=None):
+    """:func:`ods_csv`'s text in pieces of about ``rows_per_piece`` rows (whole points), for a file.
+
+    ``progress(done, n_points)`` is called after each piece. The text of
+    10 000 points x 1600 lines is about 5 GB: held whole, it ran a 24 GB machine
+    out of memory; in pieces the memory is the fused result and one piece.
+
+    Examples
+    --------
+    >>> from sldv_core import Campaign, SimulatedRig, aim
+    >>> rig = SimulatedRig.default(seed=1, n_points=3)
+    >>> c = Campaign(point_ids=rig.point_ids, points=rig.measurement_points)
+    >>> for k, head in enumerate(rig.heads):
+    ...     pid = c.add_placement(rig.scanner, pose=head)
+    ...     x = aim(rig.scanner, head, rig.measurement_points).inputs
+    ...     c.append_measurements(pid, rig.point_ids, np.repeat(rig.measure_los(k, x)[:, None], 2, axis=1),
+    ...                           frequency_hz=[50.0, 60.0], inputs=x)
+    >>> res = fuse_campaign(c)
+    >>> pieces = list(iter_ods_csv(c, res, rows_per_piece=2))  # the header, then one point (2 lines) a piece
+    >>> len(pieces), "".join(pieces) == ods_csv(c, res), pieces[1].count("\\n")
+    (4, True, 2)
     """
     vel = ods_at_campaign_points(campaign, fusion)
     n, _, n_lines = vel.shape
@@ -294,20 +321,26 @@ def ods_csv(campaign, fusion: FusionResult) -> str:
     per_point[have, 4] = fusion.n_heads[rows[have]]
     per_point[have, 5] = fusion.fused[rows[have]]
     fused = per_point[:, 5] == 1
-    comps = np.full((n, n_lines, 6), np.nan)
-    v = np.moveaxis(vel, 2, 1)  # (n, lines, 3)
-    comps[fused, :, 0::2] = v[fused].real
-    comps[fused, :, 1::2] = v[fused].imag
-    table = np.concatenate([np.repeat(np.asarray(campaign.points, dtype=float), n_lines, axis=0),
-                            np.tile(freq, n)[:, None], comps.reshape(n * n_lines, 6),
-                            np.repeat(per_point, n_lines, axis=0)], axis=1)
-    # One %-format over all the rows at once (in C), not np.savetxt's Python loop over rows.
-    row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
+    points = np.asarray(campaign.points, dtype=float)
+    # One %-format over all the rows of a piece at once (in C), not np.savetxt's Python loop over rows.
     # (n_heads and fused, the last two, are whole numbers and never NaN: "%d" takes them as floats.)
-    text = "\n".join([row_fmt] * len(table)) % tuple(table.ravel().tolist())
-    # A NaN means "no value": an empty field (numbers never contain "nan").
-    body = text.replace("nan", "").splitlines()
-    lines = ["# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention, ODS_CSV_HEADER]
-    names = [p for p in ids for _ in range(n_lines)]
-    lines += [f"{p},{row}" for p, row in zip(names, body)]
-    return "\n".join(lines) + "\n"
+    row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
+    yield "# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention + "\n" + ODS_CSV_HEADER + "\n"
+    step = max(1, int(rows_per_piece) // max(n_lines, 1))
+    for a in range(0, n, step):
+        b = min(n, a + step)
+        k, ok = b - a, fused[a:b]
+        comps = np.full((k, n_lines, 6), np.nan)
+        v = np.moveaxis(vel[a:b], 2, 1)  # (k, lines, 3)
+        comps[ok, :, 0::2] = v[ok].real
+        comps[ok, :, 1::2] = v[ok].imag
+        table = np.concatenate([np.repeat(points[a:b], n_lines, axis=0), np.tile(freq, k)[:, None],
+                                comps.reshape(k * n_lines, 6), np.repeat(per_point[a:b], n_lines, axis=0)], axis=1)
+        text = "\n".join([row_fmt] * len(table)) % tuple(table.ravel().tolist())
+        del table, comps
+        # A NaN means "no value": an empty field (numbers never contain "nan").
+        body = text.replace("nan", "").splitlines()
+        names = [p for p in ids[a:b] for _ in range(n_lines)]
+        yield "".join([f"{p},{row}\n" for p, row in zip(names, body)])
+        if progress is not None:
+            progress(b, n)

@@ -57,7 +57,7 @@ def _abscissa(freq: np.ndarray, what: str):
     return freq, 0
 
 
-def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool = True) -> dict:
+def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool = True, progress=None) -> dict:
     """Write the campaign's nodes, a fused ODS and the measurements to one UFF file (atomically).
 
     Parameters
@@ -74,21 +74,26 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         Frequency of each ODS line (needed with ``ods``).
     spectra : bool
         Also write the measured line-of-sight records (dataset 58).
+    progress : callable, optional
+        ``progress(done, total)`` after each dataset, counting the datasets to write.
 
     Returns
     -------
     dict
         Counts of the datasets written: ``{15: 1, 55: ..., 58: ...}``.
+
+    Notes
+    -----
+    Each dataset is made when it is written: memory stays at the ODS and one
+    dataset, whatever the number of lines and measurements (the measurements are
+    read from a campaign file a batch at a time).
     """
     path = v.output_file(path, "UFF file")
     pyuff = import_pyuff()
     nodes = node_numbers(campaign.point_ids)
     if not len(nodes):
         raise InputError("the campaign has no measurement points to export")
-    sets = [pyuff.prepare_15(node_nums=nodes.tolist(), def_cs=[0] * len(nodes), disp_cs=[0] * len(nodes),
-                             color=[1] * len(nodes), x=campaign.points[:, 0], y=campaign.points[:, 1],
-                             z=campaign.points[:, 2])]
-    counts = {15: 1, 55: 0, 58: 0}
+    z = freq = None
     if ods is not None:
         z = np.asarray(ods)
         if z.ndim == 2:
@@ -101,26 +106,35 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         freq = np.atleast_1d(v.as_array(ods_frequency_hz, "ods_frequency_hz"))
         if freq.shape != (z.shape[2],):
             raise ShapeMismatchError(f"ods_frequency_hz has {freq.size} values for {z.shape[2]} ODS lines")
-        z = z.astype(complex)
+        z = np.asarray(z, dtype=complex)  # no copy of a complex ODS (768 MB at 10 000 points x 1600 lines)
+    counts = {15: 0, 55: 0, 58: 0}
+    n_55 = 0 if z is None else int(np.isfinite(z).all(axis=1).any(axis=0).sum())  # lines with a fused point
+    total = 1 + n_55 + (campaign.n_measurements if spectra else 0)
+    _write_atomic(pyuff, path, _datasets(pyuff, campaign, nodes, z, freq, spectra), counts, total, progress)
+    return counts
+
+
+def _datasets(pyuff, campaign, nodes, z, freq, spectra: bool):
+    """The (dataset type, dataset) of :func:`export_uff`, each made when asked for."""
+    yield 15, pyuff.prepare_15(node_nums=nodes.tolist(), def_cs=[0] * len(nodes), disp_cs=[0] * len(nodes),
+                               color=[1] * len(nodes), x=campaign.points[:, 0], y=campaign.points[:, 1],
+                               z=campaign.points[:, 2])
+    if z is not None:
         for k, f in enumerate(freq):
             good = np.isfinite(z[:, :, k]).all(axis=1)
             if not good.any():
                 continue
             zk = z[good, :, k]
-            sets.append(dict(type=55, id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
-                             id2=f"{campaign.name}"[:80] or "NONE", id3=f"frequency {f:.9g} Hz",
-                             id4=f"line {k + 1} of {len(freq)}", id5="NONE", model_type=1, analysis_type=5,
-                             data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1,
-                             freq_step_n=k + 1, freq=float(f), node_nums=nodes[good], r1=zk[:, 0], r2=zk[:, 1],
-                             r3=zk[:, 2]))
-            counts[55] += 1
+            yield 55, dict(type=55, id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
+                           id2=f"{campaign.name}"[:80] or "NONE", id3=f"frequency {f:.9g} Hz",
+                           id4=f"line {k + 1} of {len(freq)}", id5="NONE", model_type=1, analysis_type=5,
+                           data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1,
+                           freq_step_n=k + 1, freq=float(f), node_nums=nodes[good], r1=zk[:, 0], r2=zk[:, 1],
+                           r3=zk[:, 2])
     if spectra:
         node_of = dict(zip(campaign.point_ids, nodes.tolist()))
-        for m in campaign.measurements:
-            sets.append(_dataset58(m, node_of[m.point_id], campaign))
-            counts[58] += 1
-    _write_atomic(pyuff, path, sets)
-    return counts
+        for m in campaign.iter_measurements():
+            yield 58, _dataset58(m, node_of[m.point_id], campaign)
 
 
 def _dataset58(m, node: int, campaign) -> dict:
@@ -145,7 +159,7 @@ def _dataset58(m, node: int, campaign) -> dict:
                 abscissa_spacing=even, data=data, x=x, **absc)
 
 
-def _write_atomic(pyuff, path: Path, sets) -> None:
+def _write_atomic(pyuff, path: Path, datasets, counts: dict, total: int, progress) -> None:
     from ._atomic import atomic_file, remove_quietly
 
     with atomic_file(path) as tmp:
@@ -154,9 +168,12 @@ def _write_atomic(pyuff, path: Path, sets) -> None:
             # pyuff re-scans the whole file after every dataset it appends (quadratic in the number of
             # datasets), so each dataset is written alone to a scratch file and the pieces concatenated.
             with open(tmp, "wb") as out:
-                for dset in sets:
+                for done, (kind, dset) in enumerate(datasets, 1):
                     pyuff.UFF(scratch).write_sets([dset], mode="overwrite")
                     with open(scratch, "rb") as piece:
                         out.write(piece.read())
+                    counts[kind] += 1
+                    if progress is not None:  # (a scan may append measurements meanwhile: they are exported too)
+                        progress(done, max(total, done))
         finally:
             remove_quietly(scratch)

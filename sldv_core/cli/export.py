@@ -5,7 +5,9 @@ dataset 55 per frequency line) and, unless --no-spectra, every measured
 line-of-sight spectrum (dataset 58); needs pyuff. --csv FILE writes one row
 per point and line: point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,
 vy_im,vz_re,vz_im,sx_re,sy_re,sz_re,condition,n_heads,fused (empty velocity
-where a point was not fused). Both files are written atomically.
+where a point was not fused). Both files are written atomically and piece
+by piece, so a big result (10 000 points x 1600 lines) needs little more
+memory than the fused result itself; progress goes to stderr (--quiet: none).
 
 Examples:
   sldv export run.sldv --uff run.uff
@@ -28,19 +30,26 @@ def add_arguments(p) -> None:
     dest.add_argument("--csv", metavar="FILE", help="CSV file to write")
     p.add_argument("--no-spectra", dest="spectra", action="store_false",
                    help="UFF: leave out the measured spectra (dataset 58)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args) -> int:
-    from .._atomic import atomic_write_text
-    from ..campaign_fusion import load_fusion, ods_at_campaign_points, ods_csv
+    from .._atomic import atomic_file
+    from ..campaign_fusion import iter_ods_csv, load_fusion, ods_at_campaign_points
     from ..validation import output_file
     from ._campaign_files import open_campaign
+    from ._progress import Progress
 
     target = output_file(args.uff or args.csv, "UFF file" if args.uff else "CSV file")  # before the work
+    shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign, readonly=True) as camp:
         fusion = load_fusion(camp)
         if args.csv:
-            atomic_write_text(target, ods_csv(camp, fusion))
+            # Written piece by piece: the text of a big result (5 GB at 10 000 points x 1600 lines) is
+            # never held whole.
+            with atomic_file(target) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as out:
+                for piece in iter_ods_csv(camp, fusion, progress=lambda k, n: shown.count("points written", k, n)):
+                    out.write(piece)
             n_lines = len(fusion.frequency_hz)
             print(f"wrote {target}: {len(camp.point_ids)} points x {n_lines} line{'s' if n_lines != 1 else ''} "
                   f"({int(fusion.fused.sum())} fused)")
@@ -48,7 +57,8 @@ def run(args) -> int:
         from ..uff import export_uff
 
         counts = export_uff(target, camp, ods=ods_at_campaign_points(camp, fusion),
-                            ods_frequency_hz=fusion.frequency_hz, spectra=args.spectra)
+                            ods_frequency_hz=fusion.frequency_hz, spectra=args.spectra,
+                            progress=lambda k, n: shown.count("datasets written", k, n))
     print(f"wrote {target}: datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]}")
     return 0
 

@@ -14,8 +14,8 @@ from hypothesis import strategies as st
 from sldv_core import _campaign_store as store
 from sldv_core import fuse_campaign
 from sldv_core.campaign import Campaign
-from sldv_core.campaign_fusion import load_fusion, ods_csv
-from sldv_core.exceptions import FileFormatError
+from sldv_core.campaign_fusion import iter_ods_csv, load_fusion, ods_csv
+from sldv_core.exceptions import FileFormatError, InputError
 from sldv_core.pose import Pose
 from sldv_core.sim import SimulatedRig
 
@@ -62,6 +62,22 @@ def test_encoded_arrays_are_npy_blobs_and_read_back_exactly(arr):
         back = store.decode_array(blob, "x", "f")
         assert back.dtype == arr.dtype and back.shape == arr.shape and np.array_equal(back, arr)
     assert isinstance(store.encode_array(arr), bytes)  # hashable: axes are looked up by their blob
+    view = store.decode_array_view(store.encode_array_buffer(arr), "x", "f")  # no copy where it can
+    assert view.dtype == arr.dtype and view.shape == arr.shape and np.array_equal(view, arr)
+
+
+def test_a_viewed_array_shares_its_blob_and_a_short_one_is_named():
+    blob = store.encode_array_buffer(np.arange(12.0).reshape(3, 4))
+    view = store.decode_array_view(blob, "x", "f")
+    assert not view.flags.writeable and np.shares_memory(view, np.frombuffer(blob, np.uint8))
+    fortran = io.BytesIO()
+    np.save(fortran, np.asfortranarray(np.arange(12.0).reshape(3, 4)), allow_pickle=False)
+    np.testing.assert_array_equal(store.decode_array_view(fortran.getvalue(), "x", "f"), np.arange(12.0).reshape(3, 4))
+    with pytest.raises(FileFormatError, match=r"^f: damaged campaign file: fused array 'v' is not a readable array "
+                                              r"\(it holds 88 bytes of data for shape \(3, 4\) of float64\)$"):
+        store.decode_array_view(bytes(blob)[:-8], "fused array 'v'", "f")
+    with pytest.raises(FileFormatError, match=r"^f: damaged campaign file: x is not a readable array"):
+        store.decode_array_view(b"not an npy blob", "x", "f")
 
 
 def _fused_campaign(path, n=40, lines=300, seed=0):
@@ -173,4 +189,37 @@ def test_the_csv_export_is_what_savetxt_wrote(tmp_path):
     np.savetxt(buf, table, fmt=["%.17g"] * 14 + ["%d", "%d"], delimiter=",")
     body = buf.getvalue().replace("nan", "").splitlines()
     assert text.splitlines()[2:] == [f"{p},{r}" for p, r in zip([p for p in c.point_ids for _ in range(3)], body)]
+    c.close()
+
+
+@pytest.mark.parametrize("rows", [1, 3, 7, 10_000])
+def test_the_csv_in_pieces_is_the_same_text_in_whole_points(tmp_path, rows):
+    c = _fused_campaign(tmp_path / "run.sldv", n=8, lines=3)
+    cut = float(np.median(fuse_campaign(c).condition))
+    fuse_campaign(c, store=True, max_condition=cut)
+    f = load_fusion(c)
+    seen = []
+    pieces = list(iter_ods_csv(c, f, rows_per_piece=rows, progress=lambda k, n: seen.append((k, n))))
+    per = max(1, rows // 3)  # whole points (3 lines each) a piece
+    assert "".join(pieces) == ods_csv(c, f)
+    assert [p.count("\n") for p in pieces[1:]] == [3 * min(per, 8 - a) for a in range(0, 8, per)]
+    assert seen == [(min(a + per, 8), 8) for a in range(0, 8, per)]
+    c.close()
+
+
+def test_measurements_are_read_a_batch_at_a_time_and_a_writer_is_not_kept_waiting(tmp_path):
+    c = _fused_campaign(tmp_path / "run.sldv", n=5, lines=3)
+    whole = [(m.placement_id, m.point_id, m.value.tobytes()) for m in c.measurements]
+    it = c.iter_measurements(batch=4)
+    first = [next(it) for _ in range(4)]
+    other = Campaign.open(tmp_path / "run.sldv")  # a second writer, mid-pass: no read is in progress
+    pid = other.add_placement(SimulatedRig.default(n_points=1).scanner)
+    other.append_measurements(pid, ["1"], np.ones((1, 3)) * 1j, frequency_hz=np.linspace(1, 300, 3))
+    other.close()
+    got = [(m.placement_id, m.point_id, m.value.tobytes()) for m in first + list(it)]
+    assert got[:-1] == whole and got[-1][:2] == (pid, "1")  # what was appended meanwhile comes last
+    with pytest.raises(InputError, match=r"^batch must be a positive whole number; got 0$"):
+        c.iter_measurements(batch=0)
+    with pytest.raises(InputError, match=r"^batch must be a positive whole number; got 2.5$"):
+        c.iter_measurements(batch=2.5)
     c.close()

@@ -341,3 +341,15 @@ def test_a_background_writer_whose_file_was_replaced_says_so(tmp_path):
                                                  r"fusion; run it again$"):
         w.commit()
     assert Campaign.open(path).fusion() is None  # nothing went into the file that took its name
+
+
+def test_rows_of_one_array_that_differ_in_shape_are_named_not_joined():
+    from sldv_core._campaign_fusion_store import memory_fusion
+    from sldv_core.exceptions import FileFormatError
+
+    blocks = {"ods": [(0, 2, np.zeros((7, 3, 2), complex)), (2, 4, np.zeros((6, 3, 2), complex))]}
+    f = memory_fusion(["P1"], [f"n{k}" for k in range(7)], np.arange(4.0), {}, {}, blocks)
+    np.testing.assert_array_equal(f.read("ods", slice(0, 2)), 0)  # the first row alone reads
+    with pytest.raises(FileFormatError, match=r"^damaged campaign file: the rows of fused array 'ods' differ in "
+                                              r"shape or type \(\(6, 3\), complex128 after \(7, 3\), complex128\)$"):
+        f.read("ods")

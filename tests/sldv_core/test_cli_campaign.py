@@ -75,8 +75,11 @@ def test_the_chain_on_a_campaign_file(plate, capsys):
     assert n_fused >= 25
     code, out, _ = sldv(capsys, "info", path)
     assert f"fused ODS: {n_fused} of 30 points from P1, P2, P3; {rig.frequency_hz:g} Hz" in out
-    code, out, _ = sldv(capsys, "export", path, "--csv", path.parent / "ods.csv")
+    code, out, err = sldv(capsys, "export", path, "--csv", path.parent / "ods.csv")
     assert code == 0 and f"30 points x 1 line ({n_fused} fused)" in out
+    assert err.splitlines()[-1] == "  points written: 30/30"  # progress on stderr (a log: no counter)
+    code, _, err = sldv(capsys, "export", path, "--csv", path.parent / "ods.csv", "--quiet")
+    assert code == 0 and err == ""
     rows = list(csv.DictReader(s for s in open(path.parent / "ods.csv") if not s.startswith("#")))
     done = [r for r in rows if r["fused"] == "1"]
     est = np.array([[complex(float(r[f"v{c}_re"]), float(r[f"v{c}_im"])) for c in "xyz"] for r in done])

@@ -154,3 +154,18 @@ def test_uff_command_error_paths_are_one_line(capsys, tmp_path, demo_campaign, a
     assert code == 1 and err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(message.replace("{U}", subst["{U}"])), err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d", "f"]
+
+
+def test_a_campaign_file_exports_the_same_dataset_by_dataset_with_progress(tmp_path):
+    pytest.importorskip("pyuff")
+    c, ods, _ = _campaign()
+    lines = np.stack([ods, np.full_like(ods, np.nan), 2 * ods], axis=-1)  # no point fused at the middle line
+    c.save(tmp_path / "c.sldv")
+    seen = []
+    with Campaign.open(tmp_path / "c.sldv", readonly=True) as bound:  # its measurements read a batch at a time
+        counts = export_uff(tmp_path / "file.uff", bound, ods=lines, ods_frequency_hz=[40.0, 45.0, 50.0],
+                            progress=lambda k, n: seen.append((k, n)))
+    assert counts == {15: 1, 55: 2, 58: 4}
+    assert seen == [(k, 7) for k in range(1, 8)]
+    export_uff(tmp_path / "memory.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0, 50.0])
+    assert (tmp_path / "file.uff").read_bytes() == (tmp_path / "memory.uff").read_bytes()
