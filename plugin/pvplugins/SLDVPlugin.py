@@ -213,10 +213,12 @@ class SLDVCampaignReader(_FrequencySteps):
             raise InputError("no campaign file given (FileName is empty)")
         key = (str(path), path.stat().st_mtime_ns if path.is_file() else None, self._max_condition)
         if self._cache is None or self._cache[0] != key:
+            # Loaded whole: every time step reads the measured readings of its line from it. The
+            # fusion gives the frequency axis (stack() copied every measurement again to find it).
             campaign = Campaign.load(path)
             try:
                 fusion = sldv_vtk.campaign_fusion(campaign, max_condition=self._max_condition)
-                freq = campaign.stack()[2]
+                freq = np.asarray(fusion.frequency_hz, dtype=float)
             except SLDVError as exc:  # a campaign not yet scanned or fused still shows its geometry
                 fusion, freq = " ".join(str(exc).split()), np.zeros(0)
             self._cache = (key, campaign, fusion, freq)

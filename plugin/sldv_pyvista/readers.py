@@ -14,7 +14,7 @@ import numpy as np
 import pyvista as pv
 
 from sldv_core import Campaign, InputError, SLDVError
-from sldv_vtk import campaign_fusion, campaign_multiblock
+from sldv_vtk import campaign_fusion, campaign_multiblock, opened_campaign
 
 __all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structure"]
 
@@ -27,14 +27,14 @@ def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 
     fused yet (fewer than 3 registered placements, no measurements) is read
     without them, and its field data ``fusion_note`` says why.
     """
-    campaign = Campaign.load(path)
-    fusion, note = None, ""
-    if fuse:
-        try:
-            fusion = campaign_fusion(campaign)
-        except SLDVError as exc:
-            note = str(exc)
-    mb = pv.wrap(campaign_multiblock(campaign, fusion=fusion, line=line, phase_deg=phase_deg))
+    with opened_campaign(path) as campaign:  # streamed from the file, not loaded
+        fusion, note = None, ""
+        if fuse:
+            try:
+                fusion = campaign_fusion(campaign)
+            except SLDVError as exc:
+                note = str(exc)
+        mb = pv.wrap(campaign_multiblock(campaign, fusion=fusion, line=line, phase_deg=phase_deg))
     mb.field_data["fusion_note"] = np.array([note or "fused"])
     return mb
 

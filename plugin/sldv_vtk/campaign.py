@@ -8,16 +8,18 @@ Blocks, by name: ``structure`` (the mesh, or an empty poly data), ``points``
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkCompositeDataSet, vtkMultiBlockDataSet, vtkPolyData
 
 import sldv_core
-from sldv_core import Campaign, FusionResult, InputError
+from sldv_core import Campaign, FileFormatError, FusionResult, InputError
 
 from .geometry import head_polydata, lines_of_sight_polydata, mesh_to_polydata, points_polydata, string_array
 from .results import fusion_point_arrays, ods_displacement
 
-__all__ = ["campaign_multiblock", "campaign_fusion", "head_size_mm", "BLOCK_NAMES"]
+__all__ = ["campaign_multiblock", "campaign_fusion", "opened_campaign", "head_size_mm", "BLOCK_NAMES"]
 
 #: Top-level block names of :func:`campaign_multiblock`, in order.
 BLOCK_NAMES = ("structure", "points", "heads", "lines_of_sight")
@@ -42,6 +44,27 @@ def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0) -> Fusi
     if not isinstance(campaign, Campaign):
         raise InputError(f"expected a sldv_core.Campaign; got {type(campaign).__name__}")
     return sldv_core.fuse_campaign(campaign, max_condition=max_condition)
+
+
+@contextlib.contextmanager
+def opened_campaign(path):
+    """``with opened_campaign(path) as c:`` a campaign file to make blocks of (``pv.read``).
+
+    Opened read-only, not loaded: a fusion streams from the file and no
+    measurement is held in memory (loading took 12.6 s and 2.75 GB at 10 000
+    points x 3 placements x 1600 lines). Make the blocks inside the ``with``: once
+    closed, the campaign still gives its points, placements and measured points,
+    but not measured values. A file that can only be loaded (format version 1) is
+    loaded; a damaged one raises the error loading gives. (The ParaView reader
+    loads the campaign: each of its time steps reads that line's readings.)
+    """
+    try:
+        campaign = Campaign.open(path, readonly=True)
+    except FileFormatError:
+        yield Campaign.load(path)
+        return
+    with campaign:
+        yield campaign
 
 
 def _named(mb: vtkMultiBlockDataSet, index: int, name: str, block) -> None:

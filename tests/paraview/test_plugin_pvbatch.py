@@ -128,8 +128,11 @@ def test_lines_of_sight_filter_matches_aim(run_checks, demo_campaign, plain_csv)
     aimed = sldv_core.aim(res.scanner, res, c.points, normals=c.normals, mesh=c.mesh)
     assert out["sldv_error"] is None and out["n_lines"] == len(c.points)
     np.testing.assert_array_equal(np.array(out["cells"]["visible"], bool), aimed.visible)
-    np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=1e-9)
-    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs, rtol=1e-9)
+    # The pose is an iterative fit, run here in two Pythons (pvbatch: numpy 1.24 on Debian's OpenBLAS;
+    # the venv: numpy 2): they agree to about 1e-9 relative, and under load one element in 40 came out
+    # at 1.0e-9. 1e-7 still catches any real error (the targets' input noise is 2e-3).
+    np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=1e-7)
+    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs, rtol=1e-7)
 
 
 # ------------------------------------------------------------------ bad input: a message, an empty output, no crash

@@ -51,6 +51,31 @@ def test_pv_read_of_a_campaign_that_cannot_be_fused(tmp_path):
     assert "fusion needs at least 3 placements; the campaign has 0" in mb.field_data["fusion_note"][0]
 
 
+def test_pv_read_streams_the_file_and_gives_what_loading_gave(demo_campaign_path):
+    # The reader opens the file (the fusion streams from it) instead of loading every measurement.
+    from sldv_vtk import campaign_fusion, campaign_multiblock
+
+    loaded = Campaign.load(demo_campaign_path)
+    want = pv.wrap(campaign_multiblock(loaded, fusion=campaign_fusion(loaded), line=0))
+    got = pv.read(demo_campaign_path)
+    for name in want["points"].point_data:
+        np.testing.assert_array_equal(got["points"].point_data[name], want["points"].point_data[name], err_msg=name)
+    for pid in loaded.placements:
+        np.testing.assert_array_equal(got["lines_of_sight"][pid].points, want["lines_of_sight"][pid].points)
+
+
+def test_pv_read_of_a_format_1_file_loads_it_and_of_garbage_says_so(tmp_path):
+    data = Path(__file__).resolve().parents[1] / "data"
+    mb = pv.read(data / "campaign_v1.sldv")  # version 1 can only be loaded: the reader does
+    assert mb["points"].n_points == len(Campaign.load(data / "campaign_v1.sldv").points)
+    bad = tmp_path / "bad.sldv"
+    bad.write_bytes(b"not a campaign at all" * 50)
+    from sldv_core import FileFormatError
+
+    with pytest.raises(FileFormatError, match=r"bad.sldv: not an sldv campaign file \(not an SQLite database"):
+        pv.read(bad)
+
+
 # ------------------------------------------------------------------ the accessor
 def test_accessor_to_core_and_errors():
     grid = pv.ImageData(dimensions=(3, 3, 3)).cast_to_unstructured_grid()
