@@ -380,6 +380,25 @@ class MeasurementAccess:
             yield from found
             del found
 
+    def inputs_stamp(self, placement_ids) -> dict | None:
+        """A fingerprint of what fusing these placements reads: their measurements and poses (None in memory).
+
+        It changes when a measurement of theirs is added or replaced and when a
+        pose is set again: the sums of the stored rows' CRCs, and the count.
+        ``fuse_campaign(..., store=True)`` keeps it with the result, so that a
+        result older than its inputs can say so (:func:`sldv_core.campaign_fusion.stale_fusion`).
+        """
+        if self._path is None:
+            return None
+        pids = [self._placement(p).placement_id for p in placement_ids]
+        marks = ",".join("?" * len(pids))
+        with self._reading() as conn:
+            n, m = conn.execute(f"SELECT COUNT(*), COALESCE(SUM(crc), 0) FROM measurements WHERE placement_id "
+                                f"IN ({marks})", pids).fetchone()
+            (p,) = conn.execute(f"SELECT COALESCE(SUM(crc), 0) FROM placements WHERE placement_id IN ({marks})",
+                                pids).fetchone()
+        return {"n_measurements": int(n), "measurements_crc_sum": int(m), "placements_crc_sum": int(p)}
+
     @property
     def n_measurements(self) -> int:
         """How many measurements the campaign holds (without reading them)."""

@@ -18,7 +18,7 @@ from .exceptions import InputError
 from .fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
 
 __all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "iter_ods_csv",
-           "ODS_CSV_HEADER"]
+           "stale_fusion", "ODS_CSV_HEADER"]
 
 
 
@@ -161,6 +161,8 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
         campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
     freq_all = _frequency_axis(campaign, pids)
+    # Taken before the first read: a row appended meanwhile makes the result look older, never newer.
+    stamp = campaign.inputs_stamp(pids) if store and getattr(campaign, "path", None) is not None else None
     fuser = writer = velocity = None
     in_place = store and not keep_velocity  # fused over its readings, written from there in the background
     done = 0
@@ -177,7 +179,8 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
                     # Blocks are stored on a thread of their own while the next is read and fused.
                     writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
                                                     point_arrays=fuser.parts(),
-                                                    info=_info(fuser, v_sigma, lines_per_block), background=True)
+                                                    info=_info(fuser, v_sigma, lines_per_block, stamp),
+                                                    background=True)
             n_block = block.values.shape[2]
             # In place, the block's array holds the result until its background write is done:
             # write_block waits for the previous write, so the array read next is free again.
@@ -241,12 +244,35 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
     return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
 
 
-def _info(fuser: LineFuser, v_sigma, lines_per_block) -> dict:
+def _info(fuser: LineFuser, v_sigma, lines_per_block, stamp=None) -> dict:
     sig = None if v_sigma is None else np.asarray(v_sigma, dtype=float).tolist()
     return {"method": "sldv fuse_campaign: weighted least squares per point", "max_condition": fuser.max_condition,
             "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(), "v_sigma_mm_s": sig,
             "convention": FusionResult.__dataclass_fields__["convention"].default,
-            "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block)}
+            "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block), "inputs_stamp": stamp}
+
+
+def stale_fusion(campaign) -> str:
+    """Why the campaign's stored fusion is older than its inputs, in one line; "" when it is not (or unknown).
+
+    A result stored by ``fuse_campaign(..., store=True)`` keeps
+    :meth:`~sldv_core.Campaign.inputs_stamp` of what it read; a measurement of
+    its placements added or replaced since, or a pose set again, makes it stale.
+    Results stored in memory or by an older sldv carry no stamp: "" then.
+    """
+    f = campaign.fusion()
+    then = (f.info or {}).get("inputs_stamp") if f is not None else None
+    if not isinstance(then, dict) or getattr(campaign, "path", None) is None:
+        return ""
+    try:
+        now = campaign.inputs_stamp(f.placement_ids)
+    except InputError:  # a placement it used is gone
+        return "the stored fusion is out of date: a placement it used is no longer in the campaign; run `sldv fuse`"
+    if now == then:
+        return ""
+    return (f"the stored fusion is out of date: measurements or poses of {', '.join(f.placement_ids)} changed "
+            f"since it was made ({now['n_measurements']} measurements now, {then.get('n_measurements')} then); "
+            "run `sldv fuse` again")
 
 
 ODS_CSV_HEADER = ("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,vy_im,vz_re,vz_im,"

@@ -35,7 +35,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from .._atomic import atomic_file
-    from ..campaign_fusion import iter_ods_csv, load_fusion, ods_at_campaign_points
+    from ..campaign_fusion import iter_ods_csv, load_fusion, ods_at_campaign_points, stale_fusion
     from ..validation import output_file
     from ._campaign_files import open_campaign
     from ._progress import Progress
@@ -44,6 +44,9 @@ def run(args) -> int:
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign, readonly=True) as camp:
         fusion = load_fusion(camp)
+        stale = stale_fusion(camp)
+        if stale:  # exported all the same: it is what the file holds
+            print(f"sldv export: note: {stale}", file=sys.stderr)
         if args.csv:
             # Written piece by piece: the text of a big result (5 GB at 10 000 points x 1600 lines) is
             # never held whole.

@@ -34,9 +34,12 @@ def campaign_state(camp) -> dict:
     fusion = None
     if f is not None:
         fused = f.point_arrays.get("fused")
+        from ..campaign_fusion import stale_fusion
+
         fusion = {"placements": list(f.placement_ids), "n_points": len(f.point_ids),
                   "n_fused": None if fused is None else int(fused.sum()), "n_lines": int(len(f.frequency_hz)),
-                  "frequency_hz": [float(f.frequency_hz[0]), float(f.frequency_hz[-1])]}
+                  "frequency_hz": [float(f.frequency_hz[0]), float(f.frequency_hz[-1])],
+                  "out_of_date": stale_fusion(camp) or None}
     n_meas = getattr(camp, "n_measurements", None)
     return {"name": camp.name, "geometry_path": camp.geometry_path,
             "n_triangles": 0 if camp.mesh is None else int(camp.mesh.n_faces), "n_points": len(camp.point_ids),
@@ -69,6 +72,8 @@ def run(args) -> int:
         band = (f"{f['frequency_hz'][0]:g} Hz" if f["n_lines"] == 1
                 else f"{f['n_lines']} lines, {f['frequency_hz'][0]:g}-{f['frequency_hz'][1]:g} Hz")
         print(f"fused ODS: {f['n_fused']} of {f['n_points']} points from {', '.join(f['placements'])}; {band}")
+        if f["out_of_date"]:
+            print(f"note: {f['out_of_date']}")
     return 0
 
 

@@ -216,3 +216,32 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
     assert back.velocity.tobytes() == full.velocity.tobytes()
     np.testing.assert_array_equal(lean.covariance, full.covariance)
     c.close()
+
+
+def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
+    from sldv_core.cli import main as sldv
+    from sldv_core.campaign_fusion import stale_fusion
+
+    path = tmp_path / "run.sldv"
+    c, rig, _, freq = _campaign(path, skip={(1, 3)})
+    fuse_campaign(c, store=True)
+    assert stale_fusion(c) == ""
+    assert stale_fusion(Campaign.load(path)) == ""  # a campaign in memory cannot tell: ""
+    n = c.n_measurements
+    c.append_measurement("P2", rig.point_ids[3], np.ones(len(freq)) * 1j, frequency_hz=freq)  # the skipped one
+    want = (f"the stored fusion is out of date: measurements or poses of P1, P2, P3 changed since it was made "
+            f"({n + 1} measurements now, {n} then); run `sldv fuse` again")
+    assert stale_fusion(c) == want
+    assert sldv(["info", str(path)]) == 0 and f"note: {want}\n" in capsys.readouterr().out
+    assert sldv(["export", str(path), "--csv", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    assert capsys.readouterr().err == f"sldv export: note: {want}\n"  # exported all the same
+    fuse_campaign(c, store=True)
+    assert stale_fusion(c) == ""
+    c.append_measurement("P2", rig.point_ids[3], np.ones(len(freq)) * 2j, frequency_hz=freq, replace=True)
+    assert "(%d measurements now, %d then)" % (n + 1, n + 1) in stale_fusion(c)  # replaced: same count
+    fuse_campaign(c, store=True)
+    c.set_pose("P1", c.placements["P1"].pose)  # set again: the poses may differ
+    assert stale_fusion(c).startswith("the stored fusion is out of date")
+    fuse_campaign(c, store=True, placement_ids=["P1", "P2", "P3"])
+    assert stale_fusion(c) == ""
+    c.close()
