@@ -162,7 +162,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
     point_ids = list(campaign.point_ids)
     freq_all = _frequency_axis(campaign, pids)
     # Taken before the first read: a row appended meanwhile makes the result look older, never newer.
-    stamp = campaign.inputs_stamp(pids) if store and getattr(campaign, "path", None) is not None else None
+    stamp = campaign.inputs_stamp(pids) if store else None  # (None for a campaign in memory)
     fuser = writer = velocity = None
     in_place = store and not keep_velocity  # fused over its readings, written from there in the background
     done = 0
@@ -252,15 +252,16 @@ def _info(fuser: LineFuser, v_sigma, lines_per_block, stamp=None) -> dict:
             "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block), "inputs_stamp": stamp}
 
 
-def stale_fusion(campaign) -> str:
+def stale_fusion(campaign, *, stored=None) -> str:
     """Why the campaign's stored fusion is older than its inputs, in one line; "" when it is not (or unknown).
 
     A result stored by ``fuse_campaign(..., store=True)`` keeps
     :meth:`~sldv_core.Campaign.inputs_stamp` of what it read; a measurement of
     its placements added or replaced since, or a pose set again, makes it stale.
     Results stored in memory or by an older sldv carry no stamp: "" then.
+    ``stored``: the campaign's :meth:`~sldv_core.Campaign.fusion`, when the caller has it already.
     """
-    f = campaign.fusion()
+    f = campaign.fusion() if stored is None else stored
     then = (f.info or {}).get("inputs_stamp") if f is not None else None
     if not isinstance(then, dict) or getattr(campaign, "path", None) is None:
         return ""

@@ -107,29 +107,28 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         if freq.shape != (z.shape[2],):
             raise ShapeMismatchError(f"ods_frequency_hz has {freq.size} values for {z.shape[2]} ODS lines")
         z = np.asarray(z, dtype=complex)  # no copy of a complex ODS (768 MB at 10 000 points x 1600 lines)
-    counts = {15: 0, 55: 0, 58: 0}
-    n_55 = 0 if z is None else int(np.isfinite(z).all(axis=1).any(axis=0).sum())  # lines with a fused point
+    good = None if z is None else np.isfinite(z).all(axis=1)  # (points, lines): fused there
+    n_55 = 0 if good is None else int(good.any(axis=0).sum())  # lines with a fused point: one dataset each
     total = 1 + n_55 + (campaign.n_measurements if spectra else 0)
-    _write_atomic(pyuff, path, _datasets(pyuff, campaign, nodes, z, freq, spectra), counts, total, progress)
-    return counts
+    return _write_atomic(pyuff, path, _datasets(pyuff, campaign, nodes, z, good, freq, spectra), total, progress)
 
 
-def _datasets(pyuff, campaign, nodes, z, freq, spectra: bool):
-    """The (dataset type, dataset) of :func:`export_uff`, each made when asked for."""
+def _datasets(pyuff, campaign, nodes, z, good, freq, spectra: bool):
+    """The (dataset type, dataset) of :func:`export_uff`, each made when asked for (``good``: fused points)."""
     yield 15, pyuff.prepare_15(node_nums=nodes.tolist(), def_cs=[0] * len(nodes), disp_cs=[0] * len(nodes),
                                color=[1] * len(nodes), x=campaign.points[:, 0], y=campaign.points[:, 1],
                                z=campaign.points[:, 2])
     if z is not None:
         for k, f in enumerate(freq):
-            good = np.isfinite(z[:, :, k]).all(axis=1)
-            if not good.any():
+            ok = good[:, k]
+            if not ok.any():
                 continue
-            zk = z[good, :, k]
+            zk = z[ok, :, k]
             yield 55, dict(type=55, id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
                            id2=f"{campaign.name}"[:80] or "NONE", id3=f"frequency {f:.9g} Hz",
                            id4=f"line {k + 1} of {len(freq)}", id5="NONE", model_type=1, analysis_type=5,
                            data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1,
-                           freq_step_n=k + 1, freq=float(f), node_nums=nodes[good], r1=zk[:, 0], r2=zk[:, 1],
+                           freq_step_n=k + 1, freq=float(f), node_nums=nodes[ok], r1=zk[:, 0], r2=zk[:, 1],
                            r3=zk[:, 2])
     if spectra:
         node_of = dict(zip(campaign.point_ids, nodes.tolist()))
@@ -159,9 +158,11 @@ def _dataset58(m, node: int, campaign) -> dict:
                 abscissa_spacing=even, data=data, x=x, **absc)
 
 
-def _write_atomic(pyuff, path: Path, datasets, counts: dict, total: int, progress) -> None:
+def _write_atomic(pyuff, path: Path, datasets, total: int, progress) -> dict:
+    """Write the (type, dataset) pairs one at a time; the counts of each type written."""
     from ._atomic import atomic_file, remove_quietly
 
+    counts = {15: 0, 55: 0, 58: 0}
     with atomic_file(path) as tmp:
         scratch = str(tmp) + ".one"
         try:
@@ -177,3 +178,4 @@ def _write_atomic(pyuff, path: Path, datasets, counts: dict, total: int, progres
                         progress(done, max(total, done))
         finally:
             remove_quietly(scratch)
+    return counts

@@ -34,7 +34,8 @@ from .scanner import Scanner
 from .targets import TargetSet
 
 __all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points",
-           "pose_verdict", "register_placement", "aim_placement", "aim_lines", "stored_placement_row", "campaign_report", "MAX_RESIDUAL_MM"]
+           "pose_verdict", "register_placement", "aim_placement", "aim_lines", "stored_placement_row",
+           "campaign_report", "MAX_RESIDUAL_MM"]
 
 # Without a known input noise, a fit whose targets lie farther than this from their beams (rms) is refused.
 MAX_RESIDUAL_MM = 2.0

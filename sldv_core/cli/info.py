@@ -39,7 +39,7 @@ def campaign_state(camp) -> dict:
         fusion = {"placements": list(f.placement_ids), "n_points": len(f.point_ids),
                   "n_fused": None if fused is None else int(fused.sum()), "n_lines": int(len(f.frequency_hz)),
                   "frequency_hz": [float(f.frequency_hz[0]), float(f.frequency_hz[-1])],
-                  "out_of_date": stale_fusion(camp) or None}
+                  "out_of_date": stale_fusion(camp, stored=f) or None}
     n_meas = getattr(camp, "n_measurements", None)
     return {"name": camp.name, "geometry_path": camp.geometry_path,
             "n_triangles": 0 if camp.mesh is None else int(camp.mesh.n_faces), "n_points": len(camp.point_ids),
