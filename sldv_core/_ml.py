@@ -207,6 +207,15 @@ class Solution:
     cost: float
 
 
+#: Stopping criteria of :func:`solve`: the gradient, scaled per parameter, below GRADIENT_TOL; or a step
+#: below STEP_TOL (relative); or a step that gains less than COST_GAIN_TOL of the cost. Results compared
+#: across builds (another BLAS stops the same fit at a slightly different point) derive their tolerance
+#: from these.
+GRADIENT_TOL = 1e-10
+STEP_TOL = 1e-12
+COST_GAIN_TOL = 1e-14
+
+
 def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solution:
     """Levenberg-Marquardt with Marquardt scaling; few parameters, so dense linear algebra."""
     r, J = problem.evaluate(state)
@@ -219,7 +228,7 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
         g = J.T @ r
         diag = np.diag(H)
         # stationary to working precision: the gradient, scaled per parameter, vanishes
-        if cost < 1e-30 or np.all(np.abs(g) <= 1e-10 * np.sqrt(diag * cost)):
+        if cost < 1e-30 or np.all(np.abs(g) <= GRADIENT_TOL * np.sqrt(diag * cost)):
             converged = True
             break
         d = np.maximum(diag, 1e-30 * max(diag.max(), 1e-300))
@@ -243,7 +252,7 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
         small = _step_is_small(problem, step, state)
         gain = cost - cost2
         state, r, J, cost = new, r2, J2, cost2
-        if small or (gain <= 1e-14 * cost and lam <= 1e-10):
+        if small or (gain <= COST_GAIN_TOL * cost and lam <= 1e-10):
             converged = True
             break
         lam = max(lam / 10.0, 1e-15)
@@ -254,11 +263,11 @@ def _step_is_small(problem: Problem, step: np.ndarray, state: State) -> bool:
     for k in range(len(problem.blocks)):
         dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
         scale = 1.0 + np.linalg.norm(state.T[k])
-        if np.linalg.norm(dw) > 1e-12 or np.linalg.norm(dt) > 1e-12 * scale:
+        if np.linalg.norm(dw) > STEP_TOL or np.linalg.norm(dt) > STEP_TOL * scale:
             return False
     c = step[problem.n_pose:]
     ref = np.abs(state.calib) + 1.0
-    return bool(np.all(np.abs(c) <= 1e-12 * ref))
+    return bool(np.all(np.abs(c) <= STEP_TOL * ref))
 
 
 def covariance(J: np.ndarray, scale2: float) -> tuple[np.ndarray | None, float]:

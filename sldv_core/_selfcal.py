@@ -24,6 +24,24 @@ def tolerance(name: str, value: float) -> float:
     return max(rel * abs(value), ab)
 
 
+def least_determined(J: np.ndarray, n_pose: int, n_calib: int) -> int:
+    """Index (among the calibration parameters) of the one the data determine least, from J alone.
+
+    For a singular or nearly singular fit, where no standard deviation is finite: the parameter
+    with the largest share of the weakest direction of the column-scaled Jacobian (its last right
+    singular vector). A column of zeros (a parameter the data never see) comes first. Deciding by
+    this direction, not by the order of the parameters, keeps the parameters the data do determine
+    on every BLAS build.
+    """
+    cal = J[:, n_pose:n_pose + n_calib]
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms[n_pose:n_pose + n_calib] == 0):
+        return int(np.argmin(np.linalg.norm(cal, axis=0)))
+    safe = np.where(norms > 0, norms, 1.0)
+    _, _, vt = np.linalg.svd(J / safe, full_matrices=False)
+    return int(np.argmax(np.abs(vt[-1, n_pose:n_pose + n_calib])))
+
+
 def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_iterations: int = 200,
                     subject: str = "the registration data", stacklevel: int = 2):
     """Fit with ``params`` free; drop, one at a time, those whose std exceeds its tolerance.
@@ -48,8 +66,12 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
             for k, c in enumerate(free):
                 report[c] = {"value": float(sol.state.calib[k]), "std": float(std[k]), "determined": True}
             return problem, sol, report, msgs
-        # not converged with every std within tolerance: the least well determined one goes
-        worst = max(bad or range(len(free)), key=lambda k: std[k] / tolerance(free[k], sol.state.calib[k]))
+        # not converged with every std within tolerance: the least well determined one goes (when the
+        # fit is singular every std is inf, and the Jacobian's weakest direction names it instead)
+        if cov is None:
+            worst = least_determined(sol.jacobian, problem.n_pose, len(free))
+        else:
+            worst = max(bad or range(len(free)), key=lambda k: std[k] / tolerance(free[k], sol.state.calib[k]))
         c = free.pop(worst)
         nominal = get_param(scanner, c)
         msg = (f"{subject} cannot determine the scanner's {c} (standard deviation {std[worst]:.3g}, "

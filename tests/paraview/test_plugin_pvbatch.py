@@ -12,8 +12,29 @@ import pytest
 
 import sldv_core
 from sldv_core import Campaign
+from sldv_core._ml import COST_GAIN_TOL
 
 pytestmark = pytest.mark.paraview
+
+# Tolerances of the comparisons across Python environments. ParaView's Python (Debian's numpy 1.24 on
+# Debian's OpenBLAS) and the venv (numpy 2, another BLAS, other CPU kernels) round differently: an
+# iterative fit stops at a slightly different point, and a direct solve differs in its last digits.
+#
+# The pose fit (Levenberg-Marquardt, sldv_core._ml.solve) stops when a step gains less than
+# COST_GAIN_TOL (1e-14) of the cost. Near the minimum the cost is quadratic in the parameters, so two
+# builds stop within about sqrt(1e-14) = 1e-7 (relative) of each other. Seen: 5.6e-10 relative on T.
+# 1e-7 on T is still 10^4 times below the registration targets' noise.
+POSE_RTOL = float(np.sqrt(COST_GAIN_TOL))
+# The rotation matrix's elements are at most 1: the same bound, absolute.
+POSE_R_ATOL = POSE_RTOL
+# A covariance is evaluated at the stopping point: it moves by its sensitivity times the pose's
+# difference (first order), about 10x POSE_RTOL for these well-conditioned fits.
+POSE_COVARIANCE_RTOL = 10 * POSE_RTOL
+# Fusion is a direct weighted least-squares solve per point of condition at most max_condition (100 by
+# default), through lines of sight whose trigonometry differs in its last bits between libms: about
+# condition x machine epsilon x a few operations (1e-12). 1e-9 leaves a margin of 1e3 and is still 10^5
+# below the LDV noise of any test here.
+FUSION_RTOL = 1e-9
 
 def cli_pose(csv_path) -> dict:
     proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "pose", str(csv_path), "--preset", "chen-zhu-2016",
@@ -28,9 +49,12 @@ def test_pose_from_csv_table_equals_sldv_pose(run_checks, plain_csv, tool):
     out, _ = run_checks("pose", csv_path, tool=tool)
     ref = cli_pose(csv_path)
     assert out["sldv_error"] is None
-    np.testing.assert_allclose(np.reshape(out["R"], (3, 3)), ref["R"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(np.ravel(out["T"]), ref["T"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(np.reshape(out["Covariance"], (6, 6)), ref["covariance"], rtol=1e-6, atol=1e-15)
+    # two Pythons (ParaView's and the venv) stop the same iterative fit at slightly different points:
+    # tolerances from the fit's own convergence criterion (above)
+    np.testing.assert_allclose(np.reshape(out["R"], (3, 3)), ref["R"], rtol=0, atol=POSE_R_ATOL)
+    np.testing.assert_allclose(np.ravel(out["T"]), ref["T"], rtol=0, atol=POSE_RTOL * np.linalg.norm(ref["T"]))
+    np.testing.assert_allclose(np.reshape(out["Covariance"], (6, 6)), ref["covariance"], rtol=POSE_COVARIANCE_RTOL,
+                               atol=1e-15)
     assert out["target_name"] == [str(k) for k in range(1, 13)]
     flagged = [n for n, o in zip(out["target_name"], out["outlier"]) if o]
     assert flagged == ref["excluded"]
@@ -76,8 +100,9 @@ def test_pose_on_point_selection_equals_table_pose(run_checks, plain_csv, tmp_pa
     out, _ = run_checks("selection", tmp_path / "mesh.vtp", inputs, ",".join(map(str, ids)))
     table, _ = run_checks("pose", csv_path)
     assert out["sldv_error"] is None
-    np.testing.assert_allclose(out["R"], table["R"], rtol=0, atol=1e-9)
-    np.testing.assert_allclose(out["T"], table["T"], rtol=0, atol=1e-9)
+    # two pvbatch processes: the same build, but compared at the fit's own tolerance (above)
+    np.testing.assert_allclose(out["R"], table["R"], rtol=0, atol=POSE_R_ATOL)
+    np.testing.assert_allclose(out["T"], table["T"], rtol=0, atol=POSE_RTOL * np.linalg.norm(table["T"]))
     assert out["target_name"] == targets.names
 
 
@@ -104,18 +129,21 @@ def test_campaign_reader_and_fusion_match_the_core(run_checks, demo_campaign):
     vel = fusion.velocity[:, :, 0]
     ok = fusion.fused
     assert ok.sum() > 100
+    # pvbatch against the venv: a direct solve in two builds (FUSION_RTOL, above)
+    tol = dict(rtol=FUSION_RTOL, atol=FUSION_RTOL * np.abs(vel[ok]).max())
     for arrays in (pts["arrays"], out["fusion"]):
-        np.testing.assert_allclose(np.array(arrays["velocity_real"])[ok], vel.real[ok], rtol=1e-9, atol=1e-9)
-        np.testing.assert_allclose(np.array(arrays["velocity_imag"])[ok], vel.imag[ok], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.array(arrays["velocity_real"])[ok], vel.real[ok], **tol)
+        np.testing.assert_allclose(np.array(arrays["velocity_imag"])[ok], vel.imag[ok], **tol)
         np.testing.assert_array_equal(np.array(arrays["fused"], bool), ok)
-        np.testing.assert_allclose(np.array(arrays["condition"])[ok], fusion.condition[ok], rtol=1e-9)
-        np.testing.assert_allclose(np.array(arrays["ods_displacement"])[ok], vel.real[ok], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.array(arrays["condition"])[ok], fusion.condition[ok], rtol=FUSION_RTOL)
+        np.testing.assert_allclose(np.array(arrays["ods_displacement"])[ok], vel.real[ok], **tol)
     # the reader fuses with the pose covariances: an uncertainty on every fused point
     u95 = np.array(pts["arrays"]["uncertainty_95"])
     assert np.isfinite(u95[ok]).all() and (u95[ok] > 0).all()
     assert out["heads"]["n_blocks"] == 3
     for t, pl in zip(out["heads"]["T"], c.placements.values()):
-        np.testing.assert_allclose(np.ravel(t), pl.pose.translation, atol=1e-9)
+        # stored in the file and read back: the same bits in both builds
+        np.testing.assert_array_equal(np.ravel(t), pl.pose.translation)
     assert out["lines_of_sight"]["n_points"] == sum(len(c.measured_points(p)) + 1 for p in c.placements)
 
 
@@ -129,10 +157,11 @@ def test_lines_of_sight_filter_matches_aim(run_checks, demo_campaign, plain_csv)
     assert out["sldv_error"] is None and out["n_lines"] == len(c.points)
     np.testing.assert_array_equal(np.array(out["cells"]["visible"], bool), aimed.visible)
     # The pose is an iterative fit, run here in two Pythons (pvbatch: numpy 1.24 on Debian's OpenBLAS;
-    # the venv: numpy 2): they agree to about 1e-9 relative, and under load one element in 40 came out
-    # at 1.0e-9. 1e-7 still catches any real error (the targets' input noise is 2e-3).
-    np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=1e-7)
-    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs, rtol=1e-7)
+    # the venv: numpy 2): the aim inherits the fit's tolerance (POSE_RTOL, above). It still
+    # catches any real error (the targets' input noise is 2e-3).
+    np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=POSE_RTOL)
+    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs,
+                               rtol=POSE_RTOL)
 
 
 # ------------------------------------------------------------------ bad input: a message, an empty output, no crash
