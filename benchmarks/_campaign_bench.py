@@ -32,7 +32,7 @@ def bench_folder(keep: Path | None, prefix: str):
 
 def raw_insert_bound(folder: Path, rows, chunk_rows=()) -> float:
     """SQLite alone: the same measurement rows (and value chunks), already encoded, in one transaction."""
-    from sldv_core import _campaign_store as store
+    from sldv_core.campaign import _store as store
 
     path = folder / "raw.sqlite"
     if path.exists():

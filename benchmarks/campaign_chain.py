@@ -33,7 +33,7 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
 from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
-from sldv_core import _campaign_store as store  # noqa: E402
+from sldv_core.campaign import _store as store  # noqa: E402
 from sldv_core.campaign import Campaign  # noqa: E402
 from sldv_core.sim import SimulatedRig  # noqa: E402
 
@@ -62,8 +62,8 @@ def _scene(n: int, seed: int):
 
 def bench_one_line(folder: Path, n: int = 100_000) -> None:
     from sldv_core import Pose, fuse_campaign
-    from sldv_core._atomic import atomic_write_text
-    from sldv_core.campaign_fusion import load_fusion, ods_csv
+    from sldv_core.atomic import atomic_write_text
+    from sldv_core.campaign import load_fusion, ods_csv
     from sldv_core.fusion import line_of_sight
 
     rig, pts, inputs = _scene(n, 1)
@@ -266,10 +266,10 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
 
 
 def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:
-    import sldv_core._visibility as vis
+    import sldv_core.geometry._visibility as vis
     from sldv_core import aim
-    from sldv_core.mesh import TriangleMesh
-    from sldv_core.scanner import Scanner
+    from sldv_core.geometry import TriangleMesh
+    from sldv_core.pose import Scanner
     from scipy.spatial.transform import Rotation
     from sldv_core.pose import Pose
 

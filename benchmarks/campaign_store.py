@@ -32,9 +32,9 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
 from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
-from sldv_core import _campaign_store as store  # noqa: E402
+from sldv_core.campaign import _store as store  # noqa: E402
 from sldv_core.campaign import Campaign  # noqa: E402
-from sldv_core.scanner import Scanner  # noqa: E402
+from sldv_core.pose import Scanner  # noqa: E402
 
 SCANNER = Scanner.from_preset("chen-zhu-2016")
 
@@ -104,7 +104,7 @@ _MAKE_BIG = """
 import sys
 import numpy as np
 from sldv_core.campaign import Campaign
-from sldv_core.scanner import Scanner
+from sldv_core.pose import Scanner
 path, n, lines = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rng = np.random.default_rng(2)
 c = Campaign.create(path, overwrite=True, point_ids=[str(k) for k in range(n)], points=rng.normal(size=(n, 3)))

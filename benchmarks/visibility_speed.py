@@ -16,9 +16,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from sldv_core.aiming import aim, visible_from
-from sldv_core.mesh import TriangleMesh
+from sldv_core.geometry import TriangleMesh
 from sldv_core.pose import Pose
-from sldv_core.scanner import Scanner
+from sldv_core.pose import Scanner
 
 N_POINTS = 10_000
 

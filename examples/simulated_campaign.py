@@ -17,7 +17,7 @@ import numpy as np
 
 from sldv_core.aiming import aim, make_scan_list
 from sldv_core.campaign import Campaign
-from sldv_core.campaign_fusion import fuse_campaign
+from sldv_core.campaign import fuse_campaign
 from sldv_core.pose import estimate_pose
 from sldv_core.sim import SimulatedRig
 

@@ -10,7 +10,7 @@ example of the chain, not a second implementation of it:
   pose, refuse an implausible fit (:func:`pose_verdict`), store it;
 - :func:`aim_placement` -- ``sldv aim``: the scan list of a placement, with
   visibility against the campaign's own mesh;
-- :func:`~sldv_core.campaign_fusion.fuse_campaign` -- ``sldv fuse``;
+- :func:`~sldv_core.campaign.fuse_campaign` -- ``sldv fuse``;
 - :func:`campaign_report` -- ``sldv report``: the demo's report, without the truth.
 """
 
@@ -24,14 +24,13 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from . import _validation as v
+from . import validation as v
 from .aiming import aim, make_scan_list
 from .exceptions import FileFormatError, ImplausiblePoseError, InputError
-from .mesh import TriangleMesh
-from .pose import estimate_pose
-from .report import fusion_summary, pose_table
-from .scanner import Scanner
-from .targets import TargetSet
+from .fusion import fusion_summary
+from .geometry import TriangleMesh, closest_face
+from .pose import Scanner, TargetSet, estimate_pose, pose_error, pose_table
+from .version import __version__
 
 __all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points",
            "pose_verdict", "register_placement", "aim_placement", "aim_lines", "stored_placement_row",
@@ -239,7 +238,6 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
         return ids, pts, None
     if from_nodes and len(mesh.vertices) == len(pts) and np.array_equal(mesh.vertices, pts):
         return ids, pts, mesh.vertex_normals()  # a node's normal: the mean of its triangles'
-    from ._visibility import closest_face
 
     faces, _ = closest_face(mesh, pts)
     return ids, pts, mesh.face_normals()[faces]
@@ -354,8 +352,7 @@ def aim_lines(placement_id: str, ar) -> str:
 
 # ---------------------------------------------------------------------- report
 def stored_placement_row(placement, truth=None) -> dict:
-    """A :func:`~sldv_core.report.pose_table` row from a stored placement (its pose diagnostics)."""
-    from .report import pose_error
+    """A :func:`~sldv_core.pose.pose_table` row from a stored placement (its pose diagnostics)."""
 
     d = placement.diagnostics or {}
     pose = placement.pose
@@ -376,7 +373,6 @@ def campaign_report(campaign, fusion, *, truth=None, title: str = "sldv campaign
     ``header``, ``aim_text`` and ``files`` are extra lines for those sections
     (the demo adds the simulation's details and the truth's poses).
     """
-    from . import __version__
 
     pls = [campaign.placements[p] for p in campaign.placements]
     rows = [stored_placement_row(p, p.true_pose if truth is not None else None) for p in pls]

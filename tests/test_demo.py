@@ -120,7 +120,7 @@ def test_example_script_runs(tmp_path):
 
 
 def test_demo_without_vtk_checks_visibility_with_numpy(tmp_path, monkeypatch, capsys):
-    from sldv_core import _visibility
+    from sldv_core.geometry import _visibility
     from sldv_core.exceptions import MissingDependencyError
 
     def no_vtk():

@@ -48,7 +48,7 @@ _PLUGIN_COMMANDS = [
 
 def _plugin_commands() -> list:
     """(name, help, extra, entry point or None): the known plugin commands, then any other installed ones."""
-    from .._plugins import command_entry_points
+    from ..plugins import command_entry_points
 
     eps = command_entry_points()
     known = [(name, help_, extra, eps.pop(name, None)) for name, help_, extra in _PLUGIN_COMMANDS]
@@ -79,7 +79,7 @@ def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``sldv`` parser; with ``only``, just that subcommand's module is imported (fast start)."""
-    from .. import __version__
+    from ..version import __version__
 
     parser = argparse.ArgumentParser(
         prog="sldv",

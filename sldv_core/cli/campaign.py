@@ -28,7 +28,7 @@ import sys
 from pathlib import Path
 
 from ..exceptions import ImplausiblePoseError, InputError
-from ..scanner import PRESETS
+from ..pose import PRESETS
 
 NAME = "campaign"
 HELP = "create a campaign file (new) and register head placements in it (add-placement)"
@@ -106,8 +106,7 @@ def run_new(args) -> int:
 
 
 def run_add_placement(args) -> int:
-    from ..scanner import Scanner
-    from ..targets import read_targets
+    from ..pose import Scanner, read_targets
     from ..workflow import MAX_RESIDUAL_MM, register_placement
     from ._campaign_files import open_campaign
 

@@ -37,6 +37,7 @@ import asyncio
 import sys
 
 from ..exceptions import InputError
+
 NAME = "controller-sim"
 
 try:
@@ -112,8 +113,7 @@ def geometry_rig(args):
     """SimulatedRig.from_geometry for --geometry with --modes/--mode or --ods."""
     import numpy as np
 
-    from ..geometry import read_geometry
-    from ..modes import read_modes, read_ods
+    from ..geometry import read_geometry, read_modes, read_ods
     from ..sim import SimulatedRig
 
     if args.rig is not None:

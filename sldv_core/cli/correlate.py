@@ -24,7 +24,6 @@ import sys
 
 import numpy as np
 
-
 NAME = "correlate"
 HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
 
@@ -61,7 +60,7 @@ def stored_ods(campaign):
 
 def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
     """(point ids, velocity (n_points, 3, n_lines), frequency_hz (n_lines,)) fused now by ``fuse_campaign``."""
-    from ..campaign_fusion import fuse_campaign
+    from ..campaign import fuse_campaign
 
     res = fuse_campaign(campaign, min_heads=min_heads, max_condition=max_condition)
     return list(res.point_ids), np.asarray(res.velocity), np.asarray(res.frequency_hz, dtype=float)
@@ -69,7 +68,7 @@ def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
 
 def run(args) -> int:
     from ..campaign import Campaign
-    from ..modes import correlate, read_modes
+    from ..geometry import correlate, read_modes
 
     modes = read_modes(args.modes, units=args.units)
     with Campaign.open(args.campaign, readonly=True) as campaign:

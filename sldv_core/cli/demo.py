@@ -75,7 +75,7 @@ def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, rendere
     never imports the plugin). Whatever goes wrong in the renderer is reported in
     the line, not raised: the picture is the demo's last and least vital output.
     """
-    from .._plugins import load_renderer
+    from ..plugins import load_renderer
 
     try:
         render = load_renderer(renderer)
@@ -100,16 +100,15 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     """The demo's pipeline; returns the report text, paths and the numbers behind the report.
 
     The steps are the library calls of the campaign command line
-    (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign_fusion.fuse_campaign`,
-    :func:`~sldv_core.uff.export_uff`); only the scan is simulated instead of
+    (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign.fuse_campaign`,
+    :func:`~sldv_core.geometry.export_uff`); only the scan is simulated instead of
     driven over Modbus. ``picture``: render ``ods.png`` with the installed renderer (if any).
     """
-    from .. import __version__
-    from .._visibility import ray_engine
-    from ..campaign import Campaign
-    from ..campaign_fusion import fuse_campaign
-    from ..report import fusion_summary
+    from ..campaign import Campaign, fuse_campaign
+    from ..fusion import fusion_summary
+    from ..geometry import ray_engine
     from ..sim import SimulatedRig
+    from ..version import __version__
     from ..workflow import aim_lines, aim_placement, campaign_report, register_placement, stored_placement_row
 
     t0 = time.perf_counter()
@@ -166,7 +165,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     _, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)
     stage += 1
 
-    from ..uff import export_uff
+    from ..geometry import export_uff
 
     uff_path = out / "campaign.uff"
     try:
@@ -199,7 +198,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
                f"wall time: {wall:.2f} s"])
     rows = [stored_placement_row(loaded.placements[p], loaded.placements[p].true_pose) for p in pids]
     report_path = out / "report.txt"
-    from .._atomic import atomic_write_text
+    from ..atomic import atomic_write_text
 
     atomic_write_text(report_path, report)
     prog.stage(f"done in {wall:.1f} s: report {report_path}")

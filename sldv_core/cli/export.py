@@ -34,8 +34,8 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from .._atomic import atomic_file
-    from ..campaign_fusion import iter_ods_csv, load_fusion, ods_at_campaign_points, stale_fusion
+    from ..atomic import atomic_file
+    from ..campaign import iter_ods_csv, load_fusion, ods_at_campaign_points, stale_fusion
     from ..validation import output_file
     from ._campaign_files import open_campaign
     from ._progress import Progress
@@ -57,7 +57,7 @@ def run(args) -> int:
             print(f"wrote {target}: {len(camp.point_ids)} points x {n_lines} line{'s' if n_lines != 1 else ''} "
                   f"({int(fusion.fused.sum())} fused)")
             return 0
-        from ..uff import export_uff
+        from ..geometry import export_uff
 
         counts = export_uff(target, camp, ods=ods_at_campaign_points(camp, fusion),
                             ods_frequency_hz=fusion.frequency_hz, spectra=args.spectra,

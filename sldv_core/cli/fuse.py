@@ -39,7 +39,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..campaign_fusion import fuse_campaign
+    from ..campaign import fuse_campaign
     from ._campaign_files import open_campaign
     from ._progress import Progress
 

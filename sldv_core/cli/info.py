@@ -34,7 +34,7 @@ def campaign_state(camp) -> dict:
     fusion = None
     if f is not None:
         fused = f.point_arrays.get("fused")
-        from ..campaign_fusion import stale_fusion
+        from ..campaign import stale_fusion
 
         fusion = {"placements": list(f.placement_ids), "n_points": len(f.point_ids),
                   "n_fused": None if fused is None else int(fused.sum()), "n_lines": int(len(f.frequency_hz)),

@@ -53,10 +53,10 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from .. import read_geometry
     from ..exceptions import InputError
+    from ..geometry import read_geometry
     from ..planning import PlanOptions, plan_placements
-    from ..scanner import Scanner
+    from ..pose import Scanner
     from ..workflow import read_points_table
 
     if args.heads < 3:

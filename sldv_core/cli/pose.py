@@ -20,9 +20,7 @@ import sys
 import warnings
 
 from ..exceptions import InputError
-from ..pose import METHODS, estimate_pose
-from ..scanner import PRESETS, Scanner
-from ..targets import read_targets
+from ..pose import METHODS, PRESETS, Scanner, estimate_pose, read_targets
 
 
 def add_arguments(p) -> None:

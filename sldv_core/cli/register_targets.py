@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from ..exceptions import FileFormatError, InputError
+
 NAME = "register-targets"
 
 try:
@@ -65,9 +66,8 @@ def _read_names(path):
 def run(args) -> int:
     import numpy as np
 
-    from .._atomic import atomic_write_text
+    from ..atomic import atomic_write_text
     from ..modbus.runner import record_targets
-
     from ..validation import output_file
 
     rows = args.target if args.target else _read_names(args.targets)

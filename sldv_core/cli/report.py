@@ -26,10 +26,10 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from .._atomic import atomic_write_text
-    from ..campaign_fusion import load_fusion
-    from ..workflow import campaign_report
+    from ..atomic import atomic_write_text
+    from ..campaign import load_fusion
     from ..validation import output_file
+    from ..workflow import campaign_report
     from ._campaign_files import open_campaign
 
     if args.out:

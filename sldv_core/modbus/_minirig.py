@@ -11,8 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..pose import Pose
-from ..scanner import Scanner
+from ..pose import Pose, Scanner
 
 __all__ = ["MiniRig"]
 

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ControllerTimeout, FileFormatError, InputError
+from ..pose import TargetSet
 from .client import Measurement, ScannerController  # noqa: F401  (the runner drives these; needs pymodbus)
 from .errors import MeasurementError
 
@@ -271,7 +272,6 @@ def record_targets(controller, names, points, *, wait, samples: int = 5, interva
     TargetSet
         Names, points and the averaged feedback inputs (V).
     """
-    from ..targets import TargetSet
 
     pts = np.asarray(points, dtype=float)
     names = [str(n) for n in names]

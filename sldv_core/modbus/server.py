@@ -59,9 +59,9 @@ from pymodbus.server.requesthandler import ServerRequestHandler
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from ..exceptions import ControllerError, InputError
+from ..sim import SimulatedRig
 from .codec import decode_value, encode_value
-from .protocol import (EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem,
-                       request_spans)
+from .protocol import EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem, request_spans
 from .regmap import RegisterMap
 
 __all__ = ["ControllerSimulator", "Faults", "EXCEPTION_CODES"]
@@ -251,7 +251,6 @@ class ControllerSimulator:
                  signal_level: float = 85.0, initial_counter: int = 0, seed: int = 0,
                  faults: Faults | None = None, device_id: int | None = None):
         if rig is None:
-            from ..sim import SimulatedRig
 
             rig = SimulatedRig.default()
         self.rig = rig

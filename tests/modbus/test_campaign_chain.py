@@ -38,7 +38,7 @@ def sldv(*args, ok=True):
 def write_ods_uff(path: Path, geometry) -> np.ndarray:
     """A nodal ODS of the structure (UFF dataset 55, as sldv exports one): the simulator's truth."""
     from sldv_core import Campaign
-    from sldv_core.uff import export_uff
+    from sldv_core.geometry import export_uff
 
     x, y, z = geometry.nodes.T
     # Smooth and fully 3D: bending about two axes, a breathing mode, a twist; complex (phase varies).
@@ -67,7 +67,7 @@ def long_guard():
 
 def test_the_whole_chain_from_an_empty_file_to_the_fused_ods(tmp_path, cli_server, long_guard):
     from sldv_core import read_geometry
-    from sldv_core.modes import read_ods
+    from sldv_core.geometry import read_ods
 
     pytest.importorskip("pyuff")
     geometry = read_geometry(CYLINDER)

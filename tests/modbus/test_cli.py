@@ -16,7 +16,7 @@ from sldv_core.modbus import MeasurementError
 from sldv_core.modbus.client import ScannerController
 from sldv_core.pose import estimate_pose
 from sldv_core.sim import SimulatedRig
-from sldv_core.targets import read_targets
+from sldv_core.pose import read_targets
 
 ROOT = Path(__file__).resolve().parents[2]
 

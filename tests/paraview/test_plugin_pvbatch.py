@@ -12,7 +12,7 @@ import pytest
 
 import sldv_core
 from sldv_core import Campaign
-from sldv_core._ml import COST_GAIN_TOL
+from sldv_core.pose._ml import COST_GAIN_TOL
 
 pytestmark = pytest.mark.paraview
 
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.paraview
 # Debian's OpenBLAS) and the venv (numpy 2, another BLAS, other CPU kernels) round differently: an
 # iterative fit stops at a slightly different point, and a direct solve differs in its last digits.
 #
-# The pose fit (Levenberg-Marquardt, sldv_core._ml.solve) stops when a step gains less than
+# The pose fit (Levenberg-Marquardt, sldv_core.pose._ml.solve) stops when a step gains less than
 # COST_GAIN_TOL (1e-14) of the cost. Near the minimum the cost is quadratic in the parameters, so two
 # builds stop within about sqrt(1e-14) = 1e-7 (relative) of each other. Seen: 5.6e-10 relative on T.
 # 1e-7 on T is still 10^4 times below the registration targets' noise.

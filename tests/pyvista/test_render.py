@@ -28,7 +28,7 @@ except ImportError:  # not installed yet: the source tree's copy
 from scipy.spatial.transform import Rotation
 
 from sldv_core import Pose, TriangleMesh
-from sldv_core._plugins import load_renderer, renderer_names
+from sldv_core.plugins import load_renderer, renderer_names
 from sldv_core.exceptions import InputError, ShapeMismatchError
 from sldv_core.sim import look_at_pose, plate_mesh
 from sldv_pyvista import SCALAR_NAME, ods_arrows, render_ods, to_pyvista

@@ -12,7 +12,7 @@ from scipy.spatial.transform import Rotation
 from sldv_core.aiming import AimResult, ScanList, aim, make_scan_list, path_length, read_scan_list, scan_order
 from sldv_core.exceptions import FileFormatError, InputError, NonFiniteError, ShapeMismatchError
 from sldv_core.pose import Pose
-from sldv_core.scanner import Scanner
+from sldv_core.pose import Scanner
 
 HOME_AXIS = {"zeng-1996": np.array([0.0, 0.0, 1.0]), "chen-zhu-2016": np.array([-1.0, 0.0, 0.0])}
 
@@ -153,7 +153,7 @@ def test_nearest_neighbour_with_two_opt_shortens_irregular_paths():
     assert path_length(x, order) < 0.9 * 16 * np.sqrt(300)
     assert path_length(x, order) < 0.2 * path_length(x)
     # 2-opt improved on plain greedy nearest neighbour, and little is left for another pass to find
-    from sldv_core.aiming import _nearest, _two_opt
+    from sldv_core.aiming._aim import _nearest, _two_opt
 
     greedy = _nearest(x, int(order[0]))
     assert path_length(x, order) < 0.97 * path_length(x, greedy)
@@ -244,8 +244,8 @@ def test_scan_list_rejects_mismatched_lengths():
 
 
 def test_numpy_ray_casting_needs_no_vtk():
-    from sldv_core._visibility import closest_face, visible_from
-    from sldv_core.mesh import TriangleMesh
+    from sldv_core.geometry import closest_face, visible_from
+    from sldv_core.geometry import TriangleMesh
 
     plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]])
     got = visible_from(plate, [0, 0, 10.0], [[0.5, 0.5, 0.0], [0.2, 0.1, -1.0], [3.0, 0.0, -1.0]], engine="numpy")
@@ -257,8 +257,8 @@ def test_numpy_ray_casting_needs_no_vtk():
 
 
 def test_unknown_ray_engine():
-    from sldv_core._visibility import visible_from
-    from sldv_core.mesh import TriangleMesh
+    from sldv_core.geometry import visible_from
+    from sldv_core.geometry import TriangleMesh
 
     plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0]], [[0, 1, 2]])
     with pytest.raises(InputError, match="unknown ray-casting engine 'embree'"):

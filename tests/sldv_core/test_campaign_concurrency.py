@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sldv_core import _campaign_store as store
+from sldv_core.campaign import _store as store
 from sldv_core.campaign import Campaign
 from sldv_core.exceptions import CampaignLockedError, DuplicateMeasurementError
 from sldv_core.sim import SimulatedRig
@@ -27,7 +27,7 @@ _WRITER = textwrap.dedent("""
     import sys
     import numpy as np
     from sldv_core.campaign import Campaign
-    from sldv_core.scanner import Scanner
+    from sldv_core.pose import Scanner
     path, tag, n = sys.argv[1], sys.argv[2], int(sys.argv[3])
     c = Campaign.open(path)
     sys.stdin.readline()

@@ -11,10 +11,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sldv_core import _campaign_store as store
+from sldv_core.campaign import _store as store
 from sldv_core import fuse_campaign
 from sldv_core.campaign import Campaign
-from sldv_core.campaign_fusion import iter_ods_csv, load_fusion, ods_csv
+from sldv_core.campaign import iter_ods_csv, load_fusion, ods_csv
 from sldv_core.exceptions import FileFormatError, InputError
 from sldv_core.pose import Pose
 from sldv_core.sim import SimulatedRig

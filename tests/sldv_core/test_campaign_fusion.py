@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, fuse, fuse_campaign
-from sldv_core.campaign_fusion import fusion_inputs
+from sldv_core.campaign import fusion_inputs
 from sldv_core.exceptions import InputError
 
 N_LINES = 7
@@ -127,7 +127,7 @@ def test_bad_requests_say_what_is_wrong(tmp_path):
 
 
 def test_stored_result_reads_back_the_same(tmp_path):
-    from sldv_core.campaign_fusion import load_fusion, ods_csv
+    from sldv_core.campaign import load_fusion, ods_csv
     from sldv_core.exceptions import ReadOnlyCampaignError
 
     path = tmp_path / "run.sldv"
@@ -159,7 +159,7 @@ def test_stored_result_reads_back_the_same(tmp_path):
 
 
 def test_keep_velocity_false_leaves_it_in_the_file(tmp_path):
-    from sldv_core.campaign_fusion import load_fusion
+    from sldv_core.campaign import load_fusion
 
     path = tmp_path / "run.sldv"
     c, rig, truth, _ = _campaign(path)
@@ -178,7 +178,7 @@ def test_keep_velocity_false_leaves_it_in_the_file(tmp_path):
 def test_a_stored_lean_fusion_is_bit_exact_block_by_block(tmp_path, bound):
     # keep_velocity=False fuses every block into one reused array before storing it: each stored
     # block must still be its own lines (none overwritten by a later block).
-    from sldv_core.campaign_fusion import load_fusion
+    from sldv_core.campaign import load_fusion
 
     c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11)
     if not bound:
@@ -197,8 +197,8 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
     # a block whose array were reused too early would be stored with a later block's numbers.
     import time
 
-    from sldv_core import _campaign_store
-    from sldv_core.campaign_fusion import load_fusion
+    from sldv_core.campaign import _store as _campaign_store
+    from sldv_core.campaign import load_fusion
 
     c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11, skip={(1, 3), (2, 5)})
     full = fuse_campaign(c, lines_per_block=2)
@@ -220,7 +220,7 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
 
 def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
     from sldv_core.cli import main as sldv
-    from sldv_core.campaign_fusion import stale_fusion
+    from sldv_core.campaign import stale_fusion
 
     path = tmp_path / "run.sldv"
     c, rig, _, freq = _campaign(path, skip={(1, 3)})

@@ -288,7 +288,7 @@ def test_an_aborted_background_writer_leaves_the_earlier_result(tmp_path):
 
 def _encoded_on(monkeypatch, fail_at=None) -> list:
     """Small rows (several a block); each encoding records its thread and lines; ``fail_at`` raises there."""
-    from sldv_core import _campaign_fusion_store, _campaign_store
+    from sldv_core.campaign import _fusion_store as _campaign_fusion_store, _store as _campaign_store
 
     monkeypatch.setattr(_campaign_fusion_store, "PIECE_BYTES", N_PTS * 3 * 16 * 4)  # 4 lines of "ods" a row
     encode, seen = _campaign_store.encode_array_buffer, []
@@ -344,7 +344,7 @@ def test_a_background_writer_whose_file_was_replaced_says_so(tmp_path):
 
 
 def test_rows_of_one_array_that_differ_in_shape_are_named_not_joined():
-    from sldv_core._campaign_fusion_store import memory_fusion
+    from sldv_core.campaign._fusion_store import memory_fusion
     from sldv_core.exceptions import FileFormatError
 
     blocks = {"ods": [(0, 2, np.zeros((7, 3, 2), complex)), (2, 4, np.zeros((6, 3, 2), complex))]}

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sldv_core import _atomic
+from sldv_core import atomic as _atomic
 from sldv_core.aiming import ScanList
 from sldv_core.campaign import Campaign
 from sldv_core.exceptions import CampaignWriteError, InputError

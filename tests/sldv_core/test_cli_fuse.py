@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sldv_core import Campaign, Pose, SimulatedRig
-from sldv_core.campaign_fusion import load_fusion
+from sldv_core.campaign import load_fusion
 
 REPO = Path(__file__).resolve().parents[2]
 N_POINTS, N_LINES, BLOCK = 3000, 1024, 32  # 147 MB of readings, 32 blocks
@@ -172,7 +172,7 @@ def test_out_of_memory_is_one_line_that_says_what_to_lower(campaign):
     # then hangs in its batched products instead of failing.)
     # One BLAS thread: each OpenBLAS thread reserves address space of its own.
     env = dict(os.environ, PYTHONPATH=str(REPO), OPENBLAS_NUM_THREADS="1")
-    probe = subprocess.run([sys.executable, "-c", "import sldv_core.cli.fuse, sldv_core.campaign_fusion, numpy\n"
+    probe = subprocess.run([sys.executable, "-c", "import sldv_core.cli.fuse, sldv_core.campaign, numpy\n"
                             "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
                             "if l.startswith('VmSize:')))"], env=env, capture_output=True, text=True, check=True)
     limit = (int(probe.stdout) << 10) + (100 << 20)

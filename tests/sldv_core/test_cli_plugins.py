@@ -4,7 +4,7 @@ from importlib.metadata import EntryPoint
 
 import pytest
 
-from sldv_core import _plugins, cli
+from sldv_core import plugins as _plugins, cli
 
 
 @pytest.fixture

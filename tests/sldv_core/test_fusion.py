@@ -12,7 +12,7 @@ from sldv_core.aiming import aim
 from sldv_core.exceptions import InputError, NonFiniteError, ShapeMismatchError
 from sldv_core.fusion import SIGN_CONVENTION, fuse, line_of_sight, pose_direction_covariance
 from sldv_core.pose import Pose
-from sldv_core.scanner import Scanner
+from sldv_core.pose import Scanner
 
 CHI2_3_95 = 7.814727903251178  # chi-square quantile, 3 dof, 0.95
 
@@ -438,7 +438,7 @@ def test_line_fuser_writes_into_a_given_array():
        chunk_rows=st.integers(1, 40))
 def test_line_fuser_in_place_is_the_same_fusion_over_the_readings(n_heads, n_lines, seed, chunk_rows):
     """In place (a few points at a time, over the first 3 heads' readings) = the ordinary product, bit for bit."""
-    from sldv_core import _fusion_core
+    from sldv_core.fusion import _kernels as _fusion_core
     from sldv_core.fusion import LineFuser
 
     gen = np.random.default_rng(seed)

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sldv_core import FileFormatError, Geometry, InputError, TriangleMesh, read_geometry
-from sldv_core._elements import chain_segments, surface_triangles, triangulate_ring, unique_segments
+from sldv_core.geometry._elements import chain_segments, surface_triangles, triangulate_ring, unique_segments
 
 
 def _geom(n=5, seed=0):
@@ -164,7 +164,7 @@ def test_missing_pyuff_or_vtk_says_what_to_install(tmp_path, data_dir):
 @settings(max_examples=60, deadline=None)
 @given(rows=st.lists(st.lists(st.integers(0, 6), min_size=3, max_size=3), min_size=1, max_size=40))
 def test_row_grouping_agrees_with_numpy_unique(rows):
-    from sldv_core._elements import row_groups
+    from sldv_core.geometry._elements import row_groups
 
     keys = np.array(rows, dtype=np.int64)
     first, inverse, counts = row_groups(keys)

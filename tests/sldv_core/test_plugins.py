@@ -14,8 +14,8 @@ import os
 
 import pytest
 
-from sldv_core import _plugins
-from sldv_core._plugins import RENDERER_GROUP, load_renderer, renderer_names
+from sldv_core import plugins as _plugins
+from sldv_core.plugins import RENDERER_GROUP, load_renderer, renderer_names
 from sldv_core.cli import demo
 
 
@@ -114,7 +114,7 @@ def test_core_never_imports_the_plugin():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    code = ("import sys, sldv_core, sldv_core.cli.demo, sldv_core._plugins; print(sorted(m for m in sys.modules "
+    code = ("import sys, sldv_core, sldv_core.cli.demo, sldv_core.plugins; print(sorted(m for m in sys.modules "
             "if m.split('.')[0] in ('sldv_pyvista', 'pyvista', 'vtk', 'vtkmodules')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=60,
                          env={**os.environ, "PYTHONPATH": str(root)})

@@ -14,7 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sldv_core as sldv
-from sldv_core import _validation as v
+from sldv_core import validation as v
 from sldv_core.cli import main
 from sldv_core.exceptions import (CalibrationWarning, ConvergenceError, DuplicateTargetsError, FileFormatError,
                                   InputError, SLDVError, ShapeMismatchError)

@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from sldv_core import CalibrationWarning, Scanner, estimate_pose, read_targets
-from sldv_core.calibration import calibrate_scanner
+from sldv_core.pose import calibrate_scanner
 
 ZENG_T = np.array([5000.0, 8000.0, 10000.0])
 ZENG_R = np.array([[0.171010, -0.613092, -0.771281], [0.296198, -0.714610, 0.633718],

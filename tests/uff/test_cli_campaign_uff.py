@@ -11,7 +11,7 @@ pyuff = pytest.importorskip("pyuff")
 
 from sldv_core import Campaign, SimulatedRig, aim, fuse_campaign, read_geometry  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
-from sldv_core._visibility import closest_face  # noqa: E402
+from sldv_core.geometry import closest_face  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "uff"
 CYLINDER = DATA / "oros_modal_cylinder_15_2412.uff"

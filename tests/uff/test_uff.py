@@ -12,7 +12,7 @@ import pytest
 from sldv_core.campaign import Campaign
 from sldv_core.exceptions import InputError, ShapeMismatchError
 from sldv_core.sim import SimulatedRig
-from sldv_core.uff import export_uff, node_numbers
+from sldv_core.geometry import export_uff, node_numbers
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -91,18 +91,18 @@ def test_node_numbers():
 def test_sldv_core_imports_and_explains_without_pyuff(tmp_path):
     code = (
         "import sys; sys.modules['pyuff'] = None\n"
-        "import sldv_core, sldv_core.uff, sldv_core.campaign\n"
+        "import sldv_core, sldv_core.geometry, sldv_core.campaign\n"
         "from sldv_core.campaign import Campaign\n"
         "c = Campaign(point_ids=['1'], points=[[0, 0, 0]])\n"
         "try:\n"
-        "    sldv_core.uff.export_uff('x.uff', c)\n"
+        "    sldv_core.geometry.export_uff('x.uff', c)\n"
         "except sldv_core.MissingDependencyError as exc:\n"
         "    print(exc)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "UFF export needs pyuff: pip install pyuff"
+    assert out.stdout.strip() == "UFF export needs pyuff: pip install 'sldv[uff]'"
 
 
 def test_export_to_a_folder_or_under_a_file_is_a_clear_error(tmp_path):

@@ -10,10 +10,10 @@ pytest.importorskip("vtkmodules.vtkCommonDataModel")
 
 from sldv_core.aiming import aim, make_scan_list, visible_from  # noqa: E402
 from sldv_core.exceptions import InputError, ShapeMismatchError  # noqa: E402
-from sldv_core.mesh import TriangleMesh  # noqa: E402
+from sldv_core.geometry import TriangleMesh  # noqa: E402
 from sldv_core.pose import Pose  # noqa: E402
-from sldv_core.scanner import Scanner  # noqa: E402
-from sldv_core._visibility import closest_face, default_tolerance_mm  # noqa: E402
+from sldv_core.pose import Scanner  # noqa: E402
+from sldv_core.geometry import closest_face, default_tolerance_mm  # noqa: E402
 
 
 def grid_mesh(nx, ny, size=(400.0, 300.0), height=None):
@@ -152,7 +152,7 @@ def test_numpy_closest_faces_agree_with_vtk():
 
 
 def test_aim_builds_the_locator_once_per_mesh(monkeypatch):
-    import sldv_core._visibility as vis
+    import sldv_core.geometry._visibility as vis
 
     built = []
     real = vis._build_locator

@@ -1,0 +1,38 @@
+"""The campaign file: placements, measurements, stacks and stored fusions in one SQLite file.
+
+The modules inside are private; these are the public names (``sldv_core.campaign.X``,
+also re-exported by :mod:`sldv_core`).
+"""
+
+from ._campaign import FORMAT_VERSION, Campaign
+from ._fusion import (
+    ODS_CSV_HEADER,
+    fuse_campaign,
+    fusion_inputs,
+    iter_ods_csv,
+    load_fusion,
+    ods_at_campaign_points,
+    ods_csv,
+    stale_fusion,
+)
+from ._fusion_store import FusionWriter, StoredFusion
+from ._records import Measurement, Placement
+from ._stack import StackBlock
+
+__all__ = [
+    "Placement",
+    "Measurement",
+    "StackBlock",
+    "FusionWriter",
+    "StoredFusion",
+    "Campaign",
+    "FORMAT_VERSION",
+    "fuse_campaign",
+    "load_fusion",
+    "fusion_inputs",
+    "ods_at_campaign_points",
+    "ods_csv",
+    "iter_ods_csv",
+    "stale_fusion",
+    "ODS_CSV_HEADER",
+]

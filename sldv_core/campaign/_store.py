@@ -1,0 +1,600 @@
+"""The campaign file: an SQLite database with a fixed schema (see docs/campaign-format.md).
+
+Layout: ``PRAGMA application_id`` = 'SLDV', ``PRAGMA user_version`` = the
+format version; tables ``meta``, ``geometry``, ``point_batches``,
+``placements``, ``axes`` (each distinct frequency axis once), ``measurements``
+and ``measurement_chunks`` (values cut into chunks of frequency lines, so that a
+block of lines is read without decoding whole spectra), and the stored fused
+result (``fusion_runs``, ``fusion_arrays``). Every row carries a CRC-32 of all
+its fields, because SQLite's own integrity check covers the B-tree structure
+but not the bytes of a payload.
+
+Version 1 files (whole ``.npy`` spectra in one column) are still read by
+:func:`read_v1_rows`; they are upgraded by saving them again.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import sqlite3
+import struct
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from ..atomic import atomic_file
+from ..exceptions import CampaignLockedError, CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError
+
+FORMAT_NAME = "sldv-campaign"
+FORMAT_VERSION = 2
+APPLICATION_ID = 0x534C4456  # "SLDV"
+CHUNK_LINES = 256  # frequency lines (or samples) per stored chunk of a measurement
+BUSY_TIMEOUT_S = 10.0  # SQLite waits this long for another writer's lock...
+WRITE_ATTEMPTS = 3  # ...this many times, before CampaignLockedError
+PAGE_SIZE = 65536  # bytes per SQLite page of a new file (see init_schema)
+
+SCHEMA = """
+CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE geometry (id INTEGER PRIMARY KEY CHECK (id = 1), path TEXT, vertices BLOB, faces BLOB,
+                       crc INTEGER NOT NULL);
+CREATE TABLE point_batches (batch INTEGER PRIMARY KEY, ids TEXT NOT NULL, xyz BLOB NOT NULL, normals BLOB,
+                            crc INTEGER NOT NULL);
+CREATE TABLE placements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL UNIQUE, doc TEXT NOT NULL,
+                         crc INTEGER NOT NULL);
+CREATE TABLE axes (axis_id INTEGER PRIMARY KEY, data BLOB NOT NULL UNIQUE, crc INTEGER NOT NULL);
+CREATE TABLE measurements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL, point_id TEXT NOT NULL,
+                           kind TEXT NOT NULL, dtype TEXT NOT NULL, n_lines INTEGER NOT NULL, axis_id INTEGER,
+                           inputs BLOB, doc TEXT NOT NULL, head BLOB NOT NULL, reference BLOB,
+                           value_crc INTEGER NOT NULL, crc INTEGER NOT NULL, UNIQUE (placement_id, point_id));
+CREATE TABLE measurement_chunks (seq INTEGER NOT NULL, chunk INTEGER NOT NULL, data BLOB NOT NULL,
+                                 crc INTEGER NOT NULL, PRIMARY KEY (seq, chunk));
+CREATE INDEX chunks_by_chunk ON measurement_chunks (chunk, seq);
+CREATE TABLE fusion_runs (gen INTEGER PRIMARY KEY, committed INTEGER NOT NULL, doc TEXT NOT NULL,
+                          frequency BLOB NOT NULL, crc INTEGER NOT NULL);
+CREATE TABLE fusion_arrays (gen INTEGER NOT NULL, name TEXT NOT NULL, line0 INTEGER NOT NULL,
+                            line1 INTEGER NOT NULL, data BLOB NOT NULL, crc INTEGER NOT NULL,
+                            PRIMARY KEY (gen, name, line0));
+"""
+DTYPES = {"c16": np.dtype("<c16"), "f8": np.dtype("<f8")}
+
+
+# ---------------------------------------------------------------------------- encoding
+def crc(*parts) -> int:
+    """CRC-32 over length-prefixed fields (None, str, int and bytes are distinguished)."""
+    c = 0
+    for p in parts:
+        if p is None:
+            b = b"N"
+        elif isinstance(p, str):
+            b = b"S" + p.encode("utf-8")
+        elif isinstance(p, int):
+            b = b"I" + str(p).encode()
+        else:
+            b = b"B" + bytes(p)
+        c = zlib.crc32(struct.pack("<Q", len(b)), c)
+        c = zlib.crc32(b, c)
+    return c
+
+
+def record_crc(fields: str, *blobs) -> int:
+    """Fast CRC-32 of a row: its scalar fields already joined unambiguously, then its blobs."""
+    c = zlib.crc32(fields.encode("utf-8", "surrogatepass"))
+    for b in blobs:
+        if b is None:
+            c = zlib.crc32(b"|N", c)
+        else:
+            c = zlib.crc32(b, zlib.crc32(b"|B%d:" % len(b), c))
+    return c
+
+
+def value_crc(seq, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, head) -> int:
+    """CRC-32 of what streaming reads of a ``measurements`` row: ids, kind, axis, inputs and the first chunk.
+
+    Kept apart from the rest of the row (:func:`row_crc`) so that ``iter_stack``
+    checks every byte it uses without fetching the JSON and the reference.
+    """
+    text = (f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|"
+            f"{-1 if ib is None else len(ib)}|{len(head)}")
+    c = zlib.crc32(text.encode("utf-8", "surrogatepass"))
+    if ib is not None:
+        c = zlib.crc32(ib, c)
+    return zlib.crc32(head, c)
+
+
+def row_crc(seq, vcrc: int, doc: str, rb) -> int:
+    """CRC-32 of the rest of a ``measurements`` row (its JSON and reference), chained to its value CRC."""
+    c = zlib.crc32(f"{seq}|{vcrc}|{len(doc)}:{doc}|{-1 if rb is None else len(rb)}".encode("utf-8", "surrogatepass"))
+    return c if rb is None else zlib.crc32(rb, c)
+
+
+_NPY_HEADERS: dict = {}  # (dtype, shape) -> the .npy header np.save would write for it
+
+
+def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
+    key = (dtype.str, shape)
+    head = _NPY_HEADERS.get(key)
+    if head is None:
+        if len(_NPY_HEADERS) > 256:
+            _NPY_HEADERS.clear()
+        buf = io.BytesIO()
+        np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(dtype),
+                                                   "fortran_order": False, "shape": shape})
+        head = _NPY_HEADERS[key] = buf.getvalue()
+    return head
+
+
+def encode_array(a) -> bytes | None:
+    """The ``.npy`` bytes of an array, exactly what ``np.save`` writes for a C-ordered one (hashable)."""
+    if a is None:
+        return None
+    arr = np.asarray(a)
+    if not _plain(arr):
+        buf = io.BytesIO()
+        np.save(buf, arr, allow_pickle=False)
+        return buf.getvalue()
+    return _npy_header(arr.dtype, arr.shape) + np.ascontiguousarray(arr).tobytes()
+
+
+def encode_array_buffer(a) -> bytearray | bytes:
+    """:func:`encode_array` for big arrays: the values are copied once, straight into the blob.
+
+    np.save would copy them two or three times (768 MB of fused velocity per
+    ``sldv fuse`` of 10 000 x 3 x 1600 lines); the blob is the same ``.npy``.
+    """
+    arr = np.asarray(a)
+    if not _plain(arr):
+        return encode_array(arr)
+    head = _npy_header(arr.dtype, arr.shape)
+    out = bytearray(len(head) + arr.nbytes)
+    out[:len(head)] = head
+    np.frombuffer(out, arr.dtype, count=arr.size, offset=len(head)).reshape(arr.shape)[...] = arr
+    return out
+
+
+def _plain(arr: np.ndarray) -> bool:
+    return _plain_dtype(arr.dtype)
+
+
+def _plain_dtype(dtype: np.dtype) -> bool:
+    return dtype.kind in "biufc" and dtype.fields is None and dtype.subdtype is None
+
+
+def decode_array(blob, what: str, source: str):
+    if blob is None:
+        return None
+    try:
+        return np.load(io.BytesIO(blob), allow_pickle=False)
+    except Exception as exc:  # numpy raises ValueError, OSError, EOFError... on bad bytes
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array ({exc})") from None
+
+
+def decode_array_view(blob, what: str, source: str) -> np.ndarray:
+    """:func:`decode_array` without the copy: a read-only array over ``blob``'s bytes (C-ordered numbers).
+
+    Anything else a ``.npy`` may hold is decoded by :func:`decode_array`.
+    """
+    try:
+        buf = io.BytesIO(memoryview(blob)[:4096])  # a header np.save writes is far shorter
+        major, _ = np.lib.format.read_magic(buf)
+        read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
+        shape, fortran, dtype = read(buf)
+        offset = buf.tell()
+    except Exception:  # not a header numpy reads this way: let np.load say what is wrong
+        return decode_array(blob, what, source)
+    if fortran or not _plain_dtype(dtype):
+        return decode_array(blob, what, source)
+    count = int(np.prod(shape, dtype=np.int64))
+    if len(blob) - offset != count * dtype.itemsize:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array (it holds "
+                              f"{len(blob) - offset} bytes of data for shape {shape} of {dtype})")
+    view = np.frombuffer(blob, dtype, count=count, offset=offset).reshape(shape)
+    view.flags.writeable = False  # (a bytearray's view would be writable, and the stored row is not)
+    return view
+
+
+def encode_json(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
+
+
+def check_json_doc(obj, what: str) -> str:
+    """``obj`` as stored JSON text, or InputError naming ``what`` if JSON cannot hold it."""
+    try:
+        return encode_json(obj)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{what} must be JSON-serialisable (str, numbers, lists, dicts): {exc}") from None
+
+
+def decode_json(text, what: str, source: str):
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError) as exc:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is not valid JSON ({exc})") from None
+
+
+def value_dtype(code: str, what: str, source: str) -> np.dtype:
+    if code not in DTYPES:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} has unknown value type {code!r}")
+    return DTYPES[code]
+
+
+def dtype_code(a: np.ndarray) -> str:
+    return "c16" if a.dtype.kind == "c" else "f8"
+
+
+# ---------------------------------------------------------------------------- connections
+def connect(path: Path, *, readonly: bool = False) -> sqlite3.Connection:
+    """A connection waiting up to BUSY_TIMEOUT_S for locks; read-write ones commit durably."""
+    uri = f"file:{Path(path).resolve().as_posix()}?mode={'ro' if readonly else 'rw'}"
+    conn = sqlite3.connect(uri, uri=True, isolation_level=None, timeout=BUSY_TIMEOUT_S)
+    if not readonly:
+        # Rollback journal (not WAL) keeps everything in the one file; FULL syncs the journal and the
+        # database on every commit, so a commit that returned survives a crash or power loss.
+        conn.execute("PRAGMA journal_mode=DELETE")
+        conn.execute("PRAGMA synchronous=FULL")
+        # Debian builds SQLite with SECURE_DELETE on: freeing a page then journals and zeroes it, so
+        # replacing a 768 MB fused result cost 2.2 s of writes (0.1 s with FAST, which zeroes only
+        # what costs no extra I/O). Nothing in a campaign is secret; everything deleted is replaced.
+        conn.execute("PRAGMA secure_delete=FAST")
+    return conn
+
+
+class transaction:
+    """``with transaction(conn):`` BEGIN IMMEDIATE ... COMMIT, ROLLBACK on error."""
+
+    def __init__(self, conn: sqlite3.Connection):
+        self.conn = conn
+
+    def __enter__(self):
+        self.conn.execute("BEGIN IMMEDIATE")
+        return self.conn
+
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.conn.execute("COMMIT")
+        elif self.conn.in_transaction:
+            try:
+                self.conn.execute("ROLLBACK")
+            except sqlite3.Error:
+                pass  # SQLite already rolled back (e.g. after a disk-full error)
+        return False
+
+
+def write_error(source: str, exc: sqlite3.Error) -> CampaignWriteError:
+    """The SLDVError for an SQLite error met while writing."""
+    text = str(exc)
+    if "readonly" in text or "read-only" in text:
+        return ReadOnlyCampaignError(f"{source}: campaign file is read-only for this user ({text})")
+    if "locked" in text or "busy" in text:
+        return CampaignLockedError(f"{source}: another process kept the campaign file locked for "
+                                   f"{WRITE_ATTEMPTS} x {BUSY_TIMEOUT_S:g} s ({text}); try again")
+    return CampaignWriteError(f"{source}: cannot write the campaign file ({text})")
+
+
+def run_write(conn: sqlite3.Connection, source: str, action):
+    """``action(conn)`` in one durable BEGIN IMMEDIATE transaction, retried while another writer holds the lock.
+
+    Every SQLite error becomes a :class:`CampaignWriteError`; the connection is
+    left usable (rolled back).
+    """
+    for attempt in range(WRITE_ATTEMPTS):
+        try:
+            with transaction(conn):
+                return action(conn)
+        except sqlite3.OperationalError as exc:
+            if ("locked" in str(exc) or "busy" in str(exc)) and attempt + 1 < WRITE_ATTEMPTS:
+                time.sleep(0.05 * (attempt + 1))
+                continue
+            raise write_error(source, exc) from None
+        except sqlite3.Error as exc:
+            raise write_error(source, exc) from None
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def init_schema(conn: sqlite3.Connection) -> None:
+    # 64 KiB pages (the largest SQLite has): a stored chunk (256 complex lines, 4 KiB) then fits in a page
+    # with others instead of spilling into an overflow page, and a big fused block is a chain of 16x fewer
+    # pages, so streaming, writing and deleting the old result touch 16x fewer pages. Set before the first
+    # table; any SQLite reads any page size, so the format is unchanged.
+    conn.execute(f"PRAGMA page_size={PAGE_SIZE}")
+    conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
+    conn.execute(f"PRAGMA user_version={FORMAT_VERSION}")
+    conn.executescript(SCHEMA)
+
+
+def put_meta(conn, key: str, value) -> None:
+    text = encode_json(value)
+    conn.execute("INSERT OR REPLACE INTO meta (key, value, crc) VALUES (?, ?, ?)", (key, text, crc(key, text)))
+
+
+def put_geometry(conn, path, vertices, faces) -> None:
+    vb, fb = encode_array(vertices), encode_array(faces)
+    conn.execute("INSERT OR REPLACE INTO geometry (id, path, vertices, faces, crc) VALUES (1, ?, ?, ?, ?)",
+                 (path, vb, fb, crc(1, path, vb, fb)))
+
+
+def put_points(conn, batch: int, ids, xyz, normals) -> None:
+    it, xb, nb = encode_json(list(ids)), encode_array(xyz), encode_array(normals)
+    conn.execute("INSERT INTO point_batches (batch, ids, xyz, normals, crc) VALUES (?, ?, ?, ?, ?)",
+                 (batch, it, xb, nb, crc(batch, it, xb, nb)))
+
+
+def put_placement(conn, seq: int, placement_id: str, doc: dict, *, replace: bool = False) -> None:
+    text = encode_json(doc)
+    verb = "INSERT OR REPLACE" if replace else "INSERT"
+    conn.execute(f"{verb} INTO placements (seq, placement_id, doc, crc) VALUES (?, ?, ?, ?)",
+                 (seq, placement_id, text, crc(seq, placement_id, text)))
+
+
+def axis_id_for(conn, blob: bytes) -> int:
+    """The id of this encoded frequency axis, stored now if the file does not have it (inside a transaction)."""
+    row = conn.execute("SELECT axis_id FROM axes WHERE data = ?", (blob,)).fetchone()
+    if row is not None:
+        return row[0]
+    axis_id = conn.execute("SELECT COALESCE(MAX(axis_id), 0) + 1 FROM axes").fetchone()[0]
+    conn.execute("INSERT INTO axes (axis_id, data, crc) VALUES (?, ?, ?)", (axis_id, blob, crc(axis_id, blob)))
+    return axis_id
+
+
+def next_seq(conn, table: str) -> int:
+    return conn.execute(f"SELECT COALESCE(MAX(seq), 0) + 1 FROM {table}").fetchone()[0]
+
+
+def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, doc: str, raw: bytes,
+                     rb):
+    """The ``measurements`` row and the ``measurement_chunks`` rows of one measurement.
+
+    ``raw`` is its ``n`` values as little-endian bytes of type ``code``, ``ib`` its
+    inputs (two little-endian float64) or None, ``rb`` its encoded reference or None.
+    """
+    step = CHUNK_LINES * DTYPES[code].itemsize
+    head = raw[:step]
+    vc = value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head)
+    row = (seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, vc, row_crc(seq, vc, doc, rb))
+    if n <= CHUNK_LINES:
+        return row, ()
+    chunks = []
+    for k in range(1, -(-n // CHUNK_LINES)):
+        data = raw[k * step:(k + 1) * step]
+        chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    return row, chunks
+
+
+def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int, axis_id, ib, doc: str,
+                          raw: bytes, refs, start: int, stop: int):
+    """:func:`measurement_rows` of points ``pts[start:stop]`` of one bulk append, with the same CRCs.
+
+    ``ib`` holds every point's inputs (16 bytes each) or is None, ``raw`` every
+    point's values, ``refs`` the encoded references of ``start..stop-1`` or None. The fields
+    shared by all the rows are formatted (and their CRC text encoded) once,
+    not once per row: a bulk append of 100 000 single-line spectra is
+    dominated by this loop.
+    """
+    width = n * DTYPES[code].itemsize
+    step = CHUNK_LINES * DTYPES[code].itemsize
+    hlen = min(width, step)
+    # value_crc's text is f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|{ilen}|{hlen}"
+    mid = f"|{len(pid)}:{pid}|"
+    tail = f"|{kind}|{code}|{n}|{axis_id}|{-1 if ib is None else 16}|{hlen}"
+    doc_crc_text = f"|{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
+    crc32 = zlib.crc32
+    rows, chunks = [], []
+    for i in range(start, stop):
+        seq, ptid = seq0 + i, pts[i]
+        at = width * i
+        head = raw[at:at + hlen]
+        c = crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
+        b_in = None
+        if ib is not None:
+            b_in = ib[16 * i:16 * i + 16]
+            c = crc32(b_in, c)
+        vc = crc32(head, c)
+        rb = None if refs is None else refs[i - start]
+        # row_crc(seq, vc, doc, rb), its shared middle encoded once
+        rc = crc32(b"-1" if rb is None else str(len(rb)).encode(), crc32(doc_crc_text, crc32(f"{seq}|{vc}".encode())))
+        if rb is not None:
+            rc = crc32(rb, rc)
+        rows.append((seq, pid, ptid, kind, code, n, axis_id, b_in, doc, head, rb, vc, rc))
+        for k in range(1, -(-n // CHUNK_LINES)):
+            data = raw[at + k * step:at + min(width, (k + 1) * step)]
+            chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
+    # Inserted chunk by chunk (all the rows' chunk 1, then chunk 2...): SQLite lays rows out in insertion
+    # order, so a streamed pass, which reads one chunk number of every measurement, reads adjacent pages
+    # instead of every page of the file once per chunk number.
+    chunks.sort(key=lambda ch: ch[1])
+    return rows, chunks
+
+
+INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
+                      "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
+MEASUREMENT_COLUMNS = ("seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, "
+                       "value_crc, crc")
+STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
+# What :func:`value_crc` and :func:`record_crc` hash before the blobs, formatted by SQLite (in C) from the
+# stored fields, so that a streamed pass hashes each row with two or three zlib calls and no Python
+# formatting. SQLite's length() stops at a NUL character, so a mismatch is re-checked with the Python
+# definition before the row is called damaged (ids with a NUL stay readable).
+STREAM_CRC_TEXT = ("printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
+                   "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
+                   "ifnull(length(inputs), -1), length(head))")
+CHUNK_CRC_TEXT = "printf('%d|%d|B%d:', seq, chunk, length(data))"
+
+
+def delete_measurement(conn, seq: int) -> None:
+    conn.execute("DELETE FROM measurements WHERE seq = ?", (seq,))
+    conn.execute("DELETE FROM measurement_chunks WHERE seq = ?", (seq,))
+
+
+def check_measurement_row(row, source: str) -> str:
+    """Verify one ``measurements`` row's CRC; returns its description for messages."""
+    seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, vc, c = row
+    what = f"measurement of point {ptid!r} from placement {pid!r}"
+    if vc != value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head) or c != row_crc(seq, vc, doc, rb):
+        raise bad_crc(source, what)
+    return what
+
+
+def chunk_bytes(conn, seq: int, n: int, itemsize: int, head: bytes, what: str, source: str) -> bytes:
+    """The raw bytes of a whole measurement: its head and its checked chunks."""
+    n_chunks = -(-n // CHUNK_LINES)
+    parts = [head]
+    if n_chunks > 1:
+        rows = conn.execute("SELECT chunk, data, crc FROM measurement_chunks WHERE seq = ? ORDER BY chunk", (seq,))
+        for k, (chunk, data, c) in enumerate(rows, start=1):
+            if chunk != k or c != record_crc(f"{seq}|{chunk}", data):
+                raise bad_crc(source, f"{what} (lines from {k * CHUNK_LINES})")
+            parts.append(data)
+    raw = b"".join(parts)
+    if len(parts) != n_chunks or len(raw) != n * itemsize:
+        raise FileFormatError(f"{source}: damaged campaign file: {what} is missing some of its {n} values")
+    return raw
+
+
+# ---------------------------------------------------------------------------- whole-file writes
+def write_new_file(path: Path, fill) -> None:
+    """Create a complete campaign file atomically: build it under a temporary name, then rename.
+
+    ``fill(conn)`` writes the rows inside one transaction.
+    """
+    with atomic_file(path) as tmp:
+        conn = sqlite3.connect(str(tmp), isolation_level=None)
+        try:
+            conn.execute("PRAGMA journal_mode=DELETE")
+            init_schema(conn)
+            with transaction(conn):
+                put_meta(conn, "chunk_lines", CHUNK_LINES)
+                fill(conn)
+        finally:
+            conn.close()
+
+
+def copy_file(conn: sqlite3.Connection, path: Path) -> None:
+    """Write a copy of an open campaign database to ``path`` atomically (SQLite's online backup)."""
+    with atomic_file(path) as tmp:
+        dest = sqlite3.connect(str(tmp), isolation_level=None)
+        try:
+            conn.backup(dest)
+        finally:
+            dest.close()
+
+
+def sqlite_error(source: str, exc: Exception) -> FileFormatError:
+    if "locked" in str(exc):
+        return FileFormatError(f"{source}: campaign file is locked by another process (SQLite: {exc}); try again")
+    if "disk I/O error" in str(exc):  # the disk failed, or a write on the same connection did: not damage
+        return FileFormatError(f"{source}: cannot read the campaign file (SQLite: {exc})")
+    return FileFormatError(f"{source}: damaged campaign file (SQLite: {exc})")
+
+
+def bad_crc(source: str, what: str):
+    return FileFormatError(f"{source}: damaged campaign file: checksum mismatch in {what}")
+
+
+def missing(source: str, what: str) -> FileFormatError:
+    return FileFormatError(f"{source}: damaged campaign file: {what}")
+
+
+# ---------------------------------------------------------------------------- reading
+def read_head(conn, source: str, *, batches_after: int = 0, placements: bool = True) -> dict:
+    """Meta, geometry, point batches (after ``batches_after``) and placements: what opening reads."""
+    out: dict = {"meta": {}, "geometry": None, "points": [], "placements": []}
+    for key, text, c in conn.execute("SELECT key, value, crc FROM meta"):
+        if c != crc(key, text):
+            raise bad_crc(source, f"meta entry {key!r}")
+        out["meta"][key] = decode_json(text, f"meta entry {key!r}", source)
+    if out["meta"].get("format") != FORMAT_NAME:
+        raise FileFormatError(f"{source}: not an sldv campaign file (format {out['meta'].get('format')!r}, "
+                              f"expected {FORMAT_NAME!r})")
+    for gid, gpath, vb, fb, c in conn.execute("SELECT id, path, vertices, faces, crc FROM geometry"):
+        if c != crc(gid, gpath, vb, fb):
+            raise bad_crc(source, "the geometry")
+        out["geometry"] = (gpath, decode_array(vb, "mesh vertices", source), decode_array(fb, "mesh faces", source))
+    out["points"] = read_point_batches(conn, source, after=batches_after)
+    if placements:
+        out["placements"] = read_placements(conn, source)
+    return out
+
+
+def read_point_batches(conn, source: str, *, after: int = 0) -> list:
+    out = []
+    for batch, ids, xb, nb, c in conn.execute("SELECT batch, ids, xyz, normals, crc FROM point_batches "
+                                              "WHERE batch > ? ORDER BY batch", (after,)):
+        if c != crc(batch, ids, xb, nb):
+            raise bad_crc(source, f"measurement points (batch {batch})")
+        out.append((batch, decode_json(ids, "point ids", source), decode_array(xb, "point coordinates", source),
+                    decode_array(nb, "point normals", source)))
+    return out
+
+
+def read_placements(conn, source: str) -> list:
+    out = []
+    for seq, pid, text, c in conn.execute("SELECT seq, placement_id, doc, crc FROM placements ORDER BY seq"):
+        if c != crc(seq, pid, text):
+            raise bad_crc(source, f"placement {pid!r}")
+        out.append((seq, pid, decode_json(text, f"placement {pid!r}", source)))
+    return out
+
+
+def read_axis(conn, axis_id: int, source: str) -> tuple[bytes, np.ndarray]:
+    row = conn.execute("SELECT data, crc FROM axes WHERE axis_id = ?", (axis_id,)).fetchone()
+    if row is None:
+        raise missing(source, f"frequency axis {axis_id} is missing")
+    if row[1] != crc(axis_id, row[0]):
+        raise bad_crc(source, f"frequency axis {axis_id}")
+    axis = decode_array(row[0], f"frequency axis {axis_id}", source)
+    axis.flags.writeable = False  # shared by every measurement on this axis
+    return bytes(row[0]), axis
+
+
+def check_references(conn, source: str, point_ids, placement_ids) -> None:
+    """Every reference between rows resolves: raises FileFormatError naming the first that does not.
+
+    Uses the indexes only (no measurement payload is read), so it stays fast on big files.
+    """
+    points, placements = set(point_ids), set(placement_ids)
+    for (pid,) in conn.execute("SELECT DISTINCT placement_id FROM measurements"):
+        if pid not in placements:
+            raise missing(source, f"measurements refer to placement {pid!r}, which is not in the file")
+    for (ptid,) in conn.execute("SELECT DISTINCT point_id FROM measurements"):
+        if ptid not in points:
+            raise missing(source, f"measurements refer to measurement point {ptid!r}, which is not in the file")
+    row = conn.execute("SELECT DISTINCT axis_id FROM measurements WHERE axis_id IS NOT NULL AND axis_id NOT IN "
+                       "(SELECT axis_id FROM axes) LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"measurements refer to frequency axis {row[0]}, which is not in the file")
+    row = conn.execute("SELECT seq, chunk FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements) "
+                       "LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"value chunk {row[1]} belongs to measurement {row[0]}, which is not in the file")
+    row = conn.execute("SELECT gen, name FROM fusion_arrays WHERE gen NOT IN (SELECT gen FROM fusion_runs) "
+                       "LIMIT 1").fetchone()
+    if row is not None:
+        raise missing(source, f"fused array {row[1]!r} belongs to fused result {row[0]}, which is not in the file")
+
+
+# ---------------------------------------------------------------------------- version 1
+def read_v1_rows(conn, source: str) -> dict:
+    """All rows of a version-1 file (whole ``.npy`` spectra), checked."""
+    out = read_head(conn, source)
+    out["points"] = [(ids, xyz, nrm) for _, ids, xyz, nrm in out["points"]]
+    out["axes"], out["measurements"] = {}, []
+    for axis_id, blob, c in conn.execute("SELECT axis_id, data, crc FROM axes"):
+        if c != crc(axis_id, blob):
+            raise bad_crc(source, f"frequency axis {axis_id}")
+        axis = decode_array(blob, f"frequency axis {axis_id}", source)
+        axis.flags.writeable = False
+        out["axes"][axis_id] = (bytes(blob), axis)
+    rows = conn.execute("SELECT seq, placement_id, point_id, value, axis_id, reference, doc, crc "
+                        "FROM measurements ORDER BY seq")
+    for seq, pid, ptid, vb, axis_id, rb, text, c in rows:
+        what = f"measurement of point {ptid!r} from placement {pid!r}"
+        if c != crc(seq, pid, ptid, vb, axis_id, rb, text):
+            raise bad_crc(source, what)
+        if axis_id is not None and axis_id not in out["axes"]:
+            raise missing(source, f"{what} refers to a missing frequency axis")
+        out["measurements"].append((seq, pid, ptid, decode_array(vb, what, source), axis_id,
+                                    decode_array(rb, what, source), decode_json(text, what, source)))
+    return out

@@ -1,0 +1,21 @@
+"""Fusion of lines of sight into 3D velocity, with uncertainty, and its summary against truth.
+
+The modules inside are private; these are the public names (``sldv_core.fusion.X``,
+also re-exported by :mod:`sldv_core`).
+"""
+
+from ._fuse import MIN_HEADS, SIGN_CONVENTION, FusionResult, LineFuser, fuse
+from ._line_of_sight import line_of_sight, pose_direction_covariance
+from ._summary import ellipsoid_inside, fusion_summary
+
+__all__ = [
+    "line_of_sight",
+    "pose_direction_covariance",
+    "fuse",
+    "FusionResult",
+    "LineFuser",
+    "SIGN_CONVENTION",
+    "MIN_HEADS",
+    "ellipsoid_inside",
+    "fusion_summary",
+]

@@ -1,0 +1,534 @@
+"""3D velocity from line-of-sight velocities measured from three or more placements.
+
+docs/models.md section 4: for head (placement) ``k`` aimed at a point, ``e_k = -R_k u_k``
+is the unit vector from the point toward the head (structure frame) and the
+LDV reads ``v_k = sign_k * e_k . v``; ``sign_k = +1`` (motion toward the head
+positive, as in chen-zhu-2016) unless the instrument says otherwise. With the
+rows of ``E`` the ``sign_k e_k``, the fused velocity is the (weighted) least
+squares solution of ``E v = [v_1 ... v_m]``; for three heads that is
+``E^-1 v``. Works per point, vectorised over points and over frequency lines
+(complex amplitudes) or time samples (real).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import validation as v
+from ..exceptions import InputError, NonFiniteError, ShapeMismatchError
+from ._kernels import SINGULAR, apply_in_place, gram, sym3_extreme_eigenvalues, sym3_inverse
+from ._summary import fusion_summary
+
+__all__ = ["fuse", "FusionResult", "LineFuser", "SIGN_CONVENTION", "MIN_HEADS"]
+
+SIGN_CONVENTION = ("v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
+                   "(structure frame); sign +1: motion toward the head reads positive")
+
+MIN_HEADS = 3
+
+
+@dataclass
+class FusionResult:
+    """Fused 3D velocities with their conditioning and uncertainty.
+
+    Attributes
+    ----------
+    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
+        Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
+        complex like ``v_los``; NaN where the point was not fused. None when
+        ``fuse_campaign(store=True, keep_velocity=False)`` left it in the
+        campaign file (read it with ``load_fusion``).
+    condition : ndarray, shape (n_points,)
+        Condition number of ``E`` (rows: the directions of the heads that
+        measured the point); ``inf`` when singular or fewer than 3 heads.
+    fused : ndarray of bool, shape (n_points,)
+    n_heads : ndarray of int, shape (n_points,)
+        Heads that measured each point (finite ``v_los`` on every line).
+    reason : list of str
+        Why a point was not fused ("" when it was).
+    covariance : ndarray, shape (n_points, 3, 3), or None
+        First-order covariance of the fused velocity from the LDV noise and
+        the direction (pose) uncertainty. Real data: of each sample; complex
+        data: of the real part. With several lines/samples the direction term
+        uses the mean square motion over them (see :meth:`line_covariance`
+        for one line). NaN where not fused; None without ``v_sigma``/``e_cov``.
+    covariance_imag : ndarray, shape (n_points, 3, 3), or None
+        Complex data: the same for the imaginary part. (The pose term makes
+        the real and imaginary errors correlated; that cross-covariance is
+        not reported.)
+    sign : ndarray, shape (n_heads,)
+        Sign setting of each head, see :data:`SIGN_CONVENTION`.
+    convention : str
+    max_condition : float
+    point_ids : list of str or None
+        The campaign's point ids, row by row (results of
+        :func:`~sldv_core.campaign.fuse_campaign`).
+    frequency_hz : ndarray, shape (n_lines,), or None
+        The frequency of each line (from a campaign).
+    min_heads : int
+        Points measured by fewer heads were not fused.
+    """
+
+    velocity: np.ndarray
+    condition: np.ndarray
+    fused: np.ndarray
+    n_heads: np.ndarray
+    reason: list
+    covariance: np.ndarray | None
+    covariance_imag: np.ndarray | None
+    sign: np.ndarray
+    max_condition: float
+    convention: str = SIGN_CONVENTION
+    point_ids: list | None = None
+    frequency_hz: np.ndarray | None = None
+    min_heads: int = MIN_HEADS
+    _estimator: np.ndarray | None = field(default=None, repr=False)
+    _var_v: np.ndarray | None = field(default=None, repr=False)
+    _e_cov: np.ndarray | None = field(default=None, repr=False)
+
+    def summary(self, truth=None) -> str:
+        """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
+
+        Uses the first line of a multi-line result (see :func:`sldv_core.fusion.fusion_summary`).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
+        >>> print(fuse(e, [[1.0, 2.0, 3.0]]).summary().splitlines()[0])
+        fused: 1 of 1 points (need 3 heads, condition number <= 100)
+        """
+
+        return fusion_summary(self, truth, point_ids=self.point_ids)[0]
+
+    @property
+    def is_complex(self) -> bool:
+        return bool(np.iscomplexobj(self.velocity))
+
+    def line_covariance(self, line: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Covariances (real part, imaginary part or None) of one line or sample, each (n_points, 3, 3)."""
+        if self.covariance is None:
+            raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
+        vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
+        parts = [vel.real, vel.imag] if self.is_complex else [vel]
+        out = [_covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused)
+               for p in parts]
+        return out[0], (out[1] if self.is_complex else None)
+
+    def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
+        """Split the velocity into in-plane and out-of-plane parts relative to surface normals.
+
+        Parameters
+        ----------
+        normals : array_like, shape (n_points, 3)
+            Surface normal at each point (normalised here; its orientation
+            sets the sign of the out-of-plane part).
+
+        Returns
+        -------
+        in_plane : ndarray, shape like ``velocity``
+            ``v - (n . v) n``.
+        out_of_plane : ndarray, shape (n_points,) or (n_points, n_lines)
+            ``n . v``.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
+        >>> res = fuse(e, [[1.0, 2.0, 3.0]])
+        >>> inp, out = res.in_plane_out_of_plane([[0, 0, 2.0]])
+        >>> inp.tolist(), out.tolist()
+        ([[1.0, 2.0, 0.0]], [3.0])
+        """
+        n = v.as_points(normals, "normals")
+        if len(n) != len(self.velocity):
+            raise ShapeMismatchError(f"normals has {len(n)} rows for {len(self.velocity)} points")
+        length = np.linalg.norm(n, axis=1)
+        if np.any(length == 0):
+            raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
+        n = n / length[:, None]
+        if self.velocity.ndim == 2:
+            out = np.einsum("pi,pi->p", n, self.velocity)
+            return self.velocity - n * out[:, None], out
+        out = np.einsum("pi,pil->pl", n, self.velocity)
+        return self.velocity - n[:, :, None] * out[:, None, :], out
+
+    def out_of_plane_sigma(self, normals) -> tuple[np.ndarray, np.ndarray | None]:
+        """Standard deviation of ``n . v`` from :attr:`covariance` (real part; imaginary part or None)."""
+        if self.covariance is None:
+            raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
+        n = v.as_points(normals, "normals")
+        n = n / np.linalg.norm(n, axis=1, keepdims=True)
+
+        def sd(c):
+            return None if c is None else np.sqrt(np.einsum("pi,pij,pj->p", n, c, n))
+
+        return sd(self.covariance), sd(self.covariance_imag)
+
+
+def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fused: np.ndarray) -> np.ndarray:
+    """``A diag(var_v + tr(C_k M)) A^T``, ``M`` the motion's mean outer product (p, 3, 3)."""
+    var = var_v.copy()
+    if e_cov is not None:
+        m = np.where(fused[:, None, None], moment, 0.0)
+        var = var + np.einsum("phij,pij->ph", e_cov, m)
+    cov = np.matmul(a * var[:, None, :], np.swapaxes(a, 1, 2))  # A diag(var) A^T; matmul beats einsum here
+    cov[~fused] = np.nan
+    return cov
+
+
+def _from_components(m: tuple, fused: np.ndarray) -> np.ndarray:
+    """(p, 3, 3) symmetric matrices from their 6 components; NaN where not fused."""
+    out = np.empty((len(fused), 3, 3))
+    for k, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
+        out[:, i, j] = m[k]
+        out[:, j, i] = m[k]
+    out[~fused] = np.nan
+    return out
+
+
+def _moment(motion: np.ndarray) -> np.ndarray:
+    """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
+    out = np.einsum("pil,pjl->pij", motion, motion)
+    bad = ~np.isfinite(out).all(axis=(1, 2))
+    if bad.any():  # rows with NaN lines (or not fused at all): count only their finite lines
+        m = motion[bad]
+        m = np.where(np.isfinite(m), m, 0.0)
+        out[bad] = np.einsum("pil,pjl->pij", m, m)
+    return out
+
+
+def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
+    arr = v.as_array(value, name)
+    full = (n_points, n_heads) + tail
+    if arr.shape == tail and not tail:
+        return np.broadcast_to(arr, full)
+    if arr.shape == (n_heads,) + tail:
+        return np.broadcast_to(arr, full)
+    if arr.shape == full:
+        return arr
+    options = [(n_heads,) + tail, full] if tail else [(), (n_heads,), full]
+    raise ShapeMismatchError(f"{name} must have shape {' or '.join(map(str, options))}; got {arr.shape}")
+
+
+def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+         min_heads: int = MIN_HEADS) -> FusionResult:
+    """Fuse line-of-sight velocities from three or more heads into 3D velocities.
+
+    Parameters
+    ----------
+    e : array_like, shape (n_points, n_heads, 3)
+        Unit vectors from each point toward each head, structure frame
+        (:func:`line_of_sight`). Must be finite: give any unit vector for a
+        head that did not measure the point.
+    v_los : array_like, shape (n_points, n_heads) or (n_points, n_heads, n_lines)
+        Readings, real (time samples) or complex (amplitude per frequency
+        line), mm/s. NaN marks "not measured by this head"; a head with NaN
+        on any line is left out for that point.
+    v_sigma : float or array_like, shape (n_heads,) or (n_points, n_heads), optional
+        LDV noise standard deviation per reading (for complex data: of the
+        real part and of the imaginary part, each), mm/s. Used as least
+        squares weights and for :attr:`FusionResult.covariance`.
+    e_cov : array_like, shape (n_heads, 3, 3) or (n_points, n_heads, 3, 3), optional
+        Covariance of each direction (:func:`pose_direction_covariance`).
+    max_condition : float
+        Points whose ``E`` has a larger condition number are not fused.
+    sign : {1, -1} or array_like of those, shape (n_heads,)
+        Sign setting of each head (see :data:`SIGN_CONVENTION`).
+    min_heads : int
+        Fuse only points measured by at least this many heads (3 or more).
+
+    Returns
+    -------
+    FusionResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]],
+    ...               [[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]]])
+    >>> res = fuse(e, [[1.0, 2.0, 2.0], [1.0, np.nan, 2.0]], v_sigma=0.1)
+    >>> res.velocity.round(9).tolist()
+    [[1.0, 2.0, 1.0], [nan, nan, nan]]
+    >>> res.fused.tolist(), res.reason[1]
+    ([True, False], 'seen by 2 of 3 heads (need 3)')
+    >>> np.sqrt(np.diag(res.covariance[0])).round(4).tolist()
+    [0.1, 0.1, 0.1458]
+    """
+    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign,
+                   min_heads=min_heads)
+    n_points, n_heads = fz.n_points, fz.n_heads
+    try:
+        y = np.asarray(v_los)
+        if not (np.issubdtype(y.dtype, np.floating) or np.issubdtype(y.dtype, np.complexfloating)):
+            y = y.astype(float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"v_los must be numeric: {exc}") from None
+    if y.ndim not in (2, 3) or y.shape[:2] != (n_points, n_heads):
+        raise ShapeMismatchError(
+            f"v_los must have shape ({n_points}, {n_heads}) or ({n_points}, {n_heads}, n_lines) to match e; "
+            f"got {y.shape}"
+        )
+    y3 = y if y.ndim == 3 else y[:, :, None]
+    if y3.shape[2] == 0:
+        raise ShapeMismatchError("v_los has no lines (its last axis is empty)")
+    measured = np.isfinite(y3).all(axis=-1)
+    if not measured.all():
+        # Only the readings already found non-finite need the (slower) infinity check.
+        gaps = np.argwhere(~measured)
+        inf = np.isinf(y3[~measured])
+        if inf.any():
+            j, line = (int(k) for k in np.argwhere(inf)[0])
+            where = (int(gaps[j, 0]), int(gaps[j, 1])) + ((line,) if y.ndim == 3 else ())
+            raise NonFiniteError(f"v_los contains infinity (first at index {where}); use NaN for 'not measured'")
+    fz.set_measured(measured)
+    vel = fz.apply(y3)
+    return fz.result(vel if y.ndim == 3 else vel[:, :, 0])
+
+
+class LineFuser:
+    """The per-point part of :func:`fuse`, applied to frequency lines block by block.
+
+    Which heads measured each point, their directions and weights fix the
+    estimator ``A = (E^T W E)^-1 E^T W`` of every point once; each block of
+    lines is then one product ``A v``. :func:`fuse` is this on all lines at
+    once; :func:`~sldv_core.campaign.fuse_campaign` streams a campaign
+    through it without holding all its readings.
+
+    Parameters
+    ----------
+    e, v_sigma, e_cov, max_condition, sign, min_heads
+        As in :func:`fuse`.
+    measured : array_like of bool, shape (n_points, n_heads), or None
+        Whether each head measured each point; None: give it later with
+        :meth:`set_measured`. A NaN reading of a measured point in some line
+        makes that line of the point's velocity NaN.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]]])
+    >>> fz = LineFuser(e, [[True, True, True]])
+    >>> v = np.concatenate([fz.apply([[[1.0], [2.0], [2.0]]]), fz.apply([[[0.0], [0.0], [0.8]]])], axis=2)
+    >>> fz.result(v).velocity.round(9).tolist()
+    [[[1.0, 0.0], [2.0, 0.0], [1.0, 1.0]]]
+    """
+
+    def __init__(self, e, measured=None, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
+                 min_heads: int = MIN_HEADS):
+        ee = v.as_array(e, "e")
+        if ee.ndim != 3 or ee.shape[-1] != 3:
+            raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
+        n_points, n_heads = ee.shape[:2]
+        if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
+            raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
+        if n_heads < min_heads:
+            raise InputError(f"fusion needs at least {min_heads} heads (placements); e has {n_heads}")
+        # One copy as (head, component, point): every step below is then elementwise on contiguous rows.
+        et = np.ascontiguousarray(np.moveaxis(ee, 0, -1))
+        length = np.sqrt(et[:, 0] ** 2 + et[:, 1] ** 2 + et[:, 2] ** 2).T
+        bad = np.abs(length - 1.0) > 1e-6
+        if bad.any():
+            i, k = (int(j) for j in np.argwhere(bad)[0])
+            raise InputError(f"e must hold unit vectors; e[{i}, {k}] has length {length[i, k]:.6g}")
+        sgn = v.as_array(sign, "sign")
+        if sgn.shape not in ((), (n_heads,)):
+            raise ShapeMismatchError(f"sign must be +1/-1 or one per head, shape ({n_heads},); got shape {sgn.shape}")
+        sgn = np.broadcast_to(sgn, (n_heads,))
+        if not np.all(np.abs(sgn) == 1):
+            raise InputError(f"sign must be +1 or -1 per head; got {np.asarray(sgn).tolist()}")
+        self.n_points, self.n_heads, self.min_heads = n_points, n_heads, int(min_heads)
+        self.max_condition = v.positive(max_condition, "max_condition")
+        self.sign = np.array(sgn, dtype=float)
+        self._sig2 = None
+        if v_sigma is not None:
+            sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
+            if np.any(sig <= 0):
+                raise InputError("v_sigma must be positive")
+            self._sig2 = np.asarray(sig, dtype=float) ** 2
+        self._ecov = None
+        if e_cov is not None:
+            self._ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
+        self._et = et
+        self._lines = 0
+        self._moments: list | None = None
+        self._complex = False
+        if measured is not None:
+            self.set_measured(measured)
+
+    def set_measured(self, measured) -> None:
+        """Fix which heads measured each point (bool, (n_points, n_heads)): this solves every point."""
+        meas = np.asarray(measured, dtype=bool)
+        if meas.shape != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
+        n_points, n_heads = self.n_points, self.n_heads
+        count = meas.sum(axis=1)
+        all_measured = bool(meas.all())
+        mask_t = None if all_measured else np.ascontiguousarray(meas.T, dtype=float)     # (h, p)
+        if all_measured:
+            rows = self._et if np.all(self.sign == 1) else self._et * self.sign[:, None, None]
+        else:
+            rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])            # (h, 3, p): rows of E
+        # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
+        # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
+        g = gram(rows, None)
+        lo, hi = sym3_extreme_eigenvalues(g)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond = np.where(lo > SINGULAR * hi, np.sqrt(hi / lo), np.inf)
+        cond[count < MIN_HEADS] = np.inf
+        fused = (count >= self.min_heads) & (cond <= self.max_condition)
+        # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
+        if self._sig2 is None or self._sig2.min() == self._sig2.max():
+            # Equal weights give the same estimator as none (the rows are masked already).
+            inv, wrows = sym3_inverse(g, fused), rows                                     # 0 where not fused
+            scale = 1.0 if self._sig2 is None else float(self._sig2.flat[0])
+        else:
+            w_t = (1.0 if mask_t is None else mask_t) / self._sig2.T
+            inv = sym3_inverse(gram(rows, w_t), fused)
+            wrows = rows * w_t[:, None, :]                                                # (h, 3, p): W E
+            scale = 1.0
+        # With weights 1/sigma^2, A diag(sigma^2) A^T = (E^T W E)^-1: the LDV term of the covariance.
+        self._ldv_cov = None if self._sig2 is None else tuple(c * scale for c in inv)
+        a_t = np.empty((3, n_heads, n_points))                                            # (component, head, point)
+        for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
+            a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
+        self._a_t = a_t
+        self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))                    # (p, 3, h)
+        self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
+        self._var_v = None
+        if self._sig2 is not None or self._ecov is not None:
+            self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
+
+    def apply(self, v_los, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
+        """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
+
+        Readings of heads that did not measure a point are ignored (any value, NaN included).
+        ``out``, a C-contiguous complex128 array of shape (n_points, 3, b), receives complex
+        readings' velocity when given (a stream of blocks then allocates no result per block).
+        ``in_place=True`` writes the velocity over the readings of the first 3 heads instead and
+        returns that view of ``v_los``, which must be a writeable C-contiguous complex128 array.
+        """
+        if not hasattr(self, "fused"):
+            raise InputError("LineFuser.apply() needs set_measured() first")
+        y = np.asarray(v_los)
+        if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
+            raise ShapeMismatchError(f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); "
+                                     f"got {y.shape}")
+        if in_place:
+            if out is not None or y is not v_los or y.dtype != np.complex128 or not y.flags.c_contiguous \
+                    or not y.flags.writeable or self.n_heads < 3:
+                raise ShapeMismatchError("in_place needs a writeable C-contiguous complex128 array of readings "
+                                         f"from at least 3 heads and no out; got {y.dtype} {y.shape}")
+            if y.shape[2] == 1:  # the one-line formula below, for the same bits; a line is small
+                y[:, :3] = self.apply(y)
+                return y[:, :3]
+            vel = apply_in_place(self.estimator, self.measured, y)
+            vel[~self.fused] = np.nan
+            self.observe(vel)
+            return vel
+        if not self.measured.all():
+            y = np.where(self.measured[:, :, None], y, 0)
+        if y.shape[2] == 1:
+            y_t = y[:, :, 0].T
+            vel = np.stack([(self._a_t[i] * y_t).sum(axis=0) for i in range(3)], axis=1)[:, :, None]
+        elif np.iscomplexobj(y) and y.dtype == np.complex128:
+            # A real estimator on complex readings: one real product over (re, im) pairs, no complex upcast.
+            y = np.ascontiguousarray(y)
+            pairs = y.view(np.float64).reshape(y.shape[0], y.shape[1], 2 * y.shape[2])
+            shape = (y.shape[0], 3, y.shape[2])
+            if out is not None and (out.shape != shape or out.dtype != np.complex128 or not out.flags.c_contiguous
+                                    or not out.flags.writeable):
+                raise ShapeMismatchError(f"out must be a writeable C-contiguous complex128 array of shape {shape}; "
+                                         f"got {out.dtype} {out.shape}")
+            dest = None if out is None else out.view(np.float64)
+            vel = np.matmul(self.estimator, pairs, out=dest).view(np.complex128)
+        else:
+            vel = np.matmul(self.estimator, y)
+        vel[~self.fused] = np.nan
+        self.observe(vel)
+        return vel
+
+    def observe(self, velocity) -> None:
+        """Count a block of fused velocity (n_points, 3, b) into the covariance (done by :meth:`apply`).
+
+        Only needed to rebuild a result from stored velocity (:meth:`from_parts`).
+        """
+        vel = np.asarray(velocity)
+        self._complex = self._complex or np.iscomplexobj(vel)
+        if self._ecov is not None:  # the pose term of the covariance needs the mean square motion
+            parts = [vel.real, vel.imag] if np.iscomplexobj(vel) else [vel]
+            moments = [_moment(p) for p in parts]
+            self._moments = moments if self._moments is None else [a + b for a, b in zip(self._moments, moments)]
+        self._lines += vel.shape[2]
+
+    def parts(self) -> dict:
+        """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
+        out = {"measured": self.measured, "condition": self.condition, "fused": self.fused,
+               "n_heads": self.n_measured, "estimator": np.ascontiguousarray(self.estimator)}
+        if self._var_v is not None:
+            out["var_v"] = self._var_v
+        if self._ecov is not None:
+            out["e_cov"] = np.ascontiguousarray(self._ecov)
+        return out
+
+    @classmethod
+    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> "LineFuser":
+        """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
+        try:
+            measured = np.asarray(parts["measured"], dtype=bool)
+            est = np.asarray(parts["estimator"], dtype=float)
+            cond = np.asarray(parts["condition"], dtype=float)
+            fused = np.asarray(parts["fused"], dtype=bool)
+        except KeyError as exc:
+            raise InputError(f"stored fusion lacks its {exc.args[0]!r} array") from None
+        n_points, n_heads = measured.shape
+        if est.shape != (n_points, 3, n_heads) or cond.shape != (n_points,) or fused.shape != (n_points,):
+            raise ShapeMismatchError(f"stored fusion arrays disagree in shape: measured {measured.shape}, "
+                                     f"estimator {est.shape}, condition {cond.shape}, fused {fused.shape}")
+        fz = cls.__new__(cls)
+        fz.n_points, fz.n_heads, fz.min_heads = n_points, n_heads, int(min_heads)
+        fz.max_condition = float(max_condition)
+        fz.sign = np.broadcast_to(np.asarray(sign, dtype=float), (n_heads,)).copy()
+        fz.measured, fz.n_measured, fz.condition, fz.fused = measured, measured.sum(axis=1), cond, fused
+        fz.estimator = est
+        fz._a_t = np.moveaxis(est, 0, -1)
+        fz._var_v = None if parts.get("var_v") is None else np.asarray(parts["var_v"], dtype=float)
+        fz._ecov = None if parts.get("e_cov") is None else np.asarray(parts["e_cov"], dtype=float)
+        if fz._ecov is not None and fz._var_v is None:
+            fz._var_v = np.zeros((n_points, n_heads))
+        fz._sig2, fz._et, fz._lines, fz._moments, fz._complex = None, None, 0, None, False
+        fz._ldv_cov = None
+        return fz
+
+    def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
+        """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
+        fused, count, cond = self.fused, self.n_measured, self.condition
+        cov = cov_im = None
+        if self._var_v is not None:
+            n = max(self._lines, 1)
+            zero = np.zeros((self.n_points, 3, 3))
+            moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
+            if self._ecov is None and self._ldv_cov is not None:
+                cov = _from_components(self._ldv_cov, fused)
+            else:
+                cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+            if self._complex:  # without the pose term both parts have the LDV noise only
+                cov_im = (cov.copy() if self._ecov is None else
+                          _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused))
+        reasons = [""] * self.n_points
+        for i in np.flatnonzero(~fused):
+            if count[i] < self.min_heads:
+                reasons[i] = f"seen by {int(count[i])} of {self.n_heads} heads (need {self.min_heads})"
+            elif not np.isfinite(cond[i]):
+                reasons[i] = "directions of the heads are coplanar (E is singular)"
+            else:
+                reasons[i] = f"condition number {cond[i]:.4g} > max_condition {self.max_condition:g}"
+        return FusionResult(
+            velocity=velocity, condition=cond, fused=fused, n_heads=count, reason=reasons, covariance=cov,
+            covariance_imag=cov_im, sign=self.sign.copy(), max_condition=self.max_condition,
+            point_ids=None if point_ids is None else [str(p) for p in point_ids], min_heads=self.min_heads,
+            frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
+            _estimator=self.estimator, _var_v=self._var_v, _e_cov=self._ecov,
+        )

@@ -1,0 +1,80 @@
+"""A minimal triangle mesh: the structure geometry as sldv_core sees it.
+
+Kept free of VTK so that ``sldv_core`` imports anywhere; the plugin converts
+to and from PyVista, and :mod:`sldv_core.aiming` builds a VTK locator lazily.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import validation as v
+from ..exceptions import InputError
+
+__all__ = ["TriangleMesh"]
+
+
+@dataclass(frozen=True)
+class TriangleMesh:
+    """Vertices (mm, structure frame) and triangles (vertex indices).
+
+    Examples
+    --------
+    >>> m = TriangleMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> m.face_normals().tolist()
+    [[0.0, 0.0, 1.0]]
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    def __post_init__(self) -> None:
+        vert = v.as_points(self.vertices, "vertices")
+        try:
+            faces = np.asarray(self.faces, dtype=np.int64)
+        except (TypeError, ValueError):
+            raise InputError("faces must be integer vertex indices of shape (k, 3)") from None
+        if faces.ndim != 2 or faces.shape[1] != 3:
+            raise InputError(f"faces must have shape (k, 3); got {faces.shape}")
+        if faces.size and (faces.min() < 0 or faces.max() >= len(vert)):
+            raise InputError(f"faces refer to vertices outside 0..{len(vert) - 1}")
+        object.__setattr__(self, "vertices", vert)
+        object.__setattr__(self, "faces", faces)
+
+    @property
+    def n_faces(self) -> int:
+        return len(self.faces)
+
+    def face_centers(self) -> np.ndarray:
+        return self.vertices[self.faces].mean(axis=1)
+
+    def face_normals(self) -> np.ndarray:
+        """Unit normals by the right-hand rule on each triangle's vertex order."""
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        n = np.cross(b - a, c - a)
+        norm = np.linalg.norm(n, axis=1, keepdims=True)
+        return n / np.where(norm > 0, norm, 1.0)
+
+    def face_areas(self) -> np.ndarray:
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+    def vertex_normals(self) -> np.ndarray:
+        """Area-weighted average of the adjacent face normals."""
+        a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
+        n = np.cross(b - a, c - a)  # length is twice the area: the weight we want
+        out = np.zeros_like(self.vertices)
+        for k in range(3):
+            np.add.at(out, self.faces[:, k], n)
+        norm = np.linalg.norm(out, axis=1, keepdims=True)
+        return out / np.where(norm > 0, norm, 1.0)
+
+    def bounds(self) -> np.ndarray:
+        """(2, 3): minimum and maximum corner, mm."""
+        return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def transformed(self, rotation, translation) -> "TriangleMesh":
+        """The mesh moved rigidly: ``p -> translation + rotation.apply(p)``."""
+        return TriangleMesh(np.asarray(translation, float) + rotation.apply(self.vertices), self.faces)

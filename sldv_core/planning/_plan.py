@@ -1,0 +1,557 @@
+"""Placement planning: where to set the tripod down so that fusion is well conditioned and sees every point.
+
+:func:`plan_placements` searches the allowed space (``room``) for head positions
+at which every measurement point is seen by at least three heads within the
+incidence limit, and among those for the placements with the smallest
+predicted uncertainty of the fused velocity (docs/planning.md gives the
+objective and the search). The plan carries, per head, the position, the aim
+point, the predicted pose covariance from the registration targets that head
+can see (the Cramer-Rao bound of the ml estimate) and the scanner inputs it
+needs; per point, the heads that see it, the incidence angles, the condition
+number of ``E`` and the predicted 1-sigma of the fused velocity (the fusion
+uncertainty model of :func:`sldv_core.fuse`: LDV noise plus the pose term).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import validation as v
+from ..exceptions import InputError, InputOutOfRangeError
+from ..geometry import TriangleMesh, check_mesh, closest_face, ray_engine
+from ..pose import Pose, Scanner
+from . import _search as ps
+
+__all__ = ["plan_placements", "PlacementPlan", "HeadPlan", "PlanOptions", "describe_position"]
+
+OBJECTIVE = ("maximise the points covered (seen by >= 3 heads inside the scanner's limits, unhidden, within "
+             "the incidence limit, condition <= max_condition); then minimise the mean predicted 1-sigma of "
+             "the fused velocity over the covered points")
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """Search settings of :func:`plan_placements` (the defaults suit structures up to a few metres).
+
+    Attributes
+    ----------
+    n_directions : int
+        Directions sampled around the points' centre (Fibonacci sphere).
+    n_radii : int
+        Standoffs sampled between the standoff limits along each direction.
+    n_grid : int
+        About how many grid positions are sampled inside each room box.
+    max_candidates : int
+        Candidate positions kept (a seeded random subset when there are more).
+    n_starts : int
+        Starts of the exchange search (one spread start, the others random).
+    refine_halvings : int
+        Halvings of the step of the local refinement of each new position.
+    max_search_points : int
+        With more points, the search runs on this many of them (farthest-point
+        sampling over positions and normals), then the positions are refined
+        once more on all points; the plan's figures are always for all points.
+    max_condition : float
+        A point with a larger condition number of ``E`` is not covered (as in :func:`~sldv_core.fuse`).
+    velocity_rms_mm_s : float
+        Expected rms velocity amplitude, for the pose term of the predicted uncertainty.
+    on_mesh_tolerance_mm : float or None
+        How far a point may be from the mesh; default 0.5 % of the mesh diagonal.
+    tolerance_mm : float or None
+        Visibility margin (see :func:`~sldv_core.visible_from`).
+    engine : {"auto", "vtk", "numpy"}
+        Ray casting engine.
+    """
+
+    n_directions: int = 400
+    n_radii: int = 3
+    n_grid: int = 300
+    max_candidates: int = 400
+    n_starts: int = 6
+    refine_halvings: int = 4
+    max_search_points: int = 400
+    max_condition: float = 100.0
+    velocity_rms_mm_s: float = 100.0
+    on_mesh_tolerance_mm: float | None = None
+    tolerance_mm: float | None = None
+    engine: str = "auto"
+
+    def __post_init__(self) -> None:
+        for name, least in (("n_directions", 1), ("n_radii", 1), ("n_grid", 0), ("max_candidates", 1),
+                            ("n_starts", 1), ("refine_halvings", 0), ("max_search_points", 3)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+                raise InputError(f"PlanOptions.{name} must be an integer >= {least}; got {value!r}")
+        v.positive(self.max_condition, "PlanOptions.max_condition")
+        v.non_negative(self.velocity_rms_mm_s, "PlanOptions.velocity_rms_mm_s")
+        v.choice(self.engine, "ray-casting engine", ("auto", "vtk", "numpy"))
+
+
+@dataclass(frozen=True)
+class HeadPlan:
+    """One planned (or fixed) placement.
+
+    Attributes
+    ----------
+    label : str
+    position_mm, aim_mm : ndarray, shape (3,)
+        Where the head stands (its frame origin) and where its zero-input beam points.
+    pose : Pose
+        Planned pose (head to structure), with the predicted covariance (or None).
+    existing : bool
+        A fixed placement given to the planner.
+    targets : list of str
+        Registration targets the head sees (used for the predicted pose covariance).
+    input_range : ndarray, shape (2, 2)
+        ``[[x_min, x_max], [y_min, y_max]]`` of the inputs needed for its points and targets.
+    n_points_seen : int
+    """
+
+    label: str
+    position_mm: np.ndarray
+    aim_mm: np.ndarray
+    pose: Pose
+    existing: bool
+    targets: list
+    input_range: np.ndarray
+    n_points_seen: int
+
+    @property
+    def pose_covariance(self) -> np.ndarray | None:
+        return self.pose.covariance
+
+    @property
+    def pose_std(self) -> np.ndarray | None:
+        """Standard deviations of (rotation vector, rad; translation, mm), shape (6,), or None."""
+        c = self.pose.covariance
+        return None if c is None else np.sqrt(np.diag(c))
+
+
+@dataclass
+class PlacementPlan:
+    """The planned placements and what they predict, per head and per point.
+
+    Attributes
+    ----------
+    heads : list of HeadPlan
+    points : ndarray, shape (n, 3)
+    seen : ndarray of bool, shape (n, n_heads)
+        Head k measures point i (inside limits, unhidden, within the incidence limit).
+    incidence_deg : ndarray, shape (n, n_heads)
+    condition : ndarray, shape (n,)
+        Condition number of ``E`` from the heads that see the point (inf: fewer than 3).
+    covered : ndarray of bool, shape (n,)
+        Seen by >= 3 heads with condition <= ``max_condition``.
+    covariance : ndarray, shape (n, 3, 3)
+        Predicted covariance of the fused velocity (each of the real and the imaginary part), NaN if not covered.
+    sigma_mm_s : ndarray, shape (n,)
+        ``sqrt(trace(covariance) / 3)``: predicted 1-sigma per component.
+    coverage : float
+        Share of the points covered.
+    condition_median, condition_max : float
+        Over the covered points (NaN when none is).
+    structure_bounds : ndarray, shape (2, 3)
+    max_incidence_deg : float
+    diagnostics : dict
+        Candidates, evaluations, starts, engine, seconds.
+    """
+
+    heads: list
+    points: np.ndarray
+    seen: np.ndarray
+    incidence_deg: np.ndarray
+    condition: np.ndarray
+    covered: np.ndarray
+    covariance: np.ndarray
+    sigma_mm_s: np.ndarray
+    coverage: float
+    condition_median: float
+    condition_max: float
+    structure_bounds: np.ndarray
+    max_incidence_deg: float
+    objective: str = OBJECTIVE
+    diagnostics: dict = field(default_factory=dict)
+
+    @property
+    def poses(self) -> list:
+        """The planned poses, in head order (what :meth:`SimulatedRig.with_heads` takes)."""
+        return [h.pose for h in self.heads]
+
+    @property
+    def sigma_median(self) -> float:
+        s = self.sigma_mm_s[self.covered]
+        return float(np.median(s)) if len(s) else math.nan
+
+    def describe(self) -> list:
+        """One plain-words line per head: where it stands relative to the structure's bounding box."""
+        return [f"{h.label}: {describe_position(h.position_mm, self.structure_bounds)}" for h in self.heads]
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (``sldv plan --format json``)."""
+        def num(x):
+            return None if not np.isfinite(x) else float(x)
+
+        return {
+            "heads": [{"label": h.label, "position_mm": h.position_mm.tolist(), "aim_mm": h.aim_mm.tolist(),
+                       "existing": h.existing, "targets": list(h.targets),
+                       "input_range": h.input_range.tolist(), "points_seen": h.n_points_seen,
+                       "pose_std": None if h.pose_std is None else h.pose_std.tolist(),
+                       "quaternion_xyzw": h.pose.rotation.as_quat().tolist(),
+                       "where": describe_position(h.position_mm, self.structure_bounds)} for h in self.heads],
+            "coverage": float(self.coverage),
+            "points_covered": int(self.covered.sum()),
+            "points": int(len(self.points)),
+            "condition_median": num(self.condition_median),
+            "condition_max": num(self.condition_max),
+            "sigma_median_mm_s": num(self.sigma_median),
+            "sigma_max_mm_s": num(np.nanmax(self.sigma_mm_s)) if self.covered.any() else None,
+            "max_incidence_deg": self.max_incidence_deg,
+            "objective": self.objective,
+            "per_point": {"heads_seen": self.seen.sum(axis=1).tolist(),
+                          "condition": [num(c) for c in self.condition],
+                          "sigma_mm_s": [num(s) for s in self.sigma_mm_s]},
+            "diagnostics": {k: (float(x) if isinstance(x, (float, np.floating)) else x)
+                            for k, x in self.diagnostics.items()},
+        }
+
+    def summary(self) -> str:
+        """A table of the heads, the coverage and conditioning, and where to put each tripod."""
+        lines = [f"placement plan: {len(self.heads)} heads, {int(self.covered.sum())}/{len(self.points)} points "
+                 f"covered ({100 * self.coverage:.1f} %), condition median {self.condition_median:.3f}, "
+                 f"worst {self.condition_max:.3f}; predicted fused 1-sigma median {self.sigma_median:.4g} mm/s",
+                 f"{'head':<5} {'x mm':>9} {'y mm':>9} {'z mm':>9} {'standoff':>9} {'points':>7} {'targets':>7} "
+                 f"{'inputs X':>17} {'inputs Y':>17}"]
+        for h in self.heads:
+            r = h.input_range
+            lines.append(f"{h.label + ('*' if h.existing else ''):<5} {h.position_mm[0]:9.1f} {h.position_mm[1]:9.1f} "
+                         f"{h.position_mm[2]:9.1f} {np.linalg.norm(h.position_mm - h.aim_mm):9.1f} "
+                         f"{h.n_points_seen:7d} {len(h.targets):7d} "
+                         f"{f'[{r[0, 0]:.2f}, {r[0, 1]:.2f}]':>17} {f'[{r[1, 0]:.2f}, {r[1, 1]:.2f}]':>17}")
+        if any(h.existing for h in self.heads):
+            lines.append("(* fixed placement given to the planner)")
+        lines += self.describe()
+        lost = np.flatnonzero(~self.covered)
+        if len(lost):
+            lines.append(f"not covered: {len(lost)} points (first: {', '.join(str(i) for i in lost[:8])})")
+        d = self.diagnostics
+        if d:
+            lines.append(f"search: {d.get('candidates', 0)} candidate positions ({d.get('feasible', 0)} usable), "
+                         f"{d.get('evaluated', 0)} head evaluations, {d.get('seconds', 0.0):.2f} s, "
+                         f"ray casting {d.get('engine', '?')}")
+        return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------- plain words
+def describe_position(position, bounds) -> str:
+    """Where a position is, in words, relative to a bounding box (z up; "left" as seen from the position).
+
+    Examples
+    --------
+    >>> describe_position([150.0, 1400.0, 900.0], [[0, 0, -5.0], [300, 200, 0]])
+    '1.2 m in front of the +Y face, 0.9 m above the top, in line with the centre'
+    >>> describe_position([-800.0, 300.0, -20.0], [[0, 0, -50.0], [300, 200, 0]])
+    '0.8 m in front of the -X face, at mid height, 0.2 m left of centre'
+    """
+    p = v.as_array(position, "position")
+    b = v.as_array(bounds, "bounds")
+    lo, hi = b[0], b[1]
+    c = 0.5 * (lo + hi)
+    half = np.maximum(0.5 * (hi - lo), 1e-9)
+    d = p - c
+    axis = int(np.argmax(np.abs(d[:2]) / half[:2]))
+    sign = 1.0 if d[axis] >= 0 else -1.0
+    face = f"{'+' if sign > 0 else '-'}{'XY'[axis]}"
+    dist = abs(d[axis]) - half[axis]
+    where = [f"{dist / 1000:.1f} m in front of the {face} face" if dist > 0 else f"over the {face} half"]
+    if p[2] > hi[2]:
+        where.append(f"{(p[2] - hi[2]) / 1000:.1f} m above the top")
+    elif p[2] < lo[2]:
+        where.append(f"{(lo[2] - p[2]) / 1000:.1f} m below the bottom")
+    else:
+        where.append("at mid height")
+    normal = np.zeros(3)
+    normal[axis] = sign
+    right = np.cross(-normal, [0.0, 0.0, 1.0])  # looking back at the structure, z up
+    off = float(d @ right)
+    other = 1 - axis
+    if abs(off) < max(0.1 * half[other], 50.0):
+        where.append("in line with the centre")
+    else:
+        where.append(f"{abs(off) / 1000:.1f} m {'right' if off > 0 else 'left'} of centre")
+    return ", ".join(where)
+
+
+# ---------------------------------------------------------------------------- inputs
+def _mesh_of(geometry_or_mesh):
+    if geometry_or_mesh is None:
+        return None
+    if isinstance(geometry_or_mesh, TriangleMesh):
+        return check_mesh(geometry_or_mesh)
+    if hasattr(geometry_or_mesh, "mesh") and hasattr(geometry_or_mesh, "nodes"):
+        m = geometry_or_mesh.mesh
+        return None if m is None else check_mesh(m)
+    raise InputError(f"geometry_or_mesh must be a TriangleMesh, a Geometry or None; got "
+                     f"{type(geometry_or_mesh).__name__}")
+
+
+def _rooms(room, default) -> np.ndarray:
+    if room is None:
+        return default[None]
+    r = v.as_array(room, "room")
+    if r.shape == (6,):
+        r = r.reshape(2, 3)
+    if r.ndim == 2 and r.shape == (2, 3):
+        r = r[None]
+    elif r.ndim == 2 and r.shape[1] == 6:
+        r = r.reshape(-1, 2, 3)
+    if r.ndim != 3 or r.shape[1:] != (2, 3) or len(r) == 0:
+        raise InputError(f"room must be a box [[x0, y0, z0], [x1, y1, z1]] or a list of boxes; got shape {r.shape}")
+    bad = np.flatnonzero(np.any(r[:, 1] < r[:, 0], axis=1))
+    if len(bad):
+        raise InputError(f"room box {int(bad[0])} has a max corner below its min corner: {r[bad[0]].tolist()}")
+    return r
+
+
+def _targets(targets):
+    if targets is None:
+        return None, None
+    pts = getattr(targets, "points", targets)
+    p = v.as_points(pts, "targets")
+    names = [str(n) for n in getattr(targets, "names", [f"T{k + 1}" for k in range(len(p))])]
+    if len(names) != len(p):
+        raise InputError(f"targets have {len(names)} names for {len(p)} points")
+    return p, names
+
+
+def _existing(existing) -> tuple[list, list]:
+    poses, labels = [], []
+    for k, item in enumerate(existing or ()):
+        pose = getattr(item, "pose", item) if not isinstance(item, Pose) else item
+        if pose is None:
+            pose = getattr(item, "true_pose", None)
+        if pose is None or not hasattr(pose, "rotation") or not hasattr(pose, "translation"):
+            raise InputError(f"existing[{k}] must be a Pose, a PoseResult or a Placement with a pose; "
+                             f"got {type(item).__name__}")
+        cov = getattr(pose, "covariance", None)
+        poses.append(Pose(pose.rotation, np.asarray(pose.translation, float), cov))
+        labels.append(str(getattr(item, "placement_id", f"E{k + 1}")))
+    return poses, labels
+
+
+# ---------------------------------------------------------------------------- the planner
+def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3, room=None,
+                    standoff_mm=(1000.0, 3000.0), max_incidence_deg: float = 70.0, scanner: Scanner | None = None,
+                    existing=(), targets=None, ldv_sigma: float = 0.2, input_sigma: float = 2e-3, seed: int = 0,
+                    progress=None, options: PlanOptions | None = None) -> PlacementPlan:
+    """Plan head placements: coverage first, then the predicted uncertainty of the fused velocity.
+
+    Parameters
+    ----------
+    geometry_or_mesh : TriangleMesh, Geometry or None
+        The structure; its mesh hides points (ray casting, VTK when installed).
+        A Geometry without a mesh, or None, hides nothing.
+    points : array_like, shape (n, 3)
+        Measurement points, structure frame, mm (on the mesh).
+    normals : array_like, shape (n, 3), optional
+        Surface normals; default the normal of the nearest triangle. Without
+        normals and mesh there is no incidence limit.
+    n_heads : int
+        Placements in the plan (>= 3), fixed ones included.
+    room : array_like, shape (2, 3) or (r, 2, 3), optional
+        Axis-aligned box(es) ``[[x0, y0, z0], [x1, y1, z1]]`` (mm) where a
+        head may stand. Default: within the largest standoff of the points'
+        centre, no lower than the structure's bottom.
+    standoff_mm : (float, float)
+        Allowed distance from a head to the points' centre, mm.
+    max_incidence_deg : float
+        Incidence limit (angle between beam and surface normal), a constraint.
+    scanner : Scanner, optional
+        Default the chen-zhu-2016 preset.
+    existing : sequence of Pose, PoseResult or Placement
+        Placements already fixed; the planner adds ``n_heads - len(existing)``.
+    targets : array_like (m, 3), TargetSet or TargetPoints, optional
+        Registration targets: a planned head must see >= 4 of them; its
+        predicted pose covariance is the Cramer-Rao bound of the ml estimate
+        from those it sees, with ``input_sigma``.
+    ldv_sigma : float
+        LDV noise, mm/s (each of the real and imaginary parts).
+    input_sigma : float
+        Registration input noise, in the scanner's input unit.
+    seed : int
+        Seeds the random starts and candidate subsets: the plan is deterministic.
+    progress : callable, optional
+        Called with one line of text per stage.
+    options : PlanOptions, optional
+
+    Returns
+    -------
+    PlacementPlan
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sldv_core.sim import plate_mesh
+    >>> mesh = plate_mesh(nx=4, ny=2, clamp_mm=None)
+    >>> pts = [[x, y, 0.0] for x in (60.0, 150.0, 240.0) for y in (50.0, 150.0)]
+    >>> plan = plan_placements(mesh, pts, room=[[-2000, -2000, 500], [2300, 2200, 2500]],
+    ...                        options=PlanOptions(n_directions=120, max_candidates=120, n_starts=2))
+    >>> len(plan.heads), plan.coverage, bool(plan.condition_median < 1.25)
+    (3, 1.0, True)
+    """
+    t0 = time.perf_counter()
+    opt = options or PlanOptions()
+    if not isinstance(opt, PlanOptions):
+        raise InputError(f"options must be a PlanOptions; got {type(opt).__name__}")
+    say = progress or (lambda text: None)
+    sc = scanner if scanner is not None else Scanner.from_preset("chen-zhu-2016")
+    if not isinstance(sc, Scanner):
+        raise InputError(f"scanner must be a Scanner; got {type(sc).__name__}")
+    if isinstance(n_heads, bool) or int(n_heads) != n_heads:
+        raise InputError(f"n_heads must be an integer; got {n_heads!r}")
+    n_heads = int(n_heads)
+    if n_heads < 3:
+        raise InputError(f"n_heads must be at least 3 (fusion needs three lines of sight per point); got {n_heads}")
+    mesh = _mesh_of(geometry_or_mesh)
+    pts = v.as_points(points, "points")
+    if len(pts) == 0:
+        raise InputError("points is empty: nothing to plan for")
+    max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
+    if max_inc >= 90:
+        raise InputError(f"max_incidence_deg must be below 90; got {max_inc:g}")
+    ldv = v.positive(ldv_sigma, "ldv_sigma")
+    isig = v.positive(input_sigma, "input_sigma")
+    engine = ray_engine(opt.engine) if mesh is not None else "none"
+    s = v.as_array(standoff_mm, "standoff_mm")
+    if s.shape != (2,) or not 0 < s[0] <= s[1]:
+        raise InputError(f"standoff_mm must be (min, max) with 0 < min <= max, mm; got {np.asarray(s).tolist()}")
+    centre = pts.mean(axis=0)
+    radius = float(np.linalg.norm(pts - centre, axis=1).max())
+    hfov = ps.half_field_of_view_deg(sc)
+    need = radius / math.tan(math.radians(hfov)) if hfov > 0 else math.inf
+    if s[1] < need:
+        raise InputOutOfRangeError(
+            f"standoff_mm ({s[0]:g}, {s[1]:g}) is outside the scanner's range: the points reach {radius:.0f} mm "
+            f"from their centre, beyond the scanner's +-{hfov:.1f} deg field of view from {s[1]:g} mm; the "
+            f"standoff must reach at least {need:.0f} mm")
+    if mesh is not None:
+        tol = opt.on_mesh_tolerance_mm
+        tol = 5e-3 * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) if tol is None else float(tol)
+        faces, dist = closest_face(mesh, pts, engine=engine)
+        far = np.flatnonzero(dist > tol)
+        if len(far):
+            i = int(far[np.argmax(dist[far])])
+            raise InputError(f"points not on the mesh: {len(far)} of {len(pts)} are farther than {tol:.3g} mm from "
+                             f"it (worst: point {i} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)")
+        nrm = mesh.face_normals()[faces] if normals is None else None
+    else:
+        nrm = None
+    if normals is not None:
+        nrm = v.as_points(normals, "normals")
+        if len(nrm) != len(pts):
+            raise InputError(f"normals has {len(nrm)} rows for {len(pts)} points")
+        length = np.linalg.norm(nrm, axis=1)
+        if np.any(length == 0):
+            raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
+        nrm = nrm / length[:, None]
+    t_pts, t_names = _targets(targets)
+    fixed_poses, fixed_labels = _existing(existing)
+    n_new = n_heads - len(fixed_poses)
+    if n_new < 0:
+        raise InputError(f"n_heads is {n_heads} but {len(fixed_poses)} placements are already fixed")
+    bounds = mesh.bounds() if mesh is not None else np.stack([pts.min(axis=0), pts.max(axis=0)])
+    default_room = np.array([[centre[0] - s[1], centre[1] - s[1], bounds[0, 2]],
+                             [centre[0] + s[1], centre[1] + s[1], centre[2] + s[1]]])
+    rooms = _rooms(room, default_room)
+    ctx = ps.Context(scanner=sc, mesh=mesh, points=pts, normals=nrm, max_incidence_deg=max_inc,
+                     max_condition=v.positive(opt.max_condition, "max_condition"), targets=t_pts,
+                     input_sigma=isig, ldv_sigma=ldv, velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s,
+                                                                                      "velocity_rms_mm_s"),
+                     tolerance_mm=opt.tolerance_mm, engine=engine if mesh is not None else "auto")
+    rng = np.random.default_rng(v.seed(seed))
+    _, u0 = sc.rays(np.zeros((1, 2)))
+    fixed_aims = np.array([p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation)
+                           for p in fixed_poses]).reshape(-1, 3)
+    fixed_covs = [p.covariance for p in fixed_poses]
+    fixed = ps.views_for_poses(ctx, fixed_poses, fixed_aims, fixed_covs)
+    diag = {"candidates": 0, "feasible": 0, "starts": 0, "engine": engine, "search_points": len(pts)}
+    chosen_views = []
+    if n_new:
+        # The search runs on a spread subset of many points (the visibility tests dominate its time).
+        sub = ps.spread_subset(pts, nrm, int(opt.max_search_points), bounds)
+        sctx = ctx if sub is None else dataclasses.replace(ctx, points=pts[sub],
+                                                           normals=None if nrm is None else nrm[sub])
+        diag["search_points"] = len(sctx.points)
+        sfixed = fixed if sub is None else ps.views_for_poses(sctx, fixed_poses, fixed_aims, fixed_covs)
+        fixed_mom = ps.Moments.of(sctx, sfixed, range(len(fixed_poses)))
+        say(f"candidates: sampling positions in {len(rooms)} room box(es), standoff {s[0]:g}-{s[1]:g} mm")
+        cand = ps.candidates(centre, (float(s[0]), float(s[1])), rooms, bounds, n_directions=opt.n_directions,
+                             n_radii=opt.n_radii, n_grid=opt.n_grid, max_candidates=opt.max_candidates, rng=rng)
+        diag["candidates"] = len(cand)
+        if len(cand) == 0:
+            raise InputError(f"the room cannot see the points: no position in it lies {s[0]:g}-{s[1]:g} mm from the "
+                             f"points' centre {centre.round(1).tolist()} (outside the structure)")
+        say(f"visibility: {len(cand)} candidate positions x {len(sctx.points)} points ({engine})")
+        views = ps.views_at(sctx, cand, np.broadcast_to(centre, cand.shape))
+        pool = np.flatnonzero(ps.feasible(sctx, views))
+        diag["feasible"] = len(pool)
+        if len(pool) == 0:
+            extra = " and at least 4 registration targets" if t_pts is not None else ""
+            raise InputError(f"the room cannot see the points: none of {len(cand)} allowed positions sees any of the "
+                             f"{len(sctx.points)} points{extra} (inside the scanner's limits, unhidden, within "
+                             f"{max_inc:g} deg incidence)")
+        if len(pool) < n_new:
+            raise InputError(f"only {len(pool)} usable positions in the room for {n_new} new heads")
+        fixed_dirs = [(p.translation - centre) / np.linalg.norm(p.translation - centre) for p in fixed_poses]
+        starts = [ps.spread_start(views, pool, centre, n_new, fixed_dirs)]
+        for _ in range(max(opt.n_starts - 1, 0)):
+            starts.append([int(j) for j in rng.choice(pool, n_new, replace=False)])
+        diag["starts"] = len(starts)
+        say(f"search: exchange over {len(pool)} usable positions from {len(starts)} starts")
+        best, best_score = None, None
+        for st in starts:
+            sel, _ = ps.exchange(sctx, views, fixed_mom, st, pool, key="seen")
+            sel, sc_ = ps.exchange(sctx, views, fixed_mom, sel, pool, key="sigma")
+            if best is None or ps.better(sc_, best_score):
+                best, best_score = sel, sc_
+        chosen_views = [views.take([j]) for j in best]
+        say("refinement: local pattern search on each new position")
+        standoff = (float(s[0]), float(s[1]))
+        step = 0.25 * (s[0] + s[1]) * math.sqrt(4 * math.pi / max(opt.n_directions, 1))
+        chosen_views = ps.refine(sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step,
+                                 opt.refine_halvings)
+        if sub is not None:
+            say(f"refinement on all {len(pts)} points")
+            chosen_views = [ps.views_for_poses(ctx, vw.poses, vw.aims) for vw in chosen_views]
+            chosen_views = ps.refine(ctx, ps.Moments.of(ctx, fixed, range(len(fixed_poses))), chosen_views,
+                                     centre, standoff, rooms, bounds, step / 2 ** opt.refine_halvings, 0)
+    all_views = ps.Views.concat([fixed] + chosen_views)
+    mom = ps.Moments.of(ctx, all_views, range(len(all_views.poses)))
+    covered, cond, cov, sigma = ps.evaluate(ctx, mom)
+    cov = np.where(covered[:, None, None], cov, np.nan)
+    heads = []
+    labels = fixed_labels + [f"H{len(fixed_labels) + k + 1}" for k in range(n_new)]
+    for k, label in enumerate(labels):
+        seen_t = all_views.targets_seen[k]
+        x = np.concatenate([all_views.inputs[k][all_views.ok[k]], all_views.target_inputs[k]])
+        rng_in = np.stack([x.min(axis=0), x.max(axis=0)], axis=1) if len(x) else np.full((2, 2), np.nan)
+        pose = all_views.poses[k]
+        heads.append(HeadPlan(label=label, position_mm=pose.translation.copy(), aim_mm=all_views.aims[k].copy(),
+                              pose=Pose(pose.rotation, pose.translation, all_views.pose_cov[k]),
+                              existing=k < len(fixed_poses),
+                              targets=[t_names[i] for i in seen_t] if t_names else [], input_range=rng_in,
+                              n_points_seen=int(all_views.ok[k].sum())))
+    cc = cond[covered]
+    diag.update(evaluated=ctx.n_evaluated, seconds=time.perf_counter() - t0)
+    plan = PlacementPlan(heads=heads, points=pts, seen=all_views.ok.T.copy(),
+                         incidence_deg=all_views.incidence.T.copy(), condition=cond, covered=covered,
+                         covariance=cov, sigma_mm_s=sigma, coverage=float(covered.mean()),
+                         condition_median=float(np.median(cc)) if len(cc) else math.nan,
+                         condition_max=float(cc.max()) if len(cc) else math.nan, structure_bounds=bounds,
+                         max_incidence_deg=max_inc, diagnostics=diag)
+    say(f"done: coverage {100 * plan.coverage:.1f} %, condition median {plan.condition_median:.3f}")
+    return plan
