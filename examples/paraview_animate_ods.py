@@ -10,7 +10,7 @@ their paths.
 
 Without a campaign argument it first simulates one (the ``sldv demo`` campaign).
 
-Run: PYTHONPATH=plugin/paraview_compat:. xvfb-run -a -s "-screen 0 1920x1080x24" \
+Run: PYTHONPATH=plugin/sldv_paraview/compat:. xvfb-run -a -s "-screen 0 1920x1080x24" \
          pvbatch examples/paraview_animate_ods.py [CAMPAIGN.sldv]
 """
 
@@ -20,7 +20,7 @@ from pathlib import Path
 from paraview import simple as pv
 
 HERE = Path(__file__).resolve().parent
-pv.LoadPlugin(str(HERE.parent / "plugin" / "pvplugins" / "SLDVPlugin.py"), ns=globals())
+pv.LoadPlugin(str(HERE.parent / "plugin" / "sldv_paraview" / "plugins" / "SLDVPlugin.py"), ns=globals())
 
 N_FRAMES = 12
 out = Path.cwd()

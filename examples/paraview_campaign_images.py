@@ -12,7 +12,7 @@ Without a campaign argument it first simulates one (the ``sldv demo`` campaign).
 
 Run (Debian's ParaView 5.11 needs the getargspec fix on PYTHONPATH; rendering
 needs an X display there):
-  PYTHONPATH=plugin/paraview_compat:. xvfb-run -a -s "-screen 0 1920x1080x24" \
+  PYTHONPATH=plugin/sldv_paraview/compat:. xvfb-run -a -s "-screen 0 1920x1080x24" \
       pvbatch examples/paraview_campaign_images.py [CAMPAIGN.sldv]
 Under MPI (same images): mpirun -np 2 pvbatch examples/paraview_campaign_images.py
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 from paraview import simple as pv
 
 HERE = Path(__file__).resolve().parent
-pv.LoadPlugin(str(HERE.parent / "plugin" / "pvplugins" / "SLDVPlugin.py"), ns=globals())
+pv.LoadPlugin(str(HERE.parent / "plugin" / "sldv_paraview" / "plugins" / "SLDVPlugin.py"), ns=globals())
 from sldv_core import Campaign  # noqa: E402  (the plugin made sldv_core importable from this checkout)
 
 out = Path.cwd()

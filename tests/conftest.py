@@ -1,7 +1,13 @@
-"""Shared fixtures. Kept free of optional dependencies: Debian's python3 runs tests/sldv_core with it."""
+"""Shared fixtures. Kept free of optional dependencies: Debian's python3 runs tests/sldv_core with it.
+
+A test whose tool or package is missing (ParaView, Xvfb, Chromium, mpirun, pymodbus...) skips and
+says what to install, so ``pytest`` runs anywhere. ``./dev/test`` sets ``SLDV_TEST_STRICT=1``: then
+every skip is a failure, and a green run proves that every part ran.
+"""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -9,14 +15,32 @@ import pytest
 
 DATA = Path(__file__).parent / "data"
 
+#: The switch of ./dev/test: every skip becomes a failure.
+STRICT = os.environ.get("SLDV_TEST_STRICT", "") == "1"
 
-def pytest_addoption(parser):
-    # setup.cfg names pytest-pyvista's image cache; where that plugin is absent (Debian's python3 runs
-    # tests/sldv_core without it) the key is declared here, so pytest does not warn about it.
-    try:
-        import pytest_pyvista  # noqa: F401
-    except ImportError:
-        parser.addini("image_cache_dir", "pytest-pyvista's image cache (unused without pytest-pyvista)")
+
+def _strict_message(longrepr) -> str:
+    reason = longrepr[2] if isinstance(longrepr, tuple) and len(longrepr) == 3 else str(longrepr)
+    return f"skipped, but SLDV_TEST_STRICT=1 (./dev/test) runs every part: {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if STRICT and report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        report.longrepr = _strict_message(report.longrepr)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector):
+    # a module-level importorskip skips the whole module at collection
+    outcome = yield
+    report = outcome.get_result()
+    if STRICT and report.skipped:
+        report.outcome = "failed"
+        report.longrepr = _strict_message(report.longrepr)
 
 
 @pytest.fixture

@@ -1,7 +1,8 @@
 """Running ParaView (pvbatch, pvpython, the GUI) on the SLDV plugin, in subprocesses.
 
-ParaView is a Debian package here (``./dev/test`` installs it as root); a test that
-needs it fails, never skips, when it is missing.
+ParaView is a Debian package here (``./dev/test`` installs it as root). Without it a test
+skips and says what to install; under ``./dev/test`` (``SLDV_TEST_STRICT=1``) that skip is a
+failure, so CI proves that every part ran.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PLUGIN = ROOT / "plugin" / "pvplugins" / "SLDVPlugin.py"
-COMPAT = ROOT / "plugin" / "paraview_compat"
+PLUGIN = ROOT / "plugin" / "sldv_paraview" / "plugins" / "SLDVPlugin.py"
+COMPAT = ROOT / "plugin" / "sldv_paraview" / "compat"
 HERE = Path(__file__).parent
 XVFB_RUN = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24"]
 
@@ -26,8 +27,8 @@ XVFB_RUN = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24"]
 def require(*tools: str) -> None:
     missing = [t for t in tools if shutil.which(t) is None]
     if missing:
-        pytest.fail(f"{', '.join(missing)} required (Debian packages paraview, xvfb, openmpi-bin): "
-                    "run ./dev/test as root")
+        pytest.skip(f"{', '.join(missing)} required (Debian packages paraview, xvfb, openmpi-bin); "
+                    "./dev/test installs them as root")
 
 
 def paraview_env(**extra) -> dict:

@@ -21,7 +21,7 @@ from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkTable  # noqa: E402
 from vtkmodules.vtkFiltersSources import vtkPlaneSource  # noqa: E402
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
-PLUGIN_FILE = ROOT / "plugin" / "pvplugins" / "SLDVPlugin.py"
+PLUGIN_FILE = ROOT / "plugin" / "sldv_paraview" / "plugins" / "SLDVPlugin.py"
 
 
 @pytest.fixture(scope="module")
@@ -363,7 +363,7 @@ def test_sitecustomize_adds_getargspec_and_runs_the_one_it_hides(tmp_path):
     other = tmp_path / "other"
     other.mkdir()
     (other / "sitecustomize.py").write_text("import os\nos.environ['SLDV_CHAINED'] = 'yes'\n")
-    compat = ROOT / "plugin" / "paraview_compat"
+    compat = ROOT / "plugin" / "sldv_paraview" / "compat"
     code = ("import inspect, os\n"
             "def f(self, a, b=2, *rest): pass\n"
             "spec = inspect.getargspec(f)\n"

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.paraview
 
 def test_pose_in_pvbatch(data_dir):
     if shutil.which("pvbatch") is None or shutil.which("xvfb-run") is None:
-        pytest.fail("pvbatch and xvfb-run are required (Debian packages paraview, xvfb): run ./dev/test as root")
+        pytest.skip("pvbatch and xvfb-run are required (Debian packages paraview, xvfb); ./dev/test installs them as root")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.run(["xvfb-run", "-a", "pvbatch", str(HERE / "pose_in_pvbatch.py"), str(data_dir)],
                           capture_output=True, text=True, timeout=300, env=env)

@@ -5,7 +5,7 @@ this folder), or in pvpython/pvbatch with ``LoadPlugin(path, ns=globals())``. Th
 proxies appear in the "SLDV" filter category under the Python names
 ``SLDVCampaignReader``, ``SLDVUFFReader``, ``SLDVPose``, ``SLDVLinesOfSight`` and
 ``SLDVFusion``. Debian's ParaView 5.11 on Python 3.11 needs
-``plugin/paraview_compat`` on ``PYTHONPATH`` first (see docs/paraview-plugin.md).
+``plugin/sldv_paraview/compat`` on ``PYTHONPATH`` first (see docs/paraview-plugin.md).
 
 Each algorithm's ``RequestData`` only converts VTK data, calls ``sldv_core`` and
 converts back (the conversions are in ``sldv_vtk``). A bad input never raises into
@@ -23,15 +23,23 @@ from pathlib import Path
 
 
 def _make_importable() -> None:
-    """Find sldv_core and sldv_vtk installed, or else in the checkout this file belongs to."""
-    plugin_dir = Path(__file__).resolve().parent.parent
-    for module, folder in (("sldv_core", plugin_dir.parent), ("sldv_vtk", plugin_dir)):
+    """Find sldv_core and sldv_vtk installed, or else beside this file (a wheel) or in its checkout.
+
+    In an installed wheel this file is ``site-packages/sldv_paraview/plugins/SLDVPlugin.py``, so both
+    packages sit two folders up; in a checkout sldv_vtk is in ``plugin/`` and sldv_core one further up.
+    ParaView's own Python (Debian's python3) does not see a venv, hence the search.
+    """
+    here = Path(__file__).resolve().parent
+    for module in ("sldv_core", "sldv_vtk"):
         try:
             __import__(module)
         except ImportError:
-            # Appended, not prepended: an installed copy, if any, keeps precedence.
-            if (folder / module).is_dir() and str(folder) not in sys.path:
-                sys.path.append(str(folder))
+            for folder in (here.parents[1], here.parents[2]):
+                # Appended, not prepended: what ParaView's Python has itself (numpy, scipy) keeps precedence.
+                if (folder / module).is_dir():
+                    if str(folder) not in sys.path:
+                        sys.path.append(str(folder))
+                    break
 
 
 _make_importable()

@@ -7,7 +7,7 @@ plugin code runs. Python imports ``sitecustomize`` at start-up in pvpython, pvba
 and the GUI alike, so putting this folder first on ``PYTHONPATH`` restores the name
 before ParaView needs it::
 
-    PYTHONPATH=/path/to/sldv/plugin/paraview_compat pvpython script.py
+    PYTHONPATH=/path/to/sldv/plugin/sldv_paraview/compat pvpython script.py
 
 ParaView 5.12+ no longer uses ``getargspec``, and Pythons that still have it keep
 theirs: there this file only hands over to the next ``sitecustomize``.
