@@ -13,8 +13,13 @@ ROOT = Path(__file__).resolve().parents[1]
 class SimProcess:
     def __init__(self, *args):
         env = dict(os.environ, PYTHONPATH=str(ROOT))
-        self.proc = subprocess.Popen([sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
-                                     stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
+            stdout=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=ROOT,
+        )
         line = self.proc.stdout.readline()
         if not line.startswith("listening on "):
             self.proc.kill()

@@ -101,8 +101,7 @@ def narrow_planar_scene() -> Scene:
     ranges = (3000.0 - s @ n) / (u @ n)  # plane n . p = 3000 mm
     R = Rotation.from_euler("zyx", [-60.0, 5.0, 80.0], degrees=True)
     T = np.array([-1200.0, 3000.0, 450.0])
-    return _from_head("narrow planar (9 tg, 3x3 +-5 deg, 3 m)", sc, R, T, x, ranges, NOISE["zeng-1996"],
-                      coplanar=True)
+    return _from_head("narrow planar (9 tg, 3x3 +-5 deg, 3 m)", sc, R, T, x, ranges, NOISE["zeng-1996"], coplanar=True)
 
 
 def chen_zhu_scene() -> Scene:
@@ -116,8 +115,7 @@ def chen_zhu_scene() -> Scene:
     res = estimate_pose(sc, ts.points, ts.inputs, method="chen-zhu-2016", initial_ranges=ts.initial_ranges)
     R, T = res.rotation, res.translation
     exact, rng_ = sc.inverse(R.inv().apply(ts.points - T))
-    return Scene("chen-zhu reference object (12 tg)", sc, R, T, ts.points.copy(), exact, rng_,
-                 NOISE["chen-zhu-2016"])
+    return Scene("chen-zhu reference object (12 tg)", sc, R, T, ts.points.copy(), exact, rng_, NOISE["chen-zhu-2016"])
 
 
 def accuracy_scenes() -> list[Scene]:
@@ -125,8 +123,15 @@ def accuracy_scenes() -> list[Scene]:
 
 
 # ---------------------------------------------------------------------------------------------- random scenes
-def random_scene(rng: np.random.Generator, *, sigma_beam_deg: float = 2e-5, fov_deg=(3.0, 20.0),
-                 n_targets=(4, 30), coplanar_share: float = 0.3, max_tries: int = 200) -> Scene:
+def random_scene(
+    rng: np.random.Generator,
+    *,
+    sigma_beam_deg: float = 2e-5,
+    fov_deg=(3.0, 20.0),
+    n_targets=(4, 30),
+    coplanar_share: float = 0.3,
+    max_tries: int = 200,
+) -> Scene:
     """A random scanner, pose, field of view and target set (4-30 targets, ranges 0.3-20 m).
 
     About 30 % (``coplanar_share``) of the scenes are coplanar (a plane at a
@@ -174,8 +179,14 @@ def random_scene(rng: np.random.Generator, *, sigma_beam_deg: float = 2e-5, fov_
     x = np.concatenate(xs)[:n]
     L = np.concatenate(Ls)[:n]
     if len(x) < n:  # field too small for the limits: widen the draw (rare)
-        return random_scene(rng, sigma_beam_deg=sigma_beam_deg, fov_deg=fov_deg, n_targets=n_targets,
-                            coplanar_share=coplanar_share, max_tries=max_tries)
+        return random_scene(
+            rng,
+            sigma_beam_deg=sigma_beam_deg,
+            fov_deg=fov_deg,
+            n_targets=n_targets,
+            coplanar_share=coplanar_share,
+            max_tries=max_tries,
+        )
     R = Rotation.random(random_state=rng)
     T = rng.uniform(-5000.0, 5000.0, 3)
     sigma = sigma_beam_deg / (2.0 if preset == "chen-zhu-2016" else 1.0) / float(np.mean(gains))

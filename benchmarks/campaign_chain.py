@@ -33,8 +33,9 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
 from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
-from sldv_core.campaign import _store as store  # noqa: E402
+
 from sldv_core.campaign import Campaign  # noqa: E402
+from sldv_core.campaign import _store as store  # noqa: E402
 from sldv_core.sim import SimulatedRig  # noqa: E402
 
 ENV = dict(os.environ, PYTHONPATH=str(REPO))
@@ -77,16 +78,21 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     print(f"100 000-point chain: {n} points x 3 placements x 1 line (target: all four steps < 10 s)")
 
     def create():
-        c = Campaign.create(path, overwrite=True, point_ids=ids, points=pts, normals=np.tile([0, 0, 1.0], (n, 1)),
-                            meta={"ldv_sigma_mm_s": 0.2})
+        c = Campaign.create(
+            path,
+            overwrite=True,
+            point_ids=ids,
+            points=pts,
+            normals=np.tile([0, 0, 1.0], (n, 1)),
+            meta={"ldv_sigma_mm_s": 0.2},
+        )
         c.close()
 
     def append():
         with Campaign.open(path) as c:
             for j, h in enumerate(rig.heads):
                 pid = c.add_placement(rig.scanner, pose=Pose(h.rotation, h.translation, cov6))
-                c.append_measurements(pid, ids, values[:, j:j + 1], frequency_hz=[rig.frequency_hz],
-                                      inputs=inputs[j])
+                c.append_measurements(pid, ids, values[:, j : j + 1], frequency_hz=[rig.frequency_hz], inputs=inputs[j])
 
     def fuse():
         with Campaign.open(path) as c:
@@ -113,19 +119,33 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     with Campaign.open(path, readonly=True) as c:
         b_stream, _ = _timed(lambda: [b.values.shape for b in c.iter_stack()])
     raw = folder / "raw.csv"
-    numbers = np.concatenate([np.repeat(pts, 1, axis=0), res.velocity[:, :, 0].real, res.velocity[:, :, 0].imag,
-                              np.sqrt(np.einsum("pii->pi", res.covariance))], axis=1).tolist()
+    numbers = np.concatenate(
+        [
+            np.repeat(pts, 1, axis=0),
+            res.velocity[:, :, 0].real,
+            res.velocity[:, :, 0].imag,
+            np.sqrt(np.einsum("pii->pi", res.covariance)),
+        ],
+        axis=1,
+    ).tolist()
     b_write = _timed(lambda: raw.write_text("\n".join(",".join("%.17g" % x for x in r) for r in numbers)))[0]
     _row("create the campaign (100 000 points, normals)", t_create)
     _row("3 bulk appends (one transaction each)", t_append, b_insert, "(bound: SQLite inserting the same rows)")
-    _row("fuse_campaign(store=True): stream, fuse, write back", t_fuse, b_stream + b_solve,
-         f"(bound: iter_stack alone {b_stream:.3f} s + batched solve {b_solve:.3f} s)")
-    _row("export the stored ODS to CSV", t_export, b_write,
-         f"(bound: formatting and writing the same numbers, {len(text) / 1e6:.0f} MB)")
+    _row(
+        "fuse_campaign(store=True): stream, fuse, write back",
+        t_fuse,
+        b_stream + b_solve,
+        f"(bound: iter_stack alone {b_stream:.3f} s + batched solve {b_solve:.3f} s)",
+    )
+    _row(
+        "export the stored ODS to CSV",
+        t_export,
+        b_write,
+        f"(bound: formatting and writing the same numbers, {len(text) / 1e6:.0f} MB)",
+    )
     total = t_create + t_append + t_fuse + t_export
-    _row("total: create + bulk append + fuse + export (target < 10 s)", total,
-         b_insert + b_stream + b_solve + b_write)
-    print(f"  fused {int(ok.sum())} of {n}; rms error vs truth {np.sqrt((err ** 2).mean()):.3f} mm/s", flush=True)
+    _row("total: create + bulk append + fuse + export (target < 10 s)", total, b_insert + b_stream + b_solve + b_write)
+    print(f"  fused {int(ok.sum())} of {n}; rms error vs truth {np.sqrt((err**2).mean()):.3f} mm/s", flush=True)
 
 
 _MAKE_BIG = """
@@ -196,8 +216,12 @@ def _settled() -> None:
 def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float, float, float]:
     """Lower bounds of one fusion, same run: a raw SELECT of the input, a batched solve, SQLite inserting the result."""
     conn = sqlite3.connect(path)
-    t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
-                                                                  "SELECT data FROM measurement_chunks")))
+    t_raw, _ = _timed(
+        lambda: sum(
+            len(r[0])
+            for r in conn.execute("SELECT head FROM measurements UNION ALL SELECT data FROM measurement_chunks")
+        )
+    )
     conn.close()
     rng = np.random.default_rng(5)
     est, y = rng.standard_normal((n, 3, 3)), rng.standard_normal((n, 3, 2 * 256))
@@ -233,25 +257,34 @@ def _bounds(folder: Path, path: Path, n: int, lines: int) -> tuple[float, float,
 
 def _run(mode: str, path: Path, block: int) -> list:
     _settled()
-    p = subprocess.run([sys.executable, "-c", _FUSE, mode, str(path), str(block)], check=True, env=ENV,
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-c", _FUSE, mode, str(path), str(block)], check=True, env=ENV, capture_output=True, text=True
+    )
     return [float(x) for x in p.stdout.split()]
 
 
 def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
     path = folder / "big.sldv"
-    print(f"big fusion: {n} points x 3 placements x {lines} lines (targets: < 5 s, peak RSS < 500 MB); "
-          f"median of {REPEATS} fresh processes each", flush=True)
+    print(
+        f"big fusion: {n} points x 3 placements x {lines} lines (targets: < 5 s, peak RSS < 500 MB); "
+        f"median of {REPEATS} fresh processes each",
+        flush=True,
+    )
     if not path.exists():
-        t_make, _ = _timed(lambda: subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines),
-                                                   str(REPO)], check=True, env=ENV))
+        t_make, _ = _timed(
+            lambda: subprocess.run(
+                [sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines), str(REPO)], check=True, env=ENV
+            )
+        )
         _row("create it (30 bulk appends; not a target)", t_make, note=f"file {path.stat().st_size / 2**20:.0f} MB")
     t_raw, t_solve, t_insert, t_first = _bounds(folder, path, n, lines)
     bound = t_raw + t_solve + t_insert
-    print(f"  lower bound {bound:.3f} s = raw SELECT of the input {t_raw:.3f} s + batched solve {t_solve:.3f} s "
-          f"+ SQLite inserting the result's {n * 3 * lines * 16 / 1e6:.0f} MB in one transaction {t_insert:.3f} s "
-          f"(median of {REPEATS}; the first, into pages not used before, {t_first:.3f} s)",
-          flush=True)
+    print(
+        f"  lower bound {bound:.3f} s = raw SELECT of the input {t_raw:.3f} s + batched solve {t_solve:.3f} s "
+        f"+ SQLite inserting the result's {n * 3 * lines * 16 / 1e6:.0f} MB in one transaction {t_insert:.3f} s "
+        f"(median of {REPEATS}; the first, into pages not used before, {t_first:.3f} s)",
+        flush=True,
+    )
     for block in (256, 128):
         streams = [_run("stream", path, block) for _ in range(REPEATS)]
         # The first fusion of a file writes into new pages; each later one replaces the stored result
@@ -259,19 +292,26 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
         fuses = [_run("fuse", path, block) for _ in range(REPEATS)]
         t_s, rss_s = _median([r[0] for r in streams]), _median([r[2] for r in streams])
         t_f, rss_f = _median([r[0] for r in fuses]), max(r[2] for r in fuses)
-        _row(f"sldv fuse's fuse_campaign, {block} lines per block", t_f, bound,
-             f"(runs {', '.join(f'{r[0]:.2f}' for r in fuses)} s; streaming alone {t_s:.3f} s)")
-        print(f"  {'  its peak RSS (target < 500 MB)':<58s} {rss_f:7.0f} MB   lower bound {rss_s:5.0f} MB "
-              f"(streaming alone; {fuses[0][1]:.0f} MB after imports); {int(fuses[0][3])} points fused", flush=True)
+        _row(
+            f"sldv fuse's fuse_campaign, {block} lines per block",
+            t_f,
+            bound,
+            f"(runs {', '.join(f'{r[0]:.2f}' for r in fuses)} s; streaming alone {t_s:.3f} s)",
+        )
+        print(
+            f"  {'  its peak RSS (target < 500 MB)':<58s} {rss_f:7.0f} MB   lower bound {rss_s:5.0f} MB "
+            f"(streaming alone; {fuses[0][1]:.0f} MB after imports); {int(fuses[0][3])} points fused",
+            flush=True,
+        )
 
 
 def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:
+    from scipy.spatial.transform import Rotation
+
     import sldv_core.geometry._visibility as vis
     from sldv_core import aim
     from sldv_core.geometry import TriangleMesh
-    from sldv_core.pose import Scanner
-    from scipy.spatial.transform import Rotation
-    from sldv_core.pose import Pose
+    from sldv_core.pose import Pose, Scanner
 
     if vis.ray_engine() != "vtk":
         print("aim: VTK is not installed; the locator benchmark needs it")
@@ -301,8 +341,12 @@ def bench_aim(n_side: int = 708, n_points: int = 1000) -> None:
     assert np.array_equal(r1.visible, r2.visible) and np.array_equal(r1.visible, r3.visible)
     _row("aim, first call (normals from the mesh + visibility)", t_first)
     _row("aim, second call on the same mesh (cached locator)", t_second)
-    _row(f"aim on a new mesh object: {len(built)} locator build(s)", t_third, t_second,
-         "(bound: the cached call; the difference is one build)")
+    _row(
+        f"aim on a new mesh object: {len(built)} locator build(s)",
+        t_third,
+        t_second,
+        "(bound: the cached call; the difference is one build)",
+    )
 
 
 def main(argv=None) -> None:

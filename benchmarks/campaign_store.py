@@ -32,8 +32,9 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when imported as benchmarks.<name>
 
 from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
-from sldv_core.campaign import _store as store  # noqa: E402
+
 from sldv_core.campaign import Campaign  # noqa: E402
+from sldv_core.campaign import _store as store  # noqa: E402
 from sldv_core.pose import Scanner  # noqa: E402
 
 SCANNER = Scanner.from_preset("chen-zhu-2016")
@@ -56,8 +57,9 @@ def _timed(fn):
 def bench_points(folder: Path, n: int = 100_000) -> None:
     rng = np.random.default_rng(0)
     ids, xyz, nrm = [f"p{k}" for k in range(n)], rng.normal(size=(n, 3)), np.tile([0.0, 0.0, 1.0], (n, 1))
-    t, c = _timed(lambda: Campaign.create(folder / "points.sldv", overwrite=True, point_ids=ids, points=xyz,
-                                          normals=nrm))
+    t, c = _timed(
+        lambda: Campaign.create(folder / "points.sldv", overwrite=True, point_ids=ids, points=xyz, normals=nrm)
+    )
     c.close()
     t_open, c = _timed(lambda: Campaign.open(folder / "points.sldv"))
     c.close()
@@ -146,21 +148,31 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600, *, reuse: bool =
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", _MAKE_BIG, str(path), str(n), str(lines)], check=True, env=env)
         t_make = time.perf_counter() - t0
-        _row(f"{n} points x 3 x {lines} lines: create (30 bulk appends)", t_make,
-             note=f"file {path.stat().st_size / 2**20:.0f} MB")
+        _row(
+            f"{n} points x 3 x {lines} lines: create (30 bulk appends)",
+            t_make,
+            note=f"file {path.stat().st_size / 2**20:.0f} MB",
+        )
     conn = sqlite3.connect(path)
-    t_raw, _ = _timed(lambda: sum(len(r[0]) for r in conn.execute("SELECT head FROM measurements UNION ALL "
-                                                                  "SELECT data FROM measurement_chunks")))
+    t_raw, _ = _timed(
+        lambda: sum(
+            len(r[0])
+            for r in conn.execute("SELECT head FROM measurements UNION ALL SELECT data FROM measurement_chunks")
+        )
+    )
     conn.close()
     for block in (256, 128):
-        out = subprocess.run([sys.executable, "-c", _STREAM, str(path), str(block)], check=True, env=env,
-                             capture_output=True, text=True).stdout.split()
+        out = subprocess.run(
+            [sys.executable, "-c", _STREAM, str(path), str(block)], check=True, env=env, capture_output=True, text=True
+        ).stdout.split()
         t_open, c_open, t_stream, c_stream, before, peak, hwm = (float(x) for x in out[:7])
         _row("open it (fresh process)", (t_open, c_open))
         _row(f"stream iter_stack, {block} lines per block", (t_stream, c_stream), t_raw, "(bound: raw SELECT)")
-        print(f"  {'peak RSS of that process (target < 500 MB)':<56s} {hwm:7.0f} MB   (VmHWM; getrusage "
-              f"ru_maxrss {peak:.0f} MB, {before:.0f} MB after open; one block of values: "
-              f"{n * 3 * block * 16 / 2**20:.0f} MB)")
+        print(
+            f"  {'peak RSS of that process (target < 500 MB)':<56s} {hwm:7.0f} MB   (VmHWM; getrusage "
+            f"ru_maxrss {peak:.0f} MB, {before:.0f} MB after open; one block of values: "
+            f"{n * 3 * block * 16 / 2**20:.0f} MB)"
+        )
 
 
 def main(argv=None) -> None:
@@ -170,8 +182,7 @@ def main(argv=None) -> None:
     ap.add_argument("--reuse", action="store_true", help="with --dir: reuse a big file made by an earlier run")
     args = ap.parse_args(argv)
     with bench_folder(args.dir, "sldv-bench-") as folder:
-        print(f"campaign store (format {store.FORMAT_VERSION}, {store.CHUNK_LINES} lines per chunk), "
-              f"files in {folder}")
+        print(f"campaign store (format {store.FORMAT_VERSION}, {store.CHUNK_LINES} lines per chunk), files in {folder}")
         if not args.only_big:
             bench_points(folder)
             bench_one_line(folder)

@@ -36,18 +36,26 @@ def main() -> None:
     for k in range(args.repeat):
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-c", RUNNER, "--out", out, "--points", str(args.points)],
-                                  capture_output=True, text=True, cwd=REPO)
+            proc = subprocess.run(
+                [sys.executable, "-c", RUNNER, "--out", out, "--points", str(args.points)],
+                capture_output=True,
+                text=True,
+                cwd=REPO,
+            )
             wall = time.perf_counter() - t0
             if proc.returncode:
                 sys.exit(f"sldv demo failed:\n{proc.stderr}")
             inner = re.search(r"wall time: ([0-9.]+) s", proc.stdout).group(1)
             n = re.search(r"\((\d+) measurements\)", proc.stdout).group(1)
         walls.append(wall)
-        print(f"run {k + 1}: sldv demo --points {args.points}: {wall:.2f} s wall "
-              f"(pipeline {inner} s, {n} measurements appended)")
-    print(f"sldv demo wall time: best {min(walls):.2f} s, median {sorted(walls)[len(walls) // 2]:.2f} s "
-          f"over {len(walls)} runs (target: under 60 s)")
+        print(
+            f"run {k + 1}: sldv demo --points {args.points}: {wall:.2f} s wall "
+            f"(pipeline {inner} s, {n} measurements appended)"
+        )
+    print(
+        f"sldv demo wall time: best {min(walls):.2f} s, median {sorted(walls)[len(walls) // 2]:.2f} s "
+        f"over {len(walls)} runs (target: under 60 s)"
+    )
 
 
 if __name__ == "__main__":

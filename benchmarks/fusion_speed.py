@@ -68,10 +68,11 @@ def single_line() -> None:
     def solve():
         return np.linalg.solve(e, y[:, :, None])
 
-    for label, fn in (("fuse(e, v_los)", lambda: fuse(e, y)),
-                      ("fuse(e, v_los, v_sigma=0.1)", lambda: fuse(e, y, v_sigma=0.1)),
-                      ("fuse(..., v_sigma, e_cov): with pose covariance",
-                       lambda: fuse(e, y, v_sigma=0.1, e_cov=e_cov))):
+    for label, fn in (
+        ("fuse(e, v_los)", lambda: fuse(e, y)),
+        ("fuse(e, v_los, v_sigma=0.1)", lambda: fuse(e, y, v_sigma=0.1)),
+        ("fuse(..., v_sigma, e_cov): with pose covariance", lambda: fuse(e, y, v_sigma=0.1, e_cov=e_cov)),
+    ):
         t, bound = _paired(fn, solve)
         _row(label, t, bound, "(bound: batched numpy.linalg.solve)")
     _row("batched SVD of E (what the condition cost before)", _best(lambda: np.linalg.svd(e, compute_uv=False)))
@@ -81,13 +82,15 @@ def main() -> None:
     single_line()
     rng = np.random.default_rng(0)
     e = _setup(rng)
-    vel = (rng.standard_normal((N_POINTS, 3, N_LINES)) + 1j * rng.standard_normal((N_POINTS, 3, N_LINES)))
+    vel = rng.standard_normal((N_POINTS, 3, N_LINES)) + 1j * rng.standard_normal((N_POINTS, 3, N_LINES))
     v_los = np.einsum("phi,pil->phl", e, vel)
     del vel
     cov6 = np.diag([1e-6] * 3 + [1.0] * 3)
     e_cov = np.stack([pose_direction_covariance(cov6, e[:, k]) for k in range(N_HEADS)], axis=1)
-    print(f"fusion benchmark: {N_POINTS} points x {N_HEADS} placements x {N_LINES} lines "
-          f"(v_los {v_los.nbytes / 1e6:.0f} MB complex128)")
+    print(
+        f"fusion benchmark: {N_POINTS} points x {N_HEADS} placements x {N_LINES} lines "
+        f"(v_los {v_los.nbytes / 1e6:.0f} MB complex128)"
+    )
     a = np.ascontiguousarray(fuse(e, v_los[:, :, :1])._estimator)
     pairs = v_los.view(np.float64).reshape(N_POINTS, N_HEADS, 2 * N_LINES)  # the fastest A v: real (re, im) pairs
     bound = _best(lambda: np.matmul(a, pairs), repeat=3)
@@ -99,7 +102,7 @@ def main() -> None:
     t = _best(lambda: fuse(e, v_los), repeat=3)
     print(f"  complex, with NaN (unmeasured)  : {t:.3f} s")
     real = np.ascontiguousarray(v_los.real)
-    del v_los
+    v_los = None  # frees it (the closures above ran already)
     real[np.isnan(real)] = 0.0
     t = _best(lambda: fuse(e, real, v_sigma=0.1), repeat=3)
     print(f"  real time series, with covariance: {t:.3f} s")

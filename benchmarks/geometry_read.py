@@ -44,8 +44,16 @@ def write_unv(path: Path, kind: str, n_elements: int) -> tuple[int, int]:
             out.append("".join(f"{n:10d}" for n in q))
     else:
         i = ids
-        corners = [i[:-1, :-1, :-1], i[1:, :-1, :-1], i[1:, 1:, :-1], i[:-1, 1:, :-1],
-                   i[:-1, :-1, 1:], i[1:, :-1, 1:], i[1:, 1:, 1:], i[:-1, 1:, 1:]]
+        corners = [
+            i[:-1, :-1, :-1],
+            i[1:, :-1, :-1],
+            i[1:, 1:, :-1],
+            i[:-1, 1:, :-1],
+            i[:-1, :-1, 1:],
+            i[1:, :-1, 1:],
+            i[1:, 1:, 1:],
+            i[:-1, 1:, 1:],
+        ]
         for h in zip(*(c.ravel() for c in corners)):
             label += 1
             out.append(f"{label:10d}{115:10d}{1:10d}{1:10d}{7:10d}{8:10d}")
@@ -61,8 +69,10 @@ def main() -> None:
     args = ap.parse_args()
     import pyuff
 
-    print(f"{'mesh':<8} {'nodes':>8} {'elements':>9} {'MB':>6} {'raw read s':>11} {'pyuff nodes s':>14} "
-          f"{'read_geometry s':>16} {'triangles':>10}")
+    print(
+        f"{'mesh':<8} {'nodes':>8} {'elements':>9} {'MB':>6} {'raw read s':>11} {'pyuff nodes s':>14} "
+        f"{'read_geometry s':>16} {'triangles':>10}"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         for kind in ("quads", "bricks"):
             for n in (int(s) for s in args.sizes.split(",")):
@@ -77,8 +87,10 @@ def main() -> None:
                 t0 = time.perf_counter()
                 g = read_geometry(f)
                 total = time.perf_counter() - t0
-                print(f"{kind:<8} {n_nodes:>8} {n_el:>9} {f.stat().st_size / 1e6:>6.1f} {raw:>11.3f} "
-                      f"{nodes_t:>14.2f} {total:>16.2f} {g.n_triangles:>10}")
+                print(
+                    f"{kind:<8} {n_nodes:>8} {n_el:>9} {f.stat().st_size / 1e6:>6.1f} {raw:>11.3f} "
+                    f"{nodes_t:>14.2f} {total:>16.2f} {g.n_triangles:>10}"
+                )
 
 
 if __name__ == "__main__":

@@ -40,23 +40,31 @@ def main() -> None:
     args = ap.parse_args()
     mesh = plate_mesh(nx=125, ny=100)
     rig = SimulatedRig.default(seed=0)
-    print(f"mesh: plate 300 x 200 x 5 mm in its clamp, {mesh.n_faces} triangles; room above the plate "
-          f"{ROOM}; standoff 1000-3000 mm; incidence <= 70 deg; 7 registration targets")
-    print(f"{'points':>7} {'time s':>8} {'candidates':>10} {'evaluations':>11} {'coverage':>9} "
-          f"{'cond median':>11} {'cond worst':>10} {'demo coverage':>13} {'demo cond median':>16}")
+    print(
+        f"mesh: plate 300 x 200 x 5 mm in its clamp, {mesh.n_faces} triangles; room above the plate "
+        f"{ROOM}; standoff 1000-3000 mm; incidence <= 70 deg; 7 registration targets"
+    )
+    print(
+        f"{'points':>7} {'time s':>8} {'candidates':>10} {'evaluations':>11} {'coverage':>9} "
+        f"{'cond median':>11} {'cond worst':>10} {'demo coverage':>13} {'demo cond median':>16}"
+    )
     for n in (150, 2000):
         pts = grid(n)
         normals = np.tile([0.0, 0.0, 1.0], (n, 1))
         t = time.perf_counter()
-        plan = plan_placements(mesh, pts, normals, room=ROOM, targets=rig.targets,
-                               options=PlanOptions(engine=args.engine))
+        plan = plan_placements(
+            mesh, pts, normals, room=ROOM, targets=rig.targets, options=PlanOptions(engine=args.engine)
+        )
         wall = time.perf_counter() - t
-        demo = plan_placements(mesh, pts, normals, existing=rig.heads, targets=rig.targets,
-                               options=PlanOptions(engine=args.engine))
+        demo = plan_placements(
+            mesh, pts, normals, existing=rig.heads, targets=rig.targets, options=PlanOptions(engine=args.engine)
+        )
         d = plan.diagnostics
-        print(f"{n:7d} {wall:8.2f} {d['candidates']:10d} {d['evaluated']:11d} {plan.coverage:9.3f} "
-              f"{plan.condition_median:11.3f} {plan.condition_max:10.3f} {demo.coverage:13.3f} "
-              f"{demo.condition_median:16.3f}")
+        print(
+            f"{n:7d} {wall:8.2f} {d['candidates']:10d} {d['evaluated']:11d} {plan.coverage:9.3f} "
+            f"{plan.condition_median:11.3f} {plan.condition_max:10.3f} {demo.coverage:13.3f} "
+            f"{demo.condition_median:16.3f}"
+        )
     print(f"ray casting: {d['engine']}")
 
 

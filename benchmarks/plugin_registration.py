@@ -58,13 +58,16 @@ def main() -> None:
             (with_pose if k >= 3 else without).append(dt)
         assert reg.result is not None and len(reg) == len(targets)
         p.close()
-    print(f"mesh: {mesh.n_faces} triangles; window 1280 x 800 off-screen; {args.repeats} registrations of "
-          f"{len(targets)} clicks")
+    print(
+        f"mesh: {mesh.n_faces} triangles; window 1280 x 800 off-screen; {args.repeats} registrations of "
+        f"{len(targets)} clicks"
+    )
     print(f"{'click':<32}{'median ms':>10}{'p90 ms':>10}{'max ms':>10}{'n':>5}")
     for label, xs in (("to redrawn pose (targets 4..7)", with_pose), ("pick only (targets 1..3)", without)):
         xs = sorted(xs)
-        print(f"{label:<32}{statistics.median(xs):>10.1f}{xs[int(0.9 * (len(xs) - 1))]:>10.1f}{xs[-1]:>10.1f}"
-              f"{len(xs):>5}")
+        print(
+            f"{label:<32}{statistics.median(xs):>10.1f}{xs[int(0.9 * (len(xs) - 1))]:>10.1f}{xs[-1]:>10.1f}{len(xs):>5}"
+        )
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ import warnings
 from collections import Counter
 
 import numpy as np
-
 from _scenes import accuracy_scenes, cramer_rao, estimate_pose, pose_errors, rms_with_error, table
 
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
@@ -29,14 +28,22 @@ GROSS = 10.0  # an error above GROSS x its RMS bound counts as a gross failure
 
 def run(trials: int, seed: int) -> None:
     print(f"pose accuracy: {trials} Monte-Carlo trials per scene, seed {seed}")
-    print("noise: Gaussian on both inputs, sigma = 0.001 deg (zeng-1996 scenes) / 0.0005 V = 0.001 deg of beam "
-          "(chen-zhu scene); ml is told input_sigma")
-    print(f"reference methods get range guesses = true ranges x (1 + {RANGE_ERROR:g} N(0,1)) per target, "
-          "redrawn each trial")
-    print("ml is called with its defaults otherwise (outlier detection on): 'excl' counts trials where it "
-          "excluded a (good) target")
-    print(f"RMS over all trials that returned; 'gross' = error > {GROSS:g} x the bound; ratio = RMS / bound "
-          "(+- one standard error of the Monte-Carlo RMS)\n")
+    print(
+        "noise: Gaussian on both inputs, sigma = 0.001 deg (zeng-1996 scenes) / 0.0005 V = 0.001 deg of beam "
+        "(chen-zhu scene); ml is told input_sigma"
+    )
+    print(
+        f"reference methods get range guesses = true ranges x (1 + {RANGE_ERROR:g} N(0,1)) per target, "
+        "redrawn each trial"
+    )
+    print(
+        "ml is called with its defaults otherwise (outlier detection on): 'excl' counts trials where it "
+        "excluded a (good) target"
+    )
+    print(
+        f"RMS over all trials that returned; 'gross' = error > {GROSS:g} x the bound; ratio = RMS / bound "
+        "(+- one standard error of the Monte-Carlo RMS)\n"
+    )
     rows = []
     failures = []
     t0 = time.perf_counter()
@@ -70,18 +77,38 @@ def run(trials: int, seed: int) -> None:
             (rT, seT), (rR, seR) = rms_with_error(e[:, 0]), rms_with_error(e[:, 1])
             gross = int(np.sum((e[:, 0] > GROSS * crb_T) | (e[:, 1] > GROSS * crb_R)))
             nfail = sum(fails[m].values())
-            rows.append([
-                scene.name if m == "ml" else "", m,
-                f"{rT:.4f}", f"{np.degrees(rR) * 1e3:.3f}",
-                f"{crb_T:.4f}", f"{np.degrees(crb_R) * 1e3:.3f}",
-                f"{rT / crb_T:.3f} +- {seT / crb_T:.3f}", f"{rR / crb_R:.3f} +- {seR / crb_R:.3f}",
-                str(nfail), str(gross), str(excl) if m == "ml" else "-",
-                f"{times[m] / trials * 1e3:.1f}",
-            ])
+            rows.append(
+                [
+                    scene.name if m == "ml" else "",
+                    m,
+                    f"{rT:.4f}",
+                    f"{np.degrees(rR) * 1e3:.3f}",
+                    f"{crb_T:.4f}",
+                    f"{np.degrees(crb_R) * 1e3:.3f}",
+                    f"{rT / crb_T:.3f} +- {seT / crb_T:.3f}",
+                    f"{rR / crb_R:.3f} +- {seR / crb_R:.3f}",
+                    str(nfail),
+                    str(gross),
+                    str(excl) if m == "ml" else "-",
+                    f"{times[m] / trials * 1e3:.1f}",
+                ]
+            )
             if nfail:
                 failures.append(f"{scene.name} / {m}: " + ", ".join(f"{k} x{v}" for k, v in fails[m].items()))
-    headers = ["scene", "method", "RMS T mm", "RMS R mdeg", "CRB T mm", "CRB R mdeg", "T / bound",
-               "R / bound", "exc", "gross", "excl", "ms/solve"]
+    headers = [
+        "scene",
+        "method",
+        "RMS T mm",
+        "RMS R mdeg",
+        "CRB T mm",
+        "CRB R mdeg",
+        "T / bound",
+        "R / bound",
+        "exc",
+        "gross",
+        "excl",
+        "ms/solve",
+    ]
     print(table(headers, rows, align="llrrrrrrrrrr"))
     print("\nexceptions by kind: " + ("; ".join(failures) if failures else "none"))
     print(f"(total wall time {time.perf_counter() - t0:.0f} s)")

@@ -27,15 +27,15 @@ import time
 import warnings
 
 import numpy as np
-from scipy.spatial.transform import Rotation
-
 from _scenes import chen_zhu_scene, cramer_rao, estimate_pose, pose_errors, rms_with_error, table, wide_angle_scene
+from scipy.spatial.transform import Rotation
 
 try:
     import poselib
 except ImportError:  # pragma: no cover - depends on the environment
-    raise SystemExit("this benchmark needs PoseLib: see benchmarks/README.md (pip install poselib in a "
-                     "separate venv)") from None
+    raise SystemExit(
+        "this benchmark needs PoseLib: see benchmarks/README.md (pip install poselib in a separate venv)"
+    ) from None
 
 THRESHOLD_SIGMAS = 5.0  # RANSAC inlier threshold, in angular noise standard deviations
 
@@ -69,18 +69,23 @@ def poselib_pose(scanner, points, inputs, ransac_opt, bundle_opt):
         exts.append(p)
     n = len(points)
     pose, info = poselib.estimate_generalized_absolute_pose(
-        [_ORIGIN_2D] * n, [points[k:k + 1] for k in range(n)], exts, [_CAMERA] * n, ransac_opt, bundle_opt)
+        [_ORIGIN_2D] * n, [points[k : k + 1] for k in range(n)], exts, [_CAMERA] * n, ransac_opt, bundle_opt
+    )
     Rp = np.asarray(pose.R)
     return Rotation.from_matrix(Rp.T), -Rp.T @ np.asarray(pose.t), info
 
 
 def run(trials: int, seed: int) -> None:
-    print(f"peer comparison with PoseLib {poselib.__version__}: {trials} trials per scene, same noisy inputs "
-          f"for every solver, seed {seed}")
-    print(f"PoseLib: estimate_generalized_absolute_pose, one pinhole camera (focal 1, pp 0) per beam; RANSAC "
-          f"max_reproj_error = {THRESHOLD_SIGMAS:g} x the angular noise (normalized image units ~ rad), other "
-          "options default (min 1000 RANSAC iterations; bundle loss CAUCHY, scale 0.5 x threshold), and again "
-          "with bundle loss TRIVIAL (plain least squares)")
+    print(
+        f"peer comparison with PoseLib {poselib.__version__}: {trials} trials per scene, same noisy inputs "
+        f"for every solver, seed {seed}"
+    )
+    print(
+        f"PoseLib: estimate_generalized_absolute_pose, one pinhole camera (focal 1, pp 0) per beam; RANSAC "
+        f"max_reproj_error = {THRESHOLD_SIGMAS:g} x the angular noise (normalized image units ~ rad), other "
+        "options default (min 1000 RANSAC iterations; bundle loss CAUCHY, scale 0.5 x threshold), and again "
+        "with bundle loss TRIVIAL (plain least squares)"
+    )
     print("ml: estimate_pose(scanner, points, inputs) with defaults, and with input_sigma given")
     print("time = median wall time per solve including building PoseLib's inputs (time.perf_counter)\n")
     rows = []
@@ -91,10 +96,12 @@ def run(trials: int, seed: int) -> None:
         solvers = {
             "ml (defaults)": lambda x: _ml(scene, x),
             "ml (input_sigma)": lambda x: _ml(scene, x, input_sigma=scene.sigma),
-            "poselib (CAUCHY)": lambda x: poselib_pose(scene.scanner, scene.points, x,
-                                                       {"max_reproj_error": thr}, {})[:2],
-            "poselib (TRIVIAL)": lambda x: poselib_pose(scene.scanner, scene.points, x,
-                                                        {"max_reproj_error": thr}, {"loss_type": "TRIVIAL"})[:2],
+            "poselib (CAUCHY)": lambda x: poselib_pose(scene.scanner, scene.points, x, {"max_reproj_error": thr}, {})[
+                :2
+            ],
+            "poselib (TRIVIAL)": lambda x: poselib_pose(
+                scene.scanner, scene.points, x, {"max_reproj_error": thr}, {"loss_type": "TRIVIAL"}
+            )[:2],
         }
         errs = {k: [] for k in solvers}
         times = {k: [] for k in solvers}
@@ -121,14 +128,39 @@ def run(trials: int, seed: int) -> None:
         for k in solvers:
             e = np.array(errs[k]).reshape(-1, 2)
             (rT, seT), (rR, seR) = rms_with_error(e[:, 0]), rms_with_error(e[:, 1])
-            rows.append([scene.name if k == "ml (defaults)" else "", k, f"{rT:.4f}", f"{np.degrees(rR) * 1e3:.3f}",
-                         f"{rT / crb_T:.3f} +- {seT / crb_T:.3f}", f"{rR / crb_R:.3f} +- {seR / crb_R:.3f}",
-                         f"{np.median(times[k]) * 1e3:.2f}", f"{np.percentile(times[k], 90) * 1e3:.2f}",
-                         str(fails[k])])
-        rows.append(["", f"(bound; threshold {thr:.3g})", f"{crb_T:.4f}", f"{np.degrees(crb_R) * 1e3:.3f}",
-                     "1", "1", "", "", ""])
-    print(table(["scene", "solver", "RMS T mm", "RMS R mdeg", "T / CRB", "R / CRB", "median ms", "p90 ms",
-                 "exc"], rows, align="llrrrrrrr"))
+            rows.append(
+                [
+                    scene.name if k == "ml (defaults)" else "",
+                    k,
+                    f"{rT:.4f}",
+                    f"{np.degrees(rR) * 1e3:.3f}",
+                    f"{rT / crb_T:.3f} +- {seT / crb_T:.3f}",
+                    f"{rR / crb_R:.3f} +- {seR / crb_R:.3f}",
+                    f"{np.median(times[k]) * 1e3:.2f}",
+                    f"{np.percentile(times[k], 90) * 1e3:.2f}",
+                    str(fails[k]),
+                ]
+            )
+        rows.append(
+            [
+                "",
+                f"(bound; threshold {thr:.3g})",
+                f"{crb_T:.4f}",
+                f"{np.degrees(crb_R) * 1e3:.3f}",
+                "1",
+                "1",
+                "",
+                "",
+                "",
+            ]
+        )
+    print(
+        table(
+            ["scene", "solver", "RMS T mm", "RMS R mdeg", "T / CRB", "R / CRB", "median ms", "p90 ms", "exc"],
+            rows,
+            align="llrrrrrrr",
+        )
+    )
 
 
 def _ml(scene, x, **kw):

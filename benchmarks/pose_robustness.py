@@ -26,7 +26,6 @@ import warnings
 from collections import Counter
 
 import numpy as np
-
 from _scenes import estimate_pose, pose_errors, random_scene, table, whitened_cost
 
 TOL_DEG = 0.1
@@ -80,21 +79,34 @@ def run(n_scenes: int, seed: int, verbose: bool, **scene_options) -> None:
                 by_group[m][group] += 1
                 continue
             cost = whitened_cost(scene, res.rotation, res.translation, x)
-            kind = "local minimum (fits worse than truth)" if cost > truth_cost * (1 + 1e-9) + 1e-9 \
+            kind = (
+                "local minimum (fits worse than truth)"
+                if cost > truth_cost * (1 + 1e-9) + 1e-9
                 else "ambiguous (fits as well as truth)"
+            )
             if m == "ml" and res.outlier.any():
                 kind += f", {int(res.outlier.sum())} excluded"
             kinds[m][kind] += 1
-            examples[m].append((k, kind, scene.name,
-                                f"dR {np.degrees(dR):.3g} deg, dT {dT:.3g} mm ({dT / Lmed:.2%} of range), "
-                                f"cost {cost:.3g} vs truth {truth_cost:.3g}"))
+            examples[m].append(
+                (
+                    k,
+                    kind,
+                    scene.name,
+                    f"dR {np.degrees(dR):.3g} deg, dT {dT:.3g} mm ({dT / Lmed:.2%} of range), "
+                    f"cost {cost:.3g} vs truth {truth_cost:.3g}",
+                )
+            )
     wall = time.perf_counter() - t0
-    print(f"pose robustness: {n_scenes} random scenes (seed {seed}); solved = rotation error < {TOL_DEG} deg "
-          f"and T error < {TOL_REL:.0%} of the median range")
+    print(
+        f"pose robustness: {n_scenes} random scenes (seed {seed}); solved = rotation error < {TOL_DEG} deg "
+        f"and T error < {TOL_REL:.0%} of the median range"
+    )
     if scene_options:
         print("scene options: " + ", ".join(f"{k}={v}" for k, v in scene_options.items()))
-    print("ml: no range guesses, defaults (input_sigma not given). chen-zhu-2016: initial_ranges=2000 mm for "
-          "every target\n")
+    print(
+        "ml: no range guesses, defaults (input_sigma not given). chen-zhu-2016: initial_ranges=2000 mm for "
+        "every target\n"
+    )
     rows = []
     for m in methods:
         fails = n_scenes - solved[m]
@@ -112,7 +124,10 @@ def run(n_scenes: int, seed: int, verbose: bool, **scene_options) -> None:
     for m in methods:
         shown = examples[m] if verbose else examples[m][:8]
         if shown:
-            print(f"\nfirst {len(shown)} {m} failures (reproduce: `scene, x = scene_for(seed, k, **options)` in this module):")
+            print(
+                f"\nfirst {len(shown)} {m} failures "
+                "(reproduce: `scene, x = scene_for(seed, k, **options)` in this module):"
+            )
             for k, kind, name, detail in shown:
                 print(f"  k={k:4d} {kind}: {name}: {detail}")
     print(f"\n(total wall time {wall:.0f} s)")
@@ -128,6 +143,14 @@ if __name__ == "__main__":
     ap.add_argument("--fov", type=float, nargs=2, metavar=("MIN", "MAX"), help="beam half field, deg (3 20)")
     ap.add_argument("--coplanar-share", type=float, help="share of coplanar scenes (0.3)")
     a = ap.parse_args()
-    opts = {k: v for k, v in (("sigma_beam_deg", a.noise), ("n_targets", a.targets), ("fov_deg", a.fov),
-                              ("coplanar_share", a.coplanar_share)) if v is not None}
+    opts = {
+        k: v
+        for k, v in (
+            ("sigma_beam_deg", a.noise),
+            ("n_targets", a.targets),
+            ("fov_deg", a.fov),
+            ("coplanar_share", a.coplanar_share),
+        )
+        if v is not None
+    }
     run(a.scenes, a.seed, a.verbose, **opts)

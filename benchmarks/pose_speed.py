@@ -17,11 +17,10 @@ import os
 import platform
 import time
 
-import numpy as np
-from scipy.spatial.transform import Rotation
-
 import _scenes
+import numpy as np
 from _scenes import Scanner, estimate_pose, inputs_for_beam_angles, table
+from scipy.spatial.transform import Rotation
 
 
 def scene_of_size(n: int, seed: int) -> _scenes.Scene:
@@ -31,8 +30,9 @@ def scene_of_size(n: int, seed: int) -> _scenes.Scene:
     x = inputs_for_beam_angles(sc, ax, ay)
     ranges = rng.uniform(1500.0, 4000.0, n)
     R = Rotation.from_euler("zyx", [35.0, -20.0, 10.0], degrees=True)
-    return _scenes._from_head(f"{n} targets", sc, R, np.array([500.0, -2500.0, 800.0]), x, ranges,
-                              _scenes.NOISE["zeng-1996"])
+    return _scenes._from_head(
+        f"{n} targets", sc, R, np.array([500.0, -2500.0, 800.0]), x, ranges, _scenes.NOISE["zeng-1996"]
+    )
 
 
 def time_solves(scene, repeats: int, seed: int, **options) -> np.ndarray:
@@ -49,16 +49,29 @@ def time_solves(scene, repeats: int, seed: int, **options) -> np.ndarray:
 
 
 def run(repeats: int, seed: int) -> None:
-    print(f"ml solve time, {repeats} repeats per row, fresh noisy inputs each (python {platform.python_version()}, "
-          f"numpy {np.__version__}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f})\n")
+    print(
+        f"ml solve time, {repeats} repeats per row, fresh noisy inputs each (python {platform.python_version()}, "
+        f"numpy {np.__version__}, {os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f})\n"
+    )
     rows = []
     for n in (6, 12, 50):
         scene = scene_of_size(n, seed)
-        for label, opts in (("defaults", {}), ("input_sigma given", {"input_sigma": scene.sigma}),
-                            ("detect_outliers=False", {"detect_outliers": False})):
+        for label, opts in (
+            ("defaults", {}),
+            ("input_sigma given", {"input_sigma": scene.sigma}),
+            ("detect_outliers=False", {"detect_outliers": False}),
+        ):
             t = time_solves(scene, repeats, seed, **opts) * 1e3
-            rows.append([str(n) if label == "defaults" else "", label, f"{np.median(t):.2f}",
-                         f"{np.percentile(t, 90):.2f}", f"{t.min():.2f}", f"{t.max():.2f}"])
+            rows.append(
+                [
+                    str(n) if label == "defaults" else "",
+                    label,
+                    f"{np.median(t):.2f}",
+                    f"{np.percentile(t, 90):.2f}",
+                    f"{t.min():.2f}",
+                    f"{t.max():.2f}",
+                ]
+            )
     print(table(["targets", "options", "median ms", "p90 ms", "min ms", "max ms"], rows, align="llrrrr"))
     print("\ntarget: median under 5 ms for 12 targets with defaults")
 

@@ -17,8 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from sldv_core.aiming import aim, visible_from
 from sldv_core.geometry import TriangleMesh
-from sldv_core.pose import Pose
-from sldv_core.pose import Scanner
+from sldv_core.pose import Pose, Scanner
 
 N_POINTS = 10_000
 
@@ -37,7 +36,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     xy = rng.uniform(-280, 280, (N_POINTS, 2))
     z = 15.0 * np.sin(xy[:, 0] / 40.0) * np.cos(xy[:, 1] / 55.0)
-    z[N_POINTS // 2:] -= 40.0  # below the surface: hidden
+    z[N_POINTS // 2 :] -= 40.0  # below the surface: hidden
     pts = np.c_[xy, z]
     head = np.array([200.0, -300.0, 1500.0])
     print(f"visibility benchmark: {N_POINTS} points against {mesh.n_faces} triangles")
@@ -46,8 +45,10 @@ def main() -> None:
         t0 = time.perf_counter()
         vis = visible_from(mesh, head, pts)
         best = min(best, time.perf_counter() - t0)
-    print(f"  visible_from (locator build + {N_POINTS} ray casts): {best:.3f} s (target < 2 s); "
-          f"{int(vis.sum())} visible, {int((~vis).sum())} hidden")
+    print(
+        f"  visible_from (locator build + {N_POINTS} ray casts): {best:.3f} s (target < 2 s); "
+        f"{int(vis.sum())} visible, {int((~vis).sum())} hidden"
+    )
     sc = Scanner.from_preset("zeng-1996")
     fwd = -head / np.linalg.norm(head)  # home beam (head +z) toward the plate centre
     side = np.cross([0.0, 0.0, 1.0], fwd)
@@ -58,8 +59,7 @@ def main() -> None:
         t0 = time.perf_counter()
         res = aim(sc, Pose(rot, head), pts, mesh=mesh)
         best = min(best, time.perf_counter() - t0)
-    print(f"  aim with mesh (inverse model, normals from the mesh, visibility): {best:.3f} s; "
-          f"{int(res.ok.sum())} ok")
+    print(f"  aim with mesh (inverse model, normals from the mesh, visibility): {best:.3f} s; {int(res.ok.sum())} ok")
 
 
 if __name__ == "__main__":

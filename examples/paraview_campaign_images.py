@@ -70,8 +70,7 @@ arrows = pv.Glyph(Input=fusion, GlyphType="Arrow")
 arrows.OrientationArray = ["POINTS", "ods_displacement"]
 arrows.ScaleArray = ["POINTS", "ods_displacement"]
 arrows.GlyphMode = "All Points"
-fusion.UpdatePipeline(reader.TimestepValues[0] if hasattr(reader.TimestepValues, "__len__")
-                      else reader.TimestepValues)
+fusion.UpdatePipeline(reader.TimestepValues[0] if hasattr(reader.TimestepValues, "__len__") else reader.TimestepValues)
 vmax = max(abs(v) for v in fusion.PointData["magnitude"].GetRange()) or 1.0
 arrows.ScaleFactor = 40.0 / vmax  # the largest arrow 40 mm long
 glyphs = pv.Show(arrows, view)

@@ -14,13 +14,22 @@ from sldv_core.sim import plate_mesh
 rig = sldv.SimulatedRig.default(seed=1, n_points=60)
 mesh = plate_mesh(nx=6, ny=4)  # the rig's plate and clamp, coarsely meshed: the same surfaces
 room = [[-2500.0, -2500.0, 300.0], [2800.0, 2700.0, 3000.0]]
-plan = sldv.plan_placements(mesh, rig.measurement_points, rig.normals, room=room, targets=rig.targets,
-                            ldv_sigma=rig.ldv_sigma, input_sigma=rig.input_sigma,
-                            options=sldv.PlanOptions(n_directions=200, max_candidates=200, n_starts=3))
+plan = sldv.plan_placements(
+    mesh,
+    rig.measurement_points,
+    rig.normals,
+    room=room,
+    targets=rig.targets,
+    ldv_sigma=rig.ldv_sigma,
+    input_sigma=rig.input_sigma,
+    options=sldv.PlanOptions(n_directions=200, max_candidates=200, n_starts=3),
+)
 print(plan.summary())
 demo = sldv.plan_placements(mesh, rig.measurement_points, rig.normals, existing=rig.heads, targets=rig.targets)
-print(f"\nthe demo's heads: {int(demo.covered.sum())}/{len(demo.points)} points covered, condition median "
-      f"{demo.condition_median:.3f}")
+print(
+    f"\nthe demo's heads: {int(demo.covered.sum())}/{len(demo.points)} points covered, condition median "
+    f"{demo.condition_median:.3f}"
+)
 
 # Rehearsal: 20 simulated campaigns at the planned placements.
 rehearsal = rig.with_heads(plan)
@@ -31,8 +40,9 @@ for trial in range(20):
     los = np.empty((len(truth), len(plan.heads)), complex)
     for k in range(len(plan.heads)):
         ts = rehearsal.register(k)
-        pose = sldv.estimate_pose(rehearsal.scanner, ts.points, ts.inputs, names=ts.names,
-                                  input_sigma=rehearsal.input_sigma)
+        pose = sldv.estimate_pose(
+            rehearsal.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rehearsal.input_sigma
+        )
         inputs = rehearsal.scanner.inverse(pose.structure_to_head(rig.measurement_points))[0]
         e[:, k] = sldv.line_of_sight(rehearsal.scanner, pose, inputs)
         los[:, k] = rehearsal.measure_los(k, inputs)
@@ -40,5 +50,7 @@ for trial in range(20):
     err = fused.velocity - truth
     sq += (np.abs(err.real) ** 2 + np.abs(err.imag) ** 2).sum(axis=1)
 ratio = np.sqrt(sq / (6 * 20)) / plan.sigma_mm_s
-print(f"\nrehearsal, 20 campaigns: RMS error / predicted 1-sigma over the {len(ratio)} points: median "
-      f"{np.median(ratio):.3f} (min {ratio.min():.3f}, max {ratio.max():.3f})")
+print(
+    f"\nrehearsal, 20 campaigns: RMS error / predicted 1-sigma over the {len(ratio)} points: median "
+    f"{np.median(ratio):.3f} (min {ratio.min():.3f}, max {ratio.max():.3f})"
+)

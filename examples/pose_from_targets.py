@@ -15,8 +15,14 @@ targets = sldv.read_targets(DATA / "chen_zhu2016_table1.csv")
 scanner = sldv.Scanner.from_preset("chen-zhu-2016", separation_mm=34.5)
 
 # The paper's method needs a tape-measured range per target...
-paper = sldv.estimate_pose(scanner, targets.points, targets.inputs, method="chen-zhu-2016",
-                           initial_ranges=targets.initial_ranges, names=targets.names)
+paper = sldv.estimate_pose(
+    scanner,
+    targets.points,
+    targets.inputs,
+    method="chen-zhu-2016",
+    initial_ranges=targets.initial_ranges,
+    names=targets.names,
+)
 # ...ours needs none, reports its uncertainty and names targets that disagree.
 ml = sldv.estimate_pose(scanner, targets.points, targets.inputs, names=targets.names)
 print(ml.summary())
@@ -29,5 +35,7 @@ cal = sldv.estimate_pose(scanner, targets.points, targets.inputs, names=targets.
 g = cal.calibration["gain_x"]
 print(f"\nself-calibrated X gain: {g['value']:.4f} +- {g['std']:.4f} deg/V; excluded now: {cal.excluded or 'none'}")
 every = sldv.estimate_pose(scanner, targets.points, targets.inputs, detect_outliers=False)
-print(f"rms residual over all 12 targets: {every.rms_residual_input:.4f} V with the nominal gain, "
-      f"{cal.rms_residual_input:.4f} V with the calibrated one")
+print(
+    f"rms residual over all 12 targets: {every.rms_residual_input:.4f} V with the nominal gain, "
+    f"{cal.rms_residual_input:.4f} V with the calibrated one"
+)

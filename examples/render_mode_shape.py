@@ -34,8 +34,12 @@ plotter.set_background("white")
 plotter.sldv.add_structure(rig.mesh)
 plotter.sldv.add_ods(velocity, rig.measurement_points, phase_deg=0.0)
 plotter.sldv.add_overview(rig.heads, labels=["head 1", "head 2", "head 3"])
-plotter.add_text(f"simulated cantilever plate: mode shape at {rig.frequency_hz:g} Hz (real part, phase 0 deg)",
-                 position="upper_edge", font_size=11, color="black")
+plotter.add_text(
+    f"simulated cantilever plate: mode shape at {rig.frequency_hz:g} Hz (real part, phase 0 deg)",
+    position="upper_edge",
+    font_size=11,
+    color="black",
+)
 plotter.sldv.view_isometric(rig.heads)
 print(plotter.sldv.screenshot(Path.cwd() / "mode_shape.png"))
 print(plotter.sldv.animate_ods(Path.cwd() / "mode_shape.gif", frames=12, progress=False))

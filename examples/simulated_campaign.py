@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from sldv_core.aiming import aim, make_scan_list
-from sldv_core.campaign import Campaign
-from sldv_core.campaign import fuse_campaign
+from sldv_core.campaign import Campaign, fuse_campaign
 from sldv_core.pose import estimate_pose
 from sldv_core.sim import SimulatedRig
 
@@ -30,21 +29,30 @@ rig = SimulatedRig.default(seed=1, n_points=60)
 if importlib.util.find_spec("vtkmodules") is not None:
     mesh_if_vtk = rig.mesh
 path = out / "example.sldv"
-campaign = Campaign.create(path, overwrite=True, name="example", mesh=rig.mesh, point_ids=rig.point_ids,
-                           points=rig.measurement_points, normals=rig.normals)
+campaign = Campaign.create(
+    path,
+    overwrite=True,
+    name="example",
+    mesh=rig.mesh,
+    point_ids=rig.point_ids,
+    points=rig.measurement_points,
+    normals=rig.normals,
+)
 
 for k in range(len(rig.heads)):
     targets = rig.register(k)  # aim at the registration targets: inputs with noise
-    pose = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names,
-                         input_sigma=rig.input_sigma)
+    pose = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma)
     pid = campaign.add_placement(rig.scanner, targets=targets, pose=pose, true_pose=rig.heads[k])
-    scan = make_scan_list(aim(rig.scanner, pose.pose, rig.measurement_points, normals=rig.normals,
-                              mesh=mesh_if_vtk), rig.point_ids)
+    scan = make_scan_list(
+        aim(rig.scanner, pose.pose, rig.measurement_points, normals=rig.normals, mesh=mesh_if_vtk), rig.point_ids
+    )
     for point_id, inputs in zip(scan.point_ids, scan.inputs):
         value = rig.measure_los(k, inputs[None, :])
         campaign.append_measurement(pid, point_id, value, frequency_hz=[rig.frequency_hz], inputs=inputs)
-    print(f"{pid}: pose error {np.linalg.norm(pose.translation - rig.heads[k].translation):.2f} mm, "
-          f"{len(scan)} points measured")
+    print(
+        f"{pid}: pose error {np.linalg.norm(pose.translation - rig.heads[k].translation):.2f} mm, "
+        f"{len(scan)} points measured"
+    )
 campaign.close()
 
 loaded = Campaign.load(path)
@@ -56,6 +64,8 @@ truth = rig.velocity(loaded.points)
 ok = result.fused
 error = np.sqrt((np.abs(velocity[ok] - truth[ok]) ** 2).sum(axis=1))
 n_points = len(result.point_ids)
-print(f"fused {ok.sum()} of {n_points} points; rms error {np.sqrt((error ** 2).mean()):.3f} mm/s "
-      f"(truth rms {np.sqrt((np.abs(truth) ** 2).sum(axis=1).mean()):.1f} mm/s)")
+print(
+    f"fused {ok.sum()} of {n_points} points; rms error {np.sqrt((error**2).mean()):.3f} mm/s "
+    f"(truth rms {np.sqrt((np.abs(truth) ** 2).sum(axis=1).mean()):.1f} mm/s)"
+)
 assert ok.sum() >= 0.9 * n_points and np.sqrt((error**2).mean()) < 2.0

@@ -15,8 +15,15 @@ import stat
 import tempfile
 from pathlib import Path
 
-__all__ = ["atomic_file", "atomic_write_bytes", "atomic_write_text", "fsync_dir", "fsync_file", "new_file_mode",
-           "remove_quietly"]
+__all__ = [
+    "atomic_file",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "fsync_dir",
+    "fsync_file",
+    "new_file_mode",
+    "remove_quietly",
+]
 
 
 def fsync_file(path) -> None:
@@ -95,8 +102,9 @@ def atomic_file(path, *, suffix: str = ".tmp"):
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
     except PermissionError as exc:
         # Name the file meant and the folder that refused, not the temporary file's made-up name.
-        raise PermissionError(exc.errno, "permission denied: this user may not create files in "
-                              f"{os.path.abspath(path.parent)}", str(path)) from None
+        raise PermissionError(
+            exc.errno, f"permission denied: this user may not create files in {os.path.abspath(path.parent)}", str(path)
+        ) from None
     os.close(fd)
     try:
         yield Path(tmp)

@@ -13,8 +13,8 @@ the plugin imports sldv_core, sldv_core only reads installed metadata.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from importlib import metadata
-from typing import Callable
 
 __all__ = ["RENDERER_GROUP", "COMMAND_GROUP", "load_renderer", "renderer_names", "command_entry_points"]
 

@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import errno
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -168,8 +168,7 @@ def output_file(path: str | os.PathLike, what: str, *, atomic: bool = True) -> P
         raise InputError(f"{p}: cannot write the {what}: {parent} is not a folder")
     folder_ok = os.access(parent, os.W_OK | os.X_OK)
     if not folder_ok and (atomic or not p.parent.exists() or not p.exists()):
-        raise InputError(f"{p}: cannot write the {what}: this user may not create files in "
-                         f"{os.path.abspath(parent)}")
+        raise InputError(f"{p}: cannot write the {what}: this user may not create files in {os.path.abspath(parent)}")
     if p.exists() and not os.access(p, os.W_OK) and not folder_ok:
         raise InputError(f"{p}: cannot write the {what}: permission denied")
     return p
@@ -214,18 +213,14 @@ def as_array(value, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | 
         raise InputError(f"{name} must be numeric: {exc}") from None
     if ndim is not None and arr.ndim != ndim:
         tail = "".join(f", {n}" for n in shape_tail)
-        raise ShapeMismatchError(
-            f"{name} must have shape (n{tail}); got an array of shape {arr.shape}"
-        )
-    if shape_tail and arr.shape[arr.ndim - len(shape_tail):] != shape_tail:
+        raise ShapeMismatchError(f"{name} must have shape (n{tail}); got an array of shape {arr.shape}")
+    if shape_tail and arr.shape[arr.ndim - len(shape_tail) :] != shape_tail:
         tail = "".join(f", {n}" for n in shape_tail)
         raise ShapeMismatchError(f"{name} must have shape (n{tail}); got {arr.shape}")
     bad = ~np.isfinite(arr)
     if bad.any():
         where = np.argwhere(bad)[0]
-        raise NonFiniteError(
-            f"{name} contains NaN or infinity (first at index {tuple(int(i) for i in where)})"
-        )
+        raise NonFiniteError(f"{name} contains NaN or infinity (first at index {tuple(int(i) for i in where)})")
     return arr
 
 
@@ -281,9 +276,7 @@ def check_targets(
     """Reject too few, duplicate or collinear registration targets."""
     n = same_length(points=points, inputs=inputs)
     if n < min_targets:
-        raise TooFewTargetsError(
-            f"pose estimation needs at least {min_targets} registration targets; got {n}"
-        )
+        raise TooFewTargetsError(f"pose estimation needs at least {min_targets} registration targets; got {n}")
     # Duplicates by nearest neighbour in a KD-tree: O(n log n) time and O(n) memory (an n x n
     # distance matrix of 10 000 targets took 6.3 GB). The tolerance scales with the typical
     # spread of the targets (median distance to their median), so that one far-off target

@@ -32,9 +32,20 @@ from .geometry import TriangleMesh, closest_face
 from .pose import Scanner, TargetSet, estimate_pose, pose_error, pose_table
 from .version import __version__
 
-__all__ = ["measurement_points", "PointsTable", "read_points_table", "read_points_csv", "grid_points",
-           "pose_verdict", "register_placement", "aim_placement", "aim_lines", "stored_placement_row",
-           "campaign_report", "MAX_RESIDUAL_MM"]
+__all__ = [
+    "measurement_points",
+    "PointsTable",
+    "read_points_table",
+    "read_points_csv",
+    "grid_points",
+    "pose_verdict",
+    "register_placement",
+    "aim_placement",
+    "aim_lines",
+    "stored_placement_row",
+    "campaign_report",
+    "MAX_RESIDUAL_MM",
+]
 
 # Without a known input noise, a fit whose targets lie farther than this from their beams (rms) is refused.
 MAX_RESIDUAL_MM = 2.0
@@ -79,18 +90,23 @@ def _columns(rows: list, p: Path):
         header = [c.strip().lower() for c in rows[0]]
         missing = [c for c in ("x", "y", "z") if c not in header]
         if missing:
-            raise FileFormatError(f"{p}: the header has no column {missing[0]!r} (need x, y, z; "
-                                  "id and nx, ny, nz are optional)")
+            raise FileFormatError(
+                f"{p}: the header has no column {missing[0]!r} (need x, y, z; id and nx, ny, nz are optional)"
+            )
         id_col = next((header.index(c) for c in ("id", "point_id", "name") if c in header), None)
-        ncols = [header.index(c) for c in ("nx", "ny", "nz")] if all(c in header for c in ("nx", "ny", "nz")) \
-            else None
+        ncols = [header.index(c) for c in ("nx", "ny", "nz")] if all(c in header for c in ("nx", "ny", "nz")) else None
         return rows[1:], 2, id_col, [header.index(c) for c in ("x", "y", "z")], ncols
     width = len(rows[0])
     if width not in (3, 4, 6, 7):
         raise FileFormatError(f"{p}, row 1: expected {_ROW}; got {len(rows[0])} columns")
     first = 1 if width in (4, 7) else 0
-    return rows, 1, (0 if first else None), [first, first + 1, first + 2], \
-        ([first + 3, first + 4, first + 5] if width - first == 6 else None)
+    return (
+        rows,
+        1,
+        (0 if first else None),
+        [first, first + 1, first + 2],
+        ([first + 3, first + 4, first + 5] if width - first == 6 else None),
+    )
 
 
 def read_points_table(path) -> PointsTable:
@@ -260,8 +276,7 @@ def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESID
     used = ~np.asarray(result.outlier, dtype=bool)
     n_used = int(used.sum())
     if n_used < len(used) / 2:
-        return (f"{len(used) - n_used} of {len(used)} targets were set aside as outliers "
-                f"({', '.join(result.excluded)})")
+        return f"{len(used) - n_used} of {len(used)} targets were set aside as outliers ({', '.join(result.excluded)})"
     unit = result.scanner.input_unit
     if input_sigma is not None:
         sig = np.broadcast_to(np.asarray(input_sigma, dtype=float), (2,))
@@ -269,20 +284,34 @@ def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESID
         chi2 = float((r**2).sum())
         dof = 2 * n_used - 6
         if dof > 0 and stats.chi2.sf(chi2, dof) < CHI2_ALPHA:
-            return (f"residuals too large for the input noise: rms residual {result.rms_residual_input:.3g} {unit} "
-                    f"is {np.sqrt(chi2 / (2 * n_used)):.3g} times the input sigma (chi-square {chi2:.4g} "
-                    f"on {dof} dof)")
+            return (
+                f"residuals too large for the input noise: rms residual {result.rms_residual_input:.3g} {unit} "
+                f"is {np.sqrt(chi2 / (2 * n_used)):.3g} times the input sigma (chi-square {chi2:.4g} "
+                f"on {dof} dof)"
+            )
         return ""
     rms_mm = float(np.sqrt(np.mean(np.asarray(result.residual_mm)[used] ** 2)))
     if rms_mm > max_residual_mm:
-        return (f"targets lie {rms_mm:.3g} mm (rms) from their beams, more than {max_residual_mm:g} mm "
-                f"(rms residual {result.rms_residual_input:.3g} {unit})")
+        return (
+            f"targets lie {rms_mm:.3g} mm (rms) from their beams, more than {max_residual_mm:g} mm "
+            f"(rms residual {result.rms_residual_input:.3g} {unit})"
+        )
     return ""
 
 
-def register_placement(campaign, scanner: Scanner, targets: TargetSet, *, placement_id=None, input_sigma=None,
-                       max_residual_mm: float = MAX_RESIDUAL_MM, force: bool = False, ldv_sign: int = 1,
-                       true_pose=None, meta: dict | None = None):
+def register_placement(
+    campaign,
+    scanner: Scanner,
+    targets: TargetSet,
+    *,
+    placement_id=None,
+    input_sigma=None,
+    max_residual_mm: float = MAX_RESIDUAL_MM,
+    force: bool = False,
+    ldv_sign: int = 1,
+    true_pose=None,
+    meta: dict | None = None,
+):
     """Estimate a placement's pose from its targets and store it; refuse an implausible fit unless ``force``.
 
     Returns
@@ -303,13 +332,15 @@ def register_placement(campaign, scanner: Scanner, targets: TargetSet, *, placem
     res = estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, input_sigma=input_sigma)
     verdict = pose_verdict(res, input_sigma=input_sigma, max_residual_mm=max_residual_mm)
     if verdict and not force:
-        raise ImplausiblePoseError(f"implausible pose fit: {verdict}; check the targets (or store it anyway with "
-                                   "--force)", result=res)
+        raise ImplausiblePoseError(
+            f"implausible pose fit: {verdict}; check the targets (or store it anyway with --force)", result=res
+        )
     info = dict(meta or {})
     if verdict:
         info["forced_despite"] = verdict
-    pid = campaign.add_placement(scanner, targets=targets, pose=res, true_pose=true_pose,
-                                 placement_id=placement_id, ldv_sign=ldv_sign, meta=info)
+    pid = campaign.add_placement(
+        scanner, targets=targets, pose=res, true_pose=true_pose, placement_id=placement_id, ldv_sign=ldv_sign, meta=info
+    )
     return pid, res, verdict
 
 
@@ -329,22 +360,33 @@ def aim_placement(campaign, placement_id, *, max_incidence_deg: float = 75.0, en
         raise InputError(f"placement {pl.placement_id!r} has no estimated pose; register it first")
     if not len(campaign.point_ids):
         raise InputError("the campaign has no measurement points")
-    ar = aim(pl.scanner, pl.pose, campaign.points, normals=campaign.normals, mesh=campaign.mesh,
-             max_incidence_deg=max_incidence_deg, engine=engine)
+    ar = aim(
+        pl.scanner,
+        pl.pose,
+        campaign.points,
+        normals=campaign.normals,
+        mesh=campaign.mesh,
+        max_incidence_deg=max_incidence_deg,
+        engine=engine,
+    )
     return ar, make_scan_list(ar, campaign.point_ids)
 
 
 def aim_lines(placement_id: str, ar) -> str:
     """One line on an aim: how many points are usable, why the others are not, the input and incidence span."""
     inc = ar.incidence_deg[ar.ok] if ar.ok.any() else np.array([np.nan])
-    why = {"hidden behind the structure": int((~ar.visible).sum()),
-           "outside the scanner limits": int((~ar.within_limits).sum()),
-           "grazing": int((ar.incidence_deg > ar.max_incidence_deg).sum())}
+    why = {
+        "hidden behind the structure": int((~ar.visible).sum()),
+        "outside the scanner limits": int((~ar.within_limits).sum()),
+        "grazing": int((ar.incidence_deg > ar.max_incidence_deg).sum()),
+    }
     skipped = ", ".join(f"{k} {w}" for w, k in why.items() if k)
     text = f"{placement_id}: {int(ar.ok.sum())} of {len(ar)} points ok" + (f" ({skipped})" if skipped else "")
     if len(ar):
-        text += (f"; inputs within [{ar.inputs[:, 0].min():.2f}, {ar.inputs[:, 0].max():.2f}] x "
-                 f"[{ar.inputs[:, 1].min():.2f}, {ar.inputs[:, 1].max():.2f}] {ar.input_unit}")
+        text += (
+            f"; inputs within [{ar.inputs[:, 0].min():.2f}, {ar.inputs[:, 0].max():.2f}] x "
+            f"[{ar.inputs[:, 1].min():.2f}, {ar.inputs[:, 1].max():.2f}] {ar.input_unit}"
+        )
     if np.isfinite(inc).any():
         text += f"; incidence {np.nanmin(inc):.1f}-{np.nanmax(inc):.1f} deg"
     return text
@@ -358,16 +400,27 @@ def stored_placement_row(placement, truth=None) -> dict:
     pose = placement.pose
     std = np.asarray(d.get("std") or [np.nan] * 6, dtype=float)
     targets = d.get("targets") or []
-    err = pose_error(pose, truth) if truth is not None else {"translation_mm": np.nan, "rotation_deg": np.nan,
-                                                             "mahalanobis": np.nan}
-    return {"placement": placement.placement_id, "targets": sum(1 for t in targets if not t.get("outlier")),
-            "rms": float(d.get("rms_residual_input", np.nan)), "T": np.asarray(pose.translation, dtype=float),
-            "T_std": std[3:], "rot_std_deg": float(np.degrees(np.linalg.norm(std[:3]))),
-            "dT": err["translation_mm"], "dR": err["rotation_deg"], "maha": err["mahalanobis"]}
+    err = (
+        pose_error(pose, truth)
+        if truth is not None
+        else {"translation_mm": np.nan, "rotation_deg": np.nan, "mahalanobis": np.nan}
+    )
+    return {
+        "placement": placement.placement_id,
+        "targets": sum(1 for t in targets if not t.get("outlier")),
+        "rms": float(d.get("rms_residual_input", np.nan)),
+        "T": np.asarray(pose.translation, dtype=float),
+        "T_std": std[3:],
+        "rot_std_deg": float(np.degrees(np.linalg.norm(std[:3]))),
+        "dT": err["translation_mm"],
+        "dR": err["rotation_deg"],
+        "maha": err["mahalanobis"],
+    }
 
 
-def campaign_report(campaign, fusion, *, truth=None, title: str = "sldv campaign report", header=(),
-                    aim_text=(), files=()) -> str:
+def campaign_report(
+    campaign, fusion, *, truth=None, title: str = "sldv campaign report", header=(), aim_text=(), files=()
+) -> str:
     """The text report of a fused campaign: placements, aiming, fusion (and the error against ``truth``).
 
     ``header``, ``aim_text`` and ``files`` are extra lines for those sections
@@ -380,24 +433,44 @@ def campaign_report(campaign, fusion, *, truth=None, title: str = "sldv campaign
     if n_meas is None:
         n_meas = len(campaign.measurements)
     text, _ = fusion_summary(fusion, truth, point_ids=campaign.point_ids)
-    lines = [title, "=" * len(title),
-             f"sldv {__version__}, {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M:%S} UTC", *header, "",
-             f"campaign: {campaign.name or '(unnamed)'}; {len(campaign.point_ids)} measurement points, "
-             f"{len(pls)} placements, {n_meas} measurements",
-             "LDV sign (+1: motion toward the head reads positive): "
-             + ", ".join(f"{p.placement_id} {p.ldv_sign:+d}" for p in pls), "",
-             "Head placements (pose method ml" + ("; dT, dR = error of the estimate vs the true pose;"
-                                                  if truth is not None else ")"),
-             *(["Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)"]
-               if truth is not None else []),
-             pose_table(rows)]
+    lines = [
+        title,
+        "=" * len(title),
+        f"sldv {__version__}, {_dt.datetime.now(_dt.timezone.utc):%Y-%m-%d %H:%M:%S} UTC",
+        *header,
+        "",
+        f"campaign: {campaign.name or '(unnamed)'}; {len(campaign.point_ids)} measurement points, "
+        f"{len(pls)} placements, {n_meas} measurements",
+        "LDV sign (+1: motion toward the head reads positive): "
+        + ", ".join(f"{p.placement_id} {p.ldv_sign:+d}" for p in pls),
+        "",
+        "Head placements (pose method ml"
+        + ("; dT, dR = error of the estimate vs the true pose;" if truth is not None else ")"),
+        *(
+            ["Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)"]
+            if truth is not None
+            else []
+        ),
+        pose_table(rows),
+    ]
     if aim_text:
         lines += ["", *aim_text]
     freq = getattr(fusion, "frequency_hz", None)
-    at = "" if freq is None or not len(freq) else (f" at {freq[0]:g} Hz" if len(freq) == 1 else
-                                                   f", {len(freq)} lines {freq[0]:g}-{freq[-1]:g} Hz (first shown)")
-    lines += ["", f"Fusion ({len(fusion.sign)} placements{at}, weighted least squares, uncertainty from LDV noise "
-              "and pose covariances)", text]
+    at = (
+        ""
+        if freq is None or not len(freq)
+        else (
+            f" at {freq[0]:g} Hz"
+            if len(freq) == 1
+            else f", {len(freq)} lines {freq[0]:g}-{freq[-1]:g} Hz (first shown)"
+        )
+    )
+    lines += [
+        "",
+        f"Fusion ({len(fusion.sign)} placements{at}, weighted least squares, uncertainty from LDV noise "
+        "and pose covariances)",
+        text,
+    ]
     if files:
         lines += ["", "Files", *files]
     return "\n".join(lines) + "\n"

@@ -67,9 +67,18 @@ def test_demo_report_has_real_outcomes(demo_run):
     out, _, stdout, _ = demo_run
     report = (out / "report.txt").read_text()
     assert report == stdout
-    for needle in ("Head placements", "P1 ", "P2 ", "P3 ", "condition number of E", "fused ODS error vs truth",
-                   "95 % ellipsoid (real part)", "95 % ellipsoid (imaginary part)",
-                   "ODS picture: ", "UFF export: campaign.uff"):
+    for needle in (
+        "Head placements",
+        "P1 ",
+        "P2 ",
+        "P3 ",
+        "condition number of E",
+        "fused ODS error vs truth",
+        "95 % ellipsoid (real part)",
+        "95 % ellipsoid (imaginary part)",
+        "ODS picture: ",
+        "UFF export: campaign.uff",
+    ):
         assert needle in report, needle
     rms = float(re.search(r"rms \|dv\| ([0-9.e+-]+) mm/s", report).group(1))
     rel = float(re.search(r"\(([0-9.e+-]+) % of rms \|v\|", report).group(1))
@@ -112,16 +121,20 @@ def test_demo_rejects_bad_points(tmp_path):
 
 
 def test_example_script_runs(tmp_path):
-    out = subprocess.run([sys.executable, str(REPO / "examples" / "simulated_campaign.py"), str(tmp_path)],
-                         capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [sys.executable, str(REPO / "examples" / "simulated_campaign.py"), str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr
     assert re.search(r"fused (\d+) of 60 points; rms error 0\.\d+ mm/s", out.stdout)
     assert (tmp_path / "example.sldv").exists()
 
 
 def test_demo_without_vtk_checks_visibility_with_numpy(tmp_path, monkeypatch, capsys):
-    from sldv_core.geometry import _visibility
     from sldv_core.exceptions import MissingDependencyError
+    from sldv_core.geometry import _visibility
 
     def no_vtk():
         raise MissingDependencyError("no VTK here")

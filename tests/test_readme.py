@@ -19,7 +19,6 @@ stops that process by its PID.
 from __future__ import annotations
 
 import json
-import textwrap
 import os
 import re
 import shlex
@@ -27,6 +26,7 @@ import signal
 import socket
 import struct
 import subprocess
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -80,13 +80,15 @@ def shell_script(readme: str, port: int) -> str:
         blocks = blocks[1:]  # the setup block: the fixture ran ./dev/main, and ./dev/test is this suite
     body = "\n".join(b for info, b in blocks if info == "sh")
     body = re.sub(r"(--port\s+|127\.0\.0\.1:)(?!0\b)\d{4,5}\b", lambda m: f"{m.group(1)}{port}", body)
-    return ("set -euo pipefail\n"
-            "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n"
-            "source .venv/bin/activate\n"  # the Install block says it runs in the activated venv
-            + body
-            # a job the block killed has until 10 s to end; one the block left running fails the run
-            + "\nfor _ in $(seq 100); do [ -z \"$(jobs -rp)\" ] && break; sleep 0.1; done\n"
-            "left=$(jobs -rp)\n[ -z \"$left\" ] || { echo \"background jobs left running: $left\" >&2; exit 3; }\n")
+    return (
+        "set -euo pipefail\n"
+        "trap 'for j in $(jobs -p); do kill -9 $j 2>/dev/null || true; done' EXIT\n"
+        "source .venv/bin/activate\n"  # the Install block says it runs in the activated venv
+        + body
+        # a job the block killed has until 10 s to end; one the block left running fails the run
+        + '\nfor _ in $(seq 100); do [ -z "$(jobs -rp)" ] && break; sleep 0.1; done\n'
+        'left=$(jobs -rp)\n[ -z "$left" ] || { echo "background jobs left running: $left" >&2; exit 3; }\n'
+    )
 
 
 def python_blocks(readme: str) -> list[str]:
@@ -104,7 +106,9 @@ def test_every_block_is_tagged_and_the_sh_blocks_hold_the_quick_start():
 
 
 def test_untagged_shell_blocks_are_found():
-    readme = "```\n./dev/main\n```\n\n```\nsldv info run.sldv\n```\n\n```text\nsldv x\n```\n```console\npip install .\n```\n"
+    readme = (
+        "```\n./dev/main\n```\n\n```\nsldv info run.sldv\n```\n\n```text\nsldv x\n```\n```console\npip install .\n```\n"
+    )
     assert untagged_shell_blocks(readme) == ["sldv info run.sldv\n", "pip install .\n"]
 
 
@@ -132,8 +136,14 @@ def _fresh_clone(tmp_path_factory) -> Path:
     """A fresh clone of this repository's HEAD, right after its ``./dev/main``."""
     clone = tmp_path_factory.mktemp("readme") / "sldv"
     subprocess.run(["git", "clone", "--quiet", str(ROOT), str(clone)], check=True, timeout=120)
-    main = subprocess.run(["./dev/main", "--points", "30", "--quiet"], cwd=clone, env=_clean_env(),
-                          capture_output=True, text=True, timeout=1800)
+    main = subprocess.run(
+        ["./dev/main", "--points", "30", "--quiet"],
+        cwd=clone,
+        env=_clean_env(),
+        capture_output=True,
+        text=True,
+        timeout=1800,
+    )
     assert main.returncode == 0, main.stderr[-3000:]
     assert (clone / "sldv-demo-output" / "report.txt").is_file()
     return clone
@@ -149,8 +159,14 @@ def clone(tmp_path_factory) -> Path:
 def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clone, tmp_path_factory):
     readme = (clone / "README.md").read_text()
     for attempt in range(3):
-        r = subprocess.run(["bash", "-c", shell_script(readme, free_port())], cwd=clone, env=_clean_env(),
-                           capture_output=True, text=True, timeout=1800)
+        r = subprocess.run(
+            ["bash", "-c", shell_script(readme, free_port())],
+            cwd=clone,
+            env=_clean_env(),
+            capture_output=True,
+            text=True,
+            timeout=1800,
+        )
         # ParaView now and then aborts as Xvfb makes its window (as tests/paraview retries): the X
         # server, not the README. The script changes its folder, so a retry starts from a new clone.
         if not (r.returncode != 0 and "CreateAWindow" in r.stderr) or attempt == 2:
@@ -160,8 +176,14 @@ def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clo
     assert "usage: sldv scan" in r.stdout  # the last command before the kill ran
     assert (clone / "out" / "campaign.sldv").is_file()
     for k, code in enumerate(python_blocks(readme)):
-        p = subprocess.run([str(clone / ".venv" / "bin" / "python"), "-c", code], cwd=clone, env=_clean_env(),
-                           capture_output=True, text=True, timeout=600)
+        p = subprocess.run(
+            [str(clone / ".venv" / "bin" / "python"), "-c", code],
+            cwd=clone,
+            env=_clean_env(),
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
         assert p.returncode == 0, (k, code, p.stderr[-3000:])
 
 
@@ -177,15 +199,16 @@ def test_quick_start_runs_as_written_after_dev_main(clone):
                 env["PATH"] = f"{clone / '.venv' / 'bin'}:{env['PATH']}"
                 continue
             if line.startswith("kill %"):
-                job = background[int(line[len("kill %"):]) - 1]
+                job = background[int(line[len("kill %") :]) - 1]
                 os.kill(job.pid, signal.SIGTERM)
                 job.wait(10)
                 continue
             if line.endswith("&"):
                 argv = shlex.split(line[:-1])
                 argv[argv.index("--port") + 1] = "0"  # the OS picks a free port
-                proc = subprocess.Popen(argv, cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                        text=True)
+                proc = subprocess.Popen(
+                    argv, cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+                )
                 background.append(proc)
                 first = proc.stdout.readline()
                 assert first.startswith("listening on 127.0.0.1:"), (first, proc.stderr.read())
@@ -193,8 +216,16 @@ def test_quick_start_runs_as_written_after_dev_main(clone):
                 reply = _modbus_read_input(port)
                 assert reply[7:9] == bytes([4, 30])  # function 4, 15 registers: the controller answers
                 continue
-            r = subprocess.run(line, shell=True, executable="/bin/bash", cwd=clone, env=env, capture_output=True,
-                               text=True, timeout=900)
+            r = subprocess.run(
+                line,
+                shell=True,
+                executable="/bin/bash",
+                cwd=clone,
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=900,
+            )
             assert r.returncode == 0, (line, r.stderr[-3000:])
             cmd = shlex.split(line)[1]
             if cmd == "pose" and "--format" in line:

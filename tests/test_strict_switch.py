@@ -10,7 +10,7 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 
-PROBE = '''
+PROBE = """
 import pytest
 
 def test_missing_tool():
@@ -18,7 +18,7 @@ def test_missing_tool():
 
 def test_present():
     assert True
-'''
+"""
 MODULE_SKIP = "import pytest\npytest.importorskip('sldv_no_such_module')\n"
 
 
@@ -28,9 +28,14 @@ def _run(tmp_path: Path, strict: bool, name: str, text: str) -> subprocess.Compl
     env = {k: v for k, v in os.environ.items() if k != "SLDV_TEST_STRICT"}
     if strict:
         env["SLDV_TEST_STRICT"] = "1"
-    return subprocess.run([sys.executable, "-m", "pytest", "-q", "-rA", "-c", os.devnull,
-                           "--rootdir", str(tmp_path), name], cwd=tmp_path, capture_output=True, text=True,
-                          timeout=120, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-rA", "-c", os.devnull, "--rootdir", str(tmp_path), name],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
 
 
 def test_plain_pytest_skips_with_the_reason(tmp_path):

@@ -89,5 +89,4 @@ def python_modules(python: str, *, timeout_s: float = 60.0) -> list[ModuleCheck]
     )
     out = subprocess.run([python, "-c", probe], capture_output=True, text=True, timeout=timeout_s, check=False)
     found = dict(line.split(" ", 1) for line in out.stdout.splitlines() if " " in line)
-    return [ModuleCheck(m, None if found.get(m, "-") == "-" else found[m], why, how)
-            for m, why, how in NEEDED_MODULES]
+    return [ModuleCheck(m, None if found.get(m, "-") == "-" else found[m], why, how) for m, why, how in NEEDED_MODULES]

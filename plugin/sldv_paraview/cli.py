@@ -26,8 +26,11 @@ _DEBIAN_PYTHON = "/usr/bin/python3"
 
 def add_arguments(p) -> None:
     p.add_argument("--path", action="store_true", help="print only the plugin file's path")
-    p.add_argument("--python", metavar="PYTHON",
-                   help=f"ParaView's Python to check (default: {_DEBIAN_PYTHON}, Debian's paraview runs it)")
+    p.add_argument(
+        "--python",
+        metavar="PYTHON",
+        help=f"ParaView's Python to check (default: {_DEBIAN_PYTHON}, Debian's paraview runs it)",
+    )
 
 
 def run(args) -> int:

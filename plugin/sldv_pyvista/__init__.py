@@ -15,5 +15,13 @@ from .accessor import SLDVAccessor
 from .plotter import SLDVPlotter
 from .render import SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, render_ods, to_pyvista
 
-__all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME",
-           "SLDVAccessor", "SLDVPlotter"]
+__all__ = [
+    "render_ods",
+    "to_pyvista",
+    "ods_arrows",
+    "pose_glyphs",
+    "camera_direction",
+    "SCALAR_NAME",
+    "SLDVAccessor",
+    "SLDVPlotter",
+]

@@ -20,8 +20,7 @@ __all__ = ["SLDVAccessor", "measurement_cloud", "interpolate_to"]
 MESH_ARRAYS = ("ods_real", "ods_imag", "magnitude")
 
 
-def measurement_cloud(points, fusion: FusionResult, *, line: int = 0, normals=None,
-                      point_ids=None) -> pv.PolyData:
+def measurement_cloud(points, fusion: FusionResult, *, line: int = 0, normals=None, point_ids=None) -> pv.PolyData:
     """The measurement points as ``PolyData`` with :func:`sldv_vtk.fusion_point_arrays`.
 
     Examples
@@ -135,7 +134,7 @@ class SLDVAccessor:
         at_mesh = interpolate_to(self._ds.points, cloud.points, both)
         self._ds.point_data["ods_real"] = at_mesh[:, :3]
         self._ds.point_data["ods_imag"] = at_mesh[:, 3:]
-        self._ds.point_data["magnitude"] = np.sqrt((at_mesh ** 2).sum(axis=1))
+        self._ds.point_data["magnitude"] = np.sqrt((at_mesh**2).sum(axis=1))
         return cloud
 
     def warp_ods(self, phase_deg: float = 0.0, scale: float | None = None):
@@ -158,7 +157,7 @@ class SLDVAccessor:
         if "ods_real" not in self._ds.point_data:
             raise InputError("no ODS on this mesh: call mesh.sldv.attach(fusion_or_campaign) first")
         ph = np.radians(float(phase_deg))
-        disp = (self._ds.point_data["ods_real"] * np.cos(ph) - self._ds.point_data["ods_imag"] * np.sin(ph))
+        disp = self._ds.point_data["ods_real"] * np.cos(ph) - self._ds.point_data["ods_imag"] * np.sin(ph)
         if scale is None:
             top = float(np.max(self._ds.point_data["magnitude"])) if self._ds.n_points else 0.0
             diag = float(self._ds.length)

@@ -60,9 +60,19 @@ def select_lines(freq, wanted=None) -> list[int]:
     return out
 
 
-def show_campaign(plotter, campaign: Campaign, fusion: FusionResult, *, line: int = 0, phase_deg: float = 0.0,
-                  style: str = "arrows", frequency_hz: float | None = None, heads: str = "overview",
-                  title: bool = True, scale: float | None = None) -> dict:
+def show_campaign(
+    plotter,
+    campaign: Campaign,
+    fusion: FusionResult,
+    *,
+    line: int = 0,
+    phase_deg: float = 0.0,
+    style: str = "arrows",
+    frequency_hz: float | None = None,
+    heads: str = "overview",
+    title: bool = True,
+    scale: float | None = None,
+) -> dict:
     """Draw the campaign's structure and fused ODS of one line on ``plotter`` (through ``plotter.sldv``).
 
     ``heads``: ``"overview"`` (an inset with the whole rig, for pictures: the
@@ -82,8 +92,10 @@ def show_campaign(plotter, campaign: Campaign, fusion: FusionResult, *, line: in
         raise InputError(f"heads must be 'overview', 'scene' or 'none'; got {heads!r}")
     if title:
         at = f" at {frequency_hz:g} Hz" if frequency_hz is not None else ""
-        text = (f"ODS{at}: real part at phase {float(phase_deg):g} deg "
-                f"({info['n_drawn']} of {info['n_points']} points fused)")
+        text = (
+            f"ODS{at}: real part at phase {float(phase_deg):g} deg "
+            f"({info['n_drawn']} of {info['n_points']} points fused)"
+        )
         font = max(6, min(12, int(0.95 * plotter.window_size[0] / (1.2 * len(text)))))
         plotter.add_text(text, position="upper_edge", font_size=font, color="black", name="sldv title")
     scene.view_isometric(registered or None)

@@ -26,8 +26,12 @@ HELP = "register a head by clicking targets on the geometry, inputs from the con
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--geometry", required=True, metavar="FILE",
-                   help="structure: .unv/.uff (nodes snap), .sldv (its mesh), or any mesh file PyVista reads")
+    p.add_argument(
+        "--geometry",
+        required=True,
+        metavar="FILE",
+        help="structure: .unv/.uff (nodes snap), .sldv (its mesh), or any mesh file PyVista reads",
+    )
     head = p.add_mutually_exclusive_group(required=True)
     head.add_argument("--scanner", metavar="HEAD.toml", help="scanner model file (Scanner.save)")
     head.add_argument("--preset", help="scanner preset (chen-zhu-2016, zeng-1996)")

@@ -30,14 +30,23 @@ HELP = "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTM
 def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (.sldv) with registered placements and spectra")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures (made if missing)")
-    p.add_argument("--frequency", type=float, nargs="+", metavar="F",
-                   help="frequency lines to draw, Hz (the nearest line; default: every line)")
+    p.add_argument(
+        "--frequency",
+        type=float,
+        nargs="+",
+        metavar="F",
+        help="frequency lines to draw, Hz (the nearest line; default: every line)",
+    )
     p.add_argument("--phase", type=float, default=0.0, metavar="DEG", help="phase of the snapshot, degrees")
     p.add_argument("--animate", choices=("gif", "mp4"), help="also write one ODS cycle as an animation")
     p.add_argument("--frames", type=int, default=36, metavar="N", help="frames per animation cycle (default 36)")
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="picture size, pixels (default 1280x800)")
-    p.add_argument("--style", choices=("arrows", "surface"), default="arrows",
-                   help="arrows at the points (default) or the warped surface coloured by |v|")
+    p.add_argument(
+        "--style",
+        choices=("arrows", "surface"),
+        default="arrows",
+        help="arrows at the points (default) or the warped surface coloured by |v|",
+    )
     p.add_argument("--html", action="store_true", help="also write a self-contained interactive HTML scene")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -81,11 +90,22 @@ def export_html(plotter, path: Path) -> Path:
     return path
 
 
-def render_campaign(campaign_path, out, *, frequencies=None, phase_deg: float = 0.0, animate: str | None = None,
-                    frames: int = 36, size=(1280, 800), style: str = "arrows", html: bool = False,
-                    progress=False) -> list[Path]:
+def render_campaign(
+    campaign_path,
+    out,
+    *,
+    frequencies=None,
+    phase_deg: float = 0.0,
+    animate: str | None = None,
+    frames: int = 36,
+    size=(1280, 800),
+    style: str = "arrows",
+    html: bool = False,
+    progress=False,
+) -> list[Path]:
     """What ``sldv render`` does, as a function; returns the files written."""
     import pyvista as pv
+
     from sldv_core.validation import output_folder
 
     from .campaign_scene import load_fused, select_lines, show_campaign
@@ -121,8 +141,17 @@ def run(args) -> int:
         raise InputError(f"--phase must be a finite angle in degrees; got {args.phase:g}")
     if args.frames < 2:
         raise InputError(f"--frames must be at least 2; got {args.frames}")
-    for path in render_campaign(args.campaign, args.out, frequencies=args.frequency, phase_deg=args.phase,
-                                animate=args.animate, frames=args.frames, size=size, style=args.style,
-                                html=args.html, progress=not args.quiet and sys.stderr.isatty()):
+    for path in render_campaign(
+        args.campaign,
+        args.out,
+        frequencies=args.frequency,
+        phase_deg=args.phase,
+        animate=args.animate,
+        frames=args.frames,
+        size=size,
+        style=args.style,
+        html=args.html,
+        progress=not args.quiet and sys.stderr.isatty(),
+    ):
         print(path)
     return 0

@@ -15,57 +15,52 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from sldv_core import (Campaign, FusionResult, InputError, Placement, Pose, PoseResult, TargetSet, TriangleMesh, aim,
-                       atomic_file)
-from sldv_vtk import (LOS_GRAZING, LOS_HIDDEN, LOS_VISIBLE, head_polydata, lines_of_sight_polydata,
-                      position_ellipsoid_polydata, velocity_line)
+from sldv_core import (
+    Campaign,
+    FusionResult,
+    InputError,
+    Placement,
+    PoseResult,
+    TargetSet,
+    TriangleMesh,
+    aim,
+    atomic_file,
+)
+from sldv_vtk import (
+    LOS_GRAZING,
+    LOS_HIDDEN,
+    LOS_VISIBLE,
+    head_polydata,
+    lines_of_sight_polydata,
+    position_ellipsoid_polydata,
+    velocity_line,
+)
 
 from . import accessor as _accessor  # noqa: F401  (registers mesh.sldv, used for the warped surface)
-from .scene import (GRAZING_COLOR, HEAD_COLOR, HIDDEN_COLOR, LINE_COLOR, MESH_COLOR, SCALAR_NAME, TEXT_COLOR,
-                    WARNING_COLOR, camera_direction, ods_arrows, plain_text_backend, pose_glyphs, screenshot,
-                    to_pyvista)
+from .overview import draw_overview
+from .plan_view import draw_plan
+from .scene import (
+    AXIS_COLORS,
+    ELLIPSOID_COLOR,
+    GRAZING_COLOR,
+    HIDDEN_COLOR,
+    LINE_COLOR,
+    MESH_COLOR,
+    NOT_FUSED_COLOR,
+    SCALAR_NAME,
+    TARGET_COLOR,
+    TEXT_COLOR,
+    WARNING_COLOR,
+    camera_direction,
+    head_entries,
+    ods_arrows,
+    plain_text_backend,
+    pose_of,
+    screenshot,
+    to_pyvista,
+)
 
 __all__ = ["SLDVPlotter", "head_entries", "AXIS_COLORS", "ELLIPSOID_COLOR", "NOT_FUSED_COLOR"]
-
-#: Head frame axes x, y, z.
-AXIS_COLORS = ("red", "green", "blue")
-ELLIPSOID_COLOR = (1.0, 0.6, 0.0)
-NOT_FUSED_COLOR = (0.0, 0.0, 0.0)
-TARGET_COLOR = (0.0, 0.45, 0.85)
-
-
-def head_entries(placements) -> list[tuple[str, object]]:
-    """``(label, pose-or-placement)`` pairs from a campaign, a dict of placements or a list.
-
-    Entries without a pose (placements not registered yet) are left out.
-    """
-    if isinstance(placements, Campaign):
-        placements = placements.placements
-    if isinstance(placements, dict):
-        items = list(placements.items())
-    elif isinstance(placements, (Pose, PoseResult, Placement)):
-        items = [("head", placements)]
-    else:
-        try:
-            seq = list(placements)
-        except TypeError:
-            raise InputError(f"placements must be a Campaign, a dict or a list; got {type(placements).__name__}") \
-                from None
-        items = [(getattr(p, "placement_id", f"H{k + 1}"), p) for k, p in enumerate(seq)]
-    out = []
-    for label, item in items:
-        pose = item.pose if isinstance(item, Placement) else item
-        if pose is None:
-            continue
-        if not hasattr(pose, "rotation") or not hasattr(pose, "translation"):
-            raise InputError(f"placement {label!r} must be a Placement, Pose or PoseResult; got "
-                             f"{type(item).__name__}")
-        out.append((str(label), item))
-    return out
-
-
-def _pose_of(item):
-    return item.pose if isinstance(item, Placement) else item
 
 
 def _nice_factor(x: float) -> float:
@@ -124,8 +119,17 @@ class SLDVPlotter:
         return np.zeros(3)
 
     # ---------------------------------------------------------------- structure
-    def add_structure(self, mesh, *, color=MESH_COLOR, opacity: float = 1.0, show_edges: bool = False,
-                      node_ids=None, name: str = "sldv structure", **kwargs):
+    def add_structure(
+        self,
+        mesh,
+        *,
+        color=MESH_COLOR,
+        opacity: float = 1.0,
+        show_edges: bool = False,
+        node_ids=None,
+        name: str = "sldv structure",
+        **kwargs,
+    ):
         """Draw the structure; it becomes the surface that clicks pick and that sets sizes.
 
         ``mesh``: a ``TriangleMesh``, a PyVista data set, a ``Campaign`` (its
@@ -146,16 +150,26 @@ class SLDVPlotter:
         elif isinstance(mesh, pv.DataSet):
             poly = mesh if isinstance(mesh, pv.PolyData) else mesh.extract_surface()
         else:
-            raise InputError(f"add_structure takes a TriangleMesh, a PyVista mesh, a Campaign or a Geometry; got "
-                             f"{type(mesh).__name__}")
+            raise InputError(
+                f"add_structure takes a TriangleMesh, a PyVista mesh, a Campaign or a Geometry; got "
+                f"{type(mesh).__name__}"
+            )
         if poly.n_points == 0:
             raise InputError("the structure mesh has no points")
         if node_ids is None and "node_id" in poly.point_data:
             node_ids = poly.point_data["node_id"]
         self.structure = poly
         self.node_ids = None if node_ids is None else np.asarray(node_ids)
-        return self.plotter.add_mesh(poly, color=color, opacity=opacity, show_edges=show_edges, name=name,
-                                     smooth_shading=False, pickable=True, **kwargs)
+        return self.plotter.add_mesh(
+            poly,
+            color=color,
+            opacity=opacity,
+            show_edges=show_edges,
+            name=name,
+            smooth_shading=False,
+            pickable=True,
+            **kwargs,
+        )
 
     def _core_mesh(self) -> TriangleMesh | None:
         if self.structure is None or self.structure.n_cells == 0:
@@ -166,9 +180,17 @@ class SLDVPlotter:
             return None
 
     # ---------------------------------------------------------------- heads
-    def add_heads(self, placements, *, size_mm: float | None = None, labels: bool = True,
-                  confidence: float = 0.95, exaggeration: float | None = None, legend: bool = True,
-                  prefix: str = "sldv head") -> dict:
+    def add_heads(
+        self,
+        placements,
+        *,
+        size_mm: float | None = None,
+        labels: bool = True,
+        confidence: float = 0.95,
+        exaggeration: float | None = None,
+        legend: bool = True,
+        prefix: str = "sldv head",
+    ) -> dict:
         """Head glyphs (box and frame axes x red, y green, z blue), labels and position ellipsoids.
 
         ``exaggeration``: semi-axes factor of the ``confidence`` ellipsoid
@@ -181,44 +203,79 @@ class SLDVPlotter:
         if exaggeration is None:
             largest = 0.0
             for _, item in entries:
-                cov = getattr(_pose_of(item), "covariance", None)
+                cov = getattr(pose_of(item), "covariance", None)
                 if cov is not None:
                     w = np.linalg.eigvalsh(np.asarray(cov, float)[3:, 3:])
                     largest = max(largest, 2.8 * math.sqrt(max(float(w[-1]), 0.0)))
             exaggeration = _nice_factor(0.33 * size / largest) if largest > 0 else 1.0
         has_cov = False
         for label, item in entries:
-            pose = _pose_of(item)
+            pose = pose_of(item)
             glyph = pv.wrap(head_polydata(pose, size_mm=size))
-            self.plotter.add_mesh(glyph, scalars="part", cmap=["#404040", *AXIS_COLORS], clim=(0, 3),
-                                  show_scalar_bar=False, line_width=4, name=f"{prefix} {label}", pickable=False)
+            self.plotter.add_mesh(
+                glyph,
+                scalars="part",
+                cmap=["#404040", *AXIS_COLORS],
+                clim=(0, 3),
+                show_scalar_bar=False,
+                line_width=4,
+                name=f"{prefix} {label}",
+                pickable=False,
+            )
             ell = position_ellipsoid_polydata(pose, confidence=confidence, exaggeration=exaggeration)
             if ell is not None:
                 has_cov = True
-                self.plotter.add_mesh(pv.wrap(ell), color=ELLIPSOID_COLOR, opacity=0.45, pickable=False,
-                                      name=f"{prefix} {label} ellipsoid")
+                self.plotter.add_mesh(
+                    pv.wrap(ell),
+                    color=ELLIPSOID_COLOR,
+                    opacity=0.45,
+                    pickable=False,
+                    name=f"{prefix} {label} ellipsoid",
+                )
             if labels:
-                self.plotter.add_point_labels(np.asarray(pose.translation, float)[None, :] + [0, 0, 0.6 * size],
-                                              [label], font_size=14, text_color=TEXT_COLOR, shape=None,
-                                              show_points=False, always_visible=True, name=f"{prefix} {label} label")
+                self.plotter.add_point_labels(
+                    np.asarray(pose.translation, float)[None, :] + [0, 0, 0.6 * size],
+                    [label],
+                    font_size=14,
+                    text_color=TEXT_COLOR,
+                    shape=None,
+                    show_points=False,
+                    always_visible=True,
+                    name=f"{prefix} {label} label",
+                )
         if legend and has_cov:
-            self.plotter.add_text(f"{100 * confidence:g} % position ellipsoids x {exaggeration:g}",
-                                  position="lower_right", font_size=9, color=TEXT_COLOR, name=f"{prefix} legend")
+            self.plotter.add_text(
+                f"{100 * confidence:g} % position ellipsoids x {exaggeration:g}",
+                position="lower_right",
+                font_size=9,
+                color=TEXT_COLOR,
+                name=f"{prefix} legend",
+            )
         return {"labels": [label for label, _ in entries], "size_mm": size, "exaggeration": exaggeration}
 
     # ---------------------------------------------------------------- lines of sight
-    def add_lines_of_sight(self, placement, points, *, visible=None, incidence_deg=None, normals=None,
-                           name: str | None = None, line_width: float = 1.5) -> dict:
+    def add_lines_of_sight(
+        self,
+        placement,
+        points,
+        *,
+        visible=None,
+        incidence_deg=None,
+        normals=None,
+        name: str | None = None,
+        line_width: float = 1.5,
+    ) -> dict:
         """Lines from the head to ``points``: visible grey, hidden red, grazing orange.
 
         Without ``visible``, a ``Placement`` (scanner and pose) is aimed at the
         points against the drawn structure (``sldv_core.aim``) to find them.
         Returns the counts ``{"visible", "hidden", "grazing"}``.
         """
-        pose = _pose_of(placement)
+        pose = pose_of(placement)
         if pose is None or not hasattr(pose, "translation"):
-            raise InputError(f"placement must be a Placement with a pose, a Pose or a PoseResult; got "
-                             f"{type(placement).__name__}")
+            raise InputError(
+                f"placement must be a Placement with a pose, a Pose or a PoseResult; got {type(placement).__name__}"
+            )
         pts = np.asarray(points, dtype=float)
         if visible is None and isinstance(placement, Placement):
             mesh = self._core_mesh()
@@ -229,62 +286,41 @@ class SLDVPlotter:
         los = pv.wrap(lines_of_sight_polydata(pose.translation, pts, visible=visible, incidence_deg=incidence_deg))
         label = name or f"sldv lines {getattr(placement, 'placement_id', id(placement))}"
         counts = {}
-        for state, color, key in ((LOS_VISIBLE, LINE_COLOR, "visible"), (LOS_HIDDEN, HIDDEN_COLOR, "hidden"),
-                                  (LOS_GRAZING, GRAZING_COLOR, "grazing")):
+        for state, color, key in (
+            (LOS_VISIBLE, LINE_COLOR, "visible"),
+            (LOS_HIDDEN, HIDDEN_COLOR, "hidden"),
+            (LOS_GRAZING, GRAZING_COLOR, "grazing"),
+        ):
             sel = np.flatnonzero(los.cell_data["state"] == state)
             counts[key] = int(sel.size)
             if sel.size:
                 part = los.extract_cells(sel)
-                self.plotter.add_mesh(part, color=color, line_width=line_width, pickable=False,
-                                      scalars=None, name=f"{label} {key}")
+                self.plotter.add_mesh(
+                    part, color=color, line_width=line_width, pickable=False, scalars=None, name=f"{label} {key}"
+                )
             else:
                 self.plotter.remove_actor(f"{label} {key}", render=False)
         return counts
 
     # ---------------------------------------------------------------- placement plans
-    def add_plan(self, plan, *, lines: bool = True, point_size: float = 14.0, scalar_bar: bool = True,
-                 name: str = "sldv plan") -> dict:
-        """A ``PlacementPlan``: heads where they will stand, their lines of sight, points by predicted 1-sigma.
+    def add_plan(
+        self, plan, *, lines: bool = True, point_size: float = 14.0, scalar_bar: bool = True, name: str = "sldv plan"
+    ) -> dict:
+        """A ``PlacementPlan``: heads, their lines of sight, points by predicted 1-sigma.
 
-        Points are coloured by the predicted 1-sigma of the fused velocity
-        (viridis, scalar bar in mm/s); points the plan does not cover are
-        black. Each head's lines go to the points it sees. Returns
-        ``{"heads", "covered", "not_covered", "sigma_range"}``.
+        See :func:`sldv_pyvista.plan_view.draw_plan`.
         """
-        if not hasattr(plan, "heads") or not hasattr(plan, "sigma_mm_s"):
-            raise InputError(f"add_plan takes a PlacementPlan (sldv_core.plan_placements); got {type(plan).__name__}")
-        pts = np.asarray(plan.points, float)
-        covered = np.asarray(plan.covered, bool)
-        heads = {h.label: h.pose for h in plan.heads}
-        self.add_heads(heads, prefix=f"{name} head")
-        if lines:
-            for k, h in enumerate(plan.heads):
-                seen = np.asarray(plan.seen[:, k], bool)
-                if seen.any():
-                    self.add_lines_of_sight(h.pose, pts[seen], visible=np.ones(int(seen.sum()), bool),
-                                            name=f"{name} lines {h.label}", line_width=1.0)
-        sigma = np.asarray(plan.sigma_mm_s, float)
-        rng = (float(np.nanmin(sigma)), float(np.nanmax(sigma))) if covered.any() else (math.nan, math.nan)
-        self.plotter.remove_actor([f"{name} points", f"{name} not covered"], render=False)
-        if covered.any():
-            cloud = pv.PolyData(pts[covered])
-            cloud.point_data["predicted 1-sigma mm/s"] = sigma[covered]
-            lo, hi = rng
-            clim = (lo, hi) if hi > lo else (lo * 0.99, lo * 1.01 + 1e-12)
-            bar = {"title": "1-sigma mm/s", "color": TEXT_COLOR, "vertical": True, "position_x": 0.86,
-                   "position_y": 0.18, "height": 0.62, "width": 0.06, "fmt": "%.4g", "n_labels": 4}
-            self.plotter.add_mesh(cloud, scalars="predicted 1-sigma mm/s", cmap="viridis", clim=clim,
-                                  point_size=point_size, render_points_as_spheres=True, show_scalar_bar=scalar_bar,
-                                  scalar_bar_args=bar, name=f"{name} points", pickable=False)
-        if (~covered).any():
-            self.plotter.add_points(pts[~covered], color=NOT_FUSED_COLOR, point_size=point_size,
-                                    render_points_as_spheres=True, name=f"{name} not covered", pickable=False)
-        return {"heads": list(heads), "covered": int(covered.sum()), "not_covered": int((~covered).sum()),
-                "sigma_range": rng}
+        return draw_plan(self, plan, lines=lines, point_size=point_size, scalar_bar=scalar_bar, name=name)
 
     # ---------------------------------------------------------------- targets
-    def add_targets(self, pose_result: PoseResult, *, targets: TargetSet | None = None,
-                    name: str = "sldv targets", font_size: int = 12) -> dict:
+    def add_targets(
+        self,
+        pose_result: PoseResult,
+        *,
+        targets: TargetSet | None = None,
+        name: str = "sldv targets",
+        font_size: int = 12,
+    ) -> dict:
         """Target markers labelled with their residual in mm; outliers in :data:`WARNING_COLOR`.
 
         Positions: ``targets.points`` when given, else the targets as the fit
@@ -292,26 +328,49 @@ class SLDVPlotter:
         """
         if not isinstance(pose_result, PoseResult):
             raise InputError(f"add_targets takes a PoseResult; got {type(pose_result).__name__}")
-        pts = (np.asarray(targets.points, float) if targets is not None
-               else pose_result.head_to_structure(pose_result.head_points))
+        pts = (
+            np.asarray(targets.points, float)
+            if targets is not None
+            else pose_result.head_to_structure(pose_result.head_points)
+        )
         out = np.asarray(pose_result.outlier, dtype=bool)
-        labels = [f"{n}: {r:.2f} mm" + (" OUTLIER" if o else "")
-                  for n, r, o in zip(pose_result.names, pose_result.residual_mm, out)]
+        labels = [
+            f"{n}: {r:.2f} mm" + (" OUTLIER" if o else "")
+            for n, r, o in zip(pose_result.names, pose_result.residual_mm, out)
+        ]
         for flag, color, key in ((False, TARGET_COLOR, "ok"), (True, WARNING_COLOR, "outlier")):
             sel = np.flatnonzero(out == flag)
             if sel.size:
-                self.plotter.add_point_labels(pts[sel], [labels[i] for i in sel], font_size=font_size,
-                                              text_color=color, point_color=color, point_size=12,
-                                              render_points_as_spheres=True, shape=None, always_visible=True,
-                                              name=f"{name} {key}")
+                self.plotter.add_point_labels(
+                    pts[sel],
+                    [labels[i] for i in sel],
+                    font_size=font_size,
+                    text_color=color,
+                    point_color=color,
+                    point_size=12,
+                    render_points_as_spheres=True,
+                    shape=None,
+                    always_visible=True,
+                    name=f"{name} {key}",
+                )
             else:
                 self.plotter.remove_actor(f"{name} {key}-labels", render=False)
         return {"n_targets": len(pts), "outliers": [pose_result.names[i] for i in np.flatnonzero(out)]}
 
     # ---------------------------------------------------------------- ODS
-    def add_ods(self, fusion, points=None, *, phase_deg: float = 0.0, scale: float | None = None, line: int = 0,
-                style: str = "arrows", scalar_bar: bool = True, show_not_fused: bool = True,
-                name: str = "sldv ods") -> dict:
+    def add_ods(
+        self,
+        fusion,
+        points=None,
+        *,
+        phase_deg: float = 0.0,
+        scale: float | None = None,
+        line: int = 0,
+        style: str = "arrows",
+        scalar_bar: bool = True,
+        show_not_fused: bool = True,
+        name: str = "sldv ods",
+    ) -> dict:
         """The fused ODS: arrows coloured by |v| (scalar bar in mm/s), or the warped surface; not-fused points in black.
 
         ``fusion``: a ``FusionResult`` (then ``points`` are the measurement
@@ -341,19 +400,46 @@ class SLDVPlotter:
         if scale is None:  # from the amplitude, not the snapshot, so the scale stays put over a cycle
             used = 0.2 * (reference or float(np.linalg.norm(np.ptp(pts, axis=0))) or 100.0) / top if top > 0 else 1.0
             arrows, used, n_drawn = ods_arrows(pts, vel, phase_deg=phase_deg, scale=used, reference_mm=reference)
-        bar = {"title": SCALAR_NAME, "color": TEXT_COLOR, "vertical": True, "position_x": 0.86, "position_y": 0.18,
-               "height": 0.62, "width": 0.06, "fmt": "%.3g", "n_labels": 5, "title_font_size": 16,
-               "label_font_size": 14}
-        state = {"points": pts, "velocity": vel, "scale": float(used), "phase_deg": float(phase_deg),
-                 "style": style, "name": name, "clim": (0.0, top if top > 0 else 1.0), "n_drawn": int(n_drawn),
-                 "n_points": len(pts), "n_not_fused": int((~finite).sum()), "scalar_bar": scalar_bar}
+        bar = {
+            "title": SCALAR_NAME,
+            "color": TEXT_COLOR,
+            "vertical": True,
+            "position_x": 0.86,
+            "position_y": 0.18,
+            "height": 0.62,
+            "width": 0.06,
+            "fmt": "%.3g",
+            "n_labels": 5,
+            "title_font_size": 16,
+            "label_font_size": 14,
+        }
+        state = {
+            "points": pts,
+            "velocity": vel,
+            "scale": float(used),
+            "phase_deg": float(phase_deg),
+            "style": style,
+            "name": name,
+            "clim": (0.0, top if top > 0 else 1.0),
+            "n_drawn": int(n_drawn),
+            "n_points": len(pts),
+            "n_not_fused": int((~finite).sum()),
+            "scalar_bar": scalar_bar,
+        }
         self.plotter.remove_actor([f"{name} arrows", f"{name} surface"], render=False)
         if style == "arrows":
             state["mesh"] = arrows if arrows.n_points else pv.PolyData()
             if arrows.n_points:
-                self.plotter.add_mesh(state["mesh"], scalars=SCALAR_NAME, cmap="viridis", clim=state["clim"],
-                                      show_scalar_bar=scalar_bar, scalar_bar_args=bar, name=f"{name} arrows",
-                                      pickable=False)
+                self.plotter.add_mesh(
+                    state["mesh"],
+                    scalars=SCALAR_NAME,
+                    cmap="viridis",
+                    clim=state["clim"],
+                    show_scalar_bar=scalar_bar,
+                    scalar_bar_args=bar,
+                    name=f"{name} arrows",
+                    pickable=False,
+                )
         else:
             if self.structure is None:
                 raise InputError("style='surface' warps the structure: call add_structure(mesh) first")
@@ -366,19 +452,33 @@ class SLDVPlotter:
 
                 both = interpolate_to(surf.points, pts, np.hstack([vel.real, vel.imag]))
                 surf.point_data["ods_real"], surf.point_data["ods_imag"] = both[:, :3], both[:, 3:]
-                surf.point_data["magnitude"] = np.sqrt((both ** 2).sum(axis=1))
+                surf.point_data["magnitude"] = np.sqrt((both**2).sum(axis=1))
             surface_scale = 0.5 * used  # half the arrow scale: the surface moves, arrows sit on top
             state["surface_source"], state["surface_scale"] = surf, surface_scale
             state["mesh"] = surf.sldv.warp_ods(phase_deg, scale=surface_scale)
             state["mesh"].point_data[SCALAR_NAME] = state["mesh"].point_data["magnitude"]
-            self.plotter.add_mesh(state["mesh"], scalars=SCALAR_NAME, cmap="viridis", clim=state["clim"],
-                                  show_scalar_bar=scalar_bar, scalar_bar_args=bar, name=f"{name} surface",
-                                  smooth_shading=False, pickable=False)
+            self.plotter.add_mesh(
+                state["mesh"],
+                scalars=SCALAR_NAME,
+                cmap="viridis",
+                clim=state["clim"],
+                show_scalar_bar=scalar_bar,
+                scalar_bar_args=bar,
+                name=f"{name} surface",
+                smooth_shading=False,
+                pickable=False,
+            )
             if "sldv structure" in self.plotter.actors:
                 self.plotter.actors["sldv structure"].prop.opacity = 0.15  # the undeformed shape as a ghost
         if show_not_fused and (~finite).any():
-            self.plotter.add_points(pts[~finite], color=NOT_FUSED_COLOR, point_size=9, render_points_as_spheres=True,
-                                    name=f"{name} not fused", pickable=False)
+            self.plotter.add_points(
+                pts[~finite],
+                color=NOT_FUSED_COLOR,
+                point_size=9,
+                render_points_as_spheres=True,
+                name=f"{name} not fused",
+                pickable=False,
+            )
         else:
             self.plotter.remove_actor(f"{name} not fused", render=False)
         self.ods = state
@@ -441,12 +541,13 @@ class SLDVPlotter:
             pts = np.asarray(points, float)
             centre = pts.mean(axis=0)
             diag = float(np.linalg.norm(np.ptp(pts, axis=0))) or 100.0
-        poses = [_pose_of(item) for _, item in head_entries(heads)] if heads is not None else None
+        poses = [pose_of(item) for _, item in head_entries(heads)] if heads is not None else None
         direction = camera_direction(centre, poses)
         self.plotter.camera_position = [tuple(centre + direction * 10.0 * diag), tuple(centre), (0.0, 0.0, 1.0)]
         bounds = None
-        boxes = [b for b in (self.structure, self.ods.get("mesh") if self.ods else None)
-                 if b is not None and b.n_points]
+        boxes = [
+            b for b in (self.structure, self.ods.get("mesh") if self.ods else None) if b is not None and b.n_points
+        ]
         if not boxes and points is not None and len(points):
             boxes = [pv.PolyData(np.asarray(points, float))]
         if boxes:
@@ -457,46 +558,11 @@ class SLDVPlotter:
         self.plotter.camera.zoom(zoom)
 
     def add_overview(self, heads, *, labels=None, viewport=(0.0, 0.0, 0.27, 0.36)) -> pv.Renderer:
-        """An inset (lower left by default): the whole rig (structure, head cones, lines of sight) to scale.
+        """An inset (lower left by default): the whole rig to scale.
 
-        The heads stand metres away from a structure of a few hundred mm, so
-        the main view stays framed on the structure and the inset shows where
-        they are. The inset renderer is kept on the component (pyvista empties
-        a Renderer whose Python object is collected).
+        See :func:`sldv_pyvista.overview.draw_overview`.
         """
-        poses = [_pose_of(item) for _, item in head_entries(heads)]
-        if not poses:
-            raise InputError("add_overview needs at least one head with a pose")
-        centre = self.centre_mm
-        far = max(float(np.linalg.norm(np.asarray(h.translation, float) - centre)) for h in poses)
-        cones, lines = pose_glyphs(poses, centre, size_mm=0.05 * max(self.size_mm, far))
-        inset = pv.Renderer(self.plotter, border=True, border_color=(0.6, 0.6, 0.6), border_width=1.0)
-        inset.SetViewport(*viewport)
-        inset.set_background("white")
-        self.plotter.ren_win.AddRenderer(inset)
-        parts = [(cones, HEAD_COLOR, {}), (lines, LINE_COLOR, {"line_width": 1})]
-        if self.structure is not None:
-            parts.insert(0, (self.structure, MESH_COLOR, {}))
-        for data, color, style in parts:
-            mapper = pv.DataSetMapper(data)
-            mapper.scalar_visibility = False  # pv.Line carries a "Distance" array: plain colours, not a colormap
-            actor = pv.Actor(mapper=mapper)
-            actor.prop.color = color
-            for key, value in style.items():
-                setattr(actor.prop, key, value)
-            inset.add_actor(actor, render=False)
-        if labels is not None:
-            for head, text in zip(poses, labels):
-                label = pv.Label(str(text), position=np.asarray(head.translation, float), size=14)
-                label.prop.color = TEXT_COLOR
-                label.prop.justification_vertical = "bottom"
-                inset.add_actor(label, render=False, name=f"label {text}")
-        direction = camera_direction(centre, poses)
-        inset.camera_position = [tuple(centre + direction * 10.0 * far), tuple(centre), (0.0, 0.0, 1.0)]
-        inset.reset_camera(render=False)
-        inset.camera.zoom(1.15)
-        self._overview = inset
-        return inset
+        return draw_overview(self, heads, labels=labels, viewport=viewport)
 
     def screenshot(self, path) -> Path:
         """The current picture as a PNG, written atomically."""

@@ -66,7 +66,10 @@ def read_universal(path, *, units=None, **_ignored) -> pv.PolyData:
 
 
 def load_structure(path) -> tuple[pv.PolyData, np.ndarray | None]:
-    """The structure of a file as ``(PolyData, node ids or None)``: a campaign's mesh, a UFF geometry, any mesh pv reads."""
+    """The structure of a file as ``(PolyData, node ids or None)``.
+
+    A campaign's mesh, a UFF geometry, or any mesh pyvista reads.
+    """
     from pathlib import Path
 
     from sldv_core import FileFormatError

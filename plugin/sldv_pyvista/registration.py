@@ -65,15 +65,27 @@ class Registration:
         default 3 % of the structure's diagonal.
     """
 
-    def __init__(self, component, scanner: Scanner, *, inputs=None, names=None, on_change=None,
-                 input_sigma: float | None = None, snap_tolerance_mm: float | None = None, method: str = "ml"):
+    def __init__(
+        self,
+        component,
+        scanner: Scanner,
+        *,
+        inputs=None,
+        names=None,
+        on_change=None,
+        input_sigma: float | None = None,
+        snap_tolerance_mm: float | None = None,
+        method: str = "ml",
+    ):
         if not isinstance(scanner, Scanner):
             raise InputError(f"scanner must be a sldv_core.Scanner; got {type(scanner).__name__}")
         if component.structure is None or component.structure.n_cells == 0:
             raise InputError("registration needs the structure drawn first: plotter.sldv.add_structure(mesh)")
         if component.structure.n_faces == 0:  # points or a wireframe: nothing to click on
-            raise InputError(f"the structure has no faces to click on ({component.structure.n_points} points, "
-                             f"{component.structure.n_lines} lines): registration needs a surface mesh")
+            raise InputError(
+                f"the structure has no faces to click on ({component.structure.n_points} points, "
+                f"{component.structure.n_lines} lines): registration needs a surface mesh"
+            )
         self.component = component
         self.plotter = component.plotter
         self.scanner = scanner
@@ -102,8 +114,7 @@ class Registration:
         self._tree = None
         if component.node_ids is not None and len(component.node_ids) == structure.n_points:
             self._tree = cKDTree(np.asarray(structure.points, dtype=float))
-        self.snap_tolerance_mm = (float(snap_tolerance_mm) if snap_tolerance_mm is not None
-                                  else 0.03 * component.size_mm)
+        self.snap_tolerance_mm = float(snap_tolerance_mm) if snap_tolerance_mm is not None else 0.03 * component.size_mm
         self._actor = self.plotter.actors.get("sldv structure")
         self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
@@ -131,8 +142,11 @@ class Registration:
     @property
     def targets(self) -> TargetSet:
         """The targets so far (names, structure points in mm, scanner inputs)."""
-        return TargetSet(list(self._labels), np.array(self._points, dtype=float).reshape(-1, 3),
-                         np.array(self._inputs, dtype=float).reshape(-1, 2))
+        return TargetSet(
+            list(self._labels),
+            np.array(self._points, dtype=float).reshape(-1, 3),
+            np.array(self._inputs, dtype=float).reshape(-1, 2),
+        )
 
     def __len__(self) -> int:
         return len(self._points)
@@ -233,8 +247,7 @@ class Registration:
         t = self.targets
         options = {} if self.input_sigma is None else {"input_sigma": self.input_sigma}
         try:
-            self.result = estimate_pose(self.scanner, t.points, t.inputs, names=t.names, method=self.method,
-                                        **options)
+            self.result = estimate_pose(self.scanner, t.points, t.inputs, names=t.names, method=self.method, **options)
         except SLDVError as exc:
             self.message = f"pose failed: {exc}"
 
@@ -258,13 +271,25 @@ class Registration:
         plotter, comp = self.plotter, self.component
         if self._points:
             pts = np.array(self._points)
-            plotter.add_point_labels(pts, list(self._labels), font_size=12, point_size=10, point_color="blue",
-                                     text_color="blue", render_points_as_spheres=True, shape=None,
-                                     always_visible=True, name="sldv picks", pickable=False)
+            plotter.add_point_labels(
+                pts,
+                list(self._labels),
+                font_size=12,
+                point_size=10,
+                point_color="blue",
+                text_color="blue",
+                render_points_as_spheres=True,
+                shape=None,
+                always_visible=True,
+                name="sldv picks",
+                pickable=False,
+            )
         else:
             plotter.remove_actor("sldv picks-labels", render=False)
         if self.result is None:  # (with a pose, the calls below replace their actors by name)
-            for name in [n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))]:
+            for name in [
+                n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))
+            ]:
                 plotter.remove_actor(name, render=False)
         else:
             plotter.remove_actor("sldv picks-labels", render=False)  # the targets with residuals replace the picks

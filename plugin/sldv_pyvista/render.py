@@ -24,15 +24,25 @@ from sldv_core.pose import Pose  # noqa: F401  (docstring examples)
 from sldv_core.validation import as_points
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
-from .scene import (SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, prefer_egl_without_display,
-                    to_pyvista)
+from .scene import SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, prefer_egl_without_display, to_pyvista
 
 __all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME"]
 
 
-def render_ods(path, *, mesh, points, velocity, frequency_hz=None, heads=None, phase_deg: float = 0.0,
-               scale: float | None = None, window_size=(1280, 800), title: str | None = None,
-               head_labels=None) -> Path:
+def render_ods(
+    path,
+    *,
+    mesh,
+    points,
+    velocity,
+    frequency_hz=None,
+    heads=None,
+    phase_deg: float = 0.0,
+    scale: float | None = None,
+    window_size=(1280, 800),
+    title: str | None = None,
+    head_labels=None,
+) -> Path:
     """Render a 3D ODS off-screen to a PNG file.
 
     Parameters

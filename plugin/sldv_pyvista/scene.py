@@ -14,12 +14,44 @@ from pathlib import Path
 import numpy as np
 import pyvista as pv
 
-from sldv_core import InputError, NonFiniteError, Pose, ShapeMismatchError, TriangleMesh, atomic_file  # noqa: F401 (Pose: doctests)
+from sldv_core import (  # noqa: F401 (Pose: doctests)
+    Campaign,
+    InputError,
+    NonFiniteError,
+    Placement,
+    Pose,
+    PoseResult,
+    ShapeMismatchError,
+    TriangleMesh,
+    atomic_file,
+)
 from sldv_core.validation import as_points
 
-__all__ = ["to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "screenshot", "prefer_egl_without_display",
-           "plain_text_backend", "write_text_atomic", "SCALAR_NAME", "MESH_COLOR", "HEAD_COLOR", "LINE_COLOR", "TEXT_COLOR",
-           "WARNING_COLOR", "HIDDEN_COLOR", "GRAZING_COLOR", "ISO_ELEVATION_DEG"]
+__all__ = [
+    "head_entries",
+    "pose_of",
+    "AXIS_COLORS",
+    "ELLIPSOID_COLOR",
+    "NOT_FUSED_COLOR",
+    "TARGET_COLOR",
+    "to_pyvista",
+    "ods_arrows",
+    "pose_glyphs",
+    "camera_direction",
+    "screenshot",
+    "prefer_egl_without_display",
+    "plain_text_backend",
+    "write_text_atomic",
+    "SCALAR_NAME",
+    "MESH_COLOR",
+    "HEAD_COLOR",
+    "LINE_COLOR",
+    "TEXT_COLOR",
+    "WARNING_COLOR",
+    "HIDDEN_COLOR",
+    "GRAZING_COLOR",
+    "ISO_ELEVATION_DEG",
+]
 
 #: Name of the arrow colour array, shown as the scalar bar's title.
 SCALAR_NAME = "|v| (mm/s)"
@@ -87,8 +119,9 @@ def _velocity(velocity, n: int) -> np.ndarray:
     return vel
 
 
-def ods_arrows(points, velocity, *, phase_deg: float = 0.0, scale: float | None = None,
-               reference_mm: float | None = None) -> tuple[pv.PolyData, float, int]:
+def ods_arrows(
+    points, velocity, *, phase_deg: float = 0.0, scale: float | None = None, reference_mm: float | None = None
+) -> tuple[pv.PolyData, float, int]:
     """Arrow glyphs of ``Re(velocity * exp(i phase))`` at the points.
 
     Parameters
@@ -142,8 +175,12 @@ def ods_arrows(points, velocity, *, phase_deg: float = 0.0, scale: float | None 
     cloud["vectors"] = snap
     cloud[SCALAR_NAME] = mag
     # Arrow length = |v| * scale; zero velocity gives a zero-size (invisible) glyph.
-    arrows = cloud.glyph(orient="vectors", scale=SCALAR_NAME, factor=float(scale),
-                         geom=pv.Arrow(tip_length=0.3, tip_radius=0.09, shaft_radius=0.03))
+    arrows = cloud.glyph(
+        orient="vectors",
+        scale=SCALAR_NAME,
+        factor=float(scale),
+        geom=pv.Arrow(tip_length=0.3, tip_radius=0.09, shaft_radius=0.03),
+    )
     return arrows, float(scale), int(ok.sum())
 
 
@@ -259,3 +296,51 @@ def write_text_atomic(path, text: str) -> Path:
     with atomic_file(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return path
+
+
+#: Head frame axes x, y, z.
+AXIS_COLORS = ("red", "green", "blue")
+
+
+ELLIPSOID_COLOR = (1.0, 0.6, 0.0)
+
+
+NOT_FUSED_COLOR = (0.0, 0.0, 0.0)
+
+
+TARGET_COLOR = (0.0, 0.45, 0.85)
+
+
+def head_entries(placements) -> list[tuple[str, object]]:
+    """``(label, pose-or-placement)`` pairs from a campaign, a dict of placements or a list.
+
+    Entries without a pose (placements not registered yet) are left out.
+    """
+    if isinstance(placements, Campaign):
+        placements = placements.placements
+    if isinstance(placements, dict):
+        items = list(placements.items())
+    elif isinstance(placements, (Pose, PoseResult, Placement)):
+        items = [("head", placements)]
+    else:
+        try:
+            seq = list(placements)
+        except TypeError:
+            raise InputError(
+                f"placements must be a Campaign, a dict or a list; got {type(placements).__name__}"
+            ) from None
+        items = [(getattr(p, "placement_id", f"H{k + 1}"), p) for k, p in enumerate(seq)]
+    out = []
+    for label, item in items:
+        pose = item.pose if isinstance(item, Placement) else item
+        if pose is None:
+            continue
+        if not hasattr(pose, "rotation") or not hasattr(pose, "translation"):
+            raise InputError(f"placement {label!r} must be a Placement, Pose or PoseResult; got {type(item).__name__}")
+        out.append((str(label), item))
+    return out
+
+
+def pose_of(item):
+    """The pose of a head entry: a Placement's pose, or the Pose or PoseResult itself."""
+    return item.pose if isinstance(item, Placement) else item

@@ -13,7 +13,6 @@ Controls (VTK widgets in the window, each also a method for scripts and tests):
 from __future__ import annotations
 
 import numpy as np
-import pyvista as pv
 
 from sldv_core import Campaign, FusionResult, InputError, read_geometry
 
@@ -41,8 +40,17 @@ class Viewer:
         Add the sliders and buttons (off for scripted pictures).
     """
 
-    def __init__(self, plotter, campaign: Campaign, fusion: FusionResult | None = None, *, frequency_hz=None,
-                 widgets: bool = True, step_deg: float = 10.0, period_ms: int = 50):
+    def __init__(
+        self,
+        plotter,
+        campaign: Campaign,
+        fusion: FusionResult | None = None,
+        *,
+        frequency_hz=None,
+        widgets: bool = True,
+        step_deg: float = 10.0,
+        period_ms: int = 50,
+    ):
         from .campaign_scene import frequency_lines, load_fused
 
         if not isinstance(campaign, Campaign):
@@ -83,16 +91,22 @@ class Viewer:
     # ---------------------------------------------------------------- drawing
     def _draw(self) -> None:
         scale = None if self._base_scale is None else self._base_scale * self.scale_factor
-        info = self.scene.add_ods(self.fusion, self.campaign.points, phase_deg=self.phase_deg, line=self.line,
-                                  style=self.style, scale=scale)
+        info = self.scene.add_ods(
+            self.fusion, self.campaign.points, phase_deg=self.phase_deg, line=self.line, style=self.style, scale=scale
+        )
         if self._base_scale is None:
             self._base_scale = info["scale"]
         if self.style == "arrows" and "sldv structure" in self.plotter.actors:
             self.plotter.actors["sldv structure"].prop.opacity = 1.0
         f = self.frequency_hz[self.line] if self.line < len(self.frequency_hz) else float("nan")
-        self.plotter.add_text(f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
-                              f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
-                              position="upper_edge", font_size=10, color="black", name="sldv title")
+        self.plotter.add_text(
+            f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
+            f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
+            position="upper_edge",
+            font_size=10,
+            color="black",
+            name="sldv title",
+        )
 
     def set_phase(self, phase_deg: float) -> None:
         self.phase_deg = float(phase_deg)
@@ -101,9 +115,14 @@ class Viewer:
 
     def _draw_title_only(self) -> None:
         f = self.frequency_hz[self.line]
-        self.plotter.add_text(f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
-                              f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
-                              position="upper_edge", font_size=10, color="black", name="sldv title")
+        self.plotter.add_text(
+            f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
+            f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
+            position="upper_edge",
+            font_size=10,
+            color="black",
+            name="sldv title",
+        )
 
     def set_scale(self, factor: float) -> None:
         """Deformation scale, times the default (arrow length or surface displacement)."""
@@ -200,11 +219,24 @@ class Viewer:
             vel = self.scene.ods["velocity"][k]
             reason = self.fusion.reason[k]
             mag = float(np.sqrt((np.abs(vel) ** 2).sum())) if np.isfinite(vel).all() else float("nan")
-            text = (f"{self.campaign.point_ids[k]}: |v| {mag:.3g} mm/s" if not reason
-                    else f"{self.campaign.point_ids[k]}: not fused ({reason})")
-            self.plotter.add_point_labels(pts[k:k + 1], [text], font_size=12, text_color="black", shape="rounded_rect",
-                                          shape_color="white", shape_opacity=0.8, show_points=False,
-                                          always_visible=True, name="sldv hover", pickable=False)
+            text = (
+                f"{self.campaign.point_ids[k]}: |v| {mag:.3g} mm/s"
+                if not reason
+                else f"{self.campaign.point_ids[k]}: not fused ({reason})"
+            )
+            self.plotter.add_point_labels(
+                pts[k : k + 1],
+                [text],
+                font_size=12,
+                text_color="black",
+                shape="rounded_rect",
+                shape_color="white",
+                shape_opacity=0.8,
+                show_points=False,
+                always_visible=True,
+                name="sldv hover",
+                pickable=False,
+            )
         self.hover_label = text
         return text
 
@@ -226,14 +258,37 @@ class Viewer:
         p.add_checkbox_button_widget(self.show_lines, value=False, position=(10, 118), **_CHECK)
         p.add_text("lines of sight", position=(44, 122), font_size=9, color="black", name="sldv w lines")
         style = {"color": "black", "style": "modern", "title_height": 0.02, "fmt": "%.2g"}
-        p.add_slider_widget(self.set_scale, (0.1, 5.0), value=1.0, title="scale", pointa=(0.25, 0.1),
-                            pointb=(0.45, 0.1), interaction_event="end", **style)
-        p.add_slider_widget(self.set_phase, (0.0, 360.0), value=0.0, title="phase (deg)", pointa=(0.5, 0.1),
-                            pointb=(0.7, 0.1), interaction_event="always", **{**style, "fmt": "%.0f"})
+        p.add_slider_widget(
+            self.set_scale,
+            (0.1, 5.0),
+            value=1.0,
+            title="scale",
+            pointa=(0.25, 0.1),
+            pointb=(0.45, 0.1),
+            interaction_event="end",
+            **style,
+        )
+        p.add_slider_widget(
+            self.set_phase,
+            (0.0, 360.0),
+            value=0.0,
+            title="phase (deg)",
+            pointa=(0.5, 0.1),
+            pointb=(0.7, 0.1),
+            interaction_event="always",
+            **{**style, "fmt": "%.0f"},
+        )
         if len(self.frequency_hz) > 1:
-            p.add_slider_widget(self.set_line, (0, len(self.frequency_hz) - 1), value=0, title="line",
-                                pointa=(0.75, 0.1), pointb=(0.95, 0.1), interaction_event="end",
-                                **{**style, "fmt": "%.0f"})
+            p.add_slider_widget(
+                self.set_line,
+                (0, len(self.frequency_hz) - 1),
+                value=0,
+                title="line",
+                pointa=(0.75, 0.1),
+                pointb=(0.95, 0.1),
+                interaction_event="end",
+                **{**style, "fmt": "%.0f"},
+            )
 
 
 def show_geometry(plotter, geometry_or_mesh) -> None:

@@ -9,9 +9,22 @@ name or a head glyph means the same in either.
 from __future__ import annotations
 
 from .campaign import BLOCK_NAMES, campaign_fusion, campaign_multiblock, head_size_mm, opened_campaign
-from .geometry import (GRAZING_DEG, HEAD_PART_BODY, HEAD_PART_X, HEAD_PART_Y, HEAD_PART_Z, LOS_GRAZING, LOS_HIDDEN,
-                       LOS_VISIBLE, head_polydata, lines_of_sight_polydata, mesh_to_polydata,
-                       points_polydata, polydata_to_mesh, position_ellipsoid_polydata)
+from .geometry import (
+    GRAZING_DEG,
+    HEAD_PART_BODY,
+    HEAD_PART_X,
+    HEAD_PART_Y,
+    HEAD_PART_Z,
+    LOS_GRAZING,
+    LOS_HIDDEN,
+    LOS_VISIBLE,
+    head_polydata,
+    lines_of_sight_polydata,
+    mesh_to_polydata,
+    points_polydata,
+    polydata_to_mesh,
+    position_ellipsoid_polydata,
+)
 from .results import ARRAY_NAMES, REASON_CODES, fusion_point_arrays, ods_displacement, reason_code, velocity_line
 
 __all__ = [

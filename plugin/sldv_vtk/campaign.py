@@ -72,8 +72,9 @@ def _named(mb: vtkMultiBlockDataSet, index: int, name: str, block) -> None:
     mb.GetMetaData(index).Set(vtkCompositeDataSet.NAME(), name)
 
 
-def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = None, line: int = 0,
-                        phase_deg: float = 0.0) -> vtkMultiBlockDataSet:
+def campaign_multiblock(
+    campaign: Campaign, *, fusion: FusionResult | None = None, line: int = 0, phase_deg: float = 0.0
+) -> vtkMultiBlockDataSet:
     """The campaign as a multiblock data set (blocks :data:`BLOCK_NAMES`).
 
     Parameters
@@ -112,8 +113,9 @@ def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = Non
         if not isinstance(fusion, FusionResult):
             raise InputError(f"fusion must be a sldv_core.FusionResult; got {type(fusion).__name__}")
         if len(fusion.velocity) != len(campaign.points):
-            raise InputError(f"the fusion result has {len(fusion.velocity)} points; the campaign has "
-                             f"{len(campaign.points)}")
+            raise InputError(
+                f"the fusion result has {len(fusion.velocity)} points; the campaign has {len(campaign.points)}"
+            )
         arrays.update(fusion_point_arrays(fusion, line=line, normals=campaign.normals))
         arrays["ods_displacement"] = ods_displacement(fusion, line=line, phase_deg=phase_deg)
     if len(campaign.points):
@@ -132,8 +134,7 @@ def campaign_multiblock(campaign: Campaign, *, fusion: FusionResult | None = Non
             continue
         _named(heads, k, pid, head_polydata(pl.pose, size_mm=size))
         measured = sorted(index[p] for p in campaign.measured_points(pid) if p in index)
-        los = (lines_of_sight_polydata(pl.pose.translation, campaign.points[measured]) if measured
-               else vtkPolyData())
+        los = lines_of_sight_polydata(pl.pose.translation, campaign.points[measured]) if measured else vtkPolyData()
         _named(lines, k, pid, los)
         k += 1
     _named(mb, 2, BLOCK_NAMES[2], heads)

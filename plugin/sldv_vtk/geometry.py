@@ -119,8 +119,10 @@ def polydata_to_mesh(ds: vtkDataSet) -> TriangleMesh:
     tri.Update()
     out = tri.GetOutput()
     if out.GetNumberOfPolys() == 0 or out.GetNumberOfPoints() == 0:
-        raise InputError(f"the data set has no faces ({ds.GetNumberOfPoints()} points, "
-                         f"{ds.GetNumberOfCells()} cells, none with an area): a structure needs a surface")
+        raise InputError(
+            f"the data set has no faces ({ds.GetNumberOfPoints()} points, "
+            f"{ds.GetNumberOfCells()} cells, none with an area): a structure needs a surface"
+        )
     pts = nps.vtk_to_numpy(out.GetPoints().GetData()).astype(float)
     conn = nps.vtk_to_numpy(out.GetPolys().GetConnectivityArray()).astype(np.int64).reshape(-1, 3)
     return TriangleMesh(pts, conn)
@@ -153,8 +155,9 @@ def points_polydata(points: ArrayLike, arrays: dict | None = None) -> vtkPolyDat
     return out
 
 
-def lines_of_sight_polydata(head_position: ArrayLike, points: ArrayLike, *, visible=None,
-                            incidence_deg=None) -> vtkPolyData:
+def lines_of_sight_polydata(
+    head_position: ArrayLike, points: ArrayLike, *, visible=None, incidence_deg=None
+) -> vtkPolyData:
     """One line from the head to each point, with its state as cell data.
 
     Parameters
@@ -278,8 +281,9 @@ def head_polydata(pose, *, size_mm: float) -> vtkPolyData:
     return out
 
 
-def position_ellipsoid_polydata(pose, *, confidence: float = 0.95, exaggeration: float = 1.0,
-                                resolution: int = 24) -> vtkPolyData | None:
+def position_ellipsoid_polydata(
+    pose, *, confidence: float = 0.95, exaggeration: float = 1.0, resolution: int = 24
+) -> vtkPolyData | None:
     """The confidence ellipsoid of the head position (translation block of the pose covariance).
 
     The surface ``(x - T)^T C^-1 (x - T) = k^2`` with ``k^2`` the chi-square

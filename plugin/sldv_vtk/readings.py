@@ -72,8 +72,7 @@ def readings_from_points(points: vtkDataSet) -> tuple[np.ndarray, np.ndarray, li
     """
     ids = points.GetFieldData().GetAbstractArray("placement_id")
     if ids is None:
-        raise InputError("the input has no field array 'placement_id': give it the Points output of "
-                         "SLDVCampaignReader")
+        raise InputError("the input has no field array 'placement_id': give it the Points output of SLDVCampaignReader")
     pids = [ids.GetValue(i) for i in range(ids.GetNumberOfValues())]
     sign_arr = points.GetFieldData().GetArray("ldv_sign")
     signs = [1] * len(pids) if sign_arr is None else nps.vtk_to_numpy(sign_arr).astype(int).tolist()

@@ -12,8 +12,7 @@ import numpy as np
 
 from sldv_core import FusionResult, InputError, ShapeMismatchError
 
-__all__ = ["fusion_point_arrays", "ods_displacement", "velocity_line", "reason_code", "REASON_CODES",
-           "ARRAY_NAMES"]
+__all__ = ["fusion_point_arrays", "ods_displacement", "velocity_line", "reason_code", "REASON_CODES", "ARRAY_NAMES"]
 
 #: Integer codes of the ``reason`` point array (why a point was not fused).
 REASON_CODES = {
@@ -33,7 +32,7 @@ ARRAY_NAMES = {
     "in_plane": "(n, 3) |v_k - (n . v) n_k| per component, amplitude of the in-plane part, mm/s (with normals)",
     "in_plane_magnitude": "(n,) amplitude of the in-plane part, mm/s (with normals)",
     "uncertainty_95": "(n,) 1.96 x the largest standard deviation of the velocity (real + imaginary "
-                      "covariance), mm/s; NaN without a covariance or where not fused",
+    "covariance), mm/s; NaN without a covariance or where not fused",
     "condition": "(n,) condition number of the head directions",
     "n_heads": "(n,) heads that measured the point",
     "fused": "(n,) 1 where fused, 0 where not",

@@ -63,6 +63,7 @@ def _picking_order(selection: vtkSelection) -> list:
     sorted by name as text (``s0, s10, s11, s1, s2``): sort the numbers back as
     numbers.
     """
+
     def key(i):
         name = selection.GetNodeNameAtIndex(i) if hasattr(selection, "GetNodeNameAtIndex") else ""
         m = re.match(r"s(\d+)", name or "")

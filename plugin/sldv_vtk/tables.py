@@ -22,8 +22,17 @@ from sldv_core import InputError, Pose, PoseResult, Scanner, TargetSet
 
 from .geometry import string_array
 
-__all__ = ["table_columns", "table_to_targets", "table_inputs", "targets_table", "pose_field_arrays",
-           "add_field_arrays", "pose_from_field_data", "scanner_from_field_data", "TARGET_COLUMNS"]
+__all__ = [
+    "table_columns",
+    "table_to_targets",
+    "table_inputs",
+    "targets_table",
+    "pose_field_arrays",
+    "add_field_arrays",
+    "pose_from_field_data",
+    "scanner_from_field_data",
+    "TARGET_COLUMNS",
+]
 
 #: Columns a targets table must have (``range0`` is optional).
 TARGET_COLUMNS = ("name", "x", "y", "z", "vx", "vy")
@@ -214,8 +223,9 @@ def pose_from_field_data(field_data: vtkFieldData) -> Pose:
 
     R, T = _field(field_data, "R"), _field(field_data, "T")
     if R is None or T is None or np.size(R) != 9 or np.size(T) != 3:
-        raise InputError("the heads input carries no pose: it needs field arrays R (9 values) and T (3 values), "
-                         "as SLDVPose gives")
+        raise InputError(
+            "the heads input carries no pose: it needs field arrays R (9 values) and T (3 values), as SLDVPose gives"
+        )
     cov = _field(field_data, "Covariance")
     if cov is None:
         cov = _field(field_data, "covariance")

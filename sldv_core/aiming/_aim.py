@@ -25,8 +25,17 @@ from ..exceptions import FileFormatError, InputError, ShapeMismatchError
 from ..geometry import check_mesh, closest_face, default_tolerance_mm, visible_from
 from ..pose import pose_parts
 
-__all__ = ["AimResult", "aim", "visible_from", "default_tolerance_mm", "scan_order", "path_length", "ScanList",
-           "make_scan_list", "read_scan_list"]
+__all__ = [
+    "AimResult",
+    "aim",
+    "visible_from",
+    "default_tolerance_mm",
+    "scan_order",
+    "path_length",
+    "ScanList",
+    "make_scan_list",
+    "read_scan_list",
+]
 
 
 @dataclass(frozen=True)
@@ -75,8 +84,17 @@ class AimResult:
         return len(self.inputs)
 
 
-def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: float = 75.0,
-        tolerance_mm: float | None = None, engine: str = "auto") -> AimResult:
+def aim(
+    scanner,
+    pose,
+    points,
+    *,
+    normals=None,
+    mesh=None,
+    max_incidence_deg: float = 75.0,
+    tolerance_mm: float | None = None,
+    engine: str = "auto",
+) -> AimResult:
     """Inputs, beam geometry and usability of each structure point for one head.
 
     Parameters
@@ -170,9 +188,19 @@ def aim(scanner, pose, points, *, normals=None, mesh=None, max_incidence_deg: fl
         if grazing[i]:
             why.append(f"grazing incidence {incidence[i]:.1f} deg > {max_inc:g} deg")
         reasons.append("; ".join(why))
-    return AimResult(inputs=inputs, ranges_mm=ranges, origins=origins, directions=directions,
-                     incidence_deg=incidence, within_limits=within, visible=visible, ok=ok, reasons=reasons,
-                     max_incidence_deg=max_inc, input_unit=scanner.input_unit)
+    return AimResult(
+        inputs=inputs,
+        ranges_mm=ranges,
+        origins=origins,
+        directions=directions,
+        incidence_deg=incidence,
+        within_limits=within,
+        visible=visible,
+        ok=ok,
+        reasons=reasons,
+        max_incidence_deg=max_inc,
+        input_unit=scanner.input_unit,
+    )
 
 
 # ---------------------------------------------------------------------- path order
@@ -255,8 +283,8 @@ def _two_opt(x: np.ndarray, order: np.ndarray, *, passes: int = 8) -> np.ndarray
         for i in range(n - 2):
             p = x[order]
             a, b = p[i], p[i + 1]
-            c = p[i + 2:]        # candidate ends j = i+2 .. n-1 of the reversed stretch
-            d = p[i + 3:]        # the point after each j (the last j has none)
+            c = p[i + 2 :]  # candidate ends j = i+2 .. n-1 of the reversed stretch
+            d = p[i + 3 :]  # the point after each j (the last j has none)
             ab = np.linalg.norm(a - b)
             old = np.full(len(c), ab)
             new = np.linalg.norm(c - a, axis=1)
@@ -266,7 +294,7 @@ def _two_opt(x: np.ndarray, order: np.ndarray, *, passes: int = 8) -> np.ndarray
             k = int(np.argmax(gain))
             if gain[k] > 1e-12 * (1.0 + old[k]):
                 j = i + 2 + k
-                order[i + 1:j + 1] = order[i + 1:j + 1][::-1].copy()
+                order[i + 1 : j + 1] = order[i + 1 : j + 1][::-1].copy()
                 improved = True
         if not improved:
             break
@@ -432,7 +460,7 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
             if "inputs in" in s:
                 unit = s.rsplit("inputs in", 1)[1].strip() or unit
             elif s.startswith("# skipped ") and ":" in s:
-                pid, why = s[len("# skipped "):].split(":", 1)
+                pid, why = s[len("# skipped ") :].split(":", 1)
                 skipped[pid] = why.strip()
             continue
         fields = next(csv.reader([s]))
@@ -470,4 +498,3 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
         return ScanList([r[1] for r in rows], np.array([r[2] for r in rows]).reshape(-1, 2), unit, skipped)
     except InputError as exc:
         raise FileFormatError(f"{p}: {exc}") from None
-

@@ -41,9 +41,19 @@ def _insert(conn, rows, chunks) -> None:
 def _measurement_row(seq, m: Measurement, axis_id):
     code = store.dtype_code(m.value)
     raw = np.ascontiguousarray(m.value, dtype=store.DTYPES[code]).tobytes()
-    return store.measurement_rows(seq, m.placement_id, m.point_id, m.kind, code, len(m.value), axis_id,
-                                  _inputs_bytes(m.inputs), _doc(m.sample_rate_hz, m.meta, m.time_utc), raw,
-                                  store.encode_array(m.reference))
+    return store.measurement_rows(
+        seq,
+        m.placement_id,
+        m.point_id,
+        m.kind,
+        code,
+        len(m.value),
+        axis_id,
+        _inputs_bytes(m.inputs),
+        _doc(m.sample_rate_hz, m.meta, m.time_utc),
+        raw,
+        store.encode_array(m.reference),
+    )
 
 
 def put_memory_measurements(conn, measurements) -> None:
@@ -70,8 +80,19 @@ class MeasurementAccess:
     """Appending and reading measurements (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
     # ------------------------------------------------------------------ appending
-    def append_measurement(self, placement_id, point_id, value, *, frequency_hz=None, sample_rate_hz=None,
-                           reference=None, inputs=None, meta: dict | None = None, replace: bool = False) -> None:
+    def append_measurement(
+        self,
+        placement_id,
+        point_id,
+        value,
+        *,
+        frequency_hz=None,
+        sample_rate_hz=None,
+        reference=None,
+        inputs=None,
+        meta: dict | None = None,
+        replace: bool = False,
+    ) -> None:
         """Store one measurement; durable (committed to the file) when this returns.
 
         Parameters
@@ -128,8 +149,19 @@ class MeasurementAccess:
         if blob is not None:
             self._remember_axis(blob, axis_id, m.frequency_hz)
 
-    def append_measurements(self, placement_id, point_ids, values, *, frequency_hz=None, sample_rate_hz=None,
-                            inputs=None, reference=None, meta: dict | None = None, replace: bool = False) -> None:
+    def append_measurements(
+        self,
+        placement_id,
+        point_ids,
+        values,
+        *,
+        frequency_hz=None,
+        sample_rate_hz=None,
+        inputs=None,
+        reference=None,
+        meta: dict | None = None,
+        replace: bool = False,
+    ) -> None:
         """Store many measurements of one placement in ONE transaction (imports, tests, simulations).
 
         Parameters
@@ -161,8 +193,10 @@ class MeasurementAccess:
             self.refresh()
         unknown = [p for p in pts if p not in self._point_index]
         if unknown:
-            raise InputError(f"no measurement point {unknown[0]!r} in this campaign ({len(unknown)} unknown); "
-                             "add them with add_points() first")
+            raise InputError(
+                f"no measurement point {unknown[0]!r} in this campaign ({len(unknown)} unknown); "
+                "add them with add_points() first"
+            )
         if len(set(pts)) != len(pts):
             seen: set = set()
             rep = next(p for p in pts if p in seen or seen.add(p))
@@ -180,8 +214,16 @@ class MeasurementAccess:
             for i, p in enumerate(pts):
                 self._measurements.pop((pid, p), None)
                 self._measurements[(pid, p)] = Measurement(
-                    pid, p, vals[i].copy(), freq, rate, None if ref is None else ref[i].copy(),
-                    None if inp is None else inp[i].copy(), dict(meta), time_utc)
+                    pid,
+                    p,
+                    vals[i].copy(),
+                    freq,
+                    rate,
+                    None if ref is None else ref[i].copy(),
+                    None if inp is None else inp[i].copy(),
+                    dict(meta),
+                    time_utc,
+                )
             return
         blob = None if freq is None else store.encode_array(freq)
         code = store.dtype_code(vals)
@@ -202,8 +244,12 @@ class MeasurementAccess:
             for a in range(0, len(pts), _ROWS_PER_INSERT):
                 b = min(a + _ROWS_PER_INSERT, len(pts))
                 refs = None if ref is None else [store.encode_array(ref[i]) for i in range(a, b)]
-                _insert(conn, *store.bulk_measurement_rows(seq0, pid, pts, kind, code, n_lines, axis_id, ib, doc,
-                                                           raw, refs, a, b))
+                _insert(
+                    conn,
+                    *store.bulk_measurement_rows(
+                        seq0, pid, pts, kind, code, n_lines, axis_id, ib, doc, raw, refs, a, b
+                    ),
+                )
             return axis_id
 
         axis_id = self._write(action)
@@ -253,8 +299,9 @@ class MeasurementAccess:
     @staticmethod
     def _duplicate(pid: str, pts) -> DuplicateMeasurementError:
         more = f" (and {len(pts) - 1} more)" if len(pts) > 1 else ""
-        return DuplicateMeasurementError(f"placement {pid!r} already has a measurement of point {pts[0]!r}{more}; "
-                                         "pass replace=True to overwrite it")
+        return DuplicateMeasurementError(
+            f"placement {pid!r} already has a measurement of point {pts[0]!r}{more}; pass replace=True to overwrite it"
+        )
 
     # ------------------------------------------------------------------ frequency axes
     def _share_axis(self, freq: np.ndarray) -> np.ndarray:
@@ -308,10 +355,17 @@ class MeasurementAccess:
             raise FileFormatError(f"{source}: damaged campaign file: {what} is of kind {kind!r} with axis {axis_id}")
         if ib is not None and len(ib) != 16:
             raise FileFormatError(f"{source}: damaged campaign file: {what} has malformed scanner inputs")
-        return Measurement(pid, ptid, np.frombuffer(raw, dt).astype(complex if code == "c16" else float), freq,
-                           d.get("sample_rate_hz"), store.decode_array(rb, what, source),
-                           None if ib is None else np.frombuffer(ib, "<f8").astype(float),
-                           copy.deepcopy(d["meta"]) if d.get("meta") else {}, d.get("time_utc", ""))
+        return Measurement(
+            pid,
+            ptid,
+            np.frombuffer(raw, dt).astype(complex if code == "c16" else float),
+            freq,
+            d.get("sample_rate_hz"),
+            store.decode_array(rb, what, source),
+            None if ib is None else np.frombuffer(ib, "<f8").astype(float),
+            copy.deepcopy(d["meta"]) if d.get("meta") else {},
+            d.get("time_utc", ""),
+        )
 
     def _query(self, where: str, params) -> list:
         with self._reading() as conn:
@@ -370,8 +424,10 @@ class MeasurementAccess:
         last, docs, source = -1, {}, str(self._path)
         while True:
             with self._reading() as conn:  # the read ends before anything is handed out
-                rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? "
-                                    "ORDER BY seq LIMIT ?", (last, size)).fetchall()
+                rows = conn.execute(
+                    f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? ORDER BY seq LIMIT ?",
+                    (last, size),
+                ).fetchall()
                 found = [self._row_measurement(conn, row, source, docs) for row in rows]
             if not rows:
                 return
@@ -393,10 +449,12 @@ class MeasurementAccess:
         pids = [self._placement(p).placement_id for p in placement_ids]
         marks = ",".join("?" * len(pids))
         with self._reading() as conn:
-            n, m = conn.execute(f"SELECT COUNT(*), COALESCE(SUM(crc), 0) FROM measurements WHERE placement_id "
-                                f"IN ({marks})", pids).fetchone()
-            (p,) = conn.execute(f"SELECT COALESCE(SUM(crc), 0) FROM placements WHERE placement_id IN ({marks})",
-                                pids).fetchone()
+            n, m = conn.execute(
+                f"SELECT COUNT(*), COALESCE(SUM(crc), 0) FROM measurements WHERE placement_id IN ({marks})", pids
+            ).fetchone()
+            (p,) = conn.execute(
+                f"SELECT COALESCE(SUM(crc), 0) FROM placements WHERE placement_id IN ({marks})", pids
+            ).fetchone()
         return {"n_measurements": int(n), "measurements_crc_sum": int(m), "placements_crc_sum": int(p)}
 
     @property

@@ -69,9 +69,18 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
     [(1+2j)]
     """
 
-    def __init__(self, *, name: str = "", description: str = "", mesh: TriangleMesh | None = None,
-                 geometry_path: str | None = None, point_ids=None, points=None, normals=None,
-                 meta: dict | None = None):
+    def __init__(
+        self,
+        *,
+        name: str = "",
+        description: str = "",
+        mesh: TriangleMesh | None = None,
+        geometry_path: str | None = None,
+        point_ids=None,
+        points=None,
+        normals=None,
+        meta: dict | None = None,
+    ):
         self.name = str(name)
         self.description = str(description)
         if mesh is not None and not isinstance(mesh, TriangleMesh):
@@ -110,7 +119,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         return self._readonly is not None
 
     @classmethod
-    def create(cls, path, *, overwrite: bool = False, **fields) -> "Campaign":
+    def create(cls, path, *, overwrite: bool = False, **fields) -> Campaign:
         """A new campaign file at ``path``, bound for appends (``fields`` as in the constructor)."""
         p = Path(path)
         if p.is_dir():
@@ -121,7 +130,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         return cls.open(p)
 
     @classmethod
-    def open(cls, path, *, readonly: bool = False) -> "Campaign":
+    def open(cls, path, *, readonly: bool = False) -> Campaign:
         """Bind to an existing campaign file, to append more (resume a scan) or, ``readonly``, to read it.
 
         Reads the metadata, points and placements and checks the references between
@@ -147,7 +156,8 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             if version == 1:
                 raise FileFormatError(
                     f"{source}: campaign file format version 1 can only be loaded; upgrade it to version "
-                    f"{FORMAT_VERSION} with Campaign.load(path).save(path) to open it for appending or streaming")
+                    f"{FORMAT_VERSION} with Campaign.load(path).save(path) to open it for appending or streaming"
+                )
             # One read transaction: the head and the references are checked on the same snapshot, not
             # across a commit another process makes in between (a placement read as absent, then its rows).
             conn.execute("BEGIN")
@@ -166,8 +176,11 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             raise
         self._conn, self._path = conn, Path(path)
         if not writable:
-            self._readonly = (f"{source}: campaign opened read-only" if readonly else
-                              f"{source}: read-only: this user may not write the campaign file (or its folder)")
+            self._readonly = (
+                f"{source}: campaign opened read-only"
+                if readonly
+                else f"{source}: read-only: this user may not write the campaign file (or its folder)"
+            )
 
     def _fill_head(self, conn, source: str) -> None:
         own = not conn.in_transaction  # opening holds one read transaction over this and its checks
@@ -184,8 +197,10 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             self.name, self.description = m.get("name", ""), m.get("description", "")
             self.meta, self.created_utc = m.get("meta", {}), m.get("created_utc", "")
             if m.get("chunk_lines", store.CHUNK_LINES) != store.CHUNK_LINES:
-                raise FileFormatError(f"{source}: campaign file stores {m['chunk_lines']} lines per chunk; this "
-                                      f"sldv reads {store.CHUNK_LINES}")
+                raise FileFormatError(
+                    f"{source}: campaign file stores {m['chunk_lines']} lines per chunk; this "
+                    f"sldv reads {store.CHUNK_LINES}"
+                )
             self._set_geometry(raw["geometry"])
             self._take_batches(raw["points"])
             self._take_placements(raw["placements"], source)
@@ -210,7 +225,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         self._placement_seq = {pid: seq for seq, pid, _ in rows}
 
     @classmethod
-    def load(cls, path) -> "Campaign":
+    def load(cls, path) -> Campaign:
         """Read a whole campaign file into memory (not bound: changes stay in memory until :meth:`save`).
 
         Raises
@@ -243,7 +258,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             conn.close()
 
     @classmethod
-    def _from_v1(cls, raw: dict, source: str) -> "Campaign":
+    def _from_v1(cls, raw: dict, source: str) -> Campaign:
         m = raw["meta"]
         c = cls(name=m.get("name", ""), description=m.get("description", ""), meta=m.get("meta", {}))
         c.created_utc = m.get("created_utc", "")
@@ -255,14 +270,23 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         by_id = {axis_id: arr for axis_id, (_, arr) in raw["axes"].items()}
         for seq, pid, ptid, value, axis_id, ref, doc in raw["measurements"]:
             if pid not in c.placements or ptid not in c._point_index:
-                raise store.missing(source, f"a measurement refers to {'placement' if pid not in c.placements else 'measurement point'} "
-                                            f"{pid if pid not in c.placements else ptid!r}, which is not in the file")
+                raise store.missing(
+                    source,
+                    f"a measurement refers to {'placement' if pid not in c.placements else 'measurement point'} "
+                    f"{pid if pid not in c.placements else ptid!r}, which is not in the file",
+                )
             inputs = doc.get("inputs")
             c._measurements[(pid, ptid)] = Measurement(
-                placement_id=pid, point_id=ptid, value=value, frequency_hz=None if axis_id is None else by_id[axis_id],
-                sample_rate_hz=doc.get("sample_rate_hz"), reference=ref,
-                inputs=None if inputs is None else np.array(inputs, dtype=float), meta=doc.get("meta", {}),
-                time_utc=doc.get("time_utc", ""))
+                placement_id=pid,
+                point_id=ptid,
+                value=value,
+                frequency_hz=None if axis_id is None else by_id[axis_id],
+                sample_rate_hz=doc.get("sample_rate_hz"),
+                reference=ref,
+                inputs=None if inputs is None else np.array(inputs, dtype=float),
+                meta=doc.get("meta", {}),
+                time_utc=doc.get("time_utc", ""),
+            )
         return c
 
     def save(self, path) -> None:
@@ -279,8 +303,9 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         except (SLDVError, MemoryError):
             raise
         except (OSError, sqlite3.Error) as exc:
-            raise CampaignWriteError(f"{p}: cannot write the campaign file "
-                                     f"({getattr(exc, 'strerror', None) or exc})") from None
+            raise CampaignWriteError(
+                f"{p}: cannot write the campaign file ({getattr(exc, 'strerror', None) or exc})"
+            ) from None
 
     def _save(self, p: Path) -> None:
         if self._path is not None:
@@ -292,8 +317,12 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         def fill(conn):
             self._write_meta(conn)
             if self.mesh is not None or self.geometry_path is not None:
-                store.put_geometry(conn, self.geometry_path, None if self.mesh is None else self.mesh.vertices,
-                                   None if self.mesh is None else self.mesh.faces)
+                store.put_geometry(
+                    conn,
+                    self.geometry_path,
+                    None if self.mesh is None else self.mesh.vertices,
+                    None if self.mesh is None else self.mesh.faces,
+                )
             if self.point_ids:
                 store.put_points(conn, 1, self.point_ids, self.points, self.normals)
             for seq, pl in enumerate(self.placements.values(), start=1):
@@ -306,8 +335,14 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
 
     def _write_meta(self, conn) -> None:
 
-        for key, value in (("format", store.FORMAT_NAME), ("name", self.name), ("description", self.description),
-                           ("created_utc", self.created_utc), ("sldv_version", __version__), ("meta", self.meta)):
+        for key, value in (
+            ("format", store.FORMAT_NAME),
+            ("name", self.name),
+            ("description", self.description),
+            ("created_utc", self.created_utc),
+            ("sldv_version", __version__),
+            ("meta", self.meta),
+        ):
             store.put_meta(conn, key, value)
 
     def close(self) -> None:
@@ -336,8 +371,12 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             conn, temporary = self._conn, False
         else:
             try:
-                conn = sqlite3.connect(f"file:{self._path.resolve().as_posix()}?mode=ro", uri=True,
-                                       isolation_level=None, timeout=store.BUSY_TIMEOUT_S)
+                conn = sqlite3.connect(
+                    f"file:{self._path.resolve().as_posix()}?mode=ro",
+                    uri=True,
+                    isolation_level=None,
+                    timeout=store.BUSY_TIMEOUT_S,
+                )
             except sqlite3.Error as exc:
                 raise FileFormatError(f"{source}: cannot open campaign file ({exc})") from None
             temporary = True
@@ -362,8 +401,9 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         if self._readonly is not None:
             raise ReadOnlyCampaignError(self._readonly)
         if not opening.may_write(self._path):
-            raise ReadOnlyCampaignError(f"{self._path}: read-only: this user may not write the campaign file "
-                                        "(or its folder)")
+            raise ReadOnlyCampaignError(
+                f"{self._path}: read-only: this user may not write the campaign file (or its folder)"
+            )
         store.run_write(conn, str(self._path), lambda c: None)
 
     def _write(self, action):
@@ -407,8 +447,12 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
     def add_points(self, point_ids, points, normals=None) -> None:
         """Add measurement points: ids (str), coordinates (n, 3) mm, optional unit normals (n, 3)."""
         xyz = v.as_points(points, "points")
-        ids = [str(p) for p in (point_ids if point_ids is not None else range(len(self.point_ids),
-                                                                           len(self.point_ids) + len(xyz)))]
+        ids = [
+            str(p)
+            for p in (
+                point_ids if point_ids is not None else range(len(self.point_ids), len(self.point_ids) + len(xyz))
+            )
+        ]
         nrm = None if normals is None else v.as_points(normals, "normals")
         v.same_length(point_ids=np.empty(len(ids)), points=xyz, **({} if nrm is None else {"normals": nrm}))
 
@@ -443,8 +487,17 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             self.normals = nrm if self.normals is None else np.concatenate([self.normals, nrm])
 
     # ------------------------------------------------------------------ placements
-    def add_placement(self, scanner: Scanner, *, targets: TargetSet | None = None, pose=None, true_pose=None,
-                      placement_id: str | None = None, ldv_sign: int = 1, meta: dict | None = None) -> str:
+    def add_placement(
+        self,
+        scanner: Scanner,
+        *,
+        targets: TargetSet | None = None,
+        pose=None,
+        true_pose=None,
+        placement_id: str | None = None,
+        ldv_sign: int = 1,
+        meta: dict | None = None,
+    ) -> str:
         """Record a head placement; returns its id (``"P1"``, ``"P2"``... unless given).
 
         ``pose`` is a :class:`~sldv_core.pose.PoseResult` (its pose, covariance and
@@ -463,9 +516,15 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
 
         def choose():
             # Chosen after catching up with the file, so two processes never pick the same id.
-            pid = str(placement_id) if placement_id is not None else next(
-                f"P{k}" for k in range(len(self.placements) + 1, len(self.placements) + 2 + len(self.placements))
-                if f"P{k}" not in self.placements)
+            pid = (
+                str(placement_id)
+                if placement_id is not None
+                else next(
+                    f"P{k}"
+                    for k in range(len(self.placements) + 1, len(self.placements) + 2 + len(self.placements))
+                    if f"P{k}" not in self.placements
+                )
+            )
             if pid in self.placements:
                 raise InputError(f"placement id {pid!r} already exists")
             return pid, Placement(pid, scanner, targets, est, diag, true_pose, int(ldv_sign), meta)
@@ -521,5 +580,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
     def __repr__(self) -> str:
         where = f" file={str(self._path)!r}" if self._path else ""
         n = len(self._measurements) if self._path is None else self.n_measurements
-        return (f"<Campaign {self.name!r}: {len(self.point_ids)} points, {len(self.placements)} placements, "
-                f"{n} measurements{where}>")
+        return (
+            f"<Campaign {self.name!r}: {len(self.point_ids)} points, {len(self.placements)} placements, "
+            f"{n} measurements{where}>"
+        )

@@ -17,9 +17,16 @@ import numpy as np
 from ..exceptions import InputError
 from ..fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
 
-__all__ = ["fuse_campaign", "load_fusion", "fusion_inputs", "ods_at_campaign_points", "ods_csv", "iter_ods_csv",
-           "stale_fusion", "ODS_CSV_HEADER"]
-
+__all__ = [
+    "fuse_campaign",
+    "load_fusion",
+    "fusion_inputs",
+    "ods_at_campaign_points",
+    "ods_csv",
+    "iter_ods_csv",
+    "stale_fusion",
+    "ODS_CSV_HEADER",
+]
 
 
 def _blocks(campaign, pids: list, lines_per_block: int, buffers: int):
@@ -37,8 +44,10 @@ def _placements(campaign, placement_ids, min_heads: int) -> list:
     if len(set(pids)) != len(pids):
         raise InputError(f"placement_ids repeat a placement: {', '.join(pids)}")
     if len(pids) < min_heads:
-        raise InputError(f"fusion needs at least {min_heads} placements; the campaign has {len(pids)}"
-                         + (f" ({', '.join(pids)})" if pids else ""))
+        raise InputError(
+            f"fusion needs at least {min_heads} placements; the campaign has {len(pids)}"
+            + (f" ({', '.join(pids)})" if pids else "")
+        )
     for pid in pids:
         if campaign.placements[pid].pose is None:
             raise InputError(f"placement {pid!r} has no estimated pose; register it first")
@@ -83,9 +92,18 @@ def fusion_inputs(campaign, placement_ids, inputs) -> tuple[np.ndarray, np.ndarr
     return e, e_cov, measured, signs
 
 
-def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, max_condition: float = 100.0,
-                  v_sigma=None, lines_per_block: int = 256, store: bool = False, keep_velocity: bool = True,
-                  progress=None) -> FusionResult:
+def fuse_campaign(
+    campaign,
+    *,
+    placement_ids=None,
+    min_heads: int = MIN_HEADS,
+    max_condition: float = 100.0,
+    v_sigma=None,
+    lines_per_block: int = 256,
+    store: bool = False,
+    keep_velocity: bool = True,
+    progress=None,
+) -> FusionResult:
     """Fuse a campaign's line-of-sight spectra into the 3D ODS of every measurement point.
 
     Parameters
@@ -147,8 +165,7 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
     True
     >>> c.close()
     """
-    if isinstance(lines_per_block, bool) or not isinstance(lines_per_block, (int, np.integer)) \
-            or lines_per_block < 1:
+    if isinstance(lines_per_block, bool) or not isinstance(lines_per_block, (int, np.integer)) or lines_per_block < 1:
         raise InputError(f"lines_per_block must be a positive integer; got {lines_per_block!r}")
     if isinstance(min_heads, bool) or not isinstance(min_heads, (int, np.integer)) or min_heads < MIN_HEADS:
         raise InputError(f"min_heads must be an integer >= {MIN_HEADS}; got {min_heads!r}")
@@ -171,16 +188,27 @@ def fuse_campaign(campaign, *, placement_ids=None, min_heads: int = MIN_HEADS, m
             sl = block.lines
             if fuser is None:
                 e, e_cov, measured, signs = fusion_inputs(campaign, pids, np.asarray(block.inputs, dtype=float))
-                fuser = LineFuser(e, measured, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition,
-                                  sign=signs, min_heads=int(min_heads))
+                fuser = LineFuser(
+                    e,
+                    measured,
+                    v_sigma=v_sigma,
+                    e_cov=e_cov,
+                    max_condition=max_condition,
+                    sign=signs,
+                    min_heads=int(min_heads),
+                )
                 if keep_velocity:
                     velocity = np.empty((len(point_ids), 3, len(freq_all)), dtype=complex)
                 if store:
                     # Blocks are stored on a thread of their own while the next is read and fused.
-                    writer = campaign.fusion_writer(placement_ids=pids, point_ids=point_ids, frequency_hz=freq_all,
-                                                    point_arrays=fuser.parts(),
-                                                    info=_info(fuser, v_sigma, lines_per_block, stamp),
-                                                    background=True)
+                    writer = campaign.fusion_writer(
+                        placement_ids=pids,
+                        point_ids=point_ids,
+                        frequency_hz=freq_all,
+                        point_arrays=fuser.parts(),
+                        info=_info(fuser, v_sigma, lines_per_block, stamp),
+                        background=True,
+                    )
             n_block = block.values.shape[2]
             # In place, the block's array holds the result until its background write is done:
             # write_block waits for the previous write, so the array read next is free again.
@@ -236,9 +264,12 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
         where = f" in {campaign.path}" if getattr(campaign, "path", None) else ""
         raise InputError(f"no fused result{where}; run `sldv fuse` (fuse_campaign(..., store=True)) first")
     info = f.info or {}
-    fz = LineFuser.from_parts(f.point_arrays, sign=info.get("sign", 1.0),
-                              max_condition=info.get("max_condition", 100.0),
-                              min_heads=info.get("min_heads", MIN_HEADS))
+    fz = LineFuser.from_parts(
+        f.point_arrays,
+        sign=info.get("sign", 1.0),
+        max_condition=info.get("max_condition", 100.0),
+        min_heads=info.get("min_heads", MIN_HEADS),
+    )
     velocity = f.read("velocity", lines)
     fz.observe(velocity)
     return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
@@ -246,10 +277,17 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
 
 def _info(fuser: LineFuser, v_sigma, lines_per_block, stamp=None) -> dict:
     sig = None if v_sigma is None else np.asarray(v_sigma, dtype=float).tolist()
-    return {"method": "sldv fuse_campaign: weighted least squares per point", "max_condition": fuser.max_condition,
-            "min_heads": fuser.min_heads, "sign": fuser.sign.tolist(), "v_sigma_mm_s": sig,
-            "convention": FusionResult.__dataclass_fields__["convention"].default,
-            "n_fused": int(fuser.fused.sum()), "lines_per_block": int(lines_per_block), "inputs_stamp": stamp}
+    return {
+        "method": "sldv fuse_campaign: weighted least squares per point",
+        "max_condition": fuser.max_condition,
+        "min_heads": fuser.min_heads,
+        "sign": fuser.sign.tolist(),
+        "v_sigma_mm_s": sig,
+        "convention": FusionResult.__dataclass_fields__["convention"].default,
+        "n_fused": int(fuser.fused.sum()),
+        "lines_per_block": int(lines_per_block),
+        "inputs_stamp": stamp,
+    }
 
 
 def stale_fusion(campaign, *, stored=None) -> str:
@@ -271,13 +309,16 @@ def stale_fusion(campaign, *, stored=None) -> str:
         return "the stored fusion is out of date: a placement it used is no longer in the campaign; run `sldv fuse`"
     if now == then:
         return ""
-    return (f"the stored fusion is out of date: measurements or poses of {', '.join(f.placement_ids)} changed "
-            f"since it was made ({now['n_measurements']} measurements now, {then.get('n_measurements')} then); "
-            "run `sldv fuse` again")
+    return (
+        f"the stored fusion is out of date: measurements or poses of {', '.join(f.placement_ids)} changed "
+        f"since it was made ({now['n_measurements']} measurements now, {then.get('n_measurements')} then); "
+        "run `sldv fuse` again"
+    )
 
 
-ODS_CSV_HEADER = ("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,vy_im,vz_re,vz_im,"
-                  "sx_re,sy_re,sz_re,condition,n_heads,fused")
+ODS_CSV_HEADER = (
+    "point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,vy_im,vz_re,vz_im,sx_re,sy_re,sz_re,condition,n_heads,fused"
+)
 
 
 def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
@@ -352,7 +393,9 @@ def iter_ods_csv(campaign, fusion: FusionResult, *, rows_per_piece: int = 100_00
     # One %-format over all the rows of a piece at once (in C), not np.savetxt's Python loop over rows.
     # (n_heads and fused, the last two, are whole numbers and never NaN: "%d" takes them as floats.)
     row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
-    yield "# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention + "\n" + ODS_CSV_HEADER + "\n"
+    yield (
+        "# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention + "\n" + ODS_CSV_HEADER + "\n"
+    )
     step = max(1, int(rows_per_piece) // max(n_lines, 1))
     for a in range(0, n, step):
         b = min(n, a + step)
@@ -361,8 +404,15 @@ def iter_ods_csv(campaign, fusion: FusionResult, *, rows_per_piece: int = 100_00
         v = np.moveaxis(vel[a:b], 2, 1)  # (k, lines, 3)
         comps[ok, :, 0::2] = v[ok].real
         comps[ok, :, 1::2] = v[ok].imag
-        table = np.concatenate([np.repeat(points[a:b], n_lines, axis=0), np.tile(freq, k)[:, None],
-                                comps.reshape(k * n_lines, 6), np.repeat(per_point[a:b], n_lines, axis=0)], axis=1)
+        table = np.concatenate(
+            [
+                np.repeat(points[a:b], n_lines, axis=0),
+                np.tile(freq, k)[:, None],
+                comps.reshape(k * n_lines, 6),
+                np.repeat(per_point[a:b], n_lines, axis=0),
+            ],
+            axis=1,
+        )
         text = "\n".join([row_fmt] * len(table)) % tuple(table.ravel().tolist())
         del table, comps
         # A NaN means "no value": an empty field (numbers never contain "nan").

@@ -15,15 +15,14 @@ names them); this layer only keeps them exactly (``.npy`` blobs, CRC-checked).
 from __future__ import annotations
 
 import contextlib
-import os
 import sqlite3
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError
+from ..exceptions import FileFormatError, InputError, ReadOnlyCampaignError
 from . import _store as store
+from ._fusion_worker import BlockWorker
 
 __all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
 
@@ -105,24 +104,29 @@ class StoredFusion:
                 if out is None:
                     out = np.empty(arr.shape[:-1] + (want.stop - want.start,), arr.dtype)
                 elif arr.shape[:-1] != out.shape[:-1] or arr.dtype != out.dtype:
-                    raise FileFormatError(f"damaged campaign file: the rows of fused array {name!r} differ in "
-                                          f"shape or type ({arr.shape[:-1]}, {arr.dtype} after "
-                                          f"{out.shape[:-1]}, {out.dtype})")
+                    raise FileFormatError(
+                        f"damaged campaign file: the rows of fused array {name!r} differ in "
+                        f"shape or type ({arr.shape[:-1]}, {arr.dtype} after "
+                        f"{out.shape[:-1]}, {out.dtype})"
+                    )
                 stop = min(want.stop, line1)
-                out[..., at - want.start:stop - want.start] = arr[..., at - line0:stop - line0]
+                out[..., at - want.start : stop - want.start] = arr[..., at - line0 : stop - line0]
                 at = stop
                 del arr
         if at < want.stop:
-            raise FileFormatError(f"damaged campaign file: lines {at}..{want.stop - 1} of fused array {name!r} "
-                                  "are missing")
+            raise FileFormatError(
+                f"damaged campaign file: lines {at}..{want.stop - 1} of fused array {name!r} are missing"
+            )
         return out
 
     def summary(self) -> str:
         f = self.frequency_hz
         band = f"{f[0]:.6g} Hz" if len(f) == 1 else f"{f[0]:.6g}..{f[-1]:.6g} Hz"
-        return (f"stored fusion: {len(self.point_ids)} points from placements {', '.join(self.placement_ids)}, "
-                f"{len(f)} frequency lines ({band}); arrays by line: {', '.join(self.names) or 'none'}; "
-                f"point arrays: {', '.join(self.point_arrays) or 'none'}")
+        return (
+            f"stored fusion: {len(self.point_ids)} points from placements {', '.join(self.placement_ids)}, "
+            f"{len(f)} frequency lines ({band}); arrays by line: {', '.join(self.names) or 'none'}; "
+            f"point arrays: {', '.join(self.point_arrays) or 'none'}"
+        )
 
 
 class FusionWriter:
@@ -182,11 +186,15 @@ class FusionWriter:
                 raise InputError(f"array names must be non-empty strings; got {name!r}")
             arr = _array(value, f"array {name!r}")
             if arr.ndim == 0 or arr.shape[-1] != sl.stop - sl.start:
-                raise InputError(f"array {name!r}: its last axis must hold the block's {sl.stop - sl.start} lines; "
-                                 f"got shape {arr.shape}")
+                raise InputError(
+                    f"array {name!r}: its last axis must hold the block's {sl.stop - sl.start} lines; "
+                    f"got shape {arr.shape}"
+                )
             if name in self._shapes and self._shapes[name] != (arr.shape[:-1], arr.dtype):
-                raise InputError(f"array {name!r}: shape {arr.shape[:-1]} + lines, dtype {arr.dtype} differs from "
-                                 f"its earlier blocks ({self._shapes[name][0]}, {self._shapes[name][1]})")
+                raise InputError(
+                    f"array {name!r}: shape {arr.shape[:-1]} + lines, dtype {arr.dtype} differs from "
+                    f"its earlier blocks ({self._shapes[name][0]}, {self._shapes[name][1]})"
+                )
             if any(a < sl.stop and sl.start < b for a, b in self._covered.get(name, [])):
                 raise InputError(f"array {name!r}: lines {sl.start}..{sl.stop - 1} overlap a block already written")
             checked[name] = arr
@@ -205,8 +213,10 @@ class FusionWriter:
                     break
                 at = b
             if at < self.n_lines:
-                raise InputError(f"array {name!r}: lines {at}..{self.n_lines - 1} were not written; "
-                                 "write every block before commit()")
+                raise InputError(
+                    f"array {name!r}: lines {at}..{self.n_lines - 1} were not written; "
+                    "write every block before commit()"
+                )
         self._backend.commit(self, tuple(self._covered))
         self._done = True
 
@@ -226,12 +236,15 @@ class FusionWriter:
 
     def _check_open(self) -> None:
         if self._done:
-            raise InputError("this fusion writer has committed or aborted; start another with "
-                             "Campaign.fusion_writer()")
+            raise InputError("this fusion writer has committed or aborted; start another with Campaign.fusion_writer()")
 
     def doc(self, names=()) -> dict:
-        return {"placement_ids": self.placement_ids, "point_ids": self.point_ids, "info": self.info,
-                "names": list(names)}
+        return {
+            "placement_ids": self.placement_ids,
+            "point_ids": self.point_ids,
+            "info": self.info,
+            "names": list(names),
+        }
 
 
 class MemoryFusionBackend:
@@ -256,8 +269,16 @@ class MemoryFusionBackend:
 
     def commit(self, writer, names) -> None:
         blocks = {k: sorted(v, key=lambda b: b[0]) for k, v in self._blocks.items()}
-        self._done(memory_fusion(writer.placement_ids, writer.point_ids, writer.frequency_hz, writer.info,
-                                 {k: np.array(a) for k, a in writer.point_arrays.items()}, blocks))
+        self._done(
+            memory_fusion(
+                writer.placement_ids,
+                writer.point_ids,
+                writer.frequency_hz,
+                writer.info,
+                {k: np.array(a) for k, a in writer.point_arrays.items()},
+                blocks,
+            )
+        )
 
 
 def memory_fusion(placement_ids, point_ids, frequency_hz, info, point_arrays, blocks) -> StoredFusion:
@@ -276,106 +297,15 @@ def _rows(gen: int, sl: slice, arrays: dict):
         step = max(1, PIECE_BYTES // per_line)
         for a in range(0, arr.shape[-1], step):
             line0, line1 = sl.start + a, sl.start + min(a + step, arr.shape[-1])
-            blob = store.encode_array_buffer(arr[..., a:line1 - sl.start])
+            blob = store.encode_array_buffer(arr[..., a : line1 - sl.start])
             yield gen, name, line0, line1, blob, _array_crc(gen, name, line0, line1, blob)
             del blob
-
-
-_END = object()
-
-
-def _identity(path) -> tuple | None:
-    try:
-        st = os.stat(path)
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino
-
-
-class _BlockWorker:
-    """One thread, with its own connection to ``path``, storing a fusion's blocks one transaction at a time.
-
-    Its own connection, not the caller's: SQLite keeps one error code per connection, so two
-    threads sharing one could each read the other's (a busy seen as "another row available" and
-    not retried), and a connection serialises its calls, so the caller could not read the next
-    block meanwhile. The connection lives and dies on the worker thread (sqlite3's rule).
-    """
-
-    def __init__(self, path):
-        self._path, self._source = path, str(path)
-        self._file = _identity(path)  # (device, inode): made just after the caller's connection began the run
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-writer")
-        # Encodes the next row while the writer inserts this one: copying a block into its rows and
-        # taking their CRCs was a tenth of the writer's time, spent holding the file's write lock.
-        self._encoder = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sldv-fusion-encoder")
-        self._conn = None
-        self._pending = None
-
-    def _run(self, action):
-        if self._conn is None:
-            try:
-                self._conn = store.connect(self._path)
-            except sqlite3.Error as exc:
-                raise store.write_error(self._source, exc) from None
-            if _identity(self._path) != self._file:  # opened by name: it must still be the same file
-                raise CampaignWriteError(f"{self._source}: the campaign file was moved or replaced during the "
-                                         "fusion; run it again")
-        return store.run_write(self._conn, self._source, action)
-
-    def _close_conn(self) -> None:
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
-
-    def ahead(self, items):
-        """Iterate ``items`` (an iterator) with its next item computed on the encoder thread meanwhile.
-
-        At most two items are alive at once; closing the iteration waits for the one in progress.
-        """
-        nxt = self._encoder.submit(next, items, _END)
-        try:
-            while True:
-                item = nxt.result()
-                if item is _END:
-                    return
-                nxt = self._encoder.submit(next, items, _END)
-                yield item
-                del item
-        finally:
-            if not nxt.cancel():
-                try:
-                    nxt.result()
-                except Exception:  # the iteration already stopped for a reason of its own
-                    pass
-
-    def submit(self, action) -> None:
-        """Run ``action(conn)`` in one durable transaction on the worker, after the previous one ended."""
-        self.wait()
-        self._pending = self._pool.submit(self._run, action)
-
-    def wait(self) -> None:
-        """Wait for the transaction in progress; raise its error."""
-        pending, self._pending = self._pending, None
-        if pending is not None:
-            pending.result()
-
-    def close(self, *, quiet: bool = False) -> None:
-        """Wait for the transaction in progress (its error raised unless ``quiet``) and stop the thread."""
-        try:
-            self.wait()
-        except Exception:
-            if not quiet:
-                raise
-        finally:
-            self._pool.submit(self._close_conn).result()
-            self._pool.shutdown()
-            self._encoder.shutdown()
 
 
 class FileFusionBackend:
     """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
 
-    With ``background=path`` the blocks are stored by a :class:`_BlockWorker` (its thread starts
+    With ``background=path`` the blocks are stored by a :class:`BlockWorker` (its thread starts
     with the first block).
     """
 
@@ -392,10 +322,14 @@ class FileFusionBackend:
         def action(conn):
             # Past every generation with rows, committed or not: a fusion still writing whose run a
             # later commit deleted keeps its number to itself.
-            gen = conn.execute("SELECT COALESCE(MAX(g), 0) + 1 FROM (SELECT MAX(gen) AS g FROM fusion_runs "
-                               "UNION ALL SELECT MAX(gen) FROM fusion_arrays)").fetchone()[0]
-            conn.execute("INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 0, ?, ?, ?)",
-                         (gen, doc, fb, store.crc(gen, 0, doc, fb)))
+            gen = conn.execute(
+                "SELECT COALESCE(MAX(g), 0) + 1 FROM (SELECT MAX(gen) AS g FROM fusion_runs "
+                "UNION ALL SELECT MAX(gen) FROM fusion_arrays)"
+            ).fetchone()[0]
+            conn.execute(
+                "INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 0, ?, ?, ?)",
+                (gen, doc, fb, store.crc(gen, 0, doc, fb)),
+            )
             rows = []
             for name, arr in writer.point_arrays.items():
                 blob = store.encode_array(arr)
@@ -405,7 +339,7 @@ class FileFusionBackend:
 
         self.gen = self._write(action)
         if self._background is not None:
-            self._worker = _BlockWorker(self._background)
+            self._worker = BlockWorker(self._background)
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
@@ -445,8 +379,10 @@ class FileFusionBackend:
 
         def action(conn):
             _check_alive(conn, gen)
-            conn.execute("UPDATE fusion_runs SET committed = 1, doc = ?, crc = ? WHERE gen = ?",
-                         (doc, store.crc(gen, 1, doc, fb), gen))
+            conn.execute(
+                "UPDATE fusion_runs SET committed = 1, doc = ?, crc = ? WHERE gen = ?",
+                (doc, store.crc(gen, 1, doc, fb), gen),
+            )
             conn.execute("DELETE FROM fusion_arrays WHERE gen != ?", (gen,))
             conn.execute("DELETE FROM fusion_runs WHERE gen != ?", (gen,))
 
@@ -455,11 +391,19 @@ class FileFusionBackend:
 
 def put_memory_fusion(conn, fusion: StoredFusion, gen: int = 1) -> None:
     """Write a whole in-memory result as committed generation ``gen`` (Campaign.save)."""
-    doc = store.encode_json({"placement_ids": fusion.placement_ids, "point_ids": fusion.point_ids,
-                             "info": fusion.info, "names": list(fusion.names)})
+    doc = store.encode_json(
+        {
+            "placement_ids": fusion.placement_ids,
+            "point_ids": fusion.point_ids,
+            "info": fusion.info,
+            "names": list(fusion.names),
+        }
+    )
     fb = store.encode_array(fusion.frequency_hz)
-    conn.execute("INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 1, ?, ?, ?)",
-                 (gen, doc, fb, store.crc(gen, 1, doc, fb)))
+    conn.execute(
+        "INSERT INTO fusion_runs (gen, committed, doc, frequency, crc) VALUES (?, 1, ?, ?, ?)",
+        (gen, doc, fb, store.crc(gen, 1, doc, fb)),
+    )
     rows = []
     for name, arr in fusion.point_arrays.items():
         blob = store.encode_array(arr)
@@ -473,8 +417,9 @@ def put_memory_fusion(conn, fusion: StoredFusion, gen: int = 1) -> None:
 
 def read_file_fusion(conn, source: str, *, in_memory: bool = False):
     """The committed fused result of an open file, or None; ``in_memory`` reads every block now."""
-    row = conn.execute("SELECT gen, doc, frequency, crc FROM fusion_runs WHERE committed = 1 "
-                       "ORDER BY gen DESC LIMIT 1").fetchone()
+    row = conn.execute(
+        "SELECT gen, doc, frequency, crc FROM fusion_runs WHERE committed = 1 ORDER BY gen DESC LIMIT 1"
+    ).fetchone()
     if row is None:
         return None
     gen, text, fb, c = row
@@ -483,8 +428,7 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
     doc = store.decode_json(text, "the stored fusion", source)
     freq = store.decode_array(fb, "the stored fusion's frequencies", source)
     point_arrays = {}
-    for name, blob, c in conn.execute("SELECT name, data, crc FROM fusion_arrays WHERE gen = ? AND line0 = -1",
-                                      (gen,)):
+    for name, blob, c in conn.execute("SELECT name, data, crc FROM fusion_arrays WHERE gen = ? AND line0 = -1", (gen,)):
         if c != _array_crc(gen, name, -1, -1, blob):
             raise store.bad_crc(source, f"fused point array {name!r}")
         point_arrays[name] = store.decode_array(blob, f"fused point array {name!r}", source)
@@ -492,9 +436,11 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
     def fetch(name, start, stop):
         """The rows over lines start..stop, one at a time (each a read-only view of its blob)."""
         try:
-            rows = conn.execute("SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
-                                "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0",
-                                (gen, name, start, stop))
+            rows = conn.execute(
+                "SELECT line0, line1, data, crc FROM fusion_arrays WHERE gen = ? AND name = ? AND "
+                "line0 >= 0 AND line1 > ? AND line0 < ? ORDER BY line0",
+                (gen, name, start, stop),
+            )
             while True:
                 row = rows.fetchone()
                 if row is None:
@@ -515,8 +461,9 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
             blocks = {n: list(fetch(n, 0, len(freq))) for n in names}
             return memory_fusion(doc["placement_ids"], doc["point_ids"], freq, doc["info"], point_arrays, blocks)
         freq.flags.writeable = False
-        return StoredFusion(list(doc["placement_ids"]), list(doc["point_ids"]), freq, doc["info"], point_arrays,
-                            names, fetch)
+        return StoredFusion(
+            list(doc["placement_ids"]), list(doc["point_ids"]), freq, doc["info"], point_arrays, names, fetch
+        )
     except (KeyError, TypeError) as exc:
         raise FileFormatError(f"{source}: damaged campaign file: the stored fusion is malformed ({exc!r})") from None
 
@@ -524,8 +471,9 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
 class FusionAccess:
     """The stored fused result (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
-    def fusion_writer(self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict,
-                      info: dict, background: bool = False) -> FusionWriter:
+    def fusion_writer(
+        self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict, info: dict, background: bool = False
+    ) -> FusionWriter:
         """Start storing a fused result block by block (see :class:`FusionWriter`).
 
         Parameters
@@ -553,8 +501,9 @@ class FusionAccess:
             if self._readonly is not None:
                 raise ReadOnlyCampaignError(self._readonly)
             backend = FileFusionBackend(self._write, background=self._path if background else None)
-        return FusionWriter(backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz,
-                            point_arrays=point_arrays, info=info)
+        return FusionWriter(
+            backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz, point_arrays=point_arrays, info=info
+        )
 
     def fusion(self) -> StoredFusion | None:
         """The stored fused result (read lazily from a bound campaign's file), or None."""
@@ -577,5 +526,6 @@ class FusionAccess:
                 raise store.missing(source, f"the stored fusion refers to placement {pid!r}, which is not in the file")
         for pt in f.point_ids:
             if pt not in self._point_index:
-                raise store.missing(source, f"the stored fusion refers to measurement point {pt!r}, which is not "
-                                            "in the file")
+                raise store.missing(
+                    source, f"the stored fusion refers to measurement point {pt!r}, which is not in the file"
+                )

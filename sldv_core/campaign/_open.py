@@ -34,8 +34,9 @@ def _check_header(path: Path, source: str) -> bytes:
     if size == 0:
         raise FileFormatError(f"{source}: empty file (0 bytes), not a campaign file")
     if not (head.startswith(_MAGIC) or (len(head) < 16 and _MAGIC.startswith(head))):
-        raise FileFormatError(f"{source}: not an sldv campaign file (not an SQLite database; "
-                              f"starts with {head[:16]!r})")
+        raise FileFormatError(
+            f"{source}: not an sldv campaign file (not an SQLite database; starts with {head[:16]!r})"
+        )
     if len(head) < 100:
         raise FileFormatError(f"{source}: truncated campaign file ({size} bytes, shorter than its 100-byte header)")
     return head
@@ -49,13 +50,16 @@ def _check_size(path: Path, source: str) -> None:
     page = 65536 if page == 1 else page
     if page < 512 or page & (page - 1):
         raise FileFormatError(f"{source}: damaged campaign file (invalid page size {page} in the header)")
-    counter, n_pages, valid_for = (struct.unpack(">I", head[o:o + 4])[0] for o in (24, 28, 92))
+    counter, n_pages, valid_for = (struct.unpack(">I", head[o : o + 4])[0] for o in (24, 28, 92))
     if size % page:
-        raise FileFormatError(f"{source}: truncated or damaged campaign file ({size} bytes is not a whole "
-                              f"number of {page}-byte pages)")
+        raise FileFormatError(
+            f"{source}: truncated or damaged campaign file ({size} bytes is not a whole number of {page}-byte pages)"
+        )
     if valid_for == counter and n_pages and size < n_pages * page:
-        raise FileFormatError(f"{source}: truncated campaign file ({size} bytes; its header says "
-                              f"{n_pages} pages of {page} bytes = {n_pages * page} bytes)")
+        raise FileFormatError(
+            f"{source}: truncated campaign file ({size} bytes; its header says "
+            f"{n_pages} pages of {page} bytes = {n_pages * page} bytes)"
+        )
 
 
 def may_write(path: Path) -> bool:
@@ -66,7 +70,8 @@ def may_write(path: Path) -> bool:
 def _needs_recovery(source: str, journal: Path) -> ReadOnlyCampaignError:
     return ReadOnlyCampaignError(
         f"{source}: an interrupted write left its journal ({journal.name}) to be rolled back; this needs recovery "
-        f"by someone who can write the file (open it once with write access); the file is not damaged")
+        f"by someone who can write the file (open it once with write access); the file is not damaged"
+    )
 
 
 def open_checked(path, *, readonly: bool) -> tuple[sqlite3.Connection, int, bool]:
@@ -87,8 +92,16 @@ def open_checked(path, *, readonly: bool) -> tuple[sqlite3.Connection, int, bool
     # A crash may have left a hot journal: only a read-write connection can roll the torn transaction back.
     ro = (readonly and not hot) or not writable
     try:
-        conn = store.connect(path, readonly=ro) if not ro else sqlite3.connect(
-            f"file:{path.resolve().as_posix()}?mode=ro", uri=True, isolation_level=None, timeout=store.BUSY_TIMEOUT_S)
+        conn = (
+            store.connect(path, readonly=ro)
+            if not ro
+            else sqlite3.connect(
+                f"file:{path.resolve().as_posix()}?mode=ro",
+                uri=True,
+                isolation_level=None,
+                timeout=store.BUSY_TIMEOUT_S,
+            )
+        )
     except sqlite3.Error as exc:
         if hot and not writable:
             raise _needs_recovery(source, journal) from None
@@ -103,11 +116,15 @@ def open_checked(path, *, readonly: bool) -> tuple[sqlite3.Connection, int, bool
                 raise _needs_recovery(source, journal) from None
             raise store.sqlite_error(source, exc) from None
         if app_id != store.APPLICATION_ID:
-            raise FileFormatError(f"{source}: not an sldv campaign file (SQLite application_id "
-                                  f"{app_id:#x}, expected {store.APPLICATION_ID:#x} 'SLDV')")
+            raise FileFormatError(
+                f"{source}: not an sldv campaign file (SQLite application_id "
+                f"{app_id:#x}, expected {store.APPLICATION_ID:#x} 'SLDV')"
+            )
         if version > store.FORMAT_VERSION:
-            raise FileFormatError(f"{source}: campaign file format version {version} is newer than this sldv "
-                                  f"understands ({store.FORMAT_VERSION}); upgrade sldv to read it")
+            raise FileFormatError(
+                f"{source}: campaign file format version {version} is newer than this sldv "
+                f"understands ({store.FORMAT_VERSION}); upgrade sldv to read it"
+            )
         if version < 1:
             raise FileFormatError(f"{source}: damaged campaign file (format version {version} is not valid)")
         _check_size(path, source)

@@ -66,10 +66,14 @@ class Placement:
         return {
             "placement_id": self.placement_id,
             "scanner": self.scanner.to_dict(),
-            "targets": None if t is None else {
-                "names": list(t.names), "points": np.asarray(t.points).tolist(),
+            "targets": None
+            if t is None
+            else {
+                "names": list(t.names),
+                "points": np.asarray(t.points).tolist(),
                 "inputs": np.asarray(t.inputs).tolist(),
-                "initial_ranges": None if t.initial_ranges is None else np.asarray(t.initial_ranges).tolist()},
+                "initial_ranges": None if t.initial_ranges is None else np.asarray(t.initial_ranges).tolist(),
+            },
             "pose": _pose_doc(self.pose),
             "diagnostics": self.diagnostics,
             "true_pose": _pose_doc(self.true_pose),
@@ -78,16 +82,29 @@ class Placement:
         }
 
     @classmethod
-    def from_doc(cls, d: dict, source: str) -> "Placement":
+    def from_doc(cls, d: dict, source: str) -> Placement:
         try:
             t = d["targets"]
-            targets = None if t is None else TargetSet(
-                names=list(t["names"]), points=np.array(t["points"], dtype=float),
-                inputs=np.array(t["inputs"], dtype=float),
-                initial_ranges=None if t["initial_ranges"] is None else np.array(t["initial_ranges"], dtype=float))
-            return cls(placement_id=d["placement_id"], scanner=Scanner.from_dict(d["scanner"], source=source),
-                       targets=targets, pose=_pose_from(d["pose"]), diagnostics=d["diagnostics"],
-                       true_pose=_pose_from(d["true_pose"]), ldv_sign=int(d["ldv_sign"]), meta=d["meta"])
+            targets = (
+                None
+                if t is None
+                else TargetSet(
+                    names=list(t["names"]),
+                    points=np.array(t["points"], dtype=float),
+                    inputs=np.array(t["inputs"], dtype=float),
+                    initial_ranges=None if t["initial_ranges"] is None else np.array(t["initial_ranges"], dtype=float),
+                )
+            )
+            return cls(
+                placement_id=d["placement_id"],
+                scanner=Scanner.from_dict(d["scanner"], source=source),
+                targets=targets,
+                pose=_pose_from(d["pose"]),
+                diagnostics=d["diagnostics"],
+                true_pose=_pose_from(d["true_pose"]),
+                ldv_sign=int(d["ldv_sign"]),
+                meta=d["meta"],
+            )
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, FileFormatError):
                 raise
@@ -97,16 +114,22 @@ class Placement:
 def _pose_doc(p: Pose | None):
     if p is None:
         return None
-    return {"quaternion_xyzw": p.rotation.as_quat().tolist(), "translation_mm": p.translation.tolist(),
-            "covariance": None if p.covariance is None else p.covariance.tolist()}
+    return {
+        "quaternion_xyzw": p.rotation.as_quat().tolist(),
+        "translation_mm": p.translation.tolist(),
+        "covariance": None if p.covariance is None else p.covariance.tolist(),
+    }
 
 
 def _pose_from(d) -> Pose | None:
     if d is None:
         return None
     cov = d["covariance"]
-    return Pose(Rotation.from_quat(d["quaternion_xyzw"]), np.array(d["translation_mm"], dtype=float),
-                None if cov is None else np.array(cov, dtype=float))
+    return Pose(
+        Rotation.from_quat(d["quaternion_xyzw"]),
+        np.array(d["translation_mm"], dtype=float),
+        None if cov is None else np.array(cov, dtype=float),
+    )
 
 
 @dataclass
@@ -149,13 +172,17 @@ class Measurement:
 
     def to_doc(self) -> dict:
         """The JSON part of the stored record (sample rate, inputs, meta, time)."""
-        return {"sample_rate_hz": self.sample_rate_hz,
-                "inputs": None if self.inputs is None else self.inputs.tolist(),
-                "meta": self.meta, "time_utc": self.time_utc}
+        return {
+            "sample_rate_hz": self.sample_rate_hz,
+            "inputs": None if self.inputs is None else self.inputs.tolist(),
+            "meta": self.meta,
+            "time_utc": self.time_utc,
+        }
 
     @classmethod
-    def build(cls, pid: str, pt: str, value, frequency_hz=None, sample_rate_hz=None, reference=None, inputs=None,
-              meta=None) -> "Measurement":
+    def build(
+        cls, pid: str, pt: str, value, frequency_hz=None, sample_rate_hz=None, reference=None, inputs=None, meta=None
+    ) -> Measurement:
         """A checked measurement (InputError naming the problem), stamped with the current time."""
         what = f"measurement of point {pt!r} from placement {pid!r}"
         try:
@@ -198,9 +225,11 @@ def split_pose(pose):
         return None, {}
     if isinstance(pose, PoseResult):
         diag = pose.to_dict()
-        diag.update(sigma_input=None if pose.sigma_input is None else float(pose.sigma_input),
-                    condition_number=float(pose.condition_number),
-                    std=None if pose.std is None else pose.std.tolist())
+        diag.update(
+            sigma_input=None if pose.sigma_input is None else float(pose.sigma_input),
+            condition_number=float(pose.condition_number),
+            std=None if pose.std is None else pose.std.tolist(),
+        )
         return pose.pose, check_json(diag, "pose diagnostics")
     if isinstance(pose, Pose):
         return pose, {}

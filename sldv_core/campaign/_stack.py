@@ -89,10 +89,12 @@ def iter_memory_blocks(measurements, pids, pts, lines_per_block, reuse=False):
         raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
     freq = ms[0].frequency_hz
     for m in ms:
-        if m.frequency_hz is not freq and (m.frequency_hz.shape != freq.shape or
-                                           not np.array_equal(m.frequency_hz, freq)):
-            raise InputError(f"measurements have different frequency axes (point {m.point_id!r}, "
-                             f"placement {m.placement_id!r})")
+        if m.frequency_hz is not freq and (
+            m.frequency_hz.shape != freq.shape or not np.array_equal(m.frequency_hz, freq)
+        ):
+            raise InputError(
+                f"measurements have different frequency axes (point {m.point_id!r}, placement {m.placement_id!r})"
+            )
     inputs = np.full((len(pts), len(pids), 2), np.nan)
     for m in ms:
         if m.inputs is not None:
@@ -122,16 +124,20 @@ class _FileStack:
 
     def first_axis(self):
         """(kind, axis id) of one measurement in the stack, or None when there is none."""
-        for ptid, kind, axis_id in self.conn.execute(f"SELECT point_id, kind, axis_id FROM measurements "
-                                                     f"WHERE placement_id IN ({self.marks})", self.pids):
+        for ptid, kind, axis_id in self.conn.execute(
+            f"SELECT point_id, kind, axis_id FROM measurements WHERE placement_id IN ({self.marks})", self.pids
+        ):
             if ptid in self.row:
                 return kind, axis_id
         return None
 
     def head_pass(self, values, a: int, lo: int, hi: int, width: int, *, first: bool) -> None:
         """Fill ``values[..., lo-a:hi-a]`` from the rows' heads (chunk 0); the first pass also indexes and checks."""
-        rows = self.conn.execute(f"SELECT {store.STREAM_COLUMNS}, {store.STREAM_CRC_TEXT} FROM measurements "
-                                 f"WHERE placement_id IN ({self.marks})", self.pids)
+        rows = self.conn.execute(
+            f"SELECT {store.STREAM_COLUMNS}, {store.STREAM_CRC_TEXT} FROM measurements "
+            f"WHERE placement_id IN ({self.marks})",
+            self.pids,
+        )
         row, col, crc32, where = self.row, self.col, zlib.crc32, self.where
         placed = 0
         while True:
@@ -142,24 +148,29 @@ class _FileStack:
             for seq, pid, ptid, kind, code, n, axis_id, ib, head, c, text in batch:
                 # The row's value CRC (store.value_crc) from the text SQLite formatted: every field is checked.
                 h = crc32(text.encode("utf-8", "surrogatepass"))
-                if c != crc32(head, h if ib is None else crc32(ib, h)) and \
-                        c != store.value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
+                if c != crc32(head, h if ib is None else crc32(ib, h)) and c != store.value_crc(
+                    seq, pid, ptid, kind, code, n, axis_id, ib, head
+                ):
                     raise store.bad_crc(self.source, f"measurement of point {ptid!r} from placement {pid!r}")
                 i = row.get(ptid)
                 if i is None:
                     if ptid not in self.known_points:
-                        raise store.missing(self.source, f"measurements refer to measurement point {ptid!r}, "
-                                                         "which is not in the file")
+                        raise store.missing(
+                            self.source, f"measurements refer to measurement point {ptid!r}, which is not in the file"
+                        )
                     continue
                 if first:
                     if kind != "spectrum":
                         raise InputError("stack() needs spectra (measurements with frequency_hz); found time series")
                     if axis_id != self.axis_id:
-                        raise InputError(f"measurements have different frequency axes (point {ptid!r}, "
-                                         f"placement {pid!r})")
+                        raise InputError(
+                            f"measurements have different frequency axes (point {ptid!r}, placement {pid!r})"
+                        )
                     if code != "c16":
-                        raise FileFormatError(f"{self.source}: damaged campaign file: measurement of point "
-                                              f"{ptid!r} from placement {pid!r} is a spectrum of type {code!r}")
+                        raise FileFormatError(
+                            f"{self.source}: damaged campaign file: measurement of point "
+                            f"{ptid!r} from placement {pid!r} is a spectrum of type {code!r}"
+                        )
                     where[seq] = (i, col[pid])
                     if ib is not None:
                         with_inputs.append(len(ii))
@@ -180,8 +191,9 @@ class _FileStack:
 
     def chunk_pass(self, values, k: int, a: int, lo: int, hi: int, width: int) -> int:
         """Fill ``values[..., lo-a:hi-a]`` from stored chunk ``k``; returns how many rows it placed."""
-        rows = self.conn.execute(f"SELECT seq, data, crc, {store.CHUNK_CRC_TEXT} FROM measurement_chunks "
-                                 "WHERE chunk = ?", (k,))
+        rows = self.conn.execute(
+            f"SELECT seq, data, crc, {store.CHUNK_CRC_TEXT} FROM measurement_chunks WHERE chunk = ?", (k,)
+        )
         where, placed, crc32 = self.where, 0, zlib.crc32
         while True:
             batch = rows.fetchmany(_FETCH_ROWS)
@@ -194,8 +206,9 @@ class _FileStack:
                     continue  # another placement's chunk, or a row appended since the first pass
                 # store.record_crc(f"{seq}|{k}", data), its prefix formatted by SQLite
                 if c != crc32(data, crc32(text.encode())) and c != store.record_crc(f"{seq}|{k}", data):
-                    raise store.bad_crc(self.source, f"a value chunk of measurement {seq} "
-                                                     f"(lines from {k * store.CHUNK_LINES})")
+                    raise store.bad_crc(
+                        self.source, f"a value chunk of measurement {seq} (lines from {k * store.CHUNK_LINES})"
+                    )
                 ii.append(ij[0])
                 jj.append(ij[1])
                 blobs.append(data)
@@ -209,27 +222,31 @@ class _FileStack:
         seqs = list(self.where)
         present = 0
         for a in range(0, len(seqs), 500):
-            part = seqs[a:a + 500]
-            present += self.conn.execute(f"SELECT COUNT(*) FROM measurements WHERE seq IN ({','.join('?' * len(part))})",
-                                         part).fetchone()[0]
+            part = seqs[a : a + 500]
+            present += self.conn.execute(
+                f"SELECT COUNT(*) FROM measurements WHERE seq IN ({','.join('?' * len(part))})", part
+            ).fetchone()[0]
         if present < len(seqs):
-            raise InputError(f"{self.source}: measurements were replaced while the campaign was streamed; "
-                             "stream it again")
-        raise FileFormatError(f"{self.source}: damaged campaign file: some of the measurements lack their values "
-                              f"for lines from {c0}")
+            raise InputError(
+                f"{self.source}: measurements were replaced while the campaign was streamed; stream it again"
+            )
+        raise FileFormatError(
+            f"{self.source}: damaged campaign file: some of the measurements lack their values for lines from {c0}"
+        )
 
     def _place(self, values, ii, jj, blobs, width, a, lo, hi, c0) -> None:
         if not blobs:
             return
         data = b"".join(blobs)
         if len(data) != len(blobs) * width * 16:
-            raise FileFormatError(f"{self.source}: damaged campaign file: a value chunk (lines from {c0}) has "
-                                  "the wrong length")
+            raise FileFormatError(
+                f"{self.source}: damaged campaign file: a value chunk (lines from {c0}) has the wrong length"
+            )
         chunk = np.frombuffer(data, "<c16").reshape(len(blobs), width)
         # One flat row index (point * n_placements + placement): numpy's fastest advanced assignment.
         flat = values.reshape(-1, values.shape[2])
         rows = np.array(ii, dtype=np.intp) * values.shape[1] + np.array(jj, dtype=np.intp)
-        flat[rows, lo - a:hi - a] = chunk[:, lo - c0:hi - c0]
+        flat[rows, lo - a : hi - a] = chunk[:, lo - c0 : hi - c0]
 
 
 def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_points, reuse=False):
@@ -282,8 +299,7 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
 class StackAccess:
     """Spectra arranged for fusion (mixed into :class:`~sldv_core.campaign.Campaign`)."""
 
-    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256,
-                   reuse: bool | int = False):
+    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256, reuse: bool | int = False):
         """Spectra arranged for fusion, one :class:`StackBlock` of frequency lines at a time.
 
         A bound campaign streams from its file: peak memory is about one block
@@ -324,16 +340,18 @@ class StackAccess:
         >>> [(b.lines, b.values.shape) for b in c.iter_stack(lines_per_block=2)]
         [(slice(0, 2, None), (2, 1, 2)), (slice(2, 3, None), (2, 1, 1))]
         """
-        pids = list(self.placements) if placement_ids is None else [self._placement(p).placement_id
-                                                                    for p in placement_ids]
+        pids = (
+            list(self.placements) if placement_ids is None else [self._placement(p).placement_id for p in placement_ids]
+        )
         pts = self.point_ids if point_ids is None else [self._check_point(p) for p in point_ids]
         if self._path is None:
             yield from iter_memory_blocks(self._measurements.values(), pids, pts, lines_per_block, reuse)
             return
         conn, source = self._require_conn(), str(self._path)
         try:
-            yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a),
-                                        self._point_index, reuse)
+            yield from iter_file_blocks(
+                conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a), self._point_index, reuse
+            )
         except sqlite3.DatabaseError as exc:
             raise store.sqlite_error(source, exc) from None
 

@@ -15,10 +15,7 @@ Version 1 files (whole ``.npy`` spectra in one column) are still read by
 
 from __future__ import annotations
 
-import io
-import json
 import sqlite3
-import struct
 import time
 import zlib
 from pathlib import Path
@@ -26,7 +23,25 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_file
-from ..exceptions import CampaignLockedError, CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError
+from ..exceptions import CampaignLockedError, CampaignWriteError, FileFormatError, ReadOnlyCampaignError
+
+# The payload codec, re-exported: the storage layer's callers write store.crc, store.encode_array...
+from ._codec import (  # noqa: F401
+    DTYPES,
+    check_json_doc,
+    crc,
+    decode_array,
+    decode_array_view,
+    decode_json,
+    dtype_code,
+    encode_array,
+    encode_array_buffer,
+    encode_json,
+    record_crc,
+    row_crc,
+    value_crc,
+    value_dtype,
+)
 
 FORMAT_NAME = "sldv-campaign"
 FORMAT_VERSION = 2
@@ -58,170 +73,9 @@ CREATE TABLE fusion_arrays (gen INTEGER NOT NULL, name TEXT NOT NULL, line0 INTE
                             line1 INTEGER NOT NULL, data BLOB NOT NULL, crc INTEGER NOT NULL,
                             PRIMARY KEY (gen, name, line0));
 """
-DTYPES = {"c16": np.dtype("<c16"), "f8": np.dtype("<f8")}
 
 
 # ---------------------------------------------------------------------------- encoding
-def crc(*parts) -> int:
-    """CRC-32 over length-prefixed fields (None, str, int and bytes are distinguished)."""
-    c = 0
-    for p in parts:
-        if p is None:
-            b = b"N"
-        elif isinstance(p, str):
-            b = b"S" + p.encode("utf-8")
-        elif isinstance(p, int):
-            b = b"I" + str(p).encode()
-        else:
-            b = b"B" + bytes(p)
-        c = zlib.crc32(struct.pack("<Q", len(b)), c)
-        c = zlib.crc32(b, c)
-    return c
-
-
-def record_crc(fields: str, *blobs) -> int:
-    """Fast CRC-32 of a row: its scalar fields already joined unambiguously, then its blobs."""
-    c = zlib.crc32(fields.encode("utf-8", "surrogatepass"))
-    for b in blobs:
-        if b is None:
-            c = zlib.crc32(b"|N", c)
-        else:
-            c = zlib.crc32(b, zlib.crc32(b"|B%d:" % len(b), c))
-    return c
-
-
-def value_crc(seq, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, head) -> int:
-    """CRC-32 of what streaming reads of a ``measurements`` row: ids, kind, axis, inputs and the first chunk.
-
-    Kept apart from the rest of the row (:func:`row_crc`) so that ``iter_stack``
-    checks every byte it uses without fetching the JSON and the reference.
-    """
-    text = (f"{seq}|{len(pid)}:{pid}|{len(ptid)}:{ptid}|{kind}|{code}|{n}|{axis_id}|"
-            f"{-1 if ib is None else len(ib)}|{len(head)}")
-    c = zlib.crc32(text.encode("utf-8", "surrogatepass"))
-    if ib is not None:
-        c = zlib.crc32(ib, c)
-    return zlib.crc32(head, c)
-
-
-def row_crc(seq, vcrc: int, doc: str, rb) -> int:
-    """CRC-32 of the rest of a ``measurements`` row (its JSON and reference), chained to its value CRC."""
-    c = zlib.crc32(f"{seq}|{vcrc}|{len(doc)}:{doc}|{-1 if rb is None else len(rb)}".encode("utf-8", "surrogatepass"))
-    return c if rb is None else zlib.crc32(rb, c)
-
-
-_NPY_HEADERS: dict = {}  # (dtype, shape) -> the .npy header np.save would write for it
-
-
-def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
-    key = (dtype.str, shape)
-    head = _NPY_HEADERS.get(key)
-    if head is None:
-        if len(_NPY_HEADERS) > 256:
-            _NPY_HEADERS.clear()
-        buf = io.BytesIO()
-        np.lib.format.write_array_header_1_0(buf, {"descr": np.lib.format.dtype_to_descr(dtype),
-                                                   "fortran_order": False, "shape": shape})
-        head = _NPY_HEADERS[key] = buf.getvalue()
-    return head
-
-
-def encode_array(a) -> bytes | None:
-    """The ``.npy`` bytes of an array, exactly what ``np.save`` writes for a C-ordered one (hashable)."""
-    if a is None:
-        return None
-    arr = np.asarray(a)
-    if not _plain(arr):
-        buf = io.BytesIO()
-        np.save(buf, arr, allow_pickle=False)
-        return buf.getvalue()
-    return _npy_header(arr.dtype, arr.shape) + np.ascontiguousarray(arr).tobytes()
-
-
-def encode_array_buffer(a) -> bytearray | bytes:
-    """:func:`encode_array` for big arrays: the values are copied once, straight into the blob.
-
-    np.save would copy them two or three times (768 MB of fused velocity per
-    ``sldv fuse`` of 10 000 x 3 x 1600 lines); the blob is the same ``.npy``.
-    """
-    arr = np.asarray(a)
-    if not _plain(arr):
-        return encode_array(arr)
-    head = _npy_header(arr.dtype, arr.shape)
-    out = bytearray(len(head) + arr.nbytes)
-    out[:len(head)] = head
-    np.frombuffer(out, arr.dtype, count=arr.size, offset=len(head)).reshape(arr.shape)[...] = arr
-    return out
-
-
-def _plain(arr: np.ndarray) -> bool:
-    return _plain_dtype(arr.dtype)
-
-
-def _plain_dtype(dtype: np.dtype) -> bool:
-    return dtype.kind in "biufc" and dtype.fields is None and dtype.subdtype is None
-
-
-def decode_array(blob, what: str, source: str):
-    if blob is None:
-        return None
-    try:
-        return np.load(io.BytesIO(blob), allow_pickle=False)
-    except Exception as exc:  # numpy raises ValueError, OSError, EOFError... on bad bytes
-        raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array ({exc})") from None
-
-
-def decode_array_view(blob, what: str, source: str) -> np.ndarray:
-    """:func:`decode_array` without the copy: a read-only array over ``blob``'s bytes (C-ordered numbers).
-
-    Anything else a ``.npy`` may hold is decoded by :func:`decode_array`.
-    """
-    try:
-        buf = io.BytesIO(memoryview(blob)[:4096])  # a header np.save writes is far shorter
-        major, _ = np.lib.format.read_magic(buf)
-        read = np.lib.format.read_array_header_1_0 if major == 1 else np.lib.format.read_array_header_2_0
-        shape, fortran, dtype = read(buf)
-        offset = buf.tell()
-    except Exception:  # not a header numpy reads this way: let np.load say what is wrong
-        return decode_array(blob, what, source)
-    if fortran or not _plain_dtype(dtype):
-        return decode_array(blob, what, source)
-    count = int(np.prod(shape, dtype=np.int64))
-    if len(blob) - offset != count * dtype.itemsize:
-        raise FileFormatError(f"{source}: damaged campaign file: {what} is not a readable array (it holds "
-                              f"{len(blob) - offset} bytes of data for shape {shape} of {dtype})")
-    view = np.frombuffer(blob, dtype, count=count, offset=offset).reshape(shape)
-    view.flags.writeable = False  # (a bytearray's view would be writable, and the stored row is not)
-    return view
-
-
-def encode_json(obj) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"))
-
-
-def check_json_doc(obj, what: str) -> str:
-    """``obj`` as stored JSON text, or InputError naming ``what`` if JSON cannot hold it."""
-    try:
-        return encode_json(obj)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{what} must be JSON-serialisable (str, numbers, lists, dicts): {exc}") from None
-
-
-def decode_json(text, what: str, source: str):
-    try:
-        return json.loads(text)
-    except (TypeError, ValueError) as exc:
-        raise FileFormatError(f"{source}: damaged campaign file: {what} is not valid JSON ({exc})") from None
-
-
-def value_dtype(code: str, what: str, source: str) -> np.dtype:
-    if code not in DTYPES:
-        raise FileFormatError(f"{source}: damaged campaign file: {what} has unknown value type {code!r}")
-    return DTYPES[code]
-
-
-def dtype_code(a: np.ndarray) -> str:
-    return "c16" if a.dtype.kind == "c" else "f8"
 
 
 # ---------------------------------------------------------------------------- connections
@@ -268,8 +122,10 @@ def write_error(source: str, exc: sqlite3.Error) -> CampaignWriteError:
     if "readonly" in text or "read-only" in text:
         return ReadOnlyCampaignError(f"{source}: campaign file is read-only for this user ({text})")
     if "locked" in text or "busy" in text:
-        return CampaignLockedError(f"{source}: another process kept the campaign file locked for "
-                                   f"{WRITE_ATTEMPTS} x {BUSY_TIMEOUT_S:g} s ({text}); try again")
+        return CampaignLockedError(
+            f"{source}: another process kept the campaign file locked for "
+            f"{WRITE_ATTEMPTS} x {BUSY_TIMEOUT_S:g} s ({text}); try again"
+        )
     return CampaignWriteError(f"{source}: cannot write the campaign file ({text})")
 
 
@@ -311,21 +167,27 @@ def put_meta(conn, key: str, value) -> None:
 
 def put_geometry(conn, path, vertices, faces) -> None:
     vb, fb = encode_array(vertices), encode_array(faces)
-    conn.execute("INSERT OR REPLACE INTO geometry (id, path, vertices, faces, crc) VALUES (1, ?, ?, ?, ?)",
-                 (path, vb, fb, crc(1, path, vb, fb)))
+    conn.execute(
+        "INSERT OR REPLACE INTO geometry (id, path, vertices, faces, crc) VALUES (1, ?, ?, ?, ?)",
+        (path, vb, fb, crc(1, path, vb, fb)),
+    )
 
 
 def put_points(conn, batch: int, ids, xyz, normals) -> None:
     it, xb, nb = encode_json(list(ids)), encode_array(xyz), encode_array(normals)
-    conn.execute("INSERT INTO point_batches (batch, ids, xyz, normals, crc) VALUES (?, ?, ?, ?, ?)",
-                 (batch, it, xb, nb, crc(batch, it, xb, nb)))
+    conn.execute(
+        "INSERT INTO point_batches (batch, ids, xyz, normals, crc) VALUES (?, ?, ?, ?, ?)",
+        (batch, it, xb, nb, crc(batch, it, xb, nb)),
+    )
 
 
 def put_placement(conn, seq: int, placement_id: str, doc: dict, *, replace: bool = False) -> None:
     text = encode_json(doc)
     verb = "INSERT OR REPLACE" if replace else "INSERT"
-    conn.execute(f"{verb} INTO placements (seq, placement_id, doc, crc) VALUES (?, ?, ?, ?)",
-                 (seq, placement_id, text, crc(seq, placement_id, text)))
+    conn.execute(
+        f"{verb} INTO placements (seq, placement_id, doc, crc) VALUES (?, ?, ?, ?)",
+        (seq, placement_id, text, crc(seq, placement_id, text)),
+    )
 
 
 def axis_id_for(conn, blob: bytes) -> int:
@@ -342,8 +204,9 @@ def next_seq(conn, table: str) -> int:
     return conn.execute(f"SELECT COALESCE(MAX(seq), 0) + 1 FROM {table}").fetchone()[0]
 
 
-def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, doc: str, raw: bytes,
-                     rb):
+def measurement_rows(
+    seq: int, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, doc: str, raw: bytes, rb
+):
     """The ``measurements`` row and the ``measurement_chunks`` rows of one measurement.
 
     ``raw`` is its ``n`` values as little-endian bytes of type ``code``, ``ib`` its
@@ -357,13 +220,26 @@ def measurement_rows(seq: int, pid: str, ptid: str, kind: str, code: str, n: int
         return row, ()
     chunks = []
     for k in range(1, -(-n // CHUNK_LINES)):
-        data = raw[k * step:(k + 1) * step]
+        data = raw[k * step : (k + 1) * step]
         chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
     return row, chunks
 
 
-def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int, axis_id, ib, doc: str,
-                          raw: bytes, refs, start: int, stop: int):
+def bulk_measurement_rows(
+    seq0: int,
+    pid: str,
+    pts,
+    kind: str,
+    code: str,
+    n: int,
+    axis_id,
+    ib,
+    doc: str,
+    raw: bytes,
+    refs,
+    start: int,
+    stop: int,
+):
     """:func:`measurement_rows` of points ``pts[start:stop]`` of one bulk append, with the same CRCs.
 
     ``ib`` holds every point's inputs (16 bytes each) or is None, ``raw`` every
@@ -384,11 +260,11 @@ def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int
     for i in range(start, stop):
         seq, ptid = seq0 + i, pts[i]
         at = width * i
-        head = raw[at:at + hlen]
+        head = raw[at : at + hlen]
         c = crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
         b_in = None
         if ib is not None:
-            b_in = ib[16 * i:16 * i + 16]
+            b_in = ib[16 * i : 16 * i + 16]
             c = crc32(b_in, c)
         vc = crc32(head, c)
         rb = None if refs is None else refs[i - start]
@@ -398,7 +274,7 @@ def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int
             rc = crc32(rb, rc)
         rows.append((seq, pid, ptid, kind, code, n, axis_id, b_in, doc, head, rb, vc, rc))
         for k in range(1, -(-n // CHUNK_LINES)):
-            data = raw[at + k * step:at + min(width, (k + 1) * step)]
+            data = raw[at + k * step : at + min(width, (k + 1) * step)]
             chunks.append((seq, k, data, record_crc(f"{seq}|{k}", data)))
     # Inserted chunk by chunk (all the rows' chunk 1, then chunk 2...): SQLite lays rows out in insertion
     # order, so a streamed pass, which reads one chunk number of every measurement, reads adjacent pages
@@ -407,19 +283,24 @@ def bulk_measurement_rows(seq0: int, pid: str, pts, kind: str, code: str, n: int
     return rows, chunks
 
 
-INSERT_MEASUREMENT = ("INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
-                      "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
+INSERT_MEASUREMENT = (
+    "INSERT INTO measurements (seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, "
+    "doc, head, reference, value_crc, crc) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)"
+)
 INSERT_CHUNK = "INSERT INTO measurement_chunks (seq, chunk, data, crc) VALUES (?, ?, ?, ?)"
-MEASUREMENT_COLUMNS = ("seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, "
-                       "value_crc, crc")
+MEASUREMENT_COLUMNS = (
+    "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, value_crc, crc"
+)
 STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
 # What :func:`value_crc` and :func:`record_crc` hash before the blobs, formatted by SQLite (in C) from the
 # stored fields, so that a streamed pass hashes each row with two or three zlib calls and no Python
 # formatting. SQLite's length() stops at a NUL character, so a mismatch is re-checked with the Python
 # definition before the row is called damaged (ids with a NUL stay readable).
-STREAM_CRC_TEXT = ("printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
-                   "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
-                   "ifnull(length(inputs), -1), length(head))")
+STREAM_CRC_TEXT = (
+    "printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
+    "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
+    "ifnull(length(inputs), -1), length(head))"
+)
 CHUNK_CRC_TEXT = "printf('%d|%d|B%d:', seq, chunk, length(data))"
 
 
@@ -506,8 +387,9 @@ def read_head(conn, source: str, *, batches_after: int = 0, placements: bool = T
             raise bad_crc(source, f"meta entry {key!r}")
         out["meta"][key] = decode_json(text, f"meta entry {key!r}", source)
     if out["meta"].get("format") != FORMAT_NAME:
-        raise FileFormatError(f"{source}: not an sldv campaign file (format {out['meta'].get('format')!r}, "
-                              f"expected {FORMAT_NAME!r})")
+        raise FileFormatError(
+            f"{source}: not an sldv campaign file (format {out['meta'].get('format')!r}, expected {FORMAT_NAME!r})"
+        )
     for gid, gpath, vb, fb, c in conn.execute("SELECT id, path, vertices, faces, crc FROM geometry"):
         if c != crc(gid, gpath, vb, fb):
             raise bad_crc(source, "the geometry")
@@ -520,12 +402,19 @@ def read_head(conn, source: str, *, batches_after: int = 0, placements: bool = T
 
 def read_point_batches(conn, source: str, *, after: int = 0) -> list:
     out = []
-    for batch, ids, xb, nb, c in conn.execute("SELECT batch, ids, xyz, normals, crc FROM point_batches "
-                                              "WHERE batch > ? ORDER BY batch", (after,)):
+    for batch, ids, xb, nb, c in conn.execute(
+        "SELECT batch, ids, xyz, normals, crc FROM point_batches WHERE batch > ? ORDER BY batch", (after,)
+    ):
         if c != crc(batch, ids, xb, nb):
             raise bad_crc(source, f"measurement points (batch {batch})")
-        out.append((batch, decode_json(ids, "point ids", source), decode_array(xb, "point coordinates", source),
-                    decode_array(nb, "point normals", source)))
+        out.append(
+            (
+                batch,
+                decode_json(ids, "point ids", source),
+                decode_array(xb, "point coordinates", source),
+                decode_array(nb, "point normals", source),
+            )
+        )
     return out
 
 
@@ -561,16 +450,20 @@ def check_references(conn, source: str, point_ids, placement_ids) -> None:
     for (ptid,) in conn.execute("SELECT DISTINCT point_id FROM measurements"):
         if ptid not in points:
             raise missing(source, f"measurements refer to measurement point {ptid!r}, which is not in the file")
-    row = conn.execute("SELECT DISTINCT axis_id FROM measurements WHERE axis_id IS NOT NULL AND axis_id NOT IN "
-                       "(SELECT axis_id FROM axes) LIMIT 1").fetchone()
+    row = conn.execute(
+        "SELECT DISTINCT axis_id FROM measurements WHERE axis_id IS NOT NULL AND axis_id NOT IN "
+        "(SELECT axis_id FROM axes) LIMIT 1"
+    ).fetchone()
     if row is not None:
         raise missing(source, f"measurements refer to frequency axis {row[0]}, which is not in the file")
-    row = conn.execute("SELECT seq, chunk FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements) "
-                       "LIMIT 1").fetchone()
+    row = conn.execute(
+        "SELECT seq, chunk FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements) LIMIT 1"
+    ).fetchone()
     if row is not None:
         raise missing(source, f"value chunk {row[1]} belongs to measurement {row[0]}, which is not in the file")
-    row = conn.execute("SELECT gen, name FROM fusion_arrays WHERE gen NOT IN (SELECT gen FROM fusion_runs) "
-                       "LIMIT 1").fetchone()
+    row = conn.execute(
+        "SELECT gen, name FROM fusion_arrays WHERE gen NOT IN (SELECT gen FROM fusion_runs) LIMIT 1"
+    ).fetchone()
     if row is not None:
         raise missing(source, f"fused array {row[1]!r} belongs to fused result {row[0]}, which is not in the file")
 
@@ -587,14 +480,24 @@ def read_v1_rows(conn, source: str) -> dict:
         axis = decode_array(blob, f"frequency axis {axis_id}", source)
         axis.flags.writeable = False
         out["axes"][axis_id] = (bytes(blob), axis)
-    rows = conn.execute("SELECT seq, placement_id, point_id, value, axis_id, reference, doc, crc "
-                        "FROM measurements ORDER BY seq")
+    rows = conn.execute(
+        "SELECT seq, placement_id, point_id, value, axis_id, reference, doc, crc FROM measurements ORDER BY seq"
+    )
     for seq, pid, ptid, vb, axis_id, rb, text, c in rows:
         what = f"measurement of point {ptid!r} from placement {pid!r}"
         if c != crc(seq, pid, ptid, vb, axis_id, rb, text):
             raise bad_crc(source, what)
         if axis_id is not None and axis_id not in out["axes"]:
             raise missing(source, f"{what} refers to a missing frequency axis")
-        out["measurements"].append((seq, pid, ptid, decode_array(vb, what, source), axis_id,
-                                    decode_array(rb, what, source), decode_json(text, what, source)))
+        out["measurements"].append(
+            (
+                seq,
+                pid,
+                ptid,
+                decode_array(vb, what, source),
+                axis_id,
+                decode_array(rb, what, source),
+                decode_json(text, what, source),
+            )
+        )
     return out

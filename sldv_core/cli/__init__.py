@@ -26,7 +26,12 @@ _SUBCOMMANDS = [
     ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
     ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
     ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
-    ("geometry", "geometry", "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds", None),
+    (
+        "geometry",
+        "geometry",
+        "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds",
+        None,
+    ),
     ("correlate", "correlate", "MAC between a campaign's fused ODS and FE mode shapes (UFF 55/2414)", None),
     ("campaign", "campaign", "create a campaign file (new) and register head placements (add-placement)", None),
     ("aim", "aim", "write a placement's scan list: the visible measurement points, in path order", None),
@@ -40,8 +45,11 @@ _SUBCOMMANDS = [
 # Commands that plugins provide through the ``sldv.commands`` entry points: (name, help, extra).
 _PLUGIN_COMMANDS = [
     ("view", "open the interactive viewer on a campaign or a geometry file (PyVista)", "pyvista"),
-    ("register", "register a head by clicking targets on the geometry, inputs from the controller (PyVista)",
-     "pyvista"),
+    (
+        "register",
+        "register a head by clicking targets on the geometry, inputs from the controller (PyVista)",
+        "pyvista",
+    ),
     ("render", "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)", "pyvista"),
 ]
 
@@ -71,8 +79,12 @@ def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
         p.add_argument("rest", nargs=argparse.REMAINDER)
         p.set_defaults(func=_missing(name, extra, exc or "its plugin is not installed"))
         return
-    p = sub.add_parser(name, help=getattr(mod, "HELP", help_), description=getattr(mod, "__doc__", None),
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = sub.add_parser(
+        name,
+        help=getattr(mod, "HELP", help_),
+        description=getattr(mod, "__doc__", None),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     mod.add_arguments(p)
     p.set_defaults(func=mod.run)
 
@@ -98,8 +110,12 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
             p.add_argument("rest", nargs=argparse.REMAINDER)  # say what is missing whatever the options
             p.set_defaults(func=_missing(name, extra, exc))
             continue
-        p = sub.add_parser(name, help=help_, description=getattr(mod, "__doc__", None),
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
+        p = sub.add_parser(
+            name,
+            help=help_,
+            description=getattr(mod, "__doc__", None),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         mod.add_arguments(p)
         p.set_defaults(func=mod.run)
     for name, help_, extra, ep in _plugin_commands():
@@ -176,11 +192,13 @@ def os_error_message(exc: OSError) -> str:
     'd/f: permission denied: this user may not create files in d'
     """
     path = exc.filename2 if exc.filename2 is not None else exc.filename
-    what = {IsADirectoryError: "is a folder; give a file name",
-            FileExistsError: "exists and is not a folder (a part of the path is a file)",
-            NotADirectoryError: "a part of the path is not a folder",
-            PermissionError: "permission denied",
-            FileNotFoundError: "no such file or folder"}.get(type(exc), exc.strerror or str(exc))
+    what = {
+        IsADirectoryError: "is a folder; give a file name",
+        FileExistsError: "exists and is not a folder (a part of the path is a file)",
+        NotADirectoryError: "a part of the path is not a folder",
+        PermissionError: "permission denied",
+        FileNotFoundError: "no such file or folder",
+    }.get(type(exc), exc.strerror or str(exc))
     if isinstance(exc, PermissionError) and str(exc.strerror or "").startswith("permission denied: "):
         what = exc.strerror  # the library said which folder refused (sldv_core.atomic_file)
     return f"{path}: {what}" if path is not None else what

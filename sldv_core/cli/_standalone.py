@@ -9,8 +9,9 @@ from . import missing_message, run_command
 
 
 def standalone(mod, argv=None) -> int:
-    p = argparse.ArgumentParser(prog=f"sldv {mod.NAME}", description=mod.__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog=f"sldv {mod.NAME}", description=mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     mod.add_arguments(p)
     args = p.parse_args(argv)
     args.command = mod.NAME

@@ -22,10 +22,19 @@ def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
     p.add_argument("--placement", required=True, metavar="ID", help="registered placement to aim")
     p.add_argument("--out", required=True, metavar="SCANLIST.csv", help="scan list to write")
-    p.add_argument("--max-incidence", type=float, default=75.0, metavar="DEG",
-                   help="leave out points hit at a larger angle from their normal (default: 75)")
-    p.add_argument("--engine", choices=("auto", "vtk", "numpy"), default="auto",
-                   help="ray casting for visibility: VTK when installed (auto), or numpy")
+    p.add_argument(
+        "--max-incidence",
+        type=float,
+        default=75.0,
+        metavar="DEG",
+        help="leave out points hit at a larger angle from their normal (default: 75)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=("auto", "vtk", "numpy"),
+        default="auto",
+        help="ray casting for visibility: VTK when installed (auto), or numpy",
+    )
 
 
 def run(args) -> int:

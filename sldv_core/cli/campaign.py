@@ -36,38 +36,67 @@ HELP = "create a campaign file (new) and register head placements in it (add-pla
 
 def add_arguments(p) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
-    new = sub.add_parser("new", help="create a campaign file from a geometry and measurement points",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    new = sub.add_parser(
+        "new",
+        help="create a campaign file from a geometry and measurement points",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     new.add_argument("campaign", metavar="RUN.sldv", help="campaign file to create")
-    new.add_argument("--geometry", required=True, metavar="FILE",
-                     help="structure geometry (.uff/.unv, .stl, .obj, .ply, .vtk, .vtp, .vtu)")
+    new.add_argument(
+        "--geometry",
+        required=True,
+        metavar="FILE",
+        help="structure geometry (.uff/.unv, .stl, .obj, .ply, .vtk, .vtp, .vtu)",
+    )
     new.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     pts = new.add_mutually_exclusive_group(required=True)
-    pts.add_argument("--points", metavar="CSV", help="measurement points: [id,]x,y,z[,nx,ny,nz] (mm; "
-                                                     "normals from the file if given, else from the surface)")
+    pts.add_argument(
+        "--points",
+        metavar="CSV",
+        help="measurement points: [id,]x,y,z[,nx,ny,nz] (mm; normals from the file if given, else from the surface)",
+    )
     pts.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
     pts.add_argument("--grid", type=float, metavar="SPACING_MM", help="a grid of points over the surface")
     new.add_argument("--name", default="", help="campaign name (default: the file's stem)")
     new.add_argument("--overwrite", action="store_true", help="replace an existing file")
     new.set_defaults(action_func=run_new)
 
-    add = sub.add_parser("add-placement", help="estimate a head placement's pose from its targets and store it",
-                         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add = sub.add_parser(
+        "add-placement",
+        help="estimate a head placement's pose from its targets and store it",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
     add.add_argument("--id", required=True, dest="placement_id", metavar="ID", help="placement id, e.g. P1")
-    add.add_argument("--targets", required=True, metavar="TARGETS.csv",
-                     help="registration targets: name,x,y,z,vx,vy[,range0]")
+    add.add_argument(
+        "--targets", required=True, metavar="TARGETS.csv", help="registration targets: name,x,y,z,vx,vy[,range0]"
+    )
     src = add.add_mutually_exclusive_group(required=True)
     src.add_argument("--scanner", metavar="FILE.toml", help="scanner description file")
     src.add_argument("--preset", choices=sorted(PRESETS), help="scanner preset")
     add.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
-    add.add_argument("--input-sigma", type=float, metavar="UNITS",
-                     help="input noise std in the scanner's unit: weights the pose covariance and tests the fit")
-    add.add_argument("--max-residual", type=float, default=None, metavar="MM",
-                     help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams "
-                          "(default: 2 mm)")
-    add.add_argument("--ldv-sign", type=int, choices=(1, -1), default=1,
-                     help="+1 (default) when the LDV reads motion toward the head as positive")
+    add.add_argument(
+        "--input-sigma",
+        type=float,
+        metavar="UNITS",
+        help="input noise std in the scanner's unit: weights the pose covariance and tests the fit",
+    )
+    add.add_argument(
+        "--max-residual",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams (default: 2 mm)",
+    )
+    add.add_argument(
+        "--ldv-sign",
+        type=int,
+        choices=(1, -1),
+        default=1,
+        help="+1 (default) when the LDV reads motion toward the head as positive",
+    )
     add.add_argument("--force", action="store_true", help="store the pose even when the fit is implausible")
     add.set_defaults(action_func=run_add_placement)
 
@@ -87,21 +116,40 @@ def run_new(args) -> int:
     if out.exists() and not args.overwrite:
         raise InputError(f"{out}: file exists; pass --overwrite to replace it")
     geo = read_geometry(args.geometry, units=args.units)
-    ids, pts, normals = measurement_points(geo, points_csv=args.points, from_nodes=args.points_from_nodes,
-                                           grid_mm=args.grid)
-    source = ("the geometry's nodes" if args.points_from_nodes else
-              f"a {args.grid:g} mm grid over the surface" if args.grid is not None else args.points)
+    ids, pts, normals = measurement_points(
+        geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
+    )
+    source = (
+        "the geometry's nodes"
+        if args.points_from_nodes
+        else f"a {args.grid:g} mm grid over the surface"
+        if args.grid is not None
+        else args.points
+    )
     summary = geo.summary()
-    with Campaign.create(out, overwrite=args.overwrite, name=args.name or out.stem, mesh=geo.mesh,
-                         geometry_path=str(args.geometry), point_ids=ids, points=pts, normals=normals,
-                         meta={"geometry": summary, "points_from": str(source)}):
+    with Campaign.create(
+        out,
+        overwrite=args.overwrite,
+        name=args.name or out.stem,
+        mesh=geo.mesh,
+        geometry_path=str(args.geometry),
+        point_ids=ids,
+        points=pts,
+        normals=normals,
+        meta={"geometry": summary, "points_from": str(source)},
+    ):
         pass
     units = summary["units"] or "not given (numbers kept as mm)"
     print(f"created {out}: {len(ids)} measurement points from {source}")
-    print(f"geometry: {args.geometry}: {summary['n_nodes']} nodes, {summary['n_triangles']} triangles, "
-          f"{summary['n_lines']} lines; units {units}" + ("" if args.units is None else f", read as {args.units}"))
-    print("normals: from the nearest surface triangle" if normals is not None else
-          "normals: none (the geometry has no surface: aiming cannot check incidence or visibility)")
+    print(
+        f"geometry: {args.geometry}: {summary['n_nodes']} nodes, {summary['n_triangles']} triangles, "
+        f"{summary['n_lines']} lines; units {units}" + ("" if args.units is None else f", read as {args.units}")
+    )
+    print(
+        "normals: from the nearest surface triangle"
+        if normals is not None
+        else "normals: none (the geometry has no surface: aiming cannot check incidence or visibility)"
+    )
     return 0
 
 
@@ -112,16 +160,24 @@ def run_add_placement(args) -> int:
 
     if args.separation is not None and args.scanner:
         raise InputError("--separation goes with --preset; a scanner file carries its own separation")
-    scanner = (Scanner.from_preset(args.preset, separation_mm=args.separation) if args.preset
-               else Scanner.load(args.scanner))
+    scanner = (
+        Scanner.from_preset(args.preset, separation_mm=args.separation) if args.preset else Scanner.load(args.scanner)
+    )
     targets = read_targets(args.targets)
     max_res = MAX_RESIDUAL_MM if args.max_residual is None else args.max_residual
     with open_campaign(args.campaign) as camp:
         try:
-            pid, res, verdict = register_placement(camp, scanner, targets, placement_id=args.placement_id,
-                                                   input_sigma=args.input_sigma, max_residual_mm=max_res,
-                                                   force=args.force, ldv_sign=args.ldv_sign,
-                                                   meta={"targets_file": str(args.targets)})
+            pid, res, verdict = register_placement(
+                camp,
+                scanner,
+                targets,
+                placement_id=args.placement_id,
+                input_sigma=args.input_sigma,
+                max_residual_mm=max_res,
+                force=args.force,
+                ldv_sign=args.ldv_sign,
+                meta={"targets_file": str(args.targets)},
+            )
         except ImplausiblePoseError as exc:  # show the fit that was refused, then the one-line error
             print(f"targets: {args.targets} ({len(targets)} targets)")
             print(exc.result.summary())

@@ -56,13 +56,17 @@ def add_arguments(p) -> None:
     # defaults None, filled in by run(): an explicit --host/--port is an error with --serial
     p.add_argument("--host", help=f"address to bind (default: {_HOST}, loopback only)")
     p.add_argument("--port", type=int, help=f"TCP port (default: {_PORT}; 0 = pick a free one)")
-    p.add_argument("--serial", metavar="DEVICE",
-                   help="serve Modbus RTU on this serial device instead of TCP (e.g. /dev/ttyUSB0)")
+    p.add_argument(
+        "--serial", metavar="DEVICE", help="serve Modbus RTU on this serial device instead of TCP (e.g. /dev/ttyUSB0)"
+    )
     p.add_argument("--baudrate", type=int, metavar="N", help=f"serial line speed, bits/s (default: {_BAUD})")
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
-    p.add_argument("--rig", choices=("default", "mini"),
-                   help="simulated rig: default = SimulatedRig.default() (3 heads), mini = flat plate, 1 head")
+    p.add_argument(
+        "--rig",
+        choices=("default", "mini"),
+        help="simulated rig: default = SimulatedRig.default() (3 heads), mini = flat plate, 1 head",
+    )
     g = p.add_argument_group("the rig on the user's structure")
     g.add_argument("--geometry", metavar="FILE", help="structure geometry (UFF/UNV, STL, OBJ, PLY, VTK)")
     g.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
@@ -73,8 +77,13 @@ def add_arguments(p) -> None:
     p.add_argument("--head", type=int, default=0, help="head placement of the rig to play (default: 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the rig and of the LDV noise")
     p.add_argument("--settle", type=float, default=0.02, metavar="S", help="mirror settle time, s (default 0.02)")
-    p.add_argument("--measure-period", type=float, default=0.005, metavar="S",
-                   help="demodulation time per measurement, s (default 0.005; 0 = fresh on every read)")
+    p.add_argument(
+        "--measure-period",
+        type=float,
+        default=0.005,
+        metavar="S",
+        help="demodulation time per measurement, s (default 0.005; 0 = fresh on every read)",
+    )
     p.add_argument("--ldv-range", type=float, default=100.0, metavar="MM_S_PER_V", help="LDV range, mm/s/V")
     p.add_argument("--initial-counter", type=int, default=0, help="first sequence counter value")
     f = p.add_argument_group("fault injection")
@@ -83,11 +92,19 @@ def add_arguments(p) -> None:
     f.add_argument("--delay-every", type=int, default=1, metavar="K", help="delay only every K-th request")
     f.add_argument("--exception", type=int, metavar="CODE", help="answer with Modbus exception CODE")
     f.add_argument("--exception-every", type=int, default=1, metavar="K", help="... on every K-th request")
-    f.add_argument("--exception-table", choices=("holding", "input", "coil", "discrete"),
-                   help="... only for requests to this table")
+    f.add_argument(
+        "--exception-table",
+        choices=("holding", "input", "coil", "discrete"),
+        help="... only for requests to this table",
+    )
     f.add_argument("--freeze-counter", action="store_true", help="the sequence counter never advances")
-    f.add_argument("--force", action="append", default=[], metavar="NAME=VALUE",
-                   help="force a quantity to VALUE on every read (repeatable; nan/inf allowed)")
+    f.add_argument(
+        "--force",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="force a quantity to VALUE on every read (repeatable; nan/inf allowed)",
+    )
 
 
 def _parse_force(items, rmap) -> dict:
@@ -147,20 +164,31 @@ def _check_options(args) -> None:
 
     from ..modbus.server import EXCEPTION_CODES
 
-    for opt, value in (("--settle", args.settle), ("--measure-period", args.measure_period),
-                       ("--delay", args.delay), ("--ldv-range", args.ldv_range)):
+    for opt, value in (
+        ("--settle", args.settle),
+        ("--measure-period", args.measure_period),
+        ("--delay", args.delay),
+        ("--ldv-range", args.ldv_range),
+    ):
         if not math.isfinite(value) or value < 0:
             raise InputError(f"{opt} must be a finite number >= 0; got {value:g}")
-    for opt, value, low in (("--delay-every", args.delay_every, 1), ("--exception-every", args.exception_every, 1),
-                            ("--drop-after", args.drop_after, 0), ("--seed", args.seed, 0),
-                            ("--head", args.head, 0), ("--initial-counter", args.initial_counter, 0)):
+    for opt, value, low in (
+        ("--delay-every", args.delay_every, 1),
+        ("--exception-every", args.exception_every, 1),
+        ("--drop-after", args.drop_after, 0),
+        ("--seed", args.seed, 0),
+        ("--head", args.head, 0),
+        ("--initial-counter", args.initial_counter, 0),
+    ):
         if value is not None and value < low:
             raise InputError(f"{opt} must be an integer >= {low}; got {value}")
     if args.initial_counter > 0xFFFFFFFF:
         raise InputError(f"--initial-counter must fit the uint32 counter (0..4294967295); got {args.initial_counter}")
     if args.exception is not None and args.exception not in EXCEPTION_CODES:
-        raise InputError(f"--exception must be a Modbus exception code ({', '.join(map(str, EXCEPTION_CODES))}); "
-                         f"got {args.exception}")
+        raise InputError(
+            f"--exception must be a Modbus exception code ({', '.join(map(str, EXCEPTION_CODES))}); "
+            f"got {args.exception}"
+        )
 
 
 def build(args):
@@ -181,13 +209,27 @@ def build(args):
         from ..sim import SimulatedRig
 
         rig = SimulatedRig.default(seed=args.seed)
-    faults = Faults(drop_after=args.drop_after, delay_s=args.delay, delay_every=args.delay_every,
-                    exception_code=args.exception, exception_every=args.exception_every,
-                    exception_table=args.exception_table, freeze_counter=args.freeze_counter,
-                    force=_parse_force(args.force, rmap))
-    return ControllerSimulator(rig, head=args.head, register_map=rmap, settle_time_s=args.settle,
-                               measure_period_s=args.measure_period, ldv_range=args.ldv_range,
-                               initial_counter=args.initial_counter, seed=args.seed, faults=faults)
+    faults = Faults(
+        drop_after=args.drop_after,
+        delay_s=args.delay,
+        delay_every=args.delay_every,
+        exception_code=args.exception,
+        exception_every=args.exception_every,
+        exception_table=args.exception_table,
+        freeze_counter=args.freeze_counter,
+        force=_parse_force(args.force, rmap),
+    )
+    return ControllerSimulator(
+        rig,
+        head=args.head,
+        register_map=rmap,
+        settle_time_s=args.settle,
+        measure_period_s=args.measure_period,
+        ldv_range=args.ldv_range,
+        initial_counter=args.initial_counter,
+        seed=args.seed,
+        faults=faults,
+    )
 
 
 def run(args) -> int:
@@ -196,8 +238,10 @@ def run(args) -> int:
         if args.host is not None or args.port is not None:
             raise InputError("--serial replaces TCP: give either --serial DEVICE or --host/--port, not both")
         if args.drop_after is not None:
-            raise InputError("--drop-after needs a TCP connection; a serial line has none to drop "
-                             "(use --delay beyond the client's timeout for lost replies)")
+            raise InputError(
+                "--drop-after needs a TCP connection; a serial line has none to drop "
+                "(use --delay beyond the client's timeout for lost replies)"
+            )
         baudrate = _BAUD if args.baudrate is None else args.baudrate
         if baudrate <= 0:
             raise InputError(f"--baudrate must be a positive number of bits/s; got {baudrate}")
@@ -212,8 +256,11 @@ def run(args) -> int:
     def ready(port):
         print(f"listening on {host}:{port}", flush=True)
         if host not in ("127.0.0.1", "localhost", "::1"):
-            print(f"sldv controller-sim: warning: bound to {host}, reachable from the network",
-                  file=sys.stderr, flush=True)
+            print(
+                f"sldv controller-sim: warning: bound to {host}, reachable from the network",
+                file=sys.stderr,
+                flush=True,
+            )
 
     def ready_serial(device):
         print(f"listening on {device} (RTU, {baudrate} baud)", flush=True)

@@ -32,14 +32,24 @@ def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (.sldv)")
     p.add_argument("modes", metavar="FE.unv", help="UFF file with FE mode shapes (datasets 55 or 2414)")
     p.add_argument("--frequency", type=float, metavar="HZ", help="the ODS line nearest this frequency (default: all)")
-    p.add_argument("--match", choices=("auto", "id", "position"), default="auto",
-                   help="match points to FE nodes by id or by position (default: id when all ids are node ids)")
+    p.add_argument(
+        "--match",
+        choices=("auto", "id", "position"),
+        default="auto",
+        help="match points to FE nodes by id or by position (default: id when all ids are node ids)",
+    )
     p.add_argument("--tolerance", type=float, metavar="MM", help="with position matching: largest distance, mm")
-    p.add_argument("--units", choices=("mm", "m", "in"), help="units of the FE file's node coordinates "
-                                                               "(overrides its dataset 164)")
+    p.add_argument(
+        "--units", choices=("mm", "m", "in"), help="units of the FE file's node coordinates (overrides its dataset 164)"
+    )
     p.add_argument("--min-heads", type=int, default=3, metavar="N", help="heads needed to fuse a point (default 3)")
-    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
-                   help="largest condition number of a fused point (default 100)")
+    p.add_argument(
+        "--max-condition",
+        type=float,
+        default=100.0,
+        metavar="C",
+        help="largest condition number of a fused point (default 100)",
+    )
     p.add_argument("--refuse", action="store_true", help="fuse again even if the campaign stores a fused result")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
 
@@ -93,15 +103,23 @@ def run(args) -> int:
     else:
         where = {p: k for k, p in enumerate(all_ids)}
         pts = all_points[[where[p] for p in point_ids]]
-    results = [correlate(vel[:, :, k], pts, modes, by=how, tolerance_mm=args.tolerance, frequency_hz=freq[k])
-               for k in lines]
+    results = [
+        correlate(vel[:, :, k], pts, modes, by=how, tolerance_mm=args.tolerance, frequency_hz=freq[k]) for k in lines
+    ]
     if args.format == "json":
-        json.dump({"campaign": str(args.campaign), "modes": str(args.modes), "ods": source,
-                   "lines": [r.to_dict() for r in results]}, sys.stdout, indent=2)
+        json.dump(
+            {
+                "campaign": str(args.campaign),
+                "modes": str(args.modes),
+                "ods": source,
+                "lines": [r.to_dict() for r in results],
+            },
+            sys.stdout,
+            indent=2,
+        )
         sys.stdout.write("\n")
     else:
-        print(f"campaign: {args.campaign} ({len(all_ids)} points, {n_placements} placements; "
-              f"ODS: {source})")
+        print(f"campaign: {args.campaign} ({len(all_ids)} points, {n_placements} placements; ODS: {source})")
         print(modes.summary().splitlines()[0])
         for r in results:
             print(r.summary())

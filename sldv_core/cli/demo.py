@@ -36,14 +36,24 @@ NO_RENDERER_NOTE = "ODS picture: not rendered (no ODS renderer installed; pip in
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--out", metavar="DIR", default="./sldv-demo-output",
-                   help="output folder (default: ./sldv-demo-output)")
+    p.add_argument(
+        "--out", metavar="DIR", default="./sldv-demo-output", help="output folder (default: ./sldv-demo-output)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise (default: 0)")
-    p.add_argument("--points", type=int, default=150, metavar="N",
-                   help="about how many measurement points on the plate (default: 150)")
+    p.add_argument(
+        "--points",
+        type=int,
+        default=150,
+        metavar="N",
+        help="about how many measurement points on the plate (default: 150)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr and no report on stdout")
-    p.add_argument("--no-picture", dest="picture", action="store_false",
-                   help=f"do not render {PICTURE_NAME} (the ODS picture) even when a renderer is installed")
+    p.add_argument(
+        "--no-picture",
+        dest="picture",
+        action="store_false",
+        help=f"do not render {PICTURE_NAME} (the ODS picture) even when a renderer is installed",
+    )
 
 
 def run(args) -> int:
@@ -54,8 +64,9 @@ def run(args) -> int:
     if args.seed < 0:
         raise InputError(f"--seed must be an integer >= 0; got {args.seed}")
     progress = None if args.quiet else Progress(sys.stderr)
-    result = run_demo(Path(args.out), seed=args.seed, n_points=args.points, progress=progress,
-                      picture=getattr(args, "picture", True))
+    result = run_demo(
+        Path(args.out), seed=args.seed, n_points=args.points, progress=progress, picture=getattr(args, "picture", True)
+    )
     if args.quiet:
         print(f"sldv demo: wrote {result['report_path']}")
     else:
@@ -85,11 +96,18 @@ def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, rendere
         return None, NO_RENDERER_NOTE
     vel = fusion.velocity if fusion.velocity.ndim == 2 else fusion.velocity[:, :, 0]
     try:
-        written = render(path, mesh=campaign.mesh, points=campaign.points, velocity=vel,
-                         frequency_hz=frequency_hz, heads=[pl.pose for pl in campaign.placements.values()],
-                         head_labels=list(campaign.placements), phase_deg=0.0,
-                         title=f"sldv demo: fused ODS at {frequency_hz:g} Hz, real part at phase 0 deg "
-                               f"({int(fusion.fused.sum())}/{len(vel)} points)")
+        written = render(
+            path,
+            mesh=campaign.mesh,
+            points=campaign.points,
+            velocity=vel,
+            frequency_hz=frequency_hz,
+            heads=[pl.pose for pl in campaign.placements.values()],
+            head_labels=list(campaign.placements),
+            phase_deg=0.0,
+            title=f"sldv demo: fused ODS at {frequency_hz:g} Hz, real part at phase 0 deg "
+            f"({int(fusion.fused.sum())}/{len(vel)} points)",
+        )
     except Exception as exc:  # the renderer failed (no OpenGL, a bug...): the rest of the demo stands
         return None, f"ODS picture: not rendered (renderer {renderer!r} failed: {_one_line(exc)})"
     written = Path(written) if written is not None else Path(path)
@@ -118,16 +136,29 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     out = output_folder(out)
     rig = SimulatedRig.default(seed=seed, n_points=n_points)
     n_stages = 6
-    prog.stage(f"[1/{n_stages}] simulated rig: cantilever plate 300 x 200 x 5 mm in its clamp, "
-               f"{rig.mesh.n_faces} triangles, {len(rig.point_ids)} points, ODS at {rig.frequency_hz:g} Hz, "
-               f"{len(rig.heads)} head placements (seed {seed})")
+    prog.stage(
+        f"[1/{n_stages}] simulated rig: cantilever plate 300 x 200 x 5 mm in its clamp, "
+        f"{rig.mesh.n_faces} triangles, {len(rig.point_ids)} points, ODS at {rig.frequency_hz:g} Hz, "
+        f"{len(rig.heads)} head placements (seed {seed})"
+    )
     camp_path = out / "campaign.sldv"
-    camp = Campaign.create(camp_path, overwrite=True, name="sldv demo: simulated cantilever plate",
-                           description=f"simulated by sldv {__version__} with seed {seed}", mesh=rig.mesh,
-                           point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
-                           meta={"reference_channel": "excitation force, N (the phase reference)",
-                                 "frequency_hz": rig.frequency_hz, "seed": seed,
-                                 "input_sigma_V": rig.input_sigma, "ldv_sigma_mm_s": rig.ldv_sigma})
+    camp = Campaign.create(
+        camp_path,
+        overwrite=True,
+        name="sldv demo: simulated cantilever plate",
+        description=f"simulated by sldv {__version__} with seed {seed}",
+        mesh=rig.mesh,
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+        meta={
+            "reference_channel": "excitation force, N (the phase reference)",
+            "frequency_hz": rig.frequency_hz,
+            "seed": seed,
+            "input_sigma_V": rig.input_sigma,
+            "ldv_sigma_mm_s": rig.ldv_sigma,
+        },
+    )
     camp.close()  # what `sldv campaign new` leaves; the steps below open the file as the commands do
     camp = Campaign.open(camp_path)
     engine = ray_engine()
@@ -137,21 +168,28 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
         for k, true_pose in enumerate(rig.heads):
             targets = rig.register(k)
             # sldv campaign add-placement, then sldv aim
-            pid, res, _ = register_placement(camp, rig.scanner, targets, input_sigma=rig.input_sigma,
-                                             true_pose=true_pose, meta={"simulated": True})
+            pid, res, _ = register_placement(
+                camp, rig.scanner, targets, input_sigma=rig.input_sigma, true_pose=true_pose, meta={"simulated": True}
+            )
             ar, scan = aim_placement(camp, pid, engine=engine)
-            vis = ("visibility checked with VTK" if engine == "vtk"
-                   else "visibility checked with numpy ray casting (pip install vtk: faster on big meshes)")
-            prog.stage(f"[{stage}/{n_stages}] placement {pid}: registered on {len(targets)} targets "
-                       f"(rms residual {res.rms_residual_input:.2g} V); aimed: {len(scan)} of "
-                       f"{len(rig.point_ids)} points ok, {vis}")
+            vis = (
+                "visibility checked with VTK"
+                if engine == "vtk"
+                else "visibility checked with numpy ray casting (pip install vtk: faster on big meshes)"
+            )
+            prog.stage(
+                f"[{stage}/{n_stages}] placement {pid}: registered on {len(targets)} targets "
+                f"(rms residual {res.rms_residual_input:.2g} V); aimed: {len(scan)} of "
+                f"{len(rig.point_ids)} points ok, {vis}"
+            )
             # The scan (sldv scan, here simulated): each reading is durable before the next.
             done = camp.measured_points(pid)
             for j, (point_id, inputs) in enumerate(zip(scan.point_ids, scan.inputs), start=1):
                 if point_id not in done:
                     value = rig.measure_los(k, inputs[None, :])
-                    camp.append_measurement(pid, point_id, value, frequency_hz=[rig.frequency_hz],
-                                            reference=[1.0 + 0.0j], inputs=inputs)
+                    camp.append_measurement(
+                        pid, point_id, value, frequency_hz=[rig.frequency_hz], reference=[1.0 + 0.0j], inputs=inputs
+                    )
                 prog.count(f"scan {pid}", j, len(scan))
             aims.append(ar)
             pids.append(pid)
@@ -170,38 +208,62 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     uff_path = out / "campaign.uff"
     try:
         counts = export_uff(uff_path, loaded, ods=fusion.velocity, ods_frequency_hz=fusion.frequency_hz)
-        uff_line = (f"UFF export: {uff_path.name} (datasets 15: {counts[15]}, 55: {counts[55]}, "
-                    f"58: {counts[58]})")
+        uff_line = f"UFF export: {uff_path.name} (datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]})"
     except Exception as exc:  # pyuff missing (InputError) or failing: the rest of the demo still stands
         uff_path = None
         uff_line = f"UFF export: not written ({exc})"
     if picture:
-        picture_path, picture_line = render_picture(out / PICTURE_NAME, campaign=loaded, fusion=fusion,
-                                                    frequency_hz=rig.frequency_hz)
+        picture_path, picture_line = render_picture(
+            out / PICTURE_NAME, campaign=loaded, fusion=fusion, frequency_hz=rig.frequency_hz
+        )
     else:
         picture_path, picture_line = None, "ODS picture: not rendered (--no-picture)"
     prog.stage(f"[{stage}/{n_stages}] {uff_line}; {picture_line}")
 
     wall = time.perf_counter() - t0
     report = campaign_report(
-        loaded, fusion, truth=truth, title="sldv demo report",
-        header=[f"seed {seed}", "",
-                f"structure: cantilever aluminium plate 300 x 200 x 5 mm in a clamp block; mesh of "
-                f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
-                f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
-                f"max |v| {np.abs(truth).max():.4g} mm/s",
-                f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
-                "(real and imaginary parts)"],
-        aim_text=["Aiming" + ("" if engine == "vtk" else " (visibility by numpy ray casting: vtk is not installed)"),
-                  *(aim_lines(pid, ar) for pid, ar in zip(pids, aims))],
-        files=[f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)", uff_line, picture_line,
-               f"wall time: {wall:.2f} s"])
+        loaded,
+        fusion,
+        truth=truth,
+        title="sldv demo report",
+        header=[
+            f"seed {seed}",
+            "",
+            f"structure: cantilever aluminium plate 300 x 200 x 5 mm in a clamp block; mesh of "
+            f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
+            f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
+            f"max |v| {np.abs(truth).max():.4g} mm/s",
+            f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
+            "(real and imaginary parts)",
+        ],
+        aim_text=[
+            "Aiming" + ("" if engine == "vtk" else " (visibility by numpy ray casting: vtk is not installed)"),
+            *(aim_lines(pid, ar) for pid, ar in zip(pids, aims)),
+        ],
+        files=[
+            f"campaign file: {camp_path} ({len(loaded.measurements)} measurements)",
+            uff_line,
+            picture_line,
+            f"wall time: {wall:.2f} s",
+        ],
+    )
     rows = [stored_placement_row(loaded.placements[p], loaded.placements[p].true_pose) for p in pids]
     report_path = out / "report.txt"
     from ..atomic import atomic_write_text
 
     atomic_write_text(report_path, report)
     prog.stage(f"done in {wall:.1f} s: report {report_path}")
-    return {"report": report, "report_path": report_path, "campaign_path": camp_path, "uff_path": uff_path,
-            "picture_path": picture_path, "fusion": fusion, "truth": truth, "fusion_stats": fusion_stats,
-            "pose_rows": rows, "wall_time_s": wall, "campaign": loaded, "rig": rig}
+    return {
+        "report": report,
+        "report_path": report_path,
+        "campaign_path": camp_path,
+        "uff_path": uff_path,
+        "picture_path": picture_path,
+        "fusion": fusion,
+        "truth": truth,
+        "fusion_stats": fusion_stats,
+        "pose_rows": rows,
+        "wall_time_s": wall,
+        "campaign": loaded,
+        "rig": rig,
+    }

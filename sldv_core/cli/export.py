@@ -28,8 +28,9 @@ def add_arguments(p) -> None:
     dest = p.add_mutually_exclusive_group(required=True)
     dest.add_argument("--uff", metavar="FILE", help="UFF file to write")
     dest.add_argument("--csv", metavar="FILE", help="CSV file to write")
-    p.add_argument("--no-spectra", dest="spectra", action="store_false",
-                   help="UFF: leave out the measured spectra (dataset 58)")
+    p.add_argument(
+        "--no-spectra", dest="spectra", action="store_false", help="UFF: leave out the measured spectra (dataset 58)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -54,14 +55,21 @@ def run(args) -> int:
                 for piece in iter_ods_csv(camp, fusion, progress=lambda k, n: shown.count("points written", k, n)):
                     out.write(piece)
             n_lines = len(fusion.frequency_hz)
-            print(f"wrote {target}: {len(camp.point_ids)} points x {n_lines} line{'s' if n_lines != 1 else ''} "
-                  f"({int(fusion.fused.sum())} fused)")
+            print(
+                f"wrote {target}: {len(camp.point_ids)} points x {n_lines} line{'s' if n_lines != 1 else ''} "
+                f"({int(fusion.fused.sum())} fused)"
+            )
             return 0
         from ..geometry import export_uff
 
-        counts = export_uff(target, camp, ods=ods_at_campaign_points(camp, fusion),
-                            ods_frequency_hz=fusion.frequency_hz, spectra=args.spectra,
-                            progress=lambda k, n: shown.count("datasets written", k, n))
+        counts = export_uff(
+            target,
+            camp,
+            ods=ods_at_campaign_points(camp, fusion),
+            ods_frequency_hz=fusion.frequency_hz,
+            spectra=args.spectra,
+            progress=lambda k, n: shown.count("datasets written", k, n),
+        )
     print(f"wrote {target}: datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]}")
     return 0
 

@@ -26,15 +26,34 @@ HELP = "fuse the line-of-sight spectra into the 3D ODS and store it in the campa
 
 def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
-    p.add_argument("--min-heads", type=int, default=3, metavar="N",
-                   help="fuse points measured by at least N placements (default: 3)")
-    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
-                   help="leave out points whose direction matrix has a larger condition number (default: 100)")
+    p.add_argument(
+        "--min-heads",
+        type=int,
+        default=3,
+        metavar="N",
+        help="fuse points measured by at least N placements (default: 3)",
+    )
+    p.add_argument(
+        "--max-condition",
+        type=float,
+        default=100.0,
+        metavar="C",
+        help="leave out points whose direction matrix has a larger condition number (default: 100)",
+    )
     p.add_argument("--placements", metavar="P1,P2,...", help="placements to fuse (default: all)")
-    p.add_argument("--ldv-sigma", type=float, metavar="MM_S",
-                   help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)")
-    p.add_argument("--lines-per-block", type=int, default=256, metavar="N",
-                   help="frequency lines fused at a time (bounds memory; default: 256)")
+    p.add_argument(
+        "--ldv-sigma",
+        type=float,
+        metavar="MM_S",
+        help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)",
+    )
+    p.add_argument(
+        "--lines-per-block",
+        type=int,
+        default=256,
+        metavar="N",
+        help="frequency lines fused at a time (bounds memory; default: 256)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -51,18 +70,27 @@ def run(args) -> int:
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
         try:
-            res = fuse_campaign(camp, placement_ids=pids, min_heads=args.min_heads,
-                                max_condition=args.max_condition, v_sigma=args.ldv_sigma,
-                                lines_per_block=args.lines_per_block, store=True, keep_velocity=False,
-                                progress=lambda k, n: shown.count("fused lines", k, n))
+            res = fuse_campaign(
+                camp,
+                placement_ids=pids,
+                min_heads=args.min_heads,
+                max_condition=args.max_condition,
+                v_sigma=args.ldv_sigma,
+                lines_per_block=args.lines_per_block,
+                store=True,
+                keep_velocity=False,
+                progress=lambda k, n: shown.count("fused lines", k, n),
+            )
         except MemoryError as exc:
             raise MemoryError(f"{exc}; a smaller --lines-per-block (now {args.lines_per_block}) needs less") from None
     n_lines = len(res.frequency_hz)
     print(res.summary())
     if args.ldv_sigma is None and not (camp.meta or {}).get("ldv_sigma_mm_s"):
         print("note: LDV noise not given (--ldv-sigma): equal weights, and the uncertainty holds the pose term only")
-    print(f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
-          f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements")
+    print(
+        f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
+        f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements"
+    )
     return 0
 
 

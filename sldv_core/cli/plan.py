@@ -27,26 +27,53 @@ HELP = "plan head placements for a structure: coverage, conditioning and predict
 
 def add_arguments(p) -> None:
     p.add_argument("--geometry", metavar="FILE", required=True, help="structure geometry (mesh file)")
-    p.add_argument("--units", metavar="U", default=None, help="length unit of the geometry file (default: its own, "
-                                                             "else mm)")
+    p.add_argument(
+        "--units", metavar="U", default=None, help="length unit of the geometry file (default: its own, else mm)"
+    )
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--points", metavar="CSV", help="measurement points: [id,]x,y,z[,nx,ny,nz] in mm")
     src.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
-    p.add_argument("--targets", metavar="CSV", default=None,
-                   help="registration targets, name,x,y,z (mm): each head must see 4; gives the pose uncertainty")
+    p.add_argument(
+        "--targets",
+        metavar="CSV",
+        default=None,
+        help="registration targets, name,x,y,z (mm): each head must see 4; gives the pose uncertainty",
+    )
     p.add_argument("--heads", type=int, default=3, metavar="N", help="number of placements (default: 3)")
-    p.add_argument("--room", type=float, nargs=6, action="append", metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
-                   help="a box (mm) where a tripod may stand; repeat for several (default: around the structure)")
-    p.add_argument("--standoff", type=float, nargs=2, default=(1000.0, 3000.0), metavar=("MIN", "MAX"),
-                   help="distance from a head to the points' centre, mm (default: 1000 3000)")
-    p.add_argument("--max-incidence", type=float, default=70.0, metavar="DEG",
-                   help="incidence limit, degrees (default: 70)")
+    p.add_argument(
+        "--room",
+        type=float,
+        nargs=6,
+        action="append",
+        metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
+        help="a box (mm) where a tripod may stand; repeat for several (default: around the structure)",
+    )
+    p.add_argument(
+        "--standoff",
+        type=float,
+        nargs=2,
+        default=(1000.0, 3000.0),
+        metavar=("MIN", "MAX"),
+        help="distance from a head to the points' centre, mm (default: 1000 3000)",
+    )
+    p.add_argument(
+        "--max-incidence", type=float, default=70.0, metavar="DEG", help="incidence limit, degrees (default: 70)"
+    )
     p.add_argument("--scanner", metavar="TOML", default=None, help="scanner file (default: chen-zhu-2016 preset)")
-    p.add_argument("--max-condition", type=float, default=100.0, metavar="C",
-                   help="a point counts as covered only with a condition number <= C (as `sldv fuse` "
-                        "fuses it; default: 100); a smaller C asks for better-spread lines of sight")
-    p.add_argument("--no-more-heads", dest="more_heads", action="store_false",
-                   help="when some points stay uncovered, do not try plans with up to 3 more heads")
+    p.add_argument(
+        "--max-condition",
+        type=float,
+        default=100.0,
+        metavar="C",
+        help="a point counts as covered only with a condition number <= C (as `sldv fuse` "
+        "fuses it; default: 100); a smaller C asks for better-spread lines of sight",
+    )
+    p.add_argument(
+        "--no-more-heads",
+        dest="more_heads",
+        action="store_false",
+        help="when some points stay uncovered, do not try plans with up to 3 more heads",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the search (default: 0)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
     p.add_argument("--verbose", action="store_true", help="progress on stderr")
@@ -85,18 +112,35 @@ def run(args) -> int:
     progress = (lambda text: print(f"sldv plan: {text}", file=sys.stderr, flush=True)) if args.verbose else None
 
     def plan_with(n_heads: int):
-        return plan_placements(geometry, points, normals, n_heads=n_heads, room=args.room,
-                               standoff_mm=tuple(args.standoff), max_incidence_deg=args.max_incidence,
-                               scanner=scanner, targets=targets, seed=args.seed, progress=progress,
-                               options=PlanOptions(max_condition=args.max_condition))
+        return plan_placements(
+            geometry,
+            points,
+            normals,
+            n_heads=n_heads,
+            room=args.room,
+            standoff_mm=tuple(args.standoff),
+            max_incidence_deg=args.max_incidence,
+            scanner=scanner,
+            targets=targets,
+            seed=args.seed,
+            progress=progress,
+            options=PlanOptions(max_condition=args.max_condition),
+        )
 
     plan = plan_with(args.heads)
     more = more_heads(plan, plan_with, args.heads) if args.more_heads else None
     if args.format == "json":
         out = plan.to_dict()
-        out["more_heads"] = None if more is None else {"heads": len(more.heads), "coverage": float(more.coverage),
-                                                       "points_covered": int(more.covered.sum()),
-                                                       "condition_median": float(more.condition_median)}
+        out["more_heads"] = (
+            None
+            if more is None
+            else {
+                "heads": len(more.heads),
+                "coverage": float(more.coverage),
+                "points_covered": int(more.covered.sum()),
+                "condition_median": float(more.condition_median),
+            }
+        )
         print(json.dumps(out, indent=2))
     else:
         print(plan.summary())
@@ -123,6 +167,8 @@ def more_heads(plan, plan_with, n_heads: int, *, at_most: int = 3):
 
 def more_heads_line(plan, more) -> str:
     n = len(more.heads)
-    return (f"more heads: {len(plan.heads)} heads leave {int((~plan.covered).sum())} points uncovered; {n} heads "
-            f"cover {int(more.covered.sum())}/{len(more.points)} (condition median {more.condition_median:.3f}): "
-            f"rerun with --heads {n}")
+    return (
+        f"more heads: {len(plan.heads)} heads leave {int((~plan.covered).sum())} points uncovered; {n} heads "
+        f"cover {int(more.covered.sum())}/{len(more.points)} (condition median {more.condition_median:.3f}): "
+        f"rerun with --heads {n}"
+    )

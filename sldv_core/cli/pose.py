@@ -31,13 +31,20 @@ def add_arguments(p) -> None:
     p.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
     p.add_argument("--method", choices=METHODS, default="ml", help="pose method (default: ml)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format")
-    p.add_argument("--input-sigma", type=float, metavar="UNITS",
-                   help="input noise std in the scanner's unit (default: estimated from residuals)")
+    p.add_argument(
+        "--input-sigma",
+        type=float,
+        metavar="UNITS",
+        help="input noise std in the scanner's unit (default: estimated from residuals)",
+    )
     p.add_argument("--target-sigma", type=float, metavar="MM", help="target coordinate std, mm (ml)")
     p.add_argument("--no-outliers", action="store_true", help="keep every target in the ml fit")
-    p.add_argument("--calibrate", default="", metavar="LIST",
-                   help="comma-separated scanner parameters to self-calibrate (ml): "
-                        "separation,gain_x,gain_y,offset_x,offset_y")
+    p.add_argument(
+        "--calibrate",
+        default="",
+        metavar="LIST",
+        help="comma-separated scanner parameters to self-calibrate (ml): separation,gain_x,gain_y,offset_x,offset_y",
+    )
 
 
 def run(args) -> int:
@@ -52,9 +59,16 @@ def run(args) -> int:
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         result = estimate_pose(
-            scanner, targets.points, targets.inputs, names=targets.names, method=args.method,
-            initial_ranges=targets.initial_ranges, input_sigma=args.input_sigma,
-            target_sigma_mm=args.target_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate,
+            scanner,
+            targets.points,
+            targets.inputs,
+            names=targets.names,
+            method=args.method,
+            initial_ranges=targets.initial_ranges,
+            input_sigma=args.input_sigma,
+            target_sigma_mm=args.target_sigma,
+            detect_outliers=not args.no_outliers,
+            calibrate=calibrate,
         )
     if args.format == "json":
         json.dump(result.to_dict(), sys.stdout, indent=2, allow_nan=False)

@@ -35,8 +35,13 @@ HELP = "record the mirror feedback on each registration target into a target CSV
 
 def add_arguments(p) -> None:
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--target", nargs=4, action="append", metavar=("NAME", "X", "Y", "Z"),
-                     help="a target and its structure coordinates, mm (repeatable)")
+    src.add_argument(
+        "--target",
+        nargs=4,
+        action="append",
+        metavar=("NAME", "X", "Y", "Z"),
+        help="a target and its structure coordinates, mm (repeatable)",
+    )
     src.add_argument("--targets", metavar="FILE.csv", help="CSV with name,x,y,z columns ('#' comments)")
     p.add_argument("--out", required=True, metavar="TARGETS.csv", help="target file to write")
     add_link_arguments(p)
@@ -85,12 +90,18 @@ def run(args) -> int:
     def wait(name, k):
         x, y, z = points[k]
         if args.interval is not None:
-            print(f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm); recording in {args.interval:g} s",
-                  file=sys.stderr, flush=True)
+            print(
+                f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm); recording in {args.interval:g} s",
+                file=sys.stderr,
+                flush=True,
+            )
             time.sleep(args.interval)
             return
-        print(f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm) and press Enter",
-              file=sys.stderr, flush=True)
+        print(
+            f"[{k + 1}/{len(names)}] aim at {name} ({x:g}, {y:g}, {z:g} mm) and press Enter",
+            file=sys.stderr,
+            flush=True,
+        )
         if not sys.stdin.readline():
             raise InputError(f"input ended before target {name!r} was recorded")
 

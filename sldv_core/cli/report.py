@@ -37,11 +37,22 @@ def run(args) -> int:
     with open_campaign(args.campaign, readonly=True) as camp:
         fusion = load_fusion(camp, lines=slice(0, 1))  # the report shows the first line
         n_lines = len(camp.fusion().frequency_hz) if hasattr(camp, "fusion") else 1
-        coverage = ["Measurements", *(f"{pid}: {len(camp.measured_points(pid))} of {len(camp.point_ids)} points "
-                                      f"measured" for pid in camp.placements)]
-        text = campaign_report(camp, fusion, aim_text=coverage,
-                               files=[f"campaign file: {args.campaign}",
-                                      f"fused result: {n_lines} frequency line{'s' if n_lines != 1 else ''}"])
+        coverage = [
+            "Measurements",
+            *(
+                f"{pid}: {len(camp.measured_points(pid))} of {len(camp.point_ids)} points measured"
+                for pid in camp.placements
+            ),
+        ]
+        text = campaign_report(
+            camp,
+            fusion,
+            aim_text=coverage,
+            files=[
+                f"campaign file: {args.campaign}",
+                f"fused result: {n_lines} frequency line{'s' if n_lines != 1 else ''}",
+            ],
+        )
     if args.out:
         atomic_write_text(Path(args.out), text)
     print(text, end="")

@@ -56,9 +56,17 @@ def controller_from(args, **kwargs):
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
-    return ScannerController(args.host, args.port, register_map=rmap, device_id=args.device_id,
-                             timeout_s=args.timeout, retries=args.retries, serial_port=args.serial,
-                             baudrate=args.baudrate, **kwargs)
+    return ScannerController(
+        args.host,
+        args.port,
+        register_map=rmap,
+        device_id=args.device_id,
+        timeout_s=args.timeout,
+        retries=args.retries,
+        serial_port=args.serial,
+        baudrate=args.baudrate,
+        **kwargs,
+    )
 
 
 def add_arguments(p) -> None:
@@ -68,10 +76,12 @@ def add_arguments(p) -> None:
     add_link_arguments(p)
     p.add_argument("--tolerance", type=float, default=0.01, metavar="V", help="aim tolerance of the feedback, V")
     p.add_argument("--settle-timeout", type=float, default=5.0, metavar="S", help="longest wait to settle, s")
-    p.add_argument("--measure-timeout", type=float, default=5.0, metavar="S",
-                   help="longest wait for a new measurement, s")
-    p.add_argument("--on-bad", choices=("skip", "raise"), default="skip",
-                   help="unusable reading: skip the point (default) or stop")
+    p.add_argument(
+        "--measure-timeout", type=float, default=5.0, metavar="S", help="longest wait for a new measurement, s"
+    )
+    p.add_argument(
+        "--on-bad", choices=("skip", "raise"), default="skip", help="unusable reading: skip the point (default) or stop"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -108,12 +118,20 @@ def run(args) -> int:
 
     def progress(k, total, pid, m):
         if not args.quiet:
-            print(f"[{k}/{total}] {pid}: {m.amplitude_mm_s:.4g} mm/s at {m.phase_deg:.1f} deg "
-                  f"(signal {m.signal_level:.0f} %)", file=sys.stderr, flush=True)
+            print(
+                f"[{k}/{total}] {pid}: {m.amplitude_mm_s:.4g} mm/s at {m.phase_deg:.1f} deg "
+                f"(signal {m.signal_level:.0f} %)",
+                file=sys.stderr,
+                flush=True,
+            )
 
     try:
-        with controller_from(args, tolerance_v=args.tolerance, settle_timeout_s=args.settle_timeout,
-                             measure_timeout_s=args.measure_timeout) as ctl:
+        with controller_from(
+            args,
+            tolerance_v=args.tolerance,
+            settle_timeout_s=args.settle_timeout,
+            measure_timeout_s=args.measure_timeout,
+        ) as ctl:
             report = run_scan(ctl, scan_list, sink, args.placement, progress=progress, on_bad=args.on_bad)
     finally:
         close = getattr(sink, "close", None)

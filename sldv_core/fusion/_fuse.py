@@ -23,8 +23,10 @@ from ._summary import fusion_summary
 
 __all__ = ["fuse", "FusionResult", "LineFuser", "SIGN_CONVENTION", "MIN_HEADS"]
 
-SIGN_CONVENTION = ("v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
-                   "(structure frame); sign +1: motion toward the head reads positive")
+SIGN_CONVENTION = (
+    "v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
+    "(structure frame); sign +1: motion toward the head reads positive"
+)
 
 MIN_HEADS = 3
 
@@ -113,8 +115,9 @@ class FusionResult:
             raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
         vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
         parts = [vel.real, vel.imag] if self.is_complex else [vel]
-        out = [_covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused)
-               for p in parts]
+        out = [
+            _covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused) for p in parts
+        ]
         return out[0], (out[1] if self.is_complex else None)
 
     def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
@@ -213,8 +216,9 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
     raise ShapeMismatchError(f"{name} must have shape {' or '.join(map(str, options))}; got {arr.shape}")
 
 
-def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
-         min_heads: int = MIN_HEADS) -> FusionResult:
+def fuse(
+    e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1, min_heads: int = MIN_HEADS
+) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
     Parameters
@@ -257,8 +261,7 @@ def fuse(e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, si
     >>> np.sqrt(np.diag(res.covariance[0])).round(4).tolist()
     [0.1, 0.1, 0.1458]
     """
-    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign,
-                   min_heads=min_heads)
+    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign, min_heads=min_heads)
     n_points, n_heads = fz.n_points, fz.n_heads
     try:
         y = np.asarray(v_los)
@@ -316,8 +319,17 @@ class LineFuser:
     [[[1.0, 0.0], [2.0, 0.0], [1.0, 1.0]]]
     """
 
-    def __init__(self, e, measured=None, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1,
-                 min_heads: int = MIN_HEADS):
+    def __init__(
+        self,
+        e,
+        measured=None,
+        *,
+        v_sigma=None,
+        e_cov=None,
+        max_condition: float = 100.0,
+        sign=1,
+        min_heads: int = MIN_HEADS,
+    ):
         ee = v.as_array(e, "e")
         if ee.ndim != 3 or ee.shape[-1] != 3:
             raise ShapeMismatchError(f"e must have shape (n_points, n_heads, 3); got {ee.shape}")
@@ -366,11 +378,11 @@ class LineFuser:
         n_points, n_heads = self.n_points, self.n_heads
         count = meas.sum(axis=1)
         all_measured = bool(meas.all())
-        mask_t = None if all_measured else np.ascontiguousarray(meas.T, dtype=float)     # (h, p)
+        mask_t = None if all_measured else np.ascontiguousarray(meas.T, dtype=float)  # (h, p)
         if all_measured:
             rows = self._et if np.all(self.sign == 1) else self._et * self.sign[:, None, None]
         else:
-            rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])            # (h, 3, p): rows of E
+            rows = self._et * (self.sign[:, None, None] * mask_t[:, None, :])  # (h, 3, p): rows of E
         # cond(E) = sqrt(lambda_max / lambda_min) of E^T E: closed-form eigenvalues of a
         # symmetric 3x3, far cheaper than a batched SVD and exact to ~eps cond^2.
         g = gram(rows, None)
@@ -382,20 +394,20 @@ class LineFuser:
         # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
         if self._sig2 is None or self._sig2.min() == self._sig2.max():
             # Equal weights give the same estimator as none (the rows are masked already).
-            inv, wrows = sym3_inverse(g, fused), rows                                     # 0 where not fused
+            inv, wrows = sym3_inverse(g, fused), rows  # 0 where not fused
             scale = 1.0 if self._sig2 is None else float(self._sig2.flat[0])
         else:
             w_t = (1.0 if mask_t is None else mask_t) / self._sig2.T
             inv = sym3_inverse(gram(rows, w_t), fused)
-            wrows = rows * w_t[:, None, :]                                                # (h, 3, p): W E
+            wrows = rows * w_t[:, None, :]  # (h, 3, p): W E
             scale = 1.0
         # With weights 1/sigma^2, A diag(sigma^2) A^T = (E^T W E)^-1: the LDV term of the covariance.
         self._ldv_cov = None if self._sig2 is None else tuple(c * scale for c in inv)
-        a_t = np.empty((3, n_heads, n_points))                                            # (component, head, point)
+        a_t = np.empty((3, n_heads, n_points))  # (component, head, point)
         for i, (c0, c1, c2) in enumerate(((0, 3, 4), (3, 1, 5), (4, 5, 2))):
             a_t[i] = inv[c0] * wrows[:, 0] + inv[c1] * wrows[:, 1] + inv[c2] * wrows[:, 2]
         self._a_t = a_t
-        self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))                    # (p, 3, h)
+        self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))  # (p, 3, h)
         self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
         self._var_v = None
         if self._sig2 is not None or self._ecov is not None:
@@ -414,13 +426,22 @@ class LineFuser:
             raise InputError("LineFuser.apply() needs set_measured() first")
         y = np.asarray(v_los)
         if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
-            raise ShapeMismatchError(f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); "
-                                     f"got {y.shape}")
+            raise ShapeMismatchError(
+                f"a block of readings must have shape ({self.n_points}, {self.n_heads}, b); got {y.shape}"
+            )
         if in_place:
-            if out is not None or y is not v_los or y.dtype != np.complex128 or not y.flags.c_contiguous \
-                    or not y.flags.writeable or self.n_heads < 3:
-                raise ShapeMismatchError("in_place needs a writeable C-contiguous complex128 array of readings "
-                                         f"from at least 3 heads and no out; got {y.dtype} {y.shape}")
+            if (
+                out is not None
+                or y is not v_los
+                or y.dtype != np.complex128
+                or not y.flags.c_contiguous
+                or not y.flags.writeable
+                or self.n_heads < 3
+            ):
+                raise ShapeMismatchError(
+                    "in_place needs a writeable C-contiguous complex128 array of readings "
+                    f"from at least 3 heads and no out; got {y.dtype} {y.shape}"
+                )
             if y.shape[2] == 1:  # the one-line formula below, for the same bits; a line is small
                 y[:, :3] = self.apply(y)
                 return y[:, :3]
@@ -438,10 +459,16 @@ class LineFuser:
             y = np.ascontiguousarray(y)
             pairs = y.view(np.float64).reshape(y.shape[0], y.shape[1], 2 * y.shape[2])
             shape = (y.shape[0], 3, y.shape[2])
-            if out is not None and (out.shape != shape or out.dtype != np.complex128 or not out.flags.c_contiguous
-                                    or not out.flags.writeable):
-                raise ShapeMismatchError(f"out must be a writeable C-contiguous complex128 array of shape {shape}; "
-                                         f"got {out.dtype} {out.shape}")
+            if out is not None and (
+                out.shape != shape
+                or out.dtype != np.complex128
+                or not out.flags.c_contiguous
+                or not out.flags.writeable
+            ):
+                raise ShapeMismatchError(
+                    f"out must be a writeable C-contiguous complex128 array of shape {shape}; "
+                    f"got {out.dtype} {out.shape}"
+                )
             dest = None if out is None else out.view(np.float64)
             vel = np.matmul(self.estimator, pairs, out=dest).view(np.complex128)
         else:
@@ -465,8 +492,13 @@ class LineFuser:
 
     def parts(self) -> dict:
         """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
-        out = {"measured": self.measured, "condition": self.condition, "fused": self.fused,
-               "n_heads": self.n_measured, "estimator": np.ascontiguousarray(self.estimator)}
+        out = {
+            "measured": self.measured,
+            "condition": self.condition,
+            "fused": self.fused,
+            "n_heads": self.n_measured,
+            "estimator": np.ascontiguousarray(self.estimator),
+        }
         if self._var_v is not None:
             out["var_v"] = self._var_v
         if self._ecov is not None:
@@ -474,7 +506,7 @@ class LineFuser:
         return out
 
     @classmethod
-    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> "LineFuser":
+    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> LineFuser:
         """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
         try:
             measured = np.asarray(parts["measured"], dtype=bool)
@@ -485,8 +517,10 @@ class LineFuser:
             raise InputError(f"stored fusion lacks its {exc.args[0]!r} array") from None
         n_points, n_heads = measured.shape
         if est.shape != (n_points, 3, n_heads) or cond.shape != (n_points,) or fused.shape != (n_points,):
-            raise ShapeMismatchError(f"stored fusion arrays disagree in shape: measured {measured.shape}, "
-                                     f"estimator {est.shape}, condition {cond.shape}, fused {fused.shape}")
+            raise ShapeMismatchError(
+                f"stored fusion arrays disagree in shape: measured {measured.shape}, "
+                f"estimator {est.shape}, condition {cond.shape}, fused {fused.shape}"
+            )
         fz = cls.__new__(cls)
         fz.n_points, fz.n_heads, fz.min_heads = n_points, n_heads, int(min_heads)
         fz.max_condition = float(max_condition)
@@ -515,8 +549,11 @@ class LineFuser:
             else:
                 cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
             if self._complex:  # without the pose term both parts have the LDV noise only
-                cov_im = (cov.copy() if self._ecov is None else
-                          _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused))
+                cov_im = (
+                    cov.copy()
+                    if self._ecov is None
+                    else _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+                )
         reasons = [""] * self.n_points
         for i in np.flatnonzero(~fused):
             if count[i] < self.min_heads:
@@ -526,9 +563,19 @@ class LineFuser:
             else:
                 reasons[i] = f"condition number {cond[i]:.4g} > max_condition {self.max_condition:g}"
         return FusionResult(
-            velocity=velocity, condition=cond, fused=fused, n_heads=count, reason=reasons, covariance=cov,
-            covariance_imag=cov_im, sign=self.sign.copy(), max_condition=self.max_condition,
-            point_ids=None if point_ids is None else [str(p) for p in point_ids], min_heads=self.min_heads,
+            velocity=velocity,
+            condition=cond,
+            fused=fused,
+            n_heads=count,
+            reason=reasons,
+            covariance=cov,
+            covariance_imag=cov_im,
+            sign=self.sign.copy(),
+            max_condition=self.max_condition,
+            point_ids=None if point_ids is None else [str(p) for p in point_ids],
+            min_heads=self.min_heads,
             frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
-            _estimator=self.estimator, _var_v=self._var_v, _e_cov=self._ecov,
+            _estimator=self.estimator,
+            _var_v=self._var_v,
+            _e_cov=self._ecov,
         )

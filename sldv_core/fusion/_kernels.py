@@ -34,7 +34,7 @@ def sym3_extreme_eigenvalues(m: tuple) -> tuple[np.ndarray, np.ndarray]:
     p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * off) / 6.0)
     safe = np.where(p > 0, p, 1.0)
     det_b = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02)
-    r = np.clip(det_b / (2.0 * safe ** 3), -1.0, 1.0)
+    r = np.clip(det_b / (2.0 * safe**3), -1.0, 1.0)
     phi = np.arccos(r) / 3.0
     hi = q + 2.0 * p * np.cos(phi)
     lo = q + 2.0 * p * np.cos(phi + 2.0 * np.pi / 3.0)
@@ -49,8 +49,14 @@ def sym3_inverse(m: tuple, keep: np.ndarray) -> tuple:
     c02 = a01 * a12 - a02 * a11
     det = a00 * c00 + a01 * c01 + a02 * c02
     scale = np.where(keep, 1.0 / np.where(keep, det, 1.0), 0.0)
-    return (c00 * scale, (a00 * a22 - a02 * a02) * scale, (a00 * a11 - a01 * a01) * scale,
-            c01 * scale, c02 * scale, (a01 * a02 - a00 * a12) * scale)
+    return (
+        c00 * scale,
+        (a00 * a22 - a02 * a02) * scale,
+        (a00 * a11 - a01 * a01) * scale,
+        c01 * scale,
+        c02 * scale,
+        (a01 * a02 - a00 * a12) * scale,
+    )
 
 
 IN_PLACE_CHUNK_BYTES = 4 << 20  # readings copied at a time by apply_in_place

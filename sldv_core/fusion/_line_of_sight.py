@@ -85,4 +85,3 @@ def pose_direction_covariance(pose_covariance, e) -> np.ndarray:
     ee = v.as_points(e, "e")
     k = _skew(ee)
     return k @ cw @ np.swapaxes(k, -1, -2)
-

@@ -40,8 +40,11 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
     of shape (n, 3) (complex); ``truth`` (n, 3) complex or None. Returns the text and
     the numbers. ``point_ids`` name the points in the list of those not fused.
     """
-    vel = None if fusion.velocity is None else (fusion.velocity if fusion.velocity.ndim == 2
-                                                 else fusion.velocity[:, :, 0])
+    vel = (
+        None
+        if fusion.velocity is None
+        else (fusion.velocity if fusion.velocity.ndim == 2 else fusion.velocity[:, :, 0])
+    )
     ok = fusion.fused
     n = len(ok)
     cond = fusion.condition[ok]
@@ -49,8 +52,7 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
     need = getattr(fusion, "min_heads", 3)
     lines = [f"fused: {int(ok.sum())} of {n} points (need {need} heads, condition number <= {fusion.max_condition:g})"]
     if cond.size:
-        lines.append(f"condition number of E: min {cond.min():.3g}, median {np.median(cond):.3g}, "
-                     f"max {cond.max():.3g}")
+        lines.append(f"condition number of E: min {cond.min():.3g}, median {np.median(cond):.3g}, max {cond.max():.3g}")
         stats_.update(cond_min=float(cond.min()), cond_median=float(np.median(cond)), cond_max=float(cond.max()))
     bad = [(i, r) for i, r in enumerate(fusion.reason) if r]
     for i, r in bad[:5]:
@@ -60,8 +62,10 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
         lines.append(f"  ... and {len(bad) - 5} more not fused")
     if fusion.covariance is not None and ok.any():
         sd = np.sqrt(np.einsum("pii->pi", fusion.covariance[ok]))
-        lines.append("1-sigma uncertainty (real part), median over points: "
-                     f"x {np.median(sd[:, 0]):.3g}, y {np.median(sd[:, 1]):.3g}, z {np.median(sd[:, 2]):.3g} mm/s")
+        lines.append(
+            "1-sigma uncertainty (real part), median over points: "
+            f"x {np.median(sd[:, 0]):.3g}, y {np.median(sd[:, 1]):.3g}, z {np.median(sd[:, 2]):.3g} mm/s"
+        )
     if truth is not None and vel is not None and ok.any():
         t = np.asarray(truth)[ok]
         d = vel[ok] - t
@@ -69,8 +73,10 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
         ref = float(np.sqrt((np.abs(t) ** 2).sum(axis=1).mean()))
         rms = float(np.sqrt((err**2).mean()))
         comp = np.sqrt((np.abs(d) ** 2).mean(axis=0))
-        lines.append(f"fused ODS error vs truth: rms |dv| {rms:.3g} mm/s ({100 * rms / ref:.3g} % of rms |v| "
-                     f"{ref:.4g} mm/s), max {err.max():.3g} mm/s")
+        lines.append(
+            f"fused ODS error vs truth: rms |dv| {rms:.3g} mm/s ({100 * rms / ref:.3g} % of rms |v| "
+            f"{ref:.4g} mm/s), max {err.max():.3g} mm/s"
+        )
         lines.append(f"  rms error per component: x {comp[0]:.3g}, y {comp[1]:.3g}, z {comp[2]:.3g} mm/s")
         stats_.update(rms_error=rms, max_error=float(err.max()), rms_truth=ref, rms_error_xyz=comp.tolist())
         if fusion.covariance is not None:
@@ -80,8 +86,9 @@ def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -
             for name, est, tru, cov in parts:
                 inside = ellipsoid_inside(est[ok], tru[ok], cov[ok], level=level)
                 k = int(inside.sum())
-                lines.append(f"truth within its {100 * level:g} % ellipsoid ({name} part): {k} of {int(ok.sum())} "
-                             f"points ({100 * k / ok.sum():.1f} %)")
+                lines.append(
+                    f"truth within its {100 * level:g} % ellipsoid ({name} part): {k} of {int(ok.sum())} "
+                    f"points ({100 * k / ok.sum():.1f} %)"
+                )
                 stats_[f"inside_{name}"] = k
     return "\n".join(lines), stats_
-

@@ -17,7 +17,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["SOLID_FACES", "N_CORNERS", "row_groups", "distinct_rows", "triangulate_ring", "surface_triangles", "unique_segments", "chain_segments"]
+__all__ = [
+    "SOLID_FACES",
+    "N_CORNERS",
+    "row_groups",
+    "distinct_rows",
+    "triangulate_ring",
+    "surface_triangles",
+    "unique_segments",
+    "chain_segments",
+]
 
 # Corner faces of the linear solids (I-DEAS and VTK number the corners alike: the bottom face, then the
 # top). Only the topology matters: each outer face is turned away from its own solid's centroid when used.

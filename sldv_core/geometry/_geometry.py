@@ -83,7 +83,9 @@ class Geometry:
         lines = np.asarray(self.lines, dtype=np.int64).reshape(-1, 2)
         if lines.size and (lines.min() < 0 or lines.max() >= len(nodes)):
             raise InputError(f"lines refer to nodes outside 0..{len(nodes) - 1}")
-        if self.mesh is not None and (not isinstance(self.mesh, TriangleMesh) or self.mesh.vertices.shape != nodes.shape):
+        if self.mesh is not None and (
+            not isinstance(self.mesh, TriangleMesh) or self.mesh.vertices.shape != nodes.shape
+        ):
             raise InputError("mesh must be a TriangleMesh whose vertices are the nodes")
         object.__setattr__(self, "nodes", nodes)
         object.__setattr__(self, "node_ids", ids)
@@ -129,12 +131,14 @@ class Geometry:
             units = f"units not given (numbers kept, factor {self.length_factor_to_mm:g} to mm)"
         else:
             units = f"units {self.units} (x {self.length_factor_to_mm:g} to mm)"
-        out = [f"geometry: {self.source}",
-               f"nodes: {self.n_nodes} (ids {int(self.node_ids.min())}..{int(self.node_ids.max())})",
-               f"triangles: {self.n_triangles}" + ("" if self.mesh is not None else " (wireframe)"),
-               f"lines: {self.n_lines}", units,
-               "bounds, mm: x {:.6g}..{:.6g}  y {:.6g}..{:.6g}  z {:.6g}..{:.6g}".format(
-                   lo[0], hi[0], lo[1], hi[1], lo[2], hi[2])]
+        out = [
+            f"geometry: {self.source}",
+            f"nodes: {self.n_nodes} (ids {int(self.node_ids.min())}..{int(self.node_ids.max())})",
+            f"triangles: {self.n_triangles}" + ("" if self.mesh is not None else " (wireframe)"),
+            f"lines: {self.n_lines}",
+            units,
+            f"bounds, mm: x {lo[0]:.6g}..{hi[0]:.6g}  y {lo[1]:.6g}..{hi[1]:.6g}  z {lo[2]:.6g}..{hi[2]:.6g}",
+        ]
         out.extend(f"note: {n}" for n in self.notes)
         return "\n".join(out)
 
@@ -156,8 +160,9 @@ class Geometry:
         if not found.all():
             missing = want[~found]
             more = f" and {len(missing) - 5} more" if len(missing) > 5 else ""
-            raise InputError(f"node ids not in the geometry ({self.source}): "
-                             f"{', '.join(str(int(m)) for m in missing[:5])}{more}")
+            raise InputError(
+                f"node ids not in the geometry ({self.source}): {', '.join(str(int(m)) for m in missing[:5])}{more}"
+            )
         return order[pos]
 
     def nearest_nodes(self, points: ArrayLike, *, tolerance_mm: float | None = None) -> np.ndarray:
@@ -177,9 +182,11 @@ class Geometry:
             far = dist > tol
             if far.any():
                 k = int(np.argmax(far))
-                raise InputError(f"{int(far.sum())} points are farther than {tol:g} mm from every node "
-                                 f"(point {k} at {pts[k].tolist()}: nearest node {int(self.node_ids[idx[k]])} "
-                                 f"is {dist[k]:.4g} mm away)")
+                raise InputError(
+                    f"{int(far.sum())} points are farther than {tol:g} mm from every node "
+                    f"(point {k} at {pts[k].tolist()}: nearest node {int(self.node_ids[idx[k]])} "
+                    f"is {dist[k]:.4g} mm away)"
+                )
         return idx.astype(np.int64)
 
 
@@ -233,8 +240,9 @@ def read_geometry(path, *, units: str | None = None) -> Geometry:
     if p.is_dir():
         raise FileFormatError(f"{p}: is a directory, not a geometry file")
     if suffix not in GEOMETRY_SUFFIXES:
-        raise FileFormatError(f"{p}: unknown geometry file type {p.suffix or '(none)'!r}; use one of "
-                              f"{', '.join(GEOMETRY_SUFFIXES)}")
+        raise FileFormatError(
+            f"{p}: unknown geometry file type {p.suffix or '(none)'!r}; use one of {', '.join(GEOMETRY_SUFFIXES)}"
+        )
     try:
         size = p.stat().st_size
         with open(p, "rb") as fh:
@@ -244,24 +252,31 @@ def read_geometry(path, *, units: str | None = None) -> Geometry:
     if size == 0:
         raise FileFormatError(f"{p}: the file is empty")
     if suffix in (".uff", ".unv", ".uf"):
-
         raw = read_uff_geometry(p)
     else:
-
         raw = read_mesh_file(p)
-    declared = None if raw["file_units_per_m"] is None else _declared_units(raw["units_label"],
-                                                                            raw["file_units_per_m"])
+    declared = None if raw["file_units_per_m"] is None else _declared_units(raw["units_label"], raw["file_units_per_m"])
     if units is not None:
         factor = UNIT_TO_MM[units]
     elif raw["file_units_per_m"] is not None:
         if not raw["file_units_per_m"] > 0 or not np.isfinite(raw["file_units_per_m"]):
-            raise FileFormatError(f"{p}: dataset 164 gives length factor {raw['file_units_per_m']!r}, "
-                                  "not a positive number (give units= to override)")
+            raise FileFormatError(
+                f"{p}: dataset 164 gives length factor {raw['file_units_per_m']!r}, "
+                "not a positive number (give units= to override)"
+            )
         factor = 1000.0 / raw["file_units_per_m"]
     else:
         factor = 1.0
     nodes = raw["nodes"] * factor
     tris = raw["triangles"]
     mesh = TriangleMesh(nodes, tris) if len(tris) else None
-    return Geometry(node_ids=raw["node_ids"], nodes=nodes, mesh=mesh, lines=raw["lines"], units=declared,
-                    length_factor_to_mm=float(factor), source=str(p), notes=raw["notes"])
+    return Geometry(
+        node_ids=raw["node_ids"],
+        nodes=nodes,
+        mesh=mesh,
+        lines=raw["lines"],
+        units=declared,
+        length_factor_to_mm=float(factor),
+        source=str(p),
+        notes=raw["notes"],
+    )

@@ -75,6 +75,6 @@ class TriangleMesh:
         """(2, 3): minimum and maximum corner, mm."""
         return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
-    def transformed(self, rotation, translation) -> "TriangleMesh":
+    def transformed(self, rotation, translation) -> TriangleMesh:
         """The mesh moved rigidly: ``p -> translation + rotation.apply(p)``."""
         return TriangleMesh(np.asarray(translation, float) + rotation.apply(self.vertices), self.faces)

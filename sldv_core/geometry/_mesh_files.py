@@ -24,34 +24,71 @@ __all__ = ["read_mesh_file", "MESH_SUFFIXES"]
 MESH_SUFFIXES = (".stl", ".obj", ".ply", ".vtk", ".vtp", ".vtu")
 
 # VTK cell type -> how it becomes geometry
-_RING = {5: (None, 3), 7: (None, None), 9: (None, 4), 8: ((0, 1, 3, 2), 4),
-         22: ((0, 3, 1, 4, 2, 5), 3), 23: ((0, 4, 1, 5, 2, 6, 3, 7), 4), 28: ((0, 4, 1, 5, 2, 6, 3, 7), 4)}
-_SOLID = {10: ("tetra", (0, 1, 2, 3)), 24: ("tetra", (0, 1, 2, 3)),
-          12: ("hexahedron", tuple(range(8))), 25: ("hexahedron", tuple(range(8))),
-          29: ("hexahedron", tuple(range(8))), 11: ("hexahedron", (0, 1, 3, 2, 4, 5, 7, 6)),
-          13: ("wedge", tuple(range(6))), 26: ("wedge", tuple(range(6))),
-          14: ("pyramid", tuple(range(5))), 27: ("pyramid", tuple(range(5)))}
+_RING = {
+    5: (None, 3),
+    7: (None, None),
+    9: (None, 4),
+    8: ((0, 1, 3, 2), 4),
+    22: ((0, 3, 1, 4, 2, 5), 3),
+    23: ((0, 4, 1, 5, 2, 6, 3, 7), 4),
+    28: ((0, 4, 1, 5, 2, 6, 3, 7), 4),
+}
+_SOLID = {
+    10: ("tetra", (0, 1, 2, 3)),
+    24: ("tetra", (0, 1, 2, 3)),
+    12: ("hexahedron", tuple(range(8))),
+    25: ("hexahedron", tuple(range(8))),
+    29: ("hexahedron", tuple(range(8))),
+    11: ("hexahedron", (0, 1, 3, 2, 4, 5, 7, 6)),
+    13: ("wedge", tuple(range(6))),
+    26: ("wedge", tuple(range(6))),
+    14: ("pyramid", tuple(range(5))),
+    27: ("pyramid", tuple(range(5))),
+}
 _CHAIN = {3: None, 4: None, 21: (0, 2, 1)}
 _IGNORED = {0, 1, 2}  # empty cell, vertex, poly-vertex
 
 
 def _vtk():
     why = dict(purpose="reading STL, OBJ, PLY and VTK files", extra="vtk", package="VTK")
-    mod = {m: import_optional(f"vtkmodules.{m}", **why) for m in (
-        "util.numpy_support", "vtkCommonCore", "vtkCommonDataModel", "vtkIOGeometry", "vtkIOLegacy", "vtkIOPLY",
-        "vtkIOXML")}
+    mod = {
+        m: import_optional(f"vtkmodules.{m}", **why)
+        for m in (
+            "util.numpy_support",
+            "vtkCommonCore",
+            "vtkCommonDataModel",
+            "vtkIOGeometry",
+            "vtkIOLegacy",
+            "vtkIOPLY",
+            "vtkIOXML",
+        )
+    }
     vtk_to_numpy = mod["util.numpy_support"].vtk_to_numpy
     vtkObject, vtkVersion = mod["vtkCommonCore"].vtkObject, mod["vtkCommonCore"].vtkVersion
-    vtkPolyData, vtkUnstructuredGrid = mod["vtkCommonDataModel"].vtkPolyData, mod["vtkCommonDataModel"].vtkUnstructuredGrid
+    vtkPolyData, vtkUnstructuredGrid = (
+        mod["vtkCommonDataModel"].vtkPolyData,
+        mod["vtkCommonDataModel"].vtkUnstructuredGrid,
+    )
     vtkOBJReader, vtkSTLReader = mod["vtkIOGeometry"].vtkOBJReader, mod["vtkIOGeometry"].vtkSTLReader
     vtkDataSetReader, vtkPLYReader = mod["vtkIOLegacy"].vtkDataSetReader, mod["vtkIOPLY"].vtkPLYReader
     vtkXMLPolyDataReader = mod["vtkIOXML"].vtkXMLPolyDataReader
     vtkXMLUnstructuredGridReader = mod["vtkIOXML"].vtkXMLUnstructuredGridReader
     version = (vtkVersion.GetVTKMajorVersion(), vtkVersion.GetVTKMinorVersion())
-    return dict(version=version, vtk_to_numpy=vtk_to_numpy, vtkObject=vtkObject, vtkPolyData=vtkPolyData,
-                vtkUnstructuredGrid=vtkUnstructuredGrid, readers={
-                    ".stl": vtkSTLReader, ".obj": vtkOBJReader, ".ply": vtkPLYReader, ".vtk": vtkDataSetReader,
-                    ".vtp": vtkXMLPolyDataReader, ".vtu": vtkXMLUnstructuredGridReader})
+    return dict(
+        version=version,
+        vtk_to_numpy=vtk_to_numpy,
+        vtkObject=vtkObject,
+        vtkPolyData=vtkPolyData,
+        vtkUnstructuredGrid=vtkUnstructuredGrid,
+        readers={
+            ".stl": vtkSTLReader,
+            ".obj": vtkOBJReader,
+            ".ply": vtkPLYReader,
+            ".vtk": vtkDataSetReader,
+            ".vtp": vtkXMLPolyDataReader,
+            ".vtu": vtkXMLUnstructuredGridReader,
+        },
+    )
 
 
 @contextlib.contextmanager
@@ -81,8 +118,10 @@ def _native_stderr_silenced():
 
 def _cells(vtk, cell_array):
     """Offsets and connectivity of a vtkCellArray as numpy arrays."""
-    return (vtk["vtk_to_numpy"](cell_array.GetOffsetsArray()).astype(np.int64),
-            vtk["vtk_to_numpy"](cell_array.GetConnectivityArray()).astype(np.int64))
+    return (
+        vtk["vtk_to_numpy"](cell_array.GetOffsetsArray()).astype(np.int64),
+        vtk["vtk_to_numpy"](cell_array.GetConnectivityArray()).astype(np.int64),
+    )
 
 
 def _by_size(off: np.ndarray, conn: np.ndarray, cells=None):
@@ -111,8 +150,9 @@ def read_mesh_file(path: Path) -> dict:
     if data is None or not data.GetNumberOfPoints():
         raise FileFormatError(f"{source}: no points could be read (damaged, empty, or not a {path.suffix} file)")
     if not isinstance(data, (vtk["vtkPolyData"], vtk["vtkUnstructuredGrid"])):
-        raise FileFormatError(f"{source}: holds a {data.GetClassName()}; only polygonal data and unstructured "
-                              "grids are read")
+        raise FileFormatError(
+            f"{source}: holds a {data.GetClassName()}; only polygonal data and unstructured grids are read"
+        )
     nodes = vtk["vtk_to_numpy"](data.GetPoints().GetData()).astype(np.float64).reshape(-1, 3)
     if not np.isfinite(nodes).all():
         raise FileFormatError(f"{source}: point coordinates contain NaN or infinity")
@@ -124,8 +164,10 @@ def read_mesh_file(path: Path) -> dict:
         off, conn = _cells(vtk, data.GetStrips())
         for a, b in zip(off[:-1], off[1:]):
             st = conn[a:b]
-            rings.extend((((st[k], st[k + 1], st[k + 2]) if k % 2 == 0 else (st[k + 1], st[k], st[k + 2]),), 3)
-                         for k in range(len(st) - 2))
+            rings.extend(
+                (((st[k], st[k + 1], st[k + 2]) if k % 2 == 0 else (st[k + 1], st[k], st[k + 2]),), 3)
+                for k in range(len(st) - 2)
+            )
         off, conn = _cells(vtk, data.GetLines())
         for a, b in zip(off[:-1], off[1:]):
             pairs.extend(chain_segments(conn[a:b]))
@@ -150,5 +192,12 @@ def read_mesh_file(path: Path) -> dict:
                     r = rows if _CHAIN[t] is None else rows[:, list(_CHAIN[t])]
                     pairs.extend(zip(r[:, :-1].ravel().tolist(), r[:, 1:].ravel().tolist()))
     node_ids = np.arange(1, len(nodes) + 1, dtype=np.int64)
-    return dict(node_ids=node_ids, nodes=nodes, triangles=surface_triangles(rings, solids, nodes),
-                lines=unique_segments(pairs), units_label=None, file_units_per_m=None, notes=())
+    return dict(
+        node_ids=node_ids,
+        nodes=nodes,
+        triangles=surface_triangles(rings, solids, nodes),
+        lines=unique_segments(pairs),
+        units_label=None,
+        file_units_per_m=None,
+        notes=(),
+    )

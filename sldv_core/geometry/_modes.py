@@ -73,8 +73,10 @@ class ModeSet:
         if shapes.dtype.kind not in "fc":
             shapes = shapes.astype(float)
         if shapes.shape != (len(freq), len(ids), 3):
-            raise ShapeMismatchError(f"shapes must have shape ({len(freq)}, {len(ids)}, 3) for {len(freq)} modes "
-                                     f"at {len(ids)} nodes; got {shapes.shape}")
+            raise ShapeMismatchError(
+                f"shapes must have shape ({len(freq)}, {len(ids)}, 3) for {len(freq)} modes "
+                f"at {len(ids)} nodes; got {shapes.shape}"
+            )
         if not np.isfinite(shapes).all():
             raise InputError("mode shapes contain NaN or infinity")
         if len(np.unique(ids)) != len(ids):
@@ -96,8 +98,15 @@ class ModeSet:
 
     def node_index(self, ids: ArrayLike) -> np.ndarray:
         """Indices (into ``node_ids``) of node ids, ints or decimal strings; InputError naming the missing ones."""
-        return Geometry(node_ids=self.node_ids, nodes=np.zeros((self.n_nodes, 3)), mesh=None, lines=[],
-                        units=None, length_factor_to_mm=1.0, source=self.source or "the mode set").node_index(ids)
+        return Geometry(
+            node_ids=self.node_ids,
+            nodes=np.zeros((self.n_nodes, 3)),
+            mesh=None,
+            lines=[],
+            units=None,
+            length_factor_to_mm=1.0,
+            source=self.source or "the mode set",
+        ).node_index(ids)
 
     def summary(self) -> str:
         rows = [f"modes: {self.source or '(in memory)'}: {self.n_modes} modes at {self.n_nodes} nodes"]
@@ -134,8 +143,12 @@ def _mode_of(s: dict):
             return None
         vals = np.array([r[:width] for r in rows], dtype=float)
         shape = vals[:, 0::2] + 1j * vals[:, 1::2] if complex_data else vals
-        return float(s.get("record12_field2", 0.0)), int(s.get("record10_field6", 0)), \
-            np.asarray(s["node_nums"], dtype=np.int64), shape
+        return (
+            float(s.get("record12_field2", 0.0)),
+            int(s.get("record10_field6", 0)),
+            np.asarray(s["node_nums"], dtype=np.int64),
+            shape,
+        )
     return None
 
 
@@ -175,7 +188,9 @@ def read_modes(path, *, units: str | None = None) -> ModeSet:
             idx = [k for k, t in enumerate(types) if t in (55, 2414)]
             sets = uff.read_sets(idx) if idx else []
     except Exception as exc:
-        raise FileFormatError(f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise FileFormatError(
+            f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     if isinstance(sets, dict):
         sets = [sets]
     modes = [m for m in (_mode_of(s) for s in sets) if m is not None]
@@ -186,8 +201,9 @@ def read_modes(path, *, units: str | None = None) -> ModeSet:
     shapes = []
     for k, (_, _, ids, shape) in enumerate(modes):
         if len(ids) != len(ids0) or not np.array_equal(np.sort(ids), ids0[order0]):
-            raise FileFormatError(f"{p}: mode {k + 1} is given at other nodes than mode 1 "
-                                  f"({len(ids)} nodes against {len(ids0)})")
+            raise FileFormatError(
+                f"{p}: mode {k + 1} is given at other nodes than mode 1 ({len(ids)} nodes against {len(ids0)})"
+            )
         reorder = np.argsort(ids)[np.argsort(order0)]  # this mode's rows in mode 1's node order
         shapes.append(shape[reorder])
     dtype = complex if any(np.iscomplexobj(s) for s in shapes) else float
@@ -195,8 +211,14 @@ def read_modes(path, *, units: str | None = None) -> ModeSet:
     if len(set(nums)) != len(nums) or min(nums) <= 0:
         nums = list(range(1, len(modes) + 1))
     geometry = read_geometry(p, units=units) if any(t in (15, 2411) for t in types) else None
-    return ModeSet(frequencies_hz=[m[0] for m in modes], node_ids=ids0, shapes=np.array(shapes, dtype=dtype),
-                   mode_numbers=nums, source=str(p), geometry=geometry)
+    return ModeSet(
+        frequencies_hz=[m[0] for m in modes],
+        node_ids=ids0,
+        shapes=np.array(shapes, dtype=dtype),
+        mode_numbers=nums,
+        source=str(p),
+        geometry=geometry,
+    )
 
 
 def _nodal_ods(s: dict):
@@ -239,7 +261,9 @@ def read_ods(path, *, frequency_hz: float | None = None):
             idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) in (55, 2414)]
             sets = uff.read_sets(idx) if idx else []
     except Exception as exc:
-        raise FileFormatError(f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise FileFormatError(
+            f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     shapes = [x for x in (_nodal_ods(s) for s in ([sets] if isinstance(sets, dict) else sets)) if x is not None]
     if not shapes:
         raise FileFormatError(f"{p}: no nodal velocity or mode shape (UFF dataset 55 or 2414)")
@@ -271,6 +295,7 @@ def mac(a: ArrayLike, b: ArrayLike):
     >>> mac([[1, 0, 0], [0, 1, 0]], [[0, 0, 1], [1, 0, 0]])
     0.0
     """
+
     def rows(x, name):
         arr = np.asarray(x)
         if arr.dtype.kind not in "fciu":
@@ -351,11 +376,14 @@ class CorrelationResult:
             "n_points": self.n_points,
             "n_used": int(len(self.point_index)),
             "matched_by": self.matched_by,
-            "max_distance_mm": None if self.distance_mm is None or not len(self.distance_mm)
+            "max_distance_mm": None
+            if self.distance_mm is None or not len(self.distance_mm)
             else float(self.distance_mm.max()),
             "best": {"mode": self.best_mode_number, "frequency_hz": self.best_frequency_hz, "mac": self.best_mac},
-            "modes": [{"mode": int(k), "frequency_hz": float(f), "mac": float(m)}
-                      for k, f, m in zip(self.mode_numbers, self.frequencies_hz, self.mac)],
+            "modes": [
+                {"mode": int(k), "frequency_hz": float(f), "mac": float(m)}
+                for k, f, m in zip(self.mode_numbers, self.frequencies_hz, self.mac)
+            ],
         }
 
     def summary(self) -> str:
@@ -363,16 +391,25 @@ class CorrelationResult:
         how = f"matched by {self.matched_by}"
         if self.distance_mm is not None and len(self.distance_mm):
             how += f", farthest {self.distance_mm.max():.3g} mm"
-        lines = [f"{head}: {len(self.point_index)} of {self.n_points} points used ({how})",
-                 "  mode   frequency Hz     MAC"]
+        lines = [
+            f"{head}: {len(self.point_index)} of {self.n_points} points used ({how})",
+            "  mode   frequency Hz     MAC",
+        ]
         for k, (num, f, m) in enumerate(zip(self.mode_numbers, self.frequencies_hz, self.mac)):
             mark = "  <- best" if k == self.best else ""
             lines.append(f"  {int(num):4d}  {f:13.6g}  {m:6.4f}{mark}")
         return "\n".join(lines)
 
 
-def correlate(ods: ArrayLike, points: ArrayLike, modes: ModeSet, *, by: str = "auto",
-              tolerance_mm: float | None = None, frequency_hz: float | None = None) -> CorrelationResult:
+def correlate(
+    ods: ArrayLike,
+    points: ArrayLike,
+    modes: ModeSet,
+    *,
+    by: str = "auto",
+    tolerance_mm: float | None = None,
+    frequency_hz: float | None = None,
+) -> CorrelationResult:
     """MAC of a fused ODS against every mode of ``modes``, with the best match.
 
     Parameters
@@ -418,8 +455,10 @@ def correlate(ods: ArrayLike, points: ArrayLike, modes: ModeSet, *, by: str = "a
         node_rows = modes.node_index(pts.reshape(-1))
     else:
         if modes.geometry is None:
-            raise InputError(f"matching by position needs the FE nodes' coordinates; {modes.source or 'the mode set'} "
-                             "has none (no dataset 15 or 2411)")
+            raise InputError(
+                f"matching by position needs the FE nodes' coordinates; {modes.source or 'the mode set'} "
+                "has none (no dataset 15 or 2411)"
+            )
         xyz = v.as_points(pts, "points")
         g = modes.geometry
         gi = g.nearest_nodes(xyz, tolerance_mm=tolerance_mm)
@@ -432,7 +471,15 @@ def correlate(ods: ArrayLike, points: ArrayLike, modes: ModeSet, *, by: str = "a
     if np.allclose(z[used], 0):
         raise InputError("the ODS is zero at every fused point: nothing to correlate")
     m = mac(z[used], modes.shapes[:, node_rows[used]])
-    return CorrelationResult(mac=np.asarray(m), frequencies_hz=modes.frequencies_hz, mode_numbers=modes.mode_numbers,
-                             best=int(np.argmax(m)), point_index=used, node_ids=modes.node_ids[node_rows[used]],
-                             distance_mm=None if distance is None else distance[used], n_points=k,
-                             frequency_hz=None if frequency_hz is None else float(frequency_hz), matched_by=by)
+    return CorrelationResult(
+        mac=np.asarray(m),
+        frequencies_hz=modes.frequencies_hz,
+        mode_numbers=modes.mode_numbers,
+        best=int(np.argmax(m)),
+        point_index=used,
+        node_ids=modes.node_ids[node_rows[used]],
+        distance_mm=None if distance is None else distance[used],
+        n_points=k,
+        frequency_hz=None if frequency_hz is None else float(frequency_hz),
+        matched_by=by,
+    )

@@ -25,7 +25,7 @@ def first_hits(origins: np.ndarray, dirs: np.ndarray, mesh: TriangleMesh, *, t_m
     chunk = max(1, _PAIRS_PER_CHUNK // max(m, 1))
     tol = 1e-10  # barycentric slack so beams aimed at an edge still hit
     for lo in range(0, n, chunk):
-        o, d = origins[lo:lo + chunk, None, :], dirs[lo:lo + chunk, None, :]
+        o, d = origins[lo : lo + chunk, None, :], dirs[lo : lo + chunk, None, :]
         p = np.cross(d, e2)
         det = np.einsum("ij,kij->ki", e1, p)
         ok = np.abs(det) > 1e-12
@@ -39,8 +39,8 @@ def first_hits(origins: np.ndarray, dirs: np.ndarray, mesh: TriangleMesh, *, t_m
         t = np.where(ok, t, np.inf)
         k = np.argmin(t, axis=1)
         tk = t[np.arange(len(k)), k]
-        t_best[lo:lo + chunk] = tk
-        f_best[lo:lo + chunk] = np.where(np.isfinite(tk), k, -1)
+        t_best[lo : lo + chunk] = tk
+        f_best[lo : lo + chunk] = np.where(np.isfinite(tk), k, -1)
     return t_best, f_best
 
 
@@ -68,7 +68,7 @@ def closest_faces(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, n
         return np.einsum("kij,ij->ki", x, y)
 
     for lo in range(0, n, chunk):
-        p = points[lo:lo + chunk, None, :]
+        p = points[lo : lo + chunk, None, :]
         ap, bp, cp = p - a, p - b, p - c
         d1, d2, d3, d4, d5, d6 = dot(ap, ab), dot(ap, ac), dot(bp, ab), dot(bp, ac), dot(cp, ab), dot(cp, ac)
         va, vb, vc = d3 * d6 - d5 * d4, d5 * d2 - d1 * d6, d1 * d4 - d3 * d2
@@ -93,6 +93,6 @@ def closest_faces(mesh: TriangleMesh, points: np.ndarray) -> tuple[np.ndarray, n
             closest = np.where(cond[..., None], q, closest)
         d2s = np.einsum("kij,kij->ki", p - closest, p - closest)
         k = np.argmin(d2s, axis=1)
-        face[lo:lo + chunk] = k
-        dist[lo:lo + chunk] = np.sqrt(d2s[np.arange(len(k)), k])
+        face[lo : lo + chunk] = k
+        dist[lo : lo + chunk] = np.sqrt(d2s[np.arange(len(k)), k])
     return face, dist

@@ -68,7 +68,7 @@ def _blocks(text: str):
             j = i + 2
             while j < n and lines[j].strip() != "-1":
                 j += 1
-            yield kind, lines[i + 2:j]
+            yield kind, lines[i + 2 : j]
             i = j + 1
         else:
             i += 1
@@ -93,7 +93,7 @@ def _parse_2412(body, source: str):
         i += 9 if desc in BEAM_DESCRIPTORS else 6
         if nnodes <= 0 or i + nnodes > n_tok:
             raise FileFormatError(f"{source}: dataset 2412 is malformed near element record {len(out) + 1}")
-        out.append((label, desc, tok[i:i + nnodes]))
+        out.append((label, desc, tok[i : i + nnodes]))
         i += nnodes
     return out
 
@@ -125,8 +125,9 @@ def _to_global(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) 
             continue  # 0, or a system the file does not define: taken as the global one
         typ, rot, origin = systems[int(cs)]
         if typ != 0:  # cylindrical (1) or spherical (2): the numbers are not x, y, z
-            raise FileFormatError(f"{source}: nodes are defined in non-Cartesian coordinate system {int(cs)}, "
-                                  "which is not supported")
+            raise FileFormatError(
+                f"{source}: nodes are defined in non-Cartesian coordinate system {int(cs)}, which is not supported"
+            )
         if np.allclose(rot, np.eye(3)) and np.allclose(origin, 0):
             continue
         sel = def_cs == cs
@@ -146,7 +147,9 @@ def read_uff_geometry(path: Path) -> dict:
             idx = [k for k, t in enumerate(types) if t in wanted]
             sets = uff.read_sets(idx) if idx else []
     except Exception as exc:  # pyuff raises bare Exceptions (and worse) on damaged files
-        raise FileFormatError(f"{source}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+        raise FileFormatError(
+            f"{source}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
+        ) from None
     if isinstance(sets, dict):
         sets = [sets]
     if not types:
@@ -176,11 +179,12 @@ def read_uff_geometry(path: Path) -> dict:
         bad = sorted_ids[pos] != nums
         if bad.any():
             k = np.argwhere(bad)[0]
-            raise FileFormatError(f"{source}: {what(int(k[0]))} refers to node {int(nums[tuple(k)])}, "
-                                  "which the file does not define")
+            raise FileFormatError(
+                f"{source}: {what(int(k[0]))} refers to node {int(nums[tuple(k)])}, which the file does not define"
+            )
         return order[pos]
 
-    with open(path, "r", encoding="latin-1") as fh:
+    with open(path, encoding="latin-1") as fh:
         text = fh.read()
     records = [r for kind, body in _blocks(text) if kind == 2412 for r in _parse_2412(body, source)]
     # group the elements by (descriptor, node count): each group is mapped and reduced in one go
@@ -213,7 +217,9 @@ def read_uff_geometry(path: Path) -> dict:
     for s in sets:
         if s["type"] == 82:
             nums = np.asarray(s["nodes"], dtype=float)[: int(s["n_nodes"])].astype(np.int64)
-            pen = iter(lookup(nums[nums != 0], lambda k, t=s["trace_num"]: f"trace line {t}").tolist())  # 0 lifts the pen
+            pen = iter(
+                lookup(nums[nums != 0], lambda k, t=s["trace_num"]: f"trace line {t}").tolist()
+            )  # 0 lifts the pen
             chain = [-1 if n == 0 else next(pen) for n in nums]
             pairs.extend(chain_segments(chain))
     units = None
@@ -223,6 +229,12 @@ def read_uff_geometry(path: Path) -> dict:
             factor_per_m = float(s["length"])
             units = str(s.get("units_description", "")).strip() or None
             break
-    return dict(node_ids=node_ids, nodes=nodes, triangles=surface_triangles(rings, solids, nodes),
-                lines=unique_segments(pairs), units_label=units, file_units_per_m=factor_per_m, notes=tuple(notes))
-
+    return dict(
+        node_ids=node_ids,
+        nodes=nodes,
+        triangles=surface_triangles(rings, solids, nodes),
+        lines=unique_segments(pairs),
+        units_label=units,
+        file_units_per_m=factor_per_m,
+        notes=tuple(notes),
+    )

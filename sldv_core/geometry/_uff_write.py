@@ -97,8 +97,9 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         if z.ndim == 2:
             z = z[:, :, None]
         if z.ndim != 3 or z.shape[:2] != (len(nodes), 3):
-            raise ShapeMismatchError(f"ods must have shape ({len(nodes)}, 3) or ({len(nodes)}, 3, n_lines); "
-                                     f"got {np.asarray(ods).shape}")
+            raise ShapeMismatchError(
+                f"ods must have shape ({len(nodes)}, 3) or ({len(nodes)}, 3, n_lines); got {np.asarray(ods).shape}"
+            )
         if ods_frequency_hz is None:
             raise InputError("ods needs ods_frequency_hz (the frequency of each line)")
         freq = np.atleast_1d(v.as_array(ods_frequency_hz, "ods_frequency_hz"))
@@ -113,21 +114,48 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
 
 def _datasets(pyuff, campaign, nodes, z, good, freq, spectra: bool):
     """The (dataset type, dataset) of :func:`export_uff`, each made when asked for (``good``: fused points)."""
-    yield 15, pyuff.prepare_15(node_nums=nodes.tolist(), def_cs=[0] * len(nodes), disp_cs=[0] * len(nodes),
-                               color=[1] * len(nodes), x=campaign.points[:, 0], y=campaign.points[:, 1],
-                               z=campaign.points[:, 2])
+    yield (
+        15,
+        pyuff.prepare_15(
+            node_nums=nodes.tolist(),
+            def_cs=[0] * len(nodes),
+            disp_cs=[0] * len(nodes),
+            color=[1] * len(nodes),
+            x=campaign.points[:, 0],
+            y=campaign.points[:, 1],
+            z=campaign.points[:, 2],
+        ),
+    )
     if z is not None:
         for k, f in enumerate(freq):
             ok = good[:, k]
             if not ok.any():
                 continue
             zk = z[ok, :, k]
-            yield 55, dict(type=55, id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
-                           id2=f"{campaign.name}"[:80] or "NONE", id3=f"frequency {f:.9g} Hz",
-                           id4=f"line {k + 1} of {len(freq)}", id5="NONE", model_type=1, analysis_type=5,
-                           data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1,
-                           freq_step_n=k + 1, freq=float(f), node_nums=nodes[ok], r1=zk[:, 0], r2=zk[:, 1],
-                           r3=zk[:, 2])
+            yield (
+                55,
+                dict(
+                    type=55,
+                    id1="sldv fused 3D ODS (velocity, mm/s, structure frame)",
+                    id2=f"{campaign.name}"[:80] or "NONE",
+                    id3=f"frequency {f:.9g} Hz",
+                    id4=f"line {k + 1} of {len(freq)}",
+                    id5="NONE",
+                    model_type=1,
+                    analysis_type=5,
+                    data_ch=2,
+                    spec_data_type=11,
+                    data_type=5,
+                    n_data_per_node=3,
+                    load_case=1,
+                    freq_step_n=k + 1,
+                    freq=float(f),
+                    node_nums=nodes[ok],
+                    r1=zk[:, 0],
+                    r2=zk[:, 1],
+                    r3=zk[:, 2],
+                ),
+            )
     if spectra:
         node_of = dict(zip(campaign.point_ids, nodes.tolist()))
         for m in campaign.iter_measurements():
@@ -147,13 +175,31 @@ def _dataset58(m, node: int, campaign) -> dict:
         func_type = 1
     pl = campaign.placements[m.placement_id]
     inputs = "" if m.inputs is None else f" inputs ({m.inputs[0]:.6g}, {m.inputs[1]:.6g}) {pl.scanner.input_unit}"
-    return dict(type=58, binary=0, func_type=func_type, rsp_node=int(node), rsp_dir=0, ref_node=0, ref_dir=0,
-                id1=f"sldv line-of-sight velocity, placement {m.placement_id}"[:80],
-                id2=f"point {m.point_id}{inputs}"[:80], id3=f"ldv_sign {pl.ldv_sign:+d}: toward the head positive"[:80],
-                id4=(campaign.name or "NONE")[:80], id5=(m.time_utc or "NONE")[:80],
-                rsp_ent_name=m.placement_id[:10], ref_ent_name="REF", ordinate_spec_data_type=11,
-                ordinate_len_unit_exp=1, orddenom_spec_data_type=0, ordinate_axis_lab="LOS velocity", ordinate_axis_units_lab="mm/s",
-                abscissa_spacing=even, data=data, x=x, **absc)
+    return dict(
+        type=58,
+        binary=0,
+        func_type=func_type,
+        rsp_node=int(node),
+        rsp_dir=0,
+        ref_node=0,
+        ref_dir=0,
+        id1=f"sldv line-of-sight velocity, placement {m.placement_id}"[:80],
+        id2=f"point {m.point_id}{inputs}"[:80],
+        id3=f"ldv_sign {pl.ldv_sign:+d}: toward the head positive"[:80],
+        id4=(campaign.name or "NONE")[:80],
+        id5=(m.time_utc or "NONE")[:80],
+        rsp_ent_name=m.placement_id[:10],
+        ref_ent_name="REF",
+        ordinate_spec_data_type=11,
+        ordinate_len_unit_exp=1,
+        orddenom_spec_data_type=0,
+        ordinate_axis_lab="LOS velocity",
+        ordinate_axis_units_lab="mm/s",
+        abscissa_spacing=even,
+        data=data,
+        x=x,
+        **absc,
+    )
 
 
 def _write_atomic(pyuff, path: Path, datasets, total: int, progress) -> dict:

@@ -33,9 +33,14 @@ def _vtk():
     core = import_optional("vtkmodules.vtkCommonCore", **why)
     data = import_optional("vtkmodules.vtkCommonDataModel", **why)
     return dict(
-        numpy_to_vtk=util.numpy_to_vtk, numpy_to_vtkIdTypeArray=util.numpy_to_vtkIdTypeArray,
-        reference=core.reference, vtkPoints=core.vtkPoints, vtkCellArray=data.vtkCellArray,
-        vtkGenericCell=data.vtkGenericCell, vtkPolyData=data.vtkPolyData, vtkStaticCellLocator=data.vtkStaticCellLocator,
+        numpy_to_vtk=util.numpy_to_vtk,
+        numpy_to_vtkIdTypeArray=util.numpy_to_vtkIdTypeArray,
+        reference=core.reference,
+        vtkPoints=core.vtkPoints,
+        vtkCellArray=data.vtkCellArray,
+        vtkGenericCell=data.vtkGenericCell,
+        vtkPolyData=data.vtkPolyData,
+        vtkStaticCellLocator=data.vtkStaticCellLocator,
     )
 
 
@@ -114,8 +119,9 @@ def default_tolerance_mm(mesh: TriangleMesh) -> float:
     return max(1e-4 * float(np.linalg.norm(b[1] - b[0])), 1e-9)
 
 
-def visible_from(mesh: TriangleMesh, origins, points, *, tolerance_mm: float | None = None,
-                 engine: str = "auto") -> np.ndarray:
+def visible_from(
+    mesh: TriangleMesh, origins, points, *, tolerance_mm: float | None = None, engine: str = "auto"
+) -> np.ndarray:
     """Whether each point can be seen from its beam origin (not hidden by the mesh).
 
     A point is hidden when the segment from the origin to the point crosses

@@ -15,21 +15,45 @@ from .errors import MeasurementError, ModbusExceptionError
 from .regmap import Block, Register, RegisterMap, RegisterMapError, default_map_path
 
 __all__ = [
-    "Register", "RegisterMap", "Block", "RegisterMapError", "default_map_path",
-    "encode_value", "decode_value", "encode", "decode_block", "table_image", "out_of_range",
-    "ModbusExceptionError", "MeasurementError",
+    "Register",
+    "RegisterMap",
+    "Block",
+    "RegisterMapError",
+    "default_map_path",
+    "encode_value",
+    "decode_value",
+    "encode",
+    "decode_block",
+    "table_image",
+    "out_of_range",
+    "ModbusExceptionError",
+    "MeasurementError",
     # lazily loaded (need pymodbus):
-    "ScannerController", "Measurement", "Snapshot", "ModbusTransport",
-    "run_scan", "ScanReport", "JsonLinesSink", "MemorySink", "record_targets",
-    "ControllerSimulator", "Faults",
+    "ScannerController",
+    "Measurement",
+    "Snapshot",
+    "ModbusTransport",
+    "run_scan",
+    "ScanReport",
+    "JsonLinesSink",
+    "MemorySink",
+    "record_targets",
+    "ControllerSimulator",
+    "Faults",
 ]
 
 _LAZY = {
-    "ScannerController": "client", "Measurement": "client", "Snapshot": "client",
+    "ScannerController": "client",
+    "Measurement": "client",
+    "Snapshot": "client",
     "ModbusTransport": "transport",
-    "run_scan": "runner", "ScanReport": "runner", "JsonLinesSink": "runner", "MemorySink": "runner",
+    "run_scan": "runner",
+    "ScanReport": "runner",
+    "JsonLinesSink": "runner",
+    "MemorySink": "runner",
     "record_targets": "runner",
-    "ControllerSimulator": "server", "Faults": "server",
+    "ControllerSimulator": "server",
+    "Faults": "faults",
 }
 
 

@@ -30,8 +30,15 @@ class MiniRig:
     True
     """
 
-    def __init__(self, *, standoff_mm: float = 1000.0, half_size_mm: float = 400.0, frequency_hz: float = 120.0,
-                 ldv_sigma: float = 0.002, seed: int = 0):
+    def __init__(
+        self,
+        *,
+        standoff_mm: float = 1000.0,
+        half_size_mm: float = 400.0,
+        frequency_hz: float = 120.0,
+        ldv_sigma: float = 0.002,
+        seed: int = 0,
+    ):
         self.scanner = Scanner.from_preset("chen-zhu-2016")
         # head x' (home beam is -x') points up (+z): the beam goes down onto the plate
         rot = Rotation.from_matrix(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))

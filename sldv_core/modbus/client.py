@@ -23,8 +23,16 @@ from .transport import ModbusTransport
 
 __all__ = ["ScannerController", "Snapshot", "Measurement", "counter_advanced"]
 
-_MEAS_NAMES = ("mirror_x_feedback", "mirror_y_feedback", "ldv_range", "reference_frequency", "sequence_counter",
-               "velocity_amplitude", "velocity_phase", "signal_level")
+_MEAS_NAMES = (
+    "mirror_x_feedback",
+    "mirror_y_feedback",
+    "ldv_range",
+    "reference_frequency",
+    "sequence_counter",
+    "velocity_amplitude",
+    "velocity_phase",
+    "signal_level",
+)
 _STATUS_NAMES = ("scanner_settled", "laser_on", "signal_ok", "over_range")
 
 
@@ -98,9 +106,15 @@ class Measurement:
 
     def to_meta(self) -> dict:
         """JSON-friendly description (for the campaign file)."""
-        return {"sequence": self.sequence, "amplitude_mm_s": self.amplitude_mm_s, "phase_deg": self.phase_deg,
-                "signal_level_pct": self.signal_level, "ldv_range_mm_s_per_v": self.ldv_range,
-                "feedback_v": list(self.feedback), "status": dict(self.status)}
+        return {
+            "sequence": self.sequence,
+            "amplitude_mm_s": self.amplitude_mm_s,
+            "phase_deg": self.phase_deg,
+            "signal_level_pct": self.signal_level,
+            "ldv_range_mm_s_per_v": self.ldv_range,
+            "feedback_v": list(self.feedback),
+            "status": dict(self.status),
+        }
 
 
 class ScannerController:
@@ -148,18 +162,40 @@ class ScannerController:
     (True, (1.0, -0.5))
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 502, *, register_map: RegisterMap | None = None,
-                 device_id: int | None = None, timeout_s: float = 1.0, retries: int = 3, backoff_s: float = 0.05,
-                 tolerance_v: float = 0.01, settle_timeout_s: float = 5.0, measure_timeout_s: float = 5.0,
-                 poll_interval_s: float = 0.0005, bad_retries: int = 2, serial_port: str | None = None,
-                 baudrate: int = 19200, transport: ModbusTransport | None = None):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 502,
+        *,
+        register_map: RegisterMap | None = None,
+        device_id: int | None = None,
+        timeout_s: float = 1.0,
+        retries: int = 3,
+        backoff_s: float = 0.05,
+        tolerance_v: float = 0.01,
+        settle_timeout_s: float = 5.0,
+        measure_timeout_s: float = 5.0,
+        poll_interval_s: float = 0.0005,
+        bad_retries: int = 2,
+        serial_port: str | None = None,
+        baudrate: int = 19200,
+        transport: ModbusTransport | None = None,
+    ):
         self.map = register_map or RegisterMap.default()
         if tolerance_v <= 0 or settle_timeout_s <= 0 or measure_timeout_s <= 0 or poll_interval_s < 0:
-            raise InputError("tolerance_v, settle_timeout_s and measure_timeout_s must be positive, "
-                             "poll_interval_s >= 0")
+            raise InputError(
+                "tolerance_v, settle_timeout_s and measure_timeout_s must be positive, poll_interval_s >= 0"
+            )
         self.transport = transport or ModbusTransport(
-            host, port, device_id=self.map.device_id if device_id is None else device_id, timeout_s=timeout_s,
-            retries=retries, backoff_s=backoff_s, serial_port=serial_port, baudrate=baudrate)
+            host,
+            port,
+            device_id=self.map.device_id if device_id is None else device_id,
+            timeout_s=timeout_s,
+            retries=retries,
+            backoff_s=backoff_s,
+            serial_port=serial_port,
+            baudrate=baudrate,
+        )
         self.tolerance_v = float(tolerance_v)
         self.settle_timeout_s, self.measure_timeout_s = float(settle_timeout_s), float(measure_timeout_s)
         self.poll_interval_s = float(poll_interval_s)
@@ -172,7 +208,7 @@ class ScannerController:
         self._command: tuple | None = None
 
     # -- connection -------------------------------------------------------
-    def connect(self) -> "ScannerController":
+    def connect(self) -> ScannerController:
         """Open the link (raises ControllerConnectionError naming the address)."""
         self.transport.connect()
         return self
@@ -228,8 +264,9 @@ class ScannerController:
             self.transport.write("holding", ry.address, wy)
         self._command = (x_v, y_v)
 
-    def aim(self, x_v: float, y_v: float, *, tolerance_v: float | None = None,
-            timeout_s: float | None = None) -> Snapshot:
+    def aim(
+        self, x_v: float, y_v: float, *, tolerance_v: float | None = None, timeout_s: float | None = None
+    ) -> Snapshot:
         """Command the mirrors to (x_v, y_v) V and wait until settled and on target.
 
         Returns the first snapshot that shows the settled bit with both
@@ -253,8 +290,10 @@ class ScannerController:
             snap = self.read(names)
             bad = out_of_range(self.map, {k: snap[k] for k in ("mirror_x_feedback", "mirror_y_feedback")})
             if bad:
-                raise MeasurementError(f"controller at {self.where}: unusable mirror feedback while aiming at "
-                                       f"({x_v:g}, {y_v:g}) V: {'; '.join(bad)}")
+                raise MeasurementError(
+                    f"controller at {self.where}: unusable mirror feedback while aiming at "
+                    f"({x_v:g}, {y_v:g}) V: {'; '.join(bad)}"
+                )
             ex, ey = abs(snap["mirror_x_feedback"] - x_v), abs(snap["mirror_y_feedback"] - y_v)
             if snap["scanner_settled"] and ex <= tol and ey <= tol:
                 self._last_counter = int(snap["sequence_counter"])
@@ -263,13 +302,13 @@ class ScannerController:
                 raise ControllerTimeout(
                     f"scanner at {self.where} did not settle at ({x_v:g}, {y_v:g}) V within {limit:g} s: "
                     f"settled bit {bool(snap['scanner_settled'])}, feedback ({snap['mirror_x_feedback']:.4g}, "
-                    f"{snap['mirror_y_feedback']:.4g}) V, tolerance {tol:g} V")
+                    f"{snap['mirror_y_feedback']:.4g}) V, tolerance {tol:g} V"
+                )
             if self.poll_interval_s:
                 time.sleep(self.poll_interval_s)
 
     # -- measuring --------------------------------------------------------
-    def measure(self, *, after: int | None = None, timeout_s: float | None = None,
-                check: bool = True) -> Measurement:
+    def measure(self, *, after: int | None = None, timeout_s: float | None = None, check: bool = True) -> Measurement:
         """Wait for a new demodulated measurement and return it.
 
         Parameters
@@ -303,7 +342,9 @@ class ScannerController:
                 raise MeasurementError(
                     f"controller at {self.where}: {len(bad_seen)} unusable measurement(s) in a row"
                     + (f" at ({self._command[0]:g}, {self._command[1]:g}) V" if self._command else "")
-                    + ": " + " | ".join(bad_seen))
+                    + ": "
+                    + " | ".join(bad_seen)
+                )
 
     def _next_measurement(self, after: int, limit: float) -> Measurement:
         deadline = time.monotonic() + limit
@@ -315,7 +356,8 @@ class ScannerController:
             if time.monotonic() > deadline:
                 raise ControllerTimeout(
                     f"no new measurement from the controller at {self.where} within {limit:g} s: sequence counter "
-                    f"stuck at {seq} (frozen demodulator, or no reference signal?)")
+                    f"stuck at {seq} (frozen demodulator, or no reference signal?)"
+                )
             if self.poll_interval_s:
                 time.sleep(self.poll_interval_s)
         status = self.read(_STATUS_NAMES).values
@@ -331,15 +373,24 @@ class ScannerController:
             fx, fy = float(vals["mirror_x_feedback"]), float(vals["mirror_y_feedback"])
             if not (abs(fx - self._command[0]) <= self.tolerance_v and abs(fy - self._command[1]) <= self.tolerance_v):
                 # e.g. a late duplicate of an earlier command moved the mirrors
-                problems.append(f"mirrors off target during the measurement: feedback ({fx:.4g}, {fy:.4g}) V, "
-                                f"command ({self._command[0]:.4g}, {self._command[1]:.4g}) V")
+                problems.append(
+                    f"mirrors off target during the measurement: feedback ({fx:.4g}, {fy:.4g}) V, "
+                    f"command ({self._command[0]:.4g}, {self._command[1]:.4g}) V"
+                )
         amp, ph = float(vals["velocity_amplitude"]), float(vals["velocity_phase"])
         vel = cmath.rect(amp, math.radians(ph)) if math.isfinite(amp) and math.isfinite(ph) else complex("nan")
-        return Measurement(velocity=vel, amplitude_mm_s=amp, phase_deg=ph,
-                           frequency_hz=float(vals["reference_frequency"]), sequence=int(seq),
-                           signal_level=float(vals["signal_level"]), ldv_range=float(vals["ldv_range"]),
-                           feedback=(float(vals["mirror_x_feedback"]), float(vals["mirror_y_feedback"])),
-                           status=dict(status), problems=problems)
+        return Measurement(
+            velocity=vel,
+            amplitude_mm_s=amp,
+            phase_deg=ph,
+            frequency_hz=float(vals["reference_frequency"]),
+            sequence=int(seq),
+            signal_level=float(vals["signal_level"]),
+            ldv_range=float(vals["ldv_range"]),
+            feedback=(float(vals["mirror_x_feedback"]), float(vals["mirror_y_feedback"])),
+            status=dict(status),
+            problems=problems,
+        )
 
     def aim_and_measure(self, x_v: float, y_v: float, *, timeout_s: float | None = None) -> Measurement:
         """:meth:`aim` then :meth:`measure`: a usable measurement taken entirely at (x_v, y_v) V.
@@ -357,5 +408,7 @@ class ScannerController:
             bad.append(f"#{m.sequence}: {'; '.join(m.problems)}")
             after = m.sequence
             reaim = any(p.startswith("mirrors off target") for p in m.problems)
-        raise MeasurementError(f"controller at {self.where}: {len(bad)} unusable measurement(s) in a row at "
-                               f"({x_v:g}, {y_v:g}) V: " + " | ".join(bad))
+        raise MeasurementError(
+            f"controller at {self.where}: {len(bad)} unusable measurement(s) in a row at "
+            f"({x_v:g}, {y_v:g}) V: " + " | ".join(bad)
+        )

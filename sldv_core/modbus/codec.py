@@ -16,8 +16,12 @@ from .regmap import Block, Register, RegisterMap
 __all__ = ["encode_value", "decode_value", "encode", "decode_block", "table_image", "out_of_range"]
 
 _STRUCT = {"uint16": ">H", "int16": ">h", "uint32": ">I", "int32": ">i", "float32": ">f"}
-_INT_LIMITS = {"uint16": (0, 0xFFFF), "int16": (-0x8000, 0x7FFF),
-               "uint32": (0, 0xFFFFFFFF), "int32": (-0x80000000, 0x7FFFFFFF)}
+_INT_LIMITS = {
+    "uint16": (0, 0xFFFF),
+    "int16": (-0x8000, 0x7FFF),
+    "uint32": (0, 0xFFFFFFFF),
+    "int32": (-0x80000000, 0x7FFFFFFF),
+}
 
 
 def encode_value(reg: Register, value) -> list:
@@ -68,10 +72,11 @@ def encode_value(reg: Register, value) -> list:
         n = int(round(raw))
         lo, hi = _INT_LIMITS[reg.type]
         if not lo <= n <= hi:
-            raise InputError(f"register {reg.name!r}: {x:g} {reg.unit} (raw {n}) is outside the {reg.type} "
-                             f"range {lo}..{hi}")
+            raise InputError(
+                f"register {reg.name!r}: {x:g} {reg.unit} (raw {n}) is outside the {reg.type} range {lo}..{hi}"
+            )
         data = struct.pack(_STRUCT[reg.type], n)
-    words = [int.from_bytes(data[i:i + 2], "big") for i in range(0, len(data), 2)]
+    words = [int.from_bytes(data[i : i + 2], "big") for i in range(0, len(data), 2)]
     if reg.word_order == "little":
         words.reverse()
     return words
@@ -147,7 +152,7 @@ def decode_block(rmap: RegisterMap, block: Block, words) -> dict:
     for name in block.names:
         reg = rmap[name]
         k = reg.address - block.address
-        out[name] = decode_value(reg, words[k:k + reg.width])
+        out[name] = decode_value(reg, words[k : k + reg.width])
     return out
 
 

@@ -27,12 +27,30 @@ from pymodbus.constants import ExcCodes
 from pymodbus.framer import FramerRTU
 from pymodbus.pdu import DecodePDU, ExceptionResponse, ModbusPDU
 
-__all__ = ["FUNCTION_TABLES", "EXCEPTION_CODES", "quantity_ok", "RefusedRequest", "UnknownRtuFrame",
-           "RequestDecoder", "request_spans", "bind_problem"]
+__all__ = [
+    "FUNCTION_TABLES",
+    "EXCEPTION_CODES",
+    "quantity_ok",
+    "RefusedRequest",
+    "UnknownRtuFrame",
+    "RequestDecoder",
+    "request_spans",
+    "bind_problem",
+]
 
 #: The function codes served, and the table each one addresses; any other code is "illegal function".
-FUNCTION_TABLES = {1: "coil", 5: "coil", 15: "coil", 2: "discrete", 3: "holding", 6: "holding", 16: "holding",
-                   22: "holding", 23: "holding", 4: "input"}
+FUNCTION_TABLES = {
+    1: "coil",
+    5: "coil",
+    15: "coil",
+    2: "discrete",
+    3: "holding",
+    6: "holding",
+    16: "holding",
+    22: "holding",
+    23: "holding",
+    4: "input",
+}
 
 #: The exception codes the Modbus specification defines (what the ``exception_code`` fault may inject).
 EXCEPTION_CODES = tuple(int(c) for c in ExcCodes)
@@ -47,7 +65,7 @@ def quantity_ok(frame: bytes) -> bool:
     fc, data = frame[0], frame[1:]
 
     def u16(k):
-        return struct.unpack(">H", data[k:k + 2])[0]
+        return struct.unpack(">H", data[k : k + 2])[0]
 
     if fc in (1, 2, 3, 4):
         return len(data) == 4 and 1 <= u16(2) <= (2000 if fc in (1, 2) else 125)
@@ -106,8 +124,12 @@ class RequestDecoder(DecodePDU):
         # there and ends in a valid CRC is taken as that one frame (RTU frames are delimited
         # by silence on the line), to be answered with exception 1.
         found = super().lookupPduClass(data)
-        if found is None and len(data) >= 4 and not data[1] & 0x80 \
-                and FramerRTU.check_CRC(bytes(data[:-2]), (data[-2] << 8) | data[-1]):
+        if (
+            found is None
+            and len(data) >= 4
+            and not data[1] & 0x80
+            and FramerRTU.check_CRC(bytes(data[:-2]), (data[-2] << 8) | data[-1])
+        ):
             return UnknownRtuFrame
         return found
 

@@ -201,12 +201,12 @@ class RegisterMap:
 
     # -- construction ---------------------------------------------------
     @classmethod
-    def default(cls) -> "RegisterMap":
+    def default(cls) -> RegisterMap:
         """The documented default map shipped with sldv (``default_map.toml``)."""
         return cls.load(default_map_path())
 
     @classmethod
-    def load(cls, path) -> "RegisterMap":
+    def load(cls, path) -> RegisterMap:
         """Read a TOML register map file; errors name the file and the entry."""
         p = Path(path)
         try:
@@ -220,7 +220,7 @@ class RegisterMap:
         return cls.from_toml(text, source=str(p))
 
     @classmethod
-    def from_toml(cls, text: str, *, source: str = "register map") -> "RegisterMap":
+    def from_toml(cls, text: str, *, source: str = "register map") -> RegisterMap:
         """Parse a TOML register map (see ``default_map.toml`` for the layout)."""
         try:
             data = tomllib.loads(text)
@@ -229,14 +229,16 @@ class RegisterMap:
         return cls.from_dict(data, source=source)
 
     @classmethod
-    def from_dict(cls, data: dict, *, source: str = "register map") -> "RegisterMap":
+    def from_dict(cls, data: dict, *, source: str = "register map") -> RegisterMap:
         """Build a map from the parsed TOML structure (``[map]`` + ``[[register]]``)."""
         if not isinstance(data, dict):
             raise RegisterMapError(f"{source}: expected a table at the top level")
         head = data.get("map", {})
         unknown = set(data) - {"map", "register"}
         if unknown:
-            raise RegisterMapError(f"{source}: unknown top-level key(s) {sorted(unknown)}; expected [map] and [[register]]")
+            raise RegisterMapError(
+                f"{source}: unknown top-level key(s) {sorted(unknown)}; expected [map] and [[register]]"
+            )
         if not isinstance(head, dict):
             raise RegisterMapError(f"{source}: [map] must be a table")
         word_order = head.get("word_order", "big")
@@ -253,7 +255,7 @@ class RegisterMap:
             regs.append(_parse_entry(e, i, word_order, source))
         return cls(tuple(regs), name=str(head.get("name", "custom")), device_id=device_id, source=source)
 
-    def with_word_order(self, word_order: str) -> "RegisterMap":
+    def with_word_order(self, word_order: str) -> RegisterMap:
         """The same map with every 32-bit quantity in ``word_order``."""
         if word_order not in _WORD_ORDERS:
             raise RegisterMapError(f"word_order must be 'big' or 'little', not {word_order!r}")
@@ -264,9 +266,16 @@ class RegisterMap:
         """Serialise (round-trips through :meth:`from_toml`)."""
         lines = ["[map]", f'name = "{self.name}"', "version = 1", f"device_id = {self.device_id}", ""]
         for r in self.registers:
-            lines += ["[[register]]", f'name = "{r.name}"', f'table = "{r.table}"', f"address = {r.address}",
-                      f'type = "{r.type}"', f"scale = {r.scale!r}", f'unit = "{r.unit}"',
-                      f'word_order = "{r.word_order}"']
+            lines += [
+                "[[register]]",
+                f'name = "{r.name}"',
+                f'table = "{r.table}"',
+                f"address = {r.address}",
+                f'type = "{r.type}"',
+                f"scale = {r.scale!r}",
+                f'unit = "{r.unit}"',
+                f'word_order = "{r.word_order}"',
+            ]
             if math.isfinite(r.min):
                 lines.append(f"min = {r.min!r}")
             if math.isfinite(r.max):
@@ -311,8 +320,10 @@ def _parse_entry(e, i: int, word_order: str, source: str) -> Register:
     if typ not in TYPES:
         raise RegisterMapError(f"{label}: unknown type {typ!r}; known: {', '.join(TYPES)}")
     if (typ == "bool") != (table in _BIT_TABLES):
-        raise RegisterMapError(f"{label}: type {typ!r} does not fit table {table!r} "
-                               "(bool goes with coil/discrete, numeric types with holding/input)")
+        raise RegisterMapError(
+            f"{label}: type {typ!r} does not fit table {table!r} "
+            "(bool goes with coil/discrete, numeric types with holding/input)"
+        )
     addr = e.get("address")
     if not isinstance(addr, int) or isinstance(addr, bool) or not 0 <= addr <= 65535 - TYPES[typ] + 1:
         raise RegisterMapError(f"{label}: address must be an integer 0..65535 that fits the type, got {addr!r}")
@@ -346,13 +357,17 @@ def _validate(m: RegisterMap) -> None:
             if b.address < a.end:
                 raise RegisterMapError(
                     f"{m.source}: register {b.name!r} ({table} {b.address}..{b.end - 1}) overlaps "
-                    f"{a.name!r} ({table} {a.address}..{a.end - 1})")
+                    f"{a.name!r} ({table} {a.address}..{a.end - 1})"
+                )
     missing = [q for q in REQUIRED_QUANTITIES if q not in seen]
     if missing:
-        raise RegisterMapError(f"{m.source}: missing required quantit{'y' if len(missing) == 1 else 'ies'} "
-                               f"{', '.join(missing)}")
+        raise RegisterMapError(
+            f"{m.source}: missing required quantit{'y' if len(missing) == 1 else 'ies'} {', '.join(missing)}"
+        )
     for q, (tables, types) in REQUIRED_QUANTITIES.items():
         r = seen[q]
         if r.table not in tables or r.type not in types:
-            raise RegisterMapError(f"{m.source}: register {q!r} must be in table {'/'.join(tables)} with type "
-                                   f"{'/'.join(types)}; got {r.table} {r.type}")
+            raise RegisterMapError(
+                f"{m.source}: register {q!r} must be in table {'/'.join(tables)} with type "
+                f"{'/'.join(types)}; got {r.table} {r.type}"
+            )

@@ -2,7 +2,8 @@
 
 Measurements go to a *sink*: anything with
 ``append_measurement(placement_id, point_id, value, *, frequency_hz=None, inputs=None, meta=None)``
-(``value`` and ``frequency_hz`` one-element sequences: one frequency line; durable when it returns) and ``measured_points(placement_id) -> set`` --
+(``value`` and ``frequency_hz`` one-element sequences: one frequency line; durable when it returns)
+and ``measured_points(placement_id) -> set`` --
 :class:`sldv_core.campaign.Campaign` is one; :class:`JsonLinesSink` and
 :class:`MemorySink` here are small stand-ins. A point is appended only once
 its measurement is complete, and points the sink already holds are skipped,
@@ -43,9 +44,16 @@ class MemorySink:
         self.rows: list = []
 
     def append_measurement(self, placement_id, point_id, value, *, frequency_hz=None, inputs=None, meta=None, **_):
-        self.rows.append({"placement_id": placement_id, "point_id": str(point_id),
-                          "value": complex(np.ravel(value)[0]), "frequency_hz": _first(frequency_hz),
-                          "inputs": None if inputs is None else [float(v) for v in inputs], "meta": dict(meta or {})})
+        self.rows.append(
+            {
+                "placement_id": placement_id,
+                "point_id": str(point_id),
+                "value": complex(np.ravel(value)[0]),
+                "frequency_hz": _first(frequency_hz),
+                "inputs": None if inputs is None else [float(v) for v in inputs],
+                "meta": dict(meta or {}),
+            }
+        )
 
     def measured_points(self, placement_id) -> set:
         return {r["point_id"] for r in self.rows if r["placement_id"] == placement_id}
@@ -75,9 +83,15 @@ class JsonLinesSink:
 
     def append_measurement(self, placement_id, point_id, value, *, frequency_hz=None, inputs=None, meta=None, **_):
         value = complex(np.ravel(value)[0])
-        row = {"placement_id": placement_id, "point_id": str(point_id), "re": value.real, "im": value.imag,
-               "frequency_hz": _first(frequency_hz), "inputs": None if inputs is None else [float(v) for v in inputs],
-               "meta": meta or {}}
+        row = {
+            "placement_id": placement_id,
+            "point_id": str(point_id),
+            "re": value.real,
+            "im": value.imag,
+            "frequency_hz": _first(frequency_hz),
+            "inputs": None if inputs is None else [float(v) for v in inputs],
+            "meta": meta or {},
+        }
         line = json.dumps(row, allow_nan=True) + "\n"
         self.path.parent.mkdir(parents=True, exist_ok=True)
         # a torn last line from an earlier crash must not swallow this one
@@ -103,7 +117,7 @@ class JsonLinesSink:
             try:
                 row = json.loads(line)
             except json.JSONDecodeError:
-                if k == len(lines) - 1 or not lines[k + 1:] or all(not s.strip() for s in lines[k + 1:]):
+                if k == len(lines) - 1 or not lines[k + 1 :] or all(not s.strip() for s in lines[k + 1 :]):
                     continue  # torn last line
                 raise FileFormatError(f"{self.path}, line {k + 1}: not a JSON measurement record") from None
             row["value"] = complex(row.pop("re"), row.pop("im"))
@@ -148,8 +162,10 @@ class ScanReport:
         return not self.failed and len(self.measured) + len(self.already) == self.total
 
     def summary(self) -> str:
-        s = (f"placement {self.placement_id}: {len(self.measured)} measured, {len(self.already)} already in the "
-             f"file, {len(self.failed)} failed, of {self.total} points in {self.elapsed_s:.2f} s")
+        s = (
+            f"placement {self.placement_id}: {len(self.measured)} measured, {len(self.already)} already in the "
+            f"file, {len(self.failed)} failed, of {self.total} points in {self.elapsed_s:.2f} s"
+        )
         for pid, why in self.failed.items():
             s += f"\n  failed {pid}: {why}"
         return s
@@ -168,8 +184,9 @@ def _scan_items(scan_list):
     return ids, inputs
 
 
-def run_scan(controller, scan_list, sink, placement_id, *, progress=None, on_bad: str = "skip",
-             meta=None) -> ScanReport:
+def run_scan(
+    controller, scan_list, sink, placement_id, *, progress=None, on_bad: str = "skip", meta=None
+) -> ScanReport:
     """Measure every point of a head's scan list that the sink does not hold yet.
 
     Parameters
@@ -235,8 +252,9 @@ def run_scan(controller, scan_list, sink, placement_id, *, progress=None, on_bad
                 continue
             info = {"command_v": [float(x), float(y)], **m.to_meta(), **(meta or {})}
             # the feedback is where the beam really was (and what registration records)
-            sink.append_measurement(placement_id, pid, [m.velocity], frequency_hz=[m.frequency_hz],
-                                    inputs=m.feedback, meta=info)
+            sink.append_measurement(
+                placement_id, pid, [m.velocity], frequency_hz=[m.frequency_hz], inputs=m.feedback, meta=info
+            )
             done.add(pid)
             report.measured.append(pid)
             k += 1
@@ -247,8 +265,9 @@ def run_scan(controller, scan_list, sink, placement_id, *, progress=None, on_bad
     return report
 
 
-def record_targets(controller, names, points, *, wait, samples: int = 5, interval_s: float = 0.0,
-                   timeout_s: float = 10.0):
+def record_targets(
+    controller, names, points, *, wait, samples: int = 5, interval_s: float = 0.0, timeout_s: float = 10.0
+):
     """Fill a target list from the mirror feedback while the operator aims at each target.
 
     Parameters

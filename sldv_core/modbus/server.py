@@ -28,8 +28,8 @@ Rig protocol (what the simulator needs of ``rig``): ``heads`` (list of Pose),
 ``velocity(points)`` and ``ldv_sigma`` (then ``e . v`` is computed once per
 command and each measurement adds fresh complex noise of ``ldv_sigma`` per
 part, like the rig's own ``measure_los``) or just ``measure_los(head, inputs,
-*, rng) -> complex (n,)`` (NaN where the beam misses), called per measurement. :class:`sldv_core.sim.SimulatedRig` and the
-internal :class:`~sldv_core.modbus._minirig.MiniRig` both fit.
+*, rng) -> complex (n,)`` (NaN where the beam misses), called per measurement.
+:class:`sldv_core.sim.SimulatedRig` and the internal :class:`~sldv_core.modbus._minirig.MiniRig` both fit.
 
 Timing model: after a command the mirrors move linearly to it in
 ``settle_time_s`` and then report settled; the demodulator restarts on every
@@ -48,7 +48,6 @@ import math
 import os
 import threading
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 from pymodbus.constants import ExcCodes
@@ -61,6 +60,7 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 from ..exceptions import ControllerError, InputError
 from ..sim import SimulatedRig
 from .codec import decode_value, encode_value
+from .faults import Faults
 from .protocol import EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem, request_spans
 from .regmap import RegisterMap
 
@@ -68,83 +68,6 @@ __all__ = ["ControllerSimulator", "Faults", "EXCEPTION_CODES"]
 
 # pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
-
-@dataclass
-class Faults:
-    """Fault injection of the controller simulator (may be changed while it runs).
-
-    Attributes
-    ----------
-    drop_after : int or None
-        Close every connection, without replying, when it sends its request
-        number ``drop_after + 1``.
-        TCP only (a serial line has no connection to drop).
-    delay_s : float
-        Delay the reply to every ``delay_every``-th request by this much, seconds.
-    exception_code : int or None
-        Answer every ``exception_every``-th request (to ``exception_table`` only,
-        if given) with this Modbus exception code.
-    freeze_counter : bool
-        The sequence counter (and the measurement) stop updating.
-    force : dict
-        Quantity name -> value written over the simulated value on every read
-        (e.g. ``{"velocity_amplitude": float("nan")}``).
-    """
-
-    drop_after: int | None = None
-    delay_s: float = 0.0
-    delay_every: int = 1
-    exception_code: int | None = None
-    exception_every: int = 1
-    exception_table: str | None = None
-    freeze_counter: bool = False
-    force: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        self.check()
-        object.__setattr__(self, "_checked", True)
-
-    def __setattr__(self, name, value):
-        # validated at assignment, while the simulator runs: a bad value is refused here,
-        # with its name, instead of turning every later request into a Modbus exception 4
-        if not self.__dict__.get("_checked"):
-            object.__setattr__(self, name, value)
-            return
-        old = self.__dict__.get(name)
-        object.__setattr__(self, name, value)
-        try:
-            self.check()
-        except InputError:
-            object.__setattr__(self, name, old)
-            raise
-
-    def check(self) -> None:
-        """Raise :class:`InputError` naming the first option out of its range.
-
-        Examples
-        --------
-        >>> Faults(exception_code=99)
-        Traceback (most recent call last):
-        ...
-        sldv_core.exceptions.InputError: exception_code must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99
-        """
-        def count(name, value, low):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise InputError(f"{name} must be an integer >= {low}; got {value!r}")
-
-        if self.drop_after is not None:
-            count("drop_after", self.drop_after, 0)
-        count("delay_every", self.delay_every, 1)
-        count("exception_every", self.exception_every, 1)
-        if not isinstance(self.delay_s, (int, float)) or not math.isfinite(self.delay_s) or self.delay_s < 0:
-            raise InputError(f"delay_s must be a finite number of seconds >= 0; got {self.delay_s!r}")
-        if self.exception_code is not None and (isinstance(self.exception_code, bool)
-                                                or self.exception_code not in EXCEPTION_CODES):
-            raise InputError("exception_code must be a Modbus exception code "
-                             f"({', '.join(map(str, EXCEPTION_CODES))}); got {self.exception_code!r}")
-        if self.exception_table not in (None, "coil", "discrete", "holding", "input"):
-            raise InputError("exception_table must be coil, discrete, holding or input; "
-                             f"got {self.exception_table!r}")
 
 
 class _Handler(ServerRequestHandler):
@@ -246,12 +169,22 @@ class ControllerSimulator:
     >>> sim.stop()
     """
 
-    def __init__(self, rig=None, *, head: int = 0, register_map: RegisterMap | None = None,
-                 settle_time_s: float = 0.02, measure_period_s: float = 0.005, ldv_range: float = 100.0,
-                 signal_level: float = 85.0, initial_counter: int = 0, seed: int = 0,
-                 faults: Faults | None = None, device_id: int | None = None):
+    def __init__(
+        self,
+        rig=None,
+        *,
+        head: int = 0,
+        register_map: RegisterMap | None = None,
+        settle_time_s: float = 0.02,
+        measure_period_s: float = 0.005,
+        ldv_range: float = 100.0,
+        signal_level: float = 85.0,
+        initial_counter: int = 0,
+        seed: int = 0,
+        faults: Faults | None = None,
+        device_id: int | None = None,
+    ):
         if rig is None:
-
             rig = SimulatedRig.default()
         self.rig = rig
         if not 0 <= int(head) < len(rig.heads):
@@ -262,8 +195,11 @@ class ControllerSimulator:
         self.measure_period_s = _seconds(measure_period_s, "measure_period_s")
         self.ldv_range = _finite(ldv_range, "ldv_range", 0.0, math.inf)
         self.signal_level = _finite(signal_level, "signal_level", 0.0, 100.0)
-        if isinstance(initial_counter, bool) or not isinstance(initial_counter, (int, np.integer)) \
-                or not 0 <= initial_counter <= 0xFFFFFFFF:
+        if (
+            isinstance(initial_counter, bool)
+            or not isinstance(initial_counter, (int, np.integer))
+            or not 0 <= initial_counter <= 0xFFFFFFFF
+        ):
             raise InputError(f"initial_counter must be an integer 0..4294967295 (uint32); got {initial_counter!r}")
         self.faults = faults or Faults()
         self.faults.check()
@@ -277,8 +213,10 @@ class ControllerSimulator:
         self.dropped = 0  # connections dropped by the fault
         self.not_served = 0  # requests to another unit id
         self.refused_commands = 0  # mirror commands refused (NaN, infinite, out of limits)
-        self._addresses = {t: frozenset(a for r in self.map.in_table(t) for a in range(r.address, r.end))
-                           for t in ("coil", "discrete", "holding", "input")}
+        self._addresses = {
+            t: frozenset(a for r in self.map.in_table(t) for a in range(r.address, r.end))
+            for t in ("coil", "discrete", "holding", "input")
+        }
         self._command_limits = self._limits()
         self.measurements = 0
         self._cmd = np.zeros(2)
@@ -286,8 +224,13 @@ class ControllerSimulator:
         self._t_cmd = time.monotonic() - self.settle_time_s  # powered up at (0, 0), settled
         self._seq = int(initial_counter) & 0xFFFFFFFF
         self._n_done = 0
-        self._meas = {"velocity_amplitude": 0.0, "velocity_phase": 0.0, "signal_level": 0.0,
-                      "signal_ok": False, "over_range": False}
+        self._meas = {
+            "velocity_amplitude": 0.0,
+            "velocity_phase": 0.0,
+            "signal_level": 0.0,
+            "signal_ok": False,
+            "over_range": False,
+        }
         # rigs with scanner/heads/beam_hit/velocity/ldv_sigma get e . v computed once per command (fast);
         # others are asked measure_los() for every measurement
         self._exact = all(hasattr(rig, a) for a in ("scanner", "beam_hit", "velocity", "ldv_sigma"))
@@ -333,8 +276,7 @@ class ControllerSimulator:
             elif table in ("coil", "discrete"):
                 blocks.append([SimData(r.address, values=False, datatype=DataType.BITS) for r in regs])
             else:
-                blocks.append([SimData(r.address, count=r.width, values=0, datatype=DataType.REGISTERS)
-                               for r in regs])
+                blocks.append([SimData(r.address, count=r.width, values=0, datatype=DataType.REGISTERS) for r in regs])
         return SimDevice(self.device_id, simdata=tuple(blocks), action=self._action)
 
     async def _action(self, function_code, start_address, address, count, registers, set_values):
@@ -343,14 +285,13 @@ class ControllerSimulator:
         table = FUNCTION_TABLES.get(function_code, "holding")
         if f.delay_s > 0 and self.requests % max(1, f.delay_every) == 0:
             await asyncio.sleep(f.delay_s)
-        if f.exception_code and (f.exception_table in (None, table)) \
-                and self.requests % max(1, f.exception_every) == 0:
+        if f.exception_code and (f.exception_table in (None, table)) and self.requests % max(1, f.exception_every) == 0:
             return ExcCodes(int(f.exception_code))
         now = time.monotonic()
         if set_values is not None:
             if table == "holding":
                 new = list(registers)
-                new[address - start_address:address - start_address + len(set_values)] = set_values
+                new[address - start_address : address - start_address + len(set_values)] = set_values
                 if not self._written(new, start_address, now):
                     # returned before pymodbus stores the words: the registers keep the old command
                     self.refused_commands += 1
@@ -367,7 +308,7 @@ class ControllerSimulator:
         cmd = []
         for name in ("mirror_x_command", "mirror_y_command"):
             r = self.map[name]
-            cmd.append(float(decode_value(r, words[r.address - start:r.end - start])))
+            cmd.append(float(decode_value(r, words[r.address - start : r.end - start])))
         cmd = np.array(cmd)
         lim = self._command_limits
         if not (np.all(np.isfinite(cmd)) and np.all(cmd >= lim[:, 0]) and np.all(cmd <= lim[:, 1])):
@@ -405,13 +346,22 @@ class ControllerSimulator:
             v = complex(self.rig.measure_los(self.head, self._cmd[None, :], rng=self.rng)[0])
         self.measurements += 1
         if not (math.isfinite(v.real) and math.isfinite(v.imag)):  # beam misses the structure
-            self._meas = {"velocity_amplitude": 0.0, "velocity_phase": 0.0, "signal_level": 0.0,
-                          "signal_ok": False, "over_range": False}
+            self._meas = {
+                "velocity_amplitude": 0.0,
+                "velocity_phase": 0.0,
+                "signal_level": 0.0,
+                "signal_ok": False,
+                "over_range": False,
+            }
             return
         amp = abs(v)
-        self._meas = {"velocity_amplitude": amp, "velocity_phase": math.degrees(math.atan2(v.imag, v.real)),
-                      "signal_level": self.signal_level, "signal_ok": True,
-                      "over_range": amp > 10.0 * self.ldv_range}
+        self._meas = {
+            "velocity_amplitude": amp,
+            "velocity_phase": math.degrees(math.atan2(v.imag, v.real)),
+            "signal_level": self.signal_level,
+            "signal_ok": True,
+            "over_range": amp > 10.0 * self.ldv_range,
+        }
 
     def _update(self, now) -> tuple:
         pos, settled = self._position(now)
@@ -430,10 +380,18 @@ class ControllerSimulator:
     def values(self, now: float | None = None) -> dict:
         """Current engineering values of every mapped quantity (forced faults applied)."""
         pos, settled = self._update(time.monotonic() if now is None else now)
-        vals = {"mirror_x_command": self._cmd[0], "mirror_y_command": self._cmd[1],
-                "mirror_x_feedback": pos[0], "mirror_y_feedback": pos[1], "ldv_range": self.ldv_range,
-                "reference_frequency": float(self.rig.frequency_hz), "sequence_counter": self._seq,
-                "scanner_settled": settled, "laser_on": True, **self._meas}
+        vals = {
+            "mirror_x_command": self._cmd[0],
+            "mirror_y_command": self._cmd[1],
+            "mirror_x_feedback": pos[0],
+            "mirror_y_feedback": pos[1],
+            "ldv_range": self.ldv_range,
+            "reference_frequency": float(self.rig.frequency_hz),
+            "sequence_counter": self._seq,
+            "scanner_settled": settled,
+            "laser_on": True,
+            **self._meas,
+        }
         vals.update(self.faults.force)
         return vals
 
@@ -444,12 +402,17 @@ class ControllerSimulator:
             for r in regs:
                 if r.name in vals:
                     words = encode_value(r, _clip(r, vals[r.name]))
-                    registers[r.address - start:r.end - start] = words
+                    registers[r.address - start : r.end - start] = words
             return
         # bit block: 16 bits per register, bit a at register a // 16, LSB first
         _, settled = self._position(now)
-        vals = {"scanner_settled": settled, "laser_on": True, "signal_ok": self._meas["signal_ok"],
-                "over_range": self._meas["over_range"], **self.faults.force}
+        vals = {
+            "scanner_settled": settled,
+            "laser_on": True,
+            "signal_ok": self._meas["signal_ok"],
+            "over_range": self._meas["over_range"],
+            **self.faults.force,
+        }
         for r in regs:
             if r.name in vals:
                 k, bit = r.address // 16 - start, r.address % 16
@@ -461,12 +424,14 @@ class ControllerSimulator:
     # -- serving -----------------------------------------------------------
     async def serve(self, host: str = "127.0.0.1", port: int = 0, *, ready=None) -> None:
         """Serve Modbus TCP until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+
         def opened(server):
             self.host, self.port = host, server.transport.sockets[0].getsockname()[1]
             return self.port
 
-        await self._serve(lambda: _Server(self, self.device(), address=(host, int(port))), f"{host}:{port}",
-                          opened, ready)
+        await self._serve(
+            lambda: _Server(self, self.device(), address=(host, int(port))), f"{host}:{port}", opened, ready
+        )
 
     async def serve_serial(self, device: str, *, baudrate: int = 19200, ready=None) -> None:
         """Serve Modbus RTU on the serial ``device`` until :meth:`stop`; ``ready(device)`` once it is open.
@@ -476,8 +441,10 @@ class ControllerSimulator:
         """
         baudrate = _baudrate(baudrate)
         if self.faults.drop_after is not None:
-            raise InputError("the drop_after fault needs a TCP connection; a serial line has none to drop "
-                             "(use delay_s beyond the client's timeout for lost replies)")
+            raise InputError(
+                "the drop_after fault needs a TCP connection; a serial line has none to drop "
+                "(use delay_s beyond the client's timeout for lost replies)"
+            )
 
         def opened(server):
             self.serial_port, self.baudrate = str(device), baudrate
@@ -485,8 +452,12 @@ class ControllerSimulator:
 
         where = f"serial device {device} (RTU, {baudrate} baud)"
         try:
-            await self._serve(lambda: _SerialServer(self, self.device(), framer=FramerType.RTU, port=str(device),
-                                                    baudrate=baudrate), where, opened, ready)
+            await self._serve(
+                lambda: _SerialServer(self, self.device(), framer=FramerType.RTU, port=str(device), baudrate=baudrate),
+                where,
+                opened,
+                ready,
+            )
         except ControllerError as exc:
             # pymodbus only logs pyserial's reason; the most common one is cheap to tell
             if "://" not in str(device) and not os.path.exists(device):
@@ -597,7 +568,10 @@ def _clip(reg, value):
         return value
     if isinstance(value, float) and not math.isfinite(value):
         return 0
-    lo, hi = {"uint16": (0, 0xFFFF), "int16": (-0x8000, 0x7FFF), "uint32": (0, 0xFFFFFFFF),
-              "int32": (-0x80000000, 0x7FFFFFFF)}[reg.type]
+    lo, hi = {
+        "uint16": (0, 0xFFFF),
+        "int16": (-0x8000, 0x7FFF),
+        "uint32": (0, 0xFFFFFFFF),
+        "int32": (-0x80000000, 0x7FFFFFFF),
+    }[reg.type]
     return min(max(value / reg.scale, lo), hi) * reg.scale
-

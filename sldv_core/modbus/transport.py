@@ -26,11 +26,19 @@ __all__ = ["ModbusTransport"]
 # pymodbus logs every failed request at ERROR level; this layer reports them as exceptions instead.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
-_READ = {"holding": "read_holding_registers", "input": "read_input_registers",
-         "coil": "read_coils", "discrete": "read_discrete_inputs"}
+_READ = {
+    "holding": "read_holding_registers",
+    "input": "read_input_registers",
+    "coil": "read_coils",
+    "discrete": "read_discrete_inputs",
+}
 _FC = {"holding": 3, "input": 4, "coil": 1, "discrete": 2}
-_TABLE_TEXT = {"holding": "holding registers", "input": "input registers", "coil": "coils",
-               "discrete": "discrete inputs"}
+_TABLE_TEXT = {
+    "holding": "holding registers",
+    "input": "input registers",
+    "coil": "coils",
+    "discrete": "discrete inputs",
+}
 # exception codes worth retrying: the device says it is busy, not that the request is wrong
 _TRANSIENT_CODES = {5, 6}
 
@@ -74,9 +82,19 @@ class ModbusTransport:
     ControllerConnectionError
     """
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 502, *, device_id: int = 1, timeout_s: float = 1.0,
-                 retries: int = 3, backoff_s: float = 0.05, max_backoff_s: float = 1.0,
-                 serial_port: str | None = None, baudrate: int = 19200):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 502,
+        *,
+        device_id: int = 1,
+        timeout_s: float = 1.0,
+        retries: int = 3,
+        backoff_s: float = 0.05,
+        max_backoff_s: float = 1.0,
+        serial_port: str | None = None,
+        baudrate: int = 19200,
+    ):
         if timeout_s <= 0:
             raise InputError(f"timeout_s must be positive, got {timeout_s}")
         if retries < 0:
@@ -91,11 +109,13 @@ class ModbusTransport:
             self.baudrate = baudrate
             try:
                 # retries=0: this layer retries itself, after re-opening the device
-                self._client = ModbusSerialClient(self.serial_port, framer=FramerType.RTU, baudrate=baudrate,
-                                                  timeout=self.timeout_s, retries=0)
+                self._client = ModbusSerialClient(
+                    self.serial_port, framer=FramerType.RTU, baudrate=baudrate, timeout=self.timeout_s, retries=0
+                )
             except RuntimeError as exc:  # pymodbus: pyserial missing
-                raise ControllerConnectionError(f"Modbus RTU on {serial_port} needs pyserial "
-                                                f"(pip install pyserial): {exc}") from None
+                raise ControllerConnectionError(
+                    f"Modbus RTU on {serial_port} needs pyserial (pip install pyserial): {exc}"
+                ) from None
             self.where = f"{self.serial_port} (RTU, {baudrate} baud)"
         else:
             self._client = ModbusTcpClient(host, port=self.port, timeout=self.timeout_s, retries=0)
@@ -120,8 +140,9 @@ class ModbusTransport:
                 why = ": permission denied (is the user in the dialout group?)"
             else:
                 why = ": cannot open it (in use by another program, or not a serial device?)"
-        raise ControllerConnectionError(f"cannot connect to the controller at {self.where} "
-                                        f"(timeout {self.timeout_s:g} s){why}")
+        raise ControllerConnectionError(
+            f"cannot connect to the controller at {self.where} (timeout {self.timeout_s:g} s){why}"
+        )
 
     def close(self) -> None:
         self._client.close()
@@ -170,8 +191,9 @@ class ModbusTransport:
                 rr = self._client.write_coils(address, [bool(v) for v in values], device_id=self.device_id)
                 self._check(rr, table, address, len(values), what)
         else:
-            raise InputError(f"the {table!r} table is read-only in Modbus; only holding registers and coils "
-                             "can be written")
+            raise InputError(
+                f"the {table!r} table is read-only in Modbus; only holding registers and coils can be written"
+            )
         self._with_retries(do, what)
 
     # -- internals --------------------------------------------------------
@@ -181,8 +203,13 @@ class ModbusTransport:
             name = EXCEPTION_NAMES.get(code, "unknown exception")
             raise ModbusExceptionError(
                 f"controller at {self.where} refused to {what}: Modbus exception code {code} ({name}) "
-                f"at address {address}", code=code, function_code=_FC.get(table, 0), table=table,
-                address=address, count=count)
+                f"at address {address}",
+                code=code,
+                function_code=_FC.get(table, 0),
+                table=table,
+                address=address,
+                count=count,
+            )
 
     def _with_retries(self, do, what):
         last: Exception | None = None
@@ -210,12 +237,20 @@ class ModbusTransport:
         n = self.retries + 1
         tries = f"{n} attempt{'s' if n > 1 else ''}"
         if isinstance(last, ModbusExceptionError):
-            raise ModbusExceptionError(f"{last} (after {tries})", code=last.code, function_code=last.function_code,
-                                       table=last.table, address=last.address, count=last.count)
+            raise ModbusExceptionError(
+                f"{last} (after {tries})",
+                code=last.code,
+                function_code=last.function_code,
+                table=last.table,
+                address=last.address,
+                count=last.count,
+            )
         if isinstance(last, ControllerConnectionError):
             raise ControllerConnectionError(f"{last}; could not {what} (after {tries})")
         if isinstance(last, ModbusIOException) and "No response" in str(last):
-            raise ControllerTimeout(f"no reply from the controller at {self.where} to {what} within "
-                                    f"{self.timeout_s:g} s (after {tries})")
-        raise ControllerConnectionError(f"link to the controller at {self.where} failed to {what} "
-                                        f"(after {tries}): {last}")
+            raise ControllerTimeout(
+                f"no reply from the controller at {self.where} to {what} within {self.timeout_s:g} s (after {tries})"
+            )
+        raise ControllerConnectionError(
+            f"link to the controller at {self.where} failed to {what} (after {tries}): {last}"
+        )

@@ -4,7 +4,8 @@ The modules inside are private; these are the public names (``sldv_core.planning
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._plan import HeadPlan, PlacementPlan, PlanOptions, describe_position, plan_placements
+from ._plan import PlanOptions, plan_placements
+from ._result import HeadPlan, PlacementPlan, describe_position
 
 __all__ = [
     "plan_placements",

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,12 +26,9 @@ from ..exceptions import InputError, InputOutOfRangeError
 from ..geometry import TriangleMesh, check_mesh, closest_face, ray_engine
 from ..pose import Pose, Scanner
 from . import _search as ps
+from ._result import HeadPlan, PlacementPlan
 
-__all__ = ["plan_placements", "PlacementPlan", "HeadPlan", "PlanOptions", "describe_position"]
-
-OBJECTIVE = ("maximise the points covered (seen by >= 3 heads inside the scanner's limits, unhidden, within "
-             "the incidence limit, condition <= max_condition); then minimise the mean predicted 1-sigma of "
-             "the fused velocity over the covered points")
+__all__ = ["plan_placements", "PlanOptions"]
 
 
 @dataclass(frozen=True)
@@ -82,8 +79,15 @@ class PlanOptions:
     engine: str = "auto"
 
     def __post_init__(self) -> None:
-        for name, least in (("n_directions", 1), ("n_radii", 1), ("n_grid", 0), ("max_candidates", 1),
-                            ("n_starts", 1), ("refine_halvings", 0), ("max_search_points", 3)):
+        for name, least in (
+            ("n_directions", 1),
+            ("n_radii", 1),
+            ("n_grid", 0),
+            ("max_candidates", 1),
+            ("n_starts", 1),
+            ("refine_halvings", 0),
+            ("max_search_points", 3),
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
                 raise InputError(f"PlanOptions.{name} must be an integer >= {least}; got {value!r}")
@@ -92,198 +96,7 @@ class PlanOptions:
         v.choice(self.engine, "ray-casting engine", ("auto", "vtk", "numpy"))
 
 
-@dataclass(frozen=True)
-class HeadPlan:
-    """One planned (or fixed) placement.
-
-    Attributes
-    ----------
-    label : str
-    position_mm, aim_mm : ndarray, shape (3,)
-        Where the head stands (its frame origin) and where its zero-input beam points.
-    pose : Pose
-        Planned pose (head to structure), with the predicted covariance (or None).
-    existing : bool
-        A fixed placement given to the planner.
-    targets : list of str
-        Registration targets the head sees (used for the predicted pose covariance).
-    input_range : ndarray, shape (2, 2)
-        ``[[x_min, x_max], [y_min, y_max]]`` of the inputs needed for its points and targets.
-    n_points_seen : int
-    """
-
-    label: str
-    position_mm: np.ndarray
-    aim_mm: np.ndarray
-    pose: Pose
-    existing: bool
-    targets: list
-    input_range: np.ndarray
-    n_points_seen: int
-
-    @property
-    def pose_covariance(self) -> np.ndarray | None:
-        return self.pose.covariance
-
-    @property
-    def pose_std(self) -> np.ndarray | None:
-        """Standard deviations of (rotation vector, rad; translation, mm), shape (6,), or None."""
-        c = self.pose.covariance
-        return None if c is None else np.sqrt(np.diag(c))
-
-
-@dataclass
-class PlacementPlan:
-    """The planned placements and what they predict, per head and per point.
-
-    Attributes
-    ----------
-    heads : list of HeadPlan
-    points : ndarray, shape (n, 3)
-    seen : ndarray of bool, shape (n, n_heads)
-        Head k measures point i (inside limits, unhidden, within the incidence limit).
-    incidence_deg : ndarray, shape (n, n_heads)
-    condition : ndarray, shape (n,)
-        Condition number of ``E`` from the heads that see the point (inf: fewer than 3).
-    covered : ndarray of bool, shape (n,)
-        Seen by >= 3 heads with condition <= ``max_condition``.
-    covariance : ndarray, shape (n, 3, 3)
-        Predicted covariance of the fused velocity (each of the real and the imaginary part), NaN if not covered.
-    sigma_mm_s : ndarray, shape (n,)
-        ``sqrt(trace(covariance) / 3)``: predicted 1-sigma per component.
-    coverage : float
-        Share of the points covered.
-    condition_median, condition_max : float
-        Over the covered points (NaN when none is).
-    structure_bounds : ndarray, shape (2, 3)
-    max_incidence_deg : float
-    diagnostics : dict
-        Candidates, evaluations, starts, engine, seconds.
-    """
-
-    heads: list
-    points: np.ndarray
-    seen: np.ndarray
-    incidence_deg: np.ndarray
-    condition: np.ndarray
-    covered: np.ndarray
-    covariance: np.ndarray
-    sigma_mm_s: np.ndarray
-    coverage: float
-    condition_median: float
-    condition_max: float
-    structure_bounds: np.ndarray
-    max_incidence_deg: float
-    objective: str = OBJECTIVE
-    diagnostics: dict = field(default_factory=dict)
-
-    @property
-    def poses(self) -> list:
-        """The planned poses, in head order (what :meth:`SimulatedRig.with_heads` takes)."""
-        return [h.pose for h in self.heads]
-
-    @property
-    def sigma_median(self) -> float:
-        s = self.sigma_mm_s[self.covered]
-        return float(np.median(s)) if len(s) else math.nan
-
-    def describe(self) -> list:
-        """One plain-words line per head: where it stands relative to the structure's bounding box."""
-        return [f"{h.label}: {describe_position(h.position_mm, self.structure_bounds)}" for h in self.heads]
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict (``sldv plan --format json``)."""
-        def num(x):
-            return None if not np.isfinite(x) else float(x)
-
-        return {
-            "heads": [{"label": h.label, "position_mm": h.position_mm.tolist(), "aim_mm": h.aim_mm.tolist(),
-                       "existing": h.existing, "targets": list(h.targets),
-                       "input_range": h.input_range.tolist(), "points_seen": h.n_points_seen,
-                       "pose_std": None if h.pose_std is None else h.pose_std.tolist(),
-                       "quaternion_xyzw": h.pose.rotation.as_quat().tolist(),
-                       "where": describe_position(h.position_mm, self.structure_bounds)} for h in self.heads],
-            "coverage": float(self.coverage),
-            "points_covered": int(self.covered.sum()),
-            "points": int(len(self.points)),
-            "condition_median": num(self.condition_median),
-            "condition_max": num(self.condition_max),
-            "sigma_median_mm_s": num(self.sigma_median),
-            "sigma_max_mm_s": num(np.nanmax(self.sigma_mm_s)) if self.covered.any() else None,
-            "max_incidence_deg": self.max_incidence_deg,
-            "objective": self.objective,
-            "per_point": {"heads_seen": self.seen.sum(axis=1).tolist(),
-                          "condition": [num(c) for c in self.condition],
-                          "sigma_mm_s": [num(s) for s in self.sigma_mm_s]},
-            "diagnostics": {k: (float(x) if isinstance(x, (float, np.floating)) else x)
-                            for k, x in self.diagnostics.items()},
-        }
-
-    def summary(self) -> str:
-        """A table of the heads, the coverage and conditioning, and where to put each tripod."""
-        lines = [f"placement plan: {len(self.heads)} heads, {int(self.covered.sum())}/{len(self.points)} points "
-                 f"covered ({100 * self.coverage:.1f} %), condition median {self.condition_median:.3f}, "
-                 f"worst {self.condition_max:.3f}; predicted fused 1-sigma median {self.sigma_median:.4g} mm/s",
-                 f"{'head':<5} {'x mm':>9} {'y mm':>9} {'z mm':>9} {'standoff':>9} {'points':>7} {'targets':>7} "
-                 f"{'inputs X':>17} {'inputs Y':>17}"]
-        for h in self.heads:
-            r = h.input_range
-            lines.append(f"{h.label + ('*' if h.existing else ''):<5} {h.position_mm[0]:9.1f} {h.position_mm[1]:9.1f} "
-                         f"{h.position_mm[2]:9.1f} {np.linalg.norm(h.position_mm - h.aim_mm):9.1f} "
-                         f"{h.n_points_seen:7d} {len(h.targets):7d} "
-                         f"{f'[{r[0, 0]:.2f}, {r[0, 1]:.2f}]':>17} {f'[{r[1, 0]:.2f}, {r[1, 1]:.2f}]':>17}")
-        if any(h.existing for h in self.heads):
-            lines.append("(* fixed placement given to the planner)")
-        lines += self.describe()
-        lost = np.flatnonzero(~self.covered)
-        if len(lost):
-            lines.append(f"not covered: {len(lost)} points (first: {', '.join(str(i) for i in lost[:8])})")
-        d = self.diagnostics
-        if d:
-            lines.append(f"search: {d.get('candidates', 0)} candidate positions ({d.get('feasible', 0)} usable), "
-                         f"{d.get('evaluated', 0)} head evaluations, {d.get('seconds', 0.0):.2f} s, "
-                         f"ray casting {d.get('engine', '?')}")
-        return "\n".join(lines)
-
-
 # ---------------------------------------------------------------------------- plain words
-def describe_position(position, bounds) -> str:
-    """Where a position is, in words, relative to a bounding box (z up; "left" as seen from the position).
-
-    Examples
-    --------
-    >>> describe_position([150.0, 1400.0, 900.0], [[0, 0, -5.0], [300, 200, 0]])
-    '1.2 m in front of the +Y face, 0.9 m above the top, in line with the centre'
-    >>> describe_position([-800.0, 300.0, -20.0], [[0, 0, -50.0], [300, 200, 0]])
-    '0.8 m in front of the -X face, at mid height, 0.2 m left of centre'
-    """
-    p = v.as_array(position, "position")
-    b = v.as_array(bounds, "bounds")
-    lo, hi = b[0], b[1]
-    c = 0.5 * (lo + hi)
-    half = np.maximum(0.5 * (hi - lo), 1e-9)
-    d = p - c
-    axis = int(np.argmax(np.abs(d[:2]) / half[:2]))
-    sign = 1.0 if d[axis] >= 0 else -1.0
-    face = f"{'+' if sign > 0 else '-'}{'XY'[axis]}"
-    dist = abs(d[axis]) - half[axis]
-    where = [f"{dist / 1000:.1f} m in front of the {face} face" if dist > 0 else f"over the {face} half"]
-    if p[2] > hi[2]:
-        where.append(f"{(p[2] - hi[2]) / 1000:.1f} m above the top")
-    elif p[2] < lo[2]:
-        where.append(f"{(lo[2] - p[2]) / 1000:.1f} m below the bottom")
-    else:
-        where.append("at mid height")
-    normal = np.zeros(3)
-    normal[axis] = sign
-    right = np.cross(-normal, [0.0, 0.0, 1.0])  # looking back at the structure, z up
-    off = float(d @ right)
-    other = 1 - axis
-    if abs(off) < max(0.1 * half[other], 50.0):
-        where.append("in line with the centre")
-    else:
-        where.append(f"{abs(off) / 1000:.1f} m {'right' if off > 0 else 'left'} of centre")
-    return ", ".join(where)
 
 
 # ---------------------------------------------------------------------------- inputs
@@ -295,8 +108,9 @@ def _mesh_of(geometry_or_mesh):
     if hasattr(geometry_or_mesh, "mesh") and hasattr(geometry_or_mesh, "nodes"):
         m = geometry_or_mesh.mesh
         return None if m is None else check_mesh(m)
-    raise InputError(f"geometry_or_mesh must be a TriangleMesh, a Geometry or None; got "
-                     f"{type(geometry_or_mesh).__name__}")
+    raise InputError(
+        f"geometry_or_mesh must be a TriangleMesh, a Geometry or None; got {type(geometry_or_mesh).__name__}"
+    )
 
 
 def _rooms(room, default) -> np.ndarray:
@@ -335,8 +149,9 @@ def _existing(existing) -> tuple[list, list]:
         if pose is None:
             pose = getattr(item, "true_pose", None)
         if pose is None or not hasattr(pose, "rotation") or not hasattr(pose, "translation"):
-            raise InputError(f"existing[{k}] must be a Pose, a PoseResult or a Placement with a pose; "
-                             f"got {type(item).__name__}")
+            raise InputError(
+                f"existing[{k}] must be a Pose, a PoseResult or a Placement with a pose; got {type(item).__name__}"
+            )
         cov = getattr(pose, "covariance", None)
         poses.append(Pose(pose.rotation, np.asarray(pose.translation, float), cov))
         labels.append(str(getattr(item, "placement_id", f"E{k + 1}")))
@@ -344,10 +159,24 @@ def _existing(existing) -> tuple[list, list]:
 
 
 # ---------------------------------------------------------------------------- the planner
-def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3, room=None,
-                    standoff_mm=(1000.0, 3000.0), max_incidence_deg: float = 70.0, scanner: Scanner | None = None,
-                    existing=(), targets=None, ldv_sigma: float = 0.2, input_sigma: float = 2e-3, seed: int = 0,
-                    progress=None, options: PlanOptions | None = None) -> PlacementPlan:
+def plan_placements(
+    geometry_or_mesh,
+    points,
+    normals=None,
+    *,
+    n_heads: int = 3,
+    room=None,
+    standoff_mm=(1000.0, 3000.0),
+    max_incidence_deg: float = 70.0,
+    scanner: Scanner | None = None,
+    existing=(),
+    targets=None,
+    ldv_sigma: float = 0.2,
+    input_sigma: float = 2e-3,
+    seed: int = 0,
+    progress=None,
+    options: PlanOptions | None = None,
+) -> PlacementPlan:
     """Plan head placements: coverage first, then the predicted uncertainty of the fused velocity.
 
     Parameters
@@ -437,7 +266,8 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         raise InputOutOfRangeError(
             f"standoff_mm ({s[0]:g}, {s[1]:g}) is outside the scanner's range: the points reach {radius:.0f} mm "
             f"from their centre, beyond the scanner's +-{hfov:.1f} deg field of view from {s[1]:g} mm; the "
-            f"standoff must reach at least {need:.0f} mm")
+            f"standoff must reach at least {need:.0f} mm"
+        )
     if mesh is not None:
         tol = opt.on_mesh_tolerance_mm
         tol = 5e-3 * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) if tol is None else float(tol)
@@ -445,8 +275,10 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         far = np.flatnonzero(dist > tol)
         if len(far):
             i = int(far[np.argmax(dist[far])])
-            raise InputError(f"points not on the mesh: {len(far)} of {len(pts)} are farther than {tol:.3g} mm from "
-                             f"it (worst: point {i} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)")
+            raise InputError(
+                f"points not on the mesh: {len(far)} of {len(pts)} are farther than {tol:.3g} mm from "
+                f"it (worst: point {i} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)"
+            )
         nrm = mesh.face_normals()[faces] if normals is None else None
     else:
         nrm = None
@@ -464,18 +296,29 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
     if n_new < 0:
         raise InputError(f"n_heads is {n_heads} but {len(fixed_poses)} placements are already fixed")
     bounds = mesh.bounds() if mesh is not None else np.stack([pts.min(axis=0), pts.max(axis=0)])
-    default_room = np.array([[centre[0] - s[1], centre[1] - s[1], bounds[0, 2]],
-                             [centre[0] + s[1], centre[1] + s[1], centre[2] + s[1]]])
+    default_room = np.array(
+        [[centre[0] - s[1], centre[1] - s[1], bounds[0, 2]], [centre[0] + s[1], centre[1] + s[1], centre[2] + s[1]]]
+    )
     rooms = _rooms(room, default_room)
-    ctx = ps.Context(scanner=sc, mesh=mesh, points=pts, normals=nrm, max_incidence_deg=max_inc,
-                     max_condition=v.positive(opt.max_condition, "max_condition"), targets=t_pts,
-                     input_sigma=isig, ldv_sigma=ldv, velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s,
-                                                                                      "velocity_rms_mm_s"),
-                     tolerance_mm=opt.tolerance_mm, engine=engine if mesh is not None else "auto")
+    ctx = ps.Context(
+        scanner=sc,
+        mesh=mesh,
+        points=pts,
+        normals=nrm,
+        max_incidence_deg=max_inc,
+        max_condition=v.positive(opt.max_condition, "max_condition"),
+        targets=t_pts,
+        input_sigma=isig,
+        ldv_sigma=ldv,
+        velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s, "velocity_rms_mm_s"),
+        tolerance_mm=opt.tolerance_mm,
+        engine=engine if mesh is not None else "auto",
+    )
     rng = np.random.default_rng(v.seed(seed))
     _, u0 = sc.rays(np.zeros((1, 2)))
-    fixed_aims = np.array([p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation)
-                           for p in fixed_poses]).reshape(-1, 3)
+    fixed_aims = np.array(
+        [p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation) for p in fixed_poses]
+    ).reshape(-1, 3)
     fixed_covs = [p.covariance for p in fixed_poses]
     fixed = ps.views_for_poses(ctx, fixed_poses, fixed_aims, fixed_covs)
     diag = {"candidates": 0, "feasible": 0, "starts": 0, "engine": engine, "search_points": len(pts)}
@@ -483,27 +326,41 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
     if n_new:
         # The search runs on a spread subset of many points (the visibility tests dominate its time).
         sub = ps.spread_subset(pts, nrm, int(opt.max_search_points), bounds)
-        sctx = ctx if sub is None else dataclasses.replace(ctx, points=pts[sub],
-                                                           normals=None if nrm is None else nrm[sub])
+        sctx = (
+            ctx if sub is None else dataclasses.replace(ctx, points=pts[sub], normals=None if nrm is None else nrm[sub])
+        )
         diag["search_points"] = len(sctx.points)
         sfixed = fixed if sub is None else ps.views_for_poses(sctx, fixed_poses, fixed_aims, fixed_covs)
         fixed_mom = ps.Moments.of(sctx, sfixed, range(len(fixed_poses)))
         say(f"candidates: sampling positions in {len(rooms)} room box(es), standoff {s[0]:g}-{s[1]:g} mm")
-        cand = ps.candidates(centre, (float(s[0]), float(s[1])), rooms, bounds, n_directions=opt.n_directions,
-                             n_radii=opt.n_radii, n_grid=opt.n_grid, max_candidates=opt.max_candidates, rng=rng)
+        cand = ps.candidates(
+            centre,
+            (float(s[0]), float(s[1])),
+            rooms,
+            bounds,
+            n_directions=opt.n_directions,
+            n_radii=opt.n_radii,
+            n_grid=opt.n_grid,
+            max_candidates=opt.max_candidates,
+            rng=rng,
+        )
         diag["candidates"] = len(cand)
         if len(cand) == 0:
-            raise InputError(f"the room cannot see the points: no position in it lies {s[0]:g}-{s[1]:g} mm from the "
-                             f"points' centre {centre.round(1).tolist()} (outside the structure)")
+            raise InputError(
+                f"the room cannot see the points: no position in it lies {s[0]:g}-{s[1]:g} mm from the "
+                f"points' centre {centre.round(1).tolist()} (outside the structure)"
+            )
         say(f"visibility: {len(cand)} candidate positions x {len(sctx.points)} points ({engine})")
         views = ps.views_at(sctx, cand, np.broadcast_to(centre, cand.shape))
         pool = np.flatnonzero(ps.feasible(sctx, views))
         diag["feasible"] = len(pool)
         if len(pool) == 0:
             extra = " and at least 4 registration targets" if t_pts is not None else ""
-            raise InputError(f"the room cannot see the points: none of {len(cand)} allowed positions sees any of the "
-                             f"{len(sctx.points)} points{extra} (inside the scanner's limits, unhidden, within "
-                             f"{max_inc:g} deg incidence)")
+            raise InputError(
+                f"the room cannot see the points: none of {len(cand)} allowed positions sees any of the "
+                f"{len(sctx.points)} points{extra} (inside the scanner's limits, unhidden, within "
+                f"{max_inc:g} deg incidence)"
+            )
         if len(pool) < n_new:
             raise InputError(f"only {len(pool)} usable positions in the room for {n_new} new heads")
         fixed_dirs = [(p.translation - centre) / np.linalg.norm(p.translation - centre) for p in fixed_poses]
@@ -522,13 +379,23 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         say("refinement: local pattern search on each new position")
         standoff = (float(s[0]), float(s[1]))
         step = 0.25 * (s[0] + s[1]) * math.sqrt(4 * math.pi / max(opt.n_directions, 1))
-        chosen_views = ps.refine(sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step,
-                                 opt.refine_halvings)
+        chosen_views = ps.refine(
+            sctx, fixed_mom, chosen_views, centre, standoff, rooms, bounds, step, opt.refine_halvings
+        )
         if sub is not None:
             say(f"refinement on all {len(pts)} points")
             chosen_views = [ps.views_for_poses(ctx, vw.poses, vw.aims) for vw in chosen_views]
-            chosen_views = ps.refine(ctx, ps.Moments.of(ctx, fixed, range(len(fixed_poses))), chosen_views,
-                                     centre, standoff, rooms, bounds, step / 2 ** opt.refine_halvings, 0)
+            chosen_views = ps.refine(
+                ctx,
+                ps.Moments.of(ctx, fixed, range(len(fixed_poses))),
+                chosen_views,
+                centre,
+                standoff,
+                rooms,
+                bounds,
+                step / 2**opt.refine_halvings,
+                0,
+            )
     all_views = ps.Views.concat([fixed] + chosen_views)
     mom = ps.Moments.of(ctx, all_views, range(len(all_views.poses)))
     covered, cond, cov, sigma = ps.evaluate(ctx, mom)
@@ -540,18 +407,35 @@ def plan_placements(geometry_or_mesh, points, normals=None, *, n_heads: int = 3,
         x = np.concatenate([all_views.inputs[k][all_views.ok[k]], all_views.target_inputs[k]])
         rng_in = np.stack([x.min(axis=0), x.max(axis=0)], axis=1) if len(x) else np.full((2, 2), np.nan)
         pose = all_views.poses[k]
-        heads.append(HeadPlan(label=label, position_mm=pose.translation.copy(), aim_mm=all_views.aims[k].copy(),
-                              pose=Pose(pose.rotation, pose.translation, all_views.pose_cov[k]),
-                              existing=k < len(fixed_poses),
-                              targets=[t_names[i] for i in seen_t] if t_names else [], input_range=rng_in,
-                              n_points_seen=int(all_views.ok[k].sum())))
+        heads.append(
+            HeadPlan(
+                label=label,
+                position_mm=pose.translation.copy(),
+                aim_mm=all_views.aims[k].copy(),
+                pose=Pose(pose.rotation, pose.translation, all_views.pose_cov[k]),
+                existing=k < len(fixed_poses),
+                targets=[t_names[i] for i in seen_t] if t_names else [],
+                input_range=rng_in,
+                n_points_seen=int(all_views.ok[k].sum()),
+            )
+        )
     cc = cond[covered]
     diag.update(evaluated=ctx.n_evaluated, seconds=time.perf_counter() - t0)
-    plan = PlacementPlan(heads=heads, points=pts, seen=all_views.ok.T.copy(),
-                         incidence_deg=all_views.incidence.T.copy(), condition=cond, covered=covered,
-                         covariance=cov, sigma_mm_s=sigma, coverage=float(covered.mean()),
-                         condition_median=float(np.median(cc)) if len(cc) else math.nan,
-                         condition_max=float(cc.max()) if len(cc) else math.nan, structure_bounds=bounds,
-                         max_incidence_deg=max_inc, diagnostics=diag)
+    plan = PlacementPlan(
+        heads=heads,
+        points=pts,
+        seen=all_views.ok.T.copy(),
+        incidence_deg=all_views.incidence.T.copy(),
+        condition=cond,
+        covered=covered,
+        covariance=cov,
+        sigma_mm_s=sigma,
+        coverage=float(covered.mean()),
+        condition_median=float(np.median(cc)) if len(cc) else math.nan,
+        condition_max=float(cc.max()) if len(cc) else math.nan,
+        structure_bounds=bounds,
+        max_incidence_deg=max_inc,
+        diagnostics=diag,
+    )
     say(f"done: coverage {100 * plan.coverage:.1f} %, condition median {plan.condition_median:.3f}")
     return plan

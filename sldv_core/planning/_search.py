@@ -40,6 +40,7 @@ def look_at(scanner: Scanner, position: np.ndarray, aim: np.ndarray) -> Pose:
     u0 = u0[0]
     b = aim - position
     b = b / np.linalg.norm(b)
+
     # A frame (x = -b, y horizontal, z up-ish) in the structure, and the same built on -u0 in the head.
     def frame(fwd, up):
         x = -fwd
@@ -89,33 +90,49 @@ class Views:
     """Per head (rows) and point (columns)."""
 
     poses: list
-    aims: np.ndarray          # (M, 3)
-    ok: np.ndarray            # (M, n) bool
-    e: np.ndarray             # (M, n, 3) unit, point toward head
-    incidence: np.ndarray     # (M, n) deg (NaN without normals)
-    inputs: np.ndarray        # (M, n, 2)
-    reason: np.ndarray        # (M, n) int code: 0 ok, 1 limits, 2 hidden, 3 grazing, 4 at origin
-    var: np.ndarray           # (M, n) variance of each reading (mm/s)^2
-    pose_cov: list            # (6, 6) or None per head
-    targets_seen: list        # index arrays into ctx.targets
-    target_inputs: list       # (k, 2) per head
+    aims: np.ndarray  # (M, 3)
+    ok: np.ndarray  # (M, n) bool
+    e: np.ndarray  # (M, n, 3) unit, point toward head
+    incidence: np.ndarray  # (M, n) deg (NaN without normals)
+    inputs: np.ndarray  # (M, n, 2)
+    reason: np.ndarray  # (M, n) int code: 0 ok, 1 limits, 2 hidden, 3 grazing, 4 at origin
+    var: np.ndarray  # (M, n) variance of each reading (mm/s)^2
+    pose_cov: list  # (6, 6) or None per head
+    targets_seen: list  # index arrays into ctx.targets
+    target_inputs: list  # (k, 2) per head
 
-    def take(self, idx) -> "Views":
+    def take(self, idx) -> Views:
         idx = list(idx)
-        return Views([self.poses[i] for i in idx], self.aims[idx], self.ok[idx], self.e[idx],
-                     self.incidence[idx], self.inputs[idx], self.reason[idx], self.var[idx],
-                     [self.pose_cov[i] for i in idx], [self.targets_seen[i] for i in idx],
-                     [self.target_inputs[i] for i in idx])
+        return Views(
+            [self.poses[i] for i in idx],
+            self.aims[idx],
+            self.ok[idx],
+            self.e[idx],
+            self.incidence[idx],
+            self.inputs[idx],
+            self.reason[idx],
+            self.var[idx],
+            [self.pose_cov[i] for i in idx],
+            [self.targets_seen[i] for i in idx],
+            [self.target_inputs[i] for i in idx],
+        )
 
     @staticmethod
-    def concat(parts) -> "Views":
+    def concat(parts) -> Views:
         parts = [p for p in parts if len(p.poses)]
-        return Views(sum((p.poses for p in parts), []), np.concatenate([p.aims for p in parts]),
-                     np.concatenate([p.ok for p in parts]), np.concatenate([p.e for p in parts]),
-                     np.concatenate([p.incidence for p in parts]), np.concatenate([p.inputs for p in parts]),
-                     np.concatenate([p.reason for p in parts]), np.concatenate([p.var for p in parts]),
-                     sum((p.pose_cov for p in parts), []), sum((p.targets_seen for p in parts), []),
-                     sum((p.target_inputs for p in parts), []))
+        return Views(
+            sum((p.poses for p in parts), []),
+            np.concatenate([p.aims for p in parts]),
+            np.concatenate([p.ok for p in parts]),
+            np.concatenate([p.e for p in parts]),
+            np.concatenate([p.incidence for p in parts]),
+            np.concatenate([p.inputs for p in parts]),
+            np.concatenate([p.reason for p in parts]),
+            np.concatenate([p.var for p in parts]),
+            sum((p.pose_cov for p in parts), []),
+            sum((p.targets_seen for p in parts), []),
+            sum((p.target_inputs for p in parts), []),
+        )
 
 
 def _sees(ctx: Context, poses, pts: np.ndarray, normals):
@@ -148,8 +165,13 @@ def _sees(ctx: Context, poses, pts: np.ndarray, normals):
     visible = np.ones((m, n), bool)
     test = reason == 0
     if ctx.mesh is not None and test.any():
-        visible[test] = visible_from(ctx.mesh, origins[test], np.broadcast_to(pts, (m, n, 3))[test],
-                                     tolerance_mm=ctx.tolerance_mm, engine=ctx.engine)
+        visible[test] = visible_from(
+            ctx.mesh,
+            origins[test],
+            np.broadcast_to(pts, (m, n, 3))[test],
+            tolerance_mm=ctx.tolerance_mm,
+            engine=ctx.engine,
+        )
         reason[~visible] = 2
     return inputs, -dirs, inc, reason
 
@@ -187,8 +209,19 @@ def views_for_poses(ctx: Context, poses, aims, pose_covs=None) -> Views:
             cov = pose_crb(ctx.scanner, poses[k], ctx.targets[seen[k]], t_inputs[k], ctx.input_sigma)
         covs.append(cov)
         var[k] = reading_variance(ctx, e[k], cov)
-    return Views(list(poses), np.asarray(aims, float).reshape(m, 3), reason == 0, e, inc, inputs, reason, var,
-                 covs, seen, t_inputs)
+    return Views(
+        list(poses),
+        np.asarray(aims, float).reshape(m, 3),
+        reason == 0,
+        e,
+        inc,
+        inputs,
+        reason,
+        var,
+        covs,
+        seen,
+        t_inputs,
+    )
 
 
 def views_at(ctx: Context, positions: np.ndarray, aims: np.ndarray) -> Views:
@@ -239,31 +272,42 @@ class Moments:
     count: np.ndarray
 
     @staticmethod
-    def of(ctx: Context, views: Views, idx) -> "Moments":
+    def of(ctx: Context, views: Views, idx) -> Moments:
         n = views.ok.shape[1]
         m = Moments(np.zeros((6, 1, n)), np.zeros((6, 1, n)), np.zeros((6, 1, n)), np.zeros((1, n)))
         for k in idx:
             m = m.plus(ctx, views, [k])
         return m
 
-    def plus(self, ctx: Context, views: Views, k) -> "Moments":
+    def plus(self, ctx: Context, views: Views, k) -> Moments:
         """Add the heads ``k`` (index array, one per set of the result) to this set (or these sets)."""
         k = np.asarray(k).reshape(-1)
-        ok = views.ok[k].astype(float)                    # (P, n)
-        ee = _outer6(views.e[k]) * ok                     # (6, P, n)
+        ok = views.ok[k].astype(float)  # (P, n)
+        ee = _outer6(views.e[k]) * ok  # (6, P, n)
         w = 1.0 / ctx.ldv_sigma**2
         return Moments(self.n_w + w * ee, self.b + (w * w) * views.var[k] * ee, self.n_u + ee, self.count + ok)
 
 
 def _det6(a) -> np.ndarray:
-    return (a[XX] * (a[YY] * a[ZZ] - a[YZ] ** 2) - a[XY] * (a[XY] * a[ZZ] - a[YZ] * a[XZ])
-            + a[XZ] * (a[XY] * a[YZ] - a[YY] * a[XZ]))
+    return (
+        a[XX] * (a[YY] * a[ZZ] - a[YZ] ** 2)
+        - a[XY] * (a[XY] * a[ZZ] - a[YZ] * a[XZ])
+        + a[XZ] * (a[XY] * a[YZ] - a[YY] * a[XZ])
+    )
 
 
 def _inv6(a) -> np.ndarray:
     """Inverse of symmetric 3x3 matrices by cofactors, in components."""
-    inv = np.stack([a[YY] * a[ZZ] - a[YZ] ** 2, a[XX] * a[ZZ] - a[XZ] ** 2, a[XX] * a[YY] - a[XY] ** 2,
-                    a[XZ] * a[YZ] - a[XY] * a[ZZ], a[XY] * a[YZ] - a[XZ] * a[YY], a[XY] * a[XZ] - a[XX] * a[YZ]])
+    inv = np.stack(
+        [
+            a[YY] * a[ZZ] - a[YZ] ** 2,
+            a[XX] * a[ZZ] - a[XZ] ** 2,
+            a[XX] * a[YY] - a[XY] ** 2,
+            a[XZ] * a[YZ] - a[XY] * a[ZZ],
+            a[XY] * a[YZ] - a[XZ] * a[YY],
+            a[XY] * a[XZ] - a[XX] * a[YZ],
+        ]
+    )
     return inv / _det6(a)
 
 
@@ -274,8 +318,7 @@ def _eig_extremes(a) -> tuple[np.ndarray, np.ndarray]:
     p2 = (a[XX] - q) ** 2 + (a[YY] - q) ** 2 + (a[ZZ] - q) ** 2 + 2.0 * p1
     p = np.sqrt(p2 / 6.0)
     safe = np.where(p > 0, p, 1.0)
-    b = np.stack([(a[XX] - q) / safe, (a[YY] - q) / safe, (a[ZZ] - q) / safe, a[XY] / safe, a[XZ] / safe,
-                  a[YZ] / safe])
+    b = np.stack([(a[XX] - q) / safe, (a[YY] - q) / safe, (a[ZZ] - q) / safe, a[XY] / safe, a[XZ] / safe, a[YZ] / safe])
     r = np.clip(_det6(b) / 2.0, -1.0, 1.0)
     phi = np.arccos(r) / 3.0
     hi = np.where(p > 0, q + 2.0 * p * np.cos(phi), q)
@@ -299,11 +342,17 @@ def _sigma(mom: Moments, covered: np.ndarray):
     inv = _inv6(np.where(covered, mom.n_w, eye))
     i, b = inv, mom.b
     # trace(I B I) = sum of (I I) o B, both symmetric
-    tr = ((i[XX] ** 2 + i[XY] ** 2 + i[XZ] ** 2) * b[XX] + (i[XY] ** 2 + i[YY] ** 2 + i[YZ] ** 2) * b[YY]
-          + (i[XZ] ** 2 + i[YZ] ** 2 + i[ZZ] ** 2) * b[ZZ]
-          + 2.0 * ((i[XX] * i[XY] + i[XY] * i[YY] + i[XZ] * i[YZ]) * b[XY]
-                   + (i[XX] * i[XZ] + i[XY] * i[YZ] + i[XZ] * i[ZZ]) * b[XZ]
-                   + (i[XY] * i[XZ] + i[YY] * i[YZ] + i[YZ] * i[ZZ]) * b[YZ]))
+    tr = (
+        (i[XX] ** 2 + i[XY] ** 2 + i[XZ] ** 2) * b[XX]
+        + (i[XY] ** 2 + i[YY] ** 2 + i[YZ] ** 2) * b[YY]
+        + (i[XZ] ** 2 + i[YZ] ** 2 + i[ZZ] ** 2) * b[ZZ]
+        + 2.0
+        * (
+            (i[XX] * i[XY] + i[XY] * i[YY] + i[XZ] * i[YZ]) * b[XY]
+            + (i[XX] * i[XZ] + i[XY] * i[YZ] + i[XZ] * i[ZZ]) * b[XZ]
+            + (i[XY] * i[XZ] + i[YY] * i[YZ] + i[YZ] * i[ZZ]) * b[YZ]
+        )
+    )
     sigma = np.where(covered, np.sqrt(np.clip(tr, 0.0, None) / 3.0), np.nan)
     return inv, sigma
 
@@ -362,8 +411,9 @@ def in_rooms(p: np.ndarray, rooms: np.ndarray) -> np.ndarray:
     return inside.all(axis=2).any(axis=1)
 
 
-def candidates(centre, standoff, rooms, structure_box, *, n_directions: int, n_radii: int,
-               n_grid: int, max_candidates: int, rng) -> np.ndarray:
+def candidates(
+    centre, standoff, rooms, structure_box, *, n_directions: int, n_radii: int, n_grid: int, max_candidates: int, rng
+) -> np.ndarray:
     """Positions inside the rooms, at a standoff in range from ``centre``, outside the structure's box."""
     smin, smax = standoff
     radii = np.linspace(smin, smax, n_radii) if smax > smin else np.array([smin])
@@ -374,8 +424,10 @@ def candidates(centre, standoff, rooms, structure_box, *, n_directions: int, n_r
         span = hi - lo
         vol = np.prod(np.where(span > 0, span, 1.0))
         h = (vol / max(n_grid, 1)) ** (1.0 / max(int((span > 0).sum()), 1))
-        axes = [np.linspace(lo[i], hi[i], max(1, int(round(span[i] / h)) + 1)) if span[i] > 0 else np.array([lo[i]])
-                for i in range(3)]
+        axes = [
+            np.linspace(lo[i], hi[i], max(1, int(round(span[i] / h)) + 1)) if span[i] > 0 else np.array([lo[i]])
+            for i in range(3)
+        ]
         grids.append(np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3))
     pos = np.concatenate([shell] + grids)
     d = np.linalg.norm(pos - centre, axis=1)
@@ -424,8 +476,15 @@ def spread_start(views: Views, pool: np.ndarray, centre: np.ndarray, k: int, fix
     return [int(pool[j]) for j in chosen]
 
 
-def exchange(ctx: Context, views: Views, fixed_mom: Moments, start: list, pool: np.ndarray,
-             max_rounds: int = 12, key: str = "sigma") -> tuple[list, tuple]:
+def exchange(
+    ctx: Context,
+    views: Views,
+    fixed_mom: Moments,
+    start: list,
+    pool: np.ndarray,
+    max_rounds: int = 12,
+    key: str = "sigma",
+) -> tuple[list, tuple]:
     """1-exchange local search over the candidate pool: each slot in turn takes the best candidate."""
     cur = list(start)
     n_cov, mean = score(ctx, _mom_of(ctx, views, fixed_mom, cur), key)
@@ -433,7 +492,7 @@ def exchange(ctx: Context, views: Views, fixed_mom: Moments, start: list, pool: 
     for _ in range(max_rounds):
         improved = False
         for s in range(len(cur)):
-            others = cur[:s] + cur[s + 1:]
+            others = cur[:s] + cur[s + 1 :]
             base = _mom_of(ctx, views, fixed_mom, others)
             n_cov, mean = batch_scores(ctx, views, base, pool, key)
             mask = np.isin(pool, others)
@@ -456,8 +515,8 @@ def batch_scores(ctx: Context, views: Views, base: Moments, pool: np.ndarray, ke
     n_cov = np.empty(len(pool), np.int64)
     mean = np.empty(len(pool))
     for lo in range(0, len(pool), chunk):
-        part = pool[lo:lo + chunk]
-        n_cov[lo:lo + chunk], mean[lo:lo + chunk] = score(ctx, base.plus(ctx, views, part), key)
+        part = pool[lo : lo + chunk]
+        n_cov[lo : lo + chunk], mean[lo : lo + chunk] = score(ctx, base.plus(ctx, views, part), key)
     return n_cov, mean
 
 

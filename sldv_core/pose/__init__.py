@@ -5,8 +5,9 @@ also re-exported by :mod:`sldv_core`).
 """
 
 from ._calibration import CalibrationResult, calibrate_scanner
+from ._estimate import METHODS, estimate_pose
 from ._ml import pose_crb
-from ._pose import METHODS, PLAUSIBLE_MISS_RAD, Pose, PoseResult, estimate_pose, pose_parts
+from ._pose import PLAUSIBLE_MISS_RAD, Pose, PoseResult, pose_parts
 from ._report import placement_row, pose_error, pose_table
 from ._scanner import PRESETS, Scanner
 from ._targets import TargetSet, read_targets

@@ -13,8 +13,9 @@ import numpy as np
 
 from .. import validation as v
 from ..exceptions import ConvergenceError, InputError
+from ._estimate import estimate_pose
 from ._ml import CALIBRATION_PARAMETERS, Block, State, calibration_names, with_params
-from ._pose import PoseResult, estimate_pose
+from ._pose import PoseResult
 from ._scanner import Scanner
 from ._selfcal import fit_calibration
 
@@ -113,11 +114,14 @@ def calibrate_scanner(
     blocks = [Block(P, X, sig, None, ~r.outlier) for (P, X, _), r in zip(data, firsts)]
     n_res = 2 * sum(int(b.mask.sum()) for b in blocks)
     if n_res - 6 * len(blocks) - len(params) < 1:
-        raise InputError(f"{len(params)} calibration parameter(s) and {len(blocks)} pose(s) need more targets "
-                         f"than the {n_res // 2} available")
+        raise InputError(
+            f"{len(params)} calibration parameter(s) and {len(blocks)} pose(s) need more targets "
+            f"than the {n_res // 2} available"
+        )
     state = State([r.R for r in firsts], [r.translation for r in firsts], np.zeros(0))
-    problem, sol, report, msgs = fit_calibration(scanner, blocks, params, state, known=known,
-                                                 subject=f"the {len(blocks)} placement(s)", stacklevel=2)
+    problem, sol, report, msgs = fit_calibration(
+        scanner, blocks, params, state, known=known, subject=f"the {len(blocks)} placement(s)", stacklevel=2
+    )
     if not sol.converged:
         raise ConvergenceError(f"joint calibration did not converge in {sol.iterations} iterations")
     free = problem.calibrate
@@ -127,8 +131,7 @@ def calibrate_scanner(
         for P, X, names in data
     ]
     res = np.concatenate([p.residual_input[~p.outlier].ravel() for p in poses])
-    return CalibrationResult(calibrated, {c: report[c] for c in params}, poses,
-                             float(np.sqrt(np.mean(res**2))), msgs)
+    return CalibrationResult(calibrated, {c: report[c] for c in params}, poses, float(np.sqrt(np.mean(res**2))), msgs)
 
 
 def _scanner_fields(sc: Scanner) -> dict:

@@ -41,8 +41,9 @@ def choose_triples(points: np.ndarray, *, max_triples: int = _MAX_TRIPLES, seed:
     tri = _triple_pool(len(points), seed)
     a, b, c = points[tri[:, 0]], points[tri[:, 1]], points[tri[:, 2]]
     area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    longest = np.max(np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1),
-                               np.linalg.norm(c - b, axis=1)]), axis=0)
+    longest = np.max(
+        np.stack([np.linalg.norm(b - a, axis=1), np.linalg.norm(c - a, axis=1), np.linalg.norm(c - b, axis=1)]), axis=0
+    )
     shape = area / np.maximum(longest**2, 1e-300)  # 0 for collinear, 0.43 for equilateral
     keep = shape > 0.02 * shape.max()
     tri, shape = tri[keep], shape[keep]
@@ -183,8 +184,9 @@ def _close_root_pairs(t, f, ok, args, ends):
 
     def evaluate(x, rows):
         tt, br = to_t_branch(x, rows)
-        return _on_branch(tt, np.where(br // 2 == 0, -1.0, 1.0), np.where(br % 2 == 0, -1.0, 1.0),
-                          *(a[rows] for a in sub))[0]
+        return _on_branch(
+            tt, np.where(br // 2 == 0, -1.0, 1.0), np.where(br % 2 == 0, -1.0, 1.0), *(a[rows] for a in sub)
+        )[0]
 
     r, xa, xb, fa = _refine(lo, hi, evaluate, args[8][tri] ** 2)
     # a bracket that straddles a join is cut there, to lie on one branch
@@ -213,8 +215,9 @@ def _batch_kabsch(head: np.ndarray, struct: np.ndarray) -> tuple[np.ndarray, np.
     return R, T
 
 
-def candidate_poses(origins: np.ndarray, directions: np.ndarray, points: np.ndarray,
-                    triples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def candidate_poses(
+    origins: np.ndarray, directions: np.ndarray, points: np.ndarray, triples: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """All poses (R (m,3,3), T (m,3)) consistent with the given target triples."""
     i, j, k = triples.T
     si, ui, sj, uj, sk, uk = origins[i], directions[i], origins[j], directions[j], origins[k], directions[k]

@@ -89,9 +89,15 @@ def with_params(sc: Scanner, names, values) -> Scanner:
             off[0 if n.endswith("_x") else 1] = float(val)
     # bypass validation in the inner loop: values come from the solver
     new = object.__new__(Scanner)
-    for f, val in (("preset", sc.preset), ("separation_mm", abs(sep)), ("offset_deg", tuple(off)),
-                   ("gain_deg_per_unit", tuple(gain)), ("input_limits", sc.input_limits),
-                   ("input_unit", sc.input_unit), ("name", sc.name)):
+    for f, val in (
+        ("preset", sc.preset),
+        ("separation_mm", abs(sep)),
+        ("offset_deg", tuple(off)),
+        ("gain_deg_per_unit", tuple(gain)),
+        ("input_limits", sc.input_limits),
+        ("input_unit", sc.input_unit),
+        ("name", sc.name),
+    ):
         object.__setattr__(new, f, val)
     return new
 
@@ -168,7 +174,7 @@ class Problem:
             rs.append(r.reshape(-1))
             if jacobian:
                 full = np.zeros((r.size, self.n_params))
-                full[:, 6 * k:6 * k + 6] = J.reshape(-1, 6)
+                full[:, 6 * k : 6 * k + 6] = J.reshape(-1, 6)
                 for c, name in enumerate(self.calibrate):
                     full[:, self.n_pose + c] = self._calib_column(sc, name, state.calib[c], q, b, W)
                 Js.append(full)
@@ -186,10 +192,10 @@ class Problem:
     def retract(self, state: State, step: np.ndarray) -> State:
         Rs, Ts = [], []
         for k in range(len(self.blocks)):
-            dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
+            dw, dt = step[6 * k : 6 * k + 3], step[6 * k + 3 : 6 * k + 6]
             Rs.append(_rodrigues(dw) @ state.R[k])
             Ts.append(state.T[k] + dt)
-        return State(Rs, Ts, state.calib + step[self.n_pose:])
+        return State(Rs, Ts, state.calib + step[self.n_pose :])
 
 
 def _rodrigues(w: np.ndarray) -> np.ndarray:
@@ -265,11 +271,11 @@ def solve(problem: Problem, state: State, *, max_iterations: int = 200) -> Solut
 
 def _step_is_small(problem: Problem, step: np.ndarray, state: State) -> bool:
     for k in range(len(problem.blocks)):
-        dw, dt = step[6 * k:6 * k + 3], step[6 * k + 3:6 * k + 6]
+        dw, dt = step[6 * k : 6 * k + 3], step[6 * k + 3 : 6 * k + 6]
         scale = 1.0 + np.linalg.norm(state.T[k])
         if np.linalg.norm(dw) > STEP_TOL or np.linalg.norm(dt) > STEP_TOL * scale:
             return False
-    c = step[problem.n_pose:]
+    c = step[problem.n_pose :]
     ref = np.abs(state.calib) + 1.0
     return bool(np.all(np.abs(c) <= STEP_TOL * ref))
 
@@ -371,4 +377,3 @@ def pose_crb(scanner: Scanner, pose: Pose, points: np.ndarray, inputs: np.ndarra
     _, J, _, _, _ = prob.block_terms(block, scanner, pose.rotation.as_matrix(), pose.translation)
     cov, _ = covariance(J.reshape(-1, 6), 1.0)
     return cov
-

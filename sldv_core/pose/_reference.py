@@ -45,11 +45,21 @@ def ranges_from_distances(
 
     L0 = np.asarray(initial_ranges, dtype=float)
     if positive:
-        sol = least_squares(fun, np.maximum(L0, 1e-6), jac=jac, bounds=(0.0, np.inf),
-                            method="trf", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+        sol = least_squares(
+            fun,
+            np.maximum(L0, 1e-6),
+            jac=jac,
+            bounds=(0.0, np.inf),
+            method="trf",
+            xtol=1e-15,
+            ftol=1e-15,
+            gtol=1e-15,
+            max_nfev=2000,
+        )
     else:
-        sol = least_squares(fun, L0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
-                            max_nfev=2000 * (len(L0) + 1))
+        sol = least_squares(
+            fun, L0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000 * (len(L0) + 1)
+        )
     if not np.all(np.isfinite(sol.x)) or sol.status <= 0:
         raise ConvergenceError(f"range estimation from pairwise distances did not converge: {sol.message}")
     return sol.x, heads(sol.x)

@@ -39,8 +39,12 @@ def pose_error(estimate: Pose, truth: Pose) -> dict:
             maha = float(np.sqrt(delta @ np.linalg.solve(estimate.covariance, delta)))
         except np.linalg.LinAlgError:
             pass
-    return {"rotation_deg": float(np.degrees(np.linalg.norm(w))), "translation_mm": float(np.linalg.norm(dt)),
-            "delta": delta, "mahalanobis": maha}
+    return {
+        "rotation_deg": float(np.degrees(np.linalg.norm(w))),
+        "translation_mm": float(np.linalg.norm(dt)),
+        "delta": delta,
+        "mahalanobis": maha,
+    }
 
 
 def pose_table(rows) -> str:
@@ -49,25 +53,37 @@ def pose_table(rows) -> str:
     The error columns (|dT|, dR, Mahal.) are shown only when some row has a true pose to compare with.
     """
     truth = any(np.isfinite(r["dT"]) for r in rows)
-    head = (f"{'placement':<9} {'targets':>7} {'rms res V':>9}  {'T x':>9} {'T y':>9} {'T z':>9}  "
-            f"{'T std (x,y,z) mm':>18}  {'R std deg':>9}"
-            + (f"  {'|dT| mm':>7} {'dR deg':>7} {'Mahal.':>6}" if truth else ""))
+    head = (
+        f"{'placement':<9} {'targets':>7} {'rms res V':>9}  {'T x':>9} {'T y':>9} {'T z':>9}  "
+        f"{'T std (x,y,z) mm':>18}  {'R std deg':>9}"
+        + (f"  {'|dT| mm':>7} {'dR deg':>7} {'Mahal.':>6}" if truth else "")
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         lines.append(
             f"{r['placement']:<9} {r['targets']:>7d} {r['rms']:9.2e}  {r['T'][0]:9.2f} {r['T'][1]:9.2f} "
             f"{r['T'][2]:9.2f}  {r['T_std'][0]:5.2f},{r['T_std'][1]:5.2f},{r['T_std'][2]:5.2f}  "
-            f"{r['rot_std_deg']:9.4f}" + (f"  {r['dT']:7.3f} {r['dR']:7.4f} {r['maha']:6.2f}" if truth else ""))
+            f"{r['rot_std_deg']:9.4f}" + (f"  {r['dT']:7.3f} {r['dR']:7.4f} {r['maha']:6.2f}" if truth else "")
+        )
     return "\n".join(lines)
 
 
 def placement_row(placement_id: str, result, truth: Pose | None) -> dict:
     """One row of :func:`pose_table` from a PoseResult and the true pose (or None)."""
     std = result.std if result.std is not None else np.full(6, np.nan)
-    err = pose_error(result.pose, truth) if truth is not None else {"translation_mm": np.nan,
-                                                                     "rotation_deg": np.nan, "mahalanobis": np.nan}
-    return {"placement": placement_id, "targets": int((~result.outlier).sum()), "rms": result.rms_residual_input,
-            "T": result.translation, "T_std": std[3:], "rot_std_deg": float(np.degrees(np.linalg.norm(std[:3]))),
-            "dT": err["translation_mm"], "dR": err["rotation_deg"], "maha": err["mahalanobis"]}
-
-
+    err = (
+        pose_error(result.pose, truth)
+        if truth is not None
+        else {"translation_mm": np.nan, "rotation_deg": np.nan, "mahalanobis": np.nan}
+    )
+    return {
+        "placement": placement_id,
+        "targets": int((~result.outlier).sum()),
+        "rms": result.rms_residual_input,
+        "T": result.translation,
+        "T_std": std[3:],
+        "rot_std_deg": float(np.degrees(np.linalg.norm(std[:3]))),
+        "dT": err["translation_mm"],
+        "dR": err["rotation_deg"],
+        "maha": err["mahalanobis"],
+    }

@@ -109,7 +109,7 @@ class Scanner:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_preset(cls, preset: str, **overrides) -> "Scanner":
+    def from_preset(cls, preset: str, **overrides) -> Scanner:
         """Scanner with a preset's defaults, any field overridden by keyword."""
         v.choice(preset, "scanner preset", tuple(PRESETS))
         d = PRESETS[preset]
@@ -125,7 +125,7 @@ class Scanner:
                 fields[key] = value
         return cls(**fields)
 
-    def replace(self, **changes) -> "Scanner":
+    def replace(self, **changes) -> Scanner:
         """Copy with some fields changed."""
         return dataclasses.replace(self, **changes)
 
@@ -287,14 +287,20 @@ class Scanner:
             "preset": self.preset,
             "separation_mm": self.separation_mm,
             "input_unit": self.input_unit,
-            "x": {"offset_deg": self.offset_deg[0], "gain_deg_per_unit": self.gain_deg_per_unit[0],
-                  "limits": list(self.input_limits[0])},
-            "y": {"offset_deg": self.offset_deg[1], "gain_deg_per_unit": self.gain_deg_per_unit[1],
-                  "limits": list(self.input_limits[1])},
+            "x": {
+                "offset_deg": self.offset_deg[0],
+                "gain_deg_per_unit": self.gain_deg_per_unit[0],
+                "limits": list(self.input_limits[0]),
+            },
+            "y": {
+                "offset_deg": self.offset_deg[1],
+                "gain_deg_per_unit": self.gain_deg_per_unit[1],
+                "limits": list(self.input_limits[1]),
+            },
         }
 
     @classmethod
-    def from_dict(cls, data: dict, *, source: str = "scanner description") -> "Scanner":
+    def from_dict(cls, data: dict, *, source: str = "scanner description") -> Scanner:
         if data.get("format", _FORMAT) != _FORMAT:
             raise FileFormatError(f"{source}: not an sldv scanner file (format = {data.get('format')!r})")
         version = data.get("version", _VERSION)
@@ -312,7 +318,7 @@ class Scanner:
                 separation_mm=data.get("separation_mm", base.separation_mm),
                 offset_deg=tuple(a.get("offset_deg", 0.0) for a in axes),
                 gain_deg_per_unit=tuple(a.get("gain_deg_per_unit", g) for a, g in zip(axes, base.gain_deg_per_unit)),
-                input_limits=tuple(tuple(a.get("limits", l)) for a, l in zip(axes, base.input_limits)),
+                input_limits=tuple(tuple(a.get("limits", lim)) for a, lim in zip(axes, base.input_limits)),
                 input_unit=data.get("input_unit", base.input_unit),
                 name=str(data.get("name", "")),
             )
@@ -322,7 +328,7 @@ class Scanner:
             raise FileFormatError(f"{source}: malformed scanner description ({exc})") from None
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Scanner":
+    def load(cls, path: str | os.PathLike) -> Scanner:
         """Read a scanner TOML file."""
         p = Path(path)
         text = v.read_text(p, "scanner file")
@@ -335,13 +341,21 @@ class Scanner:
     def to_toml(self) -> str:
         d = self.to_dict()
         lines = ["# sldv scanner description", f'format = "{_FORMAT}"', f"version = {_VERSION}"]
-        lines += [f"name = {_toml_str(d['name'])}", f"preset = {_toml_str(d['preset'])}",
-                  f"separation_mm = {d['separation_mm']!r}", f"input_unit = {_toml_str(d['input_unit'])}"]
+        lines += [
+            f"name = {_toml_str(d['name'])}",
+            f"preset = {_toml_str(d['preset'])}",
+            f"separation_mm = {d['separation_mm']!r}",
+            f"input_unit = {_toml_str(d['input_unit'])}",
+        ]
         for axis in ("x", "y"):
             a = d[axis]
-            lines += ["", f"[{axis}]", f"offset_deg = {a['offset_deg']!r}",
-                      f"gain_deg_per_unit = {a['gain_deg_per_unit']!r}",
-                      f"limits = [{a['limits'][0]!r}, {a['limits'][1]!r}]"]
+            lines += [
+                "",
+                f"[{axis}]",
+                f"offset_deg = {a['offset_deg']!r}",
+                f"gain_deg_per_unit = {a['gain_deg_per_unit']!r}",
+                f"limits = [{a['limits'][0]!r}, {a['limits'][1]!r}]",
+            ]
         return "\n".join(lines) + "\n"
 
     def save(self, path: str | os.PathLike) -> None:

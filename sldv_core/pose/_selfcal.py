@@ -33,17 +33,26 @@ def least_determined(J: np.ndarray, n_pose: int, n_calib: int) -> int:
     this direction, not by the order of the parameters, keeps the parameters the data do determine
     on every BLAS build.
     """
-    cal = J[:, n_pose:n_pose + n_calib]
+    cal = J[:, n_pose : n_pose + n_calib]
     norms = np.linalg.norm(J, axis=0)
-    if np.any(norms[n_pose:n_pose + n_calib] == 0):
+    if np.any(norms[n_pose : n_pose + n_calib] == 0):
         return int(np.argmin(np.linalg.norm(cal, axis=0)))
     safe = np.where(norms > 0, norms, 1.0)
     _, _, vt = np.linalg.svd(J / safe, full_matrices=False)
-    return int(np.argmax(np.abs(vt[-1, n_pose:n_pose + n_calib])))
+    return int(np.argmax(np.abs(vt[-1, n_pose : n_pose + n_calib])))
 
 
-def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_iterations: int = 200,
-                    subject: str = "the registration data", stacklevel: int = 2):
+def fit_calibration(
+    scanner,
+    blocks,
+    params,
+    state: State,
+    *,
+    known: bool,
+    max_iterations: int = 200,
+    subject: str = "the registration data",
+    stacklevel: int = 2,
+):
     """Fit with ``params`` free; drop, one at a time, those whose std exceeds its tolerance.
 
     Returns (problem, solution, report, messages): the final problem and its solution
@@ -57,10 +66,11 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
     values = {c: get_param(scanner, c) for c in free}
     while free:
         problem = Problem(scanner, blocks, tuple(free))
-        sol = solve(problem, State(state.R, state.T, np.array([values[c] for c in free])),
-                    max_iterations=max_iterations)
+        sol = solve(
+            problem, State(state.R, state.T, np.array([values[c] for c in free])), max_iterations=max_iterations
+        )
         cov, _ = covariance(sol.jacobian, residual_scale2(sol.cost, n_res - problem.n_params, known))
-        std = np.full(len(free), np.inf) if cov is None else np.sqrt(np.diag(cov)[problem.n_pose:])
+        std = np.full(len(free), np.inf) if cov is None else np.sqrt(np.diag(cov)[problem.n_pose :])
         bad = [k for k, c in enumerate(free) if not std[k] <= tolerance(c, sol.state.calib[k])]
         if not bad and sol.converged:
             for k, c in enumerate(free):
@@ -74,8 +84,10 @@ def fit_calibration(scanner, blocks, params, state: State, *, known: bool, max_i
             worst = max(bad or range(len(free)), key=lambda k: std[k] / tolerance(free[k], sol.state.calib[k]))
         c = free.pop(worst)
         nominal = get_param(scanner, c)
-        msg = (f"{subject} cannot determine the scanner's {c} (standard deviation {std[worst]:.3g}, "
-               f"needs <= {tolerance(c, nominal):.3g}); kept its nominal value {nominal:.6g}")
+        msg = (
+            f"{subject} cannot determine the scanner's {c} (standard deviation {std[worst]:.3g}, "
+            f"needs <= {tolerance(c, nominal):.3g}); kept its nominal value {nominal:.6g}"
+        )
         msgs.append(msg)
         warnings.warn(msg, CalibrationWarning, stacklevel=stacklevel + 1)
         report[c] = {"value": nominal, "std": float(std[worst]), "determined": False}
@@ -93,7 +105,6 @@ def determined_subset(scanner, block, params, state, known: bool, max_iterations
         return ()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationWarning)
-        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known,
-                                            max_iterations=max_iterations)
+        _, sol, report, _ = fit_calibration(scanner, [block], params, state, known=known, max_iterations=max_iterations)
     keep = tuple(c for c in params if report[c]["determined"])
     return keep if sol.converged and len(keep) < len(params) else ()

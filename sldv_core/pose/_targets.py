@@ -46,7 +46,7 @@ class TargetSet:
     def __len__(self) -> int:
         return len(self.names)
 
-    def subset(self, names) -> "TargetSet":
+    def subset(self, names) -> TargetSet:
         """The targets with the given names, in that order."""
         wanted = [str(n) for n in names]
         missing = [n for n in wanted if n not in self.names]
@@ -117,7 +117,8 @@ def read_targets(path: str | os.PathLike) -> TargetSet:
     has_range = "range0" in header
     names, pts, ins, rng = [], [], [], []
     for lineno, row in rows:
-        def num(col):
+
+        def num(col, row=row, lineno=lineno):
             try:
                 val = float(row[col])
             except ValueError:

@@ -141,13 +141,15 @@ def shape_values(geometry: Geometry, modes, mode, ods, amplitude_mm_s):
             raise InputError(f"mode= is needed with modes=: one of the mode numbers {modes.mode_numbers.tolist()}")
         hit = np.flatnonzero(modes.mode_numbers == int(mode))
         if not len(hit):
-            raise InputError(f"no mode {mode} in {modes.source or 'the mode set'}; its modes are "
-                             f"{modes.mode_numbers.tolist()}")
+            raise InputError(
+                f"no mode {mode} in {modes.source or 'the mode set'}; its modes are {modes.mode_numbers.tolist()}"
+            )
         k = int(hit[0])
         present = np.isin(geometry.node_ids, modes.node_ids)
         if not present.any():
-            raise InputError(f"the modes ({modes.source or 'mode set'}) share no node id with the geometry "
-                             f"({geometry.source})")
+            raise InputError(
+                f"the modes ({modes.source or 'mode set'}) share no node id with the geometry ({geometry.source})"
+            )
         vals = np.zeros((geometry.n_nodes, 3), dtype=complex)
         vals[present] = modes.shapes[k, modes.node_index(geometry.node_ids[present])]
         peak = np.linalg.norm(vals, axis=1).max()
@@ -159,8 +161,8 @@ def shape_values(geometry: Geometry, modes, mode, ods, amplitude_mm_s):
         return np.asarray(ods(geometry.nodes), dtype=complex), None, "given ODS"
     vals = np.asarray(ods, dtype=complex)
     if vals.shape != (geometry.n_nodes, 3):
-        raise InputError(f"ods must be a callable or an array of shape ({geometry.n_nodes}, 3) at the geometry's "
-                         f"nodes; got {vals.shape}")
+        raise InputError(
+            f"ods must be a callable or an array of shape ({geometry.n_nodes}, 3) at the geometry's "
+            f"nodes; got {vals.shape}"
+        )
     return vals, None, "given ODS"
-
-

@@ -74,9 +74,22 @@ class SimulatedRig:
     (True, True)
     """
 
-    def __init__(self, *, scanner: Scanner, heads, mesh: TriangleMesh, measurement_points, normals, point_ids,
-                 targets: TargetPoints, shape, frequency_hz: float, input_sigma: float, ldv_sigma: float,
-                 seed: int = 0):
+    def __init__(
+        self,
+        *,
+        scanner: Scanner,
+        heads,
+        mesh: TriangleMesh,
+        measurement_points,
+        normals,
+        point_ids,
+        targets: TargetPoints,
+        shape,
+        frequency_hz: float,
+        input_sigma: float,
+        ldv_sigma: float,
+        seed: int = 0,
+    ):
         if not isinstance(scanner, Scanner):
             raise InputError(f"scanner must be a Scanner; got {type(scanner).__name__}")
         self.scanner = scanner
@@ -87,8 +100,9 @@ class SimulatedRig:
         self.measurement_points = v.as_points(measurement_points, "measurement_points")
         self.normals = v.as_points(normals, "normals")
         self.point_ids = [str(p) for p in point_ids]
-        v.same_length(measurement_points=self.measurement_points, normals=self.normals,
-                      point_ids=np.empty(len(self.point_ids)))
+        v.same_length(
+            measurement_points=self.measurement_points, normals=self.normals, point_ids=np.empty(len(self.point_ids))
+        )
         self.targets = targets
         self.shape = shape
         self.frequency_hz = v.positive(frequency_hz, "frequency_hz")
@@ -99,8 +113,9 @@ class SimulatedRig:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def default(cls, seed: int = 0, *, n_points: int = 150, input_sigma: float = 2e-3,
-                ldv_sigma: float = 0.2) -> "SimulatedRig":
+    def default(
+        cls, seed: int = 0, *, n_points: int = 150, input_sigma: float = 2e-3, ldv_sigma: float = 0.2
+    ) -> SimulatedRig:
         """Aluminium cantilever plate 300 x 200 x 5 mm in its clamp, three heads about 1.6 m away.
 
         The measurement grid has about ``n_points`` points on the top face
@@ -122,8 +137,17 @@ class SimulatedRig:
         normals = np.tile([0.0, 0.0, 1.0], (len(grid), 1))
         targets = TargetPoints(
             names=[f"T{k}" for k in range(1, 8)],
-            points=np.array([[20.0, 15.0, 0.0], [285.0, 12.0, 0.0], [290.0, 185.0, 0.0], [25.0, 188.0, 0.0],
-                             [-30.0, -15.0, 40.0], [-25.0, 100.0, 40.0], [-35.0, 215.0, 40.0]]),
+            points=np.array(
+                [
+                    [20.0, 15.0, 0.0],
+                    [285.0, 12.0, 0.0],
+                    [290.0, 185.0, 0.0],
+                    [25.0, 188.0, 0.0],
+                    [-30.0, -15.0, 40.0],
+                    [-25.0, 100.0, 40.0],
+                    [-35.0, 215.0, 40.0],
+                ]
+            ),
         )
         centre = np.array([L / 2, W / 2, 0.0])
         heads = []
@@ -133,15 +157,25 @@ class SimulatedRig:
             heads.append(look_at_pose(pos, centre + [8.0 * k, -5.0 * k, 0.0], roll_deg=7.0 * (k - 1)))
         # First bending frequency of a clamped-free aluminium plate (E 70 GPa, rho 2700 kg/m^3).
         f1 = CANTILEVER_BETA1**2 / (2 * math.pi * (L * 1e-3) ** 2) * math.sqrt(70e9 * (t * 1e-3) ** 2 / (12 * 2700.0))
-        return cls(scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
-                   heads=heads, mesh=mesh, measurement_points=grid, normals=normals,
-                   point_ids=[str(k + 1) for k in range(len(grid))], targets=targets,
-                   shape=CantileverShape(length_mm=L, width_mm=W), frequency_hz=round(f1, 3),
-                   input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
+        return cls(
+            scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
+            heads=heads,
+            mesh=mesh,
+            measurement_points=grid,
+            normals=normals,
+            point_ids=[str(k + 1) for k in range(len(grid))],
+            targets=targets,
+            shape=CantileverShape(length_mm=L, width_mm=W),
+            frequency_hz=round(f1, 3),
+            input_sigma=input_sigma,
+            ldv_sigma=ldv_sigma,
+            seed=seed,
+        )
 
     @classmethod
-    def stepped_reference(cls, seed: int = 0, *, input_sigma: float = 2e-3, ldv_sigma: float = 0.2,
-                          frequency_hz: float = 80.0) -> "SimulatedRig":
+    def stepped_reference(
+        cls, seed: int = 0, *, input_sigma: float = 2e-3, ldv_sigma: float = 0.2, frequency_hz: float = 80.0
+    ) -> SimulatedRig:
         """The PSV-A-450-like stepped block (4 steps, 200 mm base) in rigid-body vibration, three heads.
 
         Registration uses the 16 step corners (four levels: non-coplanar); the
@@ -159,31 +193,45 @@ class SimulatedRig:
         corners = stepped_block_corners()
         edge = []
         for k in range(4):
-            half, z = 100.0 - 30.0 * k - 6.0, 25.0 * (k + 1)  # near the outer edge: the riser behind is lower than the view
+            half, z = (
+                100.0 - 30.0 * k - 6.0,
+                25.0 * (k + 1),
+            )  # near the outer edge: the riser behind is lower than the view
             edge += [(half, 0.0, z), (0.0, half, z), (-half, 0.0, z), (0.0, -half, z)]
         pts = np.array(edge)
         heads = []
         for k, az in enumerate((30.0, 150.0, 270.0)):
             a = math.radians(az)
             # 60 degrees above the table so the risers hide none of the measurement points.
-            heads.append(look_at_pose([700.0 * math.cos(a), 700.0 * math.sin(a), 1250.0], [0.0, 0.0, 50.0],
-                                      roll_deg=5.0 * (k - 1)))
-        return cls(scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"), heads=heads,
-                   mesh=mesh, measurement_points=pts, normals=np.tile([0.0, 0.0, 1.0], (len(pts), 1)),
-                   point_ids=[f"S{k + 1}" for k in range(len(pts))],
-                   targets=TargetPoints([f"C{k + 1}" for k in range(len(corners))], corners),
-                   shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)), frequency_hz=frequency_hz,
-                   input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
+            heads.append(
+                look_at_pose(
+                    [700.0 * math.cos(a), 700.0 * math.sin(a), 1250.0], [0.0, 0.0, 50.0], roll_deg=5.0 * (k - 1)
+                )
+            )
+        return cls(
+            scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
+            heads=heads,
+            mesh=mesh,
+            measurement_points=pts,
+            normals=np.tile([0.0, 0.0, 1.0], (len(pts), 1)),
+            point_ids=[f"S{k + 1}" for k in range(len(pts))],
+            targets=TargetPoints([f"C{k + 1}" for k in range(len(corners))], corners),
+            shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)),
+            frequency_hz=frequency_hz,
+            input_sigma=input_sigma,
+            ldv_sigma=ldv_sigma,
+            seed=seed,
+        )
 
     @classmethod
-    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> "SimulatedRig":
+    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> SimulatedRig:
         """The rig on the user's structure (a :class:`~sldv_core.geometry.Geometry`) vibrating in FE mode
         ``mode`` of ``modes`` or in ``ods``: heads placed around it, targets on its nodes.
         See :func:`sldv_core.sim.rig_from_geometry` for the options."""
 
         return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
 
-    def with_heads(self, heads) -> "SimulatedRig":
+    def with_heads(self, heads) -> SimulatedRig:
         """The same rig with other true head poses: a list of Pose, or a plan (anything with ``.poses``).
 
         This is how a :class:`~sldv_core.planning.PlacementPlan` is rehearsed end to end.
@@ -196,12 +244,20 @@ class SimulatedRig:
         (3, [0.0, 0.0, 2000.0], 0)
         """
         poses = list(getattr(heads, "poses", heads))
-        return SimulatedRig(scanner=self.scanner, heads=[Pose(p.rotation, p.translation) if isinstance(p, Pose)
-                                                         else p for p in poses],
-                            mesh=self.mesh, measurement_points=self.measurement_points, normals=self.normals,
-                            point_ids=self.point_ids, targets=self.targets, shape=self.shape,
-                            frequency_hz=self.frequency_hz, input_sigma=self.input_sigma, ldv_sigma=self.ldv_sigma,
-                            seed=self.seed)
+        return SimulatedRig(
+            scanner=self.scanner,
+            heads=[Pose(p.rotation, p.translation) if isinstance(p, Pose) else p for p in poses],
+            mesh=self.mesh,
+            measurement_points=self.measurement_points,
+            normals=self.normals,
+            point_ids=self.point_ids,
+            targets=self.targets,
+            shape=self.shape,
+            frequency_hz=self.frequency_hz,
+            input_sigma=self.input_sigma,
+            ldv_sigma=self.ldv_sigma,
+            seed=self.seed,
+        )
 
     # ------------------------------------------------------------------ helpers
     def _head(self, head) -> Pose:
@@ -298,14 +354,31 @@ class SimulatedRig:
         idx = np.flatnonzero(seen)
         noisy = inputs[idx] + self.input_sigma * gen.standard_normal((len(idx), 2))
         rng_guess = ranges[idx] + range_sigma_mm * gen.standard_normal(len(idx))
-        return TargetSet(names=[self.targets.names[i] for i in idx], points=self.targets.points[idx].copy(),
-                         inputs=noisy, initial_ranges=rng_guess)
+        return TargetSet(
+            names=[self.targets.names[i] for i in idx],
+            points=self.targets.points[idx].copy(),
+            inputs=noisy,
+            initial_ranges=rng_guess,
+        )
 
 
-def rig_from_geometry(geometry: Geometry, *, modes: ModeSet | None = None, mode: int | None = None, ods=None,
-                      seed: int = 0, frequency_hz: float | None = None, amplitude_mm_s: float = 100.0,
-                      n_heads: int = 3, n_targets: int = 8, cone_deg: float = 40.0, axis=None,
-                      distance_mm: float | None = None, input_sigma: float = 2e-3, ldv_sigma: float = 0.2):
+def rig_from_geometry(
+    geometry: Geometry,
+    *,
+    modes: ModeSet | None = None,
+    mode: int | None = None,
+    ods=None,
+    seed: int = 0,
+    frequency_hz: float | None = None,
+    amplitude_mm_s: float = 100.0,
+    n_heads: int = 3,
+    n_targets: int = 8,
+    cone_deg: float = 40.0,
+    axis=None,
+    distance_mm: float | None = None,
+    input_sigma: float = 2e-3,
+    ldv_sigma: float = 0.2,
+):
     """A :class:`~sldv_core.sim.SimulatedRig` on ``geometry`` vibrating in FE mode ``mode`` of ``modes``, or ``ods``.
 
     Parameters
@@ -365,21 +438,30 @@ def rig_from_geometry(geometry: Geometry, *, modes: ModeSet | None = None, mode:
     dist = max(3.0 * diag, 300.0) if distance_mm is None else v.positive(distance_mm, "distance_mm")
     heads = head_poses(centre, ax, dist, int(n_heads), float(cone_deg))
     normals = mesh.vertex_normals()[on_surface]
-    rig = SimulatedRig(scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
-                       heads=heads, mesh=mesh, measurement_points=inset_free_edges(mesh, geometry.nodes, on_surface),
-                       normals=normals,
-                       point_ids=[str(int(i)) for i in geometry.node_ids[on_surface]],
-                       targets=TargetPoints([], np.empty((0, 3))), shape=NodalShape(geometry.nodes, values),
-                       frequency_hz=freq, input_sigma=input_sigma, ldv_sigma=ldv_sigma, seed=seed)
+    rig = SimulatedRig(
+        scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
+        heads=heads,
+        mesh=mesh,
+        measurement_points=inset_free_edges(mesh, geometry.nodes, on_surface),
+        normals=normals,
+        point_ids=[str(int(i)) for i in geometry.node_ids[on_surface]],
+        targets=TargetPoints([], np.empty((0, 3))),
+        shape=NodalShape(geometry.nodes, values),
+        frequency_hz=freq,
+        input_sigma=input_sigma,
+        ldv_sigma=ldv_sigma,
+        seed=seed,
+    )
     cand = geometry.nodes[on_surface]
     seen = np.ones(len(cand), dtype=bool)
     for pose in heads:
         seen &= rig_sees(rig, pose, cand)
     if seen.sum() < 4:
-        raise InputError(f"only {int(seen.sum())} surface nodes of {geometry.source} are seen by all {len(heads)} "
-                         "heads; give another axis= (the heads look along it)")
+        raise InputError(
+            f"only {int(seen.sum())} surface nodes of {geometry.source} are seen by all {len(heads)} "
+            "heads; give another axis= (the heads look along it)"
+        )
     pick = np.flatnonzero(seen)[spread_picks(cand[seen], int(n_targets))]
     rig.targets = TargetPoints([f"N{int(geometry.node_ids[on_surface][i])}" for i in pick], cand[pick].copy())
     rig.description = f"{geometry.source}: {what} at {freq:g} Hz"
     return rig
-

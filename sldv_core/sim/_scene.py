@@ -31,14 +31,18 @@ __all__ = [
 
 # Root of cos(b) cosh(b) = -1: first bending mode of a clamped-free beam.
 CANTILEVER_BETA1 = 1.8751040687119611
-_SIGMA1 = (math.cosh(CANTILEVER_BETA1) + math.cos(CANTILEVER_BETA1)) / (math.sinh(CANTILEVER_BETA1) + math.sin(CANTILEVER_BETA1))
+_SIGMA1 = (math.cosh(CANTILEVER_BETA1) + math.cos(CANTILEVER_BETA1)) / (
+    math.sinh(CANTILEVER_BETA1) + math.sin(CANTILEVER_BETA1)
+)
 
 
 # ---------------------------------------------------------------------------- meshes
 def _rectangle(origin, du, dv, nu: int, nv: int):
     """Grid of 2*nu*nv triangles on the rectangle origin + [0,1] du + [0,1] dv (normal du x dv)."""
     s, t = np.meshgrid(np.linspace(0.0, 1.0, nu + 1), np.linspace(0.0, 1.0, nv + 1), indexing="ij")
-    verts = np.asarray(origin, float) + s.reshape(-1, 1) * np.asarray(du, float) + t.reshape(-1, 1) * np.asarray(dv, float)
+    verts = (
+        np.asarray(origin, float) + s.reshape(-1, 1) * np.asarray(du, float) + t.reshape(-1, 1) * np.asarray(dv, float)
+    )
     idx = np.arange((nu + 1) * (nv + 1)).reshape(nu + 1, nv + 1)
     a, b, c, d = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
     faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
@@ -89,8 +93,15 @@ def box_mesh(lo, hi, *, divisions=(1, 1, 1)) -> TriangleMesh:
     return _merge(_box_parts(lo, hi, tuple(int(d) for d in divisions)))
 
 
-def plate_mesh(*, length_mm: float = 300.0, width_mm: float = 200.0, thickness_mm: float = 5.0,
-               nx: int = 30, ny: int = 20, clamp_mm: tuple | None = (60.0, 30.0, 40.0, 60.0)) -> TriangleMesh:
+def plate_mesh(
+    *,
+    length_mm: float = 300.0,
+    width_mm: float = 200.0,
+    thickness_mm: float = 5.0,
+    nx: int = 30,
+    ny: int = 20,
+    clamp_mm: tuple | None = (60.0, 30.0, 40.0, 60.0),
+) -> TriangleMesh:
     """A cantilever plate (top face at z = 0, clamped edge at x = 0) and its clamp block.
 
     Parameters
@@ -109,8 +120,9 @@ def plate_mesh(*, length_mm: float = 300.0, width_mm: float = 200.0, thickness_m
     >>> m.bounds().tolist()
     [[0.0, 0.0, -5.0], [300.0, 200.0, 0.0]]
     """
-    L, W, t = (v.positive(x, n) for x, n in ((length_mm, "length_mm"), (width_mm, "width_mm"),
-                                             (thickness_mm, "thickness_mm")))
+    L, W, t = (
+        v.positive(x, n) for x, n in ((length_mm, "length_mm"), (width_mm, "width_mm"), (thickness_mm, "thickness_mm"))
+    )
     parts = _box_parts((0.0, 0.0, -t), (L, W, 0.0), (int(nx), int(ny), 1))
     if clamp_mm is not None:
         depth, over, up, down = (float(c) for c in clamp_mm)
@@ -118,8 +130,9 @@ def plate_mesh(*, length_mm: float = 300.0, width_mm: float = 200.0, thickness_m
     return _merge(parts)
 
 
-def stepped_block_mesh(*, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0,
-                       steps: int = 4, divisions: int = 2) -> TriangleMesh:
+def stepped_block_mesh(
+    *, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0, steps: int = 4, divisions: int = 2
+) -> TriangleMesh:
     """A stepped pyramid like the Polytec PSV-A-450 3D alignment object.
 
     ``steps`` stacked square boxes centred on the z axis, base on z = 0, each
@@ -142,8 +155,9 @@ def stepped_block_mesh(*, base_mm: float = 200.0, step_mm: float = 30.0, height_
     return _merge(parts)
 
 
-def stepped_block_corners(*, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0,
-                          steps: int = 4, inset_mm: float = 5.0) -> np.ndarray:
+def stepped_block_corners(
+    *, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0, steps: int = 4, inset_mm: float = 5.0
+) -> np.ndarray:
     """Points near the top corners of every step (mm): registration targets on the block."""
     out = []
     for k in range(int(steps)):
@@ -243,4 +257,3 @@ class TargetPoints:
 
     def __len__(self) -> int:
         return len(self.names)
-

@@ -25,6 +25,7 @@ TEST_TIMEOUT_S = 30
 @pytest.fixture(autouse=True)
 def _timeout_guard():
     """Fail (instead of hanging) a test that runs longer than TEST_TIMEOUT_S."""
+
     def expired(signum, frame):
         raise TimeoutError(f"test exceeded its {TEST_TIMEOUT_S} s guard")
 
@@ -65,9 +66,14 @@ class CliServer:
 
     def __init__(self, *args, port=0):
         env = dict(os.environ, PYTHONPATH=str(ROOT))
-        self.proc = subprocess.Popen([sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", str(port),
-                                      *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
-                                     cwd=ROOT)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", str(port), *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=ROOT,
+        )
         line = self.proc.stdout.readline()
         if not line.startswith("listening on "):
             self.proc.kill()
@@ -113,8 +119,22 @@ def libmodbus_server_exe(tmp_path_factory):
     if not Path("/usr/include/modbus/modbus.h").exists():
         pytest.skip("libmodbus headers not installed (Debian: libmodbus-dev); ./dev/test installs it as root")
     out = tmp_path_factory.mktemp("libmodbus") / "sldv_libmodbus_server"
-    subprocess.run(["gcc", "-O1", "-Wall", "-o", str(out), str(C_DIR / "sldv_libmodbus_server.c"),
-                    "-I/usr/include/modbus", "-lmodbus"], check=True, capture_output=True, text=True, timeout=60)
+    subprocess.run(
+        [
+            "gcc",
+            "-O1",
+            "-Wall",
+            "-o",
+            str(out),
+            str(C_DIR / "sldv_libmodbus_server.c"),
+            "-I/usr/include/modbus",
+            "-lmodbus",
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     return out
 
 

@@ -27,8 +27,14 @@ CYLINDER = ROOT / "tests" / "data" / "uff" / "oros_modal_cylinder_15_2412.uff"  
 
 
 def sldv(*args, ok=True):
-    p = subprocess.run([sys.executable, "-m", "sldv_core.cli", *map(str, args)], capture_output=True, text=True,
-                       env=ENV, cwd=ROOT, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        cwd=ROOT,
+        timeout=120,
+    )
     if ok:
         assert p.returncode == 0, f"sldv {' '.join(map(str, args))}: {p.stderr}"
     assert "Traceback" not in p.stderr, p.stderr
@@ -42,9 +48,11 @@ def write_ods_uff(path: Path, geometry) -> np.ndarray:
 
     x, y, z = geometry.nodes.T
     # Smooth and fully 3D: bending about two axes, a breathing mode, a twist; complex (phase varies).
-    ods = np.c_[60.0 * np.cos(z / 40.0) + 25j * y / 83.0,
-                45.0 * np.sin(z / 50.0 + 0.3) - 30j * x / 83.0,
-                20.0 + 35.0 * (x / 83.0) ** 2 + 10j * z / 50.0]
+    ods = np.c_[
+        60.0 * np.cos(z / 40.0) + 25j * y / 83.0,
+        45.0 * np.sin(z / 50.0 + 0.3) - 30j * x / 83.0,
+        20.0 + 35.0 * (x / 83.0) ** 2 + 10j * z / 50.0,
+    ]
     c = Campaign(point_ids=[str(n) for n in geometry.node_ids], points=geometry.nodes)
     export_uff(path, c, ods=ods, ods_frequency_hz=[120.0], spectra=False)
     return ods
@@ -77,32 +85,66 @@ def test_the_whole_chain_from_an_empty_file_to_the_fused_ods(tmp_path, cli_serve
     # The simulator's rig, built in-process the same way, stands in for the operator's knowledge of
     # where the targets are and what the mirror feedback reads on them.
     rig = SimulatedRig.from_geometry(geometry, ods=ods, frequency_hz=120.0, seed=SEED)
-    sim_args = ["--geometry", str(CYLINDER), "--ods", str(tmp_path / "ods.uff"), "--seed", str(SEED),
-                "--settle", "0", "--measure-period", "0"]
+    sim_args = [
+        "--geometry",
+        str(CYLINDER),
+        "--ods",
+        str(tmp_path / "ods.uff"),
+        "--seed",
+        str(SEED),
+        "--settle",
+        "0",
+        "--measure-period",
+        "0",
+    ]
 
     run = tmp_path / "run.sldv"
     # A grid over the surface: points inside the facets (beams aimed at rim nodes can slip past the edge).
     out = sldv("campaign", "new", run, "--geometry", CYLINDER, "--grid", "12").stdout
-    n_points = int(re.search(rf"created {re.escape(str(run))}: (\d+) measurement points from a 12 mm grid", out).group(1))
+    n_points = int(
+        re.search(rf"created {re.escape(str(run))}: (\d+) measurement points from a 12 mm grid", out).group(1)
+    )
     assert n_points > 100 and "normals: from the nearest surface triangle" in out
     rig.scanner.save(tmp_path / "head.toml")
     for k in range(len(rig.heads)):
         pid = f"P{k + 1}"
         # What `sldv register-targets` records while the operator aims at each target.
         (tmp_path / f"{pid}_targets.csv").write_text(rig.register(k).to_csv())
-        out = sldv("campaign", "add-placement", run, "--id", pid, "--targets", tmp_path / f"{pid}_targets.csv",
-                   "--scanner", tmp_path / "head.toml", "--input-sigma", rig.input_sigma).stdout
+        out = sldv(
+            "campaign",
+            "add-placement",
+            run,
+            "--id",
+            pid,
+            "--targets",
+            tmp_path / f"{pid}_targets.csv",
+            "--scanner",
+            tmp_path / "head.toml",
+            "--input-sigma",
+            rig.input_sigma,
+        ).stdout
         assert f"stored placement {pid} in {run}" in out and "method: ml" in out
         out = sldv("aim", run, "--placement", pid, "--out", tmp_path / f"{pid}.scan.csv").stdout
         assert f"wrote {tmp_path / f'{pid}.scan.csv'}" in out
         server = cli_server("--head", str(k), *sim_args)
         # Exit status 3: some beams aimed at nodes on the rims slip past the edge (signal lost); the
         # scan lists them and the rest is stored.
-        scan = sldv("scan", tmp_path / f"{pid}.scan.csv", "--out", run, "--placement", pid, "--port", server.port,
-                    "--quiet", ok=False)
+        scan = sldv(
+            "scan",
+            tmp_path / f"{pid}.scan.csv",
+            "--out",
+            run,
+            "--placement",
+            pid,
+            "--port",
+            server.port,
+            "--quiet",
+            ok=False,
+        )
         assert scan.returncode in (0, 3), scan.stderr
-        got = re.search(r"placement \S+: (\d+) measured, 0 already in the file, (\d+) failed, of (\d+) points",
-                        scan.stdout)
+        got = re.search(
+            r"placement \S+: (\d+) measured, 0 already in the file, (\d+) failed, of (\d+) points", scan.stdout
+        )
         assert got, scan.stdout
         n_ok, n_failed, n_all = map(int, got.groups())
         assert n_ok >= 0.9 * n_all and n_ok + n_failed == n_all, scan.stdout

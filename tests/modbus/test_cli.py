@@ -14,9 +14,8 @@ import pytest
 from sldv_core.exceptions import ControllerTimeout
 from sldv_core.modbus import MeasurementError
 from sldv_core.modbus.client import ScannerController
-from sldv_core.pose import estimate_pose
+from sldv_core.pose import estimate_pose, read_targets
 from sldv_core.sim import SimulatedRig
-from sldv_core.pose import read_targets
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -42,15 +41,23 @@ def test_controller_sim_fault_flags(cli_server):
             ctl.aim_and_measure(1.0, 1.0)
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--force", "bogus=1"], "no quantity named 'bogus'"),
-    (["--force", "signal_level"], "--force expects NAME=VALUE"),
-    (["--head", "3", "--rig", "mini"], r"head must be 0..0"),
-    (["--map", "/nonexistent.toml"], "cannot read register map"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--force", "bogus=1"], "no quantity named 'bogus'"),
+        (["--force", "signal_level"], "--force expects NAME=VALUE"),
+        (["--head", "3", "--rig", "mini"], r"head must be 0..0"),
+        (["--map", "/nonexistent.toml"], "cannot read register map"),
+    ],
+)
 def test_controller_sim_rejects_bad_options(args, message):
-    p = subprocess.run([sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
-                       capture_output=True, text=True, env=ENV, timeout=30)
+    p = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=30,
+    )
     assert p.returncode == 1 and "sldv controller-sim: error:" in p.stderr
     assert re.search(message, p.stderr), p.stderr
 
@@ -65,9 +72,25 @@ def test_register_targets_fills_the_target_list_from_the_feedback(start_sim, tmp
     for name, (x, y, z) in zip(visible.names, visible.points):
         args += ["--target", name, *(repr(float(c)) for c in (x, y, z))]
     out = tmp_path / "targets.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "sldv_core.cli.register_targets", *args, "--out", str(out),
-                             "--port", str(sim.port), "--samples", "3"],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.register_targets",
+            *args,
+            "--out",
+            str(out),
+            "--port",
+            str(sim.port),
+            "--samples",
+            "3",
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     joystick = ScannerController("127.0.0.1", sim.port).connect()
     try:
         for k, name in enumerate(visible.names):
@@ -92,9 +115,27 @@ def test_register_targets_fills_the_target_list_from_the_feedback(start_sim, tmp
 
 def test_register_targets_reports_end_of_input(start_sim, tmp_path):
     sim = start_sim()
-    p = subprocess.run([sys.executable, "-m", "sldv_core.cli.register_targets", "--target", "T1", "0", "0", "0",
-                        "--out", str(tmp_path / "t.csv"), "--port", str(sim.port)],
-                       input="", capture_output=True, text=True, env=ENV, timeout=30)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.register_targets",
+            "--target",
+            "T1",
+            "0",
+            "0",
+            "0",
+            "--out",
+            str(tmp_path / "t.csv"),
+            "--port",
+            str(sim.port),
+        ],
+        input="",
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=30,
+    )
     assert p.returncode == 1 and "input ended before target 'T1' was recorded" in p.stderr
     assert not (tmp_path / "t.csv").exists()
 
@@ -112,14 +153,38 @@ def test_subcommands_plug_into_the_sldv_entry_point(monkeypatch, start_sim, tmp_
     from sldv_core.aiming import ScanList
     from sldv_core.modbus.runner import JsonLinesSink
 
-    monkeypatch.setattr(cli, "_SUBCOMMANDS", cli._SUBCOMMANDS + [s for s in SUBCOMMAND_LINES
-                                                                 if s[1] not in {c[1] for c in cli._SUBCOMMANDS}])
+    monkeypatch.setattr(
+        cli,
+        "_SUBCOMMANDS",
+        cli._SUBCOMMANDS + [s for s in SUBCOMMAND_LINES if s[1] not in {c[1] for c in cli._SUBCOMMANDS}],
+    )
     sim = start_sim()
     ScanList(["a", "b", "c"], [[0, 0], [1, 2], [-2, 1]]).save(tmp_path / "s.csv")
-    rc = cli.main(["scan", str(tmp_path / "s.csv"), "--out", str(tmp_path / "o.jsonl"), "--placement", "H0",
-                   "--port", str(sim.port), "--quiet"])
+    rc = cli.main(
+        [
+            "scan",
+            str(tmp_path / "s.csv"),
+            "--out",
+            str(tmp_path / "o.jsonl"),
+            "--placement",
+            "H0",
+            "--port",
+            str(sim.port),
+            "--quiet",
+        ]
+    )
     assert rc == 0 and "3 measured" in capsys.readouterr().out
     assert [r["point_id"] for r in JsonLinesSink(tmp_path / "o.jsonl").rows()] == ["a", "b", "c"]
-    rc = cli.main(["scan", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "o.jsonl"), "--placement", "H0",
-                   "--port", str(sim.port)])
+    rc = cli.main(
+        [
+            "scan",
+            str(tmp_path / "missing.csv"),
+            "--out",
+            str(tmp_path / "o.jsonl"),
+            "--placement",
+            "H0",
+            "--port",
+            str(sim.port),
+        ]
+    )
     assert rc == 1 and "no such scan list file" in capsys.readouterr().err

@@ -87,8 +87,11 @@ def test_sequence_counter_wraps_at_2_to_the_32(start_sim):
 
 def test_unmapped_address_gives_the_modbus_exception_code_and_address(sim):
     with ScannerController("127.0.0.1", sim.port) as ctl:
-        with pytest.raises(ModbusExceptionError, match=r"read input registers 0..15: Modbus exception code 2 "
-                                                       r"\(illegal data address\) at address 0") as info:
+        with pytest.raises(
+            ModbusExceptionError,
+            match=r"read input registers 0..15: Modbus exception code 2 "
+            r"\(illegal data address\) at address 0",
+        ) as info:
             ctl.transport.read("input", 0, 16)
     assert (info.value.code, info.value.address, info.value.table) == (2, 0, "input")
 

@@ -13,14 +13,13 @@ import socket
 import struct
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from sldv_core.exceptions import ControllerError, InputError
-from sldv_core.modbus.server import ControllerSimulator, Faults
 from sldv_core.modbus._minirig import MiniRig
-
-from pathlib import Path
+from sldv_core.modbus.server import ControllerSimulator, Faults
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -33,7 +32,7 @@ def raw(port: int, pdu: bytes, *, unit: int = 1, tid: int = TID, timeout: float 
         s.sendall(struct.pack(">HHHB", tid, 0, len(pdu) + 1, unit) + pdu)
         try:
             head = _recv(s, 7)
-        except socket.timeout:
+        except TimeoutError:
             return None
         _, _, length, _ = struct.unpack(">HHHB", head)
         return head + _recv(s, length - 1)
@@ -68,37 +67,40 @@ def port(start_sim):
 
 
 # -- exception replies: quantity (3), function (1), address (2) -------------------------------------
-@pytest.mark.parametrize("pdu, fc, code", [
-    (read(3, 0, 0), 3, 3),  # quantity 0
-    (read(3, 0, 126), 3, 3),  # > 125 registers
-    (read(4, 0, 0), 4, 3),
-    (read(4, 0, 126), 4, 3),
-    (read(1, 0, 0), 1, 3),  # bits: 1..2000
-    (read(1, 0, 2001), 1, 3),
-    (read(2, 0, 0), 2, 3),
-    (read(2, 0, 2001), 2, 3),
-    (struct.pack(">BHHB", 16, 0, 0, 0), 16, 3),  # write multiple: 1..123
-    (struct.pack(">BHHB", 16, 0, 124, 248) + bytes(248), 16, 3),
-    (struct.pack(">BHHB", 16, 0, 2, 2) + bytes(2), 16, 3),  # byte count is not 2 x quantity
-    (struct.pack(">BHH", 5, 0, 0x1234), 5, 3),  # write single coil: 0x0000 or 0xFF00 only
-    (struct.pack(">BHHB", 15, 0, 0, 0), 15, 3),
-    (struct.pack(">BHHB", 15, 0, 1969, 247) + bytes(247), 15, 3),
-    (bytes([0x41, 0, 0]), 0x41, 1),  # unknown function codes
-    (bytes([0x08, 0, 0, 0, 0]), 0x08, 1),  # diagnostics: not served by this controller
-    (bytes([0x2B, 0x0E, 1, 0]), 0x2B, 1),
-    (bytes([0x64]), 0x64, 1),
-    (read(4, 0, 16), 4, 2),  # input 15 is not mapped
-    (read(4, 15, 1), 4, 2),
-    (read(3, 4, 1), 3, 2),  # holding 4 is not mapped
-    (read(3, 0xFFFF, 2), 3, 2),  # runs past the end of the address space
-    (read(2, 0, 5), 2, 2),  # discrete inputs 0..3 only, bit by bit
-    (read(2, 4, 1), 2, 2),
-    (read(2, 15, 1), 2, 2),
-    (read(2, 16, 1), 2, 2),
-    (read(1, 0, 1), 1, 2),  # the default map has no coils
-    (struct.pack(">BHH", 5, 0, 0xFF00), 5, 2),
-    (struct.pack(">BHH", 6, 4, 1), 6, 2),
-])
+@pytest.mark.parametrize(
+    "pdu, fc, code",
+    [
+        (read(3, 0, 0), 3, 3),  # quantity 0
+        (read(3, 0, 126), 3, 3),  # > 125 registers
+        (read(4, 0, 0), 4, 3),
+        (read(4, 0, 126), 4, 3),
+        (read(1, 0, 0), 1, 3),  # bits: 1..2000
+        (read(1, 0, 2001), 1, 3),
+        (read(2, 0, 0), 2, 3),
+        (read(2, 0, 2001), 2, 3),
+        (struct.pack(">BHHB", 16, 0, 0, 0), 16, 3),  # write multiple: 1..123
+        (struct.pack(">BHHB", 16, 0, 124, 248) + bytes(248), 16, 3),
+        (struct.pack(">BHHB", 16, 0, 2, 2) + bytes(2), 16, 3),  # byte count is not 2 x quantity
+        (struct.pack(">BHH", 5, 0, 0x1234), 5, 3),  # write single coil: 0x0000 or 0xFF00 only
+        (struct.pack(">BHHB", 15, 0, 0, 0), 15, 3),
+        (struct.pack(">BHHB", 15, 0, 1969, 247) + bytes(247), 15, 3),
+        (bytes([0x41, 0, 0]), 0x41, 1),  # unknown function codes
+        (bytes([0x08, 0, 0, 0, 0]), 0x08, 1),  # diagnostics: not served by this controller
+        (bytes([0x2B, 0x0E, 1, 0]), 0x2B, 1),
+        (bytes([0x64]), 0x64, 1),
+        (read(4, 0, 16), 4, 2),  # input 15 is not mapped
+        (read(4, 15, 1), 4, 2),
+        (read(3, 4, 1), 3, 2),  # holding 4 is not mapped
+        (read(3, 0xFFFF, 2), 3, 2),  # runs past the end of the address space
+        (read(2, 0, 5), 2, 2),  # discrete inputs 0..3 only, bit by bit
+        (read(2, 4, 1), 2, 2),
+        (read(2, 15, 1), 2, 2),
+        (read(2, 16, 1), 2, 2),
+        (read(1, 0, 1), 1, 2),  # the default map has no coils
+        (struct.pack(">BHH", 5, 0, 0xFF00), 5, 2),
+        (struct.pack(">BHH", 6, 4, 1), 6, 2),
+    ],
+)
 def test_bad_requests_get_the_specified_exception_reply(port, pdu, fc, code):
     assert raw(port, pdu) == exception_reply(fc, code)
 
@@ -140,8 +142,11 @@ def test_a_half_written_float_that_makes_nan_is_refused(start_sim):
 def test_command_limits_come_from_the_map_too(start_sim):
     from sldv_core.modbus.regmap import RegisterMap
 
-    text = RegisterMap.default().to_toml().replace('name = "mirror_x_command"',
-                                                  'name = "mirror_x_command"\nmin = -2.0\nmax = 2.0')
+    text = (
+        RegisterMap.default()
+        .to_toml()
+        .replace('name = "mirror_x_command"', 'name = "mirror_x_command"\nmin = -2.0\nmax = 2.0')
+    )
     sim = start_sim(register_map=RegisterMap.from_toml(text))
     assert raw(sim.port, write_floats(0, 2.5, 0.0)) == exception_reply(16, 3)
     assert raw(sim.port, write_floats(0, 1.5, 0.0))[7] == 16
@@ -163,34 +168,42 @@ def test_the_transaction_id_is_echoed(port):
 
 
 # -- fault options range-checked ------------------------------------------------------------------
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(exception_code=99), "exception_code must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); "
-                              "got 99"),
-    (dict(exception_code=0), "exception_code must be a Modbus exception code"),
-    (dict(delay_s=-1.0), "delay_s must be a finite number of seconds >= 0; got -1.0"),
-    (dict(delay_s=float("nan")), "delay_s must be a finite number of seconds >= 0; got nan"),
-    (dict(delay_every=0), "delay_every must be an integer >= 1; got 0"),
-    (dict(exception_every=-3), "exception_every must be an integer >= 1; got -3"),
-    (dict(drop_after=-1), "drop_after must be an integer >= 0; got -1"),
-    (dict(exception_table="holdings"), "exception_table must be coil, discrete, holding or input"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (
+            dict(exception_code=99),
+            "exception_code must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99",
+        ),
+        (dict(exception_code=0), "exception_code must be a Modbus exception code"),
+        (dict(delay_s=-1.0), "delay_s must be a finite number of seconds >= 0; got -1.0"),
+        (dict(delay_s=float("nan")), "delay_s must be a finite number of seconds >= 0; got nan"),
+        (dict(delay_every=0), "delay_every must be an integer >= 1; got 0"),
+        (dict(exception_every=-3), "exception_every must be an integer >= 1; got -3"),
+        (dict(drop_after=-1), "drop_after must be an integer >= 0; got -1"),
+        (dict(exception_table="holdings"), "exception_table must be coil, discrete, holding or input"),
+    ],
+)
 def test_fault_options_are_range_checked(kwargs, message):
     with pytest.raises(InputError) as exc:
         Faults(**kwargs)
     assert str(exc.value).startswith(message)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(settle_time_s=float("nan")), "settle_time_s must be finite and within 0..inf; got nan"),
-    (dict(measure_period_s=-0.1), "measure_period_s must be finite and within 0..inf; got -0.1"),
-    (dict(measure_period_s=float("inf")), "measure_period_s must be finite and within 0..inf; got inf"),
-    (dict(ldv_range=-1), "ldv_range must be finite and within 0..inf; got -1"),
-    (dict(signal_level=150), "signal_level must be finite and within 0..100; got 150"),
-    (dict(initial_counter=-1), "initial_counter must be an integer 0..4294967295 (uint32); got -1"),
-    (dict(initial_counter=2**32), "initial_counter must be an integer 0..4294967295"),
-    (dict(seed=-1), "seed must be an integer >= 0; got -1"),
-    (dict(device_id=300), "device_id must be 0..255; got 300"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(settle_time_s=float("nan")), "settle_time_s must be finite and within 0..inf; got nan"),
+        (dict(measure_period_s=-0.1), "measure_period_s must be finite and within 0..inf; got -0.1"),
+        (dict(measure_period_s=float("inf")), "measure_period_s must be finite and within 0..inf; got inf"),
+        (dict(ldv_range=-1), "ldv_range must be finite and within 0..inf; got -1"),
+        (dict(signal_level=150), "signal_level must be finite and within 0..100; got 150"),
+        (dict(initial_counter=-1), "initial_counter must be an integer 0..4294967295 (uint32); got -1"),
+        (dict(initial_counter=2**32), "initial_counter must be an integer 0..4294967295"),
+        (dict(seed=-1), "seed must be an integer >= 0; got -1"),
+        (dict(device_id=300), "device_id must be 0..255; got 300"),
+    ],
+)
 def test_simulator_parameters_are_range_checked(kwargs, message):
     with pytest.raises(InputError) as exc:
         ControllerSimulator(MiniRig(), **kwargs)
@@ -202,30 +215,40 @@ def test_port_already_in_use_is_reported_as_such(start_sim):
     sim = ControllerSimulator(MiniRig())
     with pytest.raises(ControllerError) as exc:
         sim.start("127.0.0.1", busy)
-    assert str(exc.value) == (f"controller simulator cannot listen on 127.0.0.1:{busy}: port {busy} is already in "
-                              "use (another server listens there; pick another --port, or 0)")
+    assert str(exc.value) == (
+        f"controller simulator cannot listen on 127.0.0.1:{busy}: port {busy} is already in "
+        "use (another server listens there; pick another --port, or 0)"
+    )
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "sldv_core.cli", "controller-sim", *args], capture_output=True,
-                          text=True, cwd=ROOT, timeout=20)
+    return subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", "controller-sim", *args],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=20,
+    )
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--exception", "99"], "--exception must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99"),
-    (["--delay", "-1"], "--delay must be a finite number >= 0; got -1"),
-    (["--delay", "nan"], "--delay must be a finite number >= 0; got nan"),
-    (["--settle", "nan"], "--settle must be a finite number >= 0; got nan"),
-    (["--measure-period", "inf"], "--measure-period must be a finite number >= 0; got inf"),
-    (["--measure-period", "-1"], "--measure-period must be a finite number >= 0; got -1"),
-    (["--delay-every", "0"], "--delay-every must be an integer >= 1; got 0"),
-    (["--exception-every", "-2"], "--exception-every must be an integer >= 1; got -2"),
-    (["--drop-after", "-1"], "--drop-after must be an integer >= 0; got -1"),
-    (["--seed", "-5"], "--seed must be an integer >= 0; got -5"),
-    (["--head", "-1"], "--head must be an integer >= 0; got -1"),
-    (["--initial-counter", "-1"], "--initial-counter must be an integer >= 0; got -1"),
-    (["--ldv-range", "-3"], "--ldv-range must be a finite number >= 0; got -3"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--exception", "99"], "--exception must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99"),
+        (["--delay", "-1"], "--delay must be a finite number >= 0; got -1"),
+        (["--delay", "nan"], "--delay must be a finite number >= 0; got nan"),
+        (["--settle", "nan"], "--settle must be a finite number >= 0; got nan"),
+        (["--measure-period", "inf"], "--measure-period must be a finite number >= 0; got inf"),
+        (["--measure-period", "-1"], "--measure-period must be a finite number >= 0; got -1"),
+        (["--delay-every", "0"], "--delay-every must be an integer >= 1; got 0"),
+        (["--exception-every", "-2"], "--exception-every must be an integer >= 1; got -2"),
+        (["--drop-after", "-1"], "--drop-after must be an integer >= 0; got -1"),
+        (["--seed", "-5"], "--seed must be an integer >= 0; got -5"),
+        (["--head", "-1"], "--head must be an integer >= 0; got -1"),
+        (["--initial-counter", "-1"], "--initial-counter must be an integer >= 0; got -1"),
+        (["--ldv-range", "-3"], "--ldv-range must be a finite number >= 0; got -3"),
+    ],
+)
 def test_cli_options_are_range_checked(args, message):
     r = _cli("--port", "0", *args)
     assert r.returncode == 1
@@ -237,8 +260,10 @@ def test_cli_port_in_use_is_one_line(start_sim):
     busy = start_sim().port
     r = _cli("--port", str(busy), "--rig", "mini")
     assert r.returncode == 1
-    assert r.stderr == (f"sldv controller-sim: error: controller simulator cannot listen on 127.0.0.1:{busy}: "
-                        f"port {busy} is already in use (another server listens there; pick another --port, or 0)\n")
+    assert r.stderr == (
+        f"sldv controller-sim: error: controller simulator cannot listen on 127.0.0.1:{busy}: "
+        f"port {busy} is already in use (another server listens there; pick another --port, or 0)\n"
+    )
 
 
 def test_coils_are_checked_bit_by_bit_too(start_sim):
@@ -246,8 +271,8 @@ def test_coils_are_checked_bit_by_bit_too(start_sim):
 
     text = RegisterMap.default().to_toml()
     # laser_on moves from discrete input 1 to coil 5: coils then hold exactly address 5
-    block = text[text.index('name = "laser_on"'):]
-    block = block[:block.index("[[register]]")] if "[[register]]" in block else block
+    block = text[text.index('name = "laser_on"') :]
+    block = block[: block.index("[[register]]")] if "[[register]]" in block else block
     moved = block.replace('table = "discrete"', 'table = "coil"').replace("address = 1", "address = 5")
     sim = start_sim(register_map=RegisterMap.from_toml(text.replace(block, moved)))
     assert raw(sim.port, read(1, 5, 1)) == struct.pack(">HHHBBBB", TID, 0, 4, 1, 1, 1, 1)  # the laser is on

@@ -40,8 +40,9 @@ def _assert_each_once(ids, sl):
 
 
 def _campaign(tmp_path, sl):
-    c = Campaign.create(tmp_path / "faults.sldv", point_ids=sl.point_ids,
-                        points=np.column_stack([sl.inputs, np.zeros(len(sl))]))
+    c = Campaign.create(
+        tmp_path / "faults.sldv", point_ids=sl.point_ids, points=np.column_stack([sl.inputs, np.zeros(len(sl))])
+    )
     return c, c.add_placement(RIG.scanner, placement_id="H0")
 
 
@@ -84,8 +85,11 @@ def test_dropped_connections_are_reopened_and_the_scan_completes(start_sim):
 def test_replies_delayed_past_the_timeout_give_controller_timeout(start_sim):
     sim = start_sim(faults=Faults(delay_s=0.6))
     with _ctl(sim.port, timeout_s=0.1, retries=1) as ctl:
-        with pytest.raises(ControllerTimeout, match=rf"no reply from the controller at 127.0.0.1:{sim.port} to "
-                                                    r"write holding registers 0..3 within 0.1 s \(after 2 attempts\)"):
+        with pytest.raises(
+            ControllerTimeout,
+            match=rf"no reply from the controller at 127.0.0.1:{sim.port} to "
+            r"write holding registers 0..3 within 0.1 s \(after 2 attempts\)",
+        ):
             ctl.aim(1.0, 1.0)
 
 
@@ -105,8 +109,11 @@ def test_occasional_late_replies_are_retried_without_duplicates(start_sim):
 def test_exception_response_names_code_and_address(start_sim):
     sim = start_sim(faults=Faults(exception_code=4, exception_table="discrete"))
     with _ctl(sim.port) as ctl:
-        with pytest.raises(ModbusExceptionError, match=r"refused to read discrete inputs 0..3: Modbus exception "
-                                                       r"code 4 \(server device failure\) at address 0") as info:
+        with pytest.raises(
+            ModbusExceptionError,
+            match=r"refused to read discrete inputs 0..3: Modbus exception "
+            r"code 4 \(server device failure\) at address 0",
+        ) as info:
             ctl.aim(0.5, 0.5)
         assert ctl.transport.stats["retries"] == 0  # a real refusal is not retried
     assert (info.value.code, info.value.function_code, info.value.address) == (4, 2, 0)
@@ -142,13 +149,16 @@ def test_frozen_counter_times_out_and_the_scan_resumes(start_sim, tmp_path):
     _assert_each_once([m.point_id for m in Campaign.load(tmp_path / "faults.sldv").measurements], sl)
 
 
-@pytest.mark.parametrize("force, message", [
-    ({"velocity_amplitude": float("nan")}, "velocity_amplitude is NaN"),
-    ({"signal_level": 250.0}, r"signal_level = 250 % outside 0..100"),
-    ({"velocity_phase": float("inf")}, "velocity_phase is infinite"),
-    ({"signal_ok": False}, r"signal not OK \(level 85 %\)"),
-    ({"over_range": True}, "velocity over the LDV range"),
-])
+@pytest.mark.parametrize(
+    "force, message",
+    [
+        ({"velocity_amplitude": float("nan")}, "velocity_amplitude is NaN"),
+        ({"signal_level": 250.0}, r"signal_level = 250 % outside 0..100"),
+        ({"velocity_phase": float("inf")}, "velocity_phase is infinite"),
+        ({"signal_ok": False}, r"signal not OK \(level 85 %\)"),
+        ({"over_range": True}, "velocity over the LDV range"),
+    ],
+)
 def test_bad_values_skip_the_point_and_a_rerun_fills_it(start_sim, force, message):
     sim = start_sim()
     sink, sl = MemorySink(), _scan_list(8)
@@ -171,8 +181,11 @@ def test_bad_values_skip_the_point_and_a_rerun_fills_it(start_sim, force, messag
 def test_nan_mirror_feedback_is_reported_while_aiming(start_sim):
     sim = start_sim(faults=Faults(force={"mirror_y_feedback": float("nan")}))
     with _ctl(sim.port) as ctl:
-        with pytest.raises(MeasurementError, match=r"unusable mirror feedback while aiming at \(1, 2\) V: "
-                                                   r"mirror_y_feedback is NaN"):
+        with pytest.raises(
+            MeasurementError,
+            match=r"unusable mirror feedback while aiming at \(1, 2\) V: "
+            r"mirror_y_feedback is NaN",
+        ):
             ctl.aim(1.0, 2.0)
 
 

@@ -46,8 +46,20 @@ def _measure_points(ctl, rig, head, points):
 
 
 def test_controller_sim_vibrates_in_the_fe_mode(cli_server, plate):
-    server = cli_server("--geometry", str(plate), "--modes", str(plate), "--mode", "3", "--head", "1",
-                        "--settle", "0.002", "--seed", "3")
+    server = cli_server(
+        "--geometry",
+        str(plate),
+        "--modes",
+        str(plate),
+        "--mode",
+        "3",
+        "--head",
+        "1",
+        "--settle",
+        "0.002",
+        "--seed",
+        "3",
+    )
     rig = SimulatedRig.from_geometry(read_geometry(plate), modes=read_modes(plate), mode=3, seed=3)
     pts = rig.measurement_points[[5, 20, 31, 40, 57]]
     with ScannerController("127.0.0.1", server.port) as ctl:
@@ -60,13 +72,35 @@ def test_controller_sim_vibrates_in_the_fe_mode(cli_server, plate):
 def test_controller_sim_vibrates_in_a_nodal_ods_file(cli_server, plate, tmp_path):
     g = read_geometry(plate)
     ods = np.zeros((g.n_nodes, 3), complex)
-    ods[:, 2] = 50.0 * np.exp(1j * g.nodes[:, 0] / 100.0)      # a travelling wave along x, mm/s
+    ods[:, 2] = 50.0 * np.exp(1j * g.nodes[:, 0] / 100.0)  # a travelling wave along x, mm/s
     ods[:, 0] = 10.0j
     ods_file = tmp_path / "ods.uff"
-    pyuff.UFF(str(ods_file)).write_sets([dict(
-        type=55, id1="ods", id2="NONE", id3="NONE", id4="NONE", id5="NONE", model_type=1, analysis_type=5,
-        data_ch=2, spec_data_type=11, data_type=5, n_data_per_node=3, load_case=1, freq_step_n=1, freq=88.5,
-        node_nums=g.node_ids, r1=ods[:, 0], r2=ods[:, 1], r3=ods[:, 2])], mode="overwrite")
+    pyuff.UFF(str(ods_file)).write_sets(
+        [
+            dict(
+                type=55,
+                id1="ods",
+                id2="NONE",
+                id3="NONE",
+                id4="NONE",
+                id5="NONE",
+                model_type=1,
+                analysis_type=5,
+                data_ch=2,
+                spec_data_type=11,
+                data_type=5,
+                n_data_per_node=3,
+                load_case=1,
+                freq_step_n=1,
+                freq=88.5,
+                node_nums=g.node_ids,
+                r1=ods[:, 0],
+                r2=ods[:, 1],
+                r3=ods[:, 2],
+            )
+        ],
+        mode="overwrite",
+    )
     server = cli_server("--geometry", str(plate), "--ods", str(ods_file), "--settle", "0.002")
     rig = SimulatedRig.from_geometry(g, ods=ods, frequency_hz=88.5, seed=0)
     with ScannerController("127.0.0.1", server.port) as ctl:
@@ -75,20 +109,33 @@ def test_controller_sim_vibrates_in_a_nodal_ods_file(cli_server, plate, tmp_path
     assert np.abs(got - want).max() < 1.5
 
 
-@pytest.mark.parametrize("args, message", [
-    (["--geometry", "{plate}"], "--geometry needs either --modes FE.unv --mode K or --ods FILE"),
-    (["--geometry", "{plate}", "--modes", "{plate}"], "--modes needs --mode K"),
-    (["--geometry", "{plate}", "--modes", "{plate}", "--mode", "9"], r"no mode 9 in .*plate\.unv; its modes are \[1, 2, 3, 4, 5\]"),
-    (["--geometry", "{plate}", "--rig", "mini", "--ods", "{plate}"], "--geometry replaces --rig"),
-    (["--modes", "{plate}", "--mode", "1"], "go with --geometry FILE"),
-    (["--geometry", "/no/such.unv", "--ods", "{plate}"], r"/no/such\.unv: no such file"),
-    (["--geometry", str(ROOT / "tests" / "data" / "uff" / "testlab_wireframe_15_82.uff"), "--ods", "{plate}"],
-     "is a wireframe: the simulated rig needs surfaces"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--geometry", "{plate}"], "--geometry needs either --modes FE.unv --mode K or --ods FILE"),
+        (["--geometry", "{plate}", "--modes", "{plate}"], "--modes needs --mode K"),
+        (
+            ["--geometry", "{plate}", "--modes", "{plate}", "--mode", "9"],
+            r"no mode 9 in .*plate\.unv; its modes are \[1, 2, 3, 4, 5\]",
+        ),
+        (["--geometry", "{plate}", "--rig", "mini", "--ods", "{plate}"], "--geometry replaces --rig"),
+        (["--modes", "{plate}", "--mode", "1"], "go with --geometry FILE"),
+        (["--geometry", "/no/such.unv", "--ods", "{plate}"], r"/no/such\.unv: no such file"),
+        (
+            ["--geometry", str(ROOT / "tests" / "data" / "uff" / "testlab_wireframe_15_82.uff"), "--ods", "{plate}"],
+            "is a wireframe: the simulated rig needs surfaces",
+        ),
+    ],
+)
 def test_controller_sim_geometry_errors(plate, args, message):
     args = [a.replace("{plate}", str(plate)) for a in args]
-    p = subprocess.run([sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
-                       capture_output=True, text=True, env=ENV, timeout=60)
+    p = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli.controller_sim", "--port", "0", *args],
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=60,
+    )
     assert p.returncode == 1, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sldv controller-sim: error:"), p.stderr

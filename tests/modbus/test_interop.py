@@ -48,8 +48,11 @@ def test_client_against_libmodbus_server(libmodbus_server, order):
 def test_libmodbus_exception_response_is_reported(libmodbus_server):
     port = libmodbus_server("big")
     with ScannerController("127.0.0.1", port) as ctl:
-        with pytest.raises(ModbusExceptionError, match=r"read input registers 0..19: Modbus exception code 2 "
-                                                       r"\(illegal data address\)") as info:
+        with pytest.raises(
+            ModbusExceptionError,
+            match=r"read input registers 0..19: Modbus exception code 2 "
+            r"\(illegal data address\)",
+        ) as info:
             ctl.transport.read("input", 0, 20)
     assert info.value.code == 2
 
@@ -65,8 +68,12 @@ def test_wrong_word_order_against_libmodbus_is_visible(libmodbus_server):
 def _mbpoll(port, *args):
     if shutil.which("mbpoll") is None:
         pytest.skip("mbpoll not installed (Debian: mbpoll); ./dev/test installs it as root")
-    p = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-1", "-o", "2", *args],
-                       capture_output=True, text=True, timeout=20)
+    p = subprocess.run(
+        ["mbpoll", "-m", "tcp", "-p", str(port), "-a", "1", "-1", "-o", "2", *args],
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     return p.stdout
 
@@ -86,8 +93,9 @@ def test_mbpoll_reads_the_simulator(start_sim, order):
     raw = _values(_mbpoll(sim.port, "-t", "3", "-r", "1", "-c", "4", "127.0.0.1"))
     assert [int(raw[k]) for k in (1, 2, 3, 4)] == _words(1.25, order) + _words(-3.5, order)
     # mbpoll's own float decoding: little word order by default, -B for big
-    flt = _values(_mbpoll(sim.port, "-t", "3:float", *(["-B"] if order == "big" else []), "-r", "1", "-c", "3",
-                          "127.0.0.1"))
+    flt = _values(
+        _mbpoll(sim.port, "-t", "3:float", *(["-B"] if order == "big" else []), "-r", "1", "-c", "3", "127.0.0.1")
+    )
     assert (float(flt[1]), float(flt[3]), float(flt[5])) == (1.25, -3.5, 100.0)
     bits = _values(_mbpoll(sim.port, "-t", "1", "-r", "1", "-c", "4", "127.0.0.1"))
     assert [bits[k] for k in (1, 2, 3, 4)] == ["1", "1", "1", "0"]
@@ -100,16 +108,41 @@ def test_mbpoll_reads_the_simulator(start_sim, order):
 def test_mbpoll_commands_the_mirrors(start_sim, order):
     rmap = DEFAULT.with_word_order(order)
     sim = start_sim(MiniRig(), register_map=rmap)
-    _mbpoll(sim.port, "-t", "4:float", *(["-B"] if order == "big" else []), "-r", "1", "127.0.0.1",
-            "--", "2.5", "-1.5")
+    _mbpoll(sim.port, "-t", "4:float", *(["-B"] if order == "big" else []), "-r", "1", "127.0.0.1", "--", "2.5", "-1.5")
     with ScannerController("127.0.0.1", sim.port, register_map=rmap) as ctl:
         snap = ctl.read(["mirror_x_command", "mirror_y_command", "mirror_x_feedback", "mirror_y_feedback"])
-    assert [snap[k] for k in ("mirror_x_command", "mirror_y_command", "mirror_x_feedback",
-                              "mirror_y_feedback")] == [2.5, -1.5, 2.5, -1.5]
+    assert [snap[k] for k in ("mirror_x_command", "mirror_y_command", "mirror_x_feedback", "mirror_y_feedback")] == [
+        2.5,
+        -1.5,
+        2.5,
+        -1.5,
+    ]
 
 
 def test_mbpoll_sees_illegal_address_outside_the_map(start_sim):
     sim = start_sim()
-    p = subprocess.run(["mbpoll", "-m", "tcp", "-p", str(sim.port), "-a", "1", "-1", "-o", "2", "-t", "3",
-                        "-r", "16", "-c", "1", "127.0.0.1"], capture_output=True, text=True, timeout=20)
+    p = subprocess.run(
+        [
+            "mbpoll",
+            "-m",
+            "tcp",
+            "-p",
+            str(sim.port),
+            "-a",
+            "1",
+            "-1",
+            "-o",
+            "2",
+            "-t",
+            "3",
+            "-r",
+            "16",
+            "-c",
+            "1",
+            "127.0.0.1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
     assert "Illegal data address" in p.stdout + p.stderr

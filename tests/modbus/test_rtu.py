@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import os
 import select
-import struct
 import shutil
+import struct
 import subprocess
 import sys
 import time
@@ -42,13 +42,19 @@ def pty_pair(tmp_path):
     """``(client_end, server_end)``: paths of two pseudo-terminals linked by socat, killed at the end."""
     exe = shutil.which("socat")
     if exe is None:
-        pytest.skip("socat is not installed: the Modbus RTU tests need it to link two pseudo-terminals "
-                    "(Debian/Ubuntu: apt-get install socat)")
+        pytest.skip(
+            "socat is not installed: the Modbus RTU tests need it to link two pseudo-terminals "
+            "(Debian/Ubuntu: apt-get install socat)"
+        )
     a, b = tmp_path / "ctl", tmp_path / "dev"
     log = tmp_path / "socat.log"
     with open(log, "w") as err:
-        proc = subprocess.Popen([exe, "-d", "-d", f"pty,raw,echo=0,link={a}", f"pty,raw,echo=0,link={b}"],
-                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(
+            [exe, "-d", "-d", f"pty,raw,echo=0,link={a}", f"pty,raw,echo=0,link={b}"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+        )
     try:
         deadline = time.monotonic() + 5.0
         while not (a.exists() and b.exists() and "starting data transfer loop" in log.read_text()):
@@ -139,12 +145,34 @@ def test_both_word_orders_over_rtu(rtu_sim, order):
 def _mbpoll_rtu(device, *args, write=()):
     if shutil.which("mbpoll") is None:
         pytest.skip("mbpoll not installed (Debian: mbpoll); ./dev/test installs it as root")
-    p = subprocess.run(["mbpoll", "-m", "rtu", "-b", str(BAUD), "-P", "none", "-a", "1", "-1", "-o", "2", *args,
-                        device, *(["--", *write] if write else [])], capture_output=True, text=True, timeout=20)
+    p = subprocess.run(
+        [
+            "mbpoll",
+            "-m",
+            "rtu",
+            "-b",
+            str(BAUD),
+            "-P",
+            "none",
+            "-a",
+            "1",
+            "-1",
+            "-o",
+            "2",
+            *args,
+            device,
+            *(["--", *write] if write else []),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=20,
+    )
     assert p.returncode == 0, p.stdout + p.stderr
     # '[ref]: value' lines, references 1-based
-    return {int(k.strip("[]")): v.strip() for k, v in
-            (ln.split(":", 1) for ln in p.stdout.splitlines() if ln.startswith("["))}
+    return {
+        int(k.strip("[]")): v.strip()
+        for k, v in (ln.split(":", 1) for ln in p.stdout.splitlines() if ln.startswith("["))
+    }
 
 
 @pytest.mark.parametrize("order", ["big", "little"])
@@ -186,8 +214,11 @@ def test_scan_of_ten_points_over_rtu_no_duplicates_and_resumes(rtu_sim):
 def test_exception_response_over_rtu_gives_code_and_address(rtu_sim):
     sim, port = rtu_sim(faults=Faults(exception_code=4, exception_table="input"))
     with _rtu(port, retries=1, backoff_s=0.01) as ctl:
-        with pytest.raises(ModbusExceptionError, match=r"read input registers 0..14: Modbus exception code 4 "
-                                                       r"\(server device failure\) at address 0") as info:
+        with pytest.raises(
+            ModbusExceptionError,
+            match=r"read input registers 0..14: Modbus exception code 4 "
+            r"\(server device failure\) at address 0",
+        ) as info:
             ctl.snapshot()
     assert (info.value.code, info.value.table, info.value.address) == (4, "input", 0)
     assert str(port) in str(info.value)
@@ -196,9 +227,12 @@ def test_exception_response_over_rtu_gives_code_and_address(rtu_sim):
 def test_reply_later_than_the_timeout_over_rtu_is_a_controller_timeout(rtu_sim):
     sim, port = rtu_sim(faults=Faults(delay_s=0.6))
     with _rtu(port, timeout_s=0.15, retries=1, backoff_s=0.01) as ctl:
-        with pytest.raises(ControllerTimeout, match=rf"no reply from the controller at {port} \(RTU, {BAUD} baud\) "
-                                                    r"to read holding registers 0..3 within 0.15 s "
-                                                    r"\(after 2 attempts\)"):
+        with pytest.raises(
+            ControllerTimeout,
+            match=rf"no reply from the controller at {port} \(RTU, {BAUD} baud\) "
+            r"to read holding registers 0..3 within 0.15 s "
+            r"\(after 2 attempts\)",
+        ):
             ctl.snapshot()
         # the controller recovers: late replies to the timed-out requests are not taken for new ones
         sim.faults.delay_s = 0.0
@@ -210,9 +244,11 @@ def test_reply_later_than_the_timeout_over_rtu_is_a_controller_timeout(rtu_sim):
 def test_missing_serial_device_is_a_connection_error_naming_it(tmp_path):
     port = str(tmp_path / "ttyUSB9")
     ctl = _rtu(port, timeout_s=0.2, retries=1, backoff_s=0.01)
-    with pytest.raises(ControllerConnectionError,
-                       match=rf"cannot connect to the controller at {port} \(RTU, {BAUD} baud\) "
-                             r"\(timeout 0.2 s\): no such device"):
+    with pytest.raises(
+        ControllerConnectionError,
+        match=rf"cannot connect to the controller at {port} \(RTU, {BAUD} baud\) "
+        r"\(timeout 0.2 s\): no such device",
+    ):
         ctl.connect()
     with pytest.raises(ControllerConnectionError, match=rf"{port} .*could not read .* \(after 2 attempts\)"):
         ctl.snapshot()
@@ -222,8 +258,11 @@ def test_serial_device_is_opened_exclusively(rtu_sim):
     sim, port = rtu_sim()
     with _rtu(port) as first:
         second = _rtu(port, timeout_s=0.2, retries=0)
-        with pytest.raises(ControllerConnectionError, match=rf"cannot connect to the controller at {port} .*"
-                                                            r"cannot open it \(in use by another program"):
+        with pytest.raises(
+            ControllerConnectionError,
+            match=rf"cannot connect to the controller at {port} .*"
+            r"cannot open it \(in use by another program",
+        ):
             second.connect()
         assert first.snapshot()["ldv_range"] == 100.0
 
@@ -243,13 +282,19 @@ def test_cli_controller_sim_serves_rtu(pty_pair):
     client_end, server_end = pty_pair
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     cmd = [sys.executable, "-m", "sldv_core.cli.controller_sim", "--rig", "mini", "--settle", "0.005"]
-    bad = subprocess.run([*cmd, "--serial", server_end, "--port", "5020"], capture_output=True, text=True,
-                         env=env, timeout=20)
+    bad = subprocess.run(
+        [*cmd, "--serial", server_end, "--port", "5020"], capture_output=True, text=True, env=env, timeout=20
+    )
     assert bad.returncode == 1 and "--serial replaces TCP" in bad.stderr
     bad = subprocess.run([*cmd, "--baudrate", "9600"], capture_output=True, text=True, env=env, timeout=20)
     assert bad.returncode == 1 and "--baudrate applies to --serial DEVICE only" in bad.stderr
-    proc = subprocess.Popen([*cmd, "--serial", server_end, "--baudrate", str(BAUD)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [*cmd, "--serial", server_end, "--baudrate", str(BAUD)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         line = proc.stdout.readline()
         assert line == f"listening on {server_end} (RTU, {BAUD} baud)\n", proc.stderr.read() if not line else line
@@ -270,9 +315,28 @@ def test_cli_scan_over_rtu(rtu_sim, tmp_path):
     ScanList([f"q{k}" for k in range(6)], xs).save(tmp_path / "rtu.scan.csv")
     out = tmp_path / "rtu.jsonl"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "rtu.scan.csv"), "--out",
-                           str(out), "--placement", "R1", "--serial", port, "--baudrate", str(BAUD),
-                           "--timeout", "0.5"], capture_output=True, text=True, env=env, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.scan",
+            str(tmp_path / "rtu.scan.csv"),
+            "--out",
+            str(out),
+            "--placement",
+            "R1",
+            "--serial",
+            port,
+            "--baudrate",
+            str(BAUD),
+            "--timeout",
+            "0.5",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "placement R1: 6 measured, 0 already in the file, 0 failed" in proc.stdout
     rows = JsonLinesSink(out).rows()

@@ -40,9 +40,24 @@ def test_cli_scan_of_one_head_matches_the_truth(rig, start_sim, tmp_path):
     sl.save(tmp_path / "head.scan.csv")
     out = tmp_path / "head.jsonl"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "head.scan.csv"),
-                           "--out", str(out), "--placement", "H1", "--port", str(sim.port)],
-                          capture_output=True, text=True, env=env, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.scan",
+            str(tmp_path / "head.scan.csv"),
+            "--out",
+            str(out),
+            "--placement",
+            "H1",
+            "--port",
+            str(sim.port),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     assert f"placement H1: {len(sl)} measured, 0 already in the file, 0 failed" in proc.stdout
     assert f"[{len(sl)}/{len(sl)}]" in proc.stderr
@@ -57,16 +72,36 @@ def test_cli_scan_of_one_head_matches_the_truth(rig, start_sim, tmp_path):
     z = np.concatenate([(got - truth).real, (got - truth).imag]) / rig.ldv_sigma
     assert np.abs(z).max() < 4.5 and 0.6 < z.std() < 1.5
     # a second run resumes: nothing to do, nothing duplicated
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "head.scan.csv"),
-                           "--out", str(out), "--placement", "H1", "--port", str(sim.port)],
-                          capture_output=True, text=True, env=env, timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.scan",
+            str(tmp_path / "head.scan.csv"),
+            "--out",
+            str(out),
+            "--placement",
+            "H1",
+            "--port",
+            str(sim.port),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert proc.returncode == 0 and f"0 measured, {len(sl)} already in the file" in proc.stdout
     assert len(JsonLinesSink(out).rows()) == len(sl)
 
 
 def test_three_heads_fused_match_the_truth_within_uncertainty(rig, start_sim, tmp_path):
-    camp = Campaign.create(tmp_path / "three.sldv", name="modbus 3 heads", point_ids=rig.point_ids,
-                           points=rig.measurement_points, normals=rig.normals)
+    camp = Campaign.create(
+        tmp_path / "three.sldv",
+        name="modbus 3 heads",
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+    )
     pids = []
     for head in range(3):
         sim = start_sim(rig, head=head, seed=100 + head, settle_time_s=0.0)
@@ -102,8 +137,18 @@ def test_ctrl_c_mid_scan_keeps_every_measurement_and_the_next_run_resumes(rig, s
     with Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals) as c:
         c.add_placement(rig.scanner, pose=rig.heads[head], placement_id="P1")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    cmd = [sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "head.scan.csv"), "--out", str(path),
-           "--placement", "P1", "--port", str(sim.port)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "sldv_core.cli.scan",
+        str(tmp_path / "head.scan.csv"),
+        "--out",
+        str(path),
+        "--placement",
+        "P1",
+        "--port",
+        str(sim.port),
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     for _ in range(10):  # ten points stored (each with its durable commit), then Ctrl-C
         assert proc.stderr.readline().startswith("[")

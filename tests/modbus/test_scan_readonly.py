@@ -50,11 +50,27 @@ def test_scan_into_a_read_only_campaign_fails_before_the_mirrors_move(start_sim,
         c.add_placement(SimulatedRig.default(n_points=1).scanner)
     ScanList(["a", "b"], [[0.5, 0.5], [1.0, -1.0]]).save(tmp_path / "s.csv")
     unwritable(camp)
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli.scan", str(tmp_path / "s.csv"), "--out", str(camp),
-                           "--placement", "P1", "--port", str(sim.port)], capture_output=True, text=True,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)), timeout=60)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli.scan",
+            str(tmp_path / "s.csv"),
+            "--out",
+            str(camp),
+            "--placement",
+            "P1",
+            "--port",
+            str(sim.port),
+        ],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+        timeout=60,
+    )
     assert proc.returncode == 1
-    assert proc.stderr.splitlines() == [f"sldv scan: error: {camp}: read-only: this user may not write the "
-                                        "campaign file (or its folder)"]
+    assert proc.stderr.splitlines() == [
+        f"sldv scan: error: {camp}: read-only: this user may not write the campaign file (or its folder)"
+    ]
     assert sim.requests == 0  # the controller was never asked anything: no mirror moved
     assert Campaign.load(camp).n_measurements == 0

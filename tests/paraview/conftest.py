@@ -27,8 +27,10 @@ XVFB_RUN = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24"]
 def require(*tools: str) -> None:
     missing = [t for t in tools if shutil.which(t) is None]
     if missing:
-        pytest.skip(f"{', '.join(missing)} required (Debian packages paraview, xvfb, openmpi-bin); "
-                    "./dev/test installs them as root")
+        pytest.skip(
+            f"{', '.join(missing)} required (Debian packages paraview, xvfb, openmpi-bin); "
+            "./dev/test installs them as root"
+        )
 
 
 def paraview_env(**extra) -> dict:
@@ -41,7 +43,7 @@ def paraview_env(**extra) -> dict:
 def json_line(proc: subprocess.CompletedProcess) -> dict:
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("SLDV-JSON ")), None)
     assert line is not None, f"no result (exit {proc.returncode}):\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
-    return json.loads(line[len("SLDV-JSON "):])
+    return json.loads(line[len("SLDV-JSON ") :])
 
 
 @pytest.fixture
@@ -74,9 +76,13 @@ def run_checks():
 def demo_campaign(tmp_path_factory) -> Path:
     """A simulated campaign (``sldv demo``), made once per session."""
     out = tmp_path_factory.mktemp("demo")
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "demo", "--out", str(out), "--no-picture",
-                           "--quiet"], capture_output=True, text=True, timeout=300,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", "demo", "--out", str(out), "--no-picture", "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     assert proc.returncode == 0, proc.stderr
     return out / "campaign.sldv"
 
@@ -119,8 +125,12 @@ def own_xvfb():
     """
     require("Xvfb")
     read_fd, write_fd = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
-                            pass_fds=[write_fd], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(write_fd), "-screen", "0", "1920x1080x24", "-nolisten", "tcp"],
+        pass_fds=[write_fd],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     os.close(write_fd)
     number = b""
     with os.fdopen(read_fd, "rb") as pipe:

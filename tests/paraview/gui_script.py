@@ -6,11 +6,15 @@ Reads SLDV_CAMPAIGN, writes SLDV_SCREENSHOT and a JSON summary to SLDV_RESULT, t
 import json
 import os
 
-from paraview.simple import GetActiveViewOrCreate, Glyph, OutputPort, Render, SaveScreenshot, Show, ColorBy
+from paraview.simple import ColorBy, GetActiveViewOrCreate, Glyph, OutputPort, Render, SaveScreenshot, Show
 
-result = {"proxies": [n for n in ("SLDVCampaignReader", "SLDVFusion", "SLDVPose", "SLDVLinesOfSight",
-                                  "SLDVUFFReader") if n in globals() or hasattr(__import__("paraview.simple",
-                                                                                         fromlist=["x"]), n)]}
+result = {
+    "proxies": [
+        n
+        for n in ("SLDVCampaignReader", "SLDVFusion", "SLDVPose", "SLDVLinesOfSight", "SLDVUFFReader")
+        if n in globals() or hasattr(__import__("paraview.simple", fromlist=["x"]), n)
+    ]
+}
 try:
     import paraview.simple as simple
 

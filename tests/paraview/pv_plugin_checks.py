@@ -15,8 +15,7 @@ import json
 import sys
 
 from paraview import servermanager as sm
-from paraview.simple import (CSVReader, LoadPlugin, OutputPort, SelectIDs, Show, XMLPolyDataReader,
-                             GetActiveViewOrCreate)
+from paraview.simple import CSVReader, GetActiveViewOrCreate, LoadPlugin, OutputPort, SelectIDs, Show, XMLPolyDataReader
 from vtkmodules.util.numpy_support import vtk_to_numpy
 
 plugin, check, *args = sys.argv[1:]
@@ -34,16 +33,21 @@ def field(data, name):
 
 def point_arrays(data):
     pd = data.GetPointData()
-    return {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).tolist() for i in range(pd.GetNumberOfArrays())
-            if pd.GetArray(i) is not None}
+    return {
+        pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)).tolist()
+        for i in range(pd.GetNumberOfArrays())
+        if pd.GetArray(i) is not None
+    }
 
 
 def pose_out(proxy):
     proxy.UpdatePipeline()
     d = sm.Fetch(proxy)
-    return {"n_points": d.GetNumberOfPoints(), "n_cells": d.GetNumberOfCells(),
-            **{k: field(d, k) for k in ("R", "T", "Covariance", "target_name", "residual_mm", "outlier",
-                                          "sldv_error")}}
+    return {
+        "n_points": d.GetNumberOfPoints(),
+        "n_cells": d.GetNumberOfCells(),
+        **{k: field(d, k) for k in ("R", "T", "Covariance", "target_name", "residual_mm", "outlier", "sldv_error")},
+    }
 
 
 def selection_pose(mesh_file, inputs_file, ids):
@@ -67,8 +71,9 @@ elif check in ("selection", "bad-selection"):
 elif check in ("campaign", "bad-campaign"):
     reader = SLDVCampaignReader(FileName=args[0])
     reader.UpdatePipeline()
-    out["time_steps"] = list(reader.TimestepValues) if hasattr(reader.TimestepValues, "__len__") else \
-        [reader.TimestepValues]
+    out["time_steps"] = (
+        list(reader.TimestepValues) if hasattr(reader.TimestepValues, "__len__") else [reader.TimestepValues]
+    )
     for port, name in enumerate(("structure", "points", "heads", "lines_of_sight")):
         d = sm.Fetch(reader, idx=port)
         info = {"n_points": d.GetNumberOfPoints(), "class": d.GetClassName(), "sldv_error": field(d, "sldv_error")}
@@ -90,12 +95,20 @@ elif check == "lines":
     los.UpdatePipeline()
     d = sm.Fetch(los)
     cd = d.GetCellData()
-    out = {"n_lines": d.GetNumberOfLines(), "sldv_error": field(d, "sldv_error"),
-           "cells": {cd.GetArrayName(i): vtk_to_numpy(cd.GetArray(i)).tolist() for i in range(cd.GetNumberOfArrays())}}
+    out = {
+        "n_lines": d.GetNumberOfLines(),
+        "sldv_error": field(d, "sldv_error"),
+        "cells": {cd.GetArrayName(i): vtk_to_numpy(cd.GetArray(i)).tolist() for i in range(cd.GetNumberOfArrays())},
+    }
 elif check == "uff":
     reader = SLDVUFFReader(FileName=args[0])
     reader.UpdatePipeline()
     d = sm.Fetch(reader)
-    out = {"n_points": d.GetNumberOfPoints(), "n_cells": d.GetNumberOfCells(), "arrays": point_arrays(d),
-           "sldv_error": field(d, "sldv_error"), "frequency_hz": field(d, "frequency_hz")}
+    out = {
+        "n_points": d.GetNumberOfPoints(),
+        "n_cells": d.GetNumberOfCells(),
+        "arrays": point_arrays(d),
+        "sldv_error": field(d, "sldv_error"),
+        "frequency_hz": field(d, "frequency_hz"),
+    }
 print("SLDV-JSON " + json.dumps(out))

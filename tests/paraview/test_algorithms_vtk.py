@@ -12,13 +12,13 @@ import pytest
 
 vtk_np = pytest.importorskip("vtkmodules.util.numpy_support")
 
+from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkTable  # noqa: E402
+from vtkmodules.vtkFiltersSources import vtkPlaneSource  # noqa: E402
+
 import sldv_core  # noqa: E402
 from sldv_core import Campaign  # noqa: E402
 from sldv_vtk.selection import index_selection, selected_point_ids  # noqa: E402
-from sldv_vtk.tables import (pose_from_field_data, scanner_from_field_data, table_to_targets,  # noqa: E402
-                             targets_table)
-from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkTable  # noqa: E402
-from vtkmodules.vtkFiltersSources import vtkPlaneSource  # noqa: E402
+from sldv_vtk.tables import pose_from_field_data, scanner_from_field_data, table_to_targets, targets_table  # noqa: E402
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 PLUGIN_FILE = ROOT / "plugin" / "sldv_paraview" / "plugins" / "SLDVPlugin.py"
@@ -53,8 +53,13 @@ def run(alg, *inputs):
 
 def field(data, name):
     arr = data.GetFieldData().GetAbstractArray(name)
-    return None if arr is None else (vtk_np.vtk_to_numpy(arr) if arr.IsNumeric() else
-                                     [arr.GetValue(i) for i in range(arr.GetNumberOfValues())])
+    return (
+        None
+        if arr is None
+        else (
+            vtk_np.vtk_to_numpy(arr) if arr.IsNumeric() else [arr.GetValue(i) for i in range(arr.GetNumberOfValues())]
+        )
+    )
 
 
 def point_array(data, name):
@@ -102,8 +107,9 @@ def test_every_method_runs_and_reference_methods_use_range0(plugin, chen_zhu):
         alg.SetMethod(method)
         (out,) = run(alg, targets_table(chen_zhu))
         assert alg.last_error == "", (method, alg.last_error)
-        ref = sldv_core.estimate_pose(chen_zhu_scanner(), chen_zhu.points, chen_zhu.inputs, method=method,
-                                      initial_ranges=chen_zhu.initial_ranges)
+        ref = sldv_core.estimate_pose(
+            chen_zhu_scanner(), chen_zhu.points, chen_zhu.inputs, method=method, initial_ranges=chen_zhu.initial_ranges
+        )
         np.testing.assert_allclose(field(out, "T").ravel(), ref.T, atol=1e-9)
 
 
@@ -132,13 +138,16 @@ def sldv_vtk_points(points):
     return sldv_vtk.points_polydata(points, {})
 
 
-@pytest.mark.parametrize("case, message", [
-    ("no input columns", "the targets table lacks the column(s) vx, vy (it has: name, range0, x, y, z)"),
-    ("three targets", "TooFewTargetsError"),
-    ("mesh without selection", "SLDVPose needs a point selection (Selection) and a table"),
-    ("scanner file and separation", "Separation goes with Preset"),
-    ("missing scanner file", "no such scanner file"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("no input columns", "the targets table lacks the column(s) vx, vy (it has: name, range0, x, y, z)"),
+        ("three targets", "TooFewTargetsError"),
+        ("mesh without selection", "SLDVPose needs a point selection (Selection) and a table"),
+        ("scanner file and separation", "Separation goes with Preset"),
+        ("missing scanner file", "no such scanner file"),
+    ],
+)
 def test_pose_errors_are_reported_with_an_empty_output(plugin, chen_zhu, case, message, tmp_path):
     alg = plugin.SLDVPose()
     table = targets_table(chen_zhu)
@@ -180,8 +189,14 @@ def test_selection_order_and_errors(rng):
 
 def test_table_names_from_numbers_and_bad_values():
     table = vtkTable()
-    for name, values in (("Name", [1.0, 2.0]), ("x", [0, 1.0]), ("y", [0, 0.0]), ("z", [0, 0.0]),
-                         ("vx", [0.5, np.nan]), ("vy", [0, 0.0])):
+    for name, values in (
+        ("Name", [1.0, 2.0]),
+        ("x", [0, 1.0]),
+        ("y", [0, 0.0]),
+        ("z", [0, 0.0]),
+        ("vx", [0.5, np.nan]),
+        ("vy", [0, 0.0]),
+    ):
         arr = vtk_np.numpy_to_vtk(np.array(values, dtype=float), deep=True)
         arr.SetName(name)
         table.AddColumn(arr)
@@ -195,9 +210,13 @@ def test_table_names_from_numbers_and_bad_values():
 @pytest.fixture(scope="module")
 def campaign_file(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "demo", "--out", str(out), "--no-picture",
-                           "--quiet", "--points", "60"], capture_output=True, text=True, timeout=300,
-                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    proc = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", "demo", "--out", str(out), "--no-picture", "--quiet", "--points", "60"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     assert proc.returncode == 0, proc.stderr
     return out / "campaign.sldv"
 
@@ -259,10 +278,12 @@ def test_lines_of_sight_filter_equals_aim(plugin, campaign_file, chen_zhu):
     res = sldv_core.estimate_pose(sldv_core.Scanner.from_preset("chen-zhu-2016"), chen_zhu.points, chen_zhu.inputs)
     aimed = sldv_core.aim(res.scanner, res, c.points, normals=c.normals, mesh=c.mesh)
     assert out.GetNumberOfLines() == len(c.points)
-    np.testing.assert_array_equal(vtk_np.vtk_to_numpy(out.GetCellData().GetArray("visible")).astype(bool),
-                                  aimed.visible)
-    np.testing.assert_allclose(vtk_np.vtk_to_numpy(out.GetCellData().GetArray("incidence_deg")),
-                               aimed.incidence_deg, rtol=1e-9)
+    np.testing.assert_array_equal(
+        vtk_np.vtk_to_numpy(out.GetCellData().GetArray("visible")).astype(bool), aimed.visible
+    )
+    np.testing.assert_allclose(
+        vtk_np.vtk_to_numpy(out.GetCellData().GetArray("incidence_deg")), aimed.incidence_deg, rtol=1e-9
+    )
     # a plain poly data as heads: no pose to use
     (out,) = run(plugin.SLDVLinesOfSight(), vtkPolyData(), points)
     assert out.GetNumberOfCells() == 0
@@ -281,8 +302,11 @@ def test_corrupt_campaign_is_reported(plugin, tmp_path, content):
 
 
 def test_missing_and_directory_campaign(plugin, tmp_path):
-    for name, text in ((str(tmp_path / "nope.sldv"), "FileFormatError"), (str(tmp_path), "FileFormatError"),
-                       ("", "no campaign file given")):
+    for name, text in (
+        (str(tmp_path / "nope.sldv"), "FileFormatError"),
+        (str(tmp_path), "FileFormatError"),
+        ("", "no campaign file given"),
+    ):
         reader = plugin.SLDVCampaignReader()
         reader.SetFileName(name)
         run(reader)
@@ -313,16 +337,45 @@ def write_modes_uff(path, rng):
     ids = np.array([11, 12, 13, 14])
     xyz = np.array([[0, 0, 0], [100, 0, 0], [100, 50, 0], [0, 50, 0.0]])
     shapes = rng.normal(size=(2, 4, 3))
-    sets = [pyuff.prepare_15(node_nums=ids.tolist(), def_cs=[0] * 4, disp_cs=[0] * 4, color=[1] * 4,
-                             x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2])]
+    sets = [
+        pyuff.prepare_15(
+            node_nums=ids.tolist(),
+            def_cs=[0] * 4,
+            disp_cs=[0] * 4,
+            color=[1] * 4,
+            x=xyz[:, 0],
+            y=xyz[:, 1],
+            z=xyz[:, 2],
+        )
+    ]
     for k, f in enumerate((12.5, 40.0)):
         perm = rng.permutation(4)
         s = shapes[k][perm]
-        sets.append(pyuff.prepare_55(model_type=1, analysis_type=2, data_ch=2, spec_data_type=8, data_type=2,
-                                     n_data_per_node=3, load_case=1, mode_n=k + 1, freq=f, modal_m=1.0,
-                                     modal_damp_vis=0.0, modal_damp_his=0.0, node_nums=ids[perm], r1=s[:, 0],
-                                     r2=s[:, 1], r3=s[:, 2], id1="t", id2="NONE", id3="NONE", id4="NONE",
-                                     id5="NONE"))
+        sets.append(
+            pyuff.prepare_55(
+                model_type=1,
+                analysis_type=2,
+                data_ch=2,
+                spec_data_type=8,
+                data_type=2,
+                n_data_per_node=3,
+                load_case=1,
+                mode_n=k + 1,
+                freq=f,
+                modal_m=1.0,
+                modal_damp_vis=0.0,
+                modal_damp_his=0.0,
+                node_nums=ids[perm],
+                r1=s[:, 0],
+                r2=s[:, 1],
+                r3=s[:, 2],
+                id1="t",
+                id2="NONE",
+                id3="NONE",
+                id4="NONE",
+                id5="NONE",
+            )
+        )
     pyuff.UFF(str(path)).write_sets(sets, mode="overwrite")
     return ids, xyz, shapes
 
@@ -364,12 +417,19 @@ def test_sitecustomize_adds_getargspec_and_runs_the_one_it_hides(tmp_path):
     other.mkdir()
     (other / "sitecustomize.py").write_text("import os\nos.environ['SLDV_CHAINED'] = 'yes'\n")
     compat = ROOT / "plugin" / "sldv_paraview" / "compat"
-    code = ("import inspect, os\n"
-            "def f(self, a, b=2, *rest): pass\n"
-            "spec = inspect.getargspec(f)\n"
-            "print(spec.args, spec.varargs, spec.defaults, os.environ.get('SLDV_CHAINED'))\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                          env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(compat), str(other)])))
+    code = (
+        "import inspect, os\n"
+        "def f(self, a, b=2, *rest): pass\n"
+        "spec = inspect.getargspec(f)\n"
+        "print(spec.args, spec.varargs, spec.defaults, os.environ.get('SLDV_CHAINED'))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(compat), str(other)])),
+    )
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split("\n")[0] == "['self', 'a', 'b'] rest (2,) yes"
 

@@ -49,8 +49,8 @@ def check_campaign_image(img):
     parts = classify(img)
     assert img.shape == (800, 1200, 3)
     assert 0.3 < parts["background"] < 0.9, parts  # not blank, not all structure
-    assert parts["structure"] > 0.05, parts         # the plate and its clamp in grey
-    assert parts["warm"] > 0.001, parts             # the largest ODS arrows, red/orange on the colour map
+    assert parts["structure"] > 0.05, parts  # the plate and its clamp in grey
+    assert parts["warm"] > 0.001, parts  # the largest ODS arrows, red/orange on the colour map
     return parts
 
 

@@ -36,9 +36,26 @@ POSE_COVARIANCE_RTOL = 10 * POSE_RTOL
 # below the LDV noise of any test here.
 FUSION_RTOL = 1e-9
 
+
 def cli_pose(csv_path) -> dict:
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "pose", str(csv_path), "--preset", "chen-zhu-2016",
-                           "--separation", "34.5", "--format", "json"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli",
+            "pose",
+            str(csv_path),
+            "--preset",
+            "chen-zhu-2016",
+            "--separation",
+            "34.5",
+            "--format",
+            "json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -53,8 +70,9 @@ def test_pose_from_csv_table_equals_sldv_pose(run_checks, plain_csv, tool):
     # tolerances from the fit's own convergence criterion (above)
     np.testing.assert_allclose(np.reshape(out["R"], (3, 3)), ref["R"], rtol=0, atol=POSE_R_ATOL)
     np.testing.assert_allclose(np.ravel(out["T"]), ref["T"], rtol=0, atol=POSE_RTOL * np.linalg.norm(ref["T"]))
-    np.testing.assert_allclose(np.reshape(out["Covariance"], (6, 6)), ref["covariance"], rtol=POSE_COVARIANCE_RTOL,
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        np.reshape(out["Covariance"], (6, 6)), ref["covariance"], rtol=POSE_COVARIANCE_RTOL, atol=1e-15
+    )
     assert out["target_name"] == [str(k) for k in range(1, 13)]
     flagged = [n for n, o in zip(out["target_name"], out["outlier"]) if o]
     assert flagged == ref["excluded"]
@@ -95,8 +113,9 @@ def test_pose_on_point_selection_equals_table_pose(run_checks, plain_csv, tmp_pa
     ids = write_mesh_with_targets(tmp_path / "mesh.vtp", targets, rng)
     # the user picks the targets in the table's order; the inputs table has only name, vx, vy
     inputs = tmp_path / "inputs.csv"
-    inputs.write_text("name,vx,vy\n" + "".join(f"{n},{float(x)!r},{float(y)!r}\n" for n, (x, y) in zip(targets.names,
-                                                                                          targets.inputs)))
+    inputs.write_text(
+        "name,vx,vy\n" + "".join(f"{n},{float(x)!r},{float(y)!r}\n" for n, (x, y) in zip(targets.names, targets.inputs))
+    )
     out, _ = run_checks("selection", tmp_path / "mesh.vtp", inputs, ",".join(map(str, ids)))
     table, _ = run_checks("pose", csv_path)
     assert out["sldv_error"] is None
@@ -160,8 +179,7 @@ def test_lines_of_sight_filter_matches_aim(run_checks, demo_campaign, plain_csv)
     # the venv: numpy 2): the aim inherits the fit's tolerance (POSE_RTOL, above). It still
     # catches any real error (the targets' input noise is 2e-3).
     np.testing.assert_allclose(out["cells"]["incidence_deg"], aimed.incidence_deg, rtol=POSE_RTOL)
-    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs,
-                               rtol=POSE_RTOL)
+    np.testing.assert_allclose(np.column_stack([out["cells"]["vx"], out["cells"]["vy"]]), aimed.inputs, rtol=POSE_RTOL)
 
 
 # ------------------------------------------------------------------ bad input: a message, an empty output, no crash
@@ -235,9 +253,19 @@ def test_uff_reader_in_pvbatch_matches_read_geometry(pv_tools, tmp_path, data_di
     path = data_dir / "uff" / name
     env = pv_tools.env()
     env["PYTHONPATH"] = os.pathsep.join([env["PYTHONPATH"], str(pyuff_only_path(tmp_path))])
-    proc = subprocess.run(["pvbatch", str(pv_tools.root / "tests" / "paraview" / "pv_plugin_checks.py"),
-                           str(pv_tools.plugin), "uff", str(path)], capture_output=True, text=True, timeout=300,
-                          env=env)
+    proc = subprocess.run(
+        [
+            "pvbatch",
+            str(pv_tools.root / "tests" / "paraview" / "pv_plugin_checks.py"),
+            str(pv_tools.plugin),
+            "uff",
+            str(path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     out = pv_tools.json_line(proc)
     g = sldv_core.read_geometry(path)
     assert out["sldv_error"] is None, out["sldv_error"]
@@ -256,11 +284,13 @@ def test_uff_reader_without_pyuff_says_what_to_install(run_checks, data_dir):
 
 
 # ------------------------------------------------------------------ the getargspec fix, in ParaView itself
-LOAD_ONLY = ("from paraview.simple import *\n"
-             "import sys\n"
-             "LoadPlugin(sys.argv[1], ns=globals())\n"
-             "print('SLDV-JSON ' + __import__('json').dumps({'proxies': sorted(k for k in globals() "
-             "if k.startswith('SLDV'))}))\n")
+LOAD_ONLY = (
+    "from paraview.simple import *\n"
+    "import sys\n"
+    "LoadPlugin(sys.argv[1], ns=globals())\n"
+    "print('SLDV-JSON ' + __import__('json').dumps({'proxies': sorted(k for k in globals() "
+    "if k.startswith('SLDV'))}))\n"
+)
 
 
 @pytest.mark.parametrize("tool", ["pvpython", "pvbatch"])
@@ -268,15 +298,22 @@ def test_plugin_loads_with_the_fix_and_not_without_it_on_debian_5_11(pv_tools, t
     pv_tools.require(tool)
     script = tmp_path / "load.py"
     script.write_text(LOAD_ONLY)
-    with_fix = subprocess.run([tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True,
-                              timeout=300, env=pv_tools.env())
-    assert pv_tools.json_line(with_fix)["proxies"] == ["SLDVCampaignReader", "SLDVFusion", "SLDVLinesOfSight",
-                                                       "SLDVPose", "SLDVUFFReader"]
+    with_fix = subprocess.run(
+        [tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True, timeout=300, env=pv_tools.env()
+    )
+    assert pv_tools.json_line(with_fix)["proxies"] == [
+        "SLDVCampaignReader",
+        "SLDVFusion",
+        "SLDVLinesOfSight",
+        "SLDVPose",
+        "SLDVUFFReader",
+    ]
     version = subprocess.run([tool, "--version"], capture_output=True, text=True, timeout=60).stdout
     env = pv_tools.env()
     env["PYTHONPATH"] = str(pv_tools.root)
-    without = subprocess.run([tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True,
-                             timeout=300, env=env)
+    without = subprocess.run(
+        [tool, str(script), str(pv_tools.plugin)], capture_output=True, text=True, timeout=300, env=env
+    )
     if "5.11" in version and sys.version_info >= (3, 11):
         # the failure the fix is for: ParaView's own module, before the plugin runs
         assert "cannot import name 'getargspec' from 'inspect'" in without.stderr

@@ -28,15 +28,23 @@ DEBIAN_PYTHON = "/usr/bin/python3"
 def installed(tmp_path_factory):
     """(venv folder, wheel path) of sldv installed from a wheel built from this checkout."""
     work = tmp_path_factory.mktemp("wheel")
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work), str(ROOT)],
-                           capture_output=True, text=True, timeout=600)
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work), str(ROOT)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert build.returncode == 0, build.stderr[-3000:]
     wheel = next(work.glob("sldv-*.whl"))
     venv = work / "venv"
     # Debian's python3 with its own numpy 1.24 and scipy 1.10: the packages ParaView's Python has.
     subprocess.run([DEBIAN_PYTHON, "-m", "venv", "--system-site-packages", str(venv)], check=True, timeout=120)
-    inst = subprocess.run([str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index",
-                           str(wheel)], capture_output=True, text=True, timeout=300)
+    inst = subprocess.run(
+        [str(venv / "bin" / "python"), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert inst.returncode == 0, inst.stderr[-3000:]
     return venv, wheel
 
@@ -44,8 +52,9 @@ def installed(tmp_path_factory):
 def _sldv(venv: Path, *args: str) -> subprocess.CompletedProcess:
     # PYTHONPATH cleared and a neutral folder: nothing of the checkout can be found
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    return subprocess.run([str(venv / "bin" / "sldv"), *args], capture_output=True, text=True, timeout=120,
-                          cwd=venv, env=env)
+    return subprocess.run(
+        [str(venv / "bin" / "sldv"), *args], capture_output=True, text=True, timeout=120, cwd=venv, env=env
+    )
 
 
 def test_the_wheel_ships_the_plugin_the_fix_and_the_licence(installed):
@@ -71,10 +80,17 @@ def test_the_command_names_the_installed_plugin_and_checks_paraviews_python(inst
     assert f"export PV_PLUGIN_PATH={path.parent}" in full.stdout
     assert f"export PYTHONPATH={path.parents[1] / 'compat'}" in full.stdout
     # the check runs Debian's python3: these are its own versions (the venv here shares them)
-    lines = {ln.split()[0]: ln.split()[1] for ln in full.stdout.splitlines() if ln.startswith("  ") and
-             ln.split()[0] in ("numpy", "scipy", "pyuff")}
-    vers = subprocess.run([DEBIAN_PYTHON, "-c", "import numpy, scipy; print(numpy.__version__, scipy.__version__)"],
-                          capture_output=True, text=True, check=True).stdout.split()
+    lines = {
+        ln.split()[0]: ln.split()[1]
+        for ln in full.stdout.splitlines()
+        if ln.startswith("  ") and ln.split()[0] in ("numpy", "scipy", "pyuff")
+    }
+    vers = subprocess.run(
+        [DEBIAN_PYTHON, "-c", "import numpy, scipy; print(numpy.__version__, scipy.__version__)"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
     assert lines["numpy"] == vers[0] and lines["scipy"] == vers[1]
 
 
@@ -97,11 +113,13 @@ def test_pvbatch_loads_the_installed_plugin_with_what_the_command_printed(instal
         "import json, sldv_core, sldv_vtk\n"
         "names = dir()\n"
         "print('SLDV-JSON ' + json.dumps({'proxies': [n for n in ('SLDVCampaignReader', 'SLDVUFFReader', 'SLDVPose',"
-        " 'SLDVLinesOfSight', 'SLDVFusion') if n in names], 'core': sldv_core.__file__, 'vtk': sldv_vtk.__file__}))\n")
+        " 'SLDVLinesOfSight', 'SLDVFusion') if n in names], 'core': sldv_core.__file__, 'vtk': sldv_vtk.__file__}))\n"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PV_PLUGIN_PATH")}
     env.update(PV_PLUGIN_PATH=str(path.parent), PYTHONPATH=str(path.parents[1] / "compat"))
-    proc = subprocess.run([*pv_tools.xvfb_run, "pvbatch", str(script)], capture_output=True, text=True,
-                          timeout=300, cwd=venv, env=env)
+    proc = subprocess.run(
+        [*pv_tools.xvfb_run, "pvbatch", str(script)], capture_output=True, text=True, timeout=300, cwd=venv, env=env
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = pv_tools.json_line(proc)
     assert out["proxies"] == ["SLDVCampaignReader", "SLDVUFFReader", "SLDVPose", "SLDVLinesOfSight", "SLDVFusion"]

@@ -37,8 +37,21 @@ def _coloured(img, threshold=50):
 @pytest.fixture(scope="module")
 def rendered(demo_campaign_path, tmp_path_factory):
     out = tmp_path_factory.mktemp("render")
-    proc = _run("render", demo_campaign_path, "--out", out, "--animate", "gif", "--frames", "6", "--html",
-                "--window-size", "480x320", "--phase", "0")
+    proc = _run(
+        "render",
+        demo_campaign_path,
+        "--out",
+        out,
+        "--animate",
+        "gif",
+        "--frames",
+        "6",
+        "--html",
+        "--window-size",
+        "480x320",
+        "--phase",
+        "0",
+    )
     return out, proc
 
 
@@ -69,11 +82,24 @@ def test_html_scene_draws_in_headless_chromium(rendered, tmp_path):
         pytest.skip("chromium is required (Debian package chromium); ./dev/test installs it as root")
     html = next(out.glob("*.html"))
     text = html.read_text()
-    assert "<script" in text and "<script src=\"http" not in text  # one self-contained file (vtk.js inside)
+    assert "<script" in text and '<script src="http' not in text  # one self-contained file (vtk.js inside)
     shot = tmp_path / "html.png"
-    subprocess.run([chromium, "--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                    "--virtual-time-budget=15000", "--window-size=640,480", f"--screenshot={shot}",
-                    html.as_uri()], capture_output=True, text=True, timeout=180)
+    subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--virtual-time-budget=15000",
+            "--window-size=640,480",
+            f"--screenshot={shot}",
+            html.as_uri(),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=180,
+    )
     assert shot.exists(), "chromium wrote no screenshot"
     img = _rgb(shot)
     # vtk.js drew the scene: the grey plate and the viridis arrows in the middle, a white page around.
@@ -93,11 +119,14 @@ def test_render_selects_frequency_lines_and_refuses_bad_ones(demo_campaign_path,
     assert _rgb(proc.stdout.strip()).shape == (150, 200, 3)
 
 
-@pytest.mark.parametrize("make, message", [
-    (lambda d: d / "missing.sldv", "no such campaign file"),
-    (lambda d: d, "is a directory"),
-    (lambda d: (d / "junk.sldv").write_bytes(os.urandom(300)) and d / "junk.sldv", "junk.sldv"),
-])
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda d: d / "missing.sldv", "no such campaign file"),
+        (lambda d: d, "is a directory"),
+        (lambda d: (d / "junk.sldv").write_bytes(os.urandom(300)) and d / "junk.sldv", "junk.sldv"),
+    ],
+)
 def test_render_bad_files_one_line_no_traceback(tmp_path, make, message):
     path = make(tmp_path)
     proc = _run("render", path, "--out", tmp_path / "out")
@@ -148,15 +177,31 @@ def test_view_of_a_mesh_file_and_a_missing_one(tmp_path):
 def test_view_shows_the_live_beam_from_a_controller_sim(demo_campaign_path, tmp_path):
     pytest.importorskip("pymodbus")
     repo = Path(__file__).resolve().parents[2]
-    sim = subprocess.Popen([*SLDV, "controller-sim", "--port", "0", "--settle", "0"], stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True, cwd=repo)
+    sim = subprocess.Popen(
+        [*SLDV, "controller-sim", "--port", "0", "--settle", "0"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=repo,
+    )
     try:
         line = sim.stdout.readline()
         assert line.startswith("listening on "), sim.stderr.read()
         address = line.split("listening on ", 1)[1].strip()
         shot = tmp_path / "live.png"
-        proc = _run("view", demo_campaign_path, "--off-screen", "--controller", address, "--placement", "P1",
-                    "--screenshot", shot, "--window-size", "640x480")
+        proc = _run(
+            "view",
+            demo_campaign_path,
+            "--off-screen",
+            "--controller",
+            address,
+            "--placement",
+            "P1",
+            "--screenshot",
+            shot,
+            "--window-size",
+            "640x480",
+        )
         assert proc.returncode == 0, proc.stderr
         img = _rgb(shot)
         red = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] < 60)
@@ -206,8 +251,10 @@ def test_render_into_a_folder_it_may_not_write_says_so_before_drawing(demo_campa
     else:
         locked.chmod(0o555)
     try:
-        for out, what in ((locked / "pics", "cannot create the pictures folder"),
-                          (locked, "cannot write into the pictures folder")):
+        for out, what in (
+            (locked / "pics", "cannot create the pictures folder"),
+            (locked, "cannot write into the pictures folder"),
+        ):
             proc = _run("render", demo_campaign_path, "--out", out)
             assert proc.returncode == 1
             assert proc.stderr.splitlines() == [f"sldv render: error: {out}: {what}: permission denied"]

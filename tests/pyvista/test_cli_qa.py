@@ -27,11 +27,14 @@ def files(tmp_path):
     return tmp_path
 
 
-@pytest.mark.parametrize("name, message", [
-    ("garbage.vtk", "sldv view: error: garbage.vtk: no points could be read (damaged, empty, or not a .vtk file)"),
-    ("empty.stl", "sldv view: error: empty.stl: the file is empty"),
-    ("folder", "sldv view: error: folder: is a folder; give a campaign or geometry file"),
-])
+@pytest.mark.parametrize(
+    "name, message",
+    [
+        ("garbage.vtk", "sldv view: error: garbage.vtk: no points could be read (damaged, empty, or not a .vtk file)"),
+        ("empty.stl", "sldv view: error: empty.stl: the file is empty"),
+        ("folder", "sldv view: error: folder: is a folder; give a campaign or geometry file"),
+    ],
+)
 def test_view_of_a_file_no_reader_takes_is_one_line(files, name, message):
     r = _run("view", name, "--off-screen", cwd=files)
     assert r.returncode == 1
@@ -44,14 +47,19 @@ def test_view_of_an_unknown_placement_is_refused_even_without_a_controller(demo_
     assert (r.returncode, r.stderr) == (1, "sldv view: error: no registered placement 'NOPE' in campaign.sldv\n")
     r = _run("view", demo_campaign_path, "--placement", "P1", "--off-screen", cwd=tmp_path)
     assert (r.returncode, r.stderr) == (
-        1, "sldv view: error: --placement draws the live beam; it needs --controller HOST:PORT\n")
+        1,
+        "sldv view: error: --placement draws the live beam; it needs --controller HOST:PORT\n",
+    )
 
 
-@pytest.mark.parametrize("option, message", [
-    (["--phase", "nan"], "sldv render: error: --phase must be a finite angle in degrees; got nan\n"),
-    (["--phase", "inf"], "sldv render: error: --phase must be a finite angle in degrees; got inf\n"),
-    (["--frequency", "nan"], "sldv render: error: no frequency line at nan Hz (lines: 45.696 Hz)\n"),
-])
+@pytest.mark.parametrize(
+    "option, message",
+    [
+        (["--phase", "nan"], "sldv render: error: --phase must be a finite angle in degrees; got nan\n"),
+        (["--phase", "inf"], "sldv render: error: --phase must be a finite angle in degrees; got inf\n"),
+        (["--frequency", "nan"], "sldv render: error: no frequency line at nan Hz (lines: 45.696 Hz)\n"),
+    ],
+)
 def test_render_refuses_non_finite_numbers(demo_campaign_path, tmp_path, option, message):
     r = _run("render", demo_campaign_path, "--out", tmp_path / "pics", "--quiet", *option, cwd=tmp_path)
     assert (r.returncode, r.stderr) == (1, message)

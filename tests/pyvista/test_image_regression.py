@@ -14,7 +14,7 @@ pytest.importorskip("pytest_pyvista")
 
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from sldv_core import Pose, fuse  # noqa: E402
+from sldv_core import Pose  # noqa: E402
 from sldv_core.sim import look_at_pose, plate_mesh  # noqa: E402
 
 SIZE = (240, 180)
@@ -39,8 +39,12 @@ def test_ods_arrows_on_a_plate(verify_image_cache):
 def test_head_glyph_with_its_ellipsoid(verify_image_cache):
     p = _plotter()
     cov = np.diag([1e-6, 1e-6, 1e-6, 400.0, 100.0, 25.0])  # 95 %: 56 x 28 x 14 mm semi-axes
-    p.sldv.add_heads([Pose(Rotation.from_euler("z", 30, degrees=True), [0.0, 0.0, 0.0], cov)], size_mm=40.0,
-                     labels=False, legend=False)
+    p.sldv.add_heads(
+        [Pose(Rotation.from_euler("z", 30, degrees=True), [0.0, 0.0, 0.0], cov)],
+        size_mm=40.0,
+        labels=False,
+        legend=False,
+    )
     p.camera_position = [(150, -200, 150), (0, 0, 0), (0, 0, 1)]
     p.show()
 

@@ -25,8 +25,9 @@ VIRIDIS_HIGH = np.array([253, 231, 37])
 def demo_plan():
     # The demo's heads on the demo's plate: the clamp hides the row next to it from one head (not covered).
     rig = SimulatedRig.default(seed=0)
-    return plan_placements(plate_mesh(nx=6, ny=4), rig.measurement_points, rig.normals, existing=rig.heads,
-                           targets=rig.targets)
+    return plan_placements(
+        plate_mesh(nx=6, ny=4), rig.measurement_points, rig.normals, existing=rig.heads, targets=rig.targets
+    )
 
 
 @pytest.fixture
@@ -39,7 +40,7 @@ def plotter():
 
 def _near(img, xy, colour, tol=60, r=3):
     x, y = np.round(xy).astype(int)
-    win = img[y - r:y + r + 1, x - r:x + r + 1].reshape(-1, 3)
+    win = img[y - r : y + r + 1, x - r : x + r + 1].reshape(-1, 3)
     return (np.abs(win - colour).max(axis=1) < tol).any()
 
 
@@ -71,14 +72,14 @@ def test_heads_stand_where_planned_with_their_lines_of_sight(plotter, demo_plan)
     for h in demo_plan.heads:
         # The head's glyph (dark box, red/green/blue axes) where the plan puts the tripod.
         x, y = np.round(project(plotter, h.position_mm)[0]).astype(int)
-        win = img[y - 4:y + 5, x - 4:x + 5]
+        win = img[y - 4 : y + 5, x - 4 : x + 5]
         assert (win.max(axis=-1) < 120).any() or coloured(win).any()
     # The lines from a head to its points fan out: grey pixels between the head and the plate.
     for k, h in enumerate(demo_plan.heads):
         target = demo_plan.points[np.flatnonzero(demo_plan.seen[:, k])[0]]
         a, b = project(plotter, h.position_mm)[0], project(plotter, target)[0]
         x, y = np.round(0.5 * (a + b)).astype(int)
-        win = img[y - 3:y + 4, x - 3:x + 4]
+        win = img[y - 3 : y + 4, x - 3 : x + 4]
         assert (win.max(axis=-1) < 230).any() and not coloured(win).any()
     # Without lines, the same places are empty (white).
     plotter.clear()
@@ -86,7 +87,7 @@ def test_heads_stand_where_planned_with_their_lines_of_sight(plotter, demo_plan)
     img = rgb(plotter)
     a, b = project(plotter, demo_plan.heads[0].position_mm)[0], project(plotter, demo_plan.points[0])[0]
     x, y = np.round(0.5 * (a + b)).astype(int)
-    assert (img[y - 3:y + 4, x - 3:x + 4] > 245).all()
+    assert (img[y - 3 : y + 4, x - 3 : x + 4] > 245).all()
 
 
 def test_add_plan_rejects_other_things(plotter):

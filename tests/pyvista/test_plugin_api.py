@@ -132,18 +132,19 @@ def test_heads_and_lines_appear_at_their_projected_positions(plotter):
     # The hidden line (red) runs from the head's projection to (180, 80); the visible one is grey.
     mid_hidden = project(plotter, (np.array([100.0, 50.0, 600.0]) * 0.5 + pts[1] * 0.5))[0]
     x, y = np.round(mid_hidden).astype(int)
-    win = img[y - 3:y + 4, x - 3:x + 4]
+    win = img[y - 3 : y + 4, x - 3 : x + 4]
     assert ((win[..., 0] > 180) & (win[..., 1] < 80)).any()
     mid_vis = project(plotter, (np.array([100.0, 50.0, 600.0]) * 0.5 + pts[0] * 0.5))[0]
     x, y = np.round(mid_vis).astype(int)
-    win = img[y - 3:y + 4, x - 3:x + 4]
+    win = img[y - 3 : y + 4, x - 3 : x + 4]
     assert (win.max(axis=-1) < 200).any() and not coloured(win).any()
 
 
 def test_head_axes_and_ellipsoid_are_drawn(plotter):
     cov = np.diag([1e-6] * 3 + [4.0, 4.0, 4.0])
-    from sldv_core import Pose
     from scipy.spatial.transform import Rotation
+
+    from sldv_core import Pose
 
     head = Pose(Rotation.identity(), [0.0, 0.0, 0.0], cov)
     info = plotter.sldv.add_heads([head], size_mm=50.0)
@@ -154,9 +155,9 @@ def test_head_axes_and_ellipsoid_are_drawn(plotter):
     img = rgb(plotter)
     # x axis (red) toward +x, y axis (green) toward +y, seen down the z axis.
     x, y = np.round(project(plotter, [40.0, 0, 0])[0]).astype(int)
-    assert ((img[y - 3:y + 4, x - 3:x + 4, 0] > 150) & (img[y - 3:y + 4, x - 3:x + 4, 1] < 90)).any()
+    assert ((img[y - 3 : y + 4, x - 3 : x + 4, 0] > 150) & (img[y - 3 : y + 4, x - 3 : x + 4, 1] < 90)).any()
     x, y = np.round(project(plotter, [0, 40.0, 0])[0]).astype(int)
-    assert ((img[y - 3:y + 4, x - 3:x + 4, 1] > 100) & (img[y - 3:y + 4, x - 3:x + 4, 0] < 90)).any()
+    assert ((img[y - 3 : y + 4, x - 3 : x + 4, 1] > 100) & (img[y - 3 : y + 4, x - 3 : x + 4, 0] < 90)).any()
     legend = [a for n, a in plotter.actors.items() if n.endswith("legend")]
     assert legend and f"x {info['exaggeration']:g}" in legend[0].GetText(1)  # lower right
 
@@ -175,13 +176,13 @@ def test_ods_arrows_coloured_and_not_fused_marked(plotter):
     # The 10 mm/s arrow at x=150 is yellow (top of viridis), its tip 20 % of the plate diagonal up.
     tip = project(plotter, pts[1] + [0, 0, 0.2 * plotter.sldv.size_mm * 0.85])[0]
     x, y = np.round(tip).astype(int)
-    win = img[y - 4:y + 5, x - 4:x + 5]
+    win = img[y - 4 : y + 5, x - 4 : x + 5]
     assert ((win[..., 0] > 140) & (win[..., 1] > 130) & (win[..., 2] < 80)).sum() >= 3  # yellow
     x, y = np.round(project(plotter, pts[0] + [0, 0, 0.1 * plotter.sldv.size_mm * 0.85])[0]).astype(int)
-    win = img[y - 5:y + 6, x - 5:x + 6]
+    win = img[y - 5 : y + 6, x - 5 : x + 6]
     assert ((win[..., 1] > 90) & (win[..., 2] > 90) & (win[..., 0] < 80)).any()  # 5 mm/s: teal
     x, y = np.round(project(plotter, pts[2])[0]).astype(int)
-    assert (img[y - 2:y + 3, x - 2:x + 3].sum(axis=-1) < 100).any()  # the black not-fused marker
+    assert (img[y - 2 : y + 3, x - 2 : x + 3].sum(axis=-1) < 100).any()  # the black not-fused marker
     assert coloured(img).sum() > 100
 
 
@@ -202,7 +203,7 @@ def test_targets_labelled_and_outlier_in_warning_colour(plotter):
     red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
     assert red.sum() > 20
     x, y = np.round(project(plotter, t.points[2])[0]).astype(int)
-    assert red[max(0, y - 8):y + 9, max(0, x - 8):x + 9].any()  # the warning marker sits on target 3
+    assert red[max(0, y - 8) : y + 9, max(0, x - 8) : x + 9].any()  # the warning marker sits on target 3
 
 
 def test_bad_inputs_give_sldv_errors(plotter):
@@ -252,8 +253,9 @@ def test_warped_surface_style(plotter, demo_campaign_path):
 UFF = Path(__file__).resolve().parents[1] / "data" / "uff"
 
 
-@pytest.mark.parametrize("name", ["oros_modal_cylinder_15_2412.uff", "beam_2411_2412_groups.uff",
-                                  "testlab_wireframe_15_82.uff"])
+@pytest.mark.parametrize(
+    "name", ["oros_modal_cylinder_15_2412.uff", "beam_2411_2412_groups.uff", "testlab_wireframe_15_82.uff"]
+)
 def test_pv_read_of_uff_gives_the_core_geometry(name):
     pytest.importorskip("pyuff")
     from sldv_core import read_geometry

@@ -31,8 +31,12 @@ def display():
     """Our own Xvfb on a display number it picks itself (-displayfd): no clash with other test runs."""
     _tools()
     r, w = os.pipe()
-    proc = subprocess.Popen(["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-                            pass_fds=(w,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        ["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
+        pass_fds=(w,),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     os.close(w)
     with os.fdopen(r) as fh:
         number = fh.readline().strip()
@@ -45,8 +49,13 @@ def display():
 
 
 def _xdotool(disp, *args, timeout=30):
-    return subprocess.run(["xdotool", *map(str, args)], capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ, DISPLAY=disp))
+    return subprocess.run(
+        ["xdotool", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ, DISPLAY=disp),
+    )
 
 
 def _projected(mesh, points):
@@ -84,10 +93,33 @@ def test_register_window_clicked_with_xdotool(display, tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "VTK_DEFAULT_OPENGL_WINDOW"}
     env["DISPLAY"] = display
     repo = Path(__file__).resolve().parents[2]
-    app = subprocess.Popen([sys.executable, "-m", "sldv_core.cli", "register", "--geometry", geometry,
-                            "--scanner", scanner, "--inputs", inputs_csv, "--out", out_csv, "--view", "top",
-                            "--window-size", f"{W}x{H}", "--screenshot", shot],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=repo)
+    app = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sldv_core.cli",
+            "register",
+            "--geometry",
+            geometry,
+            "--scanner",
+            scanner,
+            "--inputs",
+            inputs_csv,
+            "--out",
+            out_csv,
+            "--view",
+            "top",
+            "--window-size",
+            f"{W}x{H}",
+            "--screenshot",
+            shot,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=repo,
+    )
     try:
         found = _xdotool(display, "search", "--sync", "--name", "sldv register", timeout=120)
         assert found.returncode == 0, found.stderr
@@ -123,7 +155,7 @@ def test_register_window_clicked_with_xdotool(display, tmp_path):
     assert img.shape == (H, W, 3)
     for x, y in where[:n]:
         c, r = int(round(x)), int(round(y))
-        win = img[max(r - 7, 0):r + 8, max(c - 7, 0):c + 8]
+        win = img[max(r - 7, 0) : r + 8, max(c - 7, 0) : c + 8]
         blue = (win[..., 2] > 150) & (win[..., 0] < 80)
         red = (win[..., 0] > 180) & (win[..., 1] < 80)
         assert (blue | red).sum() > 5, (c, r)

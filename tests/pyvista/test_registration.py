@@ -13,9 +13,7 @@ pv = pytest.importorskip("pyvista")
 sys.path.insert(0, str(Path(__file__).parent))
 from pvhelpers import rgb  # noqa: E402
 
-from scipy.spatial.transform import Rotation  # noqa: E402
-
-from sldv_core import Campaign, ControllerTimeout, InputError, SimulatedRig, TargetSet  # noqa: E402
+from sldv_core import Campaign, ControllerTimeout, InputError, SimulatedRig  # noqa: E402
 from sldv_pyvista.scene import to_pyvista  # noqa: E402
 
 SIZE = (800, 600)
@@ -119,8 +117,13 @@ def test_six_clicks_give_the_pose_within_3_sigma_and_undo_works(plotter, rig):
     plotter.sldv.add_structure(poly, node_ids=ids)
     _top_view(plotter, rig)
     changes = []
-    reg = plotter.sldv.register(rig.scanner, inputs=t.inputs[:6], names=t.names[:6], input_sigma=rig.input_sigma,
-                                on_change=lambda r: changes.append(len(r)))
+    reg = plotter.sldv.register(
+        rig.scanner,
+        inputs=t.inputs[:6],
+        names=t.names[:6],
+        input_sigma=rig.input_sigma,
+        on_change=lambda r: changes.append(len(r)),
+    )
     for k in range(6):
         _click(plotter, *_display(plotter, t.points[k])[:2])
     np.testing.assert_array_equal(reg.targets.points, t.points[:6])  # snapped onto the named nodes
@@ -158,7 +161,7 @@ def test_outlier_named_in_the_status_and_drawn_in_warning_colour(plotter, rig):
     img = rgb(plotter)
     x, y = _display(plotter, t.points[4])[:2]
     col, row = int(round(x)), SIZE[1] - 1 - int(round(y))
-    win = img[row - 8:row + 9, col - 8:col + 9]
+    win = img[row - 8 : row + 9, col - 8 : col + 9]
     assert ((win[..., 0] > 180) & (win[..., 1] < 80) & (win[..., 2] < 80)).sum() > 5
 
 
@@ -227,9 +230,14 @@ class _ControllerSim:
 
         repo = Path(__file__).resolve().parents[2]
         env = dict(os.environ, PYTHONPATH=str(repo))
-        self.proc = subprocess.Popen([sys.executable, "-m", "sldv_core.cli", "controller-sim", "--port", "0",
-                                      "--settle", "0", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, env=env, cwd=repo)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sldv_core.cli", "controller-sim", "--port", "0", "--settle", "0", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=env,
+            cwd=repo,
+        )
         line = self.proc.stdout.readline()
         if not line.startswith("listening on "):
             self.proc.kill()

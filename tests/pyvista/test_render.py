@@ -28,8 +28,8 @@ except ImportError:  # not installed yet: the source tree's copy
 from scipy.spatial.transform import Rotation
 
 from sldv_core import Pose, TriangleMesh
-from sldv_core.plugins import load_renderer, renderer_names
 from sldv_core.exceptions import InputError, ShapeMismatchError
+from sldv_core.plugins import load_renderer, renderer_names
 from sldv_core.sim import look_at_pose, plate_mesh
 from sldv_pyvista import SCALAR_NAME, ods_arrows, render_ods, to_pyvista
 
@@ -49,7 +49,7 @@ def _coloured(img: np.ndarray, *, region=None, threshold: int = 50) -> int:
     """
     h, w = img.shape[:2]
     y0, y1, x0, x1 = region or (0.25, 0.75, 0.25, 0.75)
-    sub = img[int(y0 * h):int(y1 * h), int(x0 * w):int(x1 * w)]
+    sub = img[int(y0 * h) : int(y1 * h), int(x0 * w) : int(x1 * w)]
     return int(((sub.max(axis=-1) - sub.min(axis=-1)) > threshold).sum())
 
 
@@ -66,8 +66,14 @@ def case():
 @pytest.fixture(scope="module")
 def picture(case, tmp_path_factory):
     mesh, points, velocity = case
-    path = render_ods(tmp_path_factory.mktemp("ods") / "ods.png", mesh=mesh, points=points, velocity=velocity,
-                      frequency_hz=45.0, window_size=SIZE)
+    path = render_ods(
+        tmp_path_factory.mktemp("ods") / "ods.png",
+        mesh=mesh,
+        points=points,
+        velocity=velocity,
+        frequency_hz=45.0,
+        window_size=SIZE,
+    )
     return path, _rgb(path)
 
 
@@ -111,8 +117,9 @@ def test_picture_has_white_background_and_coloured_arrows(picture):
 
 def test_zero_velocity_gives_no_arrows(case, tmp_path, picture):
     mesh, points, velocity = case
-    img = _rgb(render_ods(tmp_path / "zero.png", mesh=mesh, points=points, velocity=np.zeros_like(velocity),
-                          window_size=SIZE))
+    img = _rgb(
+        render_ods(tmp_path / "zero.png", mesh=mesh, points=points, velocity=np.zeros_like(velocity), window_size=SIZE)
+    )
     grey = ((img.max(axis=-1) - img.min(axis=-1)) <= 30) & (img.sum(axis=-1) < 3 * 250)
     assert grey.sum() > 0.05 * grey.size  # the plate is still drawn
     assert _coloured(img) < _coloured(picture[1]) / 20
@@ -124,8 +131,11 @@ def test_phase_turns_imaginary_motion_into_arrows(case, tmp_path):
     at0 = _rgb(render_ods(tmp_path / "p0.png", mesh=mesh, points=points, velocity=imaginary, window_size=SIZE))
     # Re(i |v| exp(-i 90 deg)) = +|v|: the arrows of the base picture (at +90 deg they would point down,
     # hidden under the plate).
-    at90 = _rgb(render_ods(tmp_path / "p90.png", mesh=mesh, points=points, velocity=imaginary, phase_deg=-90.0,
-                           window_size=SIZE))
+    at90 = _rgb(
+        render_ods(
+            tmp_path / "p90.png", mesh=mesh, points=points, velocity=imaginary, phase_deg=-90.0, window_size=SIZE
+        )
+    )
     assert _coloured(at0) == 0 and _coloured(at90) > 600
 
 
@@ -133,35 +143,62 @@ def test_nan_points_are_skipped(case, tmp_path, picture):
     mesh, points, velocity = case
     some = velocity.copy()
     some[::2] = np.nan
-    half = _coloured(_rgb(render_ods(tmp_path / "half.png", mesh=mesh, points=points, velocity=some,
-                                     window_size=SIZE)))
-    none = _coloured(_rgb(render_ods(tmp_path / "none.png", mesh=mesh, points=points,
-                                     velocity=np.full_like(velocity, np.nan), window_size=SIZE)))
+    half = _coloured(_rgb(render_ods(tmp_path / "half.png", mesh=mesh, points=points, velocity=some, window_size=SIZE)))
+    none = _coloured(
+        _rgb(
+            render_ods(
+                tmp_path / "none.png",
+                mesh=mesh,
+                points=points,
+                velocity=np.full_like(velocity, np.nan),
+                window_size=SIZE,
+            )
+        )
+    )
     assert none == 0 and 0 < half < _coloured(picture[1])
 
 
 def test_heads_drawn_in_an_overview_inset(case, tmp_path):
     mesh, points, velocity = case
     centre = np.array([100.0, 50.0, 0.0])
-    heads = [look_at_pose(centre + [1000.0 * np.cos(a), 1000.0 * np.sin(a), 1200.0], centre)
-             for a in np.radians([90.0, 210.0, 330.0])]
-    img = _rgb(render_ods(tmp_path / "heads.png", mesh=mesh, points=points, velocity=velocity, heads=heads,
-                          head_labels=["P1", "P2", "P3"], window_size=SIZE))
+    heads = [
+        look_at_pose(centre + [1000.0 * np.cos(a), 1000.0 * np.sin(a), 1200.0], centre)
+        for a in np.radians([90.0, 210.0, 330.0])
+    ]
+    img = _rgb(
+        render_ods(
+            tmp_path / "heads.png",
+            mesh=mesh,
+            points=points,
+            velocity=velocity,
+            heads=heads,
+            head_labels=["P1", "P2", "P3"],
+            window_size=SIZE,
+        )
+    )
     h, w = img.shape[:2]
-    inset = img[int(0.64 * h):, :int(0.27 * w)]
+    inset = img[int(0.64 * h) :, : int(0.27 * w)]
     assert (inset.sum(axis=-1) < 3 * 120).sum() > 30  # dark head cones, lines of sight and labels
     assert _coloured(img) > 600
     with pytest.raises(ShapeMismatchError, match="head_labels has 2 names for 3 heads"):
-        render_ods(tmp_path / "bad.png", mesh=mesh, points=points, velocity=velocity, heads=heads,
-                   head_labels=["P1", "P2"], window_size=SIZE)
+        render_ods(
+            tmp_path / "bad.png",
+            mesh=mesh,
+            points=points,
+            velocity=velocity,
+            heads=heads,
+            head_labels=["P1", "P2"],
+            window_size=SIZE,
+        )
 
 
 def test_bad_arguments_name_the_problem(case, tmp_path):
     mesh, points, velocity = case
     with pytest.raises(InputError, match="the path must end in .png"):
         render_ods(tmp_path / "ods.jpg", mesh=mesh, points=points, velocity=velocity)
-    with pytest.raises(ShapeMismatchError,
-                       match=r"velocity must have shape \(n_points, 3\) = \(24, 3\); got \(23, 3\)"):
+    with pytest.raises(
+        ShapeMismatchError, match=r"velocity must have shape \(n_points, 3\) = \(24, 3\); got \(23, 3\)"
+    ):
         render_ods(tmp_path / "ods.png", mesh=mesh, points=points, velocity=velocity[1:])
     with pytest.raises(InputError, match="scale must be a positive number"):
         render_ods(tmp_path / "ods.png", mesh=mesh, points=points, velocity=velocity, scale=-1.0)
@@ -180,8 +217,10 @@ def test_single_triangle_and_pose_types():
 # ---------------------------------------------------------------------------- through the entry point
 def _require_entry_point():
     if load_renderer("pyvista") is None:
-        pytest.fail("no 'pyvista' renderer in the sldv.renderers entry points: add the plugin's lines to "
-                    "setup.cfg and reinstall (.venv/bin/pip install -e /work/main)")
+        pytest.fail(
+            "no 'pyvista' renderer in the sldv.renderers entry points: add the plugin's lines to "
+            "setup.cfg and reinstall (.venv/bin/pip install -e /work/main)"
+        )
 
 
 def test_entry_point_gives_the_plugin():
@@ -212,14 +251,15 @@ def test_demo_renders_ods_png(demo_picture):
     assert code == 0, stderr
     png = out / "ods.png"
     assert f"ODS picture: {png}\n" in stdout and (out / "report.txt").read_text() == stdout
-    assert any(line.startswith("[6/6] UFF export") and line.endswith(f"ODS picture: {png}")
-               for line in stderr.splitlines())
+    assert any(
+        line.startswith("[6/6] UFF export") and line.endswith(f"ODS picture: {png}") for line in stderr.splitlines()
+    )
     img = _rgb(png)
     assert img.shape == (800, 1280, 3)
     assert img[0, -1].tolist() == [255, 255, 255]  # white background (top right: no title, bar or inset)
     assert _coloured(img) > 20000  # 140 fused arrows in the middle of a 1280 x 800 picture
     # The heads' overview in the lower-left corner: dark cones and lines.
-    assert (img[int(0.64 * 800):, :int(0.27 * 1280)].sum(axis=-1) < 3 * 120).sum() > 50
+    assert (img[int(0.64 * 800) :, : int(0.27 * 1280)].sum(axis=-1) < 3 * 120).sum() > 50
 
 
 def test_demo_no_picture(tmp_path, capsys):
@@ -232,7 +272,6 @@ def test_demo_no_picture(tmp_path, capsys):
 
 def test_docstring_examples():
     import doctest
-
     import importlib
 
     attempted = 0

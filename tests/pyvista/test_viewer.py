@@ -75,7 +75,7 @@ def test_play_advances_the_phase_on_timer_events(viewer):
 
 def test_hover_labels_the_point_under_the_mouse(viewer):
     k = 7
-    xy = viewer._project(viewer.campaign.points[k:k + 1])[0]
+    xy = viewer._project(viewer.campaign.points[k : k + 1])[0]
     iren = viewer.plotter.iren.interactor
     iren.SetEventInformation(int(round(xy[0])), int(round(xy[1])), 0, 0)
     iren.InvokeEvent("MouseMoveEvent")

@@ -11,8 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from sldv_core.aiming import AimResult, ScanList, aim, make_scan_list, path_length, read_scan_list, scan_order
 from sldv_core.exceptions import FileFormatError, InputError, NonFiniteError, ShapeMismatchError
-from sldv_core.pose import Pose
-from sldv_core.pose import Scanner
+from sldv_core.pose import Pose, Scanner
 
 HOME_AXIS = {"zeng-1996": np.array([0.0, 0.0, 1.0]), "chen-zhu-2016": np.array([-1.0, 0.0, 0.0])}
 
@@ -117,9 +116,11 @@ def test_aim_rejects_bad_inputs():
 
 
 def test_sldv_core_imports_without_vtk():
-    code = ("import sys, sldv_core, sldv_core.aiming, sldv_core.fusion; "
-            "bad = [m for m in sys.modules if m.startswith(('vtk', 'pyvista', 'paraview'))]; "
-            "assert not bad, bad")
+    code = (
+        "import sys, sldv_core, sldv_core.aiming, sldv_core.fusion; "
+        "bad = [m for m in sys.modules if m.startswith(('vtk', 'pyvista', 'paraview'))]; "
+        "assert not bad, bad"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -133,8 +134,8 @@ def test_serpentine_on_a_shuffled_grid():
     assert sorted(order.tolist()) == list(range(99))
     path = grid[perm][order]
     # rows of the grid are visited one after the other, alternating direction
-    rows = np.round((path[:, 1] + 4)).astype(int)
-    assert [len(set(rows[k * 11:(k + 1) * 11])) for k in range(9)] == [1] * 9
+    rows = np.round(path[:, 1] + 4).astype(int)
+    assert [len(set(rows[k * 11 : (k + 1) * 11])) for k in range(9)] == [1] * 9
     steps = np.sign(np.diff(path[:, 0]))
     assert np.all(steps[:10] == steps[0]) and np.all(steps[11:21] == -steps[0])
     ideal = 9 * 10 * 1.0 + 8 * 1.0
@@ -244,8 +245,7 @@ def test_scan_list_rejects_mismatched_lengths():
 
 
 def test_numpy_ray_casting_needs_no_vtk():
-    from sldv_core.geometry import closest_face, visible_from
-    from sldv_core.geometry import TriangleMesh
+    from sldv_core.geometry import TriangleMesh, closest_face, visible_from
 
     plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]])
     got = visible_from(plate, [0, 0, 10.0], [[0.5, 0.5, 0.0], [0.2, 0.1, -1.0], [3.0, 0.0, -1.0]], engine="numpy")
@@ -257,8 +257,7 @@ def test_numpy_ray_casting_needs_no_vtk():
 
 
 def test_unknown_ray_engine():
-    from sldv_core.geometry import visible_from
-    from sldv_core.geometry import TriangleMesh
+    from sldv_core.geometry import TriangleMesh, visible_from
 
     plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0]], [[0, 1, 2]])
     with pytest.raises(InputError, match="unknown ray-casting engine 'embree'"):

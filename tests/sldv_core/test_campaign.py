@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, HealthCheck
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -32,9 +32,16 @@ def _rig():
 def _full_campaign(rig=None) -> Campaign:
     """A campaign using every field of the data model."""
     rig = rig or _rig()
-    c = Campaign(name="round trip", description="every field", mesh=rig.mesh, geometry_path="plate.stl",
-                 point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
-                 meta={"operator": "test", "nested": {"a": [1, 2.5, None]}})
+    c = Campaign(
+        name="round trip",
+        description="every field",
+        mesh=rig.mesh,
+        geometry_path="plate.stl",
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+        meta={"operator": "test", "nested": {"a": [1, 2.5, None]}},
+    )
     for k in range(2):
         ts = rig.register(k)
         res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
@@ -45,14 +52,22 @@ def _full_campaign(rig=None) -> Campaign:
     for pid in ("P1", "P2"):
         for pt in rig.point_ids[:5]:
             val = gen.standard_normal(7) + 1j * gen.standard_normal(7)
-            c.append_measurement(pid, pt, val, frequency_hz=freq, reference=gen.standard_normal(7) + 0j,
-                                 inputs=gen.uniform(-3, 3, 2), meta={"coherence": 0.99})
+            c.append_measurement(
+                pid,
+                pt,
+                val,
+                frequency_hz=freq,
+                reference=gen.standard_normal(7) + 0j,
+                inputs=gen.uniform(-3, 3, 2),
+                meta={"coherence": 0.99},
+            )
     c.append_measurement("bare", rig.point_ids[0], gen.standard_normal(64), sample_rate_hz=2048.0)
     return c
 
 
 def assert_same(a: Campaign, b: Campaign) -> None:
     """Every field equal; arrays bit-exact with the same dtype."""
+
     def same_array(x, y, what):
         if x is None or y is None:
             assert x is None and y is None, what
@@ -70,8 +85,13 @@ def assert_same(a: Campaign, b: Campaign) -> None:
         same_array(p.translation, q.translation, what)
         same_array(p.covariance, q.covariance, what)
 
-    assert (a.name, a.description, a.geometry_path, a.meta, a.created_utc) == \
-        (b.name, b.description, b.geometry_path, b.meta, b.created_utc)
+    assert (a.name, a.description, a.geometry_path, a.meta, a.created_utc) == (
+        b.name,
+        b.description,
+        b.geometry_path,
+        b.meta,
+        b.created_utc,
+    )
     assert (a.mesh is None) == (b.mesh is None)
     if a.mesh is not None:
         same_array(a.mesh.vertices, b.mesh.vertices, "mesh vertices")
@@ -92,8 +112,9 @@ def assert_same(a: Campaign, b: Campaign) -> None:
             assert p.targets.names == q.targets.names
             for f in ("points", "inputs", "initial_ranges"):
                 same_array(getattr(p.targets, f), getattr(q.targets, f), f"{pid} targets.{f}")
-    assert [(m.placement_id, m.point_id) for m in a.measurements] == \
-        [(m.placement_id, m.point_id) for m in b.measurements]
+    assert [(m.placement_id, m.point_id) for m in a.measurements] == [
+        (m.placement_id, m.point_id) for m in b.measurements
+    ]
     for m, n in zip(a.measurements, b.measurements):
         for f in ("value", "frequency_hz", "reference", "inputs"):
             same_array(getattr(m, f), getattr(n, f), f"{m.placement_id}/{m.point_id} {f}")
@@ -117,8 +138,9 @@ def test_save_load_round_trip_is_lossless(tmp_path):
 def test_bound_campaign_writes_through_and_resumes(tmp_path):
     rig = _rig()
     path = tmp_path / "live.sldv"
-    with Campaign.create(path, name="live", mesh=rig.mesh, point_ids=rig.point_ids[:6],
-                         points=rig.measurement_points[:6]) as c:
+    with Campaign.create(
+        path, name="live", mesh=rig.mesh, point_ids=rig.point_ids[:6], points=rig.measurement_points[:6]
+    ) as c:
         pid = c.add_placement(rig.scanner, true_pose=rig.heads[0])
         c.append_measurement(pid, "1", [1j], frequency_hz=[45.0])
         # Reading the file while it is open for appending sees what was appended.
@@ -136,10 +158,12 @@ def test_bound_campaign_writes_through_and_resumes(tmp_path):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(values=hnp.arrays(np.complex128, st.integers(1, 40),
-                         elements=st.complex_numbers(allow_nan=False, allow_infinity=False)),
-       series=hnp.arrays(np.float64, st.integers(1, 40), elements=st.floats(allow_nan=False,
-                                                                            allow_infinity=False)))
+@given(
+    values=hnp.arrays(
+        np.complex128, st.integers(1, 40), elements=st.complex_numbers(allow_nan=False, allow_infinity=False)
+    ),
+    series=hnp.arrays(np.float64, st.integers(1, 40), elements=st.floats(allow_nan=False, allow_infinity=False)),
+)
 def test_arrays_round_trip_bit_exact(tmp_path_factory, values, series):
     c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1e-300, -0.0, 5e-324]])
     pid = c.add_placement(_SCANNER)
@@ -182,19 +206,22 @@ def test_duplicate_measurement_is_rejected_unless_replace(tmp_path):
     assert len(d.measurements) == 1
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    (dict(point_id="9", value=[1j], frequency_hz=[1.0]), "no measurement point '9'"),
-    (dict(placement_id="P7", value=[1j], frequency_hz=[1.0]), "no placement 'P7'.*placements: P1"),
-    (dict(value=[1j]), "exactly one of frequency_hz"),
-    (dict(value=[1.0], frequency_hz=[1.0], sample_rate_hz=10.0), "exactly one of frequency_hz"),
-    (dict(value=[1j, 2j], frequency_hz=[1.0]), r"frequency_hz has shape \(1,\), value has \(2,\)"),
-    (dict(value=[1j], sample_rate_hz=10.0), "time series must be real"),
-    (dict(value=[np.nan], frequency_hz=[1.0]), "NaN or infinity"),
-    (dict(value=[[1.0, 2.0]], sample_rate_hz=10.0), "1-D numeric array"),
-    (dict(value=[1j], frequency_hz=[1.0], reference=[1, 2]), "reference must be numeric with the shape"),
-    (dict(value=[1j], frequency_hz=[1.0], inputs=[1, 2, 3]), "inputs must be two numbers"),
-    (dict(value=[1j], frequency_hz=[1.0], meta={"x": object()}), "JSON-serialisable"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(point_id="9", value=[1j], frequency_hz=[1.0]), "no measurement point '9'"),
+        (dict(placement_id="P7", value=[1j], frequency_hz=[1.0]), "no placement 'P7'.*placements: P1"),
+        (dict(value=[1j]), "exactly one of frequency_hz"),
+        (dict(value=[1.0], frequency_hz=[1.0], sample_rate_hz=10.0), "exactly one of frequency_hz"),
+        (dict(value=[1j, 2j], frequency_hz=[1.0]), r"frequency_hz has shape \(1,\), value has \(2,\)"),
+        (dict(value=[1j], sample_rate_hz=10.0), "time series must be real"),
+        (dict(value=[np.nan], frequency_hz=[1.0]), "NaN or infinity"),
+        (dict(value=[[1.0, 2.0]], sample_rate_hz=10.0), "1-D numeric array"),
+        (dict(value=[1j], frequency_hz=[1.0], reference=[1, 2]), "reference must be numeric with the shape"),
+        (dict(value=[1j], frequency_hz=[1.0], inputs=[1, 2, 3]), "inputs must be two numbers"),
+        (dict(value=[1j], frequency_hz=[1.0], meta={"x": object()}), "JSON-serialisable"),
+    ],
+)
 def test_bad_measurements_name_the_problem(kwargs, message):
     c = Campaign(point_ids=["1"], points=[[0, 0, 0]])
     c.add_placement(_SCANNER)
@@ -244,8 +271,9 @@ def test_sigkill_mid_append_loses_nothing_completed(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(REPO))
     reported: list[str] = []
     for stop_after in (17, 60, 101):  # kill, reload, resume, kill again...
-        child = subprocess.Popen([sys.executable, "-c", _CHILD, str(path), str(n)], stdout=subprocess.PIPE,
-                                 text=True, env=env)
+        child = subprocess.Popen(
+            [sys.executable, "-c", _CHILD, str(path), str(n)], stdout=subprocess.PIPE, text=True, env=env
+        )
         got = 0
         for line in child.stdout:
             reported.append(line.strip())

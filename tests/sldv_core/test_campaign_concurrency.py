@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sldv_core.campaign import _store as store
 from sldv_core.campaign import Campaign
+from sldv_core.campaign import _store as store
 from sldv_core.exceptions import CampaignLockedError, DuplicateMeasurementError
 from sldv_core.sim import SimulatedRig
 
@@ -55,8 +55,17 @@ def test_two_processes_append_to_one_file_and_every_row_is_there(tmp_path):
     _new(path)
     stale = Campaign.open(path)  # opened before the writers: its counters must not be trusted
     tags = ["alpha", "be"]
-    procs = [subprocess.Popen([sys.executable, "-c", _WRITER, str(path), tag, str(N)], stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env()) for tag in tags]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _WRITER, str(path), tag, str(N)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=_env(),
+        )
+        for tag in tags
+    ]
     for p in procs:
         p.stdin.write("go\n")
         p.stdin.flush()

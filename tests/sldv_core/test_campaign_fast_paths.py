@@ -11,10 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sldv_core.campaign import _store as store
 from sldv_core import fuse_campaign
-from sldv_core.campaign import Campaign
-from sldv_core.campaign import iter_ods_csv, load_fusion, ods_csv
+from sldv_core.campaign import Campaign, iter_ods_csv, load_fusion, ods_csv
+from sldv_core.campaign import _store as store
 from sldv_core.exceptions import FileFormatError, InputError
 from sldv_core.pose import Pose
 from sldv_core.sim import SimulatedRig
@@ -23,11 +22,20 @@ ids = st.text(st.characters(blacklist_categories=("Cs",)), min_size=1, max_size=
 
 
 @settings(max_examples=60, deadline=None)
-@given(pid=ids, pts=st.lists(ids, min_size=1, max_size=4, unique=True), n=st.sampled_from([1, 3, 256, 257, 600]),
-       code=st.sampled_from(["c16", "f8"]), with_inputs=st.booleans(), with_refs=st.booleans(),
-       axis_id=st.sampled_from([None, 1, 12]), seq0=st.integers(1, 10**6), seed=st.integers(0, 99))
-def test_bulk_rows_are_the_single_rows_with_the_same_crcs(pid, pts, n, code, with_inputs, with_refs, axis_id, seq0,
-                                                          seed):
+@given(
+    pid=ids,
+    pts=st.lists(ids, min_size=1, max_size=4, unique=True),
+    n=st.sampled_from([1, 3, 256, 257, 600]),
+    code=st.sampled_from(["c16", "f8"]),
+    with_inputs=st.booleans(),
+    with_refs=st.booleans(),
+    axis_id=st.sampled_from([None, 1, 12]),
+    seq0=st.integers(1, 10**6),
+    seed=st.integers(0, 99),
+)
+def test_bulk_rows_are_the_single_rows_with_the_same_crcs(
+    pid, pts, n, code, with_inputs, with_refs, axis_id, seq0, seed
+):
     gen = np.random.default_rng(seed)
     vals = gen.normal(size=(len(pts), n)) + (1j * gen.normal(size=(len(pts), n)) if code == "c16" else 0)
     raw = np.ascontiguousarray(vals, dtype=store.DTYPES[code]).tobytes()
@@ -37,23 +45,56 @@ def test_bulk_rows_are_the_single_rows_with_the_same_crcs(pid, pts, n, code, wit
     width = n * store.DTYPES[code].itemsize
     want_rows, want_chunks = [], []
     for i, p in enumerate(pts):
-        r, ch = store.measurement_rows(seq0 + i, pid, p, "spectrum", code, n, axis_id,
-                                       None if ib is None else ib[16 * i:16 * i + 16], doc,
-                                       raw[width * i:width * (i + 1)], None if refs is None else refs[i])
+        r, ch = store.measurement_rows(
+            seq0 + i,
+            pid,
+            p,
+            "spectrum",
+            code,
+            n,
+            axis_id,
+            None if ib is None else ib[16 * i : 16 * i + 16],
+            doc,
+            raw[width * i : width * (i + 1)],
+            None if refs is None else refs[i],
+        )
         want_rows.append(r)
         want_chunks.extend(ch)
     start = len(pts) // 2
-    got_rows, got_chunks = store.bulk_measurement_rows(seq0, pid, pts, "spectrum", code, n, axis_id, ib, doc, raw,
-                                                       None if refs is None else refs[start:], start, len(pts))
+    got_rows, got_chunks = store.bulk_measurement_rows(
+        seq0,
+        pid,
+        pts,
+        "spectrum",
+        code,
+        n,
+        axis_id,
+        ib,
+        doc,
+        raw,
+        None if refs is None else refs[start:],
+        start,
+        len(pts),
+    )
     assert got_rows == want_rows[start:]
     assert got_chunks == sorted([c for c in want_chunks if c[0] >= seq0 + start], key=lambda c: c[1])
     for r in got_rows:  # and they pass the checks the readers make
         assert store.check_measurement_row(r, "f")
 
 
-@pytest.mark.parametrize("arr", [np.arange(6.0).reshape(2, 3), np.zeros((2, 3, 5), complex)[:, :, 1:3],
-                                 np.arange(5, dtype=">i4"), np.array(2.5), np.zeros((0, 3)), np.array([True, False]),
-                                 np.arange(12.0).reshape(3, 4).T, np.array(["a", "bc"])])
+@pytest.mark.parametrize(
+    "arr",
+    [
+        np.arange(6.0).reshape(2, 3),
+        np.zeros((2, 3, 5), complex)[:, :, 1:3],
+        np.arange(5, dtype=">i4"),
+        np.array(2.5),
+        np.zeros((0, 3)),
+        np.array([True, False]),
+        np.arange(12.0).reshape(3, 4).T,
+        np.array(["a", "bc"]),
+    ],
+)
 def test_encoded_arrays_are_npy_blobs_and_read_back_exactly(arr):
     ref = io.BytesIO()
     np.save(ref, arr.copy(order="C"), allow_pickle=False)
@@ -73,8 +114,11 @@ def test_a_viewed_array_shares_its_blob_and_a_short_one_is_named():
     fortran = io.BytesIO()
     np.save(fortran, np.asfortranarray(np.arange(12.0).reshape(3, 4)), allow_pickle=False)
     np.testing.assert_array_equal(store.decode_array_view(fortran.getvalue(), "x", "f"), np.arange(12.0).reshape(3, 4))
-    with pytest.raises(FileFormatError, match=r"^f: damaged campaign file: fused array 'v' is not a readable array "
-                                              r"\(it holds 88 bytes of data for shape \(3, 4\) of float64\)$"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"^f: damaged campaign file: fused array 'v' is not a readable array "
+        r"\(it holds 88 bytes of data for shape \(3, 4\) of float64\)$",
+    ):
         store.decode_array_view(bytes(blob)[:-8], "fused array 'v'", "f")
     with pytest.raises(FileFormatError, match=r"^f: damaged campaign file: x is not a readable array"):
         store.decode_array_view(b"not an npy blob", "x", "f")
@@ -83,14 +127,20 @@ def test_a_viewed_array_shares_its_blob_and_a_short_one_is_named():
 def _fused_campaign(path, n=40, lines=300, seed=0):
     rig = SimulatedRig.default(seed=seed, n_points=n)
     gen = np.random.default_rng(seed)
-    c = Campaign.create(path, overwrite=True, point_ids=rig.point_ids, points=rig.measurement_points,
-                        meta={"ldv_sigma_mm_s": 0.2})
+    c = Campaign.create(
+        path, overwrite=True, point_ids=rig.point_ids, points=rig.measurement_points, meta={"ldv_sigma_mm_s": 0.2}
+    )
     from sldv_core import aim
+
     for h in rig.heads:
         pid = c.add_placement(rig.scanner, pose=Pose(h.rotation, h.translation, np.diag([1e-8] * 3 + [0.25] * 3)))
-        c.append_measurements(pid, rig.point_ids, gen.normal(size=(n, lines)) + 1j * gen.normal(size=(n, lines)),
-                              frequency_hz=np.linspace(1, 300, lines),
-                              inputs=aim(rig.scanner, h, rig.measurement_points).inputs)
+        c.append_measurements(
+            pid,
+            rig.point_ids,
+            gen.normal(size=(n, lines)) + 1j * gen.normal(size=(n, lines)),
+            frequency_hz=np.linspace(1, 300, lines),
+            inputs=aim(rig.scanner, h, rig.measurement_points).inputs,
+        )
     return c
 
 
@@ -114,19 +164,27 @@ def test_ids_with_a_nul_character_still_stream(tmp_path):
     # SQLite's length() stops at a NUL: the streamed check falls back to the Python definition.
     c = Campaign.create(tmp_path / "nul.sldv", point_ids=["a\x00b", "c"], points=np.zeros((2, 3)))
     pid = c.add_placement(SimulatedRig.default(n_points=1).scanner, placement_id="P\x001")
-    c.append_measurements(pid, ["a\x00b", "c"], np.arange(600.0).reshape(2, 300) * 1j,
-                          frequency_hz=np.arange(300.0), inputs=[[0, 0], [1, 1]])
+    c.append_measurements(
+        pid,
+        ["a\x00b", "c"],
+        np.arange(600.0).reshape(2, 300) * 1j,
+        frequency_hz=np.arange(300.0),
+        inputs=[[0, 0], [1, 1]],
+    )
     (b,) = list(c.iter_stack(lines_per_block=None))
     assert b.values[:, 0].tolist() == (np.arange(600.0).reshape(2, 300) * 1j).tolist()
     c.close()
 
 
-@pytest.mark.parametrize("table, column, what", [
-    ("measurements", "head", "checksum mismatch in measurement of point"),
-    ("measurements", "kind", "checksum mismatch in measurement of point"),
-    ("measurements", "inputs", "checksum mismatch in measurement of point"),
-    ("measurement_chunks", "data", "checksum mismatch in a value chunk of measurement"),
-])
+@pytest.mark.parametrize(
+    "table, column, what",
+    [
+        ("measurements", "head", "checksum mismatch in measurement of point"),
+        ("measurements", "kind", "checksum mismatch in measurement of point"),
+        ("measurements", "inputs", "checksum mismatch in measurement of point"),
+        ("measurement_chunks", "data", "checksum mismatch in a value chunk of measurement"),
+    ],
+)
 def test_one_damaged_byte_is_caught_by_the_streamed_checks(tmp_path, table, column, what):
     path = tmp_path / "run.sldv"
     _fused_campaign(path, n=6).close()
@@ -183,8 +241,15 @@ def test_the_csv_export_is_what_savetxt_wrote(tmp_path):
     v = np.moveaxis(vel, 2, 1)
     comps[f.fused, :, 0::2] = v[f.fused].real
     comps[f.fused, :, 1::2] = v[f.fused].imag
-    table = np.concatenate([np.repeat(c.points, n_lines, axis=0), np.tile(f.frequency_hz, n)[:, None],
-                            comps.reshape(n * n_lines, 6), np.repeat(per, n_lines, axis=0)], axis=1)
+    table = np.concatenate(
+        [
+            np.repeat(c.points, n_lines, axis=0),
+            np.tile(f.frequency_hz, n)[:, None],
+            comps.reshape(n * n_lines, 6),
+            np.repeat(per, n_lines, axis=0),
+        ],
+        axis=1,
+    )
     buf = io.StringIO()
     np.savetxt(buf, table, fmt=["%.17g"] * 14 + ["%d", "%d"], delimiter=",")
     body = buf.getvalue().replace("nan", "").splitlines()

@@ -19,15 +19,20 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
     freq = 40.0 + np.arange(n_lines)
     scale = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)  # the ODS times a factor per line
     truth = rig.velocity(rig.measurement_points)[:, :, None] * scale
-    Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
-                    mesh=rig.mesh, meta={"ldv_sigma_mm_s": rig.ldv_sigma}).close()
+    Campaign.create(
+        path,
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+        mesh=rig.mesh,
+        meta={"ldv_sigma_mm_s": rig.ldv_sigma},
+    ).close()
     c = Campaign.open(path)
     for k in range(n_heads):
         ts = rig.register(k % len(rig.heads))
         res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
         s = 1 if sign is None else sign[k]
-        pid = c.add_placement(rig.scanner, targets=ts, pose=res, true_pose=rig.heads[k % len(rig.heads)],
-                              ldv_sign=s)
+        pid = c.add_placement(rig.scanner, targets=ts, pose=res, true_pose=rig.heads[k % len(rig.heads)], ldv_sign=s)
         ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh)
         head = rig.heads[k % len(rig.heads)]
         for i in np.flatnonzero(ar.ok):
@@ -37,8 +42,7 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
             o, d = rig.beams(head, x[None])
             los = -d[0] @ truth[i]  # e . v on every line
             noise = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)
-            c.append_measurement(pid, rig.point_ids[i], s * los + rig.ldv_sigma * noise, frequency_hz=freq,
-                                 inputs=x)
+            c.append_measurement(pid, rig.point_ids[i], s * los + rig.ldv_sigma * noise, frequency_hz=freq, inputs=x)
     return c, rig, truth, freq
 
 
@@ -219,8 +223,8 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
 
 
 def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
-    from sldv_core.cli import main as sldv
     from sldv_core.campaign import stale_fusion
+    from sldv_core.cli import main as sldv
 
     path = tmp_path / "run.sldv"
     c, rig, _, freq = _campaign(path, skip={(1, 3)})
@@ -229,8 +233,10 @@ def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
     assert stale_fusion(Campaign.load(path)) == ""  # a campaign in memory cannot tell: ""
     n = c.n_measurements
     c.append_measurement("P2", rig.point_ids[3], np.ones(len(freq)) * 1j, frequency_hz=freq)  # the skipped one
-    want = (f"the stored fusion is out of date: measurements or poses of P1, P2, P3 changed since it was made "
-            f"({n + 1} measurements now, {n} then); run `sldv fuse` again")
+    want = (
+        f"the stored fusion is out of date: measurements or poses of P1, P2, P3 changed since it was made "
+        f"({n + 1} measurements now, {n} then); run `sldv fuse` again"
+    )
     assert stale_fusion(c) == want
     assert sldv(["info", str(path)]) == 0 and f"note: {want}\n" in capsys.readouterr().out
     assert sldv(["export", str(path), "--csv", str(tmp_path / "o.csv"), "--quiet"]) == 0

@@ -25,8 +25,11 @@ N_PTS, N_LINES = 7, 50
 
 def _campaign(path=None) -> Campaign:
     ids = [f"n{k}" for k in range(N_PTS)]
-    c = Campaign(point_ids=ids, points=np.zeros((N_PTS, 3))) if path is None else \
-        Campaign.create(path, point_ids=ids, points=np.zeros((N_PTS, 3)))
+    c = (
+        Campaign(point_ids=ids, points=np.zeros((N_PTS, 3)))
+        if path is None
+        else Campaign.create(path, point_ids=ids, points=np.zeros((N_PTS, 3)))
+    )
     for _ in range(3):
         c.add_placement(SCANNER)
     return c
@@ -40,10 +43,14 @@ def _truth(seed: int):
 
 
 def _writer(c: Campaign, seed: int, *, background=False):
-    return c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=c.point_ids[:N_PTS],
-                           frequency_hz=np.linspace(5.0, 55.0, N_LINES),
-                           point_arrays={"n_heads": np.full(N_PTS, 3, dtype=np.int8), "normal": np.eye(3)[[0] * N_PTS]},
-                           info={"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}}, background=background)
+    return c.fusion_writer(
+        placement_ids=["P1", "P2", "P3"],
+        point_ids=c.point_ids[:N_PTS],
+        frequency_hz=np.linspace(5.0, 55.0, N_LINES),
+        point_arrays={"n_heads": np.full(N_PTS, 3, dtype=np.int8), "normal": np.eye(3)[[0] * N_PTS]},
+        info={"seed": seed, "min_heads": 3, "nested": {"a": [1.5, None]}},
+        background=background,
+    )
 
 
 def _write(c: Campaign, seed: int, cuts=(0, 13, 14, 40, N_LINES), commit=True, background=False):
@@ -93,8 +100,9 @@ def test_a_new_fusion_replaces_the_old_one_only_when_committed(tmp_path):
     _write(c, seed=1)
     other = Campaign.open(path, readonly=True)
     ods2, _ = _truth(2)
-    w = c.fusion_writer(placement_ids=["P1", "P2"], point_ids=["n0", "n1"], frequency_hz=[1.0, 2.0],
-                        point_arrays={}, info={"seed": 2})
+    w = c.fusion_writer(
+        placement_ids=["P1", "P2"], point_ids=["n0", "n1"], frequency_hz=[1.0, 2.0], point_arrays={}, info={"seed": 2}
+    )
     w.write_block(slice(0, 2), {"ods": ods2[:2, :, :2]})
     _check(other.fusion(), 1)  # not committed yet: every reader still sees the first result
     _check(c.fusion(), 1)
@@ -137,39 +145,77 @@ def test_a_crash_before_commit_leaves_the_old_result(tmp_path):
         assert conn.execute("SELECT COUNT(*) FROM fusion_runs").fetchone()[0] == 1
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda c, w: w.write_block(slice(0, 5), {"ods": np.zeros((2, 4))}),
-     r"array 'ods': its last axis must hold the block's 5 lines; got shape \(2, 4\)"),
-    (lambda c, w: w.write_block(slice(0, 5, 2), {"ods": np.zeros(3)}), "non-empty slice with step 1"),
-    (lambda c, w: w.write_block(slice(4, 4), {"ods": np.zeros(0)}), "non-empty slice with step 1"),
-    (lambda c, w: w.write_block([0, 1], {"ods": np.zeros(2)}), "lines must be a slice"),
-    (lambda c, w: w.write_block(slice(0, 2), {}), "non-empty dict"),
-    (lambda c, w: w.write_block(slice(0, 2), {"ods": np.array(["a", "b"])}), "must be a numeric"),
-    (lambda c, w: (w.write_block(slice(0, 2), {"ods": np.zeros((3, 2))}),
-                   w.write_block(slice(2, 4), {"ods": np.zeros((4, 2))})), r"shape \(4,\) \+ lines.*differs"),
-    (lambda c, w: (w.write_block(slice(0, 3), {"ods": np.zeros(3)}),
-                   w.write_block(slice(2, 4), {"ods": np.zeros(2)})), "lines 2..3 overlap a block already written"),
-    (lambda c, w: (w.write_block(slice(0, 3), {"ods": np.zeros(3)}), w.commit()),
-     "array 'ods': lines 3..4 were not written"),
-    (lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), w.commit()), "has committed"),
-    (lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), c.fusion().read("nope")),
-     r"no array 'nope' \(arrays: ods\)"),
-    (lambda c, w: c.fusion_writer(placement_ids=["P9"], point_ids=[], frequency_hz=[1.0], point_arrays={}, info={}),
-     "no placement 'P9'"),
-    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=["zz"], frequency_hz=[1.0], point_arrays={},
-                                  info={}), "no measurement point 'zz'"),
-    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[np.nan], point_arrays={},
-                                  info={}), "frequency_hz must be a non-empty 1-D array of finite numbers"),
-    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[1.0], point_arrays={},
-                                  info={"x": object()}), "fusion info must be JSON-serialisable"),
-    (lambda c, w: c.fusion_writer(placement_ids=["P1"], point_ids=[], frequency_hz=[1.0],
-                                  point_arrays={"o": np.array([None])}, info={}), "point array 'o' must be a numeric"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (
+            lambda c, w: w.write_block(slice(0, 5), {"ods": np.zeros((2, 4))}),
+            r"array 'ods': its last axis must hold the block's 5 lines; got shape \(2, 4\)",
+        ),
+        (lambda c, w: w.write_block(slice(0, 5, 2), {"ods": np.zeros(3)}), "non-empty slice with step 1"),
+        (lambda c, w: w.write_block(slice(4, 4), {"ods": np.zeros(0)}), "non-empty slice with step 1"),
+        (lambda c, w: w.write_block([0, 1], {"ods": np.zeros(2)}), "lines must be a slice"),
+        (lambda c, w: w.write_block(slice(0, 2), {}), "non-empty dict"),
+        (lambda c, w: w.write_block(slice(0, 2), {"ods": np.array(["a", "b"])}), "must be a numeric"),
+        (
+            lambda c, w: (
+                w.write_block(slice(0, 2), {"ods": np.zeros((3, 2))}),
+                w.write_block(slice(2, 4), {"ods": np.zeros((4, 2))}),
+            ),
+            r"shape \(4,\) \+ lines.*differs",
+        ),
+        (
+            lambda c, w: (
+                w.write_block(slice(0, 3), {"ods": np.zeros(3)}),
+                w.write_block(slice(2, 4), {"ods": np.zeros(2)}),
+            ),
+            "lines 2..3 overlap a block already written",
+        ),
+        (
+            lambda c, w: (w.write_block(slice(0, 3), {"ods": np.zeros(3)}), w.commit()),
+            "array 'ods': lines 3..4 were not written",
+        ),
+        (lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), w.commit()), "has committed"),
+        (
+            lambda c, w: (w.write_block(slice(0, 5), {"ods": np.zeros(5)}), w.commit(), c.fusion().read("nope")),
+            r"no array 'nope' \(arrays: ods\)",
+        ),
+        (
+            lambda c, w: c.fusion_writer(
+                placement_ids=["P9"], point_ids=[], frequency_hz=[1.0], point_arrays={}, info={}
+            ),
+            "no placement 'P9'",
+        ),
+        (
+            lambda c, w: c.fusion_writer(
+                placement_ids=["P1"], point_ids=["zz"], frequency_hz=[1.0], point_arrays={}, info={}
+            ),
+            "no measurement point 'zz'",
+        ),
+        (
+            lambda c, w: c.fusion_writer(
+                placement_ids=["P1"], point_ids=[], frequency_hz=[np.nan], point_arrays={}, info={}
+            ),
+            "frequency_hz must be a non-empty 1-D array of finite numbers",
+        ),
+        (
+            lambda c, w: c.fusion_writer(
+                placement_ids=["P1"], point_ids=[], frequency_hz=[1.0], point_arrays={}, info={"x": object()}
+            ),
+            "fusion info must be JSON-serialisable",
+        ),
+        (
+            lambda c, w: c.fusion_writer(
+                placement_ids=["P1"], point_ids=[], frequency_hz=[1.0], point_arrays={"o": np.array([None])}, info={}
+            ),
+            "point array 'o' must be a numeric",
+        ),
+    ],
+)
 @pytest.mark.parametrize("bound", [True, False])
 def test_bad_fusion_writes_name_the_problem(tmp_path, bound, call, message):
     c = _campaign(tmp_path / "c.sldv" if bound else None)
-    w = c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=np.arange(5.0), point_arrays={},
-                        info={})
+    w = c.fusion_writer(placement_ids=["P1"], point_ids=["n0"], frequency_hz=np.arange(5.0), point_arrays={}, info={})
     with pytest.raises(InputError, match=message):
         call(c, w)
 
@@ -212,8 +258,13 @@ def test_replacing_a_stored_fusion_does_not_rewrite_the_old_one(tmp_path):
     ods = np.random.default_rng(3).normal(size=(n_pts, 3, 2 * n_lines)).view(complex)
 
     def fuse_once():
-        w = c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=ids, frequency_hz=np.arange(1.0, n_lines + 1),
-                            point_arrays={}, info={})
+        w = c.fusion_writer(
+            placement_ids=["P1", "P2", "P3"],
+            point_ids=ids,
+            frequency_hz=np.arange(1.0, n_lines + 1),
+            point_arrays={},
+            info={},
+        )
         w.write_block(slice(0, n_lines), {"ods": ods})
         w.commit()
 
@@ -259,8 +310,11 @@ def test_a_background_write_s_error_is_raised_by_the_next_call(tmp_path):
     _write(other, seed=3)  # another fusion commits meanwhile: its commit deletes w's run
     other.close()
     w.write_block(slice(10, N_LINES), _lines(2, 10, N_LINES))  # handed over; fails there
-    with pytest.raises(InputError, match=r"^this fusion was deleted by a later fusion committed meanwhile; "
-                                         r"run it again$"):
+    with pytest.raises(
+        InputError,
+        match=r"^this fusion was deleted by a later fusion committed meanwhile; "
+        r"run it again$",
+    ):
         w.commit()
     assert threading.active_count() == before
     _check(c.fusion(), 3)
@@ -288,7 +342,8 @@ def test_an_aborted_background_writer_leaves_the_earlier_result(tmp_path):
 
 def _encoded_on(monkeypatch, fail_at=None) -> list:
     """Small rows (several a block); each encoding records its thread and lines; ``fail_at`` raises there."""
-    from sldv_core.campaign import _fusion_store as _campaign_fusion_store, _store as _campaign_store
+    from sldv_core.campaign import _fusion_store as _campaign_fusion_store
+    from sldv_core.campaign import _store as _campaign_store
 
     monkeypatch.setattr(_campaign_fusion_store, "PIECE_BYTES", N_PTS * 3 * 16 * 4)  # 4 lines of "ods" a row
     encode, seen = _campaign_store.encode_array_buffer, []
@@ -337,8 +392,11 @@ def test_a_background_writer_whose_file_was_replaced_says_so(tmp_path):
     _campaign(other).close()
     os.replace(other, path)  # the name now points at another file: the worker opens by name
     w.write_block(slice(0, N_LINES), _lines(2, 0, N_LINES))
-    with pytest.raises(CampaignWriteError, match=r"bg.sldv: the campaign file was moved or replaced during the "
-                                                 r"fusion; run it again$"):
+    with pytest.raises(
+        CampaignWriteError,
+        match=r"bg.sldv: the campaign file was moved or replaced during the "
+        r"fusion; run it again$",
+    ):
         w.commit()
     assert Campaign.open(path).fusion() is None  # nothing went into the file that took its name
 
@@ -350,6 +408,9 @@ def test_rows_of_one_array_that_differ_in_shape_are_named_not_joined():
     blocks = {"ods": [(0, 2, np.zeros((7, 3, 2), complex)), (2, 4, np.zeros((6, 3, 2), complex))]}
     f = memory_fusion(["P1"], [f"n{k}" for k in range(7)], np.arange(4.0), {}, {}, blocks)
     np.testing.assert_array_equal(f.read("ods", slice(0, 2)), 0)  # the first row alone reads
-    with pytest.raises(FileFormatError, match=r"^damaged campaign file: the rows of fused array 'ods' differ in "
-                                              r"shape or type \(\(6, 3\), complex128 after \(7, 3\), complex128\)$"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"^damaged campaign file: the rows of fused array 'ods' differ in "
+        r"shape or type \(\(6, 3\), complex128 after \(7, 3\), complex128\)$",
+    ):
         f.read("ods")

@@ -31,10 +31,16 @@ def _campaign(path: Path) -> Campaign:
     freq = np.linspace(1.0, 300.0, N_LINES)
     for _ in range(3):
         pid = c.add_placement(SCANNER)
-        c.append_measurements(pid, c.point_ids, gen.normal(size=(6, N_LINES)) + 0j, frequency_hz=freq,
-                              inputs=gen.normal(size=(6, 2)))
-    w = c.fusion_writer(placement_ids=["P1", "P2", "P3"], point_ids=c.point_ids, frequency_hz=freq,
-                        point_arrays={"n": np.arange(6)}, info={})
+        c.append_measurements(
+            pid, c.point_ids, gen.normal(size=(6, N_LINES)) + 0j, frequency_hz=freq, inputs=gen.normal(size=(6, 2))
+        )
+    w = c.fusion_writer(
+        placement_ids=["P1", "P2", "P3"],
+        point_ids=c.point_ids,
+        frequency_hz=freq,
+        point_arrays={"n": np.arange(6)},
+        info={},
+    )
     w.write_block(slice(0, N_LINES), {"ods": np.zeros((6, 3, N_LINES), complex)})
     w.commit()
     return c
@@ -53,18 +59,30 @@ def _sql(path, *statements):
             conn.execute(s)
 
 
-@pytest.mark.parametrize("statements, message", [
-    (["DELETE FROM placements WHERE placement_id = 'P2'"],
-     "measurements refer to placement 'P2', which is not in the file"),
-    (["DELETE FROM point_batches"], "measurements refer to measurement point 'p0', which is not in the file"),
-    (["DELETE FROM axes"], "measurements refer to frequency axis 1, which is not in the file"),
-    (["DELETE FROM measurements WHERE seq = 4"], "value chunk 1 belongs to measurement 4, which is not in the file"),
-    (["DELETE FROM fusion_runs"], "fused array 'n' belongs to fused result 1, which is not in the file"),
-    (["DELETE FROM measurements WHERE placement_id = 'P3'",
-      "DELETE FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements)",
-      "DELETE FROM placements WHERE placement_id = 'P3'"],
-     "the stored fusion refers to placement 'P3', which is not in the file"),
-])
+@pytest.mark.parametrize(
+    "statements, message",
+    [
+        (
+            ["DELETE FROM placements WHERE placement_id = 'P2'"],
+            "measurements refer to placement 'P2', which is not in the file",
+        ),
+        (["DELETE FROM point_batches"], "measurements refer to measurement point 'p0', which is not in the file"),
+        (["DELETE FROM axes"], "measurements refer to frequency axis 1, which is not in the file"),
+        (
+            ["DELETE FROM measurements WHERE seq = 4"],
+            "value chunk 1 belongs to measurement 4, which is not in the file",
+        ),
+        (["DELETE FROM fusion_runs"], "fused array 'n' belongs to fused result 1, which is not in the file"),
+        (
+            [
+                "DELETE FROM measurements WHERE placement_id = 'P3'",
+                "DELETE FROM measurement_chunks WHERE seq NOT IN (SELECT seq FROM measurements)",
+                "DELETE FROM placements WHERE placement_id = 'P3'",
+            ],
+            "the stored fusion refers to placement 'P3', which is not in the file",
+        ),
+    ],
+)
 def test_a_reference_to_a_missing_row_is_named_by_load_and_open(good, statements, message):
     _sql(good, *statements)
     for how in (Campaign.load, Campaign.open, lambda p: Campaign.open(p, readonly=True)):
@@ -74,8 +92,9 @@ def test_a_reference_to_a_missing_row_is_named_by_load_and_open(good, statements
 
 def test_a_missing_value_chunk_is_named_when_read(good):
     _sql(good, "DELETE FROM measurement_chunks WHERE seq = 2")
-    with pytest.raises(FileFormatError, match="measurement of point 'p1' from placement 'P1' is missing some of "
-                                              "its 300 values"):
+    with pytest.raises(
+        FileFormatError, match="measurement of point 'p1' from placement 'P1' is missing some of its 300 values"
+    ):
         Campaign.load(good)
     c = Campaign.open(good)  # opening reads no values...
     with pytest.raises(FileFormatError, match="is missing some of its 300 values"):
@@ -116,8 +135,11 @@ def test_version_1_files_load_and_upgrade_by_saving(tmp_path):
     assert c.measurement("P1", "2").value.tolist() == [1 + 2j, 3 - 1j]
     assert c.measurement("P1", "2").inputs.tolist() == [0.1, -0.2]
     assert c.measurement("P1", "3").kind == "time" and c.measurement("P1", "3").sample_rate_hz == 1000.0
-    with pytest.raises(FileFormatError, match=r"format version 1 can only be loaded; upgrade it to version 2 with "
-                                              r"Campaign.load\(path\).save\(path\)"):
+    with pytest.raises(
+        FileFormatError,
+        match=r"format version 1 can only be loaded; upgrade it to version 2 with "
+        r"Campaign.load\(path\).save\(path\)",
+    ):
         Campaign.open(old)
     c.save(old)
     up = Campaign.open(old)

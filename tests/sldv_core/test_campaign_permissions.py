@@ -52,8 +52,13 @@ def test_new_files_follow_the_umask(tmp_path, umask, mask, expected):
     _atomic.atomic_write_text(tmp_path / "t.txt", "x")
     for name in ("c.sldv", "saved.sldv", "head.toml", "a.scan.csv", "t.txt"):
         assert _mode(tmp_path / name) == expected, name
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.scan.csv", "c.sldv", "head.toml", "saved.sldv",
-                                                           "t.txt"]  # no temporary file left
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.scan.csv",
+        "c.sldv",
+        "head.toml",
+        "saved.sldv",
+        "t.txt",
+    ]  # no temporary file left
 
 
 def test_a_replaced_file_keeps_its_mode(tmp_path, umask):
@@ -64,8 +69,11 @@ def test_a_replaced_file_keeps_its_mode(tmp_path, umask):
     Campaign(name="new").save(tmp_path / "c.sldv")
     SCANNER.save(tmp_path / "head.toml")
     _atomic.atomic_write_text(tmp_path / "t.txt", "new")
-    assert (_mode(tmp_path / "c.sldv"), _mode(tmp_path / "head.toml"), _mode(tmp_path / "t.txt")) == \
-        (0o640, 0o604, 0o444)
+    assert (_mode(tmp_path / "c.sldv"), _mode(tmp_path / "head.toml"), _mode(tmp_path / "t.txt")) == (
+        0o640,
+        0o604,
+        0o444,
+    )
     assert Campaign.load(tmp_path / "c.sldv").name == "new" and (tmp_path / "t.txt").read_text() == "new"
     Campaign.create(tmp_path / "c.sldv", overwrite=True, name="again").close()
     assert _mode(tmp_path / "c.sldv") == 0o640
@@ -115,9 +123,14 @@ def _as_reader(folder: Path, script: str) -> subprocess.CompletedProcess:
             os.chmod(p, 0o444)
         cmd = [sys.executable, "-c", script]
     try:
-        return subprocess.run(cmd, cwd=folder, capture_output=True, text=True, timeout=120,
-                              env={"PYTHONPATH": str(folder), "PATH": os.environ.get("PATH", ""),
-                                   "HOME": str(folder)})
+        return subprocess.run(
+            cmd,
+            cwd=folder,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={"PYTHONPATH": str(folder), "PATH": os.environ.get("PATH", ""), "HOME": str(folder)},
+        )
     finally:
         os.chmod(folder, 0o755)
         for p in folder.glob("*.sldv*"):
@@ -165,8 +178,9 @@ def test_a_campaign_the_user_may_only_read_opens_loads_and_refuses_writes_up_fro
     assert lines[0] == "load ['1']"
     assert lines[1] == "open True (2, 1, 2) [1j, 2j]"
     for line, what in zip(lines[2:8], ("check", "append", "bulk", "placement", "points", "fusion")):
-        assert line == (f"{what} refused: c.sldv: read-only: this user may not write the campaign file "
-                        "(or its folder)"), line
+        assert line == (
+            f"{what} refused: c.sldv: read-only: this user may not write the campaign file (or its folder)"
+        ), line
     assert lines[8] == "after ['1'] 2 ['P1']"
     assert Campaign.load(path).n_measurements == 1  # and the file was not touched
 
@@ -217,9 +231,11 @@ def test_a_hot_journal_a_reader_cannot_roll_back_asks_for_recovery_not_damage(sh
     os.chmod(journal, 0o644)
     reader = _as_reader(shared_dir, _RECOVERY_READER)
     assert reader.returncode == 0, reader.stderr
-    expected = ("c.sldv: an interrupted write left its journal (c.sldv-journal) to be rolled back; this needs "
-                "recovery by someone who can write the file (open it once with write access); the file is not "
-                "damaged")
+    expected = (
+        "c.sldv: an interrupted write left its journal (c.sldv-journal) to be rolled back; this needs "
+        "recovery by someone who can write the file (open it once with write access); the file is not "
+        "damaged"
+    )
     assert reader.stdout.splitlines() == [f"{how} {expected}" for how in ("load", "open", "open-ro")]
     assert journal.exists()  # the reader changed nothing
     # The owner opens it: SQLite rolls the torn transaction back and the data is whole again.
@@ -230,8 +246,11 @@ def test_a_hot_journal_a_reader_cannot_roll_back_asks_for_recovery_not_damage(sh
 def test_a_campaign_that_cannot_be_written_there_says_so(tmp_path):
     (tmp_path / "file").write_text("x")
     for target in (tmp_path / "file" / "c.sldv", tmp_path / "file" / "deeper" / "c.sldv"):
-        with pytest.raises(CampaignWriteError, match=rf"{target}: cannot write the campaign file \((File exists|Not a "
-                                                     "directory)"):
+        with pytest.raises(
+            CampaignWriteError,
+            match=rf"{target}: cannot write the campaign file \((File exists|Not a "
+            "directory)",
+        ):
             Campaign(name="x").save(target)
         with pytest.raises(CampaignWriteError, match="cannot write the campaign file"):
             Campaign.create(target)
@@ -269,7 +288,8 @@ def test_outputs_into_a_folder_the_user_may_not_write_fail_up_front_in_one_line(
         f"1 sldv aim: error: P1.csv: cannot write the scan list: this user may not create files in {here}",
         f"1 sldv report: error: r.txt: cannot write the report: this user may not create files in {here}",
         "1 sldv fuse: error: c.sldv: read-only: this user may not write the campaign file (or its folder)",
-        f"library x.txt permission denied: this user may not create files in {here}"]
+        f"library x.txt permission denied: this user may not create files in {here}",
+    ]
     assert sorted(p.name for p in shared_dir.iterdir()) == ["c.sldv", "sldv_core"]  # nothing left behind
 
 
@@ -277,8 +297,9 @@ def _fused_campaign(path: Path) -> None:
     from sldv_core import aim, fuse_campaign
 
     rig = SimulatedRig.default(seed=1, n_points=12)
-    c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals,
-                        mesh=rig.mesh)
+    c = Campaign.create(
+        path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals, mesh=rig.mesh
+    )
     for k, head in enumerate(rig.heads):
         pid = c.add_placement(rig.scanner, pose=head)
         inputs = aim(rig.scanner, head, rig.measurement_points).inputs

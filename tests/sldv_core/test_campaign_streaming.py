@@ -15,9 +15,14 @@ SCANNER = SimulatedRig.default(n_points=1).scanner
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(n_pts=st.integers(1, 9), n_pl=st.integers(1, 3), n_lines=st.sampled_from([1, 2, 255, 256, 257, 600]),
-       block=st.sampled_from([1, 7, 128, 256, 300, 1000]), seed=st.integers(0, 2**32 - 1),
-       bulk=st.booleans())
+@given(
+    n_pts=st.integers(1, 9),
+    n_pl=st.integers(1, 3),
+    n_lines=st.sampled_from([1, 2, 255, 256, 257, 600]),
+    block=st.sampled_from([1, 7, 128, 256, 300, 1000]),
+    seed=st.integers(0, 2**32 - 1),
+    bulk=st.booleans(),
+)
 def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_pl, n_lines, block, seed, bulk):
     gen = np.random.default_rng(seed)
     truth = gen.normal(size=(n_pts, n_pl, n_lines)) + 1j * gen.normal(size=(n_pts, n_pl, n_lines))
@@ -35,18 +40,19 @@ def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_
         rows = np.flatnonzero(have[:, j])
         if bulk:
             for camp in (c, memory):
-                camp.append_measurements(f"P{j + 1}", [ids[i] for i in rows], truth[rows, j], frequency_hz=freq,
-                                         inputs=inputs[rows, j])
+                camp.append_measurements(
+                    f"P{j + 1}", [ids[i] for i in rows], truth[rows, j], frequency_hz=freq, inputs=inputs[rows, j]
+                )
         else:
             for i in rows:
                 for camp in (c, memory):
-                    camp.append_measurement(f"P{j + 1}", ids[i], truth[i, j], frequency_hz=freq,
-                                            inputs=inputs[i, j])
+                    camp.append_measurement(f"P{j + 1}", ids[i], truth[i, j], frequency_hz=freq, inputs=inputs[i, j])
     expected = np.where(have[..., None], truth, np.nan + 0j)
     for camp in (c, Campaign.open(path, readonly=True), Campaign.load(path), memory):
         blocks = list(camp.iter_stack(lines_per_block=block))
-        assert [(b.lines.start, b.lines.stop) for b in blocks] == \
-            [(a, min(a + block, n_lines)) for a in range(0, n_lines, block)]
+        assert [(b.lines.start, b.lines.stop) for b in blocks] == [
+            (a, min(a + block, n_lines)) for a in range(0, n_lines, block)
+        ]
         values = np.concatenate([b.values for b in blocks], axis=-1)
         assert values.tobytes() == expected.tobytes()  # bit-exact, NaN where missing
         np.testing.assert_array_equal(np.concatenate([b.frequency_hz for b in blocks]), freq)
@@ -59,8 +65,9 @@ def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_
             arrays.append(b.values)
             copies.append(b.values.copy())
         assert np.concatenate(copies, axis=-1).tobytes() == expected.tobytes()
-        assert all(x is arrays[0] for x in arrays[:-1]) and (len(arrays) == 1 or arrays[-1] is arrays[0]) == \
-            (arrays[-1].shape == arrays[0].shape)
+        assert all(x is arrays[0] for x in arrays[:-1]) and (len(arrays) == 1 or arrays[-1] is arrays[0]) == (
+            arrays[-1].shape == arrays[0].shape
+        )
         # reuse=2: two arrays in turn, so a block stays intact while the next one is read.
         arrays, copies = [], []
         for b in camp.iter_stack(lines_per_block=block, reuse=2):
@@ -73,7 +80,7 @@ def test_streamed_blocks_are_the_stack_and_the_truth(tmp_path_factory, n_pts, n_
         assert all(x is same[k % 2] for k, x in enumerate(same)) and (len(same) < 2 or same[0] is not same[1])
     # A subset, in another order.
     sub = c.stack(placement_ids=[f"P{n_pl}"], point_ids=ids[::-1])[0]
-    assert sub.tobytes() == expected[::-1, n_pl - 1:].tobytes()
+    assert sub.tobytes() == expected[::-1, n_pl - 1 :].tobytes()
 
 
 def test_bulk_append_equals_single_appends_and_replaces_in_one_go(tmp_path):
@@ -84,14 +91,22 @@ def test_bulk_append_equals_single_appends_and_replaces_in_one_go(tmp_path):
     ref = np.ones((5, 2))
     for c in (a, b):
         c.add_placement(SCANNER)
-    a.append_measurements("P1", ids, vals, frequency_hz=[1.0, 2.0], reference=ref, inputs=np.ones((5, 2)),
-                          meta={"src": "import"})
+    a.append_measurements(
+        "P1", ids, vals, frequency_hz=[1.0, 2.0], reference=ref, inputs=np.ones((5, 2)), meta={"src": "import"}
+    )
     for k in range(5):
-        b.append_measurement("P1", ids[k], vals[k], frequency_hz=[1.0, 2.0], reference=ref[k], inputs=[1, 1],
-                             meta={"src": "import"})
+        b.append_measurement(
+            "P1", ids[k], vals[k], frequency_hz=[1.0, 2.0], reference=ref[k], inputs=[1, 1], meta={"src": "import"}
+        )
     for m, n in zip(a.measurements, b.measurements):
-        assert (m.point_id, m.value.tobytes(), m.reference.tobytes(), m.inputs.tolist(), m.meta, m.kind) == \
-            (n.point_id, n.value.tobytes(), n.reference.tobytes(), n.inputs.tolist(), n.meta, n.kind)
+        assert (m.point_id, m.value.tobytes(), m.reference.tobytes(), m.inputs.tolist(), m.meta, m.kind) == (
+            n.point_id,
+            n.value.tobytes(),
+            n.reference.tobytes(),
+            n.inputs.tolist(),
+            n.meta,
+            n.kind,
+        )
     ms = a.measurements
     ms[0].meta["changed"] = True  # one JSON record read for many rows: each measurement has its own meta
     assert ms[1].meta == {"src": "import"} and a.measurement("P1", "0").meta == {"src": "import"}
@@ -108,26 +123,32 @@ def test_bulk_append_equals_single_appends_and_replaces_in_one_go(tmp_path):
     assert a.measurement("P2", "1").sample_rate_hz == 100.0 and a.measurement("P2", "1").kind == "time"
 
 
-@pytest.mark.parametrize("kwargs, error, message", [
-    (dict(point_ids=["0", "9"]), InputError, r"no measurement point '9' in this campaign \(1 unknown\)"),
-    (dict(point_ids=["0", "0"]), InputError, "point '0' is given twice in one bulk append"),
-    (dict(values=np.zeros((3, 2))), ShapeMismatchError, r"values must have shape \(n_points, n_lines\) = \(2, "),
-    (dict(values=np.zeros(2)), ShapeMismatchError, r"values must have shape"),
-    (dict(values=[["a", "b"], ["c", "d"]]), InputError, "values must be numeric"),
-    (dict(values=[[1, np.nan], [1, 2]]), InputError, "values of point '0' contain NaN or infinity"),
-    (dict(frequency_hz=[1.0]), ShapeMismatchError, r"frequency_hz has shape \(1,\); values have 2 lines"),
-    (dict(frequency_hz=None), InputError, "give exactly one of frequency_hz"),
-    (dict(sample_rate_hz=10.0), InputError, "give exactly one of frequency_hz"),
-    (dict(frequency_hz=None, sample_rate_hz=10.0, values=np.ones((2, 2)) * 1j), InputError, "must be real"),
-    (dict(inputs=np.zeros((2, 3))), ShapeMismatchError, r"inputs must have shape \(2, 2\)"),
-    (dict(reference=np.zeros((2, 3))), ShapeMismatchError, "reference must be numeric with the shape"),
-    (dict(meta={"x": {1, 2}}), InputError, "meta must be JSON-serialisable"),
-    (dict(placement_id="P5"), InputError, r"no placement 'P5' in this campaign \(placements: P1\)"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        (dict(point_ids=["0", "9"]), InputError, r"no measurement point '9' in this campaign \(1 unknown\)"),
+        (dict(point_ids=["0", "0"]), InputError, "point '0' is given twice in one bulk append"),
+        (dict(values=np.zeros((3, 2))), ShapeMismatchError, r"values must have shape \(n_points, n_lines\) = \(2, "),
+        (dict(values=np.zeros(2)), ShapeMismatchError, r"values must have shape"),
+        (dict(values=[["a", "b"], ["c", "d"]]), InputError, "values must be numeric"),
+        (dict(values=[[1, np.nan], [1, 2]]), InputError, "values of point '0' contain NaN or infinity"),
+        (dict(frequency_hz=[1.0]), ShapeMismatchError, r"frequency_hz has shape \(1,\); values have 2 lines"),
+        (dict(frequency_hz=None), InputError, "give exactly one of frequency_hz"),
+        (dict(sample_rate_hz=10.0), InputError, "give exactly one of frequency_hz"),
+        (dict(frequency_hz=None, sample_rate_hz=10.0, values=np.ones((2, 2)) * 1j), InputError, "must be real"),
+        (dict(inputs=np.zeros((2, 3))), ShapeMismatchError, r"inputs must have shape \(2, 2\)"),
+        (dict(reference=np.zeros((2, 3))), ShapeMismatchError, "reference must be numeric with the shape"),
+        (dict(meta={"x": {1, 2}}), InputError, "meta must be JSON-serialisable"),
+        (dict(placement_id="P5"), InputError, r"no placement 'P5' in this campaign \(placements: P1\)"),
+    ],
+)
 @pytest.mark.parametrize("bound", [True, False])
 def test_bad_bulk_appends_name_the_problem_and_store_nothing(tmp_path, bound, kwargs, error, message):
-    c = Campaign.create(tmp_path / "c.sldv", point_ids=["0", "1"], points=np.zeros((2, 3))) if bound else \
-        Campaign(point_ids=["0", "1"], points=np.zeros((2, 3)))
+    c = (
+        Campaign.create(tmp_path / "c.sldv", point_ids=["0", "1"], points=np.zeros((2, 3)))
+        if bound
+        else Campaign(point_ids=["0", "1"], points=np.zeros((2, 3)))
+    )
     c.add_placement(SCANNER)
     args = dict(placement_id="P1", point_ids=["0", "1"], values=np.ones((2, 2)) * 1j, frequency_hz=[1.0, 2.0])
     args.update(kwargs)

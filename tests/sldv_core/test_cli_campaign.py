@@ -34,8 +34,9 @@ def plate(tmp_path):
     """A new campaign on the simulated plate (as `sldv campaign new` leaves it), its rig and target files."""
     rig = SimulatedRig.default(seed=SEED, n_points=30)
     path = tmp_path / "run.sldv"
-    Campaign.create(path, name="plate", mesh=rig.mesh, point_ids=rig.point_ids, points=rig.measurement_points,
-                    normals=rig.normals).close()
+    Campaign.create(
+        path, name="plate", mesh=rig.mesh, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals
+    ).close()
     rig.scanner.save(tmp_path / "head.toml")
     for k in range(3):
         (tmp_path / f"P{k + 1}_targets.csv").write_text(rig.register(k).to_csv())
@@ -44,8 +45,21 @@ def plate(tmp_path):
 
 def register(capsys, path, rig, k, *extra):
     t = path.parent / f"P{k + 1}_targets.csv"
-    return sldv(capsys, "campaign", "add-placement", path, "--id", f"P{k + 1}", "--targets", t,
-                "--scanner", path.parent / "head.toml", "--input-sigma", rig.input_sigma, *extra)
+    return sldv(
+        capsys,
+        "campaign",
+        "add-placement",
+        path,
+        "--id",
+        f"P{k + 1}",
+        "--targets",
+        t,
+        "--scanner",
+        path.parent / "head.toml",
+        "--input-sigma",
+        rig.input_sigma,
+        *extra,
+    )
 
 
 def simulate_scan(path, rig, k):
@@ -53,8 +67,9 @@ def simulate_scan(path, rig, k):
     sl = read_scan_list(path.parent / f"P{k + 1}.scan.csv")
     with Campaign.open(path) as c:
         for pt, x in zip(sl.point_ids, sl.inputs):
-            c.append_measurement(f"P{k + 1}", pt, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz],
-                                 inputs=x)
+            c.append_measurement(
+                f"P{k + 1}", pt, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz], inputs=x
+            )
 
 
 def test_the_chain_on_a_campaign_file(plate, capsys):
@@ -62,7 +77,9 @@ def test_the_chain_on_a_campaign_file(plate, capsys):
     for k in range(3):
         code, out, _ = register(capsys, path, rig, k)
         assert code == 0 and f"stored placement P{k + 1} in {path}" in out and "method: ml" in out
-        code, out, _ = sldv(capsys, "aim", path, "--placement", f"P{k + 1}", "--out", path.parent / f"P{k + 1}.scan.csv")
+        code, out, _ = sldv(
+            capsys, "aim", path, "--placement", f"P{k + 1}", "--out", path.parent / f"P{k + 1}.scan.csv"
+        )
         assert code == 0 and re.search(rf"P{k + 1}: \d+ of 30 points ok", out)
         simulate_scan(path, rig, k)
     code, out, _ = sldv(capsys, "info", path, "--format", "json")
@@ -87,8 +104,13 @@ def test_the_chain_on_a_campaign_file(plate, capsys):
     assert len(done) == n_fused and np.sqrt((np.abs(est - truth) ** 2).sum(axis=1).mean()) < 2.0
     code, out, _ = sldv(capsys, "report", path, "--out", path.parent / "report.txt")
     assert code == 0 and out == (path.parent / "report.txt").read_text()
-    for needle in ("Head placements", "P1 ", "condition number of E", "1-sigma uncertainty",
-                   f"fused: {n_fused} of 30 points"):
+    for needle in (
+        "Head placements",
+        "P1 ",
+        "condition number of E",
+        "1-sigma uncertainty",
+        f"fused: {n_fused} of 30 points",
+    ):
         assert needle in out, needle
     assert "truth" not in out
 
@@ -99,13 +121,27 @@ def test_an_implausible_fit_is_refused_unless_forced(plate, capsys):
     code, out, err = register(capsys, path, rig, 0)
     assert code == 0
     t = path.parent / "P2_targets.csv"
-    args = ["campaign", "add-placement", path, "--id", "P2", "--targets", t, "--scanner", path.parent / "head.toml",
-            "--input-sigma", rig.input_sigma / 100]
+    args = [
+        "campaign",
+        "add-placement",
+        path,
+        "--id",
+        "P2",
+        "--targets",
+        t,
+        "--scanner",
+        path.parent / "head.toml",
+        "--input-sigma",
+        rig.input_sigma / 100,
+    ]
     code, out, err = sldv(capsys, *args)
     assert code == 1 and "method: ml" in out  # the refused fit is shown
-    assert re.fullmatch(r"sldv campaign: error: implausible pose fit: residuals too large for the input noise: "
-                        r"rms residual \S+ V is \S+ times the input sigma \(chi-square \S+ on \d+ dof\); check the "
-                        r"targets \(or store it anyway with --force\)\n", err), err
+    assert re.fullmatch(
+        r"sldv campaign: error: implausible pose fit: residuals too large for the input noise: "
+        r"rms residual \S+ V is \S+ times the input sigma \(chi-square \S+ on \d+ dof\); check the "
+        r"targets \(or store it anyway with --force\)\n",
+        err,
+    ), err
     with Campaign.open(path, readonly=True) as c:
         assert list(c.placements) == ["P1"]
     code, out, err = sldv(capsys, *args, "--force")
@@ -115,16 +151,28 @@ def test_an_implausible_fit_is_refused_unless_forced(plate, capsys):
     # Without a stated noise: the targets' distance from their beams. Every target's coordinates wrong by
     # several mm: no pose puts them near their beams; by tens of mm: the beams miss them altogether.
     lines = t.read_text().splitlines()
-    for spread, expected in ((8.0, r"targets lie \S+ mm \(rms\) from their beams, more than 2 mm \(rms residual "),
-                             (60.0, r"the beams miss their targets by \S+ mrad rms")):
+    for spread, expected in (
+        (8.0, r"targets lie \S+ mm \(rms\) from their beams, more than 2 mm \(rms residual "),
+        (60.0, r"the beams miss their targets by \S+ mrad rms"),
+    ):
         rows = [r.split(",") for r in lines[1:]]
         jolt = np.random.default_rng(0).normal(0.0, spread, (len(rows), 3))  # mm: a wrong survey of every target
         for r, d in zip(rows, jolt):
             r[1:4] = [repr(float(x) + float(dx)) for x, dx in zip(r[1:4], d)]
         bad = path.parent / "bad.csv"
         bad.write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
-        msg = error_of(capsys, "campaign", "add-placement", path, "--id", "P3", "--targets", bad,
-                       "--scanner", path.parent / "head.toml")
+        msg = error_of(
+            capsys,
+            "campaign",
+            "add-placement",
+            path,
+            "--id",
+            "P3",
+            "--targets",
+            bad,
+            "--scanner",
+            path.parent / "head.toml",
+        )
         assert re.match(r"sldv campaign: error: implausible pose fit: " + expected, msg), msg
 
 
@@ -132,43 +180,106 @@ def test_bad_inputs_give_one_line_errors(plate, capsys, tmp_path):
     path, rig = plate
     text = tmp_path / "notes.txt"
     text.write_text("not a campaign\n")
-    for cmd in (["info"], ["fuse"], ["report"], ["export", "--csv", tmp_path / "o.csv"],
-                ["aim", "--placement", "P1", "--out", tmp_path / "s.csv"]):
+    for cmd in (
+        ["info"],
+        ["fuse"],
+        ["report"],
+        ["export", "--csv", tmp_path / "o.csv"],
+        ["aim", "--placement", "P1", "--out", tmp_path / "s.csv"],
+    ):
         name = cmd[0]
         msg = error_of(capsys, name, tmp_path / "missing.sldv", *cmd[1:])
-        assert msg == f"sldv {name}: error: {tmp_path / 'missing.sldv'}: no such campaign file (create one with " \
-                      "`sldv campaign new`)"
+        assert (
+            msg == f"sldv {name}: error: {tmp_path / 'missing.sldv'}: no such campaign file (create one with "
+            "`sldv campaign new`)"
+        )
         assert error_of(capsys, name, tmp_path, *cmd[1:]).endswith(f"{tmp_path}: is a directory, not a campaign file")
         assert "not an sldv campaign file" in error_of(capsys, name, text, *cmd[1:])
-    assert error_of(capsys, "aim", path, "--placement", "P1", "--out", tmp_path / "s.csv") == \
-        "sldv aim: error: no placement 'P1' in this campaign (placements: none)"
+    assert (
+        error_of(capsys, "aim", path, "--placement", "P1", "--out", tmp_path / "s.csv")
+        == "sldv aim: error: no placement 'P1' in this campaign (placements: none)"
+    )
     register(capsys, path, rig, 0)
     register(capsys, path, rig, 1)
-    assert error_of(capsys, "aim", path, "--placement", "P7", "--out", tmp_path / "s.csv") == \
-        "sldv aim: error: no placement 'P7' in this campaign (placements: P1, P2)"
-    assert error_of(capsys, "fuse", path) == \
-        "sldv fuse: error: fusion needs at least 3 placements; the campaign has 2 (P1, P2)"
-    assert error_of(capsys, "fuse", path, "--placements", "P1,P2,P9") == \
-        "sldv fuse: error: no placement 'P9' in this campaign (placements: P1, P2)"
-    assert error_of(capsys, "fuse", path, "--min-heads", "2") == \
-        "sldv fuse: error: min_heads must be an integer >= 3; got 2"
-    assert error_of(capsys, "export", path, "--csv", tmp_path / "o.csv") == \
-        f"sldv export: error: no fused result in {path}; run `sldv fuse` (fuse_campaign(..., store=True)) first"
+    assert (
+        error_of(capsys, "aim", path, "--placement", "P7", "--out", tmp_path / "s.csv")
+        == "sldv aim: error: no placement 'P7' in this campaign (placements: P1, P2)"
+    )
+    assert (
+        error_of(capsys, "fuse", path)
+        == "sldv fuse: error: fusion needs at least 3 placements; the campaign has 2 (P1, P2)"
+    )
+    assert (
+        error_of(capsys, "fuse", path, "--placements", "P1,P2,P9")
+        == "sldv fuse: error: no placement 'P9' in this campaign (placements: P1, P2)"
+    )
+    assert (
+        error_of(capsys, "fuse", path, "--min-heads", "2")
+        == "sldv fuse: error: min_heads must be an integer >= 3; got 2"
+    )
+    assert (
+        error_of(capsys, "export", path, "--csv", tmp_path / "o.csv")
+        == f"sldv export: error: no fused result in {path}; run `sldv fuse` (fuse_campaign(..., store=True)) first"
+    )
     assert error_of(capsys, "report", path).startswith(f"sldv report: error: no fused result in {path}")
-    assert error_of(capsys, "export", path, "--csv", tmp_path) == \
-        f"sldv export: error: {tmp_path}: is a folder; give the CSV file's name"
-    assert error_of(capsys, "campaign", "add-placement", path, "--id", "P1", "--targets",
-                    path.parent / "P1_targets.csv", "--scanner", path.parent / "head.toml") == \
-        "sldv campaign: error: placement id 'P1' already exists"
-    assert "no such" in error_of(capsys, "campaign", "add-placement", path, "--id", "P3", "--targets",
-                                 tmp_path / "none.csv", "--scanner", path.parent / "head.toml")
-    assert error_of(capsys, "campaign", "add-placement", path, "--id", "P3", "--targets",
-                    path.parent / "P3_targets.csv", "--scanner", path.parent / "head.toml", "--separation", "30") == \
-        "sldv campaign: error: --separation goes with --preset; a scanner file carries its own separation"
-    assert error_of(capsys, "campaign", "new", path, "--geometry", tmp_path / "g.unv", "--points-from-nodes") == \
-        f"sldv campaign: error: {path}: file exists; pass --overwrite to replace it"
-    assert error_of(capsys, "campaign", "new", tmp_path / "new.sldv", "--geometry", tmp_path / "g.unv",
-                    "--points-from-nodes") == f"sldv campaign: error: {tmp_path / 'g.unv'}: no such file"
+    assert (
+        error_of(capsys, "export", path, "--csv", tmp_path)
+        == f"sldv export: error: {tmp_path}: is a folder; give the CSV file's name"
+    )
+    assert (
+        error_of(
+            capsys,
+            "campaign",
+            "add-placement",
+            path,
+            "--id",
+            "P1",
+            "--targets",
+            path.parent / "P1_targets.csv",
+            "--scanner",
+            path.parent / "head.toml",
+        )
+        == "sldv campaign: error: placement id 'P1' already exists"
+    )
+    assert "no such" in error_of(
+        capsys,
+        "campaign",
+        "add-placement",
+        path,
+        "--id",
+        "P3",
+        "--targets",
+        tmp_path / "none.csv",
+        "--scanner",
+        path.parent / "head.toml",
+    )
+    assert (
+        error_of(
+            capsys,
+            "campaign",
+            "add-placement",
+            path,
+            "--id",
+            "P3",
+            "--targets",
+            path.parent / "P3_targets.csv",
+            "--scanner",
+            path.parent / "head.toml",
+            "--separation",
+            "30",
+        )
+        == "sldv campaign: error: --separation goes with --preset; a scanner file carries its own separation"
+    )
+    assert (
+        error_of(capsys, "campaign", "new", path, "--geometry", tmp_path / "g.unv", "--points-from-nodes")
+        == f"sldv campaign: error: {path}: file exists; pass --overwrite to replace it"
+    )
+    assert (
+        error_of(
+            capsys, "campaign", "new", tmp_path / "new.sldv", "--geometry", tmp_path / "g.unv", "--points-from-nodes"
+        )
+        == f"sldv campaign: error: {tmp_path / 'g.unv'}: no such file"
+    )
     assert not (tmp_path / "new.sldv").exists()
 
 

@@ -50,26 +50,42 @@ CASES = [
     (["pose", CHEN, "--scanner", "d"], "sldv pose: error: d: is a folder, not a scanner file"),
     # missing, unreadable, not text, garbage
     (["pose", "nope.csv", "--preset", "chen-zhu-2016"], "sldv pose: error: nope.csv: no such targets file"),
-    (["pose", "f/x.csv", "--preset", "chen-zhu-2016"],
-     "sldv pose: error: f/x.csv: no such targets file (a part of the path is not a folder)"),
+    (
+        ["pose", "f/x.csv", "--preset", "chen-zhu-2016"],
+        "sldv pose: error: f/x.csv: no such targets file (a part of the path is not a folder)",
+    ),
     (["pose", "f", "--preset", "chen-zhu-2016"], "sldv pose: error: f:1: header must be name,x,y,z,vx,vy[,range0]"),
     (["pose", CHEN, "--scanner", "f"], "sldv pose: error: f: not valid TOML"),
     # bad numbers
-    (["pose", CHEN, "--preset", "chen-zhu-2016", "--separation", "-3"],
-     "sldv pose: error: separation_mm must be non-negative and finite; got -3.0"),
-    (["pose", CHEN, "--preset", "chen-zhu-2016", "--input-sigma", "-1"],
-     "sldv pose: error: input_sigma must be positive; got -1.0"),
-    (["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain_x,gain_x"],
-     "sldv pose: error: calibration parameter gain_x is named twice"),
-    (["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain"],
-     "sldv pose: error: unknown calibration parameter 'gain'"),
+    (
+        ["pose", CHEN, "--preset", "chen-zhu-2016", "--separation", "-3"],
+        "sldv pose: error: separation_mm must be non-negative and finite; got -3.0",
+    ),
+    (
+        ["pose", CHEN, "--preset", "chen-zhu-2016", "--input-sigma", "-1"],
+        "sldv pose: error: input_sigma must be positive; got -1.0",
+    ),
+    (
+        ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain_x,gain_x"],
+        "sldv pose: error: calibration parameter gain_x is named twice",
+    ),
+    (
+        ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain"],
+        "sldv pose: error: unknown calibration parameter 'gain'",
+    ),
     # demo: --out an existing file or a folder that cannot be created, negative --seed
-    (["demo", "--out", "f", "--points", "5", "--quiet"],
-     "sldv demo: error: f: cannot be the output folder: it is an existing file"),
-    (["demo", "--out", "f/sub", "--points", "5", "--quiet"],
-     "sldv demo: error: f/sub: cannot create the output folder: a part of the path is not a folder"),
-    (["demo", "--seed", "-1", "--out", "o", "--points", "5", "--quiet"],
-     "sldv demo: error: --seed must be an integer >= 0; got -1"),
+    (
+        ["demo", "--out", "f", "--points", "5", "--quiet"],
+        "sldv demo: error: f: cannot be the output folder: it is an existing file",
+    ),
+    (
+        ["demo", "--out", "f/sub", "--points", "5", "--quiet"],
+        "sldv demo: error: f/sub: cannot create the output folder: a part of the path is not a folder",
+    ),
+    (
+        ["demo", "--seed", "-1", "--out", "o", "--points", "5", "--quiet"],
+        "sldv demo: error: --seed must be an integer >= 0; got -1",
+    ),
     (["demo", "--points", "0", "--out", "o", "--quiet"], "sldv demo: error: --points must be at least 1; got 0"),
     # geometry
     (["geometry", "d"], "sldv geometry: error: d: is a directory, not a geometry file"),
@@ -100,8 +116,7 @@ CAMPAIGN_CASES = [
     (["info", "nope.sldv"], "sldv info: error: nope.sldv: no such campaign file"),
     (["info", "f"], "sldv info: error: f: "),
     (["report", "{C}", "--out", "d"], "sldv report: error: d: is a folder; give the report's name"),
-    (["report", "{C}", "--out", "f/x.txt"],
-     "sldv report: error: f/x.txt: cannot write the report: f is not a folder"),
+    (["report", "{C}", "--out", "f/x.txt"], "sldv report: error: f/x.txt: cannot write the report: f is not a folder"),
     (["fuse", "d"], "sldv fuse: error: d: is a directory, not a campaign file"),
     (["fuse", "{C}", "--min-heads", "-1"], "sldv fuse: error: min_heads must be an integer >= 3; got -1"),
     (["fuse", "{C}", "--lines-per-block", "0"], "sldv fuse: error: lines_per_block must be a positive integer"),
@@ -109,17 +124,30 @@ CAMPAIGN_CASES = [
     (["aim", "d", "--placement", "P1", "--out", "s.csv"], "sldv aim: error: d: is a directory, not a campaign file"),
     (["aim", "{C}", "--placement", "P1", "--out", "d"], "sldv aim: error: d: is a folder; give the scan list's name"),
     (["aim", "{C}", "--placement", "nope", "--out", "s.csv"], "sldv aim: error: no placement 'nope' in this campaign"),
-    (["campaign", "new", "d", "--geometry", GEOMETRY, "--points-from-nodes"], "sldv campaign: error: d: is a directory"),
-    (["campaign", "new", "f/x.sldv", "--geometry", GEOMETRY, "--points-from-nodes"],
-     "sldv campaign: error: f"),  # the campaign store words this one itself
-    (["campaign", "new", "n.sldv", "--geometry", "d", "--points-from-nodes"],
-     "sldv campaign: error: d: is a directory, not a geometry file"),
-    (["campaign", "new", "n.sldv", "--geometry", GEOMETRY, "--grid", "-5"],
-     "sldv campaign: error: grid spacing (mm) must be positive and finite; got -5.0"),
-    (["campaign", "add-placement", "{C}", "--id", "P9", "--targets", "d", "--preset", "chen-zhu-2016"],
-     "sldv campaign: error: d: is a folder, not a targets file"),
-    (["campaign", "add-placement", "{C}", "--id", "P9", "--targets", CHEN, "--scanner", "d"],
-     "sldv campaign: error: d: is a folder, not a scanner file"),
+    (
+        ["campaign", "new", "d", "--geometry", GEOMETRY, "--points-from-nodes"],
+        "sldv campaign: error: d: is a directory",
+    ),
+    (
+        ["campaign", "new", "f/x.sldv", "--geometry", GEOMETRY, "--points-from-nodes"],
+        "sldv campaign: error: f",
+    ),  # the campaign store words this one itself
+    (
+        ["campaign", "new", "n.sldv", "--geometry", "d", "--points-from-nodes"],
+        "sldv campaign: error: d: is a directory, not a geometry file",
+    ),
+    (
+        ["campaign", "new", "n.sldv", "--geometry", GEOMETRY, "--grid", "-5"],
+        "sldv campaign: error: grid spacing (mm) must be positive and finite; got -5.0",
+    ),
+    (
+        ["campaign", "add-placement", "{C}", "--id", "P9", "--targets", "d", "--preset", "chen-zhu-2016"],
+        "sldv campaign: error: d: is a folder, not a targets file",
+    ),
+    (
+        ["campaign", "add-placement", "{C}", "--id", "P9", "--targets", CHEN, "--scanner", "d"],
+        "sldv campaign: error: d: is a folder, not a scanner file",
+    ),
     (["plan", "--geometry", "d", "--points-from-nodes"], "sldv plan: error: d: is a directory, not a geometry file"),
     (["plan", "--geometry", GEOMETRY, "--points", "d"], "sldv plan: error: d: is a directory, not a points file"),
     (["plan", "--geometry", GEOMETRY, "--points-from-nodes", "--heads", "-1"], "sldv plan: error: --heads must be"),
@@ -146,9 +174,16 @@ def unprivileged(tmp_path_factory):
     by a user they apply to: Debian's python3 runs a world-readable copy of sldv_core.
     """
     if os.geteuid() != 0:
+
         def run(argv, cwd):
-            return subprocess.run([sys.executable, "-m", "sldv_core.cli", *argv], capture_output=True, text=True,
-                                  cwd=cwd, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+            return subprocess.run(
+                [sys.executable, "-m", "sldv_core.cli", *argv],
+                capture_output=True,
+                text=True,
+                cwd=cwd,
+                env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+            )
+
         return run
     base = Path(tempfile.mkdtemp(prefix="sldv-nobody-"))
     shutil.copytree(ROOT / "sldv_core", base / "pkg" / "sldv_core", ignore=shutil.ignore_patterns("__pycache__"))
@@ -158,9 +193,22 @@ def unprivileged(tmp_path_factory):
             os.chmod(os.path.join(dirpath, f), 0o644)
 
     def run(argv, cwd):
-        return subprocess.run(["setpriv", "--reuid=nobody", "--regid=nogroup", "--clear-groups", "/usr/bin/python3",
-                               "-m", "sldv_core.cli", *argv], capture_output=True, text=True, cwd=cwd,
-                              env={"PYTHONPATH": str(base / "pkg"), "PATH": "/usr/bin:/bin"})
+        return subprocess.run(
+            [
+                "setpriv",
+                "--reuid=nobody",
+                "--regid=nogroup",
+                "--clear-groups",
+                "/usr/bin/python3",
+                "-m",
+                "sldv_core.cli",
+                *argv,
+            ],
+            capture_output=True,
+            text=True,
+            cwd=cwd,
+            env={"PYTHONPATH": str(base / "pkg"), "PATH": "/usr/bin:/bin"},
+        )
 
     run.base = base
     yield run
@@ -199,40 +247,69 @@ def test_unwritable_demo_folder(unprivileged, open_place):
     assert r.stderr == "sldv demo: error: ro: cannot write into the output folder: permission denied\n"
 
 
-BLOCK = ("import sys; sys.modules['pymodbus'] = None\n"
-         "from sldv_core.cli import main\n"
-         "sys.exit(main(sys.argv[1:]))\n")
+BLOCK = "import sys; sys.modules['pymodbus'] = None\nfrom sldv_core.cli import main\nsys.exit(main(sys.argv[1:]))\n"
 
 
-@pytest.mark.parametrize("argv", [
-    ["controller-sim"], ["controller-sim", "--help"], ["controller-sim", "--port", "5020"],
-    ["controller-sim", "-h", "--rig", "mini"], ["scan", "--help"], ["scan", "list.csv", "--out", "x.sldv"],
-    ["scan", "--port", "1"], ["register-targets", "-h"], ["register-targets", "--target", "A", "0", "0", "0"],
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["controller-sim"],
+        ["controller-sim", "--help"],
+        ["controller-sim", "--port", "5020"],
+        ["controller-sim", "-h", "--rig", "mini"],
+        ["scan", "--help"],
+        ["scan", "list.csv", "--out", "x.sldv"],
+        ["scan", "--port", "1"],
+        ["register-targets", "-h"],
+        ["register-targets", "--target", "A", "0", "0", "0"],
+    ],
+)
 def test_a_subcommand_whose_extra_is_missing_says_what_to_install_whatever_its_options(argv):
-    r = subprocess.run([sys.executable, "-c", BLOCK, *argv], capture_output=True, text=True, cwd=ROOT,
-                       env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    r = subprocess.run(
+        [sys.executable, "-c", BLOCK, *argv],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    )
     assert r.returncode == 2
     assert r.stdout == ""
-    assert r.stderr == (f"sldv {argv[0]}: needs the package 'pymodbus', which is not installed; "
-                        "install it with: pip install 'sldv[modbus]'\n")
+    assert r.stderr == (
+        f"sldv {argv[0]}: needs the package 'pymodbus', which is not installed; "
+        "install it with: pip install 'sldv[modbus]'\n"
+    )
 
 
 def test_help_lists_a_command_whose_extra_is_missing():
-    r = subprocess.run([sys.executable, "-c", BLOCK, "--help"], capture_output=True, text=True, cwd=ROOT,
-                       env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    r = subprocess.run(
+        [sys.executable, "-c", BLOCK, "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    )
     assert r.returncode == 0
     assert "(needs: pip install 'sldv[modbus]')" in r.stdout
 
 
-@pytest.mark.parametrize("module, name", [("controller_sim", "controller-sim"), ("scan", "scan"),
-                                          ("register_targets", "register-targets")])
+@pytest.mark.parametrize(
+    "module, name", [("controller_sim", "controller-sim"), ("scan", "scan"), ("register_targets", "register-targets")]
+)
 def test_a_subcommand_run_alone_says_what_to_install_too(module, name):
     # python -m sldv_core.cli.<module> --help, with pymodbus blocked
-    code = ("import sys, runpy; sys.modules['pymodbus'] = None\n"
-            f"runpy.run_module('sldv_core.cli.{module}', run_name='__main__', alter_sys=True)\n")
-    r = subprocess.run([sys.executable, "-c", code, "--help"], capture_output=True, text=True, cwd=ROOT,
-                       env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    code = (
+        "import sys, runpy; sys.modules['pymodbus'] = None\n"
+        f"runpy.run_module('sldv_core.cli.{module}', run_name='__main__', alter_sys=True)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code, "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    )
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == (f"sldv {name}: needs the package 'pymodbus', which is not installed; "
-                        "install it with: pip install 'sldv[modbus]'\n")
+    assert r.stderr == (
+        f"sldv {name}: needs the package 'pymodbus', which is not installed; "
+        "install it with: pip install 'sldv[modbus]'\n"
+    )

@@ -22,8 +22,15 @@ N_POINTS, N_LINES, BLOCK = 3000, 1024, 32  # 147 MB of readings, 32 blocks
 
 def _sldv(*args, preexec=None, **env_vars) -> subprocess.Popen:
     env = dict(os.environ, PYTHONPATH=str(REPO), **env_vars)
-    return subprocess.Popen([sys.executable, "-m", "sldv_core.cli", *map(str, args)], env=env, cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=preexec)
+    return subprocess.Popen(
+        [sys.executable, "-m", "sldv_core.cli", *map(str, args)],
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=preexec,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -121,8 +128,9 @@ def test_two_fusions_of_one_file_at_once(campaign):
     assert codes in ([0, 0], [0, 1]), results
     for out, err, code in results:
         if code == 1:
-            assert err == (f"sldv fuse: error: this fusion was deleted by a later fusion committed meanwhile; "
-                           "run it again\n"), err
+            assert err == (
+                "sldv fuse: error: this fusion was deleted by a later fusion committed meanwhile; run it again\n"
+            ), err
         else:
             assert err == "" and "stored the fused ODS" in out
     assert _stored(campaign) == before
@@ -153,8 +161,13 @@ def test_a_fusion_while_another_process_appends(campaign, tmp_path):
     with sqlite3.connect(campaign) as conn:
         conn.execute("VACUUM INTO ?", (str(path),))
     env = dict(os.environ, PYTHONPATH=str(REPO))
-    appender = subprocess.Popen([sys.executable, "-c", _APPENDER, str(path), "400"], env=env, text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    appender = subprocess.Popen(
+        [sys.executable, "-c", _APPENDER, str(path), "400"],
+        env=env,
+        text=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     assert appender.stdout.readline() == "started\n"
     fuse = _sldv("fuse", path, "--quiet", "--placements", "P1,P2,P3", "--lines-per-block", 64)
     f_out, f_err = _finish(fuse)
@@ -172,19 +185,29 @@ def test_out_of_memory_is_one_line_that_says_what_to_lower(campaign):
     # then hangs in its batched products instead of failing.)
     # One BLAS thread: each OpenBLAS thread reserves address space of its own.
     env = dict(os.environ, PYTHONPATH=str(REPO), OPENBLAS_NUM_THREADS="1")
-    probe = subprocess.run([sys.executable, "-c", "import sldv_core.cli.fuse, sldv_core.campaign, numpy\n"
-                            "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
-                            "if l.startswith('VmSize:')))"], env=env, capture_output=True, text=True, check=True)
+    probe = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sldv_core.cli.fuse, sldv_core.campaign, numpy\n"
+            "print(next(int(l.split()[1]) for l in open('/proc/self/status') "
+            "if l.startswith('VmSize:')))",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     limit = (int(probe.stdout) << 10) + (100 << 20)
 
     def small_memory():
         resource.setrlimit(resource.RLIMIT_AS, (limit, resource.RLIM_INFINITY))
 
     before = _stored(campaign)
-    p = _sldv("fuse", campaign, "--quiet", "--lines-per-block", N_LINES, preexec=small_memory,
-              OPENBLAS_NUM_THREADS="1")
+    p = _sldv("fuse", campaign, "--quiet", "--lines-per-block", N_LINES, preexec=small_memory, OPENBLAS_NUM_THREADS="1")
     out, err = _finish(p)
     assert p.returncode == 1 and "Traceback" not in err and err.count("\n") == 1, err
     assert err.startswith("sldv fuse: error: out of memory: ") and err.endswith(
-        f"; a smaller --lines-per-block (now {N_LINES}) needs less\n"), err
+        f"; a smaller --lines-per-block (now {N_LINES}) needs less\n"
+    ), err
     assert _stored(campaign) == before

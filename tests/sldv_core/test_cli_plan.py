@@ -28,9 +28,11 @@ def test_a_closed_structure_gets_a_plan_with_more_heads_suggested(capsys):
     assert more is not None and more["heads"] in (4, 5, 6) and more["points_covered"] > plan["points_covered"]
     assert more["condition_median"] < plan["condition_median"]
     text = _plan(capsys).splitlines()
-    assert text[-1] == (f"more heads: 3 heads leave {96 - plan['points_covered']} points uncovered; {more['heads']} "
-                        f"heads cover {more['points_covered']}/96 (condition median {more['condition_median']:.3f}): "
-                        f"rerun with --heads {more['heads']}")
+    assert text[-1] == (
+        f"more heads: 3 heads leave {96 - plan['points_covered']} points uncovered; {more['heads']} "
+        f"heads cover {more['points_covered']}/96 (condition median {more['condition_median']:.3f}): "
+        f"rerun with --heads {more['heads']}"
+    )
     assert json.loads(_plan(capsys, "--format", "json", "--no-more-heads"))["more_heads"] is None
 
 

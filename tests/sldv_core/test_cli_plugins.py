@@ -4,7 +4,8 @@ from importlib.metadata import EntryPoint
 
 import pytest
 
-from sldv_core import plugins as _plugins, cli
+from sldv_core import cli
+from sldv_core import plugins as _plugins
 
 
 @pytest.fixture
@@ -32,8 +33,9 @@ def test_an_installed_plugin_command_is_loaded_and_run(monkeypatch, capsys, data
     # Any module with NAME, HELP, add_arguments and run will do: the pose command's module, under another name.
     ep = EntryPoint(name="pose2", value="sldv_core.cli.pose", group=_plugins.COMMAND_GROUP)
     monkeypatch.setattr(_plugins, "_entry_points", lambda group: [ep] if group == _plugins.COMMAND_GROUP else [])
-    code = cli.main(["pose2", str(data_dir / "chen_zhu2016_table1.csv"), "--preset", "chen-zhu-2016",
-                     "--separation", "34.5"])
+    code = cli.main(
+        ["pose2", str(data_dir / "chen_zhu2016_table1.csv"), "--preset", "chen-zhu-2016", "--separation", "34.5"]
+    )
     assert code == 0 and "T (mm):" in capsys.readouterr().out
 
 

@@ -11,19 +11,20 @@ from scipy.spatial.transform import Rotation
 from sldv_core.aiming import aim
 from sldv_core.exceptions import InputError, NonFiniteError, ShapeMismatchError
 from sldv_core.fusion import SIGN_CONVENTION, fuse, line_of_sight, pose_direction_covariance
-from sldv_core.pose import Pose
-from sldv_core.pose import Scanner
+from sldv_core.pose import Pose, Scanner
 
 CHI2_3_95 = 7.814727903251178  # chi-square quantile, 3 dof, 0.95
 
 # Head positions (mm) around a plate in z = 0, all looking at its centre.
-HEAD_POSITIONS = np.array([
-    [-900.0, -300.0, 1400.0],
-    [900.0, -250.0, 1450.0],
-    [0.0, 1000.0, 1300.0],
-    [-500.0, 800.0, 1600.0],
-    [600.0, 700.0, 1200.0],
-])
+HEAD_POSITIONS = np.array(
+    [
+        [-900.0, -300.0, 1400.0],
+        [900.0, -250.0, 1450.0],
+        [0.0, 1000.0, 1300.0],
+        [-500.0, 800.0, 1600.0],
+        [600.0, 700.0, 1200.0],
+    ]
+)
 
 
 def look_at(position, target=(0.0, 0.0, 0.0), *, preset="zeng-1996") -> Rotation:
@@ -134,24 +135,23 @@ def _coverage_trials(rng, *, n_heads, complex_data, trials, n_points):
     covs = [random_cov6(rng, 1.5e-3, 2.0) for _ in range(n_heads)]
     sc, poses = rig(n_heads, covariances=covs)
     pts = plate_points(n_points, rng)
-    e_est = directions(sc, poses, pts)                                   # (p, h, 3)
+    e_est = directions(sc, poses, pts)  # (p, h, 3)
     e_cov = np.stack([pose_direction_covariance(p.covariance, e_est[:, k]) for k, p in enumerate(poses)], axis=1)
-    v_sigma = np.linspace(0.05, 0.15, n_heads)                           # mm/s, per head
+    v_sigma = np.linspace(0.05, 0.15, n_heads)  # mm/s, per head
     truth = rng.uniform(-120, 120, (n_points, 3))
     if complex_data:
         truth = truth + 1j * rng.uniform(-120, 120, (n_points, 3))
     e_true = np.empty((trials, n_points, n_heads, 3))
     for k, c in enumerate(covs):
         w = rng.multivariate_normal(np.zeros(3), c[:3, :3], size=trials)  # (t, 3) rad, structure frame
-        m = Rotation.from_rotvec(w).as_matrix()                           # (t, 3, 3)
+        m = Rotation.from_rotvec(w).as_matrix()  # (t, 3, 3)
         e_true[:, :, k] = np.einsum("tij,pj->tpi", m, e_est[:, k])
     noise = rng.standard_normal((trials, n_points, n_heads)) * v_sigma
     if complex_data:
         noise = noise + 1j * rng.standard_normal((trials, n_points, n_heads)) * v_sigma
     v_los = np.einsum("tphi,pi->tph", e_true, truth) + noise
     tile = (trials, 1, 1)
-    res = fuse(np.tile(e_est, tile), v_los.reshape(-1, n_heads), v_sigma=v_sigma,
-               e_cov=np.tile(e_cov, tile + (1,)))
+    res = fuse(np.tile(e_est, tile), v_los.reshape(-1, n_heads), v_sigma=v_sigma, e_cov=np.tile(e_cov, tile + (1,)))
     err = res.velocity - np.tile(truth, (trials, 1))
     return res, err
 
@@ -256,10 +256,10 @@ def test_points_seen_by_too_few_heads_or_ill_conditioned_are_reported():
     e[4, :3] = [x / np.linalg.norm(x) for x in (a, b, (a + b) / 2)]
     truth = rng.standard_normal((5, 3, 3)) + 1j * rng.standard_normal((5, 3, 3))
     v_los = np.einsum("phi,pil->phl", e, truth)
-    v_los[0, 3] = np.nan            # 3 of 4 heads: still fused, exactly
-    v_los[1, 1:3] = np.nan          # 2 of 4 heads
-    v_los[2, :, 1] = np.nan         # NaN on one line only: those heads count as not measured
-    v_los[2, 0, :] = 1.0 + 0j       # ... except head 0, finite on every line
+    v_los[0, 3] = np.nan  # 3 of 4 heads: still fused, exactly
+    v_los[1, 1:3] = np.nan  # 2 of 4 heads
+    v_los[2, :, 1] = np.nan  # NaN on one line only: those heads count as not measured
+    v_los[2, 0, :] = 1.0 + 0j  # ... except head 0, finite on every line
     v_los[3:, 3] = np.nan
     res = fuse(e, v_los, v_sigma=0.1, max_condition=100.0)
     assert res.fused.tolist() == [True, False, False, False, False]
@@ -293,7 +293,7 @@ def test_in_plane_out_of_plane_split():
     assert np.allclose(np.einsum("pi,pil->pl", n, inp), 0, atol=1e-10)
     assert np.allclose(inp + n[:, :, None] * out[:, None, :], truth, atol=1e-10)
     sd_re, sd_im = res.out_of_plane_sigma(normals)
-    assert np.allclose(sd_re ** 2, np.einsum("pi,pij,pj->p", n, res.covariance, n))
+    assert np.allclose(sd_re**2, np.einsum("pi,pij,pj->p", n, res.covariance, n))
     # z-normal on a plate: out-of-plane is v_z.
     inp, out = fuse(e, np.einsum("phi,pi->ph", e, truth[:, :, 0])).in_plane_out_of_plane(np.tile([0, 0, 1.0], (20, 1)))
     assert np.allclose(out, truth[:, 2, 0]) and np.allclose(inp[:, 2], 0)
@@ -391,10 +391,10 @@ def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, v_sigma=0.05)
         for k, true in enumerate(true_poses):
             noisy = target_inputs[k] + rng.normal(0.0, input_sigma, target_inputs[k].shape)
             est = estimate_pose(sc, targets, noisy, input_sigma=input_sigma, detect_outliers=False)
-            inputs = aim(sc, est, pts).inputs                     # aimed with the estimated pose
+            inputs = aim(sc, est, pts).inputs  # aimed with the estimated pose
             e_est[t, :, k] = line_of_sight(sc, est, inputs)
             e_cov[t, :, k] = pose_direction_covariance(est.covariance, e_est[t, :, k])
-            e_true = line_of_sight(sc, true, inputs)              # where the beam really points
+            e_true = line_of_sight(sc, true, inputs)  # where the beam really points
             noise = rng.normal(0, v_sigma, (n_points, 2)) @ [1, 1j]
             v_los[t, :, k] = np.einsum("pi,pi->p", e_true, truth) + noise
     res = fuse(e_est.reshape(-1, 3, 3), v_los.reshape(-1, 3), v_sigma=v_sigma, e_cov=e_cov.reshape(-1, 3, 3, 3))
@@ -428,18 +428,22 @@ def test_line_fuser_writes_into_a_given_array():
     assert np.shares_memory(got, out) and got.tobytes() == want.tobytes()
     np.testing.assert_array_equal(b.result(got).covariance, a.result(want).covariance)
     for bad in (np.empty((20, 3, 4), complex), np.empty((20, 3, 5)), np.empty((20, 5, 3), complex).transpose(0, 2, 1)):
-        with pytest.raises(ShapeMismatchError, match=r"^out must be a writeable C-contiguous complex128 array of "
-                                                      r"shape \(20, 3, 5\); got "):
+        with pytest.raises(
+            ShapeMismatchError,
+            match=r"^out must be a writeable C-contiguous complex128 array of "
+            r"shape \(20, 3, 5\); got ",
+        ):
             b.apply(y, out=bad)
 
 
 @settings(max_examples=25, deadline=None)
-@given(n_heads=st.integers(3, 5), n_lines=st.integers(1, 6), seed=st.integers(0, 2**31 - 1),
-       chunk_rows=st.integers(1, 40))
+@given(
+    n_heads=st.integers(3, 5), n_lines=st.integers(1, 6), seed=st.integers(0, 2**31 - 1), chunk_rows=st.integers(1, 40)
+)
 def test_line_fuser_in_place_is_the_same_fusion_over_the_readings(n_heads, n_lines, seed, chunk_rows):
     """In place (a few points at a time, over the first 3 heads' readings) = the ordinary product, bit for bit."""
-    from sldv_core.fusion import _kernels as _fusion_core
     from sldv_core.fusion import LineFuser
+    from sldv_core.fusion import _kernels as _fusion_core
 
     gen = np.random.default_rng(seed)
     n = 30

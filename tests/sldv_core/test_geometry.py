@@ -16,8 +16,15 @@ from sldv_core.geometry._elements import chain_segments, surface_triangles, tria
 
 def _geom(n=5, seed=0):
     pts = np.random.default_rng(seed).uniform(-100, 100, (n, 3))
-    return Geometry(node_ids=np.arange(10, 10 + 3 * n, 3), nodes=pts, mesh=None, lines=[[0, 1], [1, 2]],
-                    units="mm", length_factor_to_mm=1.0, source="test")
+    return Geometry(
+        node_ids=np.arange(10, 10 + 3 * n, 3),
+        nodes=pts,
+        mesh=None,
+        lines=[[0, 1], [1, 2]],
+        units="mm",
+        length_factor_to_mm=1.0,
+        source="test",
+    )
 
 
 def test_node_index_and_unknown_ids():
@@ -43,14 +50,35 @@ def test_nearest_nodes_and_tolerance():
 
 def test_geometry_checks_its_arrays():
     with pytest.raises(InputError, match="node_ids has 2 entries for 3 nodes"):
-        Geometry(node_ids=[1, 2], nodes=np.zeros((3, 3)), mesh=None, lines=[], units=None,
-                 length_factor_to_mm=1.0, source="x")
+        Geometry(
+            node_ids=[1, 2],
+            nodes=np.zeros((3, 3)),
+            mesh=None,
+            lines=[],
+            units=None,
+            length_factor_to_mm=1.0,
+            source="x",
+        )
     with pytest.raises(InputError, match=r"lines refer to nodes outside 0\.\.2"):
-        Geometry(node_ids=[1, 2, 3], nodes=np.zeros((3, 3)), mesh=None, lines=[[0, 3]], units=None,
-                 length_factor_to_mm=1.0, source="x")
+        Geometry(
+            node_ids=[1, 2, 3],
+            nodes=np.zeros((3, 3)),
+            mesh=None,
+            lines=[[0, 3]],
+            units=None,
+            length_factor_to_mm=1.0,
+            source="x",
+        )
     with pytest.raises(InputError, match="mesh must be a TriangleMesh whose vertices are the nodes"):
-        Geometry(node_ids=[1, 2, 3], nodes=np.eye(3), mesh=TriangleMesh(np.eye(4)[:, :3], [[0, 1, 2]]), lines=[],
-                 units=None, length_factor_to_mm=1.0, source="x")
+        Geometry(
+            node_ids=[1, 2, 3],
+            nodes=np.eye(3),
+            mesh=TriangleMesh(np.eye(4)[:, :3], [[0, 1, 2]]),
+            lines=[],
+            units=None,
+            length_factor_to_mm=1.0,
+            source="x",
+        )
 
 
 def test_summary_keys_and_text():
@@ -66,18 +94,28 @@ def test_quad_and_higher_order_rings():
     assert triangulate_ring([0, 1, 2, 3], 4) == [(0, 1, 2), (0, 2, 3)]
     # six-node triangle: three corner ears and the midside triangle
     assert triangulate_ring([0, 1, 2, 3, 4, 5], 3) == [(5, 0, 1), (1, 2, 3), (3, 4, 5), (1, 3, 5)]
-    assert len(triangulate_ring(list(range(8)), 4)) == 6     # eight-node quadrilateral
-    assert len(triangulate_ring(list(range(12)), 4)) == 10   # twelve-node (cubic) quadrilateral
-    assert len(triangulate_ring(list(range(9)), 3)) == 7     # nine-node (cubic) triangle
+    assert len(triangulate_ring(list(range(8)), 4)) == 6  # eight-node quadrilateral
+    assert len(triangulate_ring(list(range(12)), 4)) == 10  # twelve-node (cubic) quadrilateral
+    assert len(triangulate_ring(list(range(9)), 3)) == 7  # nine-node (cubic) triangle
 
 
 @settings(max_examples=60, deadline=None)
-@given(n_corners=st.sampled_from([3, 4, 5, 6]), order=st.integers(1, 3), radius=st.floats(0.1, 1000.0),
-       phase=st.floats(0, 6.28))
+@given(
+    n_corners=st.sampled_from([3, 4, 5, 6]),
+    order=st.integers(1, 3),
+    radius=st.floats(0.1, 1000.0),
+    phase=st.floats(0, 6.28),
+)
 def test_ring_triangulation_covers_the_polygon(n_corners, order, radius, phase):
     # a regular polygon with order-1 midside nodes per edge: the triangles tile it exactly, same orientation
-    corners = radius * np.c_[np.cos(phase + 2 * np.pi * np.arange(n_corners) / n_corners),
-                             np.sin(phase + 2 * np.pi * np.arange(n_corners) / n_corners), np.zeros(n_corners)]
+    corners = (
+        radius
+        * np.c_[
+            np.cos(phase + 2 * np.pi * np.arange(n_corners) / n_corners),
+            np.sin(phase + 2 * np.pi * np.arange(n_corners) / n_corners),
+            np.zeros(n_corners),
+        ]
+    )
     ring = []
     for k in range(n_corners):
         a, b = corners[k], corners[(k + 1) % n_corners]
@@ -85,7 +123,7 @@ def test_ring_triangulation_covers_the_polygon(n_corners, order, radius, phase):
     pts = np.array(ring)
     tris = np.array(triangulate_ring(range(len(pts)), n_corners))
     mesh = TriangleMesh(pts, tris)
-    exact = 0.5 * n_corners * radius ** 2 * np.sin(2 * np.pi / n_corners)
+    exact = 0.5 * n_corners * radius**2 * np.sin(2 * np.pi / n_corners)
     assert mesh.face_areas().sum() == pytest.approx(exact, rel=1e-9)
     assert (mesh.face_normals()[:, 2] > 0).all()
     assert set(tris.ravel().tolist()) == set(range(len(pts)))
@@ -133,16 +171,19 @@ def test_read_geometry_file_checks(tmp_path):
 
 
 def test_importing_sldv_core_loads_no_pyuff_or_vtk():
-    code = ("import sys, sldv_core, sldv_core.geometry, sldv_core.cli.geometry; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pyuff', 'vtk', 'vtkmodules', 'meshio')))")
+    code = (
+        "import sys, sldv_core, sldv_core.geometry, sldv_core.cli.geometry; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pyuff', 'vtk', 'vtkmodules', 'meshio')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
 
 @pytest.mark.parametrize("command", ["geometry", "correlate"])
 def test_help_has_an_example(command):
-    out = subprocess.run([sys.executable, "-m", "sldv_core.cli", command, "--help"], capture_output=True, text=True,
-                         check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", command, "--help"], capture_output=True, text=True, check=True
+    ).stdout
     assert "Examples:" in out and f"  sldv {command} " in out
 
 
@@ -152,7 +193,8 @@ def test_missing_pyuff_or_vtk_says_what_to_install(tmp_path, data_dir):
         "import sys; sys.modules['pyuff'] = None; sys.modules['vtkmodules'] = None\n"  # as if not installed
         "from sldv_core.cli import main\n"
         f"sys.exit(main(['geometry', {str(data_dir / 'uff' / 'oros_modal_cylinder_15_2412.uff')!r}]) * 10 + "
-        f"main(['geometry', {str(tmp_path / 'box.stl')!r}]))\n")
+        f"main(['geometry', {str(tmp_path / 'box.stl')!r}]))\n"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 11, proc.stderr
     assert proc.stderr.splitlines() == [
@@ -168,8 +210,9 @@ def test_row_grouping_agrees_with_numpy_unique(rows):
 
     keys = np.array(rows, dtype=np.int64)
     first, inverse, counts = row_groups(keys)
-    u, u_first, u_inverse, u_counts = np.unique(keys, axis=0, return_index=True, return_inverse=True,
-                                                return_counts=True)
+    u, u_first, u_inverse, u_counts = np.unique(
+        keys, axis=0, return_index=True, return_inverse=True, return_counts=True
+    )
     # same groups (numpy numbers them in sorted order, and so does the lexicographic sort)
     np.testing.assert_array_equal(first, u_first)
     np.testing.assert_array_equal(inverse, u_inverse.reshape(-1))

@@ -36,19 +36,77 @@ MAY_IMPORT = {
 
 #: The names sldv_core exported before the layout (version 0.1.0 as first released)...
 EXPORTED_BEFORE = {
-    "atomic_file", "Scanner", "PRESETS", "estimate_pose", "Pose", "PoseResult", "TriangleMesh", "METHODS",
-    "TargetSet", "read_targets", "calibrate_scanner", "CalibrationResult", "aim", "AimResult", "visible_from",
-    "scan_order", "ScanList", "make_scan_list", "read_scan_list", "fuse", "FusionResult", "LineFuser",
-    "fuse_campaign", "line_of_sight", "pose_direction_covariance", "SIGN_CONVENTION", "plan_placements",
-    "PlacementPlan", "HeadPlan", "PlanOptions", "Campaign", "Placement", "Measurement", "StackBlock",
-    "StoredFusion", "FusionWriter", "export_uff", "SimulatedRig", "Geometry", "read_geometry", "ModeSet",
-    "read_modes", "read_ods", "mac", "correlate", "CorrelationResult",
-    "SLDVError", "InputError", "TooFewTargetsError", "NonFiniteError", "ShapeMismatchError",
-    "DuplicateTargetsError", "DegenerateGeometryError", "InputOutOfRangeError", "MissingRangesError",
-    "ConvergenceError", "FileFormatError", "ImplausiblePoseError", "RegisterMapError",
-    "DuplicateMeasurementError", "CampaignWriteError", "ReadOnlyCampaignError", "CampaignLockedError",
-    "MissingDependencyError", "ControllerError", "ControllerConnectionError", "ControllerTimeout",
-    "ModbusExceptionError", "MeasurementError", "SLDVWarning", "CalibrationWarning",
+    "atomic_file",
+    "Scanner",
+    "PRESETS",
+    "estimate_pose",
+    "Pose",
+    "PoseResult",
+    "TriangleMesh",
+    "METHODS",
+    "TargetSet",
+    "read_targets",
+    "calibrate_scanner",
+    "CalibrationResult",
+    "aim",
+    "AimResult",
+    "visible_from",
+    "scan_order",
+    "ScanList",
+    "make_scan_list",
+    "read_scan_list",
+    "fuse",
+    "FusionResult",
+    "LineFuser",
+    "fuse_campaign",
+    "line_of_sight",
+    "pose_direction_covariance",
+    "SIGN_CONVENTION",
+    "plan_placements",
+    "PlacementPlan",
+    "HeadPlan",
+    "PlanOptions",
+    "Campaign",
+    "Placement",
+    "Measurement",
+    "StackBlock",
+    "StoredFusion",
+    "FusionWriter",
+    "export_uff",
+    "SimulatedRig",
+    "Geometry",
+    "read_geometry",
+    "ModeSet",
+    "read_modes",
+    "read_ods",
+    "mac",
+    "correlate",
+    "CorrelationResult",
+    "SLDVError",
+    "InputError",
+    "TooFewTargetsError",
+    "NonFiniteError",
+    "ShapeMismatchError",
+    "DuplicateTargetsError",
+    "DegenerateGeometryError",
+    "InputOutOfRangeError",
+    "MissingRangesError",
+    "ConvergenceError",
+    "FileFormatError",
+    "ImplausiblePoseError",
+    "RegisterMapError",
+    "DuplicateMeasurementError",
+    "CampaignWriteError",
+    "ReadOnlyCampaignError",
+    "CampaignLockedError",
+    "MissingDependencyError",
+    "ControllerError",
+    "ControllerConnectionError",
+    "ControllerTimeout",
+    "ModbusExceptionError",
+    "MeasurementError",
+    "SLDVWarning",
+    "CalibrationWarning",
 }
 #: ... and each deliberate change since, with its reason.
 ADDED = {
@@ -60,8 +118,15 @@ REMOVED: dict[str, str] = {}
 
 #: Modules of the flat layout and where their public names went (the old paths no longer import).
 MOVED = {
-    "scanner": "pose", "targets": "pose", "calibration": "pose", "report": "pose", "mesh": "geometry",
-    "modes": "geometry", "uff": "geometry", "sim_geometry": "sim", "campaign_fusion": "campaign",
+    "scanner": "pose",
+    "targets": "pose",
+    "calibration": "pose",
+    "report": "pose",
+    "mesh": "geometry",
+    "modes": "geometry",
+    "uff": "geometry",
+    "sim_geometry": "sim",
+    "campaign_fusion": "campaign",
 }
 
 
@@ -93,13 +158,25 @@ def _imports(module: str, path: Path):
             base = package[: len(package) - node.level + 1]
             target = ".".join(base + ([node.module] if node.module else []))
             for alias in node.names:
-                yield (target + "." + alias.name).strip(".") if not node.module else target, node.lineno, \
-                    id(node) in inside
+                yield (
+                    (target + "." + alias.name).strip(".") if not node.module else target,
+                    node.lineno,
+                    id(node) in inside,
+                )
         elif isinstance(node, (ast.Import, ast.ImportFrom)):
             names = [node.module] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names]
             for name in names:
-                yield (name[len("sldv_core."):] if name.startswith("sldv_core.") else
-                       "" if name == "sldv_core" else None), node.lineno, id(node) in inside
+                yield (
+                    (
+                        name[len("sldv_core.") :]
+                        if name.startswith("sldv_core.")
+                        else ""
+                        if name == "sldv_core"
+                        else None
+                    ),
+                    node.lineno,
+                    id(node) in inside,
+                )
 
 
 def test_each_group_imports_only_the_groups_below_it():
@@ -138,8 +215,13 @@ def test_the_groups_have_no_cycle():
 def test_nothing_is_imported_inside_a_function_outside_the_command_line():
     # Optional packages come through sldv_core.optional.import_optional (a call, not an import
     # statement), so that a missing one is a one-line error naming the extra to install.
-    inner = [f"{path.relative_to(PKG)}:{line}" for module, path in _modules()
-             if group_of(module) != "cli" for _, line, inside in _imports(module, path) if inside]
+    inner = [
+        f"{path.relative_to(PKG)}:{line}"
+        for module, path in _modules()
+        if group_of(module) != "cli"
+        for _, line, inside in _imports(module, path)
+        if inside
+    ]
     assert inner == []
 
 

@@ -44,8 +44,7 @@ def test_default_map_has_every_required_quantity_with_documented_layout():
 
 def test_default_map_reads_in_one_request_per_table():
     blocks = DEFAULT.blocks()
-    assert [(b.table, b.address, b.count) for b in blocks] == [("holding", 0, 4), ("input", 0, 15),
-                                                               ("discrete", 0, 4)]
+    assert [(b.table, b.address, b.count) for b in blocks] == [("holding", 0, 4), ("input", 0, 15), ("discrete", 0, 4)]
     assert sum(len(b.names) for b in blocks) == len(DEFAULT.names)
 
 
@@ -76,12 +75,21 @@ type = "uint16"
 """)
     m = RegisterMap.from_toml(text)
     hold = [(b.address, b.count, b.names) for b in m.blocks(tables=["holding"])]
-    assert hold == [(0, 4, ("mirror_x_command", "mirror_y_command")), (10, 3, ("extra_a", "extra_b")),
-                    (200, 1, ("far",))]
+    assert hold == [
+        (0, 4, ("mirror_x_command", "mirror_y_command")),
+        (10, 3, ("extra_a", "extra_b")),
+        (200, 1, ("far",)),
+    ]
     regs = tuple(Register(f"r{k}", "input", k, "uint16") for k in range(300))
-    big = RegisterMap(regs + tuple(r for r in DEFAULT.registers if r.table != "input")
-                      + tuple(Register(r.name, r.table, r.address + 1000, r.type, r.scale, r.unit)
-                              for r in DEFAULT.registers if r.table == "input"))
+    big = RegisterMap(
+        regs
+        + tuple(r for r in DEFAULT.registers if r.table != "input")
+        + tuple(
+            Register(r.name, r.table, r.address + 1000, r.type, r.scale, r.unit)
+            for r in DEFAULT.registers
+            if r.table == "input"
+        )
+    )
     counts = [b.count for b in big.blocks(tables=["input"])]
     assert max(counts) <= 125 and sum(counts[:3]) == 300
 
@@ -107,26 +115,33 @@ def test_missing_required_quantity_is_rejected_naming_it():
         RegisterMap.from_toml(text[:start] + text[end:])
 
 
-@pytest.mark.parametrize("entry, message", [
-    ('name = "x"\ntable = "holding"\naddress = 50\ntype = "bool"', "does not fit table 'holding'"),
-    ('name = "x"\ntable = "fifo"\naddress = 50\ntype = "uint16"', "table must be one of"),
-    ('name = "x"\ntable = "input"\naddress = -1\ntype = "uint16"', "address must be an integer"),
-    ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint16"\nscale = 0', "scale must be a finite non-zero"),
-    ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint32"\nword_order = "middle"', "word_order"),
-    ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint16"\ncolour = 1', "unknown key"),
-    ('name = "mirror_x_command"\ntable = "input"\naddress = 50\ntype = "uint16"', "defined twice"),
-])
+@pytest.mark.parametrize(
+    "entry, message",
+    [
+        ('name = "x"\ntable = "holding"\naddress = 50\ntype = "bool"', "does not fit table 'holding'"),
+        ('name = "x"\ntable = "fifo"\naddress = 50\ntype = "uint16"', "table must be one of"),
+        ('name = "x"\ntable = "input"\naddress = -1\ntype = "uint16"', "address must be an integer"),
+        ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint16"\nscale = 0', "scale must be a finite non-zero"),
+        ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint32"\nword_order = "middle"', "word_order"),
+        ('name = "x"\ntable = "input"\naddress = 50\ntype = "uint16"\ncolour = 1', "unknown key"),
+        ('name = "mirror_x_command"\ntable = "input"\naddress = 50\ntype = "uint16"', "defined twice"),
+    ],
+)
 def test_malformed_entries_are_rejected(entry, message):
     with pytest.raises(RegisterMapError, match=message):
         RegisterMap.from_toml(_toml("\n[[register]]\n" + entry + "\n"))
 
 
 def test_required_quantity_in_the_wrong_table_is_rejected():
-    text = DEFAULT.to_toml().replace('name = "scanner_settled"\ntable = "discrete"',
-                                     'name = "scanner_settled"\ntable = "coil"', 1)
+    text = DEFAULT.to_toml().replace(
+        'name = "scanner_settled"\ntable = "discrete"', 'name = "scanner_settled"\ntable = "coil"', 1
+    )
     RegisterMap.from_toml(text)  # a coil is allowed for a status bit
-    text = DEFAULT.to_toml().replace('name = "mirror_x_command"\ntable = "holding"\naddress = 0',
-                                     'name = "mirror_x_command"\ntable = "input"\naddress = 50', 1)
+    text = DEFAULT.to_toml().replace(
+        'name = "mirror_x_command"\ntable = "holding"\naddress = 0',
+        'name = "mirror_x_command"\ntable = "input"\naddress = 50',
+        1,
+    )
     with pytest.raises(RegisterMapError, match="'mirror_x_command' must be in table holding"):
         RegisterMap.from_toml(text)
 
@@ -159,11 +174,15 @@ def test_uint32_carries_into_the_high_word():
 
 
 @settings(max_examples=200, deadline=None)
-@given(typ=st.sampled_from(["uint16", "int16", "uint32", "int32"]), order=st.sampled_from(["big", "little"]),
-       data=st.data())
+@given(
+    typ=st.sampled_from(["uint16", "int16", "uint32", "int32"]),
+    order=st.sampled_from(["big", "little"]),
+    data=st.data(),
+)
 def test_integer_round_trip(typ, order, data):
-    lo, hi = {"uint16": (0, 65535), "int16": (-32768, 32767), "uint32": (0, 2**32 - 1),
-              "int32": (-2**31, 2**31 - 1)}[typ]
+    lo, hi = {"uint16": (0, 65535), "int16": (-32768, 32767), "uint32": (0, 2**32 - 1), "int32": (-(2**31), 2**31 - 1)}[
+        typ
+    ]
     n = data.draw(st.integers(lo, hi))
     reg = Register("q", "holding", 0, typ, word_order=order)
     words = encode_value(reg, n)
@@ -209,9 +228,16 @@ def test_integer_overflow_names_the_entry():
 
 
 def test_encode_then_decode_whole_map_both_word_orders():
-    values = {"mirror_x_feedback": 1.25, "mirror_y_feedback": -3.5, "ldv_range": 100.0,
-              "reference_frequency": 45.5, "sequence_counter": 70000, "velocity_amplitude": 12.5,
-              "velocity_phase": -30.25, "signal_level": 87.3}
+    values = {
+        "mirror_x_feedback": 1.25,
+        "mirror_y_feedback": -3.5,
+        "ldv_range": 100.0,
+        "reference_frequency": 45.5,
+        "sequence_counter": 70000,
+        "velocity_amplitude": 12.5,
+        "velocity_phase": -30.25,
+        "signal_level": 87.3,
+    }
     for order in ("big", "little"):
         m = DEFAULT.with_word_order(order)
         img = table_image(m, "input", values)
@@ -219,8 +245,9 @@ def test_encode_then_decode_whole_map_both_word_orders():
         out = decode_block(m, block, img)
         assert out["sequence_counter"] == 70000
         assert out["signal_level"] == pytest.approx(87.3)
-        assert {k: out[k] for k in values if k != "signal_level"} == \
-               {k: v for k, v in values.items() if k != "signal_level"}
+        assert {k: out[k] for k in values if k != "signal_level"} == {
+            k: v for k, v in values.items() if k != "signal_level"
+        }
         counter_words = img[8:10]
         assert counter_words == ([1, 4464] if order == "big" else [4464, 1])
     assert encode(DEFAULT, {"laser_on": 1})["discrete"] == {1: True}

@@ -43,7 +43,7 @@ def test_mac_ignores_scale_and_phase_and_is_symmetric(seed, scale):
     assert mac(a, b) == pytest.approx(mac(b, a), rel=1e-12)
     assert 0.0 <= mac(a, b) <= 1.0
     # Cauchy-Schwarz: equality only for parallel shapes; a value computed by hand
-    expected = abs(np.vdot(a.ravel(), b.ravel())) ** 2 / (np.vdot(a.ravel(), a.ravel()).real * (b ** 2).sum())
+    expected = abs(np.vdot(a.ravel(), b.ravel())) ** 2 / (np.vdot(a.ravel(), a.ravel()).real * (b**2).sum())
     assert mac(a, b) == pytest.approx(expected, rel=1e-12)
 
 
@@ -59,10 +59,23 @@ def test_mac_errors():
 def _modeset(with_geometry=True):
     xyz, freq, shapes = plate_modes()
     ids = np.arange(101, 101 + len(xyz))
-    geom = Geometry(node_ids=ids, nodes=xyz, mesh=None, lines=[], units="mm", length_factor_to_mm=1.0,
-                    source="plate") if with_geometry else None
-    return ModeSet(frequencies_hz=freq, node_ids=ids, shapes=shapes, mode_numbers=np.arange(1, 6), source="plate",
-                   geometry=geom), xyz, ids
+    geom = (
+        Geometry(node_ids=ids, nodes=xyz, mesh=None, lines=[], units="mm", length_factor_to_mm=1.0, source="plate")
+        if with_geometry
+        else None
+    )
+    return (
+        ModeSet(
+            frequencies_hz=freq,
+            node_ids=ids,
+            shapes=shapes,
+            mode_numbers=np.arange(1, 6),
+            source="plate",
+            geometry=geom,
+        ),
+        xyz,
+        ids,
+    )
 
 
 def test_correlate_by_id_finds_the_mode_in_a_noisy_subset():

@@ -36,8 +36,9 @@ def rig():
 
 @pytest.fixture(scope="module")
 def plan(rig):
-    return plan_placements(COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, targets=rig.targets,
-                           options=FAST)
+    return plan_placements(
+        COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, targets=rig.targets, options=FAST
+    )
 
 
 @pytest.fixture(scope="module")
@@ -47,12 +48,14 @@ def demo_plan(rig):
 
 
 def test_room_above_the_plate_gives_near_orthogonal_lines_of_sight_and_full_coverage(plan, demo_plan):
-    print(f"\nplanned: condition median {plan.condition_median:.3f}, worst {plan.condition_max:.3f}, coverage "
-          f"{plan.coverage:.3f}; demo: median {demo_plan.condition_median:.3f}, coverage {demo_plan.coverage:.3f}")
+    print(
+        f"\nplanned: condition median {plan.condition_median:.3f}, worst {plan.condition_max:.3f}, coverage "
+        f"{plan.coverage:.3f}; demo: median {demo_plan.condition_median:.3f}, coverage {demo_plan.coverage:.3f}"
+    )
     assert plan.coverage == 1.0
     assert plan.condition_median < 1.25
     assert plan.condition_max < 1.4
-    assert 1.70 < demo_plan.condition_median < 1.76       # the demo's 1.73
+    assert 1.70 < demo_plan.condition_median < 1.76  # the demo's 1.73
     assert plan.sigma_median < demo_plan.sigma_median
     room = np.array(ROOM_ABOVE)
     for h in plan.heads:
@@ -70,7 +73,7 @@ def test_occlusion_planner_keeps_the_points_the_symmetric_placement_loses(plan, 
     print(f"\npoints covered of {len(plan.points)}: planner {planned}, symmetric (demo) placement {naive}")
     assert naive == 140 and planned == 150
     lost = np.flatnonzero(~demo_plan.covered)
-    assert np.all(plan.points[lost, 0] < 40.0)             # the lost ones are the row next to the clamp
+    assert np.all(plan.points[lost, 0] < 40.0)  # the lost ones are the row next to the clamp
     assert demo_plan.seen[lost].sum(axis=1).max() == 2
 
 
@@ -79,17 +82,20 @@ def test_box_with_points_on_three_faces_is_covered_by_the_plan_not_by_a_symmetri
 
     box = box_mesh([0, 0, 0], [400.0, 300.0, 200.0], divisions=(2, 2, 2))
     top = [[x, y, 200.0] for x in (100.0, 300.0) for y in (100.0, 200.0)]
-    front = [[x, 0.0, z] for x in (100.0, 300.0) for z in (60.0, 140.0)]     # -y face
-    side = [[400.0, y, z] for y in (100.0, 200.0) for z in (60.0, 140.0)]    # +x face
+    front = [[x, 0.0, z] for x in (100.0, 300.0) for z in (60.0, 140.0)]  # -y face
+    side = [[400.0, y, z] for y in (100.0, 200.0) for z in (60.0, 140.0)]  # +x face
     pts = np.array(top + front + side)
     room = [[-2500.0, -2500.0, 0.0], [2900.0, 2800.0, 2500.0]]
     plan = plan_placements(box, pts, room=room, max_incidence_deg=75.0, options=FAST)
     c = pts.mean(axis=0)
-    ring = [look_at_pose(c + 1800.0 * np.array([np.cos(a), np.sin(a), 0.8]), c)
-            for a in np.radians([90.0, 210.0, 330.0])]
+    ring = [
+        look_at_pose(c + 1800.0 * np.array([np.cos(a), np.sin(a), 0.8]), c) for a in np.radians([90.0, 210.0, 330.0])
+    ]
     naive = plan_placements(box, pts, existing=ring, max_incidence_deg=75.0)
-    print(f"\nbox, {len(pts)} points on 3 faces: planner covers {int(plan.covered.sum())}, "
-          f"symmetric ring {int(naive.covered.sum())}")
+    print(
+        f"\nbox, {len(pts)} points on 3 faces: planner covers {int(plan.covered.sum())}, "
+        f"symmetric ring {int(naive.covered.sum())}"
+    )
     assert plan.covered.sum() > naive.covered.sum()
     assert plan.coverage == 1.0
 
@@ -107,8 +113,9 @@ def _campaign_errors(rig, plan, trials, seed):
         e_cov = np.empty((len(truth), n_heads, 3, 3))
         for k in range(n_heads):
             ts = rehearsal.register(k, rng=gen)
-            res = estimate_pose(rehearsal.scanner, ts.points, ts.inputs, names=ts.names,
-                                input_sigma=rehearsal.input_sigma)
+            res = estimate_pose(
+                rehearsal.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rehearsal.input_sigma
+            )
             inputs, _ = rehearsal.scanner.inverse(res.structure_to_head(rig.measurement_points))
             e[:, k] = line_of_sight(rehearsal.scanner, res, inputs)
             e_cov[:, k] = pose_direction_covariance(res.covariance, e[:, k])
@@ -124,16 +131,19 @@ def _campaign_errors(rig, plan, trials, seed):
 def test_predicted_sigma_matches_a_simulated_campaign_at_the_planned_placements(rig, plan):
     rms = _campaign_errors(rig, plan, trials=60, seed=11)
     ratio = rms / plan.sigma_mm_s
-    print(f"\nRMS error / predicted 1-sigma over {len(ratio)} points: min {ratio.min():.3f}, median "
-          f"{np.median(ratio):.3f}, max {ratio.max():.3f}")
+    print(
+        f"\nRMS error / predicted 1-sigma over {len(ratio)} points: min {ratio.min():.3f}, median "
+        f"{np.median(ratio):.3f}, max {ratio.max():.3f}"
+    )
     assert 0.8 <= ratio.min() and ratio.max() <= 1.25
     assert abs(np.median(ratio) - 1.0) < 0.06
 
 
 def test_existing_two_heads_get_a_third_planned_for_them(rig, plan):
-    two = [rig.heads[0], rig.heads[2]]    # the demo's heads that see every point; its third one does not
-    third = plan_placements(COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, existing=two,
-                            targets=rig.targets, options=FAST)
+    two = [rig.heads[0], rig.heads[2]]  # the demo's heads that see every point; its third one does not
+    third = plan_placements(
+        COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, existing=two, targets=rig.targets, options=FAST
+    )
     assert [h.existing for h in third.heads] == [True, True, False]
     for h, p in zip(third.heads[:2], two):
         assert np.allclose(h.position_mm, p.translation)
@@ -145,9 +155,11 @@ def test_existing_two_heads_get_a_third_planned_for_them(rig, plan):
     bad = look_at_pose(rig.heads[0].translation + [300.0, 0.0, 0.0], [150.0, 100.0, 0.0])
     worse = plan_placements(COARSE, rig.measurement_points, rig.normals, existing=two + [bad], targets=rig.targets)
     counts = [int(p.covered.sum()) for p in (third, kept, worse)]
-    print(f"\nthird planned for two fixed heads: covered {counts[0]}, condition median "
-          f"{third.condition_median:.3f}; demo's third {counts[1]}, {kept.condition_median:.3f}; "
-          f"bad third {counts[2]}, {worse.condition_median:.3f}")
+    print(
+        f"\nthird planned for two fixed heads: covered {counts[0]}, condition median "
+        f"{third.condition_median:.3f}; demo's third {counts[1]}, {kept.condition_median:.3f}; "
+        f"bad third {counts[2]}, {worse.condition_median:.3f}"
+    )
     assert counts[0] == 150 and counts[0] > counts[1]
     assert third.sigma_median < kept.sigma_median and third.sigma_median < worse.sigma_median
     assert third.condition_median < worse.condition_median
@@ -155,8 +167,15 @@ def test_existing_two_heads_get_a_third_planned_for_them(rig, plan):
 
 def test_plan_is_deterministic_and_rehearses_on_the_rig(rig, plan):
     lines = []
-    again = plan_placements(COARSE, rig.measurement_points, rig.normals, room=ROOM_ABOVE, targets=rig.targets,
-                            options=FAST, progress=lines.append)
+    again = plan_placements(
+        COARSE,
+        rig.measurement_points,
+        rig.normals,
+        room=ROOM_ABOVE,
+        targets=rig.targets,
+        options=FAST,
+        progress=lines.append,
+    )
     assert lines[0].startswith("candidates: sampling positions in 1 room box(es), standoff 1000-3000 mm")
     assert lines[-1].startswith("done: coverage 100.0 %, condition median 1.0")
     assert all(np.array_equal(a.position_mm, b.position_mm) for a, b in zip(plan.heads, again.heads))
@@ -177,10 +196,14 @@ def test_summary_and_dict(plan):
 
 def test_plain_words():
     box = [[0.0, 0.0, -5.0], [300.0, 200.0, 0.0]]
-    assert describe_position([150.0, 1400.0, 900.0], box) == \
-        "1.2 m in front of the +Y face, 0.9 m above the top, in line with the centre"
-    assert describe_position([1300.0, -300.0, -505.0], box) == \
-        "1.0 m in front of the +X face, 0.5 m below the bottom, 0.4 m left of centre"
+    assert (
+        describe_position([150.0, 1400.0, 900.0], box)
+        == "1.2 m in front of the +Y face, 0.9 m above the top, in line with the centre"
+    )
+    assert (
+        describe_position([1300.0, -300.0, -505.0], box)
+        == "1.0 m in front of the +X face, 0.5 m below the bottom, 0.4 m left of centre"
+    )
 
 
 # ---------------------------------------------------------------------------- bad input
@@ -199,8 +222,11 @@ def test_room_out_of_standoff_reach(rig):
 
 
 def test_standoff_outside_the_scanners_range(rig):
-    with pytest.raises(InputOutOfRangeError, match=r"standoff_mm \(100, 300\) is outside the scanner's range: .* "
-                                                   r"at least \d+ mm"):
+    with pytest.raises(
+        InputOutOfRangeError,
+        match=r"standoff_mm \(100, 300\) is outside the scanner's range: .* "
+        r"at least \d+ mm",
+    ):
         plan_placements(COARSE, rig.measurement_points, standoff_mm=(100, 300))
     with pytest.raises(InputError, match=r"standoff_mm must be \(min, max\) with 0 < min <= max"):
         plan_placements(COARSE, rig.measurement_points, standoff_mm=(2000, 1000))
@@ -208,15 +234,21 @@ def test_standoff_outside_the_scanners_range(rig):
 
 @pytest.mark.parametrize("n", [2, 0, -1])
 def test_fewer_than_three_heads(rig, n):
-    with pytest.raises(InputError, match=rf"n_heads must be at least 3 \(fusion needs three lines of sight per "
-                                         rf"point\); got {n}"):
+    with pytest.raises(
+        InputError,
+        match=rf"n_heads must be at least 3 \(fusion needs three lines of sight per "
+        rf"point\); got {n}",
+    ):
         plan_placements(COARSE, _pts(rig), n_heads=n)
 
 
 def test_points_not_on_the_mesh(rig):
     pts = np.vstack([_pts(rig), [[150.0, 100.0, 60.0]]])
-    with pytest.raises(InputError, match=r"points not on the mesh: 1 of 16 are farther than .* \(worst: point 15 at "
-                                         r"\[150.0, 100.0, 60.0\], 60 mm away\)"):
+    with pytest.raises(
+        InputError,
+        match=r"points not on the mesh: 1 of 16 are farther than .* \(worst: point 15 at "
+        r"\[150.0, 100.0, 60.0\], 60 mm away\)",
+    ):
         plan_placements(COARSE, pts)
 
 
@@ -271,24 +303,34 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
         a = gen.normal(size=(6, 6)) * np.r_[[2e-3] * 3, [0.5] * 3][:, None]
         pose = look_at_pose(pos, [150.0, 100.0, 0.0], roll_deg=gen.uniform(-20, 20))
         heads.append(Pose(pose.rotation, pose.translation, a @ a.T))
-    plan = plan_placements(None, pts, np.tile([0, 0, 1.0], (8, 1)), n_heads=n_heads, existing=heads,
-                           max_incidence_deg=89, ldv_sigma=0.3, options=PlanOptions(velocity_rms_mm_s=rms))
+    plan = plan_placements(
+        None,
+        pts,
+        np.tile([0, 0, 1.0], (8, 1)),
+        n_heads=n_heads,
+        existing=heads,
+        max_incidence_deg=89,
+        ldv_sigma=0.3,
+        options=PlanOptions(velocity_rms_mm_s=rms),
+    )
     assert plan.seen.all()
     from sldv_core import Scanner
 
     sc = Scanner.from_preset("chen-zhu-2016")
     e = np.stack([line_of_sight(sc, h, sc.inverse(h.structure_to_head(pts))[0]) for h in heads], axis=1)
     e_cov = np.stack([pose_direction_covariance(h.covariance, e[:, k]) for k, h in enumerate(heads)], axis=1)
-    motion = rms * np.eye(3)                                  # line l moves along axis l
-    v_los = np.einsum("phi,li->phl", e, motion)               # exact readings, (points, heads, lines)
+    motion = rms * np.eye(3)  # line l moves along axis l
+    v_los = np.einsum("phi,li->phl", e, motion)  # exact readings, (points, heads, lines)
     ref = fuse(e, v_los, v_sigma=0.3, e_cov=e_cov if rms > 0 else None)
     assert np.array_equal(plan.covered, ref.fused)
     assert np.allclose(plan.covariance, ref.covariance, rtol=1e-8, atol=1e-15, equal_nan=True)
     assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
     if rms > 0 and ref.fused.any():  # the pose term is not negligible here
         ldv_only = fuse(e, v_los, v_sigma=0.3)
-        assert np.all(np.trace(ref.covariance[ref.fused], axis1=1, axis2=2)
-                      > 1.05 * np.trace(ldv_only.covariance[ref.fused], axis1=1, axis2=2))
+        assert np.all(
+            np.trace(ref.covariance[ref.fused], axis1=1, axis2=2)
+            > 1.05 * np.trace(ldv_only.covariance[ref.fused], axis1=1, axis2=2)
+        )
 
 
 @pytest.mark.parametrize("preset", ["zeng-1996", "chen-zhu-2016"])
@@ -297,13 +339,19 @@ def test_planned_heads_aim_their_zero_input_beam_at_the_aim_point(rig, preset):
 
     sc = Scanner.from_preset(preset)
     pts = rig.measurement_points[::5]
-    plan = plan_placements(COARSE, pts, rig.normals[::5], scanner=sc, room=ROOM_ABOVE,
-                           options=PlanOptions(n_directions=120, max_candidates=100, n_starts=2))
+    plan = plan_placements(
+        COARSE,
+        pts,
+        rig.normals[::5],
+        scanner=sc,
+        room=ROOM_ABOVE,
+        options=PlanOptions(n_directions=120, max_candidates=100, n_starts=2),
+    )
     assert plan.coverage == 1.0
     _, home = sc.rays(np.zeros((1, 2)))
     for k, h in enumerate(plan.heads):
         to_aim = (h.aim_mm - h.position_mm) / np.linalg.norm(h.aim_mm - h.position_mm)
         assert np.dot(h.pose.rotation.apply(home[0]), to_aim) == pytest.approx(1.0, abs=1e-12)
         res = aim(sc, h.pose, pts, normals=rig.normals[::5], mesh=COARSE)
-        assert np.array_equal(res.ok, plan.seen[:, k])       # the plan's visibility is aim()'s
+        assert np.array_equal(res.ok, plan.seen[:, k])  # the plan's visibility is aim()'s
         assert np.allclose(res.incidence_deg, plan.incidence_deg[:, k])

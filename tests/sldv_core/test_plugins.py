@@ -15,8 +15,8 @@ import os
 import pytest
 
 from sldv_core import plugins as _plugins
-from sldv_core.plugins import RENDERER_GROUP, load_renderer, renderer_names
 from sldv_core.cli import demo
+from sldv_core.plugins import RENDERER_GROUP, load_renderer, renderer_names
 
 
 def _ep(name: str, value: str) -> importlib.metadata.EntryPoint:
@@ -40,8 +40,11 @@ def installed(monkeypatch):
 
 
 def test_load_renderer_finds_by_name_in_the_group(installed):
-    seen = installed(_ep("json", "json:dumps"), _ep("pyvista", "os.path:join"),
-                     importlib.metadata.EntryPoint(name="pyvista", value="json:loads", group="other.group"))
+    seen = installed(
+        _ep("json", "json:dumps"),
+        _ep("pyvista", "os.path:join"),
+        importlib.metadata.EntryPoint(name="pyvista", value="json:loads", group="other.group"),
+    )
     assert load_renderer("pyvista") is os.path.join
     assert load_renderer("json") is json.dumps
     assert load_renderer("missing") is None
@@ -95,11 +98,17 @@ def test_demo_survives_a_failing_renderer(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(_plugins, "load_renderer", lambda name="pyvista": failing)
     captured = _run_demo(tmp_path, capsys)
-    assert ("ODS picture: not rendered (renderer 'pyvista' failed: RuntimeError: no OpenGL context "
-            "(details on a second line))\n") in captured.out
+    assert (
+        "ODS picture: not rendered (renderer 'pyvista' failed: RuntimeError: no OpenGL context "
+        "(details on a second line))\n"
+    ) in captured.out
     # The renderer got the documented keywords.
-    assert calls == [(tmp_path / "ods.png", ["frequency_hz", "head_labels", "heads", "mesh", "phase_deg", "points",
-                                             "title", "velocity"])]
+    assert calls == [
+        (
+            tmp_path / "ods.png",
+            ["frequency_hz", "head_labels", "heads", "mesh", "phase_deg", "points", "title", "velocity"],
+        )
+    ]
 
 
 def test_demo_survives_a_plugin_that_fails_to_load(tmp_path, capsys, installed):
@@ -114,10 +123,18 @@ def test_core_never_imports_the_plugin():
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[2]
-    code = ("import sys, sldv_core, sldv_core.cli.demo, sldv_core.plugins; print(sorted(m for m in sys.modules "
-            "if m.split('.')[0] in ('sldv_pyvista', 'pyvista', 'vtk', 'vtkmodules')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root, timeout=60,
-                         env={**os.environ, "PYTHONPATH": str(root)})
+    code = (
+        "import sys, sldv_core, sldv_core.cli.demo, sldv_core.plugins; print(sorted(m for m in sys.modules "
+        "if m.split('.')[0] in ('sldv_pyvista', 'pyvista', 'vtk', 'vtkmodules')))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        timeout=60,
+        env={**os.environ, "PYTHONPATH": str(root)},
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
     for path in (root / "sldv_core").rglob("*.py"):

@@ -16,8 +16,15 @@ from hypothesis import strategies as st
 import sldv_core as sldv
 from sldv_core import validation as v
 from sldv_core.cli import main
-from sldv_core.exceptions import (CalibrationWarning, ConvergenceError, DuplicateTargetsError, FileFormatError,
-                                  InputError, SLDVError, ShapeMismatchError)
+from sldv_core.exceptions import (
+    CalibrationWarning,
+    ConvergenceError,
+    DuplicateTargetsError,
+    FileFormatError,
+    InputError,
+    ShapeMismatchError,
+    SLDVError,
+)
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 README = Path(__file__).resolve().parents[2] / "README.md"
@@ -25,8 +32,9 @@ README = Path(__file__).resolve().parents[2] / "README.md"
 
 @pytest.fixture(scope="module")
 def chen():
-    return sldv.read_targets(DATA / "chen_zhu2016_table1.csv"), sldv.Scanner.from_preset("chen-zhu-2016",
-                                                                                          separation_mm=34.5)
+    return sldv.read_targets(DATA / "chen_zhu2016_table1.csv"), sldv.Scanner.from_preset(
+        "chen-zhu-2016", separation_mm=34.5
+    )
 
 
 @pytest.fixture(scope="module")
@@ -39,13 +47,15 @@ def test_undetermined_parameters_warn_and_stay_nominal(chen):
     t, sc = chen
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
-        res = sldv.estimate_pose(sc, t.points, t.inputs, names=t.names,
-                                 calibrate=["separation", "gain_x", "gain_y", "offset_x"])
+        res = sldv.estimate_pose(
+            sc, t.points, t.inputs, names=t.names, calibrate=["separation", "gain_x", "gain_y", "offset_x"]
+        )
     msgs = sorted(str(x.message) for x in w if issubclass(x.category, CalibrationWarning))
     assert [m.split(" (")[0] for m in msgs] == [
         "the registration data cannot determine the scanner's gain_y",
         "the registration data cannot determine the scanner's offset_x",
-        "the registration data cannot determine the scanner's separation"]
+        "the registration data cannot determine the scanner's separation",
+    ]
     assert list(res.calibration) == ["separation", "gain_x", "gain_y", "offset_x"]
     assert res.calibration["separation"]["value"] == 34.5 and not res.calibration["separation"]["determined"]
     assert res.calibration["gain_y"]["value"] == 1.0 and res.calibration["offset_x"]["value"] == 0.0
@@ -60,8 +70,9 @@ def test_all_five_parameters_never_raise_convergence_error(chen):
     t, sc = chen
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationWarning)
-        res = sldv.estimate_pose(sc, t.points, t.inputs, names=t.names,
-                                 calibrate=("separation", "gain_x", "gain_y", "offset_x", "offset_y"))
+        res = sldv.estimate_pose(
+            sc, t.points, t.inputs, names=t.names, calibrate=("separation", "gain_x", "gain_y", "offset_x", "offset_y")
+        )
     assert [c for c, d in res.calibration.items() if d["determined"]] == ["gain_x"]
     assert len(res.warnings) == 4
 
@@ -74,12 +85,15 @@ def test_a_string_names_one_parameter(chen):
     assert one.calibration["gain_x"]["value"] == pytest.approx(listed.calibration["gain_x"]["value"], rel=1e-12)
 
 
-@pytest.mark.parametrize("calibrate, message", [
-    (["gain_x", "gain_x"], "calibration parameter gain_x is named twice"),
-    (("separation", "gain_y", "separation"), "calibration parameter separation is named twice"),
-    ("gain", "unknown calibration parameter 'gain'; choose one of separation, gain_x, gain_y, offset_x, offset_y"),
-    ("gain_x,gain_y", "unknown calibration parameter 'gain_x,gain_y'"),
-])
+@pytest.mark.parametrize(
+    "calibrate, message",
+    [
+        (["gain_x", "gain_x"], "calibration parameter gain_x is named twice"),
+        (("separation", "gain_y", "separation"), "calibration parameter separation is named twice"),
+        ("gain", "unknown calibration parameter 'gain'; choose one of separation, gain_x, gain_y, offset_x, offset_y"),
+        ("gain_x,gain_y", "unknown calibration parameter 'gain_x,gain_y'"),
+    ],
+)
 def test_bad_calibration_names(chen, calibrate, message):
     t, sc = chen
     with pytest.raises(InputError) as exc:
@@ -91,8 +105,20 @@ def test_bad_calibration_names(chen, calibrate, message):
 
 
 def test_cli_calibrate_four_parameters_warns_not_fails(capsys):
-    code = main(["pose", str(DATA / "chen_zhu2016_table1.csv"), "--preset", "chen-zhu-2016", "--separation", "34.5",
-                 "--calibrate", "separation,gain_x,gain_y,offset_x", "--format", "json"])
+    code = main(
+        [
+            "pose",
+            str(DATA / "chen_zhu2016_table1.csv"),
+            "--preset",
+            "chen-zhu-2016",
+            "--separation",
+            "34.5",
+            "--calibrate",
+            "separation,gain_x,gain_y,offset_x",
+            "--format",
+            "json",
+        ]
+    )
     out, err = capsys.readouterr()
     d = json.loads(out)
     assert code == 0 and err == ""
@@ -104,8 +130,12 @@ def test_cli_calibrate_four_parameters_warns_not_fails(capsys):
 # -- implausible poses -----------------------------------------------------------------------------
 def test_the_papers_data_are_plausible(chen, zeng):
     t, sc = chen
-    for kw in ({}, {"calibrate": "gain_x"}, {"method": "chen-zhu-2016", "initial_ranges": t.initial_ranges},
-               {"method": "zeng-1996", "initial_ranges": t.initial_ranges}):
+    for kw in (
+        {},
+        {"calibrate": "gain_x"},
+        {"method": "chen-zhu-2016", "initial_ranges": t.initial_ranges},
+        {"method": "zeng-1996", "initial_ranges": t.initial_ranges},
+    ):
         res = sldv.estimate_pose(sc, t.points, t.inputs, names=t.names, **kw)
         assert res.plausible and res.implausible_reason == "", kw
     z, zs = zeng
@@ -137,9 +167,12 @@ def test_real_coordinates_with_random_inputs_are_implausible(chen, seed):
     except ConvergenceError:
         return  # no pose at all is also not accepted silently
     assert not res.plausible
-    assert re.fullmatch(r"the beams miss their targets by [0-9.]+ mrad rms \(a registration misses by under 20 mrad\)"
-                        r": the inputs may not belong to these coordinates or to this scanner|"
-                        r"\d+ of the 12 targets disagree with the fit of the others: .*", res.implausible_reason)
+    assert re.fullmatch(
+        r"the beams miss their targets by [0-9.]+ mrad rms \(a registration misses by under 20 mrad\)"
+        r": the inputs may not belong to these coordinates or to this scanner|"
+        r"\d+ of the 12 targets disagree with the fit of the others: .*",
+        res.implausible_reason,
+    )
 
 
 def test_cli_implausible_pose_warns_and_exits_2(capsys, tmp_path, chen):
@@ -170,8 +203,10 @@ def test_a_huge_coordinate_is_not_called_a_duplicate(chen):
     with pytest.raises(InputError) as exc:
         sldv.estimate_pose(sc, p, t.inputs, names=t.names)
     assert type(exc.value) is InputError
-    assert str(exc.value) == ("target '4': coordinates [1000000000000000.0, 0.0, 0.0] mm are more than 100 km from "
-                              "the other targets; check the units and the row")
+    assert str(exc.value) == (
+        "target '4': coordinates [1000000000000000.0, 0.0, 0.0] mm are more than 100 km from "
+        "the other targets; check the units and the row"
+    )
 
 
 def test_true_duplicates_are_still_named(chen):
@@ -183,11 +218,14 @@ def test_true_duplicates_are_still_named(chen):
     assert str(exc.value) == f"target '3' and target '8' have the same coordinates {p[2].tolist()}"
 
 
-@pytest.mark.parametrize("text, message", [
-    ("name,x,y,z,vx,vy,x\nA,0,0,0,1,1,5\n", "column 'x' appears twice in the header"),
-    ("name,x,y,z,vx,vy,VX\nA,0,0,0,1,1,5\n", "column 'vx' appears twice in the header"),
-    ("name,name,x,y,z,vx,vy\nA,B,0,0,0,1,1\n", "column 'name' appears twice in the header"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("name,x,y,z,vx,vy,x\nA,0,0,0,1,1,5\n", "column 'x' appears twice in the header"),
+        ("name,x,y,z,vx,vy,VX\nA,0,0,0,1,1,5\n", "column 'vx' appears twice in the header"),
+        ("name,name,x,y,z,vx,vy\nA,B,0,0,0,1,1\n", "column 'name' appears twice in the header"),
+    ],
+)
 def test_repeated_target_columns(tmp_path, text, message):
     p = tmp_path / "t.csv"
     p.write_text("# c\n" + text)
@@ -196,10 +234,13 @@ def test_repeated_target_columns(tmp_path, text, message):
     assert str(exc.value) == f"{p}:2: {message}"
 
 
-@pytest.mark.parametrize("text, message", [
-    ("order,point_id,vx,vx\n0,a,1,1\n", "line 1: column 'vx' appears twice in the header"),
-    ("order,point_id,vx,vy\n0,a,1,1\n0,b,2,2\n", "line 3: order 0 appears twice (also line 2)"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("order,point_id,vx,vx\n0,a,1,1\n", "line 1: column 'vx' appears twice in the header"),
+        ("order,point_id,vx,vy\n0,a,1,1\n0,b,2,2\n", "line 3: order 0 appears twice (also line 2)"),
+    ],
+)
 def test_repeated_scan_list_columns_and_orders(tmp_path, text, message):
     from sldv_core.aiming import read_scan_list
 
@@ -210,17 +251,28 @@ def test_repeated_scan_list_columns_and_orders(tmp_path, text, message):
     assert str(exc.value) == f"{p}, {message}"
 
 
-@pytest.mark.parametrize("kw, message", [
-    (dict(method="chen-zhu-2016", initial_ranges=[2000.0] * 5),
-     "initial_ranges must be one number or one per target (12); got shape (5,)"),
-    (dict(method="zeng-1996", initial_ranges=np.full((12, 2), 2000.0)),
-     "initial_ranges must be one number or one per target (12); got shape (12, 2)"),
-    (dict(input_sigma=[0.01, 0.01, 0.01]), "input_sigma must be one number or one per axis (X, Y); got shape (3,)"),
-    (dict(input_sigma=np.full((12, 2), 0.01)),
-     "input_sigma must be one number or one per axis (X, Y); got shape (12, 2)"),
-    (dict(input_sigma=0.01, target_sigma_mm=[1.0] * 5),
-     "target_sigma_mm must be a number, (n,) or (n, 3) with n = 12 targets; got shape (5,)"),
-])
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        (
+            dict(method="chen-zhu-2016", initial_ranges=[2000.0] * 5),
+            "initial_ranges must be one number or one per target (12); got shape (5,)",
+        ),
+        (
+            dict(method="zeng-1996", initial_ranges=np.full((12, 2), 2000.0)),
+            "initial_ranges must be one number or one per target (12); got shape (12, 2)",
+        ),
+        (dict(input_sigma=[0.01, 0.01, 0.01]), "input_sigma must be one number or one per axis (X, Y); got shape (3,)"),
+        (
+            dict(input_sigma=np.full((12, 2), 0.01)),
+            "input_sigma must be one number or one per axis (X, Y); got shape (12, 2)",
+        ),
+        (
+            dict(input_sigma=0.01, target_sigma_mm=[1.0] * 5),
+            "target_sigma_mm must be a number, (n,) or (n, 3) with n = 12 targets; got shape (5,)",
+        ),
+    ],
+)
 def test_wrongly_shaped_options_are_shape_mismatches(chen, kw, message):
     t, sc = chen
     with pytest.raises(ShapeMismatchError) as exc:
@@ -233,8 +285,10 @@ def test_readme_and_hierarchy_agree_on_convergence_error():
     assert issubclass(sldv.exceptions.ConvergenceError, SLDVError)
     assert issubclass(sldv.exceptions.ConvergenceError, RuntimeError)
     assert not issubclass(sldv.exceptions.ConvergenceError, ValueError)
-    assert "a fit that does not converge raises `ConvergenceError`, an `SLDVError` that is a `RuntimeError`" in \
-        " ".join(text.split())
+    assert (
+        "a fit that does not converge raises `ConvergenceError`, an `SLDVError` that is a `RuntimeError`"
+        in " ".join(text.split())
+    )
 
 
 # -- JSON carries what the text shows --------------------------------------------------------------
@@ -249,14 +303,30 @@ def test_json_carries_everything_the_text_shows(capsys, zeng):
     five = next(t for t in d["targets"] if t["name"] == "5")
     assert five["outlier_sigma"] > 1e5 and f"{five['outlier_sigma']:7.2f}".strip() in text
     assert d["std"]["translation_mm"] and all(s > 0 for s in d["std"]["translation_mm"])
-    assert d["scanner"] == {"preset": "zeng-1996", "separation_mm": pytest.approx(
-        sldv.Scanner.from_preset("zeng-1996").separation_mm), "input_unit": "deg"}
+    assert d["scanner"] == {
+        "preset": "zeng-1996",
+        "separation_mm": pytest.approx(sldv.Scanner.from_preset("zeng-1996").separation_mm),
+        "input_unit": "deg",
+    }
     assert d["sigma_input"] > 0 and d["plausible"] is True
 
 
 def test_json_of_reference_method_is_strict_json(capsys):
-    assert main(["pose", str(DATA / "chen_zhu2016_table1.csv"), "--preset", "chen-zhu-2016", "--method",
-                 "chen-zhu-2016", "--format", "json"]) == 0
+    assert (
+        main(
+            [
+                "pose",
+                str(DATA / "chen_zhu2016_table1.csv"),
+                "--preset",
+                "chen-zhu-2016",
+                "--method",
+                "chen-zhu-2016",
+                "--format",
+                "json",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "NaN" not in out and "Infinity" not in out
     d = json.loads(out)
@@ -292,8 +362,18 @@ def test_input_checks_of_200000_targets_stay_small():
 def test_public_validation_module_reexports_the_helpers():
     import sldv_core.validation as pub
 
-    assert set(pub.__all__) >= {"as_points", "as_inputs", "as_array", "positive", "non_negative", "choice",
-                                "read_text", "output_file", "output_folder", "input_sigma"}
+    assert set(pub.__all__) >= {
+        "as_points",
+        "as_inputs",
+        "as_array",
+        "positive",
+        "non_negative",
+        "choice",
+        "read_text",
+        "output_file",
+        "output_folder",
+        "input_sigma",
+    }
     for name in pub.__all__:
         assert getattr(pub, name) is getattr(v, name)
     with pytest.raises(ShapeMismatchError) as exc:
@@ -327,8 +407,9 @@ def test_no_module_imports_another_modules_underscore_names():
                 continue  # `from . import _module`: a private module of the package, not a private name
             if "plugin" in path.parts and not m.group(1).startswith("sldv_core"):
                 continue  # a plugin's own private names are its business; sldv_core's are not
-            offenders += [f"{path.name}: {n} from {m.group(1)}" for n in names if n.startswith("_")
-                          and not n.startswith("__")]
+            offenders += [
+                f"{path.name}: {n} from {m.group(1)}" for n in names if n.startswith("_") and not n.startswith("__")
+            ]
         for m in re.finditer(r"\b(scanner|sc|sc2|rig)\.(_[a-z]\w*)\(", text):
             if path.name != "scanner.py":
                 offenders.append(f"{path.name}: {m.group(0)}")

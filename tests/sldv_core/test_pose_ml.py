@@ -1,7 +1,5 @@
 """The maximum-likelihood method: outliers, agreement, uncertainty, calibration."""
 
-import warnings
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -10,8 +8,7 @@ from sldv_core import CalibrationWarning, Scanner, estimate_pose, read_targets
 from sldv_core.pose import calibrate_scanner
 
 ZENG_T = np.array([5000.0, 8000.0, 10000.0])
-ZENG_R = np.array([[0.171010, -0.613092, -0.771281], [0.296198, -0.714610, 0.633718],
-                   [-0.939693, -0.336824, 0.059391]])
+ZENG_R = np.array([[0.171010, -0.613092, -0.771281], [0.296198, -0.714610, 0.633718], [-0.939693, -0.336824, 0.059391]])
 
 
 def test_zeng_table_names_exactly_the_inconsistent_row(data_dir):

@@ -1,7 +1,8 @@
 """Property: a noise-free scene's pose is recovered by ml from no guesses, every time."""
 
 import numpy as np
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from sldv_core import Scanner, estimate_pose
@@ -36,8 +37,9 @@ def scenes(draw):
     centred = q - q.mean(axis=0)
     sv = np.linalg.svd(centred, compute_uv=False)
     assume(sv[1] > 1e-3 * sv[0])  # not collinear
-    R = Rotation.from_quat(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)
-                                .filter(lambda v: np.linalg.norm(v) > 0.1)))
+    R = Rotation.from_quat(
+        draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1))
+    )
     T = np.array(draw(st.lists(st.floats(-1e4, 1e4), min_size=3, max_size=3)))
     return sc, T + R.apply(q), x, R, T
 

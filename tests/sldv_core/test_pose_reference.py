@@ -10,15 +10,13 @@ CZ_R = np.array([[-0.3815, 0.9243, 0.0105], [0.0103, -0.0071, 0.9999], [0.9243, 
 CZ_POINT_ERRORS_UM = np.array([173, 79, 466, 309])
 
 ZENG_T = np.array([5000.0, 8000.0, 10000.0])
-ZENG_R = np.array([[0.171010, -0.613092, -0.771281], [0.296198, -0.714610, 0.633718],
-                   [-0.939693, -0.336824, 0.059391]])
+ZENG_R = np.array([[0.171010, -0.613092, -0.771281], [0.296198, -0.714610, 0.633718], [-0.939693, -0.336824, 0.059391]])
 
 
 def test_chen_zhu_reproduces_table_2_and_3(data_dir):
     t = read_targets(data_dir / "chen_zhu2016_table1.csv").subset(["1", "2", "5", "9"])
     sc = Scanner.from_preset("chen-zhu-2016", separation_mm=34.5)
-    res = estimate_pose(sc, t.points, t.inputs, names=t.names, method="chen-zhu-2016",
-                        initial_ranges=t.initial_ranges)
+    res = estimate_pose(sc, t.points, t.inputs, names=t.names, method="chen-zhu-2016", initial_ranges=t.initial_ranges)
     np.testing.assert_allclose(res.translation, CZ_T, atol=0.2)
     np.testing.assert_allclose(res.R, CZ_R, atol=0.001)
     np.testing.assert_allclose(res.point_error_mm * 1000, CZ_POINT_ERRORS_UM, atol=5)

@@ -8,8 +8,9 @@ import pytest
 from sldv_core import InputError, SimulatedRig
 
 
-@pytest.mark.parametrize("seed, shown", [(-1, "-1"), (1.5, "1.5"), ("3", "'3'"), (None, "None"), (True, "True"),
-                                         (np.int64(-7), "-7")])
+@pytest.mark.parametrize(
+    "seed, shown", [(-1, "-1"), (1.5, "1.5"), ("3", "'3'"), (None, "None"), (True, "True"), (np.int64(-7), "-7")]
+)
 def test_simulated_rig_refuses_a_bad_seed_by_name(seed, shown):
     with pytest.raises(InputError) as err:
         SimulatedRig.default(seed=seed, n_points=4)
@@ -34,11 +35,16 @@ def test_plan_placements_refuses_a_bad_seed_by_name(seed, shown):
     assert str(err.value) == f"seed must be a non-negative integer; got {shown}"
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["pose", "a\nb.csv", "--preset", "zeng-1996"], "sldv pose: error: a\\nb.csv: no such targets file\n"),
-    (["info", "x\r\ny.sldv"],
-     "sldv info: error: x\\r\\ny.sldv: no such campaign file (create one with `sldv campaign new`)\n"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["pose", "a\nb.csv", "--preset", "zeng-1996"], "sldv pose: error: a\\nb.csv: no such targets file\n"),
+        (
+            ["info", "x\r\ny.sldv"],
+            "sldv info: error: x\\r\\ny.sldv: no such campaign file (create one with `sldv campaign new`)\n",
+        ),
+    ],
+)
 def test_an_error_naming_a_file_with_a_line_break_stays_one_line(tmp_path, monkeypatch, capsys, argv, message):
     from sldv_core.cli import main
 
@@ -56,5 +62,6 @@ def test_fuse_with_an_empty_placement_list_says_so(tmp_path, monkeypatch, capsys
     before = (tmp_path / "campaign.sldv").read_bytes()
     assert main(["fuse", str(tmp_path / "campaign.sldv"), "--placements", value]) == 1
     assert capsys.readouterr().err == (
-        f"sldv fuse: error: --placements names no placement; got {value!r} (give e.g. P1,P2,P3)\n")
+        f"sldv fuse: error: --placements names no placement; got {value!r} (give e.g. P1,P2,P3)\n"
+    )
     assert (tmp_path / "campaign.sldv").read_bytes() == before

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from sldv_core import FileFormatError, InputError, InputOutOfRangeError, Scanner
 
@@ -8,10 +9,14 @@ from sldv_core import FileFormatError, InputError, InputOutOfRangeError, Scanner
 def scanner_strategy():
     return st.builds(
         lambda preset, d, gx, gy, ox, oy: Scanner.from_preset(
-            preset, separation_mm=d, gain_deg_per_unit=(gx, gy), offset_deg=(ox, oy)),
+            preset, separation_mm=d, gain_deg_per_unit=(gx, gy), offset_deg=(ox, oy)
+        ),
         st.sampled_from(["zeng-1996", "chen-zhu-2016"]),
-        st.floats(0, 100), st.floats(0.3, 2.0), st.floats(-2.0, -0.3) | st.floats(0.3, 2.0),
-        st.floats(-2, 2), st.floats(-2, 2),
+        st.floats(0, 100),
+        st.floats(0.3, 2.0),
+        st.floats(-2.0, -0.3) | st.floats(0.3, 2.0),
+        st.floats(-2, 2),
+        st.floats(-2, 2),
     )
 
 
@@ -65,8 +70,14 @@ def test_inverse_jacobian_matches_finite_differences(preset, rng):
 
 
 def test_toml_round_trip(tmp_path):
-    sc = Scanner.from_preset("chen-zhu-2016", separation_mm=33.25, gain_deg_per_unit=(1.01, 0.995),
-                             offset_deg=(0.01, -0.02), input_limits=((-9, 9), (-8, 7.5)), name='head "A"')
+    sc = Scanner.from_preset(
+        "chen-zhu-2016",
+        separation_mm=33.25,
+        gain_deg_per_unit=(1.01, 0.995),
+        offset_deg=(0.01, -0.02),
+        input_limits=((-9, 9), (-8, 7.5)),
+        name='head "A"',
+    )
     path = tmp_path / "head.toml"
     sc.save(path)
     assert Scanner.load(path) == sc

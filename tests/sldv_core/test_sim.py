@@ -10,8 +10,15 @@ from scipy.spatial.transform import Rotation
 
 from sldv_core.exceptions import InputError
 from sldv_core.pose import Pose, estimate_pose
-from sldv_core.sim import (CantileverShape, RigidBodyShape, SimulatedRig, box_mesh, look_at_pose, plate_mesh,
-                           stepped_block_mesh)
+from sldv_core.sim import (
+    CantileverShape,
+    RigidBodyShape,
+    SimulatedRig,
+    box_mesh,
+    look_at_pose,
+    plate_mesh,
+    stepped_block_mesh,
+)
 
 RIG = SimulatedRig.default(seed=0, n_points=60)
 

@@ -25,15 +25,18 @@ def test_round_trip(tmp_path, data_dir):
     np.testing.assert_array_equal(u.initial_ranges, t.initial_ranges)
 
 
-@pytest.mark.parametrize("text, message", [
-    ("", "empty targets file"),
-    ("# only a comment\n", "empty targets file"),
-    ("name,x,y,z\nA,1,2,3\n", "missing vx, vy"),
-    ("name,x,y,z,vx,vy\n", "no targets after the header"),
-    ("name,x,y,z,vx,vy\nA,1,2,3,4\n", ":2: expected 6 columns, found 5"),
-    ("name,x,y,z,vx,vy\nA,1,2,3,4,nan\n", "column 'vy' is not finite"),
-    ("name,x,y,z,vx,vy\nA,1,2,3,4,5\nA,2,2,3,4,5\n", "target names repeat: A"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("", "empty targets file"),
+        ("# only a comment\n", "empty targets file"),
+        ("name,x,y,z\nA,1,2,3\n", "missing vx, vy"),
+        ("name,x,y,z,vx,vy\n", "no targets after the header"),
+        ("name,x,y,z,vx,vy\nA,1,2,3,4\n", ":2: expected 6 columns, found 5"),
+        ("name,x,y,z,vx,vy\nA,1,2,3,4,nan\n", "column 'vy' is not finite"),
+        ("name,x,y,z,vx,vy\nA,1,2,3,4,5\nA,2,2,3,4,5\n", "target names repeat: A"),
+    ],
+)
 def test_bad_files_name_the_problem(tmp_path, text, message):
     p = tmp_path / "t.csv"
     p.write_text(text)

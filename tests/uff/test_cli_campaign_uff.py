@@ -53,20 +53,23 @@ def test_grid_over_the_surface_and_unit_override(tmp_path, capsys):
     assert dist.max() < 1e-9 and len(pts) > 40
     d = np.linalg.norm(pts[:, None] - pts[None], axis=2) + np.eye(len(pts)) * 1e9
     assert d.min() > 2.0 and np.median(d.min(axis=1)) > 10.0
-    code, out, _ = sldv(capsys, "campaign", "new", tmp_path / "m.sldv", "--geometry", CYLINDER, "--units", "m",
-                        "--points-from-nodes")
+    code, out, _ = sldv(
+        capsys, "campaign", "new", tmp_path / "m.sldv", "--geometry", CYLINDER, "--units", "m", "--points-from-nodes"
+    )
     assert code == 0 and "read as m" in out
     with Campaign.open(tmp_path / "m.sldv", readonly=True) as c:
         assert np.abs(c.points).max() == pytest.approx(83250.0, rel=1e-3)
 
 
 def test_a_wireframe_has_nodes_but_no_surface(tmp_path, capsys):
-    code, out, err = sldv(capsys, "campaign", "new", tmp_path / "w.sldv", "--geometry", WIREFRAME,
-                          "--points-from-nodes")
+    code, out, err = sldv(
+        capsys, "campaign", "new", tmp_path / "w.sldv", "--geometry", WIREFRAME, "--points-from-nodes"
+    )
     assert code == 0 and "36 measurement points" in out and "normals: none" in out
     code, out, err = sldv(capsys, "campaign", "new", tmp_path / "w2.sldv", "--geometry", WIREFRAME, "--grid", "50")
-    assert code == 1 and err == ("sldv campaign: error: a grid needs a surface mesh; this geometry has none "
-                                 "(use the nodes or a points file)\n")
+    assert code == 1 and err == (
+        "sldv campaign: error: a grid needs a surface mesh; this geometry has none (use the nodes or a points file)\n"
+    )
     assert not (tmp_path / "w2.sldv").exists()
 
 
@@ -82,12 +85,14 @@ def test_points_files_and_wrong_geometry_files(tmp_path, capsys):
         np.testing.assert_allclose(c.normals, mesh.face_normals()[[0, 77]], atol=1e-12)
     pts.write_text("name,x,y\nA,1,2\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", CYLINDER, "--points", pts)
-    assert code == 1 and err == (f"sldv campaign: error: {pts}: the header has no column 'z' (need x, y, z; "
-                                 "id and nx, ny, nz are optional)\n")
+    assert code == 1 and err == (
+        f"sldv campaign: error: {pts}: the header has no column 'z' (need x, y, z; id and nx, ny, nz are optional)\n"
+    )
     pts.write_text("id,x,y,z\nA,1,two,3\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", CYLINDER, "--points", pts)
-    assert code == 1 and err == (f"sldv campaign: error: {pts}, row 2: expected [id,]x,y,z[,nx,ny,nz] numbers "
-                                 "(mm); got 'A,1,two,3'\n")
+    assert code == 1 and err == (
+        f"sldv campaign: error: {pts}, row 2: expected [id,]x,y,z[,nx,ny,nz] numbers (mm); got 'A,1,two,3'\n"
+    )
     notes = tmp_path / "notes.uff"
     notes.write_text("this is not a universal file\n")
     code, _, err = sldv(capsys, "campaign", "new", tmp_path / "q.sldv", "--geometry", notes, "--points-from-nodes")
@@ -100,14 +105,16 @@ def test_points_files_and_wrong_geometry_files(tmp_path, capsys):
 def test_export_uff_writes_the_stored_ods(tmp_path, capsys):
     rig = SimulatedRig.default(seed=2, n_points=20)
     path = tmp_path / "run.sldv"
-    Campaign.create(path, point_ids=[str(k) for k in range(1, 21)], points=rig.measurement_points,
-                    normals=rig.normals).close()
+    Campaign.create(
+        path, point_ids=[str(k) for k in range(1, 21)], points=rig.measurement_points, normals=rig.normals
+    ).close()
     with Campaign.open(path) as c:
         for k, head in enumerate(rig.heads):
             pid = c.add_placement(rig.scanner, pose=head)
             x = aim(rig.scanner, head, rig.measurement_points).inputs
-            c.append_measurements(pid, c.point_ids, rig.measure_los(k, x)[:, None], frequency_hz=[rig.frequency_hz],
-                                  inputs=x)
+            c.append_measurements(
+                pid, c.point_ids, rig.measure_los(k, x)[:, None], frequency_hz=[rig.frequency_hz], inputs=x
+            )
         res = fuse_campaign(c, v_sigma=rig.ldv_sigma, store=True)
     code, out, err = sldv(capsys, "export", path, "--uff", tmp_path / "run.uff")
     assert code == 0 and "datasets 15: 1, 55: 1, 58: 60" in out, err

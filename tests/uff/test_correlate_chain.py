@@ -16,8 +16,7 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-from sldv_core import (Campaign, SimulatedRig, aim, estimate_pose, make_scan_list, read_geometry,  # noqa: E402
-                       read_modes)
+from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, make_scan_list, read_geometry, read_modes  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
 from sldv_core.cli.correlate import fused_ods  # noqa: E402
 
@@ -46,16 +45,26 @@ def plate_unv(path):
 
 
 def simulate_campaign(rig, path):
-    camp = Campaign.create(path, overwrite=True, name="rehearsal", mesh=rig.mesh, point_ids=rig.point_ids,
-                           points=rig.measurement_points, normals=rig.normals)
+    camp = Campaign.create(
+        path,
+        overwrite=True,
+        name="rehearsal",
+        mesh=rig.mesh,
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+    )
     with camp:
         for k in range(len(rig.heads)):
             targets = rig.register(k)
-            res = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names,
-                                input_sigma=rig.input_sigma)
+            res = estimate_pose(
+                rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma
+            )
             pid = camp.add_placement(rig.scanner, targets=targets, pose=res, true_pose=rig.heads[k])
-            scan = make_scan_list(aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals,
-                                      mesh=rig.mesh, engine="numpy"), rig.point_ids)
+            scan = make_scan_list(
+                aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh, engine="numpy"),
+                rig.point_ids,
+            )
             for point_id, inputs in zip(scan.point_ids, scan.inputs):
                 value = rig.measure_los(k, inputs[None, :])
                 if np.isfinite(value).all():  # a beam aimed at a free edge may miss it (the pose is estimated)
@@ -94,7 +103,7 @@ def test_fused_ods_matches_the_truth(rehearsal):
     ok = np.isfinite(vel[:, :, 0]).all(axis=1)
     assert ok.sum() >= 0.9 * len(ok)
     err = np.abs(vel[ok, :, 0] - truth[ok])
-    assert np.sqrt((err ** 2).mean()) < 2.0  # mm/s, against 100 mm/s peak and 0.2 mm/s LDV noise
+    assert np.sqrt((err**2).mean()) < 2.0  # mm/s, against 100 mm/s peak and 0.2 mm/s LDV noise
 
 
 def test_sldv_correlate_finds_the_mode(rehearsal, capsys):
@@ -108,8 +117,22 @@ def test_sldv_correlate_finds_the_mode(rehearsal, capsys):
     assert max(m["mac"] for m in line["modes"] if m["mode"] != 3) < 0.05
     # by position (points in mm against FE nodes in metres, converted), with a tolerance; the rig measures
     # free-edge nodes 7-8 mm inside the edge
-    assert main(["correlate", str(camp_path), str(d / "plate.unv"), "--match", "position", "--tolerance", "10",
-                 "--frequency", str(freq[2])]) == 0
+    assert (
+        main(
+            [
+                "correlate",
+                str(camp_path),
+                str(d / "plate.unv"),
+                "--match",
+                "position",
+                "--tolerance",
+                "10",
+                "--frequency",
+                str(freq[2]),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     far = re.search(r"matched by position, farthest ([0-9.]+) mm", text)
     assert far and 5.0 < float(far.group(1)) < 10.0
@@ -130,12 +153,15 @@ def test_sldv_correlate_errors(rehearsal, tmp_path):
         ([str(camp_path), str(geometry_only)], "no normal-mode results"),
         ([str(camp_path), str(tmp_path)], "is a directory"),
         # the FE file read as if in mm: its nodes (in metres) are ~1000x too close together
-        ([str(camp_path), str(d / "plate.unv"), "--match", "position", "--tolerance", "10", "--units", "mm"],
-         "points are farther than 10 mm from every node"),
+        (
+            [str(camp_path), str(d / "plate.unv"), "--match", "position", "--tolerance", "10", "--units", "mm"],
+            "points are farther than 10 mm from every node",
+        ),
     ]
     for argv, message in cases:
-        proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "correlate", *argv], capture_output=True,
-                              text=True)
+        proc = subprocess.run(
+            [sys.executable, "-m", "sldv_core.cli", "correlate", *argv], capture_output=True, text=True
+        )
         assert proc.returncode == 1, proc.stderr
         lines = proc.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("sldv correlate: error: ") and message in lines[0], proc.stderr
@@ -168,8 +194,9 @@ def test_sldv_correlate_uses_the_stored_fusion(rehearsal, tmp_path, capsys):
     ids = camp.point_ids[::2]
     modes = read_modes(d / "plate.unv")
     truth = modes.shapes[3, modes.node_index(ids)].astype(complex)
-    w = camp.fusion_writer(placement_ids=list(camp.placements), point_ids=ids, frequency_hz=[freq[3]],
-                           point_arrays={}, info={"by": "test"})
+    w = camp.fusion_writer(
+        placement_ids=list(camp.placements), point_ids=ids, frequency_hz=[freq[3]], point_arrays={}, info={"by": "test"}
+    )
     w.write_block(slice(0, 1), {"velocity": truth[:, :, None]})
     w.commit()
     camp.close()

@@ -74,9 +74,14 @@ def test_fe_preprocessor_beam_tets_triangles_rods(capsys):
     assert got == tri_keys | outer
     assert g.mesh.vertices is g.nodes or np.array_equal(g.mesh.vertices, g.nodes)
     assert {_pair(*(int(g.node_ids[i]) for i in seg)) for seg in g.lines} == rods
-    assert g.summary() == {"n_nodes": 74, "n_triangles": 144, "n_lines": 48,
-                           "bounds_mm": [[0.0, 0.0, 0.0], [200000.0, 10000.0, 50000.0]], "units": "m",
-                           "node_id_range": [1, 74]}
+    assert g.summary() == {
+        "n_nodes": 74,
+        "n_triangles": 144,
+        "n_lines": 48,
+        "bounds_mm": [[0.0, 0.0, 0.0], [200000.0, 10000.0, 50000.0]],
+        "units": "m",
+        "node_id_range": [1, 74],
+    }
 
 
 def test_fe_preprocessor_beam_outer_faces_point_outward():
@@ -104,8 +109,9 @@ def test_oros_cylinder_quads_no_units():
     quad_area = 0.0
     for e in elems[44]:
         p = xyz[[list(ids).index(n) for n in e["nodes_nums"]]]
-        quad_area += 0.5 * np.linalg.norm(np.cross(p[2] - p[0], p[1] - p[0])) + \
-            0.5 * np.linalg.norm(np.cross(p[3] - p[0], p[2] - p[0]))
+        quad_area += 0.5 * np.linalg.norm(np.cross(p[2] - p[0], p[1] - p[0])) + 0.5 * np.linalg.norm(
+            np.cross(p[3] - p[0], p[2] - p[0])
+        )
     assert g.mesh.face_areas().sum() == pytest.approx(quad_area, rel=1e-12)
 
 
@@ -144,16 +150,33 @@ def _write_uff(path, sets):
 
 def _nodes15(ids, xyz):
     xyz = np.asarray(xyz, float)
-    return pyuff.prepare_15(node_nums=list(ids), def_cs=[0] * len(ids), disp_cs=[0] * len(ids),
-                            color=[1] * len(ids), x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2])
+    return pyuff.prepare_15(
+        node_nums=list(ids),
+        def_cs=[0] * len(ids),
+        disp_cs=[0] * len(ids),
+        color=[1] * len(ids),
+        x=xyz[:, 0],
+        y=xyz[:, 1],
+        z=xyz[:, 2],
+    )
 
 
-@pytest.mark.parametrize("length,name,factor", [(1000.0, "mm", 1.0), (39.37, "in", 1000 / 39.37),
-                                                (1.0, "m", 1000.0), (100.0, "cm system", 10.0)])
+@pytest.mark.parametrize(
+    "length,name,factor",
+    [(1000.0, "mm", 1.0), (39.37, "in", 1000 / 39.37), (1.0, "m", 1000.0), (100.0, "cm system", 10.0)],
+)
 def test_dataset_164_length_factor(tmp_path, length, name, factor):
     xyz = [[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]
-    units = dict(type=164, units_code=9 if name == "cm system" else 1, units_description=name, temp_mode=1,
-                 length=length, force=1.0, temp=1.0, temp_offset=273.15)
+    units = dict(
+        type=164,
+        units_code=9 if name == "cm system" else 1,
+        units_description=name,
+        temp_mode=1,
+        length=length,
+        force=1.0,
+        temp=1.0,
+        temp_offset=273.15,
+    )
     f = _write_uff(tmp_path / "u.unv", [units, _nodes15([1, 2, 3, 4], xyz)])
     g = read_geometry(f)
     assert g.units == name
@@ -162,15 +185,33 @@ def test_dataset_164_length_factor(tmp_path, length, name, factor):
 
 def test_bad_uff_files(tmp_path):
     with pytest.raises(FileFormatError, match=r"no nodes \(no dataset 15 or 2411\)$"):
-        read_geometry(_write_uff(tmp_path / "n.uff", [dict(type=164, units_code=1, units_description="mm",
-                                                           temp_mode=1, length=1000.0, force=1.0, temp=1.0,
-                                                           temp_offset=273.15)]))
-    text = OROS.read_text().replace("        25        49        72        48", "        25        49        72       999")
+        read_geometry(
+            _write_uff(
+                tmp_path / "n.uff",
+                [
+                    dict(
+                        type=164,
+                        units_code=1,
+                        units_description="mm",
+                        temp_mode=1,
+                        length=1000.0,
+                        force=1.0,
+                        temp=1.0,
+                        temp_offset=273.15,
+                    )
+                ],
+            )
+        )
+    text = OROS.read_text().replace(
+        "        25        49        72        48", "        25        49        72       999"
+    )
     (tmp_path / "m.uff").write_text(text)
     with pytest.raises(FileFormatError, match=r"m\.uff: element 2 refers to node 999, which the file does not define"):
         read_geometry(tmp_path / "m.uff")
-    text = TESTLAB.read_text().replace("        34        33        36        35        32        31        34         0",
-                                       "        34        33        36        35        32        31        77         0")
+    text = TESTLAB.read_text().replace(
+        "        34        33        36        35        32        31        34         0",
+        "        34        33        36        35        32        31        77         0",
+    )
     (tmp_path / "t.uff").write_text(text)
     with pytest.raises(FileFormatError, match=r"trace line 3 refers to node 77"):
         read_geometry(tmp_path / "t.uff")
@@ -195,16 +236,20 @@ def test_cli_geometry_json_and_text(capsys):
     assert "units not given" in text and "x -83250..83250" in text
 
 
-@pytest.mark.parametrize("make,message", [
-    (lambda d: d / "missing.uff", "missing.uff: no such file"),
-    (lambda d: d, "is a directory"),
-    (lambda d: (d / "x.step").write_text("solid") and d / "x.step", "unknown geometry file type '.step'"),
-    (lambda d: (d / "junk.unv").write_bytes(b"\x00\xff" * 999) and d / "junk.unv", "junk.unv: "),
-])
+@pytest.mark.parametrize(
+    "make,message",
+    [
+        (lambda d: d / "missing.uff", "missing.uff: no such file"),
+        (lambda d: d, "is a directory"),
+        (lambda d: (d / "x.step").write_text("solid") and d / "x.step", "unknown geometry file type '.step'"),
+        (lambda d: (d / "junk.unv").write_bytes(b"\x00\xff" * 999) and d / "junk.unv", "junk.unv: "),
+    ],
+)
 def test_cli_geometry_errors_one_line(tmp_path, make, message):
     path = make(tmp_path)
-    proc = subprocess.run([sys.executable, "-m", "sldv_core.cli", "geometry", str(path)], capture_output=True,
-                          text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", "geometry", str(path)], capture_output=True, text=True
+    )
     assert proc.returncode == 1
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
@@ -223,7 +268,7 @@ def _unv_2411_2412(nodes, elements):
         if desc in (11, 21, 22, 23, 24):
             out.append(f"{0:10d}{1:10d}{1:10d}")
         for k in range(0, len(nums), 8):
-            out.append("".join(f"{n:10d}" for n in nums[k:k + 8]))
+            out.append("".join(f"{n:10d}" for n in nums[k : k + 8]))
     out.append("    -1")
     return "\n".join(out) + "\n"
 
@@ -235,8 +280,18 @@ def test_every_element_family_hand_written(tmp_path):
     nodes.update({k + 1: np.add(p, [10, 0, 0]) for k, p in enumerate(cube)})
     # a parabolic tetrahedron (118) in I-DEAS order: corner, mid, corner, mid, corner, mid, 3 mids, corner
     c = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
-    tet = [c[0], (c[0] + c[1]) / 2, c[1], (c[1] + c[2]) / 2, c[2], (c[2] + c[0]) / 2,
-           (c[0] + c[3]) / 2, (c[1] + c[3]) / 2, (c[2] + c[3]) / 2, c[3]]
+    tet = [
+        c[0],
+        (c[0] + c[1]) / 2,
+        c[1],
+        (c[1] + c[2]) / 2,
+        c[2],
+        (c[2] + c[0]) / 2,
+        (c[0] + c[3]) / 2,
+        (c[1] + c[3]) / 2,
+        (c[2] + c[3]) / 2,
+        c[3],
+    ]
     nodes.update({100 + k: p for k, p in enumerate(tet)})
     # a parabolic thin-shell triangle (92) and quadrilateral (95), nodes around the element
     tri6 = [[0, 0, 5], [1, 0, 5], [2, 0, 5], [1, 1, 5], [0, 2, 5], [0, 1, 5]]
@@ -244,9 +299,17 @@ def test_every_element_family_hand_written(tmp_path):
     nodes.update({200 + k: p for k, p in enumerate(tri6)})
     nodes.update({300 + k: p for k, p in enumerate(quad8)})
     nodes.update({400: [0, 0, -5], 401: [3, 0, -5], 402: [6, 0, -5]})
-    elements = [(1, 115, list(range(1, 9))), (2, 118, list(range(100, 110))), (3, 92, list(range(200, 206))),
-                (4, 95, list(range(300, 308))), (5, 21, [400, 401]), (6, 24, [400, 401, 402]),
-                (7, 161, [402]), (8, 999, [400, 402]), (9, 44, [1, 2, 3, 4])]  # 9: a skin quad on the brick
+    elements = [
+        (1, 115, list(range(1, 9))),
+        (2, 118, list(range(100, 110))),
+        (3, 92, list(range(200, 206))),
+        (4, 95, list(range(300, 308))),
+        (5, 21, [400, 401]),
+        (6, 24, [400, 401, 402]),
+        (7, 161, [402]),
+        (8, 999, [400, 402]),
+        (9, 44, [1, 2, 3, 4]),
+    ]  # 9: a skin quad on the brick
     f = tmp_path / "families.unv"
     f.write_text(_unv_2411_2412(nodes, elements))
     g = read_geometry(f)
@@ -275,12 +338,28 @@ def test_header_node_count_disagrees(tmp_path):
 
 def test_nodes_in_a_local_cartesian_system_of_dataset_18(tmp_path):
     # system 5: origin (100, 0, 0), x along global +y, xz plane through global +z: a 90 degree turn about z
-    cs = dict(type=18, cs_num=[5, 7], cs_type=[0, 1], ref_cs_num=[0, 0], color=[1, 1], method=[1, 1],
-              cs_name=["turned", "cylindrical"], ref_o=[[100.0, 0, 0], [0, 0, 0]],
-              x_point=[[100.0, 1, 0], [1, 0, 0]], xz_point=[[100.0, 0, 1], [0, 0, 1]])
+    cs = dict(
+        type=18,
+        cs_num=[5, 7],
+        cs_type=[0, 1],
+        ref_cs_num=[0, 0],
+        color=[1, 1],
+        method=[1, 1],
+        cs_name=["turned", "cylindrical"],
+        ref_o=[[100.0, 0, 0], [0, 0, 0]],
+        x_point=[[100.0, 1, 0], [1, 0, 0]],
+        xz_point=[[100.0, 0, 1], [0, 0, 1]],
+    )
     local = np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 3.0]])
-    nodes = pyuff.prepare_15(node_nums=[1, 2, 3], def_cs=[5, 5, 0], disp_cs=[0, 0, 0], color=[1, 1, 1],
-                             x=local[:, 0], y=local[:, 1], z=local[:, 2])
+    nodes = pyuff.prepare_15(
+        node_nums=[1, 2, 3],
+        def_cs=[5, 5, 0],
+        disp_cs=[0, 0, 0],
+        color=[1, 1, 1],
+        x=local[:, 0],
+        y=local[:, 1],
+        z=local[:, 2],
+    )
     f = _write_uff(tmp_path / "cs.unv", [cs, nodes])
     g = read_geometry(f)
     # local x -> global +y, local y -> global -x; node 3 is in the global system (def_cs 0)

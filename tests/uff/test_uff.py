@@ -11,8 +11,8 @@ import pytest
 
 from sldv_core.campaign import Campaign
 from sldv_core.exceptions import InputError, ShapeMismatchError
-from sldv_core.sim import SimulatedRig
 from sldv_core.geometry import export_uff, node_numbers
+from sldv_core.sim import SimulatedRig
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -23,11 +23,16 @@ def _campaign():
     p1 = c.add_placement(rig.scanner)
     p2 = c.add_placement(rig.scanner, ldv_sign=-1)
     gen = np.random.default_rng(0)
-    c.append_measurement(p1, "1", gen.standard_normal(5) + 1j * gen.standard_normal(5),
-                         frequency_hz=np.linspace(10.0, 50.0, 5), inputs=[0.25, -1.5])   # even axis
-    c.append_measurement(p1, "2", [3.5 - 2.25j], frequency_hz=[rig.frequency_hz])        # one line
+    c.append_measurement(
+        p1,
+        "1",
+        gen.standard_normal(5) + 1j * gen.standard_normal(5),
+        frequency_hz=np.linspace(10.0, 50.0, 5),
+        inputs=[0.25, -1.5],
+    )  # even axis
+    c.append_measurement(p1, "2", [3.5 - 2.25j], frequency_hz=[rig.frequency_hz])  # one line
     c.append_measurement(p2, "2", [1 + 1j, 2 - 1j, 0.5j], frequency_hz=[10.0, 20.0, 35.0])  # uneven axis
-    c.append_measurement(p2, "7", gen.standard_normal(33), sample_rate_hz=1024.0)       # time series
+    c.append_measurement(p2, "7", gen.standard_normal(33), sample_rate_hz=1024.0)  # time series
     ods = rig.velocity(rig.measurement_points)
     ods[4] = np.nan  # a point that was not fused
     return c, ods, rig
@@ -70,8 +75,11 @@ def test_ods_with_several_lines_and_bad_shapes(tmp_path):
     pyuff = pytest.importorskip("pyuff")
     c, ods, _ = _campaign()
     lines = np.stack([ods, 2 * ods], axis=-1)
-    assert export_uff(tmp_path / "two.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0], spectra=False) == \
-        {15: 1, 55: 2, 58: 0}
+    assert export_uff(tmp_path / "two.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0], spectra=False) == {
+        15: 1,
+        55: 2,
+        58: 0,
+    }
     sets = pyuff.UFF(str(tmp_path / "two.uff")).read_sets()
     np.testing.assert_allclose(sets[2]["r3"], 2 * ods[np.isfinite(ods).all(axis=1), 2], rtol=1e-5)
     with pytest.raises(ShapeMismatchError, match=r"ods must have shape \(9, 3\)"):
@@ -99,8 +107,13 @@ def test_sldv_core_imports_and_explains_without_pyuff(tmp_path):
         "except sldv_core.MissingDependencyError as exc:\n"
         "    print(exc)\n"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path,
-                         env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"},
+    )
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "UFF export needs pyuff: pip install 'sldv[uff]'"
 
@@ -113,7 +126,9 @@ def test_export_to_a_folder_or_under_a_file_is_a_clear_error(tmp_path):
     assert str(exc.value) == f"{tmp_path}: is a folder; give the UFF file's name"
     with pytest.raises(InputError) as exc:
         export_uff(tmp_path / "f" / "out.uff", c, ods=ods)
-    assert str(exc.value) == f"{tmp_path / 'f' / 'out.uff'}: cannot write the UFF file: {tmp_path / 'f'} is not a folder"
+    assert (
+        str(exc.value) == f"{tmp_path / 'f' / 'out.uff'}: cannot write the UFF file: {tmp_path / 'f'} is not a folder"
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]  # no leftovers
 
 
@@ -126,15 +141,20 @@ def demo_campaign(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["export", "{C}", "--uff", "d"], "sldv export: error: d: is a folder; give the UFF file's name"),
-    (["export", "{C}", "--csv", "f/x.csv"],
-     "sldv export: error: f/x.csv: cannot write the CSV file: f is not a folder"),
-    (["export", "d", "--uff", "x.uff"], "sldv export: error: d: is a directory, not a campaign file"),
-    (["correlate", "{C}", "d"], "sldv correlate: error: d: is a directory, not a UFF file"),
-    (["correlate", "{C}", "f"], "sldv correlate: error: f: "),
-    (["correlate", "{C}", "{U}"], "sldv correlate: error: {U}: no normal-mode results"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["export", "{C}", "--uff", "d"], "sldv export: error: d: is a folder; give the UFF file's name"),
+        (
+            ["export", "{C}", "--csv", "f/x.csv"],
+            "sldv export: error: f/x.csv: cannot write the CSV file: f is not a folder",
+        ),
+        (["export", "d", "--uff", "x.uff"], "sldv export: error: d: is a directory, not a campaign file"),
+        (["correlate", "{C}", "d"], "sldv correlate: error: d: is a directory, not a UFF file"),
+        (["correlate", "{C}", "f"], "sldv correlate: error: f: "),
+        (["correlate", "{C}", "{U}"], "sldv correlate: error: {U}: no normal-mode results"),
+    ],
+)
 def test_uff_command_error_paths_are_one_line(capsys, tmp_path, demo_campaign, argv, message):
     import os
 
@@ -163,8 +183,13 @@ def test_a_campaign_file_exports_the_same_dataset_by_dataset_with_progress(tmp_p
     c.save(tmp_path / "c.sldv")
     seen = []
     with Campaign.open(tmp_path / "c.sldv", readonly=True) as bound:  # its measurements read a batch at a time
-        counts = export_uff(tmp_path / "file.uff", bound, ods=lines, ods_frequency_hz=[40.0, 45.0, 50.0],
-                            progress=lambda k, n: seen.append((k, n)))
+        counts = export_uff(
+            tmp_path / "file.uff",
+            bound,
+            ods=lines,
+            ods_frequency_hz=[40.0, 45.0, 50.0],
+            progress=lambda k, n: seen.append((k, n)),
+        )
     assert counts == {15: 1, 55: 2, 58: 4}
     assert seen == [(k, 7) for k in range(1, 8)]
     export_uff(tmp_path / "memory.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0, 50.0])

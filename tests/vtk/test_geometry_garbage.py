@@ -23,7 +23,15 @@ def test_garbage_mesh_file_is_one_line_on_the_command_line(tmp_path, suffix):
         read_geometry(path)
     assert str(err.value) == f"{path}: no points could be read (damaged, empty, or not a {suffix} file)"
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    r = subprocess.run([sys.executable, "-m", "sldv_core.cli", "geometry", path.name], cwd=tmp_path, env=env,
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "sldv_core.cli", "geometry", path.name],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert (r.returncode, r.stderr) == (
-        1, f"sldv geometry: error: garbage{suffix}: no points could be read (damaged, empty, or not a {suffix} file)\n")
+        1,
+        f"sldv geometry: error: garbage{suffix}: no points could be read (damaged, empty, or not a {suffix} file)\n",
+    )

@@ -44,8 +44,11 @@ def test_ascii_stl_box_merges_shared_vertices(tmp_path):
         for t in ((q[0], q[1], q[2]), (q[0], q[2], q[3])):
             p = BOX[list(t)]
             n = np.cross(p[1] - p[0], p[2] - p[0])
-            facets.append(f"facet normal {n[0]} {n[1]} {n[2]}\n outer loop\n" +
-                          "".join(f"  vertex {x} {y} {z}\n" for x, y, z in p) + " endloop\nendfacet\n")
+            facets.append(
+                f"facet normal {n[0]} {n[1]} {n[2]}\n outer loop\n"
+                + "".join(f"  vertex {x} {y} {z}\n" for x, y, z in p)
+                + " endloop\nendfacet\n"
+            )
     (tmp_path / "box.stl").write_text("solid box\n" + "".join(facets) + "endsolid box\n")
     g = read_geometry(tmp_path / "box.stl")
     assert (g.n_nodes, g.n_triangles, g.n_lines) == (8, 12, 0)
@@ -71,9 +74,13 @@ def test_obj_plate_of_quads_and_a_polyline(tmp_path):
 
 
 def test_ascii_ply_box_of_quads(tmp_path):
-    head = ("ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
-            "element face 6\nproperty list uchar int vertex_indices\nend_header\n")
-    body = "".join(f"{x} {y} {z}\n" for x, y, z in BOX) + "".join("4 " + " ".join(map(str, q)) + "\n" for q in BOX_QUADS)
+    head = (
+        "ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 6\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    body = "".join(f"{x} {y} {z}\n" for x, y, z in BOX) + "".join(
+        "4 " + " ".join(map(str, q)) + "\n" for q in BOX_QUADS
+    )
     (tmp_path / "box.ply").write_text(head + body)
     g = read_geometry(tmp_path / "box.ply")
     assert (g.n_nodes, g.n_triangles, g.n_lines) == (8, 12, 0)
@@ -103,8 +110,10 @@ def _points(arr):
 def _cellarray(cells):
     off = np.cumsum([0] + [len(c) for c in cells]).astype(np.int64)
     ca = vtkCellArray()
-    ca.SetData(numpy_to_vtkIdTypeArray(off, deep=True),
-               numpy_to_vtkIdTypeArray(np.concatenate([np.asarray(c, np.int64) for c in cells]), deep=True))
+    ca.SetData(
+        numpy_to_vtkIdTypeArray(off, deep=True),
+        numpy_to_vtkIdTypeArray(np.concatenate([np.asarray(c, np.int64) for c in cells]), deep=True),
+    )
     return ca
 
 
@@ -114,7 +123,7 @@ def test_vtp_polys_strips_and_lines(tmp_path):
     poly.SetPoints(_points(pts))
     poly.SetPolys(_cellarray(quads[:3]))
     poly.SetStrips(_cellarray([[4, 8, 5, 9, 6, 10, 7, 11]]))  # the upper row as one strip: 6 triangles
-    poly.SetLines(_cellarray([[0, 4, 8], [8, 4]]))               # 2 segments, one given twice
+    poly.SetLines(_cellarray([[0, 4, 8], [8, 4]]))  # 2 segments, one given twice
     w = vtkXMLPolyDataWriter()
     w.SetFileName(str(tmp_path / "plate.vtp"))
     w.SetInputData(poly)
@@ -128,12 +137,17 @@ def test_vtp_polys_strips_and_lines(tmp_path):
 def test_vtu_quadratic_tetra_and_quadratic_triangle(tmp_path):
     corners = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float)
     edges = [(0, 1), (1, 2), (2, 0), (0, 3), (1, 3), (2, 3)]  # VTK's midside order
-    pts = np.vstack([corners, [(corners[a] + corners[b]) / 2 for a, b in edges],
-                     [[5, 0, 0], [6, 0, 0], [5, 1, 0], [5.5, 0, 0], [5.5, 0.5, 0], [5, 0.5, 0]]])
+    pts = np.vstack(
+        [
+            corners,
+            [(corners[a] + corners[b]) / 2 for a, b in edges],
+            [[5, 0, 0], [6, 0, 0], [5, 1, 0], [5.5, 0, 0], [5.5, 0.5, 0], [5, 0.5, 0]],
+        ]
+    )
     grid = vtkUnstructuredGrid()
     grid.SetPoints(_points(pts))
-    grid.InsertNextCell(24, 10, list(range(10)))          # quadratic tetra: outer faces by corners
-    grid.InsertNextCell(22, 6, list(range(10, 16)))       # quadratic triangle: split through its midsides
+    grid.InsertNextCell(24, 10, list(range(10)))  # quadratic tetra: outer faces by corners
+    grid.InsertNextCell(22, 6, list(range(10, 16)))  # quadratic triangle: split through its midsides
     w = vtkXMLUnstructuredGridWriter()
     w.SetFileName(str(tmp_path / "quad.vtu"))
     w.SetInputData(grid)
@@ -160,14 +174,22 @@ def test_bad_mesh_files(tmp_path):
 
 def test_cli_geometry_on_obj(tmp_path, capsys):
     pts, quads = _plate()
-    (tmp_path / "p.obj").write_text("".join(f"v {x} {y} {z}\n" for x, y, z in pts) +
-                                    "".join("f " + " ".join(str(i + 1) for i in q) + "\n" for q in quads))
+    (tmp_path / "p.obj").write_text(
+        "".join(f"v {x} {y} {z}\n" for x, y, z in pts)
+        + "".join("f " + " ".join(str(i + 1) for i in q) + "\n" for q in quads)
+    )
     assert main(["geometry", str(tmp_path / "p.obj"), "--units", "m", "--format", "json"]) == 0
     import json
 
     out = json.loads(capsys.readouterr().out)
-    assert out == {"n_nodes": 12, "n_triangles": 12, "n_lines": 0,
-                   "bounds_mm": [[0.0, 0.0, 0.0], [30000.0, 20000.0, 0.0]], "units": None, "node_id_range": [1, 12]}
+    assert out == {
+        "n_nodes": 12,
+        "n_triangles": 12,
+        "n_lines": 0,
+        "bounds_mm": [[0.0, 0.0, 0.0], [30000.0, 20000.0, 0.0]],
+        "units": None,
+        "node_id_range": [1, 12],
+    }
 
 
 def test_binary_stl(tmp_path):

@@ -31,11 +31,16 @@ def files(tmp_path_factory):
     obj = _write_obj(d / "plate.obj", mesh)
     obj_m = _write_obj(d / "plate_m.obj", mesh, scale=1e-3)
     pts = d / "points.csv"
-    pts.write_text("id,x,y,z,nx,ny,nz\n" + "".join(f"P{k},{x},{y},{z},0,0,1\n" for k, (x, y, z)
-                                                 in enumerate(rig.measurement_points)), encoding="utf-8")
+    pts.write_text(
+        "id,x,y,z,nx,ny,nz\n"
+        + "".join(f"P{k},{x},{y},{z},0,0,1\n" for k, (x, y, z) in enumerate(rig.measurement_points)),
+        encoding="utf-8",
+    )
     tgt = d / "targets.csv"
-    tgt.write_text("name,x,y,z\n" + "".join(f"{n},{x},{y},{z}\n" for n, (x, y, z)
-                                           in zip(rig.targets.names, rig.targets.points)), encoding="utf-8")
+    tgt.write_text(
+        "name,x,y,z\n" + "".join(f"{n},{x},{y},{z}\n" for n, (x, y, z) in zip(rig.targets.names, rig.targets.points)),
+        encoding="utf-8",
+    )
     return dict(obj=obj, obj_m=obj_m, points=pts, targets=tgt, rig=rig, mesh=mesh)
 
 
@@ -46,8 +51,19 @@ def _run(capsys, *argv):
 
 
 def test_json_keys_and_figures(capsys, files):
-    code, out, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--targets",
-                          files["targets"], "--room", *ROOM, "--format", "json")
+    code, out, err = _run(
+        capsys,
+        "--geometry",
+        files["obj"],
+        "--points",
+        files["points"],
+        "--targets",
+        files["targets"],
+        "--room",
+        *ROOM,
+        "--format",
+        "json",
+    )
     assert code == 0, err
     d = json.loads(out)
     assert {"heads", "coverage", "condition_median", "condition_max"} <= set(d)
@@ -60,8 +76,19 @@ def test_json_keys_and_figures(capsys, files):
 
 
 def test_text_table_and_plain_words(capsys, files):
-    code, out, _ = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--room", *ROOM,
-                        "--heads", "4", "--max-incidence", "65")
+    code, out, _ = _run(
+        capsys,
+        "--geometry",
+        files["obj"],
+        "--points",
+        files["points"],
+        "--room",
+        *ROOM,
+        "--heads",
+        "4",
+        "--max-incidence",
+        "65",
+    )
     assert code == 0
     lines = out.splitlines()
     assert lines[0].startswith("placement plan: 4 heads, 40/40 points covered (100.0 %), condition median ")
@@ -74,20 +101,37 @@ def test_text_table_and_plain_words(capsys, files):
 
 def test_units_and_points_from_nodes(capsys, files):
     # The same plate in metres: --units m brings it back to mm; the nodes are the points.
-    code, out, err = _run(capsys, "--geometry", files["obj_m"], "--units", "m", "--points-from-nodes",
-                          "--room", *ROOM, "--standoff", "1200", "2500", "--format", "json")
+    code, out, err = _run(
+        capsys,
+        "--geometry",
+        files["obj_m"],
+        "--units",
+        "m",
+        "--points-from-nodes",
+        "--room",
+        *ROOM,
+        "--standoff",
+        "1200",
+        "2500",
+        "--format",
+        "json",
+    )
     assert code == 0, err
     d = json.loads(out)
     assert d["points"] == len(files["mesh"].vertices)
     for h in d["heads"]:
-        assert 1200 - 1e-6 <= np.linalg.norm(np.array(h["position_mm"]) - files["mesh"].vertices.mean(axis=0)) \
+        assert (
+            1200 - 1e-6
+            <= np.linalg.norm(np.array(h["position_mm"]) - files["mesh"].vertices.mean(axis=0))
             <= 2500 + 1e-6
+        )
 
 
 def test_cli_errors_are_one_line(capsys, files, tmp_path):
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--heads", "2")
-    assert code == 1 and err.strip() == ("sldv plan: error: --heads must be at least 3 (fusion needs three lines of "
-                                         "sight per point); got 2")
+    assert code == 1 and err.strip() == (
+        "sldv plan: error: --heads must be at least 3 (fusion needs three lines of sight per point); got 2"
+    )
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", tmp_path / "nope.csv")
     assert code == 1 and err.strip().endswith("nope.csv: no such points file")
     bad = tmp_path / "bad.csv"
@@ -96,8 +140,20 @@ def test_cli_errors_are_one_line(capsys, files, tmp_path):
     assert code == 1 and "bad.csv, row 3: expected [id,]x,y,z[,nx,ny,nz] numbers (mm); got '4,five,6'" in err
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--standoff", "100", "200")
     assert code == 1 and "is outside the scanner's range" in err and len(err.strip().splitlines()) == 1
-    code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"],
-                        "--room", "-500", "-500", "-3000", "800", "700", "-800")
+    code, _, err = _run(
+        capsys,
+        "--geometry",
+        files["obj"],
+        "--points",
+        files["points"],
+        "--room",
+        "-500",
+        "-500",
+        "-3000",
+        "800",
+        "700",
+        "-800",
+    )
     assert code == 1 and "sldv plan: error: the room cannot see the points" in err
     code, _, err = _run(capsys, "--geometry", tmp_path, "--points", files["points"])
     assert code == 1 and err.startswith("sldv plan: error: ") and len(err.strip().splitlines()) == 1
@@ -112,9 +168,17 @@ def test_help_has_an_example():
 def test_vtk_and_numpy_engines_give_the_same_plan(files):
     rig = files["rig"]
     opt = dict(n_directions=150, max_candidates=120, n_starts=2)
-    plans = [plan_placements(files["mesh"], rig.measurement_points, rig.normals,
-                             room=np.array(ROOM, float).reshape(2, 3), targets=rig.targets,
-                             options=PlanOptions(engine=e, **opt)) for e in ("vtk", "numpy")]
+    plans = [
+        plan_placements(
+            files["mesh"],
+            rig.measurement_points,
+            rig.normals,
+            room=np.array(ROOM, float).reshape(2, 3),
+            targets=rig.targets,
+            options=PlanOptions(engine=e, **opt),
+        )
+        for e in ("vtk", "numpy")
+    ]
     assert plans[0].diagnostics["engine"] == "vtk" and plans[1].diagnostics["engine"] == "numpy"
     for a, b in zip(plans[0].heads, plans[1].heads):
         assert np.array_equal(a.position_mm, b.position_mm)

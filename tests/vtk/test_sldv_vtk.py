@@ -27,11 +27,24 @@ except ImportError:  # not installed: the source tree's copy
 from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkUnstructuredGrid
 from vtkmodules.vtkFiltersSources import vtkCubeSource
 
-from sldv_core import Campaign, InputError, Pose, ShapeMismatchError, TriangleMesh, fuse
+from sldv_core import Campaign, InputError, Pose, ShapeMismatchError, fuse
 from sldv_core.sim import plate_mesh
-from sldv_vtk import (LOS_GRAZING, LOS_HIDDEN, LOS_VISIBLE, REASON_CODES, campaign_fusion, campaign_multiblock,
-                      fusion_point_arrays, head_polydata, lines_of_sight_polydata, mesh_to_polydata,
-                      ods_displacement, points_polydata, polydata_to_mesh, position_ellipsoid_polydata)
+from sldv_vtk import (
+    LOS_GRAZING,
+    LOS_HIDDEN,
+    LOS_VISIBLE,
+    REASON_CODES,
+    campaign_fusion,
+    campaign_multiblock,
+    fusion_point_arrays,
+    head_polydata,
+    lines_of_sight_polydata,
+    mesh_to_polydata,
+    ods_displacement,
+    points_polydata,
+    polydata_to_mesh,
+    position_ellipsoid_polydata,
+)
 
 
 def _np(arr):
@@ -62,6 +75,7 @@ def test_polydata_to_mesh_triangulates_a_cube_and_extracts_a_volume_surface():
     # One hexahedron as an unstructured grid: its surface is the same 6 faces.
     from vtkmodules.vtkCommonCore import vtkPoints
     from vtkmodules.vtkCommonDataModel import VTK_HEXAHEDRON
+
     grid = vtkUnstructuredGrid()
     pts = vtkPoints()
     for p in [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]:
@@ -116,8 +130,12 @@ def test_lines_of_sight_states_lengths_and_incidence():
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.floats(-180, 180), st.floats(-80, 80), st.floats(-180, 180),
-       st.lists(st.floats(-5000, 5000), min_size=3, max_size=3))
+@given(
+    st.floats(-180, 180),
+    st.floats(-80, 80),
+    st.floats(-180, 180),
+    st.lists(st.floats(-5000, 5000), min_size=3, max_size=3),
+)
 def test_head_glyph_axes_follow_the_pose(yaw, pitch, roll, t):
     pose = Pose(Rotation.from_euler("zyx", [yaw, pitch, roll], degrees=True), t)
     pd = head_polydata(pose, size_mm=40.0)
@@ -130,7 +148,9 @@ def test_head_glyph_axes_follow_the_pose(yaw, pitch, roll, t):
 
 
 def test_head_glyph_errors():
-    with pytest.raises(InputError, match=r"pose must have .rotation and .translation \(a Pose or PoseResult\); got tuple"):
+    with pytest.raises(
+        InputError, match=r"pose must have .rotation and .translation \(a Pose or PoseResult\); got tuple"
+    ):
         head_polydata((np.eye(3), np.zeros(3)), size_mm=10)
     with pytest.raises(InputError, match="size_mm must be a positive number"):
         head_polydata(Pose(Rotation.identity(), [0, 0, 0]), size_mm=0)
@@ -246,8 +266,8 @@ m = plate_mesh(nx=4, ny=3, clamp_mm=None)
 back = sldv_vtk.polydata_to_mesh(sldv_vtk.mesh_to_polydata(m))
 pd = sldv_vtk.head_polydata(Pose(Rotation.from_euler("z", 30, degrees=True), [1, 2, 3]), size_mm=10)
 import vtkmodules.vtkCommonCore as cc
-print("SLDV-JSON " + json.dumps({"vtk": cc.vtkVersion.GetVTKVersion(), "same": bool(np.array_equal(back.faces, m.faces)),
-      "bounds": list(pd.GetBounds())}))
+same = bool(np.array_equal(back.faces, m.faces))
+print("SLDV-JSON " + json.dumps({"vtk": cc.vtkVersion.GetVTKVersion(), "same": same, "bounds": list(pd.GetBounds())}))
 """
 
 
@@ -257,12 +277,17 @@ def test_sldv_vtk_runs_in_paraview_pvpython(tmp_path):
     script = tmp_path / "check.py"
     script.write_text(PVPYTHON_SCRIPT)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    proc = subprocess.run(["pvpython", "--force-offscreen-rendering", str(script), str(REPO), str(REPO / "plugin")],
-                          capture_output=True, text=True, timeout=300, env=env)
+    proc = subprocess.run(
+        ["pvpython", "--force-offscreen-rendering", str(script), str(REPO), str(REPO / "plugin")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
     line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("SLDV-JSON ")), None)
     assert line is not None, f"pvpython printed no result (exit {proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
     import json
 
-    out = json.loads(line[len("SLDV-JSON "):])
+    out = json.loads(line[len("SLDV-JSON ") :])
     assert out["same"] is True
     assert not out["vtk"].startswith("9.7")  # ParaView's own VTK, not the venv's

@@ -10,10 +10,15 @@ pytest.importorskip("vtkmodules.vtkCommonDataModel")
 
 from sldv_core.aiming import aim, make_scan_list, visible_from  # noqa: E402
 from sldv_core.exceptions import InputError, ShapeMismatchError  # noqa: E402
-from sldv_core.geometry import TriangleMesh  # noqa: E402
-from sldv_core.pose import Pose  # noqa: E402
-from sldv_core.pose import Scanner  # noqa: E402
-from sldv_core.geometry import closest_face, default_tolerance_mm  # noqa: E402
+from sldv_core.geometry import (  # noqa: E402
+    TriangleMesh,  # noqa: E402
+    closest_face,
+    default_tolerance_mm,
+)
+from sldv_core.pose import (
+    Pose,  # noqa: E402
+    Scanner,  # noqa: E402
+)
 
 
 def grid_mesh(nx, ny, size=(400.0, 300.0), height=None):
@@ -39,10 +44,10 @@ def box_mesh(lo, hi):
 
 def first_hits(mesh, origins, points):
     """Brute force (Moller-Trumbore): parameter t in (0, 1] of the first crossing of each segment, inf if none."""
-    tri = mesh.vertices[mesh.faces]                    # (k, 3, 3)
+    tri = mesh.vertices[mesh.faces]  # (k, 3, 3)
     e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    d = points - origins                               # (n, 3)
-    pvec = np.cross(d[:, None, :], e2[None])           # (n, k, 3)
+    d = points - origins  # (n, 3)
+    pvec = np.cross(d[:, None, :], e2[None])  # (n, k, 3)
     det = np.einsum("kj,nkj->nk", e1, pvec)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / det
@@ -58,13 +63,15 @@ def first_hits(mesh, origins, points):
 def test_point_behind_a_plate_is_hidden():
     plate = grid_mesh(9, 7)
     head = np.array([30.0, -20.0, 1200.0])
-    pts = np.array([
-        [0.0, 0.0, 0.0],      # on the plate, facing the head
-        [50.0, 40.0, -30.0],  # behind the plate
-        [50.0, 40.0, 30.0],   # in front of it
-        [600.0, 0.0, -30.0],  # behind the plane but beside the plate
-        [-199.0, 149.0, 0.0],  # plate corner region
-    ])
+    pts = np.array(
+        [
+            [0.0, 0.0, 0.0],  # on the plate, facing the head
+            [50.0, 40.0, -30.0],  # behind the plate
+            [50.0, 40.0, 30.0],  # in front of it
+            [600.0, 0.0, -30.0],  # behind the plane but beside the plate
+            [-199.0, 149.0, 0.0],  # plate corner region
+        ]
+    )
     assert visible_from(plate, head, pts).tolist() == [True, False, True, True, True]
 
 
@@ -103,9 +110,9 @@ def test_visibility_agrees_with_brute_force_ray_casting(engine):
     tol = default_tolerance_mm(surf)
     t_hit = first_hits(surf, origins, pts)
     length = np.linalg.norm(pts - origins, axis=1)
-    along = t_hit * length                                   # distance to the first crossing (inf: none)
+    along = t_hit * length  # distance to the first crossing (inf: none)
     expect = along >= length - tol
-    clear = np.abs(along - (length - tol)) > 1e-6            # leave out crossings right at the margin
+    clear = np.abs(along - (length - tol)) > 1e-6  # leave out crossings right at the margin
     got = visible_from(surf, origins, pts, tolerance_mm=tol, engine=engine)
     assert clear.sum() > 0.95 * n and (~expect).sum() > 50 and expect.sum() > 50
     assert np.array_equal(got[clear], expect[clear])

@@ -54,20 +54,27 @@ from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandD
 try:
     from paraview.util.vtkAlgorithm import smdomain, smhint, smproperty, smproxy
 except ImportError:  # plain VTK: the decorators only describe the proxies to ParaView
+
     class _NoDecorators:
         def __getattr__(self, name):
-            return lambda *args, **kwargs: (lambda obj: obj)
+            return lambda *args, **kwargs: lambda obj: obj
 
     smproxy = smproperty = smdomain = smhint = _NoDecorators()
 
 import sldv_core  # noqa: E402
 import sldv_vtk  # noqa: E402
 from sldv_core import Campaign, InputError, SLDVError  # noqa: E402
-from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
 from sldv_vtk.geometry import string_array  # noqa: E402
+from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
 from sldv_vtk.selection import selected_point_ids  # noqa: E402
-from sldv_vtk.tables import (add_field_arrays, pose_field_arrays, pose_from_field_data,  # noqa: E402
-                             scanner_from_field_data, table_inputs, table_to_targets)
+from sldv_vtk.tables import (  # noqa: E402
+    add_field_arrays,
+    pose_field_arrays,
+    pose_from_field_data,
+    scanner_from_field_data,
+    table_inputs,
+    table_to_targets,
+)
 
 paraview_plugin_name = "SLDV"
 paraview_plugin_version = sldv_core.__version__
@@ -165,10 +172,13 @@ class _FrequencySteps(_SLDVAlgorithm):
 
 
 # ---------------------------------------------------------------------------------------- campaign reader
-@smproxy.reader(name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv",
-                file_description="SLDV campaign files")
-@smproperty.xml('<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
-                '<OutputPort name="Heads" index="2"/><OutputPort name="LinesOfSight" index="3"/>')
+@smproxy.reader(
+    name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv", file_description="SLDV campaign files"
+)
+@smproperty.xml(
+    '<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
+    '<OutputPort name="Heads" index="2"/><OutputPort name="LinesOfSight" index="3"/>'
+)
 class SLDVCampaignReader(_FrequencySteps):
     """A campaign file: structure, points with the fused ODS, heads and lines of sight (4 output ports).
 
@@ -248,8 +258,7 @@ class SLDVCampaignReader(_FrequencySteps):
         campaign, fusion, freq = self._load()
         line = _line_for_time(out_info, freq)
         fused = not isinstance(fusion, str)
-        mb = sldv_vtk.campaign_multiblock(campaign, fusion=fusion if fused else None, line=line,
-                                          phase_deg=self._phase)
+        mb = sldv_vtk.campaign_multiblock(campaign, fusion=fusion if fused else None, line=line, phase_deg=self._phase)
         for port in range(4):
             outputs[port].ShallowCopy(mb.GetBlock(port))
         points = outputs[1]
@@ -259,9 +268,14 @@ class SLDVCampaignReader(_FrequencySteps):
             arrays, pids, signs = placement_readings(campaign, line)
             _add_point_arrays(points, arrays)
             points.GetFieldData().AddArray(string_array("placement_id", pids))
-            add_field_arrays(points.GetFieldData(), {"ldv_sign": np.array(signs, dtype=np.int32),
-                                                     "frequency_hz": np.array([freq[line]]),
-                                                     "line": np.array([line], dtype=np.int32)})
+            add_field_arrays(
+                points.GetFieldData(),
+                {
+                    "ldv_sign": np.array(signs, dtype=np.int32),
+                    "frequency_hz": np.array([freq[line]]),
+                    "line": np.array([line], dtype=np.int32),
+                },
+            )
         points.GetFieldData().AddArray(string_array("campaign", [campaign.name]))
         if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
             for out in outputs:
@@ -269,8 +283,12 @@ class SLDVCampaignReader(_FrequencySteps):
 
 
 # ---------------------------------------------------------------------------------------- UFF reader
-@smproxy.reader(name="SLDVUFFReader", label="SLDVUFFReader", extensions=["uff", "unv"],
-                file_description="Universal File Format (UFF/UNV) geometry and mode shapes")
+@smproxy.reader(
+    name="SLDVUFFReader",
+    label="SLDVUFFReader",
+    extensions=["uff", "unv"],
+    file_description="Universal File Format (UFF/UNV) geometry and mode shapes",
+)
 class SLDVUFFReader(_FrequencySteps):
     """Nodes, elements and mode shapes of a UFF/UNV file (``sldv_core.read_geometry``/``read_modes``).
 
@@ -425,31 +443,37 @@ class SLDVPose(_SLDVAlgorithm):
         """Length of the head glyph's axes (mm); 0: a tenth of the mean target range."""
         self._set("_head_size", float(value))
 
-    def scanner(self) -> "sldv_core.Scanner":
+    def scanner(self) -> sldv_core.Scanner:
         if self._scanner_file:
             if self._separation > 0:
                 raise InputError("Separation goes with Preset; a scanner file carries its own separation")
             return sldv_core.Scanner.load(self._scanner_file)
-        return sldv_core.Scanner.from_preset(self._preset,
-                                             separation_mm=self._separation if self._separation > 0 else None)
+        return sldv_core.Scanner.from_preset(
+            self._preset, separation_mm=self._separation if self._separation > 0 else None
+        )
 
-    def targets(self, in_info) -> "sldv_core.TargetSet":
+    def targets(self, in_info) -> sldv_core.TargetSet:
         data = vtkDataObject.GetData(in_info[0], 0)
         if isinstance(data, vtkTable):
             return table_to_targets(data)
         if not isinstance(data, vtkDataSet):
-            raise InputError(f"Input must be a targets table or a data set with a point selection; "
-                             f"got {type(data).__name__}")
+            raise InputError(
+                f"Input must be a targets table or a data set with a point selection; got {type(data).__name__}"
+            )
         selection = vtkSelection.GetData(in_info[2], 0) if in_info[2].GetNumberOfInformationObjects() else None
         table = vtkTable.GetData(in_info[1], 0) if in_info[1].GetNumberOfInformationObjects() else None
         if selection is None or table is None:
-            raise InputError("with a data set as Input, SLDVPose needs a point selection (Selection) and a "
-                             "table of the scanner inputs that hit each selected point (Inputs: vx, vy)")
+            raise InputError(
+                "with a data set as Input, SLDVPose needs a point selection (Selection) and a "
+                "table of the scanner inputs that hit each selected point (Inputs: vx, vy)"
+            )
         ids = selected_point_ids(selection, data)
         names, inputs = table_inputs(table)
         if len(ids) != len(inputs):
-            raise InputError(f"{len(ids)} points are selected but the table of inputs has {len(inputs)} rows: "
-                             "select one point per row, in the table's order")
+            raise InputError(
+                f"{len(ids)} points are selected but the table of inputs has {len(inputs)} rows: "
+                "select one point per row, in the table's order"
+            )
         pts = np.array([data.GetPoint(int(i)) for i in ids]).reshape(-1, 3)
         names = names or [f"point {int(i)}" for i in ids]
         return sldv_core.TargetSet(names=list(names), points=pts, inputs=inputs)
@@ -460,8 +484,14 @@ class SLDVPose(_SLDVAlgorithm):
         if _piece(out_info) > 0 and (first is None or _n_items(first) == 0):
             return  # an empty piece under MPI: the pose is computed where the targets are
         targets = self.targets(in_info)
-        result = sldv_core.estimate_pose(self.scanner(), targets.points, targets.inputs, names=targets.names,
-                                         method=self._method, initial_ranges=targets.initial_ranges)
+        result = sldv_core.estimate_pose(
+            self.scanner(),
+            targets.points,
+            targets.inputs,
+            names=targets.names,
+            method=self._method,
+            initial_ranges=targets.initial_ranges,
+        )
         size = self._head_size if self._head_size > 0 else 0.1 * float(np.mean(result.ranges_mm))
         from vtkmodules.vtkFiltersCore import vtkAppendPolyData
 
@@ -539,10 +569,14 @@ class SLDVLinesOfSight(_SLDVAlgorithm):
         normals = _point_array(points, "normals")
         aimed = sldv_core.aim(scanner, pose, pts, normals=normals, mesh=mesh, max_incidence_deg=self._max_incidence)
         incidence = aimed.incidence_deg if (normals is not None or mesh is not None) else None
-        out.ShallowCopy(sldv_vtk.lines_of_sight_polydata(pose.translation, pts, visible=aimed.visible,
-                                                         incidence_deg=incidence))
-        for name, values in (("within_limits", aimed.within_limits.astype(np.uint8)),
-                             ("vx", aimed.inputs[:, 0]), ("vy", aimed.inputs[:, 1])):
+        out.ShallowCopy(
+            sldv_vtk.lines_of_sight_polydata(pose.translation, pts, visible=aimed.visible, incidence_deg=incidence)
+        )
+        for name, values in (
+            ("within_limits", aimed.within_limits.astype(np.uint8)),
+            ("vx", aimed.inputs[:, 0]),
+            ("vy", aimed.inputs[:, 1]),
+        ):
             arr = nps.numpy_to_vtk(np.ascontiguousarray(values), deep=True)
             arr.SetName(name)
             out.GetCellData().AddArray(arr)
@@ -600,9 +634,13 @@ class SLDVFusion(_SLDVAlgorithm):
             _add_point_arrays(out, empty_fusion_arrays())
             return
         e, v, signs = readings_from_points(inp)
-        fusion = sldv_core.fuse(e, v,
-                                v_sigma=self._ldv_sigma if self._ldv_sigma > 0 else None,
-                                max_condition=self._max_condition, sign=signs)
+        fusion = sldv_core.fuse(
+            e,
+            v,
+            v_sigma=self._ldv_sigma if self._ldv_sigma > 0 else None,
+            max_condition=self._max_condition,
+            sign=signs,
+        )
         out.ShallowCopy(inp)
         arrays = sldv_vtk.fusion_point_arrays(fusion, normals=_point_array(inp, "normals"))
         arrays["ods_displacement"] = sldv_vtk.ods_displacement(fusion, phase_deg=self._phase)
