@@ -18,14 +18,10 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _main(argv) -> int:
-    """``sldv_core.cli.main`` once the lead registers ``demo``; the module's own parser until then."""
+    """``sldv demo ARGV`` through the command line's own entry point."""
     from sldv_core import cli
 
-    if any(name == "demo" for _, name, *_ in cli._SUBCOMMANDS):
-        return cli.main(["demo", *argv])
-    parser = argparse.ArgumentParser(prog="sldv demo")
-    demo.add_arguments(parser)
-    return demo.run(parser.parse_args(argv))
+    return cli.main(["demo", *argv])
 
 
 @pytest.fixture(scope="module")

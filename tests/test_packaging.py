@@ -19,3 +19,23 @@ def test_renderer_entry_point_is_declared():
     cfg = configparser.ConfigParser()
     cfg.read(ROOT / "setup.cfg")
     assert "pyvista = sldv_pyvista.render:render_ods" in cfg["options.entry_points"]["sldv.renderers"]
+
+
+def test_each_plugin_command_has_one_help_text():
+    # the entry points sldv declares for its own plugins; each module's HELP is the registry's text
+    import importlib
+
+    from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
+
+    cfg = configparser.ConfigParser()
+    cfg.read(ROOT / "setup.cfg")
+    declared = dict(
+        (name.strip(), value.strip())
+        for name, value in (
+            line.split("=") for line in cfg["options.entry_points"]["sldv.commands"].split("\n") if line
+        )
+    )
+    assert set(declared) == set(KNOWN_PLUGIN_COMMANDS)
+    for name, module in declared.items():
+        mod = importlib.import_module(module)
+        assert mod.NAME == name and mod.HELP == KNOWN_PLUGIN_COMMANDS[name].help

@@ -16,10 +16,12 @@ from __future__ import annotations
 import shutil
 import sys
 
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
+
 from . import compat_folder, plugin_file, plugin_folder, python_modules
 
 NAME = "paraview-plugin"
-HELP = "print the ParaView plugin's path, how to load it, and what ParaView's Python still needs"
+HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 
 _DEBIAN_PYTHON = "/usr/bin/python3"
 

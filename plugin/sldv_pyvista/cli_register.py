@@ -20,9 +20,10 @@ from __future__ import annotations
 import sys
 
 from sldv_core import InputError, Scanner
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
 
 NAME = "register"
-HELP = "register a head by clicking targets on the geometry, inputs from the controller (PyVista)"
+HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 
 
 def add_arguments(p) -> None:

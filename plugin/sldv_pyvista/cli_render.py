@@ -22,9 +22,10 @@ import tempfile
 from pathlib import Path
 
 from sldv_core import InputError, atomic_file
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
 
 NAME = "render"
-HELP = "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)"
+HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 
 
 def add_arguments(p) -> None:

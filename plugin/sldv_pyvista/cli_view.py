@@ -19,9 +19,10 @@ from __future__ import annotations
 import numpy as np
 
 from sldv_core import InputError
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
 
 NAME = "view"
-HELP = "open the interactive viewer on a campaign or a geometry file (PyVista)"
+HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 
 
 def add_arguments(p) -> None:

@@ -1,57 +1,85 @@
 """The ``sldv`` command line: one subcommand per module of this package, plus plugin commands.
 
 Each subcommand module defines ``NAME``, ``HELP``, ``add_arguments(parser)`` and
-``run(args) -> int``. A module whose optional dependency is missing still shows
-in ``--help`` and says what to install when used. Plugins add subcommands
-through the entry-point group ``sldv.commands`` (each value a module of the same
-shape); the plugin commands sldv knows of (:data:`_PLUGIN_COMMANDS`) show even
-when their plugin is not installed, and then say what to install.
+``run(args) -> int``, and, when it needs an extra, ``EXTRA`` (the extra's name) and
+``REQUIRES`` (the packages of that extra it imports when it runs). The registry reads
+them from the modules listed in :data:`COMMAND_MODULES`; a module imports its heavy
+packages only when it runs, so that ``sldv --help`` starts fast. A command whose
+packages are missing still shows in ``--help`` and says what to install when used.
+Plugins add subcommands through the entry-point group ``sldv.commands`` (each value a
+module of the same shape); the plugin commands sldv knows of
+(:data:`KNOWN_PLUGIN_COMMANDS`) show even when their plugin is not installed, and then
+say what to install. Their help text lives there, and the plugins' modules read it.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import importlib.util
 import sys
+from dataclasses import dataclass
 
 from ..exceptions import SLDVError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "COMMAND_MODULES", "KNOWN_PLUGIN_COMMANDS", "PluginCommand", "missing_requirement"]
 
-# (module, name, help, extra needed when its import fails)
-_SUBCOMMANDS = [
-    ("pose", "pose", "estimate a head pose from a registration-target CSV file", None),
-    ("plan", "plan", "plan head placements for a structure: coverage, conditioning and predicted uncertainty", None),
-    ("demo", "demo", "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)", None),
-    ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP or RTU server)", "modbus"),
-    ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
-    ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
-    (
-        "geometry",
-        "geometry",
-        "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print what it holds",
-        None,
+#: The command modules of this package, in the order ``sldv --help`` lists them.
+COMMAND_MODULES = (
+    "pose",
+    "plan",
+    "demo",
+    "controller_sim",
+    "scan",
+    "register_targets",
+    "geometry",
+    "correlate",
+    "campaign",
+    "aim",
+    "fuse",
+    "export",
+    "info",
+    "report",
+)
+
+
+@dataclass(frozen=True)
+class PluginCommand:
+    """A command a plugin provides: its help (the one text of it) and the extra that installs the plugin."""
+
+    help: str
+    extra: str | None
+
+
+#: The plugin commands sldv knows of: ``sldv --help`` lists them without importing their plugin.
+KNOWN_PLUGIN_COMMANDS = {
+    "view": PluginCommand("open the interactive viewer on a campaign or a geometry file (PyVista)", "pyvista"),
+    "register": PluginCommand(
+        "register a head by clicking targets on the geometry, inputs from the controller (PyVista)", "pyvista"
     ),
-    ("correlate", "correlate", "MAC between a campaign's fused ODS and FE mode shapes (UFF 55/2414)", None),
-    ("campaign", "campaign", "create a campaign file (new) and register head placements (add-placement)", None),
-    ("aim", "aim", "write a placement's scan list: the visible measurement points, in path order", None),
-    ("fuse", "fuse", "fuse the line-of-sight spectra into the 3D ODS, stored in the campaign file", None),
-    ("export", "export", "export the stored fused ODS to UFF or CSV", "uff"),
-    ("info", "info", "print the state of a campaign file", None),
-    ("report", "report", "print the report of a fused campaign (poses, coverage, fusion diagnostics)", None),
-]
-
-
-# Commands that plugins provide through the ``sldv.commands`` entry points: (name, help, extra).
-_PLUGIN_COMMANDS = [
-    ("view", "open the interactive viewer on a campaign or a geometry file (PyVista)", "pyvista"),
-    (
-        "register",
-        "register a head by clicking targets on the geometry, inputs from the controller (PyVista)",
-        "pyvista",
+    "render": PluginCommand(
+        "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)", "pyvista"
     ),
-    ("render", "render a campaign's ODS off-screen: PNG per frequency line, GIF/MP4, HTML (PyVista)", "pyvista"),
-]
+    "paraview-plugin": PluginCommand(
+        "print the ParaView plugin's path, how to load it, and what ParaView's Python still needs", None
+    ),
+}
+
+
+def missing_requirement(module) -> ImportError | None:
+    """The ImportError of the first package a command module ``REQUIRES`` that is not installed, else None.
+
+    Found without importing the package (``importlib.util.find_spec``), so that listing the
+    commands stays fast.
+    """
+    for name in getattr(module, "REQUIRES", ()):
+        if importlib.util.find_spec(name) is None:
+            return ImportError(f"No module named {name!r}", name=name)
+    return None
+
+
+def _command_modules() -> list:
+    return [importlib.import_module(f"{__name__}.{m}") for m in COMMAND_MODULES]
 
 
 def _plugin_commands() -> list:
@@ -59,13 +87,35 @@ def _plugin_commands() -> list:
     from ..plugins import command_entry_points
 
     eps = command_entry_points()
-    known = [(name, help_, extra, eps.pop(name, None)) for name, help_, extra in _PLUGIN_COMMANDS]
+    known = [(name, c.help, c.extra, eps.pop(name, None)) for name, c in KNOWN_PLUGIN_COMMANDS.items()]
     return known + [(name, f"(plugin command from {ep.value})", None, ep) for name, ep in sorted(eps.items())]
+
+
+def _add_missing(sub, name, help_, extra, exc) -> None:
+    install = f"pip install 'sldv[{extra}]'" if extra else "install its plugin"
+    p = sub.add_parser(name, help=f"{help_} (needs: {install})", add_help=False)
+    p.add_argument("rest", nargs=argparse.REMAINDER)  # say what is missing whatever the options
+    p.set_defaults(func=_missing(name, extra, exc))
+
+
+def _add_command(sub, mod, help_=None, name=None) -> None:
+    p = sub.add_parser(
+        name or mod.NAME,
+        help=help_ or mod.HELP,
+        description=getattr(mod, "__doc__", None),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    mod.add_arguments(p)
+    p.set_defaults(func=mod.run)
 
 
 def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
     if only is not None and name != only:
         sub.add_parser(name, help=help_)
+        return
+    if only is None:
+        # the list of commands: the plugin is not imported (its packages, pyvista, are slow to import)
+        sub.add_parser(name, help=help_ if ep is not None else f"{help_} (needs: pip install 'sldv[{extra}]')")
         return
     mod, exc = None, None
     if ep is not None:
@@ -74,23 +124,13 @@ def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:
         except ImportError as err:
             exc = err
     if mod is None:
-        install = f"pip install 'sldv[{extra}]'" if extra else "install its plugin"
-        p = sub.add_parser(name, help=f"{help_} (needs: {install})", add_help=False)
-        p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=_missing(name, extra, exc or "its plugin is not installed"))
+        _add_missing(sub, name, help_, extra, exc or "its plugin is not installed")
         return
-    p = sub.add_parser(
-        name,
-        help=getattr(mod, "HELP", help_),
-        description=getattr(mod, "__doc__", None),
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
-    mod.add_arguments(p)
-    p.set_defaults(func=mod.run)
+    _add_command(sub, mod, getattr(mod, "HELP", help_), name)  # named by its entry point
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    """The ``sldv`` parser; with ``only``, just that subcommand's module is imported (fast start)."""
+    """The ``sldv`` parser; with ``only``, just that subcommand's arguments are added (fast start)."""
     from ..version import __version__
 
     parser = argparse.ArgumentParser(
@@ -99,25 +139,14 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"sldv {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module, name, help_, extra in _SUBCOMMANDS:
-        if only is not None and name != only:
-            sub.add_parser(name, help=help_)
-            continue
-        try:
-            mod = importlib.import_module(f"{__name__}.{module}")
-        except ImportError as exc:
-            p = sub.add_parser(name, help=f"{help_} (needs: pip install 'sldv[{extra}]')", add_help=False)
-            p.add_argument("rest", nargs=argparse.REMAINDER)  # say what is missing whatever the options
-            p.set_defaults(func=_missing(name, extra, exc))
-            continue
-        p = sub.add_parser(
-            name,
-            help=help_,
-            description=getattr(mod, "__doc__", None),
-            formatter_class=argparse.RawDescriptionHelpFormatter,
-        )
-        mod.add_arguments(p)
-        p.set_defaults(func=mod.run)
+    for mod in _command_modules():
+        exc = missing_requirement(mod)
+        if exc is not None:
+            _add_missing(sub, mod.NAME, mod.HELP, getattr(mod, "EXTRA", None), exc)
+        elif only is not None and mod.NAME != only:
+            sub.add_parser(mod.NAME, help=mod.HELP)
+        else:
+            _add_command(sub, mod)
     for name, help_, extra, ep in _plugin_commands():
         _add_plugin_command(sub, name, help_, extra, ep, only)
     return parser
@@ -141,13 +170,11 @@ def _missing(name, extra, exc):
 
 
 def _missing_dependency(name: str):
-    """The "what to install" runner of subcommand ``name`` when it cannot be imported, else None."""
-    for module, sub_name, _, extra in _SUBCOMMANDS:
-        if sub_name == name and extra is not None:
-            try:
-                importlib.import_module(f"{__name__}.{module}")
-            except ImportError as exc:
-                return _missing(name, extra, exc)
+    """The "what to install" runner of subcommand ``name`` when its packages are missing, else None."""
+    for mod in _command_modules():
+        if mod.NAME == name:
+            exc = missing_requirement(mod)
+            return None if exc is None else _missing(name, getattr(mod, "EXTRA", None), exc)
     for sub_name, _, extra, ep in _plugin_commands():
         if sub_name == name:
             try:
@@ -161,7 +188,8 @@ def _missing_dependency(name: str):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    names = {name for _, name, _, _ in _SUBCOMMANDS} | {name for name, _, _ in _PLUGIN_COMMANDS}
+    names = {mod.NAME for mod in _command_modules()} | set(KNOWN_PLUGIN_COMMANDS)
+    names |= {name for name, *_ in _plugin_commands()} if argv and argv[0] not in names else set()
     if argv and argv[0] in names:
         # a subcommand whose extra (or plugin) is missing says so before argparse sees its options
         # (--help, --port ...): its parser, which would know them, needs that extra

@@ -5,10 +5,15 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import missing_message, run_command
+from . import missing_message, missing_requirement, run_command
 
 
 def standalone(mod, argv=None) -> int:
+    """Run ``mod`` as ``sldv`` would run it: what to install when its packages are missing (exit 2)."""
+    exc = missing_requirement(mod)
+    if exc is not None:
+        print(missing_message(mod.NAME, getattr(mod, "EXTRA", None), exc), file=sys.stderr)
+        return 2
     p = argparse.ArgumentParser(
         prog=f"sldv {mod.NAME}", description=mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
@@ -16,15 +21,3 @@ def standalone(mod, argv=None) -> int:
     args = p.parse_args(argv)
     args.command = mod.NAME
     return run_command(mod.NAME, mod.run, args)
-
-
-def missing_extra(name: str, extra: str, exc: ImportError, module: str) -> None:
-    """A subcommand module's optional import failed: exit 2 saying what to install when the module
-    runs as a script (``python -m sldv_core.cli.<module>``, as ``sldv`` would say it), else re-raise.
-
-    Call it from the module's ``except ImportError`` with ``__name__`` as ``module``.
-    """
-    if module == "__main__":
-        print(missing_message(name, extra, exc), file=sys.stderr)
-        sys.exit(2)
-    raise exc

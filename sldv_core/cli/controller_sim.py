@@ -39,16 +39,8 @@ import sys
 from ..exceptions import InputError
 
 NAME = "controller-sim"
-
-try:
-    from ..modbus.regmap import RegisterMap
-    from ..modbus.server import ControllerSimulator, Faults  # needs pymodbus: `sldv --help` then says what to install
-except ImportError as _exc:  # the modbus extra is missing
-    from ._standalone import missing_extra
-
-    missing_extra(NAME, "modbus", _exc, __name__)
-
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
+EXTRA, REQUIRES = "modbus", ("pymodbus",)
 _HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200
 
 
@@ -193,6 +185,9 @@ def _check_options(args) -> None:
 
 def build(args):
     """The ControllerSimulator the arguments describe (not started)."""
+    from ..modbus.regmap import RegisterMap
+    from ..modbus.server import ControllerSimulator, Faults  # here: `sldv --help` starts without pymodbus
+
     _check_options(args)
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:

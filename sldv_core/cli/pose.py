@@ -22,6 +22,9 @@ import warnings
 from ..exceptions import InputError
 from ..pose import METHODS, PRESETS, Scanner, estimate_pose, read_targets
 
+NAME = "pose"
+HELP = "estimate a head pose from a registration-target CSV file"
+
 
 def add_arguments(p) -> None:
     p.add_argument("targets", metavar="TARGETS.csv", help="registration targets")

@@ -20,17 +20,11 @@ import time
 from pathlib import Path
 
 from ..exceptions import FileFormatError, InputError
+from .scan import add_link_arguments, controller_from
 
 NAME = "register-targets"
-
-try:
-    from .scan import add_link_arguments, controller_from
-except ImportError as _exc:  # the modbus extra is missing
-    from ._standalone import missing_extra
-
-    missing_extra(NAME, "modbus", _exc, __name__)
-
 HELP = "record the mirror feedback on each registration target into a target CSV for `sldv pose`"
+EXTRA, REQUIRES = "modbus", ("pymodbus",)
 
 
 def add_arguments(p) -> None:

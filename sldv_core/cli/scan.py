@@ -19,16 +19,9 @@ import sys
 from pathlib import Path
 
 NAME = "scan"
-
-try:
-    from ..modbus.client import ScannerController  # needs pymodbus: `sldv --help` then says what to install
-    from ..modbus.regmap import RegisterMap
-except ImportError as _exc:  # the modbus extra is missing
-    from ._standalone import missing_extra
-
-    missing_extra(NAME, "modbus", _exc, __name__)
-
 HELP = "scan one head's scan list through the Modbus controller into a campaign file (resumable)"
+# the extra, and the packages that it installs that this command imports when it runs
+EXTRA, REQUIRES = "modbus", ("pymodbus",)
 
 
 def add_link_arguments(p) -> None:
@@ -46,6 +39,8 @@ def add_link_arguments(p) -> None:
 
 def controller_from(args, **kwargs):
     from ..exceptions import InputError
+    from ..modbus.client import ScannerController  # imported here: `sldv --help` starts without pymodbus
+    from ..modbus.regmap import RegisterMap
 
     if not 1 <= args.port <= 65535:
         raise InputError(f"--port must be 1..65535; got {args.port}")

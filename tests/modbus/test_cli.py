@@ -140,24 +140,11 @@ def test_register_targets_reports_end_of_input(start_sim, tmp_path):
     assert not (tmp_path / "t.csv").exists()
 
 
-# the lines the lead adds to sldv_core/cli/__init__.py's _SUBCOMMANDS
-SUBCOMMAND_LINES = [
-    ("controller_sim", "controller-sim", "simulated scanner/LDV controller (Modbus TCP server)", "modbus"),
-    ("scan", "scan", "scan a head's scan list through the Modbus controller (resumable)", "modbus"),
-    ("register_targets", "register-targets", "record mirror feedback on registration targets", "modbus"),
-]
-
-
-def test_subcommands_plug_into_the_sldv_entry_point(monkeypatch, start_sim, tmp_path, capsys):
+def test_subcommands_plug_into_the_sldv_entry_point(start_sim, tmp_path, capsys):
     import sldv_core.cli as cli
     from sldv_core.aiming import ScanList
     from sldv_core.modbus.runner import JsonLinesSink
 
-    monkeypatch.setattr(
-        cli,
-        "_SUBCOMMANDS",
-        cli._SUBCOMMANDS + [s for s in SUBCOMMAND_LINES if s[1] not in {c[1] for c in cli._SUBCOMMANDS}],
-    )
     sim = start_sim()
     ScanList(["a", "b", "c"], [[0, 0], [1, 2], [-2, 1]]).save(tmp_path / "s.csv")
     rc = cli.main(

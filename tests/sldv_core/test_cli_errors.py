@@ -289,7 +289,7 @@ def test_help_lists_a_command_whose_extra_is_missing():
         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
     )
     assert r.returncode == 0
-    assert "(needs: pip install 'sldv[modbus]')" in r.stdout
+    assert "(needs: pip install 'sldv[modbus]')" in " ".join(r.stdout.split())  # argparse wraps the help
 
 
 @pytest.mark.parametrize(
