@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -28,8 +29,21 @@ DEBIAN_PYTHON = "/usr/bin/python3"
 def installed(tmp_path_factory):
     """(venv folder, wheel path) of sldv installed from a wheel built from this checkout."""
     work = tmp_path_factory.mktemp("wheel")
+    # Built from a copy of the checkout's files (tracked, and new ones not ignored): a build writes
+    # build/ and *.egg-info beside its sources, which do not belong in the checkout.
+    src = work / "src"
+    listed = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=ROOT,
+        capture_output=True,
+        check=True,
+    )
+    for rel in filter(None, listed.stdout.decode().split("\0")):
+        if (ROOT / rel).is_file():
+            (src / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(ROOT / rel, src / rel)
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work), str(src)],
         capture_output=True,
         text=True,
         timeout=600,
