@@ -70,8 +70,8 @@ def single_line() -> None:
 
     for label, fn in (
         ("fuse(e, v_los)", lambda: fuse(e, y)),
-        ("fuse(e, v_los, v_sigma=0.1)", lambda: fuse(e, y, v_sigma=0.1)),
-        ("fuse(..., v_sigma, e_cov): with pose covariance", lambda: fuse(e, y, v_sigma=0.1, e_cov=e_cov)),
+        ("fuse(e, v_los, ldv_sigma_mm_s=0.1)", lambda: fuse(e, y, ldv_sigma_mm_s=0.1)),
+        ("fuse(..., ldv_sigma_mm_s, e_cov): with pose covariance", lambda: fuse(e, y, ldv_sigma_mm_s=0.1, e_cov=e_cov)),
     ):
         t, bound = _paired(fn, solve)
         _row(label, t, bound, "(bound: batched numpy.linalg.solve)")
@@ -96,7 +96,7 @@ def main() -> None:
     bound = _best(lambda: np.matmul(a, pairs), repeat=3)
     t = _best(lambda: fuse(e, v_los), repeat=3)
     print(f"  complex, no covariance          : {t:.3f} s (target < 1 s; bound: A v alone {bound:.3f} s)")
-    t = _best(lambda: fuse(e, v_los, v_sigma=0.1, e_cov=e_cov), repeat=3)
+    t = _best(lambda: fuse(e, v_los, ldv_sigma_mm_s=0.1, e_cov=e_cov), repeat=3)
     print(f"  complex, with covariance        : {t:.3f} s")
     v_los[::7, 1, ::3] = np.nan  # some points not measured by head 1: the copy path
     t = _best(lambda: fuse(e, v_los), repeat=3)
@@ -104,7 +104,7 @@ def main() -> None:
     real = np.ascontiguousarray(v_los.real)
     v_los = None  # frees it (the closures above ran already)
     real[np.isnan(real)] = 0.0
-    t = _best(lambda: fuse(e, real, v_sigma=0.1), repeat=3)
+    t = _best(lambda: fuse(e, real, ldv_sigma_mm_s=0.1), repeat=3)
     print(f"  real time series, with covariance: {t:.3f} s")
 
 

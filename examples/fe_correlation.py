@@ -106,7 +106,7 @@ campaign = Campaign.create(
     point_ids=rig.point_ids,
     points=rig.measurement_points,
     normals=rig.normals,
-    meta={"ldv_sigma_mm_s": rig.ldv_sigma},
+    meta={"ldv_sigma_mm_s": rig.ldv_sigma_mm_s},
 )
 with campaign:
     for k in range(len(rig.heads)):

@@ -20,7 +20,7 @@ plan = sldv.plan_placements(
     rig.normals,
     room=room,
     targets=rig.targets,
-    ldv_sigma=rig.ldv_sigma,
+    ldv_sigma_mm_s=rig.ldv_sigma_mm_s,
     input_sigma=rig.input_sigma,
     options=sldv.PlanOptions(n_directions=200, max_candidates=200, n_starts=3),
 )
@@ -46,7 +46,7 @@ for trial in range(20):
         inputs = rehearsal.scanner.inverse(pose.structure_to_head(rig.measurement_points))[0]
         e[:, k] = sldv.line_of_sight(rehearsal.scanner, pose, inputs)
         los[:, k] = rehearsal.measure_los(k, inputs)
-    fused = sldv.fuse(e, los, v_sigma=rig.ldv_sigma)
+    fused = sldv.fuse(e, los, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     err = fused.velocity - truth
     sq += (np.abs(err.real) ** 2 + np.abs(err.imag) ** 2).sum(axis=1)
 ratio = np.sqrt(sq / (6 * 20)) / plan.sigma_mm_s

@@ -57,7 +57,7 @@ campaign.close()
 
 loaded = Campaign.load(path)
 # Point ids, LDV signs, lines of sight (from the stored inputs) and pose covariances all come from the file.
-result = fuse_campaign(loaded, v_sigma=rig.ldv_sigma)
+result = fuse_campaign(loaded, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
 velocity = result.velocity[:, :, 0]  # the one frequency line
 
 truth = rig.velocity(loaded.points)

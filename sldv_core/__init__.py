@@ -28,11 +28,9 @@ from .aiming import AimResult, ScanList, aim, make_scan_list, read_scan_list, sc
 from .atomic import atomic_file
 from .campaign import (
     Campaign,
-    FusionWriter,
     Measurement,
     Placement,
     StackBlock,
-    StoredFusion,
     fuse_campaign,
     load_fusion,
     stale_fusion,
@@ -107,8 +105,6 @@ __all__ = [
     "Placement",
     "Measurement",
     "StackBlock",
-    "StoredFusion",
-    "FusionWriter",
     "fuse_campaign",
     "load_fusion",
     "stale_fusion",

@@ -98,7 +98,7 @@ def fuse_campaign(
     placement_ids=None,
     min_heads: int = MIN_HEADS,
     max_condition: float = 100.0,
-    v_sigma=None,
+    ldv_sigma_mm_s=None,
     lines_per_block: int = 256,
     store: bool = False,
     keep_velocity: bool = True,
@@ -117,7 +117,7 @@ def fuse_campaign(
         Fuse a point only when at least this many placements measured it.
     max_condition : float
         Points whose direction matrix has a larger condition number are not fused.
-    v_sigma : float or array_like, shape (n_placements,), optional
+    ldv_sigma_mm_s : float or array_like, shape (n_placements,), optional
         LDV noise standard deviation (mm/s, each of the real and imaginary
         parts): weights and the LDV term of the covariance. Default: the
         campaign's ``meta["ldv_sigma_mm_s"]`` when it has one, else unweighted.
@@ -158,7 +158,7 @@ def fuse_campaign(
     ...     for point, x in zip(rig.point_ids, inputs):
     ...         c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz],
     ...                              inputs=x)
-    >>> res = fuse_campaign(c, v_sigma=rig.ldv_sigma)
+    >>> res = fuse_campaign(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     >>> res.velocity.shape, int(res.fused.sum()), res.point_ids == rig.point_ids
     ((12, 3, 1), 12, True)
     >>> bool(np.abs(res.velocity[:, :, 0] - rig.velocity(rig.measurement_points)).max() < 2.0)
@@ -172,8 +172,8 @@ def fuse_campaign(
     if not store and not keep_velocity:
         raise InputError("keep_velocity=False needs store=True (the velocity would be lost)")
     pids = _placements(campaign, placement_ids, int(min_heads))
-    if v_sigma is None:
-        v_sigma = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
+    if ldv_sigma_mm_s is None:
+        ldv_sigma_mm_s = (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s")
     if store:
         campaign.check_writable()  # before the work, not after it
     point_ids = list(campaign.point_ids)
@@ -191,7 +191,7 @@ def fuse_campaign(
                 fuser = LineFuser(
                     e,
                     measured,
-                    v_sigma=v_sigma,
+                    ldv_sigma_mm_s=ldv_sigma_mm_s,
                     e_cov=e_cov,
                     max_condition=max_condition,
                     sign=signs,
@@ -206,7 +206,7 @@ def fuse_campaign(
                         point_ids=point_ids,
                         frequency_hz=freq_all,
                         point_arrays=fuser.parts(),
-                        info=_info(fuser, v_sigma, lines_per_block, stamp),
+                        info=_info(fuser, ldv_sigma_mm_s, lines_per_block, stamp),
                         background=True,
                     )
             n_block = block.values.shape[2]
@@ -275,8 +275,8 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
     return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
 
 
-def _info(fuser: LineFuser, v_sigma, lines_per_block, stamp=None) -> dict:
-    sig = None if v_sigma is None else np.asarray(v_sigma, dtype=float).tolist()
+def _info(fuser: LineFuser, ldv_sigma_mm_s, lines_per_block, stamp=None) -> dict:
+    sig = None if ldv_sigma_mm_s is None else np.asarray(ldv_sigma_mm_s, dtype=float).tolist()
     return {
         "method": "sldv fuse_campaign: weighted least squares per point",
         "max_condition": fuser.max_condition,

@@ -44,7 +44,7 @@ class Placement:
     pose : Pose or None
         Estimated pose (head to structure) with its 6x6 covariance.
     diagnostics : dict
-        ``PoseResult.to_dict()`` plus ``sigma_input``, ``condition_number`` and ``std``.
+        ``PoseResult.to_dict()`` plus ``input_sigma``, ``condition_number`` and ``std``.
     true_pose : Pose or None
         Known true pose (simulations only).
     ldv_sign : int
@@ -226,7 +226,7 @@ def split_pose(pose):
     if isinstance(pose, PoseResult):
         diag = pose.to_dict()
         diag.update(
-            sigma_input=None if pose.sigma_input is None else float(pose.sigma_input),
+            input_sigma=None if pose.input_sigma is None else float(pose.input_sigma),
             condition_number=float(pose.condition_number),
             std=None if pose.std is None else pose.std.tolist(),
         )

@@ -156,7 +156,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
             "frequency_hz": rig.frequency_hz,
             "seed": seed,
             "input_sigma_V": rig.input_sigma,
-            "ldv_sigma_mm_s": rig.ldv_sigma,
+            "ldv_sigma_mm_s": rig.ldv_sigma_mm_s,
         },
     )
     camp.close()  # what `sldv campaign new` leaves; the steps below open the file as the commands do
@@ -196,7 +196,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
             stage += 1
 
     prog.stage(f"[{stage}/{n_stages}] fusion: reloading {camp_path.name} and fusing {len(pids)} placements")
-    with Campaign.open(camp_path) as stored:  # sldv fuse: v_sigma from the campaign's meta, stored in the file
+    with Campaign.open(camp_path) as stored:  # sldv fuse: ldv_sigma_mm_s from the campaign's meta, stored in the file
         fusion = fuse_campaign(stored, store=True)
     loaded = Campaign.load(camp_path)
     truth = rig.velocity(loaded.points)
@@ -233,7 +233,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
             f"{rig.mesh.n_faces} triangles; {len(rig.point_ids)} measurement points on the top face",
             f"truth: analytic ODS at {rig.frequency_hz:g} Hz (first bending + torsion + in-plane components), "
             f"max |v| {np.abs(truth).max():.4g} mm/s",
-            f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma:g} mm/s "
+            f"noise: registration inputs sigma {rig.input_sigma:g} V per axis; LDV sigma {rig.ldv_sigma_mm_s:g} mm/s "
             "(real and imaginary parts)",
         ],
         aim_text=[

@@ -75,7 +75,7 @@ def run(args) -> int:
                 placement_ids=pids,
                 min_heads=args.min_heads,
                 max_condition=args.max_condition,
-                v_sigma=args.ldv_sigma,
+                ldv_sigma_mm_s=args.ldv_sigma,
                 lines_per_block=args.lines_per_block,
                 store=True,
                 keep_velocity=False,

@@ -55,7 +55,7 @@ class FusionResult:
         the direction (pose) uncertainty. Real data: of each sample; complex
         data: of the real part. With several lines/samples the direction term
         uses the mean square motion over them (see :meth:`line_covariance`
-        for one line). NaN where not fused; None without ``v_sigma``/``e_cov``.
+        for one line). NaN where not fused; None without ``ldv_sigma_mm_s``/``e_cov``.
     covariance_imag : ndarray, shape (n_points, 3, 3), or None
         Complex data: the same for the imaginary part. (The pose term makes
         the real and imaginary errors correlated; that cross-covariance is
@@ -112,7 +112,7 @@ class FusionResult:
     def line_covariance(self, line: int) -> tuple[np.ndarray, np.ndarray | None]:
         """Covariances (real part, imaginary part or None) of one line or sample, each (n_points, 3, 3)."""
         if self.covariance is None:
-            raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
+            raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
         vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
         parts = [vel.real, vel.imag] if self.is_complex else [vel]
         out = [
@@ -161,7 +161,7 @@ class FusionResult:
     def out_of_plane_sigma(self, normals) -> tuple[np.ndarray, np.ndarray | None]:
         """Standard deviation of ``n . v`` from :attr:`covariance` (real part; imaginary part or None)."""
         if self.covariance is None:
-            raise InputError("no covariance: fuse() was called without v_sigma or e_cov")
+            raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
         n = v.as_points(normals, "normals")
         n = n / np.linalg.norm(n, axis=1, keepdims=True)
 
@@ -217,7 +217,7 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
 
 
 def fuse(
-    e, v_los, *, v_sigma=None, e_cov=None, max_condition: float = 100.0, sign=1, min_heads: int = MIN_HEADS
+    e, v_los, *, ldv_sigma_mm_s=None, e_cov=None, max_condition: float = 100.0, sign=1, min_heads: int = MIN_HEADS
 ) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
@@ -231,7 +231,7 @@ def fuse(
         Readings, real (time samples) or complex (amplitude per frequency
         line), mm/s. NaN marks "not measured by this head"; a head with NaN
         on any line is left out for that point.
-    v_sigma : float or array_like, shape (n_heads,) or (n_points, n_heads), optional
+    ldv_sigma_mm_s : float or array_like, shape (n_heads,) or (n_points, n_heads), optional
         LDV noise standard deviation per reading (for complex data: of the
         real part and of the imaginary part, each), mm/s. Used as least
         squares weights and for :attr:`FusionResult.covariance`.
@@ -253,7 +253,7 @@ def fuse(
     >>> import numpy as np
     >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]],
     ...               [[1.0, 0, 0], [0, 1.0, 0], [0, 0.6, 0.8]]])
-    >>> res = fuse(e, [[1.0, 2.0, 2.0], [1.0, np.nan, 2.0]], v_sigma=0.1)
+    >>> res = fuse(e, [[1.0, 2.0, 2.0], [1.0, np.nan, 2.0]], ldv_sigma_mm_s=0.1)
     >>> res.velocity.round(9).tolist()
     [[1.0, 2.0, 1.0], [nan, nan, nan]]
     >>> res.fused.tolist(), res.reason[1]
@@ -261,7 +261,9 @@ def fuse(
     >>> np.sqrt(np.diag(res.covariance[0])).round(4).tolist()
     [0.1, 0.1, 0.1458]
     """
-    fz = LineFuser(e, None, v_sigma=v_sigma, e_cov=e_cov, max_condition=max_condition, sign=sign, min_heads=min_heads)
+    fz = LineFuser(
+        e, None, ldv_sigma_mm_s=ldv_sigma_mm_s, e_cov=e_cov, max_condition=max_condition, sign=sign, min_heads=min_heads
+    )
     n_points, n_heads = fz.n_points, fz.n_heads
     try:
         y = np.asarray(v_los)
@@ -302,7 +304,7 @@ class LineFuser:
 
     Parameters
     ----------
-    e, v_sigma, e_cov, max_condition, sign, min_heads
+    e, ldv_sigma_mm_s, e_cov, max_condition, sign, min_heads
         As in :func:`fuse`.
     measured : array_like of bool, shape (n_points, n_heads), or None
         Whether each head measured each point; None: give it later with
@@ -324,7 +326,7 @@ class LineFuser:
         e,
         measured=None,
         *,
-        v_sigma=None,
+        ldv_sigma_mm_s=None,
         e_cov=None,
         max_condition: float = 100.0,
         sign=1,
@@ -355,10 +357,10 @@ class LineFuser:
         self.max_condition = v.positive(max_condition, "max_condition")
         self.sign = np.array(sgn, dtype=float)
         self._sig2 = None
-        if v_sigma is not None:
-            sig = _per_head(v_sigma, "v_sigma", n_points, n_heads)
+        if ldv_sigma_mm_s is not None:
+            sig = _per_head(ldv_sigma_mm_s, "ldv_sigma_mm_s", n_points, n_heads)
             if np.any(sig <= 0):
-                raise InputError("v_sigma must be positive")
+                raise InputError("ldv_sigma_mm_s must be positive")
             self._sig2 = np.asarray(sig, dtype=float) ** 2
         self._ecov = None
         if e_cov is not None:
@@ -391,7 +393,7 @@ class LineFuser:
             cond = np.where(lo > SINGULAR * hi, np.sqrt(hi / lo), np.inf)
         cond[count < MIN_HEADS] = np.inf
         fused = (count >= self.min_heads) & (cond <= self.max_condition)
-        # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without v_sigma.
+        # Weighted least squares A = (E^T W E)^-1 E^T W; unit weights without ldv_sigma_mm_s.
         if self._sig2 is None or self._sig2.min() == self._sig2.max():
             # Equal weights give the same estimator as none (the rows are masked already).
             inv, wrows = sym3_inverse(g, fused), rows  # 0 where not fused

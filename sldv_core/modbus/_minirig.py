@@ -1,7 +1,7 @@
 """A minimal stand-in for :class:`sldv_core.sim.SimulatedRig`: a flat plate and one head.
 
 It offers the small rig protocol the controller simulator uses
-(``scanner``, ``heads``, ``frequency_hz``, ``ldv_sigma``, ``beam_hit``,
+(``scanner``, ``heads``, ``frequency_hz``, ``ldv_sigma_mm_s``, ``beam_hit``,
 ``velocity``, ``measure_los``) with an analytic velocity field, so the Modbus
 link can be tested without the full simulated rig.
 """
@@ -36,7 +36,7 @@ class MiniRig:
         standoff_mm: float = 1000.0,
         half_size_mm: float = 400.0,
         frequency_hz: float = 120.0,
-        ldv_sigma: float = 0.002,
+        ldv_sigma_mm_s: float = 0.002,
         seed: int = 0,
     ):
         self.scanner = Scanner.from_preset("chen-zhu-2016")
@@ -44,7 +44,7 @@ class MiniRig:
         rot = Rotation.from_matrix(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]))
         self.heads = [Pose(rot, np.array([0.0, 0.0, standoff_mm]))]
         self.frequency_hz = float(frequency_hz)
-        self.ldv_sigma = float(ldv_sigma)
+        self.ldv_sigma_mm_s = float(ldv_sigma_mm_s)
         self.input_sigma = 0.0005
         self.half_size_mm = float(half_size_mm)
         self._rng = np.random.default_rng(seed)
@@ -90,6 +90,6 @@ class MiniRig:
         v = np.full(len(pts), np.nan + 0j)
         if hit.any():
             v[hit] = np.einsum("ij,ij->i", e[hit], self.velocity(pts[hit]))
-        # like SimulatedRig: ldv_sigma is the std of the real and of the imaginary part
-        noise = self.ldv_sigma * (rng.standard_normal(len(v)) + 1j * rng.standard_normal(len(v)))
+        # like SimulatedRig: ldv_sigma_mm_s is the std of the real and of the imaginary part
+        noise = self.ldv_sigma_mm_s * (rng.standard_normal(len(v)) + 1j * rng.standard_normal(len(v)))
         return v + noise

@@ -25,8 +25,8 @@ stored; a unit id other than the device's gets 0x0B on TCP and silence on RTU.
 
 Rig protocol (what the simulator needs of ``rig``): ``heads`` (list of Pose),
 ``frequency_hz``, and either ``scanner``, ``beam_hit(head, inputs)``,
-``velocity(points)`` and ``ldv_sigma`` (then ``e . v`` is computed once per
-command and each measurement adds fresh complex noise of ``ldv_sigma`` per
+``velocity(points)`` and ``ldv_sigma_mm_s`` (then ``e . v`` is computed once per
+command and each measurement adds fresh complex noise of ``ldv_sigma_mm_s`` per
 part, like the rig's own ``measure_los``) or just ``measure_los(head, inputs,
 *, rng) -> complex (n,)`` (NaN where the beam misses), called per measurement.
 :class:`sldv_core.sim.SimulatedRig` and the internal :class:`~sldv_core.modbus._minirig.MiniRig` both fit.
@@ -231,9 +231,9 @@ class ControllerSimulator:
             "signal_ok": False,
             "over_range": False,
         }
-        # rigs with scanner/heads/beam_hit/velocity/ldv_sigma get e . v computed once per command (fast);
+        # rigs with scanner/heads/beam_hit/velocity/ldv_sigma_mm_s get e . v computed once per command (fast);
         # others are asked measure_los() for every measurement
-        self._exact = all(hasattr(rig, a) for a in ("scanner", "beam_hit", "velocity", "ldv_sigma"))
+        self._exact = all(hasattr(rig, a) for a in ("scanner", "beam_hit", "velocity", "ldv_sigma_mm_s"))
         self._los_cache = None
         self._thread = None
         self._loop = None
@@ -340,8 +340,8 @@ class ControllerSimulator:
     def _measure(self) -> None:
         if self._exact:
             v = self._clean_los()
-            # the rig's noise model: ldv_sigma is the std of the real and of the imaginary part
-            v += self.rig.ldv_sigma * complex(self.rng.standard_normal(), self.rng.standard_normal())
+            # the rig's noise model: ldv_sigma_mm_s is the std of the real and of the imaginary part
+            v += self.rig.ldv_sigma_mm_s * complex(self.rng.standard_normal(), self.rng.standard_normal())
         else:
             v = complex(self.rig.measure_los(self.head, self._cmd[None, :], rng=self.rng)[0])
         self.measurements += 1

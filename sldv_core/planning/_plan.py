@@ -171,7 +171,7 @@ def plan_placements(
     scanner: Scanner | None = None,
     existing=(),
     targets=None,
-    ldv_sigma: float = 0.2,
+    ldv_sigma_mm_s: float = 0.2,
     input_sigma: float = 2e-3,
     seed: int = 0,
     progress=None,
@@ -207,7 +207,7 @@ def plan_placements(
         Registration targets: a planned head must see >= 4 of them; its
         predicted pose covariance is the Cramer-Rao bound of the ml estimate
         from those it sees, with ``input_sigma``.
-    ldv_sigma : float
+    ldv_sigma_mm_s : float
         LDV noise, mm/s (each of the real and imaginary parts).
     input_sigma : float
         Registration input noise, in the scanner's input unit.
@@ -252,7 +252,7 @@ def plan_placements(
     max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
     if max_inc >= 90:
         raise InputError(f"max_incidence_deg must be below 90; got {max_inc:g}")
-    ldv = v.positive(ldv_sigma, "ldv_sigma")
+    ldv = v.positive(ldv_sigma_mm_s, "ldv_sigma_mm_s")
     isig = v.positive(input_sigma, "input_sigma")
     engine = ray_engine(opt.engine) if mesh is not None else "none"
     s = v.as_array(standoff_mm, "standoff_mm")
@@ -309,7 +309,7 @@ def plan_placements(
         max_condition=v.positive(opt.max_condition, "max_condition"),
         targets=t_pts,
         input_sigma=isig,
-        ldv_sigma=ldv,
+        ldv_sigma_mm_s=ldv,
         velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s, "velocity_rms_mm_s"),
         tolerance_mm=opt.tolerance_mm,
         engine=engine if mesh is not None else "auto",

@@ -78,7 +78,7 @@ class Context:
     max_condition: float
     targets: np.ndarray | None  # (m, 3)
     input_sigma: float
-    ldv_sigma: float
+    ldv_sigma_mm_s: float
     velocity_rms_mm_s: float
     tolerance_mm: float | None
     engine: str
@@ -178,7 +178,7 @@ def _sees(ctx: Context, poses, pts: np.ndarray, normals):
 
 def reading_variance(ctx: Context, e: np.ndarray, pose_cov) -> np.ndarray:
     """LDV variance plus the pose term ``v^T Cov(e) v`` for isotropic motion of the given rms."""
-    var = np.full(e.shape[:-1], ctx.ldv_sigma**2)
+    var = np.full(e.shape[:-1], ctx.ldv_sigma_mm_s**2)
     if pose_cov is not None and ctx.velocity_rms_mm_s > 0:
         cw = pose_cov[:3, :3]
         # trace([e]x Cw [e]x^T) = tr(Cw) - e^T Cw e for a unit e; motion M = (a^2 / 3) I.
@@ -284,7 +284,7 @@ class Moments:
         k = np.asarray(k).reshape(-1)
         ok = views.ok[k].astype(float)  # (P, n)
         ee = _outer6(views.e[k]) * ok  # (6, P, n)
-        w = 1.0 / ctx.ldv_sigma**2
+        w = 1.0 / ctx.ldv_sigma_mm_s**2
         return Moments(self.n_w + w * ee, self.b + (w * w) * views.var[k] * ee, self.n_u + ee, self.count + ok)
 
 

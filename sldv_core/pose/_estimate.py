@@ -26,7 +26,7 @@ from ._ml import (
     residual_scale2,
     solve,
 )
-from ._pose import PoseResult
+from ._pose import Pose, PoseResult
 from ._reference import reference_pose
 from ._scanner import Scanner
 from ._selfcal import determined_subset, fit_calibration
@@ -187,8 +187,7 @@ def _finish(
     point_err = np.linalg.norm(P - (T + used_head @ R.T), axis=1)
     return PoseResult(
         method=method,
-        rotation=Rotation.from_matrix(R),
-        translation=np.array(T, dtype=float),
+        pose=Pose(Rotation.from_matrix(R), np.array(T, dtype=float), cov),
         names=names,
         residual_input=pred - X,
         residual_mm=dist,
@@ -197,8 +196,7 @@ def _finish(
         ranges_mm=np.asarray(ranges, dtype=float),
         outlier=np.zeros(n, bool) if outlier is None else outlier,
         outlier_sigma=np.full(n, np.nan) if outlier_sigma is None else outlier_sigma,
-        covariance=cov,
-        sigma_input=sigma,
+        input_sigma=sigma,
         condition_number=cond,
         scanner=scanner,
         iterations=iterations,

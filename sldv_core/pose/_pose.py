@@ -130,10 +130,9 @@ class PoseResult:
     Attributes
     ----------
     method : str
-    rotation : scipy.spatial.transform.Rotation
-        Head to structure: ``p_structure = translation + rotation.apply(p_head)``.
-    translation : ndarray, shape (3,)
-        Head-frame origin in structure coordinates, mm.
+    pose : Pose
+        The estimate, with its covariance (None for the reference methods). ``rotation``,
+        ``translation``, ``covariance``, ``R`` and ``T`` read it.
     names : list of str
     residual_input : ndarray, shape (n, 2)
         Predicted minus measured inputs for every target (scanner input unit).
@@ -150,10 +149,7 @@ class PoseResult:
     outlier_sigma : ndarray, shape (n,)
         Disagreement of each target with the fit of the others, in standard
         deviations (Mahalanobis distance of its prediction error); NaN when not tested.
-    covariance : ndarray, shape (6, 6), or None
-        Of (rotation vector perturbation in the structure frame, rad; translation, mm):
-        ``R_true = exp([w]x) R``. None for the reference methods.
-    sigma_input : float or None
+    input_sigma : float or None
         Input noise standard deviation used for the covariance: the given one,
         or the one estimated from the residuals.
     condition_number : float
@@ -173,8 +169,7 @@ class PoseResult:
     """
 
     method: str
-    rotation: Rotation
-    translation: np.ndarray
+    pose: Pose
     names: list
     residual_input: np.ndarray
     residual_mm: np.ndarray
@@ -183,8 +178,7 @@ class PoseResult:
     ranges_mm: np.ndarray
     outlier: np.ndarray
     outlier_sigma: np.ndarray
-    covariance: np.ndarray | None
-    sigma_input: float | None
+    input_sigma: float | None
     condition_number: float
     scanner: Scanner
     iterations: int = 0
@@ -195,6 +189,8 @@ class PoseResult:
     implausible_reason: str = ""
 
     def __post_init__(self):
+        if not isinstance(self.pose, Pose):
+            raise InputError(f"pose must be a Pose; got {type(self.pose).__name__}")
         if self.plausible and not self.implausible_reason:
             reason = _implausible(self)
             if reason:
@@ -210,13 +206,32 @@ class PoseResult:
         return float(np.sqrt(np.mean(ang**2)))
 
     @property
+    def rotation(self) -> Rotation:
+        """Head to structure: ``p_structure = translation + rotation.apply(p_head)`` (the pose's)."""
+        return self.pose.rotation
+
+    @property
+    def translation(self) -> np.ndarray:
+        """Head-frame origin in structure coordinates, mm, shape (3,) (the pose's)."""
+        return self.pose.translation
+
+    @property
+    def covariance(self) -> np.ndarray | None:
+        """Of (rotation vector perturbation in the structure frame, rad; translation, mm), shape (6, 6).
+
+        ``R_true = exp([w]x) R``; None for the reference methods (the pose's).
+        """
+        return self.pose.covariance
+
+    @property
     def R(self) -> np.ndarray:
-        """Rotation matrix, head to structure."""
-        return self.rotation.as_matrix()
+        """Rotation matrix, head to structure (the pose's)."""
+        return self.pose.R
 
     @property
     def T(self) -> np.ndarray:
-        return self.translation
+        """Translation, mm (the pose's)."""
+        return self.pose.T
 
     @property
     def excluded(self) -> list:
@@ -231,11 +246,6 @@ class PoseResult:
     def std(self) -> np.ndarray | None:
         """Standard deviations (rotation vector rad x3, translation mm x3)."""
         return None if self.covariance is None else np.sqrt(np.diag(self.covariance))
-
-    @property
-    def pose(self) -> Pose:
-        """The estimate as a :class:`Pose`, with its covariance."""
-        return Pose(self.rotation, self.translation, self.covariance)
 
     def head_to_structure(self, points_head) -> np.ndarray:
         """Map head-frame points (mm) to the structure frame."""
@@ -266,7 +276,7 @@ class PoseResult:
             "rms_residual_input": _finite_or_none(self.rms_residual_input),
             "rms_miss_rad": _finite_or_none(self.rms_miss_rad),
             "condition_number": _finite_or_none(self.condition_number),
-            "sigma_input": _finite_or_none(self.sigma_input),
+            "input_sigma": _finite_or_none(self.input_sigma),
             "covariance": cov,
             "calibration": {
                 name: {

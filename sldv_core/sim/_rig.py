@@ -58,7 +58,7 @@ class SimulatedRig:
     frequency_hz : float
     input_sigma : float
         Registration input noise, standard deviation in the scanner's input unit.
-    ldv_sigma : float
+    ldv_sigma_mm_s : float
         LDV noise, mm/s: the standard deviation of the real and of the imaginary part.
     seed : int
         Seeds :attr:`rng`, used when a method gets no ``rng``.
@@ -87,7 +87,7 @@ class SimulatedRig:
         shape,
         frequency_hz: float,
         input_sigma: float,
-        ldv_sigma: float,
+        ldv_sigma_mm_s: float,
         seed: int = 0,
     ):
         if not isinstance(scanner, Scanner):
@@ -107,14 +107,14 @@ class SimulatedRig:
         self.shape = shape
         self.frequency_hz = v.positive(frequency_hz, "frequency_hz")
         self.input_sigma = v.non_negative(input_sigma, "input_sigma")
-        self.ldv_sigma = v.non_negative(ldv_sigma, "ldv_sigma")
+        self.ldv_sigma_mm_s = v.non_negative(ldv_sigma_mm_s, "ldv_sigma_mm_s")
         self.seed = v.seed(seed)
         self.rng = np.random.default_rng(self.seed)
 
     # ------------------------------------------------------------------ construction
     @classmethod
     def default(
-        cls, seed: int = 0, *, n_points: int = 150, input_sigma: float = 2e-3, ldv_sigma: float = 0.2
+        cls, seed: int = 0, *, n_points: int = 150, input_sigma: float = 2e-3, ldv_sigma_mm_s: float = 0.2
     ) -> SimulatedRig:
         """Aluminium cantilever plate 300 x 200 x 5 mm in its clamp, three heads about 1.6 m away.
 
@@ -168,13 +168,13 @@ class SimulatedRig:
             shape=CantileverShape(length_mm=L, width_mm=W),
             frequency_hz=round(f1, 3),
             input_sigma=input_sigma,
-            ldv_sigma=ldv_sigma,
+            ldv_sigma_mm_s=ldv_sigma_mm_s,
             seed=seed,
         )
 
     @classmethod
     def stepped_reference(
-        cls, seed: int = 0, *, input_sigma: float = 2e-3, ldv_sigma: float = 0.2, frequency_hz: float = 80.0
+        cls, seed: int = 0, *, input_sigma: float = 2e-3, ldv_sigma_mm_s: float = 0.2, frequency_hz: float = 80.0
     ) -> SimulatedRig:
         """The PSV-A-450-like stepped block (4 steps, 200 mm base) in rigid-body vibration, three heads.
 
@@ -219,7 +219,7 @@ class SimulatedRig:
             shape=RigidBodyShape(centre_mm=(0.0, 0.0, 50.0)),
             frequency_hz=frequency_hz,
             input_sigma=input_sigma,
-            ldv_sigma=ldv_sigma,
+            ldv_sigma_mm_s=ldv_sigma_mm_s,
             seed=seed,
         )
 
@@ -255,7 +255,7 @@ class SimulatedRig:
             shape=self.shape,
             frequency_hz=self.frequency_hz,
             input_sigma=self.input_sigma,
-            ldv_sigma=self.ldv_sigma,
+            ldv_sigma_mm_s=self.ldv_sigma_mm_s,
             seed=self.seed,
         )
 
@@ -308,12 +308,12 @@ class SimulatedRig:
 
         ``e`` is the unit vector from the hit point toward the head (motion
         toward the head reads positive). The noise has independent normal real
-        and imaginary parts of standard deviation :attr:`ldv_sigma`. NaN where
+        and imaginary parts of standard deviation :attr:`ldv_sigma_mm_s`. NaN where
         the beam misses the structure.
 
         Examples
         --------
-        >>> rig = SimulatedRig.default(seed=1, n_points=4, ldv_sigma=0.0)
+        >>> rig = SimulatedRig.default(seed=1, n_points=4, ldv_sigma_mm_s=0.0)
         >>> inputs, _ = rig.scanner.inverse(rig.heads[1].structure_to_head(rig.measurement_points))
         >>> los = rig.measure_los(1, inputs)
         >>> o, d = rig.beams(1, inputs)
@@ -328,7 +328,7 @@ class SimulatedRig:
             out[hit] = np.einsum("ij,ij->i", -d[hit], self.velocity(pts[hit]))
         noise_rng = self._rng(rng)
         noise = noise_rng.standard_normal(len(x)) + 1j * noise_rng.standard_normal(len(x))
-        return out + self.ldv_sigma * noise
+        return out + self.ldv_sigma_mm_s * noise
 
     def register(self, head, *, rng=None, range_sigma_mm: float = 10.0) -> TargetSet:
         """Aim the head at the registration targets it can see; inputs with noise.
@@ -377,7 +377,7 @@ def rig_from_geometry(
     axis=None,
     distance_mm: float | None = None,
     input_sigma: float = 2e-3,
-    ldv_sigma: float = 0.2,
+    ldv_sigma_mm_s: float = 0.2,
 ):
     """A :class:`~sldv_core.sim.SimulatedRig` on ``geometry`` vibrating in FE mode ``mode`` of ``modes``, or ``ods``.
 
@@ -449,7 +449,7 @@ def rig_from_geometry(
         shape=NodalShape(geometry.nodes, values),
         frequency_hz=freq,
         input_sigma=input_sigma,
-        ldv_sigma=ldv_sigma,
+        ldv_sigma_mm_s=ldv_sigma_mm_s,
         seed=seed,
     )
     cand = geometry.nodes[on_surface]

@@ -152,7 +152,7 @@ def test_the_whole_chain_from_an_empty_file_to_the_fused_ods(tmp_path, cli_serve
 
     info = sldv("info", run).stdout
     assert "placements: 3" in info and "fused ODS: none" in info
-    fused = sldv("fuse", run, "--ldv-sigma", rig.ldv_sigma).stdout
+    fused = sldv("fuse", run, "--ldv-sigma", rig.ldv_sigma_mm_s).stdout
     assert f"stored the fused ODS in {run}" in fused
     sldv("export", run, "--csv", tmp_path / "ods.csv")
     report = sldv("report", run).stdout

@@ -32,7 +32,7 @@ def test_snapshot_reads_every_quantity_in_one_request_per_table(sim):
 
 
 def test_aim_and_measure_returns_e_dot_v_at_the_new_point(start_sim, check_aim_and_measure):
-    rig = MiniRig(ldv_sigma=0.001)
+    rig = MiniRig(ldv_sigma_mm_s=0.001)
     sim = start_sim(rig, settle_time_s=0.03, measure_period_s=0.002)
     with ScannerController("127.0.0.1", sim.port) as ctl:
         check_aim_and_measure(ctl, rig)

@@ -116,7 +116,7 @@ def test_snapshot_over_rtu_reads_every_quantity_in_three_requests(rtu_sim):
 
 
 def test_aim_and_measure_over_rtu_returns_e_dot_v_at_the_new_point(rtu_sim, check_aim_and_measure):
-    rig = MiniRig(ldv_sigma=0.001)
+    rig = MiniRig(ldv_sigma_mm_s=0.001)
     sim, port = rtu_sim(rig, settle_time_s=0.03, measure_period_s=0.002)
     with _rtu(port) as ctl:
         check_aim_and_measure(ctl, rig)
@@ -192,7 +192,7 @@ def test_mbpoll_commands_and_reads_the_simulator_over_rtu(rtu_sim, order):
 
 
 def test_scan_of_ten_points_over_rtu_no_duplicates_and_resumes(rtu_sim):
-    rig = MiniRig(ldv_sigma=0.001)
+    rig = MiniRig(ldv_sigma_mm_s=0.001)
     sim, port = rtu_sim(rig, seed=5)
     xs = [(-6.0 + 1.5 * k, 4.0 - 0.8 * k) for k in range(10)]
     ids = [f"p{k}" for k in range(10)]
@@ -309,7 +309,7 @@ def test_cli_controller_sim_serves_rtu(pty_pair):
 
 
 def test_cli_scan_over_rtu(rtu_sim, tmp_path):
-    rig = MiniRig(ldv_sigma=0.001)
+    rig = MiniRig(ldv_sigma_mm_s=0.001)
     sim, port = rtu_sim(rig, seed=9)
     xs = [(-4.0 + 1.0 * k, 2.0 - 0.5 * k) for k in range(6)]
     ScanList([f"q{k}" for k in range(6)], xs).save(tmp_path / "rtu.scan.csv")

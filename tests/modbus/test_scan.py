@@ -69,7 +69,7 @@ def test_cli_scan_of_one_head_matches_the_truth(rig, start_sim, tmp_path):
     idx = [rig.point_ids.index(p) for p in sl.point_ids]
     e = line_of_sight(rig.scanner, rig.heads[head], sl.inputs)
     truth = np.einsum("ij,ij->i", e, rig.velocity(rig.measurement_points[idx]))
-    z = np.concatenate([(got - truth).real, (got - truth).imag]) / rig.ldv_sigma
+    z = np.concatenate([(got - truth).real, (got - truth).imag]) / rig.ldv_sigma_mm_s
     assert np.abs(z).max() < 4.5 and 0.6 < z.std() < 1.5
     # a second run resumes: nothing to do, nothing duplicated
     proc = subprocess.run(
@@ -115,7 +115,7 @@ def test_three_heads_fused_match_the_truth_within_uncertainty(rig, start_sim, tm
     values, inputs, freq = camp.stack()
     assert values.shape == (len(rig.point_ids), 3, 1) and freq.tolist() == [pytest.approx(rig.frequency_hz)]
     e = np.stack([line_of_sight(rig.scanner, rig.heads[k], inputs[:, k]) for k in range(3)], axis=1)
-    res = fuse(e, values[..., 0], v_sigma=rig.ldv_sigma)
+    res = fuse(e, values[..., 0], ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     assert res.fused.all()
     err = res.velocity - rig.velocity(rig.measurement_points)
     chi2 = []

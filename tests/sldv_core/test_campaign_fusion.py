@@ -25,7 +25,7 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
         points=rig.measurement_points,
         normals=rig.normals,
         mesh=rig.mesh,
-        meta={"ldv_sigma_mm_s": rig.ldv_sigma},
+        meta={"ldv_sigma_mm_s": rig.ldv_sigma_mm_s},
     ).close()
     c = Campaign.open(path)
     for k in range(n_heads):
@@ -42,17 +42,19 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
             o, d = rig.beams(head, x[None])
             los = -d[0] @ truth[i]  # e . v on every line
             noise = rng.standard_normal(n_lines) + 1j * rng.standard_normal(n_lines)
-            c.append_measurement(pid, rig.point_ids[i], s * los + rig.ldv_sigma * noise, frequency_hz=freq, inputs=x)
+            c.append_measurement(
+                pid, rig.point_ids[i], s * los + rig.ldv_sigma_mm_s * noise, frequency_hz=freq, inputs=x
+            )
     return c, rig, truth, freq
 
 
-def _reference(c, placement_ids=None, v_sigma=None):
+def _reference(c, placement_ids=None, ldv_sigma_mm_s=None):
     """fuse() on the whole stack, built by hand from the stored placements."""
     pids = list(c.placements) if placement_ids is None else placement_ids
     values, inputs, freq = c.stack(placement_ids=pids)
     e, e_cov, measured, signs = fusion_inputs(c, pids, inputs)
     values = np.where(measured[:, :, None], values, np.nan)
-    return fuse(e, values, v_sigma=v_sigma, e_cov=e_cov, sign=signs), freq
+    return fuse(e, values, ldv_sigma_mm_s=ldv_sigma_mm_s, e_cov=e_cov, sign=signs), freq
 
 
 @pytest.mark.parametrize("lines_per_block", [1, 3, 256])
@@ -60,7 +62,7 @@ def test_blocks_give_exactly_the_fusion_of_the_whole_stack(tmp_path, lines_per_b
     c, rig, truth, freq = _campaign(tmp_path / "run.sldv", skip={(1, 3), (2, 5)})
     seen = []
     res = fuse_campaign(c, lines_per_block=lines_per_block, progress=lambda k, n: seen.append((k, n)))
-    ref, _ = _reference(c, v_sigma=rig.ldv_sigma)
+    ref, _ = _reference(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     assert res.point_ids == c.point_ids and res.frequency_hz.tolist() == freq.tolist()
     assert res.velocity.shape == (40, 3, N_LINES)
     np.testing.assert_array_equal(res.fused, ref.fused)
@@ -89,7 +91,7 @@ def test_the_fused_ods_matches_the_truth_within_its_uncertainty(tmp_path):
 
 def test_ldv_signs_come_from_the_placements(tmp_path):
     c, rig, truth, _ = _campaign(tmp_path / "run.sldv", sign=[1, -1, 1])
-    res = fuse_campaign(c, v_sigma=rig.ldv_sigma)
+    res = fuse_campaign(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     assert res.sign.tolist() == [1.0, -1.0, 1.0]
     ok = res.fused
     assert np.abs(res.velocity[ok] - truth[ok]).max() < 2.0  # mm/s; with a wrong sign errors are ~100
@@ -99,7 +101,7 @@ def test_ldv_signs_come_from_the_placements(tmp_path):
 def test_a_subset_of_placements_and_min_heads(tmp_path):
     c, rig, truth, _ = _campaign(tmp_path / "run.sldv", n_heads=4)
     res = fuse_campaign(c, placement_ids=["P1", "P2", "P4"])
-    ref, _ = _reference(c, placement_ids=["P1", "P2", "P4"], v_sigma=rig.ldv_sigma)
+    ref, _ = _reference(c, placement_ids=["P1", "P2", "P4"], ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
     np.testing.assert_allclose(res.velocity, ref.velocity, rtol=1e-12, atol=1e-12)
     four = fuse_campaign(c, min_heads=4)
     assert four.fused.sum() > 0 and np.all(four.n_heads[four.fused] == 4)

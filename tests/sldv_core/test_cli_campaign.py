@@ -86,7 +86,7 @@ def test_the_chain_on_a_campaign_file(plate, capsys):
     st = json.loads(out)
     assert [p["id"] for p in st["placements"]] == ["P1", "P2", "P3"] and st["fusion"] is None
     assert st["n_measurements"] == sum(p["measured"] for p in st["placements"]) >= 80
-    code, out, _ = sldv(capsys, "fuse", path, "--ldv-sigma", rig.ldv_sigma)
+    code, out, _ = sldv(capsys, "fuse", path, "--ldv-sigma", rig.ldv_sigma_mm_s)
     assert code == 0 and "stored the fused ODS" in out
     n_fused = int(re.search(r"fused: (\d+) of 30 points", out).group(1))
     assert n_fused >= 25

@@ -45,7 +45,7 @@ def test_json_contract_chen_zhu(capsys, data_dir):
         "rms_residual_input",
         "rms_miss_rad",
         "condition_number",
-        "sigma_input",
+        "input_sigma",
         "covariance",
         "calibration",
         "excluded",

@@ -130,14 +130,14 @@ def _coverage_trials(rng, *, n_heads, complex_data, trials, n_points):
 
     Each trial draws, per head, the true rotation ``exp([w]x) R_est`` with ``w ~ N(0, C_w)`` from the
     head's stated 6x6 pose covariance (so the error is shared by all points of that head in a trial),
-    and LDV noise per reading from the stated ``v_sigma``; fusion gets the estimated directions.
+    and LDV noise per reading from the stated ``ldv_sigma_mm_s``; fusion gets the estimated directions.
     """
     covs = [random_cov6(rng, 1.5e-3, 2.0) for _ in range(n_heads)]
     sc, poses = rig(n_heads, covariances=covs)
     pts = plate_points(n_points, rng)
     e_est = directions(sc, poses, pts)  # (p, h, 3)
     e_cov = np.stack([pose_direction_covariance(p.covariance, e_est[:, k]) for k, p in enumerate(poses)], axis=1)
-    v_sigma = np.linspace(0.05, 0.15, n_heads)  # mm/s, per head
+    ldv_sigma_mm_s = np.linspace(0.05, 0.15, n_heads)  # mm/s, per head
     truth = rng.uniform(-120, 120, (n_points, 3))
     if complex_data:
         truth = truth + 1j * rng.uniform(-120, 120, (n_points, 3))
@@ -146,12 +146,17 @@ def _coverage_trials(rng, *, n_heads, complex_data, trials, n_points):
         w = rng.multivariate_normal(np.zeros(3), c[:3, :3], size=trials)  # (t, 3) rad, structure frame
         m = Rotation.from_rotvec(w).as_matrix()  # (t, 3, 3)
         e_true[:, :, k] = np.einsum("tij,pj->tpi", m, e_est[:, k])
-    noise = rng.standard_normal((trials, n_points, n_heads)) * v_sigma
+    noise = rng.standard_normal((trials, n_points, n_heads)) * ldv_sigma_mm_s
     if complex_data:
-        noise = noise + 1j * rng.standard_normal((trials, n_points, n_heads)) * v_sigma
+        noise = noise + 1j * rng.standard_normal((trials, n_points, n_heads)) * ldv_sigma_mm_s
     v_los = np.einsum("tphi,pi->tph", e_true, truth) + noise
     tile = (trials, 1, 1)
-    res = fuse(np.tile(e_est, tile), v_los.reshape(-1, n_heads), v_sigma=v_sigma, e_cov=np.tile(e_cov, tile + (1,)))
+    res = fuse(
+        np.tile(e_est, tile),
+        v_los.reshape(-1, n_heads),
+        ldv_sigma_mm_s=ldv_sigma_mm_s,
+        e_cov=np.tile(e_cov, tile + (1,)),
+    )
     err = res.velocity - np.tile(truth, (trials, 1))
     return res, err
 
@@ -196,8 +201,8 @@ def test_line_covariance_matches_single_line_fusion():
     e = directions(sc, poses, pts)
     e_cov = np.stack([pose_direction_covariance(c, e[:, k]) for k, c in enumerate(covs)], axis=1)
     v_los = rng.standard_normal((6, 3, 4)) * 50 + 1j * rng.standard_normal((6, 3, 4)) * 30
-    many = fuse(e, v_los, v_sigma=0.1, e_cov=e_cov)
-    one = fuse(e, v_los[:, :, 2], v_sigma=0.1, e_cov=e_cov)
+    many = fuse(e, v_los, ldv_sigma_mm_s=0.1, e_cov=e_cov)
+    one = fuse(e, v_los[:, :, 2], ldv_sigma_mm_s=0.1, e_cov=e_cov)
     re, im = many.line_covariance(2)
     assert np.allclose(re, one.covariance, rtol=1e-12) and np.allclose(im, one.covariance_imag, rtol=1e-12)
     # The stored covariance is the mean over lines (mean-square motion in the pose term).
@@ -223,7 +228,7 @@ def test_fusion_is_equivariant_under_rigid_motion_of_the_rig(q, shift, seed, n_h
         inputs = [aim(sc, p, pts).inputs for p in poses]
         e = np.stack([line_of_sight(sc, p, x) for p, x in zip(poses, inputs)], axis=1)
         e_cov = np.stack([pose_direction_covariance(p.covariance, e[:, k]) for k, p in enumerate(poses)], axis=1)
-        return np.stack(inputs), fuse(e, v_los, v_sigma=0.2, e_cov=e_cov)
+        return np.stack(inputs), fuse(e, v_los, ldv_sigma_mm_s=0.2, e_cov=e_cov)
 
     Q = Rotation.from_quat(q)
     t = np.asarray(shift)
@@ -261,7 +266,7 @@ def test_points_seen_by_too_few_heads_or_ill_conditioned_are_reported():
     v_los[2, :, 1] = np.nan  # NaN on one line only: those heads count as not measured
     v_los[2, 0, :] = 1.0 + 0j  # ... except head 0, finite on every line
     v_los[3:, 3] = np.nan
-    res = fuse(e, v_los, v_sigma=0.1, max_condition=100.0)
+    res = fuse(e, v_los, ldv_sigma_mm_s=0.1, max_condition=100.0)
     assert res.fused.tolist() == [True, False, False, False, False]
     assert res.n_heads.tolist() == [3, 2, 1, 3, 3]
     assert np.allclose(res.velocity[0], truth[0], atol=1e-10)
@@ -284,7 +289,7 @@ def test_in_plane_out_of_plane_split():
     pts = plate_points(20, rng)
     e = directions(sc, poses, pts)
     truth = rng.standard_normal((20, 3, 2)) + 1j * rng.standard_normal((20, 3, 2))
-    res = fuse(e, np.einsum("phi,pil->phl", e, truth), v_sigma=0.1)
+    res = fuse(e, np.einsum("phi,pil->phl", e, truth), ldv_sigma_mm_s=0.1)
     normals = rng.standard_normal((20, 3)) * 3
     inp, out = res.in_plane_out_of_plane(normals)
     n = normals / np.linalg.norm(normals, axis=1, keepdims=True)
@@ -343,9 +348,9 @@ V3 = np.ones((2, 3))
         (E3, [["a", "b", "c"]] * 2, {}, InputError, r"v_los must be numeric"),
         (E3, V3, {"sign": 2}, InputError, r"sign must be \+1 or -1"),
         (E3, V3, {"sign": [1, -1]}, ShapeMismatchError, r"sign must be .* shape \(3,\)"),
-        (E3, V3, {"v_sigma": -0.1}, InputError, r"v_sigma must be positive"),
-        (E3, V3, {"v_sigma": [0.1, 0.2]}, ShapeMismatchError, r"v_sigma must have shape"),
-        (E3, V3, {"v_sigma": np.nan}, NonFiniteError, r"v_sigma contains NaN"),
+        (E3, V3, {"ldv_sigma_mm_s": -0.1}, InputError, r"ldv_sigma_mm_s must be positive"),
+        (E3, V3, {"ldv_sigma_mm_s": [0.1, 0.2]}, ShapeMismatchError, r"ldv_sigma_mm_s must have shape"),
+        (E3, V3, {"ldv_sigma_mm_s": np.nan}, NonFiniteError, r"ldv_sigma_mm_s contains NaN"),
         (E3, V3, {"e_cov": np.zeros((3, 3))}, ShapeMismatchError, r"e_cov must have shape \(3, 3, 3\)"),
         (E3, V3, {"max_condition": 0}, InputError, r"max_condition must be positive"),
     ],
@@ -374,7 +379,7 @@ def test_bad_direction_covariance_and_poses():
         res.in_plane_out_of_plane([[0, 0, 1.0]])
 
 
-def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, v_sigma=0.05):
+def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, ldv_sigma_mm_s=0.05):
     """Whole chain per trial: noisy registration -> estimate_pose (ml) -> aim -> LDV readings -> fuse."""
     from sldv_core.pose import estimate_pose
 
@@ -395,9 +400,11 @@ def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, v_sigma=0.05)
             e_est[t, :, k] = line_of_sight(sc, est, inputs)
             e_cov[t, :, k] = pose_direction_covariance(est.covariance, e_est[t, :, k])
             e_true = line_of_sight(sc, true, inputs)  # where the beam really points
-            noise = rng.normal(0, v_sigma, (n_points, 2)) @ [1, 1j]
+            noise = rng.normal(0, ldv_sigma_mm_s, (n_points, 2)) @ [1, 1j]
             v_los[t, :, k] = np.einsum("pi,pi->p", e_true, truth) + noise
-    res = fuse(e_est.reshape(-1, 3, 3), v_los.reshape(-1, 3), v_sigma=v_sigma, e_cov=e_cov.reshape(-1, 3, 3, 3))
+    res = fuse(
+        e_est.reshape(-1, 3, 3), v_los.reshape(-1, 3), ldv_sigma_mm_s=ldv_sigma_mm_s, e_cov=e_cov.reshape(-1, 3, 3, 3)
+    )
     return res, res.velocity - np.tile(truth, (trials, 1))
 
 
@@ -421,7 +428,7 @@ def test_line_fuser_writes_into_a_given_array():
     e /= np.linalg.norm(e, axis=2, keepdims=True)
     y = gen.normal(size=(20, 3, 5)) + 1j * gen.normal(size=(20, 3, 5))
     e_cov = np.tile(np.eye(3) * 1e-6, (20, 3, 1, 1))
-    a, b = (LineFuser(e, np.ones((20, 3), bool), v_sigma=0.2, e_cov=e_cov) for _ in range(2))
+    a, b = (LineFuser(e, np.ones((20, 3), bool), ldv_sigma_mm_s=0.2, e_cov=e_cov) for _ in range(2))
     want = a.apply(y)
     out = np.full((20, 3, 5), 7.0 + 7j)
     got = b.apply(y, out=out)
@@ -453,7 +460,7 @@ def test_line_fuser_in_place_is_the_same_fusion_over_the_readings(n_heads, n_lin
     y = gen.normal(size=(n, n_heads, n_lines)) + 1j * gen.normal(size=(n, n_heads, n_lines))
     y[~measured] = np.nan  # what a stack holds where a head did not measure
     e_cov = np.tile(np.eye(3) * 1e-6, (n, n_heads, 1, 1))
-    a, b = (LineFuser(e, measured, v_sigma=0.2, e_cov=e_cov) for _ in range(2))
+    a, b = (LineFuser(e, measured, ldv_sigma_mm_s=0.2, e_cov=e_cov) for _ in range(2))
     want = a.apply(y)
     readings = y.copy()
     old = _fusion_core.IN_PLACE_CHUNK_BYTES

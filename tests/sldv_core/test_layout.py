@@ -114,7 +114,10 @@ ADDED = {
     "load_fusion": "the stored fusion of a campaign, as every reader of results shows it",
     "stale_fusion": "whether that stored fusion is older than its inputs",
 }
-REMOVED: dict[str, str] = {}
+REMOVED = {
+    "StoredFusion": "storage internals: the stored fusion's reader, still sldv_core.campaign.StoredFusion",
+    "FusionWriter": "storage internals: its writer, still sldv_core.campaign.FusionWriter",
+}
 
 #: Modules of the flat layout and where their public names went (the old paths no longer import).
 MOVED = {

@@ -121,7 +121,7 @@ def _campaign_errors(rig, plan, trials, seed):
             e_cov[:, k] = pose_direction_covariance(res.covariance, e[:, k])
             seen = plan.seen[:, k]
             los[seen, k] = rehearsal.measure_los(k, inputs[seen], rng=gen)
-        fused = fuse(e, los, v_sigma=rig.ldv_sigma, e_cov=e_cov)
+        fused = fuse(e, los, ldv_sigma_mm_s=rig.ldv_sigma_mm_s, e_cov=e_cov)
         assert fused.fused.all()
         err = fused.velocity - truth
         sq += (np.abs(err.real) ** 2 + np.abs(err.imag) ** 2).sum(axis=1)
@@ -310,7 +310,7 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
         n_heads=n_heads,
         existing=heads,
         max_incidence_deg=89,
-        ldv_sigma=0.3,
+        ldv_sigma_mm_s=0.3,
         options=PlanOptions(velocity_rms_mm_s=rms),
     )
     assert plan.seen.all()
@@ -321,12 +321,12 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
     e_cov = np.stack([pose_direction_covariance(h.covariance, e[:, k]) for k, h in enumerate(heads)], axis=1)
     motion = rms * np.eye(3)  # line l moves along axis l
     v_los = np.einsum("phi,li->phl", e, motion)  # exact readings, (points, heads, lines)
-    ref = fuse(e, v_los, v_sigma=0.3, e_cov=e_cov if rms > 0 else None)
+    ref = fuse(e, v_los, ldv_sigma_mm_s=0.3, e_cov=e_cov if rms > 0 else None)
     assert np.array_equal(plan.covered, ref.fused)
     assert np.allclose(plan.covariance, ref.covariance, rtol=1e-8, atol=1e-15, equal_nan=True)
     assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
     if rms > 0 and ref.fused.any():  # the pose term is not negligible here
-        ldv_only = fuse(e, v_los, v_sigma=0.3)
+        ldv_only = fuse(e, v_los, ldv_sigma_mm_s=0.3)
         assert np.all(
             np.trace(ref.covariance[ref.fused], axis1=1, axis2=2)
             > 1.05 * np.trace(ldv_only.covariance[ref.fused], axis1=1, axis2=2)

@@ -308,7 +308,7 @@ def test_json_carries_everything_the_text_shows(capsys, zeng):
         "separation_mm": pytest.approx(sldv.Scanner.from_preset("zeng-1996").separation_mm),
         "input_unit": "deg",
     }
-    assert d["sigma_input"] > 0 and d["plausible"] is True
+    assert d["input_sigma"] > 0 and d["plausible"] is True
 
 
 def test_json_of_reference_method_is_strict_json(capsys):

@@ -85,7 +85,7 @@ def test_covariance_matches_the_monte_carlo_spread(rng):
 def test_estimated_noise_scale(rng):
     sc, P, X, R, T = _scene(rng, n=30, sigma=0.003)
     res = estimate_pose(sc, P, X)
-    assert res.sigma_input == pytest.approx(0.003, rel=0.25)
+    assert res.input_sigma == pytest.approx(0.003, rel=0.25)
     assert res.excluded == []
 
 

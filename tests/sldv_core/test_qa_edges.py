@@ -19,8 +19,8 @@ def test_simulated_rig_refuses_a_bad_seed_by_name(seed, shown):
 
 
 def test_simulated_rig_takes_numpy_integer_seeds():
-    a = SimulatedRig.default(seed=np.int64(5), n_points=4, ldv_sigma=1.0)
-    b = SimulatedRig.default(seed=5, n_points=4, ldv_sigma=1.0)
+    a = SimulatedRig.default(seed=np.int64(5), n_points=4, ldv_sigma_mm_s=1.0)
+    b = SimulatedRig.default(seed=5, n_points=4, ldv_sigma_mm_s=1.0)
     assert a.seed == 5
     np.testing.assert_array_equal(a.rng.normal(size=3), b.rng.normal(size=3))
 

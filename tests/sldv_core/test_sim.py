@@ -83,7 +83,7 @@ def test_beam_that_misses_reads_nan():
 @settings(max_examples=30, deadline=None)
 @given(head=st.integers(0, 2), dx=st.floats(-2.0, 2.0), dy=st.floats(-2.0, 2.0))
 def test_noise_free_ldv_reads_e_dot_v_at_the_hit_point(head, dx, dy):
-    rig = SimulatedRig.default(seed=0, n_points=4, ldv_sigma=0.0)
+    rig = SimulatedRig.default(seed=0, n_points=4, ldv_sigma_mm_s=0.0)
     inputs = np.array([[dx, dy]])
     pts, hit = rig.beam_hit(head, inputs)
     los = rig.measure_los(head, inputs)
@@ -98,10 +98,10 @@ def test_noise_free_ldv_reads_e_dot_v_at_the_hit_point(head, dx, dy):
 def test_ldv_noise_has_the_stated_sigma():
     inputs = np.repeat(RIG.scanner.inverse(RIG.heads[1].structure_to_head(RIG.measurement_points[:1]))[0], 2000, 0)
     los = RIG.measure_los(1, inputs, rng=5)
-    clean = SimulatedRig.default(seed=0, n_points=4, ldv_sigma=0.0).measure_los(1, inputs[:1])[0]
+    clean = SimulatedRig.default(seed=0, n_points=4, ldv_sigma_mm_s=0.0).measure_los(1, inputs[:1])[0]
     noise = los - clean
-    assert np.std(noise.real) == pytest.approx(RIG.ldv_sigma, rel=0.06)
-    assert np.std(noise.imag) == pytest.approx(RIG.ldv_sigma, rel=0.06)
+    assert np.std(noise.real) == pytest.approx(RIG.ldv_sigma_mm_s, rel=0.06)
+    assert np.std(noise.imag) == pytest.approx(RIG.ldv_sigma_mm_s, rel=0.06)
     assert abs(np.mean(noise)) < 0.02
 
 
@@ -152,7 +152,7 @@ def test_noise_free_rig_fuses_back_to_the_known_ods(factory):
     """Registration, aiming and the LDV are consistent: fusion recovers the truth to 1e-9 without noise."""
     from sldv_core.fusion import fuse, line_of_sight
 
-    rig = factory(seed=0, input_sigma=0.0, ldv_sigma=0.0)
+    rig = factory(seed=0, input_sigma=0.0, ldv_sigma_mm_s=0.0)
     n, h = len(rig.point_ids), len(rig.heads)
     e = np.empty((n, h, 3))
     v_los = np.empty((n, h), dtype=complex)

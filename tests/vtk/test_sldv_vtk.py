@@ -179,7 +179,7 @@ def _fusion_case():
     v_true = rng.normal(size=(n, 3)) + 1j * rng.normal(size=(n, 3))
     v_los = np.einsum("phi,pi->ph", e, v_true)[:, :, None]
     v_los[5, 2] = np.nan  # point 5: seen by 2 heads only
-    return fuse(e, v_los, v_sigma=0.1, sign=1), v_true
+    return fuse(e, v_los, ldv_sigma_mm_s=0.1, sign=1), v_true
 
 
 def test_fusion_point_arrays_against_the_core():

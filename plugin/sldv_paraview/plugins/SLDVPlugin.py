@@ -637,7 +637,7 @@ class SLDVFusion(_SLDVAlgorithm):
         fusion = sldv_core.fuse(
             e,
             v,
-            v_sigma=self._ldv_sigma if self._ldv_sigma > 0 else None,
+            ldv_sigma_mm_s=self._ldv_sigma if self._ldv_sigma > 0 else None,
             max_condition=self._max_condition,
             sign=signs,
         )
