@@ -26,6 +26,8 @@ from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
 
 NAME = "render"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ())
 
 
 def add_arguments(p) -> None:

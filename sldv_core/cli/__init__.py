@@ -17,10 +17,11 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 from dataclasses import dataclass
 
-from ..exceptions import SLDVError
+from ..exceptions import InputError, SLDVError
 
 __all__ = ["main", "build_parser", "COMMAND_MODULES", "KNOWN_PLUGIN_COMMANDS", "PluginCommand", "missing_requirement"]
 
@@ -98,6 +99,43 @@ def _add_missing(sub, name, help_, extra, exc) -> None:
     p.set_defaults(func=_missing(name, extra, exc))
 
 
+def file_roles(mod, args) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(input, output) argument names of a command module: ``FILE_ROLES``, a pair or a function of the args."""
+    roles = getattr(mod, "FILE_ROLES", ((), ()))
+    return roles(args) if callable(roles) else roles
+
+
+def refuse_writing_over_inputs(mod, args) -> None:
+    """An InputError when one of a command's outputs is one of its inputs, or two outputs are one file.
+
+    Compared by file identity (:func:`os.path.samefile`), so that a symlink, a hard link or another
+    spelling of the path is caught too; checked before the command does anything.
+    """
+    inputs, outputs = file_roles(mod, args)
+    ins = [(d, getattr(args, d, None)) for d in inputs]
+    outs = [(d, getattr(args, d, None)) for d in outputs]
+    ins = [(d, str(p)) for d, p in ins if isinstance(p, (str, os.PathLike)) and os.path.isfile(p)]
+    outs = [(d, str(p)) for d, p in outs if isinstance(p, (str, os.PathLike)) and os.path.exists(p)]
+    for k, (dest, out) in enumerate(outs):
+        for what, path in ins + [(f"--{d.replace('_', '-')} output", p) for d, p in outs[k + 1 :]]:
+            if os.path.samefile(out, path):
+                name = what.replace("_", " ")
+                label = (
+                    what
+                    if what.endswith("output")
+                    else f"{name if name.endswith(('file', 'list')) else name + ' file'} this command reads"
+                )
+                raise InputError(f"{out}: is the {label} ({path}); writing over it would destroy it: give another file")
+
+
+def _guarded(mod):
+    def run(args):
+        refuse_writing_over_inputs(mod, args)
+        return mod.run(args)
+
+    return run
+
+
 def _add_command(sub, mod, help_=None, name=None) -> None:
     p = sub.add_parser(
         name or mod.NAME,
@@ -106,7 +144,7 @@ def _add_command(sub, mod, help_=None, name=None) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     mod.add_arguments(p)
-    p.set_defaults(func=mod.run)
+    p.set_defaults(func=_guarded(mod))
 
 
 def _add_plugin_command(sub, name, help_, extra, ep, only) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import missing_message, missing_requirement, run_command
+from . import missing_message, missing_requirement, refuse_writing_over_inputs, run_command
 
 
 def standalone(mod, argv=None) -> int:
@@ -20,4 +20,9 @@ def standalone(mod, argv=None) -> int:
     mod.add_arguments(p)
     args = p.parse_args(argv)
     args.command = mod.NAME
-    return run_command(mod.NAME, mod.run, args)
+
+    def run(a):
+        refuse_writing_over_inputs(mod, a)
+        return mod.run(a)
+
+    return run_command(mod.NAME, run, args)

@@ -16,6 +16,8 @@ import sys
 
 NAME = "aim"
 HELP = "write a placement's scan list: inputs for each visible measurement point, in path order"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ("out",))
 
 
 def add_arguments(p) -> None:

@@ -34,6 +34,13 @@ NAME = "campaign"
 HELP = "create a campaign file (new) and register head placements in it (add-placement)"
 
 
+def FILE_ROLES(args):  # noqa: N802 (the registry's name for it)
+    """new writes the campaign (the geometry and points are read); add-placement adds to it in place."""
+    if getattr(args, "action", None) == "new":
+        return ("geometry", "points"), ("campaign",)
+    return ("targets", "scanner"), ()
+
+
 def add_arguments(p) -> None:
     sub = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     new = sub.add_parser(

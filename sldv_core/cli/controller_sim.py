@@ -40,6 +40,8 @@ from ..exceptions import InputError
 
 NAME = "controller-sim"
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("map", "geometry", "modes", "ods"), ())
 EXTRA, REQUIRES = "modbus", ("pymodbus",)
 _HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200
 

@@ -26,6 +26,8 @@ import numpy as np
 
 NAME = "correlate"
 HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign", "modes"), ())
 
 
 def add_arguments(p) -> None:

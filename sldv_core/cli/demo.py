@@ -30,6 +30,8 @@ from ._progress import Progress
 
 NAME = "demo"
 HELP = "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = ((), ())
 
 PICTURE_NAME = "ods.png"
 NO_RENDERER_NOTE = "ODS picture: not rendered (no ODS renderer installed; pip install 'sldv[pyvista]')"
@@ -114,6 +116,28 @@ def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, rendere
     return written, f"ODS picture: {written}"
 
 
+DEMO_NAME = "sldv demo: simulated cantilever plate"
+
+
+def _refuse_a_users_campaign(path: Path) -> None:
+    """The demo replaces its own campaign from an earlier run, never one that a user made."""
+    from ..campaign import Campaign
+    from ..exceptions import InputError, SLDVError
+
+    if not path.exists():
+        return
+    try:
+        c = Campaign.open(path, readonly=True)
+        name = c.name
+        c.close()
+    except SLDVError:
+        name = None
+    if name != DEMO_NAME:
+        raise InputError(
+            f"{path}: is not a campaign that sldv demo made; the demo would replace it: give another --out"
+        )
+
+
 def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, picture: bool = True) -> dict:
     """The demo's pipeline; returns the report text, paths and the numbers behind the report.
 
@@ -134,6 +158,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     from ..validation import output_folder
 
     out = output_folder(out)
+    _refuse_a_users_campaign(out / "campaign.sldv")
     rig = SimulatedRig.default(seed=seed, n_points=n_points)
     n_stages = 6
     prog.stage(
@@ -145,7 +170,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     camp = Campaign.create(
         camp_path,
         overwrite=True,
-        name="sldv demo: simulated cantilever plate",
+        name=DEMO_NAME,
         description=f"simulated by sldv {__version__} with seed {seed}",
         mesh=rig.mesh,
         point_ids=rig.point_ids,

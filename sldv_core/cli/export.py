@@ -21,6 +21,8 @@ import sys
 
 NAME = "export"
 HELP = "export the stored fused ODS to UFF (datasets 15, 55, 58) or CSV"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ("uff", "csv"))
 
 
 def add_arguments(p) -> None:

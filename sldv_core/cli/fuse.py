@@ -22,6 +22,8 @@ import sys
 
 NAME = "fuse"
 HELP = "fuse the line-of-sight spectra into the 3D ODS and store it in the campaign file"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ())
 
 
 def add_arguments(p) -> None:

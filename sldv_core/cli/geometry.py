@@ -24,6 +24,8 @@ from ..geometry import UNIT_TO_MM, read_geometry
 
 NAME = "geometry"
 HELP = "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print its counts, units and bounds"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("file",), ())
 
 
 def add_arguments(p) -> None:

@@ -12,6 +12,8 @@ import sys
 
 NAME = "info"
 HELP = "print the state of a campaign file: points, placements and their poses, measurements, fusion"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ())
 
 
 def add_arguments(p) -> None:

@@ -23,6 +23,8 @@ import numpy as np
 
 NAME = "plan"
 HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("geometry", "points", "targets", "scanner"), ())
 
 
 def add_arguments(p) -> None:

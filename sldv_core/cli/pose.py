@@ -24,6 +24,8 @@ from ..pose import METHODS, PRESETS, Scanner, estimate_pose, read_targets
 
 NAME = "pose"
 HELP = "estimate a head pose from a registration-target CSV file"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("targets", "scanner"), ())
 
 
 def add_arguments(p) -> None:

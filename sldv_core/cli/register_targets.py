@@ -24,6 +24,8 @@ from .scan import add_link_arguments, controller_from
 
 NAME = "register-targets"
 HELP = "record the mirror feedback on each registration target into a target CSV for `sldv pose`"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("targets", "map"), ("out",))
 EXTRA, REQUIRES = "modbus", ("pymodbus",)
 
 

@@ -16,6 +16,8 @@ import sys
 
 NAME = "report"
 HELP = "print the report of a fused campaign (poses, coverage, fusion diagnostics)"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("campaign",), ("out",))
 
 
 def add_arguments(p) -> None:

@@ -20,6 +20,8 @@ from pathlib import Path
 
 NAME = "scan"
 HELP = "scan one head's scan list through the Modbus controller into a campaign file (resumable)"
+# arguments naming the files the command reads and writes: it refuses to write over what it reads
+FILE_ROLES = (("scan_list", "map"), ("out",))
 # the extra, and the packages that it installs that this command imports when it runs
 EXTRA, REQUIRES = "modbus", ("pymodbus",)
 
