@@ -26,6 +26,7 @@ from scipy import stats
 
 from . import validation as v
 from .aiming import aim, make_scan_list
+from .campaign import NO_LDV_NOISE
 from .exceptions import FileFormatError, ImplausiblePoseError, InputError
 from .fusion import fusion_summary
 from .geometry import TriangleMesh, closest_face
@@ -465,10 +466,16 @@ def campaign_report(
             else f", {len(freq)} lines {freq[0]:g}-{freq[-1]:g} Hz (first shown)"
         )
     )
+    notes = tuple(getattr(fusion, "notes", ()))
+    weights = (
+        "equal weights, uncertainty from the pose covariances only"
+        if NO_LDV_NOISE in notes
+        else "weighted least squares, uncertainty from LDV noise and pose covariances"
+    )
     lines += [
         "",
-        f"Fusion ({len(fusion.sign)} placements{at}, weighted least squares, uncertainty from LDV noise "
-        "and pose covariances)",
+        f"Fusion ({len(fusion.sign)} placements{at}, {weights})",
+        *(f"note: {n}" for n in notes),
         text,
     ]
     if files:

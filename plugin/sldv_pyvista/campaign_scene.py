@@ -11,16 +11,23 @@ import numpy as np
 from sldv_core import Campaign, FusionResult, InputError
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
+from .scene import add_notes
 
 __all__ = ["frequency_lines", "select_lines", "show_campaign", "load_fused"]
 
 
 def load_fused(path_or_campaign) -> tuple[Campaign, FusionResult, np.ndarray]:
     """``(campaign, fusion, frequency_hz)`` of a campaign file or object; ``InputError`` when it cannot be fused."""
-    from sldv_vtk import campaign_fusion
+    from sldv_vtk import campaign_fusion, opened_campaign
 
-    campaign = path_or_campaign if isinstance(path_or_campaign, Campaign) else Campaign.load(path_or_campaign)
-    fusion = campaign_fusion(campaign)
+    if isinstance(path_or_campaign, Campaign):
+        campaign = path_or_campaign
+        fusion = campaign_fusion(campaign)
+    else:
+        # read from the file, not loaded: the stored fusion, checked against the file's measurements (a
+        # loaded copy cannot tell that it is out of date); closed, the campaign still gives its geometry
+        with opened_campaign(path_or_campaign) as campaign:
+            fusion = campaign_fusion(campaign)
     if not np.asarray(fusion.fused).any():
         raise InputError("the campaign has no fused results: no point was seen by 3 heads with a good condition")
     return campaign, fusion, frequency_lines(campaign, fusion)
@@ -98,5 +105,6 @@ def show_campaign(
         )
         font = max(6, min(12, int(0.95 * plotter.window_size[0] / (1.2 * len(text)))))
         plotter.add_text(text, position="upper_edge", font_size=font, color="black", name="sldv title")
+    add_notes(plotter, fusion.notes)
     scene.view_isometric(registered or None)
     return info

@@ -117,6 +117,8 @@ def render_campaign(
     if Path(out).exists() and not Path(out).is_dir():
         raise InputError(f"--out must be a folder; {out} is a file")
     campaign, fusion, freq = load_fused(campaign_path)
+    for note in fusion.notes:  # also drawn in each picture
+        print(f"sldv render: note: {note}", file=sys.stderr)
     lines = select_lines(freq, frequencies)
     out = output_folder(out, "pictures folder")  # made, and checked writable, before any rendering
     prefer_egl_without_display()

@@ -10,10 +10,12 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pyvista as pv
 
-from sldv_core import Campaign, InputError, SLDVError
+from sldv_core import Campaign, InputError, SLDVError, SLDVWarning
 from sldv_vtk import campaign_fusion, campaign_multiblock, opened_campaign
 
 __all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structure"]
@@ -22,10 +24,12 @@ __all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structu
 def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 0.0, **_ignored) -> pv.MultiBlock:
     """Read a campaign file (``.sldv``) as a ``pyvista.MultiBlock``.
 
-    With ``fuse`` (the default) the campaign is fused and the ``points``
-    block carries :data:`sldv_vtk.ARRAY_NAMES`; a campaign that cannot be
-    fused yet (fewer than 3 registered placements, no measurements) is read
-    without them, and its field data ``fusion_note`` says why.
+    With ``fuse`` (the default) the ``points`` block carries :data:`sldv_vtk.ARRAY_NAMES` of the
+    fusion the file holds (``sldv fuse``); a campaign without one is fused in memory. Either way
+    what the result rests on (fused in memory, out of date, no LDV noise) is in the field data
+    ``sldv_notes`` and is warned about (:class:`~sldv_core.SLDVWarning`). A campaign that cannot be
+    fused yet (fewer than 3 registered placements, no measurements) is read without the arrays,
+    and its field data ``fusion_note`` says why.
     """
     with opened_campaign(path) as campaign:  # streamed from the file, not loaded
         fusion, note = None, ""
@@ -36,6 +40,8 @@ def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 
                 note = str(exc)
         mb = pv.wrap(campaign_multiblock(campaign, fusion=fusion, line=line, phase_deg=phase_deg))
     mb.field_data["fusion_note"] = np.array([note or "fused"])
+    for text in fusion.notes if fusion is not None else ():
+        warnings.warn(f"{path}: {text}", SLDVWarning, stacklevel=2)
     return mb
 
 

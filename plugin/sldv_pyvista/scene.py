@@ -28,6 +28,7 @@ from sldv_core import (  # noqa: F401 (Pose: doctests)
 from sldv_core.validation import as_points
 
 __all__ = [
+    "add_notes",
     "head_entries",
     "pose_of",
     "AXIS_COLORS",
@@ -344,3 +345,14 @@ def head_entries(placements) -> list[tuple[str, object]]:
 def pose_of(item):
     """The pose of a head entry: a Placement's pose, or the Pose or PoseResult itself."""
     return item.pose if isinstance(item, Placement) else item
+
+
+def add_notes(plotter, notes, *, font_size: int = 9) -> None:
+    """What the shown result rests on (:attr:`sldv_core.FusionResult.notes`), in red along the lower edge.
+
+    Nothing is drawn (and an earlier text is removed) when there are no notes.
+    """
+    plotter.remove_actor("sldv notes", render=False)
+    if notes:
+        text = "\n".join(f"note: {n}" for n in notes)
+        plotter.add_text(text, position="lower_edge", font_size=font_size, color=WARNING_COLOR, name="sldv notes")

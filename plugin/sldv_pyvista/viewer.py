@@ -17,6 +17,7 @@ import numpy as np
 from sldv_core import Campaign, FusionResult, InputError, read_geometry
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
+from .scene import add_notes
 
 __all__ = ["Viewer", "HOVER_PIXELS"]
 
@@ -96,6 +97,7 @@ class Viewer:
         )
         if self._base_scale is None:
             self._base_scale = info["scale"]
+            add_notes(self.plotter, self.fusion.notes)  # what the file holds, or why this is not it
         if self.style == "arrows" and "sldv structure" in self.plotter.actors:
             self.plotter.actors["sldv structure"].prop.opacity = 1.0
         f = self.frequency_hz[self.line] if self.line < len(self.frequency_hz) else float("nan")

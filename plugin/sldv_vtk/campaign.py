@@ -13,8 +13,8 @@ import contextlib
 import numpy as np
 from vtkmodules.vtkCommonDataModel import vtkCompositeDataSet, vtkMultiBlockDataSet, vtkPolyData
 
-import sldv_core
 from sldv_core import Campaign, FileFormatError, FusionResult, InputError
+from sldv_core.campaign import campaign_result
 
 from .geometry import head_polydata, lines_of_sight_polydata, mesh_to_polydata, points_polydata, string_array
 from .results import fusion_point_arrays, ods_displacement
@@ -36,14 +36,18 @@ def head_size_mm(campaign: Campaign) -> float:
     return max(10.0, 0.08 * float(np.linalg.norm(box[1] - box[0])))
 
 
-def campaign_fusion(campaign: Campaign, *, max_condition: float = 100.0) -> FusionResult:
-    """The campaign's fused ODS, by :func:`sldv_core.fuse_campaign` (the one fusion path of the core).
+def campaign_fusion(campaign: Campaign, *, max_condition: float | None = None) -> FusionResult:
+    """The campaign's fused ODS as every reader shows it: :func:`sldv_core.campaign.campaign_result`.
 
-    Raises ``InputError`` (from the core) when there is nothing to fuse.
+    The stored fusion when the file holds one (with notes when it is out of date or was made
+    without LDV noise); else, or with ``max_condition`` given, a fusion in memory whose first note
+    says that it is not what the file holds. Raises ``InputError`` (from the core) when there is
+    nothing to fuse.
     """
     if not isinstance(campaign, Campaign):
         raise InputError(f"expected a sldv_core.Campaign; got {type(campaign).__name__}")
-    return sldv_core.fuse_campaign(campaign, max_condition=max_condition)
+    options = {} if max_condition is None else {"max_condition": float(max_condition)}
+    return campaign_result(campaign, **options)
 
 
 @contextlib.contextmanager
@@ -91,7 +95,8 @@ def campaign_multiblock(
     vtkMultiBlockDataSet
         The ``points`` block has the string array ``point_id`` and, when the
         campaign has them, ``normals``; the field data of the whole set
-        holds ``name`` and, with a fusion, ``line``.
+        holds ``name`` and, with a fusion that has notes (:attr:`FusionResult.notes`), the string
+        array ``sldv_notes``, on the points block too.
 
     Examples
     --------
@@ -140,4 +145,7 @@ def campaign_multiblock(
     _named(mb, 2, BLOCK_NAMES[2], heads)
     _named(mb, 3, BLOCK_NAMES[3], lines)
     mb.GetFieldData().AddArray(string_array("name", [campaign.name]))
+    if fusion is not None and fusion.notes:  # what the shown result rests on: with it, wherever it goes
+        mb.GetFieldData().AddArray(string_array("sldv_notes", list(fusion.notes)))
+        points.GetFieldData().AddArray(string_array("sldv_notes", list(fusion.notes)))
     return mb

@@ -117,6 +117,9 @@ def fusion_point_arrays(fusion: FusionResult, *, line: int = 0, normals=None) ->
     """
     vel = velocity_line(fusion, line)
     n = len(vel)
+    if np.iscomplexobj(vel) and not np.asarray(fusion.fused).all():
+        # NaN in both parts where not fused (a result stored by an older sldv has NaN + 0j there)
+        vel = np.where(np.asarray(fusion.fused)[:, None], vel, complex(np.nan, np.nan))
     out = {
         "velocity_real": np.ascontiguousarray(vel.real, dtype=float),
         "velocity_imag": np.ascontiguousarray(vel.imag if np.iscomplexobj(vel) else np.zeros_like(vel), dtype=float),

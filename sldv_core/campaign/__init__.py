@@ -6,7 +6,9 @@ also re-exported by :mod:`sldv_core`).
 
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import (
+    NO_LDV_NOISE,
     ODS_CSV_HEADER,
+    campaign_result,
     fuse_campaign,
     fusion_inputs,
     iter_ods_csv,
@@ -34,5 +36,7 @@ __all__ = [
     "ods_csv",
     "iter_ods_csv",
     "stale_fusion",
+    "campaign_result",
+    "NO_LDV_NOISE",
     "ODS_CSV_HEADER",
 ]

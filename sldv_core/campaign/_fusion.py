@@ -12,6 +12,8 @@ back to the campaign file as it is made.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..exceptions import InputError
@@ -25,8 +27,16 @@ __all__ = [
     "ods_csv",
     "iter_ods_csv",
     "stale_fusion",
+    "campaign_result",
+    "NO_LDV_NOISE",
     "ODS_CSV_HEADER",
 ]
+
+#: The note of a fusion made without LDV noise: its stated uncertainty is the pose term only.
+NO_LDV_NOISE = (
+    "no LDV noise given (neither --ldv-sigma nor the campaign's ldv_sigma_mm_s): equal weights, and the "
+    "uncertainty holds the pose term only"
+)
 
 
 def _blocks(campaign, pids: list, lines_per_block: int, buffers: int):
@@ -275,6 +285,74 @@ def load_fusion(campaign, *, lines=slice(None)) -> FusionResult:
     return fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
 
 
+def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
+    """The fused ODS that every reader of results shows, with :attr:`~sldv_core.fusion.FusionResult.notes`.
+
+    The stored fusion when the campaign holds one (:func:`load_fusion`): the result ``sldv fuse``
+    made, with its placements and settings, noted when it is out of date (:func:`stale_fusion`) or
+    was made without LDV noise. Without a stored fusion, or with ``options`` (those of
+    :func:`fuse_campaign`: ``placement_ids``, ``min_heads``, ``max_condition``,
+    ``ldv_sigma_mm_s``) asking for another one, the campaign is fused in memory, and the first
+    note says that what is shown is not what the file holds.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    lines : slice
+        Frequency lines of a stored fusion to read (default: all).
+    **options
+        Settings of a fusion in memory instead of the stored one.
+
+    Returns
+    -------
+    FusionResult
+
+    Raises
+    ------
+    InputError
+        Nothing to fuse (fewer placements than ``min_heads`` with measurements).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from sldv_core import Campaign, SimulatedRig, aim
+    >>> rig = SimulatedRig.default(seed=1, n_points=12)
+    >>> c = Campaign.create(pathlib.Path(tempfile.mkdtemp()) / "run.sldv", point_ids=rig.point_ids,
+    ...                     points=rig.measurement_points, normals=rig.normals)
+    >>> for k, head in enumerate(rig.heads):
+    ...     pid = c.add_placement(rig.scanner, pose=head)
+    ...     for point, x in zip(rig.point_ids, aim(rig.scanner, head, rig.measurement_points).inputs):
+    ...         c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[45.0], inputs=x)
+    >>> campaign_result(c).notes[0].startswith("not stored: fused in memory with the default settings")
+    True
+    >>> _ = fuse_campaign(c, ldv_sigma_mm_s=0.2, store=True)
+    >>> campaign_result(c).notes           # the stored one, as sldv fuse made it
+    ()
+    >>> c.append_measurement("P1", rig.point_ids[0], [1j], frequency_hz=[45.0], replace=True)
+    >>> campaign_result(c).notes[0]  # doctest: +ELLIPSIS
+    'the stored fusion is out of date: measurements or poses of P1, P2, P3 changed since it was made ...'
+    """
+    stored = campaign.fusion()
+    if stored is not None and not options:
+        notes = []
+        stale = stale_fusion(campaign, stored=stored)
+        if stale:
+            notes.append(stale)
+        if (stored.info or {}).get("v_sigma_mm_s") is None:
+            notes.append(NO_LDV_NOISE)
+        return dataclasses.replace(load_fusion(campaign, lines=lines), notes=tuple(notes))
+    where = getattr(campaign, "path", None)
+    settings = ", ".join(f"{k} {v}" for k, v in sorted(options.items())) or "the default settings"
+    notes = [
+        f"not stored: fused in memory with {settings}; this is not the fusion "
+        + (f"{where} holds" if stored is not None else f"of {where or 'the campaign'}: run `sldv fuse` to store one")
+    ]
+    if options.get("ldv_sigma_mm_s") is None and not (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s"):
+        notes.append(NO_LDV_NOISE)
+    res = fuse_campaign(campaign, **options)
+    return dataclasses.replace(res, notes=tuple(notes))
+
+
 def _info(fuser: LineFuser, ldv_sigma_mm_s, lines_per_block, stamp=None) -> dict:
     sig = None if ldv_sigma_mm_s is None else np.asarray(ldv_sigma_mm_s, dtype=float).tolist()
     return {
@@ -333,7 +411,7 @@ def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
     if fusion.point_ids is None or list(fusion.point_ids) == ids:
         return vel
     row = {p: i for i, p in enumerate(fusion.point_ids)}
-    out = np.full((len(ids), 3, vel.shape[2]), np.nan + 0j)
+    out = np.full((len(ids), 3, vel.shape[2]), complex(np.nan, np.nan))
     for i, p in enumerate(ids):
         if p in row:
             out[i] = vel[row[p]]

@@ -79,18 +79,23 @@ def fused_ods(campaign, *, max_condition: float = 100.0, min_heads: int = 3):
 
 
 def run(args) -> int:
-    from ..campaign import Campaign
+    from ..campaign import Campaign, stale_fusion
     from ..geometry import correlate, read_modes
 
     modes = read_modes(args.modes, units=args.units)
     with Campaign.open(args.campaign, readonly=True) as campaign:
         stored = None if args.refuse else stored_ods(campaign)
+        notes = []
         if stored is not None:
             point_ids, vel, freq = stored
             source = "stored fusion"
+            notes.append(stale_fusion(campaign))
         else:
             point_ids, vel, freq = fused_ods(campaign, max_condition=args.max_condition, min_heads=args.min_heads)
             source = "fused now"
+            if campaign.fusion() is not None:
+                notes.append(f"fused now (--refuse): this is not the fusion {args.campaign} holds")
+        notes = [n for n in notes if n]
         all_ids, all_points = list(campaign.point_ids), np.asarray(campaign.points)
         n_placements = len(campaign.placements)
     lines = range(len(freq))
@@ -114,6 +119,7 @@ def run(args) -> int:
                 "campaign": str(args.campaign),
                 "modes": str(args.modes),
                 "ods": source,
+                "notes": notes,
                 "lines": [r.to_dict() for r in results],
             },
             sys.stdout,
@@ -122,6 +128,8 @@ def run(args) -> int:
         sys.stdout.write("\n")
     else:
         print(f"campaign: {args.campaign} ({len(all_ids)} points, {n_placements} placements; ODS: {source})")
+        for note in notes:
+            print(f"note: {note}")
         print(modes.summary().splitlines()[0])
         for r in results:
             print(r.summary())

@@ -29,7 +29,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..atomic import atomic_write_text
-    from ..campaign import load_fusion
+    from ..campaign import campaign_result, load_fusion
     from ..validation import output_file
     from ..workflow import campaign_report
     from ._campaign_files import open_campaign
@@ -37,7 +37,10 @@ def run(args) -> int:
     if args.out:
         output_file(args.out, "report")  # before the work
     with open_campaign(args.campaign, readonly=True) as camp:
-        fusion = load_fusion(camp, lines=slice(0, 1))  # the report shows the first line
+        if camp.fusion() is None:
+            load_fusion(camp)  # the error that says to run sldv fuse first
+        # the stored fusion, with its notes (out of date, no LDV noise); the report shows the first line
+        fusion = campaign_result(camp, lines=slice(0, 1))
         n_lines = len(camp.fusion().frequency_hz) if hasattr(camp, "fusion") else 1
         coverage = [
             "Measurements",

@@ -71,6 +71,10 @@ class FusionResult:
         The frequency of each line (from a campaign).
     min_heads : int
         Points measured by fewer heads were not fused.
+    notes : tuple of str
+        What the result rests on that a reader must be told, one line each: that it was fused in
+        memory and is not what the file holds, that the stored fusion is out of date, that no LDV
+        noise was given. Every reader of results shows them (:func:`sldv_core.campaign.campaign_result`).
     """
 
     velocity: np.ndarray
@@ -86,6 +90,7 @@ class FusionResult:
     point_ids: list | None = None
     frequency_hz: np.ndarray | None = None
     min_heads: int = MIN_HEADS
+    notes: tuple = ()
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
@@ -180,6 +185,11 @@ def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fus
     cov = np.matmul(a * var[:, None, :], np.swapaxes(a, 1, 2))  # A diag(var) A^T; matmul beats einsum here
     cov[~fused] = np.nan
     return cov
+
+
+def not_fused_value(velocity: np.ndarray):
+    """NaN for a point that was not fused: in the real and the imaginary part of complex velocities."""
+    return complex(np.nan, np.nan) if np.iscomplexobj(velocity) else np.nan
 
 
 def _from_components(m: tuple, fused: np.ndarray) -> np.ndarray:
@@ -448,7 +458,7 @@ class LineFuser:
                 y[:, :3] = self.apply(y)
                 return y[:, :3]
             vel = apply_in_place(self.estimator, self.measured, y)
-            vel[~self.fused] = np.nan
+            vel[~self.fused] = not_fused_value(vel)
             self.observe(vel)
             return vel
         if not self.measured.all():
@@ -475,7 +485,7 @@ class LineFuser:
             vel = np.matmul(self.estimator, pairs, out=dest).view(np.complex128)
         else:
             vel = np.matmul(self.estimator, y)
-        vel[~self.fused] = np.nan
+        vel[~self.fused] = not_fused_value(vel)
         self.observe(vel)
         return vel
 

@@ -491,3 +491,15 @@ def test_line_fuser_in_place_refuses_what_it_cannot_overwrite():
             fz.apply(bad, in_place=True)
     with pytest.raises(ShapeMismatchError, match=r"^in_place needs .* and no out"):
         fz.apply(y, in_place=True, out=np.empty((4, 3, 5), complex))
+
+
+def test_a_point_not_fused_is_nan_in_both_parts():
+    # two points, the second seen by 2 heads only: not fused, NaN in the real and the imaginary part
+    e = np.tile(np.eye(3)[None], (2, 1, 1))
+    v = np.array([[1 + 2j, 3 - 1j, 0.5j], [1 + 1j, np.nan, 2 + 2j]])
+    res = fuse(e, v)
+    assert res.fused.tolist() == [True, False]
+    assert np.isnan(res.velocity[1].real).all() and np.isnan(res.velocity[1].imag).all()
+    np.testing.assert_allclose(res.velocity[0], [1 + 2j, 3 - 1j, 0.5j])
+    lines = fuse(e, np.repeat(v[:, :, None], 4, axis=2))  # several lines: the block path
+    assert np.isnan(lines.velocity[1].real).all() and np.isnan(lines.velocity[1].imag).all()

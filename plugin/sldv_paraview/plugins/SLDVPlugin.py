@@ -195,7 +195,7 @@ class SLDVCampaignReader(_FrequencySteps):
         _SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=4)
         self._filename = ""
         self._phase = 0.0
-        self._max_condition = 100.0
+        self._max_condition = 0.0  # 0: the fusion the file holds (sldv fuse); > 0: fused here with it
         self._cache = None  # (key, campaign, fusion or error text, frequencies)
 
     def FillOutputPortInformation(self, port, info):
@@ -218,8 +218,9 @@ class SLDVCampaignReader(_FrequencySteps):
             self._phase = float(value)
             self.Modified()
 
-    @smproperty.doublevector(name="MaxCondition", default_values=100.0)
+    @smproperty.doublevector(name="MaxCondition", default_values=0.0)
     def SetMaxCondition(self, value):
+        """0 (the default) shows the fusion the file holds; a value fuses here with it (and says so)."""
         if value != self._max_condition:
             self._max_condition = float(value)
             self._cache = None
@@ -235,7 +236,9 @@ class SLDVCampaignReader(_FrequencySteps):
             # fusion gives the frequency axis (stack() copied every measurement again to find it).
             campaign = Campaign.load(path)
             try:
-                fusion = sldv_vtk.campaign_fusion(campaign, max_condition=self._max_condition)
+                fusion = sldv_vtk.campaign_fusion(
+                    campaign, max_condition=self._max_condition if self._max_condition > 0 else None
+                )
                 freq = np.asarray(fusion.frequency_hz, dtype=float)
             except SLDVError as exc:  # a campaign not yet scanned or fused still shows its geometry
                 fusion, freq = " ".join(str(exc).split()), np.zeros(0)
@@ -277,6 +280,8 @@ class SLDVCampaignReader(_FrequencySteps):
                 },
             )
         points.GetFieldData().AddArray(string_array("campaign", [campaign.name]))
+        for note in fusion.notes if fused else ():  # also the points' field data sldv_notes
+            vtkOutputWindow.GetInstance().DisplayWarningText(f"{self.name}: {self._filename}: note: {note}\n")
         if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
             for out in outputs:
                 out.ShallowCopy(empty_like(out))
