@@ -1,4 +1,7 @@
-"""The README's commands work as written, right after the README's first command, in a fresh clone.
+"""The README's and docs/' commands work as written, right after the README's first command, in a fresh clone.
+
+The blocks of ``docs/*.md`` run after the README's, in the same session (``docs/guide.md`` first, then
+the others by name), under the same rules.
 
 Every fenced block is tagged: ``sh`` blocks are run, in order, in ONE bash session
 (``set -e``; a fixed port such as 5020 is replaced by a free one the test picks; a
@@ -91,6 +94,12 @@ def shell_script(readme: str, port: int) -> str:
     )
 
 
+def documentation(root: Path) -> str:
+    """The README, then docs/guide.md, then the other pages of docs/ by name: the text whose blocks run."""
+    pages = sorted((root / "docs").glob("*.md"), key=lambda p: (p.name != "guide.md", p.name))
+    return "\n".join([(root / "README.md").read_text(), *(p.read_text() for p in pages)])
+
+
 def python_blocks(readme: str) -> list[str]:
     return [textwrap.dedent(b) for info, b in fenced_blocks(readme) if info == "python"]
 
@@ -98,6 +107,9 @@ def python_blocks(readme: str) -> list[str]:
 def test_every_block_is_tagged_and_the_sh_blocks_hold_the_quick_start():
     readme = (ROOT / "README.md").read_text()
     assert untagged_shell_blocks(readme) == []
+    for page in sorted((ROOT / "docs").glob("*.md")):
+        # a page has no setup block: every block counts
+        assert untagged_shell_blocks("```\n```\n" + page.read_text()) == [], page.name
     script = shell_script(readme, 40123)
     assert "sldv controller-sim --port 40123 &" in script and "5020" not in script
     assert "kill %1" in script
@@ -157,7 +169,7 @@ def clone(tmp_path_factory) -> Path:
 
 @pytest.mark.slow
 def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clone, tmp_path_factory):
-    readme = (clone / "README.md").read_text()
+    readme = documentation(clone)
     for attempt in range(3):
         r = subprocess.run(
             ["bash", "-c", shell_script(readme, free_port())],

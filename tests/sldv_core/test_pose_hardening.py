@@ -27,7 +27,7 @@ from sldv_core.exceptions import (
 )
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-README = Path(__file__).resolve().parents[2] / "README.md"
+README = Path(__file__).resolve().parents[2] / "docs" / "guide.md"  # the pose walkthrough
 
 
 @pytest.fixture(scope="module")
@@ -280,7 +280,7 @@ def test_wrongly_shaped_options_are_shape_mismatches(chen, kw, message):
     assert str(exc.value) == message
 
 
-def test_readme_and_hierarchy_agree_on_convergence_error():
+def test_the_guide_and_hierarchy_agree_on_convergence_error():
     text = README.read_text()
     assert issubclass(sldv.exceptions.ConvergenceError, SLDVError)
     assert issubclass(sldv.exceptions.ConvergenceError, RuntimeError)
