@@ -21,8 +21,11 @@ from sldv_vtk import campaign_fusion, campaign_multiblock, opened_campaign
 __all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structure"]
 
 
-def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 0.0, **_ignored) -> pv.MultiBlock:
-    """Read a campaign file (``.sldv``) as a ``pyvista.MultiBlock``.
+def read_campaign(path, *, fuse: bool = True, line: int = 0, phase_deg: float = 0.0) -> pv.MultiBlock:
+    """Read a campaign file (``.sldv``) as a ``pyvista.MultiBlock``: ``pv.read(path, line=2)``.
+
+    ``pv.read`` hands its keyword arguments to this reader (pyvista 0.49 and later), so these
+    are the only ones it takes: a misspelt one is a ``TypeError`` that names it, never ignored.
 
     With ``fuse`` (the default) the ``points`` block carries :data:`sldv_vtk.ARRAY_NAMES` of the
     fusion the file holds (``sldv fuse``); a campaign without one is fused in memory. Either way
@@ -61,8 +64,11 @@ def geometry_polydata(geometry) -> pv.PolyData:
     return poly
 
 
-def read_universal(path, *, units=None, **_ignored) -> pv.PolyData:
-    """Read the structure of a universal file (``.unv``/``.uff``) with ``sldv_core.read_geometry``."""
+def read_universal(path, *, units=None) -> pv.PolyData:
+    """Read the structure of a universal file (``.unv``/``.uff``) with ``sldv_core.read_geometry``.
+
+    ``units`` (``"mm"``, ``"m"``, ``"in"``...) overrides what the file declares: ``pv.read(path, units="m")``.
+    """
     import sldv_core
 
     reader = getattr(sldv_core, "read_geometry", None)

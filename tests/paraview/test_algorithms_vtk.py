@@ -12,7 +12,7 @@ import pytest
 
 vtk_np = pytest.importorskip("vtkmodules.util.numpy_support")
 
-from vtkmodules.vtkCommonDataModel import vtkPolyData, vtkTable  # noqa: E402
+from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkPolyData, vtkTable  # noqa: E402
 from vtkmodules.vtkFiltersSources import vtkPlaneSource  # noqa: E402
 
 import sldv_core  # noqa: E402
@@ -248,6 +248,9 @@ def test_campaign_reader_then_fusion(plugin, campaign_file):
     assert heads.GetNumberOfBlocks() == 3 and lines.GetNumberOfBlocks() == 3
     np.testing.assert_allclose(field(points, "frequency_hz"), c.stack()[2])
     assert reader.GetTimestepValues() == pytest.approx(c.stack()[2].tolist())
+    for port in range(4):  # every output says which frequency line it holds
+        got = reader.GetOutputDataObject(port).GetInformation().Get(vtkDataObject.DATA_TIME_STEP())
+        assert got == pytest.approx(c.stack()[2][0])
 
     fus = plugin.SLDVFusion()
     fus.SetLDVSigma(0.05)
@@ -399,6 +402,9 @@ def test_uff_reader_modes_follow_the_requested_time(plugin, tmp_path, rng):
         # the numbers written, node by node (dataset 55 keeps 6 significant digits)
         np.testing.assert_allclose(point_array(out, "mode_shape"), shapes[k], rtol=1e-5, atol=1e-6)
         assert field(out, "mode").tolist() == [k]
+        assert out.GetInformation().Get(vtkDataObject.DATA_TIME_STEP()) == t  # stamped with its mode
+    reader.UpdateTimeStep(39.0)  # between steps: the nearest mode, and the output says which
+    assert reader.GetOutputDataObject(0).GetInformation().Get(vtkDataObject.DATA_TIME_STEP()) == 40.0
     assert reader.GetOutputInformation(0).Get(sddp.TIME_STEPS()) == (12.5, 40.0)
 
 

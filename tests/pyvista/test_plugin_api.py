@@ -296,3 +296,14 @@ def _has_pyav() -> bool:
     except ImportError:
         return False
     return True
+
+
+def test_pv_read_refuses_a_misspelt_argument(tmp_path):
+    # the readers take only their own keywords: a misspelt one is named, not silently dropped
+    from sldv_core.cli.demo import run_demo
+
+    run_demo(tmp_path, n_points=12, picture=False)
+    with pytest.raises(TypeError, match="phase"):
+        pv.read(tmp_path / "campaign.sldv", phase=90.0)  # the keyword is phase_deg
+    mb = pv.read(tmp_path / "campaign.sldv", phase_deg=90.0, line=0)
+    assert mb["points"].n_points == 12

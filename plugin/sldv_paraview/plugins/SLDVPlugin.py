@@ -159,8 +159,11 @@ def _set_time_steps(out_info, times) -> None:
 class _FrequencySteps(_SLDVAlgorithm):
     """A reader whose frequencies (``_frequencies()``, Hz) are ParaView's time steps.
 
-    Each reader still declares its own ``TimestepValues`` property: ParaView builds a proxy
-    from the decorated methods of the class itself (its ``__dict__``), not from its bases.
+    The time steps are announced in RequestInformation, and every output is stamped with the
+    one it holds (``DATA_TIME_STEP``: the frequency of the line picked for the requested time),
+    so that ParaView's time and the data agree. Each reader still declares its own
+    ``TimestepValues`` property: ParaView builds a proxy from the decorated methods of the class
+    itself (its ``__dict__``), not from its bases.
     """
 
     def _frequencies(self) -> np.ndarray:
@@ -169,6 +172,20 @@ class _FrequencySteps(_SLDVAlgorithm):
     def RequestInformation(self, request, in_info, out_info):
         _set_time_steps(out_info, self._frequencies())
         return 1
+
+    def RequestData(self, request, in_info, out_info):
+        status = _SLDVAlgorithm.RequestData(self, request, in_info, out_info)
+        try:
+            freq = self._frequencies()
+        except Exception:  # reported by the RequestData above
+            freq = np.zeros(0)
+        if len(freq):
+            stamp = float(freq[_line_for_time(out_info, freq)])
+            for port in range(self.GetNumberOfOutputPorts()):
+                out = vtkDataObject.GetData(out_info, port)
+                if out is not None:
+                    out.GetInformation().Set(vtkDataObject.DATA_TIME_STEP(), stamp)
+        return status
 
 
 # ---------------------------------------------------------------------------------------- campaign reader
