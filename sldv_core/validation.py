@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -42,6 +43,8 @@ from .exceptions import (
 )
 
 __all__ = [
+    "ID_PATTERN",
+    "check_id",
     "MIN_TARGETS",
     "MAX_EXTENT_MM",
     "read_text",
@@ -385,3 +388,29 @@ def choice(value, name: str, options: Sequence[str]) -> str:
     if value not in options:
         raise InputError(f"unknown {name} {value!r}; choose one of {', '.join(options)}")
     return value
+
+
+#: The ids sldv gives and accepts for placements (and that ``--placements P1,P2`` can name): a letter
+#: or digit, then letters, digits, ``_``, ``.`` or ``-``, at most 64 characters.
+ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}"
+
+
+def check_id(value, what: str = "placement id") -> str:
+    """``value`` as an id that follows :data:`ID_PATTERN`, or an InputError that shows it.
+
+    Examples
+    --------
+    >>> check_id("P1")
+    'P1'
+    >>> check_id("A,B")  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: placement id 'A,B' is not valid: use letters, digits, '_', '.' or '-' ...
+    """
+    text = value if isinstance(value, str) else None
+    if text is None or re.fullmatch(ID_PATTERN, text) is None:
+        raise InputError(
+            f"{what} {value!r} is not valid: use letters, digits, '_', '.' or '-' (starting with a letter or "
+            "digit, at most 64)"
+        )
+    return text

@@ -38,7 +38,7 @@ def add_arguments(p) -> None:
         type=float,
         nargs="+",
         metavar="F",
-        help="frequency lines to draw, Hz (the nearest line; default: every line)",
+        help="frequency lines to draw, Hz: the line within half a line spacing of each (default: every line)",
     )
     p.add_argument("--phase", type=float, default=0.0, metavar="DEG", help="phase of the snapshot, degrees")
     p.add_argument("--animate", choices=("gif", "mp4"), help="also write one ODS cycle as an animation")

@@ -139,6 +139,8 @@ def aim(
     p = v.as_points(points, "points")
     rot, t = pose_parts(pose)
     max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
+    if not max_inc <= 90.0:  # an angle of incidence is 0-90 degrees: more would accept every point unseen
+        raise InputError(f"max_incidence_deg must be between 0 and 90 degrees; got {max_incidence_deg:g}")
     n = len(p)
     if mesh is not None:
         check_mesh(mesh)

@@ -517,7 +517,7 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         def choose():
             # Chosen after catching up with the file, so two processes never pick the same id.
             pid = (
-                str(placement_id)
+                v.check_id(placement_id)
                 if placement_id is not None
                 else next(
                     f"P{k}"

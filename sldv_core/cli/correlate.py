@@ -20,9 +20,12 @@ Examples:
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import numpy as np
+
+from ..exceptions import InputError
 
 NAME = "correlate"
 HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
@@ -82,6 +85,8 @@ def run(args) -> int:
     from ..campaign import Campaign, stale_fusion
     from ..geometry import correlate, read_modes
 
+    if args.frequency is not None and not (math.isfinite(args.frequency) and args.frequency > 0):
+        raise InputError(f"--frequency must be a positive number of Hz; got {args.frequency:g}")
     modes = read_modes(args.modes, units=args.units)
     with Campaign.open(args.campaign, readonly=True) as campaign:
         stored = None if args.refuse else stored_ods(campaign)

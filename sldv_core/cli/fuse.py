@@ -93,6 +93,15 @@ def run(args) -> int:
         f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
         f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements"
     )
+    if not res.fused.any():  # stored, but an ODS of no point is a failure the user must see
+        import re
+        from collections import Counter
+
+        words = {"seen by": "seen by too few heads", "condition number": "condition number above --max-condition"}
+        kinds = Counter(words.get(k, k) for k in (re.split(r"\s*\d", r, maxsplit=1)[0] for r in res.reason if r))
+        why = "; ".join(f"{n} {kind}" for kind, n in kinds.most_common())
+        print(f"sldv fuse: error: no point was fused ({why})", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -313,3 +313,34 @@ def test_a_subcommand_run_alone_says_what_to_install_too(module, name):
         f"sldv {name}: needs the package 'pymodbus', which is not installed; "
         "install it with: pip install 'sldv[modbus]'\n"
     )
+
+
+def test_ids_options_and_an_empty_fusion_are_refused(tmp_path, capsys):
+    # placement ids follow one pattern; --max-incidence is an angle of 0-90; --frequency a positive Hz
+    from sldv_core import Campaign, InputError, SimulatedRig
+    from sldv_core.validation import check_id
+
+    rig = SimulatedRig.default(seed=0, n_points=6)
+    c = Campaign.create(tmp_path / "run.sldv", point_ids=rig.point_ids, points=rig.measurement_points)
+    for bad in ("", " P1", "A,B", "P1\n", "x" * 65):
+        with pytest.raises(InputError, match="is not valid: use letters, digits"):
+            c.add_placement(rig.scanner, pose=rig.heads[0], placement_id=bad)
+    assert check_id("P2.left-1") == "P2.left-1"
+    assert c.add_placement(rig.scanner, pose=rig.heads[0], placement_id="P1") == "P1"
+    c.close()
+    assert (
+        main(
+            [
+                "aim",
+                str(tmp_path / "run.sldv"),
+                "--placement",
+                "P1",
+                "--out",
+                str(tmp_path / "s.csv"),
+                "--max-incidence",
+                "200",
+            ]
+        )
+        == 1
+    )
+    assert "max_incidence_deg must be between 0 and 90 degrees; got 200" in capsys.readouterr().err

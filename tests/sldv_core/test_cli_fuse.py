@@ -211,3 +211,14 @@ def test_out_of_memory_is_one_line_that_says_what_to_lower(campaign):
         f"; a smaller --lines-per-block (now {N_LINES}) needs less\n"
     ), err
     assert _stored(campaign) == before
+
+
+def test_a_fusion_of_no_point_fails_with_the_reasons_counted(tmp_path, capsys):
+    from sldv_core.cli import main as sldv_main
+    from sldv_core.cli.demo import run_demo
+
+    run_demo(tmp_path, n_points=20, picture=False)
+    capsys.readouterr()
+    assert sldv_main(["fuse", str(tmp_path / "campaign.sldv"), "--max-condition", "1.0", "--quiet"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == "sldv fuse: error: no point was fused (20 condition number above --max-condition)"
