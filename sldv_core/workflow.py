@@ -17,6 +17,7 @@ example of the chain, not a second implementation of it:
 from __future__ import annotations
 
 import csv
+import dataclasses
 import datetime as _dt
 from dataclasses import dataclass
 from pathlib import Path
@@ -370,7 +371,9 @@ def aim_placement(campaign, placement_id, *, max_incidence_deg: float = 75.0, en
         max_incidence_deg=max_incidence_deg,
         engine=engine,
     )
-    return ar, make_scan_list(ar, campaign.point_ids)
+    scan = make_scan_list(ar, campaign.point_ids)
+    # the list says what it was made for: sldv scan refuses it for another placement or campaign
+    return ar, dataclasses.replace(scan, placement_id=str(placement_id), campaign=campaign.identity())
 
 
 def aim_lines(placement_id: str, ar) -> str:

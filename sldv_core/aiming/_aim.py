@@ -376,6 +376,10 @@ class ScanList:
     input_unit : str
     skipped : dict
         Points left out, mapped to the reason (from :attr:`AimResult.reasons`).
+    placement_id : str or None
+        The placement it was aimed for (``sldv aim`` records it; ``sldv scan`` refuses another).
+    campaign : str or None
+        The campaign it was aimed in, as :meth:`Campaign.identity` gives it.
 
     Examples
     --------
@@ -391,6 +395,8 @@ class ScanList:
     inputs: np.ndarray
     input_unit: str = "V"
     skipped: dict = field(default_factory=dict)
+    placement_id: str | None = None
+    campaign: str | None = None
 
     def __post_init__(self):
         ids = [str(s) for s in self.point_ids]
@@ -409,6 +415,10 @@ class ScanList:
     def to_csv(self) -> str:
         buf = io.StringIO()
         buf.write(f"# sldv scan list; inputs in {self.input_unit}\n")
+        if self.placement_id is not None:
+            buf.write(f"# placement: {self.placement_id}\n")
+        if self.campaign is not None:
+            buf.write(f"# campaign: {self.campaign}\n")
         for pid, why in self.skipped.items():
             buf.write(f"# skipped {pid}: {why}\n")
         w = csv.writer(buf, lineterminator="\n")
@@ -454,6 +464,7 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
     p = Path(path)
     text = v.read_text(p, "scan list file")
     unit, skipped, rows, header, orders = "V", {}, [], None, {}
+    made_for: dict = {}
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s:
@@ -461,6 +472,9 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
         if s.startswith("#"):
             if "inputs in" in s:
                 unit = s.rsplit("inputs in", 1)[1].strip() or unit
+            elif s.startswith(("# placement: ", "# campaign: ")):
+                key, value = s[2:].split(": ", 1)
+                made_for[key] = value.strip()
             elif s.startswith("# skipped ") and ":" in s:
                 pid, why = s[len("# skipped ") :].split(":", 1)
                 skipped[pid] = why.strip()
@@ -497,6 +511,13 @@ def read_scan_list(path: str | os.PathLike) -> ScanList:
         raise FileFormatError(f"{p}: empty scan list (no header line {','.join(_HEADER)})")
     rows.sort(key=lambda r: r[0])
     try:
-        return ScanList([r[1] for r in rows], np.array([r[2] for r in rows]).reshape(-1, 2), unit, skipped)
+        return ScanList(
+            [r[1] for r in rows],
+            np.array([r[2] for r in rows]).reshape(-1, 2),
+            unit,
+            skipped,
+            placement_id=made_for.get("placement"),
+            campaign=made_for.get("campaign"),
+        )
     except InputError as exc:
         raise FileFormatError(f"{p}: {exc}") from None

@@ -118,6 +118,14 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         """Whether this bound campaign refuses writes (opened read-only, or the user may not write the file)."""
         return self._readonly is not None
 
+    def identity(self) -> str:
+        """The campaign as a scan list names it: its name and when it was created (UTC).
+
+        Two campaigns of the same name differ by their creation time, so a list aimed in one is
+        refused by ``sldv scan`` into the other.
+        """
+        return f"{self.name or '(unnamed)'} (created {self.created_utc})"
+
     @classmethod
     def create(cls, path, *, overwrite: bool = False, **fields) -> Campaign:
         """A new campaign file at ``path``, bound for appends (``fields`` as in the constructor)."""

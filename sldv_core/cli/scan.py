@@ -107,10 +107,22 @@ def open_sink(path):
 
 def run(args) -> int:
     from ..aiming import read_scan_list
+    from ..exceptions import InputError
     from ..modbus.runner import run_scan
 
     scan_list = read_scan_list(args.scan_list)
+    if scan_list.placement_id is not None and scan_list.placement_id != args.placement:
+        raise InputError(
+            f"{args.scan_list}: was aimed for placement {scan_list.placement_id}, not {args.placement}: its readings "
+            f"would be stored as {args.placement}'s; give --placement {scan_list.placement_id}, or aim {args.placement}"
+        )
     sink = open_sink(args.out)
+    identity = getattr(sink, "identity", None)
+    if scan_list.campaign is not None and callable(identity) and identity() != scan_list.campaign:
+        sink.close()
+        raise InputError(
+            f"{args.scan_list}: was aimed in the campaign {scan_list.campaign}, not in {args.out} ({identity()})"
+        )
     n = len(scan_list)
 
     def progress(k, total, pid, m):
