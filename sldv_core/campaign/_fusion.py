@@ -472,7 +472,12 @@ def iter_ods_csv(campaign, fusion: FusionResult, *, rows_per_piece: int = 100_00
     # (n_heads and fused, the last two, are whole numbers and never NaN: "%d" takes them as floats.)
     row_fmt = ",".join(["%.17g"] * 14 + ["%d", "%d"])
     yield (
-        "# sldv fused 3D ODS: velocity mm/s in the structure frame; " + fusion.convention + "\n" + ODS_CSV_HEADER + "\n"
+        "# sldv fused 3D ODS: velocity mm/s in the structure frame; "
+        + fusion.convention
+        + "\n"
+        + "".join(f"# note: {note}\n" for note in getattr(fusion, "notes", ()))  # what the numbers rest on
+        + ODS_CSV_HEADER
+        + "\n"
     )
     step = max(1, int(rows_per_piece) // max(n_lines, 1))
     for a in range(0, n, step):

@@ -38,7 +38,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..atomic import atomic_file
-    from ..campaign import iter_ods_csv, load_fusion, ods_at_campaign_points, stale_fusion
+    from ..campaign import campaign_result, iter_ods_csv, load_fusion, ods_at_campaign_points
     from ..validation import output_file
     from ._campaign_files import open_campaign
     from ._progress import Progress
@@ -46,10 +46,11 @@ def run(args) -> int:
     target = output_file(args.uff or args.csv, "UFF file" if args.uff else "CSV file")  # before the work
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign, readonly=True) as camp:
-        fusion = load_fusion(camp)
-        stale = stale_fusion(camp)
-        if stale:  # exported all the same: it is what the file holds
-            print(f"sldv export: note: {stale}", file=sys.stderr)
+        if camp.fusion() is None:
+            load_fusion(camp)  # the error that says to run sldv fuse first
+        fusion = campaign_result(camp)  # the stored fusion, with its notes (also in the CSV's header)
+        for note in fusion.notes:  # exported all the same: it is what the file holds
+            print(f"sldv export: note: {note}", file=sys.stderr)
         if args.csv:
             # Written piece by piece: the text of a big result (5 GB at 10 000 points x 1600 lines) is
             # never held whole.

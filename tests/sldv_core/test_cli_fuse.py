@@ -222,3 +222,27 @@ def test_a_fusion_of_no_point_fails_with_the_reasons_counted(tmp_path, capsys):
     assert sldv_main(["fuse", str(tmp_path / "campaign.sldv"), "--max-condition", "1.0", "--quiet"]) == 1
     err = capsys.readouterr().err.strip()
     assert err == "sldv fuse: error: no point was fused (20 condition number above --max-condition)"
+
+
+def test_a_fusion_without_ldv_noise_says_so_in_the_report_and_the_csv(tmp_path, capsys):
+    from sldv_core import Campaign, SimulatedRig, aim
+    from sldv_core.cli import main as sldv_main
+
+    rig = SimulatedRig.default(seed=1, n_points=12)
+    path = tmp_path / "run.sldv"
+    c = Campaign.create(path, point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals)
+    for k, head in enumerate(rig.heads):
+        pid = c.add_placement(rig.scanner, pose=head)
+        for point, x in zip(rig.point_ids, aim(rig.scanner, head, rig.measurement_points).inputs):
+            c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[45.0], inputs=x)
+    c.close()
+    assert sldv_main(["fuse", str(path), "--quiet"]) == 0  # neither --ldv-sigma nor the campaign's
+    capsys.readouterr()
+    assert sldv_main(["report", str(path)]) == 0
+    report = capsys.readouterr().out
+    assert "equal weights, uncertainty from the pose covariances only" in report
+    assert "uncertainty from LDV noise" not in report and "note: no LDV noise given" in report
+    assert sldv_main(["export", str(path), "--csv", str(tmp_path / "ods.csv"), "--quiet"]) == 0
+    head = (tmp_path / "ods.csv").read_text().splitlines()[:3]
+    assert head[1].startswith("# note: no LDV noise given") and head[2].startswith("point_id,")
+    assert "sldv export: note: no LDV noise given" in capsys.readouterr().err
