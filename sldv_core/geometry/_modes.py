@@ -28,6 +28,7 @@ from .. import validation as v
 from ..exceptions import FileFormatError, InputError, ShapeMismatchError
 from ..optional import import_optional
 from ._geometry import Geometry, read_geometry
+from ._uff_read import check_complete
 
 __all__ = ["ModeSet", "read_modes", "read_ods", "mac", "correlate", "CorrelationResult"]
 
@@ -181,6 +182,7 @@ def read_modes(path, *, units: str | None = None) -> ModeSet:
     if p.stat().st_size == 0:
         raise FileFormatError(f"{p}: the file is empty")
     pyuff = _pyuff()
+    check_complete(p)  # a file cut inside a dataset: an error, not the modes before the cut
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             uff = pyuff.UFF(str(p))
@@ -255,6 +257,7 @@ def read_ods(path, *, frequency_hz: float | None = None):
     if not p.is_file():
         raise FileFormatError(f"{p}: {'is a directory, not a UFF file' if p.is_dir() else 'no such file'}")
     pyuff = _pyuff()
+    check_complete(p)  # a file cut inside a dataset: an error, not the modes before the cut
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             uff = pyuff.UFF(str(p))

@@ -23,7 +23,7 @@ from ..exceptions import FileFormatError
 from ..optional import import_optional
 from ._elements import chain_segments, surface_triangles, unique_segments
 
-__all__ = ["read_uff_geometry", "UFF_SUFFIXES"]
+__all__ = ["read_uff_geometry", "check_complete", "UFF_SUFFIXES"]
 
 UFF_SUFFIXES = (".uff", ".unv", ".uf")
 
@@ -51,8 +51,13 @@ def _pyuff():
     return import_optional("pyuff", purpose="reading UFF geometry", extra="uff")
 
 
-def _blocks(text: str):
-    """(dataset type, body lines) of every dataset in the file, in order."""
+def _blocks(text: str, source: str = "the UFF file"):
+    """(dataset type, body lines) of every dataset in the file, in order.
+
+    A dataset that the file ends inside (no closing ``-1``: a cut copy, a full disk) is a
+    FileFormatError naming the dataset and the line where the file ended: a reader takes a file
+    whole or not at all.
+    """
     lines = text.splitlines()
     i, n = 0, len(lines)
     while i < n:
@@ -68,6 +73,11 @@ def _blocks(text: str):
             j = i + 2
             while j < n and lines[j].strip() != "-1":
                 j += 1
+            if j >= n:
+                raise FileFormatError(
+                    f"{source}: dataset {kind} (from line {i + 1}) is cut off: the file ends at line {n} "
+                    "before the dataset's closing -1"
+                )
             yield kind, lines[i + 2 : j]
             i = j + 1
         else:
@@ -135,10 +145,20 @@ def _to_global(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) 
     return xyz
 
 
+def check_complete(path) -> str:
+    """The text of a UFF file, checked to hold whole datasets only (see :func:`_blocks`)."""
+    with open(path, encoding="latin-1") as fh:
+        text = fh.read()
+    for _ in _blocks(text, str(path)):
+        pass
+    return text
+
+
 def read_uff_geometry(path: Path) -> dict:
     """Nodes, triangles, lines and declared units of a UFF file (coordinates as written)."""
     pyuff = _pyuff()
     source = str(path)
+    text = check_complete(path)  # before pyuff, which reads what a cut file still holds without a word
     wanted = {15, 2411, 82, 164, 18, 2420}
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # pyuff prints while it parses some datasets
@@ -184,9 +204,7 @@ def read_uff_geometry(path: Path) -> dict:
             )
         return order[pos]
 
-    with open(path, encoding="latin-1") as fh:
-        text = fh.read()
-    records = [r for kind, body in _blocks(text) if kind == 2412 for r in _parse_2412(body, source)]
+    records = [r for kind, body in _blocks(text, source) if kind == 2412 for r in _parse_2412(body, source)]
     # group the elements by (descriptor, node count): each group is mapped and reduced in one go
     groups: dict[tuple[int, int], list] = {}
     for label, desc, nums in records:

@@ -8,6 +8,7 @@ once), and also pinned to the numbers read off the files.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -375,3 +376,34 @@ def test_a_node_defined_twice(tmp_path):
     b = _nodes15([3, 4], [[0, 1, 0], [5, 5, 5]])
     with pytest.raises(FileFormatError, match=r"twice\.unv: node 3 is defined more than once"):
         read_geometry(_write_uff(tmp_path / "twice.unv", [a, b]))
+
+
+@pytest.mark.parametrize("fraction", [0.55, 0.8, 0.97])
+def test_a_file_cut_inside_a_dataset_is_refused_not_read_in_part(tmp_path, fraction):
+    # a copy cut short (a full disk, an interrupted transfer) must not read as a smaller structure
+    text = OROS.read_text(encoding="latin-1")
+    lines = text.splitlines(keepends=True)
+    cut = int(len(lines) * fraction)
+    while lines[cut - 1].strip() == "-1":  # end inside a dataset, not right after one
+        cut += 1
+    (tmp_path / "cut.uff").write_text("".join(lines[:cut]), encoding="latin-1")
+    with pytest.raises(
+        FileFormatError, match=rf"cut\.uff: dataset \d+ \(from line \d+\) is cut off: the file ends at line {cut} "
+    ):
+        read_geometry(tmp_path / "cut.uff")
+
+
+def test_modes_from_a_cut_file_are_refused(tmp_path):
+    from sldv_core.geometry import read_modes
+
+    # the plate model of the mode tests (tests are not a package: load that module by its path)
+    spec = importlib.util.spec_from_file_location("modes_uff", Path(__file__).with_name("test_modes_uff.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    src = tmp_path / "plate.unv"
+    mod.write_plate_unv(src)
+    assert len(read_modes(src).frequencies_hz) > 1
+    lines = src.read_text(encoding="latin-1").splitlines(keepends=True)
+    (tmp_path / "cut.unv").write_text("".join(lines[: len(lines) - 3]), encoding="latin-1")
+    with pytest.raises(FileFormatError, match=r"dataset 55 \(from line \d+\) is cut off"):
+        read_modes(tmp_path / "cut.unv")
