@@ -29,6 +29,7 @@ from pathlib import Path
 
 from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
+from ._options import add_node_frames
 
 NAME = "campaign"
 HELP = "create a campaign file (new) and register head placements in it (add-placement)"
@@ -57,6 +58,7 @@ def add_arguments(p) -> None:
         help="structure geometry (.uff/.unv, .stl, .obj, .ply, .vtk, .vtp, .vtu)",
     )
     new.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
+    add_node_frames(new)
     pts = new.add_mutually_exclusive_group(required=True)
     pts.add_argument(
         "--points",
@@ -122,7 +124,7 @@ def run_new(args) -> int:
         raise InputError(f"{out}: is a directory; give the campaign file to create")
     if out.exists() and not args.overwrite:
         raise InputError(f"{out}: file exists; pass --overwrite to replace it")
-    geo = read_geometry(args.geometry, units=args.units)
+    geo = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     ids, pts, normals = measurement_points(
         geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
     )

@@ -37,6 +37,7 @@ import asyncio
 import sys
 
 from ..exceptions import InputError
+from ._options import add_node_frames
 
 NAME = "controller-sim"
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
@@ -64,6 +65,7 @@ def add_arguments(p) -> None:
     g = p.add_argument_group("the rig on the user's structure")
     g.add_argument("--geometry", metavar="FILE", help="structure geometry (UFF/UNV, STL, OBJ, PLY, VTK)")
     g.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
+    add_node_frames(g)
     g.add_argument("--modes", metavar="FE.unv", help="FE mode shapes (UFF 55/2414); with --mode")
     g.add_argument("--mode", type=int, metavar="K", help="the FE mode number to vibrate in")
     g.add_argument("--ods", metavar="FILE.unv", help="or a nodal ODS (UFF 55) to vibrate in")
@@ -135,7 +137,7 @@ def geometry_rig(args):
         raise InputError("--modes needs --mode K (the mode number to vibrate in)")
     if args.ods is None and args.ods_frequency is not None:
         raise InputError("--ods-frequency goes with --ods")
-    geometry = read_geometry(args.geometry, units=args.units)
+    geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     if geometry.mesh is None:
         raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
     if args.modes is not None:

@@ -21,6 +21,7 @@ import json
 import sys
 
 from ..geometry import UNIT_TO_MM, read_geometry
+from ._options import add_node_frames
 
 NAME = "geometry"
 HELP = "read a structure geometry file (UFF/UNV, STL, OBJ, PLY, VTK) and print its counts, units and bounds"
@@ -31,11 +32,12 @@ FILE_ROLES = (("file",), ())
 def add_arguments(p) -> None:
     p.add_argument("file", metavar="FILE", help="geometry file (.uff/.unv, .stl, .obj, .ply, .vtk, .vtp, .vtu)")
     p.add_argument("--units", choices=tuple(UNIT_TO_MM), help="units of the file's numbers (overrides the file)")
+    add_node_frames(p)
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
 
 
 def run(args) -> int:
-    geom = read_geometry(args.file, units=args.units)
+    geom = read_geometry(args.file, units=args.units, node_frames=args.node_frames)
     if args.format == "json":
         json.dump(geom.summary(), sys.stdout)
         sys.stdout.write("\n")

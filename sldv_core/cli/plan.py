@@ -21,6 +21,8 @@ import sys
 
 import numpy as np
 
+from ._options import add_node_frames
+
 NAME = "plan"
 HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
@@ -32,6 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--units", metavar="U", default=None, help="length unit of the geometry file (default: its own, else mm)"
     )
+    add_node_frames(p)
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--points", metavar="CSV", help="measurement points: [id,]x,y,z[,nx,ny,nz] in mm")
     src.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
@@ -92,7 +95,7 @@ def run(args) -> int:
         raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
     if not (args.max_condition >= 1.0):  # NaN too; a condition number is never below 1
         raise InputError(f"--max-condition must be a number >= 1; got {args.max_condition}")
-    geometry = read_geometry(args.geometry, units=args.units)
+    geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     if args.points_from_nodes:
         points = np.asarray(geometry.nodes, dtype=float)
         if len(points) == 0:

@@ -9,7 +9,7 @@ from ._mesh import TriangleMesh
 from ._mesh_files import MESH_SUFFIXES
 from ._modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
 from ._raycast import first_hits
-from ._uff_read import UFF_SUFFIXES
+from ._uff_read import NODE_FRAMES, UFF_SUFFIXES
 from ._uff_write import export_uff, node_numbers
 from ._visibility import check_mesh, closest_face, default_tolerance_mm, mesh_locator, ray_engine, visible_from
 
@@ -21,6 +21,7 @@ __all__ = [
     "GEOMETRY_SUFFIXES",
     "MESH_SUFFIXES",
     "UFF_SUFFIXES",
+    "NODE_FRAMES",
     "ModeSet",
     "read_modes",
     "read_ods",

@@ -25,7 +25,7 @@ from .. import validation as v
 from ..exceptions import FileFormatError, InputError
 from ._mesh import TriangleMesh
 from ._mesh_files import read_mesh_file
-from ._uff_read import read_uff_geometry
+from ._uff_read import NODE_FRAMES, read_uff_geometry
 
 __all__ = ["Geometry", "read_geometry", "UNIT_TO_MM", "GEOMETRY_SUFFIXES"]
 
@@ -200,7 +200,7 @@ def _declared_units(label: str | None, per_m: float) -> str | None:
 GEOMETRY_SUFFIXES = (".uff", ".unv", ".uf", ".stl", ".obj", ".ply", ".vtk", ".vtp", ".vtu")
 
 
-def read_geometry(path, *, units: str | None = None) -> Geometry:
+def read_geometry(path, *, units: str | None = None, node_frames: str = "part") -> Geometry:
     """Read a structure's geometry: UFF/UNV (pyuff), or STL, OBJ, PLY, VTK, VTP, VTU (VTK).
 
     Parameters
@@ -208,6 +208,12 @@ def read_geometry(path, *, units: str | None = None) -> Geometry:
     path : str or PathLike
     units : {"mm", "m", "in"}, optional
         Units of the file's numbers, overriding what it declares.
+    node_frames : {"part", "export"}
+        UFF only. ``"part"`` (the default) reads node coordinates as the dataset descriptions say:
+        2411's as written, in the part system; 15's in each node's definition system (dataset 18 or
+        2420), turned into the part system. ``"export"`` turns 2411's through each node's export
+        system too, as some tools write them. A file whose 2411 names export systems says so in
+        :attr:`Geometry.notes`.
 
     Returns
     -------
@@ -233,6 +239,7 @@ def read_geometry(path, *, units: str | None = None) -> Geometry:
     """
     if units is not None:
         v.choice(units, "units", tuple(UNIT_TO_MM))
+    v.choice(node_frames, "node_frames", NODE_FRAMES)
     p = Path(path)
     suffix = p.suffix.lower()
     if not p.exists():
@@ -252,7 +259,7 @@ def read_geometry(path, *, units: str | None = None) -> Geometry:
     if size == 0:
         raise FileFormatError(f"{p}: the file is empty")
     if suffix in (".uff", ".unv", ".uf"):
-        raw = read_uff_geometry(p)
+        raw = read_uff_geometry(p, node_frames=node_frames)
     else:
         raw = read_mesh_file(p)
     declared = None if raw["file_units_per_m"] is None else _declared_units(raw["units_label"], raw["file_units_per_m"])

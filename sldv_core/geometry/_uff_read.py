@@ -23,7 +23,7 @@ from ..exceptions import FileFormatError
 from ..optional import import_optional
 from ._elements import chain_segments, surface_triangles, unique_segments
 
-__all__ = ["read_uff_geometry", "check_complete", "UFF_SUFFIXES"]
+__all__ = ["read_uff_geometry", "check_complete", "UFF_SUFFIXES", "NODE_FRAMES"]
 
 UFF_SUFFIXES = (".uff", ".unv", ".uf")
 
@@ -128,6 +128,11 @@ def _cs_transforms(sets) -> dict:
     return out
 
 
+def _is_identity(system) -> bool:
+    typ, rot, origin = system
+    return typ == 0 and np.allclose(rot, np.eye(3)) and np.allclose(origin, 0)
+
+
 def _to_global(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) -> np.ndarray:
     xyz = xyz.copy()
     for cs in np.unique(def_cs):
@@ -154,8 +159,14 @@ def check_complete(path) -> str:
     return text
 
 
-def read_uff_geometry(path: Path) -> dict:
-    """Nodes, triangles, lines and declared units of a UFF file (coordinates as written)."""
+#: How node coordinates are read: ``"part"`` as the dataset descriptions say (2411: "node coordinates in the
+#: part coordinate system", taken as written; 15: in each node's definition system, turned into the part
+#: system), ``"export"`` as some tools write 2411 (in each node's export system, turned into the part system).
+NODE_FRAMES = ("part", "export")
+
+
+def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
+    """Nodes (in the part frame, see :data:`NODE_FRAMES`), triangles, lines and declared units of a UFF file."""
     pyuff = _pyuff()
     source = str(path)
     text = check_complete(path)  # before pyuff, which reads what a cut file still holds without a word
@@ -174,16 +185,30 @@ def read_uff_geometry(path: Path) -> dict:
         sets = [sets]
     if not types:
         raise FileFormatError(f"{source}: no UFF datasets found (empty or not a UFF file)")
-    ids, xyz, def_cs = [], [], []
+    ids, xyz, def_cs, turned = [], [], [], []
     for s in sets:
         if s["type"] in (15, 2411):
             ids.append(np.asarray(s["node_nums"], dtype=float))
             xyz.append(np.column_stack([np.asarray(s[c], dtype=float) for c in "xyz"]))
             def_cs.append(np.asarray(s["def_cs"], dtype=float))
+            # 15: in the definition system, always turned; 2411: in the part system, unless told otherwise
+            turned.append(np.full(len(ids[-1]), s["type"] == 15 or node_frames == "export"))
     if not ids:
         raise FileFormatError(f"{source}: the file has no nodes (no dataset 15 or 2411)")
     node_ids = np.concatenate(ids).astype(np.int64)
-    nodes = _to_global(np.concatenate(xyz), np.concatenate(def_cs).astype(np.int64), _cs_transforms(sets), source)
+    systems = _cs_transforms(sets)
+    cs_all, turn = np.concatenate(def_cs).astype(np.int64), np.concatenate(turned)
+    nodes = _to_global(np.concatenate(xyz), np.where(turn, cs_all, 0), systems, source)
+    frame_notes = []
+    kept = np.unique(cs_all[~turn])
+    named = [int(c) for c in kept if int(c) in systems and not _is_identity(systems[int(c)])]
+    if named:
+        frame_notes.append(
+            f"dataset 2411 names export coordinate systems ({', '.join(map(str, named[:5]))}"
+            f"{' ...' if len(named) > 5 else ''}) that are not the part system; the coordinates were read as "
+            "the dataset says, in the part system (for a tool that writes them in the export system: "
+            "node_frames='export', --node-frames export)"
+        )
     uniq, counts = np.unique(node_ids, return_counts=True)
     if (counts > 1).any():
         raise FileFormatError(f"{source}: node {int(uniq[counts > 1][0])} is defined more than once")
@@ -254,5 +279,5 @@ def read_uff_geometry(path: Path) -> dict:
         lines=unique_segments(pairs),
         units_label=units,
         file_units_per_m=factor_per_m,
-        notes=tuple(notes),
+        notes=tuple(frame_notes + list(notes)),
     )

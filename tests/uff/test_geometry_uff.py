@@ -407,3 +407,54 @@ def test_modes_from_a_cut_file_are_refused(tmp_path):
     (tmp_path / "cut.unv").write_text("".join(lines[: len(lines) - 3]), encoding="latin-1")
     with pytest.raises(FileFormatError, match=r"dataset 55 \(from line \d+\) is cut off"):
         read_modes(tmp_path / "cut.unv")
+
+
+def _frames_file(path, dataset):
+    """Three nodes in export/definition system 5 (a 90 degree turn about z, shifted by 100 mm in x)."""
+    pyuff = pytest.importorskip("pyuff")
+    rot = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # rows: the local axes
+    uff = pyuff.UFF(str(path))
+    uff.write_sets(
+        pyuff.prepare_2420(
+            Part_UID=1,
+            Part_Name="part",
+            CS_sys_labels=[5],
+            CS_types=[0],
+            CS_colors=[8],
+            CS_names=["turned"],
+            CS_matrices=[np.vstack([rot, [100.0, 0.0, 0.0]])],
+        ),
+        mode="add",
+    )
+    xyz = [(0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (0.0, 10.0, 0.0)]
+    # the nodes written by hand, as the dataset descriptions lay them out (pyuff 2.5's prepare_2411
+    # trips over its own array checks): label, system (export / definition), displacement system, colour
+    if dataset == 2411:
+        rows = "".join(
+            f"{k + 1:10d}{5:10d}{0:10d}{1:10d}\n" + "".join(f"{c:25.16E}" for c in p).replace("E", "D") + "\n"
+            for k, p in enumerate(xyz)
+        )
+    else:
+        rows = "".join(
+            f"{k + 1:10d}{5:10d}{0:10d}{1:10d}" + "".join(f"{c:13.5E}" for c in p) + "\n" for k, p in enumerate(xyz)
+        )
+    with open(path, "a") as fh:
+        fh.write(f"    -1\n{dataset:6d}\n{rows}    -1\n")
+    written = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0]])
+    return written, np.array([100.0, 0.0, 0.0]) + written @ rot
+
+
+def test_2411_coordinates_are_in_the_part_system_and_15_in_their_definition_system(tmp_path):
+    # UFF 2411 record 2 holds "node coordinates in the part coordinate system": as written, whatever the
+    # export system; dataset 15 gives them in the definition system, which 2420 defines
+    written, turned = _frames_file(tmp_path / "n2411.uff", 2411)
+    g = read_geometry(tmp_path / "n2411.uff")
+    np.testing.assert_allclose(g.nodes, written, atol=1e-9)
+    assert any("export coordinate systems (5)" in n and "node_frames='export'" in n for n in g.notes)
+    exported = read_geometry(tmp_path / "n2411.uff", node_frames="export")  # a tool that writes them so
+    np.testing.assert_allclose(exported.nodes, turned, atol=1e-9)
+    assert not any("export coordinate systems" in n for n in exported.notes)
+    written15, turned15 = _frames_file(tmp_path / "n15.uff", 15)
+    np.testing.assert_allclose(read_geometry(tmp_path / "n15.uff").nodes, turned15, atol=1e-4)  # 15: 4 decimals
+    with pytest.raises(InputError, match="unknown node_frames 'global'; choose one of part, export"):
+        read_geometry(tmp_path / "n15.uff", node_frames="global")
