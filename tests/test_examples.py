@@ -27,6 +27,12 @@ def test_example_runs(script, tmp_path):
             pytest.skip(f"{script.name} needs {', '.join(missing)} (Debian packages paraview, xvfb)")
         env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "plugin" / "sldv_paraview" / "compat"), str(ROOT)])
         cmd = PVBATCH + [str(script)]
-    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+    for _ in range(3):
+        proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
+        # Now and then ParaView aborts as the X server makes its window (vtkXOpenGLRenderWindow::
+        # CreateAWindow, when two xvfb-run -a start together): the X server, not the example; tried again
+        # as tests/paraview/conftest.py does.
+        if not (proc.returncode in (-6, 134) and "CreateAWindow" in proc.stdout + proc.stderr):
+            break
     assert proc.returncode == 0, f"{script.name} failed:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     assert proc.stdout.strip(), f"{script.name} printed nothing"
