@@ -98,6 +98,7 @@ def run(args) -> int:
     geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     if args.points_from_nodes:
         points = np.asarray(geometry.nodes, dtype=float)
+        point_ids = [str(int(n)) for n in geometry.node_ids]
         if len(points) == 0:
             raise InputError(f"{args.geometry}: the geometry has no nodes to measure at")
         normals = geometry.mesh.vertex_normals() if geometry.mesh is not None else None
@@ -105,7 +106,7 @@ def run(args) -> int:
             normals = None  # nodes on no triangle (lines only): let the planner find the nearest face
     else:
         table = read_points_table(args.points)
-        points, normals = table.xyz, table.normals
+        points, normals, point_ids = table.xyz, table.normals, table.ids
     targets = None
     if args.targets:
         table = read_points_table(args.targets)
@@ -130,6 +131,7 @@ def run(args) -> int:
             seed=args.seed,
             progress=progress,
             options=PlanOptions(max_condition=args.max_condition),
+            point_ids=point_ids,
         )
 
     plan = plan_with(args.heads)

@@ -176,6 +176,7 @@ def plan_placements(
     seed: int = 0,
     progress=None,
     options: PlanOptions | None = None,
+    point_ids=None,
 ) -> PlacementPlan:
     """Plan head placements: coverage first, then the predicted uncertainty of the fused velocity.
 
@@ -216,6 +217,8 @@ def plan_placements(
     progress : callable, optional
         Called with one line of text per stage.
     options : PlanOptions, optional
+    point_ids : sequence of str, optional
+        The points' ids (nodes' labels), by which messages name them; else they are named by row.
 
     Returns
     -------
@@ -249,6 +252,13 @@ def plan_placements(
     pts = v.as_points(points, "points")
     if len(pts) == 0:
         raise InputError("points is empty: nothing to plan for")
+    ids = None if point_ids is None else [str(p) for p in point_ids]
+    if ids is not None and len(ids) != len(pts):
+        raise InputError(f"point_ids has {len(ids)} ids for {len(pts)} points")
+
+    def named(i: int) -> str:  # by the user's id, or by its row (1-based) when there are none
+        return f"point {ids[i]!r}" if ids is not None else f"point in row {i + 1}"
+
     max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
     if max_inc >= 90:
         raise InputError(f"max_incidence_deg must be below 90; got {max_inc:g}")
@@ -277,7 +287,7 @@ def plan_placements(
             i = int(far[np.argmax(dist[far])])
             raise InputError(
                 f"points not on the mesh: {len(far)} of {len(pts)} are farther than {tol:.3g} mm from "
-                f"it (worst: point {i} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)"
+                f"it (worst: {named(i)} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)"
             )
         nrm = mesh.face_normals()[faces] if normals is None else None
     else:
@@ -288,7 +298,7 @@ def plan_placements(
             raise InputError(f"normals has {len(nrm)} rows for {len(pts)} points")
         length = np.linalg.norm(nrm, axis=1)
         if np.any(length == 0):
-            raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
+            raise InputError(f"the normal of {named(int(np.argmin(length)))} is the zero vector")
         nrm = nrm / length[:, None]
     t_pts, t_names = _targets(targets)
     fixed_poses, fixed_labels = _existing(existing)

@@ -246,10 +246,14 @@ def test_points_not_on_the_mesh(rig):
     pts = np.vstack([_pts(rig), [[150.0, 100.0, 60.0]]])
     with pytest.raises(
         InputError,
-        match=r"points not on the mesh: 1 of 16 are farther than .* \(worst: point 15 at "
+        match=r"points not on the mesh: 1 of 16 are farther than .* \(worst: point in row 16 at "
         r"\[150.0, 100.0, 60.0\], 60 mm away\)",
     ):
         plan_placements(COARSE, pts)
+    # by the user's own ids when they are given (a node's label, not a 0-based index)
+    ids = [f"N{k + 1}" for k in range(len(pts))]
+    with pytest.raises(InputError, match=r"\(worst: point 'N16' at \[150.0, 100.0, 60.0\], 60 mm away\)"):
+        plan_placements(COARSE, pts, point_ids=ids)
 
 
 def test_other_bad_input(rig):
