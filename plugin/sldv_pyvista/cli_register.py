@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 
 from sldv_core import InputError, Scanner
-from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS, note
 
 NAME = "register"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
@@ -39,6 +39,7 @@ def add_arguments(p) -> None:
     head.add_argument("--scanner", metavar="HEAD.toml", help="scanner model file (Scanner.save)")
     head.add_argument("--preset", help="scanner preset (chen-zhu-2016, zeng-1996)")
     p.add_argument("--separation", type=float, metavar="MM", help="mirror separation for --preset, mm")
+    p.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--controller", metavar="HOST:PORT", help="Modbus TCP controller: inputs = mirror feedback")
     src.add_argument("--inputs", metavar="CSV", help="targets CSV whose inputs are taken in click order")
@@ -72,7 +73,9 @@ def build(plotter, args, scanner):
     from .feedback import MirrorFeedback, connect_controller
     from .readers import load_structure
 
-    poly, node_ids = load_structure(args.geometry)
+    poly, node_ids = load_structure(args.geometry, units=args.units)
+    for text in poly.field_data["sldv_notes"] if "sldv_notes" in poly.field_data else ():
+        note(str(text), with_errors=str(text).startswith("the structure is"))  # an implausible size: units?
     plotter.set_background("white")
     plotter.sldv.add_structure(poly, node_ids=node_ids, show_edges=True, edge_color=(0.7, 0.7, 0.7))
     controller = None

@@ -30,6 +30,7 @@ FILE_ROLES = (("file",), ("screenshot",))
 def add_arguments(p) -> None:
     p.add_argument("file", metavar="FILE", help="campaign (.sldv) or geometry (.unv, .uff, .stl, .vtk ...)")
     p.add_argument("--controller", metavar="HOST:PORT", help="show the controller's live mirror feedback")
+    p.add_argument("--units", choices=("mm", "m", "in"), help="units of a geometry file (overrides the file)")
     p.add_argument("--placement", help="draw the live beam from this registered placement (with --controller)")
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="window size, pixels")
     p.add_argument("--screenshot", metavar="PNG", help="save the window's picture when it closes")
@@ -89,7 +90,7 @@ def run(args) -> int:
         prefer_egl_without_display()
     plotter = pv.Plotter(window_size=size, off_screen=args.off_screen, title=f"sldv view {path.name}")
     plotter.set_background("white")
-    viewer = open_file(plotter, path)
+    viewer = open_file(plotter, path, units=args.units)
     controller, beam = None, None
     try:
         placement = None

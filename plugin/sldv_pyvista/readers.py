@@ -15,7 +15,7 @@ import warnings
 import numpy as np
 import pyvista as pv
 
-from sldv_core import Campaign, InputError, SLDVError, SLDVWarning
+from sldv_core import Campaign, InputError, SLDVError, SLDVWarning, read_geometry
 from sldv_vtk import campaign_fusion, campaign_multiblock, opened_campaign
 
 __all__ = ["read_campaign", "read_universal", "geometry_polydata", "load_structure"]
@@ -77,10 +77,13 @@ def read_universal(path, *, units=None) -> pv.PolyData:
     return geometry_polydata(reader(path, units=units))
 
 
-def load_structure(path) -> tuple[pv.PolyData, np.ndarray | None]:
+def load_structure(path, *, units: str | None = None) -> tuple[pv.PolyData, np.ndarray | None]:
     """The structure of a file as ``(PolyData, node ids or None)``.
 
-    A campaign's mesh, a UFF geometry, or any mesh pyvista reads.
+    A campaign's mesh (in mm), or a geometry file that ``sldv_core.read_geometry`` reads (UFF/UNV,
+    STL, OBJ, PLY, VTK, VTP, VTU) in mm, ``units`` overriding what the file declares. What the
+    reading rests on (no units declared, an implausible size) is in the field data ``sldv_notes``.
+    Node ids come with UFF files only.
     """
     from pathlib import Path
 
@@ -99,16 +102,11 @@ def load_structure(path) -> tuple[pv.PolyData, np.ndarray | None]:
         from .scene import to_pyvista
 
         return to_pyvista(campaign.mesh), None
-    if suffix in (".unv", ".uff"):
-        poly = read_universal(path)
-        return poly, np.asarray(poly.point_data["node_id"])
-    try:
-        data = pv.read(path)
-    except Exception as exc:  # pyvista/VTK readers raise anything on a bad file: one line naming it
-        raise FileFormatError(f"{path}: cannot read it as a mesh ({type(exc).__name__}: {exc})") from None
-    if isinstance(data, pv.MultiBlock):
-        data = data.combine()
-    if not isinstance(data, pv.DataSet) or data.n_points == 0:
+    # the core's reader for every geometry format: the same units, notes and one-line errors everywhere
+    geometry = read_geometry(path, units=units)
+    if geometry.mesh is None and not len(geometry.lines):
         raise FileFormatError(f"{path}: holds no mesh")
-    poly = data if isinstance(data, pv.PolyData) else data.extract_surface()
-    return poly, (np.asarray(poly.point_data["node_id"]) if "node_id" in poly.point_data else None)
+    poly = geometry_polydata(geometry)
+    if geometry.notes:
+        poly.field_data["sldv_notes"] = np.array(list(geometry.notes))
+    return poly, (np.asarray(geometry.node_ids) if suffix in (".unv", ".uff", ".uf") else None)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from sldv_core import Campaign, FusionResult, InputError, read_geometry
+from sldv_core.cli import note as cli_note
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
 from .scene import add_notes
@@ -299,8 +300,8 @@ def show_geometry(plotter, geometry_or_mesh) -> None:
     plotter.sldv.view_isometric(None)
 
 
-def open_file(plotter, path) -> Viewer | None:
-    """Show a campaign (a Viewer) or a geometry file on the plotter."""
+def open_file(plotter, path, *, units: str | None = None) -> Viewer | None:
+    """Show a campaign (a Viewer) or a geometry file (in ``units``, else its own) on the plotter."""
     from pathlib import Path
 
     path = Path(path)
@@ -309,5 +310,8 @@ def open_file(plotter, path) -> Viewer | None:
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give a campaign or geometry file")
     # The core's geometry reader: UFF/UNV and the mesh formats, VTK's own logging silenced, one-line errors.
-    show_geometry(plotter, read_geometry(path))
+    geometry = read_geometry(path, units=units)
+    show_geometry(plotter, geometry)
+    for text in geometry.notes:  # no units declared, an implausible size: said by the command line
+        cli_note(text)
     return None

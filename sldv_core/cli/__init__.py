@@ -23,7 +23,15 @@ from dataclasses import dataclass
 
 from ..exceptions import InputError, SLDVError
 
-__all__ = ["main", "build_parser", "COMMAND_MODULES", "KNOWN_PLUGIN_COMMANDS", "PluginCommand", "missing_requirement"]
+__all__ = [
+    "main",
+    "build_parser",
+    "note",
+    "COMMAND_MODULES",
+    "KNOWN_PLUGIN_COMMANDS",
+    "PluginCommand",
+    "missing_requirement",
+]
 
 #: The command modules of this package, in the order ``sldv --help`` lists them.
 COMMAND_MODULES = (
@@ -281,12 +289,30 @@ def one_line(text: str) -> str:
     return str(text).replace("\r", "\\r").replace("\n", "\\n")
 
 
+_NOTES: list[tuple[str, bool]] = []
+
+
+def note(text: str, *, with_errors: bool = False) -> None:
+    """Say what the command's result rests on (a geometry without units, an implausible size).
+
+    The notes are printed on stderr when the command ends (``sldv NAME: note: ...``, one line each).
+    ``with_errors``: a note that may be the cause of an error (an implausible size: wrong units) also
+    joins the one line of an error the command ends with.
+    """
+    _NOTES.append((one_line(text), bool(with_errors)))
+
+
 def run_command(name: str, func, args) -> int:
     """Run a subcommand: SLDVErrors become one line on stderr and exit status 1, not a traceback."""
+    _NOTES.clear()
     try:
-        return int(func(args) or 0)
+        status = int(func(args) or 0)
+        for text, _ in _NOTES:
+            print(f"sldv {name}: note: {text}", file=sys.stderr)
+        return status
     except SLDVError as exc:
-        print(f"sldv {name}: error: {one_line(exc)}", file=sys.stderr)
+        notes = "".join(f" (note: {text})" for text, with_errors in _NOTES if with_errors)
+        print(f"sldv {name}: error: {one_line(exc)}{notes}", file=sys.stderr)
         return 1
     except BrokenPipeError:
         return 0

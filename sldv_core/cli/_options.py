@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from ..geometry import NODE_FRAMES
+from ..geometry import NODE_FRAMES, size_notes
+from . import note  # the command line's notes (its __init__ has run before any command module loads)
 
-__all__ = ["add_node_frames"]
+__all__ = ["add_node_frames", "say_notes"]
 
 
 def add_node_frames(parser) -> None:
@@ -16,3 +17,13 @@ def add_node_frames(parser) -> None:
         help="UFF node coordinates: part (the default: 2411 as written, in the part system; 15 through its "
         "definition system) or export (2411 through each node's export system, as some tools write them)",
     )
+
+
+def say_notes(command: str, geometry) -> None:
+    """The notes of a geometry (no units declared, an implausible size, its frames), through :func:`note`.
+
+    An implausible size (most likely wrong units) also joins an error's line: it may be its cause.
+    """
+    suspicious = set(size_notes(geometry.nodes))
+    for text in geometry.notes:
+        note(text, with_errors=text in suspicious)

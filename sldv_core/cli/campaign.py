@@ -29,7 +29,7 @@ from pathlib import Path
 
 from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
-from ._options import add_node_frames
+from ._options import add_node_frames, say_notes
 
 NAME = "campaign"
 HELP = "create a campaign file (new) and register head placements in it (add-placement)"
@@ -125,6 +125,7 @@ def run_new(args) -> int:
     if out.exists() and not args.overwrite:
         raise InputError(f"{out}: file exists; pass --overwrite to replace it")
     geo = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
+    say_notes("campaign", geo)  # no units declared, an implausible size, frames
     ids, pts, normals = measurement_points(
         geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
     )

@@ -37,7 +37,7 @@ import asyncio
 import sys
 
 from ..exceptions import InputError
-from ._options import add_node_frames
+from ._options import add_node_frames, say_notes
 
 NAME = "controller-sim"
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
@@ -138,6 +138,7 @@ def geometry_rig(args):
     if args.ods is None and args.ods_frequency is not None:
         raise InputError("--ods-frequency goes with --ods")
     geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
+    say_notes("controller-sim", geometry)  # no units declared, an implausible size, frames
     if geometry.mesh is None:
         raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
     if args.modes is not None:

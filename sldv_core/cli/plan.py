@@ -21,7 +21,7 @@ import sys
 
 import numpy as np
 
-from ._options import add_node_frames
+from ._options import add_node_frames, say_notes
 
 NAME = "plan"
 HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
@@ -96,6 +96,7 @@ def run(args) -> int:
     if not (args.max_condition >= 1.0):  # NaN too; a condition number is never below 1
         raise InputError(f"--max-condition must be a number >= 1; got {args.max_condition}")
     geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
+    say_notes("plan", geometry)  # no units declared, an implausible size, frames
     if args.points_from_nodes:
         points = np.asarray(geometry.nodes, dtype=float)
         point_ids = [str(int(n)) for n in geometry.node_ids]

@@ -4,7 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.geometry
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._geometry import GEOMETRY_SUFFIXES, UNIT_TO_MM, Geometry, read_geometry
+from ._geometry import GEOMETRY_SUFFIXES, PLAUSIBLE_SIZE_MM, UNIT_TO_MM, Geometry, read_geometry, size_notes
 from ._mesh import TriangleMesh
 from ._mesh_files import MESH_SUFFIXES
 from ._modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
@@ -19,6 +19,8 @@ __all__ = [
     "read_geometry",
     "UNIT_TO_MM",
     "GEOMETRY_SUFFIXES",
+    "PLAUSIBLE_SIZE_MM",
+    "size_notes",
     "MESH_SUFFIXES",
     "UFF_SUFFIXES",
     "NODE_FRAMES",

@@ -27,7 +27,7 @@ from ._mesh import TriangleMesh
 from ._mesh_files import read_mesh_file
 from ._uff_read import NODE_FRAMES, read_uff_geometry
 
-__all__ = ["Geometry", "read_geometry", "UNIT_TO_MM", "GEOMETRY_SUFFIXES"]
+__all__ = ["Geometry", "read_geometry", "UNIT_TO_MM", "GEOMETRY_SUFFIXES", "size_notes", "PLAUSIBLE_SIZE_MM"]
 
 UNIT_TO_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 _PER_METRE = {"m": 1.0, "mm": 1000.0, "in": 1000.0 / 25.4}  # UFF 164 length factors of the named units
@@ -200,6 +200,39 @@ def _declared_units(label: str | None, per_m: float) -> str | None:
 GEOMETRY_SUFFIXES = (".uff", ".unv", ".uf", ".stl", ".obj", ".ply", ".vtk", ".vtp", ".vtu")
 
 
+#: Across (the bounding box's diagonal, mm), a structure outside this range is named as implausible for a
+#: vibrometer test: most likely its units were read wrong.
+PLAUSIBLE_SIZE_MM = (10.0, 1e5)
+
+
+def size_notes(nodes_mm) -> list[str]:
+    """A note when the structure's size is implausible for a vibrometer test (wrong units), else none.
+
+    Examples
+    --------
+    >>> size_notes([[0, 0, 0], [0.3, 0.2, 0]])  # doctest: +ELLIPSIS
+    ['the structure is 0.361 mm across, implausibly small for a vibrometer test: ...pass --units m...']
+    >>> size_notes([[0, 0, 0], [300, 200, 0]])
+    []
+    """
+    pts = np.asarray(nodes_mm, dtype=float).reshape(-1, 3)
+    if len(pts) < 2:
+        return []
+    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    lo, hi = PLAUSIBLE_SIZE_MM
+    if 0 < size < lo:
+        return [
+            f"the structure is {size:.3g} mm across, implausibly small for a vibrometer test: if the file is "
+            "in metres, pass --units m (units='m')"
+        ]
+    if size > hi:
+        return [
+            f"the structure is {size:.3g} mm across ({size / 1e3:.3g} m), implausibly large for a vibrometer test: "
+            "check the file's units (--units)"
+        ]
+    return []
+
+
 def read_geometry(path, *, units: str | None = None, node_frames: str = "part") -> Geometry:
     """Read a structure's geometry: UFF/UNV (pyuff), or STL, OBJ, PLY, VTK, VTP, VTU (VTK).
 
@@ -277,6 +310,11 @@ def read_geometry(path, *, units: str | None = None, node_frames: str = "part") 
     nodes = raw["nodes"] * factor
     tris = raw["triangles"]
     mesh = TriangleMesh(nodes, tris) if len(tris) else None
+    notes = list(raw["notes"])
+    if units is None and raw["file_units_per_m"] is None:
+        what = "no dataset 164" if suffix in (".uff", ".unv", ".uf") else f"a {suffix} file has none"
+        notes.append(f"the file declares no units ({what}): its numbers were read as mm; pass --units (units=) if not")
+    notes.extend(size_notes(nodes))
     return Geometry(
         node_ids=raw["node_ids"],
         nodes=nodes,
@@ -285,5 +323,5 @@ def read_geometry(path, *, units: str | None = None, node_frames: str = "part") 
         units=declared,
         length_factor_to_mm=float(factor),
         source=str(p),
-        notes=raw["notes"],
+        notes=tuple(notes),
     )

@@ -39,7 +39,8 @@ def run_example(pv_tools, name, cwd, campaign, *, mpi_display=None):
         proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=900, env=env)
         # xvfb-run -a can pick the display number another run is taking, and an X connection now and then
         # fails as the window is made: both are the shared machine's X servers, not the plugin; run again.
-        if proc.returncode == 0 or not ("CreateAWindow" in proc.stderr or "xvfb-run: error" in proc.stderr):
+        said = proc.stdout + proc.stderr  # (ParaView's logger writes to either)
+        if proc.returncode == 0 or not ("CreateAWindow" in said or "xvfb-run: error" in said):
             break
     assert proc.returncode == 0, f"{name} exited {proc.returncode}:\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
     return proc

@@ -161,9 +161,10 @@ def test_new_files_use_64k_pages_and_4k_page_files_still_stream(tmp_path):
 
 
 def test_ids_with_a_nul_character_still_stream(tmp_path):
-    # SQLite's length() stops at a NUL: the streamed check falls back to the Python definition.
+    # SQLite's length() stops at a NUL: the streamed check falls back to the Python definition. (A
+    # point id may hold one; a placement id follows validation.ID_PATTERN, so only the point's does.)
     c = Campaign.create(tmp_path / "nul.sldv", point_ids=["a\x00b", "c"], points=np.zeros((2, 3)))
-    pid = c.add_placement(SimulatedRig.default(n_points=1).scanner, placement_id="P\x001")
+    pid = c.add_placement(SimulatedRig.default(n_points=1).scanner, placement_id="P1")
     c.append_measurements(
         pid,
         ["a\x00b", "c"],

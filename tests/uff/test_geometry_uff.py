@@ -319,7 +319,10 @@ def test_every_element_family_hand_written(tmp_path):
     assert g.n_triangles == 12 + 4 + 4 + 6
     # beam 400-401, parabolic beam 400-401 (again) and 401-402
     assert g.n_lines == 2
-    assert g.notes == ("1 elements of unsupported FE descriptor 999 skipped",)
+    assert g.notes[0] == "1 elements of unsupported FE descriptor 999 skipped"
+    assert g.notes[1:] == (
+        "the file declares no units (no dataset 164): its numbers were read as mm; pass --units (units=) if not",
+    )
     area = g.mesh.face_areas()
     ids = g.node_ids[g.mesh.faces]
     assert area[np.all((ids >= 200) & (ids < 206), axis=1)].sum() == pytest.approx(2.0)

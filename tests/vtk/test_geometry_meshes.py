@@ -205,3 +205,36 @@ def test_binary_stl(tmp_path):
     g = read_geometry(tmp_path / "box.stl")
     assert (g.n_nodes, g.n_triangles, g.n_lines) == (8, 12, 0)
     assert _signed_volume(g) == pytest.approx(24.0)
+
+
+def test_no_units_and_an_implausible_size_are_said(tmp_path, capsys):
+    # a 0.3 x 0.2 plate written in metres, in a format without units: read as mm it is 0.36 mm across
+    from sldv_core.cli import main
+
+    (tmp_path / "plate.obj").write_text("v 0 0 0\nv 0.3 0 0\nv 0.3 0.2 0\nv 0 0.2 0\nf 1 2 3\nf 1 3 4\n")
+    g = read_geometry(tmp_path / "plate.obj")
+    assert any(n.startswith("the file declares no units (a .obj file has none)") for n in g.notes)
+    assert any("0.361 mm across, implausibly small" in n and "--units m" in n for n in g.notes)
+    right = read_geometry(tmp_path / "plate.obj", units="m")
+    assert right.notes == () and np.ptp(right.nodes, axis=0)[:2].tolist() == [300.0, 200.0]
+    # the command line says so beside its result, and joins the size note to an error it may explain
+    assert (
+        main(
+            [
+                "campaign",
+                "new",
+                str(tmp_path / "r.sldv"),
+                "--geometry",
+                str(tmp_path / "plate.obj"),
+                "--points-from-nodes",
+            ]
+        )
+        == 0
+    )
+    err = capsys.readouterr().err
+    assert "sldv campaign: note: the file declares no units" in err and "implausibly small" in err
+    (tmp_path / "pts.csv").write_text("id,x,y,z\nA,150,100,0\n")  # in mm, on the plate as the user meant it
+    assert main(["plan", "--geometry", str(tmp_path / "plate.obj"), "--points", str(tmp_path / "pts.csv")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("sldv plan: error: points not on the mesh") and "(note: the structure is 0.361 mm" in err
+    assert "\n" not in err and "declares no units" not in err  # that one only beside a result
