@@ -8,6 +8,7 @@ published reference methods.
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -154,27 +155,23 @@ def _ray_distance(head_points: np.ndarray, s: np.ndarray, u: np.ndarray) -> tupl
     return foot, np.linalg.norm(head_points - foot, axis=1)
 
 
-def _finish(
-    method,
-    scanner,
-    P,
-    X,
-    names,
-    R,
-    T,
-    used_head,
-    ranges,
-    *,
-    outlier=None,
-    outlier_sigma=None,
-    cov=None,
-    sigma=None,
-    cond=np.nan,
-    iterations=0,
-    dof=0,
-    calibration=None,
-    warns=None,
-):
+@dataclass(frozen=True)
+class _FitStats:
+    """What a fit adds to its pose beyond the residuals :func:`_finish` computes (the ``ml`` fit's)."""
+
+    outlier: np.ndarray | None = None
+    outlier_sigma: np.ndarray | None = None
+    cov: np.ndarray | None = None
+    sigma: float | None = None
+    cond: float = np.nan
+    iterations: int = 0
+    dof: int = 0
+    calibration: dict | None = None
+    warns: list | None = None
+
+
+def _finish(method, scanner, P, X, names, R, T, *, used_head=None, ranges=None, stats: _FitStats = _FitStats()):
+    """The PoseResult of pose (R, T) for targets P and inputs X: residuals, ranges and ``stats``."""
     n = len(P)
     q = (P - T) @ R
     pred, _ = scanner.unchecked_inverse(q)
@@ -185,24 +182,25 @@ def _finish(
     if ranges is None:
         ranges = np.einsum("ij,ij->i", q - s, u)
     point_err = np.linalg.norm(P - (T + used_head @ R.T), axis=1)
+    st = stats
     return PoseResult(
         method=method,
-        pose=Pose(Rotation.from_matrix(R), np.array(T, dtype=float), cov),
+        pose=Pose(Rotation.from_matrix(R), np.array(T, dtype=float), st.cov),
         names=names,
         residual_input=pred - X,
         residual_mm=dist,
         point_error_mm=point_err,
         head_points=used_head,
         ranges_mm=np.asarray(ranges, dtype=float),
-        outlier=np.zeros(n, bool) if outlier is None else outlier,
-        outlier_sigma=np.full(n, np.nan) if outlier_sigma is None else outlier_sigma,
-        input_sigma=sigma,
-        condition_number=cond,
+        outlier=np.zeros(n, bool) if st.outlier is None else st.outlier,
+        outlier_sigma=np.full(n, np.nan) if st.outlier_sigma is None else st.outlier_sigma,
+        input_sigma=st.sigma,
+        condition_number=st.cond,
         scanner=scanner,
-        iterations=iterations,
-        dof=dof,
-        calibration=calibration or {},
-        warnings=warns or [],
+        iterations=st.iterations,
+        dof=st.dof,
+        calibration=st.calibration or {},
+        warnings=st.warns or [],
     )
 
 
@@ -216,7 +214,7 @@ def _reference(method, scanner, P, X, names, initial_ranges):
     if np.any(L0 <= 0):
         raise InputError("initial_ranges must be positive (mm)")
     R, T, L, q = reference_pose(method, scanner, P, X, L0)
-    return _finish(method, scanner, P, X, names, R, T, q, L)
+    return _finish(method, scanner, P, X, names, R, T, used_head=q, ranges=L)
 
 
 def _fit(problem: Problem, state: State, max_iterations: int):
@@ -308,16 +306,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
         for k, name in enumerate(problem.calibrate):
             calibration[name]["std"] = float(np.sqrt(cov[6 + k, 6 + k]))
         cov = cov[:6, :6]
-    return _finish(
-        "ml",
-        sc,
-        P,
-        X,
-        names,
-        sol.state.R[0],
-        sol.state.T[0],
-        None,
-        None,
+    stats = _FitStats(
         outlier=~block.mask.copy(),
         outlier_sigma=dist,
         cov=cov,
@@ -328,6 +317,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
         calibration=calibration,
         warns=warns,
     )
+    return _finish("ml", sc, P, X, names, sol.state.R[0], sol.state.T[0], stats=stats)
 
 
 def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
