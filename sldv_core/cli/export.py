@@ -39,9 +39,9 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from ..atomic import atomic_file
     from ..campaign import campaign_result, iter_ods_csv, load_fusion, ods_at_campaign_points
+    from ..progress import Progress
     from ..validation import output_file
     from ._campaign_files import open_campaign
-    from ._progress import Progress
 
     target = output_file(args.uff or args.csv, "UFF file" if args.uff else "CSV file")  # before the work
     shown = Progress(None if args.quiet else sys.stderr)

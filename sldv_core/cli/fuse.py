@@ -61,8 +61,8 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..campaign import fuse_campaign
+    from ..progress import Progress
     from ._campaign_files import open_campaign
-    from ._progress import Progress
 
     pids = None if args.placements is None else [p.strip() for p in args.placements.split(",") if p.strip()]
     if pids == []:  # else the store would say "the campaign has 0", which it has not

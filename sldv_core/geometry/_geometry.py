@@ -210,8 +210,9 @@ def size_notes(nodes_mm) -> list[str]:
 
     Examples
     --------
-    >>> size_notes([[0, 0, 0], [0.3, 0.2, 0]])  # doctest: +ELLIPSIS
-    ['the structure is 0.361 mm across, implausibly small for a vibrometer test: ...pass --units m...']
+    >>> print(size_notes([[0, 0, 0], [0.3, 0.2, 0]])[0])  # doctest: +NORMALIZE_WHITESPACE
+    the structure is 0.361 mm across, implausibly small for a vibrometer test:
+    if the file is in metres, pass --units m (units='m')
     >>> size_notes([[0, 0, 0], [300, 200, 0]])
     []
     """

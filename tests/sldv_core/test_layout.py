@@ -19,7 +19,7 @@ import sldv_core
 PKG = Path(sldv_core.__file__).parent
 
 #: Each group may import the groups listed (and itself). Base modules import only base modules.
-BASE = {"exceptions", "validation", "atomic", "optional", "plugins", "version"}
+BASE = {"exceptions", "validation", "atomic", "optional", "plugins", "version", "progress"}
 MAY_IMPORT = {
     "base": set(),
     "pose": {"base"},
@@ -31,7 +31,20 @@ MAY_IMPORT = {
     "campaign": {"base", "pose", "geometry", "fusion"},
     "modbus": {"base", "pose", "sim"},
     "workflow": {"base", "pose", "geometry", "aiming", "fusion", "campaign"},
-    "cli": {"base", "pose", "geometry", "aiming", "fusion", "sim", "planning", "campaign", "modbus", "workflow"},
+    "demo": {"base", "pose", "geometry", "aiming", "fusion", "sim", "campaign", "workflow"},
+    "cli": {
+        "base",
+        "pose",
+        "geometry",
+        "aiming",
+        "fusion",
+        "sim",
+        "planning",
+        "campaign",
+        "modbus",
+        "workflow",
+        "demo",
+    },
 }
 
 #: The names sldv_core exported before the layout (version 0.1.0 as first released)...
