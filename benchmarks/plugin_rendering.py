@@ -64,7 +64,7 @@ def main() -> None:
     print(f"{'  next frames (new phase), median of ' + str(len(later)):<58}{statistics.median(later):>10.2f}")
     print(f"{'  next frames, max':<58}{max(later):>10.2f}")
 
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)

@@ -27,7 +27,7 @@ out = Path.cwd()
 if len(sys.argv) > 1:
     campaign_path = Path(sys.argv[1]).resolve()
 else:
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     campaign_path = run_demo(out / "sldv-demo", picture=False)["campaign_path"]
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from sldv_core import Campaign
 from sldv_core.aiming import read_scan_list
 from sldv_core.cli import main
-from sldv_core.cli.demo import run_demo
+from sldv_core.demo import run_demo
 
 
 def test_a_list_for_p2_is_not_scanned_as_p1(tmp_path, capsys):

@@ -17,7 +17,7 @@ pv.OFF_SCREEN = True
 @pytest.fixture(scope="session")
 def demo_campaign_path(tmp_path_factory) -> Path:
     """The demo's campaign (40 points), made once per session with the library."""
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     out = tmp_path_factory.mktemp("demo-campaign")
     run_demo(out, n_points=40, picture=False)

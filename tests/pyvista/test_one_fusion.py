@@ -19,7 +19,7 @@ pv = pytest.importorskip("pyvista")
 import sldv_pyvista  # noqa: E402, F401  (pv.read of .sldv)
 from sldv_core import Campaign, SLDVWarning, fuse_campaign  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
-from sldv_core.cli.demo import run_demo  # noqa: E402
+from sldv_core.demo import run_demo  # noqa: E402
 from sldv_vtk import campaign_fusion  # noqa: E402
 
 

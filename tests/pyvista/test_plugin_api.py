@@ -300,7 +300,7 @@ def _has_pyav() -> bool:
 
 def test_pv_read_refuses_a_misspelt_argument(tmp_path):
     # the readers take only their own keywords: a misspelt one is named, not silently dropped
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     run_demo(tmp_path, n_points=12, picture=False)
     with pytest.raises(TypeError, match="phase"):

@@ -215,7 +215,7 @@ def test_out_of_memory_is_one_line_that_says_what_to_lower(campaign):
 
 def test_a_fusion_of_no_point_fails_with_the_reasons_counted(tmp_path, capsys):
     from sldv_core.cli import main as sldv_main
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     run_demo(tmp_path, n_points=20, picture=False)
     capsys.readouterr()

@@ -56,7 +56,7 @@ def test_an_error_naming_a_file_with_a_line_break_stays_one_line(tmp_path, monke
 @pytest.mark.parametrize("value", ["", ",", " , ,"])
 def test_fuse_with_an_empty_placement_list_says_so(tmp_path, monkeypatch, capsys, value):
     from sldv_core.cli import main
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     run_demo(tmp_path, n_points=6, picture=False)
     before = (tmp_path / "campaign.sldv").read_bytes()

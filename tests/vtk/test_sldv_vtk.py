@@ -216,7 +216,7 @@ def test_ods_displacement_is_the_real_part_at_the_phase():
 
 
 def _demo_campaign(tmp_path):
-    from sldv_core.cli.demo import run_demo
+    from sldv_core.demo import run_demo
 
     run_demo(tmp_path, n_points=30, picture=False)
     return Campaign.load(tmp_path / "campaign.sldv")
