@@ -23,12 +23,16 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
 
 from .. import validation as v
 from ..exceptions import FileFormatError, InputError, ShapeMismatchError
 from ..optional import import_optional
 from ._geometry import Geometry, read_geometry
 from ._uff_read import check_complete
+
+#: Matching by position accepts a point this many FE mesh spacings from its nearest node (by default).
+POSITION_MATCH_SPACINGS = 1.5
 
 __all__ = ["ModeSet", "read_modes", "read_ods", "mac", "correlate", "CorrelationResult"]
 
@@ -426,7 +430,10 @@ def correlate(
     by : {"auto", "id", "position"}
         "auto": coordinates when ``points`` is a (k, 3) float array, ids otherwise.
     tolerance_mm : float, optional
-        With positions: a point farther than this from every node is an error.
+        With positions: a point farther than this from every node is an error. Default: 1.5 times
+        the FE mesh's spacing (the median distance from a node to its nearest other node), so that a
+        measured point inside an element matches, and points in the wrong units (all matched to a
+        few far nodes) are refused instead of correlated.
     frequency_hz : float, optional
         The ODS's frequency, for the record.
 
@@ -464,7 +471,19 @@ def correlate(
             )
         xyz = v.as_points(pts, "points")
         g = modes.geometry
-        gi = g.nearest_nodes(xyz, tolerance_mm=tolerance_mm)
+        if tolerance_mm is None and g.n_nodes > 1:
+            spacing = float(np.median(cKDTree(g.nodes).query(g.nodes, k=2)[0][:, 1]))
+            tolerance_mm = POSITION_MATCH_SPACINGS * spacing
+            try:
+                gi = g.nearest_nodes(xyz, tolerance_mm=tolerance_mm)
+            except InputError as exc:
+                raise InputError(
+                    f"matching by position: {exc}; that is more than {POSITION_MATCH_SPACINGS:g} times the FE "
+                    f"mesh spacing ({spacing:.3g} mm): are the units of both right? give tolerance_mm "
+                    "(--tolerance) to accept such matches"
+                ) from None
+        else:
+            gi = g.nearest_nodes(xyz, tolerance_mm=tolerance_mm)
         distance = np.linalg.norm(g.nodes[gi] - xyz, axis=1)
         node_rows = modes.node_index(g.node_ids[gi])
     good = np.isfinite(z).all(axis=1)

@@ -214,3 +214,18 @@ def test_complex_eigenvalue_modes_55(tmp_path):
     np.testing.assert_allclose(modes.frequencies_hz, freq[:2] * np.sqrt(1 - 0.02**2), rtol=1e-5)
     assert mac(modes.shapes[0], shapes[0]) == pytest.approx(1.0, abs=1e-9)
     assert mac(modes.shapes[0], shapes[1]) < 1e-9
+
+
+def test_matching_by_position_refuses_points_far_from_every_node(tmp_path):
+    # the right units: every point on a node, MAC 1 for its own mode; points in metres read as mm: all of
+    # them within a millimetre of one corner node, which must be refused, not correlated at MAC 0.25
+    xyz, freq, shapes, ids = write_plate_unv(tmp_path / "plate.unv")
+    modes = read_modes(tmp_path / "plate.unv")
+    ods = shapes[2] * 1j
+    res = correlate(ods, xyz, modes, by="position")
+    assert res.best == 2 and res.mac[2] == pytest.approx(1.0, abs=1e-6) and res.distance_mm.max() < 1e-6
+    with pytest.raises(InputError, match=r"matching by position: .* more than 1.5 times the FE mesh spacing"):
+        correlate(ods, xyz / 1000.0, modes, by="position")
+    # the user may accept larger distances on purpose
+    far = correlate(ods, xyz + [0.0, 0.0, 40.0], modes, by="position", tolerance_mm=50.0)
+    assert far.distance_mm.min() == pytest.approx(40.0)
