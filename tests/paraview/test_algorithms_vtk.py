@@ -450,3 +450,21 @@ def test_docstring_examples_of_the_new_sldv_vtk_modules():
     for mod in (sldv_vtk.tables, sldv_vtk.selection, sldv_vtk.readings):
         result = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert result.attempted > 0 and result.failed == 0, mod.__name__
+
+
+def test_uff_reader_units_property_and_notes(plugin, tmp_path, rng):
+    # the file's numbers read in the unit the user gives; a file without units says so in its output
+    path = tmp_path / "modes.uff"
+    write_modes_uff(path, rng)
+    reader = plugin.SLDVUFFReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    assert reader.last_error == ""
+    base = vtk_np.vtk_to_numpy(reader.GetOutputDataObject(0).GetPoints().GetData()).copy()
+    notes = field(reader.GetOutputDataObject(0), "sldv_notes") or []
+    assert any("declares no units" in n for n in notes)
+    reader.SetUnits("m")
+    reader.Update()
+    metres = vtk_np.vtk_to_numpy(reader.GetOutputDataObject(0).GetPoints().GetData())
+    np.testing.assert_allclose(metres, 1000.0 * base)
+    assert not any("declares no units" in n for n in (field(reader.GetOutputDataObject(0), "sldv_notes") or []))

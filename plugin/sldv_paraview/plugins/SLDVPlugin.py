@@ -324,6 +324,7 @@ class SLDVUFFReader(_FrequencySteps):
     def __init__(self):
         _SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
         self._filename = ""
+        self._units = ""  # "" : what the file declares (else mm, and the output says so)
         self._cache = None
 
     @smproperty.stringvector(name="FileName")
@@ -335,19 +336,28 @@ class SLDVUFFReader(_FrequencySteps):
             self._cache = None
             self.Modified()
 
+    @smproperty.stringvector(name="Units", default_values="")
+    def SetUnits(self, units):
+        """The file's length unit (mm, m, in...), overriding what it declares; empty: the file's own."""
+        if units != self._units:
+            self._units = units or ""
+            self._cache = None
+            self.Modified()
+
     def _load(self):
         read_geometry = getattr(sldv_core, "read_geometry", None)
         if read_geometry is None:
             raise InputError("this sldv_core has no read_geometry(): update sldv to read UFF files")
         if not self._filename:
             raise InputError("no UFF file given (FileName is empty)")
-        if self._cache is None or self._cache[0] != self._filename:
-            geometry = read_geometry(self._filename)
+        key = (self._filename, self._units)
+        if self._cache is None or self._cache[0] != key:
+            geometry = read_geometry(self._filename, units=self._units or None)
             try:
-                modes = sldv_core.read_modes(self._filename)
+                modes = sldv_core.read_modes(self._filename, units=self._units or None)
             except SLDVError:  # geometry without mode shapes
                 modes = None
-            self._cache = (self._filename, geometry, modes)
+            self._cache = (key, geometry, modes)
         return self._cache[1:]
 
     def _frequencies(self) -> np.ndarray:
@@ -381,6 +391,10 @@ class SLDVUFFReader(_FrequencySteps):
                 pd.SetLines(cells)
         out.ShallowCopy(pd)
         arrays = {"node_id": np.asarray(geometry.node_ids, dtype=np.int64)}
+        if geometry.notes:  # no units declared, an implausible size, the node frames: with the data, and said
+            out.GetFieldData().AddArray(string_array("sldv_notes", list(geometry.notes)))
+            for note in geometry.notes:
+                vtkOutputWindow.GetInstance().DisplayWarningText(f"{self.name}: {self._filename}: note: {note}\n")
         if modes is not None:
             freq = np.asarray(modes.frequencies_hz, dtype=float)
             k = _line_for_time(out_info, freq)
