@@ -149,9 +149,10 @@ def aim(
         if len(nrm) != n:
             raise ShapeMismatchError(f"normals has {len(nrm)} rows for {n} points")
         length = np.linalg.norm(nrm, axis=1)
-        if np.any(length == 0):
-            raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
-        nrm = nrm / length[:, None]
+        # a zero normal (a node on no surface, kept by the user's choice) is aimed at without an incidence
+        # check: one such point is never a reason to refuse the whole list
+        has = length > 0
+        nrm = np.where(has[:, None], nrm / np.where(has, length, 1.0)[:, None], np.nan)
     elif mesh is not None and n:
         faces, _ = closest_face(mesh, p, engine=engine)
         nrm = mesh.face_normals()[faces]

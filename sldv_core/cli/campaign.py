@@ -27,8 +27,11 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
+from . import note
 from ._options import add_node_frames, say_notes
 
 NAME = "campaign"
@@ -59,6 +62,13 @@ def add_arguments(p) -> None:
     )
     new.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     add_node_frames(new)
+    new.add_argument(
+        "--off-surface",
+        choices=("leave", "measure"),
+        default="leave",
+        help="with --points-from-nodes, nodes on no surface: left out (the default) or measured without an "
+        "incidence check",
+    )
     pts = new.add_mutually_exclusive_group(required=True)
     pts.add_argument(
         "--points",
@@ -129,6 +139,24 @@ def run_new(args) -> int:
     ids, pts, normals = measurement_points(
         geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
     )
+    if args.points_from_nodes and normals is not None:
+        off = np.linalg.norm(normals, axis=1) == 0  # orphan nodes, or nodes of trace lines only
+        if off.any():
+            first = ", ".join(ids[i] for i in np.flatnonzero(off)[:5]) + (" ..." if off.sum() > 5 else "")
+            if args.off_surface == "leave":
+                keep = ~off
+                ids, pts, normals = [i for i, k in zip(ids, keep) if k], pts[keep], normals[keep]
+                note(
+                    f"{int(off.sum())} of {len(off)} nodes are on no surface (first: {first}): left out; "
+                    "--off-surface measure keeps them, without an incidence check"
+                )
+            else:
+                note(
+                    f"{int(off.sum())} of {len(off)} nodes are on no surface (first: {first}): kept, and aimed "
+                    "at without an incidence check"
+                )
+            if not ids:
+                raise InputError(f"{args.geometry}: none of its nodes is on a surface")
     source = (
         "the geometry's nodes"
         if args.points_from_nodes

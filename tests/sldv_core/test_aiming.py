@@ -107,8 +107,10 @@ def test_aim_rejects_bad_inputs():
         aim(sc, pose, [[np.nan, 0.0, 0.0]])
     with pytest.raises(ShapeMismatchError, match="normals has 1 rows for 2 points"):
         aim(sc, pose, [[0, 0, 0], [1, 0, 0]], normals=[[0, 0, 1]])
-    with pytest.raises(InputError, match="normals row 1 is the zero vector"):
-        aim(sc, pose, [[0, 0, 0], [1, 0, 0]], normals=[[0, 0, 1], [0, 0, 0]])
+    # a zero normal (a node on no surface) is no reason to refuse the list: that point has no
+    # incidence check, the others keep theirs
+    res = aim(sc, pose, [[0, 0, 0], [1, 0, 0]], normals=[[0, 0, 1], [0, 0, 0]])
+    assert np.isfinite(res.incidence_deg[0]) and np.isnan(res.incidence_deg[1])
     with pytest.raises(InputError, match=r"pose must have \.rotation and \.translation"):
         aim(sc, "pose", [[0, 0, 0]])
     with pytest.raises(InputError, match="max_incidence_deg must be non-negative"):

@@ -238,3 +238,22 @@ def test_no_units_and_an_implausible_size_are_said(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith("sldv plan: error: points not on the mesh") and "(note: the structure is 0.361 mm" in err
     assert "\n" not in err and "declares no units" not in err  # that one only beside a result
+
+
+def test_nodes_on_no_surface_are_left_out_or_kept_as_asked(tmp_path, capsys):
+    # a plate of two triangles and one orphan node (on no triangle): it has no normal to aim by
+    from sldv_core import Campaign
+    from sldv_core.cli import main
+
+    obj = tmp_path / "plate.obj"
+    obj.write_text("v 0 0 0\nv 300 0 0\nv 300 200 0\nv 0 200 0\nv 150 100 50\nf 1 2 3\nf 1 3 4\n")
+    argv = ["campaign", "new", str(tmp_path / "a.sldv"), "--geometry", str(obj), "--points-from-nodes"]
+    assert main(argv) == 0
+    assert "1 of 5 nodes are on no surface (first: 5): left out" in capsys.readouterr().err
+    with Campaign.open(tmp_path / "a.sldv", readonly=True) as c:
+        assert c.point_ids == ["1", "2", "3", "4"]
+    argv[2] = str(tmp_path / "b.sldv")
+    assert main([*argv, "--off-surface", "measure"]) == 0
+    assert "kept, and aimed at without an incidence check" in capsys.readouterr().err
+    with Campaign.open(tmp_path / "b.sldv", readonly=True) as c:
+        assert c.point_ids == ["1", "2", "3", "4", "5"]
