@@ -13,6 +13,7 @@ import contextlib
 import os
 import stat
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 __all__ = [
@@ -75,16 +76,28 @@ def new_file_mode(path) -> int:
 
 
 @contextlib.contextmanager
-def atomic_file(path, *, suffix: str = ".tmp"):
-    """``with atomic_file(path) as tmp:`` write the file ``tmp``; on success it replaces ``path``.
+def atomic_file(path: str | os.PathLike, *, suffix: str = ".tmp") -> Iterator[Path]:
+    """Write a file atomically: ``with atomic_file(path) as tmp:`` write ``tmp``.
 
-    ``suffix`` ends the temporary file's name, for writers that pick the format by
-    extension (a ``.png`` screenshot, a ``.gif`` movie).
+    On success ``tmp`` replaces ``path``.
 
     The temporary file is in the same folder (so the rename is atomic), gets the
     mode of :func:`new_file_mode`, is fsynced, renamed over ``path`` and the
     folder fsynced. On any error it is removed (with an SQLite ``-journal``
     beside it) and ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file to write; its folder is made if missing.
+    suffix : str, optional
+        Ends the temporary file's name, for writers that pick the format by
+        extension (a ``.png`` screenshot, a ``.gif`` movie).
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary file to write.
 
     Examples
     --------

@@ -89,9 +89,17 @@ class DuplicateMeasurementError(InputError):
 
 
 class ImplausiblePoseError(InputError):
-    """A pose fit that the data do not support (refused unless forced); ``result`` is the PoseResult."""
+    """A pose fit that the data do not support (refused unless forced).
 
-    def __init__(self, message: str, *, result=None):
+    Parameters
+    ----------
+    message : str
+        The one-line error, naming the placement and the check that failed.
+    result : PoseResult, optional
+        The refused fit, for a caller that wants to inspect or force it.
+    """
+
+    def __init__(self, message: str, *, result: object | None = None):
         super().__init__(message)
         self.result = result
 
@@ -127,15 +135,25 @@ class ControllerTimeout(ControllerError, TimeoutError):
 class ModbusExceptionError(ControllerError):
     """The controller answered a request with a Modbus exception response.
 
-    Attributes
+    Parameters
     ----------
+    message : str
+        The one-line error.
     code : int
         Modbus exception code (1 illegal function, 2 illegal address, ...).
     function_code : int
+        Function code of the failed request.
     table : str
+        Register table of the request (``"holding"``, ``"input"``, ...).
     address : int
         First address of the failed request (0-based).
     count : int
+        Number of registers requested.
+
+    Attributes
+    ----------
+    code, function_code, table, address, count
+        As given.
     """
 
     def __init__(self, message: str, *, code: int, function_code: int, table: str, address: int, count: int):
