@@ -1,6 +1,6 @@
 """Every script in examples/ runs to completion.
 
-The ParaView batch examples (examples/paraview_*.py) run in tests/paraview/test_examples_render.py,
+The ParaView batch examples (examples/paraview_*.py) run in tests/sldv_paraview/test_examples_render.py,
 where their pictures are checked by their pixels, in one process and under MPI, on an X display of
 their own; this module checks that each of them is run there.
 """
@@ -18,7 +18,7 @@ PARAVIEW_EXAMPLES = sorted((ROOT / "examples").glob("paraview_*.py"))
 
 
 def test_every_paraview_example_runs_in_the_paraview_tests():
-    text = (ROOT / "tests" / "paraview" / "test_examples_render.py").read_text()
+    text = (ROOT / "tests" / "sldv_paraview" / "test_examples_render.py").read_text()
     assert PARAVIEW_EXAMPLES and all(f'"{p.name}"' in text for p in PARAVIEW_EXAMPLES)
 
 

@@ -179,7 +179,7 @@ def test_every_sh_block_runs_in_one_bash_session_and_every_python_block_runs(clo
             text=True,
             timeout=1800,
         )
-        # ParaView now and then aborts as Xvfb makes its window (as tests/paraview retries): the X
+        # ParaView now and then aborts as Xvfb makes its window (as tests/sldv_paraview retries): the X
         # server, not the README. The script changes its folder, so a retry starts from a new clone.
         if not (r.returncode != 0 and "CreateAWindow" in r.stderr) or attempt == 2:
             break

@@ -3,7 +3,7 @@
 The lookup logic is tested against a substituted list of real
 ``importlib.metadata.EntryPoint`` objects (the installed metadata is whatever
 this interpreter has); the real plugin through the real entry point is tested
-in tests/pyvista.
+in tests/sldv_pyvista.
 """
 
 from __future__ import annotations
