@@ -19,6 +19,7 @@ from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkMultiBlo
 import sldv_core
 from sldv_core import Campaign, InputError
 
+from .algorithm import point_array
 from .results import fusion_point_arrays
 
 __all__ = ["placement_readings", "readings_from_points", "empty_fusion_arrays", "empty_like"]
@@ -57,11 +58,6 @@ def placement_readings(campaign: Campaign, line: int = 0) -> tuple[dict, list, l
     return arrays, [p.placement_id for p in placements], [p.ldv_sign for p in placements]
 
 
-def _point_array(ds: vtkDataSet, name: str):
-    arr = ds.GetPointData().GetArray(name)
-    return None if arr is None else nps.vtk_to_numpy(arr)
-
-
 def readings_from_points(points: vtkDataSet) -> tuple[np.ndarray, np.ndarray, list]:
     """The ``e`` (n, h, 3), ``v_los`` (n, h) complex and signs (h,) that :func:`placement_readings` stored.
 
@@ -78,7 +74,7 @@ def readings_from_points(points: vtkDataSet) -> tuple[np.ndarray, np.ndarray, li
     signs = [1] * len(pids) if sign_arr is None else nps.vtk_to_numpy(sign_arr).astype(int).tolist()
     e, v = [], []
     for pid in pids:
-        re_, im_, d = (_point_array(points, f"los_{k}_{pid}") for k in ("real", "imag", "dir"))
+        re_, im_, d = (point_array(points, f"los_{k}_{pid}") for k in ("real", "imag", "dir"))
         if re_ is None or im_ is None or d is None:
             raise InputError(f"the input lacks los_real_{pid}, los_imag_{pid} or los_dir_{pid}")
         e.append(d)

@@ -79,7 +79,8 @@ def chen_zhu_scanner():
 
 def test_the_plugin_is_plain_vtk_here(plugin):
     assert "paraview" not in sys.modules
-    assert plugin.SLDVPose.__mro__[1].__name__ == "_SLDVAlgorithm"
+    assert plugin.SLDVPose.__mro__[1].__name__ == "SLDVAlgorithm"
+    assert plugin.SLDVPose.__mro__[1].__module__ == "sldv_vtk.algorithm"  # the plumbing both plugins share
 
 
 def test_pose_from_table_equals_estimate_pose(plugin, chen_zhu):

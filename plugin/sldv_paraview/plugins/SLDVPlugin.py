@@ -46,7 +46,6 @@ _make_importable()
 
 import numpy as np  # noqa: E402
 from vtkmodules.util import numpy_support as nps  # noqa: E402
-from vtkmodules.util.vtkAlgorithm import VTKPythonAlgorithmBase  # noqa: E402
 from vtkmodules.vtkCommonCore import vtkOutputWindow  # noqa: E402
 from vtkmodules.vtkCommonDataModel import vtkDataObject, vtkDataSet, vtkPolyData, vtkSelection, vtkTable  # noqa: E402
 from vtkmodules.vtkCommonExecutionModel import vtkAlgorithm, vtkStreamingDemandDrivenPipeline  # noqa: E402
@@ -64,6 +63,15 @@ except ImportError:  # plain VTK: the decorators only describe the proxies to Pa
 import sldv_core  # noqa: E402
 import sldv_vtk  # noqa: E402
 from sldv_core import Campaign, InputError, SLDVError  # noqa: E402
+from sldv_vtk.algorithm import (  # noqa: E402
+    FrequencySteps,
+    SLDVAlgorithm,
+    add_point_arrays,
+    line_for_time,
+    point_array,
+    report_error,
+    update_piece,
+)
 from sldv_vtk.geometry import string_array  # noqa: E402
 from sldv_vtk.readings import empty_fusion_arrays, empty_like, placement_readings, readings_from_points  # noqa: E402
 from sldv_vtk.selection import selected_point_ids  # noqa: E402
@@ -85,109 +93,6 @@ _METHODS = "".join(f'<String value="{m}"/>' for m in sldv_core.METHODS)
 SDDP = vtkStreamingDemandDrivenPipeline
 
 
-# ---------------------------------------------------------------------------------------- shared plumbing
-def report_error(algorithm: str, exc: BaseException) -> str:
-    """Put a one-line error in ParaView's output messages (stderr in pvbatch); returns the line."""
-    what = type(exc).__name__ if isinstance(exc, SLDVError) else f"unexpected {type(exc).__name__}"
-    line = f"{algorithm}: {what}: {' '.join(str(exc).split())}"
-    vtkOutputWindow.GetInstance().DisplayErrorText(line + "\n")
-    return line
-
-
-def _piece(out_info) -> int:
-    info = out_info.GetInformationObject(0)
-    return int(info.Get(SDDP.UPDATE_PIECE_NUMBER())) if info.Has(SDDP.UPDATE_PIECE_NUMBER()) else 0
-
-
-def _add_point_arrays(ds: vtkDataSet, arrays: dict) -> None:
-    for name, values in arrays.items():
-        arr = np.ascontiguousarray(values, dtype=np.uint8 if np.asarray(values).dtype == bool else None)
-        vtk_arr = nps.numpy_to_vtk(arr, deep=True)
-        vtk_arr.SetName(name)
-        ds.GetPointData().AddArray(vtk_arr)
-
-
-def _point_array(ds: vtkDataSet, name: str):
-    arr = ds.GetPointData().GetArray(name)
-    return None if arr is None else nps.vtk_to_numpy(arr)
-
-
-class _SLDVAlgorithm(VTKPythonAlgorithmBase):
-    """RequestData that reports errors instead of raising them; ``last_error`` keeps the last message."""
-
-    name = "SLDV"
-
-    def __init__(self, **kwargs):
-        VTKPythonAlgorithmBase.__init__(self, **kwargs)
-        self.last_error = ""
-
-    def RequestData(self, request, in_info, out_info):
-        self.last_error = ""
-        try:
-            self.execute(in_info, out_info)
-        except Exception as exc:  # nothing may escape into ParaView: report it and give empty output
-            self.last_error = report_error(self.name, exc)
-            for port in range(self.GetNumberOfOutputPorts()):
-                out = vtkDataObject.GetData(out_info, port)
-                if out is not None:
-                    out.Initialize()
-                    out.GetFieldData().AddArray(string_array("sldv_error", [self.last_error]))
-        return 1
-
-    def execute(self, in_info, out_info) -> None:
-        raise NotImplementedError
-
-
-def _line_for_time(out_info, frequencies: np.ndarray, default: int = 0) -> int:
-    """The frequency line whose frequency is the requested time (ParaView's time = the line's frequency)."""
-    info = out_info.GetInformationObject(0)
-    if len(frequencies) == 0 or not info.Has(SDDP.UPDATE_TIME_STEP()):
-        return default
-    return int(np.argmin(np.abs(frequencies - info.Get(SDDP.UPDATE_TIME_STEP()))))
-
-
-def _set_time_steps(out_info, times) -> None:
-    for port in range(out_info.GetNumberOfInformationObjects()):
-        info = out_info.GetInformationObject(port)
-        info.Remove(SDDP.TIME_STEPS())
-        info.Remove(SDDP.TIME_RANGE())
-        if len(times):
-            info.Set(SDDP.TIME_STEPS(), [float(t) for t in times], len(times))
-            info.Set(SDDP.TIME_RANGE(), [float(min(times)), float(max(times))], 2)
-
-
-class _FrequencySteps(_SLDVAlgorithm):
-    """A reader whose frequencies (``_frequencies()``, Hz) are ParaView's time steps.
-
-    The time steps are announced in RequestInformation, and every output is stamped with the
-    one it holds (``DATA_TIME_STEP``: the frequency of the line picked for the requested time),
-    so that ParaView's time and the data agree. Each reader still declares its own
-    ``TimestepValues`` property: ParaView builds a proxy from the decorated methods of the class
-    itself (its ``__dict__``), not from its bases.
-    """
-
-    def _frequencies(self) -> np.ndarray:
-        raise NotImplementedError
-
-    def RequestInformation(self, request, in_info, out_info):
-        _set_time_steps(out_info, self._frequencies())
-        return 1
-
-    def RequestData(self, request, in_info, out_info):
-        status = _SLDVAlgorithm.RequestData(self, request, in_info, out_info)
-        try:
-            freq = self._frequencies()
-        except Exception:  # reported by the RequestData above
-            freq = np.zeros(0)
-        if len(freq):
-            stamp = float(freq[_line_for_time(out_info, freq)])
-            for port in range(self.GetNumberOfOutputPorts()):
-                out = vtkDataObject.GetData(out_info, port)
-                if out is not None:
-                    out.GetInformation().Set(vtkDataObject.DATA_TIME_STEP(), stamp)
-        return status
-
-
 # ---------------------------------------------------------------------------------------- campaign reader
 @smproxy.reader(
     name="SLDVCampaignReader", label="SLDVCampaignReader", extensions="sldv", file_description="SLDV campaign files"
@@ -196,7 +101,7 @@ class _FrequencySteps(_SLDVAlgorithm):
     '<OutputPort name="Structure" index="0"/><OutputPort name="Points" index="1"/>'
     '<OutputPort name="Heads" index="2"/><OutputPort name="LinesOfSight" index="3"/>'
 )
-class SLDVCampaignReader(_FrequencySteps):
+class SLDVCampaignReader(FrequencySteps):
     """A campaign file: structure, points with the fused ODS, heads and lines of sight (4 output ports).
 
     Time steps are the frequency lines' frequencies (Hz): ParaView's time picks
@@ -209,7 +114,7 @@ class SLDVCampaignReader(_FrequencySteps):
     name = "SLDVCampaignReader"
 
     def __init__(self):
-        _SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=4)
+        SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=4)
         self._filename = ""
         self._phase = 0.0
         self._max_condition = 0.0  # 0: the fusion the file holds (sldv fuse); > 0: fused here with it
@@ -276,7 +181,7 @@ class SLDVCampaignReader(_FrequencySteps):
     def execute(self, in_info, out_info):
         outputs = [vtkDataObject.GetData(out_info, port) for port in range(4)]
         campaign, fusion, freq = self._load()
-        line = _line_for_time(out_info, freq)
+        line = line_for_time(out_info, freq)
         fused = not isinstance(fusion, str)
         mb = sldv_vtk.campaign_multiblock(campaign, fusion=fusion if fused else None, line=line, phase_deg=self._phase)
         for port in range(4):
@@ -286,7 +191,7 @@ class SLDVCampaignReader(_FrequencySteps):
             report_error(self.name, InputError(f"{self._filename}: showing geometry only: {fusion}"))
         elif points.GetNumberOfPoints():
             arrays, pids, signs = placement_readings(campaign, line)
-            _add_point_arrays(points, arrays)
+            add_point_arrays(points, arrays)
             points.GetFieldData().AddArray(string_array("placement_id", pids))
             add_field_arrays(
                 points.GetFieldData(),
@@ -299,7 +204,7 @@ class SLDVCampaignReader(_FrequencySteps):
         points.GetFieldData().AddArray(string_array("campaign", [campaign.name]))
         for note in fusion.notes if fused else ():  # also the points' field data sldv_notes
             vtkOutputWindow.GetInstance().DisplayWarningText(f"{self.name}: {self._filename}: note: {note}\n")
-        if _piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
+        if update_piece(out_info) > 0:  # under MPI, rank 0 holds the whole (small) campaign; the others its arrays
             for out in outputs:
                 out.ShallowCopy(empty_like(out))
 
@@ -311,7 +216,7 @@ class SLDVCampaignReader(_FrequencySteps):
     extensions=["uff", "unv"],
     file_description="Universal File Format (UFF/UNV) geometry and mode shapes",
 )
-class SLDVUFFReader(_FrequencySteps):
+class SLDVUFFReader(FrequencySteps):
     """Nodes, elements and mode shapes of a UFF/UNV file (``sldv_core.read_geometry``/``read_modes``).
 
     Output: poly data of the nodes with triangles (or lines) and point arrays
@@ -322,7 +227,7 @@ class SLDVUFFReader(_FrequencySteps):
     name = "SLDVUFFReader"
 
     def __init__(self):
-        _SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
+        SLDVAlgorithm.__init__(self, nInputPorts=0, nOutputPorts=1, outputType="vtkPolyData")
         self._filename = ""
         self._units = ""  # "" : what the file declares (else mm, and the output says so)
         self._cache = None
@@ -374,7 +279,7 @@ class SLDVUFFReader(_FrequencySteps):
 
     def execute(self, in_info, out_info):
         out = vtkPolyData.GetData(out_info)
-        if _piece(out_info) > 0:
+        if update_piece(out_info) > 0:
             return
         geometry, modes = self._load()
         if geometry.mesh is not None:
@@ -397,7 +302,7 @@ class SLDVUFFReader(_FrequencySteps):
                 vtkOutputWindow.GetInstance().DisplayWarningText(f"{self.name}: {self._filename}: note: {note}\n")
         if modes is not None:
             freq = np.asarray(modes.frequencies_hz, dtype=float)
-            k = _line_for_time(out_info, freq)
+            k = line_for_time(out_info, freq)
             index = {int(n): i for i, n in enumerate(modes.node_ids)}
             shape = np.zeros((len(geometry.node_ids), 3))
             rows = [index.get(int(n), -1) for n in geometry.node_ids]
@@ -405,7 +310,7 @@ class SLDVUFFReader(_FrequencySteps):
             shape[have] = np.real(np.asarray(modes.shapes)[k][np.array(rows)[have]])
             arrays["mode_shape"] = shape
             add_field_arrays(out.GetFieldData(), {"frequency_hz": freq, "mode": np.array([k], dtype=np.int32)})
-        _add_point_arrays(out, arrays)
+        add_point_arrays(out, arrays)
         if "mode_shape" in arrays:
             out.GetPointData().SetActiveVectors("mode_shape")
 
@@ -421,7 +326,7 @@ class SLDVUFFReader(_FrequencySteps):
 @smhint.xml("<Optional/>")
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkTable", "vtkDataSet"], composite_data_supported=False)
-class SLDVPose(_SLDVAlgorithm):
+class SLDVPose(SLDVAlgorithm):
     """A head's pose from registration targets: a targets table, or selected points plus a table of inputs.
 
     Output: the head glyph and its lines of sight to the targets (poly data),
@@ -432,7 +337,7 @@ class SLDVPose(_SLDVAlgorithm):
     name = "SLDVPose"
 
     def __init__(self):
-        _SLDVAlgorithm.__init__(self, nInputPorts=3, nOutputPorts=1, outputType="vtkPolyData")
+        SLDVAlgorithm.__init__(self, nInputPorts=3, nOutputPorts=1, outputType="vtkPolyData")
         self._preset = "chen-zhu-2016"
         self._scanner_file = ""
         self._separation = 0.0
@@ -517,7 +422,7 @@ class SLDVPose(_SLDVAlgorithm):
     def execute(self, in_info, out_info):
         out = vtkPolyData.GetData(out_info)
         first = vtkDataObject.GetData(in_info[0], 0)
-        if _piece(out_info) > 0 and (first is None or _n_items(first) == 0):
+        if update_piece(out_info) > 0 and (first is None or _n_items(first) == 0):
             return  # an empty piece under MPI: the pose is computed where the targets are
         targets = self.targets(in_info)
         result = sldv_core.estimate_pose(
@@ -555,7 +460,7 @@ def _n_items(data) -> int:
 @smdomain.datatype(dataTypes=["vtkDataSet"], composite_data_supported=False)
 @smproperty.input(name="Heads", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class SLDVLinesOfSight(_SLDVAlgorithm):
+class SLDVLinesOfSight(SLDVAlgorithm):
     """Line segments from a head (SLDVPose's output) to points, with visibility and incidence angle.
 
     Cell arrays as ``sldv_vtk.lines_of_sight_polydata`` (``state``, ``visible``,
@@ -568,7 +473,7 @@ class SLDVLinesOfSight(_SLDVAlgorithm):
     name = "SLDVLinesOfSight"
 
     def __init__(self):
-        _SLDVAlgorithm.__init__(self, nInputPorts=3, nOutputPorts=1, outputType="vtkPolyData")
+        SLDVAlgorithm.__init__(self, nInputPorts=3, nOutputPorts=1, outputType="vtkPolyData")
         self._max_incidence = 75.0
 
     def FillInputPortInformation(self, port, info):
@@ -588,7 +493,7 @@ class SLDVLinesOfSight(_SLDVAlgorithm):
         out = vtkPolyData.GetData(out_info)
         heads = vtkPolyData.GetData(in_info[0], 0)
         points = vtkDataSet.GetData(in_info[1], 0)
-        if _piece(out_info) > 0 and (heads.GetNumberOfPoints() == 0 or points.GetNumberOfPoints() == 0):
+        if update_piece(out_info) > 0 and (heads.GetNumberOfPoints() == 0 or points.GetNumberOfPoints() == 0):
             return
         pose = pose_from_field_data(heads.GetFieldData())
         scanner = scanner_from_field_data(heads.GetFieldData())
@@ -602,7 +507,7 @@ class SLDVLinesOfSight(_SLDVAlgorithm):
             structure = vtkPolyData.GetData(in_info[2], 0)
             if structure is not None and structure.GetNumberOfCells():
                 mesh = sldv_vtk.polydata_to_mesh(structure)
-        normals = _point_array(points, "normals")
+        normals = point_array(points, "normals")
         aimed = sldv_core.aim(scanner, pose, pts, normals=normals, mesh=mesh, max_incidence_deg=self._max_incidence)
         incidence = aimed.incidence_deg if (normals is not None or mesh is not None) else None
         out.ShallowCopy(
@@ -623,7 +528,7 @@ class SLDVLinesOfSight(_SLDVAlgorithm):
 @smhint.xml(_MENU)
 @smproperty.input(name="Input", port_index=0)
 @smdomain.datatype(dataTypes=["vtkPolyData"], composite_data_supported=False)
-class SLDVFusion(_SLDVAlgorithm):
+class SLDVFusion(SLDVAlgorithm):
     """3D vectors on the points from the readings of three or more placements (``sldv_core.fuse``).
 
     Input: points carrying, per placement ``<id>``, ``los_real_<id>``,
@@ -638,7 +543,7 @@ class SLDVFusion(_SLDVAlgorithm):
     name = "SLDVFusion"
 
     def __init__(self):
-        _SLDVAlgorithm.__init__(self, nInputPorts=1, nOutputPorts=1, outputType="vtkPolyData")
+        SLDVAlgorithm.__init__(self, nInputPorts=1, nOutputPorts=1, outputType="vtkPolyData")
         self._max_condition = 100.0
         self._ldv_sigma = 0.0
         self._phase = 0.0
@@ -665,9 +570,9 @@ class SLDVFusion(_SLDVAlgorithm):
     def execute(self, in_info, out_info):
         inp = vtkPolyData.GetData(in_info[0], 0)
         out = vtkPolyData.GetData(out_info)
-        if _piece(out_info) > 0 and inp.GetNumberOfPoints() == 0:
+        if update_piece(out_info) > 0 and inp.GetNumberOfPoints() == 0:
             out.ShallowCopy(inp)  # an empty piece under MPI: the same arrays as rank 0, with no rows
-            _add_point_arrays(out, empty_fusion_arrays())
+            add_point_arrays(out, empty_fusion_arrays())
             return
         e, v, signs = readings_from_points(inp)
         fusion = sldv_core.fuse(
@@ -678,9 +583,9 @@ class SLDVFusion(_SLDVAlgorithm):
             sign=signs,
         )
         out.ShallowCopy(inp)
-        arrays = sldv_vtk.fusion_point_arrays(fusion, normals=_point_array(inp, "normals"))
+        arrays = sldv_vtk.fusion_point_arrays(fusion, normals=point_array(inp, "normals"))
         arrays["ods_displacement"] = sldv_vtk.ods_displacement(fusion, phase_deg=self._phase)
         for name in arrays:
             out.GetPointData().RemoveArray(name)
-        _add_point_arrays(out, arrays)
+        add_point_arrays(out, arrays)
         out.GetPointData().SetActiveVectors("ods_displacement")
