@@ -2,8 +2,9 @@
 
 Through pyvista's own plugin entry points: the accessor ``mesh.sldv``
 (:mod:`sldv_pyvista.accessor`), the plotter component ``plotter.sldv``
-(:mod:`sldv_pyvista.plotter`, with interactive registration) and ``pv.read``
-of ``.sldv`` campaigns and ``.unv``/``.uff`` geometry (:mod:`sldv_pyvista.readers`).
+(:mod:`sldv_pyvista.plotter`, with interactive registration) and ``pv.read`` /
+``pv.get_reader`` of ``.sldv`` campaigns and ``.unv``/``.uff`` geometry
+(:class:`CampaignReader`, :class:`UniversalFileReader`: :mod:`sldv_pyvista.readers`).
 sldv_core finds :func:`render_ods` through ``sldv.renderers`` and the
 ``sldv view``/``register``/``render`` commands through ``sldv.commands``; it
 never imports this package itself.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 from .accessor import SLDVAccessor
 from .plotter import SLDVPlotter
+from .readers import CampaignReader, UniversalFileReader
 from .render import SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, render_ods, to_pyvista
 
 __all__ = [
@@ -24,4 +26,6 @@ __all__ = [
     "SCALAR_NAME",
     "SLDVAccessor",
     "SLDVPlotter",
+    "CampaignReader",
+    "UniversalFileReader",
 ]

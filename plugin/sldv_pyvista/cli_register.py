@@ -71,7 +71,7 @@ def top_view(plotter) -> None:
 def build(plotter, args, scanner):
     """The registration scene on ``plotter``; returns (registration, feedback controller or None)."""
     from .feedback import MirrorFeedback, connect_controller
-    from .readers import load_structure
+    from .geometry import load_structure
 
     poly, node_ids = load_structure(args.geometry, units=args.units)
     for text in poly.field_data["sldv_notes"] if "sldv_notes" in poly.field_data else ():

@@ -141,7 +141,7 @@ class SLDVPlotter:
                 raise InputError("the campaign has no embedded mesh to draw")
             mesh = mesh.mesh
         if hasattr(mesh, "node_ids") and hasattr(mesh, "nodes"):
-            from .readers import geometry_polydata
+            from .geometry import geometry_polydata
 
             node_ids = mesh.node_ids if node_ids is None else node_ids
             mesh = geometry_polydata(mesh)

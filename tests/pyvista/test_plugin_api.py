@@ -26,8 +26,8 @@ def test_entry_points_are_registered_with_pyvista():
     comps = {r.name: r for r in pv.registered_plotter_components()}
     assert "sldv" in comps and comps["sldv"].component.__module__ == "sldv_pyvista.plotter"
     readers = {r.extension: r.source for r in pv.registered_readers()}
-    assert readers[".sldv"] == "sldv_pyvista.readers:read_campaign"
-    assert readers[".unv"] == readers[".uff"] == "sldv_pyvista.readers:read_universal"
+    assert readers[".sldv"] == "sldv_pyvista.readers:CampaignReader"
+    assert readers[".unv"] == readers[".uff"] == "sldv_pyvista.readers:UniversalFileReader"
 
 
 def test_pv_read_of_a_campaign_gives_the_multiblock(demo_campaign_path):
