@@ -7,12 +7,18 @@ time a data set's ``.sldv`` is looked up. Importing it directly registers it too
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pyvista as pv
 from scipy.spatial import cKDTree
 
 from sldv_core import Campaign, FusionResult, InputError, TriangleMesh
 from sldv_vtk import campaign_fusion, fusion_point_arrays, polydata_to_mesh, velocity_line
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = ["SLDVAccessor", "measurement_cloud", "interpolate_to"]
 
@@ -74,7 +80,12 @@ def interpolate_to(targets, points, values, *, k: int = 4) -> np.ndarray:
 @pv.register_dataset_accessor("sldv", pv.PolyData)
 @pv.register_dataset_accessor("sldv", pv.UnstructuredGrid)
 class SLDVAccessor:
-    """sldv on a PyVista mesh: ``mesh.sldv.to_core()``, ``.attach(...)``, ``.warp_ods(...)``.
+    """The ``mesh.sldv`` of a PyVista mesh: ``mesh.sldv.to_core()``, ``.attach(...)``, ``.warp_ods(...)``.
+
+    Parameters
+    ----------
+    dataset : pyvista.PolyData or pyvista.UnstructuredGrid
+        The mesh whose ``.sldv`` this is (pyvista makes it on first use).
 
     Examples
     --------
@@ -83,17 +94,33 @@ class SLDVAccessor:
     8
     """
 
-    def __init__(self, dataset):
+    def __init__(self, dataset: pv.DataSet) -> None:
         self._ds = dataset
 
     def to_core(self) -> TriangleMesh:
         """The surface as a :class:`sldv_core.TriangleMesh` (triangulated, surface extracted, mm).
 
-        Raises ``InputError`` for a data set with no faces (a point cloud or wireframe).
+        Returns
+        -------
+        TriangleMesh
+            The outer surface's triangles (volume cells become their outer faces).
+
+        Raises
+        ------
+        InputError
+            A data set with no faces (a point cloud or wireframe).
         """
         return polydata_to_mesh(self._ds)
 
-    def attach(self, source, *, points=None, normals=None, line: int = 0, point_ids=None) -> pv.PolyData:
+    def attach(
+        self,
+        source: FusionResult | Campaign,
+        *,
+        points: ArrayLike | None = None,
+        normals: ArrayLike | None = None,
+        line: int = 0,
+        point_ids: Sequence[str] | None = None,
+    ) -> pv.PolyData:
         """Attach a fused ODS: point arrays on the measurement points, and the velocity on this mesh.
 
         Parameters
@@ -104,9 +131,11 @@ class SLDVAccessor:
         points : array_like, shape (n, 3)
             Measurement points, needed with a ``FusionResult``.
         normals : array_like, shape (n, 3), optional
+            Surface normals at the points, for the in- and out-of-plane arrays.
         line : int
             Frequency line.
-        point_ids : list, optional
+        point_ids : list of str, optional
+            The points' ids, as the point array ``point_id``.
 
         Returns
         -------
@@ -137,13 +166,27 @@ class SLDVAccessor:
         self._ds.point_data["magnitude"] = np.sqrt((at_mesh**2).sum(axis=1))
         return cloud
 
-    def warp_ods(self, phase_deg: float = 0.0, scale: float | None = None):
+    def warp_ods(self, phase_deg: float = 0.0, scale: float | None = None) -> pv.DataSet:
         """A copy of the mesh moved by ``scale * Re((ods_real + i ods_imag) exp(i phase))``.
 
-        ``scale`` is mm of displacement per mm/s; default: the largest
-        velocity amplitude moves 10 % of the mesh diagonal. The copy carries
-        the point array ``displacement`` (mm) and the scale in its field
-        data ``ods_scale``.
+        Parameters
+        ----------
+        phase_deg : float, default 0.0
+            The phase, degrees.
+        scale : float, optional
+            Millimetres of displacement per mm/s; default: the largest velocity
+            amplitude moves 10 % of the mesh diagonal.
+
+        Returns
+        -------
+        pyvista.DataSet
+            The moved copy, with the point array ``displacement`` (mm) and the scale in
+            its field data ``ods_scale``.
+
+        Raises
+        ------
+        InputError
+            No ODS attached (:meth:`attach`), or a scale that is not a positive number.
 
         Examples
         --------

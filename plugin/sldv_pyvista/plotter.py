@@ -4,76 +4,60 @@ Registered through pyvista's ``pyvista.plotter_components`` entry point
 (name ``sldv``, value this module's path): pyvista imports this module the
 first time a plotter's ``.sldv`` is looked up. Every picture sldv draws with
 PyVista (``sldv demo``, ``sldv render``, ``sldv view``) goes through here.
+
+:class:`SLDVPlotter` holds the scene (the structure, which sets the sizes and is what
+clicks pick) and composes the parts that draw on it: :mod:`sldv_pyvista.rig_view`
+(heads, lines of sight, targets), :mod:`sldv_pyvista.ods_view` (the ODS, its phase and
+animation), :mod:`sldv_pyvista.plan_view`, :mod:`sldv_pyvista.overview` and
+:mod:`sldv_pyvista.registration`.
 """
 
 from __future__ import annotations
 
-import math
-import sys
+from collections.abc import Callable
+from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyvista as pv
 
-from sldv_core import (
-    Campaign,
-    FusionResult,
-    InputError,
-    Placement,
-    PoseResult,
-    TargetSet,
-    TriangleMesh,
-    aim,
-    atomic_file,
-)
-from sldv_vtk import (
-    LOS_GRAZING,
-    LOS_HIDDEN,
-    LOS_VISIBLE,
-    head_polydata,
-    lines_of_sight_polydata,
-    position_ellipsoid_polydata,
-    velocity_line,
-)
+from sldv_core import Campaign, InputError, PoseResult, TargetSet, TriangleMesh
 
 from . import accessor as _accessor  # noqa: F401  (registers mesh.sldv, used for the warped surface)
+from .ods_view import ODSLayer
 from .overview import draw_overview
 from .plan_view import draw_plan
+from .rig_view import draw_heads, draw_lines_of_sight, draw_targets
 from .scene import (
     AXIS_COLORS,
     ELLIPSOID_COLOR,
-    GRAZING_COLOR,
-    HIDDEN_COLOR,
-    LINE_COLOR,
     MESH_COLOR,
     NOT_FUSED_COLOR,
-    SCALAR_NAME,
-    TARGET_COLOR,
-    TEXT_COLOR,
-    WARNING_COLOR,
     camera_direction,
     head_entries,
-    ods_arrows,
     plain_text_backend,
     pose_of,
     screenshot,
     to_pyvista,
 )
 
+if TYPE_CHECKING:
+    from sldv_core import Scanner
+
+    from .registration import Registration
+
 __all__ = ["SLDVPlotter", "head_entries", "AXIS_COLORS", "ELLIPSOID_COLOR", "NOT_FUSED_COLOR"]
-
-
-def _nice_factor(x: float) -> float:
-    """The 1-2-5 number at or below ``x`` (at least 1): a readable exaggeration factor."""
-    if not np.isfinite(x) or x <= 1:
-        return 1.0
-    e = 10 ** math.floor(math.log10(x))
-    return float(max(m * e for m in (1, 2, 5) if m * e <= x))
 
 
 @pv.register_plotter_component("sldv")
 class SLDVPlotter:
-    """sldv scenes on a PyVista plotter: ``plotter.sldv.add_structure(mesh)`` and friends.
+    """The ``plotter.sldv`` of a PyVista plotter: ``plotter.sldv.add_structure(mesh)`` and friends.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter whose ``.sldv`` this is (pyvista makes it on first use).
 
     Examples
     --------
@@ -85,22 +69,27 @@ class SLDVPlotter:
     >>> p.close()
     """
 
-    def __init__(self, plotter):
+    def __init__(self, plotter: pv.Plotter) -> None:
         self.plotter = plotter
         self.structure: pv.PolyData | None = None
         self.node_ids: np.ndarray | None = None
-        self.ods: dict | None = None
-        self.registration = None
+        self.registration: Registration | None = None
+        self._ods_layer = ODSLayer(self)
         self._overview = None
         self._restore_text = plain_text_backend()
 
-    def __plotter_close__(self):
+    def __plotter_close__(self) -> None:
         if self.registration is not None:
             self.registration.detach()
         self._overview = None
         self._restore_text()
 
     # ---------------------------------------------------------------- scene size
+    @property
+    def ods(self) -> dict | None:
+        """The ODS drawn by :meth:`add_ods` (points, velocity, scale, phase, style, ``mesh``...), or None."""
+        return self._ods_layer.state
+
     @property
     def size_mm(self) -> float:
         """The structure's diagonal (or the ODS points'), mm; 100 when nothing is drawn yet."""
@@ -112,6 +101,7 @@ class SLDVPlotter:
 
     @property
     def centre_mm(self) -> np.ndarray:
+        """The centre of the structure's bounds (or the ODS points' mean), mm; the origin when nothing is drawn."""
         if self.structure is not None and self.structure.n_points:
             return np.asarray(self.structure.center, dtype=float)
         if self.ods is not None:
@@ -121,20 +111,46 @@ class SLDVPlotter:
     # ---------------------------------------------------------------- structure
     def add_structure(
         self,
-        mesh,
+        mesh: Any,
         *,
-        color=MESH_COLOR,
+        color: Any = MESH_COLOR,
         opacity: float = 1.0,
         show_edges: bool = False,
-        node_ids=None,
+        node_ids: Any = None,
         name: str = "sldv structure",
-        **kwargs,
-    ):
+        **kwargs: Any,
+    ) -> pv.Actor:
         """Draw the structure; it becomes the surface that clicks pick and that sets sizes.
 
-        ``mesh``: a ``TriangleMesh``, a PyVista data set, a ``Campaign`` (its
-        mesh) or a geometry with ``mesh``, ``nodes``, ``node_ids`` and ``lines``
-        (``sldv_core.read_geometry``; its node ids are kept for snapping).
+        Parameters
+        ----------
+        mesh : TriangleMesh, pyvista.DataSet, Campaign or Geometry
+            A core mesh, a PyVista data set (its outer surface), a campaign (its embedded
+            mesh) or a geometry with ``mesh``, ``nodes``, ``node_ids`` and ``lines``
+            (:func:`sldv_core.read_geometry`; its node ids are kept for snapping).
+        color : color_like, optional
+            The surface colour.
+        opacity : float, default 1.0
+            The surface opacity.
+        show_edges : bool, default False
+            Draw the mesh edges.
+        node_ids : array_like, optional
+            One id per point, for registration's snapping (default: the geometry's, or
+            the point array ``node_id``).
+        name : str, default "sldv structure"
+            The actor's name (drawing again under it replaces it).
+        **kwargs : dict, optional
+            Passed on to ``pyvista.Plotter.add_mesh``.
+
+        Returns
+        -------
+        pyvista.Actor
+            The structure's actor.
+
+        Raises
+        ------
+        InputError
+            A campaign without a mesh, a mesh with no points, or another type.
         """
         if isinstance(mesh, Campaign):
             if mesh.mesh is None:
@@ -171,7 +187,14 @@ class SLDVPlotter:
             **kwargs,
         )
 
-    def _core_mesh(self) -> TriangleMesh | None:
+    def core_mesh(self) -> TriangleMesh | None:
+        """The drawn structure as a core ``TriangleMesh`` (for aiming), or None without faces.
+
+        Returns
+        -------
+        TriangleMesh or None
+            Its triangles, or None when nothing is drawn or the structure has no faces.
+        """
         if self.structure is None or self.structure.n_cells == 0:
             return None
         try:
@@ -179,10 +202,10 @@ class SLDVPlotter:
         except InputError:
             return None
 
-    # ---------------------------------------------------------------- heads
+    # ---------------------------------------------------------------- the rig
     def add_heads(
         self,
-        placements,
+        placements: Any,
         *,
         size_mm: float | None = None,
         labels: bool = True,
@@ -193,126 +216,126 @@ class SLDVPlotter:
     ) -> dict:
         """Head glyphs (box and frame axes x red, y green, z blue), labels and position ellipsoids.
 
-        ``exaggeration``: semi-axes factor of the ``confidence`` ellipsoid
-        from the pose covariance; default: a 1-2-5 number making the largest
-        ellipsoid about a third of the glyph. The factor is written in the
-        legend line. Returns ``{"labels", "size_mm", "exaggeration"}``.
-        """
-        entries = head_entries(placements)
-        size = float(size_mm) if size_mm is not None else max(10.0, 0.08 * self.size_mm)
-        if exaggeration is None:
-            largest = 0.0
-            for _, item in entries:
-                cov = getattr(pose_of(item), "covariance", None)
-                if cov is not None:
-                    w = np.linalg.eigvalsh(np.asarray(cov, float)[3:, 3:])
-                    largest = max(largest, 2.8 * math.sqrt(max(float(w[-1]), 0.0)))
-            exaggeration = _nice_factor(0.33 * size / largest) if largest > 0 else 1.0
-        has_cov = False
-        for label, item in entries:
-            pose = pose_of(item)
-            glyph = pv.wrap(head_polydata(pose, size_mm=size))
-            self.plotter.add_mesh(
-                glyph,
-                scalars="part",
-                cmap=["#404040", *AXIS_COLORS],
-                clim=(0, 3),
-                show_scalar_bar=False,
-                line_width=4,
-                name=f"{prefix} {label}",
-                pickable=False,
-            )
-            ell = position_ellipsoid_polydata(pose, confidence=confidence, exaggeration=exaggeration)
-            if ell is not None:
-                has_cov = True
-                self.plotter.add_mesh(
-                    pv.wrap(ell),
-                    color=ELLIPSOID_COLOR,
-                    opacity=0.45,
-                    pickable=False,
-                    name=f"{prefix} {label} ellipsoid",
-                )
-            if labels:
-                self.plotter.add_point_labels(
-                    np.asarray(pose.translation, float)[None, :] + [0, 0, 0.6 * size],
-                    [label],
-                    font_size=14,
-                    text_color=TEXT_COLOR,
-                    shape=None,
-                    show_points=False,
-                    always_visible=True,
-                    name=f"{prefix} {label} label",
-                )
-        if legend and has_cov:
-            self.plotter.add_text(
-                f"{100 * confidence:g} % position ellipsoids x {exaggeration:g}",
-                position="lower_right",
-                font_size=9,
-                color=TEXT_COLOR,
-                name=f"{prefix} legend",
-            )
-        return {"labels": [label for label, _ in entries], "size_mm": size, "exaggeration": exaggeration}
+        Parameters
+        ----------
+        placements : Campaign, dict or list
+            The heads: a campaign, a dict of placements, or a list of placements, poses
+            or pose results. Placements without a pose are left out.
+        size_mm : float, optional
+            The glyph size; default 8 % of the scene (at least 10 mm).
+        labels : bool, default True
+            Label each head with its id.
+        confidence : float, default 0.95
+            The confidence level of the position ellipsoids (from the pose covariance).
+        exaggeration : float, optional
+            Semi-axes factor of the ellipsoids; default a 1-2-5 number making the largest
+            about a third of the glyph.
+        legend : bool, default True
+            Write the level and the factor in the lower right corner.
+        prefix : str, default "sldv head"
+            The start of the actors' names.
 
-    # ---------------------------------------------------------------- lines of sight
+        Returns
+        -------
+        dict
+            ``{"labels", "size_mm", "exaggeration"}``: what was drawn.
+        """
+        return draw_heads(
+            self,
+            placements,
+            size_mm=size_mm,
+            labels=labels,
+            confidence=confidence,
+            exaggeration=exaggeration,
+            legend=legend,
+            prefix=prefix,
+        )
+
     def add_lines_of_sight(
         self,
-        placement,
-        points,
+        placement: Any,
+        points: Any,
         *,
-        visible=None,
-        incidence_deg=None,
-        normals=None,
+        visible: Any = None,
+        incidence_deg: Any = None,
+        normals: Any = None,
         name: str | None = None,
         line_width: float = 1.5,
     ) -> dict:
-        """Lines from the head to ``points``: visible grey, hidden red, grazing orange.
+        """Draw the lines from the head to ``points``: visible grey, hidden red, grazing orange.
 
-        Without ``visible``, a ``Placement`` (scanner and pose) is aimed at the
-        points against the drawn structure (``sldv_core.aim``) to find them.
-        Returns the counts ``{"visible", "hidden", "grazing"}``.
+        Parameters
+        ----------
+        placement : Placement, Pose or PoseResult
+            The head. Without ``visible``, a ``Placement`` (scanner and pose) is aimed at
+            the points against the drawn structure (:func:`sldv_core.aim`) to find which
+            are seen.
+        points : (n, 3) array_like
+            The points, mm.
+        visible : (n,) array_like of bool, optional
+            Which lines reach their point.
+        incidence_deg : (n,) array_like, optional
+            The incidence angles; above 75 degrees a line is grazing.
+        normals : (n, 3) array_like, optional
+            Surface normals at the points, for the incidence when aiming.
+        name : str, optional
+            The start of the actors' names (default from the placement id).
+        line_width : float, default 1.5
+            The lines' width in pixels.
+
+        Returns
+        -------
+        dict
+            The counts ``{"visible", "hidden", "grazing"}``.
+
+        Raises
+        ------
+        InputError
+            ``placement`` has no pose.
         """
-        pose = pose_of(placement)
-        if pose is None or not hasattr(pose, "translation"):
-            raise InputError(
-                f"placement must be a Placement with a pose, a Pose or a PoseResult; got {type(placement).__name__}"
-            )
-        pts = np.asarray(points, dtype=float)
-        if visible is None and isinstance(placement, Placement):
-            mesh = self._core_mesh()
-            if mesh is not None:
-                res = aim(placement.scanner, pose, pts, normals=normals, mesh=mesh)
-                visible = res.visible
-                incidence_deg = res.incidence_deg if normals is not None else incidence_deg
-        los = pv.wrap(lines_of_sight_polydata(pose.translation, pts, visible=visible, incidence_deg=incidence_deg))
-        label = name or f"sldv lines {getattr(placement, 'placement_id', id(placement))}"
-        counts = {}
-        for state, color, key in (
-            (LOS_VISIBLE, LINE_COLOR, "visible"),
-            (LOS_HIDDEN, HIDDEN_COLOR, "hidden"),
-            (LOS_GRAZING, GRAZING_COLOR, "grazing"),
-        ):
-            sel = np.flatnonzero(los.cell_data["state"] == state)
-            counts[key] = int(sel.size)
-            if sel.size:
-                part = los.extract_cells(sel)
-                self.plotter.add_mesh(
-                    part, color=color, line_width=line_width, pickable=False, scalars=None, name=f"{label} {key}"
-                )
-            else:
-                self.plotter.remove_actor(f"{label} {key}", render=False)
-        return counts
+        return draw_lines_of_sight(
+            self,
+            placement,
+            points,
+            visible=visible,
+            incidence_deg=incidence_deg,
+            normals=normals,
+            name=name,
+            line_width=line_width,
+        )
 
-    # ---------------------------------------------------------------- placement plans
     def add_plan(
-        self, plan, *, lines: bool = True, point_size: float = 14.0, scalar_bar: bool = True, name: str = "sldv plan"
+        self,
+        plan: Any,
+        *,
+        lines: bool = True,
+        point_size: float = 14.0,
+        scalar_bar: bool = True,
+        name: str = "sldv plan",
     ) -> dict:
         """A ``PlacementPlan``: heads, their lines of sight, points by predicted 1-sigma.
 
-        See :func:`sldv_pyvista.plan_view.draw_plan`.
+        Parameters
+        ----------
+        plan : PlacementPlan
+            What :func:`sldv_core.plan_placements` returns.
+        lines : bool, default True
+            Draw each head's lines of sight to the points it sees.
+        point_size : float, default 14.0
+            The points' size in pixels.
+        scalar_bar : bool, default True
+            Show the scalar bar of the predicted 1-sigma (mm/s).
+        name : str, default "sldv plan"
+            The start of the actors' names.
+
+        Returns
+        -------
+        dict
+            ``{"heads", "covered", "not_covered", "sigma_range"}``; see
+            :func:`sldv_pyvista.plan_view.draw_plan`.
         """
         return draw_plan(self, plan, lines=lines, point_size=point_size, scalar_bar=scalar_bar, name=name)
 
-    # ---------------------------------------------------------------- targets
     def add_targets(
         self,
         pose_result: PoseResult,
@@ -323,45 +346,35 @@ class SLDVPlotter:
     ) -> dict:
         """Target markers labelled with their residual in mm; outliers in :data:`WARNING_COLOR`.
 
-        Positions: ``targets.points`` when given, else the targets as the fit
-        places them (``head_to_structure(head_points)``).
+        Parameters
+        ----------
+        pose_result : PoseResult
+            The fit whose targets, residuals and outliers are drawn.
+        targets : TargetSet, optional
+            Where to draw the markers (``targets.points``); default where the fit places
+            the targets (``head_to_structure(head_points)``).
+        name : str, default "sldv targets"
+            The start of the actors' names.
+        font_size : int, default 12
+            The labels' font size.
+
+        Returns
+        -------
+        dict
+            ``{"n_targets", "outliers"}`` (the outliers' names).
+
+        Raises
+        ------
+        InputError
+            ``pose_result`` is not a ``PoseResult``.
         """
-        if not isinstance(pose_result, PoseResult):
-            raise InputError(f"add_targets takes a PoseResult; got {type(pose_result).__name__}")
-        pts = (
-            np.asarray(targets.points, float)
-            if targets is not None
-            else pose_result.head_to_structure(pose_result.head_points)
-        )
-        out = np.asarray(pose_result.outlier, dtype=bool)
-        labels = [
-            f"{n}: {r:.2f} mm" + (" OUTLIER" if o else "")
-            for n, r, o in zip(pose_result.names, pose_result.residual_mm, out)
-        ]
-        for flag, color, key in ((False, TARGET_COLOR, "ok"), (True, WARNING_COLOR, "outlier")):
-            sel = np.flatnonzero(out == flag)
-            if sel.size:
-                self.plotter.add_point_labels(
-                    pts[sel],
-                    [labels[i] for i in sel],
-                    font_size=font_size,
-                    text_color=color,
-                    point_color=color,
-                    point_size=12,
-                    render_points_as_spheres=True,
-                    shape=None,
-                    always_visible=True,
-                    name=f"{name} {key}",
-                )
-            else:
-                self.plotter.remove_actor(f"{name} {key}-labels", render=False)
-        return {"n_targets": len(pts), "outliers": [pose_result.names[i] for i in np.flatnonzero(out)]}
+        return draw_targets(self, pose_result, targets=targets, name=name, font_size=font_size)
 
     # ---------------------------------------------------------------- ODS
     def add_ods(
         self,
-        fusion,
-        points=None,
+        fusion: Any,
+        points: Any = None,
         *,
         phase_deg: float = 0.0,
         scale: float | None = None,
@@ -373,169 +386,110 @@ class SLDVPlotter:
     ) -> dict:
         """The fused ODS: arrows coloured by |v| (scalar bar in mm/s), or the warped surface; not-fused points in black.
 
-        ``fusion``: a ``FusionResult`` (then ``points`` are the measurement
-        points) or a complex (n, 3) velocity array. ``style``: ``"arrows"`` or
-        ``"surface"`` (the drawn structure warped, needs :meth:`add_structure`).
-        Returns the state used by :meth:`set_phase` (scale, counts).
+        Parameters
+        ----------
+        fusion : FusionResult, Campaign or (n, 3) array_like of complex
+            The velocities: a fusion (then ``points`` are the measurement points), a
+            campaign (its fusion and points) or complex velocities, mm/s.
+        points : (n, 3) array_like, optional
+            The measurement points, mm (a campaign's by default).
+        phase_deg : float, default 0.0
+            The phase of the displacement ``Re(v exp(i phase))`` drawn.
+        scale : float, optional
+            Millimetres of arrow per mm/s; default from the amplitude, the longest arrow 20 % of
+            the structure's diagonal, so that it holds still over a cycle.
+        line : int, default 0
+            The frequency line of a fusion.
+        style : {"arrows", "surface"}, default "arrows"
+            Arrows, or the drawn structure warped (needs :meth:`add_structure`) with the
+            undeformed shape as a ghost.
+        scalar_bar : bool, default True
+            Show the scalar bar.
+        show_not_fused : bool, default True
+            Draw the points not fused as black dots.
+        name : str, default "sldv ods"
+            The start of the actors' names.
+
+        Returns
+        -------
+        dict
+            ``{"scale", "n_drawn", "n_points", "n_not_fused", "style", "phase_deg"}``.
+
+        Raises
+        ------
+        InputError
+            An unknown style, no points, shapes that differ, nothing fused, or
+            ``style="surface"`` without a structure.
         """
-        if style not in ("arrows", "surface"):
-            raise InputError(f"style must be 'arrows' or 'surface'; got {style!r}")
-        if isinstance(fusion, Campaign):
-            from sldv_vtk import campaign_fusion
-
-            points = fusion.points if points is None else points
-            fusion = campaign_fusion(fusion)
-        if points is None:
-            raise InputError("add_ods needs the measurement points: add_ods(fusion, points)")
-        pts = np.asarray(points, dtype=float)
-        vel = velocity_line(fusion, line) if isinstance(fusion, FusionResult) else np.asarray(fusion, complex)
-        if vel.shape != pts.shape:
-            raise InputError(f"velocity has shape {vel.shape} for points of shape {pts.shape}")
-        finite = np.isfinite(vel).all(axis=1)
-        if not finite.any():
-            raise InputError("no point was fused: nothing to draw (the campaign has no fused results)")
-        top = float(np.sqrt((np.abs(vel[finite]) ** 2).sum(axis=1)).max())
-        reference = self.size_mm if self.structure is not None else None
-        arrows, used, n_drawn = ods_arrows(pts, vel, phase_deg=phase_deg, scale=scale, reference_mm=reference)
-        if scale is None:  # from the amplitude, not the snapshot, so the scale stays put over a cycle
-            used = 0.2 * (reference or float(np.linalg.norm(np.ptp(pts, axis=0))) or 100.0) / top if top > 0 else 1.0
-            arrows, used, n_drawn = ods_arrows(pts, vel, phase_deg=phase_deg, scale=used, reference_mm=reference)
-        bar = {
-            "title": SCALAR_NAME,
-            "color": TEXT_COLOR,
-            "vertical": True,
-            "position_x": 0.86,
-            "position_y": 0.18,
-            "height": 0.62,
-            "width": 0.06,
-            "fmt": "%.3g",
-            "n_labels": 5,
-            "title_font_size": 16,
-            "label_font_size": 14,
-        }
-        state = {
-            "points": pts,
-            "velocity": vel,
-            "scale": float(used),
-            "phase_deg": float(phase_deg),
-            "style": style,
-            "name": name,
-            "clim": (0.0, top if top > 0 else 1.0),
-            "n_drawn": int(n_drawn),
-            "n_points": len(pts),
-            "n_not_fused": int((~finite).sum()),
-            "scalar_bar": scalar_bar,
-        }
-        self.plotter.remove_actor([f"{name} arrows", f"{name} surface"], render=False)
-        if style == "arrows":
-            state["mesh"] = arrows if arrows.n_points else pv.PolyData()
-            if arrows.n_points:
-                self.plotter.add_mesh(
-                    state["mesh"],
-                    scalars=SCALAR_NAME,
-                    cmap="viridis",
-                    clim=state["clim"],
-                    show_scalar_bar=scalar_bar,
-                    scalar_bar_args=bar,
-                    name=f"{name} arrows",
-                    pickable=False,
-                )
-        else:
-            if self.structure is None:
-                raise InputError("style='surface' warps the structure: call add_structure(mesh) first")
-            fusion_like = fusion if isinstance(fusion, FusionResult) else None
-            surf = self.structure.copy()
-            if fusion_like is not None:
-                surf.sldv.attach(fusion_like, points=pts, line=line)
-            else:
-                from .accessor import interpolate_to
-
-                both = interpolate_to(surf.points, pts, np.hstack([vel.real, vel.imag]))
-                surf.point_data["ods_real"], surf.point_data["ods_imag"] = both[:, :3], both[:, 3:]
-                surf.point_data["magnitude"] = np.sqrt((both**2).sum(axis=1))
-            surface_scale = 0.5 * used  # half the arrow scale: the surface moves, arrows sit on top
-            state["surface_source"], state["surface_scale"] = surf, surface_scale
-            state["mesh"] = surf.sldv.warp_ods(phase_deg, scale=surface_scale)
-            state["mesh"].point_data[SCALAR_NAME] = state["mesh"].point_data["magnitude"]
-            self.plotter.add_mesh(
-                state["mesh"],
-                scalars=SCALAR_NAME,
-                cmap="viridis",
-                clim=state["clim"],
-                show_scalar_bar=scalar_bar,
-                scalar_bar_args=bar,
-                name=f"{name} surface",
-                smooth_shading=False,
-                pickable=False,
-            )
-            if "sldv structure" in self.plotter.actors:
-                self.plotter.actors["sldv structure"].prop.opacity = 0.15  # the undeformed shape as a ghost
-        if show_not_fused and (~finite).any():
-            self.plotter.add_points(
-                pts[~finite],
-                color=NOT_FUSED_COLOR,
-                point_size=9,
-                render_points_as_spheres=True,
-                name=f"{name} not fused",
-                pickable=False,
-            )
-        else:
-            self.plotter.remove_actor(f"{name} not fused", render=False)
-        self.ods = state
-        return {k: state[k] for k in ("scale", "n_drawn", "n_points", "n_not_fused", "style", "phase_deg")}
+        return self._ods_layer.add(
+            fusion,
+            points,
+            phase_deg=phase_deg,
+            scale=scale,
+            line=line,
+            style=style,
+            scalar_bar=scalar_bar,
+            show_not_fused=show_not_fused,
+            name=name,
+        )
 
     def set_phase(self, phase_deg: float) -> None:
-        """Redraw the ODS of :meth:`add_ods` at another phase (same scale and colour range)."""
-        st = self.ods
-        if st is None:
-            raise InputError("no ODS drawn: call add_ods(fusion, points) first")
-        if st["style"] == "arrows":
-            arrows, _, _ = ods_arrows(st["points"], st["velocity"], phase_deg=phase_deg, scale=st["scale"])
-            st["mesh"].copy_from(arrows if arrows.n_points else pv.PolyData(), deep=False)
-        else:
-            warped = st["surface_source"].sldv.warp_ods(phase_deg, scale=st["surface_scale"])
-            st["mesh"].points = warped.points
-        st["phase_deg"] = float(phase_deg)
+        """Redraw the ODS of :meth:`add_ods` at another phase (same scale and colour range).
 
-    def animate_ods(self, path, frames: int = 36, *, fps: int = 12, progress=True) -> Path:
+        Parameters
+        ----------
+        phase_deg : float
+            The phase, degrees.
+
+        Raises
+        ------
+        InputError
+            No ODS drawn yet.
+        """
+        self._ods_layer.set_phase(phase_deg)
+
+    def animate_ods(
+        self, path: str | PathLike[str], frames: int = 36, *, fps: int = 12, progress: bool | Callable = True
+    ) -> Path:
         """Write one ODS cycle (``frames`` phases from 0 to 360 deg) as a GIF or MP4, with a progress bar.
 
-        ``progress``: True (a bar on stderr), False, or a callable ``(done, total)``.
-        GIF needs ``imageio``, MP4 ``imageio-ffmpeg`` (the ``pyvista`` extra).
+        Parameters
+        ----------
+        path : str or PathLike
+            The ``.gif`` (needs ``imageio``) or ``.mp4`` (``imageio-ffmpeg``) to write,
+            atomically.
+        frames : int, default 36
+            The number of phases, at least 2.
+        fps : int, default 12
+            Frames per second.
+        progress : bool or callable, default True
+            A bar on stderr, none, or a callable ``(done, total)``.
+
+        Returns
+        -------
+        Path
+            ``path``.
+
+        Raises
+        ------
+        InputError
+            Another suffix, fewer than 2 frames, or no ODS drawn yet.
         """
-        path = Path(path)
-        kind = path.suffix.lower()
-        if kind not in (".gif", ".mp4"):
-            raise InputError(f"animate_ods writes .gif or .mp4; got {path.name}")
-        n = int(frames)
-        if n < 2:
-            raise InputError(f"frames must be at least 2; got {frames!r}")
-        if self.ods is None:
-            raise InputError("no ODS drawn: call add_ods(fusion, points) first")
-        start = self.ods["phase_deg"]
-        report = progress if callable(progress) else (_bar if progress else None)
-        try:
-            with atomic_file(path, suffix=kind) as tmp:
-                if kind == ".gif":
-                    self.plotter.open_gif(str(tmp), fps=int(fps), loop=0)
-                else:
-                    self.plotter.open_movie(str(tmp), framerate=int(fps), quality=7)
-                try:
-                    for k in range(n):
-                        self.set_phase(start + 360.0 * k / n)
-                        self.plotter.write_frame()
-                        if report is not None:
-                            report(k + 1, n)
-                finally:  # the movie is complete (or abandoned) before the file is renamed or removed
-                    self.plotter.mwriter.close()
-                    self.plotter.mwriter = None
-        finally:
-            self.set_phase(start)
-        return path
+        return self._ods_layer.animate(path, frames, fps=fps, progress=progress)
 
     # ---------------------------------------------------------------- views and files
-    def view_isometric(self, heads=None, *, points=None, zoom: float = 1.15) -> None:
-        """Isometric camera from the heads' side (z up), fitted to the structure and the ODS (or ``points``)."""
+    def view_isometric(self, heads: Any = None, *, points: Any = None, zoom: float = 1.15) -> None:
+        """Isometric camera from the heads' side (z up), fitted to the structure and the ODS (or ``points``).
+
+        Parameters
+        ----------
+        heads : Campaign, dict or list, optional
+            The heads whose side the camera looks from (as for :meth:`add_heads`).
+        points : (n, 3) array_like, optional
+            What to fit when neither a structure nor an ODS is drawn.
+        zoom : float, default 1.15
+            The camera zoom after fitting.
+        """
         centre, diag = self.centre_mm, self.size_mm
         if self.structure is None and self.ods is None and points is not None and len(points):
             pts = np.asarray(points, float)
@@ -557,22 +511,72 @@ class SLDVPlotter:
         self.plotter.reset_camera(bounds=bounds)
         self.plotter.camera.zoom(zoom)
 
-    def add_overview(self, heads, *, labels=None, viewport=(0.0, 0.0, 0.27, 0.36)) -> pv.Renderer:
+    def add_overview(
+        self, heads: Any, *, labels: list[str] | None = None, viewport: tuple = (0.0, 0.0, 0.27, 0.36)
+    ) -> pv.Renderer:
         """An inset (lower left by default): the whole rig to scale.
 
-        See :func:`sldv_pyvista.overview.draw_overview`.
+        Parameters
+        ----------
+        heads : Campaign, dict or list
+            The heads (as for :meth:`add_heads`).
+        labels : list of str, optional
+            Their labels.
+        viewport : tuple of 4 float, default (0.0, 0.0, 0.27, 0.36)
+            The inset's viewport (xmin, ymin, xmax, ymax) in the window.
+
+        Returns
+        -------
+        pyvista.Renderer
+            The inset; see :func:`sldv_pyvista.overview.draw_overview`.
         """
         return draw_overview(self, heads, labels=labels, viewport=viewport)
 
-    def screenshot(self, path) -> Path:
-        """The current picture as a PNG, written atomically."""
+    def screenshot(self, path: str | PathLike[str]) -> Path:
+        """The current picture as a PNG, written atomically.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The ``.png`` to write.
+
+        Returns
+        -------
+        Path
+            ``path``.
+        """
         return screenshot(self.plotter, path)
 
     # ---------------------------------------------------------------- registration
-    def register(self, scanner, *, inputs=None, names=None, on_change=None, **options):
+    def register(
+        self,
+        scanner: Scanner,
+        *,
+        inputs: Any = None,
+        names: list[str] | None = None,
+        on_change: Callable | None = None,
+        **options: Any,
+    ) -> Registration:
         """Interactive registration: click targets on the structure, see the pose live.
 
-        See :class:`sldv_pyvista.registration.Registration` for the options.
+        Parameters
+        ----------
+        scanner : sldv_core.Scanner
+            The head's scanner model.
+        inputs : array_like, TargetSet, str, PathLike or callable
+            Where each target's scanner inputs come from.
+        names : list of str, optional
+            Target names in pick order.
+        on_change : callable, optional
+            Called with the registration after every change.
+        **options : dict, optional
+            ``input_sigma``, ``snap_tolerance_mm``, ``method``.
+
+        Returns
+        -------
+        Registration
+            The registration (also ``plotter.sldv.registration``); see
+            :class:`sldv_pyvista.registration.Registration`.
         """
         from .registration import Registration
 
@@ -580,12 +584,3 @@ class SLDVPlotter:
             self.registration.detach()
         self.registration = Registration(self, scanner, inputs=inputs, names=names, on_change=on_change, **options)
         return self.registration
-
-
-def _bar(done: int, total: int) -> None:
-    width = 30
-    fill = int(width * done / total)
-    sys.stderr.write(f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} frames")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()

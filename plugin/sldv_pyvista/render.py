@@ -14,34 +14,40 @@ Off-screen rendering needs no display: VTK 9.4+ falls back to EGL or OSMesa.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from os import PathLike
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyvista as pv
 
 from sldv_core import InputError, ShapeMismatchError, TriangleMesh
-from sldv_core.pose import Pose  # noqa: F401  (docstring examples)
+from sldv_core.pose import Pose  # (docstring examples and hints)
 from sldv_core.validation import as_points
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
 from .scene import SCALAR_NAME, camera_direction, ods_arrows, pose_glyphs, prefer_egl_without_display, to_pyvista
 
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
 __all__ = ["render_ods", "to_pyvista", "ods_arrows", "pose_glyphs", "camera_direction", "SCALAR_NAME"]
 
 
 def render_ods(
-    path,
+    path: str | PathLike[str],
     *,
-    mesh,
-    points,
-    velocity,
-    frequency_hz=None,
-    heads=None,
+    mesh: TriangleMesh | None,
+    points: ArrayLike,
+    velocity: ArrayLike,
+    frequency_hz: float | None = None,
+    heads: Sequence[Pose] | None = None,
     phase_deg: float = 0.0,
     scale: float | None = None,
-    window_size=(1280, 800),
+    window_size: tuple[int, int] = (1280, 800),
     title: str | None = None,
-    head_labels=None,
+    head_labels: Sequence[str] | None = None,
 ) -> Path:
     """Render a 3D ODS off-screen to a PNG file.
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyvista as pv
@@ -26,6 +28,9 @@ from sldv_core import (  # noqa: F401 (Pose: doctests)
     atomic_file,
 )
 from sldv_core.validation import as_points
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
 
 __all__ = [
     "add_notes",
@@ -94,6 +99,21 @@ def to_pyvista(mesh: TriangleMesh) -> pv.PolyData:
     VTK's flat face array prefixes every cell with its vertex count, so each
     triangle ``(a, b, c)`` becomes ``3, a, b, c``.
 
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The core mesh, mm.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Its vertices, in order, and its triangles.
+
+    Raises
+    ------
+    InputError
+        ``mesh`` is not a ``TriangleMesh``.
+
     Examples
     --------
     >>> m = TriangleMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
@@ -121,7 +141,12 @@ def _velocity(velocity, n: int) -> np.ndarray:
 
 
 def ods_arrows(
-    points, velocity, *, phase_deg: float = 0.0, scale: float | None = None, reference_mm: float | None = None
+    points: ArrayLike,
+    velocity: ArrayLike,
+    *,
+    phase_deg: float = 0.0,
+    scale: float | None = None,
+    reference_mm: float | None = None,
 ) -> tuple[pv.PolyData, float, int]:
     """Arrow glyphs of ``Re(velocity * exp(i phase))`` at the points.
 
@@ -185,7 +210,7 @@ def ods_arrows(
     return arrows, float(scale), int(ok.sum())
 
 
-def pose_glyphs(heads, target_mm, *, size_mm: float) -> tuple[pv.PolyData, pv.PolyData]:
+def pose_glyphs(heads: Sequence[Pose], target_mm: ArrayLike, *, size_mm: float) -> tuple[pv.PolyData, pv.PolyData]:
     """A cone at each head origin pointing at ``target_mm``, and the lines of sight.
 
     Parameters
@@ -199,7 +224,10 @@ def pose_glyphs(heads, target_mm, *, size_mm: float) -> tuple[pv.PolyData, pv.Po
 
     Returns
     -------
-    cones, lines : pyvista.PolyData
+    cones : pyvista.PolyData
+        One cone per head, at its origin.
+    lines : pyvista.PolyData
+        One line per head, from its origin to ``target_mm``.
 
     Examples
     --------
@@ -225,13 +253,25 @@ def pose_glyphs(heads, target_mm, *, size_mm: float) -> tuple[pv.PolyData, pv.Po
     return pv.merge(cones), pv.merge(lines)
 
 
-def camera_direction(centre_mm, heads=None) -> np.ndarray:
+def camera_direction(centre_mm: ArrayLike, heads: Sequence[Pose] | None = None) -> np.ndarray:
     """Unit vector from the scene centre toward the camera: isometric, from the heads' side.
 
     The azimuth is that of the mean direction toward the heads; when the heads
     stand all around (their mean is nearly vertical) or there are none, the
     classic isometric azimuth (+x, -y). The elevation is the isometric 35.26
     degrees.
+
+    Parameters
+    ----------
+    centre_mm : array_like, shape (3,)
+        The scene centre, mm.
+    heads : list of sldv_core.Pose, optional
+        The head poses (their translations are what counts).
+
+    Returns
+    -------
+    numpy.ndarray
+        The unit vector, shape (3,).
 
     Examples
     --------
