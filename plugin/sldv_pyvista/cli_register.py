@@ -74,8 +74,10 @@ def build(plotter, args, scanner):
     from .readers import load_structure
 
     poly, node_ids = load_structure(args.geometry, units=args.units)
-    for text in poly.field_data["sldv_notes"] if "sldv_notes" in poly.field_data else ():
-        note(str(text), with_errors=str(text).startswith("the structure is"))  # an implausible size: units?
+    if "sldv_notes" in poly.field_data:
+        kinds = poly.field_data["sldv_note_kinds"]
+        for text, kind in zip(poly.field_data["sldv_notes"], kinds):
+            note(str(text), with_errors=str(kind) == "implausible-size")  # most likely wrong units: join errors
     plotter.set_background("white")
     plotter.sldv.add_structure(poly, node_ids=node_ids, show_edges=True, edge_color=(0.7, 0.7, 0.7))
     controller = None

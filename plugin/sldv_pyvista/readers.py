@@ -107,6 +107,7 @@ def load_structure(path, *, units: str | None = None) -> tuple[pv.PolyData, np.n
     if geometry.mesh is None and not len(geometry.lines):
         raise FileFormatError(f"{path}: holds no mesh")
     poly = geometry_polydata(geometry)
-    if geometry.notes:
-        poly.field_data["sldv_notes"] = np.array(list(geometry.notes))
+    if geometry.notes:  # the texts, and their kinds (GeometryNote.kind) beside them for callers to test
+        poly.field_data["sldv_notes"] = np.array([n.text for n in geometry.notes])
+        poly.field_data["sldv_note_kinds"] = np.array([n.kind for n in geometry.notes])
     return poly, (np.asarray(geometry.node_ids) if suffix in (".unv", ".uff", ".uf") else None)

@@ -312,6 +312,6 @@ def open_file(plotter, path, *, units: str | None = None) -> Viewer | None:
     # The core's geometry reader: UFF/UNV and the mesh formats, VTK's own logging silenced, one-line errors.
     geometry = read_geometry(path, units=units)
     show_geometry(plotter, geometry)
-    for text in geometry.notes:  # no units declared, an implausible size: said by the command line
-        cli_note(text)
+    for n in geometry.notes:  # no units declared, an implausible size: said by the command line
+        cli_note(n.text)
     return None

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..geometry import NODE_FRAMES, size_notes
+from ..geometry import NODE_FRAMES
 from . import note  # the command line's notes (its __init__ has run before any command module loads)
 
 __all__ = ["add_node_frames", "say_notes"]
@@ -24,6 +24,5 @@ def say_notes(command: str, geometry) -> None:
 
     An implausible size (most likely wrong units) also joins an error's line: it may be its cause.
     """
-    suspicious = set(size_notes(geometry.nodes))
-    for text in geometry.notes:
-        note(text, with_errors=text in suspicious)
+    for n in geometry.notes:
+        note(n.text, with_errors=n.kind == "implausible-size")

@@ -8,6 +8,7 @@ from ._geometry import GEOMETRY_SUFFIXES, PLAUSIBLE_SIZE_MM, UNIT_TO_MM, Geometr
 from ._mesh import TriangleMesh
 from ._mesh_files import MESH_SUFFIXES
 from ._modes import CorrelationResult, ModeSet, correlate, mac, read_modes, read_ods
+from ._notes import GeometryNote
 from ._raycast import first_hits
 from ._uff_read import NODE_FRAMES, UFF_SUFFIXES
 from ._uff_write import export_uff, node_numbers
@@ -16,6 +17,7 @@ from ._visibility import check_mesh, closest_face, default_tolerance_mm, mesh_lo
 __all__ = [
     "TriangleMesh",
     "Geometry",
+    "GeometryNote",
     "read_geometry",
     "UNIT_TO_MM",
     "GEOMETRY_SUFFIXES",

@@ -14,6 +14,7 @@ and :attr:`Geometry.units` is None. ``units=`` overrides either.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,9 +26,17 @@ from .. import validation as v
 from ..exceptions import FileFormatError, InputError
 from ._mesh import TriangleMesh
 from ._mesh_files import read_mesh_file
+from ._notes import GeometryNote
 from ._uff_read import NODE_FRAMES, read_uff_geometry
 
-__all__ = ["Geometry", "read_geometry", "UNIT_TO_MM", "GEOMETRY_SUFFIXES", "size_notes", "PLAUSIBLE_SIZE_MM"]
+__all__ = [
+    "Geometry",
+    "read_geometry",
+    "UNIT_TO_MM",
+    "GEOMETRY_SUFFIXES",
+    "size_notes",
+    "PLAUSIBLE_SIZE_MM",
+]
 
 UNIT_TO_MM = {"mm": 1.0, "m": 1000.0, "in": 25.4}
 _PER_METRE = {"m": 1.0, "mm": 1000.0, "in": 1000.0 / 25.4}  # UFF 164 length factors of the named units
@@ -37,24 +46,30 @@ _PER_METRE = {"m": 1.0, "mm": 1000.0, "in": 1000.0 / 25.4}  # UFF 164 length fac
 class Geometry:
     """Nodes (mm), surface triangles and line segments of a structure.
 
-    Attributes
+    Usually made by :func:`read_geometry`; the arrays are converted and checked on construction.
+
+    Parameters
     ----------
-    node_ids : ndarray, shape (n,), int64
-        Node numbers in file order (1..n for formats without numbers).
-    nodes : ndarray, shape (n, 3), float64
-        Coordinates, mm, after unit conversion.
+    node_ids : array_like of int, shape (n,)
+        Node numbers in file order (1..n for formats without numbers); kept as int64.
+    nodes : array_like, shape (n, 3)
+        Coordinates in the structure frame, mm, after unit conversion; kept as float64.
     mesh : TriangleMesh or None
         The surfaces; its vertices are ``nodes`` (same order). None for a wireframe.
-    lines : ndarray, shape (k, 2), int64
-        Indices into ``nodes``, each unordered pair once (smaller index first).
+    lines : array_like of int, shape (k, 2)
+        Line segments as indices into ``nodes``, each unordered pair once (smaller index first);
+        kept as int64.
     units : str or None
         What the file declared: "mm", "m", "in", or its own label for other
         length factors; None when it declared nothing.
     length_factor_to_mm : float
-        The factor applied to the file's numbers.
+        The factor applied to the file's numbers to give mm.
     source : str
-    notes : tuple of str
-        What was left out (elements of unsupported types), for the record.
+        Where the geometry came from (the file read), named in messages.
+    notes : sequence of GeometryNote, optional
+        What the reader noticed (no units declared, an implausible size, the node frames,
+        elements of unsupported types), each with its :attr:`~GeometryNote.kind`; kept as a tuple.
+        A plain string becomes a note of kind ``"other"``.
 
     Examples
     --------
@@ -73,7 +88,7 @@ class Geometry:
     units: str | None
     length_factor_to_mm: float
     source: str
-    notes: tuple = field(default=())
+    notes: tuple[GeometryNote, ...] = field(default=())
 
     def __post_init__(self) -> None:
         nodes = v.as_points(self.nodes, "nodes")
@@ -90,30 +105,43 @@ class Geometry:
         object.__setattr__(self, "nodes", nodes)
         object.__setattr__(self, "node_ids", ids)
         object.__setattr__(self, "lines", lines)
-        object.__setattr__(self, "notes", tuple(self.notes))
+        notes = tuple(n if isinstance(n, GeometryNote) else GeometryNote("other", n) for n in self.notes)
+        object.__setattr__(self, "notes", notes)
 
     @property
     def n_nodes(self) -> int:
+        """Number of nodes."""
         return len(self.nodes)
 
     @property
     def n_triangles(self) -> int:
+        """Number of surface triangles (0 for a wireframe)."""
         return 0 if self.mesh is None else self.mesh.n_faces
 
     @property
     def n_lines(self) -> int:
+        """Number of line segments."""
         return len(self.lines)
 
     def bounds_mm(self) -> np.ndarray:
-        """(2, 3): minimum and maximum corner of the nodes, mm."""
+        """Give the bounding box of the nodes.
+
+        Returns
+        -------
+        ndarray, shape (2, 3)
+            Minimum (row 0) and maximum (row 1) corner of the nodes, mm.
+        """
         return np.stack([self.nodes.min(axis=0), self.nodes.max(axis=0)])
 
     def summary(self) -> dict:
-        """What was read, as ``sldv geometry --format json`` prints it.
+        """Say what was read, as ``sldv geometry --format json`` prints it.
 
-        Keys: n_nodes, n_triangles, n_lines, bounds_mm ([[x, y, z], [x, y, z]],
-        after conversion), units (declared, or None) and node_id_range
-        ([smallest, largest] node id).
+        Returns
+        -------
+        dict
+            Keys ``n_nodes``, ``n_triangles``, ``n_lines``, ``bounds_mm`` ([[x, y, z], [x, y, z]],
+            mm, after conversion), ``units`` (declared, or None) and ``node_id_range``
+            ([smallest, largest] node id).
         """
         return {
             "n_nodes": self.n_nodes,
@@ -125,7 +153,13 @@ class Geometry:
         }
 
     def describe(self) -> str:
-        """The summary as readable text (``sldv geometry`` without ``--format json``)."""
+        """Say what was read as readable text (``sldv geometry`` without ``--format json``).
+
+        Returns
+        -------
+        str
+            Lines for the source, counts, units and bounds, then one ``note: ...`` line per note.
+        """
         lo, hi = self.bounds_mm()
         if self.units is None:
             units = f"units not given (numbers kept, factor {self.length_factor_to_mm:g} to mm)"
@@ -139,13 +173,26 @@ class Geometry:
             units,
             f"bounds, mm: x {lo[0]:.6g}..{hi[0]:.6g}  y {lo[1]:.6g}..{hi[1]:.6g}  z {lo[2]:.6g}..{hi[2]:.6g}",
         ]
-        out.extend(f"note: {n}" for n in self.notes)
+        out.extend(f"note: {n.text}" for n in self.notes)
         return "\n".join(out)
 
     def node_index(self, ids: ArrayLike) -> np.ndarray:
-        """Indices into ``nodes`` of the given node ids; InputError naming the ids not in the geometry.
+        """Find the indices into ``nodes`` of node ids.
 
-        Accepts ints or their decimal strings (campaign point ids are strings).
+        Parameters
+        ----------
+        ids : array_like of int or str, shape (m,)
+            Node numbers, as ints or their decimal strings (campaign point ids are strings).
+
+        Returns
+        -------
+        ndarray of int64, shape (m,)
+            Index of each id into ``nodes``, in the order given.
+
+        Raises
+        ------
+        InputError
+            Naming the ids that are not integers, or not in the geometry.
         """
         raw = np.atleast_1d(np.asarray(ids, dtype=object)).reshape(-1)
         try:
@@ -166,7 +213,24 @@ class Geometry:
         return order[pos]
 
     def nearest_nodes(self, points: ArrayLike, *, tolerance_mm: float | None = None) -> np.ndarray:
-        """(m,) indices of the node nearest each point (mm); InputError if one is farther than tolerance_mm.
+        """Find the node nearest each point.
+
+        Parameters
+        ----------
+        points : array_like, shape (m, 3)
+            Points in the structure frame, mm.
+        tolerance_mm : float, optional
+            Largest accepted distance from a point to its node, mm; None accepts any.
+
+        Returns
+        -------
+        ndarray of int64, shape (m,)
+            Index into ``nodes`` of the node nearest each point.
+
+        Raises
+        ------
+        InputError
+            When a point is farther than ``tolerance_mm`` from every node (naming the first).
 
         Examples
         --------
@@ -205,8 +269,20 @@ GEOMETRY_SUFFIXES = (".uff", ".unv", ".uf", ".stl", ".obj", ".ply", ".vtk", ".vt
 PLAUSIBLE_SIZE_MM = (10.0, 1e5)
 
 
-def size_notes(nodes_mm) -> list[str]:
-    """A note when the structure's size is implausible for a vibrometer test (wrong units), else none.
+def size_notes(nodes_mm: ArrayLike) -> list[str]:
+    """Say when the structure's size is implausible for a vibrometer test (most likely wrong units).
+
+    :func:`read_geometry` keeps this text as a :class:`GeometryNote` of kind ``"implausible-size"``.
+
+    Parameters
+    ----------
+    nodes_mm : array_like, shape (n, 3)
+        Node coordinates, mm.
+
+    Returns
+    -------
+    list of str
+        One note when the bounding box's diagonal is outside :data:`PLAUSIBLE_SIZE_MM`, else empty.
 
     Examples
     --------
@@ -234,12 +310,13 @@ def size_notes(nodes_mm) -> list[str]:
     return []
 
 
-def read_geometry(path, *, units: str | None = None, node_frames: str = "part") -> Geometry:
+def read_geometry(path: str | os.PathLike, *, units: str | None = None, node_frames: str = "part") -> Geometry:
     """Read a structure's geometry: UFF/UNV (pyuff), or STL, OBJ, PLY, VTK, VTP, VTU (VTK).
 
     Parameters
     ----------
     path : str or PathLike
+        The geometry file; its suffix names the format.
     units : {"mm", "m", "in"}, optional
         Units of the file's numbers, overriding what it declares.
     node_frames : {"part", "export"}
@@ -247,7 +324,7 @@ def read_geometry(path, *, units: str | None = None, node_frames: str = "part") 
         2411's as written, in the part system; 15's in each node's definition system (dataset 18 or
         2420), turned into the part system. ``"export"`` turns 2411's through each node's export
         system too, as some tools write them. A file whose 2411 names export systems says so in
-        :attr:`Geometry.notes`.
+        :attr:`Geometry.notes` (kind ``"node-frames"``).
 
     Returns
     -------
@@ -314,8 +391,13 @@ def read_geometry(path, *, units: str | None = None, node_frames: str = "part") 
     notes = list(raw["notes"])
     if units is None and raw["file_units_per_m"] is None:
         what = "no dataset 164" if suffix in (".uff", ".unv", ".uf") else f"a {suffix} file has none"
-        notes.append(f"the file declares no units ({what}): its numbers were read as mm; pass --units (units=) if not")
-    notes.extend(size_notes(nodes))
+        notes.append(
+            GeometryNote(
+                "no-units",
+                f"the file declares no units ({what}): its numbers were read as mm; pass --units (units=) if not",
+            )
+        )
+    notes.extend(GeometryNote("implausible-size", text) for text in size_notes(nodes))
     return Geometry(
         node_ids=raw["node_ids"],
         nodes=nodes,

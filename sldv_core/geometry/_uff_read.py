@@ -22,6 +22,7 @@ import numpy as np
 from ..exceptions import FileFormatError
 from ..optional import import_optional
 from ._elements import chain_segments, surface_triangles, unique_segments
+from ._notes import GeometryNote
 
 __all__ = ["read_uff_geometry", "check_complete", "UFF_SUFFIXES", "NODE_FRAMES"]
 
@@ -204,10 +205,13 @@ def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
     named = [int(c) for c in kept if int(c) in systems and not _is_identity(systems[int(c)])]
     if named:
         frame_notes.append(
-            f"dataset 2411 names export coordinate systems ({', '.join(map(str, named[:5]))}"
-            f"{' ...' if len(named) > 5 else ''}) that are not the part system; the coordinates were read as "
-            "the dataset says, in the part system (for a tool that writes them in the export system: "
-            "node_frames='export', --node-frames export)"
+            GeometryNote(
+                "node-frames",
+                f"dataset 2411 names export coordinate systems ({', '.join(map(str, named[:5]))}"
+                f"{' ...' if len(named) > 5 else ''}) that are not the part system; the coordinates were read as "
+                "the dataset says, in the part system (for a tool that writes them in the export system: "
+                "node_frames='export', --node-frames export)",
+            )
         )
     uniq, counts = np.unique(node_ids, return_counts=True)
     if (counts > 1).any():
@@ -256,7 +260,7 @@ def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
         elif desc not in IGNORED_DESCRIPTORS:
             skipped[desc] = skipped.get(desc, 0) + len(members)
     for desc, n in sorted(skipped.items()):
-        notes.append(f"{n} elements of unsupported FE descriptor {desc} skipped")
+        notes.append(GeometryNote("skipped-elements", f"{n} elements of unsupported FE descriptor {desc} skipped"))
     for s in sets:
         if s["type"] == 82:
             nums = np.asarray(s["nodes"], dtype=float)[: int(s["n_nodes"])].astype(np.int64)

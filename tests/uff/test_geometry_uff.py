@@ -319,10 +319,13 @@ def test_every_element_family_hand_written(tmp_path):
     assert g.n_triangles == 12 + 4 + 4 + 6
     # beam 400-401, parabolic beam 400-401 (again) and 401-402
     assert g.n_lines == 2
-    assert g.notes[0] == "1 elements of unsupported FE descriptor 999 skipped"
-    assert g.notes[1:] == (
-        "the file declares no units (no dataset 164): its numbers were read as mm; pass --units (units=) if not",
-    )
+    assert [(n.kind, n.text) for n in g.notes] == [
+        ("skipped-elements", "1 elements of unsupported FE descriptor 999 skipped"),
+        (
+            "no-units",
+            "the file declares no units (no dataset 164): its numbers were read as mm; pass --units (units=) if not",
+        ),
+    ]
     area = g.mesh.face_areas()
     ids = g.node_ids[g.mesh.faces]
     assert area[np.all((ids >= 200) & (ids < 206), axis=1)].sum() == pytest.approx(2.0)
@@ -453,10 +456,11 @@ def test_2411_coordinates_are_in_the_part_system_and_15_in_their_definition_syst
     written, turned = _frames_file(tmp_path / "n2411.uff", 2411)
     g = read_geometry(tmp_path / "n2411.uff")
     np.testing.assert_allclose(g.nodes, written, atol=1e-9)
-    assert any("export coordinate systems (5)" in n and "node_frames='export'" in n for n in g.notes)
+    frames = [n.text for n in g.notes if n.kind == "node-frames"]
+    assert len(frames) == 1 and "export coordinate systems (5)" in frames[0] and "node_frames='export'" in frames[0]
     exported = read_geometry(tmp_path / "n2411.uff", node_frames="export")  # a tool that writes them so
     np.testing.assert_allclose(exported.nodes, turned, atol=1e-9)
-    assert not any("export coordinate systems" in n for n in exported.notes)
+    assert not any(n.kind == "node-frames" for n in exported.notes)
     written15, turned15 = _frames_file(tmp_path / "n15.uff", 15)
     np.testing.assert_allclose(read_geometry(tmp_path / "n15.uff").nodes, turned15, atol=1e-4)  # 15: 4 decimals
     with pytest.raises(InputError, match="unknown node_frames 'global'; choose one of part, export"):

@@ -213,8 +213,9 @@ def test_no_units_and_an_implausible_size_are_said(tmp_path, capsys):
 
     (tmp_path / "plate.obj").write_text("v 0 0 0\nv 0.3 0 0\nv 0.3 0.2 0\nv 0 0.2 0\nf 1 2 3\nf 1 3 4\n")
     g = read_geometry(tmp_path / "plate.obj")
-    assert any(n.startswith("the file declares no units (a .obj file has none)") for n in g.notes)
-    assert any("0.361 mm across, implausibly small" in n and "--units m" in n for n in g.notes)
+    assert [n.kind for n in g.notes] == ["no-units", "implausible-size"]
+    assert g.notes[0].text.startswith("the file declares no units (a .obj file has none)")
+    assert "0.361 mm across, implausibly small" in g.notes[1].text and "--units m" in g.notes[1].text
     right = read_geometry(tmp_path / "plate.obj", units="m")
     assert right.notes == () and np.ptp(right.nodes, axis=0)[:2].tolist() == [300.0, 200.0]
     # the command line says so beside its result, and joins the size note to an error it may explain

@@ -392,8 +392,9 @@ class SLDVUFFReader(_FrequencySteps):
         out.ShallowCopy(pd)
         arrays = {"node_id": np.asarray(geometry.node_ids, dtype=np.int64)}
         if geometry.notes:  # no units declared, an implausible size, the node frames: with the data, and said
-            out.GetFieldData().AddArray(string_array("sldv_notes", list(geometry.notes)))
-            for note in geometry.notes:
+            texts = [n.text for n in geometry.notes]
+            out.GetFieldData().AddArray(string_array("sldv_notes", texts))
+            for note in texts:
                 vtkOutputWindow.GetInstance().DisplayWarningText(f"{self.name}: {self._filename}: note: {note}\n")
         if modes is not None:
             freq = np.asarray(modes.frequencies_hz, dtype=float)
