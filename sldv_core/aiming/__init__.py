@@ -4,17 +4,8 @@ The modules inside are private; these are the public names (``sldv_core.aiming.X
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._aim import (
-    AimResult,
-    ScanList,
-    aim,
-    default_tolerance_mm,
-    make_scan_list,
-    path_length,
-    read_scan_list,
-    scan_order,
-    visible_from,
-)
+from ._aim import AimResult, aim, default_tolerance_mm, path_length, scan_order, visible_from
+from ._scan_list import ScanList, make_scan_list, read_scan_list
 
 __all__ = [
     "AimResult",

@@ -10,20 +10,16 @@ orders the usable points into a path for the controller.
 
 from __future__ import annotations
 
-import csv
-import io
-import os
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from .. import validation as v
-from ..atomic import atomic_write_text
-from ..exceptions import FileFormatError, InputError, ShapeMismatchError
-from ..geometry import check_mesh, closest_face, default_tolerance_mm, visible_from
-from ..pose import pose_parts
+from ..exceptions import InputError, ShapeMismatchError
+from ..geometry import TriangleMesh, check_mesh, closest_face, default_tolerance_mm, visible_from
+from ..pose import Pose, PoseResult, Scanner, pose_parts
 
 __all__ = [
     "AimResult",
@@ -32,17 +28,14 @@ __all__ = [
     "default_tolerance_mm",
     "scan_order",
     "path_length",
-    "ScanList",
-    "make_scan_list",
-    "read_scan_list",
 ]
 
 
 @dataclass(frozen=True)
 class AimResult:
-    """Where to point one head, per structure point.
+    """Where to point one head, per structure point, as :func:`aim` gives it.
 
-    Attributes
+    Parameters
     ----------
     inputs : ndarray, shape (n, 2)
         Scanner inputs (X, Y) in the scanner's ``input_unit`` that aim the
@@ -58,14 +51,20 @@ class AimResult:
         Angle between the beam and the surface normal (0 = normal incidence,
         90 = grazing), degrees; NaN without normals or mesh. The normal's
         orientation does not matter.
-    within_limits, visible, ok : ndarray of bool, shape (n,)
+    within_limits : ndarray of bool, shape (n,)
+        The inputs are inside the scanner's limits.
+    visible : ndarray of bool, shape (n,)
+        No part of the mesh hides the point from its beam origin (all True without a mesh).
+    ok : ndarray of bool, shape (n,)
         ``ok = within_limits & visible & (incidence_deg <= max_incidence_deg)``
-        (a NaN incidence does not count against a point; nor is a point at
-        the beam origin ok).
+        (a NaN incidence does not count against a point; a point at the beam
+        origin is never ok).
     reasons : list of str
         Why each point is not ok ("" when it is).
     max_incidence_deg : float
+        The incidence limit applied, degrees.
     input_unit : str
+        Unit of ``inputs`` (the scanner's: "V" or "deg").
     """
 
     inputs: np.ndarray
@@ -85,21 +84,22 @@ class AimResult:
 
 
 def aim(
-    scanner,
-    pose,
-    points,
+    scanner: Scanner,
+    pose: Pose | PoseResult,
+    points: ArrayLike,
     *,
-    normals=None,
-    mesh=None,
+    normals: ArrayLike | None = None,
+    mesh: TriangleMesh | None = None,
     max_incidence_deg: float = 75.0,
     tolerance_mm: float | None = None,
     engine: str = "auto",
 ) -> AimResult:
-    """Inputs, beam geometry and usability of each structure point for one head.
+    """Aim one head at structure points: the inputs, beam geometry and usability of each.
 
     Parameters
     ----------
     scanner : Scanner
+        The head's scanner model, which turns head-frame points into inputs.
     pose : Pose or PoseResult
         Head to structure (anything with ``.rotation`` and ``.translation``).
     points : array_like, shape (n, 3)
@@ -120,6 +120,15 @@ def aim(
     Returns
     -------
     AimResult
+        Per point: the inputs, beam origin, direction and range, the incidence, and whether
+        (or why not) the point can be measured.
+
+    Raises
+    ------
+    InputError
+        ``max_incidence_deg`` outside 0-90, a malformed pose, points or mesh.
+    ShapeMismatchError
+        ``normals`` not one row per point.
 
     Examples
     --------
@@ -207,8 +216,27 @@ def aim(
 
 
 # ---------------------------------------------------------------------- path order
-def path_length(inputs, order=None) -> float:
-    """Total Euclidean length of the path through ``inputs`` (in input units) in the given order."""
+def path_length(inputs: ArrayLike, order: ArrayLike | None = None) -> float:
+    """Compute the length of the mirrors' path through scan points.
+
+    Parameters
+    ----------
+    inputs : array_like, shape (n, 2)
+        Scanner inputs of the points.
+    order : array_like of int, shape (n,), optional
+        The visiting order, indices into ``inputs`` (as :func:`scan_order` gives); the given
+        order when None.
+
+    Returns
+    -------
+    float
+        Sum of the Euclidean steps between consecutive points, in input units.
+
+    Examples
+    --------
+    >>> path_length([[0, 0], [3, 4], [3, 0]]), path_length([[0, 0], [3, 4], [3, 0]], [0, 2, 1])
+    (9.0, 7.0)
+    """
     x = v.as_inputs(inputs)
     if order is not None:
         x = x[np.asarray(order)]
@@ -304,8 +332,8 @@ def _two_opt(x: np.ndarray, order: np.ndarray, *, passes: int = 8) -> np.ndarray
     return order
 
 
-def scan_order(inputs, *, start=None, method: str = "auto") -> np.ndarray:
-    """A short path through the scan points, in input space.
+def scan_order(inputs: ArrayLike, *, start: ArrayLike | None = None, method: str = "auto") -> np.ndarray:
+    """Order scan points into a short path in input space.
 
     Parameters
     ----------
@@ -358,167 +386,3 @@ def scan_order(inputs, *, start=None, method: str = "auto") -> np.ndarray:
         return c + (0.0 if s is None else float(np.linalg.norm(x[o[0]] - s)))
 
     return min(candidates, key=cost)
-
-
-# ---------------------------------------------------------------------- scan list
-_HEADER = ("order", "point_id", "vx", "vy")
-
-
-@dataclass(frozen=True)
-class ScanList:
-    """Ordered scanner inputs for one head, ready for a controller.
-
-    Attributes
-    ----------
-    point_ids : list of str
-        Measurement point of each step, in scan order.
-    inputs : ndarray, shape (n, 2)
-        Scanner inputs (X, Y) of each step in ``input_unit``.
-    input_unit : str
-    skipped : dict
-        Points left out, mapped to the reason (from :attr:`AimResult.reasons`).
-    placement_id : str or None
-        The placement it was aimed for (``sldv aim`` records it; ``sldv scan`` refuses another).
-    campaign : str or None
-        The campaign it was aimed in, as :meth:`Campaign.identity` gives it.
-
-    Examples
-    --------
-    >>> sl = ScanList(["p1", "p2"], [[0.5, -1.0], [0.25, 2.0]])
-    >>> print(sl.to_csv(), end="")
-    # sldv scan list; inputs in V
-    order,point_id,vx,vy
-    0,p1,0.5,-1.0
-    1,p2,0.25,2.0
-    """
-
-    point_ids: list
-    inputs: np.ndarray
-    input_unit: str = "V"
-    skipped: dict = field(default_factory=dict)
-    placement_id: str | None = None
-    campaign: str | None = None
-
-    def __post_init__(self):
-        ids = [str(s) for s in self.point_ids]
-        x = v.as_inputs(self.inputs, "inputs") if len(ids) else np.zeros((0, 2))
-        if len(x) != len(ids):
-            raise ShapeMismatchError(f"scan list has {len(ids)} point ids for {len(x)} inputs")
-        if len(set(ids)) != len(ids):
-            dup = sorted({s for s in ids if ids.count(s) > 1})
-            raise InputError(f"scan list point ids are not unique: {', '.join(dup)}")
-        object.__setattr__(self, "point_ids", ids)
-        object.__setattr__(self, "inputs", x)
-
-    def __len__(self) -> int:
-        return len(self.point_ids)
-
-    def to_csv(self) -> str:
-        buf = io.StringIO()
-        buf.write(f"# sldv scan list; inputs in {self.input_unit}\n")
-        if self.placement_id is not None:
-            buf.write(f"# placement: {self.placement_id}\n")
-        if self.campaign is not None:
-            buf.write(f"# campaign: {self.campaign}\n")
-        for pid, why in self.skipped.items():
-            buf.write(f"# skipped {pid}: {why}\n")
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(_HEADER)
-        for k, (pid, xy) in enumerate(zip(self.point_ids, self.inputs.tolist())):
-            w.writerow([k, pid, repr(xy[0]), repr(xy[1])])
-        return buf.getvalue()
-
-    def save(self, path: str | os.PathLike) -> None:
-        """Write :meth:`to_csv` atomically."""
-
-        atomic_write_text(Path(path), self.to_csv())
-
-
-def make_scan_list(aim_result: AimResult, point_ids=None, *, start=None, method: str = "auto") -> ScanList:
-    """The ok points of an :class:`AimResult`, in path order (see :func:`scan_order`).
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from scipy.spatial.transform import Rotation
-    >>> from sldv_core import Scanner, Pose
-    >>> res = aim(Scanner.from_preset("zeng-1996"), Pose(Rotation.identity(), [0, 0, -1000.0]),
-    ...           [[0, 0, 0], [900.0, 0, 0], [50.0, 0, 0]])
-    >>> sl = make_scan_list(res, ["a", "far", "b"])
-    >>> sl.point_ids, list(sl.skipped)
-    (['a', 'b'], ['far'])
-    """
-    if not isinstance(aim_result, AimResult):
-        raise InputError(f"aim_result must be an AimResult; got {type(aim_result).__name__}")
-    n = len(aim_result)
-    ids = [str(i) for i in range(n)] if point_ids is None else [str(s) for s in point_ids]
-    if len(ids) != n:
-        raise ShapeMismatchError(f"point_ids has {len(ids)} entries for {n} aimed points")
-    good = np.flatnonzero(aim_result.ok)
-    order = good[scan_order(aim_result.inputs[good], start=start, method=method)] if good.size else good
-    skipped = {ids[i]: aim_result.reasons[i] for i in range(n) if not aim_result.ok[i]}
-    return ScanList([ids[i] for i in order], aim_result.inputs[order], aim_result.input_unit, skipped)
-
-
-def read_scan_list(path: str | os.PathLike) -> ScanList:
-    """Read a scan list CSV written by :meth:`ScanList.to_csv` (rows are taken in ``order``)."""
-    p = Path(path)
-    text = v.read_text(p, "scan list file")
-    unit, skipped, rows, header, orders = "V", {}, [], None, {}
-    made_for: dict = {}
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        s = line.strip()
-        if not s:
-            continue
-        if s.startswith("#"):
-            if "inputs in" in s:
-                unit = s.rsplit("inputs in", 1)[1].strip() or unit
-            elif s.startswith(("# placement: ", "# campaign: ")):
-                key, value = s[2:].split(": ", 1)
-                made_for[key] = value.strip()
-            elif s.startswith("# skipped ") and ":" in s:
-                pid, why = s[len("# skipped ") :].split(":", 1)
-                skipped[pid] = why.strip()
-            continue
-        fields = next(csv.reader([s]))
-        if header is None:
-            header = [f.strip() for f in fields]
-            twice = v.repeated_column(header)
-            if twice is not None:
-                raise FileFormatError(f"{p}, line {lineno}: column {twice!r} appears twice in the header")
-            if tuple(header) != _HEADER:
-                raise FileFormatError(f"{p}, line {lineno}: expected header {','.join(_HEADER)}; got {s!r}")
-            continue
-        if len(fields) != 4:
-            raise FileFormatError(f"{p}, line {lineno}: expected 4 fields (order,point_id,vx,vy); got {len(fields)}")
-        try:
-            k = int(fields[0])
-        except ValueError:
-            raise FileFormatError(f"{p}, line {lineno}, column order: not an integer: {fields[0]!r}") from None
-        vals = []
-        for col, f in zip(("vx", "vy"), fields[2:]):
-            try:
-                val = float(f)
-            except ValueError:
-                raise FileFormatError(f"{p}, line {lineno}, column {col}: not a number: {f!r}") from None
-            if not np.isfinite(val):
-                raise FileFormatError(f"{p}, line {lineno}, column {col}: not finite: {f!r}")
-            vals.append(val)
-        if k in orders:
-            raise FileFormatError(f"{p}, line {lineno}: order {k} appears twice (also line {orders[k]})")
-        orders[k] = lineno
-        rows.append((k, fields[1].strip(), vals))
-    if header is None:
-        raise FileFormatError(f"{p}: empty scan list (no header line {','.join(_HEADER)})")
-    rows.sort(key=lambda r: r[0])
-    try:
-        return ScanList(
-            [r[1] for r in rows],
-            np.array([r[2] for r in rows]).reshape(-1, 2),
-            unit,
-            skipped,
-            placement_id=made_for.get("placement"),
-            campaign=made_for.get("campaign"),
-        )
-    except InputError as exc:
-        raise FileFormatError(f"{p}: {exc}") from None

@@ -9,6 +9,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial.transform import Rotation
 
 from .. import validation as v
 from ..exceptions import InputError
@@ -19,6 +21,14 @@ __all__ = ["TriangleMesh"]
 @dataclass(frozen=True)
 class TriangleMesh:
     """Vertices (mm, structure frame) and triangles (vertex indices).
+
+    Parameters
+    ----------
+    vertices : array_like, shape (n, 3)
+        Vertex coordinates, mm; kept as float64.
+    faces : array_like of int, shape (k, 3)
+        Vertex indices of each triangle, counter-clockwise seen from the side the normal points
+        to; kept as int64.
 
     Examples
     --------
@@ -45,24 +55,51 @@ class TriangleMesh:
 
     @property
     def n_faces(self) -> int:
+        """Number of triangles."""
         return len(self.faces)
 
     def face_centers(self) -> np.ndarray:
+        """Compute the centroid of each triangle.
+
+        Returns
+        -------
+        ndarray, shape (k, 3)
+            Mean of each triangle's three vertices, mm.
+        """
         return self.vertices[self.faces].mean(axis=1)
 
     def face_normals(self) -> np.ndarray:
-        """Unit normals by the right-hand rule on each triangle's vertex order."""
+        """Compute the unit normal of each triangle, by the right-hand rule on its vertex order.
+
+        Returns
+        -------
+        ndarray, shape (k, 3)
+            Unit normals; zero for a degenerate (zero-area) triangle.
+        """
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         n = np.cross(b - a, c - a)
         norm = np.linalg.norm(n, axis=1, keepdims=True)
         return n / np.where(norm > 0, norm, 1.0)
 
     def face_areas(self) -> np.ndarray:
+        """Compute the area of each triangle.
+
+        Returns
+        -------
+        ndarray, shape (k,)
+            Areas, mm^2.
+        """
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
 
     def vertex_normals(self) -> np.ndarray:
-        """Area-weighted average of the adjacent face normals."""
+        """Compute a unit normal at each vertex: the area-weighted mean of the adjacent face normals.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            Unit normals; zero at a vertex of no triangle.
+        """
         a, b, c = (self.vertices[self.faces[:, k]] for k in range(3))
         n = np.cross(b - a, c - a)  # length is twice the area: the weight we want
         out = np.zeros_like(self.vertices)
@@ -72,9 +109,35 @@ class TriangleMesh:
         return out / np.where(norm > 0, norm, 1.0)
 
     def bounds(self) -> np.ndarray:
-        """(2, 3): minimum and maximum corner, mm."""
+        """Give the bounding box of the vertices.
+
+        Returns
+        -------
+        ndarray, shape (2, 3)
+            Minimum (row 0) and maximum (row 1) corner, mm.
+        """
         return np.stack([self.vertices.min(axis=0), self.vertices.max(axis=0)])
 
-    def transformed(self, rotation, translation) -> TriangleMesh:
-        """The mesh moved rigidly: ``p -> translation + rotation.apply(p)``."""
+    def transformed(self, rotation: Rotation, translation: ArrayLike) -> TriangleMesh:
+        """Move the mesh rigidly: ``p -> translation + rotation.apply(p)``.
+
+        Parameters
+        ----------
+        rotation : scipy.spatial.transform.Rotation
+            The rotation applied to every vertex.
+        translation : array_like, shape (3,)
+            The shift applied after it, mm.
+
+        Returns
+        -------
+        TriangleMesh
+            A new mesh with the same faces.
+
+        Examples
+        --------
+        >>> m = TriangleMesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+        >>> moved = m.transformed(Rotation.from_euler("z", 90, degrees=True), [10.0, 0, 0])
+        >>> moved.vertices.round(9).tolist()
+        [[10.0, 0.0, 0.0], [10.0, 1.0, 0.0], [9.0, 0.0, 0.0]]
+        """
         return TriangleMesh(np.asarray(translation, float) + rotation.apply(self.vertices), self.faces)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,16 +45,21 @@ _COMPLEX_MODE = (3, 7)  # complex eigenvalue, first and second order
 class ModeSet:
     """Mode shapes at FE nodes.
 
-    Attributes
+    Usually made by :func:`read_modes`; the arrays are converted and checked on construction.
+
+    Parameters
     ----------
-    frequencies_hz : ndarray, shape (m,)
-    node_ids : ndarray, shape (n,), int64
-    shapes : ndarray, shape (m, n, 3)
+    frequencies_hz : array_like, shape (m,)
+        Natural frequency of each mode, Hz (for complex modes the damped one).
+    node_ids : array_like of int, shape (n,)
+        The FE node numbers, distinct; kept as int64.
+    shapes : array_like, shape (m, n, 3)
         Translations (x, y, z) of each mode at each node, real or complex, in the file's scale.
-    mode_numbers : ndarray, shape (m,), int64
-        The mode numbers the file gives (1..m where it gives none).
-    source : str
-    geometry : Geometry or None
+    mode_numbers : array_like of int, shape (m,), optional
+        The mode numbers the file gives; 1..m when None.
+    source : str, optional
+        Where the modes came from (the file read), named in messages.
+    geometry : Geometry or None, optional
         The file's own nodes (mm), for matching by position; None when it has none.
 
     Examples
@@ -95,14 +101,32 @@ class ModeSet:
 
     @property
     def n_modes(self) -> int:
+        """Number of modes."""
         return len(self.frequencies_hz)
 
     @property
     def n_nodes(self) -> int:
+        """Number of FE nodes each mode is given at."""
         return len(self.node_ids)
 
     def node_index(self, ids: ArrayLike) -> np.ndarray:
-        """Indices (into ``node_ids``) of node ids, ints or decimal strings; InputError naming the missing ones."""
+        """Find the indices into ``node_ids`` of node ids.
+
+        Parameters
+        ----------
+        ids : array_like of int or str, shape (k,)
+            Node numbers, as ints or their decimal strings (campaign point ids are strings).
+
+        Returns
+        -------
+        ndarray of int64, shape (k,)
+            Index of each id into ``node_ids`` (and the second axis of ``shapes``).
+
+        Raises
+        ------
+        InputError
+            Naming the ids that are not in the mode set.
+        """
         return Geometry(
             node_ids=self.node_ids,
             nodes=np.zeros((self.n_nodes, 3)),
@@ -114,6 +138,13 @@ class ModeSet:
         ).node_index(ids)
 
     def summary(self) -> str:
+        """Say what the set holds, as readable text (``sldv correlate`` prints its first line).
+
+        Returns
+        -------
+        str
+            A line for the source and counts, then one line per mode (number, frequency in Hz).
+        """
         rows = [f"modes: {self.source or '(in memory)'}: {self.n_modes} modes at {self.n_nodes} nodes"]
         rows += [f"  mode {int(k):3d}  {f:12.6g} Hz" for k, f in zip(self.mode_numbers, self.frequencies_hz)]
         return "\n".join(rows)
@@ -157,12 +188,15 @@ def _mode_of(s: dict):
     return None
 
 
-def read_modes(path, *, units: str | None = None) -> ModeSet:
-    """The normal modes in a UFF file: datasets 55 (analysis type 2, or 3/7 complex) and 2414 (type 2, at nodes).
+def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
+    """Read the normal modes of a UFF file: datasets 55 (analysis type 2, or 3/7 complex) and 2414.
+
+    Datasets 2414 are taken when of analysis type 2 with data at nodes. Needs pyuff (``sldv[uff]``).
 
     Parameters
     ----------
     path : str or PathLike
+        The UFF/UNV file of an FE modal analysis (or a test's mode shapes).
     units : {"mm", "m", "in"}, optional
         Units of the file's node coordinates (datasets 15/2411), overriding its dataset 164.
 
@@ -241,21 +275,33 @@ def _nodal_ods(s: dict):
     return None if mode is None else (mode[0], mode[2], np.asarray(mode[3], dtype=complex))
 
 
-def read_ods(path, *, frequency_hz: float | None = None):
-    """One nodal vibration shape from a UFF file: an ODS (dataset 55, as ``export_uff`` writes the fused
-    ODS, or a frequency-response 2414) or a mode.
+def read_ods(path: str | os.PathLike, *, frequency_hz: float | None = None) -> tuple[np.ndarray, np.ndarray, float]:
+    """Read one nodal vibration shape from a UFF file: an ODS or a mode.
+
+    An ODS is a dataset 55 (as :func:`export_uff` writes the fused ODS) or a frequency-response
+    2414; a mode shape (55 or 2414) is read as well. Needs pyuff (``sldv[uff]``).
 
     Parameters
     ----------
     path : str or PathLike
+        The UFF/UNV file.
     frequency_hz : float, optional
-        Take the dataset nearest this frequency (default: the first).
+        Take the dataset nearest this frequency, Hz (default: the first).
 
     Returns
     -------
-    node_ids : ndarray, shape (n,), int64
-    values : ndarray, shape (n, 3), complex
+    node_ids : ndarray of int64, shape (n,)
+        The node numbers the shape is given at.
+    values : ndarray of complex, shape (n, 3)
+        The shape's (x, y, z) value at each node, in the file's scale (velocities in mm/s for
+        what :func:`export_uff` wrote).
     frequency_hz : float
+        The frequency of the dataset taken, Hz.
+
+    Raises
+    ------
+    FileFormatError
+        Not a readable file, or no nodal shape in it.
     """
     p = Path(path)
     if not p.is_file():
@@ -281,8 +327,8 @@ def read_ods(path, *, frequency_hz: float | None = None):
     return ids, vals, float(freq)
 
 
-def mac(a: ArrayLike, b: ArrayLike):
-    """Modal assurance criterion ``|a^H b|^2 / ((a^H a)(b^H b))``, between 0 and 1.
+def mac(a: ArrayLike, b: ArrayLike) -> float | np.ndarray:
+    """Compute the modal assurance criterion ``|a^H b|^2 / ((a^H a)(b^H b))``, between 0 and 1.
 
     Parameters
     ----------
@@ -332,12 +378,16 @@ def mac(a: ArrayLike, b: ArrayLike):
 
 @dataclass(frozen=True)
 class CorrelationResult:
-    """MAC of one ODS against every FE mode.
+    """MAC of one ODS against every FE mode, as :func:`correlate` gives it.
 
-    Attributes
+    Parameters
     ----------
     mac : ndarray, shape (m,)
-    frequencies_hz, mode_numbers : ndarray, shape (m,)
+        MAC of the ODS against each mode, between 0 and 1.
+    frequencies_hz : ndarray, shape (m,)
+        Each mode's frequency, Hz.
+    mode_numbers : ndarray of int, shape (m,)
+        Each mode's number, as the mode file gives it.
     best : int
         Index of the best-matching mode (largest MAC).
     point_index : ndarray, shape (k,)
@@ -367,17 +417,29 @@ class CorrelationResult:
 
     @property
     def best_mode_number(self) -> int:
+        """Mode number of the best-matching mode."""
         return int(self.mode_numbers[self.best])
 
     @property
     def best_mac(self) -> float:
+        """MAC of the best-matching mode."""
         return float(self.mac[self.best])
 
     @property
     def best_frequency_hz(self) -> float:
+        """Frequency of the best-matching mode, Hz."""
         return float(self.frequencies_hz[self.best])
 
     def to_dict(self) -> dict:
+        """Give the result as ``sldv correlate --format json`` prints it.
+
+        Returns
+        -------
+        dict
+            ``frequency_hz``, ``n_points``, ``n_used``, ``matched_by``, ``max_distance_mm`` (None when
+            matched by id), ``best`` (``{"mode", "frequency_hz", "mac"}``) and ``modes`` (one such
+            dict per mode).
+        """
         return {
             "frequency_hz": self.frequency_hz,
             "n_points": self.n_points,
@@ -394,6 +456,14 @@ class CorrelationResult:
         }
 
     def summary(self) -> str:
+        """Say the result as a readable table (``sldv correlate`` without ``--format json``).
+
+        Returns
+        -------
+        str
+            A line for the points used and how they were matched, then one line per mode (number,
+            frequency in Hz, MAC) with the best one marked.
+        """
         head = f"ODS at {self.frequency_hz:.6g} Hz" if self.frequency_hz is not None else "ODS"
         how = f"matched by {self.matched_by}"
         if self.distance_mm is not None and len(self.distance_mm):
@@ -417,7 +487,7 @@ def correlate(
     tolerance_mm: float | None = None,
     frequency_hz: float | None = None,
 ) -> CorrelationResult:
-    """MAC of a fused ODS against every mode of ``modes``, with the best match.
+    """Correlate a fused ODS with every mode of ``modes`` by MAC, and find the best match.
 
     Parameters
     ----------
@@ -427,6 +497,7 @@ def correlate(
         Either the points' ids (k,), matched to the FE node ids (ints or decimal strings), or their
         coordinates (k, 3) in mm, matched to the nearest FE node of ``modes.geometry``.
     modes : ModeSet
+        The FE modes (:func:`read_modes`); matching by position needs their ``geometry``.
     by : {"auto", "id", "position"}
         "auto": coordinates when ``points`` is a (k, 3) float array, ids otherwise.
     tolerance_mm : float, optional
@@ -435,7 +506,20 @@ def correlate(
         measured point inside an element matches, and points in the wrong units (all matched to a
         few far nodes) are refused instead of correlated.
     frequency_hz : float, optional
-        The ODS's frequency, for the record.
+        The ODS's frequency, Hz, for the record.
+
+    Returns
+    -------
+    CorrelationResult
+        The MAC against each mode, the best one, and which points matched which nodes.
+
+    Raises
+    ------
+    InputError
+        Ids not in the mode set; positions farther than ``tolerance_mm`` from every node, or no
+        node coordinates to match positions against; no fused point, or an ODS of zeros.
+    ShapeMismatchError
+        ``ods`` not of shape (k, 3), or ``points`` not k long.
 
     Examples
     --------

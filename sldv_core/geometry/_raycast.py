@@ -15,8 +15,38 @@ from ._mesh import TriangleMesh
 _PAIRS_PER_CHUNK = 400_000
 
 
-def first_hits(origins: np.ndarray, dirs: np.ndarray, mesh: TriangleMesh, *, t_min: float = 1e-6):
-    """First hit (distance along the unit ray, face index) of each ray; inf / -1 where none."""
+def first_hits(
+    origins: np.ndarray, dirs: np.ndarray, mesh: TriangleMesh, *, t_min: float = 1e-6
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cast rays at a mesh and find the first triangle each hits, in plain numpy (Moller-Trumbore).
+
+    Parameters
+    ----------
+    origins : ndarray, shape (n, 3)
+        Ray origins, mm (finite floats: not checked, for inner loops).
+    dirs : ndarray, shape (n, 3)
+        Unit ray directions.
+    mesh : TriangleMesh
+        The triangles to hit, in the frame of the rays.
+    t_min : float
+        Hits nearer than this along the ray, mm, are ignored (so that a ray leaving a surface
+        does not hit it).
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+        Distance along each ray to its first hit, mm; inf where it hits nothing.
+    face : ndarray of int64, shape (n,)
+        Index of the triangle hit; -1 where none.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> plate = TriangleMesh([[-1, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], [[0, 1, 2], [0, 2, 3]])
+    >>> t, face = first_hits(np.array([[0.5, -0.2, 10.0], [5, 0, 10.0]]), np.array([[0, 0, -1.0]] * 2), plate)
+    >>> t.tolist(), face.tolist()
+    ([10.0, inf], [0, -1])
+    """
     tri = mesh.vertices[mesh.faces]
     a, e1, e2 = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     n, m = len(origins), len(a)

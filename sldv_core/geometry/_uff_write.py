@@ -10,9 +10,13 @@ digits; dataset 58 (ASCII, double precision) with 12.
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..atomic import atomic_file, remove_quietly
@@ -27,8 +31,21 @@ def import_pyuff():
     return import_optional("pyuff", purpose="UFF export", extra="uff")
 
 
-def node_numbers(point_ids) -> np.ndarray:
-    """UFF node labels for point ids: the ids themselves if all are distinct positive integers, else 1..n.
+def node_numbers(point_ids: ArrayLike) -> np.ndarray:
+    """Give the UFF node labels of point ids.
+
+    The ids themselves when all are distinct positive integers (written without sign or leading
+    zeros), else 1..n in the given order.
+
+    Parameters
+    ----------
+    point_ids : array_like of str or int, shape (n,)
+        The campaign's point ids.
+
+    Returns
+    -------
+    ndarray of int64, shape (n,)
+        The node label of each point.
 
     Examples
     --------
@@ -55,12 +72,21 @@ def _abscissa(freq: np.ndarray, what: str):
     return freq, 0
 
 
-def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool = True, progress=None) -> dict:
+def export_uff(
+    path: str | os.PathLike,
+    campaign: Any,
+    *,
+    ods: ArrayLike | None = None,
+    ods_frequency_hz: float | ArrayLike | None = None,
+    spectra: bool = True,
+    progress: Callable[[int, int], object] | None = None,
+) -> dict:
     """Write the campaign's nodes, a fused ODS and the measurements to one UFF file (atomically).
 
     Parameters
     ----------
     path : str or PathLike
+        The UFF file to write (replaced whole, or not at all).
     campaign : Campaign
         Gives the nodes (its measurement points, dataset 15) and, with
         ``spectra``, one dataset 58 per measurement.
@@ -68,8 +94,8 @@ def export_uff(path, campaign, *, ods=None, ods_frequency_hz=None, spectra: bool
         Fused complex velocity (mm/s, structure frame) at every campaign point,
         in the campaign's point order; NaN rows (not fused) are left out.
         One dataset 55 per frequency line.
-    ods_frequency_hz : float or array_like, shape (n_lines,)
-        Frequency of each ODS line (needed with ``ods``).
+    ods_frequency_hz : float or array_like, shape (n_lines,), optional
+        Frequency of each ODS line, Hz (needed with ``ods``).
     spectra : bool
         Also write the measured line-of-sight records (dataset 58).
     progress : callable, optional

@@ -9,8 +9,10 @@ same answers, but the numpy one tests every ray against every triangle.
 from __future__ import annotations
 
 import weakref
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import InputError, MissingDependencyError, ShapeMismatchError
@@ -45,7 +47,23 @@ def _vtk():
 
 
 def ray_engine(engine: str = "auto") -> str:
-    """The ray-casting engine ``engine`` resolves to: "vtk" when VTK imports (for "auto"), else "numpy"."""
+    """Resolve a ray-casting engine choice to the engine that will run.
+
+    Parameters
+    ----------
+    engine : {"auto", "vtk", "numpy"}
+        ``"auto"`` takes VTK when it imports, else numpy.
+
+    Returns
+    -------
+    str
+        ``"vtk"`` or ``"numpy"``.
+
+    Raises
+    ------
+    MissingDependencyError
+        ``"vtk"`` asked for and VTK not installed (the message says how to install it).
+    """
     v.choice(engine, "ray-casting engine", ENGINES)
     if engine != "auto":
         if engine == "vtk":
@@ -58,8 +76,24 @@ def ray_engine(engine: str = "auto") -> str:
     return "vtk"
 
 
-def check_mesh(mesh) -> TriangleMesh:
-    """The mesh itself, or an :class:`InputError` saying what is wrong with it."""
+def check_mesh(mesh: TriangleMesh) -> TriangleMesh:
+    """Check that ``mesh`` is a mesh with triangles to cast rays at.
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The mesh to check.
+
+    Returns
+    -------
+    TriangleMesh
+        ``mesh`` itself.
+
+    Raises
+    ------
+    InputError
+        Not a :class:`TriangleMesh`, or one without triangles.
+    """
     if not isinstance(mesh, TriangleMesh):
         raise InputError(f"mesh must be a sldv_core.TriangleMesh; got {type(mesh).__name__}")
     if mesh.n_faces == 0:
@@ -93,11 +127,25 @@ _LOCATORS: dict = {}
 _LOCATOR_CACHE_SIZE = 4
 
 
-def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None):
-    """VTK's static cell locator of ``mesh`` (and its poly data), built once per mesh object.
+def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None) -> tuple[Any, Any]:
+    """Build (or take from a small cache) VTK's static cell locator of ``mesh``.
 
-    The cache assumes the mesh is not changed in place (a :class:`TriangleMesh` is frozen;
-    its arrays are not copied). Returns ``(locator, polydata)``.
+    The locator is built once per mesh object: the cache assumes the mesh is not changed in
+    place (a :class:`TriangleMesh` is frozen; its arrays are not copied).
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The mesh to locate cells in.
+    vtk : dict, optional
+        The VTK classes and functions used, by name (this module's own import of them when None).
+
+    Returns
+    -------
+    locator : vtkStaticCellLocator
+        The built locator.
+    polydata : vtkPolyData
+        The mesh as VTK poly data; the locator keeps only a pointer to it, so keep it alive too.
     """
     vtk = _vtk() if vtk is None else vtk
     key = id(mesh)
@@ -114,15 +162,31 @@ def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None):
 
 
 def default_tolerance_mm(mesh: TriangleMesh) -> float:
-    """Margin (mm) so that a point's own surface does not hide it: 1e-4 of the mesh diagonal."""
+    """Give the margin by which a point's own surface must not hide it.
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The structure's mesh.
+
+    Returns
+    -------
+    float
+        1e-4 of the diagonal of the mesh's bounding box, mm (at least 1e-9).
+    """
     b = mesh.bounds()
     return max(1e-4 * float(np.linalg.norm(b[1] - b[0])), 1e-9)
 
 
 def visible_from(
-    mesh: TriangleMesh, origins, points, *, tolerance_mm: float | None = None, engine: str = "auto"
+    mesh: TriangleMesh,
+    origins: ArrayLike,
+    points: ArrayLike,
+    *,
+    tolerance_mm: float | None = None,
+    engine: str = "auto",
 ) -> np.ndarray:
-    """Whether each point can be seen from its beam origin (not hidden by the mesh).
+    """Test whether each point can be seen from its beam origin (not hidden by the mesh).
 
     A point is hidden when the segment from the origin to the point crosses
     the mesh more than ``tolerance_mm`` before reaching the point. Ray
@@ -145,6 +209,7 @@ def visible_from(
     Returns
     -------
     ndarray of bool, shape (n,)
+        True where nothing of the mesh lies between the origin and the point.
 
     Examples
     --------
@@ -183,8 +248,24 @@ def visible_from(
     return visible
 
 
-def closest_face(mesh: TriangleMesh, points, *, engine: str = "auto") -> tuple[np.ndarray, np.ndarray]:
-    """Index of the mesh triangle nearest to each point, and the distance (mm).
+def closest_face(mesh: TriangleMesh, points: ArrayLike, *, engine: str = "auto") -> tuple[np.ndarray, np.ndarray]:
+    """Find the mesh triangle nearest to each point, and the distance to it.
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The structure's mesh, mm.
+    points : array_like, shape (n, 3)
+        Points in the mesh's frame, mm.
+    engine : {"auto", "vtk", "numpy"}
+        Ray-casting engine (see :func:`ray_engine`).
+
+    Returns
+    -------
+    face : ndarray of int64, shape (n,)
+        Index of the nearest triangle to each point.
+    distance : ndarray, shape (n,)
+        Distance from each point to that triangle, mm.
 
     Examples
     --------

@@ -7,9 +7,11 @@ method, then everything is refined jointly.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import ConvergenceError, InputError
@@ -18,6 +20,7 @@ from ._ml import CALIBRATION_PARAMETERS, Block, State, calibration_names, with_p
 from ._pose import PoseResult
 from ._scanner import Scanner
 from ._selfcal import fit_calibration
+from ._targets import TargetSet
 
 __all__ = ["calibrate_scanner", "CalibrationResult"]
 
@@ -26,7 +29,7 @@ __all__ = ["calibrate_scanner", "CalibrationResult"]
 class CalibrationResult:
     """Jointly estimated scanner parameters and the placements' poses.
 
-    Attributes
+    Parameters
     ----------
     scanner : Scanner
         The calibrated scanner (undetermined parameters keep their nominal values).
@@ -35,8 +38,9 @@ class CalibrationResult:
     poses : list of PoseResult
         Per placement, refitted with the calibrated scanner.
     rms_residual_input : float
-        Over all placements' targets in the fit.
-    warnings : list of str
+        Rms input residual over all placements' targets in the fit, scanner input unit.
+    warnings : list of str, optional
+        What the fit noticed (the parameters these data cannot determine).
     """
 
     scanner: Scanner
@@ -48,10 +52,10 @@ class CalibrationResult:
 
 def calibrate_scanner(
     scanner: Scanner,
-    placements,
+    placements: Iterable[TargetSet | tuple[ArrayLike, ArrayLike]],
     *,
-    parameters=("separation", "gain_x", "gain_y"),
-    input_sigma=None,
+    parameters: Sequence[str] = ("separation", "gain_x", "gain_y"),
+    input_sigma: float | tuple[float, float] | None = None,
     detect_outliers: bool = True,
 ) -> CalibrationResult:
     """Estimate scanner parameters shared by several placements of one head.
@@ -66,11 +70,17 @@ def calibrate_scanner(
     parameters : sequence of str
         From ``separation, gain_x, gain_y, offset_x, offset_y``.
     input_sigma : float or (float, float), optional
-        Input noise; estimated from the residuals if omitted.
+        Input noise standard deviation per axis, scanner input unit; estimated from the residuals
+        if omitted.
+    detect_outliers : bool
+        Set aside the targets of each placement that disagree with the others (see
+        :func:`~sldv_core.pose.estimate_pose`).
 
     Returns
     -------
     CalibrationResult
+        The calibrated scanner, each parameter's value and standard deviation, and the
+        placements' poses refitted with it.
 
     Warns
     -----

@@ -8,9 +8,11 @@ published reference methods.
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .. import validation as v
@@ -39,17 +41,17 @@ METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 
 def estimate_pose(
     scanner: Scanner,
-    points,
-    inputs,
+    points: ArrayLike,
+    inputs: ArrayLike,
     *,
     method: str = "ml",
-    initial_ranges=None,
-    names=None,
-    input_sigma=None,
-    target_sigma_mm=None,
+    initial_ranges: float | ArrayLike | None = None,
+    names: Sequence[str] | None = None,
+    input_sigma: float | tuple[float, float] | None = None,
+    target_sigma_mm: float | ArrayLike | None = None,
     detect_outliers: bool = True,
     outlier_alpha: float = 1e-3,
-    calibrate=(),
+    calibrate: Sequence[str] = (),
     max_iterations: int = 200,
 ) -> PoseResult:
     """Estimate the pose of a head from >= 4 registration targets.
@@ -57,6 +59,7 @@ def estimate_pose(
     Parameters
     ----------
     scanner : Scanner
+        The head's scanner model (the starting point when calibrating).
     points : array_like, shape (n, 3)
         Target coordinates in the structure frame, mm.
     inputs : array_like, shape (n, 2)
@@ -79,10 +82,23 @@ def estimate_pose(
     calibrate : sequence of str
         Scanner parameters to estimate with the pose (ml), from
         ``separation, gain_x, gain_y, offset_x, offset_y``.
+    max_iterations : int
+        Iteration limit of the ml fit.
 
     Returns
     -------
     PoseResult
+        The pose (head to structure) with its covariance (ml) and per-target diagnostics.
+
+    Raises
+    ------
+    InputError
+        Fewer than 4 targets (or too few for the calibration asked), malformed or inconsistent
+        inputs, inputs outside the scanner's limits (:class:`InputOutOfRangeError`).
+    MissingRangesError
+        A reference method without ``initial_ranges``.
+    ConvergenceError
+        No pose fits the targets.
 
     Examples
     --------

@@ -339,12 +339,13 @@ def outlier_statistics(problem: Problem, sol: Solution, known: bool) -> tuple[np
     return np.where(ok, dist, np.nan), np.where(ok, pval, 1.0)
 
 
-def pose_crb(scanner: Scanner, pose: Pose, points: np.ndarray, inputs: np.ndarray, sigma: float):
-    """Cramer-Rao covariance of the ``ml`` pose: the best a registration on these targets can do.
+def pose_crb(scanner: Scanner, pose: Pose, points: np.ndarray, inputs: np.ndarray, sigma: float) -> np.ndarray | None:
+    """Compute the Cramer-Rao covariance of the ``ml`` pose: the best a registration on these targets can do.
 
     Parameters
     ----------
     scanner : Scanner
+        The head's scanner model.
     pose : Pose
         The head's pose (head to structure).
     points : ndarray, shape (n, 3)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .. import validation as v
@@ -26,8 +27,8 @@ __all__ = ["Pose", "PoseResult", "pose_parts", "PLAUSIBLE_MISS_RAD"]
 PLAUSIBLE_MISS_RAD = 0.02
 
 
-def pose_parts(pose) -> tuple:
-    """The rotation and translation of anything posed (a :class:`Pose` or :class:`PoseResult`), checked.
+def pose_parts(pose: Pose | PoseResult) -> tuple[Rotation, np.ndarray]:
+    """Take the rotation and translation of anything posed (a :class:`Pose` or :class:`PoseResult`), checked.
 
     Parameters
     ----------
@@ -37,7 +38,9 @@ def pose_parts(pose) -> tuple:
     Returns
     -------
     rotation : scipy.spatial.transform.Rotation
+        Head to structure.
     translation : ndarray, shape (3,)
+        Head-frame origin in structure coordinates, mm.
 
     Raises
     ------
@@ -77,9 +80,14 @@ class Pose:
         Head to structure.
     translation : array_like, shape (3,)
         Head-frame origin in structure coordinates, mm.
-    covariance : ndarray, shape (6, 6), optional
+    covariance : array_like, shape (6, 6), optional
         Of (rotation vector w in the structure frame, rad; translation, mm),
         with ``R_true = exp([w]x) R``.
+
+    Notes
+    -----
+    Points are (n, 3) arrays in mm, one row per point, as in
+    :class:`scipy.spatial.transform.Rotation`; a single point of shape (3,) is one row.
 
     Examples
     --------
@@ -108,32 +116,64 @@ class Pose:
 
     @property
     def R(self) -> np.ndarray:
+        """Rotation matrix, head to structure, shape (3, 3)."""
         return self.rotation.as_matrix()
 
     @property
     def T(self) -> np.ndarray:
+        """Translation: the head-frame origin in structure coordinates, mm, shape (3,)."""
         return self.translation
 
-    def head_to_structure(self, points_head) -> np.ndarray:
-        """Map head-frame points (mm) to the structure frame."""
+    def head_to_structure(self, points_head: ArrayLike) -> np.ndarray:
+        """Map head-frame points to the structure frame.
+
+        Parameters
+        ----------
+        points_head : array_like, shape (n, 3)
+            Points in the head frame, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            The same points in the structure frame, mm.
+        """
         return self.translation + self.rotation.apply(v.as_points(points_head, "points_head"))
 
-    def structure_to_head(self, points) -> np.ndarray:
-        """Map structure-frame points (mm) to the head frame."""
+    def structure_to_head(self, points: ArrayLike) -> np.ndarray:
+        """Map structure-frame points to the head frame.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 3)
+            Points in the structure frame, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            The same points in the head frame, mm.
+
+        Examples
+        --------
+        >>> p = Pose(Rotation.identity(), [0, 0, -1000.0])
+        >>> p.structure_to_head([0, 0, 0]).tolist()
+        [[0.0, 0.0, 1000.0]]
+        """
         return self.rotation.inv().apply(v.as_points(points) - self.translation)
 
 
 @dataclass
 class PoseResult:
-    """A head pose with its diagnostics.
+    """A head pose with its diagnostics, as :func:`~sldv_core.pose.estimate_pose` gives it.
 
-    Attributes
+    Parameters
     ----------
     method : str
+        The estimation method used (one of :data:`~sldv_core.pose.METHODS`).
     pose : Pose
         The estimate, with its covariance (None for the reference methods). ``rotation``,
         ``translation``, ``covariance``, ``R`` and ``T`` read it.
     names : list of str
+        Target names, in the order of the per-target arrays.
     residual_input : ndarray, shape (n, 2)
         Predicted minus measured inputs for every target (scanner input unit).
     residual_mm : ndarray, shape (n,)
@@ -156,16 +196,20 @@ class PoseResult:
         Of the column-scaled Jacobian: large values mean a poorly determined pose.
     scanner : Scanner
         The scanner model used (the self-calibrated one if calibration was requested).
-    calibration : dict
+    iterations : int, optional
+        Iterations of the ml fit (0 for the reference methods).
+    dof : int, optional
+        Degrees of freedom of the ml fit: twice the targets kept, less the parameters fitted.
+    calibration : dict, optional
         For each self-calibrated parameter: ``{"value", "std", "determined"}``.
-    warnings : list of str
+    warnings : list of str, optional
         What the fit noticed (undetermined calibration parameters, a gain error that explains outliers).
-    plausible : bool
+    plausible : bool, optional
         False when the fit cannot be a registration of these targets: the beams miss the targets
         kept in the fit by more than :data:`PLAUSIBLE_MISS_RAD` rms (angle of ``residual_mm`` seen
         from the head), or more targets are set aside than kept.
-    implausible_reason : str
-        Why, in one line ("" when plausible).
+    implausible_reason : str, optional
+        Why, in one line ("" when plausible). Both are worked out on construction when not given.
     """
 
     method: str
@@ -235,10 +279,12 @@ class PoseResult:
 
     @property
     def excluded(self) -> list:
+        """Names of the targets excluded from the final fit (outliers)."""
         return [n for n, o in zip(self.names, self.outlier) if o]
 
     @property
     def rms_residual_input(self) -> float:
+        """Rms of the input residuals of the targets kept in the fit, scanner input unit (NaN if none)."""
         r = self.residual_input[~self.outlier]
         return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
 
@@ -247,19 +293,46 @@ class PoseResult:
         """Standard deviations (rotation vector rad x3, translation mm x3)."""
         return None if self.covariance is None else np.sqrt(np.diag(self.covariance))
 
-    def head_to_structure(self, points_head) -> np.ndarray:
-        """Map head-frame points (mm) to the structure frame."""
+    def head_to_structure(self, points_head: ArrayLike) -> np.ndarray:
+        """Map head-frame points to the structure frame, by the estimated pose.
+
+        Parameters
+        ----------
+        points_head : array_like, shape (n, 3)
+            Points in the head frame, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            The same points in the structure frame, mm.
+        """
         return self.pose.head_to_structure(points_head)
 
-    def structure_to_head(self, points) -> np.ndarray:
-        """Map structure-frame points (mm) to the head frame."""
+    def structure_to_head(self, points: ArrayLike) -> np.ndarray:
+        """Map structure-frame points to the head frame, by the estimated pose.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 3)
+            Points in the structure frame, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            The same points in the head frame, mm.
+        """
         return self.pose.structure_to_head(points)
 
     def to_dict(self) -> dict:
-        """The JSON contract of ``sldv pose --format json``: everything :meth:`summary` shows.
+        """Give the result as ``sldv pose --format json`` prints it: everything :meth:`summary` shows.
 
-        Numbers that are not finite (an untested ``outlier_sigma``, an infinite
-        condition number) are ``None``, so that the output is strict JSON.
+        Returns
+        -------
+        dict
+            The method, scanner, ``R``, ``T``, their ``std`` and ``covariance``, fit statistics,
+            calibration, warnings, plausibility, and per target its residuals and outlier test.
+            Numbers that are not finite (an untested ``outlier_sigma``, an infinite condition
+            number) are ``None``, so that the output is strict JSON.
         """
         cov = None if self.covariance is None else self.covariance.tolist()
         std = self.std
@@ -304,7 +377,14 @@ class PoseResult:
         }
 
     def summary(self) -> str:
-        """A readable table of the pose and the per-target residuals."""
+        """Say the result as a readable table (``sldv pose`` without ``--format json``).
+
+        Returns
+        -------
+        str
+            The pose with its standard deviations, the fit statistics, then one line per target
+            (input and distance residuals, outlier sigma and flag), the warnings last.
+        """
         unit = self.scanner.input_unit
         R, T = self.R, self.translation
         std = self.std

@@ -6,21 +6,33 @@ Mahalanobis distance under the estimate's covariance), and a plain-text table of
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
-from ._pose import Pose
+from ._pose import Pose, PoseResult
 
 __all__ = ["pose_error", "pose_table", "placement_row"]
 
 
 def pose_error(estimate: Pose, truth: Pose) -> dict:
-    """Rotation and translation error of an estimated pose.
+    """Measure the rotation and translation error of an estimated pose against the truth.
 
-    Returns ``rotation_deg`` (angle of ``R_true R_est^T``), ``translation_mm``
-    (``|T_est - T_true|``), ``delta`` (6,) = (w rad, dT mm) with
-    ``R_true = exp([w]x) R_est`` and ``dT = T_true - T_est`` (the convention of
-    :attr:`Pose.covariance`), and ``mahalanobis`` = ``sqrt(delta^T C^-1 delta)``
-    (NaN without a covariance).
+    Parameters
+    ----------
+    estimate : Pose
+        The estimated pose, with its covariance if any.
+    truth : Pose
+        The true pose (a simulation's, or a reference measurement).
+
+    Returns
+    -------
+    dict
+        ``rotation_deg`` (angle of ``R_true R_est^T``), ``translation_mm``
+        (``|T_est - T_true|``), ``delta`` (6,) = (w rad, dT mm) with
+        ``R_true = exp([w]x) R_est`` and ``dT = T_true - T_est`` (the convention of
+        :attr:`Pose.covariance`), and ``mahalanobis`` = ``sqrt(delta^T C^-1 delta)``
+        (NaN without a covariance).
 
     Examples
     --------
@@ -47,11 +59,22 @@ def pose_error(estimate: Pose, truth: Pose) -> dict:
     }
 
 
-def pose_table(rows) -> str:
-    """Text table of per-placement poses; ``rows`` are dicts from :func:`placement_row`.
+def pose_table(rows: Iterable[dict]) -> str:
+    """Lay out per-placement poses as a text table.
 
-    The error columns (|dT|, dR, Mahal.) are shown only when some row has a true pose to compare with.
+    Parameters
+    ----------
+    rows : iterable of dict
+        One dict per placement, from :func:`placement_row`.
+
+    Returns
+    -------
+    str
+        A header, a rule, and one line per placement: targets kept, rms residual, T and its
+        standard deviations, the rotation's. The error columns (|dT| mm, dR deg, Mahal.) are
+        shown only when some row has a true pose to compare with.
     """
+    rows = list(rows)
     truth = any(np.isfinite(r["dT"]) for r in rows)
     head = (
         f"{'placement':<9} {'targets':>7} {'rms res V':>9}  {'T x':>9} {'T y':>9} {'T z':>9}  "
@@ -68,8 +91,24 @@ def pose_table(rows) -> str:
     return "\n".join(lines)
 
 
-def placement_row(placement_id: str, result, truth: Pose | None) -> dict:
-    """One row of :func:`pose_table` from a PoseResult and the true pose (or None)."""
+def placement_row(placement_id: str, result: PoseResult, truth: Pose | None) -> dict:
+    """Make one row of :func:`pose_table`.
+
+    Parameters
+    ----------
+    placement_id : str
+        The placement's id, shown in the first column.
+    result : PoseResult
+        The placement's estimated pose.
+    truth : Pose or None
+        The true pose, to show the errors against; None when unknown.
+
+    Returns
+    -------
+    dict
+        ``placement``, ``targets`` (kept), ``rms``, ``T``, ``T_std``, ``rot_std_deg``, and the
+        errors ``dT`` (mm), ``dR`` (deg), ``maha`` (NaN without a truth).
+    """
     std = result.std if result.std is not None else np.full(6, np.nan)
     err = (
         pose_error(result.pose, truth)

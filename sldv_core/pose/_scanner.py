@@ -11,10 +11,13 @@ import dataclasses
 import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..atomic import atomic_write_text
@@ -71,6 +74,12 @@ class Scanner:
     name : str
         Free text identifying the instrument.
 
+    Notes
+    -----
+    Arrays of points are (n, 3) in mm and arrays of inputs (n, 2) in ``input_unit``, as in
+    :class:`scipy.spatial.transform.Rotation`: one row per point, and a single point of shape
+    (3,) or (2,) is taken as one row.
+
     Examples
     --------
     >>> import numpy as np
@@ -109,8 +118,27 @@ class Scanner:
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_preset(cls, preset: str, **overrides) -> Scanner:
-        """Scanner with a preset's defaults, any field overridden by keyword."""
+    def from_preset(cls, preset: str, **overrides: Any) -> Scanner:
+        """Make a scanner with a preset's defaults, any field overridden by keyword.
+
+        Parameters
+        ----------
+        preset : {"zeng-1996", "chen-zhu-2016"}
+            The parametrisation whose defaults (separation, input unit, gains, limits) to take.
+        **overrides
+            Fields of :class:`Scanner` to set instead (``separation_mm=34.0``...); a None value
+            keeps the preset's.
+
+        Returns
+        -------
+        Scanner
+            The scanner.
+
+        Examples
+        --------
+        >>> Scanner.from_preset("zeng-1996", separation_mm=50.0).input_limits
+        ((-25.0, 25.0), (-25.0, 25.0))
+        """
         v.choice(preset, "scanner preset", tuple(PRESETS))
         d = PRESETS[preset]
         fields = dict(
@@ -125,18 +153,41 @@ class Scanner:
                 fields[key] = value
         return cls(**fields)
 
-    def replace(self, **changes) -> Scanner:
-        """Copy with some fields changed."""
+    def replace(self, **changes: Any) -> Scanner:
+        """Copy the scanner with some fields changed.
+
+        Parameters
+        ----------
+        **changes
+            Fields of :class:`Scanner` and their new values, checked as on construction.
+
+        Returns
+        -------
+        Scanner
+            The modified copy (this one is immutable).
+        """
         return dataclasses.replace(self, **changes)
 
     # ------------------------------------------------------------------ model
-    def angles_deg(self, inputs) -> np.ndarray:
-        """Calibrated angles (degrees) for inputs of shape (n, 2)."""
+    def angles_deg(self, inputs: ArrayLike) -> np.ndarray:
+        """Convert inputs to calibrated angles, ``offset + gain * input`` per axis.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            Scanner inputs (X, Y) in ``input_unit``.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+            Angles in degrees: the beam angles for ``zeng-1996``, the mechanical mirror
+            angles for ``chen-zhu-2016``.
+        """
         x = np.asarray(inputs, dtype=float)
         return np.asarray(self.offset_deg) + np.asarray(self.gain_deg_per_unit) * x
 
-    def rays(self, inputs, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """Ray origins and unit directions in the head frame.
+    def rays(self, inputs: ArrayLike, *, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """Trace the beams of inputs: ray origins and unit directions in the head frame.
 
         Parameters
         ----------
@@ -147,8 +198,10 @@ class Scanner:
 
         Returns
         -------
-        origins, directions : ndarray, shape (n, 3)
-            Origin (mm) and unit direction of each beam.
+        origins : ndarray, shape (n, 3)
+            Where each beam leaves the last mirror, head frame, mm (it moves with the angles).
+        directions : ndarray, shape (n, 3)
+            Unit direction of each beam, head frame.
 
         Examples
         --------
@@ -160,7 +213,20 @@ class Scanner:
         return self.unchecked_rays(x)
 
     def unchecked_rays(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`rays` without the input checks, for inner loops: ``x`` is a finite float (n, 2) array."""
+        """Trace beams as :meth:`rays` does, without the input checks, for inner loops.
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, 2)
+            Finite float scanner inputs in ``input_unit`` (not checked).
+
+        Returns
+        -------
+        origins : ndarray, shape (n, 3)
+            Beam origins, head frame, mm.
+        directions : ndarray, shape (n, 3)
+            Unit beam directions, head frame.
+        """
         ang = self.angles_deg(x) * _DEG
         d = self.separation_mm
         if self.preset == "zeng-1996":
@@ -175,15 +241,33 @@ class Scanner:
             directions = np.stack([-ca * cb, -sa, ca * sb], axis=1)
         return origins, directions
 
-    def points(self, inputs, ranges_mm) -> np.ndarray:
-        """Head-frame points at the given ranges (mm) along the beams."""
+    def points(self, inputs: ArrayLike, ranges_mm: ArrayLike) -> np.ndarray:
+        """Find the head-frame points at given ranges along the beams of inputs.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            Scanner inputs (X, Y) in ``input_unit``.
+        ranges_mm : float or array_like, shape (n,)
+            Distance along each beam from its origin, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            The points, head frame, mm.
+
+        Examples
+        --------
+        >>> (Scanner.from_preset("zeng-1996").points([[0.0, 0.0]], 1000.0) + 0.0).tolist()  # beam from z = -46 mm
+        [[0.0, 0.0, 954.0]]
+        """
         x = v.as_inputs(inputs)
         r = np.broadcast_to(v.as_array(ranges_mm, "ranges_mm"), (len(x),))
         s, u = self.unchecked_rays(x)
         return s + r[:, None] * u
 
-    def inverse(self, points_head) -> tuple[np.ndarray, np.ndarray]:
-        """Inputs that aim at head-frame points, and the range to each.
+    def inverse(self, points_head: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Find the inputs that aim at head-frame points, and the range to each.
 
         Parameters
         ----------
@@ -218,17 +302,54 @@ class Scanner:
         return ang_deg, rng, h
 
     def unchecked_inverse(self, q: np.ndarray, separation: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`inverse` without the checks: ``q`` is a finite float (..., 3) array of head-frame points, mm."""
+        """Find the inputs as :meth:`inverse` does, without the checks, for inner loops.
+
+        Parameters
+        ----------
+        q : ndarray, shape (..., 3)
+            Finite float head-frame points, mm (not checked).
+        separation : float, optional
+            Mirror separation to use instead of ``separation_mm``, mm (self-calibration varies it).
+
+        Returns
+        -------
+        inputs : ndarray, shape (..., 2)
+            Scanner inputs in ``input_unit``.
+        ranges_mm : ndarray, shape (...)
+            Distance from the ray origin to each point along its beam, mm.
+        """
         ang_deg, rng, _ = self._beam_angles(q, separation)
         inputs = (ang_deg - np.asarray(self.offset_deg)) / np.asarray(self.gain_deg_per_unit)
         return inputs, rng
 
-    def inverse_jacobian(self, points_head) -> np.ndarray:
-        """Derivative of the inputs with respect to the head-frame point, shape (n, 2, 3)."""
+    def inverse_jacobian(self, points_head: ArrayLike) -> np.ndarray:
+        """Differentiate the inputs that aim at head-frame points with respect to those points.
+
+        Parameters
+        ----------
+        points_head : array_like, shape (n, 3)
+            Points in the head frame, mm.
+
+        Returns
+        -------
+        ndarray, shape (n, 2, 3)
+            ``d input_i / d p_j`` per point, in ``input_unit`` per mm.
+        """
         return self.unchecked_inverse_jacobian(v.as_points(points_head, "points_head"))
 
     def unchecked_inverse_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """:meth:`inverse_jacobian` without the checks: ``q`` is a finite float (..., 3) array, mm."""
+        """Differentiate as :meth:`inverse_jacobian` does, without the checks, for inner loops.
+
+        Parameters
+        ----------
+        q : ndarray, shape (..., 3)
+            Finite float head-frame points, mm (not checked).
+
+        Returns
+        -------
+        ndarray, shape (..., 2, 3)
+            ``d input_i / d q_j``, in ``input_unit`` per mm.
+        """
         d = self.separation_mm
         x, y, z = q[..., 0], q[..., 1], q[..., 2]
         jac = np.empty(q.shape[:-1] + (2, 3))
@@ -260,14 +381,38 @@ class Scanner:
         jac /= np.asarray(self.gain_deg_per_unit)[:, None]
         return jac
 
-    def within_limits(self, inputs) -> np.ndarray:
-        """Boolean mask of inputs inside the scanner's limits."""
+    def within_limits(self, inputs: ArrayLike) -> np.ndarray:
+        """Test which inputs are inside the scanner's limits.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            Scanner inputs (X, Y) in ``input_unit``.
+
+        Returns
+        -------
+        ndarray of bool, shape (n,)
+            True where both axes are within ``input_limits`` (limits included).
+        """
         x = np.asarray(inputs, dtype=float).reshape(-1, 2)
         lim = np.asarray(self.input_limits)
         return np.all((x >= lim[:, 0]) & (x <= lim[:, 1]), axis=1)
 
-    def check_limits(self, inputs, names=None) -> None:
-        """Raise :class:`InputOutOfRangeError` naming the first input outside the limits."""
+    def check_limits(self, inputs: ArrayLike, names: Sequence[str] | None = None) -> None:
+        """Check that inputs are inside the scanner's limits.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            Scanner inputs (X, Y) in ``input_unit``.
+        names : sequence of str, optional
+            Target names, named in the error (else the row number).
+
+        Raises
+        ------
+        InputOutOfRangeError
+            Naming the first input outside the limits, and the limits.
+        """
         ok = self.within_limits(inputs)
         if not ok.all():
             i = int(np.argmin(ok))
@@ -280,6 +425,14 @@ class Scanner:
 
     # ------------------------------------------------------------------ files
     def to_dict(self) -> dict:
+        """Give the scanner as the data of its TOML file (:meth:`to_toml`).
+
+        Returns
+        -------
+        dict
+            ``format``, ``version``, ``name``, ``preset``, ``separation_mm``, ``input_unit``, and
+            per axis ``x`` / ``y`` its ``offset_deg``, ``gain_deg_per_unit`` and ``limits``.
+        """
         return {
             "format": _FORMAT,
             "version": _VERSION,
@@ -301,6 +454,25 @@ class Scanner:
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "scanner description") -> Scanner:
+        """Make a scanner from the data of its file (:meth:`to_dict`); missing keys take the preset's.
+
+        Parameters
+        ----------
+        data : dict
+            The file's data; ``preset`` is required.
+        source : str
+            Where the data came from, named in errors.
+
+        Returns
+        -------
+        Scanner
+            The scanner.
+
+        Raises
+        ------
+        FileFormatError
+            Not an sldv scanner description, a newer version, or malformed values.
+        """
         if data.get("format", _FORMAT) != _FORMAT:
             raise FileFormatError(f"{source}: not an sldv scanner file (format = {data.get('format')!r})")
         version = data.get("version", _VERSION)
@@ -329,7 +501,23 @@ class Scanner:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Scanner:
-        """Read a scanner TOML file."""
+        """Read a scanner TOML file (as :meth:`save` writes).
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The scanner file.
+
+        Returns
+        -------
+        Scanner
+            The scanner it describes.
+
+        Raises
+        ------
+        FileFormatError
+            Not readable, not TOML, or not a valid scanner description (naming the file).
+        """
         p = Path(path)
         text = v.read_text(p, "scanner file")
         try:
@@ -339,6 +527,19 @@ class Scanner:
         return cls.from_dict(data, source=str(p))
 
     def to_toml(self) -> str:
+        """Give the scanner as the TOML text of its file.
+
+        Returns
+        -------
+        str
+            The TOML document, with an ``[x]`` and a ``[y]`` table per axis.
+
+        Examples
+        --------
+        >>> sc = Scanner.from_preset("chen-zhu-2016", name="head 1")
+        >>> Scanner.from_dict(tomllib.loads(sc.to_toml())) == sc
+        True
+        """
         d = self.to_dict()
         lines = ["# sldv scanner description", f'format = "{_FORMAT}"', f"version = {_VERSION}"]
         lines += [
@@ -359,7 +560,13 @@ class Scanner:
         return "\n".join(lines) + "\n"
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write the scanner as TOML, atomically."""
+        """Write the scanner as TOML (:meth:`to_toml`), atomically.
+
+        Parameters
+        ----------
+        path : str or PathLike
+            The file to write (replaced whole, or not at all).
+        """
 
         atomic_write_text(Path(path), self.to_toml())
 

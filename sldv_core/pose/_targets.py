@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,9 +28,10 @@ _REQUIRED = ("name", "x", "y", "z", "vx", "vy")
 class TargetSet:
     """Registration targets of one head placement.
 
-    Attributes
+    Parameters
     ----------
     names : list of str
+        Target names, distinct.
     points : ndarray, shape (n, 3)
         Structure-frame coordinates, mm.
     inputs : ndarray, shape (n, 2)
@@ -46,8 +48,24 @@ class TargetSet:
     def __len__(self) -> int:
         return len(self.names)
 
-    def subset(self, names) -> TargetSet:
-        """The targets with the given names, in that order."""
+    def subset(self, names: Iterable[str]) -> TargetSet:
+        """Take the targets with the given names, in that order.
+
+        Parameters
+        ----------
+        names : iterable of str
+            Names of targets in the set.
+
+        Returns
+        -------
+        TargetSet
+            Those targets, in the order given.
+
+        Raises
+        ------
+        KeyError
+            Naming the targets not in the set.
+        """
         wanted = [str(n) for n in names]
         missing = [n for n in wanted if n not in self.names]
         if missing:
@@ -61,6 +79,21 @@ class TargetSet:
         )
 
     def to_csv(self) -> str:
+        """Give the targets as the CSV text :func:`read_targets` reads.
+
+        Returns
+        -------
+        str
+            A ``name,x,y,z,vx,vy`` header (with ``range0`` when the set has range guesses), then
+            one row per target, numbers written in full precision.
+
+        Examples
+        --------
+        >>> t = TargetSet(["A"], np.array([[0.0, 10.0, 0.0]]), np.array([[1.5, -2.0]]))
+        >>> print(t.to_csv(), end="")
+        name,x,y,z,vx,vy
+        A,0.0,10.0,0.0,1.5,-2.0
+        """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         header = list(_REQUIRED) + (["range0"] if self.initial_ranges is not None else [])
@@ -76,7 +109,21 @@ class TargetSet:
 def read_targets(path: str | os.PathLike) -> TargetSet:
     """Read a registration-target CSV file.
 
-    Errors name the file, the line and the column at fault.
+    Parameters
+    ----------
+    path : str or PathLike
+        A CSV of ``name,x,y,z,vx,vy[,range0]`` (coordinates in mm, inputs in the scanner's
+        unit, ``range0`` a range guess in mm); ``#`` lines are comments.
+
+    Returns
+    -------
+    TargetSet
+        The targets, in file order.
+
+    Raises
+    ------
+    FileFormatError
+        Naming the file, the line and the column at fault.
 
     Examples
     --------
