@@ -79,6 +79,13 @@ class Geometry:
     (3, 1, [2, 0])
     >>> g.summary()["units"] is None, g.summary()["node_id_range"]
     (True, [5, 9])
+
+    What the reader noticed is in ``notes``, each with a kind to test and a text to show:
+
+    >>> g = Geometry(node_ids=[1], nodes=[[0, 0, 0]], mesh=None, lines=[], units=None, length_factor_to_mm=1.0,
+    ...              source="example", notes=[GeometryNote("no-units", "the file declares no units"), "by hand"])
+    >>> [(n.kind, n.text) for n in g.notes]
+    [('no-units', 'the file declares no units'), ('other', 'by hand')]
     """
 
     node_ids: np.ndarray

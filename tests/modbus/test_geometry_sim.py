@@ -14,6 +14,9 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from uffwriter import ods_55, write_uff  # noqa: E402
+
 from sldv_core import SimulatedRig, read_geometry, read_modes  # noqa: E402
 from sldv_core.modbus.client import ScannerController  # noqa: E402
 
@@ -75,32 +78,7 @@ def test_controller_sim_vibrates_in_a_nodal_ods_file(cli_server, plate, tmp_path
     ods[:, 2] = 50.0 * np.exp(1j * g.nodes[:, 0] / 100.0)  # a travelling wave along x, mm/s
     ods[:, 0] = 10.0j
     ods_file = tmp_path / "ods.uff"
-    pyuff.UFF(str(ods_file)).write_sets(
-        [
-            dict(
-                type=55,
-                id1="ods",
-                id2="NONE",
-                id3="NONE",
-                id4="NONE",
-                id5="NONE",
-                model_type=1,
-                analysis_type=5,
-                data_ch=2,
-                spec_data_type=11,
-                data_type=5,
-                n_data_per_node=3,
-                load_case=1,
-                freq_step_n=1,
-                freq=88.5,
-                node_nums=g.node_ids,
-                r1=ods[:, 0],
-                r2=ods[:, 1],
-                r3=ods[:, 2],
-            )
-        ],
-        mode="overwrite",
-    )
+    write_uff(ods_file, [ods_55(88.5, g.node_ids, ods)])
     server = cli_server("--geometry", str(plate), "--ods", str(ods_file), "--settle", "0.002")
     rig = SimulatedRig.from_geometry(g, ods=ods, frequency_hz=88.5, seed=0)
     with ScannerController("127.0.0.1", server.port) as ctl:

@@ -16,6 +16,9 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from uffwriter import elements_2412, write_uff  # noqa: E402
+
 from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, make_scan_list, read_geometry, read_modes  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
 from sldv_core.cli.correlate import fused_ods  # noqa: E402
@@ -30,17 +33,10 @@ def plate_unv(path):
     xyz, freq, shapes, ids = _m.write_plate_unv(path, dataset=55)
     nx, ny = 9, 7  # plate_modes' grid, x-major
     grid = ids.reshape(nx, ny)
-    out = ["    -1", "  2412"]
-    label = 1
-    for i in range(nx - 1):
-        for j in range(ny - 1):
-            quad = [grid[i, j], grid[i + 1, j], grid[i + 1, j + 1], grid[i, j + 1]]
-            out.append(f"{label:10d}{94:10d}{1:10d}{1:10d}{7:10d}{4:10d}")
-            out.append("".join(f"{n:10d}" for n in quad))
-            label += 1
-    out.append("    -1")
-    with open(path, "a") as fh:
-        fh.write("\n".join(out) + "\n")
+    quads = [
+        [grid[i, j], grid[i + 1, j], grid[i + 1, j + 1], grid[i, j + 1]] for i in range(nx - 1) for j in range(ny - 1)
+    ]
+    write_uff(path, [elements_2412((k + 1, 94, q) for k, q in enumerate(quads))], append=True)  # thin shell quads
     return xyz, freq, shapes, ids
 
 

@@ -19,6 +19,9 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from uffwriter import elements_2412, nodes_15, nodes_2411, units_164, write_uff  # noqa: E402
+
 from sldv_core import FileFormatError, InputError, read_geometry  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
 
@@ -144,41 +147,14 @@ def test_units_override(units, factor):
     np.testing.assert_allclose(g.nodes, xyz * factor)
 
 
-def _write_uff(path, sets):
-    pyuff.UFF(str(path)).write_sets(sets, mode="overwrite")
-    return path
-
-
-def _nodes15(ids, xyz):
-    xyz = np.asarray(xyz, float)
-    return pyuff.prepare_15(
-        node_nums=list(ids),
-        def_cs=[0] * len(ids),
-        disp_cs=[0] * len(ids),
-        color=[1] * len(ids),
-        x=xyz[:, 0],
-        y=xyz[:, 1],
-        z=xyz[:, 2],
-    )
-
-
 @pytest.mark.parametrize(
     "length,name,factor",
     [(1000.0, "mm", 1.0), (39.37, "in", 1000 / 39.37), (1.0, "m", 1000.0), (100.0, "cm system", 10.0)],
 )
 def test_dataset_164_length_factor(tmp_path, length, name, factor):
     xyz = [[0, 0, 0], [1, 0, 0], [0, 2, 0], [0, 0, 3]]
-    units = dict(
-        type=164,
-        units_code=9 if name == "cm system" else 1,
-        units_description=name,
-        temp_mode=1,
-        length=length,
-        force=1.0,
-        temp=1.0,
-        temp_offset=273.15,
-    )
-    f = _write_uff(tmp_path / "u.unv", [units, _nodes15([1, 2, 3, 4], xyz)])
+    units = units_164(length, name, code=9 if name == "cm system" else 1)
+    f = write_uff(tmp_path / "u.unv", [units, nodes_15([1, 2, 3, 4], xyz)])
     g = read_geometry(f)
     assert g.units == name
     np.testing.assert_allclose(g.nodes, np.array(xyz) * factor)
@@ -186,23 +162,7 @@ def test_dataset_164_length_factor(tmp_path, length, name, factor):
 
 def test_bad_uff_files(tmp_path):
     with pytest.raises(FileFormatError, match=r"no nodes \(no dataset 15 or 2411\)$"):
-        read_geometry(
-            _write_uff(
-                tmp_path / "n.uff",
-                [
-                    dict(
-                        type=164,
-                        units_code=1,
-                        units_description="mm",
-                        temp_mode=1,
-                        length=1000.0,
-                        force=1.0,
-                        temp=1.0,
-                        temp_offset=273.15,
-                    )
-                ],
-            )
-        )
+        read_geometry(write_uff(tmp_path / "n.uff", [units_164(1000.0, "mm")]))
     text = OROS.read_text().replace(
         "        25        49        72        48", "        25        49        72       999"
     )
@@ -258,20 +218,9 @@ def test_cli_geometry_errors_one_line(tmp_path, make, message):
 
 
 def _unv_2411_2412(nodes, elements):
-    """A UNV file written by hand: nodes (id -> xyz) in 2411, elements (label, descriptor, nodes) in 2412."""
-    out = ["    -1", "  2411"]
-    for nid, (x, y, z) in nodes.items():
-        out.append(f"{nid:10d}{1:10d}{1:10d}{11:10d}")
-        out.append(f"{x:25.16E}{y:25.16E}{z:25.16E}")
-    out += ["    -1", "    -1", "  2412"]
-    for label, desc, nums in elements:
-        out.append(f"{label:10d}{desc:10d}{1:10d}{1:10d}{7:10d}{len(nums):10d}")
-        if desc in (11, 21, 22, 23, 24):
-            out.append(f"{0:10d}{1:10d}{1:10d}")
-        for k in range(0, len(nums), 8):
-            out.append("".join(f"{n:10d}" for n in nums[k : k + 8]))
-    out.append("    -1")
-    return "\n".join(out) + "\n"
+    """A UNV file's text: nodes (id -> xyz) in 2411, elements (label, descriptor, nodes) in 2412."""
+    ids = list(nodes)
+    return nodes_2411(ids, [nodes[i] for i in ids], export_cs=1, disp_cs=1, color=11) + elements_2412(elements)
 
 
 def test_every_element_family_hand_written(tmp_path):
@@ -358,30 +307,20 @@ def test_nodes_in_a_local_cartesian_system_of_dataset_18(tmp_path):
         xz_point=[[100.0, 0, 1], [0, 0, 1]],
     )
     local = np.array([[1.0, 0, 0], [0, 2.0, 0], [0, 0, 3.0]])
-    nodes = pyuff.prepare_15(
-        node_nums=[1, 2, 3],
-        def_cs=[5, 5, 0],
-        disp_cs=[0, 0, 0],
-        color=[1, 1, 1],
-        x=local[:, 0],
-        y=local[:, 1],
-        z=local[:, 2],
-    )
-    f = _write_uff(tmp_path / "cs.unv", [cs, nodes])
+    f = write_uff(tmp_path / "cs.unv", [cs, nodes_15([1, 2, 3], local, def_cs=[5, 5, 0])])
     g = read_geometry(f)
     # local x -> global +y, local y -> global -x; node 3 is in the global system (def_cs 0)
     np.testing.assert_allclose(g.nodes, [[100.0, 1.0, 0.0], [98.0, 0.0, 0.0], [0.0, 0.0, 3.0]], atol=1e-9)
-    nodes["def_cs"] = [7, 0, 0]
-    f = _write_uff(tmp_path / "cyl.unv", [cs, nodes])
+    f = write_uff(tmp_path / "cyl.unv", [cs, nodes_15([1, 2, 3], local, def_cs=[7, 0, 0])])
     with pytest.raises(FileFormatError, match=r"cyl\.unv: nodes are defined in non-Cartesian coordinate system 7"):
         read_geometry(f)
 
 
 def test_a_node_defined_twice(tmp_path):
-    a = _nodes15([1, 2, 3], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
-    b = _nodes15([3, 4], [[0, 1, 0], [5, 5, 5]])
+    a = nodes_15([1, 2, 3], [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    b = nodes_15([3, 4], [[0, 1, 0], [5, 5, 5]])
     with pytest.raises(FileFormatError, match=r"twice\.unv: node 3 is defined more than once"):
-        read_geometry(_write_uff(tmp_path / "twice.unv", [a, b]))
+        read_geometry(write_uff(tmp_path / "twice.unv", [a, b]))
 
 
 @pytest.mark.parametrize("fraction", [0.55, 0.8, 0.97])
@@ -417,35 +356,23 @@ def test_modes_from_a_cut_file_are_refused(tmp_path):
 
 def _frames_file(path, dataset):
     """Three nodes in export/definition system 5 (a 90 degree turn about z, shifted by 100 mm in x)."""
-    pyuff = pytest.importorskip("pyuff")
     rot = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # rows: the local axes
-    uff = pyuff.UFF(str(path))
-    uff.write_sets(
-        pyuff.prepare_2420(
-            Part_UID=1,
-            Part_Name="part",
-            CS_sys_labels=[5],
-            CS_types=[0],
-            CS_colors=[8],
-            CS_names=["turned"],
-            CS_matrices=[np.vstack([rot, [100.0, 0.0, 0.0]])],
-        ),
-        mode="add",
+    systems = pyuff.prepare_2420(
+        Part_UID=1,
+        Part_Name="part",
+        CS_sys_labels=[5],
+        CS_types=[0],
+        CS_colors=[8],
+        CS_names=["turned"],
+        CS_matrices=[np.vstack([rot, [100.0, 0.0, 0.0]])],
     )
     xyz = [(0.0, 0.0, 0.0), (10.0, 0.0, 0.0), (0.0, 10.0, 0.0)]
-    # the nodes written by hand, as the dataset descriptions lay them out (pyuff 2.5's prepare_2411
-    # trips over its own array checks): label, system (export / definition), displacement system, colour
+    # system 5 is 2411's export system, 15's definition system; 2411 with Fortran's D exponents
     if dataset == 2411:
-        rows = "".join(
-            f"{k + 1:10d}{5:10d}{0:10d}{1:10d}\n" + "".join(f"{c:25.16E}" for c in p).replace("E", "D") + "\n"
-            for k, p in enumerate(xyz)
-        )
+        nodes = nodes_2411([1, 2, 3], xyz, export_cs=5, exponent="D")
     else:
-        rows = "".join(
-            f"{k + 1:10d}{5:10d}{0:10d}{1:10d}" + "".join(f"{c:13.5E}" for c in p) + "\n" for k, p in enumerate(xyz)
-        )
-    with open(path, "a") as fh:
-        fh.write(f"    -1\n{dataset:6d}\n{rows}    -1\n")
+        nodes = nodes_15([1, 2, 3], xyz, def_cs=5)
+    write_uff(path, [systems, nodes])
     written = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [0.0, 10.0, 0.0]])
     return written, np.array([100.0, 0.0, 0.0]) + written @ rot
 

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 pyuff = pytest.importorskip("pyuff")
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from uffwriter import complex_mode_55, nodes_15, normal_mode_55, normal_mode_2414, units_164, write_uff  # noqa: E402
 
 from sldv_core import FileFormatError, InputError, correlate, mac, read_modes  # noqa: E402
 
@@ -20,95 +24,24 @@ _plate = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_plate)
 plate_modes = _plate.plate_modes
 
-UNITS_M = dict(
-    type=164,
-    units_code=1,
-    units_description="SI: Meter (newton)",
-    temp_mode=2,
-    length=1.0,
-    force=1.0,
-    temp=1.0,
-    temp_offset=273.15,
-)
-
 
 def write_plate_unv(path, *, dataset=55, units_m=True, ids=None, complex_shapes=False):
     """The plate's nodes (in metres when units_m, with dataset 164) and its modes as datasets 55 or 2414."""
     xyz_mm, freq, shapes = plate_modes()
     ids = np.arange(1001, 1001 + len(xyz_mm)) if ids is None else ids
     xyz = xyz_mm / 1000.0 if units_m else xyz_mm
-    sets = [UNITS_M] if units_m else []
-    sets.append(
-        pyuff.prepare_15(
-            node_nums=ids.tolist(),
-            def_cs=[0] * len(ids),
-            disp_cs=[0] * len(ids),
-            color=[1] * len(ids),
-            x=xyz[:, 0],
-            y=xyz[:, 1],
-            z=xyz[:, 2],
-        )
-    )
+    sets = [units_164(1.0, "SI: Meter (newton)", temp_mode=2)] if units_m else []
+    sets.append(nodes_15(ids, xyz))
     # modes written in shuffled node order, one permutation per mode: the reader must put them back
     rng = np.random.default_rng(11)
     for k, (f, shape) in enumerate(zip(freq, shapes)):
         perm = rng.permutation(len(ids))
         s = shape[perm] * (1 + 1j if complex_shapes else 1)
         if dataset == 55:
-            sets.append(
-                pyuff.prepare_55(
-                    model_type=1,
-                    analysis_type=2,
-                    data_ch=2,
-                    spec_data_type=8,
-                    data_type=2,
-                    n_data_per_node=3,
-                    load_case=1,
-                    mode_n=k + 1,
-                    freq=float(f),
-                    modal_m=1.0,
-                    modal_damp_vis=0.0,
-                    modal_damp_his=0.0,
-                    node_nums=ids[perm],
-                    r1=s[:, 0],
-                    r2=s[:, 1],
-                    r3=s[:, 2],
-                    id1="plate",
-                    id2="NONE",
-                    id3="NONE",
-                    id4="NONE",
-                    id5="NONE",
-                )
-            )
+            sets.append(normal_mode_55(k + 1, f, ids[perm], s, id1="plate"))
         else:
-            if complex_shapes:
-                data = [np.ravel(np.column_stack([row.real, row.imag])) for row in s]
-            else:
-                data = [row for row in s]
-            sets.append(
-                dict(
-                    type=2414,
-                    analysis_dataset_label=k + 1,
-                    analysis_dataset_name=f"mode {k + 1}",
-                    dataset_location=1,
-                    id1="plate",
-                    id2="NONE",
-                    id3="NONE",
-                    id4="NONE",
-                    id5="NONE",
-                    model_type=1,
-                    analysis_type=2,
-                    data_characteristic=2,
-                    result_type=8,
-                    data_type=5 if complex_shapes else 2,
-                    number_of_data_values_for_the_data_component=3,
-                    record10_field6=k + 1,
-                    record12_field2=float(f),
-                    node_nums=ids[perm],
-                    data_at_node=data,
-                )
-            )
-    pyuff.UFF(str(path)).write_sets(sets, mode="overwrite")
+            sets.append(normal_mode_2414(k + 1, f, ids[perm], s, id1="plate"))
+    write_uff(path, sets)
     return xyz_mm, freq, shapes, ids
 
 
@@ -184,31 +117,8 @@ def test_complex_eigenvalue_modes_55(tmp_path):
         w = 2 * np.pi * freq[k]
         eig = complex(-0.02 * w, w * np.sqrt(1 - 0.02**2))  # 2 % damping: s = -zeta w + i w_d
         s = shapes[k] * np.exp(0.3j)
-        sets.append(
-            pyuff.prepare_55(
-                model_type=1,
-                analysis_type=3,
-                data_ch=2,
-                spec_data_type=8,
-                data_type=5,
-                n_data_per_node=3,
-                load_case=1,
-                mode_n=k + 1,
-                eig=eig,
-                modal_a=0j,
-                modal_b=0j,
-                node_nums=ids,
-                r1=s[:, 0],
-                r2=s[:, 1],
-                r3=s[:, 2],
-                id1="c",
-                id2="NONE",
-                id3="NONE",
-                id4="NONE",
-                id5="NONE",
-            )
-        )
-    pyuff.UFF(str(tmp_path / "cplx.unv")).write_sets(sets, mode="overwrite")
+        sets.append(complex_mode_55(k + 1, eig, ids, s, id1="c"))
+    write_uff(tmp_path / "cplx.unv", sets)
     modes = read_modes(tmp_path / "cplx.unv")
     assert np.iscomplexobj(modes.shapes) and modes.geometry is None
     np.testing.assert_allclose(modes.frequencies_hz, freq[:2] * np.sqrt(1 - 0.02**2), rtol=1e-5)
