@@ -18,7 +18,7 @@ from . import plugins  # load_renderer looked up when called: a test may stand i
 from .atomic import atomic_write_text
 from .campaign import Campaign, fuse_campaign
 from .exceptions import InputError, SLDVError
-from .fusion import fusion_summary
+from .fusion import FusionResult, fusion_summary
 from .geometry import export_uff, ray_engine
 from .progress import Progress
 from .sim import SimulatedRig
@@ -37,12 +37,34 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def render_picture(path: Path, *, campaign, fusion, frequency_hz: float, renderer: str = "pyvista"):
-    """Render the fused ODS with the installed renderer; returns (path or None, the report line).
+def render_picture(
+    path: Path, *, campaign: Campaign, fusion: FusionResult, frequency_hz: float, renderer: str = "pyvista"
+) -> tuple[Path | None, str]:
+    """Render the fused ODS with the installed renderer, and say how that went.
 
     The renderer is found through the ``sldv.renderers`` entry points (sldv_core
     never imports the plugin). Whatever goes wrong in the renderer is reported in
     the line, not raised: the picture is the demo's last and least vital output.
+
+    Parameters
+    ----------
+    path : Path
+        The picture to write (``ods.png``).
+    campaign : Campaign
+        The demo's campaign: its mesh, points and placements are drawn.
+    fusion : FusionResult
+        The fused ODS to draw (its first line when it has several).
+    frequency_hz : float
+        The ODS's frequency, Hz, for the title.
+    renderer : str
+        Entry-point name of the renderer (:func:`sldv_core.plugins.load_renderer`).
+
+    Returns
+    -------
+    path : Path or None
+        The picture written, or None when none was.
+    line : str
+        The report's line about the picture (written, no renderer, or why it failed).
     """
 
     try:
@@ -91,13 +113,35 @@ def _refuse_a_users_campaign(path: Path) -> None:
         )
 
 
-def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, picture: bool = True) -> dict:
-    """The demo's pipeline; returns the report text, paths and the numbers behind the report.
+def run_demo(
+    out: Path, *, seed: int = 0, n_points: int = 150, progress: Progress | None = None, picture: bool = True
+) -> dict:
+    """Run the demo's pipeline (``sldv demo``) on the simulated rig.
 
     The steps are the library calls of the campaign command line
     (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign.fuse_campaign`,
     :func:`~sldv_core.geometry.export_uff`); only the scan is simulated instead of
-    driven over Modbus. ``picture``: render ``ods.png`` with the installed renderer (if any).
+    driven over Modbus.
+
+    Parameters
+    ----------
+    out : Path
+        Folder for the outputs (created if needed; a user's campaign in it is not overwritten).
+    seed : int
+        Seed of the simulated rig and its noise.
+    n_points : int
+        Measurement points on the plate.
+    progress : Progress, optional
+        Where to report the stages (silent when None).
+    picture : bool
+        Render ``ods.png`` with the installed renderer (if any).
+
+    Returns
+    -------
+    dict
+        ``report`` (the text), ``report_path``, ``campaign_path``, ``uff_path``, ``picture_path``,
+        and the numbers behind the report: ``fusion``, ``truth``, ``fusion_stats``, ``pose_rows``,
+        ``wall_time_s``, with the loaded ``campaign`` and the ``rig``.
     """
 
     t0 = time.perf_counter()

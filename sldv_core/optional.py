@@ -26,7 +26,7 @@ __all__ = ["import_optional"]
 
 
 def import_optional(name: str, *, purpose: str, extra: str | None = None, package: str | None = None) -> ModuleType:
-    """The module ``name``, imported now, or a MissingDependencyError that says how to install it.
+    """Import the module ``name`` now, or raise a MissingDependencyError that says how to install it.
 
     Parameters
     ----------
@@ -43,6 +43,12 @@ def import_optional(name: str, *, purpose: str, extra: str | None = None, packag
     Returns
     -------
     module
+        The imported module.
+
+    Raises
+    ------
+    MissingDependencyError
+        When it is not installed: ``"<purpose> needs <package>: pip install ..."``.
     """
     try:
         return importlib.import_module(name)

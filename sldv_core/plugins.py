@@ -30,7 +30,17 @@ def _entry_points(group: str) -> list:
 
 
 def renderer_names(*, group: str = RENDERER_GROUP) -> list[str]:
-    """Names of the installed renderers (sorted, each once).
+    """List the names of the installed renderers.
+
+    Parameters
+    ----------
+    group : str
+        Entry-point group to look in (:data:`RENDERER_GROUP`).
+
+    Returns
+    -------
+    list of str
+        The entry-point names, sorted, each once.
 
     Examples
     --------
@@ -75,7 +85,17 @@ def load_renderer(name: str = "pyvista", *, group: str = RENDERER_GROUP) -> Call
 
 
 def command_entry_points(*, group: str = COMMAND_GROUP) -> dict:
-    """``{name: entry point}`` of the plugin subcommands (the first of each name).
+    """Find the plugin subcommands declared by installed packages.
+
+    Parameters
+    ----------
+    group : str
+        Entry-point group to look in (:data:`COMMAND_GROUP`).
+
+    Returns
+    -------
+    dict
+        ``{name: importlib.metadata.EntryPoint}``, the first entry point of each name.
 
     Examples
     --------

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TextIO
+
 __all__ = ["Progress"]
 
 
@@ -10,6 +12,11 @@ class Progress:
 
     On a terminal the counter rewrites one line; elsewhere (a log file, a pipe) it
     prints a line at the start and at every quarter, so logs stay short.
+
+    Parameters
+    ----------
+    stream : text stream or None
+        Where to write (``sys.stderr`` for the command line); None writes nothing.
 
     Examples
     --------
@@ -26,16 +33,34 @@ class Progress:
       fused lines: 1600/1600
     """
 
-    def __init__(self, stream):
+    def __init__(self, stream: TextIO | None) -> None:
         self.stream = stream
         self.tty = bool(getattr(stream, "isatty", lambda: False)())
         self._last = -1
 
     def stage(self, text: str) -> None:
+        """Announce a stage of the work, on a line of its own.
+
+        Parameters
+        ----------
+        text : str
+            The stage, as users read it (``"[2/6] registration: ..."``).
+        """
         if self.stream is not None:
             print(text, file=self.stream, flush=True)
 
     def count(self, label: str, k: int, n: int) -> None:
+        """Report that ``k`` of ``n`` items of a stage are done.
+
+        Parameters
+        ----------
+        label : str
+            What is counted (``"fused lines"``).
+        k : int
+            Items done so far, 1..n.
+        n : int
+            Items in all.
+        """
         if self.stream is None:
             return
         if self.tty:

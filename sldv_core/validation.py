@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
 from .exceptions import (
@@ -208,7 +209,7 @@ def output_folder(path: str | os.PathLike, what: str = "output folder") -> Path:
     return p
 
 
-def as_array(value, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | None = None) -> np.ndarray:
+def as_array(value: ArrayLike, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | None = None) -> np.ndarray:
     """Convert to a finite float64 array with the given trailing shape."""
     try:
         arr = np.asarray(value, dtype=float)
@@ -227,7 +228,7 @@ def as_array(value, name: str, *, shape_tail: tuple[int, ...] = (), ndim: int | 
     return arr
 
 
-def as_points(value, name: str = "points") -> np.ndarray:
+def as_points(value: ArrayLike, name: str = "points") -> np.ndarray:
     """(n, 3) finite array of coordinates."""
     arr = as_array(value, name)
     if arr.ndim == 1 and arr.shape == (3,):
@@ -237,7 +238,7 @@ def as_points(value, name: str = "points") -> np.ndarray:
     return arr
 
 
-def as_inputs(value, name: str = "inputs") -> np.ndarray:
+def as_inputs(value: ArrayLike, name: str = "inputs") -> np.ndarray:
     """(n, 2) finite array of scanner inputs."""
     arr = as_array(value, name)
     if arr.ndim == 1 and arr.shape == (2,):
@@ -256,7 +257,7 @@ def same_length(**arrays: np.ndarray) -> int:
     return next(iter(lengths.values()))
 
 
-def check_names(names, n: int) -> list[str]:
+def check_names(names: Sequence[object] | None, n: int) -> list[str]:
     """``n`` unique target names as strings (``"0"``, ``"1"``... when None)."""
     if names is None:
         return [str(i) for i in range(n)]
@@ -317,7 +318,7 @@ def check_targets(
         )
 
 
-def input_sigma(value) -> np.ndarray:
+def input_sigma(value: float | ArrayLike | None) -> np.ndarray:
     """The input noise standard deviation per axis, shape (2,), from None (ones), a number or two numbers.
 
     Examples
@@ -340,7 +341,7 @@ def input_sigma(value) -> np.ndarray:
     return s
 
 
-def per_target(value, name: str, n: int) -> np.ndarray:
+def per_target(value: float | ArrayLike, name: str, n: int) -> np.ndarray:
     """One number per target, shape (n,), from a number or an (n,) array (ShapeMismatchError otherwise)."""
     a = as_array(value, name)
     if a.shape not in ((), (1,), (n,)):
@@ -348,7 +349,7 @@ def per_target(value, name: str, n: int) -> np.ndarray:
     return np.broadcast_to(a.reshape(-1), (n,)).astype(float)
 
 
-def positive(value, name: str) -> float:
+def positive(value: object, name: str) -> float:
     """``value`` as a finite float > 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
@@ -359,7 +360,7 @@ def positive(value, name: str) -> float:
     return v
 
 
-def non_negative(value, name: str) -> float:
+def non_negative(value: object, name: str) -> float:
     """``value`` as a finite float >= 0, or :class:`InputError` naming ``name``."""
     try:
         v = float(value)
@@ -370,7 +371,7 @@ def non_negative(value, name: str) -> float:
     return v
 
 
-def seed(value, name: str = "seed") -> int:
+def seed(value: object, name: str = "seed") -> int:
     """``value`` as a non-negative int seed for ``numpy.random.default_rng``, or :class:`InputError`.
 
     >>> seed(3)
@@ -383,7 +384,7 @@ def seed(value, name: str = "seed") -> int:
     return int(value)
 
 
-def choice(value, name: str, options: Sequence[str]) -> str:
+def choice(value: object, name: str, options: Sequence[str]) -> str:
     """``value`` if it is one of ``options``, else :class:`InputError` listing them."""
     if value not in options:
         raise InputError(f"unknown {name} {value!r}; choose one of {', '.join(options)}")
@@ -395,7 +396,7 @@ def choice(value, name: str, options: Sequence[str]) -> str:
 ID_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}"
 
 
-def check_id(value, what: str = "placement id") -> str:
+def check_id(value: object, what: str = "placement id") -> str:
     """``value`` as an id that follows :data:`ID_PATTERN`, or an InputError that shows it.
 
     Examples

@@ -19,19 +19,22 @@ from __future__ import annotations
 import csv
 import dataclasses
 import datetime as _dt
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy import stats
 
 from . import validation as v
-from .aiming import aim, make_scan_list
-from .campaign import NO_LDV_NOISE
+from .aiming import AimResult, ScanList, aim, make_scan_list
+from .campaign import NO_LDV_NOISE, Campaign, Placement
 from .exceptions import FileFormatError, ImplausiblePoseError, InputError
-from .fusion import fusion_summary
-from .geometry import TriangleMesh, closest_face
-from .pose import Scanner, TargetSet, estimate_pose, pose_error, pose_table
+from .fusion import FusionResult, fusion_summary
+from .geometry import Geometry, TriangleMesh, closest_face
+from .pose import Pose, PoseResult, Scanner, TargetSet, estimate_pose, pose_error, pose_table
 from .version import __version__
 
 __all__ = [
@@ -111,7 +114,7 @@ def _columns(rows: list, p: Path):
     )
 
 
-def read_points_table(path) -> PointsTable:
+def read_points_table(path: str | os.PathLike) -> PointsTable:
     """Points from a CSV file of ``[id,]x,y,z[,nx,ny,nz]`` rows (mm; blank lines and '#' comments skipped).
 
     A first row that is not numbers is a header, and the columns are then found
@@ -163,7 +166,7 @@ def read_points_table(path) -> PointsTable:
     return PointsTable(ids, xyz, normals)
 
 
-def read_points_csv(path) -> tuple[list, np.ndarray]:
+def read_points_csv(path: str | os.PathLike) -> tuple[list, np.ndarray]:
     """Point ids and coordinates (n, 3) of a points CSV file (see :func:`read_points_table`).
 
     Examples
@@ -220,7 +223,13 @@ def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tupl
     return pts[keep], mesh.face_normals()[face[keep]]
 
 
-def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, grid_mm: float | None = None):
+def measurement_points(
+    geometry: Geometry,
+    *,
+    points_csv: str | os.PathLike | None = None,
+    from_nodes: bool = False,
+    grid_mm: float | None = None,
+) -> tuple[list[str], np.ndarray, np.ndarray | None]:
     """The measurement points of a new campaign: ids, coordinates (mm) and normals from the surface.
 
     Exactly one of ``points_csv`` (``[id,]x,y,z[,nx,ny,nz]``, see
@@ -262,7 +271,9 @@ def measurement_points(geometry, *, points_csv=None, from_nodes: bool = False, g
 
 
 # ---------------------------------------------------------------------- registration
-def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESIDUAL_MM) -> str:
+def pose_verdict(
+    result: PoseResult, *, input_sigma: float | ArrayLike | None = None, max_residual_mm: float = MAX_RESIDUAL_MM
+) -> str:
     """Why a pose fit is implausible, or "" when it is plausible.
 
     First the result's own verdict (``PoseResult.plausible`` and
@@ -302,18 +313,18 @@ def pose_verdict(result, *, input_sigma=None, max_residual_mm: float = MAX_RESID
 
 
 def register_placement(
-    campaign,
+    campaign: Campaign,
     scanner: Scanner,
     targets: TargetSet,
     *,
-    placement_id=None,
-    input_sigma=None,
+    placement_id: str | None = None,
+    input_sigma: float | ArrayLike | None = None,
     max_residual_mm: float = MAX_RESIDUAL_MM,
     force: bool = False,
     ldv_sign: int = 1,
-    true_pose=None,
+    true_pose: Pose | None = None,
     meta: dict | None = None,
-):
+) -> tuple[str, PoseResult, str]:
     """Estimate a placement's pose from its targets and store it; refuse an implausible fit unless ``force``.
 
     Returns
@@ -347,7 +358,9 @@ def register_placement(
 
 
 # ---------------------------------------------------------------------- aiming
-def aim_placement(campaign, placement_id, *, max_incidence_deg: float = 75.0, engine: str = "auto"):
+def aim_placement(
+    campaign: Campaign, placement_id: str, *, max_incidence_deg: float = 75.0, engine: str = "auto"
+) -> tuple[AimResult, ScanList]:
     """Aim a registered placement at every measurement point, against the campaign's own mesh.
 
     Returns
@@ -376,7 +389,7 @@ def aim_placement(campaign, placement_id, *, max_incidence_deg: float = 75.0, en
     return ar, dataclasses.replace(scan, placement_id=str(placement_id), campaign=campaign.identity())
 
 
-def aim_lines(placement_id: str, ar) -> str:
+def aim_lines(placement_id: str, ar: AimResult) -> str:
     """One line on an aim: how many points are usable, why the others are not, the input and incidence span."""
     inc = ar.incidence_deg[ar.ok] if ar.ok.any() else np.array([np.nan])
     why = {
@@ -397,7 +410,7 @@ def aim_lines(placement_id: str, ar) -> str:
 
 
 # ---------------------------------------------------------------------- report
-def stored_placement_row(placement, truth=None) -> dict:
+def stored_placement_row(placement: Placement, truth: Pose | None = None) -> dict:
     """A :func:`~sldv_core.pose.pose_table` row from a stored placement (its pose diagnostics)."""
 
     d = placement.diagnostics or {}
@@ -423,7 +436,14 @@ def stored_placement_row(placement, truth=None) -> dict:
 
 
 def campaign_report(
-    campaign, fusion, *, truth=None, title: str = "sldv campaign report", header=(), aim_text=(), files=()
+    campaign: Campaign,
+    fusion: FusionResult,
+    *,
+    truth: ArrayLike | None = None,
+    title: str = "sldv campaign report",
+    header: Iterable[str] = (),
+    aim_text: Iterable[str] = (),
+    files: Iterable[str] = (),
 ) -> str:
     """The text report of a fused campaign: placements, aiming, fusion (and the error against ``truth``).
 
