@@ -91,6 +91,21 @@ def load_structure(path: str | PathLike[str], *, units: str | None = None) -> tu
     if geometry.mesh is None and not len(geometry.lines):
         raise FileFormatError(f"{path}: holds no mesh")
     poly = geometry_polydata(geometry)
-    if geometry.notes:
-        poly.field_data["sldv_notes"] = np.array(list(geometry.notes))
+    add_geometry_notes(poly, geometry)
     return poly, (np.asarray(geometry.node_ids) if suffix in (".unv", ".uff", ".uf") else None)
+
+
+def add_geometry_notes(poly: pv.DataSet, geometry: Geometry) -> None:
+    """Put what a geometry's reading rests on into ``poly``'s field data.
+
+    Parameters
+    ----------
+    poly : pyvista.DataSet
+        The structure made from ``geometry``.
+    geometry : sldv_core.geometry.Geometry
+        Its notes go in as ``sldv_notes`` (the texts users see) and ``sldv_note_kinds``
+        (their :class:`~sldv_core.geometry.GeometryNote` kinds, for callers to test).
+    """
+    if geometry.notes:
+        poly.field_data["sldv_notes"] = np.array([n.text for n in geometry.notes])
+        poly.field_data["sldv_note_kinds"] = np.array([n.kind for n in geometry.notes])

@@ -29,7 +29,7 @@ import pyvista as pv
 from sldv_core import InputError, SLDVError, SLDVWarning, read_geometry
 from sldv_vtk import campaign_fusion, campaign_multiblock, opened_campaign
 
-from .geometry import geometry_polydata
+from .geometry import add_geometry_notes, geometry_polydata
 
 if TYPE_CHECKING:
     from os import PathLike
@@ -146,8 +146,7 @@ def read_universal(path: str | PathLike[str], *, units: str | None = None, node_
     """
     geometry = read_geometry(path, units=units, node_frames=node_frames)
     poly = geometry_polydata(geometry)
-    if geometry.notes:
-        poly.field_data["sldv_notes"] = np.array(list(geometry.notes))
+    add_geometry_notes(poly, geometry)
     return poly
 
 

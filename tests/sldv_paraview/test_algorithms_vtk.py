@@ -464,6 +464,8 @@ def test_uff_reader_units_property_and_notes(plugin, tmp_path, rng):
     base = vtk_np.vtk_to_numpy(reader.GetOutputDataObject(0).GetPoints().GetData()).copy()
     notes = field(reader.GetOutputDataObject(0), "sldv_notes") or []
     assert any("declares no units" in n for n in notes)
+    kinds = field(reader.GetOutputDataObject(0), "sldv_note_kinds") or []
+    assert len(kinds) == len(notes) and "no-units" in kinds
     reader.SetUnits("m")
     reader.Update()
     metres = vtk_np.vtk_to_numpy(reader.GetOutputDataObject(0).GetPoints().GetData())
