@@ -95,7 +95,8 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
     """The demo's pipeline; returns the report text, paths and the numbers behind the report.
 
     The steps are the library calls of the campaign command line
-    (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign.fuse_campaign`,
+    (:mod:`sldv_core.workflow`, :func:`~sldv_core.campaign.fuse_campaign` and
+    :meth:`~sldv_core.campaign.Campaign.store_fusion`,
     :func:`~sldv_core.geometry.export_uff`); only the scan is simulated instead of
     driven over Modbus. ``picture``: render ``ods.png`` with the installed renderer (if any).
     """
@@ -168,7 +169,7 @@ def run_demo(out: Path, *, seed: int = 0, n_points: int = 150, progress=None, pi
 
     prog.stage(f"[{stage}/{n_stages}] fusion: reloading {camp_path.name} and fusing {len(pids)} placements")
     with Campaign.open(camp_path) as stored:  # sldv fuse: ldv_sigma_mm_s from the campaign's meta, stored in the file
-        fusion = fuse_campaign(stored, store=True)
+        fusion = stored.store_fusion(fuse_campaign(stored))
     loaded = Campaign.load(camp_path)
     truth = rig.velocity(loaded.points)
     _, fusion_stats = fusion_summary(fusion, truth, point_ids=loaded.point_ids)

@@ -10,7 +10,8 @@ example of the chain, not a second implementation of it:
   pose, refuse an implausible fit (:func:`pose_verdict`), store it;
 - :func:`aim_placement` -- ``sldv aim``: the scan list of a placement, with
   visibility against the campaign's own mesh;
-- :func:`~sldv_core.campaign.fuse_campaign` -- ``sldv fuse``;
+- :func:`~sldv_core.campaign.fuse_campaign_blocks` and :meth:`~sldv_core.campaign.Campaign.store_fusion`
+  -- ``sldv fuse``: fuse block by block, each block stored as it comes;
 - :func:`campaign_report` -- ``sldv report``: the demo's report, without the truth.
 """
 

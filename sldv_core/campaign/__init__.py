@@ -5,20 +5,19 @@ also re-exported by :mod:`sldv_core`).
 """
 
 from ._campaign import FORMAT_VERSION, Campaign
-from ._fusion import (
+from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
+from ._fusion_store import FusionWriter, StoredFusion
+from ._records import Measurement, Placement
+from ._results import (
     NO_LDV_NOISE,
     ODS_CSV_HEADER,
     campaign_result,
-    fuse_campaign,
-    fusion_inputs,
     iter_ods_csv,
     load_fusion,
     ods_at_campaign_points,
     ods_csv,
     stale_fusion,
 )
-from ._fusion_store import FusionWriter, StoredFusion
-from ._records import Measurement, Placement
 from ._stack import StackBlock
 
 __all__ = [
@@ -30,6 +29,8 @@ __all__ = [
     "Campaign",
     "FORMAT_VERSION",
     "fuse_campaign",
+    "fuse_campaign_blocks",
+    "FusionBlocks",
     "load_fusion",
     "fusion_inputs",
     "ods_at_campaign_points",

@@ -1,24 +1,27 @@
 """The measurements of a campaign: appending one or many, and reading them back.
 
-:class:`MeasurementAccess` is the part of :class:`sldv_core.campaign.Campaign`
-that deals with measurements (split out by concept). An unbound campaign keeps
-them in memory; a bound one writes each append through in one transaction and
-reads measurements from its file when asked, so that opening stays fast and
-memory stays small at any size.
+:class:`Measurements` is the part of :class:`sldv_core.campaign.Campaign` that
+keeps its measurements. Without a store (an unbound campaign) they are held in
+memory; given a :class:`~sldv_core.campaign._filestore.CampaignStore`, each
+append is written through in one of the store's transactions and measurements
+are read from the file when asked, so that opening stays fast and memory stays
+small at any size. The campaign checks the placement and point ids first.
 """
 
 from __future__ import annotations
 
 import copy
+import sqlite3
 
 import numpy as np
 
 from .. import validation as v
 from ..exceptions import DuplicateMeasurementError, FileFormatError, InputError, ShapeMismatchError
 from . import _store as store
-from ._records import Measurement, check_json, now_utc
+from ._filestore import CampaignStore
+from ._records import Measurement, now_utc
 
-__all__ = ["MeasurementAccess", "put_memory_measurements"]
+__all__ = ["Measurements", "put_memory_measurements", "check_bulk", "duplicate"]
 
 _ROWS_PER_INSERT = 4096  # measurements encoded per executemany: bounds the memory of a big save or bulk append
 
@@ -76,61 +79,86 @@ def put_memory_measurements(conn, measurements) -> None:
     _insert(conn, rows, chunks)
 
 
-class MeasurementAccess:
-    """Appending and reading measurements (mixed into :class:`~sldv_core.campaign.Campaign`)."""
+def check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference):
+    """The arrays of a bulk append, checked and converted: (values, frequency, rate, inputs, reference)."""
+    n = len(pts)
+    try:
+        vals = np.asarray(values)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"values must be numeric ({exc})") from None
+    if vals.dtype.kind not in "iufc":
+        raise InputError(f"values must be numeric; got dtype {vals.dtype}")
+    if vals.ndim != 2 or vals.shape[0] != n or vals.shape[1] == 0:
+        raise ShapeMismatchError(f"values must have shape (n_points, n_lines) = ({n}, n_lines); got {vals.shape}")
+    vals = vals.astype(complex if vals.dtype.kind == "c" else float, copy=False)
+    bad = ~np.isfinite(vals).all(axis=1)
+    if bad.any():
+        raise InputError(f"values of point {pts[int(np.argmax(bad))]!r} contain NaN or infinity")
+    if (frequency_hz is None) == (sample_rate_hz is None):
+        raise InputError("give exactly one of frequency_hz (spectra) or sample_rate_hz (time series)")
+    freq = rate = None
+    if frequency_hz is not None:
+        freq = v.as_array(np.array(frequency_hz, dtype=float, ndmin=1), "frequency_hz")
+        if freq.shape != vals.shape[1:]:
+            raise ShapeMismatchError(f"frequency_hz has shape {freq.shape}; values have {vals.shape[1]} lines")
+        freq.flags.writeable = False
+    else:
+        rate = v.positive(sample_rate_hz, "sample_rate_hz")
+        if vals.dtype.kind == "c":
+            raise InputError("time series must be real; complex amplitudes need frequency_hz")
+    inp = None
+    if inputs is not None:
+        inp = v.as_array(inputs, "inputs")
+        if inp.shape != (n, 2):
+            raise ShapeMismatchError(f"inputs must have shape ({n}, 2); got {inp.shape}")
+    ref = None
+    if reference is not None:
+        ref = np.asarray(reference)
+        if ref.shape != vals.shape or ref.dtype.kind not in "iufc":
+            raise ShapeMismatchError(f"reference must be numeric with the shape of values {vals.shape}")
+        ref = ref.astype(complex if ref.dtype.kind == "c" else float)
+    return vals, freq, rate, inp, ref
+
+
+def duplicate(pid: str, pts) -> DuplicateMeasurementError:
+    """The error for measurements of ``pts`` that placement ``pid`` already has."""
+    more = f" (and {len(pts) - 1} more)" if len(pts) > 1 else ""
+    return DuplicateMeasurementError(
+        f"placement {pid!r} already has a measurement of point {pts[0]!r}{more}; pass replace=True to overwrite it"
+    )
+
+
+class Measurements:
+    """The measurements of one campaign: in memory (``store`` None) or in the store's file.
+
+    Parameters
+    ----------
+    store : CampaignStore or None
+        The file they are written to and read from; None keeps them in :attr:`memory`.
+
+    Attributes
+    ----------
+    memory : dict of (str, str) to Measurement
+        An unbound campaign's measurements, in the order they were appended (empty when bound).
+    """
+
+    def __init__(self, store: CampaignStore | None = None):
+        self.store = store
+        self.memory: dict[tuple[str, str], Measurement] = {}
+        self._axes: dict[bytes, tuple[int, np.ndarray]] = {}  # encoded axis -> (axis id, shared array)
+        self._axis_by_id: dict[int, np.ndarray] = {}
 
     # ------------------------------------------------------------------ appending
-    def append_measurement(
-        self,
-        placement_id,
-        point_id,
-        value,
-        *,
-        frequency_hz=None,
-        sample_rate_hz=None,
-        reference=None,
-        inputs=None,
-        meta: dict | None = None,
-        replace: bool = False,
-    ) -> None:
-        """Store one measurement; durable (committed to the file) when this returns.
-
-        Parameters
-        ----------
-        placement_id, point_id : str
-        value : array_like
-            Complex amplitudes per frequency line (mm/s; give ``frequency_hz``) or a
-            real time series (mm/s; give ``sample_rate_hz``).
-        frequency_hz : array_like, optional
-            Frequency axis, same length as ``value``.
-        sample_rate_hz : float, optional
-        reference : array_like, optional
-            Reference channel, same shape as ``value``.
-        inputs : (float, float), optional
-            Scanner inputs the beam was at (needed to fuse: they give the line of sight).
-        meta : dict, optional
-        replace : bool
-            A second measurement of the same (placement, point) is an error
-            unless ``replace=True``, which overwrites it.
-
-        Raises
-        ------
-        InputError
-            Unknown placement or point, duplicate, or malformed arrays.
-        ReadOnlyCampaignError, CampaignLockedError, CampaignWriteError
-            The file cannot be written; nothing was stored and the campaign stays usable.
-        """
-        pid = self._placement(placement_id).placement_id
-        pt = self._check_point(point_id)
+    def append(self, pid: str, pt: str, m: Measurement, *, replace: bool) -> None:
+        """Store one checked measurement of point ``pt`` from placement ``pid``."""
         key = (pid, pt)
-        if self._path is None and key in self._measurements and not replace:
-            raise self._duplicate(pid, [pt])
-        m = Measurement.build(pid, pt, value, frequency_hz, sample_rate_hz, reference, inputs, meta)
-        if self._path is None:
+        if self.store is None:
+            if key in self.memory and not replace:
+                raise duplicate(pid, [pt])
             if m.frequency_hz is not None:
-                m.frequency_hz = self._share_axis(m.frequency_hz)
-            self._measurements.pop(key, None)  # keep append order: a replaced one moves to the end
-            self._measurements[key] = m
+                m.frequency_hz = self.share_axis(m.frequency_hz)
+            self.memory.pop(key, None)  # keep append order: a replaced one moves to the end
+            self.memory[key] = m
             return
         blob = None if m.frequency_hz is None else store.encode_array(m.frequency_hz)
 
@@ -138,82 +166,31 @@ class MeasurementAccess:
             old = conn.execute("SELECT seq FROM measurements WHERE placement_id = ? AND point_id = ?", key).fetchone()
             if old is not None:
                 if not replace:
-                    raise self._duplicate(pid, [pt])
+                    raise duplicate(pid, [pt])
                 store.delete_measurement(conn, old[0])
             axis_id = None if blob is None else self._axis_id(conn, blob)
             row, chunks = _measurement_row(store.next_seq(conn, "measurements"), m, axis_id)
             _insert(conn, [row], chunks)
             return axis_id
 
-        axis_id = self._write(action)
+        axis_id = self.store.write(action)
         if blob is not None:
             self._remember_axis(blob, axis_id, m.frequency_hz)
 
-    def append_measurements(
-        self,
-        placement_id,
-        point_ids,
-        values,
-        *,
-        frequency_hz=None,
-        sample_rate_hz=None,
-        inputs=None,
-        reference=None,
-        meta: dict | None = None,
-        replace: bool = False,
-    ) -> None:
-        """Store many measurements of one placement in ONE transaction (imports, tests, simulations).
-
-        Parameters
-        ----------
-        placement_id : str
-        point_ids : sequence of str, length n
-        values : array_like, shape (n, n_lines)
-            Complex spectra (give ``frequency_hz``, shape (n_lines,), shared by all) or
-            real time series (give ``sample_rate_hz``).
-        inputs : array_like, shape (n, 2), optional
-        reference : array_like, shape (n, n_lines), optional
-        meta : dict, optional
-            Stored with every one of them.
-        replace : bool
-            Overwrite measurements these points already have (else DuplicateMeasurementError, nothing stored).
-
-        Examples
-        --------
-        >>> from sldv_core import Campaign, Scanner
-        >>> c = Campaign(point_ids=["a", "b", "c"], points=np.zeros((3, 3)))
-        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
-        >>> c.append_measurements(pid, ["a", "c"], [[1j], [2j]], frequency_hz=[45.0], inputs=[[0, 0], [1, 1]])
-        >>> sorted(c.measured_points(pid)), c.measurement(pid, "c").value.tolist()
-        (['a', 'c'], [2j])
-        """
-        pid = self._placement(placement_id).placement_id
-        pts = [str(p) for p in point_ids]
-        if any(p not in self._point_index for p in pts) and self._conn is not None:
-            self.refresh()
-        unknown = [p for p in pts if p not in self._point_index]
-        if unknown:
-            raise InputError(
-                f"no measurement point {unknown[0]!r} in this campaign ({len(unknown)} unknown); "
-                "add them with add_points() first"
-            )
-        if len(set(pts)) != len(pts):
-            seen: set = set()
-            rep = next(p for p in pts if p in seen or seen.add(p))
-            raise InputError(f"point {rep!r} is given twice in one bulk append")
-        vals, freq, rate, inp, ref = self._check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference)
-        meta = check_json(dict(meta or {}), "meta")
+    def append_many(self, pid: str, pts: list, checked: tuple, meta: dict, *, replace: bool) -> None:
+        """Store the measurements of ``pts`` from ``pid`` in one transaction; ``checked`` from :func:`check_bulk`."""
+        vals, freq, rate, inp, ref = checked
         kind = "spectrum" if freq is not None else "time"
         time_utc = now_utc()
-        if self._path is None:
-            have = [p for p in pts if (pid, p) in self._measurements]
+        if self.store is None:
+            have = [p for p in pts if (pid, p) in self.memory]
             if have and not replace:
-                raise self._duplicate(pid, have)
+                raise duplicate(pid, have)
             if freq is not None:
-                freq = self._share_axis(freq)
+                freq = self.share_axis(freq)
             for i, p in enumerate(pts):
-                self._measurements.pop((pid, p), None)
-                self._measurements[(pid, p)] = Measurement(
+                self.memory.pop((pid, p), None)
+                self.memory[(pid, p)] = Measurement(
                     pid,
                     p,
                     vals[i].copy(),
@@ -236,7 +213,7 @@ class MeasurementAccess:
             have = dict(conn.execute("SELECT point_id, seq FROM measurements WHERE placement_id = ?", (pid,)))
             dup = [p for p in pts if p in have]
             if dup and not replace:
-                raise self._duplicate(pid, dup)
+                raise duplicate(pid, dup)
             for p in dup:
                 store.delete_measurement(conn, have[p])
             axis_id = None if blob is None else self._axis_id(conn, blob)
@@ -252,65 +229,23 @@ class MeasurementAccess:
                 )
             return axis_id
 
-        axis_id = self._write(action)
+        axis_id = self.store.write(action)
         if blob is not None:
             self._remember_axis(blob, axis_id, freq)
 
-    @staticmethod
-    def _check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference):
-        n = len(pts)
-        try:
-            vals = np.asarray(values)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"values must be numeric ({exc})") from None
-        if vals.dtype.kind not in "iufc":
-            raise InputError(f"values must be numeric; got dtype {vals.dtype}")
-        if vals.ndim != 2 or vals.shape[0] != n or vals.shape[1] == 0:
-            raise ShapeMismatchError(f"values must have shape (n_points, n_lines) = ({n}, n_lines); got {vals.shape}")
-        vals = vals.astype(complex if vals.dtype.kind == "c" else float, copy=False)
-        bad = ~np.isfinite(vals).all(axis=1)
-        if bad.any():
-            raise InputError(f"values of point {pts[int(np.argmax(bad))]!r} contain NaN or infinity")
-        if (frequency_hz is None) == (sample_rate_hz is None):
-            raise InputError("give exactly one of frequency_hz (spectra) or sample_rate_hz (time series)")
-        freq = rate = None
-        if frequency_hz is not None:
-            freq = v.as_array(np.array(frequency_hz, dtype=float, ndmin=1), "frequency_hz")
-            if freq.shape != vals.shape[1:]:
-                raise ShapeMismatchError(f"frequency_hz has shape {freq.shape}; values have {vals.shape[1]} lines")
-            freq.flags.writeable = False
-        else:
-            rate = v.positive(sample_rate_hz, "sample_rate_hz")
-            if vals.dtype.kind == "c":
-                raise InputError("time series must be real; complex amplitudes need frequency_hz")
-        inp = None
-        if inputs is not None:
-            inp = v.as_array(inputs, "inputs")
-            if inp.shape != (n, 2):
-                raise ShapeMismatchError(f"inputs must have shape ({n}, 2); got {inp.shape}")
-        ref = None
-        if reference is not None:
-            ref = np.asarray(reference)
-            if ref.shape != vals.shape or ref.dtype.kind not in "iufc":
-                raise ShapeMismatchError(f"reference must be numeric with the shape of values {vals.shape}")
-            ref = ref.astype(complex if ref.dtype.kind == "c" else float)
-        return vals, freq, rate, inp, ref
-
-    @staticmethod
-    def _duplicate(pid: str, pts) -> DuplicateMeasurementError:
-        more = f" (and {len(pts) - 1} more)" if len(pts) > 1 else ""
-        return DuplicateMeasurementError(
-            f"placement {pid!r} already has a measurement of point {pts[0]!r}{more}; pass replace=True to overwrite it"
-        )
-
     # ------------------------------------------------------------------ frequency axes
-    def _share_axis(self, freq: np.ndarray) -> np.ndarray:
-        """The one array an unbound campaign keeps for this axis (measurements on it share it)."""
+    def share_axis(self, freq: np.ndarray) -> np.ndarray:
+        """The one array kept for this axis in memory (measurements on it share it)."""
         blob = store.encode_array(freq)
         if blob not in self._axes:
             freq.flags.writeable = False
             self._remember_axis(blob, max(self._axis_by_id, default=0) + 1, freq)
         return self._axes[blob][1]
+
+    def take_axes(self, axes: dict) -> None:
+        """Know the axes of a version-1 file: axis id -> (encoded axis, array)."""
+        self._axes = {blob: (axis_id, arr) for axis_id, (blob, arr) in axes.items()}
+        self._axis_by_id = {axis_id: arr for axis_id, (_, arr) in axes.items()}
 
     def _remember_axis(self, blob: bytes, axis_id: int, arr: np.ndarray) -> None:
         if blob not in self._axes:
@@ -322,14 +257,16 @@ class MeasurementAccess:
         known = self._axes.get(blob)
         return known[0] if known is not None else store.axis_id_for(conn, blob)
 
-    def _axis(self, conn, axis_id: int) -> np.ndarray:
+    def axis(self, conn: sqlite3.Connection, axis_id: int, source: str) -> np.ndarray:
+        """Frequency axis ``axis_id`` of the file ``conn`` reads (read once, then shared)."""
         if axis_id not in self._axis_by_id:
-            blob, arr = store.read_axis(conn, axis_id, str(self._path))
+            blob, arr = store.read_axis(conn, axis_id, source)
             self._remember_axis(blob, axis_id, arr)
         return self._axis_by_id[axis_id]
 
     # ------------------------------------------------------------------ reading
-    def _read_measurements(self, conn, source: str, where: str, params):
+    def read_rows(self, conn: sqlite3.Connection, source: str, where: str, params):
+        """The measurements of the rows ``where`` selects, in append order (decoded and checked one by one)."""
         rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements {where} ORDER BY seq", params)
         docs: dict = {}  # a bulk append gives many rows the same JSON: decode it once
         for row in rows:
@@ -348,7 +285,7 @@ class MeasurementAccess:
             if not isinstance(d, dict) or not isinstance(d.get("meta", {}), dict):
                 raise FileFormatError(f"{source}: damaged campaign file: {what} has a malformed record")
         if kind == "spectrum" and axis_id is not None:
-            freq = self._axis(conn, axis_id)
+            freq = self.axis(conn, axis_id, source)
         elif kind == "time" and axis_id is None and code == "f8":
             freq = None
         else:
@@ -368,62 +305,44 @@ class MeasurementAccess:
         )
 
     def _query(self, where: str, params) -> list:
-        with self._reading() as conn:
-            return list(self._read_measurements(conn, str(self._path), where, params))
+        with self.store.reading() as conn:
+            return list(self.read_rows(conn, self.store.source, where, params))
 
-    def measured_points(self, placement_id) -> set:
-        """Ids of the points this placement has measured (for resuming a scan)."""
-        pid = self._placement(placement_id).placement_id
-        if self._path is None:
-            return {pt for (p, pt) in self._measurements if p == pid}
-        with self._reading() as conn:
+    def measured_points(self, pid: str) -> set:
+        """Ids of the points placement ``pid`` has measured."""
+        if self.store is None:
+            return {pt for (p, pt) in self.memory if p == pid}
+        with self.store.reading() as conn:
             return {r[0] for r in conn.execute("SELECT point_id FROM measurements WHERE placement_id = ?", (pid,))}
 
-    def measurement(self, placement_id, point_id) -> Measurement:
-        """The measurement of ``point_id`` from ``placement_id`` (KeyError if there is none)."""
-        key = (str(placement_id), str(point_id))
-        if self._path is None:
-            if key not in self._measurements:
-                raise KeyError(f"no measurement of point {key[1]!r} from placement {key[0]!r}")
-            return self._measurements[key]
+    def get(self, pid: str, pt: str) -> Measurement:
+        """The measurement of ``pt`` from ``pid`` (KeyError if there is none)."""
+        key = (pid, pt)
+        if self.store is None:
+            if key not in self.memory:
+                raise KeyError(f"no measurement of point {pt!r} from placement {pid!r}")
+            return self.memory[key]
         found = self._query("WHERE placement_id = ? AND point_id = ?", key)
         if not found:
-            raise KeyError(f"no measurement of point {key[1]!r} from placement {key[0]!r}")
+            raise KeyError(f"no measurement of point {pt!r} from placement {pid!r}")
         return found[0]
 
-    @property
-    def measurements(self) -> list:
-        """All measurements, in the order they were appended (a bound campaign reads them from its file)."""
-        if self._path is None:
-            return list(self._measurements.values())
+    def all(self) -> list:
+        """Every measurement, in append order."""
+        if self.store is None:
+            return list(self.memory.values())
         return self._query("", ())
 
-    def iter_measurements(self, *, batch: int = 256):
-        """All measurements, in the order they were appended, read ``batch`` at a time.
-
-        For a long pass over a big campaign (an export): memory stays at one batch,
-        and each batch is a short read of its own, so a scan appending meanwhile is
-        never kept waiting for the file (measurements it appends are included).
-
-        Examples
-        --------
-        >>> from sldv_core import Campaign, Scanner
-        >>> c = Campaign(point_ids=["a", "b", "c"], points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]])
-        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
-        >>> c.append_measurements(pid, ["a", "b", "c"], [[1j], [2j], [3j]], frequency_hz=[10.0])
-        >>> [m.point_id for m in c.iter_measurements(batch=2)]
-        ['a', 'b', 'c']
-        """
-        if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
-            raise InputError(f"batch must be a positive whole number; got {batch!r}")
-        if self._path is None:
-            return iter(list(self._measurements.values()))
+    def iterate(self, batch: int):
+        """Every measurement in append order, read ``batch`` at a time (each batch a short read of its own)."""
+        if self.store is None:
+            return iter(list(self.memory.values()))
         return self._batches(int(batch))
 
     def _batches(self, size: int):
-        last, docs, source = -1, {}, str(self._path)
+        last, docs, source = -1, {}, self.store.source
         while True:
-            with self._reading() as conn:  # the read ends before anything is handed out
+            with self.store.reading() as conn:  # the read ends before anything is handed out
                 rows = conn.execute(
                     f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? ORDER BY seq LIMIT ?",
                     (last, size),
@@ -436,19 +355,12 @@ class MeasurementAccess:
             yield from found
             del found
 
-    def inputs_stamp(self, placement_ids) -> dict | None:
-        """A fingerprint of what fusing these placements reads: their measurements and poses (None in memory).
-
-        It changes when a measurement of theirs is added or replaced and when a
-        pose is set again: the sums of the stored rows' CRCs, and the count.
-        ``fuse_campaign(..., store=True)`` keeps it with the result, so that a
-        result older than its inputs can say so (:func:`sldv_core.campaign.stale_fusion`).
-        """
-        if self._path is None:
+    def inputs_stamp(self, pids: list) -> dict | None:
+        """The CRC sums and count of what fusing ``pids`` reads (None in memory)."""
+        if self.store is None:
             return None
-        pids = [self._placement(p).placement_id for p in placement_ids]
         marks = ",".join("?" * len(pids))
-        with self._reading() as conn:
+        with self.store.reading() as conn:
             n, m = conn.execute(
                 f"SELECT COUNT(*), COALESCE(SUM(crc), 0) FROM measurements WHERE placement_id IN ({marks})", pids
             ).fetchone()
@@ -457,10 +369,9 @@ class MeasurementAccess:
             ).fetchone()
         return {"n_measurements": int(n), "measurements_crc_sum": int(m), "placements_crc_sum": int(p)}
 
-    @property
-    def n_measurements(self) -> int:
-        """How many measurements the campaign holds (without reading them)."""
-        if self._path is None:
-            return len(self._measurements)
-        with self._reading() as conn:
+    def count(self) -> int:
+        """How many measurements there are (without reading them)."""
+        if self.store is None:
+            return len(self.memory)
+        with self.store.reading() as conn:
             return conn.execute("SELECT COUNT(*) FROM measurements").fetchone()[0]

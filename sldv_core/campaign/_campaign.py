@@ -10,47 +10,64 @@ reads the metadata, points and placements only). :meth:`Campaign.load` reads a
 whole file into an unbound campaign; :meth:`Campaign.save` writes a whole
 campaign to a new file atomically (temporary file + rename).
 
+A campaign is made of parts, each given what it works on: the file is a
+:class:`~sldv_core.campaign._filestore.CampaignStore` (the one owner of the
+connection), the measurements a :class:`~sldv_core.campaign._bulk.Measurements`
+given that store, and the stored fusion is written by a
+:class:`~sldv_core.campaign.FusionWriter` through it. The campaign itself keeps
+the points and placements, and checks ids before handing anything on.
+
 Point ids and placement ids are strings (integers are converted with ``str``).
 """
 
 from __future__ import annotations
 
-import contextlib
 import sqlite3
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from .. import validation as v
-from ..exceptions import CampaignWriteError, FileFormatError, InputError, ReadOnlyCampaignError, SLDVError
+from ..exceptions import CampaignWriteError, InputError, SLDVError
+from ..fusion import FusionResult
 from ..geometry import TriangleMesh
-from ..pose import Pose, Scanner, TargetSet
-from ..version import __version__
+from ..pose import Pose, PoseResult, Scanner, TargetSet
 from . import _bulk as bulk
 from . import _fusion_store as fstore
-from . import _open as opening
+from . import _persist as persist
 from . import _store as store
+from ._filestore import CampaignStore
+from ._fusion import FusionBlocks, write_fusion
 from ._fusion_store import FusionWriter, StoredFusion
+from ._head import Head
 from ._records import Measurement, Placement, check_json, now_utc, split_pose
-from ._stack import StackAccess, StackBlock
+from ._results import result_from_stored
+from ._stack import StackBlock, iter_file_blocks, iter_memory_blocks
 
 __all__ = ["Campaign", "Placement", "Measurement", "StackBlock", "StoredFusion", "FusionWriter", "FORMAT_VERSION"]
 
 FORMAT_VERSION = store.FORMAT_VERSION
 
 
-class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
+class Campaign:
     """Everything about one test: geometry, measurement points, placements, measurements.
 
     Parameters
     ----------
-    name, description : str
+    name : str
+        A name for the test.
+    description : str
+        Free text.
     mesh : TriangleMesh, optional
         Embedded structure geometry (mm).
     geometry_path : str, optional
         Or a path to the geometry file, kept as given.
-    point_ids, points, normals : optional
-        Measurement points (ids, (n, 3) mm, (n, 3) unit normals); see :meth:`add_points`.
+    point_ids : sequence of str, optional
+        Ids of the measurement points; see :meth:`add_points`.
+    points : array_like, shape (n, 3), optional
+        Their coordinates (mm).
+    normals : array_like, shape (n, 3), optional
+        Their unit surface normals.
     meta : dict, optional
         Free JSON-serialisable data.
 
@@ -76,9 +93,9 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         description: str = "",
         mesh: TriangleMesh | None = None,
         geometry_path: str | None = None,
-        point_ids=None,
-        points=None,
-        normals=None,
+        point_ids: list | None = None,
+        points: np.ndarray | None = None,
+        normals: np.ndarray | None = None,
         meta: dict | None = None,
     ):
         self.name = str(name)
@@ -89,46 +106,81 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         self.geometry_path = None if geometry_path is None else str(geometry_path)
         self.meta = check_json(dict(meta or {}), "meta")
         self.created_utc = now_utc()
-        self.point_ids: list[str] = []
-        self.points = np.zeros((0, 3))
-        self.normals: np.ndarray | None = None
-        self.placements: dict[str, Placement] = {}
-        self._placement_seq: dict[str, int] = {}
-        self._measurements: dict[tuple[str, str], Measurement] = {}  # unbound campaigns only
-        self._axes: dict[bytes, tuple[int, np.ndarray]] = {}  # encoded axis -> (axis id, shared array)
-        self._axis_by_id: dict[int, np.ndarray] = {}
+        self._head = Head()  # points and placements
+        self._store: CampaignStore | None = None  # the file of a bound campaign
+        self._measurements = bulk.Measurements()  # in memory until bound
         self._fusion: StoredFusion | None = None  # unbound campaigns only
-        self._n_batches = 0
-        self._point_index: dict[str, int] = {}
-        self._conn: sqlite3.Connection | None = None
-        self._path: Path | None = None
-        self._readonly: str | None = None  # why this bound campaign may not write, or None
-        self._data_version = None
         if point_ids is not None or points is not None:
             self.add_points(point_ids, points, normals)
+
+    def _take(self, fields: dict, head: Head) -> None:
+        for key in ("name", "description", "meta", "created_utc", "geometry_path", "mesh"):
+            setattr(self, key, fields[key])
+        self._head = head
+
+    # ------------------------------------------------------------------ what opening reads
+    @property
+    def point_ids(self) -> list:
+        """The measurement points' ids, in order (list of str)."""
+        return self._head.point_ids
+
+    @property
+    def points(self) -> np.ndarray:
+        """The measurement points' coordinates, (n, 3) mm."""
+        return self._head.points
+
+    @property
+    def normals(self) -> np.ndarray | None:
+        """The measurement points' unit normals, (n, 3), or None."""
+        return self._head.normals
+
+    @property
+    def placements(self) -> dict:
+        """The head placements by id, in the order they were added (dict of str to Placement)."""
+        return self._head.placements
 
     # ------------------------------------------------------------------ files
     @property
     def path(self) -> Path | None:
         """The file this campaign writes through to, or None."""
-        return self._path
+        return None if self._store is None else self._store.path
 
     @property
     def readonly(self) -> bool:
         """Whether this bound campaign refuses writes (opened read-only, or the user may not write the file)."""
-        return self._readonly is not None
+        return self._store is not None and self._store.readonly
 
     def identity(self) -> str:
-        """The campaign as a scan list names it: its name and when it was created (UTC).
+        """Name the campaign as a scan list names it: its name and when it was created (UTC).
 
         Two campaigns of the same name differ by their creation time, so a list aimed in one is
         refused by ``sldv scan`` into the other.
+
+        Returns
+        -------
+        str
+            For example ``"demo (created 2026-01-01T00:00:00.000000+00:00)"``.
         """
         return f"{self.name or '(unnamed)'} (created {self.created_utc})"
 
     @classmethod
-    def create(cls, path, *, overwrite: bool = False, **fields) -> Campaign:
-        """A new campaign file at ``path``, bound for appends (``fields`` as in the constructor)."""
+    def create(cls, path: str | Path, *, overwrite: bool = False, **fields) -> Campaign:
+        """Create a new campaign file at ``path``, bound for appends.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The new file.
+        overwrite : bool
+            Replace an existing file (else InputError).
+        **fields
+            As in the constructor.
+
+        Returns
+        -------
+        Campaign
+            Bound to the new file.
+        """
         p = Path(path)
         if p.is_dir():
             raise InputError(f"{p}: is a directory, not a campaign file")
@@ -138,13 +190,25 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         return cls.open(p)
 
     @classmethod
-    def open(cls, path, *, readonly: bool = False) -> Campaign:
+    def open(cls, path: str | Path, *, readonly: bool = False) -> Campaign:
         """Bind to an existing campaign file, to append more (resume a scan) or, ``readonly``, to read it.
 
         Reads the metadata, points and placements and checks the references between
         rows; measurements are read when asked for. A file this user may not write
         opens read-only: writes then raise :class:`~sldv_core.exceptions.ReadOnlyCampaignError`
         (call :meth:`check_writable` to find out before measuring).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The campaign file.
+        readonly : bool
+            Open without write access.
+
+        Returns
+        -------
+        Campaign
+            Bound to the file.
 
         Raises
         ------
@@ -153,88 +217,26 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         ReadOnlyCampaignError
             A crash left a journal that only a user who may write the file can roll back.
         """
+        st, fields, head = persist.open_bound(Path(path), readonly=readonly)
         c = cls()
-        c._attach(Path(path), readonly=readonly)
+        c._take(fields, head)
+        c._store = st
+        c._measurements = bulk.Measurements(st)
         return c
 
-    def _attach(self, path: Path, *, readonly: bool) -> None:
-        conn, version, writable = opening.open_checked(path, readonly=readonly)
-        source = str(path)
-        try:
-            if version == 1:
-                raise FileFormatError(
-                    f"{source}: campaign file format version 1 can only be loaded; upgrade it to version "
-                    f"{FORMAT_VERSION} with Campaign.load(path).save(path) to open it for appending or streaming"
-                )
-            # One read transaction: the head and the references are checked on the same snapshot, not
-            # across a commit another process makes in between (a placement read as absent, then its rows).
-            conn.execute("BEGIN")
-            try:
-                self._fill_head(conn, source)
-                store.check_references(conn, source, self._point_index, self.placements)
-                self._check_fusion(fstore.read_file_fusion(conn, source), source)
-            finally:
-                if conn.in_transaction:
-                    conn.execute("COMMIT")
-        except sqlite3.DatabaseError as exc:
-            conn.close()
-            raise store.sqlite_error(source, exc) from None
-        except BaseException:
-            conn.close()
-            raise
-        self._conn, self._path = conn, Path(path)
-        if not writable:
-            self._readonly = (
-                f"{source}: campaign opened read-only"
-                if readonly
-                else f"{source}: read-only: this user may not write the campaign file (or its folder)"
-            )
-
-    def _fill_head(self, conn, source: str) -> None:
-        own = not conn.in_transaction  # opening holds one read transaction over this and its checks
-        if own:
-            conn.execute("BEGIN")  # one consistent snapshot of what opening reads
-        try:
-            self._data_version = conn.execute("PRAGMA data_version").fetchone()[0]
-            raw = store.read_head(conn, source)
-        finally:
-            if own:
-                conn.execute("COMMIT")
-        try:
-            m = raw["meta"]
-            self.name, self.description = m.get("name", ""), m.get("description", "")
-            self.meta, self.created_utc = m.get("meta", {}), m.get("created_utc", "")
-            if m.get("chunk_lines", store.CHUNK_LINES) != store.CHUNK_LINES:
-                raise FileFormatError(
-                    f"{source}: campaign file stores {m['chunk_lines']} lines per chunk; this "
-                    f"sldv reads {store.CHUNK_LINES}"
-                )
-            self._set_geometry(raw["geometry"])
-            self._take_batches(raw["points"])
-            self._take_placements(raw["placements"], source)
-        except FileFormatError:
-            raise
-        except (InputError, KeyError, TypeError, ValueError, IndexError) as exc:
-            raise FileFormatError(f"{source}: damaged campaign file: inconsistent contents ({exc})") from None
-
-    def _set_geometry(self, geometry) -> None:
-        if geometry is not None:
-            gpath, verts, faces = geometry
-            self.geometry_path = gpath
-            self.mesh = None if verts is None else TriangleMesh(verts, faces)
-
-    def _take_batches(self, batches) -> None:
-        for batch, ids, xyz, normals in batches:
-            self._add_points_memory([str(p) for p in ids], xyz, normals)
-            self._n_batches = batch
-
-    def _take_placements(self, rows, source: str) -> None:
-        self.placements = {pid: Placement.from_doc(doc, source) for _, pid, doc in rows}
-        self._placement_seq = {pid: seq for seq, pid, _ in rows}
-
     @classmethod
-    def load(cls, path) -> Campaign:
+    def load(cls, path: str | Path) -> Campaign:
         """Read a whole campaign file into memory (not bound: changes stay in memory until :meth:`save`).
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The campaign file (any format version).
+
+        Returns
+        -------
+        Campaign
+            Unbound, with every measurement and the stored fusion in memory.
 
         Raises
         ------
@@ -242,72 +244,38 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             Missing, damaged, truncated, foreign or newer-version file, or rows whose
             references do not resolve; the message says which.
         """
-        source = str(path)
-        conn, version, _ = opening.open_checked(path, readonly=True)
-        try:
-            opening.integrity_check(conn, source)
-            if version == 1:
-                return cls._from_v1(store.read_v1_rows(conn, source), source)
-            c = cls()
-            c._fill_head(conn, source)
-            store.check_references(conn, source, c._point_index, c.placements)
-            for m in c._read_measurements(conn, source, "", ()):
-                c._measurements[(m.placement_id, m.point_id)] = m
-            c._fusion = fstore.read_file_fusion(conn, source, in_memory=True)
-            c._check_fusion(c._fusion, source)
-            return c
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-        except FileFormatError:
-            raise
-        except (InputError, KeyError, TypeError, ValueError, IndexError) as exc:
-            raise FileFormatError(f"{source}: damaged campaign file: inconsistent contents ({exc})") from None
-        finally:
-            conn.close()
-
-    @classmethod
-    def _from_v1(cls, raw: dict, source: str) -> Campaign:
-        m = raw["meta"]
-        c = cls(name=m.get("name", ""), description=m.get("description", ""), meta=m.get("meta", {}))
-        c.created_utc = m.get("created_utc", "")
-        c._set_geometry(raw["geometry"])
-        for ids, xyz, normals in raw["points"]:
-            c.add_points(ids, xyz, normals)
-        c._take_placements(raw["placements"], source)
-        c._axes = {blob: (axis_id, arr) for axis_id, (blob, arr) in raw["axes"].items()}
-        by_id = {axis_id: arr for axis_id, (_, arr) in raw["axes"].items()}
-        for seq, pid, ptid, value, axis_id, ref, doc in raw["measurements"]:
-            if pid not in c.placements or ptid not in c._point_index:
-                raise store.missing(
-                    source,
-                    f"a measurement refers to {'placement' if pid not in c.placements else 'measurement point'} "
-                    f"{pid if pid not in c.placements else ptid!r}, which is not in the file",
-                )
-            inputs = doc.get("inputs")
-            c._measurements[(pid, ptid)] = Measurement(
-                placement_id=pid,
-                point_id=ptid,
-                value=value,
-                frequency_hz=None if axis_id is None else by_id[axis_id],
-                sample_rate_hz=doc.get("sample_rate_hz"),
-                reference=ref,
-                inputs=None if inputs is None else np.array(inputs, dtype=float),
-                meta=doc.get("meta", {}),
-                time_utc=doc.get("time_utc", ""),
-            )
+        fields, head, measurements, fusion = persist.load_whole(path)
+        c = cls()
+        c._take(fields, head)
+        c._measurements, c._fusion = measurements, fusion
         return c
 
-    def save(self, path) -> None:
+    def save(self, path: str | Path) -> None:
         """Write the whole campaign to ``path`` atomically (a temporary file, then rename).
 
         A bound campaign is copied from its file (SQLite's backup); saving it onto
         its own file does nothing, since everything is already committed there.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file to write (replaced if it exists).
+
+        Raises
+        ------
+        CampaignWriteError
+            The file cannot be written; nothing was replaced.
         """
         p = Path(path)
         if p.is_dir():
             raise InputError(f"{p}: is a directory, not a campaign file")
         try:
-            self._save(p)
+            if self._store is None:
+                fields = {k: getattr(self, k) for k in ("name", "description", "meta", "created_utc")}
+                fields.update(geometry_path=self.geometry_path, mesh=self.mesh)
+                persist.save_new(p, fields, self._head, self._measurements.memory.values(), self._fusion)
+            elif not (p.exists() and p.resolve() == self._store.path.resolve()):
+                self._store.copy_to(p)
         except (SLDVError, MemoryError):
             raise
         except (OSError, sqlite3.Error) as exc:
@@ -315,49 +283,10 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
                 f"{p}: cannot write the campaign file ({getattr(exc, 'strerror', None) or exc})"
             ) from None
 
-    def _save(self, p: Path) -> None:
-        if self._path is not None:
-            if p.exists() and p.resolve() == self._path.resolve():
-                return
-            store.copy_file(self._require_conn(), p)
-            return
-
-        def fill(conn):
-            self._write_meta(conn)
-            if self.mesh is not None or self.geometry_path is not None:
-                store.put_geometry(
-                    conn,
-                    self.geometry_path,
-                    None if self.mesh is None else self.mesh.vertices,
-                    None if self.mesh is None else self.mesh.faces,
-                )
-            if self.point_ids:
-                store.put_points(conn, 1, self.point_ids, self.points, self.normals)
-            for seq, pl in enumerate(self.placements.values(), start=1):
-                store.put_placement(conn, seq, pl.placement_id, pl.to_doc())
-            bulk.put_memory_measurements(conn, self._measurements.values())
-            if self._fusion is not None:
-                fstore.put_memory_fusion(conn, self._fusion)
-
-        store.write_new_file(p, fill)
-
-    def _write_meta(self, conn) -> None:
-
-        for key, value in (
-            ("format", store.FORMAT_NAME),
-            ("name", self.name),
-            ("description", self.description),
-            ("created_utc", self.created_utc),
-            ("sldv_version", __version__),
-            ("meta", self.meta),
-        ):
-            store.put_meta(conn, key, value)
-
     def close(self) -> None:
         """Release the file (nothing to flush: every change is already committed)."""
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+        if self._store is not None:
+            self._store.close()
 
     def __enter__(self):
         return self
@@ -366,150 +295,96 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         self.close()
         return False
 
-    def _require_conn(self) -> sqlite3.Connection:
-        if self._conn is None:
-            raise InputError(f"campaign {self._path} is closed; Campaign.open() it again")
-        return self._conn
-
-    @contextlib.contextmanager
-    def _reading(self):
-        """The connection to read from; a closed campaign reads through a short-lived read-only one."""
-        source = str(self._path)
-        if self._conn is not None:
-            conn, temporary = self._conn, False
-        else:
-            try:
-                conn = sqlite3.connect(
-                    f"file:{self._path.resolve().as_posix()}?mode=ro",
-                    uri=True,
-                    isolation_level=None,
-                    timeout=store.BUSY_TIMEOUT_S,
-                )
-            except sqlite3.Error as exc:
-                raise FileFormatError(f"{source}: cannot open campaign file ({exc})") from None
-            temporary = True
-        try:
-            yield conn
-        except sqlite3.DatabaseError as exc:  # never a raw sqlite3 error out of a read
-            raise store.sqlite_error(source, exc) from None
-        finally:
-            if temporary:
-                conn.close()
-
     def check_writable(self) -> None:
         """Raise :class:`~sldv_core.exceptions.ReadOnlyCampaignError` now if writes would fail.
 
         Call it before anything irreversible (``sldv scan`` does, before it moves the
         mirrors). It also takes and releases the write lock once, so a file locked by
         another writer for too long raises :class:`~sldv_core.exceptions.CampaignLockedError`.
+
+        Raises
+        ------
+        ReadOnlyCampaignError
+            Opened read-only, or this user may not write the file (or its folder).
+        CampaignLockedError
+            Another writer holds the lock for too long.
         """
-        if self._path is None:
-            return
-        conn = self._require_conn()
-        if self._readonly is not None:
-            raise ReadOnlyCampaignError(self._readonly)
-        if not opening.may_write(self._path):
-            raise ReadOnlyCampaignError(
-                f"{self._path}: read-only: this user may not write the campaign file (or its folder)"
-            )
-        store.run_write(conn, str(self._path), lambda c: None)
-
-    def _write(self, action):
-        """Run ``action(conn)`` in one durable transaction, after catching up with other writers (bound only)."""
-        if self._path is None:
-            return None
-        conn = self._require_conn()
-        if self._readonly is not None:
-            raise ReadOnlyCampaignError(self._readonly)
-
-        def synced(c):
-            self._sync(c)
-            return action(c)
-
-        return store.run_write(conn, str(self._path), synced)
-
-    def _sync(self, conn) -> None:
-        """Take in the points and placements that other connections committed since we last looked."""
-        version = conn.execute("PRAGMA data_version").fetchone()[0]
-        if version == self._data_version:
-            return
-        source = str(self._path)
-        self._take_batches(store.read_point_batches(conn, source, after=self._n_batches))
-        self._take_placements(store.read_placements(conn, source), source)
-        self._data_version = version
+        if self._store is not None:
+            self._store.check_writable()
 
     def refresh(self) -> None:
         """Catch up with points and placements that other processes added to the file (bound only)."""
-        if self._path is not None:
-            conn = self._require_conn()
-            try:
-                conn.execute("BEGIN")
-                try:
-                    self._sync(conn)
-                finally:
-                    conn.execute("COMMIT")
-            except sqlite3.DatabaseError as exc:
-                raise store.sqlite_error(str(self._path), exc) from None
+        if self._store is not None:
+            self._store.refresh()
 
-    # ------------------------------------------------------------------ points and geometry
-    def add_points(self, point_ids, points, normals=None) -> None:
-        """Add measurement points: ids (str), coordinates (n, 3) mm, optional unit normals (n, 3)."""
-        xyz = v.as_points(points, "points")
-        ids = [
-            str(p)
-            for p in (
-                point_ids if point_ids is not None else range(len(self.point_ids), len(self.point_ids) + len(xyz))
-            )
-        ]
-        nrm = None if normals is None else v.as_points(normals, "normals")
-        v.same_length(point_ids=np.empty(len(ids)), points=xyz, **({} if nrm is None else {"normals": nrm}))
+    def _live(self) -> bool:
+        """Bound to a file that is open (so another process may have added to it)."""
+        return self._store is not None and not self._store.closed
 
-        def check():
-            seen: set = set()
-            dup = sorted({p for p in ids if p in self._point_index or p in seen or seen.add(p)})
-            if dup:
-                raise InputError(f"point ids already used: {', '.join(dup[:5])}")
-            if self.point_ids and (nrm is None) != (self.normals is None):
-                raise InputError("give normals for all measurement points or for none")
+    # ------------------------------------------------------------------ points and placements
+    def add_points(self, point_ids: list | None, points: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """Add measurement points.
+
+        Parameters
+        ----------
+        point_ids : sequence of str or None
+            Their ids (None: numbered on from the points there are).
+        points : array_like, shape (n, 3)
+            Coordinates (mm).
+        normals : array_like, shape (n, 3), optional
+            Unit surface normals (for all points of the campaign or for none).
+        """
+        head = self._head
+        ids, xyz, nrm = head.new_points(point_ids, points, normals)
+        if self._store is None:
+            head.check_new_points(ids, nrm)
+            head.add_points(ids, xyz, nrm)
+            return
 
         def action(conn):
-            check()  # after catching up: ids another process added count too
+            head.check_new_points(ids, nrm)  # after catching up: ids another process added count too
             batch = conn.execute("SELECT COALESCE(MAX(batch), 0) + 1 FROM point_batches").fetchone()[0]
             store.put_points(conn, batch, ids, xyz, nrm)
             return batch
 
-        if self._path is None:
-            check()
-            self._add_points_memory(ids, xyz, nrm)
-        else:
-            batch = self._write(action)
-            self._add_points_memory(ids, xyz, nrm)
-            self._n_batches = batch
+        batch = self._store.write(action)
+        head.add_points(ids, xyz, nrm)
+        head.n_batches = batch
 
-    def _add_points_memory(self, ids, xyz, nrm) -> None:
-        start = len(self._point_index)
-        self._point_index.update(zip(ids, range(start, start + len(ids))))
-        self.point_ids = self.point_ids + ids
-        self.points = np.concatenate([self.points, xyz]) if len(self.points) else xyz
-        if nrm is not None:
-            self.normals = nrm if self.normals is None else np.concatenate([self.normals, nrm])
-
-    # ------------------------------------------------------------------ placements
     def add_placement(
         self,
         scanner: Scanner,
         *,
         targets: TargetSet | None = None,
-        pose=None,
-        true_pose=None,
+        pose: PoseResult | Pose | None = None,
+        true_pose: Pose | None = None,
         placement_id: str | None = None,
         ldv_sign: int = 1,
         meta: dict | None = None,
     ) -> str:
-        """Record a head placement; returns its id (``"P1"``, ``"P2"``... unless given).
+        """Record a head placement.
 
-        ``pose`` is a :class:`~sldv_core.pose.PoseResult` (its pose, covariance and
-        diagnostics are kept) or a :class:`~sldv_core.pose.Pose`.
+        Parameters
+        ----------
+        scanner : Scanner
+            The instrument.
+        targets : TargetSet, optional
+            The registration targets.
+        pose : PoseResult or Pose, optional
+            The estimated pose (a PoseResult keeps its covariance and diagnostics).
+        true_pose : Pose, optional
+            The known true pose (simulations).
+        placement_id : str, optional
+            Its id (default ``"P1"``, ``"P2"``...: the first free one).
+        ldv_sign : {1, -1}
+            The LDV's sign convention (see :data:`~sldv_core.fusion.SIGN_CONVENTION`).
+        meta : dict, optional
+            Free JSON-serialisable data.
+
+        Returns
+        -------
+        str
+            The placement's id.
         """
         if not isinstance(scanner, Scanner):
             raise InputError(f"scanner must be a Scanner; got {type(scanner).__name__}")
@@ -521,20 +396,11 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
         if targets is not None and not isinstance(targets, TargetSet):
             raise InputError("targets must be a TargetSet")
         meta = check_json(dict(meta or {}), "meta")
+        head = self._head
 
         def choose():
             # Chosen after catching up with the file, so two processes never pick the same id.
-            pid = (
-                v.check_id(placement_id)
-                if placement_id is not None
-                else next(
-                    f"P{k}"
-                    for k in range(len(self.placements) + 1, len(self.placements) + 2 + len(self.placements))
-                    if f"P{k}" not in self.placements
-                )
-            )
-            if pid in self.placements:
-                raise InputError(f"placement id {pid!r} already exists")
+            pid = head.choose_placement_id(placement_id)
             return pid, Placement(pid, scanner, targets, est, diag, true_pose, int(ldv_sign), meta)
 
         def action(conn):
@@ -543,34 +409,43 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
             store.put_placement(conn, seq, pid, pl.to_doc())
             return pid, pl, seq
 
-        if self._path is None:
+        if self._store is None:
             pid, pl = choose()
-            seq = len(self.placements) + 1
+            seq = len(head.placements) + 1
         else:
-            pid, pl, seq = self._write(action)
-        self.placements[pid] = pl
-        self._placement_seq[pid] = seq
+            pid, pl, seq = self._store.write(action)
+        head.placements[pid] = pl
+        head.placement_seq[pid] = seq
         return pid
 
-    def set_pose(self, placement_id: str, pose) -> None:
-        """Replace a placement's estimated pose (a PoseResult or Pose), e.g. after re-registration."""
+    def set_pose(self, placement_id: str, pose: PoseResult | Pose) -> None:
+        """Replace a placement's estimated pose, e.g. after re-registration.
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement.
+        pose : PoseResult or Pose
+            Its new pose.
+        """
         pid = self._placement(placement_id).placement_id
         est, diag = split_pose(pose)
+        head = self._head
 
         def updated():
-            p = self.placements[pid]
+            p = head.placements[pid]
             return Placement(p.placement_id, p.scanner, p.targets, est, diag, p.true_pose, p.ldv_sign, p.meta)
 
         def action(conn):
             new = updated()
-            store.put_placement(conn, self._placement_seq[pid], pid, new.to_doc(), replace=True)
+            store.put_placement(conn, head.placement_seq[pid], pid, new.to_doc(), replace=True)
             return new
 
-        self.placements[pid] = updated() if self._path is None else self._write(action)
+        head.placements[pid] = updated() if self._store is None else self._store.write(action)
 
     def _placement(self, placement_id) -> Placement:
         pid = str(placement_id)
-        if pid not in self.placements and self._conn is not None:
+        if pid not in self.placements and self._live():
             self.refresh()  # another process may have added it
         if pid not in self.placements:
             known = ", ".join(self.placements) or "none"
@@ -579,16 +454,457 @@ class Campaign(bulk.MeasurementAccess, StackAccess, fstore.FusionAccess):
 
     def _check_point(self, point_id) -> str:
         pt = str(point_id)
-        if pt not in self._point_index and self._conn is not None:
+        if pt not in self._head.point_index and self._live():
             self.refresh()
-        if pt not in self._point_index:
+        if pt not in self._head.point_index:
             raise InputError(f"no measurement point {pt!r} in this campaign; add it with add_points() first")
         return pt
 
+    # ------------------------------------------------------------------ measurements
+    def append_measurement(
+        self,
+        placement_id: str,
+        point_id: str,
+        value: np.ndarray,
+        *,
+        frequency_hz: np.ndarray | None = None,
+        sample_rate_hz: float | None = None,
+        reference: np.ndarray | None = None,
+        inputs: np.ndarray | None = None,
+        meta: dict | None = None,
+        replace: bool = False,
+    ) -> None:
+        """Store one measurement; durable (committed to the file) when this returns.
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement that measured.
+        point_id : str
+            The point it measured.
+        value : array_like
+            Complex amplitudes per frequency line (mm/s; give ``frequency_hz``) or a
+            real time series (mm/s; give ``sample_rate_hz``).
+        frequency_hz : array_like, optional
+            Frequency axis, same length as ``value``.
+        sample_rate_hz : float, optional
+            Sample rate of a time series.
+        reference : array_like, optional
+            Reference channel, same shape as ``value``.
+        inputs : (float, float), optional
+            Scanner inputs the beam was at (needed to fuse: they give the line of sight).
+        meta : dict, optional
+            Free JSON-serialisable data.
+        replace : bool
+            A second measurement of the same (placement, point) is an error
+            unless ``replace=True``, which overwrites it.
+
+        Raises
+        ------
+        InputError
+            Unknown placement or point, duplicate, or malformed arrays.
+        ReadOnlyCampaignError, CampaignLockedError, CampaignWriteError
+            The file cannot be written; nothing was stored and the campaign stays usable.
+        """
+        pid = self._placement(placement_id).placement_id
+        pt = self._check_point(point_id)
+        if self._store is None and (pid, pt) in self._measurements.memory and not replace:
+            raise bulk.duplicate(pid, [pt])  # before the arrays are checked, as a file's campaign does
+        m = Measurement.build(pid, pt, value, frequency_hz, sample_rate_hz, reference, inputs, meta)
+        self._measurements.append(pid, pt, m, replace=replace)
+
+    def append_measurements(
+        self,
+        placement_id: str,
+        point_ids: list,
+        values: np.ndarray,
+        *,
+        frequency_hz: np.ndarray | None = None,
+        sample_rate_hz: float | None = None,
+        inputs: np.ndarray | None = None,
+        reference: np.ndarray | None = None,
+        meta: dict | None = None,
+        replace: bool = False,
+    ) -> None:
+        """Store many measurements of one placement in ONE transaction (imports, tests, simulations).
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement that measured.
+        point_ids : sequence of str, length n
+            The points it measured.
+        values : array_like, shape (n, n_lines)
+            Complex spectra (give ``frequency_hz``, shape (n_lines,), shared by all) or
+            real time series (give ``sample_rate_hz``).
+        frequency_hz : array_like, shape (n_lines,), optional
+            Frequency axis of the spectra.
+        sample_rate_hz : float, optional
+            Sample rate of the time series.
+        inputs : array_like, shape (n, 2), optional
+            Scanner inputs of each.
+        reference : array_like, shape (n, n_lines), optional
+            Reference channel of each.
+        meta : dict, optional
+            Stored with every one of them.
+        replace : bool
+            Overwrite measurements these points already have (else DuplicateMeasurementError, nothing stored).
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b", "c"], points=np.zeros((3, 3)))
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurements(pid, ["a", "c"], [[1j], [2j]], frequency_hz=[45.0], inputs=[[0, 0], [1, 1]])
+        >>> sorted(c.measured_points(pid)), c.measurement(pid, "c").value.tolist()
+        (['a', 'c'], [2j])
+        """
+        pid = self._placement(placement_id).placement_id
+        pts = [str(p) for p in point_ids]
+        if any(p not in self._head.point_index for p in pts) and self._live():
+            self.refresh()
+        unknown = [p for p in pts if p not in self._head.point_index]
+        if unknown:
+            raise InputError(
+                f"no measurement point {unknown[0]!r} in this campaign ({len(unknown)} unknown); "
+                "add them with add_points() first"
+            )
+        if len(set(pts)) != len(pts):
+            seen: set = set()
+            rep = next(p for p in pts if p in seen or seen.add(p))
+            raise InputError(f"point {rep!r} is given twice in one bulk append")
+        checked = bulk.check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference)
+        meta = check_json(dict(meta or {}), "meta")
+        self._measurements.append_many(pid, pts, checked, meta, replace=replace)
+
+    def measured_points(self, placement_id: str) -> set:
+        """Give the ids of the points this placement has measured (for resuming a scan).
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement.
+
+        Returns
+        -------
+        set of str
+            Its measured points.
+        """
+        return self._measurements.measured_points(self._placement(placement_id).placement_id)
+
+    def measurement(self, placement_id: str, point_id: str) -> Measurement:
+        """Give the measurement of ``point_id`` from ``placement_id``.
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement.
+        point_id : str
+            The point.
+
+        Returns
+        -------
+        Measurement
+            Read from the file when the campaign is bound.
+
+        Raises
+        ------
+        KeyError
+            There is none.
+        """
+        return self._measurements.get(str(placement_id), str(point_id))
+
+    @property
+    def measurements(self) -> list:
+        """All measurements, in the order they were appended (a bound campaign reads them from its file)."""
+        return self._measurements.all()
+
+    def iter_measurements(self, *, batch: int = 256) -> Iterator[Measurement]:
+        """Read all measurements, in the order they were appended, ``batch`` at a time.
+
+        For a long pass over a big campaign (an export): memory stays at one batch,
+        and each batch is a short read of its own, so a scan appending meanwhile is
+        never kept waiting for the file (measurements it appends are included).
+
+        Parameters
+        ----------
+        batch : int
+            Measurements read at a time.
+
+        Returns
+        -------
+        iterator of Measurement
+            In append order.
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b", "c"], points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurements(pid, ["a", "b", "c"], [[1j], [2j], [3j]], frequency_hz=[10.0])
+        >>> [m.point_id for m in c.iter_measurements(batch=2)]
+        ['a', 'b', 'c']
+        """
+        if isinstance(batch, bool) or not isinstance(batch, (int, np.integer)) or batch < 1:
+            raise InputError(f"batch must be a positive whole number; got {batch!r}")
+        return self._measurements.iterate(int(batch))
+
+    def inputs_stamp(self, placement_ids: list) -> dict | None:
+        """Fingerprint what fusing these placements reads: their measurements and poses.
+
+        It changes when a measurement of theirs is added or replaced and when a
+        pose is set again: the sums of the stored rows' CRCs, and the count. A
+        fusion of the campaign keeps it (stored by :meth:`store_fusion`), so that a
+        result older than its inputs can say so (:func:`sldv_core.campaign.stale_fusion`).
+
+        Parameters
+        ----------
+        placement_ids : list of str
+            The placements.
+
+        Returns
+        -------
+        dict or None
+            ``n_measurements``, ``measurements_crc_sum``, ``placements_crc_sum``; None in memory.
+        """
+        if self._store is None:
+            return None
+        return self._measurements.inputs_stamp([self._placement(p).placement_id for p in placement_ids])
+
+    @property
+    def n_measurements(self) -> int:
+        """How many measurements the campaign holds (without reading them)."""
+        return self._measurements.count()
+
+    # ------------------------------------------------------------------ stacks
+    def iter_stack(
+        self,
+        *,
+        placement_ids: list | None = None,
+        point_ids: list | None = None,
+        lines_per_block: int | None = 256,
+        reuse: bool | int = False,
+    ) -> Iterator[StackBlock]:
+        """Arrange the spectra for fusion, one :class:`StackBlock` of frequency lines at a time.
+
+        A bound campaign streams from its file: peak memory is about one block
+        (``n_points * n_placements * lines_per_block`` complex values), whatever the
+        campaign's size.
+
+        Parameters
+        ----------
+        placement_ids : list of str, optional
+            Columns of the stack (default: every placement, in order).
+        point_ids : list of str, optional
+            Rows (default: every point, in order).
+        lines_per_block : int or None
+            Frequency lines per block (None: all in one).
+        reuse : bool or int
+            Read every block of the same width into the same ``values`` array:
+            each block overwrites the previous one's values, so copy what you keep.
+            It saves allocating (and the kernel zero-filling) a block per block.
+            An int ``n`` uses ``n`` arrays in turn: a block's values then stay
+            intact while the next ``n - 1`` blocks are read.
+
+        Yields
+        ------
+        StackBlock
+            ``values`` (n_points, n_placements, b) complex, NaN where missing;
+            ``inputs`` (n_points, n_placements, 2); ``frequency_hz`` (b,); ``lines``.
+
+        Raises
+        ------
+        InputError
+            No measurements, time series, or measurements on different frequency axes.
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1, 0, 0]])
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurement(pid, "a", [1j, 2j, 3j], frequency_hz=[10.0, 20.0, 30.0])
+        >>> [(b.lines, b.values.shape) for b in c.iter_stack(lines_per_block=2)]
+        [(slice(0, 2, None), (2, 1, 2)), (slice(2, 3, None), (2, 1, 1))]
+        """
+        pids = (
+            list(self.placements) if placement_ids is None else [self._placement(p).placement_id for p in placement_ids]
+        )
+        pts = self.point_ids if point_ids is None else [self._check_point(p) for p in point_ids]
+        if self._store is None:
+            yield from iter_memory_blocks(self._measurements.memory.values(), pids, pts, lines_per_block, reuse)
+            return
+        conn, source = self._store.connection(), self._store.source
+
+        def axis(axis_id):
+            return self._measurements.axis(conn, axis_id, source)
+
+        try:
+            yield from iter_file_blocks(conn, source, pids, pts, lines_per_block, axis, self._head.point_index, reuse)
+        except sqlite3.DatabaseError as exc:
+            raise store.sqlite_error(source, exc) from None
+
+    def stack(
+        self, *, placement_ids: list | None = None, point_ids: list | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arrange all spectra for fusion at once (see :meth:`iter_stack` to stream them).
+
+        Parameters
+        ----------
+        placement_ids : list of str, optional
+            Columns (default: every placement).
+        point_ids : list of str, optional
+            Rows (default: every point).
+
+        Returns
+        -------
+        values : complex ndarray, shape (n_points, n_placements, n_lines)
+            NaN where a placement did not measure a point.
+        inputs : ndarray, shape (n_points, n_placements, 2)
+            Scanner inputs of each measurement (NaN where missing or not recorded).
+        frequency_hz : ndarray, shape (n_lines,)
+            The frequency axis.
+        """
+        blocks = list(self.iter_stack(placement_ids=placement_ids, point_ids=point_ids, lines_per_block=None))
+        b = blocks[0]
+        return b.values, np.array(b.inputs), b.frequency_hz
+
+    # ------------------------------------------------------------------ the stored fusion
+    def fusion_writer(
+        self,
+        *,
+        placement_ids: list,
+        point_ids: list,
+        frequency_hz: np.ndarray,
+        point_arrays: dict,
+        info: dict,
+        background: bool = False,
+    ) -> FusionWriter:
+        """Start storing a fused result block by block (see :class:`FusionWriter`).
+
+        Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
+        earlier result atomically; a crash before it leaves the earlier one.
+        :meth:`store_fusion` is the way to store a fusion; this is its storage layer.
+
+        Parameters
+        ----------
+        placement_ids : list of str
+            The placements that were fused (each must be in the campaign).
+        point_ids : list of str
+            The points of the result (each must be in the campaign).
+        frequency_hz : array_like, shape (n_lines,)
+            The frequency of each line.
+        point_arrays : dict of str to ndarray
+            Arrays stored once (e.g. per point).
+        info : dict
+            JSON-serialisable description of the fusion.
+        background : bool
+            Store the blocks of a file-bound campaign on a thread of their own
+            (see :class:`FusionWriter`); the caller then must not change a block's
+            arrays until :meth:`FusionWriter.flush` returns.
+
+        Returns
+        -------
+        FusionWriter
+            Write its blocks, then commit.
+        """
+        pids = [self._placement(p).placement_id for p in placement_ids]
+        pts = [self._check_point(p) for p in point_ids]
+        if self._store is None:
+            backend = fstore.MemoryFusionBackend(self._keep_fusion)
+        else:
+            self._store.refuse_if_readonly()
+            backend = fstore.FileFusionBackend(self._store, background=background)
+        return FusionWriter(
+            backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz, point_arrays=point_arrays, info=info
+        )
+
+    def _keep_fusion(self, fusion: StoredFusion) -> None:
+        self._fusion = fusion
+
+    def fusion(self) -> StoredFusion | None:
+        """Give the stored fused result, as stored (its arrays read lazily from a bound campaign's file).
+
+        Returns
+        -------
+        StoredFusion or None
+            None when the campaign holds no fusion.
+        """
+        if self._store is None:
+            return self._fusion
+        conn, source = self._store.connection(), self._store.source
+        self.refresh()
+        try:
+            f = fstore.read_file_fusion(conn, source)
+        except sqlite3.DatabaseError as exc:
+            raise store.sqlite_error(source, exc) from None
+        self._head.check_fusion(f, source)
+        return f
+
+    def store_fusion(self, fusion: FusionResult | FusionBlocks, *, progress=None) -> FusionResult:
+        """Store a fusion of this campaign as its fused result, replacing any earlier one atomically.
+
+        Two ways, by what is given:
+
+        - a :class:`~sldv_core.fusion.FusionResult` of :func:`~sldv_core.campaign.fuse_campaign`
+          (its velocity in memory) is written as it is;
+        - a :class:`~sldv_core.campaign.FusionBlocks` of
+          :func:`~sldv_core.campaign.fuse_campaign_blocks` is fused here block by block, each
+          block stored on a background writer while the next is read and fused: memory stays at
+          about two blocks whatever the campaign's size (``sldv fuse`` does this).
+
+        Nothing is visible until the last block is stored; after an error or Ctrl-C the earlier
+        result stays. The result keeps the settings and the inputs stamp of its fusion
+        (:func:`~sldv_core.campaign.stale_fusion`).
+
+        Parameters
+        ----------
+        fusion : FusionResult or FusionBlocks
+            What to store.
+        progress : callable, optional
+            ``progress(lines_done, n_lines)`` after each stored block.
+
+        Returns
+        -------
+        FusionResult
+            What was stored; a streamed fusion's ``velocity`` is None (it is in the file only).
+
+        Raises
+        ------
+        InputError
+            Not a fusion of a campaign (no placement ids), or one without its velocity.
+        ReadOnlyCampaignError, CampaignLockedError, CampaignWriteError
+            The file cannot be written (checked before any fusing).
+        """
+        return write_fusion(self, fusion, progress=progress)
+
+    def load_fusion(self, *, lines: slice = slice(None)) -> FusionResult:
+        """Read the stored fused result back as a :class:`~sldv_core.fusion.FusionResult`.
+
+        Parameters
+        ----------
+        lines : slice
+            Frequency lines to read (default: all). The covariance's pose term
+            uses the mean square motion over these lines.
+
+        Returns
+        -------
+        FusionResult
+            The result :meth:`store_fusion` stored, bit for bit (its ``info`` and ``placement_ids`` too).
+
+        Raises
+        ------
+        InputError
+            The campaign holds no fused result.
+        """
+        f = self.fusion()
+        if f is None:
+            where = f" in {self.path}" if self.path is not None else ""
+            raise InputError(f"no fused result{where}; run `sldv fuse` (or Campaign.store_fusion) first")
+        return result_from_stored(f, lines)
+
     def __repr__(self) -> str:
-        where = f" file={str(self._path)!r}" if self._path else ""
-        n = len(self._measurements) if self._path is None else self.n_measurements
+        where = f" file={str(self.path)!r}" if self._store is not None else ""
         return (
             f"<Campaign {self.name!r}: {len(self.point_ids)} points, {len(self.placements)} placements, "
-            f"{n} measurements{where}>"
+            f"{self.n_measurements} measurements{where}>"
         )

@@ -20,11 +20,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import FileFormatError, InputError, ReadOnlyCampaignError
+from ..exceptions import FileFormatError, InputError
 from . import _store as store
-from ._fusion_worker import BlockWorker
+from ._filestore import CampaignStore
 
-__all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
+__all__ = [
+    "FusionWriter",
+    "StoredFusion",
+    "MemoryFusionBackend",
+    "FileFusionBackend",
+    "put_memory_fusion",
+    "read_file_fusion",
+]
 
 PIECE_BYTES = 8 << 20  # a stored row of a fused array holds at most this many bytes (whole lines)
 
@@ -303,14 +310,16 @@ def _rows(gen: int, sl: slice, arrays: dict):
 
 
 class FileFusionBackend:
-    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows, each write one of ``store``'s transactions.
 
-    With ``background=path`` the blocks are stored by a :class:`BlockWorker` (its thread starts
-    with the first block).
+    With ``background=True`` the blocks are stored by the store's
+    :meth:`~sldv_core.campaign._filestore.CampaignStore.background_writer` (its thread starts with
+    the first block).
     """
 
-    def __init__(self, write, *, background=None):
-        self._write = write
+    def __init__(self, store: CampaignStore, *, background: bool = False):
+        self._store = store
+        self._write = store.write
         self._background = background
         self._worker = None
         self.gen = None
@@ -338,8 +347,8 @@ class FileFusionBackend:
             return gen
 
         self.gen = self._write(action)
-        if self._background is not None:
-            self._worker = BlockWorker(self._background)
+        if self._background:
+            self._worker = self._store.background_writer()
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
@@ -466,66 +475,3 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
         )
     except (KeyError, TypeError) as exc:
         raise FileFormatError(f"{source}: damaged campaign file: the stored fusion is malformed ({exc!r})") from None
-
-
-class FusionAccess:
-    """The stored fused result (mixed into :class:`~sldv_core.campaign.Campaign`)."""
-
-    def fusion_writer(
-        self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict, info: dict, background: bool = False
-    ) -> FusionWriter:
-        """Start storing a fused result block by block (see :class:`FusionWriter`).
-
-        Parameters
-        ----------
-        placement_ids, point_ids : list of str
-            What was fused (each must be in the campaign).
-        frequency_hz : array_like, shape (n_lines,)
-        point_arrays : dict of str to ndarray
-            Arrays stored once (e.g. per point).
-        info : dict
-            JSON-serialisable description of the fusion.
-        background : bool
-            Store the blocks of a file-bound campaign on a thread of their own
-            (see :class:`FusionWriter`); the caller then must not change a block's
-            arrays until :meth:`FusionWriter.flush` returns.
-
-        Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
-        earlier result atomically; a crash before it leaves the earlier one.
-        """
-        pids = [self._placement(p).placement_id for p in placement_ids]
-        pts = [self._check_point(p) for p in point_ids]
-        if self._path is None:
-            backend = MemoryFusionBackend(lambda f: setattr(self, "_fusion", f))
-        else:
-            if self._readonly is not None:
-                raise ReadOnlyCampaignError(self._readonly)
-            backend = FileFusionBackend(self._write, background=self._path if background else None)
-        return FusionWriter(
-            backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz, point_arrays=point_arrays, info=info
-        )
-
-    def fusion(self) -> StoredFusion | None:
-        """The stored fused result (read lazily from a bound campaign's file), or None."""
-        if self._path is None:
-            return self._fusion
-        conn, source = self._require_conn(), str(self._path)
-        self.refresh()
-        try:
-            f = read_file_fusion(conn, source)
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-        self._check_fusion(f, source)
-        return f
-
-    def _check_fusion(self, f, source: str) -> None:
-        if f is None:
-            return
-        for pid in f.placement_ids:
-            if pid not in self.placements:
-                raise store.missing(source, f"the stored fusion refers to placement {pid!r}, which is not in the file")
-        for pt in f.point_ids:
-            if pt not in self._point_index:
-                raise store.missing(
-                    source, f"the stored fusion refers to measurement point {pt!r}, which is not in the file"
-                )

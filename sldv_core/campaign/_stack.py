@@ -9,7 +9,6 @@ does the same from measurements held in memory.
 
 from __future__ import annotations
 
-import sqlite3
 import zlib
 from dataclasses import dataclass
 
@@ -18,7 +17,7 @@ import numpy as np
 from ..exceptions import FileFormatError, InputError
 from . import _store as store
 
-__all__ = ["StackBlock", "StackAccess"]
+__all__ = ["StackBlock", "iter_memory_blocks", "iter_file_blocks"]
 
 _FETCH_ROWS = 1024  # rows decoded together: bounds the transient bytes to a few MB per chunk
 
@@ -294,78 +293,3 @@ def iter_file_blocks(conn, source: str, pids, pts, lines_per_block, axis, known_
         # before the next block is allocated (one block alive, not two).
         yield block
         del block
-
-
-class StackAccess:
-    """Spectra arranged for fusion (mixed into :class:`~sldv_core.campaign.Campaign`)."""
-
-    def iter_stack(self, *, placement_ids=None, point_ids=None, lines_per_block: int = 256, reuse: bool | int = False):
-        """Spectra arranged for fusion, one :class:`StackBlock` of frequency lines at a time.
-
-        A bound campaign streams from its file: peak memory is about one block
-        (``n_points * n_placements * lines_per_block`` complex values), whatever the
-        campaign's size.
-
-        Parameters
-        ----------
-        placement_ids : list of str, optional
-            Columns of the stack (default: every placement, in order).
-        point_ids : list of str, optional
-            Rows (default: every point, in order).
-        lines_per_block : int
-        reuse : bool or int
-            Read every block of the same width into the same ``values`` array:
-            each block overwrites the previous one's values, so copy what you keep.
-            It saves allocating (and the kernel zero-filling) a block per block.
-            An int ``n`` uses ``n`` arrays in turn: a block's values then stay
-            intact while the next ``n - 1`` blocks are read.
-
-        Yields
-        ------
-        StackBlock
-            ``values`` (n_points, n_placements, b) complex, NaN where missing;
-            ``inputs`` (n_points, n_placements, 2); ``frequency_hz`` (b,); ``lines``.
-
-        Raises
-        ------
-        InputError
-            No measurements, time series, or measurements on different frequency axes.
-
-        Examples
-        --------
-        >>> from sldv_core import Campaign, Scanner
-        >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1, 0, 0]])
-        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
-        >>> c.append_measurement(pid, "a", [1j, 2j, 3j], frequency_hz=[10.0, 20.0, 30.0])
-        >>> [(b.lines, b.values.shape) for b in c.iter_stack(lines_per_block=2)]
-        [(slice(0, 2, None), (2, 1, 2)), (slice(2, 3, None), (2, 1, 1))]
-        """
-        pids = (
-            list(self.placements) if placement_ids is None else [self._placement(p).placement_id for p in placement_ids]
-        )
-        pts = self.point_ids if point_ids is None else [self._check_point(p) for p in point_ids]
-        if self._path is None:
-            yield from iter_memory_blocks(self._measurements.values(), pids, pts, lines_per_block, reuse)
-            return
-        conn, source = self._require_conn(), str(self._path)
-        try:
-            yield from iter_file_blocks(
-                conn, source, pids, pts, lines_per_block, lambda a: self._axis(conn, a), self._point_index, reuse
-            )
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-
-    def stack(self, *, placement_ids=None, point_ids=None):
-        """All spectra arranged for fusion at once (see :meth:`iter_stack` to stream them).
-
-        Returns
-        -------
-        values : complex ndarray, shape (n_points, n_placements, n_lines)
-            NaN where a placement did not measure a point.
-        inputs : ndarray, shape (n_points, n_placements, 2)
-            Scanner inputs of each measurement (NaN where missing or not recorded).
-        frequency_hz : ndarray, shape (n_lines,)
-        """
-        blocks = list(self.iter_stack(placement_ids=placement_ids, point_ids=point_ids, lines_per_block=None))
-        b = blocks[0]
-        return b.values, np.array(b.inputs), b.frequency_hz

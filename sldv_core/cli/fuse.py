@@ -60,7 +60,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from ..campaign import fuse_campaign
+    from ..campaign import fuse_campaign_blocks
     from ..progress import Progress
     from ._campaign_files import open_campaign
 
@@ -72,17 +72,16 @@ def run(args) -> int:
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
         try:
-            res = fuse_campaign(
+            # Streamed: each block is stored as it is fused, so memory stays at about two blocks.
+            blocks = fuse_campaign_blocks(
                 camp,
                 placement_ids=pids,
                 min_heads=args.min_heads,
                 max_condition=args.max_condition,
                 ldv_sigma_mm_s=args.ldv_sigma,
                 lines_per_block=args.lines_per_block,
-                store=True,
-                keep_velocity=False,
-                progress=lambda k, n: shown.count("fused lines", k, n),
             )
+            res = camp.store_fusion(blocks, progress=lambda k, n: shown.count("fused lines", k, n))
         except MemoryError as exc:
             raise MemoryError(f"{exc}; a smaller --lines-per-block (now {args.lines_per_block}) needs less") from None
     n_lines = len(res.frequency_hz)

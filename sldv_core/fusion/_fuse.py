@@ -40,8 +40,8 @@ class FusionResult:
     velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
         Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
         complex like ``v_los``; NaN where the point was not fused. None when
-        ``fuse_campaign(store=True, keep_velocity=False)`` left it in the
-        campaign file (read it with ``load_fusion``).
+        ``Campaign.store_fusion(fuse_campaign_blocks(...))`` streamed it into
+        the campaign file (read it with ``load_fusion``).
     condition : ndarray, shape (n_points,)
         Condition number of ``E`` (rows: the directions of the heads that
         measured the point); ``inf`` when singular or fewer than 3 heads.
@@ -75,6 +75,11 @@ class FusionResult:
         What the result rests on that a reader must be told, one line each: that it was fused in
         memory and is not what the file holds, that the stored fusion is out of date, that no LDV
         noise was given. Every reader of results shows them (:func:`sldv_core.campaign.campaign_result`).
+    placement_ids : list of str or None
+        The campaign's placements fused, head by head (results of a campaign's fusion).
+    info : dict
+        What a campaign's fusion records about itself (settings, the stamp of its inputs): what
+        :meth:`~sldv_core.campaign.Campaign.store_fusion` stores with it and ``load_fusion`` gives back.
     """
 
     velocity: np.ndarray
@@ -91,9 +96,44 @@ class FusionResult:
     frequency_hz: np.ndarray | None = None
     min_heads: int = MIN_HEADS
     notes: tuple = ()
+    placement_ids: list | None = None
+    info: dict = field(default_factory=dict)
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
+    _measured: np.ndarray | None = field(default=None, repr=False)
+
+    def parts(self) -> dict:
+        """Give the per-point arrays that fix this fusion, as :meth:`LineFuser.parts` gives them.
+
+        They are what a stored fusion keeps beside its velocity (:meth:`LineFuser.from_parts`
+        rebuilds the fuser from them).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``measured``, ``condition``, ``fused``, ``n_heads``, ``estimator`` and, with an
+            uncertainty, ``var_v`` and ``e_cov``.
+
+        Raises
+        ------
+        InputError
+            The result was not made by a fuser (it lacks its estimator).
+        """
+        if self._estimator is None or self._measured is None:
+            raise InputError("this fusion result carries no estimator (it was not made by fuse or LineFuser)")
+        out = {
+            "measured": self._measured,
+            "condition": self.condition,
+            "fused": self.fused,
+            "n_heads": self.n_heads,
+            "estimator": np.ascontiguousarray(self._estimator),
+        }
+        if self._var_v is not None:
+            out["var_v"] = self._var_v
+        if self._e_cov is not None:
+            out["e_cov"] = np.ascontiguousarray(self._e_cov)
+        return out
 
     def summary(self, truth=None) -> str:
         """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
@@ -590,4 +630,5 @@ class LineFuser:
             _estimator=self.estimator,
             _var_v=self._var_v,
             _e_cov=self._ecov,
+            _measured=self.measured,
         )

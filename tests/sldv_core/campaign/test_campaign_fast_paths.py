@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sldv_core import fuse_campaign
-from sldv_core.campaign import Campaign, iter_ods_csv, load_fusion, ods_csv
+from sldv_core.campaign import Campaign, fuse_campaign_blocks, iter_ods_csv, load_fusion, ods_csv
 from sldv_core.campaign import _store as store
 from sldv_core.exceptions import FileFormatError, InputError
 from sldv_core.pose import Pose
@@ -215,7 +215,7 @@ def test_repeated_fusions_keep_the_file_size_bounded(tmp_path):
     results = []
     for _ in range(5):
         with Campaign.open(path) as c:
-            fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=128)
+            c.store_fusion(fuse_campaign_blocks(c, lines_per_block=128))
             results.append(load_fusion(c).velocity)
         sizes.append(os.path.getsize(path))
     result_bytes = 60 * 3 * 600 * 16
@@ -229,7 +229,7 @@ def test_repeated_fusions_keep_the_file_size_bounded(tmp_path):
 def test_the_csv_export_is_what_savetxt_wrote(tmp_path):
     c = _fused_campaign(tmp_path / "run.sldv", n=8, lines=3)
     cut = float(np.median(fuse_campaign(c).condition))
-    res = fuse_campaign(c, store=True, max_condition=cut)  # half the points left unfused: empty fields
+    res = c.store_fusion(fuse_campaign(c, max_condition=cut))  # half the points left unfused: empty fields
     assert 0 < int(res.fused.sum()) < 8
     f = load_fusion(c)
     text = ods_csv(c, f)
@@ -262,7 +262,7 @@ def test_the_csv_export_is_what_savetxt_wrote(tmp_path):
 def test_the_csv_in_pieces_is_the_same_text_in_whole_points(tmp_path, rows):
     c = _fused_campaign(tmp_path / "run.sldv", n=8, lines=3)
     cut = float(np.median(fuse_campaign(c).condition))
-    fuse_campaign(c, store=True, max_condition=cut)
+    c.store_fusion(fuse_campaign(c, max_condition=cut))
     f = load_fusion(c)
     seen = []
     pieces = list(iter_ods_csv(c, f, rows_per_piece=rows, progress=lambda k, n: seen.append((k, n))))

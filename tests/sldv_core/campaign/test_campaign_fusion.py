@@ -140,7 +140,7 @@ def test_stored_result_reads_back_the_same(tmp_path):
     c, rig, truth, freq = _campaign(path, skip={(0, 7)})
     with pytest.raises(InputError, match=r"^no fused result in .*run\.sldv; run `sldv fuse`"):
         load_fusion(c)
-    res = fuse_campaign(c, lines_per_block=3, store=True)
+    res = c.store_fusion(fuse_campaign(c, lines_per_block=3))
     c.close()
     with Campaign.open(path, readonly=True) as ro:
         back = load_fusion(ro)
@@ -154,7 +154,7 @@ def test_stored_result_reads_back_the_same(tmp_path):
         np.testing.assert_array_equal(one.velocity, res.velocity[:, :, 2:3])
         np.testing.assert_allclose(one.covariance, res.line_covariance(2)[0], rtol=1e-12)
         with pytest.raises(ReadOnlyCampaignError, match="read-only"):
-            fuse_campaign(ro, store=True)
+            ro.store_fusion(fuse_campaign(ro))  # fusing only reads; storing is refused
         text = ods_csv(ro, back).splitlines()
     assert text[1].startswith("point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re")
     assert len(text) == 2 + 40 * N_LINES
@@ -164,33 +164,33 @@ def test_stored_result_reads_back_the_same(tmp_path):
     assert float(row[5]) == res.velocity[0, 0, 0].real and float(row[10]) == res.velocity[0, 2, 0].imag
 
 
-def test_keep_velocity_false_leaves_it_in_the_file(tmp_path):
-    from sldv_core.campaign import load_fusion
+def test_a_streamed_fusion_leaves_the_velocity_in_the_file(tmp_path):
+    from sldv_core.campaign import fuse_campaign_blocks, load_fusion
 
     path = tmp_path / "run.sldv"
     c, rig, truth, _ = _campaign(path)
-    lean = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=2)
+    lean = c.store_fusion(fuse_campaign_blocks(c, lines_per_block=2))
     assert lean.velocity is None and lean.summary().startswith("fused: ")
     full = load_fusion(c)
     ok = full.fused
     assert np.abs(full.velocity[ok] - truth[ok]).max() < 3.0
     np.testing.assert_allclose(lean.covariance, full.covariance, rtol=1e-12)
-    with pytest.raises(InputError, match=r"^keep_velocity=False needs store=True"):
-        fuse_campaign(c, keep_velocity=False)
+    with pytest.raises(InputError, match=r"^this result's velocity is not in memory"):
+        c.store_fusion(lean)  # nothing to store: the velocity of a streamed fusion is in the file only
     c.close()
 
 
 @pytest.mark.parametrize("bound", [True, False])
 def test_a_stored_lean_fusion_is_bit_exact_block_by_block(tmp_path, bound):
-    # keep_velocity=False fuses every block into one reused array before storing it: each stored
-    # block must still be its own lines (none overwritten by a later block).
-    from sldv_core.campaign import load_fusion
+    # A streamed fusion fuses every block into one of two reused arrays before storing it: each
+    # stored block must still be its own lines (none overwritten by a later block).
+    from sldv_core.campaign import fuse_campaign_blocks, load_fusion
 
     c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11)
     if not bound:
         c = Campaign.load(tmp_path / "run.sldv")
     full = fuse_campaign(c, lines_per_block=4)
-    fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=4)
+    c.store_fusion(fuse_campaign_blocks(c, lines_per_block=4))
     back = load_fusion(c)
     assert back.velocity.tobytes() == full.velocity.tobytes()
     assert len(set(back.velocity[0, 0].tolist())) == 11  # every line its own number
@@ -204,7 +204,7 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
     import time
 
     from sldv_core.campaign import _store as _campaign_store
-    from sldv_core.campaign import load_fusion
+    from sldv_core.campaign import fuse_campaign_blocks, load_fusion
 
     c, _, _, _ = _campaign(tmp_path / "run.sldv", n_lines=11, skip={(1, 3), (2, 5)})
     full = fuse_campaign(c, lines_per_block=2)
@@ -216,7 +216,7 @@ def test_a_slow_background_write_still_stores_each_block_s_own_lines(tmp_path, m
 
     monkeypatch.setattr(_campaign_store, "encode_array_buffer", slow)
     seen = []
-    lean = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=2, progress=lambda k, n: seen.append(k))
+    lean = c.store_fusion(fuse_campaign_blocks(c, lines_per_block=2), progress=lambda k, n: seen.append(k))
     assert seen == [2, 4, 6, 8, 10, 11] and lean.velocity is None
     back = load_fusion(c)
     assert back.velocity.tobytes() == full.velocity.tobytes()
@@ -230,7 +230,7 @@ def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
 
     path = tmp_path / "run.sldv"
     c, rig, _, freq = _campaign(path, skip={(1, 3)})
-    fuse_campaign(c, store=True)
+    c.store_fusion(fuse_campaign(c))
     assert stale_fusion(c) == ""
     assert stale_fusion(Campaign.load(path)) == ""  # a campaign in memory cannot tell: ""
     n = c.n_measurements
@@ -243,13 +243,13 @@ def test_a_stored_fusion_older_than_its_inputs_says_so(tmp_path, capsys):
     assert sldv(["info", str(path)]) == 0 and f"note: {want}\n" in capsys.readouterr().out
     assert sldv(["export", str(path), "--csv", str(tmp_path / "o.csv"), "--quiet"]) == 0
     assert capsys.readouterr().err == f"sldv export: note: {want}\n"  # exported all the same
-    fuse_campaign(c, store=True)
+    c.store_fusion(fuse_campaign(c))
     assert stale_fusion(c) == ""
     c.append_measurement("P2", rig.point_ids[3], np.ones(len(freq)) * 2j, frequency_hz=freq, replace=True)
     assert "(%d measurements now, %d then)" % (n + 1, n + 1) in stale_fusion(c)  # replaced: same count
-    fuse_campaign(c, store=True)
+    c.store_fusion(fuse_campaign(c))
     c.set_pose("P1", c.placements["P1"].pose)  # set again: the poses may differ
     assert stale_fusion(c).startswith("the stored fusion is out of date")
-    fuse_campaign(c, store=True, placement_ids=["P1", "P2", "P3"])
+    c.store_fusion(fuse_campaign(c, placement_ids=["P1", "P2", "P3"]))
     assert stale_fusion(c) == ""
     c.close()

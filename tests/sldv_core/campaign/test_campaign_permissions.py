@@ -305,6 +305,6 @@ def _fused_campaign(path: Path) -> None:
         inputs = aim(rig.scanner, head, rig.measurement_points).inputs
         for point, x in zip(rig.point_ids, inputs):
             c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[rig.frequency_hz], inputs=x)
-    fuse_campaign(c, store=True)
+    c.store_fusion(fuse_campaign(c))
     c.close()
     os.chmod(path, 0o644)

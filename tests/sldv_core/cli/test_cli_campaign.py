@@ -219,7 +219,7 @@ def test_bad_inputs_give_one_line_errors(plate, capsys, tmp_path):
     )
     assert (
         error_of(capsys, "export", path, "--csv", tmp_path / "o.csv")
-        == f"sldv export: error: no fused result in {path}; run `sldv fuse` (fuse_campaign(..., store=True)) first"
+        == f"sldv export: error: no fused result in {path}; run `sldv fuse` (or Campaign.store_fusion) first"
     )
     assert error_of(capsys, "report", path).startswith(f"sldv report: error: no fused result in {path}")
     assert (

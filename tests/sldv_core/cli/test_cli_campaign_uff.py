@@ -115,7 +115,7 @@ def test_export_uff_writes_the_stored_ods(tmp_path, capsys):
             c.append_measurements(
                 pid, c.point_ids, rig.measure_los(k, x)[:, None], frequency_hz=[rig.frequency_hz], inputs=x
             )
-        res = fuse_campaign(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s, store=True)
+        res = c.store_fusion(fuse_campaign(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s))
     code, out, err = sldv(capsys, "export", path, "--uff", tmp_path / "run.uff")
     assert code == 0 and "datasets 15: 1, 55: 1, 58: 60" in out, err
     sets = pyuff.UFF(str(tmp_path / "run.uff")).read_sets()
