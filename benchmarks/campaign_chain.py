@@ -4,7 +4,7 @@
    CSV export (target < 10 s), beside the sum of the bounds measured in the same run: SQLite
    inserting the same measurement rows in one transaction, a batched numpy.linalg.solve of the
    same 3x3 systems, and writing the same CSV bytes.
-2. 10 000 points x 3 placements x 1600 lines: ``fuse_campaign(store=True, keep_velocity=False)``
+2. 10 000 points x 3 placements x 1600 lines: ``c.store_fusion(fuse_campaign_blocks(c))``
    (what ``sldv fuse`` runs) in a fresh process (target < 5 s, peak RSS < 500 MB, from
    ``VmHWM``; the median of 5 runs, the first of which writes the file's first result and the
    others replace it), beside the sum of its bounds measured in the same run: a raw SELECT of
@@ -96,7 +96,7 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
 
     def fuse():
         with Campaign.open(path) as c:
-            return fuse_campaign(c, store=True)
+            return c.store_fusion(fuse_campaign(c))
 
     def export():
         with Campaign.open(path, readonly=True) as c:
@@ -132,7 +132,7 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     _row("create the campaign (100 000 points, normals)", t_create)
     _row("3 bulk appends (one transaction each)", t_append, b_insert, "(bound: SQLite inserting the same rows)")
     _row(
-        "fuse_campaign(store=True): stream, fuse, write back",
+        "store_fusion(fuse_campaign()): stream, fuse, write back",
         t_fuse,
         b_stream + b_solve,
         f"(bound: iter_stack alone {b_stream:.3f} s + batched solve {b_solve:.3f} s)",
@@ -175,8 +175,7 @@ c.close()
 _FUSE = """
 import sys, time
 import numpy as np
-from sldv_core import fuse_campaign
-from sldv_core.campaign import Campaign
+from sldv_core.campaign import Campaign, fuse_campaign_blocks
 
 
 def hwm_mb():
@@ -191,7 +190,7 @@ before = hwm_mb()
 t0 = time.perf_counter()
 with Campaign.open(path) as c:
     if mode == "fuse":
-        res = fuse_campaign(c, store=True, keep_velocity=False, lines_per_block=block)
+        res = c.store_fusion(fuse_campaign_blocks(c, lines_per_block=block))
         n = int(res.fused.sum())
     else:  # streaming alone: the same blocks as fuse_campaign reads them, every value touched
         n = 0
@@ -293,7 +292,7 @@ def bench_big(folder: Path, n: int = 10_000, lines: int = 1600) -> None:
         t_s, rss_s = _median([r[0] for r in streams]), _median([r[2] for r in streams])
         t_f, rss_f = _median([r[0] for r in fuses]), max(r[2] for r in fuses)
         _row(
-            f"sldv fuse's fuse_campaign, {block} lines per block",
+            f"sldv fuse's store_fusion(fuse_campaign_blocks()), {block} lines per block",
             t_f,
             bound,
             f"(runs {', '.join(f'{r[0]:.2f}' for r in fuses)} s; streaming alone {t_s:.3f} s)",
