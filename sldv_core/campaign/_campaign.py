@@ -23,8 +23,9 @@ Point ids and placement ids are strings (integers are converted with ``str``).
 from __future__ import annotations
 
 import sqlite3
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -164,7 +165,7 @@ class Campaign:
         return f"{self.name or '(unnamed)'} (created {self.created_utc})"
 
     @classmethod
-    def create(cls, path: str | Path, *, overwrite: bool = False, **fields) -> Campaign:
+    def create(cls, path: str | Path, *, overwrite: bool = False, **fields: Any) -> Campaign:
         """Create a new campaign file at ``path``, bound for appends.
 
         Parameters
@@ -840,7 +841,9 @@ class Campaign:
         self._head.check_fusion(f, source)
         return f
 
-    def store_fusion(self, fusion: FusionResult | FusionBlocks, *, progress=None) -> FusionResult:
+    def store_fusion(
+        self, fusion: FusionResult | FusionBlocks, *, progress: Callable[[int, int], None] | None = None
+    ) -> FusionResult:
         """Store a fusion of this campaign as its fused result, replacing any earlier one atomically.
 
         Two ways, by what is given:

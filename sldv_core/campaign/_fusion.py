@@ -16,8 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ._campaign import Campaign
 
 from ..exceptions import InputError
 from ..fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
@@ -44,13 +48,17 @@ def _placements(campaign, placement_ids, min_heads: int) -> list:
     return pids
 
 
-def fusion_inputs(campaign, placement_ids, inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
-    """Lines of sight, their pose covariances, the measured mask and the signs, from stored placements.
+def fusion_inputs(
+    campaign: Campaign, placement_ids: list, inputs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """Give the lines of sight, their pose covariances, the measured mask and the signs of placements.
 
     Parameters
     ----------
     campaign : Campaign
+        The campaign.
     placement_ids : list of str
+        Its placements, in the order of ``inputs``' columns.
     inputs : ndarray, shape (n_points, n_placements, 2)
         Scanner inputs of each measurement, NaN where there is none (as ``Campaign.stack`` gives).
 
@@ -124,7 +132,7 @@ class FusionBlocks:
 
     def __init__(
         self,
-        campaign,
+        campaign: Campaign,
         *,
         placement_ids: list | None = None,
         min_heads: int = MIN_HEADS,
@@ -238,7 +246,7 @@ class FusionBlocks:
 
 
 def fuse_campaign_blocks(
-    campaign,
+    campaign: Campaign,
     *,
     placement_ids: list | None = None,
     min_heads: int = MIN_HEADS,
@@ -301,7 +309,7 @@ def fuse_campaign_blocks(
 
 
 def fuse_campaign(
-    campaign,
+    campaign: Campaign,
     *,
     placement_ids: list | None = None,
     min_heads: int = MIN_HEADS,
@@ -385,7 +393,9 @@ def fuse_campaign(
     return blocks.result(velocity)
 
 
-def write_fusion(campaign, fusion, *, progress=None) -> FusionResult:
+def write_fusion(
+    campaign: Campaign, fusion: FusionResult | FusionBlocks, *, progress: Callable[[int, int], None] | None = None
+) -> FusionResult:
     """Store ``fusion`` (a FusionResult or FusionBlocks) in ``campaign``: the body of ``Campaign.store_fusion``."""
     if isinstance(fusion, FusionBlocks):
         return _store_streamed(campaign, fusion, progress)

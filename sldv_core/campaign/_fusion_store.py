@@ -69,19 +69,27 @@ def _array_crc(gen: int, name: str, line0: int, line1: int, blob: bytes) -> int:
 class StoredFusion:
     """A fused result as stored in a campaign (see :meth:`sldv_core.Campaign.fusion`).
 
-    Attributes
+    Given by the campaign; its fields are its attributes.
+
+    Parameters
     ----------
     placement_ids : list of str
         The placements that were fused.
     point_ids : list of str
         The points of the result, in the order of its arrays' first axis.
     frequency_hz : ndarray, shape (n_lines,)
+        The frequency of each line.
     info : dict
         What the fusion recorded about itself (options, diagnostics summary...).
     point_arrays : dict of str to ndarray
         Arrays given once for the whole result (not by frequency line).
     names : tuple of str
         Names of the arrays written by blocks of lines; read them with :meth:`read`.
+
+    Other Parameters
+    ----------------
+    _fetch : callable
+        ``_fetch(name, start, stop)``: the stored rows of an array over lines start..stop.
     """
 
     placement_ids: list
@@ -94,10 +102,31 @@ class StoredFusion:
 
     @property
     def n_lines(self) -> int:
+        """How many frequency lines the result covers."""
         return len(self.frequency_hz)
 
-    def read(self, name: str, lines=slice(None)) -> np.ndarray:
-        """Array ``name`` over ``lines`` (a slice of frequency lines): the blocks concatenated on the last axis."""
+    def read(self, name: str, lines: slice = slice(None)) -> np.ndarray:
+        """Read array ``name`` over ``lines``: its stored blocks joined on the last axis.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`names`.
+        lines : slice
+            Frequency lines (default: all).
+
+        Returns
+        -------
+        ndarray
+            The array, its last axis the lines asked for.
+
+        Raises
+        ------
+        InputError
+            No array of that name.
+        FileFormatError
+            Rows of the array are missing or damaged.
+        """
         if name not in self.names:
             raise InputError(f"the stored fusion has no array {name!r} (arrays: {', '.join(self.names) or 'none'})")
         want = _lines(lines, self.n_lines)
@@ -127,6 +156,13 @@ class StoredFusion:
         return out
 
     def summary(self) -> str:
+        """Describe the stored result in one line.
+
+        Returns
+        -------
+        str
+            Points, placements, lines and array names.
+        """
         f = self.frequency_hz
         band = f"{f[0]:.6g} Hz" if len(f) == 1 else f"{f[0]:.6g}..{f[-1]:.6g} Hz"
         return (
@@ -138,6 +174,22 @@ class StoredFusion:
 
 class FusionWriter:
     """Writes one fused result block by block; see :meth:`sldv_core.Campaign.fusion_writer`.
+
+    Made by :meth:`~sldv_core.campaign.Campaign.fusion_writer` (which chooses the backend:
+    memory or the campaign's file).
+
+    Parameters
+    ----------
+    backend : MemoryFusionBackend or FileFusionBackend
+        Where the blocks go.
+    placement_ids, point_ids : list of str
+        What was fused.
+    frequency_hz : array_like, shape (n_lines,)
+        The frequency of each line.
+    point_arrays : dict of str to ndarray
+        Arrays stored once.
+    info : dict
+        JSON-serialisable description of the fusion.
 
     Examples
     --------
@@ -160,7 +212,16 @@ class FusionWriter:
     returns. An error of a background write is raised by that next call.
     """
 
-    def __init__(self, backend, *, placement_ids, point_ids, frequency_hz, point_arrays, info):
+    def __init__(
+        self,
+        backend: MemoryFusionBackend | FileFusionBackend,
+        *,
+        placement_ids: list,
+        point_ids: list,
+        frequency_hz: np.ndarray,
+        point_arrays: dict,
+        info: dict,
+    ):
         self._backend = backend
         self.placement_ids = [str(p) for p in placement_ids]
         self.point_ids = [str(p) for p in point_ids]
@@ -179,10 +240,19 @@ class FusionWriter:
 
     @property
     def n_lines(self) -> int:
+        """How many frequency lines the result covers."""
         return len(self.frequency_hz)
 
     def write_block(self, lines: slice, arrays: dict) -> None:
-        """Store one block: each array's last axis holds ``lines`` (a slice of frequency lines)."""
+        """Store one block of lines of each array.
+
+        Parameters
+        ----------
+        lines : slice
+            The block's frequency lines.
+        arrays : dict of str to ndarray
+            Each array's last axis holds the block's lines.
+        """
         self._check_open()
         sl = _lines(lines, self.n_lines)
         if not isinstance(arrays, dict) or not arrays:
@@ -245,7 +315,19 @@ class FusionWriter:
         if self._done:
             raise InputError("this fusion writer has committed or aborted; start another with Campaign.fusion_writer()")
 
-    def doc(self, names=()) -> dict:
+    def doc(self, names: tuple = ()) -> dict:
+        """Give the JSON document of the result's run (what was fused, its info, its array names).
+
+        Parameters
+        ----------
+        names : tuple of str
+            The arrays written by blocks.
+
+        Returns
+        -------
+        dict
+            JSON-serialisable.
+        """
         return {
             "placement_ids": self.placement_ids,
             "point_ids": self.point_ids,

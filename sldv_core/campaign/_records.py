@@ -35,10 +35,14 @@ def check_json(obj, name: str):
 class Placement:
     """One head placement: the instrument, its registration and its pose.
 
-    Attributes
+    Made by :meth:`~sldv_core.campaign.Campaign.add_placement`; its fields are its attributes.
+
+    Parameters
     ----------
     placement_id : str
+        Its id in the campaign.
     scanner : Scanner
+        The head's scanner model.
     targets : TargetSet or None
         Registration targets (structure points, mm, and the inputs that hit them).
     pose : Pose or None
@@ -50,6 +54,7 @@ class Placement:
     ldv_sign : int
         +1 when the LDV reads motion toward the head as positive (docs/models.md section 4), else -1.
     meta : dict
+        Free JSON-serialisable data.
     """
 
     placement_id: str
@@ -62,6 +67,13 @@ class Placement:
     meta: dict = field(default_factory=dict)
 
     def to_doc(self) -> dict:
+        """Give the placement as the JSON document a campaign file stores.
+
+        Returns
+        -------
+        dict
+            JSON-serialisable; :meth:`from_doc` reads it back.
+        """
         t = self.targets
         return {
             "placement_id": self.placement_id,
@@ -83,6 +95,25 @@ class Placement:
 
     @classmethod
     def from_doc(cls, d: dict, source: str) -> Placement:
+        """Read a placement from the document :meth:`to_doc` gave.
+
+        Parameters
+        ----------
+        d : dict
+            The stored document.
+        source : str
+            The file it came from (named in errors).
+
+        Returns
+        -------
+        Placement
+            The placement.
+
+        Raises
+        ------
+        FileFormatError
+            The document is malformed.
+        """
         try:
             t = d["targets"]
             targets = (
@@ -136,9 +167,13 @@ def _pose_from(d) -> Pose | None:
 class Measurement:
     """One LDV record: a placement looking at a point.
 
-    Attributes
+    Made by :meth:`~sldv_core.campaign.Campaign.append_measurement` (and read back by
+    :meth:`~sldv_core.campaign.Campaign.measurement`); its fields are its attributes.
+
+    Parameters
     ----------
     placement_id, point_id : str
+        The placement that measured and the point it measured.
     value : ndarray
         Complex amplitude per frequency line (mm/s), or a real time series (mm/s).
     frequency_hz : ndarray or None
@@ -151,6 +186,7 @@ class Measurement:
     inputs : ndarray, shape (2,), or None
         Scanner inputs the beam was at.
     meta : dict
+        Free JSON-serialisable data.
     time_utc : str
         When it was appended (ISO 8601).
     """
@@ -171,7 +207,13 @@ class Measurement:
         return "spectrum" if self.frequency_hz is not None else "time"
 
     def to_doc(self) -> dict:
-        """The JSON part of the stored record (sample rate, inputs, meta, time)."""
+        """Give the JSON part of the stored record (sample rate, inputs, meta, time).
+
+        Returns
+        -------
+        dict
+            JSON-serialisable.
+        """
         return {
             "sample_rate_hz": self.sample_rate_hz,
             "inputs": None if self.inputs is None else self.inputs.tolist(),
@@ -181,9 +223,45 @@ class Measurement:
 
     @classmethod
     def build(
-        cls, pid: str, pt: str, value, frequency_hz=None, sample_rate_hz=None, reference=None, inputs=None, meta=None
+        cls,
+        pid: str,
+        pt: str,
+        value: np.ndarray,
+        frequency_hz: np.ndarray | None = None,
+        sample_rate_hz: float | None = None,
+        reference: np.ndarray | None = None,
+        inputs: np.ndarray | None = None,
+        meta: dict | None = None,
     ) -> Measurement:
-        """A checked measurement (InputError naming the problem), stamped with the current time."""
+        """Build a checked measurement, stamped with the current time.
+
+        Parameters
+        ----------
+        pid, pt : str
+            The placement and the point.
+        value : array_like
+            Complex amplitudes per line (give ``frequency_hz``) or a real time series.
+        frequency_hz : array_like, optional
+            The frequency axis, as long as ``value``.
+        sample_rate_hz : float, optional
+            The sample rate of a time series.
+        reference : array_like, optional
+            The reference channel, the shape of ``value``.
+        inputs : (float, float), optional
+            The scanner inputs.
+        meta : dict, optional
+            Free JSON-serialisable data.
+
+        Returns
+        -------
+        Measurement
+            Its arrays converted and checked.
+
+        Raises
+        ------
+        InputError
+            A malformed value, axis, reference or inputs (the message names which).
+        """
         what = f"measurement of point {pt!r} from placement {pid!r}"
         try:
             val = np.atleast_1d(np.array(value))

@@ -9,6 +9,8 @@ with its notes, or a fusion in memory that says it is not what the file holds.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Iterator
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,6 +18,9 @@ from ..exceptions import InputError
 from ..fusion import MIN_HEADS, FusionResult, LineFuser
 from ._fusion import fuse_campaign
 from ._fusion_store import StoredFusion
+
+if TYPE_CHECKING:
+    from ._campaign import Campaign
 
 __all__ = [
     "load_fusion",
@@ -51,7 +56,7 @@ def result_from_stored(f: StoredFusion, lines: slice = slice(None)) -> FusionRes
     return dataclasses.replace(res, placement_ids=list(f.placement_ids), info=dict(info))
 
 
-def load_fusion(campaign, *, lines: slice = slice(None)) -> FusionResult:
+def load_fusion(campaign: Campaign, *, lines: slice = slice(None)) -> FusionResult:
     """Read the fused result stored in a campaign (by ``Campaign.store_fusion`` or ``sldv fuse``).
 
     The same as ``campaign.load_fusion(lines=lines)``.
@@ -77,8 +82,8 @@ def load_fusion(campaign, *, lines: slice = slice(None)) -> FusionResult:
     return campaign.load_fusion(lines=lines)
 
 
-def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
-    """The fused ODS that every reader of results shows, with :attr:`~sldv_core.fusion.FusionResult.notes`.
+def campaign_result(campaign: Campaign, *, lines: slice = slice(None), **options: Any) -> FusionResult:
+    """Give the fused ODS that every reader of results shows, with :attr:`~sldv_core.fusion.FusionResult.notes`.
 
     The stored fusion when the campaign holds one (:func:`load_fusion`): the result ``sldv fuse``
     made, with its placements and settings, noted when it is out of date (:func:`stale_fusion`) or
@@ -90,6 +95,7 @@ def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
     Parameters
     ----------
     campaign : Campaign
+        The campaign.
     lines : slice
         Frequency lines of a stored fusion to read (default: all).
     **options
@@ -98,6 +104,7 @@ def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
     Returns
     -------
     FusionResult
+        With its notes.
 
     Raises
     ------
@@ -117,7 +124,7 @@ def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
     ...         c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[45.0], inputs=x)
     >>> campaign_result(c).notes[0].startswith("not stored: fused in memory with the default settings")
     True
-    >>> _ = fuse_campaign(c, ldv_sigma_mm_s=0.2, store=True)
+    >>> _ = c.store_fusion(fuse_campaign(c, ldv_sigma_mm_s=0.2))
     >>> campaign_result(c).notes           # the stored one, as sldv fuse made it
     ()
     >>> c.append_measurement("P1", rig.point_ids[0], [1j], frequency_hz=[45.0], replace=True)
@@ -145,14 +152,25 @@ def campaign_result(campaign, *, lines=slice(None), **options) -> FusionResult:
     return dataclasses.replace(res, notes=tuple(notes))
 
 
-def stale_fusion(campaign, *, stored=None) -> str:
-    """Why the campaign's stored fusion is older than its inputs, in one line; "" when it is not (or unknown).
+def stale_fusion(campaign: Campaign, *, stored: StoredFusion | None = None) -> str:
+    """Say why the campaign's stored fusion is older than its inputs, in one line.
 
-    A result stored by ``fuse_campaign(..., store=True)`` keeps
+    A result stored by :meth:`~sldv_core.Campaign.store_fusion` keeps
     :meth:`~sldv_core.Campaign.inputs_stamp` of what it read; a measurement of
     its placements added or replaced since, or a pose set again, makes it stale.
     Results stored in memory or by an older sldv carry no stamp: "" then.
-    ``stored``: the campaign's :meth:`~sldv_core.Campaign.fusion`, when the caller has it already.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    stored : StoredFusion, optional
+        The campaign's :meth:`~sldv_core.Campaign.fusion`, when the caller has it already.
+
+    Returns
+    -------
+    str
+        The reason, or "" when it is not stale (or it cannot tell).
     """
     f = campaign.fusion() if stored is None else stored
     then = (f.info or {}).get("inputs_stamp") if f is not None else None
@@ -176,10 +194,22 @@ ODS_CSV_HEADER = (
 )
 
 
-def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
-    """The fused velocity (n_points, 3, n_lines) in the campaign's point order (NaN where not fused).
+def ods_at_campaign_points(campaign: Campaign, fusion: FusionResult) -> np.ndarray:
+    """Give the fused velocity in the campaign's point order (NaN where not fused).
 
     A result stored before more points were added covers fewer points: those rows are NaN.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    fusion : FusionResult
+        A fusion of it, its velocity in memory.
+
+    Returns
+    -------
+    ndarray, shape (n_points, 3, n_lines)
+        One row per point of the campaign.
     """
     if fusion.velocity is None:
         raise InputError("the fused result's velocity is not in memory; read it with load_fusion()")
@@ -195,24 +225,57 @@ def ods_at_campaign_points(campaign, fusion: FusionResult) -> np.ndarray:
     return out
 
 
-def ods_csv(campaign, fusion: FusionResult) -> str:
-    """The fused ODS as CSV text: one row per point and frequency line (header :data:`ODS_CSV_HEADER`).
+def ods_csv(campaign: Campaign, fusion: FusionResult) -> str:
+    """Write the fused ODS as CSV text: one row per point and frequency line (header :data:`ODS_CSV_HEADER`).
 
     Velocities in mm/s (real and imaginary parts, structure frame), ``s*_re``
     the 1-sigma uncertainty of the real parts (empty without a covariance),
     empty velocity fields where the point was not fused. Numbers are written
     with 17 significant digits (they read back exactly). A big result is better
     written piece by piece: :func:`iter_ods_csv`.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign (its points and their coordinates).
+    fusion : FusionResult
+        A fusion of it, its velocity in memory.
+
+    Returns
+    -------
+    str
+        The whole text.
     """
     return "".join(iter_ods_csv(campaign, fusion))
 
 
-def iter_ods_csv(campaign, fusion: FusionResult, *, rows_per_piece: int = 100_000, progress=None):
-    """:func:`ods_csv`'s text in pieces of about ``rows_per_piece`` rows (whole points), for a file.
+def iter_ods_csv(
+    campaign: Campaign,
+    fusion: FusionResult,
+    *,
+    rows_per_piece: int = 100_000,
+    progress: Callable[[int, int], None] | None = None,
+) -> Iterator[str]:
+    """Write :func:`ods_csv`'s text in pieces of about ``rows_per_piece`` rows (whole points), for a file.
 
-    ``progress(done, n_points)`` is called after each piece. The text of
-    10 000 points x 1600 lines is about 5 GB: held whole, it ran a 24 GB machine
+    The text of 10 000 points x 1600 lines is about 5 GB: held whole, it ran a 24 GB machine
     out of memory; in pieces the memory is the fused result and one piece.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign (its points and their coordinates).
+    fusion : FusionResult
+        A fusion of it, its velocity in memory.
+    rows_per_piece : int
+        About how many rows a piece holds.
+    progress : callable, optional
+        ``progress(done, n_points)`` after each piece.
+
+    Yields
+    ------
+    str
+        The header first, then the rows of whole points.
 
     Examples
     --------

@@ -26,11 +26,14 @@ _FETCH_ROWS = 1024  # rows decoded together: bounds the transient bytes to a few
 class StackBlock:
     """One block of frequency lines of a campaign's spectra, arranged for fusion.
 
-    Attributes
+    Given by :meth:`~sldv_core.campaign.Campaign.iter_stack`; its fields are its attributes.
+
+    Parameters
     ----------
     lines : slice
         The block's frequency lines (indices into the campaign's frequency axis).
     frequency_hz : ndarray, shape (b,)
+        Their frequencies.
     values : complex ndarray, shape (n_points, n_placements, b)
         Line-of-sight velocity (mm/s); NaN where a placement did not measure a point.
     inputs : ndarray, shape (n_points, n_placements, 2)

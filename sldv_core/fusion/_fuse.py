@@ -35,7 +35,10 @@ MIN_HEADS = 3
 class FusionResult:
     """Fused 3D velocities with their conditioning and uncertainty.
 
-    Attributes
+    Made by :func:`fuse`, :class:`LineFuser` and a campaign's fusion
+    (:func:`~sldv_core.campaign.fuse_campaign`); its fields are its attributes.
+
+    Parameters
     ----------
     velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
         Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
@@ -46,6 +49,7 @@ class FusionResult:
         Condition number of ``E`` (rows: the directions of the heads that
         measured the point); ``inf`` when singular or fewer than 3 heads.
     fused : ndarray of bool, shape (n_points,)
+        Whether each point was fused.
     n_heads : ndarray of int, shape (n_points,)
         Heads that measured each point (finite ``v_los`` on every line).
     reason : list of str
@@ -57,16 +61,17 @@ class FusionResult:
         uses the mean square motion over them (see :meth:`line_covariance`
         for one line). NaN where not fused; None without ``ldv_sigma_mm_s``/``e_cov``.
     covariance_imag : ndarray, shape (n_points, 3, 3), or None
-        Complex data: the same for the imaginary part. (The pose term makes
+        Complex data: the same for the imaginary part. The pose term makes
         the real and imaginary errors correlated; that cross-covariance is
-        not reported.)
+        not reported.
     sign : ndarray, shape (n_heads,)
         Sign setting of each head, see :data:`SIGN_CONVENTION`.
-    convention : str
     max_condition : float
+        Points whose ``E`` had a larger condition number were not fused.
+    convention : str
+        The sign convention, in words (:data:`SIGN_CONVENTION`).
     point_ids : list of str or None
-        The campaign's point ids, row by row (results of
-        :func:`~sldv_core.campaign.fuse_campaign`).
+        The campaign's point ids, row by row (results of a campaign's fusion).
     frequency_hz : ndarray, shape (n_lines,), or None
         The frequency of each line (from a campaign).
     min_heads : int
@@ -80,6 +85,12 @@ class FusionResult:
     info : dict
         What a campaign's fusion records about itself (settings, the stamp of its inputs): what
         :meth:`~sldv_core.campaign.Campaign.store_fusion` stores with it and ``load_fusion`` gives back.
+
+    Other Parameters
+    ----------------
+    _estimator, _var_v, _e_cov, _measured : ndarray or None
+        The fuser's estimator, reading variances, direction covariances and measured mask, set by
+        the fuser: the covariance of one line (:meth:`line_covariance`) and :meth:`parts` need them.
     """
 
     velocity: np.ndarray
@@ -135,10 +146,20 @@ class FusionResult:
             out["e_cov"] = np.ascontiguousarray(self._e_cov)
         return out
 
-    def summary(self, truth=None) -> str:
-        """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
+    def summary(self, truth: np.ndarray | None = None) -> str:
+        """Describe the result in readable lines: points fused, conditioning, uncertainty.
 
         Uses the first line of a multi-line result (see :func:`sldv_core.fusion.fusion_summary`).
+
+        Parameters
+        ----------
+        truth : array_like, shape (n_points, 3), optional
+            The true velocity: the error against it is described too.
+
+        Returns
+        -------
+        str
+            The lines, joined.
 
         Examples
         --------
@@ -152,10 +173,24 @@ class FusionResult:
 
     @property
     def is_complex(self) -> bool:
+        """Whether the velocity is complex (amplitudes per frequency line)."""
         return bool(np.iscomplexobj(self.velocity))
 
     def line_covariance(self, line: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """Covariances (real part, imaginary part or None) of one line or sample, each (n_points, 3, 3)."""
+        """Give the covariances of one line or sample, its pose term from that line's motion alone.
+
+        Parameters
+        ----------
+        line : int
+            The line (or sample) index.
+
+        Returns
+        -------
+        real : ndarray, shape (n_points, 3, 3)
+            Of the real part (of the value, for real data).
+        imag : ndarray, shape (n_points, 3, 3), or None
+            Of the imaginary part; None for real data.
+        """
         if self.covariance is None:
             raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
         vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
@@ -165,7 +200,7 @@ class FusionResult:
         ]
         return out[0], (out[1] if self.is_complex else None)
 
-    def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
+    def in_plane_out_of_plane(self, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Split the velocity into in-plane and out-of-plane parts relative to surface normals.
 
         Parameters
@@ -203,8 +238,21 @@ class FusionResult:
         out = np.einsum("pi,pil->pl", n, self.velocity)
         return self.velocity - n[:, :, None] * out[:, None, :], out
 
-    def out_of_plane_sigma(self, normals) -> tuple[np.ndarray, np.ndarray | None]:
-        """Standard deviation of ``n . v`` from :attr:`covariance` (real part; imaginary part or None)."""
+    def out_of_plane_sigma(self, normals: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Give the standard deviation of ``n . v`` from :attr:`covariance`.
+
+        Parameters
+        ----------
+        normals : array_like, shape (n_points, 3)
+            Surface normal at each point (normalised here).
+
+        Returns
+        -------
+        real : ndarray, shape (n_points,)
+            Of the real part.
+        imag : ndarray, shape (n_points,), or None
+            Of the imaginary part; None for real data.
+        """
         if self.covariance is None:
             raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
         n = v.as_points(normals, "normals")
@@ -267,7 +315,14 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
 
 
 def fuse(
-    e, v_los, *, ldv_sigma_mm_s=None, e_cov=None, max_condition: float = 100.0, sign=1, min_heads: int = MIN_HEADS
+    e: np.ndarray,
+    v_los: np.ndarray,
+    *,
+    ldv_sigma_mm_s: float | np.ndarray | None = None,
+    e_cov: np.ndarray | None = None,
+    max_condition: float = 100.0,
+    sign: int | np.ndarray = 1,
+    min_heads: int = MIN_HEADS,
 ) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
@@ -297,6 +352,7 @@ def fuse(
     Returns
     -------
     FusionResult
+        The velocity of every point, with its conditioning and uncertainty.
 
     Examples
     --------
@@ -354,12 +410,22 @@ class LineFuser:
 
     Parameters
     ----------
-    e, ldv_sigma_mm_s, e_cov, max_condition, sign, min_heads
-        As in :func:`fuse`.
+    e : array_like, shape (n_points, n_heads, 3)
+        Unit vectors from each point toward each head, as in :func:`fuse`.
     measured : array_like of bool, shape (n_points, n_heads), or None
         Whether each head measured each point; None: give it later with
         :meth:`set_measured`. A NaN reading of a measured point in some line
         makes that line of the point's velocity NaN.
+    ldv_sigma_mm_s : float or array_like, optional
+        LDV noise standard deviation, as in :func:`fuse`.
+    e_cov : array_like, optional
+        Covariance of each direction, as in :func:`fuse`.
+    max_condition : float
+        As in :func:`fuse`.
+    sign : {1, -1} or array_like of those
+        As in :func:`fuse`.
+    min_heads : int
+        As in :func:`fuse`.
 
     Examples
     --------
@@ -373,13 +439,13 @@ class LineFuser:
 
     def __init__(
         self,
-        e,
-        measured=None,
+        e: np.ndarray,
+        measured: np.ndarray | None = None,
         *,
-        ldv_sigma_mm_s=None,
-        e_cov=None,
+        ldv_sigma_mm_s: float | np.ndarray | None = None,
+        e_cov: np.ndarray | None = None,
         max_condition: float = 100.0,
-        sign=1,
+        sign: int | np.ndarray = 1,
         min_heads: int = MIN_HEADS,
     ):
         ee = v.as_array(e, "e")
@@ -422,8 +488,14 @@ class LineFuser:
         if measured is not None:
             self.set_measured(measured)
 
-    def set_measured(self, measured) -> None:
-        """Fix which heads measured each point (bool, (n_points, n_heads)): this solves every point."""
+    def set_measured(self, measured: np.ndarray) -> None:
+        """Fix which heads measured each point: this solves every point's estimator.
+
+        Parameters
+        ----------
+        measured : array_like of bool, shape (n_points, n_heads)
+            Whether each head measured each point.
+        """
         meas = np.asarray(measured, dtype=bool)
         if meas.shape != (self.n_points, self.n_heads):
             raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
@@ -465,14 +537,26 @@ class LineFuser:
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
 
-    def apply(self, v_los, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
-        """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
+    def apply(self, v_los: np.ndarray, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
+        """Fuse a block of lines: (n_points, n_heads, b) readings to (n_points, 3, b) velocity.
 
         Readings of heads that did not measure a point are ignored (any value, NaN included).
-        ``out``, a C-contiguous complex128 array of shape (n_points, 3, b), receives complex
-        readings' velocity when given (a stream of blocks then allocates no result per block).
-        ``in_place=True`` writes the velocity over the readings of the first 3 heads instead and
-        returns that view of ``v_los``, which must be a writeable C-contiguous complex128 array.
+
+        Parameters
+        ----------
+        v_los : array_like, shape (n_points, n_heads, b)
+            The readings of the block.
+        out : ndarray, shape (n_points, 3, b), optional
+            A C-contiguous complex128 array that receives complex readings' velocity (a stream
+            of blocks then allocates no result per block).
+        in_place : bool
+            Write the velocity over the readings of the first 3 heads instead and return that
+            view of ``v_los``, which must be a writeable C-contiguous complex128 array.
+
+        Returns
+        -------
+        ndarray, shape (n_points, 3, b)
+            The fused velocity (NaN where a point is not fused).
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
@@ -529,10 +613,15 @@ class LineFuser:
         self.observe(vel)
         return vel
 
-    def observe(self, velocity) -> None:
-        """Count a block of fused velocity (n_points, 3, b) into the covariance (done by :meth:`apply`).
+    def observe(self, velocity: np.ndarray) -> None:
+        """Count a block of fused velocity into the covariance (done by :meth:`apply`).
 
         Only needed to rebuild a result from stored velocity (:meth:`from_parts`).
+
+        Parameters
+        ----------
+        velocity : array_like, shape (n_points, 3, b)
+            The block's fused velocity.
         """
         vel = np.asarray(velocity)
         self._complex = self._complex or np.iscomplexobj(vel)
@@ -543,7 +632,14 @@ class LineFuser:
         self._lines += vel.shape[2]
 
     def parts(self) -> dict:
-        """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
+        """Give the per-point arrays that fix this fusion (to store beside the velocity).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``measured``, ``condition``, ``fused``, ``n_heads``, ``estimator`` and, with an
+            uncertainty, ``var_v`` and ``e_cov``; :meth:`from_parts` rebuilds the fuser from them.
+        """
         out = {
             "measured": self.measured,
             "condition": self.condition,
@@ -558,8 +654,27 @@ class LineFuser:
         return out
 
     @classmethod
-    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> LineFuser:
-        """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
+    def from_parts(
+        cls, parts: dict, *, sign: float | np.ndarray, max_condition: float, min_heads: int = MIN_HEADS
+    ) -> LineFuser:
+        """Rebuild a fuser from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`.
+
+        Parameters
+        ----------
+        parts : dict of str to ndarray
+            As :meth:`parts` gave them.
+        sign : float or array_like, shape (n_heads,)
+            The heads' sign settings.
+        max_condition : float
+            The fusion's condition limit.
+        min_heads : int
+            The fusion's least number of heads.
+
+        Returns
+        -------
+        LineFuser
+            Ready for :meth:`observe` and :meth:`result`.
+        """
         try:
             measured = np.asarray(parts["measured"], dtype=bool)
             est = np.asarray(parts["estimator"], dtype=float)
@@ -588,8 +703,25 @@ class LineFuser:
         fz._ldv_cov = None
         return fz
 
-    def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
-        """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
+    def result(
+        self, velocity: np.ndarray | None, *, point_ids: list | None = None, frequency_hz: np.ndarray | None = None
+    ) -> FusionResult:
+        """Give the :class:`FusionResult` of all blocks applied so far.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (n_points, 3, n_lines), or None
+            The blocks' velocity, concatenated (None: not kept).
+        point_ids : list of str, optional
+            The points' ids.
+        frequency_hz : array_like, shape (n_lines,), optional
+            The frequency of each line.
+
+        Returns
+        -------
+        FusionResult
+            With the covariance of all lines observed.
+        """
         fused, count, cond = self.fused, self.n_measured, self.condition
         cov = cov_im = None
         if self._var_v is not None:

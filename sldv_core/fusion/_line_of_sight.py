@@ -10,15 +10,16 @@ import numpy as np
 
 from .. import validation as v
 from ..exceptions import InputError, ShapeMismatchError
-from ..pose import pose_parts
+from ..pose import Pose, PoseResult, Scanner, pose_parts
 
 
-def line_of_sight(scanner, pose, inputs) -> np.ndarray:
-    """Unit vectors from the measured points toward the head, structure frame: ``e = -R u``.
+def line_of_sight(scanner: Scanner, pose: Pose | PoseResult, inputs: np.ndarray) -> np.ndarray:
+    """Give the unit vectors from the measured points toward the head, structure frame: ``e = -R u``.
 
     Parameters
     ----------
     scanner : Scanner
+        The head's scanner model.
     pose : Pose or PoseResult
         Head to structure.
     inputs : array_like, shape (n, 2)
@@ -27,6 +28,7 @@ def line_of_sight(scanner, pose, inputs) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, 3)
+        One unit vector per point.
 
     Examples
     --------
@@ -50,7 +52,7 @@ def _skew(e: np.ndarray) -> np.ndarray:
     return k
 
 
-def pose_direction_covariance(pose_covariance, e) -> np.ndarray:
+def pose_direction_covariance(pose_covariance: np.ndarray, e: np.ndarray) -> np.ndarray:
     """Covariance of line-of-sight directions due to the head's pose uncertainty.
 
     With ``R_true = exp([w]x) R`` (``w`` the rotation-vector error in the
@@ -68,6 +70,7 @@ def pose_direction_covariance(pose_covariance, e) -> np.ndarray:
     Returns
     -------
     ndarray, shape (n, 3, 3)
+        The covariance of each direction.
 
     Examples
     --------

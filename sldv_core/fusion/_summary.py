@@ -5,17 +5,33 @@ Used by ``sldv demo``, ``sldv report`` and tests.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from scipy import special
 
+if TYPE_CHECKING:
+    from ._fuse import FusionResult
 
-def ellipsoid_inside(estimate, truth, covariance, *, level: float = 0.95) -> np.ndarray:
-    """Whether each truth lies inside the estimate's ``level`` ellipsoid (chi-square, 3 dof).
+
+def ellipsoid_inside(
+    estimate: np.ndarray, truth: np.ndarray, covariance: np.ndarray, *, level: float = 0.95
+) -> np.ndarray:
+    """Tell whether each truth lies inside the estimate's ``level`` ellipsoid (chi-square, 3 dof).
 
     Parameters
     ----------
     estimate, truth : array_like, shape (n, 3), real
+        The estimates and the true values.
     covariance : array_like, shape (n, 3, 3)
+        The covariance of each estimate.
+    level : float
+        The probability the ellipsoid holds (0.95: 95 %).
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where the truth is inside (False where anything is not finite).
 
     Examples
     --------
@@ -33,12 +49,30 @@ def ellipsoid_inside(estimate, truth, covariance, *, level: float = 0.95) -> np.
     return out
 
 
-def fusion_summary(fusion, truth=None, *, point_ids=None, level: float = 0.95) -> tuple[str, dict]:
-    """Text lines on a single-line fusion result (conditioning, error vs truth, ellipsoid coverage).
+def fusion_summary(
+    fusion: FusionResult, truth: np.ndarray | None = None, *, point_ids: list | None = None, level: float = 0.95
+) -> tuple[str, dict]:
+    """Describe a fusion result in text lines: conditioning, error against truth, ellipsoid coverage.
 
-    ``fusion`` is a :class:`~sldv_core.fusion.FusionResult` with ``velocity``
-    of shape (n, 3) (complex); ``truth`` (n, 3) complex or None. Returns the text and
-    the numbers. ``point_ids`` name the points in the list of those not fused.
+    A result of several lines is described by its first line.
+
+    Parameters
+    ----------
+    fusion : FusionResult
+        The result (its ``velocity`` (n, 3) or (n, 3, n_lines)).
+    truth : array_like, shape (n, 3), optional
+        The true velocity (complex), for the error and the coverage.
+    point_ids : list of str, optional
+        Names of the points in the list of those not fused.
+    level : float
+        Probability of the uncertainty ellipsoids whose coverage is counted.
+
+    Returns
+    -------
+    text : str
+        The lines, joined.
+    stats : dict
+        The numbers behind them (``n_fused``, ``rms_error``...).
     """
     vel = (
         None
