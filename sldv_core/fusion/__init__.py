@@ -4,8 +4,9 @@ The modules inside are private; these are the public names (``sldv_core.fusion.X
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._fuse import MIN_HEADS, SIGN_CONVENTION, FusionResult, LineFuser, fuse
+from ._fuse import LineFuser, fuse
 from ._line_of_sight import line_of_sight, pose_direction_covariance
+from ._result import MIN_HEADS, SIGN_CONVENTION, FusionResult
 from ._summary import ellipsoid_inside, fusion_summary
 
 __all__ = [

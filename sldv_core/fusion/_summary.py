@@ -11,7 +11,7 @@ import numpy as np
 from scipy import special
 
 if TYPE_CHECKING:
-    from ._fuse import FusionResult
+    from ._result import FusionResult
 
 
 def ellipsoid_inside(
