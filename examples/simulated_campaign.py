@@ -57,8 +57,10 @@ campaign.close()
 
 loaded = Campaign.load(path)
 # Point ids, LDV signs, lines of sight (from the stored inputs) and pose covariances all come from the file.
-result = fuse_campaign(loaded, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)
+result = fuse_campaign(loaded, ldv_sigma_mm_s=rig.ldv_sigma_mm_s)  # fusing only reads the campaign
 velocity = result.velocity[:, :, 0]  # the one frequency line
+loaded.store_fusion(result)  # kept with the campaign: sldv report, export and the viewers show it
+assert loaded.load_fusion().velocity.tobytes() == result.velocity.tobytes()
 
 truth = rig.velocity(loaded.points)
 ok = result.fused

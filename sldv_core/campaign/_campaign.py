@@ -10,12 +10,14 @@ reads the metadata, points and placements only). :meth:`Campaign.load` reads a
 whole file into an unbound campaign; :meth:`Campaign.save` writes a whole
 campaign to a new file atomically (temporary file + rename).
 
-A campaign is made of parts, each given what it works on: the file is a
+A campaign is composed of parts, each given what it works on: its file is a
 :class:`~sldv_core.campaign._filestore.CampaignStore` (the one owner of the
-connection), the measurements a :class:`~sldv_core.campaign._bulk.Measurements`
-given that store, and the stored fusion is written by a
-:class:`~sldv_core.campaign.FusionWriter` through it. The campaign itself keeps
-the points and placements, and checks ids before handing anything on.
+connection, its lock and its transactions), its points and placements a
+:class:`~sldv_core.campaign._head.Head` (kept in step with other writers by the
+store), its measurements a :class:`~sldv_core.campaign._bulk.Measurements` given
+the store, and a stored fusion is written by a :class:`~sldv_core.campaign.FusionWriter`
+through it. The campaign checks ids before it hands anything on, and is the
+public face of them all; no part reads another's private attributes.
 
 Point ids and placement ids are strings (integers are converted with ``str``).
 """
