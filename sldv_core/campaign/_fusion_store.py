@@ -20,11 +20,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import FileFormatError, InputError, ReadOnlyCampaignError
+from ..exceptions import FileFormatError, InputError
 from . import _store as store
-from ._fusion_worker import BlockWorker
+from ._filestore import CampaignStore
 
-__all__ = ["FusionWriter", "StoredFusion", "FusionAccess"]
+__all__ = [
+    "FusionWriter",
+    "StoredFusion",
+    "MemoryFusionBackend",
+    "FileFusionBackend",
+    "put_memory_fusion",
+    "read_file_fusion",
+]
 
 PIECE_BYTES = 8 << 20  # a stored row of a fused array holds at most this many bytes (whole lines)
 
@@ -62,19 +69,27 @@ def _array_crc(gen: int, name: str, line0: int, line1: int, blob: bytes) -> int:
 class StoredFusion:
     """A fused result as stored in a campaign (see :meth:`sldv_core.Campaign.fusion`).
 
-    Attributes
+    Given by the campaign; its fields are its attributes.
+
+    Parameters
     ----------
     placement_ids : list of str
         The placements that were fused.
     point_ids : list of str
         The points of the result, in the order of its arrays' first axis.
     frequency_hz : ndarray, shape (n_lines,)
+        The frequency of each line.
     info : dict
         What the fusion recorded about itself (options, diagnostics summary...).
     point_arrays : dict of str to ndarray
         Arrays given once for the whole result (not by frequency line).
     names : tuple of str
         Names of the arrays written by blocks of lines; read them with :meth:`read`.
+
+    Other Parameters
+    ----------------
+    _fetch : callable
+        ``_fetch(name, start, stop)``: the stored rows of an array over lines start..stop.
     """
 
     placement_ids: list
@@ -87,10 +102,31 @@ class StoredFusion:
 
     @property
     def n_lines(self) -> int:
+        """How many frequency lines the result covers."""
         return len(self.frequency_hz)
 
-    def read(self, name: str, lines=slice(None)) -> np.ndarray:
-        """Array ``name`` over ``lines`` (a slice of frequency lines): the blocks concatenated on the last axis."""
+    def read(self, name: str, lines: slice = slice(None)) -> np.ndarray:
+        """Read array ``name`` over ``lines``: its stored blocks joined on the last axis.
+
+        Parameters
+        ----------
+        name : str
+            One of :attr:`names`.
+        lines : slice
+            Frequency lines (default: all).
+
+        Returns
+        -------
+        ndarray
+            The array, its last axis the lines asked for.
+
+        Raises
+        ------
+        InputError
+            No array of that name.
+        FileFormatError
+            Rows of the array are missing or damaged.
+        """
         if name not in self.names:
             raise InputError(f"the stored fusion has no array {name!r} (arrays: {', '.join(self.names) or 'none'})")
         want = _lines(lines, self.n_lines)
@@ -120,6 +156,13 @@ class StoredFusion:
         return out
 
     def summary(self) -> str:
+        """Describe the stored result in one line.
+
+        Returns
+        -------
+        str
+            Points, placements, lines and array names.
+        """
         f = self.frequency_hz
         band = f"{f[0]:.6g} Hz" if len(f) == 1 else f"{f[0]:.6g}..{f[-1]:.6g} Hz"
         return (
@@ -131,6 +174,22 @@ class StoredFusion:
 
 class FusionWriter:
     """Writes one fused result block by block; see :meth:`sldv_core.Campaign.fusion_writer`.
+
+    Made by :meth:`~sldv_core.campaign.Campaign.fusion_writer` (which chooses the backend:
+    memory or the campaign's file).
+
+    Parameters
+    ----------
+    backend : MemoryFusionBackend or FileFusionBackend
+        Where the blocks go.
+    placement_ids, point_ids : list of str
+        What was fused.
+    frequency_hz : array_like, shape (n_lines,)
+        The frequency of each line.
+    point_arrays : dict of str to ndarray
+        Arrays stored once.
+    info : dict
+        JSON-serialisable description of the fusion.
 
     Examples
     --------
@@ -153,7 +212,16 @@ class FusionWriter:
     returns. An error of a background write is raised by that next call.
     """
 
-    def __init__(self, backend, *, placement_ids, point_ids, frequency_hz, point_arrays, info):
+    def __init__(
+        self,
+        backend: MemoryFusionBackend | FileFusionBackend,
+        *,
+        placement_ids: list,
+        point_ids: list,
+        frequency_hz: np.ndarray,
+        point_arrays: dict,
+        info: dict,
+    ):
         self._backend = backend
         self.placement_ids = [str(p) for p in placement_ids]
         self.point_ids = [str(p) for p in point_ids]
@@ -172,10 +240,19 @@ class FusionWriter:
 
     @property
     def n_lines(self) -> int:
+        """How many frequency lines the result covers."""
         return len(self.frequency_hz)
 
     def write_block(self, lines: slice, arrays: dict) -> None:
-        """Store one block: each array's last axis holds ``lines`` (a slice of frequency lines)."""
+        """Store one block of lines of each array.
+
+        Parameters
+        ----------
+        lines : slice
+            The block's frequency lines.
+        arrays : dict of str to ndarray
+            Each array's last axis holds the block's lines.
+        """
         self._check_open()
         sl = _lines(lines, self.n_lines)
         if not isinstance(arrays, dict) or not arrays:
@@ -238,7 +315,19 @@ class FusionWriter:
         if self._done:
             raise InputError("this fusion writer has committed or aborted; start another with Campaign.fusion_writer()")
 
-    def doc(self, names=()) -> dict:
+    def doc(self, names: tuple = ()) -> dict:
+        """Give the JSON document of the result's run (what was fused, its info, its array names).
+
+        Parameters
+        ----------
+        names : tuple of str
+            The arrays written by blocks.
+
+        Returns
+        -------
+        dict
+            JSON-serialisable.
+        """
         return {
             "placement_ids": self.placement_ids,
             "point_ids": self.point_ids,
@@ -303,14 +392,16 @@ def _rows(gen: int, sl: slice, arrays: dict):
 
 
 class FileFusionBackend:
-    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows; ``write(action)`` runs one transaction.
+    """Writes a generation of ``fusion_runs``/``fusion_arrays`` rows, each write one of ``store``'s transactions.
 
-    With ``background=path`` the blocks are stored by a :class:`BlockWorker` (its thread starts
-    with the first block).
+    With ``background=True`` the blocks are stored by the store's
+    :meth:`~sldv_core.campaign._filestore.CampaignStore.background_writer` (its thread starts with
+    the first block).
     """
 
-    def __init__(self, write, *, background=None):
-        self._write = write
+    def __init__(self, store: CampaignStore, *, background: bool = False):
+        self._store = store
+        self._write = store.write
         self._background = background
         self._worker = None
         self.gen = None
@@ -338,8 +429,8 @@ class FileFusionBackend:
             return gen
 
         self.gen = self._write(action)
-        if self._background is not None:
-            self._worker = BlockWorker(self._background)
+        if self._background:
+            self._worker = self._store.background_writer()
 
     def write(self, writer, sl: slice, arrays: dict) -> None:
         """One transaction per block (a durable commit is an fsync), stored as rows of at most
@@ -466,66 +557,3 @@ def read_file_fusion(conn, source: str, *, in_memory: bool = False):
         )
     except (KeyError, TypeError) as exc:
         raise FileFormatError(f"{source}: damaged campaign file: the stored fusion is malformed ({exc!r})") from None
-
-
-class FusionAccess:
-    """The stored fused result (mixed into :class:`~sldv_core.campaign.Campaign`)."""
-
-    def fusion_writer(
-        self, *, placement_ids, point_ids, frequency_hz, point_arrays: dict, info: dict, background: bool = False
-    ) -> FusionWriter:
-        """Start storing a fused result block by block (see :class:`FusionWriter`).
-
-        Parameters
-        ----------
-        placement_ids, point_ids : list of str
-            What was fused (each must be in the campaign).
-        frequency_hz : array_like, shape (n_lines,)
-        point_arrays : dict of str to ndarray
-            Arrays stored once (e.g. per point).
-        info : dict
-            JSON-serialisable description of the fusion.
-        background : bool
-            Store the blocks of a file-bound campaign on a thread of their own
-            (see :class:`FusionWriter`); the caller then must not change a block's
-            arrays until :meth:`FusionWriter.flush` returns.
-
-        Nothing is visible until :meth:`FusionWriter.commit`, which replaces any
-        earlier result atomically; a crash before it leaves the earlier one.
-        """
-        pids = [self._placement(p).placement_id for p in placement_ids]
-        pts = [self._check_point(p) for p in point_ids]
-        if self._path is None:
-            backend = MemoryFusionBackend(lambda f: setattr(self, "_fusion", f))
-        else:
-            if self._readonly is not None:
-                raise ReadOnlyCampaignError(self._readonly)
-            backend = FileFusionBackend(self._write, background=self._path if background else None)
-        return FusionWriter(
-            backend, placement_ids=pids, point_ids=pts, frequency_hz=frequency_hz, point_arrays=point_arrays, info=info
-        )
-
-    def fusion(self) -> StoredFusion | None:
-        """The stored fused result (read lazily from a bound campaign's file), or None."""
-        if self._path is None:
-            return self._fusion
-        conn, source = self._require_conn(), str(self._path)
-        self.refresh()
-        try:
-            f = read_file_fusion(conn, source)
-        except sqlite3.DatabaseError as exc:
-            raise store.sqlite_error(source, exc) from None
-        self._check_fusion(f, source)
-        return f
-
-    def _check_fusion(self, f, source: str) -> None:
-        if f is None:
-            return
-        for pid in f.placement_ids:
-            if pid not in self.placements:
-                raise store.missing(source, f"the stored fusion refers to placement {pid!r}, which is not in the file")
-        for pt in f.point_ids:
-            if pt not in self._point_index:
-                raise store.missing(
-                    source, f"the stored fusion refers to measurement point {pt!r}, which is not in the file"
-                )

@@ -12,205 +12,14 @@ squares solution of ``E v = [v_1 ... v_m]``; for three heads that is
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .. import validation as v
 from ..exceptions import InputError, NonFiniteError, ShapeMismatchError
 from ._kernels import SINGULAR, apply_in_place, gram, sym3_extreme_eigenvalues, sym3_inverse
-from ._summary import fusion_summary
+from ._result import MIN_HEADS, FusionResult, from_components, moment, not_fused_value, velocity_covariance
 
-__all__ = ["fuse", "FusionResult", "LineFuser", "SIGN_CONVENTION", "MIN_HEADS"]
-
-SIGN_CONVENTION = (
-    "v_los[k] = sign[k] * (e_k . v), e_k the unit vector from the point toward head k "
-    "(structure frame); sign +1: motion toward the head reads positive"
-)
-
-MIN_HEADS = 3
-
-
-@dataclass
-class FusionResult:
-    """Fused 3D velocities with their conditioning and uncertainty.
-
-    Attributes
-    ----------
-    velocity : ndarray, shape (n_points, 3) or (n_points, 3, n_lines), or None
-        Structure-frame velocity (mm/s, or the unit of ``v_los``), real or
-        complex like ``v_los``; NaN where the point was not fused. None when
-        ``fuse_campaign(store=True, keep_velocity=False)`` left it in the
-        campaign file (read it with ``load_fusion``).
-    condition : ndarray, shape (n_points,)
-        Condition number of ``E`` (rows: the directions of the heads that
-        measured the point); ``inf`` when singular or fewer than 3 heads.
-    fused : ndarray of bool, shape (n_points,)
-    n_heads : ndarray of int, shape (n_points,)
-        Heads that measured each point (finite ``v_los`` on every line).
-    reason : list of str
-        Why a point was not fused ("" when it was).
-    covariance : ndarray, shape (n_points, 3, 3), or None
-        First-order covariance of the fused velocity from the LDV noise and
-        the direction (pose) uncertainty. Real data: of each sample; complex
-        data: of the real part. With several lines/samples the direction term
-        uses the mean square motion over them (see :meth:`line_covariance`
-        for one line). NaN where not fused; None without ``ldv_sigma_mm_s``/``e_cov``.
-    covariance_imag : ndarray, shape (n_points, 3, 3), or None
-        Complex data: the same for the imaginary part. (The pose term makes
-        the real and imaginary errors correlated; that cross-covariance is
-        not reported.)
-    sign : ndarray, shape (n_heads,)
-        Sign setting of each head, see :data:`SIGN_CONVENTION`.
-    convention : str
-    max_condition : float
-    point_ids : list of str or None
-        The campaign's point ids, row by row (results of
-        :func:`~sldv_core.campaign.fuse_campaign`).
-    frequency_hz : ndarray, shape (n_lines,), or None
-        The frequency of each line (from a campaign).
-    min_heads : int
-        Points measured by fewer heads were not fused.
-    notes : tuple of str
-        What the result rests on that a reader must be told, one line each: that it was fused in
-        memory and is not what the file holds, that the stored fusion is out of date, that no LDV
-        noise was given. Every reader of results shows them (:func:`sldv_core.campaign.campaign_result`).
-    """
-
-    velocity: np.ndarray
-    condition: np.ndarray
-    fused: np.ndarray
-    n_heads: np.ndarray
-    reason: list
-    covariance: np.ndarray | None
-    covariance_imag: np.ndarray | None
-    sign: np.ndarray
-    max_condition: float
-    convention: str = SIGN_CONVENTION
-    point_ids: list | None = None
-    frequency_hz: np.ndarray | None = None
-    min_heads: int = MIN_HEADS
-    notes: tuple = ()
-    _estimator: np.ndarray | None = field(default=None, repr=False)
-    _var_v: np.ndarray | None = field(default=None, repr=False)
-    _e_cov: np.ndarray | None = field(default=None, repr=False)
-
-    def summary(self, truth=None) -> str:
-        """Readable lines: points fused, conditioning, uncertainty (and the error against ``truth``, (n, 3)).
-
-        Uses the first line of a multi-line result (see :func:`sldv_core.fusion.fusion_summary`).
-
-        Examples
-        --------
-        >>> import numpy as np
-        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
-        >>> print(fuse(e, [[1.0, 2.0, 3.0]]).summary().splitlines()[0])
-        fused: 1 of 1 points (need 3 heads, condition number <= 100)
-        """
-
-        return fusion_summary(self, truth, point_ids=self.point_ids)[0]
-
-    @property
-    def is_complex(self) -> bool:
-        return bool(np.iscomplexobj(self.velocity))
-
-    def line_covariance(self, line: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """Covariances (real part, imaginary part or None) of one line or sample, each (n_points, 3, 3)."""
-        if self.covariance is None:
-            raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
-        vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
-        parts = [vel.real, vel.imag] if self.is_complex else [vel]
-        out = [
-            _covariance(self._estimator, self._var_v, self._e_cov, _moment(p[:, :, None]), self.fused) for p in parts
-        ]
-        return out[0], (out[1] if self.is_complex else None)
-
-    def in_plane_out_of_plane(self, normals) -> tuple[np.ndarray, np.ndarray]:
-        """Split the velocity into in-plane and out-of-plane parts relative to surface normals.
-
-        Parameters
-        ----------
-        normals : array_like, shape (n_points, 3)
-            Surface normal at each point (normalised here; its orientation
-            sets the sign of the out-of-plane part).
-
-        Returns
-        -------
-        in_plane : ndarray, shape like ``velocity``
-            ``v - (n . v) n``.
-        out_of_plane : ndarray, shape (n_points,) or (n_points, n_lines)
-            ``n . v``.
-
-        Examples
-        --------
-        >>> import numpy as np
-        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0]]])
-        >>> res = fuse(e, [[1.0, 2.0, 3.0]])
-        >>> inp, out = res.in_plane_out_of_plane([[0, 0, 2.0]])
-        >>> inp.tolist(), out.tolist()
-        ([[1.0, 2.0, 0.0]], [3.0])
-        """
-        n = v.as_points(normals, "normals")
-        if len(n) != len(self.velocity):
-            raise ShapeMismatchError(f"normals has {len(n)} rows for {len(self.velocity)} points")
-        length = np.linalg.norm(n, axis=1)
-        if np.any(length == 0):
-            raise InputError(f"normals row {int(np.argmin(length))} is the zero vector")
-        n = n / length[:, None]
-        if self.velocity.ndim == 2:
-            out = np.einsum("pi,pi->p", n, self.velocity)
-            return self.velocity - n * out[:, None], out
-        out = np.einsum("pi,pil->pl", n, self.velocity)
-        return self.velocity - n[:, :, None] * out[:, None, :], out
-
-    def out_of_plane_sigma(self, normals) -> tuple[np.ndarray, np.ndarray | None]:
-        """Standard deviation of ``n . v`` from :attr:`covariance` (real part; imaginary part or None)."""
-        if self.covariance is None:
-            raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
-        n = v.as_points(normals, "normals")
-        n = n / np.linalg.norm(n, axis=1, keepdims=True)
-
-        def sd(c):
-            return None if c is None else np.sqrt(np.einsum("pi,pij,pj->p", n, c, n))
-
-        return sd(self.covariance), sd(self.covariance_imag)
-
-
-def _covariance(a: np.ndarray, var_v: np.ndarray, e_cov, moment: np.ndarray, fused: np.ndarray) -> np.ndarray:
-    """``A diag(var_v + tr(C_k M)) A^T``, ``M`` the motion's mean outer product (p, 3, 3)."""
-    var = var_v.copy()
-    if e_cov is not None:
-        m = np.where(fused[:, None, None], moment, 0.0)
-        var = var + np.einsum("phij,pij->ph", e_cov, m)
-    cov = np.matmul(a * var[:, None, :], np.swapaxes(a, 1, 2))  # A diag(var) A^T; matmul beats einsum here
-    cov[~fused] = np.nan
-    return cov
-
-
-def not_fused_value(velocity: np.ndarray):
-    """NaN for a point that was not fused: in the real and the imaginary part of complex velocities."""
-    return complex(np.nan, np.nan) if np.iscomplexobj(velocity) else np.nan
-
-
-def _from_components(m: tuple, fused: np.ndarray) -> np.ndarray:
-    """(p, 3, 3) symmetric matrices from their 6 components; NaN where not fused."""
-    out = np.empty((len(fused), 3, 3))
-    for k, (i, j) in enumerate(((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))):
-        out[:, i, j] = m[k]
-        out[:, j, i] = m[k]
-    out[~fused] = np.nan
-    return out
-
-
-def _moment(motion: np.ndarray) -> np.ndarray:
-    """Sum over the last axis of ``v v^T`` (p, 3, n) -> (p, 3, 3); non-finite lines count as zero."""
-    out = np.einsum("pil,pjl->pij", motion, motion)
-    bad = ~np.isfinite(out).all(axis=(1, 2))
-    if bad.any():  # rows with NaN lines (or not fused at all): count only their finite lines
-        m = motion[bad]
-        m = np.where(np.isfinite(m), m, 0.0)
-        out[bad] = np.einsum("pil,pjl->pij", m, m)
-    return out
+__all__ = ["fuse", "LineFuser"]
 
 
 def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -> np.ndarray:
@@ -227,7 +36,14 @@ def _per_head(value, name: str, n_points: int, n_heads: int, tail: tuple = ()) -
 
 
 def fuse(
-    e, v_los, *, ldv_sigma_mm_s=None, e_cov=None, max_condition: float = 100.0, sign=1, min_heads: int = MIN_HEADS
+    e: np.ndarray,
+    v_los: np.ndarray,
+    *,
+    ldv_sigma_mm_s: float | np.ndarray | None = None,
+    e_cov: np.ndarray | None = None,
+    max_condition: float = 100.0,
+    sign: int | np.ndarray = 1,
+    min_heads: int = MIN_HEADS,
 ) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
@@ -257,6 +73,7 @@ def fuse(
     Returns
     -------
     FusionResult
+        The velocity of every point, with its conditioning and uncertainty.
 
     Examples
     --------
@@ -314,12 +131,22 @@ class LineFuser:
 
     Parameters
     ----------
-    e, ldv_sigma_mm_s, e_cov, max_condition, sign, min_heads
-        As in :func:`fuse`.
+    e : array_like, shape (n_points, n_heads, 3)
+        Unit vectors from each point toward each head, as in :func:`fuse`.
     measured : array_like of bool, shape (n_points, n_heads), or None
         Whether each head measured each point; None: give it later with
         :meth:`set_measured`. A NaN reading of a measured point in some line
         makes that line of the point's velocity NaN.
+    ldv_sigma_mm_s : float or array_like, optional
+        LDV noise standard deviation, as in :func:`fuse`.
+    e_cov : array_like, optional
+        Covariance of each direction, as in :func:`fuse`.
+    max_condition : float
+        As in :func:`fuse`.
+    sign : {1, -1} or array_like of those
+        As in :func:`fuse`.
+    min_heads : int
+        As in :func:`fuse`.
 
     Examples
     --------
@@ -333,13 +160,13 @@ class LineFuser:
 
     def __init__(
         self,
-        e,
-        measured=None,
+        e: np.ndarray,
+        measured: np.ndarray | None = None,
         *,
-        ldv_sigma_mm_s=None,
-        e_cov=None,
+        ldv_sigma_mm_s: float | np.ndarray | None = None,
+        e_cov: np.ndarray | None = None,
         max_condition: float = 100.0,
-        sign=1,
+        sign: int | np.ndarray = 1,
         min_heads: int = MIN_HEADS,
     ):
         ee = v.as_array(e, "e")
@@ -382,8 +209,14 @@ class LineFuser:
         if measured is not None:
             self.set_measured(measured)
 
-    def set_measured(self, measured) -> None:
-        """Fix which heads measured each point (bool, (n_points, n_heads)): this solves every point."""
+    def set_measured(self, measured: np.ndarray) -> None:
+        """Fix which heads measured each point: this solves every point's estimator.
+
+        Parameters
+        ----------
+        measured : array_like of bool, shape (n_points, n_heads)
+            Whether each head measured each point.
+        """
         meas = np.asarray(measured, dtype=bool)
         if meas.shape != (self.n_points, self.n_heads):
             raise ShapeMismatchError(f"measured must have shape ({self.n_points}, {self.n_heads}); got {meas.shape}")
@@ -425,14 +258,26 @@ class LineFuser:
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
 
-    def apply(self, v_los, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
-        """Fused velocity of a block of lines: (n_points, n_heads, b) readings -> (n_points, 3, b).
+    def apply(self, v_los: np.ndarray, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
+        """Fuse a block of lines: (n_points, n_heads, b) readings to (n_points, 3, b) velocity.
 
         Readings of heads that did not measure a point are ignored (any value, NaN included).
-        ``out``, a C-contiguous complex128 array of shape (n_points, 3, b), receives complex
-        readings' velocity when given (a stream of blocks then allocates no result per block).
-        ``in_place=True`` writes the velocity over the readings of the first 3 heads instead and
-        returns that view of ``v_los``, which must be a writeable C-contiguous complex128 array.
+
+        Parameters
+        ----------
+        v_los : array_like, shape (n_points, n_heads, b)
+            The readings of the block.
+        out : ndarray, shape (n_points, 3, b), optional
+            A C-contiguous complex128 array that receives complex readings' velocity (a stream
+            of blocks then allocates no result per block).
+        in_place : bool
+            Write the velocity over the readings of the first 3 heads instead and return that
+            view of ``v_los``, which must be a writeable C-contiguous complex128 array.
+
+        Returns
+        -------
+        ndarray, shape (n_points, 3, b)
+            The fused velocity (NaN where a point is not fused).
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
@@ -489,21 +334,33 @@ class LineFuser:
         self.observe(vel)
         return vel
 
-    def observe(self, velocity) -> None:
-        """Count a block of fused velocity (n_points, 3, b) into the covariance (done by :meth:`apply`).
+    def observe(self, velocity: np.ndarray) -> None:
+        """Count a block of fused velocity into the covariance (done by :meth:`apply`).
 
         Only needed to rebuild a result from stored velocity (:meth:`from_parts`).
+
+        Parameters
+        ----------
+        velocity : array_like, shape (n_points, 3, b)
+            The block's fused velocity.
         """
         vel = np.asarray(velocity)
         self._complex = self._complex or np.iscomplexobj(vel)
         if self._ecov is not None:  # the pose term of the covariance needs the mean square motion
             parts = [vel.real, vel.imag] if np.iscomplexobj(vel) else [vel]
-            moments = [_moment(p) for p in parts]
+            moments = [moment(p) for p in parts]
             self._moments = moments if self._moments is None else [a + b for a, b in zip(self._moments, moments)]
         self._lines += vel.shape[2]
 
     def parts(self) -> dict:
-        """Per-point arrays that fix this fusion (to store beside the velocity; see :meth:`from_parts`)."""
+        """Give the per-point arrays that fix this fusion (to store beside the velocity).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``measured``, ``condition``, ``fused``, ``n_heads``, ``estimator`` and, with an
+            uncertainty, ``var_v`` and ``e_cov``; :meth:`from_parts` rebuilds the fuser from them.
+        """
         out = {
             "measured": self.measured,
             "condition": self.condition,
@@ -518,8 +375,27 @@ class LineFuser:
         return out
 
     @classmethod
-    def from_parts(cls, parts: dict, *, sign, max_condition: float, min_heads: int = MIN_HEADS) -> LineFuser:
-        """A fuser rebuilt from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`."""
+    def from_parts(
+        cls, parts: dict, *, sign: float | np.ndarray, max_condition: float, min_heads: int = MIN_HEADS
+    ) -> LineFuser:
+        """Rebuild a fuser from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`.
+
+        Parameters
+        ----------
+        parts : dict of str to ndarray
+            As :meth:`parts` gave them.
+        sign : float or array_like, shape (n_heads,)
+            The heads' sign settings.
+        max_condition : float
+            The fusion's condition limit.
+        min_heads : int
+            The fusion's least number of heads.
+
+        Returns
+        -------
+        LineFuser
+            Ready for :meth:`observe` and :meth:`result`.
+        """
         try:
             measured = np.asarray(parts["measured"], dtype=bool)
             est = np.asarray(parts["estimator"], dtype=float)
@@ -548,8 +424,25 @@ class LineFuser:
         fz._ldv_cov = None
         return fz
 
-    def result(self, velocity, *, point_ids=None, frequency_hz=None) -> FusionResult:
-        """The :class:`FusionResult` of all blocks applied so far; ``velocity`` their concatenation."""
+    def result(
+        self, velocity: np.ndarray | None, *, point_ids: list | None = None, frequency_hz: np.ndarray | None = None
+    ) -> FusionResult:
+        """Give the :class:`FusionResult` of all blocks applied so far.
+
+        Parameters
+        ----------
+        velocity : ndarray, shape (n_points, 3, n_lines), or None
+            The blocks' velocity, concatenated (None: not kept).
+        point_ids : list of str, optional
+            The points' ids.
+        frequency_hz : array_like, shape (n_lines,), optional
+            The frequency of each line.
+
+        Returns
+        -------
+        FusionResult
+            With the covariance of all lines observed.
+        """
         fused, count, cond = self.fused, self.n_measured, self.condition
         cov = cov_im = None
         if self._var_v is not None:
@@ -557,14 +450,14 @@ class LineFuser:
             zero = np.zeros((self.n_points, 3, 3))
             moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
             if self._ecov is None and self._ldv_cov is not None:
-                cov = _from_components(self._ldv_cov, fused)
+                cov = from_components(self._ldv_cov, fused)
             else:
-                cov = _covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+                cov = velocity_covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
             if self._complex:  # without the pose term both parts have the LDV noise only
                 cov_im = (
                     cov.copy()
                     if self._ecov is None
-                    else _covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+                    else velocity_covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
                 )
         reasons = [""] * self.n_points
         for i in np.flatnonzero(~fused):
@@ -590,4 +483,5 @@ class LineFuser:
             _estimator=self.estimator,
             _var_v=self._var_v,
             _e_cov=self._ecov,
+            _measured=self.measured,
         )
