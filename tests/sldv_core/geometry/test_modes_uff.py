@@ -11,7 +11,7 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import complex_mode_55, nodes_15, normal_mode_55, normal_mode_2414, units_164, write_uff  # noqa: E402
 
 from sldv_core import FileFormatError, InputError, correlate, mac, read_modes  # noqa: E402
