@@ -17,6 +17,7 @@ from _modbus_common import SimProcess
 
 from sldv_core.aiming import aim
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 from sldv_core.sim import SimulatedRig
 
 
@@ -29,7 +30,7 @@ def main() -> None:
     pts = inputs[np.random.default_rng(0).integers(0, len(inputs), args.n + 50)]
     with (
         SimProcess("--rig", "default", "--head", "0", "--settle", "0", "--measure-period", "0") as sim,
-        ScannerController("127.0.0.1", sim.port, poll_interval_s=0.0) as ctl,
+        ScannerController("127.0.0.1", sim.port, options=ControllerOptions(poll_interval_s=0.0)) as ctl,
     ):
         for x, y in pts[:50]:  # warm up
             ctl.aim_and_measure(x, y)

@@ -18,6 +18,7 @@ from _modbus_common import SimProcess
 from sldv_core.aiming import aim, make_scan_list
 from sldv_core.campaign import Campaign
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 from sldv_core.modbus.runner import MemorySink, run_scan
 from sldv_core.sim import SimulatedRig
 
@@ -31,7 +32,7 @@ def main() -> None:
     print(f"{len(sl)}-point scan of head 0 (SimulatedRig.default), simulator settle 0 s, measure period 0 s")
     with (
         SimProcess("--rig", "default", "--head", "0", "--settle", "0", "--measure-period", "0") as sim,
-        ScannerController("127.0.0.1", sim.port, poll_interval_s=0.0) as ctl,
+        ScannerController("127.0.0.1", sim.port, options=ControllerOptions(poll_interval_s=0.0)) as ctl,
     ):
         rep = run_scan(ctl, sl, MemorySink(), "H0")
         print(

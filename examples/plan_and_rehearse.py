@@ -20,9 +20,13 @@ plan = sldv.plan_placements(
     rig.normals,
     room=room,
     targets=rig.targets,
-    ldv_sigma_mm_s=rig.ldv_sigma_mm_s,
-    input_sigma=rig.input_sigma,
-    options=sldv.PlanOptions(n_directions=200, max_candidates=200, n_starts=3),
+    options=sldv.PlanOptions(
+        ldv_sigma_mm_s=rig.ldv_sigma_mm_s,
+        input_sigma=rig.input_sigma,
+        n_directions=200,
+        max_candidates=200,
+        n_starts=3,
+    ),
 )
 print(plan.summary())
 demo = sldv.plan_placements(mesh, rig.measurement_points, rig.normals, existing=rig.heads, targets=rig.targets)

@@ -34,10 +34,10 @@ def parse_address(text: str, *, default_host: str = "127.0.0.1") -> tuple[str, i
 
 def connect_controller(address: str, *, timeout_s: float = 1.0):
     """A connected ``ScannerController`` at ``HOST:PORT`` (``ControllerConnectionError`` when nobody answers)."""
-    from sldv_core.modbus import ScannerController
+    from sldv_core.modbus import ControllerOptions, ScannerController
 
     host, port = parse_address(address)
-    return ScannerController(host, port, timeout_s=timeout_s, retries=1).connect()
+    return ScannerController(host, port, options=ControllerOptions(timeout_s=timeout_s, retries=1)).connect()
 
 
 class MirrorFeedback:

@@ -191,7 +191,11 @@ def _check_options(args) -> None:
 def build(args):
     """The ControllerSimulator the arguments describe (not started)."""
     from ..modbus.regmap import RegisterMap
-    from ..modbus.server import ControllerSimulator, Faults  # here: `sldv --help` starts without pymodbus
+    from ..modbus.server import (
+        ControllerSimulator,
+        Faults,
+        SimulatorOptions,
+    )  # here: `sldv --help` starts without pymodbus
 
     _check_options(args)
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
@@ -223,12 +227,14 @@ def build(args):
         rig,
         head=args.head,
         register_map=rmap,
-        settle_time_s=args.settle,
-        measure_period_s=args.measure_period,
-        ldv_range=args.ldv_range,
-        initial_counter=args.initial_counter,
-        seed=args.seed,
         faults=faults,
+        options=SimulatorOptions(
+            settle_time_s=args.settle,
+            measure_period_s=args.measure_period,
+            ldv_range=args.ldv_range,
+            initial_counter=args.initial_counter,
+            seed=args.seed,
+        ),
     )
 
 

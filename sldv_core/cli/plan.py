@@ -17,6 +17,7 @@ Examples:
 from __future__ import annotations
 
 import json
+import math
 import sys
 
 import numpy as np
@@ -95,6 +96,14 @@ def run(args) -> int:
         raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
     if not (args.max_condition >= 1.0):  # NaN too; a condition number is never below 1
         raise InputError(f"--max-condition must be a number >= 1; got {args.max_condition}")
+    # named by their options here; the same checks in PlanOptions name its fields
+    lo, hi = args.standoff
+    if not (0 < lo <= hi < math.inf):
+        raise InputError(f"--standoff must be MIN MAX with 0 < MIN <= MAX, mm; got {lo:g} {hi:g}")
+    if not (0 <= args.max_incidence < 90):
+        raise InputError(f"--max-incidence must be a number of degrees in [0, 90); got {args.max_incidence:g}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be an integer >= 0; got {args.seed}")
     geometry = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     say_notes("plan", geometry)  # no units declared, an implausible size, frames
     if args.points_from_nodes:
@@ -119,20 +128,23 @@ def run(args) -> int:
     progress = (lambda text: print(f"sldv plan: {text}", file=sys.stderr, flush=True)) if args.verbose else None
 
     def plan_with(n_heads: int):
+        options = PlanOptions(
+            n_heads=n_heads,
+            standoff_mm=tuple(args.standoff),
+            max_incidence_deg=args.max_incidence,
+            seed=args.seed,
+            max_condition=args.max_condition,
+        )
         return plan_placements(
             geometry,
             points,
             normals,
-            n_heads=n_heads,
             room=args.room,
-            standoff_mm=tuple(args.standoff),
-            max_incidence_deg=args.max_incidence,
             scanner=scanner,
             targets=targets,
-            seed=args.seed,
-            progress=progress,
-            options=PlanOptions(max_condition=args.max_condition),
             point_ids=point_ids,
+            options=options,
+            progress=progress,
         )
 
     plan = plan_with(args.heads)

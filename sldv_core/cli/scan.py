@@ -15,6 +15,7 @@ Examples:
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -39,9 +40,11 @@ def add_link_arguments(p) -> None:
     p.add_argument("--retries", type=int, default=3, help="retries of a failed request (with reconnect)")
 
 
-def controller_from(args, **kwargs):
+def controller_from(args, **options):
+    """The ScannerController the link options ask for; ``options`` are more ControllerOptions fields."""
     from ..exceptions import InputError
     from ..modbus.client import ScannerController  # imported here: `sldv --help` starts without pymodbus
+    from ..modbus.options import ControllerOptions
     from ..modbus.regmap import RegisterMap
 
     if not 1 <= args.port <= 65535:
@@ -50,6 +53,18 @@ def controller_from(args, **kwargs):
         raise InputError(f"--device-id must be 0..255; got {args.device_id}")
     if args.baudrate <= 0:
         raise InputError(f"--baudrate must be a positive number of bits/s; got {args.baudrate}")
+    # named by their options here; ControllerOptions checks the same and names its fields
+    if not 0 < args.timeout < math.inf:
+        raise InputError(f"--timeout must be a positive number of seconds; got {args.timeout:g}")
+    if args.retries < 0:
+        raise InputError(f"--retries must be an integer >= 0; got {args.retries}")
+    for flag, key in (
+        ("--tolerance", "tolerance_v"),
+        ("--settle-timeout", "settle_timeout_s"),
+        ("--measure-timeout", "measure_timeout_s"),
+    ):
+        if key in options and not 0 < options[key] < math.inf:
+            raise InputError(f"{flag} must be a positive number; got {options[key]:g}")
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
@@ -58,11 +73,8 @@ def controller_from(args, **kwargs):
         args.port,
         register_map=rmap,
         device_id=args.device_id,
-        timeout_s=args.timeout,
-        retries=args.retries,
         serial_port=args.serial,
-        baudrate=args.baudrate,
-        **kwargs,
+        options=ControllerOptions(timeout_s=args.timeout, retries=args.retries, baudrate=args.baudrate, **options),
     )
 
 

@@ -12,6 +12,7 @@ import importlib
 
 from .codec import decode_block, decode_value, encode, encode_value, out_of_range, table_image
 from .errors import MeasurementError, ModbusExceptionError
+from .options import ControllerOptions, SimulatorOptions
 from .regmap import Block, Register, RegisterMap, RegisterMapError, default_map_path
 
 __all__ = [
@@ -28,6 +29,8 @@ __all__ = [
     "out_of_range",
     "ModbusExceptionError",
     "MeasurementError",
+    "ControllerOptions",
+    "SimulatorOptions",
     # lazily loaded (need pymodbus):
     "ScannerController",
     "Measurement",

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from ..exceptions import ControllerTimeout, InputError
 from .codec import decode_block, encode_value, out_of_range
 from .errors import MeasurementError
+from .options import ControllerOptions
 from .regmap import RegisterMap
 from .transport import ModbusTransport
 
@@ -122,40 +123,29 @@ class ScannerController:
 
     Parameters
     ----------
-    host, port : str, int
-        Controller address (loopback by default; Modbus TCP's port is 502).
+    host : str
+        Controller host name or IP (loopback by default).
+    port : int
+        Controller TCP port (Modbus TCP's is 502).
     register_map : RegisterMap, optional
         Default: :meth:`RegisterMap.default`.
     device_id : int, optional
         Modbus device id (default: the map's).
-    timeout_s : float
-        Connect / reply timeout of each request, seconds.
-    retries, backoff_s : int, float
-        Bounded retries of a failed request, with exponential backoff (each
-        after a reconnect).
-    tolerance_v : float
-        Largest |feedback - command| that counts as "on target", V.
-    settle_timeout_s, measure_timeout_s : float
-        How long :meth:`aim` waits to settle and :meth:`measure` for a new
-        measurement, seconds.
-    poll_interval_s : float
-        Pause between polls while waiting, seconds.
-    bad_retries : int
-        Unusable measurements (NaN, out of range, signal not OK) skipped
-        before :meth:`measure` gives up with :class:`MeasurementError`.
     serial_port : str, optional
         Talk Modbus RTU on this serial device instead of TCP (``host`` and
-        ``port`` ignored); see :class:`ModbusTransport`.
-    baudrate : int
-        Serial line speed, bits/s (RTU only).
+        ``port`` ignored; the speed is ``options.baudrate``); see :class:`ModbusTransport`.
     transport : ModbusTransport, optional
-        Use this request layer instead of building one.
+        Use this request layer instead of building one (its own timeouts and
+        retries then apply).
+    options : ControllerOptions, optional
+        Timeouts, retries and backoff, aim tolerance, settle and measure
+        timeouts, polling, the serial speed (default ``ControllerOptions()``).
 
     Examples
     --------
-    >>> from sldv_core.modbus.server import ControllerSimulator
+    >>> from sldv_core.modbus.server import ControllerSimulator, SimulatorOptions
     >>> from sldv_core.modbus._minirig import MiniRig
-    >>> with ControllerSimulator(MiniRig(), settle_time_s=0.0) as sim:
+    >>> with ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0)) as sim:
     ...     with ScannerController("127.0.0.1", sim.port) as ctl:
     ...         m = ctl.aim_and_measure(1.0, -0.5)
     >>> m.ok, m.feedback
@@ -169,37 +159,22 @@ class ScannerController:
         *,
         register_map: RegisterMap | None = None,
         device_id: int | None = None,
-        timeout_s: float = 1.0,
-        retries: int = 3,
-        backoff_s: float = 0.05,
-        tolerance_v: float = 0.01,
-        settle_timeout_s: float = 5.0,
-        measure_timeout_s: float = 5.0,
-        poll_interval_s: float = 0.0005,
-        bad_retries: int = 2,
         serial_port: str | None = None,
-        baudrate: int = 19200,
         transport: ModbusTransport | None = None,
+        options: ControllerOptions | None = None,
     ):
+        opt = ControllerOptions() if options is None else options
+        if not isinstance(opt, ControllerOptions):
+            raise InputError(f"options must be a ControllerOptions; got {type(opt).__name__}")
+        self.options = opt
         self.map = register_map or RegisterMap.default()
-        if tolerance_v <= 0 or settle_timeout_s <= 0 or measure_timeout_s <= 0 or poll_interval_s < 0:
-            raise InputError(
-                "tolerance_v, settle_timeout_s and measure_timeout_s must be positive, poll_interval_s >= 0"
-            )
         self.transport = transport or ModbusTransport(
             host,
             port,
             device_id=self.map.device_id if device_id is None else device_id,
-            timeout_s=timeout_s,
-            retries=retries,
-            backoff_s=backoff_s,
             serial_port=serial_port,
-            baudrate=baudrate,
+            options=opt,
         )
-        self.tolerance_v = float(tolerance_v)
-        self.settle_timeout_s, self.measure_timeout_s = float(settle_timeout_s), float(measure_timeout_s)
-        self.poll_interval_s = float(poll_interval_s)
-        self.bad_retries = int(bad_retries)
         self._all_blocks = self.map.blocks()
         x, y = self.map["mirror_x_command"], self.map["mirror_y_command"]
         self._cmd_regs = (x, y)
@@ -281,8 +256,8 @@ class ScannerController:
         MeasurementError
             Feedback registers hold NaN or values outside their valid range.
         """
-        tol = self.tolerance_v if tolerance_v is None else float(tolerance_v)
-        limit = self.settle_timeout_s if timeout_s is None else float(timeout_s)
+        tol = self.options.tolerance_v if tolerance_v is None else float(tolerance_v)
+        limit = self.options.settle_timeout_s if timeout_s is None else float(timeout_s)
         self.command(x_v, y_v)
         deadline = time.monotonic() + limit
         names = ("scanner_settled", "mirror_x_feedback", "mirror_y_feedback", "sequence_counter")
@@ -304,8 +279,8 @@ class ScannerController:
                     f"settled bit {bool(snap['scanner_settled'])}, feedback ({snap['mirror_x_feedback']:.4g}, "
                     f"{snap['mirror_y_feedback']:.4g}) V, tolerance {tol:g} V"
                 )
-            if self.poll_interval_s:
-                time.sleep(self.poll_interval_s)
+            if self.options.poll_interval_s:
+                time.sleep(self.options.poll_interval_s)
 
     # -- measuring --------------------------------------------------------
     def measure(self, *, after: int | None = None, timeout_s: float | None = None, check: bool = True) -> Measurement:
@@ -325,7 +300,7 @@ class ScannerController:
             :class:`MeasurementError`. With ``check=False`` the reading is
             returned with its :attr:`Measurement.problems`.
         """
-        limit = self.measure_timeout_s if timeout_s is None else float(timeout_s)
+        limit = self.options.measure_timeout_s if timeout_s is None else float(timeout_s)
         if after is None:
             after = self._last_counter
         if after is None:
@@ -338,7 +313,7 @@ class ScannerController:
             if not check or m.ok:
                 return m
             bad_seen.append(f"#{m.sequence}: {'; '.join(m.problems)}")
-            if len(bad_seen) > self.bad_retries:
+            if len(bad_seen) > self.options.bad_retries:
                 raise MeasurementError(
                     f"controller at {self.where}: {len(bad_seen)} unusable measurement(s) in a row"
                     + (f" at ({self._command[0]:g}, {self._command[1]:g}) V" if self._command else "")
@@ -358,8 +333,8 @@ class ScannerController:
                     f"no new measurement from the controller at {self.where} within {limit:g} s: sequence counter "
                     f"stuck at {seq} (frozen demodulator, or no reference signal?)"
                 )
-            if self.poll_interval_s:
-                time.sleep(self.poll_interval_s)
+            if self.options.poll_interval_s:
+                time.sleep(self.options.poll_interval_s)
         status = self.read(_STATUS_NAMES).values
         vals = {k: snap[k] for k in _MEAS_NAMES if k != "sequence_counter"}
         problems = out_of_range(self.map, vals)
@@ -371,7 +346,10 @@ class ScannerController:
             problems.append(f"velocity over the LDV range ({vals['ldv_range']:g} mm/s/V)")
         if self._command is not None:
             fx, fy = float(vals["mirror_x_feedback"]), float(vals["mirror_y_feedback"])
-            if not (abs(fx - self._command[0]) <= self.tolerance_v and abs(fy - self._command[1]) <= self.tolerance_v):
+            if not (
+                abs(fx - self._command[0]) <= self.options.tolerance_v
+                and abs(fy - self._command[1]) <= self.options.tolerance_v
+            ):
                 # e.g. a late duplicate of an earlier command moved the mirrors
                 problems.append(
                     f"mirrors off target during the measurement: feedback ({fx:.4g}, {fy:.4g}) V, "
@@ -399,7 +377,7 @@ class ScannerController:
         mirrors were found off target the point is aimed at again first.
         """
         bad, after, reaim = [], None, True
-        for _ in range(self.bad_retries + 1):
+        for _ in range(self.options.bad_retries + 1):
             if reaim:
                 after = int(self.aim(x_v, y_v)["sequence_counter"])
             m = self.measure(after=after, timeout_s=timeout_s, check=False)

@@ -221,10 +221,10 @@ def run_scan(
     Examples
     --------
     >>> from sldv_core.aiming import ScanList
-    >>> from sldv_core.modbus import ScannerController, ControllerSimulator
+    >>> from sldv_core.modbus import ScannerController, ControllerSimulator, SimulatorOptions
     >>> from sldv_core.modbus._minirig import MiniRig
     >>> sink = MemorySink()
-    >>> with ControllerSimulator(MiniRig(), settle_time_s=0.0) as sim, \\
+    >>> with ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0)) as sim, \\
     ...         ScannerController("127.0.0.1", sim.port) as ctl:
     ...     rep = run_scan(ctl, ScanList(["a", "b"], [[0, 0], [1, 1]]), sink, "head0")
     ...     again = run_scan(ctl, ScanList(["a", "b"], [[0, 0], [1, 1]]), sink, "head0")

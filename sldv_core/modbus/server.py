@@ -61,15 +61,31 @@ from ..exceptions import ControllerError, InputError
 from ..sim import SimulatedRig
 from .codec import decode_value, encode_value
 from .faults import Faults
+from .options import SimulatorOptions
 from .protocol import EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem, request_spans
 from .regmap import RegisterMap
 
-__all__ = ["ControllerSimulator", "Faults", "EXCEPTION_CODES"]
+__all__ = ["ControllerSimulator", "SimulatorOptions", "Faults", "EXCEPTION_CODES"]
 
 # pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
 
+# Why a subclass of pymodbus's request handler, which pymodbus does not document as public
+# (``pymodbus.server.requesthandler``), and so why setup.cfg allows only pymodbus 3.13.0 to 3.16.1,
+# the range ./dev/test tries at both ends:
+# - The connection-drop fault closes one connection, after its own n-th request, without a reply.
+#   The public hooks of pymodbus's servers (trace_packet, trace_pdu, trace_connect) get the bytes or
+#   the PDU but not the connection, and are shared by every connection of a server.
+# - The replies the raw-byte tests demand (tests/modbus/test_conformance.py and the RTU tests) need
+#   a decoder that answers an unknown function with exception 1 and a bad quantity with 3 (pymodbus
+#   answers both with function code 0x80 and exception 1), and RTU frames of unknown functions sized;
+#   the server takes no decoder, and its public custom-PDU classes replace one function code each.
+# - pymodbus changes these parts within a minor version: 3.16.3 passes the PDU to handle_request,
+#   renames DecodePDU.lookupPduClass to _lookupPduClass and makes ModbusPDU's encode/decode
+#   abstract x_encode/x_decode (so even a public custom PDU written for 3.16.1 does not load), and
+#   3.12 allows SimDevice's action hook only with shared blocks. A wider range would need a shim per
+#   version of private code; the tests decide where this one works.
 class _Handler(ServerRequestHandler):
     """pymodbus's per-connection handler, plus unit-id and address checks and the connection-drop fault."""
 
@@ -145,24 +161,18 @@ class ControllerSimulator:
         Which head placement of the rig the controller drives.
     register_map : RegisterMap, optional
         Default: :meth:`RegisterMap.default`.
-    settle_time_s : float
-        Mirror move + settle time after each command, seconds.
-    measure_period_s : float
-        Demodulation time of one measurement, seconds (0: one per read).
-    ldv_range : float
-        LDV range reported, mm/s per V (full scale 10 V: over-range above 10 * ldv_range).
-    signal_level : float
-        Reported signal level, %, where the beam hits the structure.
-    initial_counter : int
-        First value of the sequence counter (to exercise its wrap at 2**32).
-    seed : int
-        Seeds the LDV noise.
+    device_id : int, optional
+        The Modbus unit id served, 0..255 (default: the map's).
     faults : Faults, optional
+        Faults to inject (none by default); may be changed while it runs.
+    options : SimulatorOptions, optional
+        Settle time, measurement period, reported LDV range and signal level,
+        first counter value and noise seed (default ``SimulatorOptions()``).
 
     Examples
     --------
     >>> from sldv_core.modbus._minirig import MiniRig
-    >>> sim = ControllerSimulator(MiniRig(), settle_time_s=0.0)
+    >>> sim = ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0))
     >>> port = sim.start()            # loopback, ephemeral port
     >>> port > 0
     True
@@ -171,19 +181,18 @@ class ControllerSimulator:
 
     def __init__(
         self,
-        rig=None,
+        rig: object | None = None,
         *,
         head: int = 0,
         register_map: RegisterMap | None = None,
-        settle_time_s: float = 0.02,
-        measure_period_s: float = 0.005,
-        ldv_range: float = 100.0,
-        signal_level: float = 85.0,
-        initial_counter: int = 0,
-        seed: int = 0,
-        faults: Faults | None = None,
         device_id: int | None = None,
+        faults: Faults | None = None,
+        options: SimulatorOptions | None = None,
     ):
+        opt = SimulatorOptions() if options is None else options
+        if not isinstance(opt, SimulatorOptions):
+            raise InputError(f"options must be a SimulatorOptions; got {type(opt).__name__}")
+        self.options = opt
         if rig is None:
             rig = SimulatedRig.default()
         self.rig = rig
@@ -191,23 +200,16 @@ class ControllerSimulator:
             raise InputError(f"head must be 0..{len(rig.heads) - 1}; got {head}")
         self.head = int(head)
         self.map = register_map or RegisterMap.default()
-        self.settle_time_s = _seconds(settle_time_s, "settle_time_s")
-        self.measure_period_s = _seconds(measure_period_s, "measure_period_s")
-        self.ldv_range = _finite(ldv_range, "ldv_range", 0.0, math.inf)
-        self.signal_level = _finite(signal_level, "signal_level", 0.0, 100.0)
-        if (
-            isinstance(initial_counter, bool)
-            or not isinstance(initial_counter, (int, np.integer))
-            or not 0 <= initial_counter <= 0xFFFFFFFF
-        ):
-            raise InputError(f"initial_counter must be an integer 0..4294967295 (uint32); got {initial_counter!r}")
+        self.settle_time_s = opt.settle_time_s
+        self.measure_period_s = opt.measure_period_s
+        self.ldv_range = opt.ldv_range
+        self.signal_level = opt.signal_level
+        initial_counter, seed = opt.initial_counter, opt.seed
         self.faults = faults or Faults()
         self.faults.check()
         self.device_id = self.map.device_id if device_id is None else int(device_id)
         if not 0 <= self.device_id <= 255:
             raise InputError(f"device_id must be 0..255; got {device_id}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InputError(f"seed must be an integer >= 0; got {seed!r}")
         self.rng = np.random.default_rng(seed)
         self.requests = 0  # requests that reached the datastore
         self.dropped = 0  # connections dropped by the fault
@@ -539,21 +541,6 @@ class ControllerSimulator:
 
     def __exit__(self, *exc):
         self.stop()
-
-
-def _finite(value, name: str, low: float, high: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number; got {value!r}") from None
-    if not (math.isfinite(v) and low <= v <= high):
-        raise InputError(f"{name} must be finite and within {low:g}..{high:g}; got {value!r}")
-    return v
-
-
-def _seconds(value, name: str) -> float:
-    """A finite duration >= 0 (NaN would stop the timing model without an error)."""
-    return _finite(value, name, 0.0, math.inf)
 
 
 def _baudrate(value) -> int:

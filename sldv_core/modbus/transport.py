@@ -20,6 +20,7 @@ from pymodbus.framer import FramerType
 
 from ..exceptions import ControllerConnectionError, ControllerTimeout, InputError
 from .errors import EXCEPTION_NAMES, ModbusExceptionError
+from .options import ControllerOptions
 
 __all__ = ["ModbusTransport"]
 
@@ -54,27 +55,24 @@ class ModbusTransport:
         TCP port.
     device_id : int
         Modbus unit/device id.
-    timeout_s : float
-        Connect and per-request reply timeout, seconds.
-    retries : int
-        Further attempts after a failed request (each after closing and
-        re-opening the connection, so a late reply cannot be taken for the next
-        one).
-    backoff_s : float
-        Delay before the first retry; doubled on each further retry, capped at
-        ``max_backoff_s``.
     serial_port : str, optional
         Use Modbus RTU on this serial device (e.g. ``"/dev/ttyUSB0"``, or a
         pyserial URL) instead of TCP; ``host`` and ``port`` are then ignored.
-        8 data bits, no parity, 1 stop bit. Needs pyserial. Timeouts, retries
-        (each after closing and re-opening the device) and errors are the
-        same as over TCP.
-    baudrate : int
-        Serial line speed, bits/s (RTU only).
+        8 data bits, no parity, 1 stop bit, ``options.baudrate`` bits/s. Needs
+        pyserial. Timeouts, retries (each after closing and re-opening the
+        device) and errors are the same as over TCP.
+    options : ControllerOptions, optional
+        The link fields apply: ``timeout_s`` (connect and per-request reply
+        timeout), ``retries`` (further attempts after a failed request, each
+        after closing and re-opening the connection, so a late reply cannot be
+        taken for the next one), ``backoff_s`` (delay before the first retry,
+        doubled on each further one, capped at ``max_backoff_s``) and
+        ``baudrate``. Default ``ControllerOptions()``.
 
     Examples
     --------
-    >>> t = ModbusTransport("127.0.0.1", 1, timeout_s=0.2, retries=0)
+    >>> from sldv_core.modbus import ControllerOptions
+    >>> t = ModbusTransport("127.0.0.1", 1, options=ControllerOptions(timeout_s=0.2, retries=0))
     >>> try:
     ...     t.read("input", 0, 2)
     ... except Exception as exc:
@@ -88,25 +86,18 @@ class ModbusTransport:
         port: int = 502,
         *,
         device_id: int = 1,
-        timeout_s: float = 1.0,
-        retries: int = 3,
-        backoff_s: float = 0.05,
-        max_backoff_s: float = 1.0,
         serial_port: str | None = None,
-        baudrate: int = 19200,
+        options: ControllerOptions | None = None,
     ):
-        if timeout_s <= 0:
-            raise InputError(f"timeout_s must be positive, got {timeout_s}")
-        if retries < 0:
-            raise InputError(f"retries must be >= 0, got {retries}")
+        opt = ControllerOptions() if options is None else options
+        if not isinstance(opt, ControllerOptions):
+            raise InputError(f"options must be a ControllerOptions; got {type(opt).__name__}")
         self.host, self.port, self.device_id = host, int(port), int(device_id)
-        self.timeout_s, self.retries = float(timeout_s), int(retries)
-        self.backoff_s, self.max_backoff_s = float(backoff_s), float(max_backoff_s)
+        self.timeout_s, self.retries = opt.timeout_s, opt.retries
+        self.backoff_s, self.max_backoff_s = opt.backoff_s, opt.max_backoff_s
         self.serial_port, self.baudrate = (str(serial_port) if serial_port else None), None
         if serial_port:
-            if isinstance(baudrate, bool) or not isinstance(baudrate, int) or baudrate <= 0:
-                raise InputError(f"baudrate must be a positive integer (bits/s); got {baudrate!r}")
-            self.baudrate = baudrate
+            self.baudrate = baudrate = opt.baudrate
             try:
                 # retries=0: this layer retries itself, after re-opening the device
                 self._client = ModbusSerialClient(

@@ -17,7 +17,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,15 +30,40 @@ from ..pose import Pose, Scanner
 from . import _search as ps
 from ._result import HeadPlan, PlacementPlan
 
+if TYPE_CHECKING:  # for the annotations only
+    from numpy.typing import ArrayLike
+
+    from ..geometry import Geometry
+    from ..pose import TargetSet
+
 __all__ = ["plan_placements", "PlanOptions"]
 
 
 @dataclass(frozen=True)
 class PlanOptions:
-    """Search settings of :func:`plan_placements` (the defaults suit structures up to a few metres).
+    """Settings of :func:`plan_placements`: the plan's constraints, noise figures and search effort.
 
-    Attributes
+    Every number that tunes a plan lives here (the defaults suit structures up
+    to a few metres); :func:`plan_placements` takes the structure, the points
+    and the fixed parts of the set-up as arguments. Values are checked when the
+    object is made, and it is frozen: change one with :func:`dataclasses.replace`.
+
+    Parameters
     ----------
+    n_heads : int
+        Placements in the plan (>= 3), fixed ones included.
+    standoff_mm : (float, float)
+        Allowed distance from a head to the points' centre, mm: ``(min, max)``
+        with ``0 < min <= max``.
+    max_incidence_deg : float
+        Incidence limit (angle between beam and surface normal), a constraint,
+        in ``[0, 90)``.
+    ldv_sigma_mm_s : float
+        LDV noise, mm/s (each of the real and imaginary parts).
+    input_sigma : float
+        Registration input noise, in the scanner's input unit.
+    seed : int
+        Seeds the random starts and candidate subsets: the plan is deterministic.
     n_directions : int
         Directions sampled around the points' centre (Fibonacci sphere).
     n_radii : int
@@ -63,8 +90,30 @@ class PlanOptions:
         Visibility margin (see :func:`~sldv_core.visible_from`).
     engine : {"auto", "vtk", "numpy"}
         Ray casting engine.
+
+    Raises
+    ------
+    InputError
+        A value of the wrong type or out of its range, named as ``PlanOptions.<field>``.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> opt = PlanOptions(n_heads=4, standoff_mm=(800, 2500))
+    >>> dataclasses.replace(opt, seed=3).seed, opt.standoff_mm
+    (3, (800.0, 2500.0))
+    >>> PlanOptions(max_incidence_deg=90)
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: PlanOptions.max_incidence_deg must be below 90; got 90
     """
 
+    n_heads: int = 3
+    standoff_mm: tuple[float, float] = (1000.0, 3000.0)
+    max_incidence_deg: float = 70.0
+    ldv_sigma_mm_s: float = 0.2
+    input_sigma: float = 2e-3
+    seed: int = 0
     n_directions: int = 400
     n_radii: int = 3
     n_grid: int = 300
@@ -80,6 +129,7 @@ class PlanOptions:
 
     def __post_init__(self) -> None:
         for name, least in (
+            ("n_heads", 3),
             ("n_directions", 1),
             ("n_radii", 1),
             ("n_grid", 0),
@@ -90,9 +140,34 @@ class PlanOptions:
         ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-                raise InputError(f"PlanOptions.{name} must be an integer >= {least}; got {value!r}")
-        v.positive(self.max_condition, "PlanOptions.max_condition")
-        v.non_negative(self.velocity_rms_mm_s, "PlanOptions.velocity_rms_mm_s")
+                why = " (fusion needs three lines of sight per point)" if name == "n_heads" else ""
+                raise InputError(f"PlanOptions.{name} must be an integer >= {least}{why}; got {value!r}")
+            object.__setattr__(self, name, int(value))
+        try:
+            s = np.asarray(self.standoff_mm, dtype=float)
+        except (TypeError, ValueError):
+            s = np.full(1, np.nan)
+        if s.shape != (2,) or not np.all(np.isfinite(s)) or not 0 < s[0] <= s[1]:
+            raise InputError(
+                f"PlanOptions.standoff_mm must be (min, max) with 0 < min <= max, mm; got {self.standoff_mm!r}"
+            )
+        object.__setattr__(self, "standoff_mm", (float(s[0]), float(s[1])))
+        inc = v.non_negative(self.max_incidence_deg, "PlanOptions.max_incidence_deg")
+        if inc >= 90:
+            raise InputError(f"PlanOptions.max_incidence_deg must be below 90; got {inc:g}")
+        checked = {
+            "max_incidence_deg": inc,
+            "ldv_sigma_mm_s": v.positive(self.ldv_sigma_mm_s, "PlanOptions.ldv_sigma_mm_s"),
+            "input_sigma": v.positive(self.input_sigma, "PlanOptions.input_sigma"),
+            "seed": v.seed(self.seed, "PlanOptions.seed"),
+            "max_condition": v.positive(self.max_condition, "PlanOptions.max_condition"),
+            "velocity_rms_mm_s": v.non_negative(self.velocity_rms_mm_s, "PlanOptions.velocity_rms_mm_s"),
+        }
+        for name in ("on_mesh_tolerance_mm", "tolerance_mm"):
+            if getattr(self, name) is not None:
+                checked[name] = v.non_negative(getattr(self, name), f"PlanOptions.{name}")
+        for name, value in checked.items():  # plain Python numbers, whatever was given
+            object.__setattr__(self, name, value)
         v.choice(self.engine, "ray-casting engine", ("auto", "vtk", "numpy"))
 
 
@@ -160,25 +235,24 @@ def _existing(existing) -> tuple[list, list]:
 
 # ---------------------------------------------------------------------------- the planner
 def plan_placements(
-    geometry_or_mesh,
-    points,
-    normals=None,
+    geometry_or_mesh: TriangleMesh | Geometry | None,
+    points: ArrayLike,
+    normals: ArrayLike | None = None,
     *,
-    n_heads: int = 3,
-    room=None,
-    standoff_mm=(1000.0, 3000.0),
-    max_incidence_deg: float = 70.0,
+    room: ArrayLike | None = None,
     scanner: Scanner | None = None,
-    existing=(),
-    targets=None,
-    ldv_sigma_mm_s: float = 0.2,
-    input_sigma: float = 2e-3,
-    seed: int = 0,
-    progress=None,
+    existing: Sequence = (),
+    targets: ArrayLike | TargetSet | None = None,
+    point_ids: Sequence[str] | None = None,
     options: PlanOptions | None = None,
-    point_ids=None,
+    progress: Callable[[str], object] | None = None,
 ) -> PlacementPlan:
     """Plan head placements: coverage first, then the predicted uncertainty of the fused velocity.
+
+    The arguments are the structure, the points and the fixed parts of the
+    set-up; every number that tunes the plan (how many heads, the standoff,
+    the incidence limit, the noise figures, the seed, the search effort) is
+    in ``options``.
 
     Parameters
     ----------
@@ -190,39 +264,38 @@ def plan_placements(
     normals : array_like, shape (n, 3), optional
         Surface normals; default the normal of the nearest triangle. Without
         normals and mesh there is no incidence limit.
-    n_heads : int
-        Placements in the plan (>= 3), fixed ones included.
     room : array_like, shape (2, 3) or (r, 2, 3), optional
         Axis-aligned box(es) ``[[x0, y0, z0], [x1, y1, z1]]`` (mm) where a
         head may stand. Default: within the largest standoff of the points'
         centre, no lower than the structure's bottom.
-    standoff_mm : (float, float)
-        Allowed distance from a head to the points' centre, mm.
-    max_incidence_deg : float
-        Incidence limit (angle between beam and surface normal), a constraint.
     scanner : Scanner, optional
         Default the chen-zhu-2016 preset.
     existing : sequence of Pose, PoseResult or Placement
-        Placements already fixed; the planner adds ``n_heads - len(existing)``.
+        Placements already fixed; the planner adds ``options.n_heads - len(existing)``.
     targets : array_like (m, 3), TargetSet or TargetPoints, optional
-        Registration targets: a planned head must see >= 4 of them; its
-        predicted pose covariance is the Cramer-Rao bound of the ml estimate
-        from those it sees, with ``input_sigma``.
-    ldv_sigma_mm_s : float
-        LDV noise, mm/s (each of the real and imaginary parts).
-    input_sigma : float
-        Registration input noise, in the scanner's input unit.
-    seed : int
-        Seeds the random starts and candidate subsets: the plan is deterministic.
-    progress : callable, optional
-        Called with one line of text per stage.
-    options : PlanOptions, optional
+        Registration targets (any object with ``points`` and ``names`` will
+        do): a planned head must see >= 4 of them; its predicted pose
+        covariance is the Cramer-Rao bound of the ml estimate from those it
+        sees, with ``options.input_sigma``.
     point_ids : sequence of str, optional
         The points' ids (nodes' labels), by which messages name them; else they are named by row.
+    options : PlanOptions, optional
+        Number of heads, constraints, noise figures, seed and search settings
+        (default ``PlanOptions()``).
+    progress : callable, optional
+        Called with one line of text per stage.
 
     Returns
     -------
     PlacementPlan
+        The heads, what each point sees and the predicted figures.
+
+    Raises
+    ------
+    InputError
+        Bad input, or a room from which the points cannot be seen.
+    InputOutOfRangeError
+        A standoff too short for the scanner's field of view to reach every point.
 
     Examples
     --------
@@ -236,18 +309,14 @@ def plan_placements(
     (3, 1.0, True)
     """
     t0 = time.perf_counter()
-    opt = options or PlanOptions()
+    opt = PlanOptions() if options is None else options
     if not isinstance(opt, PlanOptions):
         raise InputError(f"options must be a PlanOptions; got {type(opt).__name__}")
     say = progress or (lambda text: None)
     sc = scanner if scanner is not None else Scanner.from_preset("chen-zhu-2016")
     if not isinstance(sc, Scanner):
         raise InputError(f"scanner must be a Scanner; got {type(sc).__name__}")
-    if isinstance(n_heads, bool) or int(n_heads) != n_heads:
-        raise InputError(f"n_heads must be an integer; got {n_heads!r}")
-    n_heads = int(n_heads)
-    if n_heads < 3:
-        raise InputError(f"n_heads must be at least 3 (fusion needs three lines of sight per point); got {n_heads}")
+    n_heads = opt.n_heads
     mesh = _mesh_of(geometry_or_mesh)
     pts = v.as_points(points, "points")
     if len(pts) == 0:
@@ -259,15 +328,9 @@ def plan_placements(
     def named(i: int) -> str:  # by the user's id, or by its row (1-based) when there are none
         return f"point {ids[i]!r}" if ids is not None else f"point in row {i + 1}"
 
-    max_inc = v.non_negative(max_incidence_deg, "max_incidence_deg")
-    if max_inc >= 90:
-        raise InputError(f"max_incidence_deg must be below 90; got {max_inc:g}")
-    ldv = v.positive(ldv_sigma_mm_s, "ldv_sigma_mm_s")
-    isig = v.positive(input_sigma, "input_sigma")
+    max_inc, ldv, isig = float(opt.max_incidence_deg), float(opt.ldv_sigma_mm_s), float(opt.input_sigma)
     engine = ray_engine(opt.engine) if mesh is not None else "none"
-    s = v.as_array(standoff_mm, "standoff_mm")
-    if s.shape != (2,) or not 0 < s[0] <= s[1]:
-        raise InputError(f"standoff_mm must be (min, max) with 0 < min <= max, mm; got {np.asarray(s).tolist()}")
+    s = np.asarray(opt.standoff_mm)
     centre = pts.mean(axis=0)
     radius = float(np.linalg.norm(pts - centre, axis=1).max())
     hfov = ps.half_field_of_view_deg(sc)
@@ -304,7 +367,7 @@ def plan_placements(
     fixed_poses, fixed_labels = _existing(existing)
     n_new = n_heads - len(fixed_poses)
     if n_new < 0:
-        raise InputError(f"n_heads is {n_heads} but {len(fixed_poses)} placements are already fixed")
+        raise InputError(f"PlanOptions.n_heads is {n_heads} but {len(fixed_poses)} placements are already fixed")
     bounds = mesh.bounds() if mesh is not None else np.stack([pts.min(axis=0), pts.max(axis=0)])
     default_room = np.array(
         [[centre[0] - s[1], centre[1] - s[1], bounds[0, 2]], [centre[0] + s[1], centre[1] + s[1], centre[2] + s[1]]]
@@ -316,15 +379,15 @@ def plan_placements(
         points=pts,
         normals=nrm,
         max_incidence_deg=max_inc,
-        max_condition=v.positive(opt.max_condition, "max_condition"),
+        max_condition=float(opt.max_condition),
         targets=t_pts,
         input_sigma=isig,
         ldv_sigma_mm_s=ldv,
-        velocity_rms_mm_s=v.non_negative(opt.velocity_rms_mm_s, "velocity_rms_mm_s"),
+        velocity_rms_mm_s=float(opt.velocity_rms_mm_s),
         tolerance_mm=opt.tolerance_mm,
         engine=engine if mesh is not None else "auto",
     )
-    rng = np.random.default_rng(v.seed(seed))
+    rng = np.random.default_rng(opt.seed)
     _, u0 = sc.rays(np.zeros((1, 2)))
     fixed_aims = np.array(
         [p.translation + p.rotation.apply(u0[0]) * np.linalg.norm(centre - p.translation) for p in fixed_poses]

@@ -15,6 +15,7 @@ import pytest
 pytest.importorskip("pymodbus")
 
 from sldv_core.modbus._minirig import MiniRig  # noqa: E402
+from sldv_core.modbus.options import SimulatorOptions  # noqa: E402
 from sldv_core.modbus.server import ControllerSimulator  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -38,15 +39,25 @@ def _timeout_guard():
         signal.signal(signal.SIGALRM, old)
 
 
+SIM_OPTIONS = frozenset(SimulatorOptions.__dataclass_fields__)
+
+
+def make_sim(rig=None, **kwargs) -> ControllerSimulator:
+    """A ControllerSimulator (MiniRig by default, no settle time, a measurement per read); SimulatorOptions
+    fields may be given as keywords with the simulator's own arguments."""
+    kwargs.setdefault("settle_time_s", 0.0)
+    kwargs.setdefault("measure_period_s", 0.0)
+    options = SimulatorOptions(**{k: kwargs.pop(k) for k in list(kwargs) if k in SIM_OPTIONS})
+    return ControllerSimulator(rig if rig is not None else MiniRig(), options=options, **kwargs)
+
+
 @pytest.fixture
 def start_sim():
     """``start_sim(rig=None, **kwargs) -> ControllerSimulator`` running on an ephemeral loopback port."""
     started = []
 
     def start(rig=None, **kwargs):
-        kwargs.setdefault("settle_time_s", 0.0)
-        kwargs.setdefault("measure_period_s", 0.0)
-        sim = ControllerSimulator(rig if rig is not None else MiniRig(), **kwargs)
+        sim = make_sim(rig, **kwargs)
         sim.start("127.0.0.1", 0)
         started.append(sim)
         return sim

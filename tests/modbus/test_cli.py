@@ -14,6 +14,7 @@ import pytest
 from sldv_core.exceptions import ControllerTimeout
 from sldv_core.modbus import MeasurementError
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 from sldv_core.pose import estimate_pose, read_targets
 from sldv_core.sim import SimulatedRig
 
@@ -32,11 +33,11 @@ def test_controller_sim_picks_a_free_port_and_serves(cli_server):
 
 def test_controller_sim_fault_flags(cli_server):
     frozen = cli_server("--rig", "mini", "--freeze-counter")
-    with ScannerController("127.0.0.1", frozen.port, measure_timeout_s=0.3) as ctl:
+    with ScannerController("127.0.0.1", frozen.port, options=ControllerOptions(measure_timeout_s=0.3)) as ctl:
         with pytest.raises(ControllerTimeout, match="sequence counter stuck at 0"):
             ctl.aim_and_measure(1.0, 1.0)
     nan = cli_server("--rig", "mini", "--force", "velocity_amplitude=nan", "--force", "signal_ok=0")
-    with ScannerController("127.0.0.1", nan.port, bad_retries=0) as ctl:
+    with ScannerController("127.0.0.1", nan.port, options=ControllerOptions(bad_retries=0)) as ctl:
         with pytest.raises(MeasurementError, match=r"velocity_amplitude is NaN; signal not OK"):
             ctl.aim_and_measure(1.0, 1.0)
 

@@ -54,11 +54,11 @@ CASES = [
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--timeout", "-1"],
-        "sldv scan: error: timeout_s must be positive, got -1.0",
+        "sldv scan: error: --timeout must be a positive number of seconds; got -1",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--retries", "-1"],
-        "sldv scan: error: retries must be >= 0, got -1",
+        "sldv scan: error: --retries must be an integer >= 0; got -1",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--map", "d"],

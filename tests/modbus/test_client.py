@@ -11,6 +11,7 @@ from sldv_core.exceptions import ControllerConnectionError
 from sldv_core.modbus import ModbusExceptionError, RegisterMap, encode_value
 from sldv_core.modbus._minirig import MiniRig
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 
 DEFAULT = RegisterMap.default()
 
@@ -78,7 +79,7 @@ def test_codec_agrees_with_pymodbus_converters():
 
 def test_sequence_counter_wraps_at_2_to_the_32(start_sim):
     sim = start_sim(initial_counter=2**32 - 2)
-    with ScannerController("127.0.0.1", sim.port, measure_timeout_s=1.0) as ctl:
+    with ScannerController("127.0.0.1", sim.port, options=ControllerOptions(measure_timeout_s=1.0)) as ctl:
         ctl.aim(0.5, 0.5)
         seqs = [ctl.measure().sequence for _ in range(4)]
     assert 0 in seqs or 1 in seqs
@@ -100,7 +101,7 @@ def test_nothing_listening_gives_a_connection_error_naming_the_address():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # bound but not listening: connection refused
-        ctl = ScannerController("127.0.0.1", port, timeout_s=0.2, retries=1, backoff_s=0.01)
+        ctl = ScannerController("127.0.0.1", port, options=ControllerOptions(timeout_s=0.2, retries=1, backoff_s=0.01))
         with pytest.raises(ControllerConnectionError, match=rf"cannot connect to the controller at 127.0.0.1:{port}"):
             ctl.connect()
         with pytest.raises(ControllerConnectionError, match=r"could not read .* \(after 2 attempts\)"):

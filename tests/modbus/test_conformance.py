@@ -19,6 +19,7 @@ import pytest
 
 from sldv_core.exceptions import ControllerError, InputError
 from sldv_core.modbus._minirig import MiniRig
+from sldv_core.modbus.options import SimulatorOptions
 from sldv_core.modbus.server import ControllerSimulator, Faults
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -193,21 +194,33 @@ def test_fault_options_are_range_checked(kwargs, message):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(settle_time_s=float("nan")), "settle_time_s must be finite and within 0..inf; got nan"),
-        (dict(measure_period_s=-0.1), "measure_period_s must be finite and within 0..inf; got -0.1"),
-        (dict(measure_period_s=float("inf")), "measure_period_s must be finite and within 0..inf; got inf"),
-        (dict(ldv_range=-1), "ldv_range must be finite and within 0..inf; got -1"),
-        (dict(signal_level=150), "signal_level must be finite and within 0..100; got 150"),
-        (dict(initial_counter=-1), "initial_counter must be an integer 0..4294967295 (uint32); got -1"),
-        (dict(initial_counter=2**32), "initial_counter must be an integer 0..4294967295"),
-        (dict(seed=-1), "seed must be an integer >= 0; got -1"),
-        (dict(device_id=300), "device_id must be 0..255; got 300"),
+        (dict(settle_time_s=float("nan")), "SimulatorOptions.settle_time_s must be finite and within 0..inf; got nan"),
+        (dict(measure_period_s=-0.1), "SimulatorOptions.measure_period_s must be finite and within 0..inf; got -0.1"),
+        (
+            dict(measure_period_s=float("inf")),
+            "SimulatorOptions.measure_period_s must be finite and within 0..inf; got inf",
+        ),
+        (dict(ldv_range=-1), "SimulatorOptions.ldv_range must be finite and within 0..inf; got -1"),
+        (dict(signal_level=150), "SimulatorOptions.signal_level must be finite and within 0..100; got 150"),
+        (
+            dict(initial_counter=-1),
+            "SimulatorOptions.initial_counter must be an integer 0..4294967295 (uint32); got -1",
+        ),
+        (dict(initial_counter=2**32), "SimulatorOptions.initial_counter must be an integer 0..4294967295"),
+        (dict(seed=-1), "SimulatorOptions.seed must be an integer >= 0; got -1"),
     ],
 )
-def test_simulator_parameters_are_range_checked(kwargs, message):
+def test_simulator_options_are_range_checked(kwargs, message):
     with pytest.raises(InputError) as exc:
-        ControllerSimulator(MiniRig(), **kwargs)
+        SimulatorOptions(**kwargs)
     assert str(exc.value).startswith(message)
+
+
+def test_simulator_arguments_are_range_checked():
+    with pytest.raises(InputError, match=r"^device_id must be 0..255; got 300$"):
+        ControllerSimulator(MiniRig(), device_id=300)
+    with pytest.raises(InputError, match=r"^options must be a SimulatorOptions; got dict$"):
+        ControllerSimulator(MiniRig(), options={"seed": 1})
 
 
 def test_port_already_in_use_is_reported_as_such(start_sim):

@@ -16,6 +16,7 @@ from sldv_core.exceptions import ControllerConnectionError, ControllerTimeout
 from sldv_core.modbus import MeasurementError, ModbusExceptionError
 from sldv_core.modbus._minirig import MiniRig
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 from sldv_core.modbus.runner import MemorySink, run_scan
 from sldv_core.modbus.server import Faults
 
@@ -32,7 +33,7 @@ def _ctl(port, **kw):
     kw.setdefault("timeout_s", 0.2)
     kw.setdefault("retries", 3)
     kw.setdefault("backoff_s", 0.01)
-    return ScannerController("127.0.0.1", port, **kw)
+    return ScannerController("127.0.0.1", port, options=ControllerOptions(**kw))
 
 
 def _assert_each_once(ids, sl):

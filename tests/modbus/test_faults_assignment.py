@@ -10,6 +10,7 @@ import pytest
 
 from sldv_core.exceptions import InputError
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 from sldv_core.modbus.server import Faults
 
 BAD = [
@@ -32,7 +33,7 @@ def test_a_bad_fault_set_while_running_is_refused_and_the_server_keeps_answering
         setattr(sim.faults, name, value)
     assert str(err.value) == message
     assert getattr(sim.faults, name) == before  # the old value is kept
-    with ScannerController("127.0.0.1", sim.port, timeout_s=2.0, retries=0) as ctl:
+    with ScannerController("127.0.0.1", sim.port, options=ControllerOptions(timeout_s=2.0, retries=0)) as ctl:
         snap = ctl.snapshot()
     assert snap["sequence_counter"] >= 0
 

@@ -16,6 +16,7 @@ import pytest
 from sldv_core.modbus import ModbusExceptionError, RegisterMap
 from sldv_core.modbus._minirig import MiniRig
 from sldv_core.modbus.client import ScannerController
+from sldv_core.modbus.options import ControllerOptions
 
 DEFAULT = RegisterMap.default()
 ORDERS = ["big", "little"]
@@ -31,7 +32,7 @@ def _words(x: float, order: str) -> list:
 def test_client_against_libmodbus_server(libmodbus_server, order):
     port = libmodbus_server(order)
     rmap = DEFAULT.with_word_order(order)
-    with ScannerController("127.0.0.1", port, register_map=rmap, timeout_s=1.0) as ctl:
+    with ScannerController("127.0.0.1", port, register_map=rmap, options=ControllerOptions(timeout_s=1.0)) as ctl:
         snap = ctl.snapshot()
         assert snap["ldv_range"] == 100.0 and snap["reference_frequency"] == 45.5
         assert snap["signal_level"] == pytest.approx(87.3)

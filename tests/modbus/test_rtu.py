@@ -29,6 +29,7 @@ from sldv_core.exceptions import ControllerConnectionError, ControllerTimeout, I
 from sldv_core.modbus import ModbusExceptionError, RegisterMap, encode_value  # noqa: E402
 from sldv_core.modbus._minirig import MiniRig  # noqa: E402
 from sldv_core.modbus.client import ScannerController  # noqa: E402
+from sldv_core.modbus.options import ControllerOptions, SimulatorOptions  # noqa: E402
 from sldv_core.modbus.runner import JsonLinesSink, MemorySink, run_scan  # noqa: E402
 from sldv_core.modbus.server import ControllerSimulator, Faults  # noqa: E402
 
@@ -80,7 +81,9 @@ def rtu_sim(pty_pair):
     def start(rig=None, **kwargs):
         kwargs.setdefault("settle_time_s", 0.0)
         kwargs.setdefault("measure_period_s", 0.0)
-        sim = ControllerSimulator(rig if rig is not None else MiniRig(), **kwargs)
+        fields = SimulatorOptions.__dataclass_fields__
+        options = SimulatorOptions(**{k: kwargs.pop(k) for k in list(kwargs) if k in fields})
+        sim = ControllerSimulator(rig if rig is not None else MiniRig(), options=options, **kwargs)
         assert sim.start_serial(server_end, baudrate=BAUD) == server_end
         started.append(sim)
         return sim, client_end
@@ -92,7 +95,9 @@ def rtu_sim(pty_pair):
 
 def _rtu(port, **kwargs):
     kwargs.setdefault("timeout_s", 0.5)
-    return ScannerController(serial_port=port, baudrate=BAUD, **kwargs)
+    fields = ControllerOptions.__dataclass_fields__
+    options = ControllerOptions(baudrate=BAUD, **{k: kwargs.pop(k) for k in list(kwargs) if k in fields})
+    return ScannerController(serial_port=port, options=options, **kwargs)
 
 
 def _truth(rig, head, x, y):
@@ -268,8 +273,8 @@ def test_serial_device_is_opened_exclusively(rtu_sim):
 
 
 def test_bad_baudrate_and_serial_sim_without_device(tmp_path):
-    with pytest.raises(InputError, match="baudrate must be a positive integer"):
-        ScannerController(serial_port="/dev/ttyUSB0", baudrate=0)
+    with pytest.raises(InputError, match=r"ControllerOptions.baudrate must be an integer >= 1 \(bits/s\); got 0"):
+        ControllerOptions(baudrate=0)
     sim = ControllerSimulator(MiniRig())
     with pytest.raises(InputError, match="baudrate must be a positive integer"):
         sim.start_serial(str(tmp_path / "ttyS9"), baudrate=-1)

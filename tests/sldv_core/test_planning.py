@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -86,12 +88,12 @@ def test_box_with_points_on_three_faces_is_covered_by_the_plan_not_by_a_symmetri
     side = [[400.0, y, z] for y in (100.0, 200.0) for z in (60.0, 140.0)]  # +x face
     pts = np.array(top + front + side)
     room = [[-2500.0, -2500.0, 0.0], [2900.0, 2800.0, 2500.0]]
-    plan = plan_placements(box, pts, room=room, max_incidence_deg=75.0, options=FAST)
+    plan = plan_placements(box, pts, room=room, options=dataclasses.replace(FAST, max_incidence_deg=75.0))
     c = pts.mean(axis=0)
     ring = [
         look_at_pose(c + 1800.0 * np.array([np.cos(a), np.sin(a), 0.8]), c) for a in np.radians([90.0, 210.0, 330.0])
     ]
-    naive = plan_placements(box, pts, existing=ring, max_incidence_deg=75.0)
+    naive = plan_placements(box, pts, existing=ring, options=PlanOptions(max_incidence_deg=75.0))
     print(
         f"\nbox, {len(pts)} points on 3 faces: planner covers {int(plan.covered.sum())}, "
         f"symmetric ring {int(naive.covered.sum())}"
@@ -227,19 +229,19 @@ def test_standoff_outside_the_scanners_range(rig):
         match=r"standoff_mm \(100, 300\) is outside the scanner's range: .* "
         r"at least \d+ mm",
     ):
-        plan_placements(COARSE, rig.measurement_points, standoff_mm=(100, 300))
-    with pytest.raises(InputError, match=r"standoff_mm must be \(min, max\) with 0 < min <= max"):
-        plan_placements(COARSE, rig.measurement_points, standoff_mm=(2000, 1000))
+        plan_placements(COARSE, rig.measurement_points, options=PlanOptions(standoff_mm=(100, 300)))
+    with pytest.raises(InputError, match=r"PlanOptions.standoff_mm must be \(min, max\) with 0 < min <= max"):
+        PlanOptions(standoff_mm=(2000, 1000))
 
 
 @pytest.mark.parametrize("n", [2, 0, -1])
 def test_fewer_than_three_heads(rig, n):
     with pytest.raises(
         InputError,
-        match=rf"n_heads must be at least 3 \(fusion needs three lines of sight per "
+        match=rf"PlanOptions.n_heads must be an integer >= 3 \(fusion needs three lines of sight per "
         rf"point\); got {n}",
     ):
-        plan_placements(COARSE, _pts(rig), n_heads=n)
+        PlanOptions(n_heads=n)
 
 
 def test_points_not_on_the_mesh(rig):
@@ -257,7 +259,7 @@ def test_points_not_on_the_mesh(rig):
 
 
 def test_other_bad_input(rig):
-    with pytest.raises(InputError, match=r"n_heads is 3 but 4 placements are already fixed"):
+    with pytest.raises(InputError, match=r"PlanOptions.n_heads is 3 but 4 placements are already fixed"):
         plan_placements(COARSE, _pts(rig), existing=rig.heads + rig.heads[:1])
     with pytest.raises(InputError, match=r"room must be a box"):
         plan_placements(COARSE, _pts(rig), room=[1, 2, 3])
@@ -267,8 +269,8 @@ def test_other_bad_input(rig):
         plan_placements(COARSE, _pts(rig), existing=["here"])
     with pytest.raises(InputError, match=r"geometry_or_mesh must be a TriangleMesh"):
         plan_placements("plate.obj", _pts(rig))
-    with pytest.raises(InputError, match=r"max_incidence_deg must be below 90"):
-        plan_placements(COARSE, _pts(rig), max_incidence_deg=90)
+    with pytest.raises(InputError, match=r"PlanOptions.max_incidence_deg must be below 90; got 90"):
+        PlanOptions(max_incidence_deg=90)
     with pytest.raises(InputError, match=r"PlanOptions.max_candidates must be an integer >= 1; got 0"):
         PlanOptions(max_candidates=0)
     with pytest.raises(InputError, match=r"options must be a PlanOptions; got dict"):
@@ -311,11 +313,8 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
         None,
         pts,
         np.tile([0, 0, 1.0], (8, 1)),
-        n_heads=n_heads,
         existing=heads,
-        max_incidence_deg=89,
-        ldv_sigma_mm_s=0.3,
-        options=PlanOptions(velocity_rms_mm_s=rms),
+        options=PlanOptions(n_heads=n_heads, max_incidence_deg=89, ldv_sigma_mm_s=0.3, velocity_rms_mm_s=rms),
     )
     assert plan.seen.all()
     from sldv_core import Scanner

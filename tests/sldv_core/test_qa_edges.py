@@ -27,12 +27,11 @@ def test_simulated_rig_takes_numpy_integer_seeds():
 
 @pytest.mark.parametrize("seed, shown", [(-1, "-1"), (0.5, "0.5"), ("1", "'1'")])
 def test_plan_placements_refuses_a_bad_seed_by_name(seed, shown):
-    from sldv_core import plan_placements
+    from sldv_core import PlanOptions
 
-    rig = SimulatedRig.default(seed=0, n_points=6)
     with pytest.raises(InputError) as err:
-        plan_placements(rig.mesh, rig.measurement_points, rig.normals, seed=seed)
-    assert str(err.value) == f"seed must be a non-negative integer; got {shown}"
+        PlanOptions(seed=seed)
+    assert str(err.value) == f"PlanOptions.seed must be a non-negative integer; got {shown}"
 
 
 @pytest.mark.parametrize(
