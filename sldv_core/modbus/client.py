@@ -13,6 +13,7 @@ from __future__ import annotations
 import cmath
 import math
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ..exceptions import ControllerTimeout, InputError
@@ -51,19 +52,43 @@ def counter_advanced(new: int, old: int, *, bits: int = 32) -> bool:
 
 @dataclass(frozen=True)
 class Snapshot:
-    """Decoded values of some mapped quantities, read at ``time`` (monotonic seconds)."""
+    """Decoded values of some mapped quantities, read at one time.
+
+    Parameters
+    ----------
+    values : dict
+        Quantity name -> engineering value.
+    time : float
+        When the read finished, :func:`time.monotonic` seconds.
+    requests : int
+        Modbus requests the read took.
+    """
 
     values: dict
     time: float
     requests: int = 0
 
-    def __getitem__(self, name):
+    def __getitem__(self, name: str) -> float | int | bool:
         return self.values[name]
 
-    def __contains__(self, name):
+    def __contains__(self, name: str) -> bool:
         return name in self.values
 
-    def get(self, name, default=None):
+    def get(self, name: str, default: object = None) -> object:
+        """Return the value of quantity ``name``, or ``default`` when it was not read.
+
+        Parameters
+        ----------
+        name : str
+            A quantity of the map.
+        default : object
+            What to return when ``name`` is not in the snapshot.
+
+        Returns
+        -------
+        object
+            The engineering value, or ``default``.
+        """
         return self.values.get(name, default)
 
 
@@ -71,17 +96,20 @@ class Snapshot:
 class Measurement:
     """One demodulated LDV reading at the current beam position.
 
-    Attributes
+    Parameters
     ----------
     velocity : complex
         Line-of-sight velocity amplitude, mm/s, phase against the reference.
     amplitude_mm_s, phase_deg : float
+        The same as amplitude (mm/s) and phase (degrees).
     frequency_hz : float
         Reference frequency.
     sequence : int
         Controller's sequence counter for this measurement.
     signal_level : float
-        %.
+        LDV signal level, %.
+    ldv_range : float
+        The LDV's range, mm/s per V.
     feedback : tuple of float
         Mirror position feedback (X, Y), V.
     status : dict
@@ -103,10 +131,17 @@ class Measurement:
 
     @property
     def ok(self) -> bool:
+        """Whether the reading is usable (no :attr:`problems`)."""
         return not self.problems
 
     def to_meta(self) -> dict:
-        """JSON-friendly description (for the campaign file)."""
+        """Describe the reading for the campaign file.
+
+        Returns
+        -------
+        dict
+            JSON-ready: sequence, amplitude, phase, signal level, LDV range, feedback and status.
+        """
         return {
             "sequence": self.sequence,
             "amplitude_mm_s": self.amplitude_mm_s,
@@ -184,29 +219,52 @@ class ScannerController:
 
     # -- connection -------------------------------------------------------
     def connect(self) -> ScannerController:
-        """Open the link (raises ControllerConnectionError naming the address)."""
+        """Open the link.
+
+        Returns
+        -------
+        ScannerController
+            This controller, connected.
+
+        Raises
+        ------
+        ControllerConnectionError
+            Nobody answers; the message names the address.
+        """
         self.transport.connect()
         return self
 
     def close(self) -> None:
+        """Close the link (it is opened again by the next request)."""
         self.transport.close()
 
-    def __enter__(self):
+    def __enter__(self) -> ScannerController:
         return self.connect()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     @property
     def where(self) -> str:
+        """The controller's address in words (``host:port``, or the serial device), for messages."""
         return self.transport.where
 
     # -- reading ----------------------------------------------------------
-    def read(self, names=None) -> Snapshot:
+    def read(self, names: Iterable[str] | None = None) -> Snapshot:
         """Read the named quantities (default: all) in as few requests as the map allows.
 
         Blocks are the map's contiguous runs per table; a block is read whole
         when it holds any wanted quantity (one request beats two).
+
+        Parameters
+        ----------
+        names : iterable of str, optional
+            Quantities of the map (default: all).
+
+        Returns
+        -------
+        Snapshot
+            The values of every quantity in the blocks read.
         """
         wanted = None if names is None else set(names)
         if wanted is not None:
@@ -221,12 +279,24 @@ class ScannerController:
         return Snapshot(values, time.monotonic(), n)
 
     def snapshot(self) -> Snapshot:
-        """All mapped quantities."""
+        """Read all mapped quantities.
+
+        Returns
+        -------
+        Snapshot
+            Every quantity of the map.
+        """
         return self.read()
 
     # -- aiming -----------------------------------------------------------
     def command(self, x_v: float, y_v: float) -> None:
-        """Write both mirror commands (one request when they are contiguous)."""
+        """Write both mirror commands (one request when they are contiguous).
+
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V (finite).
+        """
         x_v, y_v = float(x_v), float(y_v)
         if not (math.isfinite(x_v) and math.isfinite(y_v)):
             raise InputError(f"mirror command must be finite; got ({x_v}, {y_v})")
@@ -244,9 +314,21 @@ class ScannerController:
     ) -> Snapshot:
         """Command the mirrors to (x_v, y_v) V and wait until settled and on target.
 
-        Returns the first snapshot that shows the settled bit with both
-        feedbacks within ``tolerance_v`` of the command; its sequence counter
-        is the baseline :meth:`measure` waits to see advance.
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V.
+        tolerance_v : float, optional
+            Largest ``|feedback - command|`` on target, V (default ``options.tolerance_v``).
+        timeout_s : float, optional
+            Longest wait, seconds (default ``options.settle_timeout_s``).
+
+        Returns
+        -------
+        Snapshot
+            The first snapshot that shows the settled bit with both feedbacks
+            within ``tolerance_v`` of the command; its sequence counter is the
+            baseline :meth:`measure` waits to see advance.
 
         Raises
         ------
@@ -296,9 +378,14 @@ class ScannerController:
             ``measure_timeout_s``).
         check : bool
             Skip unusable readings (NaN/out-of-range values, laser off, signal
-            not OK, over range) up to ``bad_retries`` times, then raise
+            not OK, over range) up to ``options.bad_retries`` times, then raise
             :class:`MeasurementError`. With ``check=False`` the reading is
             returned with its :attr:`Measurement.problems`.
+
+        Returns
+        -------
+        Measurement
+            The first new reading (a usable one when ``check``).
         """
         limit = self.options.measure_timeout_s if timeout_s is None else float(timeout_s)
         if after is None:
@@ -371,10 +458,27 @@ class ScannerController:
         )
 
     def aim_and_measure(self, x_v: float, y_v: float, *, timeout_s: float | None = None) -> Measurement:
-        """:meth:`aim` then :meth:`measure`: a usable measurement taken entirely at (x_v, y_v) V.
+        """Aim, then measure: a usable measurement taken entirely at (x_v, y_v) V.
 
-        An unusable reading is skipped (up to ``bad_retries`` times); when the
-        mirrors were found off target the point is aimed at again first.
+        An unusable reading is skipped (up to ``options.bad_retries`` times);
+        when the mirrors were found off target the point is aimed at again first.
+
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V.
+        timeout_s : float, optional
+            Longest wait for each measurement, seconds (default ``options.measure_timeout_s``).
+
+        Returns
+        -------
+        Measurement
+            A usable reading.
+
+        Raises
+        ------
+        MeasurementError
+            Every reading unusable; the message lists why.
         """
         bad, after, reaim = [], None, True
         for _ in range(self.options.bad_retries + 1):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Sequence
 
 from ..exceptions import InputError
 from .regmap import Block, Register, RegisterMap
@@ -24,18 +25,20 @@ _INT_LIMITS = {
 }
 
 
-def encode_value(reg: Register, value) -> list:
+def encode_value(reg: Register, value: float | bool) -> list[int] | list[bool]:
     """Encode one engineering value into the entry's registers (or one bit).
 
     Parameters
     ----------
     reg : Register
+        The map's entry for the quantity.
     value : float, int or bool
         In the entry's unit; divided by ``reg.scale`` to get the raw value.
 
     Returns
     -------
-    list of int (registers, 0..65535) or list of one bool (bit tables)
+    list of int or list of bool
+        The registers (0..65535, in the entry's word order), or one bool for a bit table.
 
     Raises
     ------
@@ -82,12 +85,29 @@ def encode_value(reg: Register, value) -> list:
     return words
 
 
-def decode_value(reg: Register, words) -> float | int | bool:
+def decode_value(reg: Register, words: Sequence[int] | Sequence[bool]) -> float | int | bool:
     """Decode the entry's registers (or one bit) into the engineering value.
 
     Integers with scale 1 stay ints; everything else is a float. NaN and
     infinities in float32 registers are returned as they are (see
     :func:`out_of_range`).
+
+    Parameters
+    ----------
+    reg : Register
+        The map's entry for the quantity.
+    words : sequence of int, or of bool
+        Its registers as read (``reg.width`` of them), or its bit.
+
+    Returns
+    -------
+    float, int or bool
+        The engineering value, in the entry's unit.
+
+    Raises
+    ------
+    InputError
+        Not ``reg.width`` words, or a word that is not 0..65535.
 
     Examples
     --------
@@ -116,8 +136,20 @@ def decode_value(reg: Register, words) -> float | int | bool:
     return raw * reg.scale
 
 
-def encode(rmap: RegisterMap, values: dict) -> dict:
-    """Encode several quantities: ``{table: {address: word_or_bit}}``.
+def encode(rmap: RegisterMap, values: dict[str, float | bool]) -> dict[str, dict[int, int | bool]]:
+    """Encode several quantities into the words (or bits) they occupy.
+
+    Parameters
+    ----------
+    rmap : RegisterMap
+        The map.
+    values : dict
+        Quantity name -> engineering value.
+
+    Returns
+    -------
+    dict
+        ``{table: {address: word_or_bit}}``.
 
     Examples
     --------
@@ -134,8 +166,24 @@ def encode(rmap: RegisterMap, values: dict) -> dict:
     return out
 
 
-def decode_block(rmap: RegisterMap, block: Block, words) -> dict:
+def decode_block(
+    rmap: RegisterMap, block: Block, words: Sequence[int] | Sequence[bool]
+) -> dict[str, float | int | bool]:
     """Decode the words of one read block into ``{name: value}``.
+
+    Parameters
+    ----------
+    rmap : RegisterMap
+        The map the block belongs to.
+    block : Block
+        One of ``rmap.blocks()``.
+    words : sequence of int, or of bool
+        The block's registers (or bits) as read, at least ``block.count``.
+
+    Returns
+    -------
+    dict
+        Quantity name -> engineering value, for every quantity of the block.
 
     Examples
     --------
@@ -156,8 +204,28 @@ def decode_block(rmap: RegisterMap, block: Block, words) -> dict:
     return out
 
 
-def table_image(rmap: RegisterMap, table: str, values: dict, *, start: int = 0, count: int | None = None) -> list:
-    """The full register (or bit) image of one table, unmapped addresses 0.
+def table_image(
+    rmap: RegisterMap, table: str, values: dict[str, float | bool], *, start: int = 0, count: int | None = None
+) -> list[int] | list[bool]:
+    """Build the register (or bit) image of one table, unmapped addresses 0.
+
+    Parameters
+    ----------
+    rmap : RegisterMap
+        The map.
+    table : {"holding", "input", "coil", "discrete"}
+        The Modbus table.
+    values : dict
+        Quantity name -> engineering value; quantities not given stay 0.
+    start : int
+        First address of the image.
+    count : int, optional
+        Length of the image (default: up to the last mapped address of the table).
+
+    Returns
+    -------
+    list of int or list of bool
+        One word (or bit) per address from ``start``.
 
     Examples
     --------
@@ -179,8 +247,20 @@ def table_image(rmap: RegisterMap, table: str, values: dict, *, start: int = 0, 
     return img
 
 
-def out_of_range(rmap: RegisterMap, values: dict) -> list:
-    """Names and reasons of decoded values that are NaN/infinite or outside ``min``..``max``.
+def out_of_range(rmap: RegisterMap, values: dict[str, float | bool]) -> list[str]:
+    """List the decoded values that are NaN, infinite or outside their ``min``..``max``.
+
+    Parameters
+    ----------
+    rmap : RegisterMap
+        The map with the valid ranges.
+    values : dict
+        Quantity name -> decoded value (bits are never out of range).
+
+    Returns
+    -------
+    list of str
+        One reason per bad value, naming the quantity; empty when all are fine.
 
     Examples
     --------

@@ -17,7 +17,7 @@ __all__ = ["Faults"]
 class Faults:
     """Fault injection of the controller simulator (may be changed while it runs).
 
-    Attributes
+    Parameters
     ----------
     drop_after : int or None
         Close every connection, without replying, when it sends its request
@@ -25,9 +25,15 @@ class Faults:
         TCP only (a serial line has no connection to drop).
     delay_s : float
         Delay the reply to every ``delay_every``-th request by this much, seconds.
+    delay_every : int
+        Which requests are delayed (every n-th, >= 1).
     exception_code : int or None
         Answer every ``exception_every``-th request (to ``exception_table`` only,
         if given) with this Modbus exception code.
+    exception_every : int
+        Which requests get the exception (every n-th, >= 1).
+    exception_table : {"coil", "discrete", "holding", "input"} or None
+        Only requests to this table get the exception.
     freeze_counter : bool
         The sequence counter (and the measurement) stop updating.
     force : dict

@@ -14,6 +14,8 @@ no pymodbus.
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -68,21 +70,25 @@ MAX_READ = {"holding": 125, "input": 125, "coil": 2000, "discrete": 2000}
 class Register:
     """One mapped quantity.
 
-    Attributes
+    Parameters
     ----------
     name : str
+        The quantity's name (``mirror_x_command``...).
     table : {"holding", "input", "coil", "discrete"}
+        The Modbus table it lives in.
     address : int
         0-based protocol address of the first register (or bit).
     type : {"uint16", "int16", "uint32", "int32", "float32", "bool"}
     scale : float
         Engineering value = raw * scale.
     unit : str
+        Unit of the engineering value.
     word_order : {"big", "little"}
         Order of the two words of a 32-bit quantity.
     min, max : float
         Valid range of the engineering value (NaN and values outside are flagged).
     description : str
+        What it is, in words.
     """
 
     name: str
@@ -108,12 +114,25 @@ class Register:
 
     @property
     def is_bit(self) -> bool:
+        """Whether the quantity is a coil or a discrete input (one bit), not registers."""
         return self.table in _BIT_TABLES
 
 
 @dataclass(frozen=True)
 class Block:
-    """A contiguous address range of one table, read in a single request."""
+    """A contiguous address range of one table, read in a single request.
+
+    Parameters
+    ----------
+    table : {"holding", "input", "coil", "discrete"}
+        The Modbus table.
+    address : int
+        First address, 0-based.
+    count : int
+        Registers (or bits) in the range.
+    names : tuple of str
+        The quantities in it, by address.
+    """
 
     table: str
     address: int
@@ -124,6 +143,22 @@ class Block:
 @dataclass(frozen=True)
 class RegisterMap:
     """A validated register map.
+
+    Parameters
+    ----------
+    registers : tuple of Register
+        The mapped quantities (checked: no overlaps, every required quantity, types that fit their tables).
+    name : str
+        The map's name.
+    device_id : int
+        The Modbus unit id of the controller, 0..255.
+    source : str
+        Where the map came from, for messages (a file name).
+
+    Raises
+    ------
+    RegisterMapError
+        The map is not valid; the message names the entry.
 
     Examples
     --------
@@ -140,7 +175,7 @@ class RegisterMap:
     name: str = "custom"
     device_id: int = 1
     source: str = "register map"
-    _by_name: dict = field(default=None, repr=False, compare=False)
+    _by_name: dict = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_by_name", {r.name: r for r in self.registers})
@@ -160,14 +195,26 @@ class RegisterMap:
         return iter(self.registers)
 
     @property
-    def names(self) -> list:
+    def names(self) -> list[str]:
+        """The quantities' names, in the map's order."""
         return [r.name for r in self.registers]
 
-    def in_table(self, table: str) -> list:
-        """Registers of one table sorted by address."""
+    def in_table(self, table: str) -> list[Register]:
+        """Return the registers of one table, sorted by address.
+
+        Parameters
+        ----------
+        table : {"holding", "input", "coil", "discrete"}
+            The Modbus table.
+
+        Returns
+        -------
+        list of Register
+            Empty when the map has none in that table.
+        """
         return sorted((r for r in self.registers if r.table == table), key=lambda r: r.address)
 
-    def blocks(self, names=None, *, tables=None) -> list:
+    def blocks(self, names: Iterable[str] | None = None, *, tables: Iterable[str] | None = None) -> list[Block]:
         """Coalesce the quantities into as few read requests as the map allows.
 
         Quantities whose address ranges touch are merged into one block (never
@@ -180,6 +227,11 @@ class RegisterMap:
             Quantities to cover (default: all).
         tables : iterable of str, optional
             Restrict to these tables.
+
+        Returns
+        -------
+        list of Block
+            By table (holding, input, coil, discrete), then by address.
         """
         wanted = set(self.names if names is None else names)
         for n in wanted:
@@ -202,12 +254,34 @@ class RegisterMap:
     # -- construction ---------------------------------------------------
     @classmethod
     def default(cls) -> RegisterMap:
-        """The documented default map shipped with sldv (``default_map.toml``)."""
+        """Load the documented default map shipped with sldv (``default_map.toml``).
+
+        Returns
+        -------
+        RegisterMap
+            The default map.
+        """
         return cls.load(default_map_path())
 
     @classmethod
-    def load(cls, path) -> RegisterMap:
-        """Read a TOML register map file; errors name the file and the entry."""
+    def load(cls, path: str | os.PathLike) -> RegisterMap:
+        """Read a TOML register map file; errors name the file and the entry.
+
+        Parameters
+        ----------
+        path : str or path-like
+            The TOML file.
+
+        Returns
+        -------
+        RegisterMap
+            The map, with ``source`` the file's name.
+
+        Raises
+        ------
+        RegisterMapError
+            The file cannot be read, is not TOML, or is not a valid map.
+        """
         p = Path(path)
         try:
             text = p.read_text(encoding="utf-8")
@@ -221,7 +295,25 @@ class RegisterMap:
 
     @classmethod
     def from_toml(cls, text: str, *, source: str = "register map") -> RegisterMap:
-        """Parse a TOML register map (see ``default_map.toml`` for the layout)."""
+        """Parse a TOML register map (see ``default_map.toml`` for the layout).
+
+        Parameters
+        ----------
+        text : str
+            The TOML text.
+        source : str
+            Where it came from, for messages.
+
+        Returns
+        -------
+        RegisterMap
+            The map.
+
+        Raises
+        ------
+        RegisterMapError
+            Not TOML, or not a valid map.
+        """
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -230,7 +322,25 @@ class RegisterMap:
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "register map") -> RegisterMap:
-        """Build a map from the parsed TOML structure (``[map]`` + ``[[register]]``)."""
+        """Build a map from the parsed TOML structure (``[map]`` + ``[[register]]``).
+
+        Parameters
+        ----------
+        data : dict
+            The parsed TOML.
+        source : str
+            Where it came from, for messages.
+
+        Returns
+        -------
+        RegisterMap
+            The map.
+
+        Raises
+        ------
+        RegisterMapError
+            Not a valid map; the message names the entry.
+        """
         if not isinstance(data, dict):
             raise RegisterMapError(f"{source}: expected a table at the top level")
         head = data.get("map", {})
@@ -256,14 +366,31 @@ class RegisterMap:
         return cls(tuple(regs), name=str(head.get("name", "custom")), device_id=device_id, source=source)
 
     def with_word_order(self, word_order: str) -> RegisterMap:
-        """The same map with every 32-bit quantity in ``word_order``."""
+        """Return the same map with every 32-bit quantity in ``word_order``.
+
+        Parameters
+        ----------
+        word_order : {"big", "little"}
+            ``big`` puts the high word at the lower address.
+
+        Returns
+        -------
+        RegisterMap
+            A new map.
+        """
         if word_order not in _WORD_ORDERS:
             raise RegisterMapError(f"word_order must be 'big' or 'little', not {word_order!r}")
         regs = tuple(replace(r, word_order=word_order) for r in self.registers)
         return RegisterMap(regs, name=self.name, device_id=self.device_id, source=self.source)
 
     def to_toml(self) -> str:
-        """Serialise (round-trips through :meth:`from_toml`)."""
+        """Write the map as TOML text (it round-trips through :meth:`from_toml`).
+
+        Returns
+        -------
+        str
+            The TOML text.
+        """
         lines = ["[map]", f'name = "{self.name}"', "version = 1", f"device_id = {self.device_id}", ""]
         for r in self.registers:
             lines += [
@@ -287,7 +414,13 @@ class RegisterMap:
 
 
 def default_map_path() -> Path:
-    """Path of the shipped default map."""
+    """Return the path of the shipped default map.
+
+    Returns
+    -------
+    pathlib.Path
+        ``default_map.toml`` beside this module.
+    """
     return Path(__file__).with_name("default_map.toml")
 
 

@@ -16,10 +16,13 @@ import json
 import math
 import os
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..exceptions import ControllerTimeout, FileFormatError, InputError
 from ..pose import TargetSet
@@ -27,6 +30,21 @@ from .client import Measurement, ScannerController  # noqa: F401  (the runner dr
 from .errors import MeasurementError
 
 __all__ = ["run_scan", "ScanReport", "MemorySink", "JsonLinesSink", "record_targets"]
+
+
+class _ScanList(Protocol):
+    """What :func:`run_scan` scans: a :class:`sldv_core.aiming.ScanList` (aiming sits beside modbus)."""
+
+    point_ids: Sequence[str]
+    inputs: ArrayLike
+
+
+class _Sink(Protocol):
+    """Where :func:`run_scan` appends: a Campaign, a JsonLinesSink or a MemorySink."""
+
+    def append_measurement(self, placement_id: str, point_id: str, value: ArrayLike, **kw: object) -> None: ...
+
+    def measured_points(self, placement_id: str) -> set: ...
 
 
 class MemorySink:
@@ -43,7 +61,36 @@ class MemorySink:
     def __init__(self):
         self.rows: list = []
 
-    def append_measurement(self, placement_id, point_id, value, *, frequency_hz=None, inputs=None, meta=None, **_):
+    def append_measurement(
+        self,
+        placement_id: str,
+        point_id: str,
+        value: ArrayLike,
+        *,
+        frequency_hz: ArrayLike | None = None,
+        inputs: ArrayLike | None = None,
+        meta: dict | None = None,
+        **_: object,
+    ) -> None:
+        """Append one measurement (the sink interface of :class:`~sldv_core.campaign.Campaign`).
+
+        Parameters
+        ----------
+        placement_id : str
+            The head placement it belongs to.
+        point_id : str
+            The point measured.
+        value : array_like of complex
+            The reading, mm/s; the first element is kept.
+        frequency_hz : array_like of float, optional
+            Its frequency, Hz; the first element is kept.
+        inputs : array_like, shape (2,), optional
+            The mirror feedback, V.
+        meta : dict, optional
+            More about the reading (JSON-ready).
+        **_ : dict
+            Other keywords of the sink interface, ignored here.
+        """
         self.rows.append(
             {
                 "placement_id": placement_id,
@@ -55,7 +102,19 @@ class MemorySink:
             }
         )
 
-    def measured_points(self, placement_id) -> set:
+    def measured_points(self, placement_id: str) -> set[str]:
+        """Return the points of a placement that the sink holds.
+
+        Parameters
+        ----------
+        placement_id : str
+            The head placement.
+
+        Returns
+        -------
+        set of str
+            Point ids.
+        """
         return {r["point_id"] for r in self.rows if r["placement_id"] == placement_id}
 
 
@@ -69,6 +128,11 @@ class JsonLinesSink:
     A line torn by a crash (the last one, without its newline) is ignored on
     reading, so that point is measured again on resume.
 
+    Parameters
+    ----------
+    path : str or path-like
+        The file (created on the first append, with its folder).
+
     Examples
     --------
     >>> import tempfile, pathlib
@@ -78,10 +142,39 @@ class JsonLinesSink:
     ({'p1'}, (0.5-1j))
     """
 
-    def __init__(self, path):
+    def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
 
-    def append_measurement(self, placement_id, point_id, value, *, frequency_hz=None, inputs=None, meta=None, **_):
+    def append_measurement(
+        self,
+        placement_id: str,
+        point_id: str,
+        value: ArrayLike,
+        *,
+        frequency_hz: ArrayLike | None = None,
+        inputs: ArrayLike | None = None,
+        meta: dict | None = None,
+        **_: object,
+    ) -> None:
+        """Append one measurement as a line, fsync'ed (the sink interface of :class:`~sldv_core.campaign.Campaign`).
+
+        Parameters
+        ----------
+        placement_id : str
+            The head placement it belongs to.
+        point_id : str
+            The point measured.
+        value : array_like of complex
+            The reading, mm/s; the first element is kept.
+        frequency_hz : array_like of float, optional
+            Its frequency, Hz; the first element is kept.
+        inputs : array_like, shape (2,), optional
+            The mirror feedback, V.
+        meta : dict, optional
+            More about the reading (JSON-ready).
+        **_ : dict
+            Other keywords of the sink interface, ignored here.
+        """
         value = complex(np.ravel(value)[0])
         row = {
             "placement_id": placement_id,
@@ -105,7 +198,19 @@ class JsonLinesSink:
             fh.flush()
             os.fsync(fh.fileno())
 
-    def rows(self) -> list:
+    def rows(self) -> list[dict]:
+        """Read back every measurement in the file.
+
+        Returns
+        -------
+        list of dict
+            One per line: placement_id, point_id, value (complex), frequency_hz, inputs, meta.
+
+        Raises
+        ------
+        FileFormatError
+            A line other than a torn last one is not a JSON record.
+        """
         if not self.path.exists():
             return []
         out = []
@@ -124,7 +229,19 @@ class JsonLinesSink:
             out.append(row)
         return out
 
-    def measured_points(self, placement_id) -> set:
+    def measured_points(self, placement_id: str) -> set[str]:
+        """Return the points of a placement that the file holds.
+
+        Parameters
+        ----------
+        placement_id : str
+            The head placement.
+
+        Returns
+        -------
+        set of str
+            Point ids.
+        """
         return {r["point_id"] for r in self.rows() if r["placement_id"] == placement_id}
 
 
@@ -132,9 +249,10 @@ class JsonLinesSink:
 class ScanReport:
     """What :func:`run_scan` did.
 
-    Attributes
+    Parameters
     ----------
     placement_id : str
+        The head placement scanned.
     measured : list of str
         Points measured (and appended) by this run, in order.
     already : list of str
@@ -143,7 +261,9 @@ class ScanReport:
         Point id -> why its measurement was unusable (not appended; a
         re-run tries them again).
     total : int
+        Points in the scan list.
     elapsed_s : float
+        Wall time of the run, seconds.
     """
 
     placement_id: str
@@ -155,13 +275,22 @@ class ScanReport:
 
     @property
     def points_per_s(self) -> float:
+        """Points measured per second of this run (NaN before it ran)."""
         return len(self.measured) / self.elapsed_s if self.elapsed_s > 0 else math.nan
 
     @property
     def complete(self) -> bool:
+        """Whether every point of the scan list is now in the sink."""
         return not self.failed and len(self.measured) + len(self.already) == self.total
 
     def summary(self) -> str:
+        """Describe the run in words.
+
+        Returns
+        -------
+        str
+            One line of counts, then one line per failed point.
+        """
         s = (
             f"placement {self.placement_id}: {len(self.measured)} measured, {len(self.already)} already in the "
             f"file, {len(self.failed)} failed, of {self.total} points in {self.elapsed_s:.2f} s"
@@ -185,13 +314,21 @@ def _scan_items(scan_list):
 
 
 def run_scan(
-    controller, scan_list, sink, placement_id, *, progress=None, on_bad: str = "skip", meta=None
+    controller: ScannerController,
+    scan_list: _ScanList,
+    sink: _Sink,
+    placement_id: str,
+    *,
+    progress: Callable[[int, int, str, Measurement], object] | None = None,
+    on_bad: str = "skip",
+    meta: dict | None = None,
 ) -> ScanReport:
     """Measure every point of a head's scan list that the sink does not hold yet.
 
     Parameters
     ----------
     controller : ScannerController
+        The connected controller of the head.
     scan_list : ScanList
         Point ids and scanner inputs (V) in path order (:func:`sldv_core.aiming.make_scan_list`).
     sink : object
@@ -211,6 +348,7 @@ def run_scan(
     Returns
     -------
     ScanReport
+        What was measured, skipped and failed.
 
     Raises
     ------
@@ -266,14 +404,23 @@ def run_scan(
 
 
 def record_targets(
-    controller, names, points, *, wait, samples: int = 5, interval_s: float = 0.0, timeout_s: float = 10.0
-):
+    controller: ScannerController,
+    names: Sequence[str],
+    points: ArrayLike,
+    *,
+    wait: Callable[[str, int], object],
+    samples: int = 5,
+    interval_s: float = 0.0,
+    timeout_s: float = 10.0,
+) -> TargetSet:
     """Fill a target list from the mirror feedback while the operator aims at each target.
 
     Parameters
     ----------
     controller : ScannerController
+        The connected controller of the head.
     names : list of str
+        The targets' names.
     points : array_like, shape (n, 3)
         Structure-frame coordinates of the targets, mm.
     wait : callable

@@ -48,6 +48,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from pymodbus.constants import ExcCodes
@@ -249,6 +250,20 @@ class ControllerSimulator:
 
         Bits count one address each, registers one per 16-bit word; a request that
         touches any other address is answered with exception 2 (illegal data address).
+
+        Parameters
+        ----------
+        table : {"holding", "input", "coil", "discrete"}
+            The Modbus table.
+        address : int
+            First address, 0-based.
+        count : int
+            Registers or bits from ``address``.
+
+        Returns
+        -------
+        bool
+            False also for a count below 1.
         """
         have = self._addresses[table]
         return count >= 1 and all(a in have for a in range(address, address + count))
@@ -266,7 +281,14 @@ class ControllerSimulator:
 
     # -- datastore ---------------------------------------------------------
     def device(self) -> SimDevice:
-        """The pymodbus SimDevice (four separate blocks, one SimData per quantity)."""
+        """Build the pymodbus datastore of the simulator.
+
+        Returns
+        -------
+        pymodbus.simulator.SimDevice
+            Four separate blocks (coil, discrete, holding, input), one SimData per quantity,
+            with this simulator's ``action`` hook.
+        """
         blocks = []
         for table in ("coil", "discrete", "holding", "input"):
             regs = self.map.in_table(table)
@@ -380,7 +402,18 @@ class ControllerSimulator:
         return pos, settled
 
     def values(self, now: float | None = None) -> dict:
-        """Current engineering values of every mapped quantity (forced faults applied)."""
+        """Return the current engineering values of every mapped quantity (forced faults applied).
+
+        Parameters
+        ----------
+        now : float, optional
+            :func:`time.monotonic` seconds (default: now).
+
+        Returns
+        -------
+        dict
+            Quantity name -> value.
+        """
         pos, settled = self._update(time.monotonic() if now is None else now)
         vals = {
             "mirror_x_command": self._cmd[0],
@@ -424,8 +457,25 @@ class ControllerSimulator:
                     registers[k] &= ~(1 << bit) & 0xFFFF
 
     # -- serving -----------------------------------------------------------
-    async def serve(self, host: str = "127.0.0.1", port: int = 0, *, ready=None) -> None:
-        """Serve Modbus TCP until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+    async def serve(
+        self, host: str = "127.0.0.1", port: int = 0, *, ready: Callable[[int], object] | None = None
+    ) -> None:
+        """Serve Modbus TCP until :meth:`stop` (or cancellation).
+
+        Parameters
+        ----------
+        host : str
+            Address to listen on.
+        port : int
+            TCP port (0: an ephemeral one, in :attr:`port` once listening).
+        ready : callable, optional
+            Called with the port once listening.
+
+        Raises
+        ------
+        ControllerError
+            The address cannot be bound; the message says why.
+        """
 
         def opened(server):
             self.host, self.port = host, server.transport.sockets[0].getsockname()[1]
@@ -435,11 +485,27 @@ class ControllerSimulator:
             lambda: _Server(self, self.device(), address=(host, int(port))), f"{host}:{port}", opened, ready
         )
 
-    async def serve_serial(self, device: str, *, baudrate: int = 19200, ready=None) -> None:
-        """Serve Modbus RTU on the serial ``device`` until :meth:`stop`; ``ready(device)`` once it is open.
+    async def serve_serial(
+        self, device: str, *, baudrate: int = 19200, ready: Callable[[str], object] | None = None
+    ) -> None:
+        """Serve Modbus RTU on the serial ``device`` until :meth:`stop`.
 
         8 data bits, no parity, 1 stop bit. The connection-drop fault does not
         apply to a serial line (an :class:`InputError` when set at start).
+
+        Parameters
+        ----------
+        device : str
+            The serial device (or a pyserial URL).
+        baudrate : int
+            Line speed, bits/s.
+        ready : callable, optional
+            Called with the device once it is open.
+
+        Raises
+        ------
+        ControllerError
+            The device cannot be opened; the message says why.
         """
         baudrate = _baudrate(baudrate)
         if self.faults.drop_after is not None:
@@ -484,12 +550,41 @@ class ControllerSimulator:
             await self._server.shutdown()
 
     def start(self, host: str = "127.0.0.1", port: int = 0, *, timeout_s: float = 5.0) -> int:
-        """Serve Modbus TCP in a background thread; returns the port (an ephemeral one for ``port=0``)."""
+        """Serve Modbus TCP in a background thread.
+
+        Parameters
+        ----------
+        host : str
+            Address to listen on.
+        port : int
+            TCP port (0: an ephemeral one).
+        timeout_s : float
+            Longest wait for the server to listen, seconds.
+
+        Returns
+        -------
+        int
+            The port it listens on.
+        """
         self._start_thread(lambda ready: self.serve(host, port, ready=ready), timeout_s)
         return self.port
 
     def start_serial(self, device: str, *, baudrate: int = 19200, timeout_s: float = 5.0) -> str:
-        """Serve Modbus RTU on the serial ``device`` in a background thread; returns the device.
+        """Serve Modbus RTU on the serial ``device`` in a background thread.
+
+        Parameters
+        ----------
+        device : str
+            The serial device (or a pyserial URL).
+        baudrate : int
+            Line speed, bits/s.
+        timeout_s : float
+            Longest wait for the device to open, seconds.
+
+        Returns
+        -------
+        str
+            The device.
 
         Examples
         --------
@@ -526,7 +621,13 @@ class ControllerSimulator:
             raise ControllerError(f"controller simulator did not start within {timeout_s} s")
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop serving and close every connection (like switching the controller off)."""
+        """Stop serving and close every connection (like switching the controller off).
+
+        Parameters
+        ----------
+        timeout_s : float
+            Longest wait for the server's thread to end, seconds.
+        """
         if self._thread is None:
             return
         if self._loop is not None and self._stop is not None:

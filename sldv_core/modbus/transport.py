@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Iterable
 
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
@@ -136,22 +137,44 @@ class ModbusTransport:
         )
 
     def close(self) -> None:
+        """Close the connection (the next request opens it again)."""
         self._client.close()
 
     @property
     def connected(self) -> bool:
+        """Whether the connection is open."""
         return bool(self._client.connected)
 
-    def __enter__(self):
+    def __enter__(self) -> ModbusTransport:
         self.connect()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- requests ---------------------------------------------------------
-    def read(self, table: str, address: int, count: int) -> list:
-        """Read ``count`` registers (ints) or bits (bools) from ``table`` at ``address``."""
+    def read(self, table: str, address: int, count: int) -> list[int] | list[bool]:
+        """Read ``count`` registers (ints) or bits (bools) from ``table`` at ``address``.
+
+        Parameters
+        ----------
+        table : {"holding", "input", "coil", "discrete"}
+            The Modbus table.
+        address : int
+            First address, 0-based.
+        count : int
+            Registers or bits to read.
+
+        Returns
+        -------
+        list of int or list of bool
+            ``count`` registers (0..65535) or bits.
+
+        Raises
+        ------
+        ControllerConnectionError, ControllerTimeout, ModbusExceptionError
+            After the retries; the message names the address and the request.
+        """
         if table not in _READ:
             raise InputError(f"unknown Modbus table {table!r}")
         what = f"read {_TABLE_TEXT[table]} {address}..{address + count - 1}"
@@ -166,8 +189,25 @@ class ModbusTransport:
 
         return self._with_retries(do, what)
 
-    def write(self, table: str, address: int, values) -> None:
-        """Write registers (holding) or bits (coil) starting at ``address``."""
+    def write(self, table: str, address: int, values: Iterable[int] | Iterable[bool]) -> None:
+        """Write registers (holding) or bits (coil) starting at ``address``.
+
+        Parameters
+        ----------
+        table : {"holding", "coil"}
+            The writable Modbus tables.
+        address : int
+            First address, 0-based.
+        values : iterable of int, or of bool
+            Registers (0..65535) or bits.
+
+        Raises
+        ------
+        InputError
+            A read-only table.
+        ControllerConnectionError, ControllerTimeout, ModbusExceptionError
+            After the retries; the message names the address and the request.
+        """
         values = list(values)
         if table == "holding":
             what = f"write holding registers {address}..{address + len(values) - 1}"

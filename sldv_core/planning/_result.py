@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..pose import Pose
@@ -24,9 +25,10 @@ OBJECTIVE = (
 class HeadPlan:
     """One planned (or fixed) placement.
 
-    Attributes
+    Parameters
     ----------
     label : str
+        ``H1``, ``H2``... for planned heads, the placement id for fixed ones.
     position_mm, aim_mm : ndarray, shape (3,)
         Where the head stands (its frame origin) and where its zero-input beam points.
     pose : Pose
@@ -38,6 +40,7 @@ class HeadPlan:
     input_range : ndarray, shape (2, 2)
         ``[[x_min, x_max], [y_min, y_max]]`` of the inputs needed for its points and targets.
     n_points_seen : int
+        Measurement points the head sees.
     """
 
     label: str
@@ -51,6 +54,7 @@ class HeadPlan:
 
     @property
     def pose_covariance(self) -> np.ndarray | None:
+        """Predicted 6x6 pose covariance (rotation vector, rad; translation, mm), or None."""
         return self.pose.covariance
 
     @property
@@ -64,13 +68,16 @@ class HeadPlan:
 class PlacementPlan:
     """The planned placements and what they predict, per head and per point.
 
-    Attributes
+    Parameters
     ----------
     heads : list of HeadPlan
+        The placements, fixed ones first.
     points : ndarray, shape (n, 3)
+        The measurement points, mm.
     seen : ndarray of bool, shape (n, n_heads)
         Head k measures point i (inside limits, unhidden, within the incidence limit).
     incidence_deg : ndarray, shape (n, n_heads)
+        Angle between each head's beam and the point's normal, degrees.
     condition : ndarray, shape (n,)
         Condition number of ``E`` from the heads that see the point (inf: fewer than 3).
     covered : ndarray of bool, shape (n,)
@@ -84,7 +91,11 @@ class PlacementPlan:
     condition_median, condition_max : float
         Over the covered points (NaN when none is).
     structure_bounds : ndarray, shape (2, 3)
+        Bounding box of the structure (or of the points), mm.
     max_incidence_deg : float
+        The incidence limit the plan was made with, degrees.
+    objective : str
+        The objective, in words.
     diagnostics : dict
         Candidates, evaluations, starts, engine, seconds.
     """
@@ -112,15 +123,28 @@ class PlacementPlan:
 
     @property
     def sigma_median(self) -> float:
+        """Median predicted 1-sigma of the fused velocity over the covered points, mm/s (NaN when none is)."""
         s = self.sigma_mm_s[self.covered]
         return float(np.median(s)) if len(s) else math.nan
 
-    def describe(self) -> list:
-        """One plain-words line per head: where it stands relative to the structure's bounding box."""
+    def describe(self) -> list[str]:
+        """Say where each head stands, in plain words, relative to the structure's bounding box.
+
+        Returns
+        -------
+        list of str
+            One line per head, ``"H1: 1.2 m in front of the +Y face, ..."``.
+        """
         return [f"{h.label}: {describe_position(h.position_mm, self.structure_bounds)}" for h in self.heads]
 
     def to_dict(self) -> dict:
-        """JSON-ready dict (``sldv plan --format json``)."""
+        """Describe the plan as a JSON-ready dict (what ``sldv plan --format json`` prints).
+
+        Returns
+        -------
+        dict
+            The heads, the coverage and conditioning, per-point figures and the diagnostics.
+        """
 
         def num(x):
             return None if not np.isfinite(x) else float(x)
@@ -161,7 +185,13 @@ class PlacementPlan:
         }
 
     def summary(self) -> str:
-        """A table of the heads, the coverage and conditioning, and where to put each tripod."""
+        """Print-ready text: a table of the heads, the coverage and conditioning, and where to put each tripod.
+
+        Returns
+        -------
+        str
+            Several lines, no trailing newline.
+        """
         lines = [
             f"placement plan: {len(self.heads)} heads, {int(self.covered.sum())}/{len(self.points)} points "
             f"covered ({100 * self.coverage:.1f} %), condition median {self.condition_median:.3f}, "
@@ -193,8 +223,20 @@ class PlacementPlan:
         return "\n".join(lines)
 
 
-def describe_position(position, bounds) -> str:
-    """Where a position is, in words, relative to a bounding box (z up; "left" as seen from the position).
+def describe_position(position: ArrayLike, bounds: ArrayLike) -> str:
+    """Say where a position is, in words, relative to a bounding box (z up; "left" as seen from the position).
+
+    Parameters
+    ----------
+    position : array_like, shape (3,)
+        The position, mm.
+    bounds : array_like, shape (2, 3)
+        ``[[x0, y0, z0], [x1, y1, z1]]`` of the box, mm.
+
+    Returns
+    -------
+    str
+        The nearest side face and the distance to it, the height, and the offset from the centre line.
 
     Examples
     --------

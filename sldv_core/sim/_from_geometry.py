@@ -33,6 +33,13 @@ __all__ = ["NodalShape", "view_axis", "head_poses", "rig_sees", "inset_free_edge
 class NodalShape:
     """Velocity given at nodes (mm/s, complex), read at any point as the nearest node's value.
 
+    Parameters
+    ----------
+    nodes : array_like, shape (n, 3)
+        The nodes, mm.
+    values : array_like of complex, shape (n, 3)
+        The velocity at each node, mm/s.
+
     Examples
     --------
     >>> s = NodalShape([[0, 0, 0], [10, 0, 0]], [[0, 0, 1j], [0, 0, 2]])
@@ -42,7 +49,7 @@ class NodalShape:
 
     nodes: np.ndarray
     values: np.ndarray
-    _tree: object = field(default=None, repr=False, compare=False)
+    _tree: object = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         nodes = v.as_points(self.nodes, "nodes")
@@ -61,10 +68,20 @@ class NodalShape:
 
 
 def view_axis(geometry: Geometry) -> np.ndarray:
-    """Unit axis the heads look along (from the heads toward the structure, reversed).
+    """Return the unit axis the heads look along (from the heads toward the structure, reversed).
 
     The area-weighted mean surface normal when the surface clearly faces one way (a shell or
     plate model); for a closed or balanced body, the direction of its smallest extent.
+
+    Parameters
+    ----------
+    geometry : Geometry
+        The structure, with a mesh.
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        A unit vector.
     """
     mesh = geometry.mesh
     n = mesh.face_normals() * mesh.face_areas()[:, None]

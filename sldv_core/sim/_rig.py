@@ -13,8 +13,11 @@ from a seed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import InputError
@@ -35,6 +38,13 @@ from ._scene import (
 __all__ = ["SimulatedRig", "rig_from_geometry"]
 
 
+class _HasPoses(Protocol):
+    """What :meth:`SimulatedRig.with_heads` takes besides a list: a PlacementPlan (planning sits above sim)."""
+
+    @property
+    def poses(self) -> list[Pose]: ...
+
+
 # ---------------------------------------------------------------------------- the rig
 class SimulatedRig:
     """A structure with a known ODS, scanner heads at known poses, and a noisy LDV.
@@ -50,12 +60,14 @@ class SimulatedRig:
     measurement_points, normals : array_like, shape (n, 3)
         Points to measure on the surface and their unit normals.
     point_ids : list of str
+        The points' ids, one per measurement point.
     targets : TargetPoints
         Registration targets on the structure.
     shape : callable
         ``shape(points (n, 3)) -> complex (n, 3)``: velocity amplitude (mm/s) at
         ``frequency_hz``.
     frequency_hz : float
+        The vibration frequency, Hz.
     input_sigma : float
         Registration input noise, standard deviation in the scanner's input unit.
     ldv_sigma_mm_s : float
@@ -78,13 +90,13 @@ class SimulatedRig:
         self,
         *,
         scanner: Scanner,
-        heads,
+        heads: Sequence[Pose],
         mesh: TriangleMesh,
-        measurement_points,
-        normals,
-        point_ids,
+        measurement_points: ArrayLike,
+        normals: ArrayLike,
+        point_ids: Sequence[str],
         targets: TargetPoints,
-        shape,
+        shape: Callable[[np.ndarray], np.ndarray],
         frequency_hz: float,
         input_sigma: float,
         ldv_sigma_mm_s: float,
@@ -124,6 +136,22 @@ class SimulatedRig:
         apart in azimuth, 50 degrees above the plate, so the three lines of
         sight are well spread. The frequency is the plate's first bending
         frequency (about 45 Hz).
+
+        Parameters
+        ----------
+        seed : int
+            Seeds the rig's noise (:attr:`rng`).
+        n_points : int
+            About how many measurement points on the top face.
+        input_sigma : float
+            Registration input noise, in the scanner's input unit (V).
+        ldv_sigma_mm_s : float
+            LDV noise, mm/s (each of the real and imaginary parts).
+
+        Returns
+        -------
+        SimulatedRig
+            The demo's rig.
         """
         L, W, t = 300.0, 200.0, 5.0
         mesh = plate_mesh(length_mm=L, width_mm=W, thickness_mm=t, nx=30, ny=20)
@@ -183,6 +211,22 @@ class SimulatedRig:
         face; the motion is :class:`RigidBodyShape` (translation + rotation,
         complex amplitudes).
 
+        Parameters
+        ----------
+        seed : int
+            Seeds the rig's noise (:attr:`rng`).
+        input_sigma : float
+            Registration input noise, in the scanner's input unit (V).
+        ldv_sigma_mm_s : float
+            LDV noise, mm/s (each of the real and imaginary parts).
+        frequency_hz : float
+            The vibration frequency, Hz.
+
+        Returns
+        -------
+        SimulatedRig
+            The stepped block's rig.
+
         Examples
         --------
         >>> rig = SimulatedRig.stepped_reference(seed=0)
@@ -224,17 +268,58 @@ class SimulatedRig:
         )
 
     @classmethod
-    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> SimulatedRig:
-        """The rig on the user's structure (a :class:`~sldv_core.geometry.Geometry`) vibrating in FE mode
-        ``mode`` of ``modes`` or in ``ods``: heads placed around it, targets on its nodes.
-        See :func:`sldv_core.sim.rig_from_geometry` for the options."""
+    def from_geometry(
+        cls,
+        geometry: Geometry,
+        *,
+        modes: ModeSet | None = None,
+        mode: int | None = None,
+        ods: ArrayLike | None = None,
+        seed: int = 0,
+        **options: Any,
+    ) -> SimulatedRig:
+        """Put the rig on the user's structure, vibrating in an FE mode or in a given ODS.
+
+        Heads are placed around the structure and targets on its nodes; this is
+        :func:`sldv_core.sim.rig_from_geometry`, which describes every option.
+
+        Parameters
+        ----------
+        geometry : Geometry
+            The structure, with surfaces.
+        modes : ModeSet, optional
+            FE modes; with ``mode``, the ODS is that mode.
+        mode : int, optional
+            The mode number in ``modes``.
+        ods : array_like, shape (n_nodes, 3), optional
+            Complex velocity per node instead of a mode, mm/s.
+        seed : int
+            Seeds the placement of heads and targets and the rig's noise.
+        **options : dict
+            More keywords of :func:`~sldv_core.sim.rig_from_geometry`.
+
+        Returns
+        -------
+        SimulatedRig
+            The rig on ``geometry``.
+        """
 
         return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
 
-    def with_heads(self, heads) -> SimulatedRig:
-        """The same rig with other true head poses: a list of Pose, or a plan (anything with ``.poses``).
+    def with_heads(self, heads: Sequence[Pose] | _HasPoses) -> SimulatedRig:
+        """Return the same rig with other true head poses.
 
         This is how a :class:`~sldv_core.planning.PlacementPlan` is rehearsed end to end.
+
+        Parameters
+        ----------
+        heads : sequence of Pose, or PlacementPlan
+            The poses (head to structure), or anything with ``.poses``.
+
+        Returns
+        -------
+        SimulatedRig
+            A new rig; structure, points, targets, shape and noise are shared.
 
         Examples
         --------
@@ -270,14 +355,29 @@ class SimulatedRig:
     def _rng(self, rng):
         return self.rng if rng is None else np.random.default_rng(rng)
 
-    def beams(self, head, inputs) -> tuple[np.ndarray, np.ndarray]:
-        """Beam origins (mm) and unit directions (head toward structure), structure frame."""
+    def beams(self, head: int | Pose, inputs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Trace the beams of a head for some inputs, in the structure frame.
+
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        inputs : array_like, shape (n, 2)
+            Scanner inputs, volts.
+
+        Returns
+        -------
+        origins : ndarray, shape (n, 3)
+            Where each beam leaves the head, mm.
+        directions : ndarray, shape (n, 3)
+            Unit directions, head toward structure.
+        """
         pose = self._head(head)
         s, u = self.scanner.rays(inputs)
         return pose.head_to_structure(s), pose.rotation.apply(u)
 
     # ------------------------------------------------------------------ the instrument
-    def beam_hit(self, head, inputs) -> tuple[np.ndarray, np.ndarray]:
+    def beam_hit(self, head: int | Pose, inputs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Where each beam first meets the mesh.
 
         Parameters
@@ -292,6 +392,7 @@ class SimulatedRig:
         points : ndarray, shape (n, 3)
             Hit points, structure frame mm (NaN where the beam misses).
         hit : ndarray of bool, shape (n,)
+            Whether each beam meets the mesh.
         """
         o, d = self.beams(head, inputs)
         t, _ = first_hits(o, d, self.mesh)
@@ -299,17 +400,43 @@ class SimulatedRig:
         pts = np.where(hit[:, None], o + np.where(hit, t, 0.0)[:, None] * d, np.nan)
         return pts, hit
 
-    def velocity(self, points) -> np.ndarray:
-        """True complex velocity amplitude (mm/s, structure frame) at ``frequency_hz``, shape (n, 3)."""
+    def velocity(self, points: ArrayLike) -> np.ndarray:
+        """Return the true complex velocity amplitude at some points, at ``frequency_hz``.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 3)
+            Points of the structure, mm.
+
+        Returns
+        -------
+        ndarray of complex, shape (n, 3)
+            Velocity amplitude, mm/s, structure frame.
+        """
         return self.shape(points)
 
-    def measure_los(self, head, inputs, *, rng=None) -> np.ndarray:
-        """LDV readings ``e . v`` at the beam's hit points plus complex noise (mm/s).
+    def measure_los(
+        self, head: int | Pose, inputs: ArrayLike, *, rng: int | np.random.Generator | None = None
+    ) -> np.ndarray:
+        """Read the LDV: ``e . v`` at the beam's hit points plus complex noise (mm/s).
 
         ``e`` is the unit vector from the hit point toward the head (motion
         toward the head reads positive). The noise has independent normal real
-        and imaginary parts of standard deviation :attr:`ldv_sigma_mm_s`. NaN where
-        the beam misses the structure.
+        and imaginary parts of standard deviation :attr:`ldv_sigma_mm_s`.
+
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        inputs : array_like, shape (n, 2)
+            Scanner inputs, volts.
+        rng : int or numpy.random.Generator, optional
+            Noise source (default the rig's :attr:`rng`).
+
+        Returns
+        -------
+        ndarray of complex, shape (n,)
+            The readings, mm/s; NaN where the beam misses the structure.
 
         Examples
         --------
@@ -330,12 +457,25 @@ class SimulatedRig:
         noise = noise_rng.standard_normal(len(x)) + 1j * noise_rng.standard_normal(len(x))
         return out + self.ldv_sigma_mm_s * noise
 
-    def register(self, head, *, rng=None, range_sigma_mm: float = 10.0) -> TargetSet:
+    def register(
+        self, head: int | Pose, *, rng: int | np.random.Generator | None = None, range_sigma_mm: float = 10.0
+    ) -> TargetSet:
         """Aim the head at the registration targets it can see; inputs with noise.
 
-        Returns a :class:`~sldv_core.pose.TargetSet` of the visible targets
-        with inputs perturbed by :attr:`input_sigma` (each axis) and
-        ``initial_ranges`` as a tape measure would give them (``range_sigma_mm``).
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        rng : int or numpy.random.Generator, optional
+            Noise source (default the rig's :attr:`rng`).
+        range_sigma_mm : float
+            Noise of the initial ranges, mm (as a tape measure would give them).
+
+        Returns
+        -------
+        TargetSet
+            The visible targets, with inputs perturbed by :attr:`input_sigma`
+            (each axis) and noisy ``initial_ranges``.
 
         Examples
         --------
@@ -367,19 +507,19 @@ def rig_from_geometry(
     *,
     modes: ModeSet | None = None,
     mode: int | None = None,
-    ods=None,
+    ods: ArrayLike | Callable[[np.ndarray], np.ndarray] | None = None,
     seed: int = 0,
     frequency_hz: float | None = None,
     amplitude_mm_s: float = 100.0,
     n_heads: int = 3,
     n_targets: int = 8,
     cone_deg: float = 40.0,
-    axis=None,
+    axis: ArrayLike | None = None,
     distance_mm: float | None = None,
     input_sigma: float = 2e-3,
     ldv_sigma_mm_s: float = 0.2,
-):
-    """A :class:`~sldv_core.sim.SimulatedRig` on ``geometry`` vibrating in FE mode ``mode`` of ``modes``, or ``ods``.
+) -> SimulatedRig:
+    """Build a :class:`~sldv_core.sim.SimulatedRig` on ``geometry``, vibrating in an FE mode or in ``ods``.
 
     Parameters
     ----------
@@ -390,14 +530,29 @@ def rig_from_geometry(
         Nodes without mode data do not move.
     ods : callable or array_like, shape (n_nodes, 3)
         Or a velocity (mm/s, complex) at every node of the geometry, or ``ods(points) -> (n, 3)``.
+    seed : int
+        Seeds the rig's noise (:attr:`SimulatedRig.rng`).
     frequency_hz : float, optional
         Defaults to the mode's frequency (100 Hz with ``ods``).
-    n_heads, cone_deg, axis, distance_mm :
+    amplitude_mm_s : float
+        Peak velocity of the mode shape, mm/s.
+    n_heads : int
+        Heads placed around the structure.
+    n_targets : int
+        Registration targets: well-spread surface nodes that every head sees.
+    cone_deg, axis, distance_mm : float, array_like (3,) or None, float or None
         The heads stand ``distance_mm`` (default 3 x the bounding-box diagonal, at least 300 mm)
         from the centre, on a cone of half-angle ``cone_deg`` around ``axis`` (default
         :func:`view_axis`), evenly spread in azimuth, aiming at the centre.
-    n_targets : int
-        Registration targets: well-spread surface nodes that every head sees.
+    input_sigma : float
+        Registration input noise, in the scanner's input unit (V).
+    ldv_sigma_mm_s : float
+        LDV noise, mm/s (each of the real and imaginary parts).
+
+    Returns
+    -------
+    SimulatedRig
+        The rig on ``geometry``: its surface nodes are the measurement points.
 
     Examples
     --------

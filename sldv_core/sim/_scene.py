@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .. import validation as v
@@ -78,8 +79,20 @@ def _box_parts(lo, hi, n=(1, 1, 1)):
     ]
 
 
-def box_mesh(lo, hi, *, divisions=(1, 1, 1)) -> TriangleMesh:
-    """A closed axis-aligned box from corner ``lo`` to ``hi`` (mm), outward normals.
+def box_mesh(lo: ArrayLike, hi: ArrayLike, *, divisions: tuple[int, int, int] = (1, 1, 1)) -> TriangleMesh:
+    """Build a closed axis-aligned box from corner ``lo`` to ``hi`` (mm), outward normals.
+
+    Parameters
+    ----------
+    lo, hi : array_like, shape (3,)
+        The lowest and the highest corner, mm (``hi > lo`` on every axis).
+    divisions : (int, int, int)
+        Subdivisions along x, y and z.
+
+    Returns
+    -------
+    TriangleMesh
+        The box's surface.
 
     Examples
     --------
@@ -102,7 +115,7 @@ def plate_mesh(
     ny: int = 20,
     clamp_mm: tuple | None = (60.0, 30.0, 40.0, 60.0),
 ) -> TriangleMesh:
-    """A cantilever plate (top face at z = 0, clamped edge at x = 0) and its clamp block.
+    """Build a cantilever plate (top face at z = 0, clamped edge at x = 0) and its clamp block.
 
     Parameters
     ----------
@@ -113,6 +126,11 @@ def plate_mesh(
     clamp_mm : (depth, overhang, height_above, depth_below) or None
         The clamp block: x in [-depth, 0], y in [-overhang, width + overhang],
         z in [-thickness - depth_below, height_above]. None for a bare plate.
+
+    Returns
+    -------
+    TriangleMesh
+        The plate and the clamp, one mesh.
 
     Examples
     --------
@@ -133,11 +151,29 @@ def plate_mesh(
 def stepped_block_mesh(
     *, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0, steps: int = 4, divisions: int = 2
 ) -> TriangleMesh:
-    """A stepped pyramid like the Polytec PSV-A-450 3D alignment object.
+    """Build a stepped pyramid like the Polytec PSV-A-450 3D alignment object.
 
     ``steps`` stacked square boxes centred on the z axis, base on z = 0, each
     ``height_mm`` tall and ``step_mm`` narrower per side than the one below: the
     step corners give well-spread, non-coplanar registration targets.
+
+    Parameters
+    ----------
+    base_mm : float
+        Side of the lowest step, mm.
+    step_mm : float
+        How much narrower each step is per side, mm.
+    height_mm : float
+        Height of each step, mm.
+    steps : int
+        Number of steps.
+    divisions : int
+        Subdivisions of each box along each axis.
+
+    Returns
+    -------
+    TriangleMesh
+        The block's surface.
 
     Examples
     --------
@@ -158,7 +194,22 @@ def stepped_block_mesh(
 def stepped_block_corners(
     *, base_mm: float = 200.0, step_mm: float = 30.0, height_mm: float = 25.0, steps: int = 4, inset_mm: float = 5.0
 ) -> np.ndarray:
-    """Points near the top corners of every step (mm): registration targets on the block."""
+    """Return points near the top corners of every step (mm): registration targets on the block.
+
+    Parameters
+    ----------
+    base_mm, step_mm, height_mm : float
+        The block, as in :func:`stepped_block_mesh`, mm.
+    steps : int
+        Number of steps.
+    inset_mm : float
+        How far inside each corner the point is, along both sides, mm.
+
+    Returns
+    -------
+    ndarray, shape (4 * steps, 3)
+        Four points per step, lowest step first.
+    """
     out = []
     for k in range(int(steps)):
         half = base_mm / 2 - k * step_mm - inset_mm
@@ -175,7 +226,21 @@ class CantileverShape:
     ``v_z`` is the first bending mode of a clamped-free beam plus a torsion term
     linear across the width (with its own phase); ``v_x`` and ``v_y`` are
     in-plane components, so all three are non-zero away from the clamp.
-    Points with x < 0 (the clamp) do not move.
+    Points with x < 0 (the clamp) do not move. Call it with points (n, 3) for
+    their velocities (n, 3).
+
+    Parameters
+    ----------
+    length_mm, width_mm : float
+        The plate's size, mm.
+    bending_mm_s : complex
+        Tip amplitude of the bending mode, mm/s.
+    torsion_mm_s : complex
+        Tip amplitude of the torsion term at the plate's sides, mm/s.
+    axial_mm_s : complex
+        In-plane x amplitude at the tip, mm/s.
+    lateral_mm_s : complex
+        In-plane y amplitude at the tip, mm/s.
 
     Examples
     --------
@@ -207,7 +272,17 @@ class CantileverShape:
 
 @dataclass(frozen=True)
 class RigidBodyShape:
-    """Rigid-body vibration ``v(p) = v0 + w x (p - centre)`` with complex amplitudes (mm/s, rad/s)."""
+    """Rigid-body vibration ``v(p) = v0 + w x (p - centre)`` with complex amplitudes (mm/s, rad/s).
+
+    Parameters
+    ----------
+    v0_mm_s : tuple of 3 complex
+        Translation velocity amplitude, mm/s.
+    omega_rad_s : tuple of 3 complex
+        Angular velocity amplitude, rad/s.
+    centre_mm : tuple of 3 float
+        The centre of rotation, mm.
+    """
 
     v0_mm_s: tuple = (30.0, -20.0 + 10.0j, 50.0)
     omega_rad_s: tuple = (0.2j, 0.3, -0.1)
@@ -220,8 +295,22 @@ class RigidBodyShape:
 
 
 # ---------------------------------------------------------------------------- geometry helpers
-def look_at_pose(position_mm, target_mm, *, roll_deg: float = 0.0) -> Pose:
-    """Pose of a chen-zhu-2016 head at ``position_mm`` whose home beam (-x') points at ``target_mm``.
+def look_at_pose(position_mm: ArrayLike, target_mm: ArrayLike, *, roll_deg: float = 0.0) -> Pose:
+    """Return the pose of a chen-zhu-2016 head at ``position_mm`` whose home beam (-x') points at ``target_mm``.
+
+    Parameters
+    ----------
+    position_mm : array_like, shape (3,)
+        Where the head stands (its frame's origin), mm.
+    target_mm : array_like, shape (3,)
+        Where the zero-input beam points, mm.
+    roll_deg : float
+        Roll of the head about its home beam, degrees.
+
+    Returns
+    -------
+    Pose
+        Head to structure.
 
     Examples
     --------
@@ -250,7 +339,15 @@ def look_at_pose(position_mm, target_mm, *, roll_deg: float = 0.0) -> Pose:
 
 @dataclass(frozen=True)
 class TargetPoints:
-    """Registration targets of the simulated structure: names and structure-frame points (mm)."""
+    """Registration targets of the simulated structure: names and structure-frame points (mm).
+
+    Parameters
+    ----------
+    names : list of str
+        One name per target.
+    points : ndarray, shape (m, 3)
+        The targets, structure frame, mm.
+    """
 
     names: list
     points: np.ndarray

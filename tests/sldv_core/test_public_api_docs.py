@@ -23,7 +23,7 @@ SUBPACKAGES = ("pose", "geometry", "aiming", "fusion", "planning", "sim", "campa
 EXCLUDED_CHECKS = frozenset({"SA01", "ES01", "EX01"})
 
 # Subpackages whose docstrings are still being brought to numpydoc (empty when done).
-PENDING: frozenset[str] = frozenset({"pose", "geometry", "aiming", "fusion", "planning", "sim", "campaign", "modbus"})
+PENDING: frozenset[str] = frozenset({"pose", "geometry", "aiming", "fusion", "campaign"})
 
 
 def _public_objects():
