@@ -1,4 +1,4 @@
-"""Modbus protocol rules the controller simulator applies on top of pymodbus 3.16.1.
+"""Modbus protocol rules the controller simulator applies on top of pymodbus (3.13.0 to 3.16.1).
 
 pymodbus answers a request it cannot decode (an unknown function code, a
 quantity of 0 or over the limit) with function code 0x80 and exception 1,
@@ -112,7 +112,7 @@ class UnknownRtuFrame(ModbusPDU):
 class RequestDecoder(DecodePDU):
     """pymodbus's request decoder, with the replies the specification asks for on bad requests.
 
-    pymodbus 3.16.1 answers a request it cannot decode (an unknown function code,
+    pymodbus (3.13.0 to 3.16.1) answers a request it cannot decode (an unknown function code,
     or a quantity of 0 or above the limit, which its decoders reject) with
     function code 0x80 and exception 1, whatever the request was. Here an unknown
     function gets ``fc | 0x80`` with 1 and a bad quantity ``fc | 0x80`` with 3.

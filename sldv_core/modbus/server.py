@@ -1,6 +1,6 @@
 """Controller simulator: a Modbus TCP (or RTU serial) server that plays the scanner/LDV controller.
 
-Built on pymodbus 3.16's simulator datastore (:class:`pymodbus.simulator.SimDevice`
+Built on pymodbus's simulator datastore (:class:`pymodbus.simulator.SimDevice`
 with one :class:`~pymodbus.simulator.SimData` per mapped quantity, in separate
 coil / discrete / holding / input blocks). The dynamic behaviour comes from the device's
 ``action`` hook, which pymodbus awaits on every access before it reads or
@@ -82,9 +82,9 @@ logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 #   a decoder that answers an unknown function with exception 1 and a bad quantity with 3 (pymodbus
 #   answers both with function code 0x80 and exception 1), and RTU frames of unknown functions sized;
 #   the server takes no decoder, and its public custom-PDU classes replace one function code each.
-# - pymodbus changes these parts within a minor version: 3.16.3 passes the PDU to handle_request,
-#   renames DecodePDU.lookupPduClass to _lookupPduClass and makes ModbusPDU's encode/decode
-#   abstract x_encode/x_decode (so even a public custom PDU written for 3.16.1 does not load), and
+# - pymodbus changes these parts even in patch releases: 3.16.3 passes the PDU to handle_request,
+#   renames DecodePDU.lookupPduClass to _lookupPduClass and the custom-PDU methods encode/decode
+#   to x_encode/x_decode (so even a public custom PDU written for 3.16.1 is not called), and
 #   3.12 allows SimDevice's action hook only with shared blocks. A wider range would need a shim per
 #   version of private code; the tests decide where this one works.
 class _Handler(ServerRequestHandler):

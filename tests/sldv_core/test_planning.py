@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from sldv_core import (
@@ -295,6 +295,7 @@ def test_predicted_pose_covariance_is_the_ml_covariance_at_the_planned_pose(rig,
 
 @settings(max_examples=25, deadline=None)
 @given(st.integers(3, 5), st.integers(0, 2**31 - 1), st.sampled_from([0.0, 150.0]))
+@example(3, 2158627, 0.0)  # a point with condition 4.9e4: the two results differ by 3e-7 relative
 def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
     # Heads at random places above a plate (no mesh), each with its own pose covariance: the plan's
     # per-point covariance is the one fuse() reports for the same lines of sight, LDV noise and pose
@@ -327,7 +328,9 @@ def test_predicted_fused_covariance_is_the_fusion_models(n_heads, seed, rms):
     ref = fuse(e, v_los, ldv_sigma_mm_s=0.3, e_cov=e_cov if rms > 0 else None)
     assert np.array_equal(plan.covered, ref.fused)
     assert np.allclose(plan.covariance, ref.covariance, rtol=1e-8, atol=1e-15, equal_nan=True)
-    assert np.allclose(plan.condition, ref.condition, rtol=1e-7)
+    # the plan and this test reach the lines of sight by different roads (~1e-11 apart); a condition
+    # number moves by about its own size times that, so the tolerance grows with it
+    assert np.allclose(plan.condition, ref.condition, rtol=1e-9 * np.maximum(ref.condition, 100.0))
     if rms > 0 and ref.fused.any():  # the pose term is not negligible here
         ldv_only = fuse(e, v_los, ldv_sigma_mm_s=0.3)
         assert np.all(
