@@ -5,7 +5,7 @@ also re-exported by :mod:`sldv_core`).
 """
 
 from ._from_geometry import NodalShape, view_axis
-from ._rig import SimulatedRig, rig_from_geometry
+from ._rig import RigOptions, SimulatedRig, rig_from_geometry
 from ._scene import (
     CantileverShape,
     RigidBodyShape,
@@ -30,4 +30,5 @@ __all__ = [
     "view_axis",
     "SimulatedRig",
     "rig_from_geometry",
+    "RigOptions",
 ]

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -35,7 +36,7 @@ from ._scene import (
     stepped_block_mesh,
 )
 
-__all__ = ["SimulatedRig", "rig_from_geometry"]
+__all__ = ["SimulatedRig", "rig_from_geometry", "RigOptions"]
 
 
 class _HasPoses(Protocol):
@@ -274,9 +275,10 @@ class SimulatedRig:
         *,
         modes: ModeSet | None = None,
         mode: int | None = None,
-        ods: ArrayLike | None = None,
+        ods: ArrayLike | Callable[[np.ndarray], np.ndarray] | None = None,
+        frequency_hz: float | None = None,
         seed: int = 0,
-        **options: Any,
+        options: RigOptions | None = None,
     ) -> SimulatedRig:
         """Put the rig on the user's structure, vibrating in an FE mode or in a given ODS.
 
@@ -291,12 +293,14 @@ class SimulatedRig:
             FE modes; with ``mode``, the ODS is that mode.
         mode : int, optional
             The mode number in ``modes``.
-        ods : array_like, shape (n_nodes, 3), optional
+        ods : callable or array_like, shape (n_nodes, 3), optional
             Complex velocity per node instead of a mode, mm/s.
+        frequency_hz : float, optional
+            Defaults to the mode's frequency (100 Hz with ``ods``).
         seed : int
-            Seeds the placement of heads and targets and the rig's noise.
-        **options : dict
-            More keywords of :func:`~sldv_core.sim.rig_from_geometry`.
+            Seeds the rig's noise.
+        options : RigOptions, optional
+            Heads, targets, amplitude and noise figures (default ``RigOptions()``).
 
         Returns
         -------
@@ -304,7 +308,9 @@ class SimulatedRig:
             The rig on ``geometry``.
         """
 
-        return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
+        return rig_from_geometry(
+            geometry, modes=modes, mode=mode, ods=ods, frequency_hz=frequency_hz, seed=seed, options=options
+        )
 
     def with_heads(self, heads: Sequence[Pose] | _HasPoses) -> SimulatedRig:
         """Return the same rig with other true head poses.
@@ -502,22 +508,92 @@ class SimulatedRig:
         )
 
 
+@dataclass(frozen=True)
+class RigOptions:
+    """How :func:`rig_from_geometry` sets the simulated rig up around a structure.
+
+    Values are checked when the object is made, and it is frozen: change one
+    with :func:`dataclasses.replace`.
+
+    Parameters
+    ----------
+    amplitude_mm_s : float
+        Peak velocity of an FE mode shape, mm/s (> 0; not used with ``ods``).
+    n_heads : int
+        Heads placed around the structure (>= 3 for 3D fusion).
+    n_targets : int
+        Registration targets: well-spread surface nodes that every head sees (>= 4).
+    cone_deg : float
+        Half-angle of the cone around ``axis`` the heads stand on, degrees, in ``[0, 90)``.
+    axis : array_like, shape (3,), optional
+        Axis of that cone, from the structure toward the heads (default :func:`view_axis`).
+    distance_mm : float, optional
+        Distance of the heads from the structure's centre, mm (default 3 x the
+        bounding-box diagonal, at least 300 mm).
+    input_sigma : float
+        Registration input noise, in the scanner's input unit (V).
+    ldv_sigma_mm_s : float
+        LDV noise, mm/s (each of the real and imaginary parts).
+
+    Raises
+    ------
+    InputError
+        A value of the wrong type or out of its range, named as ``RigOptions.<field>``.
+
+    Examples
+    --------
+    >>> RigOptions(n_heads=4, cone_deg=30).n_heads
+    4
+    >>> RigOptions(n_targets=3)
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: RigOptions.n_targets must be an integer >= 4 (for pose estimation); got 3
+    """
+
+    amplitude_mm_s: float = 100.0
+    n_heads: int = 3
+    n_targets: int = 8
+    cone_deg: float = 40.0
+    axis: tuple[float, float, float] | None = None
+    distance_mm: float | None = None
+    input_sigma: float = 2e-3
+    ldv_sigma_mm_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name, least, why in (("n_heads", 3, "for 3D fusion"), ("n_targets", 4, "for pose estimation")):
+            value = getattr(self, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < least:
+                raise InputError(f"RigOptions.{name} must be an integer >= {least} ({why}); got {value!r}")
+            object.__setattr__(self, name, int(value))
+        cone = v.non_negative(self.cone_deg, "RigOptions.cone_deg")
+        if cone >= 90:
+            raise InputError(f"RigOptions.cone_deg must be below 90; got {cone:g}")
+        checked = {
+            "amplitude_mm_s": v.positive(self.amplitude_mm_s, "RigOptions.amplitude_mm_s"),
+            "cone_deg": cone,
+            "input_sigma": v.non_negative(self.input_sigma, "RigOptions.input_sigma"),
+            "ldv_sigma_mm_s": v.non_negative(self.ldv_sigma_mm_s, "RigOptions.ldv_sigma_mm_s"),
+        }
+        if self.distance_mm is not None:
+            checked["distance_mm"] = v.positive(self.distance_mm, "RigOptions.distance_mm")
+        if self.axis is not None:
+            ax = v.as_array(self.axis, "RigOptions.axis")
+            if ax.shape != (3,) or np.linalg.norm(ax) == 0:
+                raise InputError(f"RigOptions.axis must be a non-zero 3-vector; got {np.asarray(self.axis).tolist()}")
+            checked["axis"] = tuple(float(c) for c in ax)
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+
 def rig_from_geometry(
     geometry: Geometry,
     *,
     modes: ModeSet | None = None,
     mode: int | None = None,
     ods: ArrayLike | Callable[[np.ndarray], np.ndarray] | None = None,
-    seed: int = 0,
     frequency_hz: float | None = None,
-    amplitude_mm_s: float = 100.0,
-    n_heads: int = 3,
-    n_targets: int = 8,
-    cone_deg: float = 40.0,
-    axis: ArrayLike | None = None,
-    distance_mm: float | None = None,
-    input_sigma: float = 2e-3,
-    ldv_sigma_mm_s: float = 0.2,
+    seed: int = 0,
+    options: RigOptions | None = None,
 ) -> SimulatedRig:
     """Build a :class:`~sldv_core.sim.SimulatedRig` on ``geometry``, vibrating in an FE mode or in ``ods``.
 
@@ -526,33 +602,27 @@ def rig_from_geometry(
     geometry : Geometry
         With surfaces (a wireframe cannot stop a beam).
     modes, mode : ModeSet and its mode number
-        The ODS is that mode, scaled to ``amplitude_mm_s`` peak, at the mode's frequency.
+        The ODS is that mode, scaled to ``options.amplitude_mm_s`` peak, at the mode's frequency.
         Nodes without mode data do not move.
     ods : callable or array_like, shape (n_nodes, 3)
         Or a velocity (mm/s, complex) at every node of the geometry, or ``ods(points) -> (n, 3)``.
-    seed : int
-        Seeds the rig's noise (:attr:`SimulatedRig.rng`).
     frequency_hz : float, optional
         Defaults to the mode's frequency (100 Hz with ``ods``).
-    amplitude_mm_s : float
-        Peak velocity of the mode shape, mm/s.
-    n_heads : int
-        Heads placed around the structure.
-    n_targets : int
-        Registration targets: well-spread surface nodes that every head sees.
-    cone_deg, axis, distance_mm : float, array_like (3,) or None, float or None
-        The heads stand ``distance_mm`` (default 3 x the bounding-box diagonal, at least 300 mm)
-        from the centre, on a cone of half-angle ``cone_deg`` around ``axis`` (default
-        :func:`view_axis`), evenly spread in azimuth, aiming at the centre.
-    input_sigma : float
-        Registration input noise, in the scanner's input unit (V).
-    ldv_sigma_mm_s : float
-        LDV noise, mm/s (each of the real and imaginary parts).
+    seed : int
+        Seeds the rig's noise (:attr:`SimulatedRig.rng`).
+    options : RigOptions, optional
+        Where the heads stand, how many targets, the amplitude and the noise
+        figures (default ``RigOptions()``).
 
     Returns
     -------
     SimulatedRig
         The rig on ``geometry``: its surface nodes are the measurement points.
+
+    Raises
+    ------
+    InputError
+        No surfaces, no or both of a mode and an ODS, or fewer than 4 nodes that every head sees.
 
     Examples
     --------
@@ -575,23 +645,20 @@ def rig_from_geometry(
         raise InputError(f"geometry must be a Geometry (see read_geometry); got {type(geometry).__name__}")
     if geometry.mesh is None:
         raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
-    values, mode_freq, what = shape_values(geometry, modes, mode, ods, v.positive(amplitude_mm_s, "amplitude_mm_s"))
+    opt = RigOptions() if options is None else options
+    if not isinstance(opt, RigOptions):
+        raise InputError(f"options must be a RigOptions; got {type(opt).__name__}")
+    values, mode_freq, what = shape_values(geometry, modes, mode, ods, opt.amplitude_mm_s)
     freq = v.positive(frequency_hz if frequency_hz is not None else (mode_freq or 100.0), "frequency_hz")
-    if int(n_heads) < 3:
-        raise InputError(f"n_heads must be at least 3 for 3D fusion; got {n_heads}")
-    if int(n_targets) < 4:
-        raise InputError(f"n_targets must be at least 4 for pose estimation; got {n_targets}")
     mesh = geometry.mesh
     on_surface = np.unique(mesh.faces)
     lo, hi = geometry.bounds_mm()
     centre = (lo + hi) / 2
     diag = float(np.linalg.norm(hi - lo))
-    ax = view_axis(geometry) if axis is None else v.as_array(axis, "axis").reshape(3)
-    if np.linalg.norm(ax) == 0:
-        raise InputError("axis must not be the zero vector")
+    ax = view_axis(geometry) if opt.axis is None else np.array(opt.axis)
     ax = ax / np.linalg.norm(ax)
-    dist = max(3.0 * diag, 300.0) if distance_mm is None else v.positive(distance_mm, "distance_mm")
-    heads = head_poses(centre, ax, dist, int(n_heads), float(cone_deg))
+    dist = max(3.0 * diag, 300.0) if opt.distance_mm is None else opt.distance_mm
+    heads = head_poses(centre, ax, dist, opt.n_heads, opt.cone_deg)
     normals = mesh.vertex_normals()[on_surface]
     rig = SimulatedRig(
         scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
@@ -603,8 +670,8 @@ def rig_from_geometry(
         targets=TargetPoints([], np.empty((0, 3))),
         shape=NodalShape(geometry.nodes, values),
         frequency_hz=freq,
-        input_sigma=input_sigma,
-        ldv_sigma_mm_s=ldv_sigma_mm_s,
+        input_sigma=opt.input_sigma,
+        ldv_sigma_mm_s=opt.ldv_sigma_mm_s,
         seed=seed,
     )
     cand = geometry.nodes[on_surface]
@@ -614,9 +681,9 @@ def rig_from_geometry(
     if seen.sum() < 4:
         raise InputError(
             f"only {int(seen.sum())} surface nodes of {geometry.source} are seen by all {len(heads)} "
-            "heads; give another axis= (the heads look along it)"
+            "heads; give another RigOptions.axis (the heads look along it)"
         )
-    pick = np.flatnonzero(seen)[spread_picks(cand[seen], int(n_targets))]
+    pick = np.flatnonzero(seen)[spread_picks(cand[seen], opt.n_targets)]
     rig.targets = TargetPoints([f"N{int(geometry.node_ids[on_surface][i])}" for i in pick], cand[pick].copy())
     rig.description = f"{geometry.source}: {what} at {freq:g} Hz"
     return rig
