@@ -13,11 +13,13 @@ from __future__ import annotations
 import cmath
 import math
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 from ..exceptions import ControllerTimeout, InputError
 from .codec import decode_block, encode_value, out_of_range
 from .errors import MeasurementError
+from .options import ControllerOptions
 from .regmap import RegisterMap
 from .transport import ModbusTransport
 
@@ -50,19 +52,43 @@ def counter_advanced(new: int, old: int, *, bits: int = 32) -> bool:
 
 @dataclass(frozen=True)
 class Snapshot:
-    """Decoded values of some mapped quantities, read at ``time`` (monotonic seconds)."""
+    """Decoded values of some mapped quantities, read at one time.
+
+    Parameters
+    ----------
+    values : dict
+        Quantity name -> engineering value.
+    time : float
+        When the read finished, :func:`time.monotonic` seconds.
+    requests : int
+        Modbus requests the read took.
+    """
 
     values: dict
     time: float
     requests: int = 0
 
-    def __getitem__(self, name):
+    def __getitem__(self, name: str) -> float | int | bool:
         return self.values[name]
 
-    def __contains__(self, name):
+    def __contains__(self, name: str) -> bool:
         return name in self.values
 
-    def get(self, name, default=None):
+    def get(self, name: str, default: object = None) -> object:
+        """Return the value of quantity ``name``, or ``default`` when it was not read.
+
+        Parameters
+        ----------
+        name : str
+            A quantity of the map.
+        default : object
+            What to return when ``name`` is not in the snapshot.
+
+        Returns
+        -------
+        object
+            The engineering value, or ``default``.
+        """
         return self.values.get(name, default)
 
 
@@ -70,17 +96,20 @@ class Snapshot:
 class Measurement:
     """One demodulated LDV reading at the current beam position.
 
-    Attributes
+    Parameters
     ----------
     velocity : complex
         Line-of-sight velocity amplitude, mm/s, phase against the reference.
     amplitude_mm_s, phase_deg : float
+        The same as amplitude (mm/s) and phase (degrees).
     frequency_hz : float
         Reference frequency.
     sequence : int
         Controller's sequence counter for this measurement.
     signal_level : float
-        %.
+        LDV signal level, %.
+    ldv_range : float
+        The LDV's range, mm/s per V.
     feedback : tuple of float
         Mirror position feedback (X, Y), V.
     status : dict
@@ -102,10 +131,17 @@ class Measurement:
 
     @property
     def ok(self) -> bool:
+        """Whether the reading is usable (no :attr:`problems`)."""
         return not self.problems
 
     def to_meta(self) -> dict:
-        """JSON-friendly description (for the campaign file)."""
+        """Describe the reading for the campaign file.
+
+        Returns
+        -------
+        dict
+            JSON-ready: sequence, amplitude, phase, signal level, LDV range, feedback and status.
+        """
         return {
             "sequence": self.sequence,
             "amplitude_mm_s": self.amplitude_mm_s,
@@ -122,40 +158,29 @@ class ScannerController:
 
     Parameters
     ----------
-    host, port : str, int
-        Controller address (loopback by default; Modbus TCP's port is 502).
+    host : str
+        Controller host name or IP (loopback by default).
+    port : int
+        Controller TCP port (Modbus TCP's is 502).
     register_map : RegisterMap, optional
         Default: :meth:`RegisterMap.default`.
     device_id : int, optional
         Modbus device id (default: the map's).
-    timeout_s : float
-        Connect / reply timeout of each request, seconds.
-    retries, backoff_s : int, float
-        Bounded retries of a failed request, with exponential backoff (each
-        after a reconnect).
-    tolerance_v : float
-        Largest |feedback - command| that counts as "on target", V.
-    settle_timeout_s, measure_timeout_s : float
-        How long :meth:`aim` waits to settle and :meth:`measure` for a new
-        measurement, seconds.
-    poll_interval_s : float
-        Pause between polls while waiting, seconds.
-    bad_retries : int
-        Unusable measurements (NaN, out of range, signal not OK) skipped
-        before :meth:`measure` gives up with :class:`MeasurementError`.
     serial_port : str, optional
         Talk Modbus RTU on this serial device instead of TCP (``host`` and
-        ``port`` ignored); see :class:`ModbusTransport`.
-    baudrate : int
-        Serial line speed, bits/s (RTU only).
+        ``port`` ignored; the speed is ``options.baudrate``); see :class:`ModbusTransport`.
     transport : ModbusTransport, optional
-        Use this request layer instead of building one.
+        Use this request layer instead of building one (its own timeouts and
+        retries then apply).
+    options : ControllerOptions, optional
+        Timeouts, retries and backoff, aim tolerance, settle and measure
+        timeouts, polling, the serial speed (default ``ControllerOptions()``).
 
     Examples
     --------
-    >>> from sldv_core.modbus.server import ControllerSimulator
+    >>> from sldv_core.modbus.server import ControllerSimulator, SimulatorOptions
     >>> from sldv_core.modbus._minirig import MiniRig
-    >>> with ControllerSimulator(MiniRig(), settle_time_s=0.0) as sim:
+    >>> with ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0)) as sim:
     ...     with ScannerController("127.0.0.1", sim.port) as ctl:
     ...         m = ctl.aim_and_measure(1.0, -0.5)
     >>> m.ok, m.feedback
@@ -169,37 +194,22 @@ class ScannerController:
         *,
         register_map: RegisterMap | None = None,
         device_id: int | None = None,
-        timeout_s: float = 1.0,
-        retries: int = 3,
-        backoff_s: float = 0.05,
-        tolerance_v: float = 0.01,
-        settle_timeout_s: float = 5.0,
-        measure_timeout_s: float = 5.0,
-        poll_interval_s: float = 0.0005,
-        bad_retries: int = 2,
         serial_port: str | None = None,
-        baudrate: int = 19200,
         transport: ModbusTransport | None = None,
+        options: ControllerOptions | None = None,
     ):
+        opt = ControllerOptions() if options is None else options
+        if not isinstance(opt, ControllerOptions):
+            raise InputError(f"options must be a ControllerOptions; got {type(opt).__name__}")
+        self.options = opt
         self.map = register_map or RegisterMap.default()
-        if tolerance_v <= 0 or settle_timeout_s <= 0 or measure_timeout_s <= 0 or poll_interval_s < 0:
-            raise InputError(
-                "tolerance_v, settle_timeout_s and measure_timeout_s must be positive, poll_interval_s >= 0"
-            )
         self.transport = transport or ModbusTransport(
             host,
             port,
             device_id=self.map.device_id if device_id is None else device_id,
-            timeout_s=timeout_s,
-            retries=retries,
-            backoff_s=backoff_s,
             serial_port=serial_port,
-            baudrate=baudrate,
+            options=opt,
         )
-        self.tolerance_v = float(tolerance_v)
-        self.settle_timeout_s, self.measure_timeout_s = float(settle_timeout_s), float(measure_timeout_s)
-        self.poll_interval_s = float(poll_interval_s)
-        self.bad_retries = int(bad_retries)
         self._all_blocks = self.map.blocks()
         x, y = self.map["mirror_x_command"], self.map["mirror_y_command"]
         self._cmd_regs = (x, y)
@@ -209,29 +219,52 @@ class ScannerController:
 
     # -- connection -------------------------------------------------------
     def connect(self) -> ScannerController:
-        """Open the link (raises ControllerConnectionError naming the address)."""
+        """Open the link.
+
+        Returns
+        -------
+        ScannerController
+            This controller, connected.
+
+        Raises
+        ------
+        ControllerConnectionError
+            Nobody answers; the message names the address.
+        """
         self.transport.connect()
         return self
 
     def close(self) -> None:
+        """Close the link (it is opened again by the next request)."""
         self.transport.close()
 
-    def __enter__(self):
+    def __enter__(self) -> ScannerController:
         return self.connect()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     @property
     def where(self) -> str:
+        """The controller's address in words (``host:port``, or the serial device), for messages."""
         return self.transport.where
 
     # -- reading ----------------------------------------------------------
-    def read(self, names=None) -> Snapshot:
+    def read(self, names: Iterable[str] | None = None) -> Snapshot:
         """Read the named quantities (default: all) in as few requests as the map allows.
 
         Blocks are the map's contiguous runs per table; a block is read whole
         when it holds any wanted quantity (one request beats two).
+
+        Parameters
+        ----------
+        names : iterable of str, optional
+            Quantities of the map (default: all).
+
+        Returns
+        -------
+        Snapshot
+            The values of every quantity in the blocks read.
         """
         wanted = None if names is None else set(names)
         if wanted is not None:
@@ -246,12 +279,24 @@ class ScannerController:
         return Snapshot(values, time.monotonic(), n)
 
     def snapshot(self) -> Snapshot:
-        """All mapped quantities."""
+        """Read all mapped quantities.
+
+        Returns
+        -------
+        Snapshot
+            Every quantity of the map.
+        """
         return self.read()
 
     # -- aiming -----------------------------------------------------------
     def command(self, x_v: float, y_v: float) -> None:
-        """Write both mirror commands (one request when they are contiguous)."""
+        """Write both mirror commands (one request when they are contiguous).
+
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V (finite).
+        """
         x_v, y_v = float(x_v), float(y_v)
         if not (math.isfinite(x_v) and math.isfinite(y_v)):
             raise InputError(f"mirror command must be finite; got ({x_v}, {y_v})")
@@ -269,9 +314,21 @@ class ScannerController:
     ) -> Snapshot:
         """Command the mirrors to (x_v, y_v) V and wait until settled and on target.
 
-        Returns the first snapshot that shows the settled bit with both
-        feedbacks within ``tolerance_v`` of the command; its sequence counter
-        is the baseline :meth:`measure` waits to see advance.
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V.
+        tolerance_v : float, optional
+            Largest ``|feedback - command|`` on target, V (default ``options.tolerance_v``).
+        timeout_s : float, optional
+            Longest wait, seconds (default ``options.settle_timeout_s``).
+
+        Returns
+        -------
+        Snapshot
+            The first snapshot that shows the settled bit with both feedbacks
+            within ``tolerance_v`` of the command; its sequence counter is the
+            baseline :meth:`measure` waits to see advance.
 
         Raises
         ------
@@ -281,8 +338,8 @@ class ScannerController:
         MeasurementError
             Feedback registers hold NaN or values outside their valid range.
         """
-        tol = self.tolerance_v if tolerance_v is None else float(tolerance_v)
-        limit = self.settle_timeout_s if timeout_s is None else float(timeout_s)
+        tol = self.options.tolerance_v if tolerance_v is None else float(tolerance_v)
+        limit = self.options.settle_timeout_s if timeout_s is None else float(timeout_s)
         self.command(x_v, y_v)
         deadline = time.monotonic() + limit
         names = ("scanner_settled", "mirror_x_feedback", "mirror_y_feedback", "sequence_counter")
@@ -304,8 +361,8 @@ class ScannerController:
                     f"settled bit {bool(snap['scanner_settled'])}, feedback ({snap['mirror_x_feedback']:.4g}, "
                     f"{snap['mirror_y_feedback']:.4g}) V, tolerance {tol:g} V"
                 )
-            if self.poll_interval_s:
-                time.sleep(self.poll_interval_s)
+            if self.options.poll_interval_s:
+                time.sleep(self.options.poll_interval_s)
 
     # -- measuring --------------------------------------------------------
     def measure(self, *, after: int | None = None, timeout_s: float | None = None, check: bool = True) -> Measurement:
@@ -321,11 +378,16 @@ class ScannerController:
             ``measure_timeout_s``).
         check : bool
             Skip unusable readings (NaN/out-of-range values, laser off, signal
-            not OK, over range) up to ``bad_retries`` times, then raise
+            not OK, over range) up to ``options.bad_retries`` times, then raise
             :class:`MeasurementError`. With ``check=False`` the reading is
             returned with its :attr:`Measurement.problems`.
+
+        Returns
+        -------
+        Measurement
+            The first new reading (a usable one when ``check``).
         """
-        limit = self.measure_timeout_s if timeout_s is None else float(timeout_s)
+        limit = self.options.measure_timeout_s if timeout_s is None else float(timeout_s)
         if after is None:
             after = self._last_counter
         if after is None:
@@ -338,7 +400,7 @@ class ScannerController:
             if not check or m.ok:
                 return m
             bad_seen.append(f"#{m.sequence}: {'; '.join(m.problems)}")
-            if len(bad_seen) > self.bad_retries:
+            if len(bad_seen) > self.options.bad_retries:
                 raise MeasurementError(
                     f"controller at {self.where}: {len(bad_seen)} unusable measurement(s) in a row"
                     + (f" at ({self._command[0]:g}, {self._command[1]:g}) V" if self._command else "")
@@ -358,8 +420,8 @@ class ScannerController:
                     f"no new measurement from the controller at {self.where} within {limit:g} s: sequence counter "
                     f"stuck at {seq} (frozen demodulator, or no reference signal?)"
                 )
-            if self.poll_interval_s:
-                time.sleep(self.poll_interval_s)
+            if self.options.poll_interval_s:
+                time.sleep(self.options.poll_interval_s)
         status = self.read(_STATUS_NAMES).values
         vals = {k: snap[k] for k in _MEAS_NAMES if k != "sequence_counter"}
         problems = out_of_range(self.map, vals)
@@ -371,7 +433,10 @@ class ScannerController:
             problems.append(f"velocity over the LDV range ({vals['ldv_range']:g} mm/s/V)")
         if self._command is not None:
             fx, fy = float(vals["mirror_x_feedback"]), float(vals["mirror_y_feedback"])
-            if not (abs(fx - self._command[0]) <= self.tolerance_v and abs(fy - self._command[1]) <= self.tolerance_v):
+            if not (
+                abs(fx - self._command[0]) <= self.options.tolerance_v
+                and abs(fy - self._command[1]) <= self.options.tolerance_v
+            ):
                 # e.g. a late duplicate of an earlier command moved the mirrors
                 problems.append(
                     f"mirrors off target during the measurement: feedback ({fx:.4g}, {fy:.4g}) V, "
@@ -393,13 +458,30 @@ class ScannerController:
         )
 
     def aim_and_measure(self, x_v: float, y_v: float, *, timeout_s: float | None = None) -> Measurement:
-        """:meth:`aim` then :meth:`measure`: a usable measurement taken entirely at (x_v, y_v) V.
+        """Aim, then measure: a usable measurement taken entirely at (x_v, y_v) V.
 
-        An unusable reading is skipped (up to ``bad_retries`` times); when the
-        mirrors were found off target the point is aimed at again first.
+        An unusable reading is skipped (up to ``options.bad_retries`` times);
+        when the mirrors were found off target the point is aimed at again first.
+
+        Parameters
+        ----------
+        x_v, y_v : float
+            The X and Y mirror commands, V.
+        timeout_s : float, optional
+            Longest wait for each measurement, seconds (default ``options.measure_timeout_s``).
+
+        Returns
+        -------
+        Measurement
+            A usable reading.
+
+        Raises
+        ------
+        MeasurementError
+            Every reading unusable; the message lists why.
         """
         bad, after, reaim = [], None, True
-        for _ in range(self.bad_retries + 1):
+        for _ in range(self.options.bad_retries + 1):
             if reaim:
                 after = int(self.aim(x_v, y_v)["sequence_counter"])
             m = self.measure(after=after, timeout_s=timeout_s, check=False)

@@ -1,6 +1,6 @@
 """Controller simulator: a Modbus TCP (or RTU serial) server that plays the scanner/LDV controller.
 
-Built on pymodbus 3.16's simulator datastore (:class:`pymodbus.simulator.SimDevice`
+Built on pymodbus's simulator datastore (:class:`pymodbus.simulator.SimDevice`
 with one :class:`~pymodbus.simulator.SimData` per mapped quantity, in separate
 coil / discrete / holding / input blocks). The dynamic behaviour comes from the device's
 ``action`` hook, which pymodbus awaits on every access before it reads or
@@ -48,6 +48,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 from pymodbus.constants import ExcCodes
@@ -61,15 +62,31 @@ from ..exceptions import ControllerError, InputError
 from ..sim import SimulatedRig
 from .codec import decode_value, encode_value
 from .faults import Faults
+from .options import SimulatorOptions
 from .protocol import EXCEPTION_CODES, FUNCTION_TABLES, RefusedRequest, RequestDecoder, bind_problem, request_spans
 from .regmap import RegisterMap
 
-__all__ = ["ControllerSimulator", "Faults", "EXCEPTION_CODES"]
+__all__ = ["ControllerSimulator", "SimulatorOptions", "Faults", "EXCEPTION_CODES"]
 
 # pymodbus logs each dropped connection and refused request at ERROR level; those are our faults.
 logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
 
 
+# Why a subclass of pymodbus's request handler, which pymodbus does not document as public
+# (``pymodbus.server.requesthandler``), and so why setup.cfg allows only pymodbus 3.13.0 to 3.16.1,
+# the range ./dev/test tries at both ends:
+# - The connection-drop fault closes one connection, after its own n-th request, without a reply.
+#   The public hooks of pymodbus's servers (trace_packet, trace_pdu, trace_connect) get the bytes or
+#   the PDU but not the connection, and are shared by every connection of a server.
+# - The replies the raw-byte tests demand (tests/modbus/test_conformance.py and the RTU tests) need
+#   a decoder that answers an unknown function with exception 1 and a bad quantity with 3 (pymodbus
+#   answers both with function code 0x80 and exception 1), and RTU frames of unknown functions sized;
+#   the server takes no decoder, and its public custom-PDU classes replace one function code each.
+# - pymodbus changes these parts even in patch releases: 3.16.3 passes the PDU to handle_request,
+#   renames DecodePDU.lookupPduClass to _lookupPduClass and the custom-PDU methods encode/decode
+#   to x_encode/x_decode (so even a public custom PDU written for 3.16.1 is not called), and
+#   3.12 allows SimDevice's action hook only with shared blocks. A wider range would need a shim per
+#   version of private code; the tests decide where this one works.
 class _Handler(ServerRequestHandler):
     """pymodbus's per-connection handler, plus unit-id and address checks and the connection-drop fault."""
 
@@ -145,24 +162,18 @@ class ControllerSimulator:
         Which head placement of the rig the controller drives.
     register_map : RegisterMap, optional
         Default: :meth:`RegisterMap.default`.
-    settle_time_s : float
-        Mirror move + settle time after each command, seconds.
-    measure_period_s : float
-        Demodulation time of one measurement, seconds (0: one per read).
-    ldv_range : float
-        LDV range reported, mm/s per V (full scale 10 V: over-range above 10 * ldv_range).
-    signal_level : float
-        Reported signal level, %, where the beam hits the structure.
-    initial_counter : int
-        First value of the sequence counter (to exercise its wrap at 2**32).
-    seed : int
-        Seeds the LDV noise.
+    device_id : int, optional
+        The Modbus unit id served, 0..255 (default: the map's).
     faults : Faults, optional
+        Faults to inject (none by default); may be changed while it runs.
+    options : SimulatorOptions, optional
+        Settle time, measurement period, reported LDV range and signal level,
+        first counter value and noise seed (default ``SimulatorOptions()``).
 
     Examples
     --------
     >>> from sldv_core.modbus._minirig import MiniRig
-    >>> sim = ControllerSimulator(MiniRig(), settle_time_s=0.0)
+    >>> sim = ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0))
     >>> port = sim.start()            # loopback, ephemeral port
     >>> port > 0
     True
@@ -171,19 +182,18 @@ class ControllerSimulator:
 
     def __init__(
         self,
-        rig=None,
+        rig: object | None = None,
         *,
         head: int = 0,
         register_map: RegisterMap | None = None,
-        settle_time_s: float = 0.02,
-        measure_period_s: float = 0.005,
-        ldv_range: float = 100.0,
-        signal_level: float = 85.0,
-        initial_counter: int = 0,
-        seed: int = 0,
-        faults: Faults | None = None,
         device_id: int | None = None,
+        faults: Faults | None = None,
+        options: SimulatorOptions | None = None,
     ):
+        opt = SimulatorOptions() if options is None else options
+        if not isinstance(opt, SimulatorOptions):
+            raise InputError(f"options must be a SimulatorOptions; got {type(opt).__name__}")
+        self.options = opt
         if rig is None:
             rig = SimulatedRig.default()
         self.rig = rig
@@ -191,23 +201,16 @@ class ControllerSimulator:
             raise InputError(f"head must be 0..{len(rig.heads) - 1}; got {head}")
         self.head = int(head)
         self.map = register_map or RegisterMap.default()
-        self.settle_time_s = _seconds(settle_time_s, "settle_time_s")
-        self.measure_period_s = _seconds(measure_period_s, "measure_period_s")
-        self.ldv_range = _finite(ldv_range, "ldv_range", 0.0, math.inf)
-        self.signal_level = _finite(signal_level, "signal_level", 0.0, 100.0)
-        if (
-            isinstance(initial_counter, bool)
-            or not isinstance(initial_counter, (int, np.integer))
-            or not 0 <= initial_counter <= 0xFFFFFFFF
-        ):
-            raise InputError(f"initial_counter must be an integer 0..4294967295 (uint32); got {initial_counter!r}")
+        self.settle_time_s = opt.settle_time_s
+        self.measure_period_s = opt.measure_period_s
+        self.ldv_range = opt.ldv_range
+        self.signal_level = opt.signal_level
+        initial_counter, seed = opt.initial_counter, opt.seed
         self.faults = faults or Faults()
         self.faults.check()
         self.device_id = self.map.device_id if device_id is None else int(device_id)
         if not 0 <= self.device_id <= 255:
             raise InputError(f"device_id must be 0..255; got {device_id}")
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise InputError(f"seed must be an integer >= 0; got {seed!r}")
         self.rng = np.random.default_rng(seed)
         self.requests = 0  # requests that reached the datastore
         self.dropped = 0  # connections dropped by the fault
@@ -247,6 +250,20 @@ class ControllerSimulator:
 
         Bits count one address each, registers one per 16-bit word; a request that
         touches any other address is answered with exception 2 (illegal data address).
+
+        Parameters
+        ----------
+        table : {"holding", "input", "coil", "discrete"}
+            The Modbus table.
+        address : int
+            First address, 0-based.
+        count : int
+            Registers or bits from ``address``.
+
+        Returns
+        -------
+        bool
+            False also for a count below 1.
         """
         have = self._addresses[table]
         return count >= 1 and all(a in have for a in range(address, address + count))
@@ -264,7 +281,14 @@ class ControllerSimulator:
 
     # -- datastore ---------------------------------------------------------
     def device(self) -> SimDevice:
-        """The pymodbus SimDevice (four separate blocks, one SimData per quantity)."""
+        """Build the pymodbus datastore of the simulator.
+
+        Returns
+        -------
+        pymodbus.simulator.SimDevice
+            Four separate blocks (coil, discrete, holding, input), one SimData per quantity,
+            with this simulator's ``action`` hook.
+        """
         blocks = []
         for table in ("coil", "discrete", "holding", "input"):
             regs = self.map.in_table(table)
@@ -378,7 +402,18 @@ class ControllerSimulator:
         return pos, settled
 
     def values(self, now: float | None = None) -> dict:
-        """Current engineering values of every mapped quantity (forced faults applied)."""
+        """Return the current engineering values of every mapped quantity (forced faults applied).
+
+        Parameters
+        ----------
+        now : float, optional
+            :func:`time.monotonic` seconds (default: now).
+
+        Returns
+        -------
+        dict
+            Quantity name -> value.
+        """
         pos, settled = self._update(time.monotonic() if now is None else now)
         vals = {
             "mirror_x_command": self._cmd[0],
@@ -422,8 +457,25 @@ class ControllerSimulator:
                     registers[k] &= ~(1 << bit) & 0xFFFF
 
     # -- serving -----------------------------------------------------------
-    async def serve(self, host: str = "127.0.0.1", port: int = 0, *, ready=None) -> None:
-        """Serve Modbus TCP until :meth:`stop` (or cancellation); ``ready(port)`` is called once listening."""
+    async def serve(
+        self, host: str = "127.0.0.1", port: int = 0, *, ready: Callable[[int], object] | None = None
+    ) -> None:
+        """Serve Modbus TCP until :meth:`stop` (or cancellation).
+
+        Parameters
+        ----------
+        host : str
+            Address to listen on.
+        port : int
+            TCP port (0: an ephemeral one, in :attr:`port` once listening).
+        ready : callable, optional
+            Called with the port once listening.
+
+        Raises
+        ------
+        ControllerError
+            The address cannot be bound; the message says why.
+        """
 
         def opened(server):
             self.host, self.port = host, server.transport.sockets[0].getsockname()[1]
@@ -433,11 +485,27 @@ class ControllerSimulator:
             lambda: _Server(self, self.device(), address=(host, int(port))), f"{host}:{port}", opened, ready
         )
 
-    async def serve_serial(self, device: str, *, baudrate: int = 19200, ready=None) -> None:
-        """Serve Modbus RTU on the serial ``device`` until :meth:`stop`; ``ready(device)`` once it is open.
+    async def serve_serial(
+        self, device: str, *, baudrate: int = 19200, ready: Callable[[str], object] | None = None
+    ) -> None:
+        """Serve Modbus RTU on the serial ``device`` until :meth:`stop`.
 
         8 data bits, no parity, 1 stop bit. The connection-drop fault does not
         apply to a serial line (an :class:`InputError` when set at start).
+
+        Parameters
+        ----------
+        device : str
+            The serial device (or a pyserial URL).
+        baudrate : int
+            Line speed, bits/s.
+        ready : callable, optional
+            Called with the device once it is open.
+
+        Raises
+        ------
+        ControllerError
+            The device cannot be opened; the message says why.
         """
         baudrate = _baudrate(baudrate)
         if self.faults.drop_after is not None:
@@ -482,12 +550,41 @@ class ControllerSimulator:
             await self._server.shutdown()
 
     def start(self, host: str = "127.0.0.1", port: int = 0, *, timeout_s: float = 5.0) -> int:
-        """Serve Modbus TCP in a background thread; returns the port (an ephemeral one for ``port=0``)."""
+        """Serve Modbus TCP in a background thread.
+
+        Parameters
+        ----------
+        host : str
+            Address to listen on.
+        port : int
+            TCP port (0: an ephemeral one).
+        timeout_s : float
+            Longest wait for the server to listen, seconds.
+
+        Returns
+        -------
+        int
+            The port it listens on.
+        """
         self._start_thread(lambda ready: self.serve(host, port, ready=ready), timeout_s)
         return self.port
 
     def start_serial(self, device: str, *, baudrate: int = 19200, timeout_s: float = 5.0) -> str:
-        """Serve Modbus RTU on the serial ``device`` in a background thread; returns the device.
+        """Serve Modbus RTU on the serial ``device`` in a background thread.
+
+        Parameters
+        ----------
+        device : str
+            The serial device (or a pyserial URL).
+        baudrate : int
+            Line speed, bits/s.
+        timeout_s : float
+            Longest wait for the device to open, seconds.
+
+        Returns
+        -------
+        str
+            The device.
 
         Examples
         --------
@@ -524,7 +621,13 @@ class ControllerSimulator:
             raise ControllerError(f"controller simulator did not start within {timeout_s} s")
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop serving and close every connection (like switching the controller off)."""
+        """Stop serving and close every connection (like switching the controller off).
+
+        Parameters
+        ----------
+        timeout_s : float
+            Longest wait for the server's thread to end, seconds.
+        """
         if self._thread is None:
             return
         if self._loop is not None and self._stop is not None:
@@ -539,21 +642,6 @@ class ControllerSimulator:
 
     def __exit__(self, *exc):
         self.stop()
-
-
-def _finite(value, name: str, low: float, high: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number; got {value!r}") from None
-    if not (math.isfinite(v) and low <= v <= high):
-        raise InputError(f"{name} must be finite and within {low:g}..{high:g}; got {value!r}")
-    return v
-
-
-def _seconds(value, name: str) -> float:
-    """A finite duration >= 0 (NaN would stop the timing model without an error)."""
-    return _finite(value, name, 0.0, math.inf)
 
 
 def _baudrate(value) -> int:

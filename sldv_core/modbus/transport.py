@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Iterable
 
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
@@ -20,6 +21,7 @@ from pymodbus.framer import FramerType
 
 from ..exceptions import ControllerConnectionError, ControllerTimeout, InputError
 from .errors import EXCEPTION_NAMES, ModbusExceptionError
+from .options import ControllerOptions
 
 __all__ = ["ModbusTransport"]
 
@@ -54,27 +56,24 @@ class ModbusTransport:
         TCP port.
     device_id : int
         Modbus unit/device id.
-    timeout_s : float
-        Connect and per-request reply timeout, seconds.
-    retries : int
-        Further attempts after a failed request (each after closing and
-        re-opening the connection, so a late reply cannot be taken for the next
-        one).
-    backoff_s : float
-        Delay before the first retry; doubled on each further retry, capped at
-        ``max_backoff_s``.
     serial_port : str, optional
         Use Modbus RTU on this serial device (e.g. ``"/dev/ttyUSB0"``, or a
         pyserial URL) instead of TCP; ``host`` and ``port`` are then ignored.
-        8 data bits, no parity, 1 stop bit. Needs pyserial. Timeouts, retries
-        (each after closing and re-opening the device) and errors are the
-        same as over TCP.
-    baudrate : int
-        Serial line speed, bits/s (RTU only).
+        8 data bits, no parity, 1 stop bit, ``options.baudrate`` bits/s. Needs
+        pyserial. Timeouts, retries (each after closing and re-opening the
+        device) and errors are the same as over TCP.
+    options : ControllerOptions, optional
+        The link fields apply: ``timeout_s`` (connect and per-request reply
+        timeout), ``retries`` (further attempts after a failed request, each
+        after closing and re-opening the connection, so a late reply cannot be
+        taken for the next one), ``backoff_s`` (delay before the first retry,
+        doubled on each further one, capped at ``max_backoff_s``) and
+        ``baudrate``. Default ``ControllerOptions()``.
 
     Examples
     --------
-    >>> t = ModbusTransport("127.0.0.1", 1, timeout_s=0.2, retries=0)
+    >>> from sldv_core.modbus import ControllerOptions
+    >>> t = ModbusTransport("127.0.0.1", 1, options=ControllerOptions(timeout_s=0.2, retries=0))
     >>> try:
     ...     t.read("input", 0, 2)
     ... except Exception as exc:
@@ -88,25 +87,18 @@ class ModbusTransport:
         port: int = 502,
         *,
         device_id: int = 1,
-        timeout_s: float = 1.0,
-        retries: int = 3,
-        backoff_s: float = 0.05,
-        max_backoff_s: float = 1.0,
         serial_port: str | None = None,
-        baudrate: int = 19200,
+        options: ControllerOptions | None = None,
     ):
-        if timeout_s <= 0:
-            raise InputError(f"timeout_s must be positive, got {timeout_s}")
-        if retries < 0:
-            raise InputError(f"retries must be >= 0, got {retries}")
+        opt = ControllerOptions() if options is None else options
+        if not isinstance(opt, ControllerOptions):
+            raise InputError(f"options must be a ControllerOptions; got {type(opt).__name__}")
         self.host, self.port, self.device_id = host, int(port), int(device_id)
-        self.timeout_s, self.retries = float(timeout_s), int(retries)
-        self.backoff_s, self.max_backoff_s = float(backoff_s), float(max_backoff_s)
+        self.timeout_s, self.retries = opt.timeout_s, opt.retries
+        self.backoff_s, self.max_backoff_s = opt.backoff_s, opt.max_backoff_s
         self.serial_port, self.baudrate = (str(serial_port) if serial_port else None), None
         if serial_port:
-            if isinstance(baudrate, bool) or not isinstance(baudrate, int) or baudrate <= 0:
-                raise InputError(f"baudrate must be a positive integer (bits/s); got {baudrate!r}")
-            self.baudrate = baudrate
+            self.baudrate = baudrate = opt.baudrate
             try:
                 # retries=0: this layer retries itself, after re-opening the device
                 self._client = ModbusSerialClient(
@@ -145,22 +137,44 @@ class ModbusTransport:
         )
 
     def close(self) -> None:
+        """Close the connection (the next request opens it again)."""
         self._client.close()
 
     @property
     def connected(self) -> bool:
+        """Whether the connection is open."""
         return bool(self._client.connected)
 
-    def __enter__(self):
+    def __enter__(self) -> ModbusTransport:
         self.connect()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # -- requests ---------------------------------------------------------
-    def read(self, table: str, address: int, count: int) -> list:
-        """Read ``count`` registers (ints) or bits (bools) from ``table`` at ``address``."""
+    def read(self, table: str, address: int, count: int) -> list[int] | list[bool]:
+        """Read ``count`` registers (ints) or bits (bools) from ``table`` at ``address``.
+
+        Parameters
+        ----------
+        table : {"holding", "input", "coil", "discrete"}
+            The Modbus table.
+        address : int
+            First address, 0-based.
+        count : int
+            Registers or bits to read.
+
+        Returns
+        -------
+        list of int or list of bool
+            ``count`` registers (0..65535) or bits.
+
+        Raises
+        ------
+        ControllerConnectionError, ControllerTimeout, ModbusExceptionError
+            After the retries; the message names the address and the request.
+        """
         if table not in _READ:
             raise InputError(f"unknown Modbus table {table!r}")
         what = f"read {_TABLE_TEXT[table]} {address}..{address + count - 1}"
@@ -175,8 +189,25 @@ class ModbusTransport:
 
         return self._with_retries(do, what)
 
-    def write(self, table: str, address: int, values) -> None:
-        """Write registers (holding) or bits (coil) starting at ``address``."""
+    def write(self, table: str, address: int, values: Iterable[int] | Iterable[bool]) -> None:
+        """Write registers (holding) or bits (coil) starting at ``address``.
+
+        Parameters
+        ----------
+        table : {"holding", "coil"}
+            The writable Modbus tables.
+        address : int
+            First address, 0-based.
+        values : iterable of int, or of bool
+            Registers (0..65535) or bits.
+
+        Raises
+        ------
+        InputError
+            A read-only table.
+        ControllerConnectionError, ControllerTimeout, ModbusExceptionError
+            After the retries; the message names the address and the request.
+        """
         values = list(values)
         if table == "holding":
             what = f"write holding registers {address}..{address + len(values) - 1}"

@@ -13,8 +13,12 @@ from a seed.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import validation as v
 from ..exceptions import InputError
@@ -32,7 +36,14 @@ from ._scene import (
     stepped_block_mesh,
 )
 
-__all__ = ["SimulatedRig", "rig_from_geometry"]
+__all__ = ["SimulatedRig", "rig_from_geometry", "RigOptions"]
+
+
+class _HasPoses(Protocol):
+    """What :meth:`SimulatedRig.with_heads` takes besides a list: a PlacementPlan (planning sits above sim)."""
+
+    @property
+    def poses(self) -> list[Pose]: ...
 
 
 # ---------------------------------------------------------------------------- the rig
@@ -50,12 +61,14 @@ class SimulatedRig:
     measurement_points, normals : array_like, shape (n, 3)
         Points to measure on the surface and their unit normals.
     point_ids : list of str
+        The points' ids, one per measurement point.
     targets : TargetPoints
         Registration targets on the structure.
     shape : callable
         ``shape(points (n, 3)) -> complex (n, 3)``: velocity amplitude (mm/s) at
         ``frequency_hz``.
     frequency_hz : float
+        The vibration frequency, Hz.
     input_sigma : float
         Registration input noise, standard deviation in the scanner's input unit.
     ldv_sigma_mm_s : float
@@ -78,13 +91,13 @@ class SimulatedRig:
         self,
         *,
         scanner: Scanner,
-        heads,
+        heads: Sequence[Pose],
         mesh: TriangleMesh,
-        measurement_points,
-        normals,
-        point_ids,
+        measurement_points: ArrayLike,
+        normals: ArrayLike,
+        point_ids: Sequence[str],
         targets: TargetPoints,
-        shape,
+        shape: Callable[[np.ndarray], np.ndarray],
         frequency_hz: float,
         input_sigma: float,
         ldv_sigma_mm_s: float,
@@ -124,6 +137,22 @@ class SimulatedRig:
         apart in azimuth, 50 degrees above the plate, so the three lines of
         sight are well spread. The frequency is the plate's first bending
         frequency (about 45 Hz).
+
+        Parameters
+        ----------
+        seed : int
+            Seeds the rig's noise (:attr:`rng`).
+        n_points : int
+            About how many measurement points on the top face.
+        input_sigma : float
+            Registration input noise, in the scanner's input unit (V).
+        ldv_sigma_mm_s : float
+            LDV noise, mm/s (each of the real and imaginary parts).
+
+        Returns
+        -------
+        SimulatedRig
+            The demo's rig.
         """
         L, W, t = 300.0, 200.0, 5.0
         mesh = plate_mesh(length_mm=L, width_mm=W, thickness_mm=t, nx=30, ny=20)
@@ -183,6 +212,22 @@ class SimulatedRig:
         face; the motion is :class:`RigidBodyShape` (translation + rotation,
         complex amplitudes).
 
+        Parameters
+        ----------
+        seed : int
+            Seeds the rig's noise (:attr:`rng`).
+        input_sigma : float
+            Registration input noise, in the scanner's input unit (V).
+        ldv_sigma_mm_s : float
+            LDV noise, mm/s (each of the real and imaginary parts).
+        frequency_hz : float
+            The vibration frequency, Hz.
+
+        Returns
+        -------
+        SimulatedRig
+            The stepped block's rig.
+
         Examples
         --------
         >>> rig = SimulatedRig.stepped_reference(seed=0)
@@ -224,17 +269,63 @@ class SimulatedRig:
         )
 
     @classmethod
-    def from_geometry(cls, geometry, *, modes=None, mode=None, ods=None, seed: int = 0, **options) -> SimulatedRig:
-        """The rig on the user's structure (a :class:`~sldv_core.geometry.Geometry`) vibrating in FE mode
-        ``mode`` of ``modes`` or in ``ods``: heads placed around it, targets on its nodes.
-        See :func:`sldv_core.sim.rig_from_geometry` for the options."""
+    def from_geometry(
+        cls,
+        geometry: Geometry,
+        *,
+        modes: ModeSet | None = None,
+        mode: int | None = None,
+        ods: ArrayLike | Callable[[np.ndarray], np.ndarray] | None = None,
+        frequency_hz: float | None = None,
+        seed: int = 0,
+        options: RigOptions | None = None,
+    ) -> SimulatedRig:
+        """Put the rig on the user's structure, vibrating in an FE mode or in a given ODS.
 
-        return rig_from_geometry(geometry, modes=modes, mode=mode, ods=ods, seed=seed, **options)
+        Heads are placed around the structure and targets on its nodes; this is
+        :func:`sldv_core.sim.rig_from_geometry`, which describes every option.
 
-    def with_heads(self, heads) -> SimulatedRig:
-        """The same rig with other true head poses: a list of Pose, or a plan (anything with ``.poses``).
+        Parameters
+        ----------
+        geometry : Geometry
+            The structure, with surfaces.
+        modes : ModeSet, optional
+            FE modes; with ``mode``, the ODS is that mode.
+        mode : int, optional
+            The mode number in ``modes``.
+        ods : callable or array_like, shape (n_nodes, 3), optional
+            Complex velocity per node instead of a mode, mm/s.
+        frequency_hz : float, optional
+            Defaults to the mode's frequency (100 Hz with ``ods``).
+        seed : int
+            Seeds the rig's noise.
+        options : RigOptions, optional
+            Heads, targets, amplitude and noise figures (default ``RigOptions()``).
+
+        Returns
+        -------
+        SimulatedRig
+            The rig on ``geometry``.
+        """
+
+        return rig_from_geometry(
+            geometry, modes=modes, mode=mode, ods=ods, frequency_hz=frequency_hz, seed=seed, options=options
+        )
+
+    def with_heads(self, heads: Sequence[Pose] | _HasPoses) -> SimulatedRig:
+        """Return the same rig with other true head poses.
 
         This is how a :class:`~sldv_core.planning.PlacementPlan` is rehearsed end to end.
+
+        Parameters
+        ----------
+        heads : sequence of Pose, or PlacementPlan
+            The poses (head to structure), or anything with ``.poses``.
+
+        Returns
+        -------
+        SimulatedRig
+            A new rig; structure, points, targets, shape and noise are shared.
 
         Examples
         --------
@@ -270,14 +361,29 @@ class SimulatedRig:
     def _rng(self, rng):
         return self.rng if rng is None else np.random.default_rng(rng)
 
-    def beams(self, head, inputs) -> tuple[np.ndarray, np.ndarray]:
-        """Beam origins (mm) and unit directions (head toward structure), structure frame."""
+    def beams(self, head: int | Pose, inputs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
+        """Trace the beams of a head for some inputs, in the structure frame.
+
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        inputs : array_like, shape (n, 2)
+            Scanner inputs, volts.
+
+        Returns
+        -------
+        origins : ndarray, shape (n, 3)
+            Where each beam leaves the head, mm.
+        directions : ndarray, shape (n, 3)
+            Unit directions, head toward structure.
+        """
         pose = self._head(head)
         s, u = self.scanner.rays(inputs)
         return pose.head_to_structure(s), pose.rotation.apply(u)
 
     # ------------------------------------------------------------------ the instrument
-    def beam_hit(self, head, inputs) -> tuple[np.ndarray, np.ndarray]:
+    def beam_hit(self, head: int | Pose, inputs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Where each beam first meets the mesh.
 
         Parameters
@@ -292,6 +398,7 @@ class SimulatedRig:
         points : ndarray, shape (n, 3)
             Hit points, structure frame mm (NaN where the beam misses).
         hit : ndarray of bool, shape (n,)
+            Whether each beam meets the mesh.
         """
         o, d = self.beams(head, inputs)
         t, _ = first_hits(o, d, self.mesh)
@@ -299,17 +406,43 @@ class SimulatedRig:
         pts = np.where(hit[:, None], o + np.where(hit, t, 0.0)[:, None] * d, np.nan)
         return pts, hit
 
-    def velocity(self, points) -> np.ndarray:
-        """True complex velocity amplitude (mm/s, structure frame) at ``frequency_hz``, shape (n, 3)."""
+    def velocity(self, points: ArrayLike) -> np.ndarray:
+        """Return the true complex velocity amplitude at some points, at ``frequency_hz``.
+
+        Parameters
+        ----------
+        points : array_like, shape (n, 3)
+            Points of the structure, mm.
+
+        Returns
+        -------
+        ndarray of complex, shape (n, 3)
+            Velocity amplitude, mm/s, structure frame.
+        """
         return self.shape(points)
 
-    def measure_los(self, head, inputs, *, rng=None) -> np.ndarray:
-        """LDV readings ``e . v`` at the beam's hit points plus complex noise (mm/s).
+    def measure_los(
+        self, head: int | Pose, inputs: ArrayLike, *, rng: int | np.random.Generator | None = None
+    ) -> np.ndarray:
+        """Read the LDV: ``e . v`` at the beam's hit points plus complex noise (mm/s).
 
         ``e`` is the unit vector from the hit point toward the head (motion
         toward the head reads positive). The noise has independent normal real
-        and imaginary parts of standard deviation :attr:`ldv_sigma_mm_s`. NaN where
-        the beam misses the structure.
+        and imaginary parts of standard deviation :attr:`ldv_sigma_mm_s`.
+
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        inputs : array_like, shape (n, 2)
+            Scanner inputs, volts.
+        rng : int or numpy.random.Generator, optional
+            Noise source (default the rig's :attr:`rng`).
+
+        Returns
+        -------
+        ndarray of complex, shape (n,)
+            The readings, mm/s; NaN where the beam misses the structure.
 
         Examples
         --------
@@ -330,12 +463,25 @@ class SimulatedRig:
         noise = noise_rng.standard_normal(len(x)) + 1j * noise_rng.standard_normal(len(x))
         return out + self.ldv_sigma_mm_s * noise
 
-    def register(self, head, *, rng=None, range_sigma_mm: float = 10.0) -> TargetSet:
+    def register(
+        self, head: int | Pose, *, rng: int | np.random.Generator | None = None, range_sigma_mm: float = 10.0
+    ) -> TargetSet:
         """Aim the head at the registration targets it can see; inputs with noise.
 
-        Returns a :class:`~sldv_core.pose.TargetSet` of the visible targets
-        with inputs perturbed by :attr:`input_sigma` (each axis) and
-        ``initial_ranges`` as a tape measure would give them (``range_sigma_mm``).
+        Parameters
+        ----------
+        head : int or Pose
+            Index into :attr:`heads` (true pose) or any pose.
+        rng : int or numpy.random.Generator, optional
+            Noise source (default the rig's :attr:`rng`).
+        range_sigma_mm : float
+            Noise of the initial ranges, mm (as a tape measure would give them).
+
+        Returns
+        -------
+        TargetSet
+            The visible targets, with inputs perturbed by :attr:`input_sigma`
+            (each axis) and noisy ``initial_ranges``.
 
         Examples
         --------
@@ -362,42 +508,121 @@ class SimulatedRig:
         )
 
 
+@dataclass(frozen=True)
+class RigOptions:
+    """How :func:`rig_from_geometry` sets the simulated rig up around a structure.
+
+    Values are checked when the object is made, and it is frozen: change one
+    with :func:`dataclasses.replace`.
+
+    Parameters
+    ----------
+    amplitude_mm_s : float
+        Peak velocity of an FE mode shape, mm/s (> 0; not used with ``ods``).
+    n_heads : int
+        Heads placed around the structure (>= 3 for 3D fusion).
+    n_targets : int
+        Registration targets: well-spread surface nodes that every head sees (>= 4).
+    cone_deg : float
+        Half-angle of the cone around ``axis`` the heads stand on, degrees, in ``[0, 90)``.
+    axis : array_like, shape (3,), optional
+        Axis of that cone, from the structure toward the heads (default :func:`view_axis`).
+    distance_mm : float, optional
+        Distance of the heads from the structure's centre, mm (default 3 x the
+        bounding-box diagonal, at least 300 mm).
+    input_sigma : float
+        Registration input noise, in the scanner's input unit (V).
+    ldv_sigma_mm_s : float
+        LDV noise, mm/s (each of the real and imaginary parts).
+
+    Raises
+    ------
+    InputError
+        A value of the wrong type or out of its range, named as ``RigOptions.<field>``.
+
+    Examples
+    --------
+    >>> RigOptions(n_heads=4, cone_deg=30).n_heads
+    4
+    >>> RigOptions(n_targets=3)
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: RigOptions.n_targets must be an integer >= 4 (for pose estimation); got 3
+    """
+
+    amplitude_mm_s: float = 100.0
+    n_heads: int = 3
+    n_targets: int = 8
+    cone_deg: float = 40.0
+    axis: tuple[float, float, float] | None = None
+    distance_mm: float | None = None
+    input_sigma: float = 2e-3
+    ldv_sigma_mm_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name, least, why in (("n_heads", 3, "for 3D fusion"), ("n_targets", 4, "for pose estimation")):
+            value = getattr(self, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < least:
+                raise InputError(f"RigOptions.{name} must be an integer >= {least} ({why}); got {value!r}")
+            object.__setattr__(self, name, int(value))
+        cone = v.non_negative(self.cone_deg, "RigOptions.cone_deg")
+        if cone >= 90:
+            raise InputError(f"RigOptions.cone_deg must be below 90; got {cone:g}")
+        checked = {
+            "amplitude_mm_s": v.positive(self.amplitude_mm_s, "RigOptions.amplitude_mm_s"),
+            "cone_deg": cone,
+            "input_sigma": v.non_negative(self.input_sigma, "RigOptions.input_sigma"),
+            "ldv_sigma_mm_s": v.non_negative(self.ldv_sigma_mm_s, "RigOptions.ldv_sigma_mm_s"),
+        }
+        if self.distance_mm is not None:
+            checked["distance_mm"] = v.positive(self.distance_mm, "RigOptions.distance_mm")
+        if self.axis is not None:
+            ax = v.as_array(self.axis, "RigOptions.axis")
+            if ax.shape != (3,) or np.linalg.norm(ax) == 0:
+                raise InputError(f"RigOptions.axis must be a non-zero 3-vector; got {np.asarray(self.axis).tolist()}")
+            checked["axis"] = tuple(float(c) for c in ax)
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+
 def rig_from_geometry(
     geometry: Geometry,
     *,
     modes: ModeSet | None = None,
     mode: int | None = None,
-    ods=None,
-    seed: int = 0,
+    ods: ArrayLike | Callable[[np.ndarray], np.ndarray] | None = None,
     frequency_hz: float | None = None,
-    amplitude_mm_s: float = 100.0,
-    n_heads: int = 3,
-    n_targets: int = 8,
-    cone_deg: float = 40.0,
-    axis=None,
-    distance_mm: float | None = None,
-    input_sigma: float = 2e-3,
-    ldv_sigma_mm_s: float = 0.2,
-):
-    """A :class:`~sldv_core.sim.SimulatedRig` on ``geometry`` vibrating in FE mode ``mode`` of ``modes``, or ``ods``.
+    seed: int = 0,
+    options: RigOptions | None = None,
+) -> SimulatedRig:
+    """Build a :class:`~sldv_core.sim.SimulatedRig` on ``geometry``, vibrating in an FE mode or in ``ods``.
 
     Parameters
     ----------
     geometry : Geometry
         With surfaces (a wireframe cannot stop a beam).
     modes, mode : ModeSet and its mode number
-        The ODS is that mode, scaled to ``amplitude_mm_s`` peak, at the mode's frequency.
+        The ODS is that mode, scaled to ``options.amplitude_mm_s`` peak, at the mode's frequency.
         Nodes without mode data do not move.
     ods : callable or array_like, shape (n_nodes, 3)
         Or a velocity (mm/s, complex) at every node of the geometry, or ``ods(points) -> (n, 3)``.
     frequency_hz : float, optional
         Defaults to the mode's frequency (100 Hz with ``ods``).
-    n_heads, cone_deg, axis, distance_mm :
-        The heads stand ``distance_mm`` (default 3 x the bounding-box diagonal, at least 300 mm)
-        from the centre, on a cone of half-angle ``cone_deg`` around ``axis`` (default
-        :func:`view_axis`), evenly spread in azimuth, aiming at the centre.
-    n_targets : int
-        Registration targets: well-spread surface nodes that every head sees.
+    seed : int
+        Seeds the rig's noise (:attr:`SimulatedRig.rng`).
+    options : RigOptions, optional
+        Where the heads stand, how many targets, the amplitude and the noise
+        figures (default ``RigOptions()``).
+
+    Returns
+    -------
+    SimulatedRig
+        The rig on ``geometry``: its surface nodes are the measurement points.
+
+    Raises
+    ------
+    InputError
+        No surfaces, no or both of a mode and an ODS, or fewer than 4 nodes that every head sees.
 
     Examples
     --------
@@ -420,23 +645,20 @@ def rig_from_geometry(
         raise InputError(f"geometry must be a Geometry (see read_geometry); got {type(geometry).__name__}")
     if geometry.mesh is None:
         raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
-    values, mode_freq, what = shape_values(geometry, modes, mode, ods, v.positive(amplitude_mm_s, "amplitude_mm_s"))
+    opt = RigOptions() if options is None else options
+    if not isinstance(opt, RigOptions):
+        raise InputError(f"options must be a RigOptions; got {type(opt).__name__}")
+    values, mode_freq, what = shape_values(geometry, modes, mode, ods, opt.amplitude_mm_s)
     freq = v.positive(frequency_hz if frequency_hz is not None else (mode_freq or 100.0), "frequency_hz")
-    if int(n_heads) < 3:
-        raise InputError(f"n_heads must be at least 3 for 3D fusion; got {n_heads}")
-    if int(n_targets) < 4:
-        raise InputError(f"n_targets must be at least 4 for pose estimation; got {n_targets}")
     mesh = geometry.mesh
     on_surface = np.unique(mesh.faces)
     lo, hi = geometry.bounds_mm()
     centre = (lo + hi) / 2
     diag = float(np.linalg.norm(hi - lo))
-    ax = view_axis(geometry) if axis is None else v.as_array(axis, "axis").reshape(3)
-    if np.linalg.norm(ax) == 0:
-        raise InputError("axis must not be the zero vector")
+    ax = view_axis(geometry) if opt.axis is None else np.array(opt.axis)
     ax = ax / np.linalg.norm(ax)
-    dist = max(3.0 * diag, 300.0) if distance_mm is None else v.positive(distance_mm, "distance_mm")
-    heads = head_poses(centre, ax, dist, int(n_heads), float(cone_deg))
+    dist = max(3.0 * diag, 300.0) if opt.distance_mm is None else opt.distance_mm
+    heads = head_poses(centre, ax, dist, opt.n_heads, opt.cone_deg)
     normals = mesh.vertex_normals()[on_surface]
     rig = SimulatedRig(
         scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
@@ -448,8 +670,8 @@ def rig_from_geometry(
         targets=TargetPoints([], np.empty((0, 3))),
         shape=NodalShape(geometry.nodes, values),
         frequency_hz=freq,
-        input_sigma=input_sigma,
-        ldv_sigma_mm_s=ldv_sigma_mm_s,
+        input_sigma=opt.input_sigma,
+        ldv_sigma_mm_s=opt.ldv_sigma_mm_s,
         seed=seed,
     )
     cand = geometry.nodes[on_surface]
@@ -459,9 +681,9 @@ def rig_from_geometry(
     if seen.sum() < 4:
         raise InputError(
             f"only {int(seen.sum())} surface nodes of {geometry.source} are seen by all {len(heads)} "
-            "heads; give another axis= (the heads look along it)"
+            "heads; give another RigOptions.axis (the heads look along it)"
         )
-    pick = np.flatnonzero(seen)[spread_picks(cand[seen], int(n_targets))]
+    pick = np.flatnonzero(seen)[spread_picks(cand[seen], opt.n_targets)]
     rig.targets = TargetPoints([f"N{int(geometry.node_ids[on_surface][i])}" for i in pick], cand[pick].copy())
     rig.description = f"{geometry.source}: {what} at {freq:g} Hz"
     return rig
