@@ -8,12 +8,20 @@ every skip is a failure, and a green run proves that every part ran.
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 DATA = Path(__file__).parent / "data"
+
+# The tests' shared helpers (uffwriter, public_api_checks) import by name from tests/helpers. Never put
+# tests/ itself on sys.path: its folders are named after the packages they test (sldv_vtk, sldv_pyvista...)
+# and, having no __init__.py, would be imported as empty namespace packages in their place.
+HELPERS = Path(__file__).parent / "helpers"
+if str(HELPERS) not in sys.path:
+    sys.path.insert(0, str(HELPERS))
 
 #: The switch of ./dev/test: every skip becomes a failure.
 STRICT = os.environ.get("SLDV_TEST_STRICT", "") == "1"

@@ -1,6 +1,7 @@
 """setup.cfg lists its packages by hand (the plugin lives under plugin/): none may be forgotten."""
 
 import configparser
+import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,3 +40,15 @@ def test_each_plugin_command_has_one_help_text():
     for name, module in declared.items():
         mod = importlib.import_module(module)
         assert mod.NAME == name and mod.HELP == KNOWN_PLUGIN_COMMANDS[name].help
+
+
+def test_the_test_folders_never_shadow_the_packages():
+    # tests/sldv_vtk and friends mirror the packages by name; were tests/ on sys.path, `import sldv_vtk`
+    # would give an empty namespace package (no __file__) instead of plugin/sldv_vtk.
+    import importlib
+
+    tests = str(Path(__file__).resolve().parent)
+    assert tests not in [str(Path(p).resolve()) for p in sys.path if p]
+    for name in ("sldv_core", "sldv_vtk"):
+        module = importlib.import_module(name)
+        assert module.__file__ is not None and "tests" not in Path(module.__file__).parts, module

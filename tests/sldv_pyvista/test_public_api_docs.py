@@ -7,15 +7,11 @@ of its classes.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
 pytest.importorskip("numpydoc.validate", reason="numpydoc is in the [test] extra")
 pytest.importorskip("pyvista")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from public_api_checks import missing_type_hints, numpydoc_errors, public_objects
 
 import sldv_pyvista

@@ -16,7 +16,6 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import elements_2412, write_uff  # noqa: E402
 
 from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, make_scan_list, read_geometry, read_modes  # noqa: E402

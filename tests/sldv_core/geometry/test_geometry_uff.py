@@ -19,7 +19,6 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import elements_2412, nodes_15, nodes_2411, units_164, write_uff  # noqa: E402
 
 from sldv_core import FileFormatError, InputError, read_geometry  # noqa: E402

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,6 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import complex_mode_55, nodes_15, normal_mode_55, normal_mode_2414, units_164, write_uff  # noqa: E402
 
 from sldv_core import FileFormatError, InputError, correlate, mac, read_modes  # noqa: E402

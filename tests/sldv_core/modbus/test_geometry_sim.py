@@ -16,7 +16,6 @@ pytest.importorskip("pymodbus")  # Debian's python3 (ParaView's) has none: skip 
 
 pyuff = pytest.importorskip("pyuff")
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import ods_55, write_uff  # noqa: E402
 
 from sldv_core import SimulatedRig, read_geometry, read_modes  # noqa: E402

@@ -6,11 +6,9 @@ records a test means (2411 with an export system, 15 in a definition system, 241
 than 8 nodes and the extra record of beams). The result datasets (55, 2414) and the units (164) are
 pyuff dictionaries with their fixed fields filled in once, written by pyuff's own writer.
 
-Tests are not a package and pytest imports them with ``--import-mode=importlib``: put this folder
-on ``sys.path`` first, as the PyVista tests do for ``pvhelpers``::
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    import uffwriter  # noqa: E402
+Tests are not a package and pytest imports them with ``--import-mode=importlib``;
+``tests/conftest.py`` puts ``tests/helpers`` on ``sys.path``, so a test just writes
+``from uffwriter import write_uff``.
 """
 
 from __future__ import annotations
