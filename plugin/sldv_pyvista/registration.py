@@ -20,19 +20,47 @@ the last target. A status line always says what comes next. Nothing that goes
 wrong (a click on the background, no inputs, a feedback source that raises)
 records a target or raises out of the event loop: it is said in the status line.
 
-Picking uses a cell picker (the hardware picker returns NaN under Mesa).
+Picking uses a cell picker (the hardware picker returns NaN under Mesa) with a
+``vtkStaticCellLocator`` of the structure, built once per mesh. A change draws
+one frame: the actors are made once and then only their datasets change, and
+a click's frame is the one the camera style draws anyway when the button is
+released (``benchmarks/plugin_registration.py`` times it against one bare
+render + one pick + one pose).
 """
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 
 import numpy as np
+import pyvista as pv
 from scipy.spatial import cKDTree
+from vtkmodules.vtkCommonCore import vtkStringArray
+from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker
 
 from sldv_core import Campaign, InputError, PoseResult, Scanner, SLDVError, TargetSet, estimate_pose, read_targets
+from sldv_vtk import (
+    LOS_GRAZING,
+    LOS_HIDDEN,
+    LOS_VISIBLE,
+    head_polydata,
+    lines_of_sight_polydata,
+    position_ellipsoid_polydata,
+)
+
+from .rig_view import nice_factor
+from .scene import (
+    AXIS_COLORS,
+    ELLIPSOID_COLOR,
+    GRAZING_COLOR,
+    HIDDEN_COLOR,
+    LINE_COLOR,
+    TARGET_COLOR,
+    WARNING_COLOR,
+)
 
 __all__ = ["Registration", "CLICK_PIXELS", "MIN_TARGETS"]
 
@@ -118,9 +146,15 @@ class Registration:
         self._actor = self.plotter.actors.get("sldv structure")
         self._picker = vtkCellPicker()
         self._picker.SetTolerance(0.0005)
+        self._locator: _StructureLocator | None = None
+        self._picker_locator: _StructureLocator | None = None  # the one the picker has
         if self._actor is not None:
             self._picker.PickFromListOn()
             self._picker.AddPickList(self._actor)
+            previous = getattr(component, "registration", None)  # a registration before this one: its locator
+            self._locator = getattr(previous, "_locator", None)
+            self._locate()
+        self._view = _RegistrationView(self.plotter, component)
         self._points: list[np.ndarray] = []
         self._inputs: list[np.ndarray] = []
         self._labels: list[str] = []
@@ -128,13 +162,21 @@ class Registration:
         self.status = ""
         self.message = ""
         self._press = None
-        self._observers = []
+        self._observers: list[tuple[object, int]] = []  # (VTK object, observer id), removed by detach
+        # A click's release: the camera style's own release handler renders (it ends a rotation).
+        # The registration updates the scene before it and renders only if it did not: one frame.
+        self._in_release = False
+        self._frames = 0  # frames the render window has drawn (its EndEvent)
+        self._frame_wanted: int | None = None  # the frame count when a render was put off
         iren = self.plotter.iren
         if iren is not None:
-            for event, call in (("LeftButtonPressEvent", self._on_press), ("LeftButtonReleaseEvent", self._on_release)):
-                obs = iren.add_observer(event, call)
-                # pyvista puts some release observers on the interactor style: remember where each one went.
-                self._observers.append((obs, obs in getattr(iren, "_observers", {})))
+            self._observe(self.plotter.render_window, "EndEvent", self._on_frame)
+            # pyvista's style catches the button events and invokes its own observers (pyvista issue 4976)
+            style = iren.style
+            target = style if style is not None and style.HasObserver("LeftButtonReleaseEvent") else iren.interactor
+            self._observe(target, "LeftButtonPressEvent", self._on_press)
+            self._observe(target, "LeftButtonReleaseEvent", self._on_release, 1.0)  # before the style's
+            self._observe(target, "LeftButtonReleaseEvent", self._after_release, -1.0)  # after it
             self.plotter.add_key_event("u", self.undo)
         self._refresh()
 
@@ -152,6 +194,13 @@ class Registration:
         return len(self._points)
 
     # ---------------------------------------------------------------- events
+    def _observe(self, obj, event: str, call, priority: float = 0.0) -> None:
+        if obj is not None:
+            self._observers.append((obj, obj.AddObserver(event, call, priority)))
+
+    def _on_frame(self, *_):
+        self._frames += 1
+
     def _on_press(self, *_):
         self._press = self.plotter.iren.interactor.GetEventPosition()
 
@@ -160,13 +209,42 @@ class Registration:
         press, self._press = self._press, None
         if press is None or max(abs(pos[0] - press[0]), abs(pos[1] - press[1])) > CLICK_PIXELS:
             return  # a drag: the camera turned
+        self._in_release = True
         try:
             self.click(pos[0], pos[1])
         except Exception as exc:  # never out of the event loop: say it
             self._say(f"click not recorded: {exc}")
+        finally:
+            self._in_release = False
+
+    def _after_release(self, *_):
+        wanted, self._frame_wanted = self._frame_wanted, None
+        if wanted is not None and self._frames == wanted:  # the style drew no frame after the change
+            self.plotter.render()
+
+    def _render(self) -> None:
+        """Render, or within a click's release leave it to the frame the camera style draws next."""
+        if self._in_release:
+            self._frame_wanted = self._frames
+        else:
+            self.plotter.render()
+
+    def _locate(self) -> None:
+        """Give the picker a cell locator of the picked mesh, built once per mesh (again only if it changed)."""
+        data = self._actor.GetMapper().GetInput()
+        if data is None:
+            return
+        if self._locator is None or not self._locator.serves(data):
+            self._locator = _StructureLocator(data)
+        if self._picker_locator is not self._locator:
+            self._picker.RemoveAllLocators()
+            self._picker.AddLocator(self._locator.locator)
+            self._picker_locator = self._locator
 
     def click(self, x: int, y: int) -> bool:
         """A click at display pixel ``(x, y)`` (VTK's origin: lower left); True when a target was added."""
+        if self._actor is not None:
+            self._locate()
         if not self._picker.Pick(float(x), float(y), 0.0, self.plotter.renderer):
             self._say("click on the structure's surface (the background adds nothing)")
             return False
@@ -267,46 +345,20 @@ class Registration:
         return text
 
     def _refresh(self) -> None:
+        """Pose, drawing and status after a change: the actors' data change in place, then one render."""
         self._estimate()
-        plotter, comp = self.plotter, self.component
-        if self._points:
-            pts = np.array(self._points)
-            plotter.add_point_labels(
-                pts,
-                list(self._labels),
-                font_size=12,
-                point_size=10,
-                point_color="blue",
-                text_color="blue",
-                render_points_as_spheres=True,
-                shape=None,
-                always_visible=True,
-                name="sldv picks",
-                pickable=False,
-            )
-        else:
-            plotter.remove_actor("sldv picks-labels", render=False)
-        if self.result is None:  # (with a pose, the calls below replace their actors by name)
-            for name in [
-                n for n in plotter.actors if n.startswith(("sldv head reg", "sldv lines reg", "sldv targets"))
-            ]:
-                plotter.remove_actor(name, render=False)
-        else:
-            plotter.remove_actor("sldv picks-labels", render=False)  # the targets with residuals replace the picks
-            comp.add_heads({"reg": self.result}, prefix="sldv head", legend=False, labels=False)  # speed: no label
-            comp.add_lines_of_sight(self.result, self.targets.points, name="sldv lines reg")
-            comp.add_targets(self.result, targets=self.targets)
         self.status = self._status_text()
-        plotter.add_text(self.status, position="upper_left", font_size=11, color="black", name=STATUS_NAME)
+        self._view.draw(self._points, self._labels, self.result, self.targets if self.result is not None else None)
+        self._view.set_status(self.status)
         if self.on_change is not None:
             self.on_change(self)
-        plotter.render()
+        self._render()
 
     def _say(self, text: str) -> None:
         """A note in the status line after what is next (no target recorded)."""
         self.status = f"{self._status_text()} | {text}"
-        self.plotter.add_text(self.status, position="upper_left", font_size=11, color="black", name=STATUS_NAME)
-        self.plotter.render()
+        self._view.set_status(self.status)
+        self._render()
 
     # ---------------------------------------------------------------- the campaign
     def save(self, campaign: Campaign, placement_id: str | None = None) -> str:
@@ -322,12 +374,196 @@ class Registration:
 
     def detach(self) -> None:
         """Stop listening to clicks (the plotter closes or a new registration starts)."""
-        iren = self.plotter.iren
-        for obs, on_interactor in self._observers:
-            if iren is None:
-                break
-            if on_interactor:
-                iren.remove_observer(obs)
-            elif getattr(iren, "style", None) is not None:
-                iren.style.RemoveObserver(obs)
+        for obj, obs in self._observers:
+            obj.RemoveObserver(obs)
         self._observers = []
+
+
+# -------------------------------------------------------------------- picking and drawing, this module only
+class _StructureLocator:
+    """A ``vtkStaticCellLocator`` of the picked mesh: the cell picker then searches a few cells, not all.
+
+    Without one, vtkCellPicker tests every cell of the mesh on each click (5 ms at 50 000
+    triangles, 115 ms at 1e6); with it, a fraction of a millisecond. Built once per mesh:
+    :meth:`serves` says whether it still describes ``data`` (same object, not modified since).
+    """
+
+    def __init__(self, data) -> None:
+        self.locator = vtkStaticCellLocator()
+        self.locator.SetDataSet(data)
+        self.locator.BuildLocator()
+        self._address = data.GetAddressAsString("")
+        self._mtime = data.GetMTime()
+
+    def serves(self, data) -> bool:
+        return data.GetAddressAsString("") == self._address and data.GetMTime() <= self._mtime
+
+
+def _marker_data(points, labels) -> pv.PolyData:
+    """Points (as vertices) with their texts as the string array ``labels``, as ``add_point_labels`` makes them."""
+    data = pv.PolyData(np.asarray(points, dtype=float).reshape(-1, 3))
+    texts = vtkStringArray()
+    texts.SetName("labels")
+    for text in labels:
+        texts.InsertNextValue(str(text))
+    data.GetPointData().AddArray(texts)
+    return data
+
+
+class _RegistrationView:
+    """The registration's actors: made on first use, then only their datasets change (no rebuild, no render).
+
+    They look as ``plotter.sldv.add_heads({"reg": result}, legend=False, labels=False)``,
+    ``add_lines_of_sight(result, points, name="sldv lines reg")`` and ``add_targets(result,
+    targets=...)`` draw them, under the same names, plus the picks (blue, before a pose)
+    and the status line. Rebuilding them on every click took most of a click: every
+    ``add_*`` of pyvista renders, and each rebuilt actor is set up anew.
+    """
+
+    def __init__(self, plotter, component) -> None:
+        self.plotter = plotter
+        self.component = component
+        self._data: dict[str, pv.DataSet] = {}  # name -> the dataset its actor draws, updated in place
+        self._actors: dict[str, list[tuple[str, object]]] = {}  # name -> [(actor name, actor)]
+        self._status = None
+
+    # ---------------------------------------------------------------- showing and hiding by name
+    def _show(self, name: str) -> None:
+        for actor_name, actor in self._actors[name]:
+            if self.plotter.actors.get(actor_name) is not actor:
+                self.plotter.add_actor(actor, name=actor_name, reset_camera=False, pickable=False, render=False)
+
+    def _hide(self, name: str) -> None:
+        for actor_name, actor in self._actors.get(name, ()):
+            if self.plotter.actors.get(actor_name) is actor:
+                self.plotter.remove_actor(actor_name, reset_camera=False, render=False)
+
+    def _refill(self, name: str, new: pv.DataSet, *, same_cells: bool = False) -> None:
+        """The dataset of ``name`` takes ``new``'s content: only its points when the cells are the same."""
+        data = self._data[name]
+        if same_cells:
+            data.points[:] = new.points  # written into the existing point array
+            data.GetPoints().Modified()
+        else:
+            data.copy_from(new, deep=True)
+        data.Modified()
+
+    # ---------------------------------------------------------------- the drawings
+    def _markers(self, name: str, points, labels, **style) -> None:
+        new = _marker_data(points, labels)
+        if name in self._data:
+            self._refill(name, new)
+            self._show(name)
+            return
+        self.plotter.add_point_labels(
+            new,
+            "labels",
+            font_size=12,
+            render_points_as_spheres=True,
+            shape=None,
+            always_visible=True,
+            name=name,
+            pickable=False,
+            reset_camera=False,
+            render=False,
+            **style,
+        )
+        self._data[name] = new
+        self._actors[name] = [
+            (f"{name}-{part}", self.plotter.actors[f"{name}-{part}"]) for part in ("points", "labels")
+        ]
+
+    def _mesh(self, name: str, new: pv.DataSet, *, same_cells: bool = False, **style) -> None:
+        if name in self._data:
+            self._refill(name, new, same_cells=same_cells)
+            self._show(name)
+            return
+        actor = self.plotter.add_mesh(new, name=name, pickable=False, reset_camera=False, render=False, **style)
+        self._data[name] = actor.mapper.dataset  # what the mapper's pipeline starts from
+        self._actors[name] = [(name, actor)]
+
+    def draw(self, points: list, labels: list, result: PoseResult | None, targets: TargetSet | None) -> None:
+        """The picks; with a pose, the head, its ellipsoid, its lines of sight and the targets' residuals."""
+        if points:
+            # Under the residuals' markers once there is a pose (as before), only their labels make way.
+            self._markers("sldv picks", points, labels, point_size=10, point_color="blue", text_color="blue")
+            if result is not None:
+                self._hide_part("sldv picks", "labels")
+        else:
+            self._hide("sldv picks")
+        if result is None:
+            for name in ("sldv head reg", "sldv head reg ellipsoid", *_LINE_NAMES, *_TARGET_NAMES):
+                self._hide(name)
+            return
+        self._head(result)
+        self._lines(result, targets.points)
+        self._targets(result, targets.points)
+
+    def _hide_part(self, name: str, part: str) -> None:
+        actor_name = f"{name}-{part}"
+        if self.plotter.actors.get(actor_name) is not None:
+            self.plotter.remove_actor(actor_name, reset_camera=False, render=False)
+
+    def _head(self, result: PoseResult) -> None:
+        size = max(10.0, 0.08 * self.component.size_mm)  # as add_heads sizes it
+        glyph = pv.wrap(head_polydata(result, size_mm=size))
+        self._mesh(
+            "sldv head reg",
+            glyph,
+            same_cells=True,
+            scalars="part",
+            cmap=["#404040", *AXIS_COLORS],
+            clim=(0, 3),
+            show_scalar_bar=False,
+            line_width=4,
+        )
+        cov = getattr(result, "covariance", None)
+        ell = None
+        if cov is not None:
+            w = np.linalg.eigvalsh(np.asarray(cov, float)[3:, 3:])
+            largest = 2.8 * math.sqrt(max(float(w[-1]), 0.0))
+            exaggeration = nice_factor(0.33 * size / largest) if largest > 0 else 1.0
+            ell = position_ellipsoid_polydata(result, confidence=0.95, exaggeration=exaggeration)
+        if ell is None:
+            self._hide("sldv head reg ellipsoid")
+        else:
+            self._mesh("sldv head reg ellipsoid", pv.wrap(ell), same_cells=True, color=ELLIPSOID_COLOR, opacity=0.45)
+
+    def _lines(self, result: PoseResult, points: np.ndarray) -> None:
+        los = pv.wrap(lines_of_sight_polydata(result.translation, points))
+        for (state, color), name in zip(_LINE_STATES, _LINE_NAMES):
+            sel = np.flatnonzero(los.cell_data["state"] == state)
+            if sel.size:
+                self._mesh(name, los.extract_cells(sel), color=color, line_width=1.5, scalars=None)
+            else:
+                self._hide(name)
+
+    def _targets(self, result: PoseResult, points: np.ndarray) -> None:
+        out = np.asarray(result.outlier, dtype=bool)
+        texts = [
+            f"{n}: {r:.2f} mm" + (" OUTLIER" if o else "") for n, r, o in zip(result.names, result.residual_mm, out)
+        ]
+        for flag, color, name in ((False, TARGET_COLOR, _TARGET_NAMES[0]), (True, WARNING_COLOR, _TARGET_NAMES[1])):
+            sel = np.flatnonzero(out == flag)
+            if sel.size:
+                self._markers(
+                    name, points[sel], [texts[i] for i in sel], point_size=12, point_color=color, text_color=color
+                )
+            else:
+                self._hide(name)
+
+    def set_status(self, text: str) -> None:
+        """The status line (upper left), its text replaced in place."""
+        if self._status is None:
+            self._status = self.plotter.add_text(
+                text, position="upper_left", font_size=11, color="black", name=STATUS_NAME, render=False
+            )
+        else:
+            self._status.set_text("upper_left", text)
+            if self.plotter.actors.get(STATUS_NAME) is not self._status:
+                self.plotter.add_actor(self._status, name=STATUS_NAME, reset_camera=False, pickable=False, render=False)
+
+
+_LINE_STATES = ((LOS_VISIBLE, LINE_COLOR), (LOS_HIDDEN, HIDDEN_COLOR), (LOS_GRAZING, GRAZING_COLOR))
+_LINE_NAMES = ("sldv lines reg visible", "sldv lines reg hidden", "sldv lines reg grazing")
+_TARGET_NAMES = ("sldv targets ok", "sldv targets outlier")

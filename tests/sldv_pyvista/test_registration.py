@@ -11,7 +11,7 @@ import pytest
 pv = pytest.importorskip("pyvista")
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pvhelpers import rgb  # noqa: E402
+from pvhelpers import coloured, rgb  # noqa: E402
 
 from sldv_core import Campaign, ControllerTimeout, InputError, SimulatedRig  # noqa: E402
 from sldv_pyvista.scene import to_pyvista  # noqa: E402
@@ -304,3 +304,184 @@ def test_clicks_snap_to_named_uff_nodes(plotter, rig):
     _click(plotter, x + 1, y - 1)  # a pixel off: still that node
     assert reg.targets.names == [str(g.node_ids[k])]
     np.testing.assert_array_equal(reg.targets.points[0], g.nodes[k])
+
+
+# ---------------------------------------------------------------------------- one render per click, same pictures
+def _shown_top_view(p, rig, mesh=None):
+    """The top view with its first frame drawn, as in a shown window (pyvista renders nothing before it)."""
+    p.sldv.add_structure(rig.mesh if mesh is None else mesh)
+    _top_view(p, rig)
+    p.show(auto_close=False)
+
+
+def _frame_counter(p):
+    """A real count of the frames the render window draws (its EndEvent)."""
+    frames = [0]
+    p.render_window.AddObserver("EndEvent", lambda *_: frames.__setitem__(0, frames[0] + 1))
+    return frames
+
+
+def _plain_pick(p, x, y):
+    """A cell picker on the structure without a locator (it tests every cell): (hit, cell id, point id, position)."""
+    from vtkmodules.vtkRenderingCore import vtkCellPicker
+
+    picker = vtkCellPicker()
+    picker.SetTolerance(0.0005)
+    picker.PickFromListOn()
+    picker.AddPickList(p.actors["sldv structure"])
+    hit = picker.Pick(float(x), float(y), 0.0, p.renderer)
+    return bool(hit), picker.GetCellId(), picker.GetPointId(), np.array(picker.GetPickPosition())
+
+
+def _vtk_mutable(value):
+    from vtkmodules.vtkCommonCore import reference
+
+    return reference(value)
+
+
+def _drawn_as_before(p, reg):
+    """The registration's scene drawn the way it was before (every part rebuilt through the public add_*)."""
+    from sldv_pyvista.registration import STATUS_NAME
+
+    comp = p.sldv
+    if len(reg):
+        p.add_point_labels(
+            reg.targets.points,
+            list(reg.targets.names),
+            font_size=12,
+            point_size=10,
+            point_color="blue",
+            text_color="blue",
+            render_points_as_spheres=True,
+            shape=None,
+            always_visible=True,
+            name="sldv picks",
+            pickable=False,
+        )
+    if reg.result is not None:
+        p.remove_actor("sldv picks-labels", render=False)
+        comp.add_heads({"reg": reg.result}, prefix="sldv head", legend=False, labels=False)
+        comp.add_lines_of_sight(reg.result, reg.targets.points, name="sldv lines reg")
+        comp.add_targets(reg.result, targets=reg.targets)
+    p.add_text(reg.status, position="upper_left", font_size=11, color="black", name=STATUS_NAME)
+    p.render()
+    return rgb(p)
+
+
+def test_each_click_renders_once_and_draws_its_marker(plotter, rig):
+    t = rig.register(0)
+    _shown_top_view(plotter, rig)
+    frames = _frame_counter(plotter)
+    reg = plotter.sldv.register(rig.scanner, inputs=t.inputs, names=t.names, input_sigma=rig.input_sigma)
+    assert frames[0] == 1  # the status line drawn
+    for k in range(len(t)):
+        before = rgb(plotter)  # (a screenshot reads the last frame back: no render)
+        x, y = _display(plotter, t.points[k])[:2]
+        frames[0] = 0
+        _click(plotter, x, y)
+        assert len(reg) == k + 1 and frames[0] == 1, (k, frames[0])
+        after = rgb(plotter)
+        col, row = int(round(x)), SIZE[1] - 1 - int(round(y))
+        win = (slice(row - 4, row + 5), slice(col - 4, col + 5))
+        # The new marker is in the frame: blue picks before a pose, the targets' colour (0, 115, 217) with it.
+        assert (np.abs(after[win] - before[win]).max(axis=-1) > 60).sum() >= 20, k
+        marker = after[win]
+        assert ((marker[..., 2] > 120) & (marker[..., 2] > marker[..., 0] + 60)).sum() >= 20, k
+    assert reg.result is not None
+    frames[0] = 0
+    reg.undo()
+    assert frames[0] == 1
+    frames[0] = 0
+    _click(plotter, 3, 3)  # the background: the status line says so, in one frame too
+    assert frames[0] == 1 and "the background adds nothing" in reg.status
+    x, y = _display(plotter, t.points[0])[:2]
+    frames[0] = 0
+    _click(plotter, x, y, drag=25)  # a camera drag: the style's own frame only, nothing recorded
+    assert frames[0] == 1 and len(reg) == len(t) - 1
+
+
+def test_pictures_are_those_of_the_parts_rebuilt_as_before(rig):
+    """Updated in place, the scene draws pixel for pixel what rebuilding every part drew."""
+    t = rig.register(0, rng=np.random.default_rng(2))
+    inputs = t.inputs.copy()
+    inputs[4] += [0.05, -0.04]  # an outlier from the 5th click on: both marker colours, both label sets
+    live = pv.Plotter(off_screen=True, window_size=SIZE)
+    live.set_background("white")
+    _shown_top_view(live, rig)
+    try:
+        reg = live.sldv.register(rig.scanner, inputs=inputs, names=t.names, input_sigma=rig.input_sigma)
+        steps = [("click", k) for k in range(len(t))] + [("undo", None)] * 4 + [("click", 3)]
+        for what, k in steps:
+            if what == "click":
+                _click(live, *_display(live, t.points[k])[:2])
+            else:
+                reg.undo()
+            ref = pv.Plotter(off_screen=True, window_size=SIZE)  # a new one each time, as before each rebuild
+            try:
+                ref.set_background("white")
+                _shown_top_view(ref, rig)
+                want = _drawn_as_before(ref, reg)
+            finally:
+                ref.close()
+            img = rgb(live)
+            assert coloured(img).sum() > 50, (what, k, len(reg))  # markers drawn, not an empty scene
+            np.testing.assert_array_equal(img, want, err_msg=f"after {what} {k}, {len(reg)} targets")
+    finally:
+        live.close()
+
+
+def test_the_located_pick_finds_the_cell_and_point_of_the_plain_pick(plotter, rig):
+    from sldv_core.sim import plate_mesh
+
+    mesh = plate_mesh(nx=155, ny=80)  # 50 620 triangles: the cells are smaller than a pixel or two
+    _shown_top_view(plotter, rig, mesh)
+    reg = plotter.sldv.register(rig.scanner, inputs=np.zeros((400, 2)))
+    picker = reg._picker
+    # The picker holds a locator of the very dataset the structure's actor draws (vtkCellPicker uses it for that one).
+    drawn = plotter.actors["sldv structure"].GetMapper().GetInput()
+    assert reg._picker_locator is reg._locator
+    assert reg._locator.locator.GetDataSet().GetAddressAsString("") == drawn.GetAddressAsString("")
+    tolerance_mm = 0.0005 * np.hypot(*SIZE) * _pixel_mm(plotter)  # the pickers' tolerance, in the plane of view
+    hits, same_cell = 0, 0
+    for x in np.linspace(2, SIZE[0] - 3, 17):
+        for y in np.linspace(2, SIZE[1] - 3, 13):
+            hit, cell, point, pos = _plain_pick(plotter, x, y)
+            assert bool(picker.Pick(float(x), float(y), 0.0, plotter.renderer)) == hit, (x, y)
+            if not hit:
+                continue
+            hits += 1
+            np.testing.assert_array_equal(picker.GetPickPosition(), pos)  # the position: bit for bit
+            assert picker.GetPointId() == point, (x, y)
+            if picker.GetCellId() == cell:
+                same_cell += 1
+            else:  # a tie: coplanar cells within the tolerance of the ray, at the same depth; either is right
+                for c in (cell, picker.GetCellId()):
+                    closest, sub, pc, d2, w = [0.0] * 3, _vtk_mutable(0), [0.0] * 3, _vtk_mutable(0.0), [0.0] * 3
+                    drawn.GetCell(c).EvaluatePosition(pos, closest, sub, pc, d2, w)
+                    assert np.sqrt(d2.get()) <= tolerance_mm, (x, y, c)
+    assert hits > 90 and same_cell > hits // 2, (hits, same_cell)  # 99 of the 221 on the plate and clamp
+    # Built once for the mesh: the next registration on it picks with the same locator.
+    loc = reg._locator
+    reg2 = plotter.sldv.register(rig.scanner, inputs=np.zeros((4, 2)))
+    assert reg2._locator is loc
+
+
+def test_clicks_give_the_pose_of_plain_picks(plotter, rig):
+    """Picked through the locator, the targets and the pose are those the plain cell picker gave."""
+    from sldv_core import estimate_pose
+
+    t = rig.register(0, rng=np.random.default_rng(5))
+    _shown_top_view(plotter, rig)
+    reg = plotter.sldv.register(rig.scanner, inputs=t.inputs, names=t.names, input_sigma=rig.input_sigma)
+    plain = []
+    for k in range(len(t)):
+        x, y = (int(round(v)) for v in _display(plotter, t.points[k])[:2])
+        hit, _, _, pos = _plain_pick(plotter, x, y)
+        assert hit
+        plain.append(pos)
+        _click(plotter, x, y)
+    np.testing.assert_allclose(reg.targets.points, plain, atol=1e-9)
+    want = estimate_pose(rig.scanner, np.array(plain), t.inputs, names=t.names, input_sigma=rig.input_sigma)
+    np.testing.assert_allclose(reg.result.translation, want.translation, atol=1e-9)
+    np.testing.assert_allclose(reg.result.rotation.as_matrix(), want.rotation.as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(reg.result.residual_mm, want.residual_mm, atol=1e-9)
