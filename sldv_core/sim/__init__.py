@@ -5,7 +5,8 @@ also re-exported by :mod:`sldv_core`).
 """
 
 from ._from_geometry import NodalShape, view_axis
-from ._rig import RigOptions, SimulatedRig, rig_from_geometry
+from ._options import RigOptions
+from ._rig import SimulatedRig, rig_from_geometry
 from ._scene import (
     CantileverShape,
     RigidBodyShape,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,8 +24,10 @@ def test_gui_loads_the_plugin_and_renders_a_campaign(pv_tools, tmp_path, demo_ca
         HOME=str(tmp_path),
     )  # a fresh settings folder: no user's settings, no first-run dialogs
     env["PV_PLUGIN_PATH"] = str(pv_tools.plugin.parent)
+    script = Path(__file__).with_name("gui_script.py")
+    assert script.is_file(), script  # ParaView waits, without a word, for a --script that is not there
     proc = subprocess.run(
-        ["paraview", "--dr", f"--script={pv_tools.root / 'tests' / 'paraview' / 'gui_script.py'}"],
+        ["paraview", "--dr", f"--script={script}"],
         capture_output=True,
         text=True,
         timeout=300,
