@@ -88,6 +88,9 @@ def _offline_trame():
 
 def export_html(plotter, path: Path) -> Path:
     """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
+    from .ods_view import arrows_as_mesh
+
+    arrows_as_mesh(plotter)  # vtk.js draws no vtkGlyph3DMapper instances
     with atomic_file(path, suffix=".html") as tmp, _offline_trame():
         plotter.trame.export_html(str(tmp))
     return path

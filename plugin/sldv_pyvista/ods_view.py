@@ -3,6 +3,13 @@
 :class:`ODSLayer` is the part of :class:`sldv_pyvista.plotter.SLDVPlotter` that holds the
 drawn ODS (``plotter.sldv.ods``): ``add_ods``, ``set_phase`` and ``animate_ods`` are its
 ``add``, ``set_phase`` and ``animate``.
+
+The arrows are GPU-instanced glyphs (``vtkGlyph3DMapper``): one arrow (:func:`arrow_source`)
+and the fused points are uploaded once, and a phase step writes the new vectors (the point array
+:data:`VECTORS`) in place, which orient, scale and colour every instance. Nothing is rebuilt on the
+CPU, where ``pyvista.glyph`` made 101 vertices per arrow for every frame. The picture is the
+one the glyph filter's mesh gave (the same arrow, the same rotation; tested by pixels). The
+viewer's play loop and ``animate_ods`` (``sldv render``'s movies) take this path.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pyvista as pv
+from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
 
 from sldv_core import Campaign, FusionResult, InputError, atomic_file
 from sldv_vtk import velocity_line
@@ -24,7 +32,62 @@ from .scene import NOT_FUSED_COLOR, SCALAR_NAME, TEXT_COLOR, ods_arrows
 if TYPE_CHECKING:
     from .plotter import SLDVPlotter
 
-__all__ = ["ODSLayer"]
+__all__ = ["ODSLayer", "arrow_source", "arrows_as_mesh", "VECTORS"]
+
+#: The point array of the glyphs' input: ``Re(v exp(i phase))``, mm/s; the only data a phase step changes.
+VECTORS = "ods vectors"
+
+
+def arrow_source() -> pv.PolyData:
+    """The arrow every ODS glyph is a copy of: length 1 along +x, the shape of ``scene.ods_arrows``.
+
+    Returns
+    -------
+    pyvista.PolyData
+        The arrow.
+    """
+    return pv.Arrow(tip_length=0.3, tip_radius=0.09, shaft_radius=0.03)
+
+
+def arrows_as_mesh(plotter: pv.Plotter, *, name: str = "sldv ods") -> bool:
+    """Draw the ODS arrows as one mesh built on the CPU instead of GPU-instanced glyphs.
+
+    For exporters that do not draw a ``vtkGlyph3DMapper`` as VTK does: vtk.js (``export_html``)
+    leaves the instanced arrows out. The picture is the same; a phase step after this rebuilds
+    nothing, so call it last.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        The plotter whose ``plotter.sldv`` drew the ODS.
+    name : str, default "sldv ods"
+        The ``name`` the ODS was drawn under.
+
+    Returns
+    -------
+    bool
+        Whether instanced arrows were replaced.
+    """
+    ods = plotter.sldv.ods
+    actor = plotter.actors.get(f"{name} arrows")
+    if ods is None or actor is None or not isinstance(actor.GetMapper(), vtkGlyph3DMapper):
+        return False
+    mesh = plotter.sldv.ods_geometry()
+    plotter.remove_actor(actor, render=False)
+    plotter.add_mesh(
+        mesh,
+        scalars=SCALAR_NAME,
+        cmap="viridis",
+        clim=ods["clim"],
+        show_scalar_bar=False,
+        name=f"{name} arrows",
+        pickable=False,
+    )
+    return True
+
+
+def _snapshot(velocity: np.ndarray, phase_deg: float) -> np.ndarray:
+    return (velocity * np.exp(1j * np.radians(float(phase_deg)))).real
 
 
 class ODSLayer:
@@ -78,10 +141,13 @@ class ODSLayer:
             raise InputError("no point was fused: nothing to draw (the campaign has no fused results)")
         top = float(np.sqrt((np.abs(vel[finite]) ** 2).sum(axis=1)).max())
         reference = self.component.size_mm if self.component.structure is not None else None
-        arrows, used, n_drawn = ods_arrows(pts, vel, phase_deg=phase_deg, scale=scale, reference_mm=reference)
         if scale is None:  # from the amplitude, not the snapshot, so the scale stays put over a cycle
             used = 0.2 * (reference or float(np.linalg.norm(np.ptp(pts, axis=0))) or 100.0) / top if top > 0 else 1.0
-            arrows, used, n_drawn = ods_arrows(pts, vel, phase_deg=phase_deg, scale=used, reference_mm=reference)
+        elif not (np.isfinite(scale) and scale > 0):
+            raise InputError(f"scale must be a positive number (mm per mm/s); got {scale!r}")
+        else:
+            used = float(scale)
+        n_drawn = int(finite.sum())
         bar = {
             "title": SCALAR_NAME,
             "color": TEXT_COLOR,
@@ -109,19 +175,10 @@ class ODSLayer:
             "scalar_bar": scalar_bar,
         }
         self.plotter.remove_actor([f"{name} arrows", f"{name} surface"], render=False)
+        if SCALAR_NAME in self.plotter.scalar_bars:  # the arrows' bar is not tied to an actor pyvista removes
+            self.plotter.remove_scalar_bar(SCALAR_NAME, render=False)
         if style == "arrows":
-            state["mesh"] = arrows if arrows.n_points else pv.PolyData()
-            if arrows.n_points:
-                self.plotter.add_mesh(
-                    state["mesh"],
-                    scalars=SCALAR_NAME,
-                    cmap="viridis",
-                    clim=state["clim"],
-                    show_scalar_bar=scalar_bar,
-                    scalar_bar_args=bar,
-                    name=f"{name} arrows",
-                    pickable=False,
-                )
+            state.update(self._add_arrows(finite, phase_deg, state, bar if scalar_bar else None))
         else:
             if self.component.structure is None:
                 raise InputError("style='surface' warps the structure: call add_structure(mesh) first")
@@ -166,18 +223,71 @@ class ODSLayer:
         self.state = state
         return {k: state[k] for k in ("scale", "n_drawn", "n_points", "n_not_fused", "style", "phase_deg")}
 
+    def _add_arrows(self, finite: np.ndarray, phase_deg: float, state: dict, bar: dict | None) -> dict:
+        """The arrows as GPU-instanced glyphs: the arrow and the points uploaded once, the vectors per phase."""
+        cloud = pv.PolyData(state["points"][finite])
+        cloud.point_data[VECTORS] = _snapshot(state["velocity"][finite], phase_deg)
+        source = arrow_source()
+        mapper = vtkGlyph3DMapper()
+        mapper.SetInputData(cloud)
+        mapper.SetSourceData(source)
+        # Oriented along the vectors and scaled by their length, as pyvista's glyph filter does on the CPU
+        # (scene.ods_arrows): the same rotation, so the same pixels.
+        mapper.SetOrientationArray(VECTORS)
+        mapper.SetOrientationModeToDirection()
+        mapper.SetScaleArray(VECTORS)
+        mapper.SetScaleModeToScaleByMagnitude()
+        mapper.SetScaleFactor(state["scale"])
+        mapper.ClampingOff()
+        # Coloured by |v| through the lookup table's vector magnitude: no second array to update per phase.
+        lut = pv.LookupTable(cmap="viridis", n_values=256, scalar_range=state["clim"])
+        lut.SetVectorModeToMagnitude()
+        mapper.SetLookupTable(lut)
+        mapper.SetScalarModeToUsePointFieldData()
+        mapper.SelectColorArray(VECTORS)
+        mapper.SetColorModeToMapScalars()
+        mapper.SetUseLookupTableScalarRange(True)
+        mapper.ScalarVisibilityOn()
+        actor = pv.Actor(mapper=mapper)
+        self.plotter.add_actor(actor, name=f"{state['name']} arrows", pickable=False, render=False)
+        if bar is not None:
+            self.plotter.add_scalar_bar(lookup_table=lut, **bar)
+        return {"mesh": cloud, "arrow_source": source, "mapper": mapper, "actor": actor, "finite": finite}
+
     def set_phase(self, phase_deg: float) -> None:
         """:meth:`SLDVPlotter.set_phase <sldv_pyvista.plotter.SLDVPlotter.set_phase>`."""
         st = self.state
         if st is None:
             raise InputError("no ODS drawn: call add_ods(fusion, points) first")
         if st["style"] == "arrows":
-            arrows, _, _ = ods_arrows(st["points"], st["velocity"], phase_deg=phase_deg, scale=st["scale"])
-            st["mesh"].copy_from(arrows if arrows.n_points else pv.PolyData(), deep=False)
+            # Only the vectors change, in place: the glyph mapper re-reads them; no arrow is rebuilt.
+            vectors = st["mesh"].point_data[VECTORS]
+            vectors[:] = _snapshot(st["velocity"][st["finite"]], phase_deg)
+            st["mesh"].GetPointData().GetArray(VECTORS).Modified()
         else:
             warped = st["surface_source"].sldv.warp_ods(phase_deg, scale=st["surface_scale"])
             st["mesh"].points = warped.points
         st["phase_deg"] = float(phase_deg)
+
+    def geometry(self) -> pv.PolyData:
+        """The drawn ODS as geometry: the arrows built on the CPU at the current phase, or the warped surface.
+
+        Drawing never needs it (the arrows are instanced on the GPU); it gives their exact bounds and a
+        mesh to save or export.
+
+        Returns
+        -------
+        pyvista.PolyData
+            The arrows (as :func:`sldv_pyvista.scene.ods_arrows` makes them, point array
+            :data:`SCALAR_NAME`) or the warped surface; empty before :meth:`add`.
+        """
+        st = self.state
+        if st is None:
+            return pv.PolyData()
+        if st["style"] != "arrows":
+            return st["mesh"]
+        arrows, _, _ = ods_arrows(st["points"], st["velocity"], phase_deg=st["phase_deg"], scale=st["scale"])
+        return arrows
 
     def animate(
         self, path: str | PathLike[str], frames: int = 36, *, fps: int = 12, progress: bool | Callable = True

@@ -41,6 +41,7 @@ def draw_overview(component, heads, *, labels=None, viewport=(0.0, 0.0, 0.27, 0.
     inset.SetViewport(*viewport)
     inset.set_background("white")
     component.plotter.ren_win.AddRenderer(inset)
+    inset.SetUseFXAA(component.plotter.renderer.GetUseFXAA())  # the main view's anti-aliasing
     parts = [(cones, HEAD_COLOR, {}), (lines, LINE_COLOR, {"line_width": 1})]
     if component.structure is not None:
         parts.insert(0, (component.structure, MESH_COLOR, {}))

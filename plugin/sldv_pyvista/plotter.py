@@ -25,6 +25,7 @@ import pyvista as pv
 from sldv_core import Campaign, InputError, PoseResult, TargetSet, TriangleMesh
 
 from . import accessor as _accessor  # noqa: F401  (registers mesh.sldv, used for the warped surface)
+from .antialiasing import DEFAULT_ANTI_ALIASING, anti_aliasing_of, set_anti_aliasing
 from .ods_view import ODSLayer
 from .overview import draw_overview
 from .plan_view import draw_plan
@@ -77,6 +78,7 @@ class SLDVPlotter:
         self._ods_layer = ODSLayer(self)
         self._overview = None
         self._restore_text = plain_text_backend()
+        set_anti_aliasing(plotter, DEFAULT_ANTI_ALIASING)  # FXAA: a fraction of MSAA's cost on llvmpipe
 
     def __plotter_close__(self) -> None:
         if self.registration is not None:
@@ -84,10 +86,26 @@ class SLDVPlotter:
         self._overview = None
         self._restore_text()
 
+    @property
+    def anti_aliasing(self) -> str:
+        """The plotter's anti-aliasing: ``"fxaa"`` (set when ``plotter.sldv`` is first used), ``"msaa"`` or ``"none"``.
+
+        Set it to change it, also after the first frame (:mod:`sldv_pyvista.antialiasing`).
+        """
+        return anti_aliasing_of(self.plotter)
+
+    @anti_aliasing.setter
+    def anti_aliasing(self, kind: str) -> None:
+        set_anti_aliasing(self.plotter, kind)
+
     # ---------------------------------------------------------------- scene size
     @property
     def ods(self) -> dict | None:
-        """The ODS drawn by :meth:`add_ods` (points, velocity, scale, phase, style, ``mesh``...), or None."""
+        """The ODS drawn by :meth:`add_ods` (points, velocity, scale, phase, style, ``mesh``...), or None.
+
+        ``mesh`` is the warped surface, or for arrows the glyphs' points with their vectors (the arrows
+        themselves are instanced on the GPU; :meth:`ods_geometry` builds them).
+        """
         return self._ods_layer.state
 
     @property
@@ -477,6 +495,16 @@ class SLDVPlotter:
         """
         return self._ods_layer.animate(path, frames, fps=fps, progress=progress)
 
+    def ods_geometry(self) -> pv.PolyData:
+        """The drawn ODS as a mesh: the arrows at the current phase built on the CPU, or the warped surface.
+
+        Returns
+        -------
+        pyvista.PolyData
+            The arrows (point array ``|v| (mm/s)``) or the warped surface; empty with no ODS.
+        """
+        return self._ods_layer.geometry()
+
     # ---------------------------------------------------------------- views and files
     def view_isometric(self, heads: Any = None, *, points: Any = None, zoom: float = 1.15) -> None:
         """Isometric camera from the heads' side (z up), fitted to the structure and the ODS (or ``points``).
@@ -499,9 +527,7 @@ class SLDVPlotter:
         direction = camera_direction(centre, poses)
         self.plotter.camera_position = [tuple(centre + direction * 10.0 * diag), tuple(centre), (0.0, 0.0, 1.0)]
         bounds = None
-        boxes = [
-            b for b in (self.structure, self.ods.get("mesh") if self.ods else None) if b is not None and b.n_points
-        ]
+        boxes = [b for b in (self.structure, self._ods_layer.geometry()) if b is not None and b.n_points]
         if not boxes and points is not None and len(points):
             boxes = [pv.PolyData(np.asarray(points, float))]
         if boxes:

@@ -13,6 +13,7 @@ Controls (VTK widgets in the window, each also a method for scripts and tests):
 from __future__ import annotations
 
 import numpy as np
+import pyvista as pv
 
 from sldv_core import Campaign, FusionResult, InputError, read_geometry
 from sldv_core.cli import note as cli_note
@@ -101,31 +102,30 @@ class Viewer:
             add_notes(self.plotter, self.fusion.notes)  # what the file holds, or why this is not it
         if self.style == "arrows" and "sldv structure" in self.plotter.actors:
             self.plotter.actors["sldv structure"].prop.opacity = 1.0
-        f = self.frequency_hz[self.line] if self.line < len(self.frequency_hz) else float("nan")
-        self.plotter.add_text(
-            f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
-            f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
-            position="upper_edge",
-            font_size=10,
-            color="black",
-            name="sldv title",
-        )
+        self._draw_title()
 
     def set_phase(self, phase_deg: float) -> None:
+        """Draw the ODS at ``phase_deg``: one step of the play loop.
+
+        The arrows are GPU-instanced glyphs whose vectors alone change (``plotter.sldv.set_phase``), and
+        the title's text is replaced in place: nothing is rebuilt, so a frame is a render of the same
+        scene, the path ``sldv render``'s movies take too.
+        """
         self.phase_deg = float(phase_deg)
         self.scene.set_phase(self.phase_deg)
-        self._draw_title_only()
+        self._draw_title()
 
-    def _draw_title_only(self) -> None:
-        f = self.frequency_hz[self.line]
-        self.plotter.add_text(
+    def _draw_title(self) -> None:
+        f = self.frequency_hz[self.line] if self.line < len(self.frequency_hz) else float("nan")
+        text = (
             f"{f:g} Hz (line {self.line + 1} of {len(self.frequency_hz)}), phase "
-            f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}",
-            position="upper_edge",
-            font_size=10,
-            color="black",
-            name="sldv title",
+            f"{self.phase_deg % 360:.0f} deg, scale x {self.scale_factor:.2g}"
         )
+        title = self.plotter.actors.get("sldv title")
+        if isinstance(title, pv.CornerAnnotation):
+            title.set_text("upper_edge", text)
+        else:
+            self.plotter.add_text(text, position="upper_edge", font_size=10, color="black", name="sldv title")
 
     def set_scale(self, factor: float) -> None:
         """Deformation scale, times the default (arrow length or surface displacement)."""

@@ -28,3 +28,10 @@ def rgb(plotter) -> np.ndarray:
 def coloured(img, threshold: int = 50) -> np.ndarray:
     """Mask of saturated pixels (not grey, black or white)."""
     return (img.max(axis=-1) - img.min(axis=-1)) > threshold
+
+
+def redrawn(plotter) -> np.ndarray:
+    """Draw the scene now and read the picture back (pyvista's ``screenshot`` alone returns the last frame)."""
+    rgb(plotter)  # the first frame, if the plotter has not drawn one (``render()`` does nothing before it)
+    plotter.render()
+    return rgb(plotter)

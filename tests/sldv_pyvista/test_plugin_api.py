@@ -11,7 +11,7 @@ import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pvhelpers import coloured, project, rgb  # noqa: E402
+from pvhelpers import coloured, project, redrawn, rgb  # noqa: E402
 
 from sldv_core import Campaign, InputError, fuse  # noqa: E402
 from sldv_core.sim import look_at_pose, plate_mesh  # noqa: E402
@@ -226,12 +226,114 @@ def test_animation_gif_has_the_frames_and_they_differ(plotter, tmp_path):
     plotter.sldv.add_ods(np.array([[0, 0, 10.0], [0, 0, 10j]]), pts)
     plotter.sldv.view_isometric()
     seen = []
+    arrows, source = plotter.actors["sldv ods arrows"], plotter.sldv.ods["arrow_source"]
+    drawn = source.GetMTime()
     out = plotter.sldv.animate_ods(tmp_path / "ods.gif", frames=8, progress=lambda k, n: seen.append((k, n)))
     frames = iio.imread(out, index=None)
     assert frames.shape[0] == 8 and seen[-1] == (8, 8)
     diffs = [np.abs(frames[k].astype(int) - frames[k + 1].astype(int)).sum() for k in range(7)]
     assert min(diffs) > 0
+    assert plotter.actors["sldv ods arrows"] is arrows and source.GetMTime() == drawn  # phase steps only
     assert not list(tmp_path.glob(".ods.gif.*"))
+
+
+# ------------------------------------------------------------------ the ODS as GPU-instanced glyphs
+def _wavy_ods(p, *, phase_deg=0.0, velocity=None):
+    """A plate with 15 arrows of a bending-and-twist motion, seen from the side."""
+    p.sldv.add_structure(_plate())
+    x, y = np.meshgrid(np.linspace(20, 180, 5), np.linspace(20, 80, 3), indexing="ij")
+    pts = np.c_[x.ravel(), y.ravel(), np.full(x.size, 2.0)]
+    if velocity is None:
+        velocity = np.c_[0.2 * pts[:, 1], np.zeros(15), pts[:, 0] / 10.0 * (1 + 0.5j)]
+    info = p.sldv.add_ods(velocity, pts, phase_deg=phase_deg, scalar_bar=False)
+    p.camera_position = [(100, -400, 250), (100, 50, 0), (0, 0, 1)]
+    return pts, velocity, info
+
+
+def _cpu_arrows(p, pts, velocity, info, phase_deg):
+    """The same arrows as before the glyph mapper: built on the CPU (ods_arrows), drawn as one mesh."""
+    from sldv_pyvista.scene import SCALAR_NAME, ods_arrows
+
+    p.remove_actor("sldv ods arrows")
+    arrows, _, _ = ods_arrows(pts, velocity, phase_deg=phase_deg, scale=info["scale"])
+    p.add_mesh(arrows, scalars=SCALAR_NAME, cmap="viridis", clim=p.sldv.ods["clim"], show_scalar_bar=False, name="cpu")
+
+
+@pytest.mark.parametrize("anti_aliasing", ["fxaa", "msaa", "none"])
+def test_instanced_arrows_give_the_pictures_of_the_cpu_arrows(anti_aliasing):
+    # Drawn on the GPU from one arrow, the points and the vectors: pixel for pixel the picture of the
+    # arrow mesh that pyvista's glyph filter builds on the CPU, at two phases, with each anti-aliasing.
+    pictures = {}
+    for way in ("gpu", "cpu"):
+        p = pv.Plotter(off_screen=True, window_size=SIZE)
+        p.set_background("white")
+        p.sldv.anti_aliasing = anti_aliasing
+        pts, vel, info = _wavy_ods(p, phase_deg=30.0)
+        if way == "cpu":
+            _cpu_arrows(p, pts, vel, info, 30.0)
+        first = redrawn(p)
+        if way == "gpu":
+            p.sldv.set_phase(120.0)
+        else:
+            _cpu_arrows(p, pts, vel, info, 120.0)
+        pictures[way] = first, redrawn(p)
+        p.close()
+    for k in range(2):  # the same but for rounding of a colour (measured: 1 level on at most 2 values)
+        diff = np.abs(pictures["gpu"][k] - pictures["cpu"][k])
+        assert diff.max() <= 2 and (diff.max(axis=-1) > 0).mean() < 1e-3
+    assert coloured(pictures["gpu"][0]).sum() > 200
+    assert np.abs(pictures["gpu"][0] - pictures["gpu"][1]).sum() > 0  # the phase step drew something new
+
+
+def test_a_phase_step_changes_only_the_vectors(plotter):
+    from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
+
+    from sldv_pyvista.ods_view import VECTORS
+
+    pts, vel, _ = _wavy_ods(plotter)
+    ods = plotter.sldv.ods
+    mapper = plotter.actors["sldv ods arrows"].GetMapper()
+    assert isinstance(mapper, vtkGlyph3DMapper) and mapper.GetSource(0) is ods["arrow_source"]
+    before = redrawn(plotter)
+    source, points = ods["arrow_source"], ods["mesh"].GetPoints()
+    stamps = source.GetMTime(), points.GetMTime(), ods["mesh"].GetPointData().GetNumberOfArrays()
+    vectors = ods["mesh"].GetPointData().GetArray(VECTORS)
+    vectors_mtime, n_source = vectors.GetMTime(), source.n_points
+    plotter.sldv.set_phase(90.0)
+    assert (source.GetMTime(), points.GetMTime(), ods["mesh"].GetPointData().GetNumberOfArrays()) == stamps
+    assert source.n_points == n_source and ods["mesh"].GetPoints() is points
+    assert ods["mesh"].GetPointData().GetArray(VECTORS) is vectors and vectors.GetMTime() > vectors_mtime
+    np.testing.assert_allclose(ods["mesh"][VECTORS], (vel * 1j).real, atol=1e-12)  # Re(v exp(i 90 deg)) = -Im(v)
+    after = redrawn(plotter)
+    assert np.abs(after - before).sum() > 1000  # a phase step changes the pixels
+
+
+def test_a_not_fused_point_draws_no_arrow(plotter):
+    pts, full, _ = _wavy_ods(plotter)
+    all_fused = redrawn(plotter)
+    vel = full.copy()
+    vel[14] = np.nan  # the longest arrow (x = 180, y = 80): not fused
+    plotter.clear_actors()
+    _, _, info = _wavy_ods(plotter, velocity=vel)
+    assert info["n_drawn"] == 14 and plotter.sldv.ods["mesh"].n_points == 14
+    plotter.remove_actor("sldv ods not fused")  # its black dot is not an arrow
+    img = redrawn(plotter)
+    on_it = pts[14] + 0.7 * full[14].real * info["scale"]  # where its shaft meets its head
+    x, y = np.round(project(plotter, on_it)[0]).astype(int)
+    assert coloured(all_fused[y - 3 : y + 4, x - 3 : x + 4]).sum() > 10  # there was an arrow
+    assert coloured(img[y - 3 : y + 4, x - 3 : x + 4]).sum() == 0  # and now there is none
+    assert coloured(img).sum() > 500  # the other 14 are drawn
+
+
+def test_anti_aliasing_is_fxaa_by_default_and_can_change(plotter):
+    assert plotter.sldv.anti_aliasing == "fxaa"
+    assert plotter.render_window.GetMultiSamples() == 0 and plotter.renderer.GetUseFXAA()
+    plotter.sldv.anti_aliasing = "msaa"
+    assert plotter.render_window.GetMultiSamples() == 4 and not plotter.renderer.GetUseFXAA()
+    plotter.sldv.anti_aliasing = "none"
+    assert plotter.sldv.anti_aliasing == "none"
+    with pytest.raises(InputError, match="anti_aliasing must be one of fxaa, msaa, none; got 'ssaa'"):
+        plotter.sldv.anti_aliasing = "ssaa"
 
 
 def test_warped_surface_style(plotter, demo_campaign_path):

@@ -11,7 +11,7 @@ import pytest
 pv = pytest.importorskip("pyvista")
 
 sys.path.insert(0, str(Path(__file__).parent))
-from pvhelpers import coloured, rgb  # noqa: E402
+from pvhelpers import coloured, redrawn, rgb  # noqa: E402
 
 from sldv_core import Campaign, InputError  # noqa: E402
 from sldv_pyvista.viewer import HOVER_PIXELS, Viewer  # noqa: E402
@@ -29,14 +29,13 @@ def viewer(demo_campaign_path):
 
 
 def test_phase_scale_and_style(viewer):
-    arrows = viewer.scene.ods["mesh"]
-    top0 = arrows.bounds[5]
+    top0 = viewer.scene.ods_geometry().bounds[5]
     viewer.set_phase(180.0)  # the plate's bending motion reverses: arrows point down
-    assert viewer.scene.ods["mesh"].bounds[5] < top0 - 1.0
+    assert viewer.scene.ods_geometry().bounds[5] < top0 - 1.0
     viewer.set_phase(0.0)
-    height0 = viewer.scene.ods["mesh"].bounds[5] - viewer.scene.ods["mesh"].bounds[4]
+    height0 = viewer.scene.ods_geometry().bounds[5] - viewer.scene.ods_geometry().bounds[4]
     viewer.set_scale(2.0)
-    height2 = viewer.scene.ods["mesh"].bounds[5] - viewer.scene.ods["mesh"].bounds[4]
+    height2 = viewer.scene.ods_geometry().bounds[5] - viewer.scene.ods_geometry().bounds[4]
     assert height2 == pytest.approx(2 * height0, rel=0.05)  # arrows twice as long (out-of-plane motion)
     viewer.set_style(True)
     assert viewer.style == "surface" and "sldv ods surface" in viewer.plotter.actors
@@ -71,6 +70,27 @@ def test_play_advances_the_phase_on_timer_events(viewer):
     iren.SetKeySym("space")
     iren.InvokeEvent("KeyPressEvent")
     assert viewer.playing
+
+
+def test_a_play_step_renders_the_same_scene_with_new_vectors(viewer):
+    from sldv_pyvista.ods_view import VECTORS
+
+    ods, actors = viewer.scene.ods, viewer.plotter.actors
+    arrows, title = actors["sldv ods arrows"], actors["sldv title"]
+    before = redrawn(viewer.plotter)
+    stamps = ods["arrow_source"].GetMTime(), ods["mesh"].GetPoints().GetMTime()
+    vectors = ods["mesh"].GetPointData().GetArray(VECTORS)
+    changed = vectors.GetMTime()
+    viewer.play(True)
+    viewer.plotter.iren.interactor.InvokeEvent("TimerEvent")
+    viewer.play(False)
+    # No actor, arrow or point rebuilt: the vectors changed in place and the title's text was replaced.
+    assert actors["sldv ods arrows"] is arrows and actors["sldv title"] is title
+    assert (ods["arrow_source"].GetMTime(), ods["mesh"].GetPoints().GetMTime()) == stamps
+    assert vectors.GetMTime() > changed
+    assert "phase 10 deg" in title.get_text(title.UpperEdge)
+    after = rgb(viewer.plotter)  # what the timer's own render drew
+    assert np.abs(after - before).sum() > 1000
 
 
 def test_hover_labels_the_point_under_the_mouse(viewer):
