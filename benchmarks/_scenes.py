@@ -258,3 +258,18 @@ def table(headers: list[str], rows: list[list], *, align: str | None = None) -> 
         if i == 0:
             out.append("  ".join("-" * w for w in widths))
     return "\n".join(out)
+
+
+# ---------------------------------------------------------------------------------------------- rendering scene
+def ods_frame_scene(n_arrows: int = 5000, seed: int = 0):
+    """The ODS frame of the rendering benchmark: the simulated plate and clamp re-meshed to 50 620 triangles,
+    ``n_arrows`` measurement points on the plate with a seeded bending-and-twist velocity (mm/s).
+
+    Returns (TriangleMesh, points (n, 3) mm, complex velocity (n, 3) mm/s).
+    """
+    from sldv_core.sim import plate_mesh
+
+    rng = np.random.default_rng(seed)
+    points = np.c_[rng.uniform(0, 300, n_arrows), rng.uniform(0, 200, n_arrows), np.zeros(n_arrows)]
+    velocity = np.c_[0.1 * points[:, 1], np.zeros(n_arrows), points[:, 0] * (1 + 0.3j)]
+    return plate_mesh(nx=155, ny=80), points, velocity
