@@ -21,6 +21,8 @@ from collections import Counter
 import numpy as np
 from _scenes import accuracy_scenes, cramer_rao, estimate_pose, pose_errors, rms_with_error, table
 
+from sldv_core import PoseOptions  # importable once _scenes has put the checkout on sys.path
+
 METHODS = ("ml", "zeng-1996", "chen-zhu-2016")
 RANGE_ERROR = 0.03  # reference methods get true ranges x (1 + 0.03 N(0,1))
 GROSS = 10.0  # an error above GROSS x its RMS bound counts as a gross failure
@@ -58,7 +60,7 @@ def run(trials: int, seed: int) -> None:
             x = scene.noisy_inputs(rng)
             guesses = scene.range_guesses(rng, RANGE_ERROR)
             for m in METHODS:
-                kw = {"input_sigma": scene.sigma} if m == "ml" else {"initial_ranges": guesses}
+                kw = {"options": PoseOptions(input_sigma=scene.sigma)} if m == "ml" else {"initial_ranges": guesses}
                 t = time.perf_counter()
                 try:
                     with warnings.catch_warnings():

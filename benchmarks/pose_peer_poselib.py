@@ -27,8 +27,18 @@ import time
 import warnings
 
 import numpy as np
-from _scenes import chen_zhu_scene, cramer_rao, estimate_pose, pose_errors, rms_with_error, table, wide_angle_scene
+from _scenes import (
+    chen_zhu_scene,
+    cramer_rao,
+    estimate_pose,
+    pose_errors,
+    rms_with_error,
+    table,
+    wide_angle_scene,
+)
 from scipy.spatial.transform import Rotation
+
+from sldv_core import PoseOptions  # importable once _scenes has put the checkout on sys.path
 
 try:
     import poselib
@@ -95,7 +105,7 @@ def run(trials: int, seed: int) -> None:
         thr = THRESHOLD_SIGMAS * sig
         solvers = {
             "ml (defaults)": lambda x: _ml(scene, x),
-            "ml (input_sigma)": lambda x: _ml(scene, x, input_sigma=scene.sigma),
+            "ml (input_sigma)": lambda x: _ml(scene, x, options=PoseOptions(input_sigma=scene.sigma)),
             "poselib (CAUCHY)": lambda x: poselib_pose(scene.scanner, scene.points, x, {"max_reproj_error": thr}, {})[
                 :2
             ],

@@ -22,6 +22,8 @@ import numpy as np
 from _scenes import Scanner, estimate_pose, inputs_for_beam_angles, table
 from scipy.spatial.transform import Rotation
 
+from sldv_core import PoseOptions  # importable once _scenes has put the checkout on sys.path
+
 
 def scene_of_size(n: int, seed: int) -> _scenes.Scene:
     rng = np.random.default_rng([seed, n])
@@ -58,8 +60,8 @@ def run(repeats: int, seed: int) -> None:
         scene = scene_of_size(n, seed)
         for label, opts in (
             ("defaults", {}),
-            ("input_sigma given", {"input_sigma": scene.sigma}),
-            ("detect_outliers=False", {"detect_outliers": False}),
+            ("input_sigma given", {"options": PoseOptions(input_sigma=scene.sigma)}),
+            ("detect_outliers=False", {"options": PoseOptions(detect_outliers=False)}),
         ):
             t = time_solves(scene, repeats, seed, **opts) * 1e3
             rows.append(

@@ -15,6 +15,7 @@ import pyuff
 
 from sldv_core import (
     Campaign,
+    PoseOptions,
     SimulatedRig,
     aim,
     correlate,
@@ -111,9 +112,8 @@ campaign = Campaign.create(
 with campaign:
     for k in range(len(rig.heads)):
         targets = rig.register(k)
-        pose = estimate_pose(
-            rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma
-        )
+        fit = PoseOptions(input_sigma=rig.input_sigma)
+        pose = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, options=fit)
         pid = campaign.add_placement(rig.scanner, targets=targets, pose=pose)
         scan = make_scan_list(
             aim(rig.scanner, pose.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh), rig.point_ids

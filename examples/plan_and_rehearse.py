@@ -44,9 +44,8 @@ for trial in range(20):
     los = np.empty((len(truth), len(plan.heads)), complex)
     for k in range(len(plan.heads)):
         ts = rehearsal.register(k)
-        pose = sldv.estimate_pose(
-            rehearsal.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rehearsal.input_sigma
-        )
+        fit = sldv.PoseOptions(input_sigma=rehearsal.input_sigma)
+        pose = sldv.estimate_pose(rehearsal.scanner, ts.points, ts.inputs, names=ts.names, options=fit)
         inputs = rehearsal.scanner.inverse(pose.structure_to_head(rig.measurement_points))[0]
         e[:, k] = sldv.line_of_sight(rehearsal.scanner, pose, inputs)
         los[:, k] = rehearsal.measure_los(k, inputs)

@@ -31,10 +31,11 @@ print("\nchen-zhu-2016 T (mm):", np.round(paper.translation, 2))
 print("ml            T (mm):", np.round(ml.translation, 2), "+-", np.round(ml.std[3:], 2))
 
 # Targets 1 and 3 sit at the extremes of the X voltage: free the X gain and they agree.
-cal = sldv.estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, calibrate=["gain_x"])
+free_gain = sldv.PoseOptions(calibrate=["gain_x"])
+cal = sldv.estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, options=free_gain)
 g = cal.calibration["gain_x"]
 print(f"\nself-calibrated X gain: {g['value']:.4f} +- {g['std']:.4f} deg/V; excluded now: {cal.excluded or 'none'}")
-every = sldv.estimate_pose(scanner, targets.points, targets.inputs, detect_outliers=False)
+every = sldv.estimate_pose(scanner, targets.points, targets.inputs, options=sldv.PoseOptions(detect_outliers=False))
 print(
     f"rms residual over all 12 targets: {every.rms_residual_input:.4f} V with the nominal gain, "
     f"{cal.rms_residual_input:.4f} V with the calibrated one"

@@ -17,7 +17,7 @@ import numpy as np
 
 from sldv_core.aiming import aim, make_scan_list
 from sldv_core.campaign import Campaign, fuse_campaign
-from sldv_core.pose import estimate_pose
+from sldv_core.pose import PoseOptions, estimate_pose
 from sldv_core.sim import SimulatedRig
 
 # The visibility check (points hidden behind the structure) needs VTK; without it aim() skips that check.
@@ -39,9 +39,10 @@ campaign = Campaign.create(
     normals=rig.normals,
 )
 
+fit = PoseOptions(input_sigma=rig.input_sigma)  # the rig's input noise is known: the ml fit need not estimate it
 for k in range(len(rig.heads)):
     targets = rig.register(k)  # aim at the registration targets: inputs with noise
-    pose = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma)
+    pose = estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, options=fit)
     pid = campaign.add_placement(rig.scanner, targets=targets, pose=pose, true_pose=rig.heads[k])
     scan = make_scan_list(
         aim(rig.scanner, pose.pose, rig.measurement_points, normals=rig.normals, mesh=mesh_if_vtk), rig.point_ids

@@ -35,7 +35,7 @@ from .campaign import NO_LDV_NOISE, Campaign, Placement
 from .exceptions import FileFormatError, ImplausiblePoseError, InputError
 from .fusion import FusionResult, fusion_summary
 from .geometry import Geometry, TriangleMesh, closest_face
-from .pose import Pose, PoseResult, Scanner, TargetSet, estimate_pose, pose_error, pose_table
+from .pose import Pose, PoseOptions, PoseResult, Scanner, TargetSet, estimate_pose, pose_error, pose_table
 from .version import __version__
 
 __all__ = [
@@ -343,7 +343,8 @@ def register_placement(
     """
     if placement_id is not None and str(placement_id) in campaign.placements:
         raise InputError(f"placement id {str(placement_id)!r} already exists")
-    res = estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, input_sigma=input_sigma)
+    fit = PoseOptions(input_sigma=input_sigma)
+    res = estimate_pose(scanner, targets.points, targets.inputs, names=targets.names, options=fit)
     verdict = pose_verdict(res, input_sigma=input_sigma, max_residual_mm=max_residual_mm)
     if verdict and not force:
         raise ImplausiblePoseError(

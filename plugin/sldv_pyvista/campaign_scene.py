@@ -6,6 +6,9 @@ Used by ``sldv render`` (off-screen), ``sldv view`` (the window) and
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from sldv_core import Campaign, FusionResult, InputError
@@ -13,7 +16,74 @@ from sldv_core import Campaign, FusionResult, InputError
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
 from .scene import add_notes
 
-__all__ = ["frequency_lines", "select_lines", "show_campaign", "load_fused"]
+__all__ = ["frequency_lines", "select_lines", "show_campaign", "SceneOptions", "load_fused"]
+
+STYLES = ("arrows", "surface")
+HEADS = ("overview", "scene", "none")
+
+
+@dataclass(frozen=True)
+class SceneOptions:
+    """How :func:`show_campaign` draws: the ODS style and scale, where the heads go, the title.
+
+    :func:`show_campaign` takes what to show (the campaign, its fusion, the
+    frequency line and the phase) as arguments; the drawing choices, the same
+    for every line and phase of a picture series, are here. Values are checked
+    when the object is made, and it is frozen: change one with
+    :func:`dataclasses.replace`.
+
+    Parameters
+    ----------
+    style : {"arrows", "surface"}
+        Arrows at the points, or the structure warped by the ODS (see
+        :meth:`SLDVPlotter.add_ods <sldv_pyvista.plotter.SLDVPlotter.add_ods>`).
+    heads : {"overview", "scene", "none"}
+        ``"overview"``: an inset with the whole rig (for pictures: the heads
+        stand metres away); ``"scene"``: glyphs, ellipsoids and labels in the
+        main view; ``"none"``: no heads.
+    title : bool
+        Write the frequency, phase and fused count above the picture.
+    scale : float or None
+        Millimetres of arrow per mm/s (> 0); None: from the amplitude.
+
+    Raises
+    ------
+    InputError
+        A value of the wrong type or out of its range, named as ``SceneOptions.<field>``.
+
+    Examples
+    --------
+    >>> SceneOptions(style="surface", heads="none").title
+    True
+    >>> SceneOptions(heads="inset")
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: SceneOptions.heads must be 'overview', 'scene' or 'none'; got 'inset'
+    """
+
+    style: str = "arrows"
+    heads: str = "overview"
+    title: bool = True
+    scale: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.style not in STYLES:
+            raise InputError(f"SceneOptions.style must be 'arrows' or 'surface'; got {self.style!r}")
+        if self.heads not in HEADS:
+            raise InputError(f"SceneOptions.heads must be 'overview', 'scene' or 'none'; got {self.heads!r}")
+        if not isinstance(self.title, (bool, np.bool_)):
+            raise InputError(f"SceneOptions.title must be True or False; got {self.title!r}")
+        object.__setattr__(self, "title", bool(self.title))
+        if self.scale is not None:
+            s = self.scale
+            ok = not isinstance(s, (bool, np.bool_, str, bytes))
+            try:
+                ok = ok and math.isfinite(float(s)) and float(s) > 0
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise InputError(f"SceneOptions.scale must be a finite number > 0 (mm per mm/s) or None; got {s!r}")
+            object.__setattr__(self, "scale", float(s))
 
 
 def load_fused(path_or_campaign) -> tuple[Campaign, FusionResult, np.ndarray]:
@@ -74,29 +144,51 @@ def show_campaign(
     *,
     line: int = 0,
     phase_deg: float = 0.0,
-    style: str = "arrows",
     frequency_hz: float | None = None,
-    heads: str = "overview",
-    title: bool = True,
-    scale: float | None = None,
+    options: SceneOptions | None = None,
 ) -> dict:
     """Draw the campaign's structure and fused ODS of one line on ``plotter`` (through ``plotter.sldv``).
 
-    ``heads``: ``"overview"`` (an inset with the whole rig, for pictures: the
-    heads stand metres away), ``"scene"`` (glyphs, ellipsoids and labels in
-    the main view) or ``"none"``. Returns :meth:`SLDVPlotter.add_ods`'s info.
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+        Where to draw.
+    campaign : Campaign
+        Its structure, points and registered heads.
+    fusion : FusionResult
+        The campaign's fusion.
+    line : int
+        The frequency line drawn.
+    phase_deg : float
+        The phase of the displacement ``Re(v exp(i phase))`` drawn.
+    frequency_hz : float, optional
+        The line's frequency, for the title.
+    options : SceneOptions, optional
+        Style, heads, title and scale (default ``SceneOptions()``).
+
+    Returns
+    -------
+    dict
+        :meth:`SLDVPlotter.add_ods <sldv_pyvista.plotter.SLDVPlotter.add_ods>`'s info.
+
+    Raises
+    ------
+    InputError
+        ``options`` not a :class:`SceneOptions`, or what ``add_ods`` refuses.
     """
+    opt = SceneOptions() if options is None else options
+    if not isinstance(opt, SceneOptions):
+        raise InputError(f"options must be a SceneOptions; got {type(opt).__name__}")
+    heads, title = opt.heads, opt.title
     scene = plotter.sldv
     if campaign.mesh is not None:
         scene.add_structure(campaign.mesh)
-    info = scene.add_ods(fusion, campaign.points, phase_deg=phase_deg, line=line, style=style, scale=scale)
+    info = scene.add_ods(fusion, campaign.points, phase_deg=phase_deg, line=line, style=opt.style, scale=opt.scale)
     registered = {pid: p for pid, p in campaign.placements.items() if p.pose is not None}
     if registered and heads == "overview":
         scene.add_overview(registered, labels=list(registered))
     elif registered and heads == "scene":
         scene.add_heads(registered)
-    elif heads not in ("overview", "scene", "none"):
-        raise InputError(f"heads must be 'overview', 'scene' or 'none'; got {heads!r}")
     if title:
         at = f" at {frequency_hz:g} Hz" if frequency_hz is not None else ""
         text = (

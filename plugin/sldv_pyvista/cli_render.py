@@ -111,7 +111,7 @@ def render_campaign(
 
     from sldv_core.validation import output_folder
 
-    from .campaign_scene import load_fused, select_lines, show_campaign
+    from .campaign_scene import SceneOptions, load_fused, select_lines, show_campaign
     from .scene import prefer_egl_without_display
 
     if Path(out).exists() and not Path(out).is_dir():
@@ -128,7 +128,8 @@ def render_campaign(
         plotter = pv.Plotter(off_screen=True, window_size=size)
         try:
             plotter.set_background("white")
-            show_campaign(plotter, campaign, fusion, line=k, phase_deg=phase_deg, style=style, frequency_hz=freq[k])
+            drawing = SceneOptions(style=style)
+            show_campaign(plotter, campaign, fusion, line=k, phase_deg=phase_deg, frequency_hz=freq[k], options=drawing)
             written.append(plotter.sldv.screenshot(out / f"{stem}.png"))
             if animate:
                 written.append(plotter.sldv.animate_ods(out / f"{stem}.{animate}", frames=frames, progress=progress))

@@ -33,6 +33,7 @@ from scipy.spatial import cKDTree
 from vtkmodules.vtkRenderingCore import vtkCellPicker
 
 from sldv_core import Campaign, InputError, PoseResult, Scanner, SLDVError, TargetSet, estimate_pose, read_targets
+from sldv_core.pose import PoseOptions
 
 __all__ = ["Registration", "CLICK_PIXELS", "MIN_TARGETS"]
 
@@ -245,9 +246,11 @@ class Registration:
         if len(self._points) < MIN_TARGETS:
             return
         t = self.targets
-        options = {} if self.input_sigma is None else {"input_sigma": self.input_sigma}
         try:
-            self.result = estimate_pose(self.scanner, t.points, t.inputs, names=t.names, method=self.method, **options)
+            options = PoseOptions(input_sigma=self.input_sigma)
+            self.result = estimate_pose(
+                self.scanner, t.points, t.inputs, names=t.names, method=self.method, options=options
+            )
         except SLDVError as exc:
             self.message = f"pose failed: {exc}"
 

@@ -20,7 +20,7 @@ import sys
 import warnings
 
 from ..exceptions import InputError
-from ..pose import METHODS, PRESETS, Scanner, estimate_pose, read_targets
+from ..pose import METHODS, PRESETS, PoseOptions, Scanner, estimate_pose, read_targets
 
 NAME = "pose"
 HELP = "estimate a head pose from a registration-target CSV file"
@@ -70,10 +70,10 @@ def run(args) -> int:
             names=targets.names,
             method=args.method,
             initial_ranges=targets.initial_ranges,
-            input_sigma=args.input_sigma,
             target_sigma_mm=args.target_sigma,
-            detect_outliers=not args.no_outliers,
-            calibrate=calibrate,
+            options=PoseOptions(
+                input_sigma=args.input_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate
+            ),
         )
     if args.format == "json":
         json.dump(result.to_dict(), sys.stdout, indent=2, allow_nan=False)

@@ -7,6 +7,7 @@ also re-exported by :mod:`sldv_core`).
 from ._calibration import CalibrationResult, calibrate_scanner
 from ._estimate import METHODS, estimate_pose
 from ._ml import pose_crb
+from ._options import PoseOptions
 from ._pose import PLAUSIBLE_MISS_RAD, Pose, PoseResult, pose_parts
 from ._report import placement_row, pose_error, pose_table
 from ._scanner import PRESETS, Scanner
@@ -18,6 +19,7 @@ __all__ = [
     "TargetSet",
     "read_targets",
     "estimate_pose",
+    "PoseOptions",
     "Pose",
     "PoseResult",
     "METHODS",

@@ -17,6 +17,7 @@ from .. import validation as v
 from ..exceptions import ConvergenceError, InputError
 from ._estimate import estimate_pose
 from ._ml import CALIBRATION_PARAMETERS, Block, State, calibration_names, with_params
+from ._options import PoseOptions
 from ._pose import PoseResult
 from ._scanner import Scanner
 from ._selfcal import fit_calibration
@@ -117,10 +118,8 @@ def calibrate_scanner(
         raise InputError("calibrate_scanner needs at least one placement")
     sig = v.input_sigma(input_sigma)
     known = input_sigma is not None
-    firsts: list[PoseResult] = [
-        estimate_pose(scanner, P, X, names=names, input_sigma=input_sigma, detect_outliers=detect_outliers)
-        for P, X, names in data
-    ]
+    fit = PoseOptions(input_sigma=input_sigma, detect_outliers=detect_outliers)
+    firsts: list[PoseResult] = [estimate_pose(scanner, P, X, names=names, options=fit) for P, X, names in data]
     blocks = [Block(P, X, sig, None, ~r.outlier) for (P, X, _), r in zip(data, firsts)]
     n_res = 2 * sum(int(b.mask.sum()) for b in blocks)
     if n_res - 6 * len(blocks) - len(params) < 1:
@@ -136,10 +135,7 @@ def calibrate_scanner(
         raise ConvergenceError(f"joint calibration did not converge in {sol.iterations} iterations")
     free = problem.calibrate
     calibrated = scanner.replace(**_scanner_fields(with_params(scanner, tuple(free), sol.state.calib if free else [])))
-    poses = [
-        estimate_pose(calibrated, P, X, names=names, input_sigma=input_sigma, detect_outliers=detect_outliers)
-        for P, X, names in data
-    ]
+    poses = [estimate_pose(calibrated, P, X, names=names, options=fit) for P, X, names in data]
     res = np.concatenate([p.residual_input[~p.outlier].ravel() for p in poses])
     return CalibrationResult(calibrated, {c: report[c] for c in params}, poses, float(np.sqrt(np.mean(res**2))), msgs)
 

@@ -7,6 +7,7 @@ published reference methods.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,13 +23,13 @@ from ._ml import (
     Block,
     Problem,
     State,
-    calibration_names,
     covariance,
     get_param,
     outlier_statistics,
     residual_scale2,
     solve,
 )
+from ._options import PoseOptions
 from ._pose import Pose, PoseResult
 from ._reference import reference_pose
 from ._scanner import Scanner
@@ -47,14 +48,19 @@ def estimate_pose(
     method: str = "ml",
     initial_ranges: float | ArrayLike | None = None,
     names: Sequence[str] | None = None,
-    input_sigma: float | tuple[float, float] | None = None,
     target_sigma_mm: float | ArrayLike | None = None,
-    detect_outliers: bool = True,
-    outlier_alpha: float = 1e-3,
-    calibrate: Sequence[str] = (),
-    max_iterations: int = 200,
+    options: PoseOptions | None = None,
 ) -> PoseResult:
     """Estimate the pose of a head from >= 4 registration targets.
+
+    The arguments are the targets and what belongs to each of them (``names``,
+    ``initial_ranges``, ``target_sigma_mm``: one value per target, checked
+    against the targets), and the method, which picks the estimator and
+    whether range guesses are needed. How the ``ml`` fit treats the targets
+    (its noise model, outlier test, self-calibration and iteration limit) is in
+    ``options``: settings that do not depend on which targets are given, so one
+    :class:`PoseOptions` serves every placement of a campaign; the reference
+    methods use none of them.
 
     Parameters
     ----------
@@ -70,20 +76,11 @@ def estimate_pose(
         Range guesses in mm, for the reference methods.
     names : sequence of str, optional
         Target names used in results and error messages.
-    input_sigma : float or (float, float), optional
-        Input noise standard deviation per axis. If omitted, equal on both
-        axes and estimated from the residuals.
     target_sigma_mm : float or array_like (n,) or (n, 3), optional
-        Uncertainty of the target coordinates, mm (needs ``input_sigma``).
-    detect_outliers : bool
-        Find targets that disagree with the others and refit without them (ml).
-    outlier_alpha : float
-        Significance level of the outlier test (Bonferroni-corrected over targets).
-    calibrate : sequence of str
-        Scanner parameters to estimate with the pose (ml), from
-        ``separation, gain_x, gain_y, offset_x, offset_y``.
-    max_iterations : int
-        Iteration limit of the ml fit.
+        Uncertainty of the target coordinates, mm (ml; with ``options.input_sigma``).
+    options : PoseOptions, optional
+        Input noise, outlier detection, self-calibration and iteration limit of
+        the ml fit (default ``PoseOptions()``).
 
     Returns
     -------
@@ -113,7 +110,13 @@ def estimate_pose(
     >>> res = estimate_pose(sc, points, inputs)
     >>> bool(np.allclose(res.translation, true_T, atol=1e-6)), res.excluded
     (True, [])
+    >>> cal = estimate_pose(sc, points, inputs, options=PoseOptions(input_sigma=1e-3, calibrate="gain_x"))
+    >>> list(cal.calibration), round(cal.calibration["gain_x"]["value"], 6)
+    (['gain_x'], 1.0)
     """
+    opt = PoseOptions() if options is None else options
+    if not isinstance(opt, PoseOptions):
+        raise InputError(f"options must be a PoseOptions; got {type(opt).__name__}")
     if not isinstance(scanner, Scanner):
         raise InputError(f"scanner must be a Scanner; got {type(scanner).__name__}")
     v.choice(method, "pose method", METHODS)
@@ -124,33 +127,29 @@ def estimate_pose(
     v.check_targets(P, X, names)
     scanner.check_limits(X, names)
     if method != "ml":
-        if calibration_names(calibrate):
+        if opt.calibrate:
             raise InputError(f"self-calibration is available with method='ml' only, not {method!r}")
         return _reference(method, scanner, P, X, names, initial_ranges)
-    sig = v.input_sigma(input_sigma)
-    tsig = _target_sigma(target_sigma_mm, n, sig)
-    calibrate = calibration_names(calibrate)
-    if 2 * n - 6 - len(calibrate) < 1:
+    tsig = _target_sigma(target_sigma_mm, n)
+    if 2 * n - 6 - len(opt.calibrate) < 1:
         raise InputError(
-            f"calibrating {len(calibrate)} parameter(s) with the pose needs at least "
-            f"{(len(calibrate) + 7 + 1) // 2} targets; got {n}"
+            f"calibrating {len(opt.calibrate)} parameter(s) with the pose needs at least "
+            f"{(len(opt.calibrate) + 7 + 1) // 2} targets; got {n}"
         )
-    return _ml(
-        scanner,
-        P,
-        X,
-        names,
-        sig,
-        tsig,
-        input_sigma is not None,
-        detect_outliers,
-        float(outlier_alpha),
-        calibrate,
-        int(max_iterations),
-    )
+    return _ml(scanner, _Targets(P, X, names, tsig), opt)
 
 
-def _target_sigma(value, n: int, sig) -> np.ndarray | None:
+@dataclass(frozen=True)
+class _Targets:
+    """The checked targets of one ml fit: coordinates, inputs, names and coordinate uncertainty (or None)."""
+
+    points: np.ndarray
+    inputs: np.ndarray
+    names: list
+    sigma_mm: np.ndarray | None
+
+
+def _target_sigma(value, n: int) -> np.ndarray | None:
     if value is None:
         return None
     s = v.as_array(value, "target_sigma_mm")
@@ -247,7 +246,11 @@ def _scale2(sol, dof: int, known: bool) -> float:
     return residual_scale2(sol.cost, dof, known)
 
 
-def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_iterations):
+def _ml(scanner, targets: _Targets, opt: PoseOptions):
+    P, X, names, tsig = targets.points, targets.inputs, targets.names, targets.sigma_mm
+    sig = v.input_sigma(opt.input_sigma)
+    known = opt.input_sigma is not None
+    detect, calibrate, max_iterations = opt.detect_outliers, opt.calibrate, opt.max_iterations
     n = len(P)
     init = best_candidate(scanner, P, X, 1.0 / sig)
     if init is None:
@@ -270,7 +273,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     problem = Problem(scanner, [block], search)
     state = State([R0], [T0], np.array([get_param(scanner, c) for c in search]))
     seen = set()
-    threshold = alpha / n
+    threshold = opt.outlier_alpha / n
     dist = np.full(n, np.nan)
     while True:
         try:
@@ -310,7 +313,7 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
         problem, sol, calibration, warns = _calibrate(scanner, block, sol, calibrate, known, max_iterations)
         calibration = {c: calibration[c] for c in calibrate}  # in the order asked for
     elif detect and not block.mask.all() and 2 * n - 8 >= 4:
-        hint = _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ~block.mask)
+        hint = _gain_hint(scanner, targets, opt, ~block.mask)
         if hint:
             warns.append(hint)
     m = int(block.mask.sum())
@@ -336,12 +339,13 @@ def _ml(scanner, P, X, names, sig, tsig, known, detect, alpha, calibrate, max_it
     return _finish("ml", sc, P, X, names, sol.state.R[0], sol.state.T[0], stats=stats)
 
 
-def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, excluded) -> str | None:
+def _gain_hint(scanner, targets: _Targets, opt: PoseOptions, excluded) -> str | None:
     """If freeing the gains makes the excluded targets agree, say so: a scale error, not bad targets."""
+    names = targets.names
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationWarning)
         try:
-            alt = _ml(scanner, P, X, names, sig, tsig, known, True, alpha, ("gain_x", "gain_y"), max_iterations)
+            alt = _ml(scanner, targets, dataclasses.replace(opt, detect_outliers=True, calibrate=("gain_x", "gain_y")))
         except ConvergenceError:
             return None
     if alt.outlier.sum() >= excluded.sum():
@@ -359,7 +363,7 @@ def _gain_hint(scanner, P, X, names, sig, tsig, known, alpha, max_iterations, ex
     )
     return (
         f"targets {bad} agree with the others if the scanner's {what}: this may be a calibration error "
-        f"rather than bad targets; try calibrate={[c for c, _ in shifted]!r}"
+        f"rather than bad targets; try PoseOptions(calibrate={[c for c, _ in shifted]!r})"
     )
 
 

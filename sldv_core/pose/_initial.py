@@ -13,6 +13,7 @@ targets do not vote) wins.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields
 from functools import lru_cache
 from itertools import combinations
 
@@ -54,6 +55,31 @@ def choose_triples(points: np.ndarray, *, max_triples: int = _MAX_TRIPLES, seed:
     return tri
 
 
+@dataclass(frozen=True)
+class _Triples:
+    """What the root search of each target triple (i, j, k) needs: the three rays and the three distances.
+
+    ``s*`` are the ray origins and ``u*`` the unit directions of targets i, j
+    and k in the head frame, shape (m, 3); ``D*`` the distances between the
+    targets' coordinates, shape (m,). One object instead of nine arrays passed
+    side by side through every stage of the search.
+    """
+
+    si: np.ndarray
+    ui: np.ndarray
+    sj: np.ndarray
+    uj: np.ndarray
+    sk: np.ndarray
+    uk: np.ndarray
+    Dij: np.ndarray
+    Dik: np.ndarray
+    Djk: np.ndarray
+
+    def take(self, rows) -> _Triples:
+        """The triples ``rows`` (indices, repeated or not), in that order."""
+        return _Triples(*(getattr(self, f.name)[rows] for f in fields(self)))
+
+
 def _interval(a0: np.ndarray, ui: np.ndarray, sb: np.ndarray, ub: np.ndarray, D: np.ndarray):
     """Interval of t where the point a0 + t ui lies within distance D of ray (sb, ub)."""
     w0 = a0 - sb
@@ -68,13 +94,13 @@ def _interval(a0: np.ndarray, ui: np.ndarray, sb: np.ndarray, ub: np.ndarray, D:
     return (-wu - root) / uu_safe, (-wu + root) / uu_safe, ok
 
 
-def _third_distance(t, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
+def _third_distance(t, tr: _Triples):
     """f(t) on the four branches, shape t.shape + (4,), with validity mask."""
-    A = si[..., None, :] + t[..., None] * ui[..., None, :]
+    A = tr.si[..., None, :] + t[..., None] * tr.ui[..., None, :]
     out = []
     pts = []
     valid = []
-    for sb, ub, D in ((sj, uj, Dij), (sk, uk, Dik)):
+    for sb, ub, D in ((tr.sj, tr.uj, tr.Dij), (tr.sk, tr.uk, tr.Dik)):
         w = A - sb[..., None, :]
         wu = np.einsum("...j,...j->...", w, ub[..., None, :])
         disc = wu**2 - np.einsum("...j,...j->...", w, w) + D[..., None] ** 2
@@ -85,24 +111,24 @@ def _third_distance(t, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
     for bj in range(2):
         for bk in range(2):
             d = pts[0][bj] - pts[1][bk]
-            out.append(np.einsum("...j,...j->...", d, d) - Djk[..., None] ** 2)
+            out.append(np.einsum("...j,...j->...", d, d) - tr.Djk[..., None] ** 2)
     f = np.stack(out, axis=-1)
     ok = np.stack([valid[0][bj] & valid[1][bk] for bj in range(2) for bk in range(2)], axis=-1)
     return f, ok, A, pts
 
 
-def _on_branch(t, sign_j, sign_k, si, ui, sj, uj, sk, uk, Dij, Dik, Djk):
-    """f(t) on one branch per root (t, signs shape (m,)), with the three head points."""
-    A = si + t[:, None] * ui
+def _on_branch(t, sign_j, sign_k, tr: _Triples):
+    """f(t) on one branch per root (t, signs and ``tr`` of m roots), with the three head points."""
+    A = tr.si + t[:, None] * tr.ui
     out = []
-    for sb, ub, D, sign in ((sj, uj, Dij, sign_j), (sk, uk, Dik, sign_k)):
+    for sb, ub, D, sign in ((tr.sj, tr.uj, tr.Dij, sign_j), (tr.sk, tr.uk, tr.Dik, sign_k)):
         w = A - sb
         wu = np.einsum("ij,ij->i", w, ub)
         disc = wu**2 - np.einsum("ij,ij->i", w, w) + D**2
         L = wu + sign * np.sqrt(np.maximum(disc, 0.0))
         out.append(sb + L[:, None] * ub)
     d = out[0] - out[1]
-    return np.einsum("ij,ij->i", d, d) - Djk**2, A, out[0], out[1]
+    return np.einsum("ij,ij->i", d, d) - tr.Djk**2, A, out[0], out[1]
 
 
 _REFINE = 25  # odd: the midpoint (a branch join at the ends) is always sampled
@@ -148,7 +174,7 @@ def _refine(lo, hi, evaluate, scale, *, levels: int = 3):
     return tuple(np.concatenate([o[k] for o in out]) for k in range(4))
 
 
-def _close_root_pairs(t, f, ok, args, ends):
+def _close_root_pairs(t, f, ok, triples: _Triples, ends):
     """Brackets (triple, branch, a, b, f(a)) for pairs of roots that no sign change shows.
 
     Inside the interval they sit around an extremum of f between samples. At an
@@ -175,7 +201,7 @@ def _close_root_pairs(t, f, ok, args, ends):
     if len(tri) == 0:
         return None
     join = direc != 0
-    sub = tuple(x[tri] for x in args)
+    sub = triples.take(tri)
 
     def to_t_branch(x, rows):
         tt = np.where(join[rows], t_end[rows] + direc[rows] * x * x, x)
@@ -184,11 +210,9 @@ def _close_root_pairs(t, f, ok, args, ends):
 
     def evaluate(x, rows):
         tt, br = to_t_branch(x, rows)
-        return _on_branch(
-            tt, np.where(br // 2 == 0, -1.0, 1.0), np.where(br % 2 == 0, -1.0, 1.0), *(a[rows] for a in sub)
-        )[0]
+        return _on_branch(tt, np.where(br // 2 == 0, -1.0, 1.0), np.where(br % 2 == 0, -1.0, 1.0), sub.take(rows))[0]
 
-    r, xa, xb, fa = _refine(lo, hi, evaluate, args[8][tri] ** 2)
+    r, xa, xb, fa = _refine(lo, hi, evaluate, triples.Djk[tri] ** 2)
     # a bracket that straddles a join is cut there, to lie on one branch
     cross = join[r] & (xa < 0) & (xb > 0)
     if cross.any():
@@ -234,12 +258,11 @@ def candidate_poses(
         return np.empty((0, 3, 3)), np.empty((0, 3))
     idx = np.nonzero(good)[0]
     lo, hi = lo[idx], hi[idx]
-    sel = lambda a: a[idx]  # noqa: E731
-    args = tuple(map(sel, (si, ui, sj, uj, sk, uk, Dij, Dik, Djk)))
+    triples = _Triples(si, ui, sj, uj, sk, uk, Dij, Dik, Djk).take(idx)
     # cosine spacing crowds the samples near the ends, where the branches join
     tau = 0.5 * (1.0 - np.cos(np.linspace(0.0, np.pi, _GRID)))
     t = lo[:, None] + (hi - lo)[:, None] * tau[None, :]
-    f, ok, _, _ = _third_distance(t, *args)
+    f, ok, _, _ = _third_distance(t, triples)
     change = (np.sign(f[:, :-1]) != np.sign(f[:, 1:])) & ok[:, :-1] & ok[:, 1:]
     tr, cell, br = np.nonzero(change)
     a, b = t[tr, cell], t[tr, cell + 1]
@@ -249,28 +272,28 @@ def candidate_poses(
         which_j = bound_j[idx] >= bound_k[idx] if end == 0 else bound_j[idx] <= bound_k[idx]
         joined = (lo > 0) if end == 0 else np.ones(len(idx), bool)
         ends.append((end, inner, np.where(joined, which_j.astype(int), -1)))
-    extra = _close_root_pairs(t, f, ok, args, ends)
+    extra = _close_root_pairs(t, f, ok, triples, ends)
     if extra is not None:
         tr, br = np.r_[tr, extra[0]], np.r_[br, extra[1]]
         a, b, fa = np.r_[a, extra[2]], np.r_[b, extra[3]], np.r_[fa, extra[4]]
     if len(tr) == 0:
         return np.empty((0, 3, 3)), np.empty((0, 3))
-    sub = tuple(x[tr] for x in args)
+    sub = triples.take(tr)
     sign_j = np.where(br // 2 == 0, -1.0, 1.0)
     sign_k = np.where(br % 2 == 0, -1.0, 1.0)
     for _ in range(_BISECT):
         m = 0.5 * (a + b)
-        fm = _on_branch(m, sign_j, sign_k, *sub)[0]
+        fm = _on_branch(m, sign_j, sign_k, sub)[0]
         left = np.sign(fm) == np.sign(fa)
         a = np.where(left, m, a)
         fa = np.where(left, fm, fa)
         b = np.where(left, b, m)
-    fb = _on_branch(b, sign_j, sign_k, *sub)[0]
+    fb = _on_branch(b, sign_j, sign_k, sub)[0]
     # one secant step on the bracket finishes what bisection started
     denom = fb - fa
     root = np.where(denom != 0, a - fa * (b - a) / np.where(denom != 0, denom, 1.0), 0.5 * (a + b))
     root = np.clip(root, np.minimum(a, b), np.maximum(a, b))
-    _, A, Pj, Pk = _on_branch(root, sign_j, sign_k, *sub)
+    _, A, Pj, Pk = _on_branch(root, sign_j, sign_k, sub)
     head = np.stack([A, Pj, Pk], axis=1)
     struct = np.stack([pi[idx][tr], pj[idx][tr], pk[idx][tr]], axis=1)
     return _batch_kabsch(head, struct)

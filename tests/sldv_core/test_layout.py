@@ -126,6 +126,7 @@ ADDED = {
     "__version__": "the version, from sldv_core.version (one place, read by setup.cfg too)",
     "load_fusion": "the stored fusion of a campaign, as every reader of results shows it",
     "stale_fusion": "whether that stored fusion is older than its inputs",
+    "PoseOptions": "the settings of estimate_pose's ml fit (noise model, outliers, calibration, iterations)",
 }
 REMOVED = {
     "StoredFusion": "storage internals: the stored fusion's reader, still sldv_core.campaign.StoredFusion",

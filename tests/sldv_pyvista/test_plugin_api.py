@@ -187,13 +187,13 @@ def test_ods_arrows_coloured_and_not_fused_marked(plotter):
 
 
 def test_targets_labelled_and_outlier_in_warning_colour(plotter):
-    from sldv_core import SimulatedRig, estimate_pose
+    from sldv_core import PoseOptions, SimulatedRig, estimate_pose
 
     rig = SimulatedRig.default(seed=1, n_points=20)
     t = rig.register(0)
     inputs = t.inputs.copy()
     inputs[2] += 0.05  # 25x the input noise: an outlier
-    res = estimate_pose(rig.scanner, t.points, inputs, names=t.names, input_sigma=rig.input_sigma)
+    res = estimate_pose(rig.scanner, t.points, inputs, names=t.names, options=PoseOptions(input_sigma=rig.input_sigma))
     assert res.outlier[2]
     plotter.sldv.add_structure(rig.mesh)
     info = plotter.sldv.add_targets(res, targets=t)

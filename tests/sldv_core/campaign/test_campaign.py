@@ -18,7 +18,7 @@ from hypothesis.extra import numpy as hnp
 
 from sldv_core.campaign import Campaign
 from sldv_core.exceptions import FileFormatError, InputError
-from sldv_core.pose import estimate_pose
+from sldv_core.pose import PoseOptions, estimate_pose
 from sldv_core.sim import SimulatedRig
 
 REPO = Path(__file__).resolve().parents[3]
@@ -44,7 +44,9 @@ def _full_campaign(rig=None) -> Campaign:
     )
     for k in range(2):
         ts = rig.register(k)
-        res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
+        res = estimate_pose(
+            rig.scanner, ts.points, ts.inputs, names=ts.names, options=PoseOptions(input_sigma=rig.input_sigma)
+        )
         c.add_placement(rig.scanner, targets=ts, pose=res, true_pose=rig.heads[k], meta={"k": k})
     c.add_placement(rig.scanner.replace(separation_mm=40.0, name="other"), placement_id="bare", ldv_sign=-1)
     gen = np.random.default_rng(1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, fuse, fuse_campaign
+from sldv_core import Campaign, PoseOptions, SimulatedRig, aim, estimate_pose, fuse, fuse_campaign
 from sldv_core.campaign import fusion_inputs
 from sldv_core.exceptions import InputError
 
@@ -30,7 +30,9 @@ def _campaign(path, *, n_heads=3, n_lines=N_LINES, seed=2, skip=None, sign=None)
     c = Campaign.open(path)
     for k in range(n_heads):
         ts = rig.register(k % len(rig.heads))
-        res = estimate_pose(rig.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rig.input_sigma)
+        res = estimate_pose(
+            rig.scanner, ts.points, ts.inputs, names=ts.names, options=PoseOptions(input_sigma=rig.input_sigma)
+        )
         s = 1 if sign is None else sign[k]
         pid = c.add_placement(rig.scanner, targets=ts, pose=res, true_pose=rig.heads[k % len(rig.heads)], ldv_sign=s)
         ar = aim(rig.scanner, res.pose, rig.measurement_points, normals=rig.normals, mesh=rig.mesh)

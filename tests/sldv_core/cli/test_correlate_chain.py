@@ -19,7 +19,16 @@ pyuff = pytest.importorskip("pyuff")
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # tests/, for the shared uffwriter
 from uffwriter import elements_2412, write_uff  # noqa: E402
 
-from sldv_core import Campaign, SimulatedRig, aim, estimate_pose, make_scan_list, read_geometry, read_modes  # noqa: E402
+from sldv_core import (  # noqa: E402
+    Campaign,
+    PoseOptions,
+    SimulatedRig,
+    aim,
+    estimate_pose,
+    make_scan_list,
+    read_geometry,
+    read_modes,
+)
 from sldv_core.cli import main  # noqa: E402
 from sldv_core.cli.correlate import fused_ods  # noqa: E402
 
@@ -56,7 +65,11 @@ def simulate_campaign(rig, path):
         for k in range(len(rig.heads)):
             targets = rig.register(k)
             res = estimate_pose(
-                rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma
+                rig.scanner,
+                targets.points,
+                targets.inputs,
+                names=targets.names,
+                options=PoseOptions(input_sigma=rig.input_sigma),
             )
             pid = camp.add_placement(rig.scanner, targets=targets, pose=res, true_pose=rig.heads[k])
             scan = make_scan_list(

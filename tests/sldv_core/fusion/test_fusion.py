@@ -381,7 +381,7 @@ def test_bad_direction_covariance_and_poses():
 
 def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, ldv_sigma_mm_s=0.05):
     """Whole chain per trial: noisy registration -> estimate_pose (ml) -> aim -> LDV readings -> fuse."""
-    from sldv_core.pose import estimate_pose
+    from sldv_core.pose import PoseOptions, estimate_pose
 
     rng = np.random.default_rng(seed)
     sc, true_poses = rig(3, preset="chen-zhu-2016")
@@ -395,7 +395,7 @@ def _registered_chain(seed, *, trials, n_points, input_sigma=2e-3, ldv_sigma_mm_
     for t in range(trials):
         for k, true in enumerate(true_poses):
             noisy = target_inputs[k] + rng.normal(0.0, input_sigma, target_inputs[k].shape)
-            est = estimate_pose(sc, targets, noisy, input_sigma=input_sigma, detect_outliers=False)
+            est = estimate_pose(sc, targets, noisy, options=PoseOptions(input_sigma=input_sigma, detect_outliers=False))
             inputs = aim(sc, est, pts).inputs  # aimed with the estimated pose
             e_est[t, :, k] = line_of_sight(sc, est, inputs)
             e_cov[t, :, k] = pose_direction_covariance(est.covariance, e_est[t, :, k])

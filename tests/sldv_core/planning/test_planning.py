@@ -14,6 +14,7 @@ from sldv_core import (
     InputOutOfRangeError,
     PlanOptions,
     Pose,
+    PoseOptions,
     SimulatedRig,
     estimate_pose,
     fuse,
@@ -116,7 +117,11 @@ def _campaign_errors(rig, plan, trials, seed):
         for k in range(n_heads):
             ts = rehearsal.register(k, rng=gen)
             res = estimate_pose(
-                rehearsal.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=rehearsal.input_sigma
+                rehearsal.scanner,
+                ts.points,
+                ts.inputs,
+                names=ts.names,
+                options=PoseOptions(input_sigma=rehearsal.input_sigma),
             )
             inputs, _ = rehearsal.scanner.inverse(res.structure_to_head(rig.measurement_points))
             e[:, k] = line_of_sight(rehearsal.scanner, res, inputs)
@@ -288,7 +293,7 @@ def test_predicted_pose_covariance_is_the_ml_covariance_at_the_planned_pose(rig,
     for k, h in enumerate(plan.heads):
         ts = exact.register(k)
         assert sorted(ts.names) == sorted(h.targets)
-        res = estimate_pose(exact.scanner, ts.points, ts.inputs, names=ts.names, input_sigma=2e-3)
+        res = estimate_pose(exact.scanner, ts.points, ts.inputs, names=ts.names, options=PoseOptions(input_sigma=2e-3))
         assert np.allclose(res.translation, h.position_mm, atol=1e-6)
         assert np.allclose(h.pose_covariance, res.covariance, rtol=1e-6, atol=1e-18)
 

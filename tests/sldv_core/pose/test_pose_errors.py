@@ -10,6 +10,7 @@ from sldv_core import (
     InputError,
     InputOutOfRangeError,
     NonFiniteError,
+    PoseOptions,
     Scanner,
     ShapeMismatchError,
     SLDVError,
@@ -85,7 +86,7 @@ def test_inputs_outside_the_limits(zeng):
 def test_a_fit_that_does_not_converge(zeng):
     sc, t = zeng
     with pytest.raises(ConvergenceError, match="did not converge in 1 iterations"):
-        estimate_pose(sc, t.points, t.inputs + 0.3, max_iterations=1, detect_outliers=False)
+        estimate_pose(sc, t.points, t.inputs + 0.3, options=PoseOptions(max_iterations=1, detect_outliers=False))
 
 
 def test_unknown_method_and_options(zeng):
@@ -93,13 +94,15 @@ def test_unknown_method_and_options(zeng):
     with pytest.raises(InputError, match="unknown pose method 'dlt'"):
         estimate_pose(sc, t.points, t.inputs, method="dlt")
     with pytest.raises(InputError, match="unknown calibration parameter 'focus'"):
-        estimate_pose(sc, t.points, t.inputs, calibrate=["focus"])
+        estimate_pose(sc, t.points, t.inputs, options=PoseOptions(calibrate=["focus"]))
     with pytest.raises(InputError, match="input_sigma must be positive"):
-        estimate_pose(sc, t.points, t.inputs, input_sigma=-1)
+        estimate_pose(sc, t.points, t.inputs, options=PoseOptions(input_sigma=-1))
     with pytest.raises(InputError, match="scanner must be a Scanner"):
         estimate_pose("zeng-1996", t.points, t.inputs)
     with pytest.raises(InputError, match="self-calibration is available with method='ml' only"):
-        estimate_pose(sc, t.points, t.inputs, method="zeng-1996", initial_ranges=2000, calibrate=["gain_x"])
+        estimate_pose(
+            sc, t.points, t.inputs, method="zeng-1996", initial_ranges=2000, options=PoseOptions(calibrate=["gain_x"])
+        )
 
 
 def test_errors_are_also_builtin_value_errors(zeng):

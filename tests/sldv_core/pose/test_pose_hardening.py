@@ -48,7 +48,11 @@ def test_undetermined_parameters_warn_and_stay_nominal(chen):
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         res = sldv.estimate_pose(
-            sc, t.points, t.inputs, names=t.names, calibrate=["separation", "gain_x", "gain_y", "offset_x"]
+            sc,
+            t.points,
+            t.inputs,
+            names=t.names,
+            options=sldv.PoseOptions(calibrate=["separation", "gain_x", "gain_y", "offset_x"]),
         )
     msgs = sorted(str(x.message) for x in w if issubclass(x.category, CalibrationWarning))
     assert [m.split(" (")[0] for m in msgs] == [
@@ -71,7 +75,11 @@ def test_all_five_parameters_never_raise_convergence_error(chen):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", CalibrationWarning)
         res = sldv.estimate_pose(
-            sc, t.points, t.inputs, names=t.names, calibrate=("separation", "gain_x", "gain_y", "offset_x", "offset_y")
+            sc,
+            t.points,
+            t.inputs,
+            names=t.names,
+            options=sldv.PoseOptions(calibrate=("separation", "gain_x", "gain_y", "offset_x", "offset_y")),
         )
     assert [c for c, d in res.calibration.items() if d["determined"]] == ["gain_x"]
     assert len(res.warnings) == 4
@@ -79,8 +87,8 @@ def test_all_five_parameters_never_raise_convergence_error(chen):
 
 def test_a_string_names_one_parameter(chen):
     t, sc = chen
-    one = sldv.estimate_pose(sc, t.points, t.inputs, calibrate="gain_x")
-    listed = sldv.estimate_pose(sc, t.points, t.inputs, calibrate=["gain_x"])
+    one = sldv.estimate_pose(sc, t.points, t.inputs, options=sldv.PoseOptions(calibrate="gain_x"))
+    listed = sldv.estimate_pose(sc, t.points, t.inputs, options=sldv.PoseOptions(calibrate=["gain_x"]))
     assert list(one.calibration) == ["gain_x"]
     assert one.calibration["gain_x"]["value"] == pytest.approx(listed.calibration["gain_x"]["value"], rel=1e-12)
 
@@ -97,8 +105,8 @@ def test_a_string_names_one_parameter(chen):
 def test_bad_calibration_names(chen, calibrate, message):
     t, sc = chen
     with pytest.raises(InputError) as exc:
-        sldv.estimate_pose(sc, t.points, t.inputs, calibrate=calibrate)
-    assert str(exc.value).startswith(message)
+        sldv.estimate_pose(sc, t.points, t.inputs, options=sldv.PoseOptions(calibrate=calibrate))
+    assert str(exc.value).startswith(f"PoseOptions.calibrate: {message}")
     with pytest.raises(InputError) as exc:
         sldv.calibrate_scanner(sc, [(t.points, t.inputs)], parameters=calibrate)
     assert str(exc.value).startswith(message)
@@ -132,7 +140,7 @@ def test_the_papers_data_are_plausible(chen, zeng):
     t, sc = chen
     for kw in (
         {},
-        {"calibrate": "gain_x"},
+        {"options": sldv.PoseOptions(calibrate="gain_x")},
         {"method": "chen-zhu-2016", "initial_ranges": t.initial_ranges},
         {"method": "zeng-1996", "initial_ranges": t.initial_ranges},
     ):
@@ -262,13 +270,16 @@ def test_repeated_scan_list_columns_and_orders(tmp_path, text, message):
             dict(method="zeng-1996", initial_ranges=np.full((12, 2), 2000.0)),
             "initial_ranges must be one number or one per target (12); got shape (12, 2)",
         ),
-        (dict(input_sigma=[0.01, 0.01, 0.01]), "input_sigma must be one number or one per axis (X, Y); got shape (3,)"),
         (
-            dict(input_sigma=np.full((12, 2), 0.01)),
-            "input_sigma must be one number or one per axis (X, Y); got shape (12, 2)",
+            dict(options=dict(input_sigma=[0.01, 0.01, 0.01])),
+            "PoseOptions.input_sigma must be one number or one per axis (X, Y); got shape (3,)",
         ),
         (
-            dict(input_sigma=0.01, target_sigma_mm=[1.0] * 5),
+            dict(options=dict(input_sigma=np.full((12, 2), 0.01))),
+            "PoseOptions.input_sigma must be one number or one per axis (X, Y); got shape (12, 2)",
+        ),
+        (
+            dict(options=dict(input_sigma=0.01), target_sigma_mm=[1.0] * 5),
             "target_sigma_mm must be a number, (n,) or (n, 3) with n = 12 targets; got shape (5,)",
         ),
     ],
@@ -276,6 +287,8 @@ def test_repeated_scan_list_columns_and_orders(tmp_path, text, message):
 def test_wrongly_shaped_options_are_shape_mismatches(chen, kw, message):
     t, sc = chen
     with pytest.raises(ShapeMismatchError) as exc:
+        if "options" in kw:  # the options are checked when made: make them inside the raises
+            kw = {**kw, "options": sldv.PoseOptions(**kw["options"])}
         sldv.estimate_pose(sc, t.points, t.inputs, **kw)
     assert str(exc.value) == message
 

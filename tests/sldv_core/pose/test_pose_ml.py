@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from sldv_core import CalibrationWarning, Scanner, estimate_pose, read_targets
+from sldv_core import CalibrationWarning, PoseOptions, Scanner, estimate_pose, read_targets
 from sldv_core.pose import calibrate_scanner
 
 ZENG_T = np.array([5000.0, 8000.0, 10000.0])
@@ -27,7 +27,7 @@ def test_ml_without_ranges_agrees_with_chen_zhu_with_tape_ranges(data_dir):
     t = read_targets(data_dir / "chen_zhu2016_table1.csv")
     sc = Scanner.from_preset("chen-zhu-2016", separation_mm=34.5)
     cz = estimate_pose(sc, t.points, t.inputs, method="chen-zhu-2016", initial_ranges=t.initial_ranges)
-    ml = estimate_pose(sc, t.points, t.inputs, names=t.names, detect_outliers=False)
+    ml = estimate_pose(sc, t.points, t.inputs, names=t.names, options=PoseOptions(detect_outliers=False))
     assert ml.excluded == [] and len(ml.names) == 12
     dw = (cz.rotation * ml.rotation.inv()).as_rotvec()
     dT = cz.translation - ml.translation
@@ -41,11 +41,11 @@ def test_chen_zhu_data_reveal_an_x_gain_error(data_dir):
     # unless the X gain is freed: the ml fit finds a ~1 % gain error instead of blaming targets.
     t = read_targets(data_dir / "chen_zhu2016_table1.csv")
     sc = Scanner.from_preset("chen-zhu-2016", separation_mm=34.5)
-    res = estimate_pose(sc, t.points, t.inputs, names=t.names, calibrate=["gain_x"])
+    res = estimate_pose(sc, t.points, t.inputs, names=t.names, options=PoseOptions(calibrate=["gain_x"]))
     assert res.excluded == []
     gx = res.calibration["gain_x"]
     assert gx["determined"] and abs(gx["value"] - 0.990) < 0.003 and gx["std"] < 0.002
-    plain = estimate_pose(sc, t.points, t.inputs, detect_outliers=False)
+    plain = estimate_pose(sc, t.points, t.inputs, options=PoseOptions(detect_outliers=False))
     assert res.rms_residual_input < 0.5 * plain.rms_residual_input
     # without calibration the default fit sets the corners aside, and says why they may disagree
     default = estimate_pose(sc, t.points, t.inputs, names=t.names)
@@ -53,7 +53,7 @@ def test_chen_zhu_data_reveal_an_x_gain_error(data_dir):
     hint = [w for w in default.warnings if "targets 1, 3 agree with the others if the scanner's gain_x " in w]
     assert len(hint) == 1
     assert abs(float(hint[0].split("gain_x ")[1].split()[0]) - 0.990) < 0.003
-    assert "try calibrate=['gain_x']" in default.summary()
+    assert "try PoseOptions(calibrate=['gain_x'])" in default.summary()
 
 
 def _scene(rng, n=12, preset="chen-zhu-2016", sigma=0.0, span=8.0, lo=1500, hi=4000):
@@ -71,7 +71,7 @@ def test_covariance_matches_the_monte_carlo_spread(rng):
     errs, covs = [], []
     for _ in range(300):
         X = X0 + rng.normal(0, sigma, X0.shape)
-        res = estimate_pose(sc, P, X, input_sigma=sigma, detect_outliers=False)
+        res = estimate_pose(sc, P, X, options=PoseOptions(input_sigma=sigma, detect_outliers=False))
         errs.append(np.r_[(R * res.rotation.inv()).as_rotvec(), T - res.translation])
         covs.append(res.covariance)
     errs = np.array(errs)
@@ -94,7 +94,7 @@ def test_a_typo_in_a_coordinate_is_found_and_named(rng):
     names = [f"T{k}" for k in range(10)]
     P = P.copy()
     P[6, 2] += 25.0  # a slip of the pen, 25 mm
-    res = estimate_pose(sc, P, X, names=names, input_sigma=0.0005)
+    res = estimate_pose(sc, P, X, names=names, options=PoseOptions(input_sigma=0.0005))
     assert res.excluded == ["T6"]
     assert res.residual_mm[6] == pytest.approx(25.0, rel=0.5)
     assert np.linalg.norm(res.translation - T) < 1.0
@@ -102,8 +102,8 @@ def test_a_typo_in_a_coordinate_is_found_and_named(rng):
 
 def test_target_coordinate_uncertainty_widens_the_covariance(rng):
     sc, P, X, R, T = _scene(rng, n=12, sigma=0.0005)
-    a = estimate_pose(sc, P, X, input_sigma=0.0005, detect_outliers=False)
-    b = estimate_pose(sc, P, X, input_sigma=0.0005, target_sigma_mm=1.0, detect_outliers=False)
+    a = estimate_pose(sc, P, X, options=PoseOptions(input_sigma=0.0005, detect_outliers=False))
+    b = estimate_pose(sc, P, X, target_sigma_mm=1.0, options=PoseOptions(input_sigma=0.0005, detect_outliers=False))
     assert np.all(b.std > a.std)
     assert np.linalg.norm(b.translation - T) < 10
 
@@ -131,7 +131,7 @@ def test_undeterminable_separation_warns_and_keeps_nominal(rng):
     # narrow field at long range: the separation is invisible in the data
     sc, P, X, R, T = _scene(rng, n=9, sigma=0.0005, span=0.5, lo=8000, hi=9000)
     with pytest.warns(CalibrationWarning, match="cannot determine the scanner's separation"):
-        res = estimate_pose(sc, P, X, input_sigma=0.0005, calibrate=["separation"])
+        res = estimate_pose(sc, P, X, options=PoseOptions(input_sigma=0.0005, calibrate=["separation"]))
     assert res.calibration["separation"]["determined"] is False
     assert res.scanner.separation_mm == sc.separation_mm
 
@@ -139,7 +139,9 @@ def test_undeterminable_separation_warns_and_keeps_nominal(rng):
 def test_every_undeterminable_parameter_is_dropped(rng):
     sc, P, X, R, T = _scene(rng, n=9, sigma=0.0005, span=0.5, lo=8000, hi=9000)
     with pytest.warns(CalibrationWarning) as record:
-        res = estimate_pose(sc, P, X, input_sigma=0.0005, calibrate=["separation", "offset_x", "offset_y"])
+        res = estimate_pose(
+            sc, P, X, options=PoseOptions(input_sigma=0.0005, calibrate=["separation", "offset_x", "offset_y"])
+        )
     assert len(record) == 3
     assert res.scanner == sc
     assert np.linalg.norm(res.translation - T) < 50
