@@ -75,3 +75,12 @@ def test_the_options_reach_the_picture(scene):
 def test_options_must_be_scene_options(scene):
     with pytest.raises(InputError, match=r"^options must be a SceneOptions; got dict$"):
         scene(options={"style": "surface"})
+
+
+def test_docstring_examples():
+    import doctest
+
+    from sldv_pyvista import campaign_scene
+
+    result = doctest.testmod(campaign_scene, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
+    assert result.failed == 0 and result.attempted >= 3
