@@ -42,6 +42,7 @@ from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator
 from vtkmodules.vtkRenderingCore import vtkCellPicker
 
 from sldv_core import Campaign, InputError, PoseResult, Scanner, SLDVError, TargetSet, estimate_pose, read_targets
+from sldv_core.pose import PoseOptions
 from sldv_vtk import (
     LOS_GRAZING,
     LOS_HIDDEN,
@@ -323,9 +324,11 @@ class Registration:
         if len(self._points) < MIN_TARGETS:
             return
         t = self.targets
-        options = {} if self.input_sigma is None else {"input_sigma": self.input_sigma}
         try:
-            self.result = estimate_pose(self.scanner, t.points, t.inputs, names=t.names, method=self.method, **options)
+            options = PoseOptions(input_sigma=self.input_sigma)
+            self.result = estimate_pose(
+                self.scanner, t.points, t.inputs, names=t.names, method=self.method, options=options
+            )
         except SLDVError as exc:
             self.message = f"pose failed: {exc}"
 
