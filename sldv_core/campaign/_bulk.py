@@ -10,13 +10,14 @@ small at any size. The campaign checks the placement and point ids first.
 
 from __future__ import annotations
 
-import copy
+import dataclasses
 import sqlite3
 
 import numpy as np
 
 from .. import validation as v
-from ..exceptions import DuplicateMeasurementError, FileFormatError, InputError, ShapeMismatchError
+from ..exceptions import DuplicateMeasurementError, InputError, ShapeMismatchError
+from . import _rowread as rowread
 from . import _store as store
 from ._filestore import CampaignStore
 from ._records import Measurement, now_utc
@@ -24,6 +25,7 @@ from ._records import Measurement, now_utc
 __all__ = ["Measurements", "put_memory_measurements", "check_bulk", "duplicate"]
 
 _ROWS_PER_INSERT = 4096  # measurements encoded per executemany: bounds the memory of a big save or bulk append
+_ROWS_PER_READ = 1024  # measurements checked and decoded together by a whole read (load, all)
 
 
 def _doc(sample_rate_hz, meta, time_utc) -> str:
@@ -45,17 +47,19 @@ def _measurement_row(seq, m: Measurement, axis_id):
     code = store.dtype_code(m.value)
     raw = np.ascontiguousarray(m.value, dtype=store.DTYPES[code]).tobytes()
     return store.measurement_rows(
-        seq,
-        m.placement_id,
-        m.point_id,
-        m.kind,
-        code,
-        len(m.value),
-        axis_id,
-        _inputs_bytes(m.inputs),
-        _doc(m.sample_rate_hz, m.meta, m.time_utc),
-        raw,
-        store.encode_array(m.reference),
+        store.MeasurementRow(
+            seq=seq,
+            pid=m.placement_id,
+            ptid=m.point_id,
+            kind=m.kind,
+            code=code,
+            n=len(m.value),
+            axis_id=axis_id,
+            ib=_inputs_bytes(m.inputs),
+            doc=_doc(m.sample_rate_hz, m.meta, m.time_utc),
+            raw=raw,
+            rb=store.encode_array(m.reference),
+        )
     )
 
 
@@ -217,16 +221,23 @@ class Measurements:
             for p in dup:
                 store.delete_measurement(conn, have[p])
             axis_id = None if blob is None else self._axis_id(conn, blob)
-            seq0 = store.next_seq(conn, "measurements")
+            batch = store.RowBatch(
+                seq0=store.next_seq(conn, "measurements"),
+                pid=pid,
+                pts=pts,
+                kind=kind,
+                code=code,
+                n=n_lines,
+                axis_id=axis_id,
+                ib=ib,
+                doc=doc,
+                raw=raw,
+            )
             for a in range(0, len(pts), _ROWS_PER_INSERT):
                 b = min(a + _ROWS_PER_INSERT, len(pts))
-                refs = None if ref is None else [store.encode_array(ref[i]) for i in range(a, b)]
-                _insert(
-                    conn,
-                    *store.bulk_measurement_rows(
-                        seq0, pid, pts, kind, code, n_lines, axis_id, ib, doc, raw, refs, a, b
-                    ),
-                )
+                if ref is not None:  # encoded a slice at a time: bounds the memory of a big append
+                    batch = dataclasses.replace(batch, refs=[store.encode_array(ref[i]) for i in range(a, b)])
+                _insert(conn, *store.bulk_measurement_rows(batch, a, b))
             return axis_id
 
         axis_id = self.store.write(action)
@@ -266,43 +277,17 @@ class Measurements:
 
     # ------------------------------------------------------------------ reading
     def read_rows(self, conn: sqlite3.Connection, source: str, where: str, params):
-        """The measurements of the rows ``where`` selects, in append order (decoded and checked one by one)."""
+        """The measurements of the rows ``where`` selects, in append order (checked and decoded a batch at a time)."""
         rows = conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements {where} ORDER BY seq", params)
-        docs: dict = {}  # a bulk append gives many rows the same JSON: decode it once
-        for row in rows:
-            yield self._row_measurement(conn, row, source, docs)
+        docs, crcs = {}, store.RowCrcs()  # what the rows of a bulk append share, decoded and formatted once
+        while True:
+            batch = rows.fetchmany(_ROWS_PER_READ)
+            if not batch:
+                return
+            yield from self._decode(conn, batch, source, docs, crcs)
 
-    def _row_measurement(self, conn, row, source: str, docs: dict) -> Measurement:
-        seq, pid, ptid, kind, code, n, axis_id, ib, doc, head, rb, _, _ = row
-        what = store.check_measurement_row(row, source)
-        dt = store.value_dtype(code, what, source)
-        raw = store.chunk_bytes(conn, seq, n, dt.itemsize, head, what, source)
-        d = docs.get(doc)
-        if d is None:
-            if len(docs) > 4096:
-                docs.clear()
-            d = docs[doc] = store.decode_json(doc, what, source)
-            if not isinstance(d, dict) or not isinstance(d.get("meta", {}), dict):
-                raise FileFormatError(f"{source}: damaged campaign file: {what} has a malformed record")
-        if kind == "spectrum" and axis_id is not None:
-            freq = self.axis(conn, axis_id, source)
-        elif kind == "time" and axis_id is None and code == "f8":
-            freq = None
-        else:
-            raise FileFormatError(f"{source}: damaged campaign file: {what} is of kind {kind!r} with axis {axis_id}")
-        if ib is not None and len(ib) != 16:
-            raise FileFormatError(f"{source}: damaged campaign file: {what} has malformed scanner inputs")
-        return Measurement(
-            pid,
-            ptid,
-            np.frombuffer(raw, dt).astype(complex if code == "c16" else float),
-            freq,
-            d.get("sample_rate_hz"),
-            store.decode_array(rb, what, source),
-            None if ib is None else np.frombuffer(ib, "<f8").astype(float),
-            copy.deepcopy(d["meta"]) if d.get("meta") else {},
-            d.get("time_utc", ""),
-        )
+    def _decode(self, conn, rows: list, source: str, docs: dict, crcs) -> list:
+        return rowread.decode_rows(conn, rows, source, lambda axis_id: self.axis(conn, axis_id, source), docs, crcs)
 
     def _query(self, where: str, params) -> list:
         with self.store.reading() as conn:
@@ -340,14 +325,14 @@ class Measurements:
         return self._batches(int(batch))
 
     def _batches(self, size: int):
-        last, docs, source = -1, {}, self.store.source
+        last, docs, crcs, source = -1, {}, store.RowCrcs(), self.store.source
         while True:
             with self.store.reading() as conn:  # the read ends before anything is handed out
                 rows = conn.execute(
                     f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? ORDER BY seq LIMIT ?",
                     (last, size),
                 ).fetchall()
-                found = [self._row_measurement(conn, row, source, docs) for row in rows]
+                found = self._decode(conn, rows, source, docs, crcs)
             if not rows:
                 return
             last = rows[-1][0]

@@ -65,6 +65,55 @@ def row_crc(seq, vcrc: int, doc: str, rb) -> int:
     return c if rb is None else zlib.crc32(rb, c)
 
 
+class RowCrcs:
+    """:func:`value_crc` and :func:`row_crc` of many rows, what rows share formatted once.
+
+    A pass over many rows checks every one; the rows of one bulk append share
+    their placement, kind, type, length, axis and JSON document, so those parts of
+    the CRC texts are formatted and encoded once (kept by value: the same result
+    as the functions for any row). Rows' fields come from SQLite, whose typing
+    keeps values that compare equal rendered the same (an INTEGER column holds
+    no integral REAL), so a cached text is the text the function would format.
+    """
+
+    _LIMIT = 4096  # distinct cached texts of each kind (a pass over many bulk appends stays small)
+
+    def __init__(self):
+        self._pid: dict = {}
+        self._tail: dict = {}
+        self._doc: dict = {}
+
+    def value_crc(self, seq, pid, ptid, kind, code, n, axis_id, ib, head) -> int:
+        """:func:`value_crc` of one row."""
+        mid = self._pid.get(pid)
+        if mid is None:
+            if len(self._pid) > self._LIMIT:
+                self._pid.clear()
+            mid = self._pid[pid] = f"|{len(pid)}:{pid}|"
+        key = (kind, code, n, axis_id, -1 if ib is None else len(ib), len(head))
+        tail = self._tail.get(key)
+        if tail is None:
+            if len(self._tail) > self._LIMIT:
+                self._tail.clear()
+            tail = self._tail[key] = "|%s|%s|%s|%s|%s|%s" % key
+        c = zlib.crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
+        if ib is not None:
+            c = zlib.crc32(ib, c)
+        return zlib.crc32(head, c)
+
+    def row_crc(self, seq, vcrc, doc, rb) -> int:
+        """:func:`row_crc` of one row."""
+        part = self._doc.get(doc)
+        if part is None:
+            if len(self._doc) > self._LIMIT:
+                self._doc.clear()
+            part = self._doc[doc] = f"{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
+        c = zlib.crc32(part, zlib.crc32(f"{seq}|{vcrc}|".encode("utf-8", "surrogatepass")))
+        if rb is None:
+            return zlib.crc32(b"-1", c)
+        return zlib.crc32(rb, zlib.crc32(str(len(rb)).encode(), c))
+
+
 def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
     key = (dtype.str, shape)
     head = _NPY_HEADERS.get(key)

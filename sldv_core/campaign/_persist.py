@@ -19,6 +19,7 @@ from ..version import __version__
 from . import _bulk as bulk
 from . import _fusion_store as fstore
 from . import _head
+from . import _rowread as rowread
 from . import _store as store
 from ._filestore import CampaignStore
 from ._fusion_store import StoredFusion
@@ -74,8 +75,9 @@ def load_whole(path) -> tuple[dict, Head, bulk.Measurements, StoredFusion | None
         with st.snapshot() as conn:
             fields, head = _head.read_head(conn, source)
             store.check_references(conn, source, head.point_index, head.placements)
-            for m in measurements.read_rows(conn, source, "", ()):
-                measurements.memory[(m.placement_id, m.point_id)] = m
+            with rowread.paused_gc():
+                for m in measurements.read_rows(conn, source, "", ()):
+                    measurements.memory[(m.placement_id, m.point_id)] = m
             fusion = fstore.read_file_fusion(conn, source, in_memory=True)
             head.check_fusion(fusion, source)
         return fields, head, measurements, fusion

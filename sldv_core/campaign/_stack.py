@@ -123,6 +123,7 @@ class _FileStack:
         self.where: dict[int, tuple[int, int]] = {}  # seq -> (row, column), filled by the first head pass
         self.inputs = np.full((len(pts), len(pids), 2), np.nan)
         self.axis_id = None
+        self.crcs = store.RowCrcs()  # the CRC text the rows of a bulk append share, formatted once
 
     def first_axis(self):
         """(kind, axis id) of one measurement in the stack, or None when there is none."""
@@ -136,23 +137,19 @@ class _FileStack:
     def head_pass(self, values, a: int, lo: int, hi: int, width: int, *, first: bool) -> None:
         """Fill ``values[..., lo-a:hi-a]`` from the rows' heads (chunk 0); the first pass also indexes and checks."""
         rows = self.conn.execute(
-            f"SELECT {store.STREAM_COLUMNS}, {store.STREAM_CRC_TEXT} FROM measurements "
-            f"WHERE placement_id IN ({self.marks})",
+            f"SELECT {store.STREAM_COLUMNS} FROM measurements WHERE placement_id IN ({self.marks})",
             self.pids,
         )
-        row, col, crc32, where = self.row, self.col, zlib.crc32, self.where
+        row, col, where, value_crc = self.row, self.col, self.where, self.crcs.value_crc
         placed = 0
         while True:
             batch = rows.fetchmany(_FETCH_ROWS)
             if not batch:
                 return placed
             ii, jj, heads, with_inputs, ibs = [], [], [], [], []
-            for seq, pid, ptid, kind, code, n, axis_id, ib, head, c, text in batch:
-                # The row's value CRC (store.value_crc) from the text SQLite formatted: every field is checked.
-                h = crc32(text.encode("utf-8", "surrogatepass"))
-                if c != crc32(head, h if ib is None else crc32(ib, h)) and c != store.value_crc(
-                    seq, pid, ptid, kind, code, n, axis_id, ib, head
-                ):
+            for seq, pid, ptid, kind, code, n, axis_id, ib, head, c in batch:
+                # The row's value CRC (store.value_crc; every field streaming uses is checked)
+                if c != value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
                     raise store.bad_crc(self.source, f"measurement of point {ptid!r} from placement {pid!r}")
                 i = row.get(ptid)
                 if i is None:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import sqlite3
 import time
 import zlib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..exceptions import CampaignLockedError, CampaignWriteError, FileFormatErro
 # The payload codec, re-exported: the storage layer's callers write store.crc, store.encode_array...
 from ._codec import (  # noqa: F401
     DTYPES,
+    RowCrcs,
     check_json_doc,
     crc,
     decode_array,
@@ -204,14 +206,86 @@ def next_seq(conn, table: str) -> int:
     return conn.execute(f"SELECT COALESCE(MAX(seq), 0) + 1 FROM {table}").fetchone()[0]
 
 
-def measurement_rows(
-    seq: int, pid: str, ptid: str, kind: str, code: str, n: int, axis_id, ib, doc: str, raw: bytes, rb
-):
-    """The ``measurements`` row and the ``measurement_chunks`` rows of one measurement.
+@dataclass(frozen=True)
+class MeasurementRow:
+    """One measurement as :func:`measurement_rows` stores it.
 
-    ``raw`` is its ``n`` values as little-endian bytes of type ``code``, ``ib`` its
-    inputs (two little-endian float64) or None, ``rb`` its encoded reference or None.
+    Parameters
+    ----------
+    seq : int
+        Its row number (append order).
+    pid, ptid : str
+        Its placement and point ids.
+    kind : str
+        ``"spectrum"`` or ``"time"``.
+    code : str
+        The values' type (a key of ``DTYPES``).
+    n : int
+        How many values.
+    axis_id : int or None
+        Its frequency axis (None for a time series).
+    ib : bytes or None
+        Its inputs (two little-endian float64).
+    doc : str
+        Its JSON document.
+    raw : bytes
+        Its ``n`` values as little-endian bytes of type ``code``.
+    rb : bytes or None
+        Its encoded reference.
     """
+
+    seq: int
+    pid: str
+    ptid: str
+    kind: str
+    code: str
+    n: int
+    axis_id: int | None
+    ib: bytes | None
+    doc: str
+    raw: bytes
+    rb: bytes | None
+
+
+@dataclass(frozen=True)
+class RowBatch:
+    """The measurements of one bulk append, as :func:`bulk_measurement_rows` stores them.
+
+    Parameters
+    ----------
+    seq0 : int
+        The row number of point 0 (point ``i`` gets ``seq0 + i``).
+    pid : str
+        The placement, shared by all.
+    pts : list of str
+        The point ids.
+    kind, code, n, axis_id, doc
+        As in :class:`MeasurementRow`, shared by all.
+    ib : bytes or None
+        Every point's inputs (16 bytes each).
+    raw : bytes
+        Every point's values (``n`` each).
+    refs : list of bytes or None
+        The encoded references of the points a call writes (``start..stop-1``), or None.
+    """
+
+    seq0: int
+    pid: str
+    pts: list
+    kind: str
+    code: str
+    n: int
+    axis_id: int | None
+    ib: bytes | None
+    doc: str
+    raw: bytes
+    refs: list | None = None
+
+
+def measurement_rows(m: MeasurementRow):
+    """The ``measurements`` row and the ``measurement_chunks`` rows of one measurement."""
+    seq, pid, ptid, kind, code, n, axis_id, ib, doc = m.seq, m.pid, m.ptid, m.kind, m.code, m.n, m.axis_id, m.ib, m.doc
+    raw, rb = m.raw, m.rb
     step = CHUNK_LINES * DTYPES[code].itemsize
     head = raw[:step]
     vc = value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head)
@@ -225,29 +299,16 @@ def measurement_rows(
     return row, chunks
 
 
-def bulk_measurement_rows(
-    seq0: int,
-    pid: str,
-    pts,
-    kind: str,
-    code: str,
-    n: int,
-    axis_id,
-    ib,
-    doc: str,
-    raw: bytes,
-    refs,
-    start: int,
-    stop: int,
-):
-    """:func:`measurement_rows` of points ``pts[start:stop]`` of one bulk append, with the same CRCs.
+def bulk_measurement_rows(b: RowBatch, start: int, stop: int):
+    """:func:`measurement_rows` of points ``b.pts[start:stop]`` of one bulk append, with the same CRCs.
 
-    ``ib`` holds every point's inputs (16 bytes each) or is None, ``raw`` every
-    point's values, ``refs`` the encoded references of ``start..stop-1`` or None. The fields
+    ``b.refs`` holds the encoded references of ``start..stop-1`` (or is None). The fields
     shared by all the rows are formatted (and their CRC text encoded) once,
     not once per row: a bulk append of 100 000 single-line spectra is
     dominated by this loop.
     """
+    seq0, pid, pts, kind, code, n, axis_id, ib, doc = b.seq0, b.pid, b.pts, b.kind, b.code, b.n, b.axis_id, b.ib, b.doc
+    raw, refs = b.raw, b.refs
     width = n * DTYPES[code].itemsize
     step = CHUNK_LINES * DTYPES[code].itemsize
     hlen = min(width, step)
@@ -292,15 +353,10 @@ MEASUREMENT_COLUMNS = (
     "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, doc, head, reference, value_crc, crc"
 )
 STREAM_COLUMNS = "seq, placement_id, point_id, kind, dtype, n_lines, axis_id, inputs, head, value_crc"
-# What :func:`value_crc` and :func:`record_crc` hash before the blobs, formatted by SQLite (in C) from the
-# stored fields, so that a streamed pass hashes each row with two or three zlib calls and no Python
-# formatting. SQLite's length() stops at a NUL character, so a mismatch is re-checked with the Python
-# definition before the row is called damaged (ids with a NUL stay readable).
-STREAM_CRC_TEXT = (
-    "printf('%d|%d:%s|%d:%s|%s|%s|%d|%s|%d|%d', seq, length(placement_id), placement_id, "
-    "length(point_id), point_id, kind, dtype, n_lines, ifnull(axis_id, 'None'), "
-    "ifnull(length(inputs), -1), length(head))"
-)
+# What :func:`record_crc` hashes before a value chunk's data, formatted by SQLite (in C) from the stored
+# fields, so that a streamed pass hashes each chunk with two zlib calls and no Python formatting; a
+# mismatch is re-checked with the Python definition before the chunk is called damaged. (A row's value
+# CRC text is formatted in Python, by RowCrcs, its shared parts once: faster than SQLite's printf.)
 CHUNK_CRC_TEXT = "printf('%d|%d|B%d:', seq, chunk, length(data))"
 
 
@@ -316,22 +372,6 @@ def check_measurement_row(row, source: str) -> str:
     if vc != value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head) or c != row_crc(seq, vc, doc, rb):
         raise bad_crc(source, what)
     return what
-
-
-def chunk_bytes(conn, seq: int, n: int, itemsize: int, head: bytes, what: str, source: str) -> bytes:
-    """The raw bytes of a whole measurement: its head and its checked chunks."""
-    n_chunks = -(-n // CHUNK_LINES)
-    parts = [head]
-    if n_chunks > 1:
-        rows = conn.execute("SELECT chunk, data, crc FROM measurement_chunks WHERE seq = ? ORDER BY chunk", (seq,))
-        for k, (chunk, data, c) in enumerate(rows, start=1):
-            if chunk != k or c != record_crc(f"{seq}|{chunk}", data):
-                raise bad_crc(source, f"{what} (lines from {k * CHUNK_LINES})")
-            parts.append(data)
-    raw = b"".join(parts)
-    if len(parts) != n_chunks or len(raw) != n * itemsize:
-        raise FileFormatError(f"{source}: damaged campaign file: {what} is missing some of its {n} values")
-    return raw
 
 
 # ---------------------------------------------------------------------------- whole-file writes

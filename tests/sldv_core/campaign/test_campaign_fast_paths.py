@@ -46,36 +46,37 @@ def test_bulk_rows_are_the_single_rows_with_the_same_crcs(
     want_rows, want_chunks = [], []
     for i, p in enumerate(pts):
         r, ch = store.measurement_rows(
-            seq0 + i,
-            pid,
-            p,
-            "spectrum",
-            code,
-            n,
-            axis_id,
-            None if ib is None else ib[16 * i : 16 * i + 16],
-            doc,
-            raw[width * i : width * (i + 1)],
-            None if refs is None else refs[i],
+            store.MeasurementRow(
+                seq=seq0 + i,
+                pid=pid,
+                ptid=p,
+                kind="spectrum",
+                code=code,
+                n=n,
+                axis_id=axis_id,
+                ib=None if ib is None else ib[16 * i : 16 * i + 16],
+                doc=doc,
+                raw=raw[width * i : width * (i + 1)],
+                rb=None if refs is None else refs[i],
+            )
         )
         want_rows.append(r)
         want_chunks.extend(ch)
     start = len(pts) // 2
-    got_rows, got_chunks = store.bulk_measurement_rows(
-        seq0,
-        pid,
-        pts,
-        "spectrum",
-        code,
-        n,
-        axis_id,
-        ib,
-        doc,
-        raw,
-        None if refs is None else refs[start:],
-        start,
-        len(pts),
+    batch = store.RowBatch(
+        seq0=seq0,
+        pid=pid,
+        pts=pts,
+        kind="spectrum",
+        code=code,
+        n=n,
+        axis_id=axis_id,
+        ib=ib,
+        doc=doc,
+        raw=raw,
+        refs=None if refs is None else refs[start:],
     )
+    got_rows, got_chunks = store.bulk_measurement_rows(batch, start, len(pts))
     assert got_rows == want_rows[start:]
     assert got_chunks == sorted([c for c in want_chunks if c[0] >= seq0 + start], key=lambda c: c[1])
     for r in got_rows:  # and they pass the checks the readers make
