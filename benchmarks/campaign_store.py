@@ -4,25 +4,30 @@ Prints
 - creating a campaign of 100 000 points (target < 2 s);
 - 100 000 points x 3 placements x 1 line: create + bulk append (part of the < 10 s
   create/append/fuse/export target), beside SQLite inserting the same row bytes in one
-  transaction (the lower bound), and one streamed pass of ``iter_stack`` beside a raw read of
-  the same bytes;
+  transaction (the lower bound);
+- reading those 300 000 measurements back (``Campaign.load``, ``iter_measurements``,
+  ``iter_stack``), median and spread of several runs, each beside the bound measured in the same
+  run (a raw ``SELECT`` of the same rows with ``zlib.crc32`` and ``np.frombuffer``) and checked
+  against what was written (count and a CRC of the values' and inputs' bytes); target within x1.5;
 - opening that file and a 10 000 x 3 x 1600-line file (target < 1 s at any size);
 - peak RSS of a process that opens the 10 000 x 3 x 1600 file and streams ``iter_stack``
   over it (target < 500 MB overall), measured with ``resource.getrusage`` in a subprocess,
   beside the same process's RSS before streaming.
 
-Run: ``python benchmarks/campaign_store.py [--dir FOLDER] [--skip-big]``. The files (about
+Run: ``python benchmarks/campaign_store.py [--dir FOLDER] [--skip-big] [--only-read] [--runs N]``. The files (about
 800 MB for the big one) go to a temporary folder removed at the end unless ``--dir`` is given.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 import resource
 import sqlite3
 import subprocess
 import sys
 import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +48,9 @@ SCANNER = Scanner.from_preset("chen-zhu-2016")
 def _row(label: str, seconds, bound=None, note: str = "") -> None:
     """``seconds`` and ``bound`` are (wall, cpu) pairs: on a shared machine the CPU time is the steadier one."""
     text = f"{seconds[0]:7.3f} s (cpu {seconds[1]:6.3f})" if isinstance(seconds, tuple) else f"{seconds:7.3f} s"
-    if bound is not None:
+    if isinstance(bound, float):  # a wall time only (SQLite's insert bound)
+        text += f"   bound {bound:7.3f} s (x{seconds[0] / max(bound, 1e-9):.1f} wall)"
+    elif bound is not None:
         text += f"   bound {bound[0]:7.3f} s (cpu {bound[1]:6.3f}; x{seconds[1] / max(bound[1], 1e-9):.1f} cpu)"
     print(f"  {label:<56s} {text}  {note}")
 
@@ -92,14 +99,97 @@ def bench_one_line(folder: Path, n: int = 100_000) -> None:
     _row(f"{n} points x 3 x 1 line: create + 3 bulk appends", t_build, bound, "(bound: insert only)")
     t_open, c = _timed(lambda: Campaign.open(path, readonly=True))
     _row("open it", t_open)
-    t_stack, _ = _timed(lambda: [b.values.shape for b in c.iter_stack()])
-    conn = sqlite3.connect(path)
-    t_raw, _ = _timed(lambda: conn.execute(f"SELECT {store.STREAM_COLUMNS} FROM measurements").fetchall())
-    conn.close()
-    _row("stream iter_stack over it (checks every row's CRC)", t_stack, t_raw, "(bound: raw SELECT)")
-    t_load, _ = _timed(lambda: Campaign.load(path))
-    _row("Campaign.load it whole (every measurement as an object)", t_load)
     c.close()
+    return path, values, inputs
+
+
+def _median_spread(samples) -> tuple:
+    """(median wall, median cpu, min cpu, max cpu) of (wall, cpu) samples."""
+    wall, cpu = np.array([s[0] for s in samples]), np.array([s[1] for s in samples])
+    return float(np.median(wall)), float(np.median(cpu)), float(cpu.min()), float(cpu.max())
+
+
+def _raw_read(path: Path, columns: str, inputs_at: int, head_at: int):
+    """The bound: a raw SELECT of the rows, zlib.crc32 over each row's blobs, np.frombuffer of its values."""
+    conn = sqlite3.connect(path)
+    crc32, frombuffer, sums, values = zlib.crc32, np.frombuffer, 0, []
+    for row in conn.execute(f"SELECT {columns} FROM measurements ORDER BY seq"):
+        ib, head = row[inputs_at], row[head_at]
+        sums += crc32(head, crc32(ib))
+        values.append(frombuffer(head, "<c16"))
+    conn.close()
+    return sums, values
+
+
+def bench_read(path: Path, values: np.ndarray, inputs: np.ndarray, runs: int = 5) -> None:
+    """Campaign.load, iter_measurements and iter_stack of the one-line file, each beside its bound, ``runs`` times.
+
+    Each pass is checked against what was written (count and a CRC of every value's bytes in append
+    order), so that a figure is the time of the real work; the bound is measured in the same run,
+    interleaved with the passes it bounds.
+    """
+    n_rows = values.shape[0] * values.shape[1]
+    want_values = zlib.crc32(np.ascontiguousarray(values).tobytes())  # append order: placement, then point
+    want_inputs = zlib.crc32(np.ascontiguousarray(inputs).tobytes())
+
+    def load():
+        return Campaign.load(path).measurements
+
+    def iterate():
+        with Campaign.open(path, readonly=True) as c:
+            return list(c.iter_measurements())
+
+    def stack():
+        with Campaign.open(path, readonly=True) as c:
+            return list(c.iter_stack())
+
+    def check_measurements(ms) -> None:
+        assert len(ms) == n_rows, len(ms)
+        assert zlib.crc32(b"".join(m.value.tobytes() for m in ms)) == want_values, "values differ from those written"
+        assert zlib.crc32(b"".join(m.inputs.tobytes() for m in ms)) == want_inputs, "inputs differ from those written"
+
+    def check_stack(blocks) -> None:
+        (b,) = blocks
+        assert b.values.shape == (values.shape[1], values.shape[0], 1), b.values.shape
+        assert zlib.crc32(np.ascontiguousarray(b.values.transpose(1, 0, 2)).tobytes()) == want_values
+        assert zlib.crc32(np.ascontiguousarray(b.inputs.transpose(1, 0, 2)).tobytes()) == want_inputs
+
+    def check_raw(out) -> None:
+        _, vals = out
+        assert len(vals) == n_rows and zlib.crc32(b"".join(v.tobytes() for v in vals)) == want_values
+
+    full = (store.MEASUREMENT_COLUMNS, 7, 9)  # every column; inputs and head are the 8th and 10th
+    streamed = (store.STREAM_COLUMNS, 7, 8)
+    cases = [
+        ("Campaign.load (every measurement as an object)", load, check_measurements, full),
+        ("iter_measurements (batch=256)", iterate, check_measurements, full),
+        ("iter_stack (one block of the 1 line)", stack, check_stack, streamed),
+    ]
+    print(
+        f"  reading {n_rows} measurements of 1 line: median of {runs} runs (cpu spread min-max), beside the bound "
+        "(raw SELECT + zlib.crc32 + np.frombuffer of the same rows); target: within x1.5 of it"
+    )
+    for label, fn, check, (columns, inputs_at, head_at) in cases:
+        got, bound = [], []
+        for _ in range(runs):
+            t, out = _timed(fn)
+            check(out)
+            del out
+            got.append(t)
+            t, out = _timed(functools.partial(_raw_read, path, columns, inputs_at, head_at))
+            check_raw(out)
+            del out
+            bound.append(t)
+        g, b = _median_spread(got), _median_spread(bound)
+        print(
+            f"  {label:<50s} {g[0]:6.2f} s (cpu {g[1]:5.2f}, {g[2]:.2f}-{g[3]:.2f})   bound {b[0]:5.2f} s "
+            f"(cpu {b[1]:5.2f}, {b[2]:.2f}-{b[3]:.2f})   x{g[1] / b[1]:.2f} cpu, x{g[0] / b[0]:.2f} wall "
+            f"({'within' if g[1] <= 1.5 * b[1] else 'beyond'} x1.5)"
+        )
+    conn = sqlite3.connect(path)
+    t_check, _ = _timed(lambda: conn.execute("PRAGMA integrity_check").fetchall())
+    conn.close()
+    _row("  of load's time: PRAGMA integrity_check (not in the bound)", t_check)
 
 
 _MAKE_BIG = """
@@ -179,14 +269,18 @@ def main(argv=None) -> None:
     ap = parser(__doc__)
     ap.add_argument("--skip-big", action="store_true", help="skip the 10 000 x 3 x 1600 file (800 MB)")
     ap.add_argument("--only-big", action="store_true", help="only the 10 000 x 3 x 1600 file")
+    ap.add_argument("--only-read", action="store_true", help="only the 300 000 one-line file: load, iterate, stack")
+    ap.add_argument("--runs", type=int, default=5, help="runs of each read, for the median and spread (default 5)")
     ap.add_argument("--reuse", action="store_true", help="with --dir: reuse a big file made by an earlier run")
     args = ap.parse_args(argv)
     with bench_folder(args.dir, "sldv-bench-") as folder:
         print(f"campaign store (format {store.FORMAT_VERSION}, {store.CHUNK_LINES} lines per chunk), files in {folder}")
-        if not args.only_big:
+        if args.only_read:
+            bench_read(*bench_one_line(folder), runs=args.runs)
+        elif not args.only_big:
             bench_points(folder)
-            bench_one_line(folder)
-        if not args.skip_big:
+            bench_read(*bench_one_line(folder), runs=args.runs)
+        if not (args.skip_big or args.only_read):
             bench_big(folder, reuse=args.reuse)
         print(f"  (this process's peak RSS: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB)")
 
