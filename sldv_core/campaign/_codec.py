@@ -65,6 +65,9 @@ def row_crc(seq, vcrc: int, doc: str, rb) -> int:
     return c if rb is None else zlib.crc32(rb, c)
 
 
+_crc32 = zlib.crc32  # (one global lookup a call in the per-row methods below, not two)
+
+
 class RowCrcs:
     """:func:`value_crc` and :func:`row_crc` of many rows, what rows share formatted once.
 
@@ -90,16 +93,14 @@ class RowCrcs:
             if len(self._pid) > self._LIMIT:
                 self._pid.clear()
             mid = self._pid[pid] = f"|{len(pid)}:{pid}|"
-        key = (kind, code, n, axis_id, -1 if ib is None else len(ib), len(head))
+        key = (kind, code, n, axis_id, -1, len(head)) if ib is None else (kind, code, n, axis_id, len(ib), len(head))
         tail = self._tail.get(key)
         if tail is None:
             if len(self._tail) > self._LIMIT:
                 self._tail.clear()
             tail = self._tail[key] = "|%s|%s|%s|%s|%s|%s" % key
-        c = zlib.crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
-        if ib is not None:
-            c = zlib.crc32(ib, c)
-        return zlib.crc32(head, c)
+        c = _crc32(f"{seq}{mid}{len(ptid)}:{ptid}{tail}".encode("utf-8", "surrogatepass"))
+        return _crc32(head, c if ib is None else _crc32(ib, c))
 
     def row_crc(self, seq, vcrc, doc, rb) -> int:
         """:func:`row_crc` of one row."""
@@ -108,10 +109,10 @@ class RowCrcs:
             if len(self._doc) > self._LIMIT:
                 self._doc.clear()
             part = self._doc[doc] = f"{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
-        c = zlib.crc32(part, zlib.crc32(f"{seq}|{vcrc}|".encode("utf-8", "surrogatepass")))
+        c = _crc32(part, _crc32(f"{seq}|{vcrc}|".encode("utf-8", "surrogatepass")))
         if rb is None:
-            return zlib.crc32(b"-1", c)
-        return zlib.crc32(rb, zlib.crc32(str(len(rb)).encode(), c))
+            return _crc32(b"-1", c)
+        return _crc32(rb, _crc32(str(len(rb)).encode(), c))
 
 
 def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:
