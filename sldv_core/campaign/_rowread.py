@@ -6,7 +6,8 @@ its values and two for its inputs. :func:`decode_rows` makes the same checks on
 each row, in the same order, in one tight loop (the parts of the CRC texts that
 rows share are formatted once, the shared JSON decoded once), then builds the values and
 inputs of the whole batch with one numpy call per kind of row; each
-measurement's arrays are rows of those (its own memory, writable, as before).
+measurement's arrays are rows of those arrays (writable as before; no two
+measurements share bytes, though a batch's array lives while any of its rows does).
 
 The checks and their errors are those of the former row-by-row reader exactly: a
 row is refused at the first check it fails, and the first refused row of a batch
@@ -38,7 +39,7 @@ def _what(pid, ptid) -> str:
 
 @contextlib.contextmanager
 def paused_gc() -> Iterator[None]:
-    """No cyclic garbage collection inside (nothing yields inside: another thread's collections resume after).
+    """Pause the cyclic garbage collector for the block (restored after; never hold it across a yield).
 
     Reading allocates a few objects a measurement, none of them in a cycle; the
     collector's passes over them, and over every measurement already loaded, were
@@ -72,7 +73,7 @@ class _Chunks:
         return self.by_seq.get(seq, [])
 
 
-def _chunked_raw(chunks: list, seq, n, itemsize: int, head, what: str, source: str) -> bytes:
+def _chunked_raw(chunks: list, seq, head, what: str, source: str) -> bytes:
     """The raw bytes of a whole measurement: its head and its chunks, each checked (its length is checked after)."""
     parts = [head]
     for k, (chunk, data, c) in enumerate(chunks, start=1):
@@ -134,7 +135,7 @@ def _checked(conn, rows: list, source: str, axis: Callable, docs: dict, crcs: st
             store.value_dtype(code, _what(pid, ptid), source)
         n_chunks = -(-n // chunk_lines)
         if n_chunks > 1:
-            raw = _chunked_raw(chunks.of(seq), seq, n, dt.itemsize, head, _what(pid, ptid), source)
+            raw = _chunked_raw(chunks.of(seq), seq, head, _what(pid, ptid), source)
             got = len(chunks.of(seq)) + 1
         else:
             raw, got = head, 1
