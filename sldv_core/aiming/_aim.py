@@ -164,7 +164,7 @@ def aim(
         nrm = np.where(has[:, None], nrm / np.where(has, length, 1.0)[:, None], np.nan)
     elif mesh is not None and n:
         faces, _ = closest_face(mesh, p, engine=engine)
-        nrm = mesh.face_normals()[faces]
+        nrm = mesh.face_normals(faces)  # only the triangles used, not the whole mesh
     else:
         nrm = None
 

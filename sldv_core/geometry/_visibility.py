@@ -240,11 +240,12 @@ def visible_from(
     x, pc = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
     cell = vtk["vtkGenericCell"]()
     visible = np.ones(len(p), dtype=bool)
-    starts = o.tolist()
-    stops = ends.tolist()
-    for i in np.flatnonzero(scale > 0):
-        if loc.IntersectWithLine(starts[i], stops[i], _VTK_TOL, t, x, pc, sub, cid, cell):
-            visible[i] = False
+    live = np.flatnonzero(scale > 0)
+    # The loop is the locator's calls and nothing else (lists zipped, no per-ray numpy indexing):
+    # its cost per ray is then the bare locator's.
+    hit = loc.IntersectWithLine
+    blocked = [hit(a, b, _VTK_TOL, t, x, pc, sub, cid, cell) for a, b in zip(o[live].tolist(), ends[live].tolist())]
+    visible[live] = ~np.array(blocked, dtype=bool).reshape(-1)
     return visible
 
 
@@ -285,10 +286,10 @@ def closest_face(mesh: TriangleMesh, points: ArrayLike, *, engine: str = "auto")
     cid, sub, d2 = ref(0), ref(0), ref(0.0)
     closest = [0.0, 0.0, 0.0]
     cell = vtk["vtkGenericCell"]()
-    faces = np.empty(len(p), dtype=np.int64)
-    dist = np.empty(len(p))
-    for i, q in enumerate(p.tolist()):
-        loc.FindClosestPoint(q, closest, cell, cid, sub, d2)
-        faces[i] = int(cid)
-        dist[i] = float(d2) ** 0.5
-    return faces, dist
+    find = loc.FindClosestPoint
+    faces, dist = [], []
+    for q in p.tolist():
+        find(q, closest, cell, cid, sub, d2)
+        faces.append(int(cid))
+        dist.append(float(d2) ** 0.5)
+    return np.array(faces, dtype=np.int64), np.array(dist, dtype=float)

@@ -343,7 +343,8 @@ def plan_placements(
         )
     if mesh is not None:
         tol = opt.on_mesh_tolerance_mm
-        tol = 5e-3 * float(np.linalg.norm(np.ptp(mesh.vertices, axis=0))) if tol is None else float(tol)
+        box = mesh.bounds()  # computed once per mesh
+        tol = 5e-3 * float(np.linalg.norm(box[1] - box[0])) if tol is None else float(tol)
         faces, dist = closest_face(mesh, pts, engine=engine)
         far = np.flatnonzero(dist > tol)
         if len(far):
@@ -352,7 +353,7 @@ def plan_placements(
                 f"points not on the mesh: {len(far)} of {len(pts)} are farther than {tol:.3g} mm from "
                 f"it (worst: {named(i)} at {pts[i].round(3).tolist()}, {dist[i]:.3g} mm away)"
             )
-        nrm = mesh.face_normals()[faces] if normals is None else None
+        nrm = mesh.face_normals(faces) if normals is None else None
     else:
         nrm = None
     if normals is not None:
