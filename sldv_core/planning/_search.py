@@ -17,7 +17,7 @@ the mean predicted 1-sigma over the covered points.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -100,17 +100,6 @@ class Views:
     pose_cov: list  # (6, 6) or None per head
     targets_seen: list  # index arrays into ctx.targets
     target_inputs: list  # (k, 2) per head
-    # (w, ok e e^T w, ok e e^T w^2 var) over all heads, computed on first use: the exchange adds the same
-    # candidates' terms thousands of times over.
-    _terms: tuple | None = field(default=None, repr=False, compare=False)
-
-    def terms(self, w: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Each head's terms of :class:`Moments`, shape (6, M, n) (``ok``: (M, n)), for LDV weight ``w``."""
-        if self._terms is None or self._terms[0] != w:
-            ok = self.ok.astype(float)
-            ee = _outer6(self.e) * ok
-            self._terms = (w, w * ee, (w * w) * self.var * ee, ee, ok)
-        return self._terms[1:]
 
     def take(self, idx) -> Views:
         idx = list(idx)
@@ -293,8 +282,10 @@ class Moments:
     def plus(self, ctx: Context, views: Views, k) -> Moments:
         """Add the heads ``k`` (index array, one per set of the result) to this set (or these sets)."""
         k = np.asarray(k).reshape(-1)
-        wee, bee, ee, ok = views.terms(1.0 / ctx.ldv_sigma_mm_s**2)
-        return Moments(self.n_w + wee[:, k], self.b + bee[:, k], self.n_u + ee[:, k], self.count + ok[k])
+        ok = views.ok[k].astype(float)  # (P, n)
+        ee = _outer6(views.e[k]) * ok  # (6, P, n)
+        w = 1.0 / ctx.ldv_sigma_mm_s**2
+        return Moments(self.n_w + w * ee, self.b + (w * w) * views.var[k] * ee, self.n_u + ee, self.count + ok)
 
 
 def _det6(a) -> np.ndarray:

@@ -97,3 +97,24 @@ def test_aim_equals_the_computation_from_the_bare_loops(seed):
     assert hidden == (~visible).tolist()
     # the same answers from numpy's caster
     assert np.array_equal(aim(sc, pose, pts, mesh=mesh, engine="numpy").visible[visible], visible[visible])
+
+
+def test_a_plan_uses_each_mesh_objects_own_bounds_and_locator():
+    from sldv_core import PlanOptions, plan_placements
+    from sldv_core.sim import plate_mesh
+
+    mesh = plate_mesh(nx=8, ny=6)
+    pts = [[x, y, 0.0] for x in (60.0, 150.0, 240.0) for y in (50.0, 150.0)]
+    opt = PlanOptions(n_directions=80, max_candidates=80, n_starts=2, engine="vtk")
+    room = [[-2000, -2000, 500], [2300, 2200, 2500]]
+    first = plan_placements(mesh, pts, room=room, options=opt)
+    again = plan_placements(mesh, pts, room=room, options=opt)  # cached bounds and locator
+    fresh = plan_placements(TriangleMesh(np.array(mesh.vertices), np.array(mesh.faces)), pts, room=room, options=opt)
+    for other in (again, fresh):
+        assert [h.position_mm.tolist() for h in other.heads] == [h.position_mm.tolist() for h in first.heads]
+        assert np.array_equal(other.seen, first.seen) and np.array_equal(other.sigma_mm_s, first.sigma_mm_s)
+    # a moved mesh is a new object: its bounds follow it, and the plan's structure bounds with it
+    moved = mesh.transformed(Rotation.identity(), [0.0, 0.0, 5.0])
+    assert np.array_equal(moved.bounds(), mesh.bounds() + [0.0, 0.0, 5.0])
+    lifted = plan_placements(moved, np.array(pts) + [0, 0, 5.0], room=room, options=opt)
+    assert np.array_equal(lifted.structure_bounds, mesh.bounds() + [0.0, 0.0, 5.0])
