@@ -10,7 +10,8 @@ inside :func:`~sldv_core.planning._search.exchange` and the refinement's
 ``batch_scores``, measured by timers wrapped around them). Prints the median
 and the spread (min-max) of several runs, and checks that the work was real:
 three heads, the coverage, and the bare loop's blocked count equal to the
-planner's hidden count for the same segments.
+planner's hidden count for the same segments. Also prints the planner's own ray casting (its
+``visible_from`` calls, timed) against the bare ray loop over the same segments.
 Run: ``python benchmarks/planning_speed.py [--runs N]`` (needs VTK).
 """
 
@@ -51,7 +52,7 @@ class Recorder:
         self.reset()
 
     def reset(self) -> None:
-        self.segments, self.hidden, self.scoring, self.depth = [], 0, 0.0, 0
+        self.segments, self.hidden, self.scoring, self.depth, self.casting = [], 0, 0.0, 0, 0.0
 
     def _timed(self, fn):
         def wrapper(*args, **kwargs):
@@ -68,7 +69,9 @@ class Recorder:
 
     def __enter__(self) -> Recorder:
         def visible(mesh, origins, points, **kw):
+            t = time.perf_counter()
             out = self.vis(mesh, origins, points, **kw)
+            self.casting += time.perf_counter() - t
             self.segments.append((origins, points))  # fresh arrays already: no copy inside the clock
             self.hidden += int((~out).sum())
             return out
@@ -80,8 +83,11 @@ class Recorder:
         ps.visible_from, ps.exchange, ps.batch_scores = self.vis, self.exch, self.batch
 
 
-def bare(mesh, segments, points) -> tuple[float, int, int]:
-    """Cast the recorded segments and the closest-point queries with the bare locator: (s, blocked, rays)."""
+def bare(mesh, segments, points) -> tuple[float, float, int, int]:
+    """Cast the recorded segments, then the closest-point queries, with the bare locator.
+
+    Returns (ray seconds, closest-point seconds, blocked count, rays).
+    """
     from vtkmodules.vtkCommonCore import reference
     from vtkmodules.vtkCommonDataModel import vtkGenericCell
 
@@ -104,9 +110,10 @@ def bare(mesh, segments, points) -> tuple[float, int, int]:
         for a, b in zip(starts, stops):
             blocked += loc.IntersectWithLine(a, b, 1e-12, t, x, pc, sub, cid, cell)
         rays += len(starts)
+    t1 = time.perf_counter()
     for q in qs:
         loc.FindClosestPoint(q, closest, cell, cid, sub, d2)
-    return time.perf_counter() - t0, blocked, rays
+    return t1 - t0, time.perf_counter() - t1, blocked, rays
 
 
 def spread(xs: list) -> str:
@@ -127,7 +134,7 @@ def main() -> None:
     for n in (150, 2000):
         pts = grid(n)
         normals = np.tile([0.0, 0.0, 1.0], (n, 1))
-        walls, bounds, rays_s, scoring, plans = [], [], [], [], []
+        walls, bounds, rays_s, scoring, plans, casting = [], [], [], [], [], []
         rec = Recorder()
         for _ in range(args.runs):
             rec.reset()
@@ -135,13 +142,14 @@ def main() -> None:
                 t = time.perf_counter()
                 plan = plan_placements(mesh, pts, normals, room=ROOM, targets=rig.targets, options=PlanOptions())
                 walls.append(time.perf_counter() - t)
-            ray_s, blocked, rays = bare(mesh, rec.segments, pts)
+            ray_s, near_s, blocked, rays = bare(mesh, rec.segments, pts)
             # the work was real: three heads placed, the points covered, the same rays blocked
             assert len(plan.heads) == 3 and plan.coverage > 0.9, (len(plan.heads), plan.coverage)
             assert blocked == rec.hidden and rays > 10_000, (blocked, rec.hidden, rays)
-            rays_s.append(ray_s)
+            rays_s.append(ray_s + near_s)
             scoring.append(rec.scoring)
-            bounds.append(ray_s + rec.scoring)
+            bounds.append(ray_s + near_s + rec.scoring)
+            casting.append(rec.casting / ray_s)
             plans.append(np.array([h.position_mm for h in plan.heads]))
         assert all(np.array_equal(p, plans[0]) for p in plans), "the same seed gave different plans"
         ratio = statistics.median(walls) / statistics.median(bounds)
@@ -150,6 +158,10 @@ def main() -> None:
             f"({rays} segments, {blocked} blocked) + exchange scoring {spread(scoring)}; "
             f"x{ratio:.2f} (target {TARGET}); coverage {plan.coverage:.3f}, "
             f"condition median {plan.condition_median:.3f}, {plan.diagnostics['evaluated']} head evaluations"
+        )
+        print(
+            f"       its ray casting (visible_from as the planner calls it) / the bare ray loop: "
+            f"x{statistics.median(casting):.2f} ({min(casting):.2f}-{max(casting):.2f})"
         )
 
 
