@@ -130,8 +130,8 @@ _LOCATOR_CACHE_SIZE = 4
 def mesh_locator(mesh: TriangleMesh, vtk: dict | None = None) -> tuple[Any, Any]:
     """Build (or take from a small cache) VTK's static cell locator of ``mesh``.
 
-    The locator is built once per mesh object: the cache assumes the mesh is not changed in
-    place (a :class:`TriangleMesh` is frozen; its arrays are not copied).
+    The locator is built once per mesh object, which cannot change: a :class:`TriangleMesh`
+    is frozen and its arrays are read-only.
 
     Parameters
     ----------
