@@ -16,6 +16,7 @@ Examples:
 from __future__ import annotations
 
 import json
+import math
 import sys
 import warnings
 
@@ -61,6 +62,10 @@ def run(args) -> int:
         scanner = Scanner.load(args.scanner)
     targets = read_targets(args.targets)
     calibrate = tuple(c.strip() for c in args.calibrate.split(",") if c.strip())
+    for flag, value in (("--input-sigma", args.input_sigma), ("--target-sigma", args.target_sigma)):
+        # named by the flag the user typed, not by the PoseOptions field it fills
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(f"{flag} must be a positive number; got {value:g}")
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         result = estimate_pose(

@@ -63,7 +63,7 @@ CASES = [
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--input-sigma", "-1"],
-        "sldv pose: error: input_sigma must be positive; got -1.0",
+        "sldv pose: error: --input-sigma must be a positive number; got -1",
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain_x,gain_x"],
