@@ -88,6 +88,9 @@ def _offline_trame():
 
 def export_html(plotter, path: Path) -> Path:
     """``plotter.trame.export_html`` written atomically (needs the trame packages of the ``pyvista`` extra)."""
+    from .ods_view import arrows_as_mesh
+
+    arrows_as_mesh(plotter)  # vtk.js draws no vtkGlyph3DMapper instances
     with atomic_file(path, suffix=".html") as tmp, _offline_trame():
         plotter.trame.export_html(str(tmp))
     return path
@@ -111,7 +114,7 @@ def render_campaign(
 
     from sldv_core.validation import output_folder
 
-    from .campaign_scene import load_fused, select_lines, show_campaign
+    from .campaign_scene import SceneOptions, load_fused, select_lines, show_campaign
     from .scene import prefer_egl_without_display
 
     if Path(out).exists() and not Path(out).is_dir():
@@ -128,7 +131,8 @@ def render_campaign(
         plotter = pv.Plotter(off_screen=True, window_size=size)
         try:
             plotter.set_background("white")
-            show_campaign(plotter, campaign, fusion, line=k, phase_deg=phase_deg, style=style, frequency_hz=freq[k])
+            drawing = SceneOptions(style=style)
+            show_campaign(plotter, campaign, fusion, line=k, phase_deg=phase_deg, frequency_hz=freq[k], options=drawing)
             written.append(plotter.sldv.screenshot(out / f"{stem}.png"))
             if animate:
                 written.append(plotter.sldv.animate_ods(out / f"{stem}.{animate}", frames=frames, progress=progress))

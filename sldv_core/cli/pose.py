@@ -16,11 +16,12 @@ Examples:
 from __future__ import annotations
 
 import json
+import math
 import sys
 import warnings
 
 from ..exceptions import InputError
-from ..pose import METHODS, PRESETS, Scanner, estimate_pose, read_targets
+from ..pose import METHODS, PRESETS, PoseOptions, Scanner, estimate_pose, read_targets
 
 NAME = "pose"
 HELP = "estimate a head pose from a registration-target CSV file"
@@ -61,6 +62,10 @@ def run(args) -> int:
         scanner = Scanner.load(args.scanner)
     targets = read_targets(args.targets)
     calibrate = tuple(c.strip() for c in args.calibrate.split(",") if c.strip())
+    for flag, value in (("--input-sigma", args.input_sigma), ("--target-sigma", args.target_sigma)):
+        # named by the flag the user typed, not by the PoseOptions field it fills
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InputError(f"{flag} must be a positive number; got {value:g}")
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         result = estimate_pose(
@@ -70,10 +75,10 @@ def run(args) -> int:
             names=targets.names,
             method=args.method,
             initial_ranges=targets.initial_ranges,
-            input_sigma=args.input_sigma,
             target_sigma_mm=args.target_sigma,
-            detect_outliers=not args.no_outliers,
-            calibrate=calibrate,
+            options=PoseOptions(
+                input_sigma=args.input_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate
+            ),
         )
     if args.format == "json":
         json.dump(result.to_dict(), sys.stdout, indent=2, allow_nan=False)
