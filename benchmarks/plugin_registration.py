@@ -47,7 +47,7 @@ from vtkmodules.util.numpy_support import vtk_to_numpy  # noqa: E402
 from vtkmodules.vtkCommonDataModel import vtkStaticCellLocator  # noqa: E402
 from vtkmodules.vtkRenderingCore import vtkCellPicker, vtkCoordinate, vtkWindowToImageFilter  # noqa: E402
 
-from sldv_core import SimulatedRig, estimate_pose  # noqa: E402
+from sldv_core import PoseOptions, SimulatedRig, estimate_pose  # noqa: E402
 from sldv_core.sim import plate_mesh  # noqa: E402
 
 SIZE = (1280, 800)
@@ -180,9 +180,10 @@ def bound_parts(p, frames, rig, targets, n: int = 7) -> dict:
         picks.append(1e3 * (time.perf_counter() - t0))
         assert hit and np.linalg.norm(np.array(picker.GetPickPosition()) - point) < 2.0
     poses = []
+    options = PoseOptions(input_sigma=rig.input_sigma)  # what the registration fits with
     for _ in range(n):
         t0 = time.perf_counter()
-        estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, input_sigma=rig.input_sigma)
+        estimate_pose(rig.scanner, targets.points, targets.inputs, names=targets.names, options=options)
         poses.append(1e3 * (time.perf_counter() - t0))
     return {"render": renders, "pick": picks, "pose": poses}
 

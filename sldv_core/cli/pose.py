@@ -66,6 +66,14 @@ def run(args) -> int:
         # named by the flag the user typed, not by the PoseOptions field it fills
         if value is not None and not (math.isfinite(value) and value > 0):
             raise InputError(f"{flag} must be a positive number; got {value:g}")
+    try:
+        options = PoseOptions(input_sigma=args.input_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate)
+    except InputError as exc:  # named by the flag the user typed, not by the PoseOptions field it fills
+        text = str(exc)
+        for field, flag in (("PoseOptions.calibrate", "--calibrate"), ("PoseOptions.input_sigma", "--input-sigma")):
+            if text.startswith(field):
+                text = flag + text[len(field) :]
+        raise InputError(text) from None
     with warnings.catch_warnings(record=True):
         warnings.simplefilter("always")
         result = estimate_pose(
@@ -76,9 +84,7 @@ def run(args) -> int:
             method=args.method,
             initial_ranges=targets.initial_ranges,
             target_sigma_mm=args.target_sigma,
-            options=PoseOptions(
-                input_sigma=args.input_sigma, detect_outliers=not args.no_outliers, calibrate=calibrate
-            ),
+            options=options,
         )
     if args.format == "json":
         json.dump(result.to_dict(), sys.stdout, indent=2, allow_nan=False)

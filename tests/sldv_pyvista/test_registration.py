@@ -14,6 +14,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from pvhelpers import coloured, rgb  # noqa: E402
 
 from sldv_core import Campaign, ControllerTimeout, InputError, SimulatedRig  # noqa: E402
+from sldv_core.pose import PoseOptions  # noqa: E402
 from sldv_pyvista.scene import to_pyvista  # noqa: E402
 
 SIZE = (800, 600)
@@ -481,7 +482,9 @@ def test_clicks_give_the_pose_of_plain_picks(plotter, rig):
         plain.append(pos)
         _click(plotter, x, y)
     np.testing.assert_allclose(reg.targets.points, plain, atol=1e-9)
-    want = estimate_pose(rig.scanner, np.array(plain), t.inputs, names=t.names, input_sigma=rig.input_sigma)
+    want = estimate_pose(
+        rig.scanner, np.array(plain), t.inputs, names=t.names, options=PoseOptions(input_sigma=rig.input_sigma)
+    )
     np.testing.assert_allclose(reg.result.translation, want.translation, atol=1e-9)
     np.testing.assert_allclose(reg.result.rotation.as_matrix(), want.rotation.as_matrix(), atol=1e-12)
     np.testing.assert_allclose(reg.result.residual_mm, want.residual_mm, atol=1e-9)

@@ -67,11 +67,11 @@ CASES = [
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain_x,gain_x"],
-        "sldv pose: error: calibration parameter gain_x is named twice",
+        "sldv pose: error: --calibrate: calibration parameter gain_x is named twice",
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain"],
-        "sldv pose: error: unknown calibration parameter 'gain'",
+        "sldv pose: error: --calibrate: unknown calibration parameter 'gain'",
     ),
     # demo: --out an existing file or a folder that cannot be created, negative --seed
     (
