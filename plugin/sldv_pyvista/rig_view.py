@@ -192,6 +192,7 @@ def draw_targets(
                 always_visible=True,
                 name=f"{name} {key}",
             )
-        else:
-            component.plotter.remove_actor(f"{name} {key}-labels", render=False)
+        else:  # nothing in this group now: its markers go with its labels (add_point_labels made both)
+            for part in ("points", "labels"):
+                component.plotter.remove_actor(f"{name} {key}-{part}", reset_camera=False, render=False)
     return {"n_targets": len(pts), "outliers": [pose_result.names[i] for i in np.flatnonzero(out)]}

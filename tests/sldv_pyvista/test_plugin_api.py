@@ -206,6 +206,32 @@ def test_targets_labelled_and_outlier_in_warning_colour(plotter):
     assert red[max(0, y - 8) : y + 9, max(0, x - 8) : x + 9].any()  # the warning marker sits on target 3
 
 
+def test_an_outlier_that_goes_away_takes_its_marker_with_it(plotter):
+    # Redrawing the targets of a fit with no outlier left once removed only the outlier's label: its red
+    # marker stayed on the target, as if it were still an outlier.
+    from sldv_core import PoseOptions, SimulatedRig, estimate_pose
+
+    rig = SimulatedRig.default(seed=1, n_points=20)
+    t = rig.register(0)
+    bad = t.inputs.copy()
+    bad[2] += 0.05  # 25x the input noise: an outlier
+    options = PoseOptions(input_sigma=rig.input_sigma)
+    with_outlier = estimate_pose(rig.scanner, t.points, bad, names=t.names, options=options)
+    clean = estimate_pose(rig.scanner, t.points, t.inputs, names=t.names, options=options)
+    assert with_outlier.outlier[2] and not clean.outlier.any()
+    plotter.sldv.add_structure(rig.mesh)
+    plotter.sldv.add_targets(with_outlier, targets=t)
+    plotter.sldv.view_isometric()
+    img = rgb(plotter)
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    assert red.sum() > 20  # drawn: the test can see the marker
+    assert plotter.sldv.add_targets(clean, targets=t)["outliers"] == []
+    assert not [n for n in plotter.actors if "outlier" in n]
+    plotter.render()  # screenshot() reads the last frame back; it does not draw one
+    img = rgb(plotter)
+    assert ((img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)).sum() == 0
+
+
 def test_bad_inputs_give_sldv_errors(plotter):
     with pytest.raises(InputError, match="add_structure takes a TriangleMesh"):
         plotter.sldv.add_structure("plate.stl")
