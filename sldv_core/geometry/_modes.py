@@ -11,7 +11,8 @@ points matched to FE nodes by node id or by nearest node. Reading needs pyuff
 The MAC compares directions only: the ODS (velocity, mm/s) and the FE shapes
 (any normalisation) need no common scale, and a complex ODS is compared with
 real modes up to its phase. Both must be in the same frame: the structure
-frame of the campaign is the FE model's frame when the geometry came from it.
+frame of the campaign is the FE model's frame when the geometry came from it,
+and the readers turn each node's vector into that part frame (``_frames``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +30,7 @@ from scipy.spatial import cKDTree
 from .. import validation as v
 from ..exceptions import FileFormatError, InputError, ShapeMismatchError
 from ..optional import import_optional
+from ._frames import NODE_SETS, node_frames, vectors_to_part
 from ._geometry import Geometry, read_geometry
 from ._uff_read import check_complete
 
@@ -191,7 +193,9 @@ def _mode_of(s: dict):
 def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
     """Read the normal modes of a UFF file: datasets 55 (analysis type 2, or 3/7 complex) and 2414.
 
-    Datasets 2414 are taken when of analysis type 2 with data at nodes. Needs pyuff (``sldv[uff]``).
+    Datasets 2414 are taken when of analysis type 2 with data at nodes. Each node's vector is turned
+    from its displacement coordinate system (2411/15 field 3; 2420 or 18) into the part frame; nodes
+    the file does not define are taken as global. Needs pyuff (``sldv[uff]``).
 
     Parameters
     ----------
@@ -209,7 +213,8 @@ def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
     Raises
     ------
     FileFormatError
-        Not a readable file, no normal-mode dataset, modes at different node sets.
+        Not a readable file, no normal-mode dataset, modes at different node sets, a node whose
+        displacement coordinate system the file does not define.
     """
 
     p = Path(path)
@@ -225,7 +230,7 @@ def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
         with contextlib.redirect_stdout(io.StringIO()):
             uff = pyuff.UFF(str(p))
             types = [int(t) for t in uff.get_set_types()]
-            idx = [k for k, t in enumerate(types) if t in (55, 2414)]
+            idx = [k for k, t in enumerate(types) if t in (55, 2414, *NODE_SETS)]
             sets = uff.read_sets(idx) if idx else []
     except Exception as exc:
         raise FileFormatError(
@@ -233,6 +238,7 @@ def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
         ) from None
     if isinstance(sets, dict):
         sets = [sets]
+    frames = node_frames([s for s in sets if s["type"] in NODE_SETS], str(p))
     modes = [m for m in (_mode_of(s) for s in sets) if m is not None]
     if not modes:
         raise FileFormatError(f"{p}: no normal-mode results (UFF dataset 55 or 2414 with analysis type 2)")
@@ -251,10 +257,13 @@ def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
     if len(set(nums)) != len(nums) or min(nums) <= 0:
         nums = list(range(1, len(modes) + 1))
     geometry = read_geometry(p, units=units) if any(t in (15, 2411) for t in types) else None
+    shapes, note = vectors_to_part(frames, ids0, np.array(shapes, dtype=dtype))  # each node's system -> part
+    if note is not None and geometry is not None:
+        geometry = replace(geometry, notes=(*geometry.notes, note))
     return ModeSet(
         frequencies_hz=[m[0] for m in modes],
         node_ids=ids0,
-        shapes=np.array(shapes, dtype=dtype),
+        shapes=shapes,
         mode_numbers=nums,
         source=str(p),
         geometry=geometry,
@@ -293,7 +302,8 @@ def read_ods(path: str | os.PathLike, *, frequency_hz: float | None = None) -> t
     node_ids : ndarray of int64, shape (n,)
         The node numbers the shape is given at.
     values : ndarray of complex, shape (n, 3)
-        The shape's (x, y, z) value at each node, in the file's scale (velocities in mm/s for
+        The shape's (x, y, z) value at each node in the part frame (turned from each node's
+        displacement system, as :func:`read_modes`), in the file's scale (velocities in mm/s for
         what :func:`export_uff` wrote).
     frequency_hz : float
         The frequency of the dataset taken, Hz.
@@ -301,7 +311,8 @@ def read_ods(path: str | os.PathLike, *, frequency_hz: float | None = None) -> t
     Raises
     ------
     FileFormatError
-        Not a readable file, or no nodal shape in it.
+        Not a readable file, no nodal shape in it, or a node whose displacement system the file
+        does not define.
     """
     p = Path(path)
     if not p.is_file():
@@ -311,17 +322,19 @@ def read_ods(path: str | os.PathLike, *, frequency_hz: float | None = None) -> t
     try:
         with contextlib.redirect_stdout(io.StringIO()):
             uff = pyuff.UFF(str(p))
-            idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) in (55, 2414)]
+            idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) in (55, 2414, *NODE_SETS)]
             sets = uff.read_sets(idx) if idx else []
     except Exception as exc:
         raise FileFormatError(
             f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
         ) from None
-    shapes = [x for x in (_nodal_ods(s) for s in ([sets] if isinstance(sets, dict) else sets)) if x is not None]
+    sets = [sets] if isinstance(sets, dict) else sets
+    shapes = [x for x in (_nodal_ods(s) for s in sets if s["type"] not in NODE_SETS) if x is not None]
     if not shapes:
         raise FileFormatError(f"{p}: no nodal velocity or mode shape (UFF dataset 55 or 2414)")
     k = 0 if frequency_hz is None else int(np.argmin([abs(f - float(frequency_hz)) for f, _, _ in shapes]))
     freq, ids, vals = shapes[k]
+    vals = vectors_to_part(node_frames([s for s in sets if s["type"] in NODE_SETS], str(p)), ids, vals)[0]
     if not np.isfinite(vals).all():
         raise FileFormatError(f"{p}: the shape at {freq:g} Hz contains NaN or infinity")
     return ids, vals, float(freq)

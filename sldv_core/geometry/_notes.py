@@ -19,12 +19,14 @@ class GeometryNote:
 
     Parameters
     ----------
-    kind : {"no-units", "implausible-size", "node-frames", "skipped-elements", "other"}
+    kind : {"no-units", "implausible-size", "node-frames", "result-frames", "skipped-elements", "other"}
         ``"no-units"``: the file declares no units and its numbers were read as mm.
         ``"implausible-size"``: the structure is too small or too large for a vibrometer test
         (most likely wrong units; see :func:`~sldv_core.geometry.size_notes`).
         ``"node-frames"``: a UFF dataset 2411 names export coordinate systems that are not the part
-        system. ``"skipped-elements"``: elements of an unsupported type were left out.
+        system. ``"result-frames"``: result vectors at nodes that the file does not define were read as
+        global although the file defines other coordinate systems. ``"skipped-elements"``: elements
+        of an unsupported type were left out.
         ``"other"``: free text given by a caller.
     text : str
         The note as users read it, one line.
@@ -41,7 +43,14 @@ class GeometryNote:
     """
 
     #: The kinds of note, in no particular order.
-    KINDS: ClassVar[tuple[str, ...]] = ("no-units", "implausible-size", "node-frames", "skipped-elements", "other")
+    KINDS: ClassVar[tuple[str, ...]] = (
+        "no-units",
+        "implausible-size",
+        "node-frames",
+        "result-frames",
+        "skipped-elements",
+        "other",
+    )
 
     kind: str
     text: str

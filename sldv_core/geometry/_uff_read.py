@@ -24,7 +24,7 @@ from ..optional import import_optional
 from ._elements import chain_segments, surface_triangles, unique_segments
 from ._notes import GeometryNote
 
-__all__ = ["read_uff_geometry", "check_complete", "UFF_SUFFIXES", "NODE_FRAMES"]
+__all__ = ["read_uff_geometry", "check_complete", "coordinate_systems", "to_part_frame", "UFF_SUFFIXES", "NODE_FRAMES"]
 
 UFF_SUFFIXES = (".uff", ".unv", ".uf")
 
@@ -109,8 +109,13 @@ def _parse_2412(body, source: str):
     return out
 
 
-def _cs_transforms(sets) -> dict:
-    """Coordinate system number -> (R, origin) from datasets 18 and 2420 (Cartesian ones)."""
+def coordinate_systems(sets) -> dict:
+    """Coordinate system number -> (type, R, origin) from datasets 18 and 2420.
+
+    Type 0 Cartesian, 1 cylindrical, 2 spherical. ``R`` holds the system's axes as columns, in the
+    part frame (2420 records 5-7 are those axes as rows), so that ``origin + R @ local`` is a local
+    Cartesian point in the part frame; ``origin`` is 2420 record 8 (18: the origin given).
+    """
     out = {}
     for s in sets:
         if s["type"] == 2420:
@@ -134,7 +139,7 @@ def _is_identity(system) -> bool:
     return typ == 0 and np.allclose(rot, np.eye(3)) and np.allclose(origin, 0)
 
 
-def _to_global(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) -> np.ndarray:
+def to_part_frame(xyz: np.ndarray, def_cs: np.ndarray, systems: dict, source: str) -> np.ndarray:
     xyz = xyz.copy()
     for cs in np.unique(def_cs):
         if int(cs) not in systems:
@@ -197,9 +202,9 @@ def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
     if not ids:
         raise FileFormatError(f"{source}: the file has no nodes (no dataset 15 or 2411)")
     node_ids = np.concatenate(ids).astype(np.int64)
-    systems = _cs_transforms(sets)
+    systems = coordinate_systems(sets)
     cs_all, turn = np.concatenate(def_cs).astype(np.int64), np.concatenate(turned)
-    nodes = _to_global(np.concatenate(xyz), np.where(turn, cs_all, 0), systems, source)
+    nodes = to_part_frame(np.concatenate(xyz), np.where(turn, cs_all, 0), systems, source)
     frame_notes = []
     kept = np.unique(cs_all[~turn])
     named = [int(c) for c in kept if int(c) in systems and not _is_identity(systems[int(c)])]

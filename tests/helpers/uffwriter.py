@@ -23,6 +23,8 @@ __all__ = [
     "nodes_2411",
     "nodes_15",
     "elements_2412",
+    "systems_2420",
+    "systems_18",
     "units_164",
     "normal_mode_55",
     "complex_mode_55",
@@ -71,6 +73,30 @@ def nodes_15(ids: Sequence[int], xyz, *, def_cs=0, disp_cs=0, color=1) -> str:
             for label, d, s, col, p in _rows(ids, xyz, def_cs, disp_cs, color)
         ),
     )
+
+
+def systems_2420(systems: Iterable[tuple[int, int, np.ndarray, Sequence[float]]], *, part: str = "part") -> str:
+    """Dataset 2420 of ``(label, type, axes, origin)`` systems: part UID and name, then per system a record
+    of label, type (0 Cartesian, 1 cylindrical, 2 spherical) and colour (3I10), its name, and the
+    transformation matrix, four rows of 3D25.16: rows 1-3 the system's x, y, z axes in the part system
+    (``axes`` holds them as columns, so that a point is ``origin + axes @ local``), row 4 its origin."""
+    lines = [f"{1:10d}", part]
+    for label, kind, axes, origin in systems:
+        m = np.vstack([np.asarray(axes, dtype=float).T, np.asarray(origin, dtype=float)])
+        lines += [f"{label:10d}{kind:10d}{8:10d}", f"CS{label}"]
+        lines += ["".join(f"{c:25.16E}" for c in row) for row in m]
+    return dataset(2420, lines)
+
+
+def systems_18(systems: Iterable[tuple[int, int, Sequence[float], Sequence[float], Sequence[float]]]) -> str:
+    """Dataset 18 of ``(number, type, origin, point on +x, point in +xz plane)`` systems, in the global
+    system (reference 0, method 1): a record of 5I10, the name, and the nine numbers as 6E13.5 + 3E13.5."""
+    lines = []
+    for num, kind, o, xp, xz in systems:
+        vals = [*map(float, o), *map(float, xp), *map(float, xz)]
+        lines += [f"{num:10d}{kind:10d}{0:10d}{8:10d}{1:10d}", f"CS{num}"]
+        lines += ["".join(f"{c:13.5E}" for c in vals[:6]), "".join(f"{c:13.5E}" for c in vals[6:])]
+    return dataset(18, lines)
 
 
 def elements_2412(elements: Iterable[tuple[int, int, Sequence[int]]]) -> str:
