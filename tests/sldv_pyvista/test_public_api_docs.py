@@ -1,6 +1,6 @@
 """The public API of ``sldv_pyvista`` follows numpydoc and carries type hints.
 
-The checks of ``tests/sldv_core/test_public_api_docs.py`` (``tests/public_api_checks.py``),
+The checks of ``tests/sldv_core/test_public_api_docs.py`` (``tests/helpers/public_api_checks.py``),
 applied to the names in ``sldv_pyvista.__all__``, with the public methods and properties
 of its classes.
 """
