@@ -259,7 +259,7 @@ def ods_widget(
     Parameters
     ----------
     source : str, Path or sldv_core.Campaign
-        A campaign file (read without loading it, as ``sldv view`` does) or a campaign.
+        A campaign file (read without loading it, as ``sldv render`` does) or a campaign.
     backend : {"static", "html"}
         pyvista's Jupyter backend: ``"static"`` a PNG drawn again on each change; ``"html"`` the scene
         exported for vtk.js (turned with the mouse in the page), exported again on each change.

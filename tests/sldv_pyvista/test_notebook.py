@@ -14,6 +14,7 @@ import doctest
 import io
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -182,6 +183,41 @@ def test_html_backend_holds_the_scene_and_is_exported_again_on_a_phase_change(ex
     arrows90 = [s for s in sets90 if s["n_points"] == arrows0[0]["n_points"]]
     assert len(arrows0) == 1 and len(arrows90) == 1
     assert np.abs(arrows0[0]["points"] - arrows90[0]["points"]).max() > 1.0  # moved by the phase, mm
+
+
+def test_the_html_backend_scene_draws_in_headless_chromium(executed, tmp_path):
+    # The page the scene widget puts in its iframe (trame-vtk's viewer page and the exported scene),
+    # opened by a real browser: vtk.js draws the plate in grey and the arrows in viridis colours.
+    from trame_vtk.tools.vtksz2html import write_html
+
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        pytest.skip("chromium is required (Debian package chromium); ./dev/test installs it as root")
+    page, shot = tmp_path / "scene.html", tmp_path / "scene.png"
+    with page.open("w", encoding="utf-8") as fh:
+        write_html(base64.b64decode(_widget_state(executed, "html-phase-0")["state"]["scene"]), fh)
+    subprocess.run(
+        [
+            chromium,
+            "--headless",
+            "--no-sandbox",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--virtual-time-budget=15000",
+            "--window-size=640,400",
+            f"--screenshot={shot}",
+            page.as_uri(),
+        ],
+        capture_output=True,
+        timeout=180,
+    )
+    assert shot.exists(), "chromium wrote no screenshot"
+    img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
+    mid = img[80:340, 120:520]
+    assert ((mid.max(axis=2) - mid.min(axis=2)) > 60).sum() > 500  # the arrows
+    grey = (np.ptp(mid, axis=-1) < 12) & (mid.mean(axis=-1) > 90) & (mid.mean(axis=-1) < 230)
+    assert grey.sum() > 2000  # the plate and the clamp
+    assert img[5, 5].tolist() == [255, 255, 255]
 
 
 def test_the_notebook_is_committed_without_outputs():
