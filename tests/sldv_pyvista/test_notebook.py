@@ -268,6 +268,36 @@ def test_without_ipywidgets_the_plugin_imports_and_the_widget_says_what_to_insta
     assert proc.stdout == "the notebook widgets of sldv_pyvista needs ipywidgets: pip install 'sldv[notebook]'\n"
 
 
+@pytest.mark.parametrize("backend", ["static", "html"])
+def test_what_the_result_rests_on_is_written_above_the_scene(tmp_path, backend):
+    # A campaign with no stored fusion is fused in memory, without LDV noise: the notes say so, in the text
+    # line (vtk.js draws no 2D text, so not in the scene), as on every picture.
+    from sldv_core import Campaign, SimulatedRig, aim
+    from sldv_pyvista.notebook import ods_widget
+
+    rig = SimulatedRig.default(seed=1, n_points=12)
+    c = Campaign.create(
+        tmp_path / "run.sldv",
+        mesh=rig.mesh,
+        point_ids=rig.point_ids,
+        points=rig.measurement_points,
+        normals=rig.normals,
+    )
+    for k, head in enumerate(rig.heads):
+        pid = c.add_placement(rig.scanner, pose=head)
+        for point, x in zip(rig.point_ids, aim(rig.scanner, head, rig.measurement_points).inputs):
+            c.append_measurement(pid, point, rig.measure_los(k, x[None]), frequency_hz=[45.0], inputs=x)
+    w = ods_widget(c, backend=backend, window_size=(160, 120))
+    try:
+        assert w.fusion.notes and w.fusion.notes[0].startswith("not stored: fused in memory")
+        assert "note: not stored: fused in memory" in w.title.value
+        assert w.title.value.count("note: ") == len(w.fusion.notes)
+        assert "ODS at 45 Hz (line 1 of 1): real part at phase 0 deg (12 of 12 points fused)" in w.title.value
+        assert "sldv notes" not in w.plotter.actors
+    finally:
+        w.close()
+
+
 def test_a_missing_file_is_named(tmp_path):
     from sldv_pyvista.notebook import ods_widget
 
