@@ -133,7 +133,7 @@ class ODSWidget:
         self.phase = ipw.FloatSlider(
             value=float(phase_deg) % 360.0,
             min=0.0,
-            max=355.0,
+            max=360.0,
             step=5.0,
             description="phase (deg)",
             continuous_update=False,
