@@ -4,6 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.pose.X``
 also re-exported by :mod:`sldv_core`).
 """
 
+from ._beams import DEFAULT_MAX_MISS_MM, BeamMeeting, meet_beams
 from ._calibration import CalibrationResult, calibrate_scanner
 from ._estimate import METHODS, estimate_pose
 from ._ml import pose_crb
@@ -31,4 +32,7 @@ __all__ = [
     "pose_table",
     "placement_row",
     "pose_crb",
+    "meet_beams",
+    "BeamMeeting",
+    "DEFAULT_MAX_MISS_MM",
 ]

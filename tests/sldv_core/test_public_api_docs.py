@@ -19,7 +19,7 @@ numpydoc_validate = pytest.importorskip("numpydoc.validate", reason="numpydoc is
 # The checks themselves live in tests/helpers/public_api_checks.py, shared with sldv_pyvista's test.
 from public_api_checks import EXCLUDED_CHECKS, missing_type_hints, numpydoc_errors, public_objects
 
-SUBPACKAGES = ("pose", "geometry", "aiming", "fusion", "planning", "sim", "campaign", "modbus")
+SUBPACKAGES = ("pose", "geometry", "spectra", "aiming", "fusion", "planning", "sim", "campaign", "modbus")
 
 # Subpackages whose docstrings are still being brought to numpydoc (empty when done).
 PENDING: frozenset[str] = frozenset()
