@@ -7,6 +7,7 @@ also re-exported by :mod:`sldv_core`).
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
+from ._readings_csv import VELOCITY_UNITS, ImportedReadings, read_readings_csv
 from ._records import Measurement, Placement
 from ._results import (
     NO_LDV_NOISE,
@@ -40,4 +41,7 @@ __all__ = [
     "campaign_result",
     "NO_LDV_NOISE",
     "ODS_CSV_HEADER",
+    "ImportedReadings",
+    "read_readings_csv",
+    "VELOCITY_UNITS",
 ]

@@ -4,7 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.pose.X``
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._beams import DEFAULT_MAX_MISS_MM, BeamMeeting, meet_beams
+from ._beams import DEFAULT_MAX_MISS_MM, UNIT_TOLERANCE, BeamMeeting, meet_beams
 from ._calibration import CalibrationResult, calibrate_scanner
 from ._estimate import METHODS, estimate_pose
 from ._ml import pose_crb
@@ -35,4 +35,5 @@ __all__ = [
     "meet_beams",
     "BeamMeeting",
     "DEFAULT_MAX_MISS_MM",
+    "UNIT_TOLERANCE",
 ]
