@@ -7,6 +7,7 @@ also re-exported by :mod:`sldv_core`).
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
+from ._importing import BEAM_SCANNER_NAME, ImportSummary, beam_scanner
 from ._readings_csv import VELOCITY_UNITS, ImportedReadings, read_readings_csv
 from ._records import Measurement, Placement
 from ._results import (
@@ -44,4 +45,7 @@ __all__ = [
     "ImportedReadings",
     "read_readings_csv",
     "VELOCITY_UNITS",
+    "ImportSummary",
+    "beam_scanner",
+    "BEAM_SCANNER_NAME",
 ]

@@ -43,6 +43,8 @@ from ._filestore import CampaignStore
 from ._fusion import FusionBlocks, write_fusion
 from ._fusion_store import FusionWriter, StoredFusion
 from ._head import Head
+from ._importing import ImportSummary, import_readings
+from ._readings_csv import ImportedReadings
 from ._records import Measurement, Placement, check_json, now_utc, split_pose
 from ._results import result_from_stored
 from ._stack import StackBlock, iter_file_blocks, iter_memory_blocks
@@ -579,6 +581,67 @@ class Campaign:
         checked = bulk.check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference)
         meta = check_json(dict(meta or {}), "meta")
         self._measurements.append_many(pid, pts, checked, meta, replace=replace)
+
+    def import_measurements(
+        self,
+        placement_id: str,
+        readings: ImportedReadings,
+        *,
+        scanner: Scanner | None = None,
+        resample: bool = False,
+        max_miss_mm: float | None = 5.0,
+        replace: bool = False,
+    ) -> ImportSummary:
+        """Append another instrument's readings of one placement, creating the placement if needed.
+
+        Readings with beam directions need no scanner model: the placement's position is
+        where the beams meet (see :func:`~sldv_core.pose.meet_beams`). The rules, and how
+        such a placement is stored, are in ``sldv_core/campaign/_importing.py`` and
+        ``docs/campaign-workflow.md``.
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement that measured.
+        readings : ImportedReadings
+            From :func:`~sldv_core.campaign.read_readings_csv` or
+            :meth:`ImportedReadings.from_arrays <sldv_core.campaign.ImportedReadings.from_arrays>`.
+        scanner : Scanner, optional
+            The scanner model, to create a placement from readings with scanner inputs.
+        resample : bool, default False
+            Interpolate onto the other placements' frequency axis instead of refusing another axis.
+        max_miss_mm : float or None, default 5.0
+            Beam directions that miss the head by more than this refuse the import (None: any miss).
+        replace : bool, default False
+            Overwrite readings this placement already has for these points.
+
+        Returns
+        -------
+        ImportSummary
+            What was stored, where the beams met, and the notes to show with it.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from sldv_core.campaign import ImportedReadings
+        >>> pts = np.array([[0.0, 0, 0], [300, 0, 0], [0, 300, 0], [300, 300, 0]])
+        >>> c = Campaign(point_ids=["a", "b", "c", "d"], points=pts)
+        >>> head = np.array([150.0, 150.0, 1200.0])
+        >>> e = (head - pts) / np.linalg.norm(head - pts, axis=1)[:, None]
+        >>> r = ImportedReadings.from_arrays(["a", "b", "c", "d"], [45.0], np.ones((4, 1)), directions=e)
+        >>> s = c.import_measurements("H1", r)
+        >>> s.created, np.round(c.placements["H1"].pose.translation, 6).tolist()
+        (True, [150.0, 150.0, 1200.0])
+        """
+        return import_readings(
+            self,
+            placement_id,
+            readings,
+            scanner=scanner,
+            resample=resample,
+            max_miss_mm=max_miss_mm,
+            replace=replace,
+        )
 
     def measured_points(self, placement_id: str) -> set:
         """Give the ids of the points this placement has measured (for resuming a scan).

@@ -17,10 +17,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from ..exceptions import FileFormatError, InputError
+from ..exceptions import FileFormatError, InputError, ShapeMismatchError
 from ..pose import UNIT_TOLERANCE
-from ..validation import read_text
+from ..validation import as_array, read_text
 
 __all__ = ["VELOCITY_UNITS", "ImportedReadings", "read_readings_csv"]
 
@@ -66,6 +67,95 @@ class ImportedReadings:
     directions: np.ndarray | None
     source: str
     refused: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_arrays(
+        cls,
+        point_ids: Sequence[object],
+        frequency_hz: ArrayLike,
+        values: ArrayLike,
+        *,
+        inputs: ArrayLike | None = None,
+        directions: ArrayLike | None = None,
+        velocity_unit: str = "mm/s",
+        source: str = "arrays",
+    ) -> ImportedReadings:
+        """Readings given as numpy arrays, checked as a file's are.
+
+        Parameters
+        ----------
+        point_ids : sequence, length n_points
+            The points' ids (unique).
+        frequency_hz : array_like, shape (n_lines,)
+            The frequency axis, ascending and non-negative.
+        values : array_like of complex, shape (n_points, n_lines)
+            The line-of-sight readings, in ``velocity_unit``.
+        inputs : array_like, shape (n_points, 2), optional
+            Scanner inputs of each point's beam...
+        directions : array_like, shape (n_points, 3), optional
+            ...or unit beam directions from each point toward the head (exactly one of the two).
+        velocity_unit : {"mm/s", "m/s", "in/s"}, default "mm/s"
+            Unit of ``values``; stored in mm/s.
+        source : str, default "arrays"
+            Where they came from, for the report.
+
+        Returns
+        -------
+        ImportedReadings
+            The same checks as :func:`read_readings_csv`, with one-line errors naming the point.
+
+        Examples
+        --------
+        >>> r = ImportedReadings.from_arrays(["a", "b"], [45.0], [[1j], [2.0]], directions=[[0, 0, 1], [0, 1, 0]])
+        >>> r.directions.tolist(), r.values.tolist()
+        ([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0]], [[1j], [(2+0j)]])
+        """
+        if velocity_unit not in VELOCITY_UNITS:
+            raise InputError(f"velocity_unit must be one of {', '.join(VELOCITY_UNITS)}; got {velocity_unit!r}")
+        ids = [str(p) for p in point_ids]
+        seen: set = set()
+        dup = [p for p in ids if p in seen or seen.add(p)]
+        if dup:
+            raise InputError(f"point {dup[0]} is given twice")
+        n = len(ids)
+        if n == 0:
+            raise InputError("no readings: point_ids is empty")
+        f = as_array(np.array(frequency_hz, dtype=float, ndmin=1), "frequency_hz", ndim=1)
+        if np.any(f < 0) or np.any(np.diff(f) <= 0):
+            raise InputError("frequency_hz must be non-negative and strictly ascending")
+        try:
+            vals = np.asarray(values, dtype=complex)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"values must be numeric: {exc}") from None
+        if vals.shape != (n, f.size):
+            raise ShapeMismatchError(f"values must have shape ({n}, {f.size}) for {n} points and {f.size} lines")
+        bad = ~np.isfinite(vals).all(axis=1)
+        if bad.any():
+            raise InputError(f"values of point {ids[int(np.argmax(bad))]} contain NaN or infinity")
+        if (inputs is None) == (directions is None):
+            raise InputError("give exactly one of inputs (scanner inputs) or directions (beam directions)")
+        if inputs is not None:
+            beam = as_array(inputs, "inputs")
+            if beam.shape != (n, 2):
+                raise ShapeMismatchError(f"inputs must have shape ({n}, 2); got {beam.shape}")
+        else:
+            beam = as_array(directions, "directions")
+            if beam.shape != (n, 3):
+                raise ShapeMismatchError(f"directions must have shape ({n}, 3); got {beam.shape}")
+            norms = np.linalg.norm(beam, axis=1)
+            off = np.flatnonzero(np.abs(norms - 1.0) > UNIT_TOLERANCE)
+            if off.size:
+                i = int(off[0])
+                raise InputError(f"direction of point {ids[i]} is not a unit vector (length {norms[i]:.6g})")
+            beam = beam / norms[:, None]
+        return cls(
+            point_ids=ids,
+            frequency_hz=f,
+            values=vals * VELOCITY_UNITS[velocity_unit],
+            inputs=beam if inputs is not None else None,
+            directions=beam if directions is not None else None,
+            source=f"{source} ({velocity_unit})",
+        )
 
     @property
     def n_refused(self) -> int:
