@@ -17,8 +17,6 @@ and the readers turn each node's vector into that part frame (``_frames``).
 
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -29,10 +27,9 @@ from scipy.spatial import cKDTree
 
 from .. import validation as v
 from ..exceptions import FileFormatError, InputError, ShapeMismatchError
-from ..optional import import_optional
 from ._frames import NODE_SETS, node_frames, vectors_to_part
 from ._geometry import Geometry, read_geometry
-from ._uff_read import check_complete
+from ._uff_read import read_uff_sets
 
 #: Matching by position accepts a point this many FE mesh spacings from its nearest node (by default).
 POSITION_MATCH_SPACINGS = 1.5
@@ -152,10 +149,6 @@ class ModeSet:
         return "\n".join(rows)
 
 
-def _pyuff():
-    return import_optional("pyuff", purpose="reading UFF mode shapes", extra="uff")
-
-
 def _mode_of(s: dict):
     """(frequency, mode number, node ids, (n, 3) shape) of a normal-mode dataset, or None for other results."""
     if s["type"] == 55:
@@ -218,26 +211,7 @@ def read_modes(path: str | os.PathLike, *, units: str | None = None) -> ModeSet:
     """
 
     p = Path(path)
-    if not p.exists():
-        raise FileFormatError(f"{p}: no such file")
-    if p.is_dir():
-        raise FileFormatError(f"{p}: is a directory, not a UFF file")
-    if p.stat().st_size == 0:
-        raise FileFormatError(f"{p}: the file is empty")
-    pyuff = _pyuff()
-    check_complete(p)  # a file cut inside a dataset: an error, not the modes before the cut
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            uff = pyuff.UFF(str(p))
-            types = [int(t) for t in uff.get_set_types()]
-            idx = [k for k, t in enumerate(types) if t in (55, 2414, *NODE_SETS)]
-            sets = uff.read_sets(idx) if idx else []
-    except Exception as exc:
-        raise FileFormatError(
-            f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-        ) from None
-    if isinstance(sets, dict):
-        sets = [sets]
+    sets, types = read_uff_sets(p, {55, 2414, *NODE_SETS}, purpose="reading UFF mode shapes")
     frames = node_frames([s for s in sets if s["type"] in NODE_SETS], str(p))
     modes = [m for m in (_mode_of(s) for s in sets) if m is not None]
     if not modes:
@@ -315,20 +289,7 @@ def read_ods(path: str | os.PathLike, *, frequency_hz: float | None = None) -> t
         does not define.
     """
     p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"{p}: {'is a directory, not a UFF file' if p.is_dir() else 'no such file'}")
-    pyuff = _pyuff()
-    check_complete(p)  # a file cut inside a dataset: an error, not the modes before the cut
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):
-            uff = pyuff.UFF(str(p))
-            idx = [k for k, t in enumerate(uff.get_set_types()) if int(t) in (55, 2414, *NODE_SETS)]
-            sets = uff.read_sets(idx) if idx else []
-    except Exception as exc:
-        raise FileFormatError(
-            f"{p}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
-        ) from None
-    sets = [sets] if isinstance(sets, dict) else sets
+    sets, _ = read_uff_sets(p, {55, 2414, *NODE_SETS}, purpose="reading UFF mode shapes")
     shapes = [x for x in (_nodal_ods(s) for s in sets if s["type"] not in NODE_SETS) if x is not None]
     if not shapes:
         raise FileFormatError(f"{p}: no nodal velocity or mode shape (UFF dataset 55 or 2414)")

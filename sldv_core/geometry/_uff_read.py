@@ -24,7 +24,15 @@ from ..optional import import_optional
 from ._elements import chain_segments, surface_triangles, unique_segments
 from ._notes import GeometryNote
 
-__all__ = ["read_uff_geometry", "check_complete", "coordinate_systems", "to_part_frame", "UFF_SUFFIXES", "NODE_FRAMES"]
+__all__ = [
+    "read_uff_geometry",
+    "read_uff_sets",
+    "check_complete",
+    "coordinate_systems",
+    "to_part_frame",
+    "UFF_SUFFIXES",
+    "NODE_FRAMES",
+]
 
 UFF_SUFFIXES = (".uff", ".unv", ".uf")
 
@@ -165,18 +173,10 @@ def check_complete(path) -> str:
     return text
 
 
-#: How node coordinates are read: ``"part"`` as the dataset descriptions say (2411: "node coordinates in the
-#: part coordinate system", taken as written; 15: in each node's definition system, turned into the part
-#: system), ``"export"`` as some tools write 2411 (in each node's export system, turned into the part system).
-NODE_FRAMES = ("part", "export")
-
-
-def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
-    """Nodes (in the part frame, see :data:`NODE_FRAMES`), triangles, lines and declared units of a UFF file."""
-    pyuff = _pyuff()
+def _read_sets(path, wanted, purpose: str) -> tuple[list, list, str]:
+    pyuff = import_optional("pyuff", purpose=purpose, extra="uff")
     source = str(path)
     text = check_complete(path)  # before pyuff, which reads what a cut file still holds without a word
-    wanted = {15, 2411, 82, 164, 18, 2420}
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # pyuff prints while it parses some datasets
             uff = pyuff.UFF(source)
@@ -187,8 +187,68 @@ def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
         raise FileFormatError(
             f"{source}: not a readable UFF file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
         ) from None
-    if isinstance(sets, dict):
-        sets = [sets]
+    return ([sets] if isinstance(sets, dict) else list(sets)), types, text
+
+
+def read_uff_sets(path, types, *, purpose: str = "reading UFF files") -> tuple[list, list]:
+    """Read the datasets of some types from a UFF file that holds whole datasets only.
+
+    The one place where sldv hands a UFF file to pyuff: a file cut inside a dataset, or one that
+    pyuff cannot parse, is a one-line :class:`~sldv_core.exceptions.FileFormatError` naming the
+    file (and where it ended), and pyuff's own printing is kept off the terminal.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The file.
+    types : collection of int
+        The dataset numbers wanted (e.g. ``{58, 2411, 2420}``).
+    purpose : str
+        What the reading is for, named when pyuff is not installed.
+
+    Returns
+    -------
+    sets : list of dict
+        pyuff's dictionaries of the wanted datasets, in the file's order.
+    all_types : list of int
+        The number of every dataset in the file, wanted or not.
+
+    Raises
+    ------
+    FileFormatError
+        Missing, a folder, empty, cut short or not UFF.
+    MissingDependencyError
+        pyuff is not installed.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "empty.unv"
+    >>> _ = p.write_text("")
+    >>> read_uff_sets(p, {58})
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.FileFormatError: ...empty.unv: the file is empty
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"{p}: {'is a directory, not a UFF file' if p.is_dir() else 'no such file'}")
+    if p.stat().st_size == 0:
+        raise FileFormatError(f"{p}: the file is empty")
+    sets, all_types, _ = _read_sets(p, set(types), purpose)
+    return sets, all_types
+
+
+#: How node coordinates are read: ``"part"`` as the dataset descriptions say (2411: "node coordinates in the
+#: part coordinate system", taken as written; 15: in each node's definition system, turned into the part
+#: system), ``"export"`` as some tools write 2411 (in each node's export system, turned into the part system).
+NODE_FRAMES = ("part", "export")
+
+
+def read_uff_geometry(path: Path, *, node_frames: str = "part") -> dict:
+    """Nodes (in the part frame, see :data:`NODE_FRAMES`), triangles, lines and declared units of a UFF file."""
+    source = str(path)
+    sets, types, text = _read_sets(path, {15, 2411, 82, 164, 18, 2420}, "reading UFF geometry")
     if not types:
         raise FileFormatError(f"{source}: no UFF datasets found (empty or not a UFF file)")
     ids, xyz, def_cs, turned = [], [], [], []
