@@ -9,6 +9,7 @@ from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_i
 from ._fusion_store import FusionWriter, StoredFusion
 from ._importing import BEAM_SCANNER_NAME, ImportSummary, beam_scanner
 from ._readings_csv import VELOCITY_UNITS, ImportedReadings, read_readings_csv
+from ._readings_uff import read_beams_csv, read_readings_uff
 from ._records import Measurement, Placement
 from ._results import (
     NO_LDV_NOISE,
@@ -48,4 +49,6 @@ __all__ = [
     "ImportSummary",
     "beam_scanner",
     "BEAM_SCANNER_NAME",
+    "read_readings_uff",
+    "read_beams_csv",
 ]

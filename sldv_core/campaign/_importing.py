@@ -27,6 +27,8 @@ __all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAM
 
 #: Name of the ideal scanner that placements imported with beam directions carry.
 BEAM_SCANNER_NAME = "beam directions (imported, no scanner model)"
+#: Readings whose coherence with the reference falls below this at any line are named.
+LOW_COHERENCE = 0.8
 _SHOWN = 5
 
 
@@ -209,7 +211,15 @@ def import_readings(
             f"({len(unknown)} of {len(readings.point_ids)} in {readings.source}); add them with the geometry first"
         )
     values = readings.values
-    notes = []
+    notes = list(readings.notes)
+    coh = readings.coherence
+    if coh is not None and np.isfinite(coh).any():
+        worst = np.nanmin(coh, axis=1)
+        low = [p for p, c in zip(readings.point_ids, worst) if c < LOW_COHERENCE]
+        notes.append(
+            f"coherence with the reference: median {np.nanmedian(coh):.3f}, lowest {np.nanmin(coh):.3f}"
+            + (f"; below {LOW_COHERENCE}: point{'s' if len(low) > 1 else ''} {_named(low)}" if low else "")
+        )
     other = _axis_of_others(campaign, pid)
     if other is not None and not np.array_equal(other[1], readings.frequency_hz):
         o_pid, axis = other

@@ -58,6 +58,10 @@ class ImportedReadings:
         Where they came from, as the report states it (the file and its unit).
     refused : dict
         With ``skip_bad``: each reason a row was refused, and the ids (point and line) refused for it.
+    coherence : numpy.ndarray, shape (n_points, n_lines), or None
+        Of readings estimated from time series over a reference (NaN where none applies).
+    notes : tuple of str
+        What the readings rest on (for example no velocity unit in the file), shown with the import.
     """
 
     point_ids: list
@@ -67,6 +71,8 @@ class ImportedReadings:
     directions: np.ndarray | None
     source: str
     refused: dict = field(default_factory=dict)
+    coherence: np.ndarray | None = None
+    notes: tuple = ()
 
     @classmethod
     def from_arrays(

@@ -13,6 +13,7 @@ are taken as 0.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -137,11 +138,28 @@ def local_basis(kind: int, local: np.ndarray) -> np.ndarray:
     return np.stack([np.stack(c, axis=-1) for c in cols], axis=-1)
 
 
-def node_frames(sets, source: str) -> NodeFrames | None:
-    """The :class:`NodeFrames` of a file's pyuff datasets (15, 2411, 18, 2420), or None without nodes.
+def node_frames(sets: Sequence[dict], source: str) -> NodeFrames | None:
+    """Give the :class:`NodeFrames` of a file's pyuff datasets (15, 2411, 18, 2420), or None without nodes.
 
     Positions are read as :func:`~sldv_core.geometry.read_geometry` reads them by default: 2411 as
     written (part system), 15 through its definition system.
+
+    Parameters
+    ----------
+    sets : sequence of dict
+        The datasets as :func:`~sldv_core.geometry.read_uff_sets` gives them (others are ignored).
+    source : str
+        The file, named in messages.
+
+    Returns
+    -------
+    NodeFrames or None
+        Each node's position and displacement system; None when the sets hold no nodes.
+
+    Examples
+    --------
+    >>> node_frames([], "empty.unv") is None
+    True
     """
     ids, xyz, def_cs, disp = [], [], [], []
     for s in sets:

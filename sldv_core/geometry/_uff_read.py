@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import contextlib
 import io
+import os
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +192,9 @@ def _read_sets(path, wanted, purpose: str) -> tuple[list, list, str]:
     return ([sets] if isinstance(sets, dict) else list(sets)), types, text
 
 
-def read_uff_sets(path, types, *, purpose: str = "reading UFF files") -> tuple[list, list]:
+def read_uff_sets(
+    path: str | os.PathLike, types: Collection[int], *, purpose: str = "reading UFF files"
+) -> tuple[list, list]:
     """Read the datasets of some types from a UFF file that holds whole datasets only.
 
     The one place where sldv hands a UFF file to pyuff: a file cut inside a dataset, or one that
@@ -209,7 +213,7 @@ def read_uff_sets(path, types, *, purpose: str = "reading UFF files") -> tuple[l
     Returns
     -------
     sets : list of dict
-        pyuff's dictionaries of the wanted datasets, in the file's order.
+        The pyuff dictionaries of the wanted datasets, in the file's order.
     all_types : list of int
         The number of every dataset in the file, wanted or not.
 

@@ -32,8 +32,9 @@ class SpectrumEstimate:
     frequency_hz : numpy.ndarray, shape (n_lines,)
         The lines actually estimated (Welch: the nearest bins to those asked for).
     values : numpy.ndarray of complex, shape (n_lines,)
-        Peak complex amplitude at each line, in the response's units, phase relative to
-        the reference (or to the start of the record when there is none).
+        A sine fit: the peak complex amplitude at each line, in the response's units, phase
+        relative to the reference (or to the start of the record when there is none). H1: the
+        response per unit of the reference at each line.
     coherence : numpy.ndarray, shape (n_lines,)
         Ordinary coherence between reference and response at each line (0 to 1); NaN for
         a sine fit without a reference.
@@ -73,7 +74,7 @@ class SpectrumEstimate:
                 f"sine fit at {d['frequency_hz']:g} Hz over {d['duration_s']:g} s ({d['samples']} samples), phase {ref}"
             )
         return (
-            f"H1 over the reference, Welch: {d['window']} window, {d['segment']} samples a segment "
+            f"H1 over the reference (per unit of it), Welch: {d['window']} window, {d['segment']} samples a segment "
             f"({d['resolution_hz']:.3g} Hz lines), {d['overlap']:.0%} overlap, {d['averages']} averages"
         )
 
@@ -110,11 +111,13 @@ def h1_spectrum(
     """Estimate readings as H1 over a reference channel by Welch averaging.
 
     ``H1 = G_rx / G_rr``, the cross-spectrum of reference ``r`` and response ``x`` over the
-    reference's auto-spectrum, both averaged over overlapping windowed segments. H1 is
-    then scaled by the reference's own peak amplitude at each line, so that the reading
-    is in the response's units with its phase relative to the reference, as if the
-    reference had been the excitation. Noise on the response averages out of H1; noise
-    on the reference biases it low, which the coherence shows.
+    reference's auto-spectrum, both averaged over overlapping windowed segments: the
+    response per unit of the reference, with its phase relative to the reference. Readings
+    taken at different times over the same reference are then on one scale and one phase,
+    which fusing needs, and the fused ODS is per unit of the reference (a transmissibility
+    ODS). Noise on the response averages out of H1; noise on the reference biases it low,
+    which the coherence shows. The reference's own peak amplitude at each line is kept in
+    ``details["reference_amplitude"]``, to scale the readings to a reference level if wanted.
 
     Parameters
     ----------
@@ -150,8 +153,8 @@ def h1_spectrum(
     >>> ref = rng.standard_normal(2**15)
     >>> resp = 3.0 * np.roll(ref, 2)  # 3x the reference, 2 samples late
     >>> est = h1_spectrum(resp, ref, sample_rate_hz=1024, frequencies_hz=[64.0])
-    >>> h1 = est.values / est.details["reference_amplitude"]
-    >>> bool(np.isclose(abs(h1[0]), 3.0, rtol=0.01)), bool(est.coherence[0] > 0.99)
+    >>> expected = 3.0 * np.exp(-2j * np.pi * 64 * 2 / 1024)  # the delay is a phase lag
+    >>> bool(abs(est.values[0] - expected) < 0.01), bool(est.coherence[0] > 0.99)
     (True, True)
     """
     x = _series(response, "response")
@@ -191,7 +194,7 @@ def h1_spectrum(
         "resolution_hz": fs / nper,
         "reference_amplitude": ref_amp,
     }
-    return SpectrumEstimate(freqs[idx], h1 * ref_amp, np.clip(coh, 0.0, 1.0), "H1 (Welch)", details)
+    return SpectrumEstimate(freqs[idx], h1, np.clip(coh, 0.0, 1.0), "H1 (Welch)", details)
 
 
 def sine_spectrum(

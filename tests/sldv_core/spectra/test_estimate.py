@@ -30,7 +30,7 @@ def test_h1_is_the_systems_response_and_noise_on_the_response_averages_out():
     est = h1_spectrum(noisy, ref, sample_rate_hz=FS, frequencies_hz=lines, segment=1024)
     np.testing.assert_allclose(est.frequency_hz, lines)  # on bins of 2 Hz
     _, truth = signal.freqz(taps, worN=lines, fs=FS)
-    h1 = est.values / est.details["reference_amplitude"]
+    h1 = est.values
     # With 127 averages and coherence ~0.9, H1's relative random error is about
     # sqrt((1 - coh) / (2 coh averages)) ~ 2 %; 8 % is 4 of those.
     np.testing.assert_allclose(h1, truth, rtol=0.08)
@@ -45,7 +45,8 @@ def test_a_sine_read_through_h1_has_its_peak_amplitude_and_phase_relative_to_the
     ref = 2.0 * np.cos(2 * np.pi * 100 * t + 0.4)
     resp = 7.0 * np.cos(2 * np.pi * 100 * t + 0.4 + 1.1)  # 1.1 rad ahead of the reference
     est = h1_spectrum(resp, ref, sample_rate_hz=FS, frequencies_hz=[100.0], segment=2048)
-    assert abs(est.values[0]) == pytest.approx(7.0, rel=1e-9)
+    assert abs(est.values[0] * est.details["reference_amplitude"][0]) == pytest.approx(7.0, rel=1e-9)
+    assert abs(est.values[0]) == pytest.approx(3.5, rel=1e-9)
     assert np.angle(est.values[0]) == pytest.approx(1.1, abs=1e-9)
     assert est.coherence[0] == pytest.approx(1.0, abs=1e-9)
 
@@ -59,7 +60,8 @@ def test_readings_from_two_records_at_different_times_agree_in_phase():
     for start_phase in (0.0, 2.3):
         ref = np.cos(2 * np.pi * 80 * t + start_phase) + 0.01 * rng.standard_normal(t.size)
         resp = 3.0 * np.cos(2 * np.pi * 80 * t + start_phase - 0.7)
-        values.append(h1_spectrum(resp, ref, sample_rate_hz=FS, frequencies_hz=[80.0], segment=2048).values[0])
+        h1 = h1_spectrum(resp, ref, sample_rate_hz=FS, frequencies_hz=[80.0], segment=2048)
+        values.append(h1.values[0] * h1.details["reference_amplitude"][0])
         values.append(sine_spectrum(resp, sample_rate_hz=FS, frequency_hz=80.0, reference=ref).values[0])
     np.testing.assert_allclose(values, 3.0 * np.exp(-0.7j), rtol=2e-3)
 
@@ -72,7 +74,7 @@ def test_readings_from_two_records_at_different_times_agree_in_phase():
     periods=st.floats(3.3, 50.0),
 )
 def test_sine_fit_recovers_amplitude_and_phase_without_leakage(amplitude, phase, frequency, periods):
-    n = int(periods * FS / frequency)
+    n = max(16, int(periods * FS / frequency))
     t = np.arange(n) / FS
     x = amplitude * np.cos(2 * np.pi * frequency * t + phase) + 0.25 * amplitude  # offset: fitted away
     v = sine_spectrum(x, sample_rate_hz=FS, frequency_hz=frequency).values[0]
