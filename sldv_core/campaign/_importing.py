@@ -21,6 +21,7 @@ from scipy.spatial.transform import Rotation
 
 from ..exceptions import InputError
 from ..pose import DEFAULT_MAX_MISS_MM, BeamMeeting, Pose, Scanner, meet_beams
+from ..validation import check_id
 from ._readings_csv import ImportedReadings
 
 __all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAME"]
@@ -203,6 +204,8 @@ def import_readings(
         stored.
     """
     pid = str(placement_id)
+    if pid not in campaign.placements:
+        pid = check_id(pid)  # a new placement's id, checked before any work
     known = set(campaign.point_ids)
     unknown = [p for p in readings.point_ids if p not in known]
     if unknown:
@@ -261,7 +264,8 @@ def import_readings(
         pose = None
         if not exists and scanner is None:
             raise InputError(
-                f"placement {pid} does not exist; readings with scanner inputs need its scanner model to create it"
+                f"placement {pid} does not exist; readings with scanner inputs join a placement registered first "
+                f"(sldv campaign add-placement RUN.sldv --id {pid} --targets ...), which gives its scanner and pose"
             )
     created = not exists
     if created:

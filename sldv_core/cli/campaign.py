@@ -32,16 +32,19 @@ import numpy as np
 from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
 from . import note
+from ._campaign_import import add_import_parser
 from ._options import add_node_frames, say_notes
 
 NAME = "campaign"
-HELP = "create a campaign file (new) and register head placements in it (add-placement)"
+HELP = "create a campaign file (new), register head placements in it (add-placement), import readings (import)"
 
 
 def FILE_ROLES(args):  # noqa: N802 (the registry's name for it)
     """new writes the campaign (the geometry and points are read); add-placement adds to it in place."""
     if getattr(args, "action", None) == "new":
         return ("geometry", "points"), ("campaign",)
+    if getattr(args, "action", None) == "import":
+        return ("file", "beams"), ()
     return ("targets", "scanner"), ()
 
 
@@ -118,6 +121,7 @@ def add_arguments(p) -> None:
     )
     add.add_argument("--force", action="store_true", help="store the pose even when the fit is implausible")
     add.set_defaults(action_func=run_add_placement)
+    add_import_parser(sub)
 
 
 def run(args) -> int:

@@ -74,7 +74,9 @@ def test_mixed_import_scanner_inputs_and_directions(tmp_path):
         inputs=inputs,
         velocity_unit="m/s",
     )
-    with pytest.raises(InputError, match="placement P0 does not exist; readings with scanner inputs need its scanner"):
+    with pytest.raises(
+        InputError, match="placement P0 does not exist; readings with scanner inputs join a placement registered"
+    ):
         c.import_measurements("P0", r0)
     c.import_measurements("P0", r0, scanner=rig.scanner)
     c.set_pose("P0", rig.heads[0])
