@@ -7,6 +7,9 @@ also re-exported by :mod:`sldv_core`).
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
+from ._importing import BEAM_SCANNER_NAME, ImportSummary, beam_scanner
+from ._readings_csv import VELOCITY_UNITS, ImportedReadings, read_readings_csv
+from ._readings_uff import read_beams_csv, read_readings_uff
 from ._records import Measurement, Placement
 from ._results import (
     NO_LDV_NOISE,
@@ -40,4 +43,12 @@ __all__ = [
     "campaign_result",
     "NO_LDV_NOISE",
     "ODS_CSV_HEADER",
+    "ImportedReadings",
+    "read_readings_csv",
+    "VELOCITY_UNITS",
+    "ImportSummary",
+    "beam_scanner",
+    "BEAM_SCANNER_NAME",
+    "read_readings_uff",
+    "read_beams_csv",
 ]
