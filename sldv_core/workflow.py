@@ -31,7 +31,7 @@ from scipy import stats
 
 from . import validation as v
 from .aiming import AimResult, ScanList, aim, make_scan_list
-from .campaign import NO_LDV_NOISE, Campaign, Placement
+from .campaign import BEAM_SCANNER_NAME, NO_LDV_NOISE, Campaign, Placement
 from .exceptions import FileFormatError, ImplausiblePoseError, InputError
 from .fusion import FusionResult, fusion_summary
 from .geometry import Geometry, TriangleMesh, closest_face
@@ -418,6 +418,9 @@ def stored_placement_row(placement: Placement, truth: Pose | None = None) -> dic
     d = placement.diagnostics or {}
     pose = placement.pose
     std = np.asarray(d.get("std") or [np.nan] * 6, dtype=float)
+    if not d.get("std") and pose is not None and pose.covariance is not None:
+        # a pose stored without a fit's diagnostics (imported from beam directions) keeps its covariance
+        std = np.sqrt(np.clip(np.diag(pose.covariance), 0.0, None))
     targets = d.get("targets") or []
     err = (
         pose_error(pose, truth)
@@ -471,6 +474,11 @@ def campaign_report(
         + ", ".join(f"{p.placement_id} {p.ldv_sign:+d}" for p in pls),
         "",
         "Head placements (pose method ml"
+        + (
+            "; placements imported with beam directions: where their beams meet"
+            if any(p.scanner.name == BEAM_SCANNER_NAME for p in pls)
+            else ""
+        )
         + ("; dT, dR = error of the estimate vs the true pose;" if truth is not None else ")"),
         *(
             ["Mahal. = Mahalanobis distance of the 6-vector pose error under the estimated covariance)"]

@@ -24,7 +24,7 @@ from ..pose import DEFAULT_MAX_MISS_MM, BeamMeeting, Pose, Scanner, meet_beams
 from ..validation import check_id
 from ._readings_csv import ImportedReadings
 
-__all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAME"]
+__all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAME", "readings_source"]
 
 #: Name of the ideal scanner that placements imported with beam directions carry.
 BEAM_SCANNER_NAME = "beam directions (imported, no scanner model)"
@@ -100,6 +100,37 @@ class ImportSummary:
             out.append(self.meeting.summary())
         out.extend(f"note: {n}" for n in self.notes)
         return "\n".join(out)
+
+
+def readings_source(campaign, placement_id: str) -> str:
+    """Where a placement's readings came from when they were imported, else "" (scanned by sldv).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    placement_id : str
+        One of its placements.
+
+    Returns
+    -------
+    str
+        The source the import recorded (file, format, estimator, unit), or "".
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from sldv_core.campaign import Campaign, ImportedReadings
+    >>> c = Campaign(point_ids=["a", "b"], points=[[0.0, 0, 0], [100, 0, 0]])
+    >>> e = np.array([[50.0, 50, 100], [-50, 50, 100]]) / np.sqrt(15000)  # both toward (50, 50, 100)
+    >>> _ = c.import_measurements("H", ImportedReadings.from_arrays(["a", "b"], [45.0], [[1.0], [2.0]], directions=e))
+    >>> readings_source(c, "H")
+    'arrays (mm/s)'
+    """
+    done = sorted(campaign.measured_points(placement_id))
+    if not done:
+        return ""
+    return str(campaign.measurement(placement_id, done[0]).meta.get("source", ""))
 
 
 def _axis_of_others(campaign, placement_id: str) -> tuple[str, np.ndarray] | None:
