@@ -124,3 +124,33 @@ def test_refusals_name_the_users_ids_and_store_nothing(tmp_path):
     s = c.import_measurements("H1", other, resample=True)
     assert s.notes == ("resampled from 3 lines onto placement H's 2",)
     assert c.measurement("H1", rig.point_ids[0]).value.tolist() == [40 + 40j, 50 + 50j]
+
+
+def test_noisy_beam_directions_give_each_head_within_1_mm_and_inside_its_stated_uncertainty():
+    # A three-head simultaneous data set with beam directions only: every beam's direction is off
+    # by 0.2 mrad per axis (0.3 mm across at 1.6 m, a calibrated 3D SLDV's order), and the LDV has
+    # noise. The heads must come out within 1 mm of the truth, within 3.4 sigma of their stated covariance (chi2, 3 dof,
+    # p = 0.999 is 16.3 on the squared Mahalanobis distance), and the fusion must work.
+    rng = np.random.default_rng(21)
+    rig = SimulatedRig.default(seed=6, n_points=150, ldv_sigma_mm_s=0.0)
+    c = Campaign(point_ids=rig.point_ids, points=rig.measurement_points, normals=rig.normals)
+    x, v = rig.measurement_points, rig.velocity(rig.measurement_points)
+    for k, head in enumerate(rig.heads):
+        e = directions_from(head.translation, x) + rng.normal(0, 2e-4, x.shape)
+        e /= np.linalg.norm(e, axis=1)[:, None]
+        los = np.einsum("ij,ij->i", directions_from(head.translation, x), v) + 0.05 * (
+            rng.standard_normal(len(x)) + 1j * rng.standard_normal(len(x))
+        )
+        s = c.import_measurements(
+            f"H{k}", ImportedReadings.from_arrays(rig.point_ids, [45.0], los[:, None], directions=e)
+        )
+        err = s.meeting.position - head.translation
+        assert np.linalg.norm(err) < 1.0, err
+        assert err @ np.linalg.solve(s.meeting.covariance, err) < 16.3
+        assert s.meeting.over_tolerance == []
+    result = fuse_campaign(c, ldv_sigma_mm_s=0.05)
+    assert result.fused.all()
+    # The fused ODS against the truth, point by point, in units of its own stated 1-sigma
+    # (real parts): the normalised errors must look like standard normals (|z| < 4.5 everywhere).
+    z = (result.velocity[:, :, 0].real - v.real) / np.sqrt(np.einsum("nii->ni", result.covariance))
+    assert np.abs(z).max() < 4.5

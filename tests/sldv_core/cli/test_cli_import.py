@@ -61,7 +61,9 @@ def test_three_heads_of_beam_directions_import_and_fuse_to_the_true_ods(plate, c
     code, out, err = sldv(capsys, "report", path)
     assert code == 0, err
     assert "placements imported with beam directions: where their beams meet" in out
-    assert f"H0: 24 of 24 points measured; readings imported from {path.parent / 'H0.csv'} (CSV of spectra, in/s)" in out
+    assert (
+        f"H0: 24 of 24 points measured; readings imported from {path.parent / 'H0.csv'} (CSV of spectra, in/s)" in out
+    )
     with Campaign.open(path, readonly=True) as c:
         result = c.load_fusion()
     np.testing.assert_allclose(result.velocity[:, :, 0], v, atol=1e-9 * np.abs(v).max())
