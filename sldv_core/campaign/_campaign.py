@@ -33,7 +33,7 @@ import numpy as np
 
 from ..exceptions import CampaignWriteError, InputError, SLDVError
 from ..fusion import FusionResult
-from ..geometry import TriangleMesh
+from ..geometry import Geometry, TriangleMesh
 from ..pose import Pose, PoseResult, Scanner, TargetSet
 from . import _bulk as bulk
 from . import _fusion_store as fstore
@@ -65,6 +65,11 @@ class Campaign:
         Embedded structure geometry (mm).
     geometry_path : str, optional
         Or a path to the geometry file, kept as given.
+    geometry : Geometry, optional
+        The structure as read (:func:`~sldv_core.read_geometry`): its node ids, nodes (mm), surface
+        mesh and line segments (trace lines, rods, beams), kept in the file so that an export
+        (:func:`~sldv_core.geometry.export_uff`) writes them. Its mesh is the campaign's ``mesh``
+        when that is not given.
     point_ids : sequence of str, optional
         Ids of the measurement points; see :meth:`add_points`.
     points : array_like, shape (n, 3), optional
@@ -96,6 +101,7 @@ class Campaign:
         description: str = "",
         mesh: TriangleMesh | None = None,
         geometry_path: str | None = None,
+        geometry: Geometry | None = None,
         point_ids: list | None = None,
         points: np.ndarray | None = None,
         normals: np.ndarray | None = None,
@@ -105,7 +111,15 @@ class Campaign:
         self.description = str(description)
         if mesh is not None and not isinstance(mesh, TriangleMesh):
             raise InputError(f"mesh must be a TriangleMesh; got {type(mesh).__name__}")
+        if geometry is not None:
+            if not isinstance(geometry, Geometry):
+                raise InputError(f"geometry must be a Geometry (read_geometry); got {type(geometry).__name__}")
+            if mesh is None:
+                mesh = geometry.mesh
+            elif geometry.mesh is not mesh:
+                raise InputError("give the mesh or a geometry with its mesh, not both")
         self.mesh = mesh
+        self.geometry = geometry
         self.geometry_path = None if geometry_path is None else str(geometry_path)
         self.meta = check_json(dict(meta or {}), "meta")
         self.created_utc = now_utc()
@@ -117,7 +131,7 @@ class Campaign:
             self.add_points(point_ids, points, normals)
 
     def _take(self, fields: dict, head: Head) -> None:
-        for key in ("name", "description", "meta", "created_utc", "geometry_path", "mesh"):
+        for key in ("name", "description", "meta", "created_utc", "geometry_path", "mesh", "geometry"):
             setattr(self, key, fields[key])
         self._head = head
 
@@ -275,7 +289,7 @@ class Campaign:
         try:
             if self._store is None:
                 fields = {k: getattr(self, k) for k in ("name", "description", "meta", "created_utc")}
-                fields.update(geometry_path=self.geometry_path, mesh=self.mesh)
+                fields.update(geometry_path=self.geometry_path, mesh=self.mesh, geometry=self.geometry)
                 persist.save_new(p, fields, self._head, self._measurements.memory.values(), self._fusion)
             elif not (p.exists() and p.resolve() == self._store.path.resolve()):
                 self._store.copy_to(p)

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import validation as v
 from ..exceptions import FileFormatError, InputError
-from ..geometry import TriangleMesh
+from ..geometry import Geometry, TriangleMesh
 from . import _store as store
 from ._records import Placement
 
@@ -135,11 +135,37 @@ def description(raw: dict) -> dict:
         "created_utc": m.get("created_utc", ""),
         "geometry_path": None,
         "mesh": None,
+        "geometry": None,
     }
     if raw["geometry"] is not None:
         gpath, verts, faces = raw["geometry"]
         out["geometry_path"], out["mesh"] = gpath, None if verts is None else TriangleMesh(verts, faces)
+    out["geometry"] = structure(raw.get("structure"), out["mesh"], out["geometry_path"])
     return out
+
+
+def structure(row, mesh: TriangleMesh | None, path: str | None) -> Geometry | None:
+    """The campaign's :class:`~sldv_core.geometry.Geometry` from its ``structure`` row (None without one).
+
+    The row's nodes are None when they are the mesh's vertices (stored once).
+    """
+    if row is None:
+        return None
+    node_ids, nodes, lines, doc = row
+    if nodes is None:
+        if mesh is None:
+            raise InputError("the structure's nodes are the mesh's vertices, but the file has no mesh")
+        nodes = mesh.vertices
+    same = mesh is not None and mesh.vertices.shape == np.shape(nodes) and np.array_equal(mesh.vertices, nodes)
+    return Geometry(
+        node_ids=node_ids,
+        nodes=nodes,
+        mesh=mesh if same else None,
+        lines=lines,
+        units=doc.get("units"),
+        length_factor_to_mm=float(doc.get("length_factor_to_mm", 1.0)),
+        source=str(doc.get("source") or path or "the campaign"),
+    )
 
 
 def read_head(conn: sqlite3.Connection, source: str) -> tuple[dict, Head]:

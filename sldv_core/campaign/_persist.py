@@ -127,7 +127,7 @@ def _from_v1(raw: dict, source: str) -> tuple[dict, Head, bulk.Measurements, Non
 def save_new(path: Path, fields: dict, head: Head, measurements, fusion: StoredFusion | None) -> None:
     """Write a whole campaign held in memory to a new file at ``path`` atomically.
 
-    ``fields``: name, description, created_utc, meta, geometry_path, mesh; ``measurements`` in append order.
+    ``fields``: name, description, created_utc, meta, geometry_path, mesh, geometry; ``measurements`` in append order.
     """
 
     def fill(conn):
@@ -147,6 +147,16 @@ def save_new(path: Path, fields: dict, head: Head, measurements, fusion: StoredF
                 fields["geometry_path"],
                 None if mesh is None else mesh.vertices,
                 None if mesh is None else mesh.faces,
+            )
+        geo = fields.get("geometry")
+        if geo is not None:  # the nodes are stored once: as the mesh's vertices when they are those
+            shared = mesh is not None and geo.mesh is not None and np.array_equal(mesh.vertices, geo.nodes)
+            store.put_structure(
+                conn,
+                geo.node_ids,
+                None if shared else geo.nodes,
+                geo.lines,
+                {"units": geo.units, "length_factor_to_mm": geo.length_factor_to_mm, "source": geo.source},
             )
         if head.point_ids:
             store.put_points(conn, 1, head.point_ids, head.points, head.normals)

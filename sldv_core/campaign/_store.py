@@ -57,6 +57,8 @@ SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL, crc INTEGER NOT NULL);
 CREATE TABLE geometry (id INTEGER PRIMARY KEY CHECK (id = 1), path TEXT, vertices BLOB, faces BLOB,
                        crc INTEGER NOT NULL);
+CREATE TABLE structure (id INTEGER PRIMARY KEY CHECK (id = 1), node_ids BLOB NOT NULL, nodes BLOB,
+                        lines BLOB NOT NULL, doc TEXT NOT NULL, crc INTEGER NOT NULL);
 CREATE TABLE point_batches (batch INTEGER PRIMARY KEY, ids TEXT NOT NULL, xyz BLOB NOT NULL, normals BLOB,
                             crc INTEGER NOT NULL);
 CREATE TABLE placements (seq INTEGER PRIMARY KEY, placement_id TEXT NOT NULL UNIQUE, doc TEXT NOT NULL,
@@ -172,6 +174,15 @@ def put_geometry(conn, path, vertices, faces) -> None:
     conn.execute(
         "INSERT OR REPLACE INTO geometry (id, path, vertices, faces, crc) VALUES (1, ?, ?, ?, ?)",
         (path, vb, fb, crc(1, path, vb, fb)),
+    )
+
+
+def put_structure(conn, node_ids, nodes, lines, doc: dict) -> None:
+    """The structure's node ids, its nodes (None: the mesh's vertices), line segments and declared units."""
+    ib, nb, lb, text = encode_array(node_ids), encode_array(nodes), encode_array(lines), encode_json(doc)
+    conn.execute(
+        "INSERT OR REPLACE INTO structure (id, node_ids, nodes, lines, doc, crc) VALUES (1, ?, ?, ?, ?, ?)",
+        (ib, nb, lb, text, crc(1, ib, nb, lb, text)),
     )
 
 
@@ -434,10 +445,31 @@ def read_head(conn, source: str, *, batches_after: int = 0, placements: bool = T
         if c != crc(gid, gpath, vb, fb):
             raise bad_crc(source, "the geometry")
         out["geometry"] = (gpath, decode_array(vb, "mesh vertices", source), decode_array(fb, "mesh faces", source))
+    out["structure"] = read_structure(conn, source)
     out["points"] = read_point_batches(conn, source, after=batches_after)
     if placements:
         out["placements"] = read_placements(conn, source)
     return out
+
+
+def read_structure(conn, source: str):
+    """(node ids, nodes or None, lines, doc) of the ``structure`` row, or None.
+
+    Files written before the table existed (same format version: the table is optional and
+    older sldv ignores it) have none.
+    """
+    if conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'structure'").fetchone() is None:
+        return None
+    for sid, ib, nb, lb, text, c in conn.execute("SELECT id, node_ids, nodes, lines, doc, crc FROM structure"):
+        if c != crc(sid, ib, nb, lb, text):
+            raise bad_crc(source, "the structure's nodes and lines")
+        return (
+            decode_array(ib, "structure node ids", source),
+            decode_array(nb, "structure nodes", source),
+            decode_array(lb, "structure lines", source),
+            decode_json(text, "structure description", source),
+        )
+    return None
 
 
 def read_point_batches(conn, source: str, *, after: int = 0) -> list:

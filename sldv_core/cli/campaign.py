@@ -169,7 +169,7 @@ def run_new(args) -> int:
         out,
         overwrite=args.overwrite,
         name=args.name or out.stem,
-        mesh=geo.mesh,
+        geometry=geo,  # its mesh, node ids and lines: what `sldv export --uff` writes as the structure
         geometry_path=str(args.geometry),
         point_ids=ids,
         points=pts,
