@@ -222,7 +222,8 @@ def run_demo(
     uff_path = out / "campaign.uff"
     try:
         counts = export_uff(uff_path, loaded, ods=fusion.velocity, ods_frequency_hz=fusion.frequency_hz)
-        uff_line = f"UFF export: {uff_path.name} (datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]})"
+        shown = ", ".join(f"{k}: {n}" for k, n in counts.items() if n)
+        uff_line = f"UFF export: {uff_path.name} (datasets {shown})"
     except Exception as exc:  # pyuff missing (InputError) or failing: the rest of the demo still stands
         uff_path = None
         uff_line = f"UFF export: not written ({exc})"

@@ -10,10 +10,12 @@ import datetime as _dt
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 from .. import validation as v
 from ..exceptions import FileFormatError, InputError
+from ..fusion import line_of_sight
 from ..pose import Pose, PoseResult, Scanner, TargetSet
 from . import _store as store
 
@@ -65,6 +67,40 @@ class Placement:
     true_pose: Pose | None = None
     ldv_sign: int = 1
     meta: dict = field(default_factory=dict)
+
+    def reading_direction(self, inputs: ArrayLike) -> np.ndarray:
+        """Give the direction along which this head's LDV reads at given scanner inputs.
+
+        ``ldv_sign * e``, ``e`` the line of sight toward the head from the estimated pose
+        (:func:`~sldv_core.fusion.line_of_sight`), so that a reading is this direction dotted
+        with the velocity, as fusion models it.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            Scanner inputs of the measurements.
+
+        Returns
+        -------
+        ndarray, shape (n, 3)
+            Unit vectors in the structure frame.
+
+        Raises
+        ------
+        InputError
+            The placement has no pose.
+
+        Examples
+        --------
+        >>> from scipy.spatial.transform import Rotation
+        >>> from sldv_core.pose import Pose, Scanner
+        >>> pl = Placement("P1", Scanner.from_preset("zeng-1996"), pose=Pose(Rotation.identity(), [0, 0, -1000.0]))
+        >>> pl.reading_direction([[0.0, 0.0]]).tolist()  # toward the head, at -z
+        [[-0.0, -0.0, -1.0]]
+        """
+        if self.pose is None:
+            raise InputError(f"placement {self.placement_id!r} has no estimated pose; register it first")
+        return self.ldv_sign * line_of_sight(self.scanner, self.pose, inputs)
 
     def to_doc(self) -> dict:
         """Give the placement as the JSON document a campaign file stores.

@@ -1,8 +1,11 @@
 """Export the campaign's stored fused ODS (run `sldv fuse` first) to UFF or CSV.
 
---uff FILE writes the measurement points (dataset 15), the fused ODS (one
-dataset 55 per frequency line) and, unless --no-spectra, every measured
-line-of-sight spectrum (dataset 58); needs pyuff. --csv FILE writes one row
+--uff FILE writes the units (dataset 164: mm), the structure the campaign
+keeps (nodes 2411, surface triangles 2412, trace lines 82) with the
+measurement points as nodes, the fused ODS (one dataset 55 per frequency
+line, part frame) and, unless --no-spectra, every measured line-of-sight
+spectrum (dataset 58) along its beam (a node and coordinate system 2420 of
+its own, +Z the beam); needs pyuff. See docs/geometry.md, "The UFF export". --csv FILE writes one row
 per point and line: point_id,x_mm,y_mm,z_mm,frequency_hz,vx_re,vx_im,vy_re,
 vy_im,vz_re,vz_im,sx_re,sy_re,sz_re,condition,n_heads,fused (empty velocity
 where a point was not fused). Both files are written atomically and piece
@@ -20,7 +23,7 @@ from __future__ import annotations
 import sys
 
 NAME = "export"
-HELP = "export the stored fused ODS to UFF (datasets 15, 55, 58) or CSV"
+HELP = "export the stored fused ODS to UFF (structure, units, ODS, spectra) or CSV"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
 FILE_ROLES = (("campaign",), ("uff", "csv"))
 
@@ -65,6 +68,17 @@ def run(args) -> int:
             return 0
         from ..geometry import export_uff
 
+        if camp.geometry is None:  # an assumption the export rests on: said here and in the file
+            print(
+                "sldv export: note: "
+                + (
+                    "the campaign keeps its mesh but no node ids (made before sldv stored them): mesh nodes "
+                    "at no measurement point are numbered after the points"
+                    if camp.mesh is not None
+                    else "the campaign keeps no structure: the UFF file has the measurement points only"
+                ),
+                file=sys.stderr,
+            )
         counts = export_uff(
             target,
             camp,
@@ -73,7 +87,7 @@ def run(args) -> int:
             spectra=args.spectra,
             progress=lambda k, n: shown.count("datasets written", k, n),
         )
-    print(f"wrote {target}: datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]}")
+    print(f"wrote {target}: datasets " + ", ".join(f"{k}: {n}" for k, n in counts.items()))
     return 0
 
 

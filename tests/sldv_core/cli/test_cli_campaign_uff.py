@@ -9,7 +9,7 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-from sldv_core import Campaign, SimulatedRig, aim, fuse_campaign, read_geometry  # noqa: E402
+from sldv_core import Campaign, SimulatedRig, aim, fuse_campaign, read_geometry, read_ods  # noqa: E402
 from sldv_core.cli import main  # noqa: E402
 from sldv_core.geometry import closest_face  # noqa: E402
 
@@ -117,11 +117,47 @@ def test_export_uff_writes_the_stored_ods(tmp_path, capsys):
             )
         res = c.store_fusion(fuse_campaign(c, ldv_sigma_mm_s=rig.ldv_sigma_mm_s))
     code, out, err = sldv(capsys, "export", path, "--uff", tmp_path / "run.uff")
-    assert code == 0 and "datasets 15: 1, 55: 1, 58: 60" in out, err
+    assert code == 0 and "datasets 164: 1, 2420: 1, 2411: 1, 2412: 0, 82: 0, 55: 1, 58: 60" in out, err
+    assert "note: the campaign keeps no structure: the UFF file has the measurement points only" in err
     sets = pyuff.UFF(str(tmp_path / "run.uff")).read_sets()
     ods = [s for s in sets if s["type"] == 55]
-    assert len(ods) == 1 and ods[0]["node_nums"].tolist() == list(range(1, 21))
+    assert len(ods) == 1 and ods[0]["node_nums"].tolist() == list(range(1, 21))  # no structure: the point ids
     got = np.c_[ods[0]["r1"], ods[0]["r2"], ods[0]["r3"]]
     np.testing.assert_allclose(got, res.velocity[:, :, 0], rtol=1e-5, atol=1e-4)  # 6 significant digits in UFF 55
     code, out, err = sldv(capsys, "export", path, "--uff", tmp_path / "lean.uff", "--no-spectra")
     assert code == 0 and "55: 1, 58: 0" in out
+
+
+def _fuse_three_heads(path, seed=3):
+    """Three placements with poses and readings at every point, fused and stored (the values do not matter)."""
+    rig = SimulatedRig.default(seed=seed, n_points=4)
+    gen = np.random.default_rng(seed)
+    with Campaign.open(path) as c:
+        for head in rig.heads:
+            pid = c.add_placement(rig.scanner, pose=head)
+            x = aim(rig.scanner, head, c.points).inputs
+            vals = gen.standard_normal((len(x), 1)) + 1j * gen.standard_normal((len(x), 1))
+            c.append_measurements(pid, c.point_ids, vals, frequency_hz=[rig.frequency_hz], inputs=x)
+        return c.store_fusion(fuse_campaign(c, ldv_sigma_mm_s=1.0))
+
+
+@pytest.mark.parametrize("geometry", [DATA / "beam_2411_2412_groups.uff", WIREFRAME])
+def test_campaign_new_keeps_the_structure_that_export_writes(tmp_path, capsys, geometry):
+    run = tmp_path / "run.sldv"
+    code, _, err = sldv(capsys, "campaign", "new", run, "--geometry", geometry, "--points-from-nodes")
+    assert code == 0, err
+    res = _fuse_three_heads(run)
+    code, out, err = sldv(capsys, "export", run, "--uff", tmp_path / "run.uff")
+    geo, back = read_geometry(geometry), read_geometry(tmp_path / "run.uff")
+    n = geo.n_nodes
+    assert code == 0 and "note: the campaign keeps" not in err, err
+    assert f"2411: 1, 2412: {int(geo.n_triangles > 0)}, 82: " in out and f"55: 1, 58: {3 * n}" in out
+    # the nodes: the structure's (every point is its node), then one beam node per measurement
+    assert back.n_nodes == n + 3 * n and back.units == "mm"
+    np.testing.assert_array_equal(back.nodes[back.node_index(geo.node_ids)], geo.nodes)
+    pairs = sorted(tuple(sorted(p)) for p in geo.node_ids[geo.lines].tolist())
+    assert sorted(tuple(sorted(p)) for p in back.node_ids[back.lines].tolist()) == pairs and len(pairs) == geo.n_lines
+    assert back.n_triangles == geo.n_triangles
+    ids, values, _ = read_ods(tmp_path / "run.uff")
+    np.testing.assert_array_equal(ids, geo.node_ids[res.fused])
+    np.testing.assert_allclose(values, res.velocity[res.fused, :, 0], rtol=1e-5, atol=1e-9)

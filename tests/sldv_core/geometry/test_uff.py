@@ -1,4 +1,4 @@
-"""UFF export (datasets 15, 55, 58) read back with pyuff; sldv_core works without pyuff."""
+"""UFF export of a campaign without a structure (164, 2411, 55, 58) read back with pyuff; sldv_core works without it."""
 
 from __future__ import annotations
 
@@ -43,24 +43,24 @@ def test_round_trip_with_pyuff(tmp_path):
     pyuff = pytest.importorskip("pyuff")
     c, ods, rig = _campaign()
     counts = export_uff(tmp_path / "out.uff", c, ods=ods, ods_frequency_hz=rig.frequency_hz)
-    assert counts == {15: 1, 55: 1, 58: 4}
+    assert counts == {164: 1, 2420: 0, 2411: 1, 2412: 0, 82: 0, 55: 1, 58: 4}  # no poses: no beam systems
     sets = pyuff.UFF(str(tmp_path / "out.uff")).read_sets()
-    assert [s["type"] for s in sets] == [15, 55, 58, 58, 58, 58]
+    assert [s["type"] for s in sets] == [164, 2411, 55, 58, 58, 58, 58]
 
-    nodes = sets[0]
+    nodes = sets[1]
     np.testing.assert_array_equal(np.asarray(nodes["node_nums"], int), np.arange(1, 10))
     xyz = np.column_stack([nodes["x"], nodes["y"], nodes["z"]])
-    np.testing.assert_allclose(xyz, c.points, rtol=1e-5, atol=1e-9)  # dataset 15 is E13.5
+    np.testing.assert_array_equal(xyz, c.points)  # dataset 2411 is D25.16: every digit
 
-    d55 = sets[1]
+    d55 = sets[2]
     assert d55["freq"] == pytest.approx(rig.frequency_hz, rel=1e-5)
     good = np.isfinite(ods).all(axis=1)
     np.testing.assert_array_equal(np.asarray(d55["node_nums"], int), np.flatnonzero(good) + 1)
     got = np.column_stack([d55["r1"], d55["r2"], d55["r3"]])
     np.testing.assert_allclose(got, ods[good], rtol=1e-5, atol=1e-5 * np.abs(ods[good]).max())
 
-    for s, m in zip(sets[2:], c.measurements):
-        assert int(s["rsp_node"]) == int(m.point_id)
+    for s, m in zip(sets[3:], c.measurements):
+        assert int(s["rsp_node"]) == int(m.point_id) and s["rsp_dir"] == 0  # no pose: no direction
         assert m.placement_id in s["id1"]
         np.testing.assert_allclose(s["data"], m.value, rtol=1e-10, atol=1e-12)
         if m.kind == "spectrum":
@@ -69,7 +69,7 @@ def test_round_trip_with_pyuff(tmp_path):
         else:
             np.testing.assert_allclose(s["x"], np.arange(33) / 1024.0, rtol=1e-5, atol=1e-9)
             assert s["func_type"] == 1
-    assert "inputs (0.25, -1.5) V" in sets[2]["id2"]
+    assert "inputs (0.25, -1.5) V" in sets[3]["id2"]
 
 
 def test_ods_with_several_lines_and_bad_shapes(tmp_path):
@@ -77,11 +77,15 @@ def test_ods_with_several_lines_and_bad_shapes(tmp_path):
     c, ods, _ = _campaign()
     lines = np.stack([ods, 2 * ods], axis=-1)
     assert export_uff(tmp_path / "two.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0], spectra=False) == {
-        15: 1,
+        164: 1,
+        2420: 0,
+        2411: 1,
+        2412: 0,
+        82: 0,
         55: 2,
         58: 0,
     }
-    sets = pyuff.UFF(str(tmp_path / "two.uff")).read_sets()
+    sets = pyuff.UFF(str(tmp_path / "two.uff")).read_sets()[1:]
     np.testing.assert_allclose(sets[2]["r3"], 2 * ods[np.isfinite(ods).all(axis=1), 2], rtol=1e-5)
     with pytest.raises(ShapeMismatchError, match=r"ods must have shape \(9, 3\)"):
         export_uff(tmp_path / "bad.uff", c, ods=ods[:5], ods_frequency_hz=40.0)
@@ -197,7 +201,7 @@ def test_a_campaign_file_exports_the_same_dataset_by_dataset_with_progress(tmp_p
             ods_frequency_hz=[40.0, 45.0, 50.0],
             progress=lambda k, n: seen.append((k, n)),
         )
-    assert counts == {15: 1, 55: 2, 58: 4}
-    assert seen == [(k, 7) for k in range(1, 8)]
+    assert counts == {164: 1, 2420: 0, 2411: 1, 2412: 0, 82: 0, 55: 2, 58: 4}
+    assert seen == [(k, 8) for k in range(1, 9)]
     export_uff(tmp_path / "memory.uff", c, ods=lines, ods_frequency_hz=[40.0, 45.0, 50.0])
     assert (tmp_path / "file.uff").read_bytes() == (tmp_path / "memory.uff").read_bytes()
