@@ -56,7 +56,8 @@ def test_demo_writes_files_that_load(demo_run):
     assert f"campaign file: {out / 'campaign.sldv'} ({n_meas} measurements)" in stdout
     pyuff = pytest.importorskip("pyuff")
     types = [s["type"] for s in pyuff.UFF(str(out / "campaign.uff")).read_sets()]
-    assert types.count(15) == 1 and types.count(55) == 1 and types.count(58) == n_meas
+    assert types[:4] == [164, 2420, 2411, 2412]  # units, beam systems, nodes, the plate's triangles
+    assert types.count(2411) == 1 and types.count(55) == 1 and types.count(58) == n_meas
 
 
 def test_demo_report_has_real_outcomes(demo_run):

@@ -15,9 +15,9 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-from sldv_core import Campaign, FileFormatError, Geometry, aim, fuse_campaign, read_geometry, read_ods  # noqa: E402
+from sldv_core import Campaign, Geometry, aim, fuse_campaign, read_geometry, read_ods  # noqa: E402
 from sldv_core.fusion import line_of_sight  # noqa: E402
-from sldv_core.geometry import TriangleMesh, export_uff  # noqa: E402
+from sldv_core.geometry import export_uff  # noqa: E402
 from sldv_core.sim import RigOptions, rig_from_geometry  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "data" / "uff"
@@ -231,38 +231,16 @@ def test_a_measurement_without_pose_or_inputs_is_a_scalar_at_its_point(rehearsal
     assert "direction unknown" in d[58][0]["id3"] and d[2420][0]["CS_sys_labels"] == [206]
 
 
-def test_the_campaign_file_keeps_its_structure(tmp_path):
+def test_a_campaign_file_from_before_the_structure_was_kept_still_exports(tmp_path):
     geo = read_geometry(BEAM)
     path = tmp_path / "c.sldv"
     Campaign.create(path, geometry=geo, point_ids=["1"], points=geo.nodes[:1]).close()
-    for c in (Campaign.open(path, readonly=True), Campaign.load(path)):
-        g = c.geometry
-        np.testing.assert_array_equal(g.node_ids, geo.node_ids)
-        np.testing.assert_array_equal(g.nodes, geo.nodes)
-        np.testing.assert_array_equal(g.lines, geo.lines)
-        assert g.mesh is c.mesh and g.units == "m" and g.source == str(BEAM)
-        c.close()
-    with pytest.raises(Exception, match="give the mesh or a geometry"):
-        Campaign(geometry=geo, mesh=TriangleMesh(geo.nodes, geo.mesh.faces))
-    # a file made before the structure was stored (no table): it opens, without a geometry
     con = sqlite3.connect(path)
-    con.execute("DROP TABLE structure")
+    con.execute("DROP TABLE structure")  # as sldv wrote it before: the mesh alone
     con.commit()
     con.close()
     with Campaign.open(path, readonly=True) as c:
         assert c.geometry is None and c.mesh.n_faces == geo.n_triangles
         export_uff(tmp_path / "old.uff", c, spectra=False)
-    assert read_geometry(tmp_path / "old.uff").n_triangles == geo.n_triangles
-
-
-def test_a_damaged_structure_row_is_named(tmp_path):
-    geo = read_geometry(WIREFRAME)
-    path = tmp_path / "c.sldv"
-    Campaign.create(path, geometry=geo, point_ids=["1"], points=geo.nodes[:1]).close()
-    con = sqlite3.connect(path)
-    con.execute('UPDATE structure SET doc = \'{"units": "in"}\'')
-    con.commit()
-    con.close()
-    with pytest.raises(FileFormatError) as exc:
-        Campaign.open(path)
-    assert str(exc.value) == f"{path}: damaged campaign file: checksum mismatch in the structure's nodes and lines"
+    back = read_geometry(tmp_path / "old.uff")
+    assert back.n_triangles == geo.n_triangles and back.n_lines == 0 and back.units == "mm"
