@@ -185,7 +185,8 @@ def export_uff(
             raise ShapeMismatchError(f"ods_frequency_hz has {freq.size} values for {z.shape[2]} ODS lines")
         z = np.asarray(z, dtype=complex)  # no copy of a complex ODS (768 MB at 10 000 points x 1600 lines)
     structure = _structure(campaign)
-    node_ids, nodes, faces, lines, note = structure if structure is not None else (None, None, None, None, None)
+    none = (None, None, None, None, "the campaign keeps no structure: measurement points only")
+    node_ids, nodes, faces, lines, note = structure if structure is not None else none
     num = us.numbering(node_ids, nodes, point_ids, points, node_numbers(point_ids))
     trace_list = [] if lines is None else us.traces(lines, len(nodes))
     good = None if z is None else np.isfinite(z).all(axis=1)  # (points, lines): fused there

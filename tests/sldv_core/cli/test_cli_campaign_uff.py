@@ -161,3 +161,22 @@ def test_campaign_new_keeps_the_structure_that_export_writes(tmp_path, capsys, g
     ids, values, _ = read_ods(tmp_path / "run.uff")
     np.testing.assert_array_equal(ids, geo.node_ids[res.fused])
     np.testing.assert_allclose(values, res.velocity[res.fused, :, 0], rtol=1e-5, atol=1e-9)
+
+
+def test_export_of_a_campaign_file_that_keeps_no_node_ids_says_so(tmp_path, capsys):
+    import sqlite3
+
+    run = tmp_path / "run.sldv"
+    code, _, err = sldv(capsys, "campaign", "new", run, "--geometry", CYLINDER, "--points-from-nodes")
+    assert code == 0, err
+    with sqlite3.connect(run) as con:  # as sldv wrote campaign files before it kept the structure
+        con.execute("DROP TABLE structure")
+    res = _fuse_three_heads(run)
+    code, out, err = sldv(capsys, "export", run, "--uff", tmp_path / "run.uff", "--no-spectra")
+    assert code == 0 and "2412: 1, 82: 0, 55: 1, 58: 0" in out, err
+    assert (
+        "sldv export: note: the campaign keeps its mesh but no node ids (made before sldv stored them): mesh "
+        "nodes at no measurement point are numbered after the points\n"
+    ) in err
+    ids, _, _ = read_ods(tmp_path / "run.uff")  # the points are the nodes: their ids, as exports gave them
+    np.testing.assert_array_equal(ids, np.asarray(read_geometry(CYLINDER).node_ids)[res.fused])

@@ -214,6 +214,8 @@ def test_a_campaign_with_only_a_mesh_or_no_structure_still_exports(tmp_path):
     }
     back = read_geometry(tmp_path / "b.uff")
     assert back.node_ids.tolist() == [1, 2, 3] and back.mesh is None and back.units == "mm"
+    sets = by_type(pyuff.UFF(str(tmp_path / "b.uff")).read_sets())
+    assert sets[55][0]["id5"] == "the campaign keeps no structure: measurement points only"
 
 
 def test_a_measurement_without_pose_or_inputs_is_a_scalar_at_its_point(rehearsal, tmp_path):
