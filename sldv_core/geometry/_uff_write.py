@@ -305,10 +305,33 @@ def _ods_datasets(campaign, num, z, good, freq, note):
         )
 
 
-def _measurements(campaign, num, points, beams: dict):
-    """The 58 datasets, one per measurement, each made when asked for; ``beams`` collects their beams."""
+def _measurements(campaign, num, points, beams: dict, batch: int = 256):
+    """The 58 datasets, one per measurement, each made when asked for; ``beams`` collects their beams.
+
+    The directions are found ``batch`` measurements at a time, one call per placement (a call per
+    measurement cost a millisecond each).
+    """
     index = {p: i for i, p in enumerate(campaign.point_ids)}
     order: dict = {}
+    todo: list = []
+
+    def flush():
+        directions: dict = {}
+        for pid in dict.fromkeys(m.placement_id for m, _, ok in todo if ok):
+            rows = [k for k, (m, _, ok) in enumerate(todo) if ok and m.placement_id == pid]
+            x = np.array([todo[k][0].inputs for k in rows], dtype=float).reshape(-1, 2)
+            directions.update(zip(rows, campaign.placements[pid].reading_direction(x)))
+        for k, (m, i, ok) in enumerate(todo):
+            node, direction = int(num.points[i]), directions.get(k)
+            if direction is not None:
+                node = num.beam(order[m.placement_id], i)
+                beams["label"].append(node)
+                beams["point"].append(i)
+                beams["dir"].append(direction)
+                beams["name"].append(f"beam of placement {m.placement_id} at point {m.point_id}")
+            yield _dataset58(m, node, direction, campaign)
+        todo.clear()
+
     for m in campaign.iter_measurements():
         i = index.get(m.point_id)
         if i is None:
@@ -316,15 +339,10 @@ def _measurements(campaign, num, points, beams: dict):
         if m.placement_id not in order:  # placements only grow, so a placement keeps its number
             order = {pid: j for j, pid in enumerate(campaign.placements, 1)}
         pl = campaign.placements[m.placement_id]
-        node, direction = int(num.points[i]), None
-        if pl.pose is not None and m.inputs is not None and np.isfinite(m.inputs).all():
-            direction = pl.reading_direction(np.asarray(m.inputs, float)[None])[0]
-            node = num.beam(order[m.placement_id], i)
-            beams["label"].append(node)
-            beams["point"].append(i)
-            beams["dir"].append(direction)
-            beams["name"].append(f"beam of placement {m.placement_id} at point {m.point_id}")
-        yield _dataset58(m, node, direction, campaign)
+        todo.append((m, i, pl.pose is not None and m.inputs is not None and bool(np.isfinite(m.inputs).all())))
+        if len(todo) >= batch:
+            yield from flush()
+    yield from flush()
 
 
 def _dataset58(m, node: int, direction, campaign) -> dict:
