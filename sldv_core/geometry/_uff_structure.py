@@ -110,12 +110,13 @@ def numbering(node_ids, nodes, point_ids, points, point_labels) -> Numbering:
     else:
         structure = np.asarray(node_ids, dtype=np.int64)
         where = {int(n): k for k, n in enumerate(structure)}
-        for i, pid in enumerate(point_ids):
-            k = where.get(int(labels[i])) if str(labels[i]) == str(pid) else None
+        own = labels.copy()
+        for i, pid in enumerate(map(str, point_ids)):  # the id itself, whatever the other ids are
+            k = where.get(int(pid)) if pid.isdigit() and str(int(pid)) == pid else None
             if k is not None and np.abs(pts[i] - nodes[k]).max() <= 1e-6:
-                is_node[i] = True
+                is_node[i], own[i] = True, int(pid)
         base = _power_above(structure.max())
-        labels = np.where(is_node, labels, base + labels)
+        labels = np.where(is_node, own, base + labels)
     top = int(max(labels.max(initial=0), structure.max(initial=0)))
     if top > MAX_LABEL:
         raise InputError(f"node number {top} is above UFF's largest label {MAX_LABEL}: rename the measurement points")

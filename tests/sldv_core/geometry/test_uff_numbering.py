@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from sldv_core.geometry._uff_structure import MAX_LABEL, TRACE_NODES, numbering, traces
@@ -49,6 +49,7 @@ def test_a_polyline_is_one_stroke_and_a_long_one_goes_on():
     st.lists(st.one_of(st.integers(1, 10**6).map(str), st.sampled_from(["a", "b7", "01"])), min_size=1, max_size=30),
     st.integers(0, 2**32 - 1),
 )
+@example(node_ids=[2], point_ids=["2", "a"], seed=1)  # point "2" is node 2 though "a" makes the labels 1, 2
 def test_no_two_nodes_share_a_label(node_ids, point_ids, seed):
     gen = np.random.default_rng(seed)
     nodes = gen.uniform(-100, 100, (len(node_ids), 3))
