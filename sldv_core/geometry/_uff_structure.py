@@ -151,7 +151,7 @@ def write_2420(out, labels, origins, directions, names) -> None:
         parts = []
         for lab, name, m, o in zip(labels[s : s + _CHUNK], names[s : s + _CHUNK], axes, org):
             rows = _d("".join("%25.16E%25.16E%25.16E\n" % tuple(r) for r in (*m, o)))
-            parts.append(f"{int(lab):10d}{0:10d}{8:10d}\n{name[:80]:<80s}\n{rows}")
+            parts.append(f"{int(lab):10d}{0:10d}{8:10d}\n{name[:80].replace(chr(10), ' '):<80s}\n{rows}")
         out.write("".join(parts))
     out.write(f"{-1:6d}\n")
 
