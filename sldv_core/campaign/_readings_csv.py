@@ -15,6 +15,7 @@ import io
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from math import isfinite
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -279,7 +280,7 @@ def read_readings_csv(
         except ValueError:
             refuse("rows that are not numbers", f"point {pid} (line {lineno})")
             continue
-        if not (np.isfinite(f) and f >= 0 and np.isfinite(v) and np.all(np.isfinite(beam))):
+        if not (isfinite(f) and f >= 0 and isfinite(v.real) and isfinite(v.imag) and all(map(isfinite, beam))):
             refuse("rows with NaN, infinity or a negative frequency", f"point {pid} (line {lineno})")
             continue
         lines = by_point.setdefault(pid, {})
