@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import struct
 import zlib
@@ -113,6 +114,44 @@ class RowCrcs:
         if rb is None:
             return _crc32(b"-1", c)
         return _crc32(rb, _crc32(str(len(rb)).encode(), c))
+
+
+def _encoded(texts: list) -> list:
+    try:  # strict UTF-8 (faster) gives the bytes surrogatepass gives, when it can encode them at all
+        return list(map(str.encode, texts))
+    except UnicodeEncodeError:
+        return list(map(str.encode, texts, itertools.repeat("utf-8"), itertools.repeat("surrogatepass")))
+
+
+def batch_value_crcs(seqs, pid, ptids, kind, code, n, axis_id, ibs, heads) -> list | None:
+    """:func:`value_crc` of many rows that share their placement, kind, type, length and axis, at once.
+
+    ``seqs``, ``ptids``, ``ibs`` and ``heads`` hold one item a row; the inputs must
+    be all None or all present, the heads all of one length, else None is
+    returned (the caller then uses :func:`value_crc` row by row). The text is
+    :func:`value_crc`'s, its shared parts formatted once and every step a
+    C-level ``map`` over the rows (no Python call a row).
+    """
+    hlen = len(heads[0])
+    ilen = -1 if ibs[0] is None else len(ibs[0])
+    if set(map(len, heads)) != {hlen}:
+        return None
+    if ibs.count(None) != len(ibs) if ilen < 0 else None in ibs or set(map(len, ibs)) != {ilen}:
+        return None
+    mid = f"|{len(pid)}:{pid}|"
+    tail = f"|{kind}|{code}|{n}|{axis_id}|{ilen}|{hlen}"
+    texts = [f"{seq}{mid}{len(ptid)}:{ptid}{tail}" for seq, ptid in zip(seqs, ptids)]
+    out = map(_crc32, _encoded(texts))
+    if ilen >= 0:
+        out = map(_crc32, ibs, out)
+    return list(map(_crc32, heads, out))
+
+
+def batch_row_crcs(seqs, vcrcs, doc: str) -> list:
+    """:func:`row_crc` of many rows with no reference and the same JSON document, at once."""
+    rest = f"{len(doc)}:{doc}|-1".encode("utf-8", "surrogatepass")  # row_crc's text after "{seq}|{vcrc}|"
+    texts = [f"{seq}|{vcrc}|" for seq, vcrc in zip(seqs, vcrcs)]
+    return list(map(_crc32, itertools.repeat(rest), map(_crc32, _encoded(texts))))
 
 
 def _npy_header(dtype: np.dtype, shape: tuple) -> bytes:

@@ -19,6 +19,8 @@ from __future__ import annotations
 import contextlib
 import copy
 import gc
+import itertools
+import operator
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -27,7 +29,7 @@ from ..exceptions import FileFormatError
 from . import _store as store
 from ._records import Measurement
 
-__all__ = ["decode_rows", "paused_gc"]
+__all__ = ["decode_rows", "paused_gc", "runs_of"]
 
 _CHUNKS = "SELECT seq, chunk, data, crc FROM measurement_chunks WHERE seq BETWEEN ? AND ? ORDER BY seq, chunk"
 _CACHE = 4096  # distinct JSON documents kept decoded (a bulk append gives all its rows the same one)
@@ -119,9 +121,34 @@ def decode_rows(conn, rows: list, source: str, axis: Callable, docs: dict, crcs:
 
 
 def _checked(conn, rows: list, source: str, axis: Callable, docs: dict, crcs: store.RowCrcs) -> list[Measurement]:
+    fast = _one_append(rows, axis, docs)
+    if fast is not None:
+        return fast
+    chunks = _Chunks(conn, rows[0][0], rows[-1][0])
+    runs = runs_of(rows, _SHARED)
+    if len(runs) == 1:
+        return _row_by_row(chunks, rows, source, axis, docs, crcs)
+    # Rows of several appends: each run of one append checked whole, the others row by row, in order
+    # (so the first row refused is still the first of the batch).
+    out: list = []
+    for run in runs:
+        fast = _one_append(run, axis, docs) if len(run) >= _MIN_RUN else None
+        out += fast if fast is not None else _row_by_row(chunks, run, source, axis, docs, crcs)
+    return out
+
+
+_SHARED = operator.itemgetter(1, 3, 4, 5, 6, 8)  # placement, kind, type, length, axis, JSON: one append's
+_MIN_RUN = 8  # shorter runs are checked row by row (the whole-batch checks cost a few calls a batch)
+
+
+def runs_of(rows: list, key: Callable) -> list[list]:
+    """``rows`` cut into runs of consecutive rows with equal ``key``."""
+    return [list(run) for _, run in itertools.groupby(rows, key)]
+
+
+def _row_by_row(chunks: _Chunks, rows: list, source: str, axis: Callable, docs: dict, crcs) -> list[Measurement]:
     dtypes, chunk_lines = store.DTYPES, store.CHUNK_LINES
     value_crc, row_crc = crcs.value_crc, crcs.row_crc
-    chunks = _Chunks(conn, rows[0][0], rows[-1][0])
     axes: dict = {}
     out, raws, ibs, with_inputs = [], [], [], []
     first, mixed = rows[0][4:6], False  # (code, n) of the first row, and whether the rows differ in it
@@ -187,6 +214,79 @@ def _checked(conn, rows: list, source: str, axis: Callable, docs: dict, crcs: st
         for at, value in zip(with_inputs, np.frombuffer(b"".join(ibs), "<f8").reshape(-1, 2).astype(float)):
             out[at].inputs = value
     return out
+
+
+def _one_append(rows: list, axis: Callable, docs: dict) -> list[Measurement] | None:
+    """The measurements of rows that one bulk append of one-chunk values wrote, checked a whole batch at once.
+
+    The same checks as the row loop of :func:`_checked`, made on the whole batch:
+    every row's two CRCs (``store.batch_value_crcs`` and ``store.batch_row_crcs``:
+    the texts of ``value_crc`` and ``row_crc``, what the rows share formatted
+    once), its type, its length, its JSON, kind and axis, its inputs. None when
+    the rows are not such a batch or any of them fails a check: the row loop then
+    makes the checks again, row by row, and names the first row refused.
+    """
+    seqs, pids, ptids, kinds, codes, ns, axis_ids, ibs, jdocs, heads, rbs, vcs, cs = zip(*rows)
+    # Fields the rows share: one value of one type each (equal values of one type format alike).
+    for col in (pids, kinds, codes, ns, axis_ids, jdocs):
+        if len(set(col)) != 1 or len(set(map(type, col))) != 1:
+            return None
+    pid, kind, code, n, axis_id, doc = pids[0], kinds[0], codes[0], ns[0], axis_ids[0], jdocs[0]
+    dt = store.DTYPES.get(code) if isinstance(code, str) else None
+    if dt is None or type(n) is not int or not 1 <= n <= store.CHUNK_LINES or not isinstance(doc, str):
+        return None
+    if rbs.count(None) != len(rbs) or set(map(type, heads)) != {bytes} or len(heads[0]) != n * dt.itemsize:
+        return None
+    if ibs[0] is not None and len(ibs[0]) != 16:  # (batch_value_crcs checks they are all alike)
+        return None
+    # 1. Every row's CRCs.
+    got = store.batch_value_crcs(seqs, pid, ptids, kind, code, n, axis_id, ibs, heads)
+    if got is None or got != list(vcs) or store.batch_row_crcs(seqs, got, doc) != list(cs):
+        return None
+    # 2.-3. Its JSON document, its kind and axis (shared); inputs and lengths were checked with the CRCs.
+    d = docs.get(doc)
+    if d is None:
+        try:
+            d = store.decode_json(doc, "", "")
+        except FileFormatError:
+            return None
+        if not isinstance(d, dict) or not isinstance(d.get("meta", {}), dict):
+            return None
+        if len(docs) > _CACHE:
+            docs.clear()
+        d = docs[doc] = (d.get("sample_rate_hz"), d.get("meta"), d.get("time_utc", ""))
+    if kind == "spectrum" and axis_id is not None:
+        try:
+            freq = axis(axis_id)
+        except FileFormatError:
+            return None
+    elif kind == "time" and axis_id is None and code == "f8":
+        freq = None
+    else:
+        return None
+    rate, meta, time_utc = d
+    k = len(rows)
+    values = list(_as_values(b"".join(heads), code, k, n))
+    if ibs[0] is None:
+        inputs = itertools.repeat(None, k)
+    else:
+        inputs = list(np.frombuffer(b"".join(ibs), "<f8").reshape(-1, 2).astype(float))
+    metas = [copy.deepcopy(meta) for _ in range(k)] if meta else [{} for _ in range(k)]
+    rep = itertools.repeat
+    return list(
+        map(
+            Measurement,
+            rep(pid, k),
+            ptids,
+            values,
+            rep(freq, k),
+            rep(rate, k),
+            rep(None, k),
+            inputs,
+            metas,
+            rep(time_utc, k),
+        )
+    )
 
 
 def _values(rows: list, raws: list, first: tuple, mixed: bool) -> list:

@@ -9,17 +9,21 @@ does the same from measurements held in memory.
 
 from __future__ import annotations
 
+import itertools
+import operator
 import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..exceptions import FileFormatError, InputError
+from . import _rowread as rowread
 from . import _store as store
 
 __all__ = ["StackBlock", "iter_memory_blocks", "iter_file_blocks"]
 
 _FETCH_ROWS = 1024  # rows decoded together: bounds the transient bytes to a few MB per chunk
+_SHARED = operator.itemgetter(1, 3, 4, 5, 6)  # placement, kind, type, length, axis: what one append's rows share
 
 
 @dataclass(frozen=True)
@@ -147,6 +151,13 @@ class _FileStack:
             if not batch:
                 return placed
             ii, jj, heads, with_inputs, ibs = [], [], [], [], []
+            lists = (ii, jj, heads, with_inputs, ibs)
+            if self._one_append(batch, first, lists):
+                batch = ()  # checked and indexed whole
+            else:  # each run of one append checked whole when it can be (they never raise), the rest below
+                runs = rowread.runs_of(batch, _SHARED)
+                if len(runs) > 1:
+                    batch = [r for run in runs if len(run) < 8 or not self._one_append(run, first, lists) for r in run]
             for seq, pid, ptid, kind, code, n, axis_id, ib, head, c in batch:
                 # The row's value CRC (store.value_crc; every field streaming uses is checked)
                 if c != value_crc(seq, pid, ptid, kind, code, n, axis_id, ib, head):
@@ -187,6 +198,40 @@ class _FileStack:
                     raise FileFormatError(f"{self.source}: damaged campaign file: malformed scanner inputs")
                 sel = np.array(with_inputs, dtype=np.intp)
                 self.inputs[np.array(ii, dtype=np.intp)[sel], np.array(jj, dtype=np.intp)[sel]] = got.reshape(-1, 2)
+
+    def _one_append(self, batch: list, first: bool, lists: tuple) -> bool:
+        """Add a run of rows of one bulk append to ``head_pass``'s lists, checked whole; False when it is not one.
+
+        The checks of the row loop, made on the whole run: False also when any row
+        fails one, or is not in the stack (nothing is added), and the row loop then
+        names the first.
+        """
+        seqs, pids, ptids, kinds, codes, ns, axis_ids, ibs, heads, cs = zip(*batch)
+        for col in (pids, kinds, codes, ns, axis_ids):
+            if len(set(col)) != 1 or len(set(map(type, col))) != 1:
+                return False
+        pid = pids[0]
+        got = store.batch_value_crcs(seqs, pid, ptids, kinds[0], codes[0], ns[0], axis_ids[0], ibs, heads)
+        if got is None or got != list(cs):
+            return False
+        at = list(map(self.row.get, ptids))
+        if None in at or pid not in self.col:
+            return False
+        ii, jj, heads_out, with_inputs, ibs_out = lists
+        k, j = len(batch), self.col[pid]
+        if first:
+            if kinds[0] != "spectrum" or axis_ids[0] != self.axis_id or codes[0] != "c16":
+                return False
+            self.where.update(zip(seqs, zip(at, itertools.repeat(j, k))))
+            if ibs[0] is not None:
+                with_inputs.extend(range(len(ii), len(ii) + k))
+                ibs_out.extend(ibs)
+        elif not all(map(self.where.__contains__, seqs)):
+            return False
+        ii.extend(at)
+        jj.extend([j] * k)
+        heads_out.extend(heads)
+        return True
 
     def chunk_pass(self, values, k: int, a: int, lo: int, hi: int, width: int) -> int:
         """Fill ``values[..., lo-a:hi-a]`` from stored chunk ``k``; returns how many rows it placed."""

@@ -30,6 +30,8 @@ from ..exceptions import CampaignLockedError, CampaignWriteError, FileFormatErro
 from ._codec import (  # noqa: F401
     DTYPES,
     RowCrcs,
+    batch_row_crcs,
+    batch_value_crcs,
     check_json_doc,
     crc,
     decode_array,
