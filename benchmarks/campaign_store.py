@@ -38,7 +38,7 @@ sys.path.insert(0, str(REPO / "benchmarks"))  # _campaign_bench, also when impor
 
 from _campaign_bench import bench_folder, parser, raw_insert_bound  # noqa: E402
 
-from sldv_core.campaign import Campaign  # noqa: E402
+from sldv_core.campaign import Campaign, _head  # noqa: E402
 from sldv_core.campaign import _store as store  # noqa: E402
 from sldv_core.pose import Scanner  # noqa: E402
 
@@ -169,6 +169,7 @@ def bench_read(path: Path, values: np.ndarray, inputs: np.ndarray, runs: int = 5
         f"  reading {n_rows} measurements of 1 line: median of {runs} runs (cpu spread min-max), beside the bound "
         "(raw SELECT + zlib.crc32 + np.frombuffer of the same rows); target: within x1.5 of it"
     )
+    bounds = []
     for label, fn, check, (columns, inputs_at, head_at) in cases:
         got, bound = [], []
         for _ in range(runs):
@@ -181,6 +182,7 @@ def bench_read(path: Path, values: np.ndarray, inputs: np.ndarray, runs: int = 5
             del out
             bound.append(t)
         g, b = _median_spread(got), _median_spread(bound)
+        bounds.append(b[1])
         print(
             f"  {label:<50s} {g[0]:6.2f} s (cpu {g[1]:5.2f}, {g[2]:.2f}-{g[3]:.2f})   bound {b[0]:5.2f} s "
             f"(cpu {b[1]:5.2f}, {b[2]:.2f}-{b[3]:.2f})   x{g[1] / b[1]:.2f} cpu, x{g[0] / b[0]:.2f} wall "
@@ -190,6 +192,24 @@ def bench_read(path: Path, values: np.ndarray, inputs: np.ndarray, runs: int = 5
     t_check, _ = _timed(lambda: conn.execute("PRAGMA integrity_check").fetchall())
     conn.close()
     _row("  of load's time: PRAGMA integrity_check (not in the bound)", t_check)
+    _budget(path, load_bound=bounds[0], n_rows=n_rows, t_check=t_check[1])
+
+
+def _budget(path: Path, *, load_bound: float, n_rows: int, t_check: float) -> None:
+    """What the x1.5 target leaves ``load`` a row, beside what it must do anyway (measured now, CPU times)."""
+    conn = sqlite3.connect(path)
+    t_select, _ = _timed(
+        lambda: conn.execute(f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements ORDER BY seq").fetchall()
+    )
+    _, head = _head.read_head(conn, str(path))
+    t_refs, _ = _timed(lambda: store.check_references(conn, str(path), head.point_index, head.placements))
+    conn.close()
+    left = 1.5 * load_bound - t_select[1] - t_check - t_refs[1]
+    print(
+        f"  x1.5 of load's bound ({1.5 * load_bound:.2f} s cpu) - the SELECT alone ({t_select[1]:.2f} s) - "
+        f"integrity check ({t_check:.2f} s) - reference checks ({t_refs[1]:.2f} s) leaves {left:.2f} s: "
+        f"{left / n_rows * 1e6:.2f} us a row for its two CRCs, other checks and its Measurement"
+    )
 
 
 _MAKE_BIG = """
