@@ -8,6 +8,10 @@ rows share are formatted once, the shared JSON decoded once), then builds the va
 inputs of the whole batch with one numpy call per kind of row; each
 measurement's arrays are rows of those arrays (writable as before; no two
 measurements share bytes, though a batch's array lives while any of its rows does).
+A run of rows of one bulk append (what most of a big campaign is) is checked
+whole first (:func:`_one_append`: the fields they share once, the CRC texts by
+one comprehension and C-level maps); a run that fails any check goes through
+the row loop, which names the row.
 
 The checks and their errors are those of the former row-by-row reader exactly: a
 row is refused at the first check it fails, and the first refused row of a batch
