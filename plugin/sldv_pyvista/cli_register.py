@@ -9,10 +9,19 @@ targets (name,x,y,z,vx,vy) to --out and prints the pose. With --inputs the
 inputs come from a CSV's rows in order instead of the controller (a rehearsal).
 Against ``sldv controller-sim`` the whole registration runs with no hardware.
 
+Driving the beam (with --controller): the arrow keys jog the mirrors
+(--jog-step, shift+arrow --fine-step); with --targets FILE.csv (name,x,y,z,
+the known targets) Return records the NEXT target of that list not yet
+recorded, at the settled mirror feedback, and a click on the mesh aims the
+beam at the clicked point once the head has a pose (4 targets); without
+--targets a click records the clicked point as above.
+
 examples:
   sldv controller-sim --port 5020 &
   sldv register --geometry plate.unv --scanner head.toml --controller 127.0.0.1:5020 --out P1_targets.csv
   sldv register --geometry run.sldv --preset chen-zhu-2016 --inputs P1_inputs.csv --out P1_targets.csv
+  sldv register --geometry plate.unv --scanner head.toml --controller 127.0.0.1:5020 \
+      --targets plate_targets.csv --out P1_targets.csv       # jog with the arrows, Return records
 """
 
 from __future__ import annotations
@@ -25,7 +34,7 @@ from sldv_core.cli import KNOWN_PLUGIN_COMMANDS, note
 NAME = "register"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
-FILE_ROLES = (("geometry", "scanner", "inputs"), ("out", "screenshot"))
+FILE_ROLES = (("geometry", "scanner", "inputs", "targets"), ("out", "screenshot"))
 
 
 def add_arguments(p) -> None:
@@ -48,6 +57,9 @@ def add_arguments(p) -> None:
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="window size, pixels")
     p.add_argument("--view", choices=("iso", "top"), default="iso", help="initial camera: isometric or from +z")
     p.add_argument("--screenshot", metavar="PNG", help="save the window's picture when it closes")
+    from .beam_drive import add_drive_arguments
+
+    add_drive_arguments(p)
 
 
 def scanner_from(args) -> Scanner:
@@ -87,11 +99,44 @@ def build(plotter, args, scanner):
     else:
         source = args.inputs
     reg = plotter.sldv.register(scanner, inputs=source, names=args.names)
+    if controller is not None:
+        reg.drive = _drive(plotter, args, scanner, controller, reg)
     if args.view == "top":
         top_view(plotter)
     else:
         plotter.sldv.view_isometric(None)
     return reg, controller
+
+
+def _check_drive(args) -> None:
+    if args.targets and not args.controller:
+        raise InputError("--targets is the list Return records from the controller; it needs --controller HOST:PORT")
+    if args.targets and args.names:
+        raise InputError("--targets names the targets itself: give --targets or --names, not both")
+    from .beam_drive import read_known_targets
+
+    # read before the window opens: a bad list is a one-line error, not a window to close
+    args.known_targets = read_known_targets(args.targets) if args.targets else None
+
+
+def _drive(plotter, args, scanner, controller, reg):
+    """The beam drive of the window; with known targets, clicks aim the beam instead of recording."""
+    from .beam_drive import BeamDrive, drive_options
+
+    known = getattr(args, "known_targets", None)
+    if known is not None:
+        reg.detach()  # a click aims now; Return records the next known target
+    return BeamDrive(
+        plotter,
+        controller,
+        scanner,
+        pose=lambda: reg.result,
+        targets=known,
+        on_record=reg.add_recorded,
+        recorded_names=lambda: reg.targets.names,
+        aim_clicks=known is not None,
+        options=drive_options(args),
+    )
 
 
 def run(args) -> int:
@@ -107,6 +152,11 @@ def run(args) -> int:
     if args.screenshot:
         output_file(args.screenshot, "screenshot")
     size = window_size(args.window_size)
+    _check_drive(args)
+    if args.controller:
+        from .beam_drive import drive_options
+
+        drive_options(args)  # a bad step is said before the window opens
     scanner = scanner_from(args)
     plotter = pv.Plotter(window_size=size, title="sldv register")
     reg, controller = build(plotter, args, scanner)

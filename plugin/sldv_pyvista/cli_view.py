@@ -7,10 +7,18 @@ structure. With --controller, the controller's mirror feedback is read twice
 a second and written in the window (with --placement, the beam is drawn from
 that registered head).
 
+With --controller the beam can be driven from the window: the arrow keys jog
+the mirrors (--jog-step, shift+arrow --fine-step); with --placement a click on
+the mesh aims the beam at that point and a red dot shows where it hits; with
+--targets FILE.csv (name,x,y,z) Return records the next target of the list at
+the settled mirror feedback, written to --out when the window closes (the
+format of `sldv register-targets`, for `campaign add-placement --targets`).
+
 examples:
   sldv view run.sldv
   sldv view plate.unv
   sldv view run.sldv --controller 127.0.0.1:5020 --placement P1
+  sldv view run.sldv --controller 127.0.0.1:5020 --placement P1 --targets plate_targets.csv --out P2_targets.csv
   sldv view run.sldv --screenshot view.png --off-screen      # a picture of the first view, no window
 """
 
@@ -24,7 +32,7 @@ from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
 NAME = "view"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
-FILE_ROLES = (("file",), ("screenshot",))
+FILE_ROLES = (("file", "targets"), ("screenshot", "out"))
 
 
 def add_arguments(p) -> None:
@@ -35,6 +43,10 @@ def add_arguments(p) -> None:
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="window size, pixels")
     p.add_argument("--screenshot", metavar="PNG", help="save the window's picture when it closes")
     p.add_argument("--off-screen", action="store_true", help="no window: render once (for --screenshot)")
+    from .beam_drive import add_drive_arguments
+
+    add_drive_arguments(p)
+    p.add_argument("--out", metavar="CSV", help="with --targets: the recorded targets, written when the window closes")
 
 
 class LiveBeam:
@@ -83,6 +95,7 @@ def run(args) -> int:
     from .viewer import open_file
 
     size = window_size(args.window_size)
+    known = _check_drive(args)
     path = Path(args.file)
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
@@ -91,7 +104,7 @@ def run(args) -> int:
     plotter = pv.Plotter(window_size=size, off_screen=args.off_screen, title=f"sldv view {path.name}")
     plotter.set_background("white")
     viewer = open_file(plotter, path, units=args.units)
-    controller, beam = None, None
+    controller, beam, drive = None, None, None
     try:
         placement = None
         if args.placement:  # checked with or without --controller: a wrong id is never ignored
@@ -109,6 +122,7 @@ def run(args) -> int:
             if plotter.iren is not None and not args.off_screen:
                 plotter.iren.interactor.AddObserver("TimerEvent", beam.update)
                 plotter.iren.interactor.CreateRepeatingTimer(500)
+            drive = _drive(plotter, args, controller, placement, known)
 
         def finish(p):
             if args.screenshot:
@@ -125,4 +139,49 @@ def run(args) -> int:
             controller.close()
     if args.screenshot:
         print(args.screenshot)
+    if known is not None:
+        _write_recorded(args.out, drive)
     return 0
+
+
+def _check_drive(args):
+    """The drive's options, checked before the window opens; returns the known targets (or None)."""
+    from sldv_core.validation import output_file
+
+    from .beam_drive import drive_options, read_known_targets
+
+    if (args.targets or args.out) and not args.controller:
+        raise InputError("--targets and --out record from the controller; they need --controller HOST:PORT")
+    if bool(args.targets) != bool(args.out):
+        raise InputError("--targets (the list Return records) and --out (the file it is written to) go together")
+    if args.controller:
+        drive_options(args)
+    if args.out:
+        output_file(args.out, "targets file")
+    return read_known_targets(args.targets) if args.targets else None
+
+
+def _drive(plotter, args, controller, placement, known):
+    from .beam_drive import BeamDrive, drive_options
+
+    if args.off_screen:
+        return None
+    return BeamDrive(
+        plotter,
+        controller,
+        None if placement is None else placement.scanner,
+        pose=None if placement is None else placement.pose,
+        targets=known,
+        timer=False,  # the live feedback's 500 ms timer ticks it
+        options=drive_options(args),
+    )
+
+
+def _write_recorded(out, drive) -> None:
+    from .scene import write_text_atomic
+
+    got = drive.recorded_targets if drive is not None else None
+    if got is None or len(got) == 0:
+        raise InputError(f"no target was recorded: {out} not written")
+    write_text_atomic(out, "# sldv view: inputs = settled mirror feedback, V\n" + got.to_csv())
+    print(f"{len(got)} targets written to {out}")

@@ -287,6 +287,22 @@ class Registration:
         self._refresh()
         return True
 
+    def add_recorded(self, name: str, point, inputs) -> bool:
+        """Add a known target as it was recorded: its name, structure point (mm) and inputs, no snap, no source."""
+        p = np.asarray(point, dtype=float).reshape(3)
+        x = np.asarray(inputs, dtype=float).reshape(2)
+        if not (np.isfinite(p).all() and np.isfinite(x).all()):
+            self._say(f"{name} not recorded: point {p.tolist()} and inputs {x.tolist()} must be finite")
+            return False
+        if str(name) in self._labels:
+            self._say(f"{name} is already a target (undo with u)")
+            return False
+        self._points.append(p)
+        self._inputs.append(x)
+        self._labels.append(str(name))
+        self._refresh()
+        return True
+
     def _next_inputs(self, k: int):
         if self._source is not None:
             try:
