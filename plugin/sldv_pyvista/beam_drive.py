@@ -396,8 +396,8 @@ class BeamDrive:
         text = f"mirrors: command ({c[0]:.4f}, {c[1]:.4f}) V"
         if self.feedback_v is not None:
             f = self.feedback_v
-            text += f", feedback ({f[0]:.4f}, {f[1]:.4f}) V"
-        text += f"; steps {self.options.coarse_step:g} / {self.options.fine_step:g} V"
+            text += f"\nfeedback ({f[0]:.4f}, {f[1]:.4f}) V"
+        text += f"\nsteps {self.options.coarse_step:g} / {self.options.fine_step:g} V"
         nxt = self.next_target()
         if nxt is not None:
             text += f"\nEnter records {nxt[0]} ({nxt[1][0]:g}, {nxt[1][1]:g}, {nxt[1][2]:g} mm)"
@@ -405,7 +405,8 @@ class BeamDrive:
             text += "\nno pose yet: no beam dot, no click-to-aim"
         if self.message:
             text += "\n" + self.message
-        return text + "\n" + KEYS_HELP.replace("  |  ", "\n")
+        # two lines down: the first lines of the window hold the viewer's title and the registration's status
+        return "\n\n" + text + "\n" + KEYS_HELP.replace("  |  ", "\n")
 
     def _set_status(self, text: str) -> None:
         if self._status is None:
