@@ -409,12 +409,22 @@ class BeamDrive:
         return "\n\n" + text + "\n" + KEYS_HELP.replace("  |  ", "\n")
 
     def _set_status(self, text: str) -> None:
+        # A plain text actor at a fixed size: a corner annotation fits its font to the window again on
+        # every change of text, which cost a key a third of a frame more than the frame itself.
         if self._status is None:
-            self._status = self.plotter.add_text(
-                text, position="upper_right", font_size=9, color="black", name=STATUS_NAME, render=False
-            )
-        else:
-            self._status.set_text("upper_right", text)
+            from vtkmodules.vtkRenderingCore import vtkTextActor
+
+            self._status = vtkTextActor()
+            prop = self._status.GetTextProperty()
+            prop.SetFontSize(13)
+            prop.SetColor(0.0, 0.0, 0.0)
+            prop.SetJustificationToRight()
+            prop.SetVerticalJustificationToTop()
+            self._status.GetPositionCoordinate().SetCoordinateSystemToNormalizedViewport()
+            self._status.SetPosition(0.995, 0.995)
+            self.plotter.add_actor(self._status, name=STATUS_NAME, reset_camera=False, pickable=False, render=False)
+        if self._status.GetInput() != text:
+            self._status.SetInput(text)
 
     # ---------------------------------------------------------------- events
     def _observe(self, obj, event, call, priority: float = 0.0) -> None:
