@@ -94,11 +94,18 @@ def _start(display, *args):
     )
 
 
-def _window(display, name):
-    found = _xdotool(display, "search", "--sync", "--name", name, timeout=120)
-    assert found.returncode == 0, found.stderr
-    time.sleep(1.5)  # the first frame drawn
-    return found.stdout.split()[0]
+def _window(display, app, name, timeout_s=120.0):
+    """The window's id once it is mapped; a command that ended first fails with its own error."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        found = _xdotool(display, "search", "--onlyvisible", "--name", name)
+        if found.returncode == 0 and found.stdout.split():
+            time.sleep(1.5)  # the first frame drawn
+            return found.stdout.split()[0]
+        if app.poll() is not None:
+            pytest.fail(f"sldv ended before its window opened: {app.stderr.read()}")
+        assert time.monotonic() < deadline, f"no window {name!r} within {timeout_s:g} s"
+        time.sleep(0.3)
 
 
 def _commands(address):
@@ -227,7 +234,7 @@ def test_register_jogged_clicked_and_recorded_gives_the_true_pose(display, contr
     p.close()
     want = aim(rig.scanner, truth, known.points).inputs  # the inputs that put the true beam on each target
     try:
-        wid = _window(display, "sldv register")
+        wid = _window(display, app, "sldv register")
         start = _commands(controller_sim)
         _click(display, wid, *where[0])  # no pose yet: a click commands nothing
         time.sleep(2.0)
@@ -299,7 +306,7 @@ def test_view_keys_and_click_drive_the_beam_and_record(display, controller_sim, 
         shot,
     )
     try:
-        wid = _window(display, "sldv view")
+        wid = _window(display, app, "sldv view")
         start = _commands(controller_sim)
         _press(display, wid, ["Right", "Right", "Right", "Up", "shift+Up", "shift+Left"])
         jogged = start + [3 * COARSE - FINE, COARSE + FINE]
@@ -323,3 +330,59 @@ def test_view_keys_and_click_drive_the_beam_and_record(display, controller_sim, 
     assert rec.names == ["A"]
     np.testing.assert_allclose(rec.inputs[0], aimed, atol=1e-5)
     assert _red_near(_rgb(shot), xy) > 10
+
+
+def _run(*args):
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["VTK_DEFAULT_OPENGL_WINDOW"] = "vtkEGLRenderWindow"
+    return subprocess.run([*SLDV, *map(str, args)], capture_output=True, text=True, timeout=300, env=env, cwd=REPO)
+
+
+def test_bad_drive_options_are_one_line_errors_before_any_window(demo_campaign_path, tmp_path):
+    rig = SimulatedRig.default(seed=0)
+    geometry, scanner = tmp_path / "plate.sldv", tmp_path / "head.toml"
+    Campaign(name="plate", mesh=rig.mesh).save(geometry)
+    rig.scanner.save(scanner)
+    inputs = tmp_path / "inputs.csv"
+    inputs.write_text(rig.register(0).to_csv())
+    known, twice = tmp_path / "known.csv", tmp_path / "twice.csv"
+    known.write_text("name,x,y,z\nA,0,0,0\n")
+    twice.write_text("name,x,y,z\nA,0,0,0\nA,1,0,0\n")
+    out = tmp_path / "out.csv"
+    reg = ["register", "--geometry", geometry, "--scanner", scanner, "--out", out]
+    nobody = "127.0.0.1:9"  # never contacted: the options are checked first
+    cases = [
+        (
+            [*reg, "--inputs", inputs, "--targets", known],
+            "sldv register: error: --targets is the list Return records from the controller; "
+            "it needs --controller HOST:PORT",
+        ),
+        (
+            [*reg, "--controller", nobody, "--targets", known, "--names", "A"],
+            "sldv register: error: --targets names the targets itself: give --targets or --names, not both",
+        ),
+        (
+            [*reg, "--controller", nobody, "--targets", twice],
+            f"sldv register: error: {twice}: target 'A' is listed twice",
+        ),
+        (
+            [*reg, "--controller", nobody, "--jog-step", "0"],
+            "sldv register: error: --jog-step must be a positive number of volts; got 0",
+        ),
+        (
+            ["view", demo_campaign_path, "--controller", nobody, "--targets", known],
+            "sldv view: error: --targets (the list Return records) and --out (the file it is written to) go together",
+        ),
+        (
+            ["view", demo_campaign_path, "--targets", known, "--out", out],
+            "sldv view: error: --targets and --out record from the controller; they need --controller HOST:PORT",
+        ),
+        (
+            ["view", demo_campaign_path, "--controller", nobody, "--fine-step", "-1"],
+            "sldv view: error: --fine-step must be a positive number of volts; got -1",
+        ),
+    ]
+    for args, message in cases:
+        proc = _run(*args)
+        assert proc.returncode == 1 and proc.stderr.strip() == message, (args, proc.stderr)
+    assert not out.exists()
