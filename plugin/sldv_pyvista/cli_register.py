@@ -126,6 +126,7 @@ def _drive(plotter, args, scanner, controller, reg):
     known = getattr(args, "known_targets", None)
     if known is not None:
         reg.detach()  # a click aims now; Return records the next known target
+        reg.set_next_step("jog the beam onto it, Return records target")
     return BeamDrive(
         plotter,
         controller,

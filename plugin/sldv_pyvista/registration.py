@@ -162,6 +162,8 @@ class Registration:
         self.result: PoseResult | None = None
         self.status = ""
         self.message = ""
+        #: What the status line asks for next, before the target's number (the beam drive changes it).
+        self.next_step = "click target"
         self._press = None
         self._observers: list[tuple[object, int]] = []  # (VTK object, observer id), removed by detach
         # A click's release: the camera style's own release handler renders (it ends a rotation).
@@ -287,6 +289,12 @@ class Registration:
         self._refresh()
         return True
 
+    def set_next_step(self, text: str) -> None:
+        """What the status line asks for before a pose (default ``"click target"``, then the target's number)."""
+        self.next_step = str(text)
+        self.status = self._status_text()
+        self._view.set_status(self.status)
+
     def add_recorded(self, name: str, point, inputs) -> bool:
         """Add a known target as it was recorded: its name, structure point (mm) and inputs, no snap, no source."""
         p = np.asarray(point, dtype=float).reshape(3)
@@ -353,7 +361,7 @@ class Registration:
         if self.message:
             return f"{n} targets: {self.message}"
         if n < MIN_TARGETS:
-            return f"{n} target{'s' if n != 1 else ''}: need {MIN_TARGETS}; click target {n + 1}"
+            return f"{n} target{'s' if n != 1 else ''}: need {MIN_TARGETS}; {self.next_step} {n + 1}"
         res = self.result
         keep = ~np.asarray(res.outlier, dtype=bool)
         rms = float(np.sqrt(np.mean(np.asarray(res.residual_mm)[keep] ** 2))) if keep.any() else float("nan")
