@@ -15,7 +15,16 @@ then "listening on DEVICE (RTU, N baud)".
 `sldv geometry` reads, with surfaces): heads placed around it, targets and
 measurement points on its nodes, vibrating in FE mode K of --modes FE.unv
 (--mode K) or in the nodal ODS of --ods FILE.unv (dataset 55, e.g. a fused
-ODS exported by sldv; --ods-frequency picks the line).
+ODS exported by sldv; --ods-frequency picks the line). --plan plan.json plays
+the heads `sldv plan --format json` chose (--head K: its K-th, from 0) instead.
+--rig-out DIR writes what a user needs to drive it and to judge the result:
+targets.csv (name,x,y,z, for `sldv register-targets --targets`), scanner.toml
+(for --scanner), truth.json (every head's pose, the frequency, the noise) and
+truth_ods.uff (the ODS at the nodes, UFF 55, for `sldv correlate`). --operator
+puts a simulated operator at the joystick, who holds the beam on each target
+of targets.csv in turn for `sldv register-targets --interval S`. After the
+"listening on" line the simulator says what it plays: the head and its pose,
+the targets, the frequency, the LDV noise and the scanner.
 
 Fault injection: --drop-after N (close each connection at its request N+1),
 --delay S [--delay-every K], --exception CODE [--exception-every K]
@@ -29,6 +38,7 @@ Examples:
   sldv controller-sim --serial /dev/ttyUSB0 --baudrate 115200
   sldv controller-sim --port 0 --geometry model.unv --modes model.unv --mode 3
   sldv controller-sim --port 0 --geometry part.stl --units m --ods measured.uff --head 1
+  sldv controller-sim --port 0 --geometry part.unv --ods ods.uff --plan plan.json --head 2 --rig-out rig --operator
 """
 
 from __future__ import annotations
@@ -42,7 +52,7 @@ from ._options import add_node_frames, say_notes
 NAME = "controller-sim"
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
-FILE_ROLES = (("map", "geometry", "modes", "ods"), ())
+FILE_ROLES = (("map", "geometry", "modes", "ods", "plan"), ())
 EXTRA, REQUIRES = "modbus", ("pymodbus",)
 _HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200
 
@@ -70,6 +80,23 @@ def add_arguments(p) -> None:
     g.add_argument("--mode", type=int, metavar="K", help="the FE mode number to vibrate in")
     g.add_argument("--ods", metavar="FILE.unv", help="or a nodal ODS (UFF 55) to vibrate in")
     g.add_argument("--ods-frequency", type=float, metavar="HZ", help="the --ods line nearest this frequency")
+    g.add_argument(
+        "--plan", metavar="PLAN.json", help="play the heads of `sldv plan --format json` (--head K picks one, from 0)"
+    )
+    g.add_argument(
+        "--rig-out",
+        metavar="DIR",
+        help="write targets.csv, scanner.toml, truth.json and truth_ods.uff there (the folder is made if missing)",
+    )
+    g.add_argument(
+        "--operator",
+        type=int,
+        nargs="?",
+        const=5,
+        metavar="N",
+        help="a simulated operator holds the beam on each target in turn, for N settled feedback reads "
+        "(default 5, as `sldv register-targets --samples`; use its --interval S)",
+    )
     p.add_argument("--head", type=int, default=0, help="head placement of the rig to play (default: 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the rig and of the LDV noise")
     p.add_argument("--settle", type=float, default=0.02, metavar="S", help="mirror settle time, s (default 0.02)")
@@ -141,8 +168,19 @@ def geometry_rig(args):
     say_notes("controller-sim", geometry)  # no units declared, an implausible size, frames
     if geometry.mesh is None:
         raise InputError(f"{geometry.source} is a wireframe: the simulated rig needs surfaces for its beams to hit")
+    heads, labels = None, None
+    if getattr(args, "plan", None):
+        from ._rig_out import read_plan
+
+        planned = read_plan(args.plan, geometry)
+        if args.head >= len(planned):
+            raise InputError(f"--head {args.head}: {args.plan} has {len(planned)} heads (0..{len(planned) - 1})")
+        labels, heads = [lab for lab, _ in planned], [pose for _, pose in planned]
+    args.rig_context = (geometry, labels)  # for --rig-out and the summary
     if args.modes is not None:
-        return SimulatedRig.from_geometry(geometry, modes=read_modes(args.modes), mode=args.mode, seed=args.seed)
+        return SimulatedRig.from_geometry(
+            geometry, modes=read_modes(args.modes), mode=args.mode, seed=args.seed, heads=heads
+        )
     if args.mode is not None:
         raise InputError("--mode goes with --modes, not with --ods")
     ids, vals, freq = read_ods(args.ods, frequency_hz=args.ods_frequency)
@@ -152,7 +190,9 @@ def geometry_rig(args):
         raise InputError(f"the ODS in {args.ods} shares no node id with the geometry {args.geometry}")
     ods = np.zeros((geometry.n_nodes, 3), dtype=complex)  # nodes the ODS does not give stand still
     ods[rows >= 0] = vals[rows[rows >= 0]]
-    return SimulatedRig.from_geometry(geometry, ods=ods, frequency_hz=freq if freq > 0 else None, seed=args.seed)
+    return SimulatedRig.from_geometry(
+        geometry, ods=ods, frequency_hz=freq if freq > 0 else None, seed=args.seed, heads=heads
+    )
 
 
 def _check_options(args) -> None:
@@ -201,10 +241,13 @@ def build(args):
     rmap = RegisterMap.load(args.map) if args.map else RegisterMap.default()
     if args.word_order:
         rmap = rmap.with_word_order(args.word_order)
+    rehearsal = ("plan", "rig_out", "operator")
     if getattr(args, "geometry", None):
         rig = geometry_rig(args)
     elif any(getattr(args, k, None) is not None for k in ("modes", "mode", "ods", "units", "ods_frequency")):
         raise InputError("--modes, --mode, --ods, --ods-frequency and --units go with --geometry FILE")
+    elif any(getattr(args, k, None) is not None for k in rehearsal):
+        raise InputError("--plan, --rig-out and --operator go with --geometry FILE (the rig on your structure)")
     elif args.rig == "mini":
         from ..modbus._minirig import MiniRig
 
@@ -223,7 +266,7 @@ def build(args):
         freeze_counter=args.freeze_counter,
         force=_parse_force(args.force, rmap),
     )
-    return ControllerSimulator(
+    sim = ControllerSimulator(
         rig,
         head=args.head,
         register_map=rmap,
@@ -236,6 +279,33 @@ def build(args):
             seed=args.seed,
         ),
     )
+    if getattr(args, "operator", None) is not None:
+        import numpy as np
+
+        # the operator's aim on each target: the true inputs plus the rig's input noise, seeded per head
+        ts = rig.register(args.head, rng=np.random.default_rng([args.seed, args.head]))
+        if ts.names != list(rig.targets.names):
+            hidden = sorted(set(rig.targets.names) - set(ts.names))
+            raise InputError(f"head {args.head} does not see the targets {', '.join(hidden)}")
+        sim.operate(ts.inputs, samples=args.operator)
+    return sim
+
+
+def _rehearsal(args, rig) -> list[str]:
+    """Write --rig-out (when given) and say what the simulator plays."""
+    from ._rig_out import check_outputs, describe, write_rig
+
+    geometry, labels = args.rig_context
+    labels = labels or [f"P{k + 1}" for k in range(len(rig.heads))]
+    paths = None
+    if args.rig_out:
+        inputs = [(opt, getattr(args, opt.replace("-", "_"))) for opt in ("geometry", "modes", "ods", "plan", "map")]
+        folder = check_outputs(args.rig_out, inputs)
+        sources = {"geometry": args.geometry, "plan": args.plan}
+        paths = write_rig(
+            folder, rig, head=args.head, labels=labels, geometry=geometry, seed=args.seed, sources=sources
+        )
+    return describe(rig, head=args.head, labels=labels, plan=args.plan, paths=paths, operator=args.operator)
 
 
 def run(args) -> int:
@@ -257,10 +327,15 @@ def run(args) -> int:
     port = _PORT if args.port is None else args.port
     if not serial and not 0 <= port <= 65535:
         raise InputError(f"--port must be 0..65535; got {port}")
+    if getattr(args, "operator", None) is not None and args.operator < 1:
+        raise InputError(f"--operator must be an integer >= 1 (settled reads per target); got {args.operator}")
     sim = build(args)
+    said = _rehearsal(args, sim.rig) if getattr(args, "geometry", None) else []
 
     def ready(port):
         print(f"listening on {host}:{port}", flush=True)
+        for line in said:
+            print(line, flush=True)
         if host not in ("127.0.0.1", "localhost", "::1"):
             print(
                 f"sldv controller-sim: warning: bound to {host}, reachable from the network",
@@ -270,6 +345,8 @@ def run(args) -> int:
 
     def ready_serial(device):
         print(f"listening on {device} (RTU, {baudrate} baud)", flush=True)
+        for line in said:
+            print(line, flush=True)
 
     try:
         if serial:

@@ -150,7 +150,10 @@ def run(args) -> int:
     plan = plan_with(args.heads)
     more = more_heads(plan, plan_with, args.heads) if args.more_heads else None
     if args.format == "json":
+        from ._rig_out import geometry_stamp
+
         out = plan.to_dict()
+        out["geometry"] = geometry_stamp(geometry)  # `sldv controller-sim --plan` refuses another structure's plan
         out["more_heads"] = (
             None
             if more is None

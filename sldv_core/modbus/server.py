@@ -157,6 +157,8 @@ class ControllerSimulator:
         # others are asked measure_los() for every measurement
         self._exact = all(hasattr(rig, a) for a in ("scanner", "beam_hit", "velocity", "ldv_sigma_mm_s"))
         self._los_cache = None
+        self.operator = None  # the simulated operator at the joystick (operate())
+        self._feedback = self.map["mirror_x_feedback"].address
         self._thread = None
         self._loop = None
         self._stop = None
@@ -198,6 +200,48 @@ class ControllerSimulator:
             lim[k] = max(lim[k, 0], r.min), min(lim[k, 1], r.max)
         return lim
 
+    def operate(self, inputs, *, samples: int = 5, hold_s: float = 0.1) -> None:
+        """Put a simulated operator at the joystick, who holds the beam on each target in turn.
+
+        For ``sldv register-targets --interval S`` against the simulator: the beam goes to
+        ``inputs[0]`` at once, and ``hold_s`` after the ``samples``-th settled read of the mirror
+        feedback it moves to the next one. A client's mirror command ends it.
+
+        Parameters
+        ----------
+        inputs : array_like, shape (n, 2)
+            The inputs the operator aims at, V, in the order of the targets file.
+        samples : int
+            Settled feedback reads per target (``register-targets --samples``, default 5).
+        hold_s : float
+            Pause before moving on, s (shorter than ``register-targets --interval``).
+
+        Examples
+        --------
+        >>> from sldv_core.modbus._minirig import MiniRig
+        >>> sim = ControllerSimulator(MiniRig(), options=SimulatorOptions(settle_time_s=0.0))
+        >>> sim.operate([[1.0, 2.0], [-1.0, 0.5]], samples=1, hold_s=0.0)
+        >>> [float(sim.values()["mirror_x_feedback"]) for _ in range(3)]
+        [1.0, 1.0, 1.0]
+        """
+        from ._operator import Operator
+
+        self.operator = Operator(inputs, samples=samples, hold_s=hold_s)
+        self._move(self.operator.inputs[0], time.monotonic())
+
+    def _move(self, cmd, at) -> None:
+        """Start a move of the mirrors to ``cmd`` at time ``at`` (the same model as a written command)."""
+        cmd = np.asarray(cmd, dtype=float)
+        if not np.array_equal(cmd, self._cmd):
+            self._from = self._position(at)[0]
+            self._cmd, self._t_cmd, self._n_done = cmd.copy(), at, 0
+
+    def _operate(self, now) -> None:
+        """The operator's move to the next target, dated back to when it was due."""
+        at = self.operator.due(now)
+        if at is not None:
+            self._move(self.operator.advance(), at)
+
     # -- datastore ---------------------------------------------------------
     def device(self) -> SimDevice:
         """Build the pymodbus datastore of the simulator.
@@ -231,6 +275,8 @@ class ControllerSimulator:
         if f.exception_code and (f.exception_table in (None, table)) and self.requests % max(1, f.exception_every) == 0:
             return ExcCodes(int(f.exception_code))
         now = time.monotonic()
+        if self.operator is not None:
+            self._operate(now)
         if set_values is not None:
             if table == "holding":
                 new = list(registers)
@@ -244,6 +290,9 @@ class ControllerSimulator:
         # and that read must not be filled, since the reply echoes the request
         if table in ("input", "discrete") or function_code == 1:
             self._fill(table, start_address, registers, now)
+        if self.operator is not None and table == "input" and address <= self._feedback < address + count:
+            if self._position(now)[1]:
+                self.operator.counted(now)
         return None
 
     def _written(self, words, start, now) -> bool:
@@ -256,6 +305,7 @@ class ControllerSimulator:
         lim = self._command_limits
         if not (np.all(np.isfinite(cmd)) and np.all(cmd >= lim[:, 0]) and np.all(cmd <= lim[:, 1])):
             return False
+        self.operator = None  # a client aims now (a scan): the operator lets go of the joystick
         if not np.array_equal(cmd, self._cmd):
             self._from = self._position(now)[0]
             self._cmd, self._t_cmd, self._n_done = cmd, now, 0

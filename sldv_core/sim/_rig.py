@@ -279,6 +279,7 @@ class SimulatedRig:
         frequency_hz: float | None = None,
         seed: int = 0,
         options: RigOptions | None = None,
+        heads: Sequence[Pose] | _HasPoses | None = None,
     ) -> SimulatedRig:
         """Put the rig on the user's structure, vibrating in an FE mode or in a given ODS.
 
@@ -301,6 +302,8 @@ class SimulatedRig:
             Seeds the rig's noise.
         options : RigOptions, optional
             Heads, targets, amplitude and noise figures (default ``RigOptions()``).
+        heads : sequence of Pose, or PlacementPlan, optional
+            True head poses instead of the cone of ``options`` (a plan's heads).
 
         Returns
         -------
@@ -309,7 +312,14 @@ class SimulatedRig:
         """
 
         return rig_from_geometry(
-            geometry, modes=modes, mode=mode, ods=ods, frequency_hz=frequency_hz, seed=seed, options=options
+            geometry,
+            modes=modes,
+            mode=mode,
+            ods=ods,
+            frequency_hz=frequency_hz,
+            seed=seed,
+            options=options,
+            heads=heads,
         )
 
     def with_heads(self, heads: Sequence[Pose] | _HasPoses) -> SimulatedRig:
@@ -517,6 +527,7 @@ def rig_from_geometry(
     frequency_hz: float | None = None,
     seed: int = 0,
     options: RigOptions | None = None,
+    heads: Sequence[Pose] | _HasPoses | None = None,
 ) -> SimulatedRig:
     """Build a :class:`~sldv_core.sim.SimulatedRig` on ``geometry``, vibrating in an FE mode or in ``ods``.
 
@@ -536,6 +547,9 @@ def rig_from_geometry(
     options : RigOptions, optional
         Where the heads stand, how many targets, the amplitude and the noise
         figures (default ``RigOptions()``).
+    heads : sequence of Pose, or PlacementPlan, optional
+        The true head poses instead of the cone of ``options`` (e.g. the heads ``plan_placements``
+        chose): the targets are then picked among the nodes all of these heads see.
 
     Returns
     -------
@@ -581,7 +595,14 @@ def rig_from_geometry(
     ax = view_axis(geometry) if opt.axis is None else np.array(opt.axis)
     ax = ax / np.linalg.norm(ax)
     dist = max(3.0 * diag, 300.0) if opt.distance_mm is None else opt.distance_mm
-    heads = head_poses(centre, ax, dist, opt.n_heads, opt.cone_deg)
+    given = heads is not None
+    if heads is None:
+        heads = head_poses(centre, ax, dist, opt.n_heads, opt.cone_deg)
+    else:
+        heads = list(getattr(heads, "poses", heads))
+        if not heads or not all(isinstance(h, Pose) for h in heads):
+            raise InputError("heads must be a non-empty list of Pose objects (or a PlacementPlan)")
+        heads = [Pose(h.rotation, h.translation) for h in heads]  # the truth: no covariance
     normals = mesh.vertex_normals()[on_surface]
     rig = SimulatedRig(
         scanner=Scanner.from_preset("chen-zhu-2016", name="simulated chen-zhu-2016 head"),
@@ -602,9 +623,10 @@ def rig_from_geometry(
     for pose in heads:
         seen &= rig_sees(rig, pose, cand)
     if seen.sum() < 4:
+        fix = "place the heads closer together" if given else "give another RigOptions.axis (the heads look along it)"
         raise InputError(
             f"only {int(seen.sum())} surface nodes of {geometry.source} are seen by all {len(heads)} "
-            "heads; give another RigOptions.axis (the heads look along it)"
+            f"heads (4 are needed as registration targets); {fix}"
         )
     pick = np.flatnonzero(seen)[spread_picks(cand[seen], opt.n_targets)]
     rig.targets = TargetPoints([f"N{int(geometry.node_ids[on_surface][i])}" for i in pick], cand[pick].copy())
