@@ -157,7 +157,7 @@ def describe(rig, *, head: int, labels, plan, paths, operator) -> list[str]:
     lines = [
         f"head {head} ({labels[head]}{where}) of {len(rig.heads)}: at ({x:.1f}, {y:.1f}, {z:.1f}) mm, "
         f"rotation {angle:.2f} deg, home beam toward ({aim[0]:.1f}, {aim[1]:.1f}, {aim[2]:.1f}) mm",
-        f"vibration: {getattr(rig, 'description', '')}; frequency {rig.frequency_hz:g} Hz",
+        f"vibration: {getattr(rig, 'description', None) or f'at {rig.frequency_hz:g} Hz'}",
         f"targets: {len(t.names)} ({names}){target_file}",
         f"LDV noise: {rig.ldv_sigma_mm_s:g} mm/s (each of the real and imaginary parts); "
         f"registration input noise {rig.input_sigma:g} V",
