@@ -51,12 +51,14 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import ArrayLike
 from pymodbus.constants import ExcCodes
 from pymodbus.framer import FramerType
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from ..exceptions import ControllerError, InputError
 from ..sim import SimulatedRig
+from ._operator import Operator
 from .codec import decode_value, encode_value
 from .faults import Faults
 from .options import SimulatorOptions
@@ -200,7 +202,7 @@ class ControllerSimulator:
             lim[k] = max(lim[k, 0], r.min), min(lim[k, 1], r.max)
         return lim
 
-    def operate(self, inputs, *, samples: int = 5, hold_s: float = 0.1) -> None:
+    def operate(self, inputs: ArrayLike, *, samples: int = 5, hold_s: float = 0.1) -> None:
         """Put a simulated operator at the joystick, who holds the beam on each target in turn.
 
         For ``sldv register-targets --interval S`` against the simulator: the beam goes to
@@ -224,8 +226,6 @@ class ControllerSimulator:
         >>> [float(sim.values()["mirror_x_feedback"]) for _ in range(3)]
         [1.0, 1.0, 1.0]
         """
-        from ._operator import Operator
-
         self.operator = Operator(inputs, samples=samples, hold_s=hold_s)
         self._move(self.operator.inputs[0], time.monotonic())
 
