@@ -15,6 +15,7 @@ each line of sight.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -23,6 +24,9 @@ from ..exceptions import InputError
 from ..pose import DEFAULT_MAX_MISS_MM, BeamMeeting, Pose, Scanner, meet_beams
 from ..validation import check_id
 from ._readings_csv import ImportedReadings
+
+if TYPE_CHECKING:  # only for the annotations: _campaign imports this module
+    from ._campaign import Campaign
 
 __all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAME", "readings_source"]
 
@@ -102,7 +106,7 @@ class ImportSummary:
         return "\n".join(out)
 
 
-def readings_source(campaign, placement_id: str) -> str:
+def readings_source(campaign: Campaign, placement_id: str) -> str:
     """Where a placement's readings came from when they were imported, else "" (scanned by sldv).
 
     Parameters
@@ -133,7 +137,7 @@ def readings_source(campaign, placement_id: str) -> str:
     return str(campaign.measurement(placement_id, done[0]).meta.get("source", ""))
 
 
-def _axis_of_others(campaign, placement_id: str) -> tuple[str, np.ndarray] | None:
+def _axis_of_others(campaign: Campaign, placement_id: str) -> tuple[str, np.ndarray] | None:
     for pid in campaign.placements:
         if pid == placement_id:
             continue
@@ -190,7 +194,7 @@ def _check_side(campaign, ids: list, directions: np.ndarray) -> None:
 
 
 def import_readings(
-    campaign,
+    campaign: Campaign,
     placement_id: str,
     readings: ImportedReadings,
     *,
