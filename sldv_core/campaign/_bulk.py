@@ -244,6 +244,24 @@ class Measurements:
         if blob is not None:
             self._remember_axis(blob, axis_id, freq)
 
+    def drop_placement(self, conn: sqlite3.Connection | None, pid: str) -> int:
+        """Delete every measurement of placement ``pid``; returns how many there were.
+
+        ``conn``: the connection of the write transaction that removes the placement (None in memory).
+        Their frequency axes stay: other measurements may share them, and an unused one costs a row.
+        """
+        if conn is None:
+            keys = [k for k in self.memory if k[0] == pid]
+            for k in keys:
+                del self.memory[k]
+            return len(keys)
+        (n,) = conn.execute("SELECT COUNT(*) FROM measurements WHERE placement_id = ?", (pid,)).fetchone()
+        conn.execute(
+            "DELETE FROM measurement_chunks WHERE seq IN (SELECT seq FROM measurements WHERE placement_id = ?)", (pid,)
+        )
+        conn.execute("DELETE FROM measurements WHERE placement_id = ?", (pid,))
+        return int(n)
+
     # ------------------------------------------------------------------ frequency axes
     def share_axis(self, freq: np.ndarray) -> np.ndarray:
         """The one array kept for this axis in memory (measurements on it share it)."""

@@ -446,6 +446,64 @@ class Campaign:
 
         head.placements[pid] = updated() if self._store is None else self._store.write(action)
 
+    def remove_placement(self, placement_id: str) -> dict:
+        """Remove a head placement: its pose, its targets and all its measurements.
+
+        One durable transaction on a bound campaign: after it the file holds none of them, or
+        (after an error) all of them. A stored fusion that used the placement is removed in the
+        same transaction (it would refer to a placement the file no longer has); fuse again.
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement to remove.
+
+        Returns
+        -------
+        dict
+            ``measurements``: how many were removed; ``fusion_removed``: whether the stored fusion was.
+
+        Raises
+        ------
+        InputError
+            No such placement (the message names the ones there are).
+        ReadOnlyCampaignError, CampaignLockedError, CampaignWriteError
+            The file cannot be written; nothing was removed.
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [1, 0, 0]])
+        >>> p1 = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> p2 = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurements(p1, ["a", "b"], [[1j], [2j]], frequency_hz=[10.0])
+        >>> c.remove_placement(p1)
+        {'measurements': 2, 'fusion_removed': False}
+        >>> list(c.placements), c.n_measurements
+        (['P2'], 0)
+        """
+        pid = self._placement(placement_id).placement_id
+        head, measurements = self._head, self._measurements
+        if self._store is None:
+            n = measurements.drop_placement(None, pid)
+            fused = self._fusion is not None and pid in self._fusion.placement_ids
+            if fused:
+                self._fusion = None
+        else:
+            source = self._store.source
+
+            def action(conn):
+                if pid not in head.placements:  # another process removed it since it was looked up
+                    known = ", ".join(head.placements) or "none"
+                    raise InputError(f"no placement {pid!r} in this campaign (placements: {known})")
+                store.delete_placement(conn, pid)
+                return measurements.drop_placement(conn, pid), fstore.drop_fusions_using(conn, source, pid)
+
+            n, fused = self._store.write(action)
+        head.placements.pop(pid, None)
+        head.placement_seq.pop(pid, None)
+        return {"measurements": n, "fusion_removed": bool(fused)}
+
     def _placement(self, placement_id) -> Placement:
         pid = str(placement_id)
         if pid not in self.placements and self._live():

@@ -506,6 +506,22 @@ def put_memory_fusion(conn, fusion: StoredFusion, gen: int = 1) -> None:
     conn.executemany("INSERT INTO fusion_arrays VALUES (?, ?, ?, ?, ?, ?)", rows)
 
 
+def drop_fusions_using(conn, source: str, placement_id: str) -> bool:
+    """Delete every fused result (committed or still being written) that used ``placement_id``.
+
+    Inside the write transaction that removes the placement: a fusion naming a placement the file
+    no longer has would make the file fail its reference checks. Returns whether a committed one went.
+    """
+    gone = False
+    for gen, committed, text in conn.execute("SELECT gen, committed, doc FROM fusion_runs").fetchall():
+        doc = store.decode_json(text, "the stored fusion", source)
+        if placement_id in (doc.get("placement_ids") or ()):
+            conn.execute("DELETE FROM fusion_arrays WHERE gen = ?", (gen,))
+            conn.execute("DELETE FROM fusion_runs WHERE gen = ?", (gen,))
+            gone = gone or bool(committed)
+    return gone
+
+
 def read_file_fusion(conn, source: str, *, in_memory: bool = False):
     """The committed fused result of an open file, or None; ``in_memory`` reads every block now."""
     row = conn.execute(

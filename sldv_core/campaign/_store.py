@@ -192,6 +192,10 @@ def put_placement(conn, seq: int, placement_id: str, doc: dict, *, replace: bool
     )
 
 
+def delete_placement(conn, placement_id: str) -> None:
+    conn.execute("DELETE FROM placements WHERE placement_id = ?", (placement_id,))
+
+
 def axis_id_for(conn, blob: bytes) -> int:
     """The id of this encoded frequency axis, stored now if the file does not have it (inside a transaction)."""
     row = conn.execute("SELECT axis_id FROM axes WHERE data = ?", (blob,)).fetchone()

@@ -14,11 +14,17 @@ that is implausible (residuals far beyond the input noise given with
 --input-sigma, or targets farther than --max-residual mm from their beams,
 or most targets set aside as outliers) is refused unless --force.
 
+  sldv campaign remove-placement RUN.sldv --id P1 [--yes]
+removes placement P1, its pose and all its measurements in one transaction; a
+stored fusion that used it is removed too (fuse again). It asks first (y/N) on
+a terminal; without one (a script, a pipe) it refuses unless --yes.
+
 Examples:
   sldv campaign new run.sldv --geometry plate.unv --points-from-nodes
   sldv campaign new run.sldv --geometry plate.stl --units m --grid 20
   sldv campaign add-placement run.sldv --id P1 --targets P1_targets.csv --preset chen-zhu-2016 --separation 34.5
   sldv campaign add-placement run.sldv --id P2 --targets P2_targets.csv --scanner head.toml --input-sigma 0.002
+  sldv campaign remove-placement run.sldv --id P2 --yes
 """
 
 from __future__ import annotations
@@ -35,11 +41,11 @@ from . import note
 from ._options import add_node_frames, say_notes
 
 NAME = "campaign"
-HELP = "create a campaign file (new) and register head placements in it (add-placement)"
+HELP = "create a campaign file (new), register head placements in it (add-placement) or remove one (remove-placement)"
 
 
 def FILE_ROLES(args):  # noqa: N802 (the registry's name for it)
-    """new writes the campaign (the geometry and points are read); add-placement adds to it in place."""
+    """new writes the campaign (the geometry and points are read); the others change it in place."""
     if getattr(args, "action", None) == "new":
         return ("geometry", "points"), ("campaign",)
     return ("targets", "scanner"), ()
@@ -118,6 +124,17 @@ def add_arguments(p) -> None:
     )
     add.add_argument("--force", action="store_true", help="store the pose even when the fit is implausible")
     add.set_defaults(action_func=run_add_placement)
+
+    rm = sub.add_parser(
+        "remove-placement",
+        help="remove a head placement, its pose and its measurements",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rm.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
+    rm.add_argument("--id", required=True, dest="placement_id", metavar="ID", help="placement id, e.g. P1")
+    rm.add_argument("--yes", action="store_true", help="remove without asking (needed when stdin is not a terminal)")
+    rm.set_defaults(action_func=run_remove_placement)
 
 
 def run(args) -> int:
@@ -225,6 +242,44 @@ def run_add_placement(args) -> int:
     if verdict:
         print(f"sldv campaign: warning: implausible fit stored because of --force: {verdict}", file=sys.stderr)
     print(f"stored placement {pid} in {args.campaign}")
+    return 0
+
+
+def _confirm(question: str) -> bool:
+    """Ask ``question`` on the terminal; True only for y/yes (the default is no)."""
+    print(f"{question} [y/N] ", end="", file=sys.stderr, flush=True)
+    answer = sys.stdin.readline()
+    return answer.strip().lower() in ("y", "yes")
+
+
+def run_remove_placement(args) -> int:
+    from ._campaign_files import open_campaign
+
+    with open_campaign(args.campaign) as camp:
+        pid = str(args.placement_id)
+        if pid not in camp.placements:
+            known = ", ".join(camp.placements) or "none"
+            raise InputError(f"{args.campaign}: no placement {pid!r} (placements: {known}); nothing removed")
+        camp.check_writable()  # read-only or locked: said before asking
+        n = len(camp.measured_points(pid))
+        fusion = camp.fusion()
+        fused = fusion is not None and pid in fusion.placement_ids
+        what = f"placement {pid}, its pose and its {n} measurement{'s' if n != 1 else ''}" + (
+            " (and the stored fusion, which used it)" if fused else ""
+        )
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise InputError(
+                    f"{args.campaign}: would remove {what}; stdin is not a terminal to ask: pass --yes to remove it"
+                )
+            if not _confirm(f"remove {what} from {args.campaign}?"):
+                print(f"sldv campaign: nothing removed from {args.campaign}", file=sys.stderr)
+                return 1
+        done = camp.remove_placement(pid)
+    print(
+        f"removed placement {pid} and its {done['measurements']} measurements from {args.campaign}"
+        + ("; the stored fusion used it and was removed: run `sldv fuse` again" if done["fusion_removed"] else "")
+    )
     return 0
 
 
