@@ -64,6 +64,8 @@ __all__ = [
     "non_negative",
     "seed",
     "choice",
+    "line_index",
+    "finite",
 ]
 
 MIN_TARGETS = 4
@@ -382,6 +384,54 @@ def seed(value: object, name: str = "seed") -> int:
     if value < 0:  # int() so that numpy 1.x and 2.x word it alike
         raise InputError(f"{name} must be a non-negative integer; got {int(value)!r}")
     return int(value)
+
+
+def line_index(value: object, n_lines: int, name: str = "line", *, what: str = "the fusion result") -> int:
+    """``value`` as the index of one of ``n_lines`` frequency lines, ``0 <= k < n_lines``, or :class:`InputError`.
+
+    A negative index is refused rather than counted from the end: ``line=-1`` is a slip, not a request
+    for the last line. A whole float (``2.0``, from a slider) is taken; ``2.5``, NaN and True are not.
+
+    Examples
+    --------
+    >>> line_index(2, 3), line_index(2.0, 3)
+    (2, 2)
+    >>> line_index(-1, 3)
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: line -1 does not exist: the fusion result has 3 lines
+    """
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer, float, np.floating)):
+        raise InputError(f"{name} must be an integer; got {value!r}")
+    if isinstance(value, (float, np.floating)):
+        if not (np.isfinite(value) and float(value).is_integer()):
+            raise InputError(f"{name} must be an integer; got {float(value)!r}")
+        value = int(value)
+    k = int(value)
+    if not 0 <= k < n_lines:
+        raise InputError(f"{name} {k} does not exist: {what} has {n_lines} lines")
+    return k
+
+
+def finite(value: object, name: str) -> float:
+    """``value`` as a finite float, or :class:`InputError` naming ``name`` (a phase of NaN draws nothing).
+
+    Examples
+    --------
+    >>> finite(90, "phase_deg")
+    90.0
+    >>> finite(float("nan"), "phase_deg")
+    Traceback (most recent call last):
+    ...
+    sldv_core.exceptions.InputError: phase_deg must be a finite number; got nan
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{name} must be a number; got {value!r}") from None
+    if not np.isfinite(v):
+        raise InputError(f"{name} must be a finite number; got {v!r}")
+    return v
 
 
 def choice(value: object, name: str, options: Sequence[str]) -> str:

@@ -115,24 +115,33 @@ def frequency_lines(campaign: Campaign, fusion: FusionResult) -> np.ndarray:
     return freq
 
 
-def select_lines(freq, wanted=None) -> list[int]:
-    """Line indices of the wanted frequencies (Hz), each the nearest line within half a line spacing.
+def select_lines(freq, wanted=None, *, notes: list | None = None) -> list[int]:
+    """Line indices of the wanted frequencies (Hz): the nearest line to each.
+
+    A wanted frequency with no line within half a line spacing still gets the nearest one; what
+    was drawn instead is said in ``notes`` (a list the one-line notes are appended to), when given.
 
     Examples
     --------
     >>> select_lines([10.0, 20.0, 30.0], [19.0, 30.0]), select_lines([45.0])
     ([1, 2], [0])
+    >>> said = []
+    >>> select_lines([10.0, 20.0, 30.0], [1000.0], notes=said), said
+    ([2], ['no frequency line at 1000 Hz (lines: 10, 20, 30 Hz): drawing the nearest, 30 Hz'])
     """
     freq = np.asarray(freq, dtype=float)
     if wanted is None or len(wanted) == 0:
         return list(range(len(freq)))
     tol = 0.5 * float(np.min(np.diff(np.sort(freq)))) if len(freq) > 1 else 0.01 * max(1.0, abs(float(freq[0])))
+    shown = ", ".join(f"{x:g}" for x in freq[:8]) + (" ..." if len(freq) > 8 else "")
     out = []
     for f in wanted:
-        k = int(np.argmin(np.abs(freq - float(f))))
-        if not abs(freq[k] - float(f)) <= tol:  # so that NaN is no line either
-            shown = ", ".join(f"{x:g}" for x in freq[:8]) + (" ..." if len(freq) > 8 else "")
-            raise InputError(f"no frequency line at {float(f):g} Hz (lines: {shown} Hz)")
+        f = float(f)
+        if not math.isfinite(f):
+            raise InputError(f"no frequency line at {f:g} Hz (lines: {shown} Hz)")
+        k = int(np.argmin(np.abs(freq - f)))
+        if abs(freq[k] - f) > tol and notes is not None:
+            notes.append(f"no frequency line at {f:g} Hz (lines: {shown} Hz): drawing the nearest, {freq[k]:g} Hz")
         out.append(k)
     return out
 

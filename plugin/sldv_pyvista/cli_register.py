@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 
 from sldv_core import InputError, Scanner
-from sldv_core.cli import KNOWN_PLUGIN_COMMANDS, note
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS, note, positive
 
 NAME = "register"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
@@ -38,7 +38,7 @@ def add_arguments(p) -> None:
     head = p.add_mutually_exclusive_group(required=True)
     head.add_argument("--scanner", metavar="HEAD.toml", help="scanner model file (Scanner.save)")
     head.add_argument("--preset", help="scanner preset (chen-zhu-2016, zeng-1996)")
-    p.add_argument("--separation", type=float, metavar="MM", help="mirror separation for --preset, mm")
+    p.add_argument("--separation", type=positive("mm"), metavar="MM", help="mirror separation for --preset (%(type)s)")
     p.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--controller", metavar="HOST:PORT", help="Modbus TCP controller: inputs = mirror feedback")

@@ -22,7 +22,7 @@ import tempfile
 from pathlib import Path
 
 from sldv_core import InputError, atomic_file
-from sldv_core.cli import KNOWN_PLUGIN_COMMANDS
+from sldv_core.cli import KNOWN_PLUGIN_COMMANDS, between, number, positive
 
 NAME = "render"
 HELP = KNOWN_PLUGIN_COMMANDS[NAME].help  # the one text of it, also shown without the plugin
@@ -35,14 +35,27 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the pictures (made if missing)")
     p.add_argument(
         "--frequency",
-        type=float,
+        type=positive("Hz"),
         nargs="+",
         metavar="F",
-        help="frequency lines to draw, Hz: the line within half a line spacing of each (default: every line)",
+        help="frequency lines to draw (%(type)s): the nearest line to each, noted when none is within half a "
+        "line spacing (default: every line)",
     )
-    p.add_argument("--phase", type=float, default=0.0, metavar="DEG", help="phase of the snapshot, degrees")
+    p.add_argument(
+        "--phase",
+        type=number(unit="degrees"),
+        default=0.0,
+        metavar="DEG",
+        help="phase of the snapshot (%(type)s; default: 0)",
+    )
     p.add_argument("--animate", choices=("gif", "mp4"), help="also write one ODS cycle as an animation")
-    p.add_argument("--frames", type=int, default=36, metavar="N", help="frames per animation cycle (default 36)")
+    p.add_argument(
+        "--frames",
+        type=between(2, 3600, kind=int),
+        default=36,
+        metavar="N",
+        help="frames per animation cycle (%(type)s; default 36)",
+    )
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="picture size, pixels (default 1280x800)")
     p.add_argument(
         "--style",
@@ -122,7 +135,10 @@ def render_campaign(
     campaign, fusion, freq = load_fused(campaign_path)
     for note in fusion.notes:  # also drawn in each picture
         print(f"sldv render: note: {note}", file=sys.stderr)
-    lines = select_lines(freq, frequencies)
+    said: list[str] = []
+    lines = select_lines(freq, frequencies, notes=said)
+    for note in said:
+        print(f"sldv render: note: {note}", file=sys.stderr)
     out = output_folder(out, "pictures folder")  # made, and checked writable, before any rendering
     prefer_egl_without_display()
     written = []

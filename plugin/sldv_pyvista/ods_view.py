@@ -25,6 +25,7 @@ import pyvista as pv
 from vtkmodules.vtkRenderingCore import vtkGlyph3DMapper
 
 from sldv_core import Campaign, FusionResult, InputError, atomic_file
+from sldv_core.validation import finite
 from sldv_vtk import velocity_line
 
 from .scene import NOT_FUSED_COLOR, SCALAR_NAME, TEXT_COLOR, ods_arrows
@@ -87,7 +88,7 @@ def arrows_as_mesh(plotter: pv.Plotter, *, name: str = "sldv ods") -> bool:
 
 
 def _snapshot(velocity: np.ndarray, phase_deg: float) -> np.ndarray:
-    return (velocity * np.exp(1j * np.radians(float(phase_deg)))).real
+    return (velocity * np.exp(1j * np.radians(finite(phase_deg, "phase_deg")))).real
 
 
 class ODSLayer:

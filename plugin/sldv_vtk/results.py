@@ -11,6 +11,7 @@ import math
 import numpy as np
 
 from sldv_core import FusionResult, InputError, ShapeMismatchError
+from sldv_core.validation import finite, line_index
 
 __all__ = ["fusion_point_arrays", "ods_displacement", "velocity_line", "reason_code", "REASON_CODES", "ARRAY_NAMES"]
 
@@ -76,18 +77,8 @@ def velocity_line(fusion: FusionResult, line: int = 0) -> np.ndarray:
     [[1.0, 2.0, 3.0]]
     """
     vel = _check(fusion).velocity
-    if vel.ndim == 2:
-        if int(line) != 0:
-            raise InputError(f"line {line} does not exist: the fusion result has 1 line")
-        return vel
-    n_lines = vel.shape[2]
-    try:
-        k = int(line)
-    except (TypeError, ValueError):
-        raise InputError(f"line must be an integer; got {line!r}") from None
-    if not -n_lines <= k < n_lines:
-        raise InputError(f"line {line} does not exist: the fusion result has {n_lines} lines")
-    return vel[:, :, k]
+    k = line_index(line, 1 if vel.ndim == 2 else vel.shape[2])  # not -1: a slip, not "the last line"
+    return vel if vel.ndim == 2 else vel[:, :, k]
 
 
 def fusion_point_arrays(fusion: FusionResult, *, line: int = 0, normals=None) -> dict:
@@ -165,9 +156,6 @@ def ods_displacement(fusion: FusionResult, *, line: int = 0, phase_deg: float = 
     [[-1.0, 0.0, 0.0]]
     """
     vel = velocity_line(fusion, line)
-    try:
-        ph = math.radians(float(phase_deg))
-    except (TypeError, ValueError):
-        raise InputError(f"phase_deg must be a number; got {phase_deg!r}") from None
+    ph = math.radians(finite(phase_deg, "phase_deg"))  # NaN would draw every point as not moving
     snap = (vel * np.exp(1j * ph)).real if np.iscomplexobj(vel) else vel * math.cos(ph)
     return np.where(np.isfinite(snap), snap, 0.0)

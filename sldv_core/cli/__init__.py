@@ -31,6 +31,12 @@ __all__ = [
     "KNOWN_PLUGIN_COMMANDS",
     "PluginCommand",
     "missing_requirement",
+    "Parser",
+    "Number",
+    "number",
+    "positive",
+    "at_least",
+    "between",
 ]
 
 #: The command modules of this package, in the order ``sldv --help`` lists them.
@@ -73,6 +79,17 @@ KNOWN_PLUGIN_COMMANDS = {
         "print the ParaView plugin's path, how to load it, and what ParaView's Python still needs", None
     ),
 }
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose usage errors are one line (``sldv X: error: ...``), exit status 2.
+
+    The usage text is left out (``sldv X --help`` shows it): a refused option value is one line like
+    every other error of sldv.
+    """
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
 
 
 def missing_requirement(module) -> ImportError | None:
@@ -179,7 +196,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The ``sldv`` parser; with ``only``, just that subcommand's arguments are added (fast start)."""
     from ..version import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="sldv",
         description="Scanning laser Doppler vibrometer toolkit: poses, aiming, 3D fusion, campaigns.",
     )
@@ -329,6 +346,10 @@ def run_command(name: str, func, args) -> int:
         print(f"sldv {name}: interrupted", file=sys.stderr)
         return 130
 
+
+# The range-checked number types of every command's numeric options (plugins' commands too): defined
+# in _options, which reads ``note`` above, so imported last.
+from ._options import Number, at_least, between, number, positive  # noqa: E402
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

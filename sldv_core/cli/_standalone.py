@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from . import missing_message, missing_requirement, refuse_writing_over_inputs, run_command
+from . import Parser, missing_message, missing_requirement, refuse_writing_over_inputs, run_command
 
 
 def standalone(mod, argv=None) -> int:
@@ -14,9 +14,7 @@ def standalone(mod, argv=None) -> int:
     if exc is not None:
         print(missing_message(mod.NAME, getattr(mod, "EXTRA", None), exc), file=sys.stderr)
         return 2
-    p = argparse.ArgumentParser(
-        prog=f"sldv {mod.NAME}", description=mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    p = Parser(prog=f"sldv {mod.NAME}", description=mod.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     mod.add_arguments(p)
     args = p.parse_args(argv)
     args.command = mod.NAME

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import sys
 
+from ._options import between
+
 NAME = "aim"
 HELP = "write a placement's scan list: inputs for each visible measurement point, in path order"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
@@ -26,10 +28,10 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, metavar="SCANLIST.csv", help="scan list to write")
     p.add_argument(
         "--max-incidence",
-        type=float,
+        type=between(0, 90, "degrees"),
         default=75.0,
         metavar="DEG",
-        help="leave out points hit at a larger angle from their normal (default: 75)",
+        help="leave out points hit at a larger angle from their normal (%(type)s; default: 75)",
     )
     p.add_argument(
         "--engine",

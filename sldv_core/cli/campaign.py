@@ -38,7 +38,7 @@ import numpy as np
 from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
 from . import note
-from ._options import add_node_frames, say_notes
+from ._options import add_node_frames, positive, say_notes
 
 NAME = "campaign"
 HELP = "create a campaign file (new), register head placements in it (add-placement) or remove one (remove-placement)"
@@ -82,7 +82,12 @@ def add_arguments(p) -> None:
         help="measurement points: [id,]x,y,z[,nx,ny,nz] (mm; normals from the file if given, else from the surface)",
     )
     pts.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
-    pts.add_argument("--grid", type=float, metavar="SPACING_MM", help="a grid of points over the surface")
+    pts.add_argument(
+        "--grid",
+        type=positive("mm"),
+        metavar="SPACING_MM",
+        help="a grid of points over the surface, this far apart (%(type)s)",
+    )
     new.add_argument("--name", default="", help="campaign name (default: the file's stem)")
     new.add_argument("--overwrite", action="store_true", help="replace an existing file")
     new.set_defaults(action_func=run_new)
@@ -101,19 +106,22 @@ def add_arguments(p) -> None:
     src = add.add_mutually_exclusive_group(required=True)
     src.add_argument("--scanner", metavar="FILE.toml", help="scanner description file")
     src.add_argument("--preset", choices=sorted(PRESETS), help="scanner preset")
-    add.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
+    add.add_argument(
+        "--separation", type=positive("mm"), metavar="MM", help="mirror separation (%(type)s; with --preset)"
+    )
     add.add_argument(
         "--input-sigma",
-        type=float,
+        type=positive("scanner input units"),
         metavar="UNITS",
-        help="input noise std in the scanner's unit: weights the pose covariance and tests the fit",
+        help="input noise std (%(type)s): weights the pose covariance and tests the fit",
     )
     add.add_argument(
         "--max-residual",
-        type=float,
+        type=positive("mm"),
         default=None,
         metavar="MM",
-        help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams (default: 2 mm)",
+        help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams (%(type)s; "
+        "default: 2 mm)",
     )
     add.add_argument(
         "--ldv-sign",

@@ -37,7 +37,7 @@ import asyncio
 import sys
 
 from ..exceptions import InputError
-from ._options import add_node_frames, say_notes
+from ._options import add_node_frames, at_least, between, positive, say_notes
 
 NAME = "controller-sim"
 HELP = "simulated scanner/LDV controller (Modbus TCP or RTU server) on top of the simulated rig"
@@ -50,11 +50,18 @@ _HOST, _PORT, _BAUD = "127.0.0.1", 5020, 19200
 def add_arguments(p) -> None:
     # defaults None, filled in by run(): an explicit --host/--port is an error with --serial
     p.add_argument("--host", help=f"address to bind (default: {_HOST}, loopback only)")
-    p.add_argument("--port", type=int, help=f"TCP port (default: {_PORT}; 0 = pick a free one)")
+    p.add_argument(
+        "--port", type=between(0, 65535, kind=int), help=f"TCP port (%(type)s; default: {_PORT}; 0 = pick a free one)"
+    )
     p.add_argument(
         "--serial", metavar="DEVICE", help="serve Modbus RTU on this serial device instead of TCP (e.g. /dev/ttyUSB0)"
     )
-    p.add_argument("--baudrate", type=int, metavar="N", help=f"serial line speed, bits/s (default: {_BAUD})")
+    p.add_argument(
+        "--baudrate",
+        type=positive("bits/s", kind=int),
+        metavar="N",
+        help=f"serial line speed (%(type)s; default: {_BAUD})",
+    )
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
     p.add_argument(
@@ -67,27 +74,67 @@ def add_arguments(p) -> None:
     g.add_argument("--units", choices=("mm", "m", "in"), help="units of the geometry file (overrides the file)")
     add_node_frames(g)
     g.add_argument("--modes", metavar="FE.unv", help="FE mode shapes (UFF 55/2414); with --mode")
-    g.add_argument("--mode", type=int, metavar="K", help="the FE mode number to vibrate in")
+    g.add_argument("--mode", type=at_least(0), metavar="K", help="the FE mode number to vibrate in (%(type)s)")
     g.add_argument("--ods", metavar="FILE.unv", help="or a nodal ODS (UFF 55) to vibrate in")
-    g.add_argument("--ods-frequency", type=float, metavar="HZ", help="the --ods line nearest this frequency")
-    p.add_argument("--head", type=int, default=0, help="head placement of the rig to play (default: 0)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the rig and of the LDV noise")
-    p.add_argument("--settle", type=float, default=0.02, metavar="S", help="mirror settle time, s (default 0.02)")
+    g.add_argument(
+        "--ods-frequency", type=positive("Hz"), metavar="HZ", help="the --ods line nearest this frequency (%(type)s)"
+    )
+    p.add_argument(
+        "--head", type=at_least(0), default=0, help="head placement of the rig to play (%(type)s; default: 0)"
+    )
+    p.add_argument(
+        "--seed", type=at_least(0), default=0, help="seed of the rig and of the LDV noise (%(type)s; default: 0)"
+    )
+    p.add_argument(
+        "--settle",
+        type=at_least(0, "s", kind=float),
+        default=0.02,
+        metavar="S",
+        help="mirror settle time (%(type)s; default 0.02)",
+    )
     p.add_argument(
         "--measure-period",
-        type=float,
+        type=at_least(0, "s", kind=float),
         default=0.005,
         metavar="S",
-        help="demodulation time per measurement, s (default 0.005; 0 = fresh on every read)",
+        help="demodulation time per measurement (%(type)s; default 0.005; 0 = fresh on every read)",
     )
-    p.add_argument("--ldv-range", type=float, default=100.0, metavar="MM_S_PER_V", help="LDV range, mm/s/V")
-    p.add_argument("--initial-counter", type=int, default=0, help="first sequence counter value")
+    p.add_argument(
+        "--ldv-range",
+        type=positive("mm/s/V"),
+        default=100.0,
+        metavar="MM_S_PER_V",
+        help="LDV range (%(type)s; default: 100)",
+    )
+    p.add_argument(
+        "--initial-counter",
+        type=between(0, 0xFFFFFFFF, kind=int),
+        default=0,
+        help="first sequence counter value (%(type)s, the uint32 counter; default: 0)",
+    )
     f = p.add_argument_group("fault injection")
-    f.add_argument("--drop-after", type=int, metavar="N", help="drop each connection after N requests")
-    f.add_argument("--delay", type=float, default=0.0, metavar="S", help="delay replies by S seconds")
-    f.add_argument("--delay-every", type=int, default=1, metavar="K", help="delay only every K-th request")
-    f.add_argument("--exception", type=int, metavar="CODE", help="answer with Modbus exception CODE")
-    f.add_argument("--exception-every", type=int, default=1, metavar="K", help="... on every K-th request")
+    f.add_argument(
+        "--drop-after", type=at_least(0), metavar="N", help="drop each connection after N requests (%(type)s)"
+    )
+    f.add_argument(
+        "--delay",
+        type=at_least(0, "s", kind=float),
+        default=0.0,
+        metavar="S",
+        help="delay replies by S seconds (%(type)s)",
+    )
+    f.add_argument(
+        "--delay-every", type=at_least(1), default=1, metavar="K", help="delay only every K-th request (%(type)s)"
+    )
+    f.add_argument(
+        "--exception",
+        type=between(1, 11, kind=int),
+        metavar="CODE",
+        help="answer with Modbus exception CODE (%(type)s: 1, 2, 3, 4, 5, 6, 7, 8, 10 or 11)",
+    )
+    f.add_argument(
+        "--exception-every", type=at_least(1), default=1, metavar="K", help="... on every K-th request (%(type)s)"
+    )
     f.add_argument(
         "--exception-table",
         choices=("holding", "input", "coil", "discrete"),

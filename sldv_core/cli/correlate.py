@@ -26,6 +26,7 @@ import sys
 import numpy as np
 
 from ..exceptions import InputError
+from ._options import at_least, positive
 
 NAME = "correlate"
 HELP = "MAC between a campaign's fused ODS and the FE mode shapes of a UFF file"
@@ -36,24 +37,37 @@ FILE_ROLES = (("campaign", "modes"), ())
 def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="CAMPAIGN", help="campaign file (.sldv)")
     p.add_argument("modes", metavar="FE.unv", help="UFF file with FE mode shapes (datasets 55 or 2414)")
-    p.add_argument("--frequency", type=float, metavar="HZ", help="the ODS line nearest this frequency (default: all)")
+    p.add_argument(
+        "--frequency",
+        type=positive("Hz"),
+        metavar="HZ",
+        help="the ODS line nearest this frequency (%(type)s; default: all)",
+    )
     p.add_argument(
         "--match",
         choices=("auto", "id", "position"),
         default="auto",
         help="match points to FE nodes by id or by position (default: id when all ids are node ids)",
     )
-    p.add_argument("--tolerance", type=float, metavar="MM", help="with position matching: largest distance, mm")
+    p.add_argument(
+        "--tolerance", type=positive("mm"), metavar="MM", help="with position matching: largest distance (%(type)s)"
+    )
     p.add_argument(
         "--units", choices=("mm", "m", "in"), help="units of the FE file's node coordinates (overrides its dataset 164)"
     )
-    p.add_argument("--min-heads", type=int, default=3, metavar="N", help="heads needed to fuse a point (default 3)")
+    p.add_argument(
+        "--min-heads",
+        type=at_least(3),
+        default=3,
+        metavar="N",
+        help="heads needed to fuse a point (%(type)s; default 3)",
+    )
     p.add_argument(
         "--max-condition",
-        type=float,
+        type=at_least(1, kind=float),
         default=100.0,
         metavar="C",
-        help="largest condition number of a fused point (default 100)",
+        help="largest condition number of a fused point (%(type)s; default 100)",
     )
     p.add_argument("--refuse", action="store_true", help="fuse again even if the campaign stores a fused result")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..demo import DEMO_NAME, NO_RENDERER_NOTE, PICTURE_NAME, render_picture, run_demo  # noqa: F401 (the command's names)
 from ..progress import Progress
+from ._options import at_least, between
 
 NAME = "demo"
 HELP = "run a whole campaign on the simulated rig (registration, aiming, scan, fusion, report)"
@@ -36,13 +37,13 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--out", metavar="DIR", default="./sldv-demo-output", help="output folder (default: ./sldv-demo-output)"
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise (default: 0)")
+    p.add_argument("--seed", type=at_least(0), default=0, help="seed of the simulation's noise (%(type)s; default: 0)")
     p.add_argument(
         "--points",
-        type=int,
+        type=between(1, 100000, kind=int),
         default=150,
         metavar="N",
-        help="about how many measurement points on the plate (default: 150)",
+        help="about how many measurement points on the plate (%(type)s; default: 150)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr and no report on stdout")
     p.add_argument(

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import sys
 
+from ._options import at_least, positive
+
 NAME = "fuse"
 HELP = "fuse the line-of-sight spectra into the 3D ODS and store it in the campaign file"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
@@ -30,31 +32,31 @@ def add_arguments(p) -> None:
     p.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
     p.add_argument(
         "--min-heads",
-        type=int,
+        type=at_least(3),
         default=3,
         metavar="N",
-        help="fuse points measured by at least N placements (default: 3)",
+        help="fuse points measured by at least N placements (%(type)s; default: 3)",
     )
     p.add_argument(
         "--max-condition",
-        type=float,
+        type=at_least(1, kind=float),
         default=100.0,
         metavar="C",
-        help="leave out points whose direction matrix has a larger condition number (default: 100)",
+        help="leave out points whose direction matrix has a larger condition number (%(type)s; default: 100)",
     )
     p.add_argument("--placements", metavar="P1,P2,...", help="placements to fuse (default: all)")
     p.add_argument(
         "--ldv-sigma",
-        type=float,
+        type=positive("mm/s"),
         metavar="MM_S",
-        help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)",
+        help="LDV noise std (%(type)s; default: the campaign's ldv_sigma_mm_s, else unweighted)",
     )
     p.add_argument(
         "--lines-per-block",
-        type=int,
+        type=positive(kind=int),
         default=256,
         metavar="N",
-        help="frequency lines fused at a time (bounds memory; default: 256)",
+        help="frequency lines fused at a time (%(type)s; bounds memory; default: 256)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 

@@ -22,7 +22,7 @@ import sys
 
 import numpy as np
 
-from ._options import add_node_frames, say_notes
+from ._options import add_node_frames, at_least, between, number, positive, say_notes
 
 NAME = "plan"
 HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
@@ -45,33 +45,43 @@ def add_arguments(p) -> None:
         default=None,
         help="registration targets, name,x,y,z (mm): each head must see 4; gives the pose uncertainty",
     )
-    p.add_argument("--heads", type=int, default=3, metavar="N", help="number of placements (default: 3)")
+    p.add_argument(
+        "--heads",
+        type=between(3, 100, kind=int),
+        default=3,
+        metavar="N",
+        help="number of placements (%(type)s; default: 3)",
+    )
     p.add_argument(
         "--room",
-        type=float,
+        type=number(unit="mm"),
         nargs=6,
         action="append",
         metavar=("X0", "Y0", "Z0", "X1", "Y1", "Z1"),
-        help="a box (mm) where a tripod may stand; repeat for several (default: around the structure)",
+        help="a box where a tripod may stand (%(type)s); repeat for several (default: around the structure)",
     )
     p.add_argument(
         "--standoff",
-        type=float,
+        type=positive("mm"),
         nargs=2,
         default=(1000.0, 3000.0),
         metavar=("MIN", "MAX"),
-        help="distance from a head to the points' centre, mm (default: 1000 3000)",
+        help="distance from a head to the points' centre (%(type)s, MIN <= MAX; default: 1000 3000)",
     )
     p.add_argument(
-        "--max-incidence", type=float, default=70.0, metavar="DEG", help="incidence limit, degrees (default: 70)"
+        "--max-incidence",
+        type=between(0, 90, "degrees", high_open=True),
+        default=70.0,
+        metavar="DEG",
+        help="incidence limit (%(type)s; default: 70)",
     )
     p.add_argument("--scanner", metavar="TOML", default=None, help="scanner file (default: chen-zhu-2016 preset)")
     p.add_argument(
         "--max-condition",
-        type=float,
+        type=at_least(1, kind=float),
         default=100.0,
         metavar="C",
-        help="a point counts as covered only with a condition number <= C (as `sldv fuse` "
+        help="a point counts as covered only with a condition number <= C (%(type)s, as `sldv fuse` "
         "fuses it; default: 100); a smaller C asks for better-spread lines of sight",
     )
     p.add_argument(
@@ -80,7 +90,7 @@ def add_arguments(p) -> None:
         action="store_false",
         help="when some points stay uncovered, do not try plans with up to 3 more heads",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the search (default: 0)")
+    p.add_argument("--seed", type=at_least(0), default=0, help="seed of the search (%(type)s; default: 0)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
     p.add_argument("--verbose", action="store_true", help="progress on stderr")
 

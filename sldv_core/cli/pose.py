@@ -22,6 +22,7 @@ import warnings
 
 from ..exceptions import InputError
 from ..pose import METHODS, PRESETS, PoseOptions, Scanner, estimate_pose, read_targets
+from ._options import positive
 
 NAME = "pose"
 HELP = "estimate a head pose from a registration-target CSV file"
@@ -34,16 +35,18 @@ def add_arguments(p) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--preset", choices=sorted(PRESETS), help="scanner preset")
     src.add_argument("--scanner", metavar="FILE.toml", help="scanner description file")
-    p.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
+    p.add_argument(
+        "--separation", type=positive("mm"), metavar="MM", help="mirror separation (%(type)s; with --preset)"
+    )
     p.add_argument("--method", choices=METHODS, default="ml", help="pose method (default: ml)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format")
     p.add_argument(
         "--input-sigma",
-        type=float,
+        type=positive("scanner input units"),
         metavar="UNITS",
-        help="input noise std in the scanner's unit (default: estimated from residuals)",
+        help="input noise std (%(type)s; default: estimated from residuals)",
     )
-    p.add_argument("--target-sigma", type=float, metavar="MM", help="target coordinate std, mm (ml)")
+    p.add_argument("--target-sigma", type=positive("mm"), metavar="MM", help="target coordinate std (%(type)s; ml)")
     p.add_argument("--no-outliers", action="store_true", help="keep every target in the ml fit")
     p.add_argument(
         "--calibrate",

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from ..exceptions import FileFormatError, InputError
+from ._options import at_least, between
 from .scan import add_link_arguments, controller_from
 
 NAME = "register-targets"
@@ -41,8 +42,18 @@ def add_arguments(p) -> None:
     src.add_argument("--targets", metavar="FILE.csv", help="CSV with name,x,y,z columns ('#' comments)")
     p.add_argument("--out", required=True, metavar="TARGETS.csv", help="target file to write")
     add_link_arguments(p)
-    p.add_argument("--samples", type=int, default=5, help="feedback readings averaged per target")
-    p.add_argument("--interval", type=float, metavar="S", help="record every S seconds instead of on Enter")
+    p.add_argument(
+        "--samples",
+        type=between(1, 10000, kind=int),
+        default=5,
+        help="feedback readings averaged per target (%(type)s; default: 5)",
+    )
+    p.add_argument(
+        "--interval",
+        type=at_least(0, "s", kind=float),
+        metavar="S",
+        help="record every S seconds instead of on Enter (%(type)s)",
+    )
 
 
 def _read_names(path):

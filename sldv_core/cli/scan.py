@@ -19,6 +19,8 @@ import math
 import sys
 from pathlib import Path
 
+from ._options import at_least, between, positive
+
 NAME = "scan"
 HELP = "scan one head's scan list through the Modbus controller into a campaign file (resumable)"
 # arguments naming the files the command reads and writes: it refuses to write over what it reads
@@ -30,14 +32,37 @@ EXTRA, REQUIRES = "modbus", ("pymodbus",)
 def add_link_arguments(p) -> None:
     """Options shared by the subcommands that talk to the controller."""
     p.add_argument("--host", default="127.0.0.1", help="controller address (default: 127.0.0.1)")
-    p.add_argument("--port", type=int, default=5020, help="controller Modbus TCP port (default: 5020)")
+    p.add_argument(
+        "--port",
+        type=between(1, 65535, kind=int),
+        default=5020,
+        help="controller Modbus TCP port (%(type)s; default: 5020)",
+    )
     p.add_argument("--serial", metavar="DEVICE", help="use Modbus RTU on this serial device instead of TCP")
-    p.add_argument("--baudrate", type=int, default=19200, help="serial baud rate with --serial (default: 19200)")
+    p.add_argument(
+        "--baudrate",
+        type=positive("bits/s", kind=int),
+        default=19200,
+        help="serial baud rate with --serial (%(type)s; default: 19200)",
+    )
     p.add_argument("--map", metavar="FILE.toml", help="register map (default: the built-in default map)")
     p.add_argument("--word-order", choices=("big", "little"), help="override the map's 32-bit word order")
-    p.add_argument("--device-id", type=int, help="Modbus device id (default: the map's)")
-    p.add_argument("--timeout", type=float, default=1.0, metavar="S", help="reply timeout per request, s")
-    p.add_argument("--retries", type=int, default=3, help="retries of a failed request (with reconnect)")
+    p.add_argument(
+        "--device-id", type=between(0, 255, kind=int), help="Modbus device id (%(type)s; default: the map's)"
+    )
+    p.add_argument(
+        "--timeout",
+        type=positive("s"),
+        default=1.0,
+        metavar="S",
+        help="reply timeout per request (%(type)s; default: 1)",
+    )
+    p.add_argument(
+        "--retries",
+        type=at_least(0),
+        default=3,
+        help="retries of a failed request, with reconnect (%(type)s; default: 3)",
+    )
 
 
 def controller_from(args, **options):
@@ -83,10 +108,26 @@ def add_arguments(p) -> None:
     p.add_argument("--out", required=True, metavar="FILE", help="campaign file, or FILE.jsonl")
     p.add_argument("--placement", required=True, metavar="ID", help="placement id the measurements belong to")
     add_link_arguments(p)
-    p.add_argument("--tolerance", type=float, default=0.01, metavar="V", help="aim tolerance of the feedback, V")
-    p.add_argument("--settle-timeout", type=float, default=5.0, metavar="S", help="longest wait to settle, s")
     p.add_argument(
-        "--measure-timeout", type=float, default=5.0, metavar="S", help="longest wait for a new measurement, s"
+        "--tolerance",
+        type=positive("V"),
+        default=0.01,
+        metavar="V",
+        help="aim tolerance of the feedback (%(type)s; default: 0.01)",
+    )
+    p.add_argument(
+        "--settle-timeout",
+        type=positive("s"),
+        default=5.0,
+        metavar="S",
+        help="longest wait to settle (%(type)s; default: 5)",
+    )
+    p.add_argument(
+        "--measure-timeout",
+        type=positive("s"),
+        default=5.0,
+        metavar="S",
+        help="longest wait for a new measurement (%(type)s; default: 5)",
     )
     p.add_argument(
         "--on-bad", choices=("skip", "raise"), default="skip", help="unusable reading: skip the point (default) or stop"

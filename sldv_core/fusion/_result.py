@@ -196,7 +196,8 @@ class FusionResult:
         """
         if self.covariance is None:
             raise InputError("no covariance: fuse() was called without ldv_sigma_mm_s or e_cov")
-        vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, int(line)]
+        k = v.line_index(line, 1 if self.velocity.ndim == 2 else self.velocity.shape[2])
+        vel = self.velocity if self.velocity.ndim == 2 else self.velocity[:, :, k]
         parts = [vel.real, vel.imag] if self.is_complex else [vel]
         out = [
             velocity_covariance(self._estimator, self._var_v, self._e_cov, moment(p[:, :, None]), self.fused)

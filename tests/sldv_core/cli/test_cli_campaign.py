@@ -213,9 +213,11 @@ def test_bad_inputs_give_one_line_errors(plate, capsys, tmp_path):
         error_of(capsys, "fuse", path, "--placements", "P1,P2,P9")
         == "sldv fuse: error: no placement 'P9' in this campaign (placements: P1, P2)"
     )
-    assert (
-        error_of(capsys, "fuse", path, "--min-heads", "2")
-        == "sldv fuse: error: min_heads must be an integer >= 3; got 2"
+    with pytest.raises(SystemExit) as exc:  # argparse's usage error, before the campaign is opened
+        main(["fuse", str(path), "--min-heads", "2"])
+    assert exc.value.code == 2
+    assert capsys.readouterr().err == (
+        "sldv fuse: error: argument --min-heads: must be an integer >= 3; got 2 (see sldv fuse --help)\n"
     )
     assert (
         error_of(capsys, "export", path, "--csv", tmp_path / "o.csv")

@@ -36,6 +36,8 @@ def one_line_error(capsys, argv, cwd):
     os.chdir(cwd)
     try:
         code = main(argv)
+    except SystemExit as exc:  # argparse refused an option's value (a usage error: exit status 2)
+        code = exc.code
     finally:
         os.chdir(old)
     out, err = capsys.readouterr()
@@ -59,11 +61,11 @@ CASES = [
     # bad numbers
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--separation", "-3"],
-        "sldv pose: error: separation_mm must be non-negative and finite; got -3.0",
+        "sldv pose: error: argument --separation: must be a number > 0 mm; got -3",
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--input-sigma", "-1"],
-        "sldv pose: error: --input-sigma must be a positive number; got -1",
+        "sldv pose: error: argument --input-sigma: must be a number > 0 scanner input units; got -1",
     ),
     (
         ["pose", CHEN, "--preset", "chen-zhu-2016", "--calibrate", "gain_x,gain_x"],
@@ -84,9 +86,12 @@ CASES = [
     ),
     (
         ["demo", "--seed", "-1", "--out", "o", "--points", "5", "--quiet"],
-        "sldv demo: error: --seed must be an integer >= 0; got -1",
+        "sldv demo: error: argument --seed: must be an integer >= 0; got -1",
     ),
-    (["demo", "--points", "0", "--out", "o", "--quiet"], "sldv demo: error: --points must be at least 1; got 0"),
+    (
+        ["demo", "--points", "0", "--out", "o", "--quiet"],
+        "sldv demo: error: argument --points: must be an integer in 1..100000; got 0",
+    ),
     # geometry
     (["geometry", "d"], "sldv geometry: error: d: is a directory, not a geometry file"),
     (["geometry", "nope.stl"], "sldv geometry: error: nope.stl: no such file"),
@@ -97,7 +102,7 @@ CASES = [
 @pytest.mark.parametrize("argv, message", CASES, ids=[" ".join(c[0][:3]) for c in CASES])
 def test_cli_error_paths_are_one_line(capsys, place, argv, message):
     code, err = one_line_error(capsys, argv, place)
-    assert code == 1
+    assert code == (2 if ": error: argument --" in message else 1)
     assert err.startswith(message), err
 
 
@@ -118,8 +123,11 @@ CAMPAIGN_CASES = [
     (["report", "{C}", "--out", "d"], "sldv report: error: d: is a folder; give the report's name"),
     (["report", "{C}", "--out", "f/x.txt"], "sldv report: error: f/x.txt: cannot write the report: f is not a folder"),
     (["fuse", "d"], "sldv fuse: error: d: is a directory, not a campaign file"),
-    (["fuse", "{C}", "--min-heads", "-1"], "sldv fuse: error: min_heads must be an integer >= 3; got -1"),
-    (["fuse", "{C}", "--lines-per-block", "0"], "sldv fuse: error: lines_per_block must be a positive integer"),
+    (["fuse", "{C}", "--min-heads", "-1"], "sldv fuse: error: argument --min-heads: must be an integer >= 3; got -1"),
+    (
+        ["fuse", "{C}", "--lines-per-block", "0"],
+        "sldv fuse: error: argument --lines-per-block: must be an integer >= 1; got 0",
+    ),
     (["fuse", "{C}", "--placements", "X"], "sldv fuse: error: no placement 'X' in this campaign"),
     (["aim", "d", "--placement", "P1", "--out", "s.csv"], "sldv aim: error: d: is a directory, not a campaign file"),
     (["aim", "{C}", "--placement", "P1", "--out", "d"], "sldv aim: error: d: is a folder; give the scan list's name"),
@@ -138,7 +146,7 @@ CAMPAIGN_CASES = [
     ),
     (
         ["campaign", "new", "n.sldv", "--geometry", GEOMETRY, "--grid", "-5"],
-        "sldv campaign: error: grid spacing (mm) must be positive and finite; got -5.0",
+        "sldv campaign new: error: argument --grid: must be a number > 0 mm; got -5",
     ),
     (
         ["campaign", "add-placement", "{C}", "--id", "P9", "--targets", "d", "--preset", "chen-zhu-2016"],
@@ -150,7 +158,10 @@ CAMPAIGN_CASES = [
     ),
     (["plan", "--geometry", "d", "--points-from-nodes"], "sldv plan: error: d: is a directory, not a geometry file"),
     (["plan", "--geometry", GEOMETRY, "--points", "d"], "sldv plan: error: d: is a directory, not a points file"),
-    (["plan", "--geometry", GEOMETRY, "--points-from-nodes", "--heads", "-1"], "sldv plan: error: --heads must be"),
+    (
+        ["plan", "--geometry", GEOMETRY, "--points-from-nodes", "--heads", "-1"],
+        "sldv plan: error: argument --heads: must be an integer in 3..100; got -1",
+    ),
 ]
 
 
@@ -160,7 +171,7 @@ def test_campaign_command_error_paths_are_one_line(capsys, place, campaign_file,
     subst = {"{C}": str(campaign_file), "{G}": str(campaign_file.parent / "plate.obj")}
     argv = [subst.get(a, a) for a in argv]
     code, err = one_line_error(capsys, argv, place)
-    assert code == 1
+    assert code == (2 if ": error: argument --" in message else 1)
     assert err.startswith(message), err
     assert campaign_file.read_bytes() == before  # a refused command leaves the campaign as it was
     assert sorted(p.name for p in place.iterdir()) == ["d", "f"] and list((place / "d").iterdir()) == []
@@ -328,19 +339,8 @@ def test_ids_options_and_an_empty_fusion_are_refused(tmp_path, capsys):
     assert check_id("P2.left-1") == "P2.left-1"
     assert c.add_placement(rig.scanner, pose=rig.heads[0], placement_id="P1") == "P1"
     c.close()
-    assert (
-        main(
-            [
-                "aim",
-                str(tmp_path / "run.sldv"),
-                "--placement",
-                "P1",
-                "--out",
-                str(tmp_path / "s.csv"),
-                "--max-incidence",
-                "200",
-            ]
-        )
-        == 1
-    )
-    assert "max_incidence_deg must be between 0 and 90 degrees; got 200" in capsys.readouterr().err
+    argv = ["aim", str(tmp_path / "run.sldv"), "--placement", "P1", "--out", str(tmp_path / "s.csv")]
+    with pytest.raises(SystemExit) as exc:  # refused by argparse, before the campaign is opened
+        main([*argv, "--max-incidence", "200"])
+    assert exc.value.code == 2
+    assert "argument --max-incidence: must be a number in [0, 90] degrees; got 200" in capsys.readouterr().err

@@ -45,6 +45,11 @@ def test_max_condition_asks_for_better_spread_lines_of_sight(capsys):
 
 @pytest.mark.parametrize("value", ["0.5", "nan"])
 def test_max_condition_below_one_is_refused(capsys, value):
-    code = main(["plan", "--geometry", str(CYLINDER), "--points-from-nodes", "--max-condition", value])
+    with pytest.raises(SystemExit) as exc:  # argparse's usage error, before the geometry is read
+        main(["plan", "--geometry", str(CYLINDER), "--points-from-nodes", "--max-condition", value])
     err = capsys.readouterr().err
-    assert code == 1 and err == f"sldv plan: error: --max-condition must be a number >= 1; got {float(value)}\n"
+    assert exc.value.code == 2
+    assert (
+        err
+        == f"sldv plan: error: argument --max-condition: must be a number >= 1; got {value} (see sldv plan --help)\n"
+    )

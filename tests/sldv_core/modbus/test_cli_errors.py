@@ -44,23 +44,23 @@ CASES = [
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--port", "70000"],
-        "sldv scan: error: --port must be 1..65535; got 70000",
+        "sldv scan: error: argument --port: must be an integer in 1..65535; got 70000",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--port", "0"],
-        "sldv scan: error: --port must be 1..65535; got 0",
+        "sldv scan: error: argument --port: must be an integer in 1..65535; got 0",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--device-id", "300"],
-        "sldv scan: error: --device-id must be 0..255; got 300",
+        "sldv scan: error: argument --device-id: must be an integer in 0..255; got 300",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--timeout", "-1"],
-        "sldv scan: error: --timeout must be a positive number of seconds; got -1",
+        "sldv scan: error: argument --timeout: must be a number > 0 s; got -1",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--retries", "-1"],
-        "sldv scan: error: --retries must be an integer >= 0; got -1",
+        "sldv scan: error: argument --retries: must be an integer >= 0; got -1",
     ),
     (
         ["scan", "sl.csv", "--out", "x.jsonl", "--placement", "P", "--map", "d"],
@@ -84,11 +84,11 @@ CASES = [
     ),
     (
         ["register-targets", "--target", "A", "0", "0", "0", "--out", "t.csv", "--samples", "0"],
-        "sldv register-targets: error: --samples must be at least 1; got 0",
+        "sldv register-targets: error: argument --samples: must be an integer in 1..10000; got 0",
     ),
     (
         ["register-targets", "--target", "A", "0", "0", "0", "--out", "t.csv", "--interval", "nan"],
-        "sldv register-targets: error: --interval must be a number of seconds >= 0; got nan",
+        "sldv register-targets: error: argument --interval: must be a number >= 0 s; got nan",
     ),
     (
         ["register-targets", "--target", "A", "0", "x", "0", "--out", "t.csv"],
@@ -98,12 +98,18 @@ CASES = [
         ["controller-sim", "--port", "0", "--map", "d"],
         "sldv controller-sim: error: cannot read register map d: is a folder, not a register map file",
     ),
-    (["controller-sim", "--port", "70000"], "sldv controller-sim: error: --port must be 0..65535; got 70000"),
     (
-        ["controller-sim", "--port", "0", "--exception", "99"],
+        ["controller-sim", "--port", "70000"],
+        "sldv controller-sim: error: argument --port: must be an integer in 0..65535; got 70000",
+    ),
+    (
+        ["controller-sim", "--port", "0", "--exception", "9"],
         "sldv controller-sim: error: --exception must be a Modbus exception code",
     ),
-    (["controller-sim", "--port", "0", "--seed", "-1"], "sldv controller-sim: error: --seed must be an integer >= 0"),
+    (
+        ["controller-sim", "--port", "0", "--seed", "-1"],
+        "sldv controller-sim: error: argument --seed: must be an integer >= 0",
+    ),
     (["controller-sim", "--serial", "d", "--port", "1"], "sldv controller-sim: error: --serial replaces TCP"),
 ]
 
@@ -114,10 +120,12 @@ def test_modbus_cli_error_paths_are_one_line(capsys, place, argv, message):
     os.chdir(place)
     try:
         code = main(argv)
+    except SystemExit as exc:  # argparse refused an option's value (a usage error: exit status 2)
+        code = exc.code
     finally:
         os.chdir(old)
     out, err = capsys.readouterr()
-    assert code == 1, (out, err)
+    assert code == (2 if ": error: argument --" in message else 1), (out, err)
     assert err.count("\n") == 1 and "Traceback" not in err, err
     assert err.startswith(message), err
     assert not (place / "t.csv").exists()  # nothing written before the refusal

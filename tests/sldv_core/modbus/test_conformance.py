@@ -247,27 +247,35 @@ def _cli(*args):
 
 
 @pytest.mark.parametrize(
-    "args, message",
+    "args, code, message",
     [
-        (["--exception", "99"], "--exception must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 99"),
-        (["--delay", "-1"], "--delay must be a finite number >= 0; got -1"),
-        (["--delay", "nan"], "--delay must be a finite number >= 0; got nan"),
-        (["--settle", "nan"], "--settle must be a finite number >= 0; got nan"),
-        (["--measure-period", "inf"], "--measure-period must be a finite number >= 0; got inf"),
-        (["--measure-period", "-1"], "--measure-period must be a finite number >= 0; got -1"),
-        (["--delay-every", "0"], "--delay-every must be an integer >= 1; got 0"),
-        (["--exception-every", "-2"], "--exception-every must be an integer >= 1; got -2"),
-        (["--drop-after", "-1"], "--drop-after must be an integer >= 0; got -1"),
-        (["--seed", "-5"], "--seed must be an integer >= 0; got -5"),
-        (["--head", "-1"], "--head must be an integer >= 0; got -1"),
-        (["--initial-counter", "-1"], "--initial-counter must be an integer >= 0; got -1"),
-        (["--ldv-range", "-3"], "--ldv-range must be a finite number >= 0; got -3"),
+        (
+            ["--exception", "9"],
+            1,
+            "--exception must be a Modbus exception code (1, 2, 3, 4, 5, 6, 7, 8, 10, 11); got 9",
+        ),
+        (["--exception", "99"], 2, "argument --exception: must be an integer in 1..11; got 99"),
+        (["--delay", "-1"], 2, "argument --delay: must be a number >= 0 s; got -1"),
+        (["--delay", "nan"], 2, "argument --delay: must be a number >= 0 s; got nan"),
+        (["--settle", "nan"], 2, "argument --settle: must be a number >= 0 s; got nan"),
+        (["--measure-period", "inf"], 2, "argument --measure-period: must be a number >= 0 s; got inf"),
+        (["--measure-period", "-1"], 2, "argument --measure-period: must be a number >= 0 s; got -1"),
+        (["--delay-every", "0"], 2, "argument --delay-every: must be an integer >= 1; got 0"),
+        (["--exception-every", "-2"], 2, "argument --exception-every: must be an integer >= 1; got -2"),
+        (["--drop-after", "-1"], 2, "argument --drop-after: must be an integer >= 0; got -1"),
+        (["--seed", "-5"], 2, "argument --seed: must be an integer >= 0; got -5"),
+        (["--head", "-1"], 2, "argument --head: must be an integer >= 0; got -1"),
+        (["--initial-counter", "-1"], 2, "argument --initial-counter: must be an integer in 0..4294967295; got -1"),
+        (["--ldv-range", "-3"], 2, "argument --ldv-range: must be a number > 0 mm/s/V; got -3"),
     ],
 )
-def test_cli_options_are_range_checked(args, message):
+def test_cli_options_are_range_checked(args, code, message):
+    # a value out of an option's range is argparse's usage error (2); a code in 1..11 that Modbus
+    # does not define is the command's own check (1)
     r = _cli("--port", "0", *args)
-    assert r.returncode == 1
-    assert r.stderr == f"sldv controller-sim: error: {message}\n"
+    assert r.returncode == code
+    usage = " (see sldv controller-sim --help)" if code == 2 else ""
+    assert r.stderr == f"sldv controller-sim: error: {message}{usage}\n"
     assert r.stdout == ""
 
 
