@@ -110,13 +110,24 @@ def test_html_scene_draws_in_headless_chromium(rendered, tmp_path):
     assert img[5, 5].tolist() == [255, 255, 255]
 
 
-def test_render_selects_frequency_lines_and_refuses_bad_ones(demo_campaign_path, tmp_path):
-    proc = _run("render", demo_campaign_path, "--out", tmp_path, "--frequency", "50")
-    assert proc.returncode == 1 and proc.stderr.startswith("sldv render: error: no frequency line at 50 Hz (lines: 45.")
-    assert "Traceback" not in proc.stderr and not list(tmp_path.iterdir())
+def test_render_takes_the_nearest_line_and_says_so_when_it_is_far(demo_campaign_path, tmp_path):
+    # the demo holds one line, 45.696 Hz: --frequency 1000 draws it, and says that it is not 1000 Hz
+    proc = _run("render", demo_campaign_path, "--out", tmp_path, "--frequency", "1000", "--window-size", "200x150")
+    assert proc.returncode == 0, proc.stderr
+    assert (
+        "sldv render: note: no frequency line at 1000 Hz (lines: 45.696 Hz): drawing the nearest, 45.696 Hz"
+        in proc.stderr.splitlines()
+    )
+    assert proc.stdout.strip().endswith("ods_45.696Hz.png") and _rgb(proc.stdout.strip()).shape == (150, 200, 3)
     proc = _run("render", demo_campaign_path, "--out", tmp_path, "--frequency", "45.7", "--window-size", "200x150")
     assert proc.returncode == 0, proc.stderr
+    assert "no frequency line" not in proc.stderr  # within half a line spacing: no note
     assert _rgb(proc.stdout.strip()).shape == (150, 200, 3)
+    proc = _run("render", demo_campaign_path, "--out", tmp_path / "none", "--frequency", "0")
+    assert proc.returncode == 2 and proc.stderr == (
+        "sldv render: error: argument --frequency: must be a number > 0 Hz; got 0 (see sldv render --help)\n"
+    )
+    assert not (tmp_path / "none").exists()
 
 
 @pytest.mark.parametrize(

@@ -55,12 +55,13 @@ def test_view_of_an_unknown_placement_is_refused_even_without_a_controller(demo_
 @pytest.mark.parametrize(
     "option, message",
     [
-        (["--phase", "nan"], "sldv render: error: --phase must be a finite angle in degrees; got nan\n"),
-        (["--phase", "inf"], "sldv render: error: --phase must be a finite angle in degrees; got inf\n"),
-        (["--frequency", "nan"], "sldv render: error: no frequency line at nan Hz (lines: 45.696 Hz)\n"),
+        (["--phase", "nan"], "argument --phase: must be a finite number of degrees; got nan"),
+        (["--phase", "inf"], "argument --phase: must be a finite number of degrees; got inf"),
+        (["--frequency", "nan"], "argument --frequency: must be a number > 0 Hz; got nan"),
+        (["--frames", "1"], "argument --frames: must be an integer in 2..3600; got 1"),
     ],
 )
 def test_render_refuses_non_finite_numbers(demo_campaign_path, tmp_path, option, message):
     r = _run("render", demo_campaign_path, "--out", tmp_path / "pics", "--quiet", *option, cwd=tmp_path)
-    assert (r.returncode, r.stderr) == (1, message)
+    assert (r.returncode, r.stderr) == (2, f"sldv render: error: {message} (see sldv render --help)\n")
     assert not (tmp_path / "pics").exists() or not any((tmp_path / "pics").iterdir())

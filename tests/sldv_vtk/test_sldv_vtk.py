@@ -215,6 +215,23 @@ def test_ods_displacement_is_the_real_part_at_the_phase():
         fusion_point_arrays({"velocity": 1})
 
 
+def test_a_line_of_minus_one_or_a_phase_of_nan_is_refused_not_drawn():
+    # -1 used to be the last line, and NaN drew every point as standing still, both without a word
+    res, _ = _fusion_case()
+    three = fuse(np.eye(3)[None].repeat(2, axis=0), np.ones((2, 3, 3)) * 1j)  # 2 points, 3 lines
+    for line in (-1, 1.5, True, float("nan")):
+        with pytest.raises(
+            InputError, match=r"^line (-1 does not exist: the fusion result has 3 lines|must be an integer; got)"
+        ):
+            sldv_vtk.velocity_line(three, line)
+    assert sldv_vtk.velocity_line(three, 2.0).tolist() == [[1j, 1j, 1j]] * 2  # a whole float (a slider's) is a line
+    for phase in (float("nan"), float("inf")):
+        with pytest.raises(InputError, match=r"^phase_deg must be a finite number; got (nan|inf)$"):
+            ods_displacement(res, phase_deg=phase)
+    with pytest.raises(InputError, match=r"^line -1 does not exist: the fusion result has 1 lines$"):
+        fusion_point_arrays(res, line=-1)
+
+
 def _demo_campaign(tmp_path):
     from sldv_core.demo import run_demo
 

@@ -208,6 +208,10 @@ def test_line_covariance_matches_single_line_fusion():
     # The stored covariance is the mean over lines (mean-square motion in the pose term).
     mean_re = np.mean([many.line_covariance(k)[0] for k in range(4)], axis=0)
     assert np.allclose(many.covariance, mean_re, rtol=1e-12)
+    # -1 (once the last line, silently) and 4 are no line; the message names the count
+    for line in (-1, 4):
+        with pytest.raises(InputError, match=rf"^line {line} does not exist: the fusion result has 4 lines$"):
+            many.line_covariance(line)
 
 
 # ---------------------------------------------------------------------------- equivariance
