@@ -21,7 +21,7 @@ import csv
 import dataclasses
 import datetime as _dt
 import os
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +44,8 @@ __all__ = [
     "read_points_table",
     "read_points_csv",
     "grid_points",
+    "grid_point_count",
+    "GRID_MAX_SAMPLES",
     "pose_verdict",
     "register_placement",
     "aim_placement",
@@ -183,11 +185,54 @@ def read_points_csv(path: str | os.PathLike) -> tuple[list, np.ndarray]:
     return t.ids, t.xyz
 
 
-def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+#: The most surface samples a grid draws (so the most points it can have).
+GRID_MAX_SAMPLES = 5_000_000
+_GRID_CHUNK = 500_000  # samples drawn at a time, so that progress can be said
+
+
+def _grid_samples(mesh: TriangleMesh, h: float) -> int:
+    return int(min(max(16 * float(mesh.face_areas().sum()) / h**2, 64), GRID_MAX_SAMPLES))
+
+
+def grid_point_count(mesh: TriangleMesh, spacing_mm: float) -> int:
+    """About how many points :func:`grid_points` makes, without making them (the area over the spacing squared).
+
+    Parameters
+    ----------
+    mesh : TriangleMesh
+        The surface.
+    spacing_mm : float
+        The grid's spacing.
+
+    Returns
+    -------
+    int
+        The estimate: a flat surface gets about that many; never more than the samples drawn.
+
+    Examples
+    --------
+    >>> plate = TriangleMesh([[0, 0, 0], [1000, 0, 0], [1000, 1000, 0], [0, 1000, 0]], [[0, 1, 2], [0, 2, 3]])
+    >>> grid_point_count(plate, 10.0), grid_point_count(plate, 0.01)
+    (10000, 5000000)
+    """
+    h = v.positive(spacing_mm, "grid spacing (mm)")
+    if mesh is None or mesh.n_faces == 0:
+        return 0
+    return int(min(np.ceil(float(mesh.face_areas().sum()) / h**2), _grid_samples(mesh, h)))
+
+
+def grid_points(
+    mesh: TriangleMesh,
+    spacing_mm: float,
+    *,
+    seed: int = 0,
+    progress: Callable[[int, int], object] | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Points about ``spacing_mm`` apart over a mesh's surface, with the normal of the triangle each lies on.
 
     The surface is sampled densely (area-weighted, seeded), then one sample is
     kept per cube of side ``spacing_mm``: the one nearest the cube's centre.
+    ``progress(samples_done, n_samples)`` is called as the samples are drawn.
 
     Returns
     -------
@@ -206,14 +251,19 @@ def grid_points(mesh: TriangleMesh, spacing_mm: float, *, seed: int = 0) -> tupl
         raise InputError("a grid needs a surface mesh; this geometry has none (use the nodes or a points file)")
     area = mesh.face_areas()
     total = float(area.sum())
-    n_samples = int(min(max(16 * total / h**2, 64), 5_000_000))
+    n_samples = _grid_samples(mesh, h)
     rng = np.random.default_rng(seed)
     face = rng.choice(mesh.n_faces, size=n_samples, p=area / total)
     r1, r2 = rng.random(n_samples), rng.random(n_samples)
     flip = r1 + r2 > 1
     r1[flip], r2[flip] = 1 - r1[flip], 1 - r2[flip]
-    tri = mesh.vertices[mesh.faces[face]]
-    pts = tri[:, 0] + r1[:, None] * (tri[:, 1] - tri[:, 0]) + r2[:, None] * (tri[:, 2] - tri[:, 0])
+    pts = np.empty((n_samples, 3))
+    for a in range(0, n_samples, _GRID_CHUNK):  # a chunk at a time: bounded temporaries, and progress
+        b = min(a + _GRID_CHUNK, n_samples)
+        tri = mesh.vertices[mesh.faces[face[a:b]]]
+        pts[a:b] = tri[:, 0] + r1[a:b, None] * (tri[:, 1] - tri[:, 0]) + r2[a:b, None] * (tri[:, 2] - tri[:, 0])
+        if progress is not None:
+            progress(b, n_samples)
     cell = np.floor(pts / h).astype(np.int64)
     dist = np.linalg.norm(pts - (cell + 0.5) * h, axis=1)
     order = np.lexsort((dist, cell[:, 2], cell[:, 1], cell[:, 0]))
@@ -230,6 +280,7 @@ def measurement_points(
     points_csv: str | os.PathLike | None = None,
     from_nodes: bool = False,
     grid_mm: float | None = None,
+    progress: Callable[[int, int], object] | None = None,
 ) -> tuple[list[str], np.ndarray, np.ndarray | None]:
     """The measurement points of a new campaign: ids, coordinates (mm) and normals from the surface.
 
@@ -237,7 +288,8 @@ def measurement_points(
     :func:`read_points_table`), ``from_nodes`` (the geometry's nodes, ids =
     node numbers) or ``grid_mm`` (a grid over the surface). Normals are the
     file's when it gives them, else those of the nearest surface triangle, or
-    at nodes the mean of their triangles' (None for a wireframe).
+    at nodes the mean of their triangles' (None for a wireframe). ``progress``
+    goes to :func:`grid_points`.
 
     Returns
     -------
@@ -250,7 +302,7 @@ def measurement_points(
         raise InputError("give exactly one of: a points CSV, the geometry's nodes, or a grid spacing")
     mesh = geometry.mesh
     if grid_mm is not None:
-        pts, nrm = grid_points(mesh, grid_mm)
+        pts, nrm = grid_points(mesh, grid_mm, progress=progress)
         return [str(k) for k in range(1, len(pts) + 1)], pts, nrm
     if from_nodes:
         ids = [str(int(n)) for n in geometry.node_ids]

@@ -39,6 +39,7 @@ from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
 from . import note
 from ._options import add_node_frames, positive, say_notes
+from ._sizes import add_size_arguments
 
 NAME = "campaign"
 HELP = "create a campaign file (new), register head placements in it (add-placement) or remove one (remove-placement)"
@@ -90,6 +91,7 @@ def add_arguments(p) -> None:
     )
     new.add_argument("--name", default="", help="campaign name (default: the file's stem)")
     new.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    add_size_arguments(new, "make")
     new.set_defaults(action_func=run_new)
 
     add = sub.add_parser(
@@ -152,7 +154,9 @@ def run(args) -> int:
 def run_new(args) -> int:
     from ..campaign import Campaign
     from ..geometry import read_geometry
-    from ..workflow import measurement_points
+    from ..progress import Progress, duration
+    from ..workflow import grid_point_count, measurement_points
+    from ._sizes import NEW_BYTES_PER_POINT, NEW_SECONDS_PER_POINT, check_points
 
     out = Path(args.campaign)
     if out.is_dir():
@@ -161,8 +165,29 @@ def run_new(args) -> int:
         raise InputError(f"{out}: file exists; pass --overwrite to replace it")
     geo = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     say_notes("campaign", geo)  # no units declared, an implausible size, frames
+    # counted before any work: a slip of --grid 0.01 would make millions of points
+    if args.grid is not None:
+        n_est, what = grid_point_count(geo.mesh, args.grid), f"--grid {args.grid:g} mm over {args.geometry}"
+    elif args.points_from_nodes:
+        n_est, what = geo.n_nodes, f"--points-from-nodes of {args.geometry}"
+    else:
+        n_est, what = 0, ""
+    large = check_points(
+        "campaign",
+        n_est,
+        what=what,
+        max_points=args.max_points,
+        yes=args.yes,
+        seconds_per_point=NEW_SECONDS_PER_POINT,
+        file_bytes_per_point=NEW_BYTES_PER_POINT,
+    )
+    shown = Progress(sys.stderr if large and not args.quiet else None)
     ids, pts, normals = measurement_points(
-        geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
+        geo,
+        points_csv=args.points,
+        from_nodes=args.points_from_nodes,
+        grid_mm=args.grid,
+        progress=lambda k, n: shown.count("grid: surface samples drawn", k, n),
     )
     if args.points_from_nodes and normals is not None:
         off = np.linalg.norm(normals, axis=1) == 0  # orphan nodes, or nodes of trace lines only
@@ -190,6 +215,7 @@ def run_new(args) -> int:
         else args.points
     )
     summary = geo.summary()
+    shown.stage(f"  writing {len(ids)} points to {out} (about {duration(len(ids) * NEW_SECONDS_PER_POINT / 4)})")
     with Campaign.create(
         out,
         overwrite=args.overwrite,

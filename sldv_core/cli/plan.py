@@ -19,10 +19,12 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
 
 import numpy as np
 
 from ._options import add_node_frames, at_least, between, number, positive, say_notes
+from ._sizes import add_size_arguments
 
 NAME = "plan"
 HELP = "plan head placements for a structure: coverage, conditioning and predicted uncertainty"
@@ -92,7 +94,8 @@ def add_arguments(p) -> None:
     )
     p.add_argument("--seed", type=at_least(0), default=0, help="seed of the search (%(type)s; default: 0)")
     p.add_argument("--format", choices=("text", "json"), default="text", help="output format (default: text)")
-    p.add_argument("--verbose", action="store_true", help="progress on stderr")
+    p.add_argument("--verbose", action="store_true", help="progress on stderr (always, past --max-points)")
+    add_size_arguments(p, "plan for")
 
 
 def run(args) -> int:
@@ -100,7 +103,9 @@ def run(args) -> int:
     from ..geometry import read_geometry
     from ..planning import PlanOptions, plan_placements
     from ..pose import Scanner
+    from ..progress import duration
     from ..workflow import read_points_table
+    from ._sizes import PLAN_BYTES_PER_POINT, PLAN_FIXED_SECONDS, PLAN_SECONDS_PER_POINT, check_points
 
     if args.heads < 3:
         raise InputError(f"--heads must be at least 3 (fusion needs three lines of sight per point); got {args.heads}")
@@ -127,6 +132,16 @@ def run(args) -> int:
     else:
         table = read_points_table(args.points)
         points, normals, point_ids = table.xyz, table.normals, table.ids
+    large = check_points(
+        "plan",
+        len(points),
+        what=f"{'--points-from-nodes of ' + str(args.geometry) if args.points_from_nodes else args.points}",
+        max_points=args.max_points,
+        yes=args.yes,
+        seconds_per_point=PLAN_SECONDS_PER_POINT,
+        memory_bytes_per_point=PLAN_BYTES_PER_POINT,
+        fixed_seconds=PLAN_FIXED_SECONDS,
+    )
     targets = None
     if args.targets:
         table = read_points_table(args.targets)
@@ -135,7 +150,14 @@ def run(args) -> int:
 
         targets = TargetPoints(names, tpts)
     scanner = Scanner.load(args.scanner) if args.scanner else None
-    progress = (lambda text: print(f"sldv plan: {text}", file=sys.stderr, flush=True)) if args.verbose else None
+    progress = None
+    if (args.verbose or large) and not args.quiet:
+        start, expected = time.monotonic(), PLAN_FIXED_SECONDS + len(points) * PLAN_SECONDS_PER_POINT
+
+        def progress(text):
+            left = expected - (time.monotonic() - start)  # of the estimate said before the work
+            more = f" (about {duration(left)} left)" if large and left > 0 and not text.startswith("done") else ""
+            print(f"sldv plan: {text}{more}", file=sys.stderr, flush=True)
 
     def plan_with(n_heads: int):
         options = PlanOptions(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import resource
 import signal
 import sqlite3
@@ -74,7 +75,9 @@ def test_progress_goes_to_stderr_and_quiet_silences_it(campaign):
     out, err = _finish(p)
     assert p.returncode == 0
     # Not a terminal: a line at the first block and at every quarter.
-    assert err.splitlines() == [f"  fused lines: {k}/{N_LINES}" for k in (256, 512, 768, 1024)]
+    # (a slow run also says the time left: " (about 3 s left)", from the rate so far)
+    shown = [re.sub(r" \(about \d+(\.\d)? (s|min|h) left\)$", "", line) for line in err.splitlines()]
+    assert shown == [f"  fused lines: {k}/{N_LINES}" for k in (256, 512, 768, 1024)]
     p = _sldv("fuse", campaign, "--quiet")
     out, err = _finish(p)
     assert p.returncode == 0 and err == "" and "stored the fused ODS" in out
