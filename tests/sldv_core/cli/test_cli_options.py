@@ -9,6 +9,7 @@ NaN, infinities and a value just outside the range end in exit status 2 with one
 from __future__ import annotations
 
 import argparse
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -62,8 +63,11 @@ IDS = [f"{path} {a.option_strings[0] if a.option_strings else a.dest}" for path,
 def test_the_walk_sees_the_options():
     # a walk that found nothing would pass everything
     found = set(IDS)
-    assert len(OPTIONS) >= 50
+    assert len(OPTIONS) >= 25
     assert {"campaign new --grid", "plan --max-incidence", "aim --max-incidence", "fuse --min-heads"} <= found
+    if cli.missing_requirement(importlib.import_module("sldv_core.cli.scan")) is None:  # pymodbus is here
+        assert {"scan --port", "controller-sim --delay", "register-targets --samples"} <= found
+        assert len(OPTIONS) >= 55
     try:
         import sldv_pyvista  # noqa: F401
     except ImportError:

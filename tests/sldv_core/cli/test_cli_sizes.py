@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sldv_core import Campaign
 from sldv_core.cli import main
 
-CYLINDER = Path(__file__).resolve().parents[2] / "data" / "uff" / "oros_modal_cylinder_15_2412.uff"
 NOTE = re.compile(r"^sldv \S+: note: ")
 
 
@@ -19,6 +18,21 @@ def plate(tmp_path):
     """A 1 m x 1 m plate (mm), two triangles."""
     path = tmp_path / "plate.obj"
     path.write_text("v 0 0 0\nv 1000 0 0\nv 1000 1000 0\nv 0 1000 0\nf 1 2 3\nf 1 3 4\n")
+    return path
+
+
+@pytest.fixture
+def meshed(tmp_path):
+    """A 1 m x 1 m plate meshed with 10 x 10 nodes (OBJ: read without the uff extra)."""
+    k = np.arange(10)
+    nodes = [f"v {x * 100} {y * 100} 0" for y in k for x in k]
+    faces = []
+    for y in range(9):
+        for x in range(9):
+            a = 10 * y + x + 1
+            faces += [f"f {a} {a + 1} {a + 11}", f"f {a} {a + 11} {a + 10}"]
+    path = tmp_path / "meshed.obj"
+    path.write_text("\n".join(nodes + faces) + "\n")
     return path
 
 
@@ -40,14 +54,14 @@ def test_a_slip_of_grid_is_refused_before_any_work_with_the_count_size_and_time(
     assert not run.exists()
 
 
-def test_nodes_past_the_limit_are_refused_too(tmp_path, capsys):
+def test_nodes_past_the_limit_are_refused_too(meshed, tmp_path, capsys):
     code, _, err = _sldv(
-        capsys, "campaign", "new", tmp_path / "r.sldv", "--geometry", CYLINDER, "--points-from-nodes",
+        capsys, "campaign", "new", tmp_path / "r.sldv", "--geometry", meshed, "--points-from-nodes",
         "--max-points", 50,
     )  # fmt: skip
     assert code == 1 and len(err) == 1
     assert err[0].startswith(
-        f"sldv campaign: error: --points-from-nodes of {CYLINDER}: about 96 measurement points, more than "
+        f"sldv campaign: error: --points-from-nodes of {meshed}: about 100 measurement points, more than "
         "--max-points 50: a file of about 6 kB, about 1 s; pass --yes"
     )
 
@@ -73,12 +87,12 @@ def test_a_small_job_says_nothing(plate, tmp_path, capsys):
     assert code == 0 and err == []
 
 
-def test_plan_past_the_limit(capsys):
-    base = ("plan", "--geometry", CYLINDER, "--points-from-nodes", "--no-more-heads", "--max-points", 10)
+def test_plan_past_the_limit(meshed, capsys):
+    base = ("plan", "--geometry", meshed, "--points-from-nodes", "--no-more-heads", "--max-points", 10)
     code, out, err = _sldv(capsys, *base)
     assert code == 1 and out == "" and err == [
-        f"sldv plan: error: --points-from-nodes of {CYLINDER}: about 96 measurement points, more than "
-        "--max-points 10: about 192 kB of memory, about 10 s; pass --yes to go on (or --max-points N), "
+        f"sldv plan: error: --points-from-nodes of {meshed}: about 100 measurement points, more than "
+        "--max-points 10: about 200 kB of memory, about 10 s; pass --yes to go on (or --max-points N), "
         "or ask for fewer points"
     ]  # fmt: skip
     code, out, err = _sldv(capsys, *base, "--yes")
