@@ -31,6 +31,7 @@ from pathlib import Path
 
 from ..exceptions import InputError
 from ..geometry import UFF_SUFFIXES
+from ._options import at_least, positive
 
 __all__ = ["add_import_parser", "run_import"]
 
@@ -51,15 +52,17 @@ def add_import_parser(sub) -> None:
     imp.add_argument("--velocity-unit", choices=_UNITS, help="unit of the readings (default: mm/s; UFF: the records')")
     imp.add_argument("--beams", metavar="CSV", help="UFF: each point's beam, point_id,vx,vy or point_id,ex,ey,ez")
     imp.add_argument("--reference", metavar="CHANNEL", help="UFF time series: the reference's node or entity name")
-    imp.add_argument("--frequencies", type=float, nargs="+", metavar="HZ", help="UFF time series: lines for H1, Hz")
-    imp.add_argument("--sine", type=float, metavar="HZ", help="UFF time series of a steady sine at HZ (> 0)")
-    imp.add_argument("--segment", type=int, metavar="N", help="H1: samples per Welch segment (>= 8)")
+    imp.add_argument(
+        "--frequencies", type=positive("Hz"), nargs="+", metavar="HZ", help="UFF time series: lines for H1 (%(type)s)"
+    )
+    imp.add_argument("--sine", type=positive("Hz"), metavar="HZ", help="UFF time series of a steady sine (%(type)s)")
+    imp.add_argument("--segment", type=at_least(8), metavar="N", help="H1: samples per Welch segment (%(type)s)")
     imp.add_argument(
         "--max-miss",
-        type=float,
+        type=at_least(0, "mm", kind=float),
         default=5.0,
         metavar="MM",
-        help="beam directions: refuse beams that miss the head by more than MM (>= 0; default 5)",
+        help="beam directions: refuse beams that miss the head by more than MM (%(type)s; default 5)",
     )
     imp.add_argument("--resample", action="store_true", help="interpolate onto the other placements' lines")
     imp.add_argument("--skip-bad", action="store_true", help="CSV: leave refused rows out, counted and named")
@@ -74,10 +77,6 @@ def run_import(args) -> int:
 
     path = Path(args.file)
     uff = path.suffix.lower() in UFF_SUFFIXES
-    if args.sine is not None and not args.sine > 0:
-        raise InputError(f"--sine must be a frequency above 0 Hz; got {args.sine}")
-    if args.max_miss is not None and not args.max_miss >= 0:
-        raise InputError(f"--max-miss must be 0 mm or more; got {args.max_miss}")
     uff_only = [f for f, given in (("--beams", args.beams), ("--reference", args.reference),
                                    ("--frequencies", args.frequencies), ("--sine", args.sine),
                                    ("--segment", args.segment)) if given is not None]  # fmt: skip

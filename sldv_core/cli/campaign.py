@@ -14,11 +14,17 @@ that is implausible (residuals far beyond the input noise given with
 --input-sigma, or targets farther than --max-residual mm from their beams,
 or most targets set aside as outliers) is refused unless --force.
 
+  sldv campaign remove-placement RUN.sldv --id P1 [--yes]
+removes placement P1, its pose and all its measurements in one transaction; a
+stored fusion that used it is removed too (fuse again). It asks first (y/N) on
+a terminal; without one (a script, a pipe) it refuses unless --yes.
+
 Examples:
   sldv campaign new run.sldv --geometry plate.unv --points-from-nodes
   sldv campaign new run.sldv --geometry plate.stl --units m --grid 20
   sldv campaign add-placement run.sldv --id P1 --targets P1_targets.csv --preset chen-zhu-2016 --separation 34.5
   sldv campaign add-placement run.sldv --id P2 --targets P2_targets.csv --scanner head.toml --input-sigma 0.002
+  sldv campaign remove-placement run.sldv --id P2 --yes
 """
 
 from __future__ import annotations
@@ -33,14 +39,18 @@ from ..exceptions import ImplausiblePoseError, InputError
 from ..pose import PRESETS
 from . import note
 from ._campaign_import import add_import_parser
-from ._options import add_node_frames, say_notes
+from ._options import add_node_frames, positive, say_notes
+from ._sizes import add_size_arguments
 
 NAME = "campaign"
-HELP = "create a campaign file (new), register head placements in it (add-placement), import readings (import)"
+HELP = (
+    "create a campaign file (new), register head placements in it (add-placement), remove one "
+    "(remove-placement), or import another instrument's readings (import)"
+)
 
 
 def FILE_ROLES(args):  # noqa: N802 (the registry's name for it)
-    """new writes the campaign (the geometry and points are read); add-placement adds to it in place."""
+    """new writes the campaign (the geometry and points are read); the others change it in place."""
     if getattr(args, "action", None) == "new":
         return ("geometry", "points"), ("campaign",)
     if getattr(args, "action", None) == "import":
@@ -79,9 +89,15 @@ def add_arguments(p) -> None:
         help="measurement points: [id,]x,y,z[,nx,ny,nz] (mm; normals from the file if given, else from the surface)",
     )
     pts.add_argument("--points-from-nodes", action="store_true", help="measure at the geometry's nodes")
-    pts.add_argument("--grid", type=float, metavar="SPACING_MM", help="a grid of points over the surface")
+    pts.add_argument(
+        "--grid",
+        type=positive("mm"),
+        metavar="SPACING_MM",
+        help="a grid of points over the surface, this far apart (%(type)s)",
+    )
     new.add_argument("--name", default="", help="campaign name (default: the file's stem)")
     new.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    add_size_arguments(new, "make")
     new.set_defaults(action_func=run_new)
 
     add = sub.add_parser(
@@ -98,19 +114,22 @@ def add_arguments(p) -> None:
     src = add.add_mutually_exclusive_group(required=True)
     src.add_argument("--scanner", metavar="FILE.toml", help="scanner description file")
     src.add_argument("--preset", choices=sorted(PRESETS), help="scanner preset")
-    add.add_argument("--separation", type=float, metavar="MM", help="mirror separation, mm (with --preset)")
+    add.add_argument(
+        "--separation", type=positive("mm"), metavar="MM", help="mirror separation (%(type)s; with --preset)"
+    )
     add.add_argument(
         "--input-sigma",
-        type=float,
+        type=positive("scanner input units"),
         metavar="UNITS",
-        help="input noise std in the scanner's unit: weights the pose covariance and tests the fit",
+        help="input noise std (%(type)s): weights the pose covariance and tests the fit",
     )
     add.add_argument(
         "--max-residual",
-        type=float,
+        type=positive("mm"),
         default=None,
         metavar="MM",
-        help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams (default: 2 mm)",
+        help="without --input-sigma: refuse a fit whose targets lie farther (rms) from their beams (%(type)s; "
+        "default: 2 mm)",
     )
     add.add_argument(
         "--ldv-sign",
@@ -123,6 +142,17 @@ def add_arguments(p) -> None:
     add.set_defaults(action_func=run_add_placement)
     add_import_parser(sub)
 
+    rm = sub.add_parser(
+        "remove-placement",
+        help="remove a head placement, its pose and its measurements",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rm.add_argument("campaign", metavar="RUN.sldv", help="campaign file")
+    rm.add_argument("--id", required=True, dest="placement_id", metavar="ID", help="placement id, e.g. P1")
+    rm.add_argument("--yes", action="store_true", help="remove without asking (needed when stdin is not a terminal)")
+    rm.set_defaults(action_func=run_remove_placement)
+
 
 def run(args) -> int:
     return args.action_func(args)
@@ -131,7 +161,9 @@ def run(args) -> int:
 def run_new(args) -> int:
     from ..campaign import Campaign
     from ..geometry import read_geometry
-    from ..workflow import measurement_points
+    from ..progress import Progress, duration
+    from ..workflow import grid_point_count, measurement_points
+    from ._sizes import NEW_BYTES_PER_POINT, NEW_SECONDS_PER_POINT, check_points
 
     out = Path(args.campaign)
     if out.is_dir():
@@ -140,8 +172,29 @@ def run_new(args) -> int:
         raise InputError(f"{out}: file exists; pass --overwrite to replace it")
     geo = read_geometry(args.geometry, units=args.units, node_frames=args.node_frames)
     say_notes("campaign", geo)  # no units declared, an implausible size, frames
+    # counted before any work: a slip of --grid 0.01 would make millions of points
+    if args.grid is not None:
+        n_est, what = grid_point_count(geo.mesh, args.grid), f"--grid {args.grid:g} mm over {args.geometry}"
+    elif args.points_from_nodes:
+        n_est, what = geo.n_nodes, f"--points-from-nodes of {args.geometry}"
+    else:
+        n_est, what = 0, ""
+    large = check_points(
+        "campaign",
+        n_est,
+        what=what,
+        max_points=args.max_points,
+        yes=args.yes,
+        seconds_per_point=NEW_SECONDS_PER_POINT,
+        file_bytes_per_point=NEW_BYTES_PER_POINT,
+    )
+    shown = Progress(sys.stderr if large and not args.quiet else None)
     ids, pts, normals = measurement_points(
-        geo, points_csv=args.points, from_nodes=args.points_from_nodes, grid_mm=args.grid
+        geo,
+        points_csv=args.points,
+        from_nodes=args.points_from_nodes,
+        grid_mm=args.grid,
+        progress=lambda k, n: shown.count("grid: surface samples drawn", k, n),
     )
     if args.points_from_nodes and normals is not None:
         off = np.linalg.norm(normals, axis=1) == 0  # orphan nodes, or nodes of trace lines only
@@ -169,6 +222,7 @@ def run_new(args) -> int:
         else args.points
     )
     summary = geo.summary()
+    shown.stage(f"  writing {len(ids)} points to {out} (about {duration(len(ids) * NEW_SECONDS_PER_POINT / 4)})")
     with Campaign.create(
         out,
         overwrite=args.overwrite,
@@ -229,6 +283,44 @@ def run_add_placement(args) -> int:
     if verdict:
         print(f"sldv campaign: warning: implausible fit stored because of --force: {verdict}", file=sys.stderr)
     print(f"stored placement {pid} in {args.campaign}")
+    return 0
+
+
+def _confirm(question: str) -> bool:
+    """Ask ``question`` on the terminal; True only for y/yes (the default is no)."""
+    print(f"{question} [y/N] ", end="", file=sys.stderr, flush=True)
+    answer = sys.stdin.readline()
+    return answer.strip().lower() in ("y", "yes")
+
+
+def run_remove_placement(args) -> int:
+    from ._campaign_files import open_campaign
+
+    with open_campaign(args.campaign) as camp:
+        pid = str(args.placement_id)
+        if pid not in camp.placements:
+            known = ", ".join(camp.placements) or "none"
+            raise InputError(f"{args.campaign}: no placement {pid!r} (placements: {known}); nothing removed")
+        camp.check_writable()  # read-only or locked: said before asking
+        n = len(camp.measured_points(pid))
+        fusion = camp.fusion()
+        fused = fusion is not None and pid in fusion.placement_ids
+        what = f"placement {pid}, its pose and its {n} measurement{'s' if n != 1 else ''}" + (
+            " (and the stored fusion, which used it)" if fused else ""
+        )
+        if not args.yes:
+            if not sys.stdin.isatty():
+                raise InputError(
+                    f"{args.campaign}: would remove {what}; stdin is not a terminal to ask: pass --yes to remove it"
+                )
+            if not _confirm(f"remove {what} from {args.campaign}?"):
+                print(f"sldv campaign: nothing removed from {args.campaign}", file=sys.stderr)
+                return 1
+        done = camp.remove_placement(pid)
+    print(
+        f"removed placement {pid} and its {done['measurements']} measurements from {args.campaign}"
+        + ("; the stored fusion used it and was removed: run `sldv fuse` again" if done["fusion_removed"] else "")
+    )
     return 0
 
 
