@@ -7,7 +7,7 @@ also re-exported by :mod:`sldv_core`).
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
-from ._importing import BEAM_SCANNER_NAME, ImportSummary, beam_scanner, readings_source
+from ._importing import BEAM_SCANNER_NAME, ImportSummary, beam_scanner, coherence_summary, readings_source
 from ._readings_csv import VELOCITY_UNITS, ImportedReadings, read_readings_csv
 from ._readings_uff import read_beams_csv, read_readings_uff
 from ._records import Measurement, Placement
@@ -52,4 +52,5 @@ __all__ = [
     "read_readings_uff",
     "read_beams_csv",
     "readings_source",
+    "coherence_summary",
 ]

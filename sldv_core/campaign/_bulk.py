@@ -181,8 +181,13 @@ class Measurements:
         if blob is not None:
             self._remember_axis(blob, axis_id, m.frequency_hz)
 
-    def append_many(self, pid: str, pts: list, checked: tuple, meta: dict, *, replace: bool) -> None:
-        """Store the measurements of ``pts`` from ``pid`` in one transaction; ``checked`` from :func:`check_bulk`."""
+    def append_many(
+        self, pid: str, pts: list, checked: tuple, meta: dict, *, replace: bool, row_meta: list | None = None
+    ) -> None:
+        """Store the measurements of ``pts`` from ``pid`` in one transaction; ``checked`` from :func:`check_bulk`.
+
+        ``row_meta``: per point, entries added to ``meta`` for that point's measurement alone.
+        """
         vals, freq, rate, inp, ref = checked
         kind = "spectrum" if freq is not None else "time"
         time_utc = now_utc()
@@ -202,7 +207,7 @@ class Measurements:
                     rate,
                     None if ref is None else ref[i].copy(),
                     None if inp is None else inp[i].copy(),
-                    dict(meta),
+                    dict(meta) if row_meta is None else {**meta, **row_meta[i]},
                     time_utc,
                 )
             return
@@ -211,6 +216,7 @@ class Measurements:
         raw = np.ascontiguousarray(vals, dtype=store.DTYPES[code]).tobytes()
         ib = None if inp is None else np.ascontiguousarray(inp, dtype="<f8").tobytes()
         doc = _doc(rate, meta, time_utc)
+        docs = None if row_meta is None else [_doc(rate, {**meta, **extra}, time_utc) for extra in row_meta]
         n_lines = vals.shape[1]
 
         def action(conn):
@@ -232,6 +238,7 @@ class Measurements:
                 ib=ib,
                 doc=doc,
                 raw=raw,
+                docs=docs,
             )
             for a in range(0, len(pts), _ROWS_PER_INSERT):
                 b = min(a + _ROWS_PER_INSERT, len(pts))

@@ -530,6 +530,7 @@ class Campaign:
         reference: np.ndarray | None = None,
         meta: dict | None = None,
         replace: bool = False,
+        row_meta: list | None = None,
     ) -> None:
         """Store many measurements of one placement in ONE transaction (imports, tests, simulations).
 
@@ -554,6 +555,9 @@ class Campaign:
             Stored with every one of them.
         replace : bool
             Overwrite measurements these points already have (else DuplicateMeasurementError, nothing stored).
+        row_meta : sequence of dict, length n, optional
+            Per point, JSON-serialisable entries added to ``meta`` for that point alone (the
+            coherence of each imported reading, for example).
 
         Examples
         --------
@@ -580,7 +584,11 @@ class Campaign:
             raise InputError(f"point {rep!r} is given twice in one bulk append")
         checked = bulk.check_bulk(pts, values, frequency_hz, sample_rate_hz, inputs, reference)
         meta = check_json(dict(meta or {}), "meta")
-        self._measurements.append_many(pid, pts, checked, meta, replace=replace)
+        if row_meta is not None:
+            if len(row_meta) != len(pts):
+                raise InputError(f"row_meta has {len(row_meta)} entries for {len(pts)} points")
+            row_meta = [check_json(dict(m), f"row_meta of point {p!r}") for m, p in zip(row_meta, pts)]
+        self._measurements.append_many(pid, pts, checked, meta, replace=replace, row_meta=row_meta)
 
     def import_measurements(
         self,

@@ -28,7 +28,14 @@ from ._readings_csv import ImportedReadings
 if TYPE_CHECKING:  # only for the annotations: _campaign imports this module
     from ._campaign import Campaign
 
-__all__ = ["ImportSummary", "import_readings", "beam_scanner", "BEAM_SCANNER_NAME", "readings_source"]
+__all__ = [
+    "ImportSummary",
+    "import_readings",
+    "beam_scanner",
+    "BEAM_SCANNER_NAME",
+    "readings_source",
+    "coherence_summary",
+]
 
 #: Name of the ideal scanner that placements imported with beam directions carry.
 BEAM_SCANNER_NAME = "beam directions (imported, no scanner model)"
@@ -135,6 +142,40 @@ def readings_source(campaign: Campaign, placement_id: str) -> str:
     if not done:
         return ""
     return str(campaign.measurement(placement_id, done[0]).meta.get("source", ""))
+
+
+def coherence_summary(campaign: Campaign, placement_id: str) -> str:
+    """The coherence of a placement's imported readings with their reference, in one line ("" when none).
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    placement_id : str
+        One of its placements.
+
+    Returns
+    -------
+    str
+        ``"coherence with the reference: median 0.987, lowest 0.912"``, naming the points below
+        :data:`LOW_COHERENCE`; "" for readings that carry no coherence (spectra, scans).
+    """
+    done = sorted(campaign.measured_points(placement_id))
+    if not done or "coherence" not in campaign.measurement(placement_id, done[0]).meta:
+        return ""
+    ids, rows = [], []
+    for p in done:
+        ids.append(p)
+        rows.append([np.nan if x is None else x for x in campaign.measurement(placement_id, p).meta["coherence"]])
+    return _coherence_line(ids, np.array(rows, dtype=float))
+
+
+def _coherence_line(ids: list, coh: np.ndarray) -> str:
+    worst = np.nanmin(coh, axis=1)
+    low = [p for p, c in zip(ids, worst) if c < LOW_COHERENCE]
+    return f"coherence with the reference: median {np.nanmedian(coh):.3f}, lowest {np.nanmin(coh):.3f}" + (
+        f"; below {LOW_COHERENCE}: point{'s' if len(low) > 1 else ''} {_named(low)}" if low else ""
+    )
 
 
 def _axis_of_others(campaign: Campaign, placement_id: str) -> tuple[str, np.ndarray] | None:
@@ -251,13 +292,6 @@ def import_readings(
     values = readings.values
     notes = list(readings.notes)
     coh = readings.coherence
-    if coh is not None and np.isfinite(coh).any():
-        worst = np.nanmin(coh, axis=1)
-        low = [p for p, c in zip(readings.point_ids, worst) if c < LOW_COHERENCE]
-        notes.append(
-            f"coherence with the reference: median {np.nanmedian(coh):.3f}, lowest {np.nanmin(coh):.3f}"
-            + (f"; below {LOW_COHERENCE}: point{'s' if len(low) > 1 else ''} {_named(low)}" if low else "")
-        )
     other = _axis_of_others(campaign, pid)
     if other is not None and not np.array_equal(other[1], readings.frequency_hz):
         o_pid, axis = other
@@ -268,8 +302,12 @@ def import_readings(
                 f"({len(axis)}, {axis[0]:g}-{axis[-1]:g} Hz); resample them onto it when asked (--resample)"
             )
         values = _resampled(readings, axis)
+        if coh is not None:
+            coh = np.array([np.interp(axis, readings.frequency_hz, row) for row in coh])
         notes.append(f"resampled from {len(readings.frequency_hz)} lines onto placement {o_pid}'s {len(axis)}")
     freq = other[1] if other is not None and resample else readings.frequency_hz
+    if coh is not None and np.isfinite(coh).any():
+        notes.append(_coherence_line(readings.point_ids, coh))
     if readings.refused:
         notes.append(readings.describe_refused())
     exists = pid in campaign.placements
@@ -313,7 +351,10 @@ def import_readings(
     elif meeting is not None:
         campaign.set_pose(pid, pose)
     meta = {"source": readings.source, "import": "directions" if meeting is not None else "inputs"}
+    row_meta = None
+    if coh is not None:  # each reading keeps its coherence with the reference, line by line
+        row_meta = [{"coherence": [None if not np.isfinite(x) else round(float(x), 6) for x in row]} for row in coh]
     campaign.append_measurements(
-        pid, readings.point_ids, values, frequency_hz=freq, inputs=inputs, meta=meta, replace=replace
+        pid, readings.point_ids, values, frequency_hz=freq, inputs=inputs, meta=meta, replace=replace, row_meta=row_meta
     )
     return ImportSummary(pid, len(readings.point_ids), len(freq), created, readings.source, meeting, tuple(notes))

@@ -267,6 +267,9 @@ class RowBatch:
         Every point's values (``n`` each).
     refs : list of bytes or None
         The encoded references of the points a call writes (``start..stop-1``), or None.
+    docs : list of str or None
+        Each point's own JSON document instead of the shared ``doc`` (measurements whose ``meta``
+        differs per point, such as the coherence of imported readings), or None.
     """
 
     seq0: int
@@ -280,6 +283,7 @@ class RowBatch:
     doc: str
     raw: bytes
     refs: list | None = None
+    docs: list | None = None
 
 
 def measurement_rows(m: MeasurementRow):
@@ -308,7 +312,7 @@ def bulk_measurement_rows(b: RowBatch, start: int, stop: int):
     dominated by this loop.
     """
     seq0, pid, pts, kind, code, n, axis_id, ib, doc = b.seq0, b.pid, b.pts, b.kind, b.code, b.n, b.axis_id, b.ib, b.doc
-    raw, refs = b.raw, b.refs
+    raw, refs, docs = b.raw, b.refs, b.docs
     width = n * DTYPES[code].itemsize
     step = CHUNK_LINES * DTYPES[code].itemsize
     hlen = min(width, step)
@@ -329,6 +333,9 @@ def bulk_measurement_rows(b: RowBatch, start: int, stop: int):
             c = crc32(b_in, c)
         vc = crc32(head, c)
         rb = None if refs is None else refs[i - start]
+        if docs is not None:  # a document of its own: its CRC text too
+            doc = docs[i]
+            doc_crc_text = f"|{len(doc)}:{doc}|".encode("utf-8", "surrogatepass")
         # row_crc(seq, vc, doc, rb), its shared middle encoded once
         rc = crc32(b"-1" if rb is None else str(len(rb)).encode(), crc32(doc_crc_text, crc32(f"{seq}|{vc}".encode())))
         if rb is not None:

@@ -29,7 +29,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..atomic import atomic_write_text
-    from ..campaign import campaign_result, load_fusion, readings_source
+    from ..campaign import campaign_result, coherence_summary, load_fusion, readings_source
     from ..validation import output_file
     from ..workflow import campaign_report
     from ._campaign_files import open_campaign
@@ -47,6 +47,7 @@ def run(args) -> int:
             *(
                 f"{pid}: {len(camp.measured_points(pid))} of {len(camp.point_ids)} points measured"
                 + (f"; readings imported from {src}" if (src := readings_source(camp, pid)) else "")
+                + (f"; {coh}" if (coh := coherence_summary(camp, pid)) else "")
                 for pid in camp.placements
             ),
         ]

@@ -5,7 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sldv_core.campaign import BEAM_SCANNER_NAME, Campaign, ImportedReadings, fuse_campaign, read_readings_csv
+from sldv_core.campaign import (
+    BEAM_SCANNER_NAME,
+    Campaign,
+    ImportedReadings,
+    coherence_summary,
+    fuse_campaign,
+    read_readings_csv,
+)
 from sldv_core.exceptions import InputError
 from sldv_core.fusion import line_of_sight
 from sldv_core.sim import SimulatedRig
@@ -54,6 +61,7 @@ def test_three_heads_imported_with_directions_fuse_to_the_true_ods(tmp_path):
             line_of_sight(c.placements[f"H{k}"].scanner, c.placements[f"H{k}"].pose, stored), e, atol=1e-12
         )
         assert "head at" in summary.describe() and "from 40 beams" in summary.describe()
+        assert coherence_summary(c, f"H{k}") == ""  # spectra carry no coherence
     result = fuse_campaign(c)
     assert result.fused.all()
     # A direct solve of a 3x3 system with condition < 100 on exact data: 1e-9 relative.

@@ -9,7 +9,7 @@ pytest.importorskip("pyuff")
 
 from uffwriter import nodes_2411, systems_2420, write_uff  # noqa: E402
 
-from sldv_core.campaign import Campaign, fuse_campaign, read_readings_uff  # noqa: E402
+from sldv_core.campaign import Campaign, coherence_summary, fuse_campaign, read_readings_uff  # noqa: E402
 from sldv_core.exceptions import FileFormatError, InputError  # noqa: E402
 from sldv_core.sim import SimulatedRig  # noqa: E402
 
@@ -167,6 +167,11 @@ def test_broadband_time_series_with_a_reference_give_h1_and_coherence(tmp_path, 
     c = campaign_of(rig)
     s = c.import_measurements("H2", r)
     assert "coherence with the reference: median" in s.describe()
+    # Each reading keeps its coherence, line by line (rounded to 6 digits), and the summary reads them back.
+    for i, p in enumerate(rig.point_ids):
+        np.testing.assert_allclose(c.measurement("H2", p).meta["coherence"], r.coherence[i], atol=1e-6)
+        assert c.measurement("H2", p).meta["import"] == "directions"
+    assert coherence_summary(c, "H2") == s.notes[-1]
 
 
 @pytest.mark.parametrize(
