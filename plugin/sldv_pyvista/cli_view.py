@@ -12,6 +12,13 @@ examples:
   sldv view plate.unv
   sldv view run.sldv --controller 127.0.0.1:5020 --placement P1
   sldv view run.sldv --screenshot view.png --off-screen      # a picture of the first view, no window
+  sldv view run.sldv --follow         # read-only, refreshed once a second while a scan appends to it
+
+With --follow (or a campaign not fused yet) each point shows its status for one
+placement (to measure, measured, failed, hidden, out of range; key p: the next
+placement, r: its readings as a colour), with the progress, the time left, the
+last reading and its signal level; each refresh that changed a count prints one
+line `follow {json counts}`.
 """
 
 from __future__ import annotations
@@ -35,6 +42,9 @@ def add_arguments(p) -> None:
     p.add_argument("--window-size", default="1280x800", metavar="WxH", help="window size, pixels")
     p.add_argument("--screenshot", metavar="PNG", help="save the window's picture when it closes")
     p.add_argument("--off-screen", action="store_true", help="no window: render once (for --screenshot)")
+    p.add_argument(
+        "--follow", action="store_true", help="open read-only and show the scan's progress as it appends (1 s)"
+    )
 
 
 class LiveBeam:
@@ -90,7 +100,9 @@ def run(args) -> int:
         prefer_egl_without_display()
     plotter = pv.Plotter(window_size=size, off_screen=args.off_screen, title=f"sldv view {path.name}")
     plotter.set_background("white")
-    viewer = open_file(plotter, path, units=args.units)
+    if args.follow and path.suffix.lower() != ".sldv":
+        raise InputError(f"--follow follows a campaign file being scanned; {path.name} is not one (.sldv)")
+    viewer = open_file(plotter, path, units=args.units, follow=args.follow)
     controller, beam = None, None
     try:
         placement = None
@@ -123,6 +135,8 @@ def run(args) -> int:
     finally:
         if controller is not None:
             controller.close()
+        if args.follow and viewer is not None:
+            viewer.close()  # the follower's timer and its read-only handle
     if args.screenshot:
         print(args.screenshot)
     return 0

@@ -300,13 +300,28 @@ def show_geometry(plotter, geometry_or_mesh) -> None:
     plotter.sldv.view_isometric(None)
 
 
-def open_file(plotter, path, *, units: str | None = None) -> Viewer | None:
-    """Show a campaign (a Viewer) or a geometry file (in ``units``, else its own) on the plotter."""
+def open_file(plotter, path, *, units: str | None = None, follow: bool = False):
+    """Show a campaign (a Viewer) or a geometry file (in ``units``, else its own) on the plotter.
+
+    ``follow``: a campaign opened read-only and followed as a scan appends to it
+    (:class:`~sldv_pyvista.follow.CampaignFollower`). A campaign that cannot be fused yet
+    opens as one look of the follower: its heads, lines of sight, measured points and what
+    fusing still needs.
+    """
     from pathlib import Path
 
+    from .follow import CampaignFollower, open_follow
+
     path = Path(path)
+    if path.suffix.lower() == ".sldv" and follow:
+        return open_follow(plotter, path)
     if path.suffix.lower() == ".sldv":
-        return Viewer(plotter, Campaign.load(path))
+        campaign = Campaign.load(path)
+        try:
+            return Viewer(plotter, campaign)
+        except InputError as exc:  # nothing fused yet (refused before anything is drawn): a campaign in progress
+            cli_note(f"{path.name}: {exc}: showing the scan's progress")
+            return CampaignFollower(plotter, campaign, follow=False)
     if path.is_dir():
         raise InputError(f"{path}: is a folder; give a campaign or geometry file")
     # The core's geometry reader: UFF/UNV and the mesh formats, VTK's own logging silenced, one-line errors.

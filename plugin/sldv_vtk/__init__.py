@@ -8,7 +8,15 @@ name or a head glyph means the same in either.
 
 from __future__ import annotations
 
-from .campaign import BLOCK_NAMES, campaign_fusion, campaign_multiblock, head_size_mm, opened_campaign
+from .campaign import (
+    BLOCK_NAMES,
+    campaign_fusion,
+    campaign_multiblock,
+    fusion_missing,
+    head_size_mm,
+    heads_per_point,
+    opened_campaign,
+)
 from .geometry import (
     GRAZING_DEG,
     HEAD_PART_BODY,
@@ -42,6 +50,8 @@ __all__ = [
     "campaign_fusion",
     "opened_campaign",
     "head_size_mm",
+    "heads_per_point",
+    "fusion_missing",
     "ARRAY_NAMES",
     "REASON_CODES",
     "BLOCK_NAMES",

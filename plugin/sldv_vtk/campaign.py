@@ -19,7 +19,15 @@ from sldv_core.campaign import campaign_result
 from .geometry import head_polydata, lines_of_sight_polydata, mesh_to_polydata, points_polydata, string_array
 from .results import fusion_point_arrays, ods_displacement
 
-__all__ = ["campaign_multiblock", "campaign_fusion", "opened_campaign", "head_size_mm", "BLOCK_NAMES"]
+__all__ = [
+    "campaign_multiblock",
+    "campaign_fusion",
+    "opened_campaign",
+    "head_size_mm",
+    "heads_per_point",
+    "fusion_missing",
+    "BLOCK_NAMES",
+]
 
 #: Top-level block names of :func:`campaign_multiblock`, in order.
 BLOCK_NAMES = ("structure", "points", "heads", "lines_of_sight")
@@ -48,6 +56,71 @@ def campaign_fusion(campaign: Campaign, *, max_condition: float | None = None) -
         raise InputError(f"expected a sldv_core.Campaign; got {type(campaign).__name__}")
     options = {} if max_condition is None else {"max_condition": float(max_condition)}
     return campaign_result(campaign, **options)
+
+
+def heads_per_point(campaign: Campaign) -> np.ndarray:
+    """How many registered placements have measured each point (int, one per point), before any fusion.
+
+    Examples
+    --------
+    >>> from sldv_core import Scanner, Pose
+    >>> from scipy.spatial.transform import Rotation
+    >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [10, 0, 0]])
+    >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"), pose=Pose(Rotation.identity(), [0, 0, -900.0]))
+    >>> c.append_measurement(pid, "b", [1j], frequency_hz=[45.0], inputs=[0, 0])
+    >>> heads_per_point(c).tolist()
+    [0, 1]
+    """
+    index = {p: i for i, p in enumerate(campaign.point_ids)}
+    count = np.zeros(len(index), dtype=np.int32)
+    for pid, pl in campaign.placements.items():
+        if pl.pose is not None:
+            rows = [index[p] for p in campaign.measured_points(pid) if p in index]
+            count[rows] += 1
+    return count
+
+
+def fusion_missing(campaign: Campaign, *, counts: np.ndarray | None = None) -> str:
+    """What a campaign in progress lacks before it can be fused, in words ("" when nothing is missing).
+
+    Fusion needs :data:`sldv_core.fusion.MIN_HEADS` registered placements that measured the
+    same point. Says how many placements are registered (and which are not), and how many
+    points that many heads have measured so far.
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign.
+    counts : ndarray, optional
+        :func:`heads_per_point` of it, when already at hand.
+
+    Returns
+    -------
+    str
+        One line, or ``""``.
+
+    Examples
+    --------
+    >>> c = Campaign(point_ids=["a", "b"], points=[[0, 0, 0], [10, 0, 0]])
+    >>> fusion_missing(c)
+    'not fused yet: 0 of the 3 registered placements fusion needs; 0 of 2 points measured by 3 heads'
+    """
+    from sldv_core.fusion import MIN_HEADS
+
+    counts = heads_per_point(campaign) if counts is None else np.asarray(counts)
+    registered = [pid for pid, pl in campaign.placements.items() if pl.pose is not None]
+    unregistered = [pid for pid, pl in campaign.placements.items() if pl.pose is None]
+    n_ok = int((counts >= MIN_HEADS).sum())
+    if len(registered) >= MIN_HEADS and n_ok:
+        return ""
+    what = []
+    if len(registered) < MIN_HEADS:
+        names = f" ({', '.join(registered)})" if registered else ""
+        what.append(f"{len(registered)}{names} of the {MIN_HEADS} registered placements fusion needs")
+        if unregistered:
+            what.append(f"not registered: {', '.join(unregistered)}")
+    what.append(f"{n_ok} of {len(counts)} points measured by {MIN_HEADS} heads")
+    return "not fused yet: " + "; ".join(what)
 
 
 @contextlib.contextmanager
@@ -95,7 +168,9 @@ def campaign_multiblock(
     vtkMultiBlockDataSet
         The ``points`` block has the string array ``point_id`` and, when the
         campaign has them, ``normals``; the field data of the whole set
-        holds ``name`` and, with a fusion that has notes (:attr:`FusionResult.notes`), the string
+        holds ``name``; without a fusion the points have ``n_heads_measured`` (registered
+        placements that measured each) and the field data ``sldv_missing`` says what fusing
+        still needs (:func:`fusion_missing`), and, with a fusion that has notes (:attr:`FusionResult.notes`), the string
         array ``sldv_notes``, on the points block too.
 
     Examples
@@ -123,6 +198,8 @@ def campaign_multiblock(
             )
         arrays.update(fusion_point_arrays(fusion, line=line, normals=campaign.normals))
         arrays["ods_displacement"] = ods_displacement(fusion, line=line, phase_deg=phase_deg)
+    if fusion is None:  # a campaign in progress: which points are measured, by how many heads
+        arrays["n_heads_measured"] = heads_per_point(campaign)
     if len(campaign.points):
         points = points_polydata(campaign.points, arrays)
         points.GetPointData().AddArray(string_array("point_id", campaign.point_ids))
@@ -145,6 +222,10 @@ def campaign_multiblock(
     _named(mb, 2, BLOCK_NAMES[2], heads)
     _named(mb, 3, BLOCK_NAMES[3], lines)
     mb.GetFieldData().AddArray(string_array("name", [campaign.name]))
+    if fusion is None:
+        missing = fusion_missing(campaign, counts=arrays["n_heads_measured"])
+        if missing:  # what it lacks before it can be fused, wherever the blocks go
+            mb.GetFieldData().AddArray(string_array("sldv_missing", [missing]))
     if fusion is not None and fusion.notes:  # what the shown result rests on: with it, wherever it goes
         mb.GetFieldData().AddArray(string_array("sldv_notes", list(fusion.notes)))
         points.GetFieldData().AddArray(string_array("sldv_notes", list(fusion.notes)))

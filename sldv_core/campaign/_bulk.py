@@ -340,6 +340,26 @@ class Measurements:
             yield from found
             del found
 
+    def since(self, mark: int) -> tuple[list, int]:
+        """The measurements appended (or replaced) after ``mark`` and the new mark; short reads of their own.
+
+        ``mark`` is a row sequence number (0: from the start); in memory, a count of measurements.
+        """
+        if self.store is None:
+            items = list(self.memory.values())
+            return items[int(mark) :], len(items)
+        out, last, docs, crcs, source = [], int(mark), {}, store.RowCrcs(), self.store.source
+        while True:
+            with self.store.reading() as conn:  # one short read per batch: a scan appending is never kept waiting
+                rows = conn.execute(
+                    f"SELECT {store.MEASUREMENT_COLUMNS} FROM measurements WHERE seq > ? ORDER BY seq LIMIT ?",
+                    (last, _ROWS_PER_READ),
+                ).fetchall()
+                out.extend(self._decode(conn, rows, source, docs, crcs))
+            if len(rows) < _ROWS_PER_READ:
+                return out, (rows[-1][0] if rows else last)
+            last = rows[-1][0]
+
     def inputs_stamp(self, pids: list) -> dict | None:
         """The CRC sums and count of what fusing ``pids`` reads (None in memory)."""
         if self.store is None:

@@ -38,6 +38,7 @@ from ..pose import Pose, PoseResult, Scanner, TargetSet
 from . import _bulk as bulk
 from . import _fusion_store as fstore
 from . import _persist as persist
+from . import _scan_status as scan_status
 from . import _store as store
 from ._filestore import CampaignStore
 from ._fusion import FusionBlocks, write_fusion
@@ -113,6 +114,7 @@ class Campaign:
         self._store: CampaignStore | None = None  # the file of a bound campaign
         self._measurements = bulk.Measurements()  # in memory until bound
         self._fusion: StoredFusion | None = None  # unbound campaigns only
+        self._scan_status: dict = {}  # unbound campaigns only: (placement, point) -> (status, reason)
         if point_ids is not None or points is not None:
             self.add_points(point_ids, points, normals)
 
@@ -673,6 +675,111 @@ class Campaign:
         if self._store is None:
             return None
         return self._measurements.inputs_stamp([self._placement(p).placement_id for p in placement_ids])
+
+    def measurements_since(self, mark: int = 0) -> tuple[list, int]:
+        """Read the measurements appended after ``mark``, and the mark to give next time (for a follower).
+
+        Each batch is a short read of its own, so a scan appending meanwhile is never kept
+        waiting; a measurement replaced since comes again (it moved to the end of the order).
+
+        Parameters
+        ----------
+        mark : int
+            0 the first time, then the mark the previous call returned.
+
+        Returns
+        -------
+        (list of Measurement, int)
+            The new measurements, in append order, and the new mark.
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b"], points=np.zeros((2, 3)))
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.append_measurement(pid, "a", [1j], frequency_hz=[10.0])
+        >>> new, mark = c.measurements_since(0)
+        >>> c.append_measurement(pid, "b", [2j], frequency_hz=[10.0])
+        >>> [m.point_id for m in new], [m.point_id for m in c.measurements_since(mark)[0]]
+        (['a'], ['b'])
+        """
+        if isinstance(mark, bool) or not isinstance(mark, (int, np.integer)) or mark < 0:
+            raise InputError(f"mark must be a whole number >= 0; got {mark!r}")
+        return self._measurements.since(int(mark))
+
+    def record_scan_status(self, placement_id: str, statuses: dict) -> None:
+        """Record why points of a placement are not measured yet: to measure, failed, hidden, out of range.
+
+        ``sldv scan`` records its scan list's points ("to measure", or "hidden" / "out of
+        range" for those the aiming left out) when it starts, and each unusable reading
+        ("failed", with its reason), so that a viewer following the file shows them. One
+        durable transaction; a later record of a point replaces its earlier one. A measured
+        point needs none: its measurement says it (and wins over any record).
+
+        Parameters
+        ----------
+        placement_id : str
+            The placement scanning.
+        statuses : dict
+            ``{point_id: (status, reason)}``, status one of
+            :data:`sldv_core.campaign._scan_status.STATUSES`.
+
+        Raises
+        ------
+        InputError
+            Unknown placement or point, or an unknown status.
+        ReadOnlyCampaignError, CampaignLockedError, CampaignWriteError
+            The file cannot be written.
+
+        Examples
+        --------
+        >>> from sldv_core import Campaign, Scanner
+        >>> c = Campaign(point_ids=["a", "b"], points=np.zeros((2, 3)))
+        >>> pid = c.add_placement(Scanner.from_preset("chen-zhu-2016"))
+        >>> c.record_scan_status(pid, {"a": ("failed", "no signal"), "b": ("hidden", "hidden behind the structure")})
+        >>> c.scan_status()[0][(pid, "a")]
+        ('failed', 'no signal')
+        """
+        pid = self._placement(placement_id).placement_id
+        checked = {self._check_point(pt): (str(s), str(r or "")) for pt, (s, r) in dict(statuses).items()}
+        if self._store is None:
+            for pt, (status, _) in checked.items():
+                if status not in scan_status.STATUSES:
+                    raise InputError(
+                        f"point {pt!r}: scan status must be one of {', '.join(scan_status.STATUSES)}; got {status!r}"
+                    )
+            self._scan_status.update({(pid, pt): v for pt, v in checked.items()})
+            return
+        for pt, (status, _) in checked.items():  # checked before the write, so nothing half-written
+            if status not in scan_status.STATUSES:
+                raise InputError(
+                    f"point {pt!r}: scan status must be one of {', '.join(scan_status.STATUSES)}; got {status!r}"
+                )
+        self._store.write(lambda conn: scan_status.put_statuses(conn, pid, checked))
+
+    def scan_status(self, *, after: int = 0) -> tuple[dict, int]:
+        """Read the scan status records (see :meth:`record_scan_status`) written after ``after``.
+
+        Parameters
+        ----------
+        after : int
+            0 for all, then the mark the previous call returned (a follower reads only what changed).
+
+        Returns
+        -------
+        (dict, int)
+            ``{(placement_id, point_id): (status, reason)}`` and the new mark. A file that no
+            scan recorded a status in has none.
+
+        Raises
+        ------
+        FileFormatError
+            A record fails its checksum.
+        """
+        if self._store is None:
+            return dict(self._scan_status), 0
+        with self._store.reading() as conn:
+            return scan_status.read_statuses(conn, self._store.source, after=int(after))
 
     @property
     def n_measurements(self) -> int:

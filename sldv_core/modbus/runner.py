@@ -7,7 +7,11 @@ and ``measured_points(placement_id) -> set`` --
 :class:`sldv_core.campaign.Campaign` is one; :class:`JsonLinesSink` and
 :class:`MemorySink` here are small stand-ins. A point is appended only once
 its measurement is complete, and points the sink already holds are skipped,
-so re-running an interrupted scan neither repeats nor loses points.
+so re-running an interrupted scan neither repeats nor loses points. A sink
+that also has ``record_scan_status(placement_id, {point_id: (status, reason)})``
+(a Campaign) is told, when the run starts, which points it will measure and
+which the aiming left out (hidden, out of range), and each failed point with
+its reason: what ``sldv view --follow`` shows while the scan runs.
 """
 
 from __future__ import annotations
@@ -313,6 +317,27 @@ def _scan_items(scan_list):
     return ids, inputs
 
 
+def _skipped_status(reason: str) -> str:
+    """The scan status of a point the aiming left out, from its reason (``sldv aim``'s words)."""
+    return "hidden" if "hidden" in str(reason) else "out of range"
+
+
+def _record_plan(sink, placement_id: str, ids: list, done: set, scan_list) -> Callable | None:
+    """Tell a sink that keeps scan status records what this run will measure and what aiming left out."""
+    record = getattr(sink, "record_scan_status", None)
+    if not callable(record):
+        return None
+    plan = {p: ("to measure", "") for p in ids if p not in done}
+    known = getattr(sink, "point_ids", None)
+    known = None if known is None else set(known)
+    for p, why in (getattr(scan_list, "skipped", None) or {}).items():
+        if p not in done and (known is None or p in known):
+            plan[str(p)] = (_skipped_status(why), str(why))
+    if plan:
+        record(placement_id, plan)
+    return record
+
+
 def run_scan(
     controller: ScannerController,
     scan_list: _ScanList,
@@ -375,6 +400,8 @@ def run_scan(
     done = {str(p) for p in sink.measured_points(placement_id)}
     report = ScanReport(str(placement_id), total=len(ids))
     report.already = [p for p in ids if p in done]
+    # a follower (sldv view --follow) shows what is still to measure, hidden or out of range, and why a point failed
+    record = _record_plan(sink, placement_id, ids, done, scan_list)
     t0 = time.perf_counter()
     k = len(report.already)
     try:
@@ -387,6 +414,8 @@ def run_scan(
                 if on_bad == "raise":
                     raise
                 report.failed[pid] = str(exc)
+                if record is not None:
+                    record(placement_id, {pid: ("failed", str(exc))})
                 continue
             info = {"command_v": [float(x), float(y)], **m.to_meta(), **(meta or {})}
             # the feedback is where the beam really was (and what registration records)

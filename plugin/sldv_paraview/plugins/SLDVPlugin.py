@@ -188,7 +188,9 @@ class SLDVCampaignReader(FrequencySteps):
             outputs[port].ShallowCopy(mb.GetBlock(port))
         points = outputs[1]
         if not fused:
-            report_error(self.name, InputError(f"{self._filename}: showing geometry only: {fusion}"))
+            missing = sldv_vtk.fusion_missing(campaign)  # a campaign in progress: what fusing still needs
+            more = f" ({missing})" if missing else ""
+            report_error(self.name, InputError(f"{self._filename}: showing geometry only: {fusion}{more}"))
         elif points.GetNumberOfPoints():
             arrays, pids, signs = placement_readings(campaign, line)
             add_point_arrays(points, arrays)
