@@ -348,7 +348,7 @@ class CampaignFollower:
             for k, s in enumerate(reversed(_STATUSES)):
                 colour = [c / 255.0 for c in STATUS_COLOURS[s]]
                 self.plotter.add_text(
-                    s, position=(10, 10 + 16 * k), font_size=8, color=colour, name=f"sldv follow legend {k}"
+                    s, position=(10, 10 + 14 * k), font_size=6, color=colour, name=f"sldv follow legend {k}"
                 )
 
     def _time_left(self, pid: str, to_measure: int) -> str:

@@ -149,6 +149,8 @@ class Measurements:
     def __init__(self, store: CampaignStore | None = None):
         self.store = store
         self.memory: dict[tuple[str, str], Measurement] = {}
+        # in memory, the append count of each measurement (for since()); those read from a file count as 0
+        self._appended, self._order = 1, {}
         self._axes: dict[bytes, tuple[int, np.ndarray]] = {}  # encoded axis -> (axis id, shared array)
         self._axis_by_id: dict[int, np.ndarray] = {}
 
@@ -163,6 +165,8 @@ class Measurements:
                 m.frequency_hz = self.share_axis(m.frequency_hz)
             self.memory.pop(key, None)  # keep append order: a replaced one moves to the end
             self.memory[key] = m
+            self._appended += 1
+            self._order[key] = self._appended
             return
         blob = None if m.frequency_hz is None else store.encode_array(m.frequency_hz)
 
@@ -193,6 +197,8 @@ class Measurements:
             if freq is not None:
                 freq = self.share_axis(freq)
             for i, p in enumerate(pts):
+                self._appended += 1
+                self._order[(pid, p)] = self._appended
                 self.memory.pop((pid, p), None)
                 self.memory[(pid, p)] = Measurement(
                     pid,
@@ -343,11 +349,12 @@ class Measurements:
     def since(self, mark: int) -> tuple[list, int]:
         """The measurements appended (or replaced) after ``mark`` and the new mark; short reads of their own.
 
-        ``mark`` is a row sequence number (0: from the start); in memory, a count of measurements.
+        ``mark`` is a row sequence number (0: from the start); in memory, an append count.
         """
         if self.store is None:
-            items = list(self.memory.values())
-            return items[int(mark) :], len(items)
+            if not mark:
+                return list(self.memory.values()), self._appended
+            return [m for k, m in self.memory.items() if self._order.get(k, 0) > mark], self._appended
         out, last, docs, crcs, source = [], int(mark), {}, store.RowCrcs(), self.store.source
         while True:
             with self.store.reading() as conn:  # one short read per batch: a scan appending is never kept waiting
