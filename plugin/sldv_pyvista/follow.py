@@ -50,14 +50,23 @@ _LOW, _HIGH = np.array([40, 20, 90], float), np.array([250, 230, 40], float)  # 
 _RATE_WINDOW = 20  # the time left comes from the rate of the last this-many readings
 
 
+_MEASURED, _NONE = _STATUSES.index("measured"), _STATUSES.index("not in the scan")
+_PALETTE = np.array([STATUS_COLOURS[s] for s in _STATUSES], np.uint8)
+
+
 @dataclass
 class _Placement:
     """What the follower knows of one placement's scan."""
 
+    n_points: int
     rows: dict = field(default_factory=dict)  # point index -> (value at line 0, signal level %, time s)
-    status: dict = field(default_factory=dict)  # point index -> (status, reason) from the scan's records
+    record: dict = field(default_factory=dict)  # point index -> status code of the scan's last record
     times: list = field(default_factory=list)  # append times of its readings, s since the epoch
     last_failed: tuple | None = None  # (point id, reason)
+    code: np.ndarray = None  # each point's status code (index into STATUS_COLOURS): measured wins
+
+    def __post_init__(self):
+        self.code = np.full(self.n_points, _NONE, np.int8)
 
 
 def _seconds(stamp: str) -> float:
@@ -150,8 +159,10 @@ class CampaignFollower:
             i = index.get(pt)
             if i is None:
                 continue
-            scan = self._scans.setdefault(pid, _Placement())
-            scan.status[i] = (status, reason)
+            scan = self._scan(pid)
+            scan.record[i] = code = _STATUSES.index(status)
+            if i not in scan.rows:
+                scan.code[i] = code
             if status == "failed":
                 scan.last_failed = (pt, reason)
             changed.add(pid)
@@ -159,7 +170,8 @@ class CampaignFollower:
             i = index.get(m.point_id)
             if i is None:
                 continue
-            scan = self._scans.setdefault(m.placement_id, _Placement())
+            scan = self._scan(m.placement_id)
+            scan.code[i] = _MEASURED
             value = complex(np.ravel(m.value)[0]) if np.size(m.value) else complex("nan")
             signal = (m.meta or {}).get("signal_level_pct")
             t = _seconds(m.time_utc)
@@ -220,38 +232,39 @@ class CampaignFollower:
         self.plotter.render()
         return self.mode
 
+    def _scan(self, pid: str) -> _Placement:
+        if pid not in self._scans:
+            self._scans[pid] = _Placement(self._n_points)
+        return self._scans[pid]
+
     def statuses(self, placement_id: str) -> list[str]:
         """Each point's status for one placement (measured wins over any record)."""
-        scan = self._scans.get(placement_id, _Placement())
-        out = []
-        for i in range(self._n_points):
-            if i in scan.rows:
-                out.append("measured")
-            else:
-                out.append(scan.status.get(i, ("not in the scan", ""))[0])
-        return out
+        return [_STATUSES[k] for k in self._scan(placement_id).code]
 
     def counts(self) -> dict:
         """``{"measurements": rows read, "refresh": n, "placements": {id: {status: count, ...}}}``."""
         out = {}
         for pid in self.campaign.placements:
-            scan = self._scans.get(pid, _Placement())
-            n = {s: 0 for s in _STATUSES}
-            for s, _ in scan.status.values():
-                n[s] += 1
-            measured = len(scan.rows)
-            n["to measure"] = sum(1 for i, (s, _) in scan.status.items() if s == "to measure" and i not in scan.rows)
-            n["failed"] = sum(1 for i, (s, _) in scan.status.items() if s == "failed" and i not in scan.rows)
-            n["measured"] = measured
-            n["not in the scan"] = self._n_points - sum(n[s] for s in _STATUSES[:-1])
-            out[pid] = n
+            n = np.bincount(self._scan(pid).code, minlength=len(_STATUSES))
+            out[pid] = {s: int(n[k]) for k, s in enumerate(_STATUSES)}
         return {"measurements": self.n_rows, "refresh": self.n_refresh, "placements": out}
+
+    def heads_per_point(self) -> np.ndarray:
+        """How many registered placements have measured each point, from what the follower read."""
+        count = np.zeros(self._n_points, np.int32)
+        for pid, pl in self.campaign.placements.items():
+            if pl.pose is not None:
+                count += self._scan(pid).code == _MEASURED
+        return count
 
     # ------------------------------------------------------------------ drawing
     def _draw_points(self) -> None:
         c = self.campaign
         self._n_points = len(c.points)
         self._index = {p: i for i, p in enumerate(c.point_ids)}
+        for scan in self._scans.values():  # points another process added: at the end (batches only append)
+            grow = self._n_points - len(scan.code)
+            scan.n_points, scan.code = self._n_points, np.r_[scan.code, np.full(grow, _NONE, np.int8)]
         if not self._n_points:
             return
         self._points = pv.PolyData(np.asarray(c.points, float))
@@ -270,10 +283,8 @@ class CampaignFollower:
         if not self._n_points:
             return
         pid = self.shown
-        rgb = np.empty((self._n_points, 3), np.uint8)
-        statuses = self.statuses(pid) if pid is not None else ["not in the scan"] * self._n_points
-        codes = np.array([_STATUSES.index(s) for s in statuses])
-        rgb[:] = np.array([STATUS_COLOURS[s] for s in _STATUSES], np.uint8)[codes]
+        codes = self._scan(pid).code if pid is not None else np.full(self._n_points, _NONE, np.int8)
+        rgb = _PALETTE[codes]
         if self.mode == "readings" and pid in self._scans and self._scans[pid].rows:
             rows = self._scans[pid].rows
             idx = np.fromiter(rows, int, len(rows))
@@ -335,7 +346,7 @@ class CampaignFollower:
             lines.append(
                 f"last reading: point {pt} from {lpid}: {abs(v):.4g} mm/s at {np.degrees(np.angle(v)):.1f} deg{sig}"
             )
-        missing = fusion_missing(self.campaign) if self.campaign.placements or self._n_points else ""
+        missing = fusion_missing(self.campaign, counts=self.heads_per_point())
         if missing:
             lines.append(missing)
         text = "\n".join(lines)
