@@ -6,8 +6,8 @@ to measure). Before each refresh another connection (the scan's, in its own
 process) appends ``--rows`` measurements of P3 in one transaction, and records
 one failure. The follower (an off-screen 1280 x 800 plotter, EGL, that has
 drawn its first frame) then refreshes: it reads the new rows and records,
-recolours the 10 000 points, redraws P3's lines of sight and the text, and
-renders.
+recolours the 10 000 points, redraws P3's lines of sight (the placement shown:
+only its lines are drawn) and the text, and renders.
 
 Each run proves what it timed: after each refresh the counts equal the file's
 (P3's measured points, its failures), P3's lines of sight have one cell per
@@ -119,7 +119,7 @@ def main() -> None:
     campaign = Campaign.open(path, readonly=True)
     t0 = time.perf_counter()
     f = CampaignFollower(p, campaign, follow=False)
-    f.plotter.render()
+    p.show(auto_close=False)  # the first frame, as a shown window draws it (before it, render() draws nothing)
     t_open = time.perf_counter() - t0
     _check(f.counts()["placements"]["P3"]["measured"] == first, "the first look read P3's rows")
     before = frame(p)

@@ -12,7 +12,7 @@ What is drawn: the structure, the registered heads, per placement the lines of
 sight to the points it measured, and the points coloured by their status for
 the placement shown (to measure, measured, failed, hidden, out of range; keys:
 ``p`` the next placement, ``r`` its readings as a colour instead, |v| from
-dark to bright, before any fusion). The text gives the counts, the progress
+dark to bright, before any fusion; ``l`` its lines of sight off and on). The text gives the counts, the progress
 and the time left, the last reading and its signal level, the last failure
 and its reason, and what is missing before the campaign can be fused.
 """
@@ -121,6 +121,7 @@ class CampaignFollower:
         self.period_ms, self.report = int(period_ms), report
         self.placement: str | None = None  # the one shown; None: the last one that scanned
         self.mode = "status"
+        self.lines_on = True  # the shown placement's lines of sight (key l)
         self.n_refresh, self.n_rows = 0, 0
         self.last: tuple | None = None  # (placement id, point id, value, signal level)
         self._marks = [0, 0]  # measurement rows and status records read so far
@@ -138,6 +139,7 @@ class CampaignFollower:
         if plotter.iren is not None:
             plotter.add_key_event("p", self.next_placement)
             plotter.add_key_event("r", self.toggle_readings)
+            plotter.add_key_event("l", self.toggle_lines)
             if follow:
                 plotter.iren.interactor.AddObserver("TimerEvent", self._on_timer)
                 self._timer_id = plotter.iren.interactor.CreateRepeatingTimer(self.period_ms)
@@ -188,6 +190,7 @@ class CampaignFollower:
         self._draw_heads()
         for pid in changed:
             self._draw_lines(pid)
+        self._line_visibility()
         self._colour_points()
         counts = self.counts()
         self._draw_text(counts)
@@ -220,9 +223,24 @@ class CampaignFollower:
             cur = self.shown
             self.placement = pids[(pids.index(cur) + 1) % len(pids)] if cur in pids else pids[0]
             self._colour_points()
+            self._line_visibility()
             self._draw_text(self.counts())
             self.plotter.render()
         return self.placement
+
+    def toggle_lines(self) -> bool:
+        """The shown placement's lines of sight on or off (key ``l``); returns whether they are on."""
+        self.lines_on = not self.lines_on
+        self._line_visibility()
+        self.plotter.render()
+        return self.lines_on
+
+    def _line_visibility(self) -> None:
+        # one placement's lines at a time: thousands of lines metres long are most of a frame's time
+        # (2.2 of 2.8 s for 25 000 of them at 1280 x 800 in llvmpipe) and hide the points
+        shown = self.shown
+        for pid in self._lines:
+            self.plotter.actors[f"sldv lines {pid}"].SetVisibility(self.lines_on and pid == shown)
 
     def toggle_readings(self) -> str:
         """Colour the points by status or by the shown placement's readings (key ``r``); returns the mode."""
@@ -332,7 +350,7 @@ class CampaignFollower:
             planned = n.get("measured", 0) + n.get("to measure", 0) + n.get("failed", 0)
             pct = 100.0 * n.get("measured", 0) / planned if planned else 0.0
             lines.append(
-                f"{pid} ({'readings |v|' if self.mode == 'readings' else 'status'}; keys p, r): "
+                f"{pid} ({'readings |v|' if self.mode == 'readings' else 'status'}; keys p, r, l): "
                 + ", ".join(f"{n.get(s, 0)} {s}" for s in _STATUSES[:-1])
             )
             left = self._time_left(pid, n.get("to measure", 0))
