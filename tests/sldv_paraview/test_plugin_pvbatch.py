@@ -320,3 +320,28 @@ def test_plugin_loads_with_the_fix_and_not_without_it_on_debian_5_11(pv_tools, t
         assert without.returncode != 0
     else:  # 5.12+ needs no fix: the plugin loads either way
         assert pv_tools.json_line(without)["proxies"]
+
+
+def test_a_campaign_in_progress_shows_its_heads_lines_and_measured_points(run_checks, tmp_path):
+    # two registered placements (P1 scanned, P2 at 10 points) and P3 not registered: nothing to fuse yet
+    rig = sldv_core.SimulatedRig.default(seed=2, n_points=40)
+    path = tmp_path / "run.sldv"
+    with Campaign.create(path, mesh=rig.mesh, point_ids=rig.point_ids, points=rig.measurement_points) as c:
+        for k, n in ((0, 40), (1, 10)):
+            pid = c.add_placement(rig.scanner, pose=rig.heads[k])
+            x = sldv_core.aim(rig.scanner, rig.heads[k], rig.measurement_points).inputs[:n]
+            c.append_measurements(pid, rig.point_ids[:n], rig.measure_los(k, x)[:, None], frequency_hz=[45.0], inputs=x)
+        c.add_placement(rig.scanner)
+    out, proc = run_checks("bad-campaign", path)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr
+    assert out["heads"]["n_blocks"] == 2 and out["points"]["n_points"] == 40
+    from sldv_vtk import campaign_multiblock
+
+    lines = campaign_multiblock(Campaign.load(path)).GetBlock(3)  # the venv's blocks: 40 lines from P1, 10 from P2
+    assert [lines.GetBlock(k).GetNumberOfCells() for k in range(2)] == [40, 10]
+    assert out["lines_of_sight"]["n_points"] == lines.GetNumberOfPoints()
+    assert out["points"]["arrays"]["n_heads_measured"] == [2] * 10 + [1] * 30
+    assert (
+        "showing geometry only: placement 'P3' has no estimated pose; register it first (not fused yet: 2 (P1, P2) "
+        "of the 3 registered placements fusion needs; not registered: P3; 0 of 40 points measured by 3 heads)"
+    ) in proc.stderr
