@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pyvista as pv
 
-from sldv_core import Campaign, InputError
+from sldv_core import Campaign, InputError, SLDVError
 
 from . import plotter as _component  # noqa: F401  (registers plotter.sldv)
 
@@ -60,7 +60,6 @@ class _Placement:
 
     n_points: int
     rows: dict = field(default_factory=dict)  # point index -> (value at line 0, signal level %, time s)
-    record: dict = field(default_factory=dict)  # point index -> status code of the scan's last record
     times: list = field(default_factory=list)  # append times of its readings, s since the epoch
     last_failed: tuple | None = None  # (point id, reason)
     code: np.ndarray = None  # each point's status code (index into STATUS_COLOURS): measured wins
@@ -122,7 +121,8 @@ class CampaignFollower:
         self.placement: str | None = None  # the one shown; None: the last one that scanned
         self.mode = "status"
         self.lines_on = True  # the shown placement's lines of sight (key l)
-        self.n_refresh, self.n_rows = 0, 0
+        self.n_refresh, self.error = 0, ""
+        self._active: str | None = None  # the placement of the last reading read
         self.last: tuple | None = None  # (placement id, point id, value, signal level)
         self._marks = [0, 0]  # measurement rows and status records read so far
         self._scans: dict[str, _Placement] = {}
@@ -162,7 +162,7 @@ class CampaignFollower:
             if i is None:
                 continue
             scan = self._scan(pid)
-            scan.record[i] = code = _STATUSES.index(status)
+            code = _STATUSES.index(status)
             if i not in scan.rows:
                 scan.code[i] = code
             if status == "failed":
@@ -182,7 +182,6 @@ class CampaignFollower:
             del scan.times[:-_RATE_WINDOW]
             self.last = (m.placement_id, m.point_id, value, signal)
             changed.add(m.placement_id)
-        self.n_rows += len(new)
         if self.last is not None and self.placement is None:
             self._active = self.last[0]
         elif self.placement is None and changed:
@@ -206,7 +205,15 @@ class CampaignFollower:
         # every timer of the window ends here (the controller's beam, the ODS play loop): look at the
         # file only when a period has passed
         if (time.monotonic() - self._last_look) * 1000.0 >= 0.9 * self.period_ms:
-            self.refresh()
+            try:
+                self.refresh()
+            except SLDVError as exc:  # the file went away or is damaged: said once, in the window too
+                text = f"{type(exc).__name__}: {exc}"
+                if text != self.error:
+                    print(f"sldv view: error: {text}", file=sys.stderr, flush=True)
+                    self.plotter.add_text(text, position="lower_edge", font_size=9, color="red", name="sldv error")
+                    self.plotter.render()
+                self.error = text
 
     # ------------------------------------------------------------------ what is shown
     @property
@@ -214,7 +221,7 @@ class CampaignFollower:
         """The placement whose statuses (or readings) colour the points."""
         if self.placement is not None:
             return self.placement
-        return getattr(self, "_active", None) or next(iter(self.campaign.placements), None)
+        return self._active or next(iter(self.campaign.placements), None)
 
     def next_placement(self) -> str | None:
         """Show the next placement (key ``p``); returns its id."""
@@ -260,12 +267,13 @@ class CampaignFollower:
         return [_STATUSES[k] for k in self._scan(placement_id).code]
 
     def counts(self) -> dict:
-        """``{"measurements": rows read, "refresh": n, "placements": {id: {status: count, ...}}}``."""
+        """``{"measurements": n, "refresh": looks, "placements": {id: {status: count, ...}}}`` as last read."""
         out = {}
         for pid in self.campaign.placements:
             n = np.bincount(self._scan(pid).code, minlength=len(_STATUSES))
             out[pid] = {s: int(n[k]) for k, s in enumerate(_STATUSES)}
-        return {"measurements": self.n_rows, "refresh": self.n_refresh, "placements": out}
+        n_rows = sum(len(scan.rows) for scan in self._scans.values())
+        return {"measurements": n_rows, "refresh": self.n_refresh, "placements": out}
 
     def heads_per_point(self) -> np.ndarray:
         """How many registered placements have measured each point, from what the follower read."""

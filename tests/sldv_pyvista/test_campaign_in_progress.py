@@ -138,5 +138,19 @@ def test_the_follower_reads_only_what_was_appended_since_its_last_look(tmp_path)
     brightness = colours[: N_P2 + 3].sum(axis=1)
     assert np.corrcoef(amp, brightness)[0, 1] > 0.99
     assert f.next_placement() == "P3" and f.counts()["placements"]["P3"]["not in the scan"] == n
+    # a record damaged meanwhile: the timer's look says so once, in one line and in the window, and goes on
+    import sqlite3
+
+    with Campaign.open(tmp_path / "run.sldv") as w:
+        w.record_scan_status("P2", {rig.point_ids[20]: ("failed", "no signal")})
+    with sqlite3.connect(tmp_path / "run.sldv") as db:
+        db.execute("UPDATE scan_status SET reason = 'fine' WHERE reason = 'no signal'")
+    f._last_look = -np.inf
+    f._on_timer()
+    assert f.error == (
+        f"FileFormatError: {tmp_path / 'run.sldv'}: damaged campaign file (the scan status of point "
+        f"{rig.point_ids[20]!r} from placement 'P2' fails its checksum)"
+    )
+    assert "sldv error" in p.actors
     f.close()
     p.close()
