@@ -50,14 +50,18 @@ def _campaign(tmp_path):
 class _Lines:
     """The lines a process prints, collected on a thread (its pipe never fills, it is never kept waiting)."""
 
-    def __init__(self, stream):
+    def __init__(self, stream, err):
         self.lines: list[str] = []
+        self.err = err
         self._t = threading.Thread(target=self._read, args=(stream,), daemon=True)
         self._t.start()
 
     def _read(self, stream):
         for line in stream:
             self.lines.append(line)
+
+    def join(self):
+        self._t.join(timeout=30)
 
     def counts(self) -> list[dict]:
         return [json.loads(s.split(" ", 1)[1]) for s in list(self.lines) if s.startswith("follow ")]
@@ -69,25 +73,26 @@ class _Lines:
             if found:
                 return found[0]
             time.sleep(0.1)
-        raise AssertionError(f"no such count line in {timeout:g} s: {self.lines[-3:]}")
+        raise AssertionError(f"no such count line in {timeout:g} s: {self.lines[-3:]}; {self.err.read_text()}")
 
 
 def test_view_follows_a_scan_appending_from_another_process(display, tmp_path):  # noqa: F811
     path, sl = _campaign(tmp_path)
     shot = tmp_path / "follow.png"
+    err = open(tmp_path / "viewer.err", "w")  # a file: read when something fails, never a full pipe
     env = {k: v for k, v in os.environ.items() if k != "VTK_DEFAULT_OPENGL_WINDOW"}
     env["DISPLAY"] = display
     viewer = subprocess.Popen(
         [*SLDV, "view", path, "--follow", "--window-size", f"{W}x{H}", "--screenshot", shot],
         stdout=subprocess.PIPE,
-        stderr=open("/tmp/tmp.P9fYC4a2Cp/follow-RUDt/viewer.err", "w"),
+        stderr=err,
         text=True,
         env=env,
         cwd=REPO,
     )
     sim = None
     try:
-        out = _Lines(viewer.stdout)
+        out = _Lines(viewer.stdout, tmp_path / "viewer.err")
         first = out.wait(lambda c: True, timeout=120)  # the window is up and has looked once
         assert first["measurements"] == 0 and first["placements"]["P2"]["to measure"] == 0
         sim = subprocess.Popen(
@@ -118,13 +123,16 @@ def test_view_follows_a_scan_appending_from_another_process(display, tmp_path): 
         found = _xdotool(display, "search", "--name", "sldv view run.sldv")
         assert found.returncode == 0, found.stderr
         _xdotool(display, "key", "--window", found.stdout.split()[0], "q")
-        stdout, stderr = viewer.communicate(timeout=60)
+        viewer.wait(timeout=60)
+        out.join()
     finally:
         for proc in (viewer, sim):
             if proc is not None and proc.poll() is None:
                 proc.kill()
                 proc.wait(10)
-    assert viewer.returncode == 0, stderr
+    err.close()
+    assert viewer.returncode == 0, (tmp_path / "viewer.err").read_text()
+    assert "Traceback" not in (tmp_path / "viewer.err").read_text()
     counts = out.counts()
     # the viewer looked while the scan ran: counts in between, each one growing, never ahead of the file
     seen = [c["placements"]["P2"]["measured"] for c in counts]
