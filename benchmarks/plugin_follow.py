@@ -104,10 +104,13 @@ def main() -> None:
     ap.add_argument("--rows", type=int, default=100, help="measurements appended before each refresh")
     ap.add_argument("--repeats", type=int, default=9)
     args = ap.parse_args()
+    with tempfile.TemporaryDirectory(prefix="sldv-follow-bench-") as tmp:
+        run(args, Path(tmp) / "run.sldv")
+
+
+def run(args, path: Path) -> None:
     from sldv_pyvista.follow import CampaignFollower
 
-    tmp = Path(tempfile.mkdtemp(prefix="sldv-follow-bench-"))
-    path = tmp / "run.sldv"
     first = args.points // 2
     t0 = time.perf_counter()
     make_campaign(path, args.points, first)
