@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sldv_core import InputError, SLDVError, TargetSet
+from sldv_core.cli import positive
 
 __all__ = ["BeamDrive", "DriveOptions", "KEYS_HELP", "add_drive_arguments", "drive_options", "read_known_targets"]
 
@@ -84,8 +85,12 @@ class DriveOptions:
 def add_drive_arguments(p) -> None:
     """The drive's command-line options (``sldv register``, ``sldv view``): steps and the known targets."""
     g = p.add_argument_group("driving the beam (with --controller)", KEYS_HELP)
-    g.add_argument("--jog-step", type=float, default=0.1, metavar="V", help="arrow key mirror step (default 0.1)")
-    g.add_argument("--fine-step", type=float, default=0.01, metavar="V", help="shift+arrow step (default 0.01)")
+    g.add_argument(
+        "--jog-step", type=positive("V"), default=0.1, metavar="V", help="arrow key mirror step (%(type)s; default 0.1)"
+    )
+    g.add_argument(
+        "--fine-step", type=positive("V"), default=0.01, metavar="V", help="shift+arrow step (%(type)s; default 0.01)"
+    )
     g.add_argument(
         "--targets",
         metavar="FILE.csv",
@@ -103,9 +108,9 @@ def drive_options(args) -> DriveOptions:
 
 def read_known_targets(path) -> TargetSet:
     """The known targets of a ``name,x,y,z`` CSV (as ``sldv register-targets --targets`` reads), inputs NaN."""
-    from sldv_core.cli.register_targets import _read_names
+    from sldv_core.cli.register_targets import read_target_names
 
-    rows = _read_names(path)
+    rows = read_target_names(path)
     if not rows:
         raise InputError(f"{path}: no target in the file")
     try:

@@ -56,7 +56,8 @@ def add_arguments(p) -> None:
     )
 
 
-def _read_names(path):
+def read_target_names(path):
+    """The ``name,x,y,z`` rows of a targets list (strings), checked; shared with the viewer's beam drive."""
     from ..validation import read_text, repeated_column
 
     p = Path(path)
@@ -82,7 +83,7 @@ def run(args) -> int:
     from ..modbus.runner import record_targets
     from ..validation import output_file
 
-    rows = args.target if args.target else _read_names(args.targets)
+    rows = args.target if args.target else read_target_names(args.targets)
     out = output_file(args.out, "targets file")  # before anyone aims at a target
     if args.samples < 1:
         raise InputError(f"--samples must be at least 1; got {args.samples}")

@@ -157,7 +157,7 @@ def _write(path, text):
         ("no-geometry", r"--plan, --rig-out and --operator go with --geometry FILE"),
         ("over-input", r"--rig-out .* would write truth\.json over the plan file; give another folder"),
         ("rig-out-file", r"--rig-out .*plate\.unv: is a file; give a folder"),
-        ("operator", r"--operator must be an integer >= 1 \(settled reads per target\); got 0"),
+        ("operator", r"argument --operator: must be an integer >= 1; got 0"),
         ("missing", r"nosuch\.json: no such plan file"),
     ],
 )
@@ -190,7 +190,7 @@ def test_plan_and_rig_out_errors_are_one_line(plate, tmp_path, case, message):
         env=ENV,
         timeout=60,
     )
-    assert p.returncode == 1, p.stderr
+    assert p.returncode == (2 if case == "operator" else 1), p.stderr  # 2: argparse's usage error
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("sldv controller-sim: error:"), p.stderr
     assert re.search(message, lines[0]), p.stderr
