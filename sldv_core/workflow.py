@@ -413,9 +413,16 @@ def register_placement(
 
 # ---------------------------------------------------------------------- aiming
 def aim_placement(
-    campaign: Campaign, placement_id: str, *, max_incidence_deg: float = 75.0, engine: str = "auto"
+    campaign: Campaign,
+    placement_id: str,
+    *,
+    max_incidence_deg: float = 75.0,
+    engine: str = "auto",
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[AimResult, ScanList]:
     """Aim a registered placement at every measurement point, against the campaign's own mesh.
+
+    ``progress(k, n)`` follows the visibility check, as :func:`~sldv_core.aiming.aim` reports it.
 
     Returns
     -------
@@ -437,6 +444,7 @@ def aim_placement(
         mesh=campaign.mesh,
         max_incidence_deg=max_incidence_deg,
         engine=engine,
+        progress=progress,
     )
     scan = make_scan_list(ar, campaign.point_ids)
     # the list says what it was made for: sldv scan refuses it for another placement or campaign

@@ -10,6 +10,7 @@ orders the usable points into a path for the controller.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +84,10 @@ class AimResult:
         return len(self.inputs)
 
 
+#: Points per block of the visibility check (each block reports progress).
+_BLOCK = 50_000
+
+
 def aim(
     scanner: Scanner,
     pose: Pose | PoseResult,
@@ -93,6 +98,7 @@ def aim(
     max_incidence_deg: float = 75.0,
     tolerance_mm: float | None = None,
     engine: str = "auto",
+    progress: Callable[[int, int], None] | None = None,
 ) -> AimResult:
     """Aim one head at structure points: the inputs, beam geometry and usability of each.
 
@@ -116,6 +122,9 @@ def aim(
         Visibility margin, see :func:`visible_from`.
     engine : {"auto", "vtk", "numpy"}
         Ray casting with VTK when installed ("auto"), or plain numpy.
+    progress : callable, optional
+        ``progress(k, n)`` after each block of the visibility check (the long part on a large
+        list): ``k`` of the ``n`` points done.
 
     Returns
     -------
@@ -183,7 +192,12 @@ def aim(
     # beam angles beyond 90 deg, far outside any scanner's limits: those catch them.)
     ahead = ranges > 0
     if mesh is not None and n:
-        visible = visible_from(mesh, origins, p, tolerance_mm=tolerance_mm, engine=engine)
+        visible = np.empty(n, dtype=bool)
+        for a in range(0, n, _BLOCK):  # in blocks, so that a long list shows its progress
+            b = min(a + _BLOCK, n)
+            visible[a:b] = visible_from(mesh, origins[a:b], p[a:b], tolerance_mm=tolerance_mm, engine=engine)
+            if progress is not None:
+                progress(b, n)
     else:
         visible = np.ones(n, dtype=bool)
     grazing = incidence > max_inc  # NaN compares False: no normal, no verdict

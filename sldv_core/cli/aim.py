@@ -39,16 +39,25 @@ def add_arguments(p) -> None:
         default="auto",
         help="ray casting for visibility: VTK when installed (auto), or numpy",
     )
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def run(args) -> int:
+    from ..progress import Progress
     from ..validation import output_file
     from ..workflow import aim_lines, aim_placement
     from ._campaign_files import open_campaign
 
     output_file(args.out, "scan list")  # before the work
     with open_campaign(args.campaign, readonly=True) as camp:
-        ar, scan = aim_placement(camp, args.placement, max_incidence_deg=args.max_incidence, engine=args.engine)
+        shown = Progress(None if args.quiet else sys.stderr)
+        ar, scan = aim_placement(
+            camp,
+            args.placement,
+            max_incidence_deg=args.max_incidence,
+            engine=args.engine,
+            progress=lambda k, n: shown.count("points checked for visibility", k, n),
+        )
         visibility = "no mesh: visibility not checked" if camp.mesh is None else "visibility against the campaign mesh"
     scan.save(args.out)
     print(aim_lines(args.placement, ar))
