@@ -4,6 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.fusion.X
 also re-exported by :mod:`sldv_core`).
 """
 
+from ._beam import BEAM_FLOOR_MM, BEAM_SIGMAS, beam_check
 from ._fuse import LineFuser, fuse
 from ._line_of_sight import line_of_sight, pose_direction_covariance
 from ._result import MIN_HEADS, SIGN_CONVENTION, FusionResult
@@ -19,4 +20,7 @@ __all__ = [
     "MIN_HEADS",
     "ellipsoid_inside",
     "fusion_summary",
+    "beam_check",
+    "BEAM_FLOOR_MM",
+    "BEAM_SIGMAS",
 ]

@@ -17,7 +17,15 @@ import numpy as np
 from .. import validation as v
 from ..exceptions import InputError, NonFiniteError, ShapeMismatchError
 from ._kernels import SINGULAR, apply_in_place, gram, sym3_extreme_eigenvalues, sym3_inverse
-from ._result import MIN_HEADS, FusionResult, from_components, moment, not_fused_value, velocity_covariance
+from ._result import (
+    MIN_HEADS,
+    FusionResult,
+    from_components,
+    moment,
+    noise_estimated_note,
+    not_fused_value,
+    velocity_covariance,
+)
 
 __all__ = ["fuse", "LineFuser"]
 
@@ -44,6 +52,7 @@ def fuse(
     max_condition: float = 100.0,
     sign: int | np.ndarray = 1,
     min_heads: int = MIN_HEADS,
+    estimate_noise: bool = True,
 ) -> FusionResult:
     """Fuse line-of-sight velocities from three or more heads into 3D velocities.
 
@@ -69,6 +78,10 @@ def fuse(
         Sign setting of each head (see :data:`SIGN_CONVENTION`).
     min_heads : int
         Fuse only points measured by at least this many heads (3 or more).
+    estimate_noise : bool
+        Without ``ldv_sigma_mm_s``, estimate the LDV noise from the least squares residuals of
+        the points measured by more than 3 heads (:attr:`FusionResult.ldv_noise`), and use it
+        for the covariance.
 
     Returns
     -------
@@ -89,7 +102,14 @@ def fuse(
     [0.1, 0.1, 0.1458]
     """
     fz = LineFuser(
-        e, None, ldv_sigma_mm_s=ldv_sigma_mm_s, e_cov=e_cov, max_condition=max_condition, sign=sign, min_heads=min_heads
+        e,
+        None,
+        ldv_sigma_mm_s=ldv_sigma_mm_s,
+        e_cov=e_cov,
+        max_condition=max_condition,
+        sign=sign,
+        min_heads=min_heads,
+        estimate_noise=estimate_noise,
     )
     n_points, n_heads = fz.n_points, fz.n_heads
     try:
@@ -147,6 +167,8 @@ class LineFuser:
         As in :func:`fuse`.
     min_heads : int
         As in :func:`fuse`.
+    estimate_noise : bool
+        As in :func:`fuse`: the residuals of every block applied are pooled.
 
     Examples
     --------
@@ -168,6 +190,7 @@ class LineFuser:
         max_condition: float = 100.0,
         sign: int | np.ndarray = 1,
         min_heads: int = MIN_HEADS,
+        estimate_noise: bool = True,
     ):
         ee = v.as_array(e, "e")
         if ee.ndim != 3 or ee.shape[-1] != 3:
@@ -203,6 +226,9 @@ class LineFuser:
         if e_cov is not None:
             self._ecov = np.asarray(_per_head(e_cov, "e_cov", n_points, n_heads, (3, 3)))
         self._et = et
+        self._estimate_noise = bool(estimate_noise) and self._sig2 is None
+        self._noise_rows = None
+        self._rss, self._dof = 0.0, 0
         self._lines = 0
         self._moments: list | None = None
         self._complex = False
@@ -254,6 +280,16 @@ class LineFuser:
         self._a_t = a_t
         self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))  # (p, 3, h)
         self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
+        # Points with more than 3 heads leave residuals: with equal weights (no noise given) their
+        # sum of squares is |y|^2 - v^T E^T E v, pooled over points and lines into the noise estimate.
+        self._rss, self._dof = 0.0, 0
+        self._noise_rows = None
+        if self._estimate_noise:
+            rows_ = np.flatnonzero(fused & (count > MIN_HEADS))
+            if rows_.size:
+                self._noise_rows = rows_
+                self._noise_gram = tuple(c[rows_] for c in g)
+                self._noise_dof = (count[rows_] - MIN_HEADS).astype(np.int64)
         self._var_v = None
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
@@ -281,6 +317,68 @@ class LineFuser:
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
+        pre = None
+        if self._noise_rows is not None:
+            pre = self._reading_norms(v_los)  # before an in-place fusion writes over the readings
+        vel = self._apply(v_los, out=out, in_place=in_place)
+        if pre is not None:
+            self._count_residuals(pre, vel)
+        return vel
+
+    def _reading_norms(self, v_los) -> np.ndarray:
+        """|y|^2 over the measured heads of the points that leave residuals: (r, b)."""
+        y = np.asarray(v_los)
+        if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
+            return None  # _apply names the error
+        rows = self._noise_rows
+        yr = y[rows]
+        a2 = yr.real**2 + yr.imag**2 if np.iscomplexobj(yr) else yr**2
+        return np.where(self.measured[rows][:, :, None], a2, 0.0).sum(axis=1)
+
+    def _count_residuals(self, pre: np.ndarray, vel: np.ndarray) -> None:
+        """Add a block's residual sum of squares, ``|y|^2 - |E v|^2``, and its degrees of freedom."""
+        vr = vel[self._noise_rows]
+        g0, g1, g2, g3, g4, g5 = (c[:, None] for c in self._noise_gram)
+        parts = [vr.real, vr.imag] if np.iscomplexobj(vr) else [vr]
+        fit = 0.0
+        for a in parts:
+            a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+            fit = fit + g0 * a0 * a0 + g1 * a1 * a1 + g2 * a2 * a2 + 2.0 * (g3 * a0 * a1 + g4 * a0 * a2 + g5 * a1 * a2)
+        rss = pre - fit
+        ok = np.isfinite(rss)
+        self._rss += float(np.maximum(rss[ok], 0.0).sum())  # rounding can take a tiny one below 0
+        self._dof += int((self._noise_dof[:, None] * ok).sum()) * len(parts)
+
+    def noise_estimate(self) -> tuple[float | None, int]:
+        """Give the LDV noise estimated from the residuals of the blocks applied so far.
+
+        ``sigma^2 = RSS / dof``, pooled over the points measured by more than 3 heads and over
+        the lines; for complex readings the real and imaginary parts count as two readings.
+
+        Returns
+        -------
+        sigma_mm_s : float or None
+            The estimate (of each part, for complex readings); None when nothing was estimated
+            (noise given, ``estimate_noise`` off, or no point with more than 3 heads).
+        dof : int
+            Its degrees of freedom: the sum over points and lines of ``n_heads - 3`` (twice that
+            for complex readings).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> e = np.array([[[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [0.6, 0.8, 0]]])
+        >>> fz = LineFuser(e, [[True, True, True, True]])
+        >>> _ = fz.apply([[[1.0], [1.0], [1.0], [1.4 + 1.0]]])     # the 4th head reads 1 high
+        >>> sigma, dof = fz.noise_estimate()          # residuals (-0.3, -0.4, 0, 0.5): RSS 0.5, 1 dof
+        >>> round(sigma**2, 6), dof
+        (0.5, 1)
+        """
+        if not self._dof:
+            return None, 0
+        return float(np.sqrt(self._rss / self._dof)), int(self._dof)
+
+    def _apply(self, v_los: np.ndarray, *, out: np.ndarray | None = None, in_place: bool = False) -> np.ndarray:
         y = np.asarray(v_los)
         if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
             raise ShapeMismatchError(
@@ -300,7 +398,7 @@ class LineFuser:
                     f"from at least 3 heads and no out; got {y.dtype} {y.shape}"
                 )
             if y.shape[2] == 1:  # the one-line formula below, for the same bits; a line is small
-                y[:, :3] = self.apply(y)
+                y[:, :3] = self._apply(y)
                 return y[:, :3]
             vel = apply_in_place(self.estimator, self.measured, y)
             vel[~self.fused] = not_fused_value(vel)
@@ -376,7 +474,13 @@ class LineFuser:
 
     @classmethod
     def from_parts(
-        cls, parts: dict, *, sign: float | np.ndarray, max_condition: float, min_heads: int = MIN_HEADS
+        cls,
+        parts: dict,
+        *,
+        sign: float | np.ndarray,
+        max_condition: float,
+        min_heads: int = MIN_HEADS,
+        noise_estimate: tuple | None = None,
     ) -> LineFuser:
         """Rebuild a fuser from :meth:`parts` (no directions needed): feed it velocity with :meth:`observe`.
 
@@ -390,6 +494,8 @@ class LineFuser:
             The fusion's condition limit.
         min_heads : int
             The fusion's least number of heads.
+        noise_estimate : (float, int), optional
+            The fusion's :meth:`noise_estimate` (sigma, dof), when it estimated one.
 
         Returns
         -------
@@ -422,6 +528,10 @@ class LineFuser:
             fz._var_v = np.zeros((n_points, n_heads))
         fz._sig2, fz._et, fz._lines, fz._moments, fz._complex = None, None, 0, None, False
         fz._ldv_cov = None
+        fz._estimate_noise, fz._noise_rows, fz._rss, fz._dof = False, None, 0.0, 0
+        if noise_estimate is not None and noise_estimate[0] is not None and int(noise_estimate[1]) > 0:
+            sigma, dof = float(noise_estimate[0]), int(noise_estimate[1])
+            fz._rss, fz._dof = sigma**2 * dof, dof
         return fz
 
     def result(
@@ -445,19 +555,23 @@ class LineFuser:
         """
         fused, count, cond = self.fused, self.n_measured, self.condition
         cov = cov_im = None
-        if self._var_v is not None:
+        sigma_hat, dof = self.noise_estimate()
+        var_v = self._var_v
+        if sigma_hat is not None:  # the estimate stands in for the noise not given, every head alike
+            var_v = (0.0 if var_v is None else var_v) + np.where(self.measured, sigma_hat**2, 0.0)
+        if var_v is not None:
             n = max(self._lines, 1)
             zero = np.zeros((self.n_points, 3, 3))
             moments = [zero, zero] if self._moments is None else [m / n for m in self._moments]
             if self._ecov is None and self._ldv_cov is not None:
                 cov = from_components(self._ldv_cov, fused)
             else:
-                cov = velocity_covariance(self.estimator, self._var_v, self._ecov, moments[0], fused)
+                cov = velocity_covariance(self.estimator, var_v, self._ecov, moments[0], fused)
             if self._complex:  # without the pose term both parts have the LDV noise only
                 cov_im = (
                     cov.copy()
                     if self._ecov is None
-                    else velocity_covariance(self.estimator, self._var_v, self._ecov, moments[-1], fused)
+                    else velocity_covariance(self.estimator, var_v, self._ecov, moments[-1], fused)
                 )
         reasons = [""] * self.n_points
         for i in np.flatnonzero(~fused):
@@ -480,8 +594,12 @@ class LineFuser:
             point_ids=None if point_ids is None else [str(p) for p in point_ids],
             min_heads=self.min_heads,
             frequency_hz=None if frequency_hz is None else np.asarray(frequency_hz, dtype=float),
+            ldv_noise="given" if self._sig2 is not None else ("estimated" if sigma_hat is not None else "none"),
+            ldv_sigma_estimate_mm_s=sigma_hat,
+            ldv_sigma_dof=dof,
+            notes=() if sigma_hat is None else (noise_estimated_note(sigma_hat, dof),),
             _estimator=self.estimator,
-            _var_v=self._var_v,
+            _var_v=var_v,
             _e_cov=self._ecov,
             _measured=self.measured,
         )

@@ -23,6 +23,7 @@ __all__ = [
     "not_fused_value",
     "from_components",
     "moment",
+    "noise_estimated_note",
 ]
 
 SIGN_CONVENTION = (
@@ -31,6 +32,14 @@ SIGN_CONVENTION = (
 )
 
 MIN_HEADS = 3
+
+
+def noise_estimated_note(sigma_mm_s: float, dof: int) -> str:
+    """The note of a fusion whose LDV noise was estimated from its residuals (none was given)."""
+    return (
+        f"LDV noise not given: estimated from the least squares residuals of the points measured by more than "
+        f"3 heads, sigma {sigma_mm_s:.3g} mm/s ({dof} degrees of freedom); the uncertainty uses it"
+    )
 
 
 @dataclass
@@ -87,6 +96,16 @@ class FusionResult:
     info : dict
         What a campaign's fusion records about itself (settings, the stamp of its inputs): what
         :meth:`~sldv_core.campaign.Campaign.store_fusion` stores with it and ``load_fusion`` gives back.
+    ldv_noise : {"given", "estimated", "none"}
+        Where the LDV noise of the covariance came from: given (``ldv_sigma_mm_s``), estimated
+        from the residuals of the points measured by more than 3 heads (the noise was not given),
+        or nowhere: then the uncertainty is the pose term only (or None without a pose covariance).
+    ldv_sigma_estimate_mm_s : float or None
+        The estimated LDV noise standard deviation (of each of the real and imaginary parts), mm/s,
+        when ``ldv_noise`` is ``"estimated"``.
+    ldv_sigma_dof : int
+        Degrees of freedom of that estimate: the sum over those points and lines of
+        ``n_heads - 3``, twice that for complex readings (0 when not estimated).
 
     Other Parameters
     ----------------
@@ -111,6 +130,9 @@ class FusionResult:
     notes: tuple = ()
     placement_ids: list | None = None
     info: dict = field(default_factory=dict)
+    ldv_noise: str = "none"
+    ldv_sigma_estimate_mm_s: float | None = None
+    ldv_sigma_dof: int = 0
     _estimator: np.ndarray | None = field(default=None, repr=False)
     _var_v: np.ndarray | None = field(default=None, repr=False)
     _e_cov: np.ndarray | None = field(default=None, repr=False)
@@ -142,8 +164,14 @@ class FusionResult:
             "n_heads": self.n_heads,
             "estimator": np.ascontiguousarray(self._estimator),
         }
-        if self._var_v is not None:
-            out["var_v"] = self._var_v
+        var_v = self._var_v
+        if var_v is not None and self.ldv_sigma_estimate_mm_s is not None:
+            # stored as the fuser's: without the estimate, which the stored info carries apart
+            var_v = (
+                None if self._e_cov is None else var_v - np.where(self._measured, self.ldv_sigma_estimate_mm_s**2, 0)
+            )
+        if var_v is not None:
+            out["var_v"] = var_v
         if self._e_cov is not None:
             out["e_cov"] = np.ascontiguousarray(self._e_cov)
         return out
