@@ -492,11 +492,17 @@ def campaign_report(
         )
     )
     notes = tuple(getattr(fusion, "notes", ()))
-    weights = (
-        "equal weights, uncertainty from the pose covariances only"
-        if NO_LDV_NOISE in notes
-        else "weighted least squares, uncertainty from LDV noise and pose covariances"
-    )
+    if NO_LDV_NOISE in notes or getattr(fusion, "ldv_noise", "given") == "none":
+        weights = "equal weights, uncertainty from the pose covariances only"
+    elif getattr(fusion, "ldv_noise", "given") == "estimated":
+        sigma, dof = fusion.ldv_sigma_estimate_mm_s, fusion.ldv_sigma_dof
+        weights = (
+            f"equal weights, uncertainty from the LDV noise estimated from the residuals (sigma {sigma:.3g} mm/s, "
+            f"{dof} degrees of freedom) and the pose covariances"
+        )
+    else:
+        weights = "weighted least squares, uncertainty from LDV noise and pose covariances"
+
     lines += [
         "",
         f"Fusion ({len(fusion.sign)} placements{at}, {weights})",

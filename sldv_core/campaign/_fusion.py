@@ -23,8 +23,10 @@ import numpy as np
 if TYPE_CHECKING:
     from ._campaign import Campaign
 
+from .. import validation as v
 from ..exceptions import InputError
 from ..fusion import MIN_HEADS, FusionResult, LineFuser, line_of_sight, pose_direction_covariance
+from ._beams import beam_info, stack_misses
 
 __all__ = ["fuse_campaign", "fuse_campaign_blocks", "FusionBlocks", "fusion_inputs", "write_fusion"]
 
@@ -116,9 +118,12 @@ class FusionBlocks:
     max_condition : float
         Points whose direction matrix has a larger condition number are not fused.
     ldv_sigma_mm_s : float or array_like, shape (n_placements,), optional
-        LDV noise standard deviation (mm/s); default the campaign's ``meta["ldv_sigma_mm_s"]``.
+        LDV noise standard deviation (mm/s); default the campaign's ``meta["ldv_sigma_mm_s"]``,
+        else estimated from the residuals where more than 3 heads measured a point.
     lines_per_block : int
         Frequency lines read and fused at a time (bounds the memory used).
+    beam_tolerance_mm : float, optional
+        A fixed tolerance of the beam check (:func:`beam_misses`) instead of the derived one.
 
     Attributes
     ----------
@@ -139,6 +144,7 @@ class FusionBlocks:
         max_condition: float = 100.0,
         ldv_sigma_mm_s: float | np.ndarray | None = None,
         lines_per_block: int = 256,
+        beam_tolerance_mm: float | None = None,
     ):
         self.lines_per_block = _positive_int(lines_per_block, "lines_per_block")
         self.min_heads = _positive_int(min_heads, "min_heads", MIN_HEADS)
@@ -153,6 +159,10 @@ class FusionBlocks:
         self.inputs_stamp = campaign.inputs_stamp(self.placement_ids)  # (None for a campaign in memory)
         self._campaign = campaign
         self._fuser = None
+        if beam_tolerance_mm is not None:
+            beam_tolerance_mm = float(v.positive(beam_tolerance_mm, "beam_tolerance_mm"))
+        self.beam_tolerance_mm = beam_tolerance_mm
+        self.beam_check: dict | None = None  # known once the first block is read
 
     @property
     def n_lines(self) -> int:
@@ -185,9 +195,13 @@ class FusionBlocks:
         for block in blocks:
             sl = block.lines
             if self._fuser is None:
-                e, e_cov, measured, signs = fusion_inputs(
-                    self._campaign, self.placement_ids, np.asarray(block.inputs, dtype=float)
+                inputs = np.asarray(block.inputs, dtype=float)
+                e, e_cov, measured, signs = fusion_inputs(self._campaign, self.placement_ids, inputs)
+                # Each beam through its placement's pose must pass through the point it is stored under.
+                misses, checked = stack_misses(
+                    self._campaign, self.placement_ids, inputs, tolerance_mm=self.beam_tolerance_mm
                 )
+                self.beam_check = beam_info(misses, checked, self.beam_tolerance_mm)
                 self._fuser = LineFuser(
                     e,
                     measured,
@@ -226,7 +240,9 @@ class FusionBlocks:
     @property
     def info(self) -> dict:
         """What the stored fusion records about itself: settings, points fused, inputs stamp."""
-        return _info(self._started(), self.ldv_sigma_mm_s, self.lines_per_block, self.inputs_stamp)
+        info = _info(self._started(), self.ldv_sigma_mm_s, self.lines_per_block, self.inputs_stamp)
+        info["beam_check"] = self.beam_check
+        return info
 
     def result(self, velocity: np.ndarray | None = None) -> FusionResult:
         """Give the result of the blocks fused so far.
@@ -253,6 +269,7 @@ def fuse_campaign_blocks(
     max_condition: float = 100.0,
     ldv_sigma_mm_s: float | np.ndarray | None = None,
     lines_per_block: int = 256,
+    beam_tolerance_mm: float | None = None,
 ) -> FusionBlocks:
     """Set up a campaign's fusion to run block by block (for storing a large one with bounded memory).
 
@@ -275,6 +292,8 @@ def fuse_campaign_blocks(
         LDV noise standard deviation (mm/s); default the campaign's ``meta["ldv_sigma_mm_s"]``.
     lines_per_block : int
         Frequency lines read and fused at a time.
+    beam_tolerance_mm : float, optional
+        A fixed tolerance of the beam check instead of the derived one.
 
     Returns
     -------
@@ -305,6 +324,7 @@ def fuse_campaign_blocks(
         max_condition=max_condition,
         ldv_sigma_mm_s=ldv_sigma_mm_s,
         lines_per_block=lines_per_block,
+        beam_tolerance_mm=beam_tolerance_mm,
     )
 
 
@@ -317,6 +337,7 @@ def fuse_campaign(
     ldv_sigma_mm_s: float | np.ndarray | None = None,
     lines_per_block: int = 256,
     progress: Callable[[int, int], None] | None = None,
+    beam_tolerance_mm: float | None = None,
 ) -> FusionResult:
     """Fuse a campaign's line-of-sight spectra into the 3D ODS of every measurement point.
 
@@ -337,11 +358,16 @@ def fuse_campaign(
     ldv_sigma_mm_s : float or array_like, shape (n_placements,), optional
         LDV noise standard deviation (mm/s, each of the real and imaginary
         parts): weights and the LDV term of the covariance. Default: the
-        campaign's ``meta["ldv_sigma_mm_s"]`` when it has one, else unweighted.
+        campaign's ``meta["ldv_sigma_mm_s"]`` when it has one, else unweighted,
+        with the noise estimated from the residuals of the points measured by
+        more than 3 heads (:attr:`~sldv_core.fusion.FusionResult.ldv_noise`).
     lines_per_block : int
         Frequency lines read and fused at a time (the readings held at once).
     progress : callable, optional
         ``progress(lines_done, n_lines)`` after each block.
+    beam_tolerance_mm : float, optional
+        A fixed tolerance of the beam check instead of the derived one: the measurements whose
+        beam misses its point are named in ``info["beam_check"]`` (:func:`beam_misses`).
 
     Returns
     -------
@@ -383,6 +409,7 @@ def fuse_campaign(
         max_condition=max_condition,
         ldv_sigma_mm_s=ldv_sigma_mm_s,
         lines_per_block=lines_per_block,
+        beam_tolerance_mm=beam_tolerance_mm,
     )
     velocity = np.empty((len(blocks.point_ids), 3, blocks.n_lines), dtype=complex)
     for sl, vel in blocks.iter_blocks():
@@ -452,6 +479,7 @@ def _store_streamed(campaign, blocks: FusionBlocks, progress) -> FusionResult:
             del vel
             if progress is not None:
                 progress(sl.stop, blocks.n_lines)
+        writer.info = blocks.info  # complete now: the noise estimate pools every block
         writer.commit()
     finally:
         if writer is not None:
@@ -483,4 +511,13 @@ def _info(fuser: LineFuser, ldv_sigma_mm_s, lines_per_block, stamp=None) -> dict
         "n_fused": int(fuser.fused.sum()),
         "lines_per_block": int(lines_per_block),
         "inputs_stamp": stamp,
+        "ldv_noise": _noise_info(fuser, ldv_sigma_mm_s),
     }
+
+
+def _noise_info(fuser: LineFuser, ldv_sigma_mm_s) -> dict:
+    """Where the LDV noise came from: given, estimated from the residuals (with its value and dof), or none."""
+    if ldv_sigma_mm_s is not None:
+        return {"source": "given", "sigma_mm_s": None, "dof": 0}
+    sigma, dof = fuser.noise_estimate()
+    return {"source": "none" if sigma is None else "estimated", "sigma_mm_s": sigma, "dof": dof}

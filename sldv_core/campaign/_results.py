@@ -16,6 +16,8 @@ import numpy as np
 
 from ..exceptions import InputError
 from ..fusion import MIN_HEADS, FusionResult, LineFuser
+from ..fusion._result import noise_estimated_note
+from ._beams import beam_note
 from ._fusion import fuse_campaign
 from ._fusion_store import StoredFusion
 
@@ -34,26 +36,51 @@ __all__ = [
     "ODS_CSV_HEADER",
 ]
 
-#: The note of a fusion made without LDV noise: its stated uncertainty is the pose term only.
+#: The note of a fusion made without LDV noise that no point measured by more than 3 heads could
+#: estimate: its stated uncertainty is the pose term only.
 NO_LDV_NOISE = (
-    "no LDV noise given (neither --ldv-sigma nor the campaign's ldv_sigma_mm_s): equal weights, and the "
-    "uncertainty holds the pose term only"
+    "no LDV noise given (neither --ldv-sigma nor the campaign's ldv_sigma_mm_s) and none estimated (no point "
+    "measured by more than 3 heads): equal weights, and the uncertainty holds the pose term only"
 )
 
 
 def result_from_stored(f: StoredFusion, lines: slice = slice(None)) -> FusionResult:
     """The :class:`FusionResult` of a stored fusion over ``lines`` (the body of ``Campaign.load_fusion``)."""
     info = f.info or {}
+    noise = _noise(info)
     fz = LineFuser.from_parts(
         f.point_arrays,
         sign=info.get("sign", 1.0),
         max_condition=info.get("max_condition", 100.0),
         min_heads=info.get("min_heads", MIN_HEADS),
+        noise_estimate=(noise.get("sigma_mm_s"), noise.get("dof", 0)) if noise["source"] == "estimated" else None,
     )
     velocity = f.read("velocity", lines)
     fz.observe(velocity)
     res = fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
-    return dataclasses.replace(res, placement_ids=list(f.placement_ids), info=dict(info))
+    return dataclasses.replace(res, placement_ids=list(f.placement_ids), info=dict(info), ldv_noise=noise["source"])
+
+
+def _noise(info: dict) -> dict:
+    """A fusion's ``info["ldv_noise"]``; one stored by an older sldv has none: given or not by its v_sigma_mm_s."""
+    noise = info.get("ldv_noise")
+    if isinstance(noise, dict) and noise.get("source") in ("given", "estimated", "none"):
+        return noise
+    return {"source": "none" if info.get("v_sigma_mm_s") is None else "given", "sigma_mm_s": None, "dof": 0}
+
+
+def fusion_notes(info: dict) -> list:
+    """The notes a fusion's info gives: where its LDV noise came from, and the beams that miss their points."""
+    notes = []
+    noise = _noise(info or {})
+    if noise["source"] == "estimated":
+        notes.append(noise_estimated_note(float(noise["sigma_mm_s"]), int(noise["dof"])))
+    elif noise["source"] == "none":
+        notes.append(NO_LDV_NOISE)
+    beams = beam_note((info or {}).get("beam_check"))
+    if beams:
+        notes.append(beams)
+    return notes
 
 
 def load_fusion(campaign: Campaign, *, lines: slice = slice(None)) -> FusionResult:
@@ -137,8 +164,7 @@ def campaign_result(campaign: Campaign, *, lines: slice = slice(None), **options
         stale = stale_fusion(campaign, stored=stored)
         if stale:
             notes.append(stale)
-        if (stored.info or {}).get("v_sigma_mm_s") is None:
-            notes.append(NO_LDV_NOISE)
+        notes += fusion_notes(stored.info or {})
         return dataclasses.replace(load_fusion(campaign, lines=lines), notes=tuple(notes))
     where = getattr(campaign, "path", None)
     settings = ", ".join(f"{k} {v}" for k, v in sorted(options.items())) or "the default settings"
@@ -146,10 +172,8 @@ def campaign_result(campaign: Campaign, *, lines: slice = slice(None), **options
         f"not stored: fused in memory with {settings}; this is not the fusion "
         + (f"{where} holds" if stored is not None else f"of {where or 'the campaign'}: run `sldv fuse` to store one")
     ]
-    if options.get("ldv_sigma_mm_s") is None and not (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s"):
-        notes.append(NO_LDV_NOISE)
     res = fuse_campaign(campaign, **options)
-    return dataclasses.replace(res, notes=tuple(notes))
+    return dataclasses.replace(res, notes=tuple(notes + fusion_notes(res.info)))
 
 
 def stale_fusion(campaign: Campaign, *, stored: StoredFusion | None = None) -> str:

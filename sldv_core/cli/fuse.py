@@ -3,7 +3,12 @@
 Every placement (or those given with --placements) must be registered and
 scanned; the lines of sight come from each measurement's scanner inputs and
 the placement's pose, the uncertainty from the LDV noise (--ldv-sigma, or
-the campaign's ldv_sigma_mm_s) and the pose covariances. The readings are
+the campaign's ldv_sigma_mm_s; without it, estimated from the residuals of
+the points measured by more than 3 heads) and the pose covariances. Each
+measurement's beam (its scanner inputs through its placement's pose) must
+pass through the point it is stored under: those that miss it by more than
+the tolerance (5 sigma of the pose and input uncertainty, at least 2 mm, or
+--beam-tolerance) are named, in the output and with the result. The readings are
 streamed in blocks of frequency lines and the result is written block by
 block, replacing an earlier one when complete. Read it with `sldv export`
 or `sldv report`.
@@ -47,7 +52,15 @@ def add_arguments(p) -> None:
         "--ldv-sigma",
         type=float,
         metavar="MM_S",
-        help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted)",
+        help="LDV noise std, mm/s (default: the campaign's ldv_sigma_mm_s, else unweighted and estimated from the "
+        "residuals where more than 3 placements measured a point)",
+    )
+    p.add_argument(
+        "--beam-tolerance",
+        type=float,
+        metavar="MM",
+        help="name the measurements whose beam misses its point by more than MM (default: 5 sigma of the pose and "
+        "input uncertainty, at least 2 mm)",
     )
     p.add_argument(
         "--lines-per-block",
@@ -61,6 +74,8 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..campaign import fuse_campaign_blocks
+    from ..campaign._beams import beam_lines
+    from ..fusion._result import noise_estimated_note
     from ..progress import Progress
     from ._campaign_files import open_campaign
 
@@ -80,14 +95,22 @@ def run(args) -> int:
                 max_condition=args.max_condition,
                 ldv_sigma_mm_s=args.ldv_sigma,
                 lines_per_block=args.lines_per_block,
+                beam_tolerance_mm=args.beam_tolerance,
             )
             res = camp.store_fusion(blocks, progress=lambda k, n: shown.count("fused lines", k, n))
         except MemoryError as exc:
             raise MemoryError(f"{exc}; a smaller --lines-per-block (now {args.lines_per_block}) needs less") from None
     n_lines = len(res.frequency_hz)
     print(res.summary())
-    if args.ldv_sigma is None and not (camp.meta or {}).get("ldv_sigma_mm_s"):
-        print("note: LDV noise not given (--ldv-sigma): equal weights, and the uncertainty holds the pose term only")
+    if res.ldv_noise == "estimated":
+        print(f"note: {noise_estimated_note(res.ldv_sigma_estimate_mm_s, res.ldv_sigma_dof)}")
+    elif res.ldv_noise == "none":
+        print(
+            "note: LDV noise not given (--ldv-sigma) and not estimable (no point measured by more than 3 placements): "
+            "equal weights, and the uncertainty holds the pose term only"
+        )
+    for line in beam_lines(res.info.get("beam_check")):
+        print(line)
     print(
         f"stored the fused ODS in {args.campaign}: {int(res.fused.sum())} of {len(res.fused)} points, "
         f"{n_lines} frequency line{'s' if n_lines != 1 else ''}, {len(res.sign)} placements"

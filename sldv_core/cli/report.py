@@ -2,8 +2,9 @@
 
 The report `sldv demo` writes, without the comparison with a known truth
 (a real campaign has none): per placement the pose, its uncertainty and
-residuals and how many points it measured; then the fused result's
-conditioning, the points not fused and why, and the median uncertainty.
+residuals and how many points it measured, and the measurements whose beam
+misses the point they are stored under (the check `sldv fuse` made); then the
+fused result's conditioning, the points not fused and why, and the median uncertainty.
 
 Examples:
   sldv report run.sldv
@@ -30,6 +31,7 @@ def run(args) -> int:
 
     from ..atomic import atomic_write_text
     from ..campaign import campaign_result, load_fusion
+    from ..campaign._beams import beam_lines
     from ..validation import output_file
     from ..workflow import campaign_report
     from ._campaign_files import open_campaign
@@ -48,6 +50,8 @@ def run(args) -> int:
                 f"{pid}: {len(camp.measured_points(pid))} of {len(camp.point_ids)} points measured"
                 for pid in camp.placements
             ),
+            # each measurement's beam through its placement's pose, against the point it is stored under
+            *beam_lines((fusion.info or {}).get("beam_check")),
         ]
         text = campaign_report(
             camp,
