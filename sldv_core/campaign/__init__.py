@@ -4,7 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.campaign
 also re-exported by :mod:`sldv_core`).
 """
 
-from ._beams import BeamMiss, beam_misses
+from ._beams import BeamMiss, beam_checker, beam_misses
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
@@ -43,4 +43,5 @@ __all__ = [
     "ODS_CSV_HEADER",
     "BeamMiss",
     "beam_misses",
+    "beam_checker",
 ]

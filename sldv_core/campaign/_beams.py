@@ -9,18 +9,21 @@ point it is stored under. ``sldv fuse`` records the misses with the fusion
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
+from .. import validation as v
 from ..exceptions import InputError
 from ..fusion import BEAM_FLOOR_MM, BEAM_SIGMAS, beam_check
 
 if TYPE_CHECKING:
     from ._campaign import Campaign
 
-__all__ = ["BeamMiss", "beam_misses", "beam_info", "beam_note", "beam_lines", "stack_misses"]
+__all__ = ["BeamMiss", "beam_misses", "beam_checker", "beam_info", "beam_note", "beam_lines", "stack_misses"]
 
 #: The misses a stored fusion's info keeps, at most (the count is kept whole).
 KEPT = 1000
@@ -186,3 +189,71 @@ def beam_lines(check: dict | None, *, limit: int = 20) -> list[str]:
     if n > limit:
         lines.append(f"  ... and {n - limit} more")
     return lines
+
+
+def beam_checker(
+    campaign: Campaign, placement_id: str, *, tolerance_mm: float | None = None
+) -> Callable[[str, ArrayLike], BeamMiss | None] | None:
+    """Make the check a scan runs on each point as it stores it: does its beam pass through the point?
+
+    Parameters
+    ----------
+    campaign : Campaign
+        The campaign the scan stores into (the placement's pose and scanner, the points).
+    placement_id : str
+        The placement scanned.
+    tolerance_mm : float, optional
+        A fixed tolerance, mm, instead of the derived one (as in :func:`beam_misses`).
+
+    Returns
+    -------
+    callable or None
+        ``check(point_id, inputs)``: the :class:`BeamMiss` when the beam of ``inputs`` misses
+        the point, else None. None when the placement has no pose yet (nothing to check against).
+
+    Raises
+    ------
+    InputError
+        No such placement.
+
+    Examples
+    --------
+    >>> from sldv_core import Campaign, SimulatedRig, aim
+    >>> rig = SimulatedRig.default(seed=1, n_points=3)
+    >>> c = Campaign(point_ids=rig.point_ids, points=rig.measurement_points)
+    >>> pid = c.add_placement(rig.scanner, pose=rig.heads[0])
+    >>> x = aim(rig.scanner, rig.heads[0], rig.measurement_points).inputs
+    >>> check = beam_checker(c, pid)
+    >>> check(rig.point_ids[0], x[0]) is None      # the beam of the first point's inputs passes through it
+    True
+    >>> rig.point_ids[:3], str(check(rig.point_ids[0], x[2])).split(":")[0]  # the third point's inputs miss the first
+    (['1', '2', '3'], 'P1 1')
+    """
+    if placement_id not in campaign.placements:
+        known = ", ".join(campaign.placements) or "none"
+        raise InputError(f"no placement {placement_id!r} in this campaign (placements: {known})")
+    pl = campaign.placements[placement_id]
+    if pl.pose is None:
+        return None
+    if tolerance_mm is not None:
+        tolerance_mm = float(v.positive(tolerance_mm, "tolerance_mm"))
+    row = {p: i for i, p in enumerate(campaign.point_ids)}
+    points = np.asarray(campaign.points, dtype=float)
+    sigma = (pl.diagnostics or {}).get("input_sigma")
+
+    def check(point_id: str, inputs: ArrayLike) -> BeamMiss | None:
+        i = row.get(str(point_id))
+        x = np.asarray(inputs, dtype=float).reshape(1, 2)
+        if i is None or not np.all(np.isfinite(x)):
+            return None  # the store names an unknown point; no inputs, no beam
+        miss, tol = beam_check(
+            pl.scanner,
+            pl.pose,
+            x,
+            points[i : i + 1],
+            input_sigma=None if sigma is None else float(sigma),
+            tolerance_mm=tolerance_mm,
+        )
+        return None if miss[0] <= tol[0] else BeamMiss(str(placement_id), str(point_id), float(miss[0]), float(tol[0]))
+
+    return check

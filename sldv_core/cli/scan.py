@@ -5,8 +5,15 @@ the aiming step: order,point_id,vx,vy) and appends each measurement to OUT as
 it arrives: a campaign file (sldv_core.campaign; the placement and the points
 must already be in it) or, for OUT ending in .jsonl, a JSON-lines file. Points
 already in OUT for this placement are skipped, so re-running an interrupted
-scan resumes it. Exit status: 0 all measured, 1 error (the link failed; run
-again to resume), 3 some points gave unusable readings (listed).
+scan resumes it. Into a campaign whose placement has a pose, each point is
+checked as it is stored: the beam of the mirror feedback through the pose must
+pass within the tolerance of the point (5 sigma of the pose and input
+uncertainty, at least 2 mm, or --beam-tolerance). A point whose beam misses is
+stored all the same, flagged (meta beam_miss) and named: the reading is real,
+and it is the pose or the scan list that is wrong, which `sldv fuse` and
+`sldv report` name again. Exit status: 0 all measured, 1 error (the link
+failed; run again to resume), 3 some points gave unusable readings or beams
+that miss their points (listed).
 
 Examples:
   sldv scan head1.scan.csv --out test.sldv --placement P1 --port 5020
@@ -91,6 +98,13 @@ def add_arguments(p) -> None:
     p.add_argument(
         "--on-bad", choices=("skip", "raise"), default="skip", help="unusable reading: skip the point (default) or stop"
     )
+    p.add_argument(
+        "--beam-tolerance",
+        type=float,
+        metavar="MM",
+        help="flag a point whose beam misses it by more than MM (default: 5 sigma of the pose and input "
+        "uncertainty, at least 2 mm)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -136,6 +150,11 @@ def run(args) -> int:
             f"{args.scan_list}: was aimed in the campaign {scan_list.campaign}, not in {args.out} ({identity()})"
         )
     n = len(scan_list)
+    try:
+        check = _beam_check(args, sink)
+    except BaseException:
+        sink.close()
+        raise
 
     def progress(k, total, pid, m):
         if not args.quiet:
@@ -153,7 +172,7 @@ def run(args) -> int:
             settle_timeout_s=args.settle_timeout,
             measure_timeout_s=args.measure_timeout,
         ) as ctl:
-            report = run_scan(ctl, scan_list, sink, args.placement, progress=progress, on_bad=args.on_bad)
+            report = run_scan(ctl, scan_list, sink, args.placement, progress=progress, on_bad=args.on_bad, check=check)
     finally:
         close = getattr(sink, "close", None)
         if close:
@@ -161,7 +180,43 @@ def run(args) -> int:
     print(report.summary())
     if n and not args.quiet:
         print(f"{report.points_per_s:.1f} points/s", file=sys.stderr)
-    return 0 if report.complete else 3
+    return 0 if report.complete and not report.beam_misses else 3
+
+
+def _beam_check(args, sink):
+    """The check of each stored point's beam against its point, or None (said) when there is nothing to check."""
+    from ..campaign import Campaign, beam_checker
+
+    if args.beam_tolerance is not None and not 0 < args.beam_tolerance < math.inf:
+        from ..exceptions import InputError
+
+        raise InputError(f"--beam-tolerance must be a positive number of mm; got {args.beam_tolerance:g}")
+    if not isinstance(sink, Campaign):
+        return None  # a JSON-lines file holds no pose: `sldv fuse` checks the beams once they are in a campaign
+    if args.placement not in sink.placements:
+        return None  # the store names the unknown placement on the first append
+    found = beam_checker(sink, args.placement, tolerance_mm=args.beam_tolerance)
+    if found is None:
+        print(
+            f"sldv scan: note: placement {args.placement} has no pose yet: the beams are not checked against "
+            "their points (`sldv fuse` checks them once it is registered)",
+            file=sys.stderr,
+        )
+        return None
+
+    def check(point_id, feedback):
+        miss = found(point_id, feedback)
+        if miss is None:
+            return None
+        why = (
+            f"its beam passes {miss.miss_mm:.3g} mm from the point (tolerance {miss.tolerance_mm:.3g} mm): "
+            "stored, flagged"
+        )
+        if not args.quiet:
+            print(f"sldv scan: {args.placement} point {point_id}: {why}", file=sys.stderr, flush=True)
+        return why
+
+    return check
 
 
 def main(argv=None) -> int:

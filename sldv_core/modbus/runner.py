@@ -264,6 +264,9 @@ class ScanReport:
         Points in the scan list.
     elapsed_s : float
         Wall time of the run, seconds.
+    beam_misses : dict
+        Point id -> why its stored beam misses the point (the ``check`` of :func:`run_scan`):
+        measured and stored all the same, with ``meta["beam_miss"]``.
     """
 
     placement_id: str
@@ -272,6 +275,7 @@ class ScanReport:
     failed: dict = field(default_factory=dict)
     total: int = 0
     elapsed_s: float = 0.0
+    beam_misses: dict = field(default_factory=dict)
 
     @property
     def points_per_s(self) -> float:
@@ -297,6 +301,13 @@ class ScanReport:
         )
         for pid, why in self.failed.items():
             s += f"\n  failed {pid}: {why}"
+        if self.beam_misses:
+            s += (
+                f"\n{len(self.beam_misses)} stored measurement{'s' if len(self.beam_misses) != 1 else ''} "
+                "whose beam misses its point (the scan list may be another head's, or the pose wrong):"
+            )
+        for pid, why in self.beam_misses.items():
+            s += f"\n  beam misses {pid}: {why}"
         return s
 
 
@@ -322,6 +333,7 @@ def run_scan(
     progress: Callable[[int, int, str, Measurement], object] | None = None,
     on_bad: str = "skip",
     meta: dict | None = None,
+    check: Callable[[str, ArrayLike], object] | None = None,
 ) -> ScanReport:
     """Measure every point of a head's scan list that the sink does not hold yet.
 
@@ -344,6 +356,12 @@ def run_scan(
         record it in :attr:`ScanReport.failed` and go on, or stop.
     meta : dict, optional
         Extra metadata stored with every measurement.
+    check : callable, optional
+        ``check(point_id, feedback)`` before each measurement is stored: a problem with it (e.g. a
+        :class:`~sldv_core.campaign.BeamMiss` of :func:`~sldv_core.campaign.beam_checker`: its
+        beam misses its point) or None. A measurement with a problem is stored all the same, with
+        ``meta["beam_miss"]`` saying it, and named in :attr:`ScanReport.beam_misses`: the
+        reading is real, and the pose it was checked against may be what is wrong.
 
     Returns
     -------
@@ -389,6 +407,10 @@ def run_scan(
                 report.failed[pid] = str(exc)
                 continue
             info = {"command_v": [float(x), float(y)], **m.to_meta(), **(meta or {})}
+            problem = None if check is None else check(pid, m.feedback)
+            if problem is not None:
+                info["beam_miss"] = str(problem)
+                report.beam_misses[pid] = str(problem)
             # the feedback is where the beam really was (and what registration records)
             sink.append_measurement(
                 placement_id, pid, [m.velocity], frequency_hz=[m.frequency_hz], inputs=m.feedback, meta=info
