@@ -84,6 +84,10 @@ def run(args) -> int:
         from ..exceptions import InputError
 
         raise InputError(f"--placements names no placement; got {args.placements!r} (give e.g. P1,P2,P3)")
+    if args.beam_tolerance is not None and not 0 < args.beam_tolerance < float("inf"):
+        from ..exceptions import InputError
+
+        raise InputError(f"--beam-tolerance must be a positive number of mm; got {args.beam_tolerance:g}")
     shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
         try:
