@@ -194,7 +194,7 @@ def beam_lines(check: dict | None, *, limit: int = 20) -> list[str]:
 def beam_checker(
     campaign: Campaign, placement_id: str, *, tolerance_mm: float | None = None
 ) -> Callable[[str, ArrayLike], BeamMiss | None] | None:
-    """Make the check a scan runs on each point as it stores it: does its beam pass through the point?
+    """Make the check a scan runs on each point as it stores it: whether its beam passes through the point.
 
     Parameters
     ----------
