@@ -69,6 +69,23 @@ def _noise(info: dict) -> dict:
     return {"source": "none" if info.get("v_sigma_mm_s") is None else "given", "sigma_mm_s": None, "dof": 0}
 
 
+def uff_note(fusion: FusionResult) -> str:
+    """The notes of a fusion in the 80 characters of a UFF dataset 55's ID line 5 ("" when nothing to say)."""
+    info = fusion.info or {}
+    parts = []
+    if any(n.startswith("the stored fusion is out of date") for n in fusion.notes):
+        parts.append("stale fusion")
+    noise = _noise(info)
+    if noise["source"] == "estimated":
+        parts.append(f"LDV noise est. {float(noise['sigma_mm_s']):.3g} mm/s ({int(noise['dof'])} dof)")
+    elif noise["source"] == "none":
+        parts.append("no LDV noise (pose term only)")
+    n_miss = ((info.get("beam_check") or {}).get("n_misses")) or 0
+    if n_miss:
+        parts.append(f"{n_miss} beams miss their points")
+    return "; ".join(parts)
+
+
 def fusion_notes(info: dict) -> list:
     """The notes a fusion's info gives: where its LDV noise came from, and the beams that miss their points."""
     notes = []

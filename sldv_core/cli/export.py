@@ -39,6 +39,7 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from ..atomic import atomic_file
     from ..campaign import campaign_result, iter_ods_csv, load_fusion, ods_at_campaign_points
+    from ..campaign._results import uff_note
     from ..progress import Progress
     from ..validation import output_file
     from ._campaign_files import open_campaign
@@ -72,6 +73,7 @@ def run(args) -> int:
             ods_frequency_hz=fusion.frequency_hz,
             spectra=args.spectra,
             progress=lambda k, n: shown.count("datasets written", k, n),
+            ods_note=uff_note(fusion),
         )
     print(f"wrote {target}: datasets 15: {counts[15]}, 55: {counts[55]}, 58: {counts[58]}")
     return 0

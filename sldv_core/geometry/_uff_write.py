@@ -80,6 +80,7 @@ def export_uff(
     ods_frequency_hz: float | ArrayLike | None = None,
     spectra: bool = True,
     progress: Callable[[int, int], object] | None = None,
+    ods_note: str = "",
 ) -> dict:
     """Write the campaign's nodes, a fused ODS and the measurements to one UFF file (atomically).
 
@@ -100,6 +101,9 @@ def export_uff(
         Also write the measured line-of-sight records (dataset 58).
     progress : callable, optional
         ``progress(done, total)`` after each dataset, counting the datasets to write.
+    ods_note : str
+        What the ODS rests on, in short (the noise of its uncertainty, beams that miss their points):
+        ID line 5 of each dataset 55, at most 80 characters ("NONE" when empty).
 
     Returns
     -------
@@ -135,10 +139,12 @@ def export_uff(
     good = None if z is None else np.isfinite(z).all(axis=1)  # (points, lines): fused there
     n_55 = 0 if good is None else int(good.any(axis=0).sum())  # lines with a fused point: one dataset each
     total = 1 + n_55 + (campaign.n_measurements if spectra else 0)
-    return _write_atomic(pyuff, path, _datasets(pyuff, campaign, nodes, z, good, freq, spectra), total, progress)
+    note = " ".join(str(ods_note).split())[:80] or "NONE"
+    datasets = _datasets(pyuff, campaign, nodes, z, good, freq, spectra, note)
+    return _write_atomic(pyuff, path, datasets, total, progress)
 
 
-def _datasets(pyuff, campaign, nodes, z, good, freq, spectra: bool):
+def _datasets(pyuff, campaign, nodes, z, good, freq, spectra: bool, note: str = "NONE"):
     """The (dataset type, dataset) of :func:`export_uff`, each made when asked for (``good``: fused points)."""
     yield (
         15,
@@ -166,7 +172,7 @@ def _datasets(pyuff, campaign, nodes, z, good, freq, spectra: bool):
                     id2=f"{campaign.name}"[:80] or "NONE",
                     id3=f"frequency {f:.9g} Hz",
                     id4=f"line {k + 1} of {len(freq)}",
-                    id5="NONE",
+                    id5=note,
                     model_type=1,
                     analysis_type=5,
                     data_ch=2,

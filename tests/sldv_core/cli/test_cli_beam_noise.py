@@ -65,6 +65,11 @@ def test_a_placement_stored_with_another_heads_inputs_is_named_by_fuse_report_an
     head = [line for line in (tmp_path / "ods.csv").read_text().splitlines()[:5] if line.startswith("# note:")]
     assert code == 0 and any(f"the beams of {n} of 90 measurements miss" in h and "P1 " in h for h in head)
     assert f"sldv export: note: the beams of {n} of 90 measurements miss" in err
+    pyuff = pytest.importorskip("pyuff")
+    code, _, _ = _run(capsys, "export", run, "--uff", tmp_path / "ods.uff", "--quiet", "--no-spectra")
+    ods = [d for d in pyuff.UFF(str(tmp_path / "ods.uff")).read_sets() if d["type"] == 55]
+    assert code == 0 and len(ods) == 4
+    assert {d["id5"].strip() for d in ods} == {f"no LDV noise (pose term only); {n} beams miss their points"}
     # a fixed tolerance larger than every miss names none
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--beam-tolerance", "1e6")
     assert code == 0 and "Beam check (tolerance 1e+06 mm): the beams of all 90 measurements pass" in out
@@ -104,6 +109,10 @@ def test_four_heads_without_a_noise_report_the_noise_estimated_from_the_residual
     head = (tmp_path / "ods.csv").read_text().splitlines()[:3]
     assert head[1].startswith("# note: LDV noise not given: estimated from the least squares residuals")
     assert f"({dof} degrees of freedom)" in head[1] and head[2].startswith("point_id,")
+    pyuff = pytest.importorskip("pyuff")
+    code, _, _ = _run(capsys, "export", run, "--uff", tmp_path / "ods.uff", "--quiet", "--no-spectra")
+    ods = [d for d in pyuff.UFF(str(tmp_path / "ods.uff")).read_sets() if d["type"] == 55]
+    assert code == 0 and {d["id5"].strip() for d in ods} == {f"LDV noise est. {m.group(1)} mm/s ({dof} dof)"}
     # given, it is used as given and said so
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--ldv-sigma", "0.2")
     code, out, _ = _run(capsys, "report", run)
