@@ -140,6 +140,15 @@ def fuse(
     return fz.result(vel if y.ndim == 3 else vel[:, :, 0])
 
 
+def _as_real(a: np.ndarray) -> np.ndarray:
+    """A block (n, k, b) as real numbers: complex as (re, im) pairs along the last axis (n, k, 2b), a view if it can."""
+    if not np.iscomplexobj(a):
+        return np.asarray(a, dtype=float)
+    if a.dtype != np.complex128 or a.strides[-1] != a.itemsize:
+        a = np.ascontiguousarray(a, dtype=np.complex128)
+    return a.view(np.float64)
+
+
 class LineFuser:
     """The per-point part of :func:`fuse`, applied to frequency lines block by block.
 
@@ -280,16 +289,27 @@ class LineFuser:
         self._a_t = a_t
         self.estimator = np.ascontiguousarray(np.moveaxis(a_t, -1, 0))  # (p, 3, h)
         self.measured, self.n_measured, self.condition, self.fused = meas, count, cond, fused
-        # Points with more than 3 heads leave residuals: with equal weights (no noise given) their
-        # sum of squares is |y|^2 - v^T E^T E v, pooled over points and lines into the noise estimate.
+        # Points with more than 3 heads leave residuals r = M y, M = D - D E (E^T E)^-1 E^T D the
+        # projector on the residual space of the heads that measured them (D, unit weights: no noise
+        # given). Its unit eigenvectors B span that space: |r|^2 = |B^T y|^2, pooled over points and
+        # lines into the noise estimate, worked out from the readings alone.
         self._rss, self._dof = 0.0, 0
         self._noise_rows = None
         if self._estimate_noise:
             rows_ = np.flatnonzero(fused & (count > MIN_HEADS))
             if rows_.size:
                 self._noise_rows = rows_
-                self._noise_gram = tuple(c[rows_] for c in g)
+                self._noise_every = rows_.size == n_points  # then no copy of the rows per block
+                self._noise_measured_all = bool(meas[rows_].all())
                 self._noise_dof = (count[rows_] - MIN_HEADS).astype(np.int64)
+                er = np.moveaxis(rows[:, :, rows_], 2, 0)  # (r, h, 3), zero rows where not measured
+                every = np.ones(rows_.size, bool)
+                ginv = from_components(sym3_inverse(tuple(c[rows_] for c in g), every), every)
+                proj = -np.matmul(np.matmul(er, ginv), np.swapaxes(er, 1, 2))
+                proj[:, np.arange(n_heads), np.arange(n_heads)] += meas[rows_]
+                w, vec = np.linalg.eigh(proj)  # eigenvalues 0 or 1, ascending: the last n_heads - 3 span it
+                k = n_heads - MIN_HEADS
+                self._noise_basis = np.ascontiguousarray(np.swapaxes(vec[:, :, -k:] * w[:, None, -k:], 1, 2))
         self._var_v = None
         if self._sig2 is not None or self._ecov is not None:
             self._var_v = np.zeros((n_points, n_heads)) if self._sig2 is None else np.where(meas, self._sig2, 0.0)
@@ -317,37 +337,33 @@ class LineFuser:
         """
         if not hasattr(self, "fused"):
             raise InputError("LineFuser.apply() needs set_measured() first")
-        pre = None
         if self._noise_rows is not None:
-            pre = self._reading_norms(v_los)  # before an in-place fusion writes over the readings
-        vel = self._apply(v_los, out=out, in_place=in_place)
-        if pre is not None:
-            self._count_residuals(pre, vel)
-        return vel
+            self._count_residuals(v_los)  # before an in-place fusion writes over the readings
+        return self._apply(v_los, out=out, in_place=in_place)
 
-    def _reading_norms(self, v_los) -> np.ndarray:
-        """|y|^2 over the measured heads of the points that leave residuals: (r, b)."""
+    def _count_residuals(self, v_los) -> None:
+        """Add a block's residual sum of squares ``|B^T y|^2`` and its degrees of freedom (before it is fused).
+
+        ``B`` spans the residual space of each point (see :meth:`set_measured`), so no fused velocity
+        is needed: the readings can then be fused in place, and nothing cancels.
+        """
         y = np.asarray(v_los)
         if y.ndim != 3 or y.shape[:2] != (self.n_points, self.n_heads):
-            return None  # _apply names the error
-        rows = self._noise_rows
-        yr = y[rows]
-        a2 = yr.real**2 + yr.imag**2 if np.iscomplexobj(yr) else yr**2
-        return np.where(self.measured[rows][:, :, None], a2, 0.0).sum(axis=1)
-
-    def _count_residuals(self, pre: np.ndarray, vel: np.ndarray) -> None:
-        """Add a block's residual sum of squares, ``|y|^2 - |E v|^2``, and its degrees of freedom."""
-        vr = vel[self._noise_rows]
-        g0, g1, g2, g3, g4, g5 = (c[:, None] for c in self._noise_gram)
-        parts = [vr.real, vr.imag] if np.iscomplexobj(vr) else [vr]
-        fit = 0.0
-        for a in parts:
-            a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-            fit = fit + g0 * a0 * a0 + g1 * a1 * a1 + g2 * a2 * a2 + 2.0 * (g3 * a0 * a1 + g4 * a0 * a2 + g5 * a1 * a2)
-        rss = pre - fit
+            return  # apply names the error
+        f = _as_real(y if self._noise_every else y[self._noise_rows])  # complex: (re, im) pairs
+        basis = self._noise_basis  # (r, k, h)
+        rss = None
+        for j in range(basis.shape[1]):
+            z = None
+            for k in range(basis.shape[2]):
+                term = basis[:, j, k, None] * f[:, k]
+                if not self._noise_measured_all:
+                    term[~self.measured[self._noise_rows, k]] = 0.0  # any reading (NaN too) where not measured
+                z = term if z is None else np.add(z, term, out=z)
+            rss = z * z if rss is None else rss + z * z
         ok = np.isfinite(rss)
-        self._rss += float(np.maximum(rss[ok], 0.0).sum())  # rounding can take a tiny one below 0
-        self._dof += int((self._noise_dof[:, None] * ok).sum()) * len(parts)
+        self._rss += float(rss[ok].sum())
+        self._dof += int((self._noise_dof[:, None] * ok).sum())
 
     def noise_estimate(self) -> tuple[float | None, int]:
         """Give the LDV noise estimated from the residuals of the blocks applied so far.
