@@ -70,6 +70,8 @@ def test_stored_the_estimate_comes_back_with_its_covariance_and_its_note(tmp_pat
     np.testing.assert_allclose(back.covariance, memory.covariance, rtol=1e-9)
     assert len(back.notes) == 1 and back.notes[0].startswith("LDV noise not given: estimated from the least squares")
     assert f"sigma {memory.ldv_sigma_estimate_mm_s:.3g} mm/s ({back.ldv_sigma_dof} degrees of freedom)" in back.notes[0]
+    c.store_fusion(memory)  # stored whole: its variances are kept without the estimate, which comes back once
+    np.testing.assert_allclose(campaign_result(c).covariance, memory.covariance, rtol=1e-12)
     c.close()
 
 
