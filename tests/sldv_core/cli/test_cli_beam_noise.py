@@ -3,6 +3,7 @@ LDV noise of the uncertainty came from (given, estimated from the residuals, or 
 
 from __future__ import annotations
 
+import importlib.util
 import re
 from pathlib import Path
 
@@ -12,6 +13,8 @@ import pytest
 from sldv_core import Campaign, SimulatedRig, aim, estimate_pose
 from sldv_core.cli import main as sldv_main
 from sldv_core.sim import look_at_pose
+
+PYUFF = importlib.util.find_spec("pyuff") is not None
 
 
 def _write(path: Path, *, n_heads: int = 3, n_points: int = 30, inputs_of: dict | None = None) -> SimulatedRig:
@@ -29,6 +32,15 @@ def _write(path: Path, *, n_heads: int = 3, n_points: int = 30, inputs_of: dict 
             vals = np.stack([rig.measure_los(src, x, rng=rng) for _ in range(4)], axis=1)
             c.append_measurements(pid, rig.point_ids, vals, frequency_hz=[40.0, 41.0, 42.0, 43.0], inputs=x)
     return rig
+
+
+def _uff_ods(capsys, run: Path, tmp_path: Path) -> list:
+    """The datasets 55 of `sldv export --uff`."""
+    import pyuff
+
+    code, _, err = _run(capsys, "export", run, "--uff", tmp_path / "ods.uff", "--quiet", "--no-spectra")
+    assert code == 0, err
+    return [d for d in pyuff.UFF(str(tmp_path / "ods.uff")).read_sets() if d["type"] == 55]
 
 
 def _run(capsys, *argv) -> tuple[int, str, str]:
@@ -65,11 +77,10 @@ def test_a_placement_stored_with_another_heads_inputs_is_named_by_fuse_report_an
     head = [line for line in (tmp_path / "ods.csv").read_text().splitlines()[:5] if line.startswith("# note:")]
     assert code == 0 and any(f"the beams of {n} of 90 measurements miss" in h and "P1 " in h for h in head)
     assert f"sldv export: note: the beams of {n} of 90 measurements miss" in err
-    pyuff = pytest.importorskip("pyuff")
-    code, _, _ = _run(capsys, "export", run, "--uff", tmp_path / "ods.uff", "--quiet", "--no-spectra")
-    ods = [d for d in pyuff.UFF(str(tmp_path / "ods.uff")).read_sets() if d["type"] == 55]
-    assert code == 0 and len(ods) == 4
-    assert {d["id5"].strip() for d in ods} == {f"no LDV noise (pose term only); {n} beams miss their points"}
+    if PYUFF:  # (Debian's python3 has no pyuff)
+        ods = _uff_ods(capsys, run, tmp_path)
+        assert len(ods) == 4
+        assert {d["id5"].strip() for d in ods} == {f"no LDV noise (pose term only); {n} beams miss their points"}
     # a fixed tolerance larger than every miss names none
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--beam-tolerance", "1e6")
     assert code == 0 and "Beam check (tolerance 1e+06 mm): the beams of all 90 measurements pass" in out
@@ -109,10 +120,9 @@ def test_four_heads_without_a_noise_report_the_noise_estimated_from_the_residual
     head = (tmp_path / "ods.csv").read_text().splitlines()[:3]
     assert head[1].startswith("# note: LDV noise not given: estimated from the least squares residuals")
     assert f"({dof} degrees of freedom)" in head[1] and head[2].startswith("point_id,")
-    pyuff = pytest.importorskip("pyuff")
-    code, _, _ = _run(capsys, "export", run, "--uff", tmp_path / "ods.uff", "--quiet", "--no-spectra")
-    ods = [d for d in pyuff.UFF(str(tmp_path / "ods.uff")).read_sets() if d["type"] == 55]
-    assert code == 0 and {d["id5"].strip() for d in ods} == {f"LDV noise est. {m.group(1)} mm/s ({dof} dof)"}
+    if PYUFF:
+        ods = _uff_ods(capsys, run, tmp_path)
+        assert {d["id5"].strip() for d in ods} == {f"LDV noise est. {m.group(1)} mm/s ({dof} dof)"}
     # given, it is used as given and said so
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--ldv-sigma", "0.2")
     code, out, _ = _run(capsys, "report", run)
