@@ -136,6 +136,8 @@ def run(args) -> int:
     from ..exceptions import InputError
     from ..modbus.runner import run_scan
 
+    if args.beam_tolerance is not None and not 0 < args.beam_tolerance < math.inf:  # before the file is opened
+        raise InputError(f"--beam-tolerance must be a positive number of mm; got {args.beam_tolerance:g}")
     scan_list = read_scan_list(args.scan_list)
     if scan_list.placement_id is not None and scan_list.placement_id != args.placement:
         raise InputError(
@@ -187,10 +189,6 @@ def _beam_check(args, sink):
     """The check of each stored point's beam against its point, or None (said) when there is nothing to check."""
     from ..campaign import Campaign, beam_checker
 
-    if args.beam_tolerance is not None and not 0 < args.beam_tolerance < math.inf:
-        from ..exceptions import InputError
-
-        raise InputError(f"--beam-tolerance must be a positive number of mm; got {args.beam_tolerance:g}")
     if not isinstance(sink, Campaign):
         return None  # a JSON-lines file holds no pose: `sldv fuse` checks the beams once they are in a campaign
     if args.placement not in sink.placements:
