@@ -4,6 +4,7 @@ The modules inside are private; these are the public names (``sldv_core.campaign
 also re-exported by :mod:`sldv_core`).
 """
 
+from ._beams import BeamMiss, beam_checker, beam_lines, beam_misses
 from ._campaign import FORMAT_VERSION, Campaign
 from ._fusion import FusionBlocks, fuse_campaign, fuse_campaign_blocks, fusion_inputs
 from ._fusion_store import FusionWriter, StoredFusion
@@ -20,6 +21,7 @@ from ._results import (
     ods_at_campaign_points,
     ods_csv,
     stale_fusion,
+    uff_note,
 )
 from ._stack import StackBlock
 
@@ -53,4 +55,9 @@ __all__ = [
     "read_beams_csv",
     "readings_source",
     "coherence_summary",
+    "BeamMiss",
+    "beam_misses",
+    "beam_checker",
+    "beam_lines",
+    "uff_note",
 ]

@@ -15,7 +15,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..exceptions import InputError
-from ..fusion import MIN_HEADS, FusionResult, LineFuser
+from ..fusion import MIN_HEADS, FusionResult, LineFuser, noise_estimated_note
+from ._beams import beam_note
 from ._fusion import fuse_campaign
 from ._fusion_store import StoredFusion
 
@@ -34,26 +35,96 @@ __all__ = [
     "ODS_CSV_HEADER",
 ]
 
-#: The note of a fusion made without LDV noise: its stated uncertainty is the pose term only.
+#: The note of a fusion made without LDV noise that no point measured by more than 3 heads could
+#: estimate: its stated uncertainty is the pose term only.
 NO_LDV_NOISE = (
-    "no LDV noise given (neither --ldv-sigma nor the campaign's ldv_sigma_mm_s): equal weights, and the "
-    "uncertainty holds the pose term only"
+    "no LDV noise given (neither --ldv-sigma nor the campaign's ldv_sigma_mm_s) and none estimated (no point "
+    "measured by more than 3 heads): equal weights, and the uncertainty holds the pose term only"
 )
 
 
 def result_from_stored(f: StoredFusion, lines: slice = slice(None)) -> FusionResult:
     """The :class:`FusionResult` of a stored fusion over ``lines`` (the body of ``Campaign.load_fusion``)."""
     info = f.info or {}
+    noise = _noise(info)
     fz = LineFuser.from_parts(
         f.point_arrays,
         sign=info.get("sign", 1.0),
         max_condition=info.get("max_condition", 100.0),
         min_heads=info.get("min_heads", MIN_HEADS),
+        noise_estimate=(noise.get("sigma_mm_s"), noise.get("dof", 0)) if noise["source"] == "estimated" else None,
     )
     velocity = f.read("velocity", lines)
     fz.observe(velocity)
     res = fz.result(velocity, point_ids=f.point_ids, frequency_hz=np.asarray(f.frequency_hz)[lines])
-    return dataclasses.replace(res, placement_ids=list(f.placement_ids), info=dict(info))
+    return dataclasses.replace(res, placement_ids=list(f.placement_ids), info=dict(info), ldv_noise=noise["source"])
+
+
+def _noise(info: dict) -> dict:
+    """A fusion's ``info["ldv_noise"]``; one stored by an older sldv has none: given or not by its v_sigma_mm_s."""
+    noise = info.get("ldv_noise")
+    if isinstance(noise, dict) and noise.get("source") in ("given", "estimated", "none"):
+        return noise
+    return {"source": "none" if info.get("v_sigma_mm_s") is None else "given", "sigma_mm_s": None, "dof": 0}
+
+
+def uff_note(fusion: FusionResult) -> str:
+    """Give the notes of a fusion in the 80 characters of a UFF dataset 55's ID line 5.
+
+    Parameters
+    ----------
+    fusion : FusionResult
+        A campaign's fusion, with its notes and ``info``.
+
+    Returns
+    -------
+    str
+        A stale fusion, the source of its LDV noise and the beams that miss their points, in
+        short; "" when there is nothing to say.
+
+    Examples
+    --------
+    >>> from sldv_core.fusion import fuse
+    >>> import numpy as np
+    >>> e = np.eye(3)[None].repeat(2, 0)
+    >>> uff_note(fuse(e, np.ones((2, 3)), ldv_sigma_mm_s=0.1))
+    ''
+    """
+    info = fusion.info or {}
+    parts = []
+    if any(n.startswith("the stored fusion is out of date") for n in fusion.notes):
+        parts.append("stale fusion")
+    noise = (
+        _noise(info)
+        if "ldv_noise" in info or "v_sigma_mm_s" in info
+        else {  # a fusion made in memory: its own fields say it
+            "source": fusion.ldv_noise,
+            "sigma_mm_s": fusion.ldv_sigma_estimate_mm_s,
+            "dof": fusion.ldv_sigma_dof,
+        }
+    )
+    if noise["source"] == "estimated":
+        parts.append(f"LDV noise est. {float(noise['sigma_mm_s']):.3g} mm/s ({int(noise['dof'])} dof)")
+    elif noise["source"] == "none":
+        parts.append("no LDV noise (pose term only)")
+    n_miss = ((info.get("beam_check") or {}).get("n_misses")) or 0
+    if n_miss:
+        parts.append(f"{n_miss} beams miss their points")
+    return "; ".join(parts)
+
+
+def fusion_notes(info: dict) -> list:
+    """The notes a fusion's info gives: where its LDV noise came from, and the beams that miss their points."""
+    notes = []
+    noise = _noise(info or {})
+    if noise["source"] == "estimated":
+        notes.append(noise_estimated_note(float(noise["sigma_mm_s"]), int(noise["dof"])))
+    elif noise["source"] == "none":
+        notes.append(NO_LDV_NOISE)
+    beams = beam_note((info or {}).get("beam_check"))
+    if beams:
+        notes.append(beams)
+    return notes
 
 
 def load_fusion(campaign: Campaign, *, lines: slice = slice(None)) -> FusionResult:
@@ -137,8 +208,7 @@ def campaign_result(campaign: Campaign, *, lines: slice = slice(None), **options
         stale = stale_fusion(campaign, stored=stored)
         if stale:
             notes.append(stale)
-        if (stored.info or {}).get("v_sigma_mm_s") is None:
-            notes.append(NO_LDV_NOISE)
+        notes += fusion_notes(stored.info or {})
         return dataclasses.replace(load_fusion(campaign, lines=lines), notes=tuple(notes))
     where = getattr(campaign, "path", None)
     settings = ", ".join(f"{k} {v}" for k, v in sorted(options.items())) or "the default settings"
@@ -146,10 +216,8 @@ def campaign_result(campaign: Campaign, *, lines: slice = slice(None), **options
         f"not stored: fused in memory with {settings}; this is not the fusion "
         + (f"{where} holds" if stored is not None else f"of {where or 'the campaign'}: run `sldv fuse` to store one")
     ]
-    if options.get("ldv_sigma_mm_s") is None and not (getattr(campaign, "meta", None) or {}).get("ldv_sigma_mm_s"):
-        notes.append(NO_LDV_NOISE)
     res = fuse_campaign(campaign, **options)
-    return dataclasses.replace(res, notes=tuple(notes))
+    return dataclasses.replace(res, notes=tuple(notes + fusion_notes(res.info)))
 
 
 def stale_fusion(campaign: Campaign, *, stored: StoredFusion | None = None) -> str:

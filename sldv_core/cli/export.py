@@ -41,7 +41,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from ..atomic import atomic_file
-    from ..campaign import campaign_result, iter_ods_csv, load_fusion, ods_at_campaign_points
+    from ..campaign import campaign_result, iter_ods_csv, load_fusion, ods_at_campaign_points, uff_note
     from ..progress import Progress
     from ..validation import output_file
     from ._campaign_files import open_campaign
@@ -86,6 +86,7 @@ def run(args) -> int:
             ods_frequency_hz=fusion.frequency_hz,
             spectra=args.spectra,
             progress=lambda k, n: shown.count("datasets written", k, n),
+            ods_note=uff_note(fusion),
         )
     print(f"wrote {target}: datasets " + ", ".join(f"{k}: {n}" for k, n in counts.items()))
     return 0

@@ -2,8 +2,9 @@
 
 The report `sldv demo` writes, without the comparison with a known truth
 (a real campaign has none): per placement the pose, its uncertainty and
-residuals and how many points it measured; then the fused result's
-conditioning, the points not fused and why, and the median uncertainty.
+residuals and how many points it measured, and the measurements whose beam
+misses the point they are stored under (the check `sldv fuse` made); then the
+fused result's conditioning, the points not fused and why, and the median uncertainty.
 
 Examples:
   sldv report run.sldv
@@ -29,7 +30,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from ..atomic import atomic_write_text
-    from ..campaign import campaign_result, coherence_summary, load_fusion, readings_source
+    from ..campaign import beam_lines, campaign_result, coherence_summary, load_fusion, readings_source
     from ..validation import output_file
     from ..workflow import campaign_report
     from ._campaign_files import open_campaign
@@ -50,6 +51,8 @@ def run(args) -> int:
                 + (f"; {coh}" if (coh := coherence_summary(camp, pid)) else "")
                 for pid in camp.placements
             ),
+            # each measurement's beam through its placement's pose, against the point it is stored under
+            *beam_lines((fusion.info or {}).get("beam_check")),
         ]
         text = campaign_report(
             camp,

@@ -104,6 +104,7 @@ def export_uff(
     ods_frequency_hz: float | ArrayLike | None = None,
     spectra: bool = True,
     progress: Callable[[int, int], object] | None = None,
+    ods_note: str = "",
 ) -> dict:
     """Write the campaign's structure, a fused ODS and the measurements to one UFF file (atomically).
 
@@ -126,6 +127,9 @@ def export_uff(
         coordinate systems.
     progress : callable, optional
         ``progress(done, total)`` after each dataset, counting the datasets to write.
+    ods_note : str
+        What the ODS rests on, in short (the noise of its uncertainty, beams that miss their points):
+        ID line 5 of each dataset 55, at most 80 characters ("NONE" when empty).
 
     Returns
     -------
@@ -226,7 +230,8 @@ def export_uff(
                     job.put(out, 2412, lambda t: us.write_2412(t, faces, num.structure))
                 for k, trace in enumerate(trace_list, 1):
                     job.put(out, 82, lambda t, k=k, trace=trace: us.write_82(t, k, trace, num.structure))
-                for dset in _ods_datasets(campaign, num, z, good, freq, note):
+                ods_id5 = " ".join(" ".join(x.split()) for x in (str(ods_note), note or "") if x.strip())
+                for dset in _ods_datasets(campaign, num, z, good, freq, ods_id5):
                     job.put(out, 55, dset)
                 if spectra:
                     with open(later, "rb") as rest:
