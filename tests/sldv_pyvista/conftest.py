@@ -6,12 +6,19 @@ import os
 from pathlib import Path
 
 import pytest
+from xwindow import start_display
 
 pv = pytest.importorskip("pyvista")
 
 if not os.environ.get("DISPLAY"):
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 pv.OFF_SCREEN = True
+
+
+@pytest.fixture()
+def display():
+    """Our own Xvfb (``tests/helpers/xwindow.py``), for the tests of real windows."""
+    yield from start_display()
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,6 @@ the recorded targets is compared with the simulator's truth (its rig's head 0).
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -20,6 +19,8 @@ pv = pytest.importorskip("pyvista")
 Image = pytest.importorskip("PIL.Image")
 pytest.importorskip("pymodbus")
 
+from xwindow import xdotool  # noqa: E402
+
 from sldv_core import Campaign, SimulatedRig, estimate_pose, read_targets  # noqa: E402
 from sldv_core.aiming import aim  # noqa: E402
 
@@ -27,34 +28,6 @@ W, H = 900, 700
 SLDV = [sys.executable, "-m", "sldv_core.cli"]
 REPO = Path(__file__).resolve().parents[2]
 COARSE, FINE = 0.1, 0.01
-
-
-def _tools():
-    missing = [t for t in ("Xvfb", "xdotool") if shutil.which(t) is None]
-    if missing:
-        pytest.skip(f"{', '.join(missing)} required (Debian packages xvfb, xdotool); ./dev/test installs them as root")
-
-
-@pytest.fixture()
-def display():
-    """Our own Xvfb on a display number it picks itself (-displayfd): no clash with other test runs."""
-    _tools()
-    r, w = os.pipe()
-    proc = subprocess.Popen(
-        ["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-        pass_fds=(w,),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    os.close(w)
-    with os.fdopen(r) as fh:
-        number = fh.readline().strip()
-    if not number:
-        proc.kill()
-        pytest.fail("Xvfb did not start")
-    yield f":{number}"
-    proc.kill()
-    proc.wait(10)
 
 
 @pytest.fixture()
@@ -76,16 +49,6 @@ def controller_sim():
         sim.wait(10)
 
 
-def _xdotool(disp, *args, timeout=60):
-    return subprocess.run(
-        ["xdotool", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=dict(os.environ, DISPLAY=disp),
-    )
-
-
 def _start(display, *args):
     env = {k: v for k, v in os.environ.items() if k != "VTK_DEFAULT_OPENGL_WINDOW"}
     env["DISPLAY"] = display
@@ -98,7 +61,7 @@ def _window(display, app, name, timeout_s=120.0):
     """The window's id once it is mapped; a command that ended first fails with its own error."""
     deadline = time.monotonic() + timeout_s
     while True:
-        found = _xdotool(display, "search", "--onlyvisible", "--name", name)
+        found = xdotool(display, "search", "--onlyvisible", "--name", name)
         if found.returncode == 0 and found.stdout.split():
             time.sleep(1.5)  # the first frame drawn
             return found.stdout.split()[0]
@@ -133,7 +96,7 @@ def _jog_keys(delta):
 
 def _press(display, wid, keys):
     for k in range(0, len(keys), 40):
-        done = _xdotool(display, "key", "--window", wid, "--delay", "15", *keys[k : k + 40])
+        done = xdotool(display, "key", "--window", wid, "--delay", "15", *keys[k : k + 40])
         assert done.returncode == 0, done.stderr
     time.sleep(0.5)
 
@@ -159,8 +122,8 @@ def _moved(address, before, timeout_s=30.0):
 
 
 def _click(display, wid, x, y):
-    assert _xdotool(display, "mousemove", "--window", wid, int(round(x)), int(round(y))).returncode == 0
-    assert _xdotool(display, "click", "1").returncode == 0
+    assert xdotool(display, "mousemove", "--window", wid, int(round(x)), int(round(y))).returncode == 0
+    assert xdotool(display, "click", "1").returncode == 0
     time.sleep(0.6)
 
 
@@ -253,7 +216,7 @@ def test_register_jogged_clicked_and_recorded_gives_the_true_pose(display, contr
             assert np.abs(got - want[k]).max() <= FINE / 2 + 1e-6
             _press(display, wid, ["Return"])
         time.sleep(0.5)
-        _xdotool(display, "key", "--window", wid, "q")
+        xdotool(display, "key", "--window", wid, "q")
         stdout, stderr = app.communicate(timeout=120)
     finally:
         if app.poll() is None:
@@ -316,9 +279,9 @@ def test_view_keys_and_click_drive_the_beam_and_record(display, controller_sim, 
         want = aim(pl.scanner, pl.pose, point[None, :]).inputs[0]
         assert np.abs(aimed - want).max() < 0.05, (aimed, want)  # the pick is within a pixel of the point
         _press(display, wid, ["Return"])
-        _xdotool(display, "mousemove", "--window", wid, W - 5, H // 2)  # away: the hover label covered the dot
+        xdotool(display, "mousemove", "--window", wid, W - 5, H // 2)  # away: the hover label covered the dot
         time.sleep(0.8)  # a feedback tick: the dot is drawn at the settled mirrors
-        _xdotool(display, "key", "--window", wid, "q")
+        xdotool(display, "key", "--window", wid, "q")
         stdout, stderr = app.communicate(timeout=120)
     finally:
         if app.poll() is None:

@@ -18,10 +18,10 @@ pv = pytest.importorskip("pyvista")
 Image = pytest.importorskip("PIL.Image")
 pytest.importorskip("pymodbus")
 
+from xwindow import xdotool  # noqa: E402  (the display fixture is our own Xvfb: conftest.py)
+
 from sldv_core import Campaign, SimulatedRig, aim  # noqa: E402
 from sldv_core.aiming import make_scan_list  # noqa: E402
-
-from .test_real_window import _xdotool, display  # noqa: E402, F401  (our own Xvfb, and xdotool on it)
 
 REPO = Path(__file__).resolve().parents[2]
 SLDV = [sys.executable, "-m", "sldv_core.cli"]
@@ -76,7 +76,7 @@ class _Lines:
         raise AssertionError(f"no such count line in {timeout:g} s: {self.lines[-3:]}; {self.err.read_text()}")
 
 
-def test_view_follows_a_scan_appending_from_another_process(display, tmp_path):  # noqa: F811
+def test_view_follows_a_scan_appending_from_another_process(display, tmp_path):
     path, sl = _campaign(tmp_path)
     shot = tmp_path / "follow.png"
     err = open(tmp_path / "viewer.err", "w")  # a file: read when something fails, never a full pipe
@@ -120,9 +120,9 @@ def test_view_follows_a_scan_appending_from_another_process(display, tmp_path): 
         assert f"placement P2: {n} measured, 0 already in the file, 1 failed" in scan.stdout
         assert "locked" not in scan.stderr and "Traceback" not in scan.stderr
         last = out.wait(lambda c: c["placements"]["P2"]["measured"] == n, timeout=30)
-        found = _xdotool(display, "search", "--name", "sldv view run.sldv")
+        found = xdotool(display, "search", "--name", "sldv view run.sldv")
         assert found.returncode == 0, found.stderr
-        _xdotool(display, "key", "--window", found.stdout.split()[0], "q")
+        xdotool(display, "key", "--window", found.stdout.split()[0], "q")
         viewer.wait(timeout=60)
         out.join()
     finally:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -15,47 +14,11 @@ import pytest
 pv = pytest.importorskip("pyvista")
 Image = pytest.importorskip("PIL.Image")
 
+from xwindow import xdotool  # noqa: E402
+
 from sldv_core import Campaign, SimulatedRig, read_targets  # noqa: E402
 
 W, H = 900, 700
-
-
-def _tools():
-    missing = [t for t in ("Xvfb", "xdotool") if shutil.which(t) is None]
-    if missing:
-        pytest.skip(f"{', '.join(missing)} required (Debian packages xvfb, xdotool); ./dev/test installs them as root")
-
-
-@pytest.fixture()
-def display():
-    """Our own Xvfb on a display number it picks itself (-displayfd): no clash with other test runs."""
-    _tools()
-    r, w = os.pipe()
-    proc = subprocess.Popen(
-        ["Xvfb", "-displayfd", str(w), "-screen", "0", "1280x1024x24", "-nolisten", "tcp"],
-        pass_fds=(w,),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    os.close(w)
-    with os.fdopen(r) as fh:
-        number = fh.readline().strip()
-    if not number:
-        proc.kill()
-        pytest.fail("Xvfb did not start")
-    yield f":{number}"
-    proc.kill()
-    proc.wait(10)
-
-
-def _xdotool(disp, *args, timeout=30):
-    return subprocess.run(
-        ["xdotool", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env=dict(os.environ, DISPLAY=disp),
-    )
 
 
 def _projected(mesh, points):
@@ -80,7 +43,7 @@ def _projected(mesh, points):
     return np.array(out), pixel_mm
 
 
-def test_register_window_clicked_with_xdotool(display, tmp_path):
+def test_register_window_clicked_withxdotool(display, tmp_path):
     rig = SimulatedRig.default(seed=0, n_points=10)
     geometry = tmp_path / "plate.sldv"
     Campaign(name="plate", mesh=rig.mesh).save(geometry)
@@ -121,20 +84,20 @@ def test_register_window_clicked_with_xdotool(display, tmp_path):
         cwd=repo,
     )
     try:
-        found = _xdotool(display, "search", "--sync", "--name", "sldv register", timeout=120)
+        found = xdotool(display, "search", "--sync", "--name", "sldv register", timeout=120)
         assert found.returncode == 0, found.stderr
         wid = found.stdout.split()[0]
         time.sleep(1.5)  # the first frame drawn
         where, pixel_mm = _projected(rig.mesh, targets.points)
         n = 5
         for x, y in where[:n]:
-            assert _xdotool(display, "mousemove", "--window", wid, int(round(x)), int(round(y))).returncode == 0
-            assert _xdotool(display, "click", "1").returncode == 0
+            assert xdotool(display, "mousemove", "--window", wid, int(round(x)), int(round(y))).returncode == 0
+            assert xdotool(display, "click", "1").returncode == 0
             time.sleep(0.4)
-        _xdotool(display, "mousemove", "--window", wid, 3, 3)
-        _xdotool(display, "click", "1")  # the background: nothing added
+        xdotool(display, "mousemove", "--window", wid, 3, 3)
+        xdotool(display, "click", "1")  # the background: nothing added
         time.sleep(0.4)
-        _xdotool(display, "key", "--window", wid, "q")
+        xdotool(display, "key", "--window", wid, "q")
         stdout, stderr = app.communicate(timeout=120)
     finally:
         if app.poll() is None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from readings_files import spectra_csv
 
 from sldv_core.campaign import (
     BEAM_SCANNER_NAME,
@@ -29,17 +30,6 @@ def directions_from(head_origin, points):
     return d / np.linalg.norm(d, axis=1)[:, None]
 
 
-def readings_csv(path, ids, freq, values, beams, cols):
-    rows = ["point_id,frequency_hz,re,im," + ",".join(cols)]
-    for pid, vals, b in zip(ids, values, beams):
-        for f, val in zip(freq, vals):
-            rows.append(
-                f"{pid},{float(f)!r},{float(val.real)!r},{float(val.imag)!r}," + ",".join(repr(float(x)) for x in b)
-            )
-    path.write_text("\n".join(rows) + "\n")
-    return path
-
-
 def test_three_heads_imported_with_directions_fuse_to_the_true_ods(tmp_path):
     # Beam directions through the true head positions, readings e . v of the rig's true ODS, no
     # noise: the fusion must give the true 3D velocity, which fails unless each direction is kept
@@ -50,7 +40,7 @@ def test_three_heads_imported_with_directions_fuse_to_the_true_ods(tmp_path):
     for k, head in enumerate(rig.heads):
         e = directions_from(head.translation, x)
         los = np.einsum("ij,ij->i", e, v)
-        p = readings_csv(tmp_path / f"H{k}.csv", rig.point_ids, [rig.frequency_hz], los[:, None], e, ("ex", "ey", "ez"))
+        p = spectra_csv(tmp_path / f"H{k}.csv", rig.point_ids, [rig.frequency_hz], los[:, None], e, ("ex", "ey", "ez"))
         summary = c.import_measurements(f"H{k}", read_readings_csv(p))
         assert summary.created and summary.n_points == len(x) and summary.n_lines == 1
         np.testing.assert_allclose(c.placements[f"H{k}"].pose.translation, head.translation, atol=1e-6)

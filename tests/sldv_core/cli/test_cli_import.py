@@ -8,6 +8,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from readings_files import spectra_csv
 
 from sldv_core import Campaign, SimulatedRig
 from sldv_core.campaign import fuse_campaign
@@ -19,17 +20,6 @@ def sldv(capsys, *args):
     code = main([str(a) for a in args])
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def spectra_csv(path, ids, freqs, values, beams, cols):
-    rows = ["point_id,frequency_hz,re,im," + ",".join(cols)]
-    for pid, vals, b in zip(ids, values, beams):
-        for f, val in zip(freqs, vals):
-            rows.append(
-                f"{pid},{float(f)!r},{float(val.real)!r},{float(val.imag)!r}," + ",".join(repr(float(x)) for x in b)
-            )
-    path.write_text("\n".join(rows) + "\n")
-    return path
 
 
 @pytest.fixture
