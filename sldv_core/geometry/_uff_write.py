@@ -230,7 +230,7 @@ def export_uff(
                     job.put(out, 2412, lambda t: us.write_2412(t, faces, num.structure))
                 for k, trace in enumerate(trace_list, 1):
                     job.put(out, 82, lambda t, k=k, trace=trace: us.write_82(t, k, trace, num.structure))
-                ods_id5 = " ".join(" ".join(x.split()) for x in (str(ods_note), note or "") if x.strip())
+                ods_id5 = "; ".join(" ".join(x.split()) for x in (str(ods_note), note or "") if x.strip())
                 for dset in _ods_datasets(campaign, num, z, good, freq, ods_id5):
                     job.put(out, 55, dset)
                 if spectra:

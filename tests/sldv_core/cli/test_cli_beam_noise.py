@@ -80,12 +80,18 @@ def test_a_placement_stored_with_another_heads_inputs_is_named_by_fuse_report_an
     if PYUFF:  # (Debian's python3 has no pyuff)
         ods = _uff_ods(capsys, run, tmp_path)
         assert len(ods) == 4
-        assert {d["id5"].strip() for d in ods} == {f"no LDV noise (pose term only); {n} beams miss their points"}
+        # the ODS's notes first; then, within the 80 characters, that the campaign keeps no structure
+        want = f"no LDV noise (pose term only); {n} beams miss their points"
+        assert all(d["id5"].strip().startswith(want) for d in ods), {d["id5"] for d in ods}
     # a fixed tolerance larger than every miss names none
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--beam-tolerance", "1e6")
     assert code == 0 and "Beam check (tolerance 1e+06 mm): the beams of all 90 measurements pass" in out
-    code, _, err = _run(capsys, "fuse", run, "--quiet", "--beam-tolerance", "-1")
-    assert code == 1 and err.strip() == "sldv fuse: error: --beam-tolerance must be a positive number of mm; got -1"
+    with pytest.raises(SystemExit) as info:  # argparse's usage error, exit 2
+        sldv_main(["fuse", str(run), "--quiet", "--beam-tolerance", "-1"])
+    assert info.value.code == 2
+    assert capsys.readouterr().err.strip() == (
+        "sldv fuse: error: argument --beam-tolerance: must be a number > 0 mm; got -1 (see sldv fuse --help)"
+    )
 
 
 def test_a_correct_campaign_names_no_measurement(tmp_path, capsys):
@@ -122,7 +128,8 @@ def test_four_heads_without_a_noise_report_the_noise_estimated_from_the_residual
     assert f"({dof} degrees of freedom)" in head[1] and head[2].startswith("point_id,")
     if PYUFF:
         ods = _uff_ods(capsys, run, tmp_path)
-        assert {d["id5"].strip() for d in ods} == {f"LDV noise est. {m.group(1)} mm/s ({dof} dof)"}
+        want = f"LDV noise est. {m.group(1)} mm/s ({dof} dof)"
+        assert all(d["id5"].strip().startswith(want) for d in ods), {d["id5"] for d in ods}
     # given, it is used as given and said so
     code, out, _ = _run(capsys, "fuse", run, "--quiet", "--ldv-sigma", "0.2")
     code, out, _ = _run(capsys, "report", run)

@@ -71,9 +71,9 @@ def test_a_correct_list_flags_nothing_and_a_fixed_tolerance_is_checked(start_sim
     with Campaign.create(tmp_path / "run.sldv", point_ids=rig.point_ids, points=rig.measurement_points) as c:
         c.add_placement(rig.scanner, pose=rig.heads[1])
     proc = _scan(tmp_path, sim.port, "--beam-tolerance", "-2")
-    assert proc.returncode == 1 and proc.stderr.strip().splitlines()[-1] == (
-        "sldv scan: error: --beam-tolerance must be a positive number of mm; got -2"
-    )
+    assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [  # argparse's usage error
+        "sldv scan: error: argument --beam-tolerance: must be a number > 0 mm; got -2 (see sldv scan --help)"
+    ]
     proc = _scan(tmp_path, sim.port)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "beam misses" not in proc.stdout and "its beam passes" not in proc.stderr
