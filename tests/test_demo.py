@@ -111,10 +111,15 @@ def test_demo_quiet_and_seed(tmp_path, capsys):
 def test_demo_rejects_bad_points(tmp_path):
     from sldv_core.exceptions import InputError
 
-    with pytest.raises(InputError, match="--points must be at least 1"):
-        parser = argparse.ArgumentParser()
-        demo.add_arguments(parser)
-        demo.run(parser.parse_args(["--out", str(tmp_path), "--points", "0"]))
+    # out of its range: refused by the option's type, before any work (argparse exits 2)
+    parser = argparse.ArgumentParser()
+    demo.add_arguments(parser)
+    with pytest.raises(SystemExit) as info:
+        parser.parse_args(["--out", str(tmp_path), "--points", "0"])
+    assert info.value.code == 2
+    # the library refuses it too, for callers that skip the command line
+    with pytest.raises(InputError, match="points"):
+        demo.run(argparse.Namespace(**{**vars(parser.parse_args(["--out", str(tmp_path)])), "points": 0}))
 
 
 def test_example_script_runs(tmp_path):

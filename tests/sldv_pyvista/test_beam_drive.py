@@ -330,7 +330,7 @@ def test_bad_drive_options_are_one_line_errors_before_any_window(demo_campaign_p
         ),
         (
             [*reg, "--controller", nobody, "--jog-step", "0"],
-            "sldv register: error: --jog-step must be a positive number of volts; got 0",
+            "sldv register: error: argument --jog-step: must be a number > 0 V; got 0 (see sldv register --help)",
         ),
         (
             ["view", demo_campaign_path, "--controller", nobody, "--targets", known],
@@ -342,10 +342,11 @@ def test_bad_drive_options_are_one_line_errors_before_any_window(demo_campaign_p
         ),
         (
             ["view", demo_campaign_path, "--controller", nobody, "--fine-step", "-1"],
-            "sldv view: error: --fine-step must be a positive number of volts; got -1",
+            "sldv view: error: argument --fine-step: must be a number > 0 V; got -1 (see sldv view --help)",
         ),
     ]
     for args, message in cases:
         proc = _run(*args)
-        assert proc.returncode == 1 and proc.stderr.strip() == message, (args, proc.stderr)
+        usage = "argument --" in message  # a value out of its range is argparse's usage error: exit 2
+        assert proc.returncode == (2 if usage else 1) and proc.stderr.strip() == message, (args, proc.stderr)
     assert not out.exists()

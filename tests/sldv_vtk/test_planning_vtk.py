@@ -128,9 +128,11 @@ def test_units_and_points_from_nodes(capsys, files):
 
 
 def test_cli_errors_are_one_line(capsys, files, tmp_path):
-    code, _, err = _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--heads", "2")
-    assert code == 1 and err.strip() == (
-        "sldv plan: error: --heads must be at least 3 (fusion needs three lines of sight per point); got 2"
+    with pytest.raises(SystemExit) as info:  # out of its range: argparse's usage error, exit 2
+        _run(capsys, "--geometry", files["obj"], "--points", files["points"], "--heads", "2")
+    assert info.value.code == 2
+    assert capsys.readouterr().err.strip() == (
+        "sldv plan: error: argument --heads: must be an integer in 3..100; got 2 (see sldv plan --help)"
     )
     code, _, err = _run(capsys, "--geometry", files["obj"], "--points", tmp_path / "nope.csv")
     assert code == 1 and err.strip().endswith("nope.csv: no such points file")
