@@ -13,7 +13,7 @@ from __future__ import annotations
 import csv
 import io
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from math import isfinite
 
@@ -32,6 +32,7 @@ _REQUIRED = ("point_id", "frequency_hz", "re", "im")
 _INPUTS = ("vx", "vy")
 _DIRECTIONS = ("ex", "ey", "ez")
 _SHOWN = 5  # ids named in one message before "and N more"
+_PROGRESS_ROWS = 100_000
 
 
 def _listed(items: Sequence[str]) -> str:
@@ -188,6 +189,7 @@ def read_readings_csv(
     *,
     velocity_unit: str = "mm/s",
     skip_bad: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> ImportedReadings:
     """Read and check one placement's readings from a CSV of complex spectra.
 
@@ -201,6 +203,9 @@ def read_readings_csv(
     skip_bad : bool, default False
         Leave out refused rows (and points left without a full axis) instead of failing;
         they are counted and named in ``refused``.
+    progress : callable, optional
+        ``progress(k, n)`` every 100 000 rows and at the end: ``k`` of about ``n`` rows read (``n``
+        estimated from the file's lines); a file under 100 000 rows reports nothing.
 
     Returns
     -------
@@ -263,7 +268,10 @@ def read_readings_csv(
 
     by_point: dict = {}  # point id -> {frequency: value}, in the file's order
     beam_of: dict = {}
+    about = max(1, text.count("\n"))  # rows, near enough, for the progress
     for lineno, row in enumerate(rows, start=2):
+        if progress is not None and lineno % _PROGRESS_ROWS == 0:
+            progress(lineno, max(about, lineno))
         if not row or not any(f.strip() for f in row):
             continue
         if len(row) < len(names):
@@ -293,6 +301,8 @@ def read_readings_csv(
             continue
         beam_of[pid] = beam
         lines[f] = v
+    if progress is not None and about >= _PROGRESS_ROWS:  # a short file reads at once: no progress to show
+        progress(about, about)
     by_point = {p: lines for p, lines in by_point.items() if lines}
     if not by_point:
         raise FileFormatError(

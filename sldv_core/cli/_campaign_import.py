@@ -27,6 +27,7 @@ Examples:
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from ..exceptions import InputError
@@ -67,12 +68,14 @@ def add_import_parser(sub) -> None:
     imp.add_argument("--resample", action="store_true", help="interpolate onto the other placements' lines")
     imp.add_argument("--skip-bad", action="store_true", help="CSV: leave refused rows out, counted and named")
     imp.add_argument("--replace", action="store_true", help="overwrite readings the placement already has")
+    imp.add_argument("--quiet", action="store_true", help="no progress on stderr")
     imp.set_defaults(action_func=run_import)
 
 
 def run_import(args) -> int:
     """Read, check and append; print what was stored and what it rests on."""
     from ..campaign import read_readings_csv, read_readings_uff
+    from ..progress import Progress
     from ._campaign_files import open_campaign
 
     path = Path(args.file)
@@ -84,6 +87,7 @@ def run_import(args) -> int:
         raise InputError(f"{', '.join(uff_only)} go{'es' if len(uff_only) == 1 else ''} with UFF readings, not a CSV")
     if args.skip_bad and uff:
         raise InputError("--skip-bad goes with a CSV; UFF records are refused whole")
+    shown = Progress(None if args.quiet else sys.stderr)
     with open_campaign(args.campaign) as camp:
         camp.check_writable()  # before the readings are read: a large file is not read in vain
         if uff:
@@ -97,7 +101,14 @@ def run_import(args) -> int:
                 velocity_unit=args.velocity_unit,
             )
         else:
-            readings = read_readings_csv(path, velocity_unit=args.velocity_unit or "mm/s", skip_bad=args.skip_bad)
+            readings = read_readings_csv(
+                path,
+                velocity_unit=args.velocity_unit or "mm/s",
+                skip_bad=args.skip_bad,
+                progress=lambda k, n: shown.count("rows read", k, n),
+            )
+        if readings.values.size >= 100_000:  # worth a word: a large append takes seconds
+            shown.stage(f"appending {len(readings.point_ids)} readings to placement {args.placement} (one transaction)")
         summary = camp.import_measurements(
             args.placement,
             readings,

@@ -129,3 +129,13 @@ def test_unreadable_paths_and_units(tmp_path):
         read_readings_csv(write(tmp_path, HEAD + "a,45,1,0,0,0\n"), velocity_unit="km/h")
     with pytest.raises(FileFormatError, match="no point is left once the refused rows"):
         read_readings_csv(write(tmp_path, "point_id,frequency_hz,re,im,ex,ey,ez\nq,45,1,0,0,0,2\n"), skip_bad=True)
+
+
+def test_progress_is_reported_every_100_000_rows_and_at_the_end(tmp_path):
+    lines = [HEAD.strip()] + [f"p{k},45,1,0,0,0" for k in range(250_000)]
+    p = write(tmp_path, "\n".join(lines) + "\n")
+    calls = []
+    r = read_readings_csv(p, progress=lambda k, n: calls.append((k, n)))
+    assert len(r.point_ids) == 250_000
+    assert [k for k, _ in calls] == [100_000, 200_000, 250_001]
+    assert all(n == 250_001 for _, n in calls)

@@ -46,6 +46,7 @@ def test_three_heads_of_beam_directions_import_and_fuse_to_the_true_ods(plate, c
         assert code == 0, err
         assert f"imported 24 readings x 1 lines into placement H{k} (new)" in out
         assert "head at" in out and "from 24 beams" in out
+        assert err == ""  # a small file: no progress (a large one: tests/sldv_core/campaign/test_readings_csv.py)
     code, out, err = sldv(capsys, "fuse", path)
     assert code == 0, err
     code, out, err = sldv(capsys, "report", path)
@@ -169,7 +170,27 @@ def test_skip_bad_counts_and_names_the_refused_rows(plate, capsys):
     f.write_text(f.read_text() + f"{rig.point_ids[0]},45.0,1,0," + ",".join(repr(float(c)) for c in e[0]) + "\n")
     msg = error_of(capsys, "campaign", "import", path, "--placement", "H", f)
     assert f"duplicate rows (the same point and frequency twice): point {rig.point_ids[0]} at 45 Hz (line 26)" in msg
-    code, out, err = sldv(capsys, "campaign", "import", path, "--placement", "H", f, "--skip-bad")
+    code, out, err = sldv(capsys, "campaign", "import", path, "--placement", "H", f, "--skip-bad", "--quiet")
     assert code == 0, err
+    assert err == ""  # --quiet: no progress
     assert "imported 24 readings" in out
     assert "note: 1 refused: 1 duplicate rows" in out
+
+
+def test_a_large_file_shows_its_progress_on_stderr(tmp_path, capsys):
+    n, n_lines = 2000, 60  # 120 000 rows: past the 100 000 rows of one progress step
+    g = np.stack(np.meshgrid(np.arange(50), np.arange(40)), -1).reshape(-1, 2) * 10.0
+    pts = np.column_stack([g, np.zeros(n)])
+    ids = [str(k + 1) for k in range(n)]
+    path = tmp_path / "big.sldv"
+    Campaign.create(path, point_ids=ids, points=pts).close()
+    d = np.array([250.0, 200.0, 1500.0]) - pts
+    e = d / np.linalg.norm(d, axis=1)[:, None]
+    f = spectra_csv(
+        tmp_path / "big.csv", ids, np.arange(1, n_lines + 1) * 2.0, np.ones((n, n_lines)), e, ("ex", "ey", "ez")
+    )
+    code, out, err = sldv(capsys, "campaign", "import", path, "--placement", "H", f)
+    assert code == 0, err
+    assert "rows read: 100000/120001" in err and "rows read: 120001/120001" in err
+    assert "appending 2000 readings to placement H (one transaction)" in err
+    assert "imported 2000 readings x 60 lines" in out
